@@ -1,0 +1,3 @@
+"""MESH: human-AI coordination by strategy matching."""
+
+__version__ = "0.1.0"
