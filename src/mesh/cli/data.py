@@ -1,0 +1,143 @@
+"""``mesh data``: import, verify, annotate, list and render the 2019 human trials."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(no_args_is_help=True)
+
+
+def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None):
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from mesh.data.trials import _store_path, load_trials
+
+    if _store_path().exists() and not rebuild:
+        return load_trials(split=split, layouts=layouts)
+    with Progress(TextColumn("importing the 2019 trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  transient=True, console=_stderr()) as bar:
+        task = bar.add_task("import", total=76)
+        return load_trials(split=split, layouts=layouts, rebuild=rebuild, progress=lambda: bar.advance(task))
+
+
+def _stderr():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+@app.command("import")
+def import_(force: bool = typer.Option(False, "--force", help="Re-import even if the cache exists.")) -> None:
+    """Fetch (if needed) and import the 76 trials into the cache."""
+    from mesh.data.trials import _store_path
+
+    trials = _load(rebuild=force)
+    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {_store_path()}")
+
+
+@app.command("verify")
+def verify(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    chained: bool = typer.Option(False, "--chained", help="Also replay each trial from its start state alone."),
+) -> None:
+    """Replay every recorded transition with the engine and count the matches."""
+    from mesh.data.replay import verify as run
+
+    result = run(_load(), chained=chained)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+    from rich.table import Table
+
+    table = Table(title="replay of the 2019 trials (2019 rules)")
+    for col in ("split", "trials", "transitions", "matched", "reward_matched"):
+        table.add_column(col, justify="right")
+    for split, row in result["per_split"].items():
+        table.add_row(split, *(str(row[k]) for k in ("trials", "transitions", "matched", "reward_matched")))
+    _stderr().print(table)
+    typer.echo(f"serve count matches score in {result['serve_count_matches_score']} of {result['trials']} trials")
+
+
+@app.command("subtasks")
+def subtasks(
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
+    protocol: str = typer.Option("all", help="all (both splits) or train."),
+    out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
+) -> None:
+    """Annotate every trial with the paper's 7 subtasks per player."""
+    from mesh.data.subtasks import subtask_counts, subtask_table
+    from mesh.errors import MeshError
+
+    if protocol not in ("all", "train", "test"):
+        raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
+    trials = _load(split=None if protocol == "all" else protocol)
+    table = subtask_table(trials)
+    if out is not None:
+        from mesh.paths import atomic_write
+
+        atomic_write(out, lambda p: table.to_csv(p, index=False))
+    rows = []
+    for tr in trials:
+        sub = table[table["team"] == tr.trial_id]
+        rows.append({"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "score": tr.score,
+                     "counts": subtask_counts(sub)})
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    from rich.table import Table
+
+    t = Table(title="subtasks per trial (player 0 / player 1)")
+    for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve"):
+        t.add_column(col)
+    for r in rows:
+        c = r["counts"]
+        t.add_row(r["trial_id"], str(r["score"]), *(f"{a}/{b}" for a, b in c.values()))
+    _stderr().print(t)
+
+
+@app.command("list")
+def list_(layout: str | None = typer.Option(None, help="Only this layout.")) -> None:
+    """List the trials: id, split, steps, recorded score."""
+    trials = _load(layouts=[layout] if layout else None)
+    for tr in trials:
+        typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soups)")
+
+
+@app.command("show")
+def show(
+    trial_id: str = typer.Argument(..., help="A trial id, e.g. cramped_room-train-3 (see `mesh data list`)."),
+    step: int = typer.Option(0, help="The step to show as ASCII / PNG."),
+    png: Path | None = typer.Option(None, help="Write the state at --step as a PNG."),
+    gif: Path | None = typer.Option(None, help="Write the whole trial (or --start..--stop) as an animated GIF."),
+    start: int = typer.Option(0, help="First step of the GIF."),
+    stop: int | None = typer.Option(None, help="Last step of the GIF (exclusive)."),
+    stride: int = typer.Option(1, help="Keep every n-th step in the GIF."),
+    fps: float = typer.Option(6.67, help="GIF frames per second (6.67 = the recorded 150 ms steps)."),
+) -> None:
+    """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
+    import numpy as np
+
+    from mesh.data.trials import find_trial
+    from mesh.env import render
+    from mesh.errors import MeshError
+
+    tr = find_trial(trial_id)
+    lay = tr.layout_obj
+    if not 0 <= step <= tr.n_steps:
+        raise MeshError(f"step {step} is outside trial '{trial_id}' (0..{tr.n_steps}).")
+    typer.echo(render.render_ascii(lay, tr.states, game=step))
+    if png is not None:
+        render.render_png(lay, tr.states, game=step, path=png)
+        typer.echo(f"wrote {png}")
+    if gif is not None:
+        stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
+        if not 0 <= start < stop_ or stride < 1:
+            raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
+        idx = np.arange(start, stop_, stride)
+        score = np.concatenate([[0], np.cumsum(tr.recorded_reward) * 4])
+        captions = [f"{tr.trial_id}  step {i}  score {int(score[i])}" for i in idx]
+        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, captions=captions)
+        typer.echo(f"wrote {gif} ({len(idx)} frames)")
