@@ -1,0 +1,85 @@
+"""Participant exclusions, as in the paper (§VII): incomplete, too few key presses, key-press outliers.
+
+Rules are applied in this order, and each participant is counted under the first rule that excludes
+them:
+
+1. ``incomplete``: ``completed`` is false, or the participant has no recorded main rounds.
+2. ``low_key_presses``: fewer than ``min_key_presses`` (10) key presses in any round.
+3. ``key_press_outlier``: the square root of the participant's *mean* key presses per round lies more
+   than ``outlier_sd`` (3) sample standard deviations from the mean over the participants left after
+   rules 1-2. The mean (not the total) keeps participants with a missing round comparable.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+RULES: tuple[str, ...] = ("incomplete", "low_key_presses", "key_press_outlier")
+
+
+@dataclass
+class Exclusions:
+    """Who is analysed: ``included`` participant ids, ``counts`` by rule and a per-participant table."""
+
+    included: list[str]
+    counts: dict[str, int]
+    table: pd.DataFrame
+    notes: list[str] = field(default_factory=list)
+
+
+def sqrt_key_press_z(rounds: pd.DataFrame, participants: list[str]) -> pd.Series:
+    """z-score of sqrt(mean key presses per round) of each listed participant (NaN if undefined)."""
+    mean_kp = rounds[rounds["participant"].isin(participants)].groupby("participant")["key_presses"].mean()
+    root = np.sqrt(mean_kp.clip(lower=0))
+    sd = root.std(ddof=1)
+    if len(root) < 2 or not np.isfinite(sd) or sd == 0:
+        return pd.Series(0.0, index=root.index)
+    return (root - root.mean()) / sd
+
+
+def apply_exclusions(
+    participants: pd.DataFrame,
+    rounds: pd.DataFrame,
+    *,
+    min_key_presses: int = 10,
+    outlier_sd: float = 3.0,
+) -> Exclusions:
+    """Apply the three rules in order and return who is left, with counts by rule."""
+    ids = participants["participant"].tolist()
+    with_rounds = set(rounds["participant"])
+    reason: dict[str, str | None] = dict.fromkeys(ids)
+    completed = dict(zip(participants["participant"], participants["completed"], strict=True))
+    for pid in ids:
+        if not completed[pid] or pid not in with_rounds:
+            reason[pid] = "incomplete"
+
+    min_kp = rounds.groupby("participant")["key_presses"].min()
+    mean_kp = rounds.groupby("participant")["key_presses"].mean()
+    for pid in ids:
+        if reason[pid] is None and min_kp.get(pid, np.nan) < min_key_presses:
+            reason[pid] = "low_key_presses"
+
+    left = [pid for pid in ids if reason[pid] is None]
+    z = sqrt_key_press_z(rounds, left)
+    for pid in left:
+        if abs(z.get(pid, 0.0)) > outlier_sd:
+            reason[pid] = "key_press_outlier"
+
+    counts = {rule: sum(1 for r in reason.values() if r == rule) for rule in RULES}
+    table = pd.DataFrame(
+        {
+            "participant": ids,
+            "excluded_by": [reason[p] for p in ids],
+            "mean_key_presses": [mean_kp.get(p, np.nan) for p in ids],
+            "min_key_presses": [min_kp.get(p, np.nan) for p in ids],
+            "sqrt_key_press_z": [z.get(p, np.nan) for p in ids],
+        }
+    )
+    notes = []
+    unknown = sorted(with_rounds - set(ids))
+    if unknown:
+        notes.append(f"{len(unknown)} participant(s) with rounds but absent from the participants table were ignored.")
+    return Exclusions([p for p in ids if reason[p] is None], counts, table, notes)

@@ -1,0 +1,95 @@
+"""The analysis itself, without file output: exclusions, measures, ANOVAs, post-hocs, preference."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import pandas as pd
+
+from mesh.analysis.anova import posthoc_by_layout, rm_anova2
+from mesh.analysis.errors import AnalysisError
+from mesh.analysis.exclusions import Exclusions, apply_exclusions
+from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES, add_subjective, cell_data, cronbach_alpha
+from mesh.analysis.preference import preference_tests
+from mesh.analysis.synthetic import STUDY_AGENTS, STUDY_LAYOUTS
+from mesh.analysis.tables import validate_tables
+
+
+@dataclass
+class Results:
+    """Everything the report shows; tables are DataFrames keyed by measure."""
+
+    n_participants: int
+    exclusions: Exclusions
+    layouts: list[str]
+    agents: list[str]
+    measures: list[str]
+    cells: dict[str, pd.DataFrame] = field(default_factory=dict)
+    n_dropped: dict[str, int] = field(default_factory=dict)
+    anova: dict[str, pd.DataFrame] = field(default_factory=dict)
+    posthoc: dict[str, pd.DataFrame] = field(default_factory=dict)
+    preference: pd.DataFrame | None = None
+    cronbach_alpha: float | None = None
+    alpha: float = 0.05
+    notes: list[str] = field(default_factory=list)
+
+
+def _ordered(values: pd.Series, known: tuple[str, ...]) -> list[str]:
+    """Levels in the paper's order first (``known``), then any others sorted."""
+    present = set(values)
+    return [v for v in known if v in present] + sorted(present - set(known))
+
+
+def _check_population(participants: pd.DataFrame, exc: Exclusions) -> None:
+    n_completed = int(participants["completed"].sum())
+    if n_completed == 0:
+        raise AnalysisError("The study has no completed participants, so there is nothing to analyse.")
+    if not exc.included:
+        raise AnalysisError(
+            f"All {n_completed} completed participant(s) were excluded "
+            f"({', '.join(f'{k}: {v}' for k, v in exc.counts.items())}), so there is nothing to analyse."
+        )
+
+
+def run_analysis(
+    tables: dict[str, pd.DataFrame],
+    *,
+    measures: tuple[str, ...] = DEFAULT_MEASURES,
+    alpha: float = 0.05,
+    min_key_presses: int = 10,
+    outlier_sd: float = 3.0,
+) -> Results:
+    """Validate the tidy tables and run every test; raises :class:`AnalysisError` on unusable input."""
+    unknown = [m for m in measures if m not in MEASURES]
+    if unknown:
+        raise AnalysisError(f"Unknown measure(s) {unknown}; known measures are {list(MEASURES)}.")
+    t = validate_tables(tables)
+    exc = apply_exclusions(t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd)
+    _check_population(t["participants"], exc)
+    rounds = add_subjective(t["rounds"][t["rounds"]["participant"].isin(exc.included)])
+    layouts = _ordered(rounds["layout"], STUDY_LAYOUTS)
+    agents = _ordered(rounds["agent"], STUDY_AGENTS)
+    if len(layouts) < 2 or len(agents) < 2:
+        raise AnalysisError(
+            f"The layout x agent ANOVA needs at least 2 layouts and 2 agents; the rounds have "
+            f"{len(layouts)} layout(s) and {len(agents)} agent(s)."
+        )
+    res = Results(len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=list(exc.notes))
+    for m in measures:
+        cd = cell_data(rounds, m, layouts, agents)
+        res.cells[m], res.n_dropped[m] = cd.long, cd.n_dropped
+        if cd.note:
+            res.notes.append(cd.note)
+        res.anova[m] = rm_anova2(cd.long, m, alpha)
+        res.posthoc[m] = posthoc_by_layout(cd.long, m)
+    res.cronbach_alpha = cronbach_alpha(rounds)
+
+    prefs = t["preferences"][t["preferences"]["participant"].isin(exc.included)]
+    bad = ~prefs["choice"].isin(agents)
+    if bad.any():
+        res.notes.append(f"{int(bad.sum())} preference answer(s) naming no agent of the study were ignored.")
+    if len(prefs) == 0:
+        res.notes.append("No preference answers from included participants: no preference test.")
+    else:
+        res.preference = preference_tests(prefs, layouts, agents)
+    return res
