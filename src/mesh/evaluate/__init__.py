@@ -1,0 +1,1 @@
+"""Evaluation: fluency metrics shared by the simulation harness and the user study."""
