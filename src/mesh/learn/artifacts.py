@@ -1,0 +1,105 @@
+"""The pretrained policy library on disk: paths, model files, manifests, missing-artefact errors.
+
+Layout: ``src/mesh/pretrained/<protocol>/<layout>/<name>.pt`` plus ``<name>.json`` (the manifest:
+command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``h_proxy``,
+``bc_<k>``, ``baseline``, ``strategy_<k>``, and ``irl_theta.json`` (a manifest-style JSON only).
+``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+from mesh.errors import ArtifactError, MeshError
+from mesh.paths import atomic_write_bytes, atomic_write_text
+
+PROTOCOLS = ("train", "all")
+
+
+def pretrained_root() -> Path:
+    """The library folder: ``$MESH_PRETRAINED`` if set, else the package's ``pretrained/``."""
+    env = os.environ.get("MESH_PRETRAINED")
+    return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
+
+
+def check_protocol(protocol: str) -> str:
+    if protocol not in PROTOCOLS:
+        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
+    return protocol
+
+
+def artifact_dir(protocol: str, layout: str) -> Path:
+    """``<root>/<protocol>/<layout>`` (not created)."""
+    return pretrained_root() / check_protocol(protocol) / layout
+
+
+def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt") -> Path:
+    return artifact_dir(protocol, layout) / f"{name}{suffix}"
+
+
+def train_command(layout: str, protocol: str) -> str:
+    """The command that makes a layout's library artefacts."""
+    return f"mesh train --layout {layout} --protocol {protocol}"
+
+
+def missing_error(name: str, layout: str, protocol: str, command: str | None = None) -> ArtifactError:
+    """The one-sentence error for a missing artefact, naming the command that makes it."""
+    cmd = command or train_command(layout, protocol)
+    return ArtifactError(f"no pretrained '{name}' for layout {layout} (protocol {protocol}); run `{cmd}`.")
+
+
+def require(path: Path, name: str, layout: str, protocol: str, command: str | None = None) -> Path:
+    """``path`` if it exists, else raise :func:`missing_error`."""
+    if not Path(path).is_file():
+        raise missing_error(name, layout, protocol, command)
+    return Path(path)
+
+
+def git_commit() -> str | None:
+    """The repository's HEAD commit (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def save_model(path: Path, payload: dict[str, Any]) -> Path:
+    """Atomically ``torch.save`` a dict (state dicts, tensors, plain values) to ``path``."""
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return atomic_write_bytes(Path(path), buf.getvalue())
+
+
+def load_model(path: Path) -> dict[str, Any]:
+    """Read a file written by :func:`save_model` (tensors and plain values only)."""
+    import torch
+
+    try:
+        return torch.load(Path(path), map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file
+        raise ArtifactError(f"the model file '{path}' is corrupted ({exc.__class__.__name__}).") from None
+
+
+def write_manifest(path: Path, command: str, seed: int | None, metrics: dict, config: dict,
+                   **extra: Any) -> Path:
+    """Write the JSON manifest beside an artefact (``path`` is the .json file)."""
+    doc = {"command": command, "seed": seed, "git_commit": git_commit(), "metrics": metrics,
+           "config": config, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **extra}
+    return atomic_write_text(Path(path), json.dumps(doc, indent=2, sort_keys=False) + "\n")
+
+
+def read_manifest(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ArtifactError(f"the manifest '{path}' is missing or unreadable ({exc.__class__.__name__}).") from None
