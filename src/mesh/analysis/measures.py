@@ -45,11 +45,45 @@ def cronbach_alpha(rounds: pd.DataFrame) -> float | None:
     return float(alpha) if np.isfinite(alpha) else None
 
 
+def cell_cube(
+    rounds: pd.DataFrame, measure: str, layouts: list[str], agents: list[str]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean of ``measure`` per (participant, layout, agent) as a (n, a, b) array (NaN for an empty
+    cell), with the participant ids in row order. Rows of unlisted layouts/agents are ignored."""
+    pid_codes, pids = pd.factorize(rounds["participant"], sort=True)
+    li = pd.Index(layouts).get_indexer(rounds["layout"])
+    ai = pd.Index(agents).get_indexer(rounds["agent"])
+    y = rounds[measure].to_numpy(dtype=float)
+    ok = (li >= 0) & (ai >= 0) & np.isfinite(y)
+    shape = (len(pids), len(layouts), len(agents))
+    flat = np.ravel_multi_index((pid_codes[ok], li[ok], ai[ok]), shape)
+    size = int(np.prod(shape))
+    total = np.bincount(flat, weights=y[ok], minlength=size)
+    count = np.bincount(flat, minlength=size)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cube = np.where(count > 0, total / np.maximum(count, 1), np.nan).reshape(shape)
+    return cube, np.asarray(pids, dtype=object)
+
+
+def cube_to_long(cube: np.ndarray, pids: np.ndarray, layouts: list[str], agents: list[str], measure: str) -> pd.DataFrame:
+    """Long table (participant, layout, agent, measure) of a (n, a, b) array."""
+    n, a, b = cube.shape
+    return pd.DataFrame(
+        {
+            "participant": np.repeat(pids, a * b),
+            "layout": np.tile(np.repeat(np.asarray(layouts, dtype=object), b), n),
+            "agent": np.tile(np.asarray(agents, dtype=object), n * a),
+            measure: cube.ravel(),
+        }
+    )
+
+
 @dataclass
 class CellData:
-    """Complete-case long table for one measure: one mean per (participant, layout, agent)."""
+    """Complete cases of one measure: the (n, a, b) ``cells`` array, its long table and drop count."""
 
     measure: str
+    cells: np.ndarray
     long: pd.DataFrame
     n_dropped: int
     note: str | None
@@ -58,25 +92,20 @@ class CellData:
 def cell_data(rounds: pd.DataFrame, measure: str, layouts: list[str], agents: list[str]) -> CellData:
     """Average the measure per (participant, layout, agent) and keep participants with every cell.
 
-    A participant missing any (layout, agent) cell, or with a NaN there, is dropped from this
-    measure, and counted. Raises :class:`AnalysisError` if fewer than two participants are left.
+    A participant missing any (layout, agent) cell, or with only NaN values there, is dropped from
+    this measure, and counted. Raises :class:`AnalysisError` if fewer than two participants are left.
     """
     if measure not in rounds.columns:
         raise AnalysisError(f"Measure {measure!r} is not a column of the rounds table.")
-    grid = rounds.pivot_table(
-        index="participant", columns=["layout", "agent"], values=measure, aggfunc="mean", dropna=False
-    )
-    full = pd.MultiIndex.from_product([layouts, agents], names=["layout", "agent"])
-    grid = grid.reindex(columns=full)
-    complete = grid.dropna(axis=0, how="any")
-    n_dropped = len(grid) - len(complete)
-    if len(complete) < 2:
+    cube, pids = cell_cube(rounds, measure, layouts, agents)
+    complete = ~np.isnan(cube).any(axis=(1, 2))
+    n_complete = int(complete.sum())
+    if n_complete < 2:
         raise AnalysisError(
-            f"Measure {measure!r} has a complete set of (layout, agent) cells for {len(complete)} "
+            f"Measure {measure!r} has a complete set of (layout, agent) cells for {n_complete} "
             f"participant(s); the repeated-measures ANOVA needs at least 2."
         )
-    long = complete.stack(["layout", "agent"], future_stack=True).rename(measure).reset_index()
-    note = None
-    if n_dropped:
-        note = f"{measure}: {n_dropped} participant(s) dropped for missing (layout, agent) cells."
-    return CellData(measure, long, n_dropped, note)
+    cells = cube[complete]
+    n_dropped = len(cube) - n_complete
+    note = f"{measure}: {n_dropped} participant(s) dropped for missing (layout, agent) cells." if n_dropped else None
+    return CellData(measure, cells, cube_to_long(cells, pids[complete], layouts, agents, measure), n_dropped, note)

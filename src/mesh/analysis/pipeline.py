@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import pandas as pd
 
-from mesh.analysis.anova import posthoc_by_layout, rm_anova2
+from mesh.analysis.anova import posthoc_cells, rm_anova2
 from mesh.analysis.errors import AnalysisError
 from mesh.analysis.exclusions import Exclusions, apply_exclusions
 from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES, add_subjective, cell_data, cronbach_alpha
@@ -46,7 +46,7 @@ def _check_population(participants: pd.DataFrame, exc: Exclusions) -> None:
         raise AnalysisError("The study has no completed participants, so there is nothing to analyse.")
     if not exc.included:
         raise AnalysisError(
-            f"All {n_completed} completed participant(s) were excluded "
+            f"No participant is left after the exclusions "
             f"({', '.join(f'{k}: {v}' for k, v in exc.counts.items())}), so there is nothing to analyse."
         )
 
@@ -81,7 +81,7 @@ def run_analysis(
         if cd.note:
             res.notes.append(cd.note)
         res.anova[m] = rm_anova2(cd.long, m, alpha)
-        res.posthoc[m] = posthoc_by_layout(cd.long, m)
+        res.posthoc[m] = posthoc_cells(cd.cells, layouts, agents)
     res.cronbach_alpha = cronbach_alpha(rounds)
 
     prefs = t["preferences"][t["preferences"]["participant"].isin(exc.included)]

@@ -29,6 +29,14 @@ _BASE_HUMAN_IDLE = (18.0, 22.0, 15.0, 20.0, 25.0)
 _BASE_ROBOT_IDLE = (20.0, 24.0, 18.0, 22.0, 30.0)
 _BASE_CONCURRENT = (25.0, 20.0, 30.0, 22.0, 15.0)
 _BASE_DELAY = (6.0, 7.0, 5.0, 8.0, 9.0)
+_BASES = {
+    "soups": _BASE_SOUPS,
+    "human_idle_s": _BASE_HUMAN_IDLE,
+    "robot_idle_s": _BASE_ROBOT_IDLE,
+    "concurrent_s": _BASE_CONCURRENT,
+    "functional_delay_s": _BASE_DELAY,
+}
+_SDS = {"soups": 1.2, "human_idle_s": 4.0, "robot_idle_s": 4.0, "concurrent_s": 4.0, "functional_delay_s": 1.5}
 
 
 def _effect(effects: dict, measure: str, layout: str) -> float:
@@ -68,68 +76,107 @@ def make_study(
     _check_effects(effects)
     rng = np.random.default_rng(seed)
     n_total = n_participants + n_incomplete
-    sign = {a: (0.5 if i == 0 else -0.5 if i == 1 else 0.0) for i, a in enumerate(agents)}
-    bases = {
-        "soups": _BASE_SOUPS,
-        "human_idle_s": _BASE_HUMAN_IDLE,
-        "robot_idle_s": _BASE_ROBOT_IDLE,
-        "concurrent_s": _BASE_CONCURRENT,
-        "functional_delay_s": _BASE_DELAY,
-    }
-    sds = {"soups": 1.2, "human_idle_s": 4.0, "robot_idle_s": 4.0, "concurrent_s": 4.0, "functional_delay_s": 1.5}
-    n_cells = len(layouts) * len(agents)
+    n_lay, n_ag = len(layouts), len(agents)
+    n_cells = n_lay * n_ag
+    sign = np.array([0.5 if j == 0 else -0.5 if j == 1 else 0.0 for j in range(n_ag)])
+    scale = np.array([(noise_by_layout or {}).get(lay, 1.0) for lay in layouts])
     special = rng.permutation(n_participants)
-    low_kp = set(special[:n_low_key_presses])
-    outliers = set(special[n_low_key_presses : n_low_key_presses + n_key_press_outliers])
     start = n_low_key_presses + n_key_press_outliers
-    missing_cell = set(special[start : start + n_missing_cell])
+    low_kp = np.isin(np.arange(n_total), special[:n_low_key_presses])
+    outlier = np.isin(np.arange(n_total), special[n_low_key_presses:start])
+    missing_cell = np.isin(np.arange(n_total), special[start : start + n_missing_cell])
 
-    participants, rounds, prefs = [], [], []
-    for i in range(n_total):
-        pid = f"P{i:04d}"
-        completed = i < n_participants
-        ability = {m: rng.normal(0, sds[m]) for m in bases}
-        fluency = rng.normal(0, 0.7)
-        rate = np.exp(rng.normal(np.log(150), 0.3)) * (25 if i in outliers else 1)
-        order = [(layouts[j], list(rng.permutation(agents))) for j in rng.permutation(len(layouts))]
-        n_played = n_cells if completed else int(rng.integers(1, n_cells))
-        low_round = int(rng.integers(n_cells)) if i in low_kp else -1
-        drop_round = int(rng.integers(n_cells)) if i in missing_cell else -1
-        k = 0
-        for layout, agent_order in order:
-            li = layouts.index(layout)
-            scale = (noise_by_layout or {}).get(layout, 1.0)
-            for agent in agent_order:
-                if k >= n_played:
-                    break
-                row = {"participant": pid, "layout": layout, "agent": agent, "round_index": k}
-                for m, base in bases.items():
-                    mu = base[li % len(base)] + ability[m] + sign[agent] * _effect(effects, m, layout)
-                    row[m] = mu + rng.normal(0, sds[m] * scale)
-                row["soups"] = int(max(0, round(row["soups"])))
-                for m in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s"):
-                    row[m] = float(np.clip(row[m], 0.0, 60.0))
-                latent = fluency + sign[agent] * _effect(effects, SUBJECTIVE, layout) / 4 + rng.normal(0, 0.6 * scale)
-                answered = rng.random() >= missing_q_rate
-                for q in ("q1", "q2", "q3", "q4"):
-                    val = int(np.clip(round(3 + latent + rng.normal(0, 0.4)), 1, 5))
-                    row[q] = val if answered else np.nan
-                row["key_presses"] = int(rng.integers(0, 10)) if k == low_round else int(rng.poisson(rate))
-                if k != drop_round:
-                    rounds.append(row)
-                k += 1
-            if k <= n_played and (completed or k < n_played):
-                p_first = _effect({"preference": 0.5, **effects}, "preference", layout)
-                others = list(agents[1:])
-                choice = agents[0] if rng.random() < p_first else others[int(rng.integers(len(others)))]
-                prefs.append({"participant": pid, "layout": layout, "choice": choice})
-        orders = "|".join(f"{lay}:{','.join(ags)}" for lay, ags in order)
-        participants.append({"participant": pid, "completed": completed, "condition_order": orders})
+    # Counterbalanced orders: a random layout order, and a random agent order within each layout.
+    lay_order = np.array([rng.permutation(n_lay) for _ in range(n_total)])  # (n_total, n_lay)
+    ag_order = np.array([[rng.permutation(n_ag) for _ in range(n_lay)] for _ in range(n_total)])
+    pi = np.repeat(np.arange(n_total), n_cells)
+    li = np.repeat(lay_order, n_ag, axis=1).ravel()
+    ai = ag_order.reshape(n_total, n_cells).ravel()
+    k = np.tile(np.arange(n_cells), n_total)
+    completed = np.arange(n_total) < n_participants
+    n_played = np.where(completed, n_cells, rng.integers(1, n_cells, n_total))
+    low_round = np.where(low_kp, rng.integers(0, n_cells, n_total), -1)
+    drop_round = np.where(missing_cell, rng.integers(0, n_cells, n_total), -1)
 
-    round_cols = ["participant", "layout", "agent", "round_index", "soups", "key_presses",
-                  "human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s", "q1", "q2", "q3", "q4"]
-    return {
-        "participants": pd.DataFrame(participants),
-        "rounds": pd.DataFrame(rounds, columns=round_cols),
-        "preferences": pd.DataFrame(prefs, columns=["participant", "layout", "choice"]),
-    }
+    cols: dict[str, np.ndarray] = {}
+    for m, base in _BASES.items():
+        effect = np.array([_effect(effects, m, lay) for lay in layouts])
+        ability = rng.normal(0, _SDS[m], n_total)
+        noise = rng.normal(0, 1, len(k)) * _SDS[m] * scale[li]
+        cols[m] = np.asarray(base)[li % len(base)] + ability[pi] + sign[ai] * effect[li] + noise
+    cols["soups"] = np.maximum(0, np.round(cols["soups"])).astype(int)
+    for m in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s"):
+        cols[m] = np.clip(cols[m], 0.0, 60.0)
+    subj = np.array([_effect(effects, SUBJECTIVE, lay) for lay in layouts])
+    latent = rng.normal(0, 0.7, n_total)[pi] + sign[ai] * subj[li] / 4 + rng.normal(0, 0.6, len(k)) * scale[li]
+    items = np.clip(np.round(3 + latent[:, None] + rng.normal(0, 0.4, (len(k), 4))), 1, 5)
+    items[rng.random(len(k)) < missing_q_rate] = np.nan
+    rate = np.exp(rng.normal(np.log(150), 0.3, n_total)) * np.where(outlier, 25, 1)
+    key_presses = np.where(k == low_round[pi], rng.integers(0, 10, len(k)), rng.poisson(rate[pi]))
+
+    keep = (k < n_played[pi]) & (k != drop_round[pi])
+    names = np.array([f"P{i:04d}" for i in range(n_total)])
+    rounds = pd.DataFrame(
+        {
+            "participant": names[pi],
+            "layout": np.asarray(layouts)[li],
+            "agent": np.asarray(agents)[ai],
+            "round_index": k,
+            "soups": cols["soups"],
+            "key_presses": key_presses,
+            **{m: cols[m] for m in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")},
+            **{f"q{j + 1}": items[:, j] for j in range(4)},
+        }
+    )[keep].reset_index(drop=True)
+
+    # A preference is asked after both rounds of a layout; dropouts never answer their last one.
+    p_first = np.array([_effect({"preference": 0.5, **effects}, "preference", lay) for lay in layouts])
+    done = (np.arange(1, n_lay + 1)[None, :] * n_ag) <= n_played[:, None]
+    done &= completed[:, None] | ((np.arange(1, n_lay + 1)[None, :] * n_ag) < n_played[:, None])
+    first = rng.random((n_total, n_lay)) < p_first[lay_order]
+    other = rng.integers(1, max(n_ag, 2), (n_total, n_lay)) if n_ag > 1 else np.zeros((n_total, n_lay), int)
+    choice_idx = np.where(first, 0, other)
+    pp, jj = np.nonzero(done)
+    prefs = pd.DataFrame(
+        {
+            "participant": names[pp],
+            "layout": np.asarray(layouts)[lay_order[pp, jj]],
+            "choice": np.asarray(agents)[choice_idx[pp, jj]],
+        }
+    )
+    orders = [
+        "|".join(
+            f"{layouts[lay_order[i, j]]}:{','.join(agents[a] for a in ag_order[i, j])}" for j in range(n_lay)
+        )
+        for i in range(n_total)
+    ]
+    participants = pd.DataFrame({"participant": names, "completed": completed, "condition_order": orders})
+    return {"participants": participants, "rounds": rounds, "preferences": prefs}
+
+
+#: Effects shaped like the paper's findings (§VII), for demos: MESH serves more orders in Cramped Room
+#: and Forced Coordination, idles less, is more concurrent, is rated more fluent in three layouts, and
+#: is preferred in Forced Coordination (the baseline in Coordination Ring).
+PAPER_LIKE_EFFECTS: dict = {
+    "soups": {"cramped_room": 1.0, "forced_coordination": 1.5},
+    "robot_idle_s": -4.0,
+    "human_idle_s": -2.0,
+    "concurrent_s": {"cramped_room": 2.5, "asymmetric_advantages": 4.0, "counter_circuit": 3.0, "forced_coordination": 5.0},
+    "subjective_fluency": {"cramped_room": 2.0, "asymmetric_advantages": 2.0, "forced_coordination": 3.0},
+    "preference": {"forced_coordination": 0.8, "coordination_ring": 0.3},
+}
+
+
+def demo_study(n_participants: int, seed: int = 0) -> dict[str, pd.DataFrame]:
+    """A paper-like synthetic study with a few participants for every exclusion rule and one missing cell."""
+    n_extra = max(1, n_participants // 15)
+    return make_study(
+        n_participants,
+        PAPER_LIKE_EFFECTS,
+        seed,
+        n_incomplete=n_extra,
+        n_low_key_presses=n_extra,
+        n_key_press_outliers=1,
+        n_missing_cell=1,
+        missing_q_rate=0.01,
+    )
