@@ -1,0 +1,5 @@
+"""``python -m mesh``: the same as the ``mesh`` console script."""
+
+from mesh.cli import main
+
+main()
