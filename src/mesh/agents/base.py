@@ -29,10 +29,13 @@ class Agent:
         self.layout: Layout | None = None
         self.index = np.zeros(0, dtype=np.int64)
 
-    def reset(self, layout: Layout, index) -> None:
-        """Start N new games on ``layout``; ``index`` (int or (N,) array) is the chef played in each."""
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        """Start N new games on ``layout``; ``index`` ((N,) array, or an int with ``n``) is the chef played."""
         self.layout = layout
-        self.index = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        idx = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        if n is not None and idx.shape[0] == 1:
+            idx = np.full(n, int(idx[0]), dtype=np.int64)
+        self.index = idx
 
     @property
     def n(self) -> int:

@@ -1,0 +1,126 @@
+"""The MESH Mixture-of-Experts agent: the paper's Algorithm 2 (online strategy-adaptive MoE).
+
+With a library of K strategy policies {π_k}, the agent keeps belief weights w (uniform at the
+start) and, for every game of a batch, at each step:
+
+1. plays a_R = argmax_a Σ_k w_k π^R_k(a | s_t) (or samples from the mixture, ``action_rule="sample"``);
+2. after the partner's action a_H, updates the discounted mismatch of each expert's human model
+   d_k ← γ d_k + [max_a π^H_k(a | s_t) − π^H_k(a_H | s_t)]
+   (so d_k = Σ_j γ^(t−j) [max_a π^H_k(a|s_j) − π^H_k(a_H_j|s_j)]), where π^H_k is policy k
+   evaluated from the partner's position;
+3. normalises d̃_k = d_k / Σ_k d_k and sets w_k = (1 − d̃_k) / Σ_k (1 − d̃_k).
+
+Rules where the algorithm is ill-defined (documented and tested):
+
+* all d_k = 0 (no mismatch yet, e.g. before the first partner action, or every expert predicts
+  every action perfectly): the weights are uniform;
+* K = 1: the single expert has weight 1.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mesh.agents.base import Agent, sample_actions
+from mesh.env.layout import Layout
+from mesh.env.state import GameState
+
+
+class MoEAgent(Agent):
+    """Belief-weighted mixture over strategy experts, adapting online to the partner's actions.
+
+    ``experts`` are agents whose ``action_probs`` depend only on (state, obs) and ``index``: the
+    same objects are queried from the agent's position (π^R_k) and, with their index swapped, from
+    the partner's position (π^H_k). ``gamma`` is the discounted-memory factor.
+    """
+
+    name = "mesh"
+
+    def __init__(self, experts: list[Agent], gamma: float = 0.9, action_rule: str = "argmax",
+                 record: bool = True, seed: int | None = None):
+        super().__init__(seed)
+        if not experts:
+            raise ValueError("the MoE agent needs at least one expert")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        if action_rule not in ("argmax", "sample"):
+            raise ValueError(f"action_rule must be 'argmax' or 'sample', got {action_rule!r}")
+        self.experts = experts
+        self.gamma = float(gamma)
+        self.action_rule = action_rule
+        self.record = record
+        self.d = np.zeros((0, len(experts)))
+        self.w = np.zeros((0, len(experts)))
+        self.trace: list[np.ndarray] = []
+        self._human_probs: np.ndarray | None = None
+
+    @property
+    def k(self) -> int:
+        return len(self.experts)
+
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
+        for e in self.experts:
+            e.reset(layout, self.index)
+        self.d = np.zeros((self.n, self.k))
+        self.w = np.full((self.n, self.k), 1.0 / self.k)
+        self.trace = [self.w.copy()] if self.record else []
+        self._human_probs = None
+
+    def _expert_probs(self, state: GameState, obs: np.ndarray, index: np.ndarray) -> np.ndarray:
+        """(K, N, 6) action probabilities of every expert, playing the chef at ``index``."""
+        out = np.empty((self.k, state.n, 6))
+        for j, e in enumerate(self.experts):
+            saved = e.index
+            e.index = index
+            try:
+                out[j] = e.action_probs(state, obs)
+            finally:
+                e.index = saved
+        return out
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        """The belief-weighted mixture Σ_k w_k π^R_k(·|s) (N, 6); also caches π^H_k(·|s) for observe."""
+        robot = self._expert_probs(state, obs, self.index)
+        self._human_probs = self._expert_probs(state, obs, 1 - self.index)
+        return np.einsum("nk,kna->na", self.w, robot)
+
+    def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        mix = self.action_probs(state, obs)
+        if self.action_rule == "argmax":
+            return np.argmax(mix, axis=1).astype(np.int64)
+        return sample_actions(mix, self.rng)
+
+    def observe(self, joint_actions: np.ndarray, result) -> None:
+        """Update the beliefs from the partner's action at the state the agent just acted in."""
+        if self._human_probs is None:
+            return
+        n = self.n
+        a_h = np.asarray(joint_actions)[np.arange(n), 1 - self.index]
+        hp = self._human_probs  # (K, N, 6)
+        mismatch = hp.max(axis=2) - hp[:, np.arange(n), a_h]  # (K, N), >= 0
+        self.d = self.gamma * self.d + mismatch.T
+        self.w = weights_from_mismatch(self.d)
+        self._human_probs = None
+        if self.record:
+            self.trace.append(self.w.copy())
+
+    def beliefs(self) -> np.ndarray:
+        return self.w.copy()
+
+    def belief_trace(self) -> np.ndarray:
+        """Beliefs after every observed step, shape (T + 1, N, K) (the first row is uniform)."""
+        return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+
+
+def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
+    """Algorithm 2's normalise-invert-renormalise of discounted mismatches d (N, K) into weights."""
+    n, k = d.shape
+    if k == 1:
+        return np.ones((n, 1))
+    total = d.sum(axis=1, keepdims=True)
+    safe = np.where(total > 0, total, 1.0)
+    d_tilde = d / safe
+    inv = 1.0 - d_tilde
+    w = inv / inv.sum(axis=1, keepdims=True)  # Σ(1 − d̃) = K − 1 > 0
+    return np.where(total > 0, w, 1.0 / k)

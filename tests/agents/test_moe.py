@@ -1,0 +1,112 @@
+"""The MoE agent (the paper's Algorithm 2): belief updates, ill-defined cases, batching."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mesh.agents.base import Agent
+from mesh.agents.moe import MoEAgent, weights_from_mismatch
+from mesh.env import Engine, featurize
+
+
+class FixedPolicy(Agent):
+    """Puts probability ``p`` on one action for the chef at index 0 and on another at index 1."""
+
+    def __init__(self, a_robot: int, a_human: int, p: float = 0.8):
+        super().__init__()
+        self.a = (a_robot, a_human)
+        self.p = p
+
+    def action_probs(self, state, obs):
+        probs = np.full((state.n, 6), (1 - self.p) / 5)
+        probs[np.arange(state.n), np.array(self.a)[self.index]] = self.p
+        return probs
+
+
+def play(moe, partner_actions, n=3, robot_index=0, layout="cramped_room"):
+    eng = Engine(layout)
+    s = eng.reset(n)
+    moe.reset(eng.layout, robot_index, n=n)
+    acts = []
+    for a_h in partner_actions:
+        obs = featurize(eng.layout, s)
+        a_r = moe.act(s, obs)
+        joint = np.zeros((n, 2), np.int64)
+        joint[np.arange(n), moe.index] = a_r
+        joint[np.arange(n), 1 - moe.index] = a_h
+        res = eng.step(s, joint)
+        moe.observe(joint, res)
+        acts.append(a_r)
+    return np.array(acts)
+
+
+def test_belief_moves_to_the_expert_that_predicts_the_partner():
+    # expert 0 predicts the partner plays 'up' (0); expert 1 predicts 'interact' (5)
+    experts = [FixedPolicy(a_robot=1, a_human=0), FixedPolicy(a_robot=2, a_human=5)]
+    moe = MoEAgent(experts, gamma=0.9)
+    acts = play(moe, [5] * 20)
+    w = moe.beliefs()
+    assert np.allclose(w[:, 1], 1.0) and np.allclose(w[:, 0], 0.0)
+    # after the first update the mixture's argmax is expert 1's robot action
+    assert (acts[1:] == 2).all()
+    trace = moe.belief_trace()
+    assert trace.shape == (21, 3, 2) and np.allclose(trace[0], 0.5)
+
+
+def test_discounting_lets_the_belief_shift_back():
+    experts = [FixedPolicy(1, 0), FixedPolicy(2, 5), FixedPolicy(3, 3)]
+    moe = MoEAgent(experts, gamma=0.5)
+    play(moe, [5] * 10 + [0] * 10)
+    w = moe.beliefs()
+    assert w[0, 0] > w[0, 1] and w[0, 0] > w[0, 2]
+    moe_long = MoEAgent([FixedPolicy(1, 0), FixedPolicy(2, 5), FixedPolicy(3, 3)], gamma=1.0)
+    play(moe_long, [5] * 10 + [0] * 10)
+    # with full memory the two histories balance: experts 0 and 1 tie
+    assert np.isclose(moe_long.beliefs()[0, 0], moe_long.beliefs()[0, 1])
+
+
+def test_mismatch_formula_matches_a_direct_sum():
+    rng = np.random.default_rng(0)
+    gamma = 0.8
+    terms = rng.random((12, 4))  # per step, per expert
+    d = np.zeros((1, 4))
+    for t in range(12):
+        d = gamma * d + terms[t][None]
+    direct = sum(gamma ** (11 - j) * terms[j] for j in range(12))
+    assert np.allclose(d[0], direct)
+    w = weights_from_mismatch(d)
+    dt = direct / direct.sum()
+    assert np.allclose(w[0], (1 - dt) / (1 - dt).sum())
+
+
+def test_ill_defined_cases_have_documented_rules():
+    assert np.allclose(weights_from_mismatch(np.zeros((2, 3))), 1 / 3)
+    assert np.allclose(weights_from_mismatch(np.array([[0.7]])), 1.0)
+    # one expert predicts perfectly (d=0), the other not: the perfect one gets all the weight
+    assert np.allclose(weights_from_mismatch(np.array([[0.0, 2.0]])), [[1.0, 0.0]])
+    moe = MoEAgent([FixedPolicy(1, 0)])
+    play(moe, [3] * 5)
+    assert np.allclose(moe.beliefs(), 1.0)
+    with pytest.raises(ValueError):
+        MoEAgent([])
+
+
+def test_games_of_a_batch_adapt_independently_and_both_positions_work():
+    experts = [FixedPolicy(1, 0), FixedPolicy(2, 5)]
+    moe = MoEAgent(experts, gamma=0.9)
+    # FixedPolicy(a0, a1) predicts chef 0 plays a0 and chef 1 plays a1. Game 0 (robot 0): the partner is
+    # chef 1 and plays 0 like expert 0; game 1 (robot 1): the partner is chef 0 and plays 2 like expert 1;
+    # game 2 (robot 1): the partner plays 1 like expert 0.
+    partner = np.array([[0, 2, 1]] * 15)
+    play(moe, list(partner), robot_index=np.array([0, 1, 1]))
+    w = moe.beliefs()
+    assert w[0, 0] > 0.99 and w[1, 1] > 0.99 and w[2, 0] > 0.99
+
+
+def test_sampling_rule_draws_from_the_mixture():
+    moe = MoEAgent([FixedPolicy(1, 0, p=1.0), FixedPolicy(2, 5, p=1.0)], action_rule="sample", seed=0)
+    acts = play(moe, [4] * 200, n=2)  # the partner stays: neither expert predicts it, weights stay equal
+    assert np.allclose(moe.beliefs(), 0.5)
+    share = (acts == 1).mean()
+    assert 0.35 < share < 0.65 and set(np.unique(acts)) == {1, 2}
