@@ -110,3 +110,13 @@ def test_sampling_rule_draws_from_the_mixture():
     assert np.allclose(moe.beliefs(), 0.5)
     share = (acts == 1).mean()
     assert 0.35 < share < 0.65 and set(np.unique(acts)) == {1, 2}
+
+
+def test_complement_response_acts_with_the_mapped_policy():
+    experts = [FixedPolicy(a_robot=1, a_human=0), FixedPolicy(a_robot=2, a_human=5)]
+    moe = MoEAgent(experts, gamma=0.9, response=[1, 0])
+    acts = play(moe, [5] * 10)
+    assert np.allclose(moe.beliefs()[:, 1], 1.0)  # it still recognises strategy 1 ...
+    assert (acts[1:] == 1).all()  # ... but answers with policy 0's action
+    with pytest.raises(ValueError):
+        MoEAgent(experts, response=[0, 2])

@@ -15,6 +15,10 @@ Rules where the algorithm is ill-defined (documented and tested):
 * all d_k = 0 (no mismatch yet, e.g. before the first partner action, or every expert predicts
   every action perfectly): the weights are uniform;
 * K = 1: the single expert has weight 1.
+
+``response`` turns the agent into MESH-complement: instead of matching the inferred strategy k
+with policy k, it acts with policy ``response[k]`` (for example the policy that the cross-play
+matrix says does best with strategy k's partners); the belief inference is unchanged.
 """
 
 from __future__ import annotations
@@ -37,7 +41,7 @@ class MoEAgent(Agent):
     name = "mesh"
 
     def __init__(self, experts: list[Agent], gamma: float = 0.9, action_rule: str = "argmax",
-                 record: bool = True, seed: int | None = None):
+                 record: bool = True, seed: int | None = None, response: list[int] | None = None):
         super().__init__(seed)
         if not experts:
             raise ValueError("the MoE agent needs at least one expert")
@@ -46,6 +50,13 @@ class MoEAgent(Agent):
         if action_rule not in ("argmax", "sample"):
             raise ValueError(f"action_rule must be 'argmax' or 'sample', got {action_rule!r}")
         self.experts = experts
+        k = len(experts)
+        self.response = np.arange(k) if response is None else np.asarray(response, dtype=np.int64)
+        if self.response.shape != (k,) or self.response.min() < 0 or self.response.max() >= k:
+            raise ValueError(f"response must map each of the {k} strategies to one of the {k} policies")
+        # robot weights = beliefs @ R, where R[k, response[k]] = 1
+        self._response_matrix = np.zeros((k, k))
+        self._response_matrix[np.arange(k), self.response] = 1.0
         self.gamma = float(gamma)
         self.action_rule = action_rule
         self.record = record
@@ -83,7 +94,7 @@ class MoEAgent(Agent):
         """The belief-weighted mixture Σ_k w_k π^R_k(·|s) (N, 6); also caches π^H_k(·|s) for observe."""
         robot = self._expert_probs(state, obs, self.index)
         self._human_probs = self._expert_probs(state, obs, 1 - self.index)
-        return np.einsum("nk,kna->na", self.w, robot)
+        return np.einsum("nk,kna->na", self.w @ self._response_matrix, robot)
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         mix = self.action_probs(state, obs)
