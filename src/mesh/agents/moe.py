@@ -135,3 +135,54 @@ def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
     inv = 1.0 - d_tilde
     w = inv / inv.sum(axis=1, keepdims=True)  # Σ(1 − d̃) = K − 1 > 0
     return np.where(total > 0, w, 1.0 / k)
+
+
+def strategy_count(layout: str, protocol: str = "train") -> int:
+    """How many strategy policies (``strategy_<k>.pt``) the library holds for a layout."""
+    from mesh.learn import artifacts
+
+    k = 0
+    while artifacts.artifact_path(protocol, layout, f"strategy_{k}").exists():
+        k += 1
+    if k == 0:
+        raise artifacts.missing_error("strategy_0", layout, protocol)
+    return k
+
+
+def complement_response(layout: str, protocol: str = "train") -> list[int] | None:
+    """MESH-complement's mapping strategy k -> best policy, from the committed cross-play matrix."""
+    import json
+
+    from mesh.learn import artifacts
+
+    path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json")
+    if not path.exists():
+        raise artifacts.missing_error("crossplay", layout, protocol,
+                                      command=f"mesh evaluate crossplay --layout {layout} --protocol {protocol}")
+    return [int(r) for r in json.loads(path.read_text())["response"]]
+
+
+def _mesh_factory(complement: bool):
+    def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float = 0.9,
+                action_rule: str = "argmax", **kw) -> MoEAgent:
+        from mesh.agents.registry import make_agent
+
+        k = strategy_count(layout.name, protocol)
+        experts = [make_agent(f"strategy:{j}", layout, seed=None if seed is None else seed + j, protocol=protocol)
+                   for j in range(k)]
+        response = complement_response(layout.name, protocol) if complement else None
+        agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response)
+        agent.name = "mesh-complement" if complement else "mesh"
+        return agent
+
+    return factory
+
+
+def _register() -> None:
+    from mesh.agents.registry import register
+
+    register("mesh", _mesh_factory(False))
+    register("mesh-complement", _mesh_factory(True))
+
+
+_register()
