@@ -23,13 +23,15 @@ def simulate_power(
 
     Each study runs the same ANOVA (numpy engine, sphericity/GG as in the report) and post-hocs as
     :func:`mesh.analysis.report.analyze` on ``measure``. Returns ``{"n_sims", "n_participants",
-    "measure", "alpha", "anova": {source: rate}, "posthoc": {layout: rate}, "posthoc_any": rate}``;
-    an ANOVA rate counts the reported ``p`` (GG-corrected where sphericity fails).
+    "measure", "alpha", "anova": {source: rate}, "anova_uncorrected": {source: rate},
+    "posthoc": {layout: rate}, "posthoc_any": rate}``; ``anova`` counts the reported ``p``
+    (GG-corrected where sphericity fails), ``anova_uncorrected`` the uncorrected ``p_unc``.
     """
     layouts = list(study_kwargs.get("layouts", STUDY_LAYOUTS))
     agents = list(study_kwargs.get("agents", STUDY_AGENTS))
     seeds = np.random.default_rng(seed).integers(0, 2**32 - 1, size=n_sims)
     anova_hits: dict[str, int] = {}
+    unc_hits: dict[str, int] = {}
     post_hits = dict.fromkeys(layouts, 0)
     any_hits = 0
     for s in seeds:
@@ -37,8 +39,9 @@ def simulate_power(
         rounds = add_subjective(study["rounds"])
         cd = cell_data(rounds, measure, layouts, agents)
         aov = rm_anova2_cells(cd.cells, alpha)
-        for source, p in zip(aov["Source"], aov["p"], strict=True):
+        for source, p, p_unc in zip(aov["Source"], aov["p"], aov["p_unc"], strict=True):
             anova_hits[source] = anova_hits.get(source, 0) + int(p < alpha)
+            unc_hits[source] = unc_hits.get(source, 0) + int(p_unc < alpha)
         post = posthoc_cells(cd.cells, layouts, agents)
         sig = post["p_corr"] < alpha
         for layout in post.loc[sig, "layout"]:
@@ -50,6 +53,7 @@ def simulate_power(
         "measure": measure,
         "alpha": alpha,
         "anova": {k: v / n_sims for k, v in anova_hits.items()},
+        "anova_uncorrected": {k: v / n_sims for k, v in unc_hits.items()},
         "posthoc": {k: v / n_sims for k, v in post_hits.items()},
         "posthoc_any": any_hits / n_sims,
     }
