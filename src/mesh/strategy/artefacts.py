@@ -1,0 +1,65 @@
+"""Saved strategy results: ``<root>/<protocol>/<layout>.json`` and reading them back.
+
+The repository commits the 2019-trial results under ``results/strategies/<protocol>/`` so later
+stages (policy training) read team → strategy maps without refitting; ``mesh strategies fit --all
+--protocol P --out results/strategies`` remakes them.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from mesh.errors import ArtifactError
+from mesh.paths import atomic_write_text
+from mesh.strategy.errors import StrategyError
+
+PROTOCOLS = ("all", "train")
+RESULTS_ENV = "MESH_STRATEGY_RESULTS"
+
+
+def committed_results_dir() -> Path:
+    """The repository's ``results/strategies`` (or ``$MESH_STRATEGY_RESULTS`` when set)."""
+    env = os.environ.get(RESULTS_ENV)
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3] / "results" / "strategies"
+
+
+def result_path(root: Path, layout: str, protocol: str) -> Path:
+    """Where the result of ``layout`` under ``protocol`` lives below ``root``."""
+    check_protocol(protocol)
+    return Path(root) / protocol / f"{layout}.json"
+
+
+def check_protocol(protocol: str) -> str:
+    """``protocol`` if known, else :class:`StrategyError`."""
+    if protocol not in PROTOCOLS:
+        raise StrategyError(f"Unknown data protocol {protocol!r}: use 'all' (every team) or 'train' (train split).")
+    return protocol
+
+
+def write_result(root: Path, result: dict) -> Path:
+    """Atomically write ``result`` as JSON; returns its path."""
+    path = result_path(root, result["layout"], result["protocol"])
+    return atomic_write_text(path, json.dumps(result, indent=1, ensure_ascii=False) + "\n")
+
+
+def load_result(layout: str, protocol: str = "all", root: Path | None = None) -> dict:
+    """A saved result; :class:`ArtifactError` naming the command that makes it when missing."""
+    path = result_path(root or committed_results_dir(), layout, protocol)
+    if not path.is_file():
+        raise ArtifactError(
+            f"No strategy result at {path}; make it with "
+            f"`mesh strategies fit --layout {layout} --protocol {protocol} --out {path.parent.parent}`."
+        )
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ArtifactError(f"The strategy result {path} is not valid JSON ({exc.msg}); refit it.") from None
+
+
+def load_assignments(layout: str, protocol: str = "all", root: Path | None = None) -> dict[str, int]:
+    """Team → strategy index of ``layout`` from the committed (or ``root``'s) result."""
+    return {str(t): int(s) for t, s in load_result(layout, protocol, root)["assignments"].items()}
