@@ -158,7 +158,7 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
     path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json")
     if not path.exists():
         raise artifacts.missing_error("crossplay", layout, protocol,
-                                      command=f"mesh evaluate crossplay --layout {layout} --protocol {protocol}")
+                                      command=f"mesh reproduce --layout {layout} --protocol {protocol}")
     return [int(r) for r in json.loads(path.read_text())["response"]]
 
 

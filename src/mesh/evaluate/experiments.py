@@ -1,0 +1,149 @@
+"""MESH's simulation experiments: agent-vs-partner comparisons, strategy identification, cross-play.
+
+All functions play library agents by name on the batched harness (:func:`mesh.evaluate.harness.play`)
+and return plain dicts / DataFrames; :mod:`mesh.evaluate.results` turns them into tables and figures.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from mesh.evaluate.harness import FLUENCY_KEYS, play
+
+STEP_S = 0.15  # seconds per step (the recorded 150 ms)
+
+
+def _load(name: str, layout: str, protocol: str, seed: int | None):
+    from mesh.agents.library import load
+
+    return load(name, layout, protocol=protocol, seed=seed)
+
+
+def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent_index: int,
+             protocol: str = "train", horizon: int = 400, partner_protocol: str | None = None) -> pd.DataFrame:
+    """One row per game: soups, reward and fluency of ``agent`` with ``partner`` at ``agent_index``."""
+    from mesh.evaluate.fluency import fluency_metrics
+
+    a = _load(agent, layout, protocol, seed)
+    p = _load(partner, layout, partner_protocol or protocol, seed + 1)
+    roll = play(a, p, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index, horizon=horizon)
+    human = 1 - agent_index
+    rows = []
+    soups = roll.soups
+    for g in range(games):
+        flu = fluency_metrics(roll.actions[:, g], roll.codes[:, g], human, moved=roll.moved[:, g])
+        rows.append({"layout": layout, "agent": agent, "partner": partner, "agent_index": agent_index, "game": g,
+                     "seed": seed, "soups": int(soups[g]), "reward": float(roll.total_reward[g]),
+                     **{k: float(flu[k]) for k in FLUENCY_KEYS}})
+    return pd.DataFrame(rows)
+
+
+def compare(agents: list[str], partner: str, layouts: list[str], games: int, seeds: list[int],
+            protocol: str = "train", horizon: int = 400, progress: Callable[[], None] | None = None) -> pd.DataFrame:
+    """Every agent with ``partner`` in every layout, both positions, each seed: a per-game table."""
+    frames = []
+    for layout in layouts:
+        for agent in agents:
+            for idx in (0, 1):
+                for seed in seeds:
+                    frames.append(per_game(agent, partner, layout, games, seed, idx, protocol, horizon))
+                    if progress:
+                        progress()
+    return pd.concat(frames, ignore_index=True)
+
+
+def welch_table(df: pd.DataFrame, a: str, b: str, measure: str = "soups") -> pd.DataFrame:
+    """Per layout and position: mean ± SD of ``measure`` for agents a and b, and Welch's t-test p-value."""
+    rows = []
+    for (layout, idx), g in df.groupby(["layout", "agent_index"], sort=False):
+        xa = g.loc[g["agent"] == a, measure].to_numpy(float)
+        xb = g.loc[g["agent"] == b, measure].to_numpy(float)
+        if len(xa) < 2 or len(xb) < 2:
+            continue
+        t, p = stats.ttest_ind(xa, xb, equal_var=False)
+        rows.append({"layout": layout, "agent_index": int(idx), f"{a}_mean": xa.mean(), f"{a}_sd": xa.std(ddof=1),
+                     f"{b}_mean": xb.mean(), f"{b}_sd": xb.std(ddof=1), "diff": xa.mean() - xb.mean(),
+                     "t": float(t) if np.isfinite(t) else 0.0, "p": float(p) if np.isfinite(p) else 1.0,
+                     "n_a": len(xa), "n_b": len(xb)})
+    return pd.DataFrame(rows)
+
+
+def identification(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, gamma: float = 0.9,
+                   horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0)) -> dict:
+    """Does MESH recognise its partner's strategy? MoE against every ``bc:<k>`` partner, both positions.
+
+    Returns the confusion matrices of argmax belief vs the partner's true strategy at each checkpoint,
+    accuracy, the mean time to first identification (seconds; games never identifying it count as
+    not identified) and the mean belief trace per true strategy.
+    """
+    from mesh.agents.library import load
+    from mesh.agents.moe import strategy_count
+
+    k = strategy_count(layout, protocol)
+    steps = [min(horizon, int(round(c / STEP_S))) for c in checkpoints_s]
+    confusion = {c: np.zeros((k, k), int) for c in checkpoints_s}
+    first: list[list[float]] = [[] for _ in range(k)]
+    never = np.zeros(k, int)
+    mean_trace = np.zeros((k, horizon + 1, k))
+    for true_k in range(k):
+        for idx in (0, 1):
+            moe = load("mesh", layout, protocol=protocol, seed=seed, gamma=gamma)
+            partner = load(f"bc:{true_k}", layout, protocol=protocol, seed=seed + 1)
+            play(moe, partner, layout, games, seed=seed + 31 * true_k + idx, agent_index=idx, horizon=horizon)
+            trace = moe.belief_trace()  # (horizon + 1, games, k)
+            mean_trace[true_k] += trace.mean(axis=1) / 2
+            guess = trace.argmax(axis=2)  # (T+1, games)
+            for c, s in zip(checkpoints_s, steps, strict=True):
+                for g in guess[s]:
+                    confusion[c][true_k, g] += 1
+            hit = guess[1:] == true_k  # beliefs after each observed partner action
+            for g in range(games):
+                where = np.flatnonzero(hit[:, g])
+                if len(where):
+                    first[true_k].append((where[0] + 1) * STEP_S)
+                else:
+                    never[true_k] += 1
+    out = {"layout": layout, "protocol": protocol, "k": k, "games_per_position": games, "gamma": gamma,
+           "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
+           "accuracy": {f"{c:g}s": float(np.trace(m) / m.sum()) for c, m in confusion.items()},
+           "time_to_identify_s": [float(np.mean(f)) if f else None for f in first],
+           "never_identified": never.tolist(),
+           "mean_belief_trace": mean_trace[:, :: max(1, horizon // 40)].round(4).tolist()}
+    return out
+
+
+def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, horizon: int = 400) -> dict:
+    """Soups of every ``strategy:<i>`` policy with every ``bc:<j>`` partner (both positions pooled).
+
+    ``response[j]`` is the policy that does best with strategy j's partner: MESH-complement's mapping.
+    """
+    from mesh.agents.moe import strategy_count
+
+    k = strategy_count(layout, protocol)
+    mean = np.zeros((k, k))
+    sd = np.zeros((k, k))
+    for i in range(k):
+        for j in range(k):
+            soups = np.concatenate([
+                per_game(f"strategy:{i}", f"bc:{j}", layout, games, seed, idx, protocol, horizon)["soups"].to_numpy()
+                for idx in (0, 1)])
+            mean[i, j] = soups.mean()
+            sd[i, j] = soups.std(ddof=1)
+    response = mean.argmax(axis=0).tolist()
+    return {"layout": layout, "protocol": protocol, "k": k, "games_per_position": games,
+            "soups_mean": mean.round(4).tolist(), "soups_sd": sd.round(4).tolist(), "response": response,
+            "matched_is_best": [bool(response[j] == j) for j in range(k)]}
+
+
+def save_crossplay(result: dict) -> None:
+    """Commit-able cross-play result beside the layout's policies (read by ``mesh-complement``)."""
+    from mesh.learn import artifacts
+    from mesh.paths import atomic_write_text
+
+    path = artifacts.artifact_path(result["protocol"], result["layout"], "crossplay", suffix=".json")
+    atomic_write_text(path, json.dumps(result, indent=1))

@@ -1,0 +1,61 @@
+"""Experiment runners: per-game tables, Welch tests, strategy identification and cross-play."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mesh.agents import registry
+from mesh.agents.base import Agent
+from mesh.evaluate import experiments
+
+
+class Biased(Agent):
+    """A stand-in strategy policy / partner: prefers action ``a`` (p = 0.7) from either position."""
+
+    def __init__(self, a: int, seed=None):
+        super().__init__(seed)
+        self.a = a
+
+    def action_probs(self, state, obs):
+        probs = np.full((state.n, 6), 0.06)
+        probs[:, self.a] = 0.7
+        return probs
+
+
+@pytest.fixture
+def fake_library(monkeypatch):
+    """strategy:<k> and bc:<k> prefer action k (k = 0, 1, 2): partner k is best predicted by policy k."""
+    saved = dict(registry._FACTORIES)
+    registry.register("strategy", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
+    registry.register("bc", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
+    monkeypatch.setattr("mesh.agents.moe.strategy_count", lambda layout, protocol="train": 3)
+    yield
+    registry._FACTORIES.clear()
+    registry._FACTORIES.update(saved)
+
+
+def test_per_game_and_welch_find_a_real_difference():
+    df_a = experiments.per_game("greedy", "greedy", "cramped_room", games=8, seed=0, agent_index=0, horizon=200)
+    df_b = experiments.per_game("random", "greedy", "cramped_room", games=8, seed=0, agent_index=0, horizon=200)
+    assert len(df_a) == 8 and {"soups", "human_idle_s", "concurrent_s"} <= set(df_a.columns)
+    import pandas as pd
+
+    tab = experiments.welch_table(pd.concat([df_a, df_b]), "greedy", "random")
+    row = tab.iloc[0]
+    assert row["greedy_mean"] > row["random_mean"] and row["p"] < 0.05
+
+
+def test_identification_recognises_the_partners_strategy(fake_library):
+    out = experiments.identification("cramped_room", games=6, horizon=200, checkpoints_s=(15.0, 30.0))
+    assert out["k"] == 3
+    m = np.array(out["confusion"]["30s"])
+    assert m.sum() == 3 * 2 * 6 and np.trace(m) == m.sum()
+    assert out["accuracy"]["30s"] == 1.0
+    assert all(t is not None and t < 15 for t in out["time_to_identify_s"])
+
+
+def test_crossplay_matrix_and_complement_response(fake_library):
+    out = experiments.crossplay("cramped_room", games=2, horizon=50)
+    assert np.array(out["soups_mean"]).shape == (3, 3)
+    assert len(out["response"]) == 3 and all(0 <= r < 3 for r in out["response"])
