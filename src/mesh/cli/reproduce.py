@@ -1,0 +1,145 @@
+"""``mesh reproduce``: data → strategies → train → evaluate, and the results report.
+
+The first three stages run the project's own commands (``mesh data verify``, ``mesh strategies
+fit``, ``mesh train``), which cache their artefacts, so a rerun only does what is missing. The
+evaluation stage runs the experiments of :mod:`mesh.evaluate.experiments` and writes a Markdown
+report with every table and figure and the commands that made them.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import typer
+
+from mesh.errors import MeshError
+
+PROTOCOLS = {
+    # protocol: (partner, default games per position, report title)
+    "all": ("h_all", 25, "paper protocol: `all` library, human-(ALL) proxy partner"),
+    "train": ("h_proxy", 100, "held-out protocol: `train` library, H_proxy partner (test split)"),
+}
+
+
+def _run(args: list[str]) -> str:
+    cmd = [sys.executable, "-m", "mesh", *args]
+    typer.echo(f"$ mesh {shlex.join(args)}", err=True)
+    proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True)
+    if proc.returncode != 0:
+        raise MeshError(f"`mesh {shlex.join(args)}` failed with exit status {proc.returncode}.")
+    return proc.stdout
+
+
+def command(
+    layout: list[str] = typer.Option(None, "--layout", help="A study layout (repeatable)."),
+    all_layouts: bool = typer.Option(False, "--all", help="All 5 study layouts."),
+    protocol: str = typer.Option("train", help="train (held-out, H_proxy partner) or all (the paper's)."),
+    games: int | None = typer.Option(None, help="Games per position (default 100 for train, 25 for all)."),
+    seeds: int = typer.Option(1, help="Evaluation seeds per condition."),
+    skip_train: bool = typer.Option(False, help="Use the library as it is; do not run `mesh train`."),
+    out: Path = typer.Option(Path("docs/results.md"), help="The Markdown report to write."),
+    figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures."),
+) -> None:
+    """Run the whole MESH pipeline for some layouts and write the results report."""
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from mesh.env.layout import STUDY_LAYOUTS
+    from mesh.evaluate import experiments, results
+    from mesh.paths import atomic_write_text
+
+    if protocol not in PROTOCOLS:
+        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
+    layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
+    if not layouts:
+        raise MeshError("name at least one --layout, or pass --all.")
+    unknown = [x for x in layouts if x not in STUDY_LAYOUTS]
+    if unknown:
+        raise MeshError(f"unknown layout(s) {unknown}; the study layouts are {', '.join(STUDY_LAYOUTS)}.")
+    partner, default_games, title = PROTOCOLS[protocol]
+    games = games or default_games
+    console = Console(stderr=True)
+    started = time.time()
+    lines = [f"# MESH results — {title}", ""]
+
+    verify = json.loads(_run(["data", "verify", "--json"]))
+    lines += ["## 1. Data", "", "`mesh data verify --json`: "
+              f"{verify['matched']}/{verify['transitions']} transitions and {verify['reward_matched']} rewards "
+              f"reproduced, {verify['serve_count_matches_score']}/{verify['trials']} serve counts match the score.",
+              ""]
+    strat_protocol = "all" if protocol == "all" else "train"
+    fit: dict = {}
+    commands = []
+    for lay in layouts:
+        fit_args = ["strategies", "fit", "--layout", lay, "--protocol", strat_protocol, "--json"]
+        commands.append(f"`mesh {shlex.join(fit_args)}`")
+        fit.update(json.loads(_run(fit_args)))
+    lines += ["## 2. Strategies", "", ", ".join(commands), "",
+              "| layout | hidden states N | strategies K | silhouette | teams per strategy | stability ARI |",
+              "|---|---|---|---|---|---|"]
+    for lay, r in fit.items():
+        lines.append(f"| {lay} | {r['n_hidden']} | {r['k']} | {r['silhouette']:.3f} | {r['sizes']} | "
+                     f"{r['stability_ari']:.2f} |")
+    lines.append("")
+    if not skip_train:
+        for lay in layouts:
+            _run(["train", "--layout", lay, "--protocol", protocol])
+
+    agents = ["mesh", "baseline"]
+    seed_list = list(range(seeds))
+    figures.mkdir(parents=True, exist_ok=True)
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("evaluating", total=len(layouts) * len(agents) * 2 * len(seed_list))
+        df = experiments.compare(agents, partner, layouts, games, seed_list, protocol,
+                                 progress=lambda: bar.advance(task))
+    tab = experiments.welch_table(df, "mesh", "baseline")
+    fig7 = results.figure7(df, figures / f"figure7_{protocol}.png", title=title)
+    flu = results.summary_table(df)
+    lines += ["## 3. MESH versus the PPO_BC baseline", "",
+              f"`mesh reproduce --protocol {protocol} --games {games} --seeds {seeds}`: {games} games per "
+              f"position per seed, partner `{partner}`, 400-step games; soups per game, mean and SD, Welch's t-test.",
+              "", results.markdown_table(tab), "", f"![Figure 7]({_rel(fig7, out)})", "",
+              "Fluency (seconds, partner counted as the human; definition in docs/fluency.md):", "",
+              results.markdown_table(flu[["layout", "agent", "agent_index", "soups_mean", "human_idle_s_mean",
+                                          "robot_idle_s_mean", "concurrent_s_mean",
+                                          "functional_delay_s_mean"]]), ""]
+    worse = tab[tab["diff"] < 0]
+    if len(worse):
+        cells = ", ".join(f"{r.layout} (chef {r.agent_index + 1})" for r in worse.itertuples())
+        lines += [f"MESH serves fewer soups than the baseline in: {cells}.", ""]
+    else:
+        lines += ["MESH serves at least as many soups as the baseline in every layout and position.", ""]
+
+    lines += ["## 4. Strategy identification and cross-play", ""]
+    for lay in layouts:
+        ident = experiments.identification(lay, protocol, games=max(10, games // 4))
+        bfig = results.belief_figure(ident, figures / f"beliefs_{protocol}_{lay}.png")
+        cp = experiments.crossplay(lay, protocol, games=max(10, games // 4))
+        experiments.save_crossplay(cp)
+        cfig = results.matrix_figure(cp["soups_mean"], figures / f"crossplay_{protocol}_{lay}.png",
+                                     f"{lay}: soups of strategy:i with bc:j", "partner bc:j", "policy strategy:i")
+        comp = experiments.compare(["mesh-complement", "mesh"], partner, [lay], games, seed_list, protocol)
+        ctab = experiments.welch_table(comp, "mesh-complement", "mesh")
+        lines += [f"### {lay}", "",
+                  f"Accuracy of argmax belief against `bc:<k>` partners: 30 s {ident['accuracy']['30s']:.2f}, "
+                  f"60 s {ident['accuracy']['60s']:.2f}; time to first identification (s) per strategy: "
+                  f"{ident['time_to_identify_s']}; confusion at 60 s {ident['confusion']['60s']}.", "",
+                  f"![beliefs]({_rel(bfig, out)}) ![cross-play]({_rel(cfig, out)})", "",
+                  f"Cross-play response (best policy per partner strategy): {cp['response']}; matched policy is "
+                  f"best for {sum(cp['matched_is_best'])} of {cp['k']} strategies.", "",
+                  "MESH-complement versus MESH:", "", results.markdown_table(ctab), ""]
+    lines += [f"_Generated by `mesh reproduce` in {time.time() - started:.0f} s._", ""]
+    atomic_write_text(out, "\n".join(lines))
+    typer.echo(f"wrote {out}")
+
+
+def _rel(path: Path, report: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(report.resolve().parent))
+    except ValueError:
+        return str(path)
