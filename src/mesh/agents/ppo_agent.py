@@ -1,0 +1,65 @@
+"""PPO chefs from the pretrained library: ``baseline`` (PPO_BC) and ``strategy:<k>`` (MESH's pi_k).
+
+Files: ``src/mesh/pretrained/<protocol>/<layout>/baseline.pt`` and ``strategy_<k>.pt`` (written by
+``mesh train``). The agent samples from the policy's action distribution (``greedy=True``: argmax).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mesh.agents.base import Agent, sample_actions
+from mesh.agents.registry import register
+from mesh.env.layout import Layout
+from mesh.env.state import GameState
+from mesh.errors import MeshError
+from mesh.learn import artifacts
+
+
+class PPOAgent(Agent):
+    """One chef in each of N games, acting from an exported PPO actor on its own 96 features."""
+
+    name = "ppo"
+
+    def __init__(self, policy, seed: int | None = None, greedy: bool = False, name: str | None = None):
+        super().__init__(seed)
+        self.policy = policy
+        self.greedy = greedy
+        if name:
+            self.name = name
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        return self.policy.probs(self.own_obs(obs))
+
+    def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        probs = self.action_probs(state, obs)
+        return probs.argmax(axis=1).astype(np.int64) if self.greedy else sample_actions(probs, self.rng)
+
+
+def load_ppo_policy(name: str, layout: str, protocol: str = "train"):
+    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout from the library."""
+    from mesh.learn.ppo import PPOPolicy
+
+    path = artifacts.require(artifacts.artifact_path(protocol, layout, name), name, layout, protocol)
+    try:
+        return PPOPolicy.from_payload(artifacts.load_model(path))
+    except MeshError as exc:
+        raise artifacts.ArtifactError(f"'{path}' is not a MESH PPO policy ({exc}).") from None
+
+
+def _baseline(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False, **kw) -> Agent:
+    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol), seed=seed, greedy=greedy, name="baseline")
+
+
+def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False, **kw) -> Agent:
+    if arg is None or not str(arg).isdigit():
+        raise MeshError(f"agent 'strategy' needs a strategy index, e.g. strategy:0 (got {arg!r}).")
+    k = int(arg)
+    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol), seed=seed, greedy=greedy,
+                    name=f"strategy:{k}")
+
+
+register("baseline", _baseline)
+register("strategy", _strategy)
+
+__all__ = ["PPOAgent", "load_ppo_policy"]

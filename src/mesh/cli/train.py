@@ -1,0 +1,121 @@
+"""``mesh train``: the policy library of one or every layout (BC -> IRL -> PPO), cached and resumable."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+
+import typer
+
+
+class RichProgress:
+    """Progress bars for the jobs of each wave, fed from the jobs' progress files (stderr)."""
+
+    def __init__(self, enabled: bool = True):
+        from rich.console import Console
+
+        self.console = Console(stderr=True)
+        self.enabled = enabled
+        self._bars = None
+        self._tasks: list = []
+
+    def start(self, jobs, is_done) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        if not self.enabled:
+            return
+        self._bars = Progress(TextColumn("{task.description:<44}"), BarColumn(), MofNCompleteColumn(),
+                              TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=self.console)
+        self._bars.start()
+        self._tasks = []
+        for job in jobs:
+            total = int(job.config["ppo"]["total_steps"]) if job.kind == "ppo" else 1
+            done = is_done(job)
+            tid = self._bars.add_task(f"{job.kind} {job.label}", total=total, completed=total if done else 0,
+                                      note="cached" if done else "")
+            self._tasks.append((job, tid))
+
+    def poll(self) -> None:
+        if self._bars is None:
+            return
+        for job, tid in self._tasks:
+            path = job.workdir / "progress.json"
+            if job.kind != "ppo" or not path.is_file():
+                continue
+            try:
+                doc = json.loads(path.read_text())
+            except (OSError, ValueError):
+                continue
+            self._bars.update(tid, completed=doc["env_steps"], note=f"soups {doc['soups_mean']:.2f}")
+
+    def finish(self, results) -> None:
+        if self._bars is None:
+            return
+        for (_, tid), res in zip(self._tasks, results, strict=True):
+            task = self._bars.tasks[tid]
+            note = "cached" if res["skipped"] else f"{res['seconds']:.0f} s"
+            self._bars.update(tid, completed=task.total, note=note)
+        self._bars.stop()
+        self._bars = None
+
+
+def command(
+    layout: list[str] | None = typer.Option(None, "--layout", help="Layout to train (repeatable)."),
+    all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
+    protocol: str = typer.Option("train", help="Data protocol: train (train split) or all."),
+    executor: str = typer.Option("local", help="Where jobs run: local (process pool) or ray."),
+    address: str | None = typer.Option(None, help="Ray cluster address (default: start a local one)."),
+    workers: int = typer.Option(1, help="Local parallel jobs (1 runs them in this process)."),
+    stage: list[str] | None = typer.Option(None, "--stage", help="Only these stages: bc, irl, ppo (repeatable)."),
+    strategies: bool = typer.Option(True, help="Also train the strategy policies (needs strategy assignments)."),
+    steps: int | None = typer.Option(None, help="PPO environment steps (default: per layout)."),
+    n_envs: int | None = typer.Option(None, help="PPO parallel games."),
+    shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
+    seed: int = typer.Option(0, help="Random seed of every stage."),
+    eval_games: int = typer.Option(100, help="h_proxy games per position after PPO (0: none)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
+    progress: bool = typer.Option(True, help="Show progress bars (stderr)."),
+) -> None:
+    """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
+    from mesh.env.layout import STUDY_LAYOUTS
+    from mesh.learn.artifacts import pretrained_root
+    from mesh.learn.executors import make_executor
+    from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
+
+    if all_layouts and layout:
+        raise PipelineError("give either --layout or --all, not both.")
+    ppo: dict = {}
+    if n_envs is not None:
+        ppo["n_envs"] = n_envs
+    if shaping_horizon is not None:
+        ppo["reward"] = {"shaping_horizon": shaping_horizon}
+    cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
+                         stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies,
+                         steps=steps, seed=seed, eval_games=eval_games, ppo=ppo,
+                         command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
+    validate(cfg)  # every configuration error before an executor starts
+    ex = make_executor(executor, address, workers)
+    try:
+        report = run_pipeline(cfg, ex, RichProgress(enabled=progress))
+    finally:
+        ex.close()
+    doc = report.to_dict()
+    if as_json:
+        typer.echo(json.dumps(doc, indent=2))
+        return
+    for res in report.results:
+        m = res["metrics"]
+        took = "cached" if res["skipped"] else f"{res['seconds']:.0f} s"
+        line = f"{res['job']}: {took}"
+        hp = m.get("h_proxy") if isinstance(m, dict) else None
+        if hp:
+            line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f}"
+            if "carroll_p0" in hp:
+                line += f" (Carroll PPO_BC {hp['carroll_p0']} / {hp['carroll_p1']})"
+        if isinstance(m, dict) and m.get("train_wall_s") is not None:
+            line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s)"
+        typer.echo(line)
+    for note in report.notes:
+        typer.echo(f"note: {note}")
+    typer.echo(f"took {report.seconds:.0f} s; artefacts in {pretrained_root() / protocol}")

@@ -1,0 +1,413 @@
+"""The training pipeline of the policy library (paper Algorithm 1): BC -> IRL -> PPO, per layout.
+
+Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.executors`):
+
+1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc.train_bc_models`);
+2. ``irl``: θ_k of every strategy k (:func:`mesh.learn.irl.fit_strategy_rewards`);
+3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
+   ``bc_<k>``, reward θ_kᵀφ), each evaluated with ``h_proxy`` in both positions.
+
+Every job is keyed by a hash of its config; a job whose artefacts carry that hash is skipped. A PPO
+job checkpoints into ``$MESH_CACHE/train/<protocol>/<layout>/<name>-<hash>/`` and a rerun of a
+killed job resumes there. :func:`plan` checks every setting before anything trains.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from mesh.errors import ArtifactError, MeshError
+from mesh.learn import artifacts
+from mesh.paths import atomic_write_text, cache_dir
+
+STAGES = ("bc", "irl", "ppo")
+# Carroll et al. 2019 PPO_BC + H_proxy (20 per soup, 400 steps), agent in position 0 / 1.
+CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6, 178.8),
+                  "coordination_ring": (126.4, 129.8), "forced_coordination": (58.9, 76.9),
+                  "counter_circuit": (69.5, 57.6)}
+# Environment steps per layout (harder layouts need more, as in Carroll et al.).
+DEFAULT_STEPS = {"cramped_room": 6_000_000, "asymmetric_advantages": 6_000_000, "coordination_ring": 8_000_000,
+                 "forced_coordination": 8_000_000, "counter_circuit": 8_000_000}
+_ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
+
+
+class PipelineError(MeshError):
+    """A training plan cannot run (bad layout, protocol, stage or setting)."""
+
+
+@dataclass
+class PipelineConfig:
+    """What ``mesh train`` runs; PPO settings not given here are :class:`mesh.learn.ppo.PPOConfig`'s."""
+
+    layouts: list[str]
+    protocol: str = "train"
+    stages: tuple[str, ...] = STAGES
+    strategies: bool = True  # also train strategy_<k> (needs strategy assignments)
+    steps: int | None = None  # PPO env steps (default: DEFAULT_STEPS per layout)
+    seed: int = 0
+    eval_games: int = 100  # h_proxy games per position after training (0: none)
+    ppo: dict[str, Any] = field(default_factory=dict)  # overrides of PPOConfig fields
+    bc: dict[str, Any] = field(default_factory=dict)  # overrides of BCConfig fields
+    irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
+    command: str = ""
+
+
+@dataclass
+class Job:
+    """One unit of work; picklable so that any executor can run it."""
+
+    kind: str  # bc | irl | ppo
+    layout: str
+    protocol: str
+    name: str  # bc, irl_theta, baseline, strategy_<k>
+    config: dict[str, Any]
+    command: str
+    env: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def key(self) -> str:
+        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, self.config], sort_keys=True)
+        return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+    @property
+    def label(self) -> str:
+        return f"{self.layout}/{self.protocol}/{self.name}"
+
+    @property
+    def workdir(self) -> Path:
+        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
+
+
+# ---- configs and validation ---------------------------------------------------------------------
+
+def _normalise(d: Any) -> Any:
+    return json.loads(json.dumps(d))
+
+
+def bc_config(cfg: PipelineConfig):
+    from mesh.learn.bc import BCConfig
+
+    return _build(BCConfig, {"seed": cfg.seed, **cfg.bc}, "BC")
+
+
+def irl_config(cfg: PipelineConfig):
+    from mesh.learn.irl import IRLConfig
+
+    return _build(IRLConfig, {"seed": cfg.seed, **cfg.irl}, "IRL")
+
+
+def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None):
+    from mesh.learn.ppo import PPOConfig
+    from mesh.learn.shaping import RewardConfig
+
+    over = dict(cfg.ppo)
+    rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
+    steps = cfg.steps or over.pop("total_steps", None) or DEFAULT_STEPS.get(layout, 6_000_000)
+    over.pop("total_steps", None)
+    return _build(PPOConfig, {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)},
+                  "PPO")
+
+
+def _build(cls, kwargs: dict[str, Any], what: str):
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise PipelineError(f"bad {what} setting ({exc}).") from None
+    except ValueError as exc:
+        raise PipelineError(f"bad {what} setting: {exc}") from None
+
+
+def validate(cfg: PipelineConfig) -> None:
+    """Every check that can fail before training: layouts, protocol, stages, and all configs."""
+    from mesh.env.layout import layout_names
+
+    artifacts.check_protocol(cfg.protocol)
+    if not cfg.layouts:
+        raise PipelineError("no layout to train; give --layout NAME or --all.")
+    known = set(layout_names())
+    for lay in cfg.layouts:
+        if lay not in known:
+            raise PipelineError(f"unknown layout '{lay}'; known layouts: {', '.join(sorted(known))}.")
+    for st in cfg.stages:
+        if st not in STAGES:
+            raise PipelineError(f"unknown stage '{st}'; stages are {', '.join(STAGES)}.")
+    if cfg.steps is not None and cfg.steps < 1:
+        raise PipelineError("--steps must be at least 1.")
+    if cfg.eval_games < 0:
+        raise PipelineError("--eval-games must be at least 0.")
+    if "bc" in cfg.stages:
+        bc_config(cfg)
+    if "irl" in cfg.stages and cfg.strategies:
+        irl_config(cfg)
+    if "ppo" in cfg.stages:
+        for lay in cfg.layouts:
+            ppo_config(cfg, lay).validate()
+            if cfg.strategies:
+                ppo_config(cfg, lay, {"kind": "strategy", "theta": [1.0] * 6}).validate()
+
+
+def assignments(layout: str, protocol: str) -> dict[str, int] | None:
+    """Team -> strategy of a layout from :mod:`mesh.strategy`, or None when there is none."""
+    try:
+        from mesh.strategy import load_assignments
+    except ImportError:
+        return None
+    try:
+        return load_assignments(layout, protocol)
+    except (MeshError, OSError, KeyError, ValueError):
+        return None
+
+
+# ---- planning -----------------------------------------------------------------------------------
+
+def _env() -> dict[str, str]:
+    return {k: os.environ[k] for k in _ENV_KEYS if k in os.environ}
+
+
+def bc_job(cfg: PipelineConfig, layout: str) -> Job:
+    assign = assignments(layout, cfg.protocol) if cfg.strategies else None
+    conf = {"bc": _normalise(asdict(bc_config(cfg))), "assignments": assign}
+    return Job("bc", layout, cfg.protocol, "bc", conf, cfg.command, _env())
+
+
+def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
+    assign = assignments(layout, cfg.protocol)
+    if not assign:
+        return None
+    conf = {"irl": _normalise(asdict(irl_config(cfg))), "assignments": assign,
+            "partner": _fingerprint(layout, cfg.protocol, "bc_all")}
+    return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env())
+
+
+def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
+    """The PPO jobs of a layout, made after BC and IRL have run (their outputs are in the configs)."""
+    jobs = [_ppo_job(cfg, layout, "baseline", "bc_all", {"kind": "baseline"})]
+    if cfg.strategies and assignments(layout, cfg.protocol):
+        path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json")
+        if path.is_file():
+            thetas = artifacts.read_manifest(path).get("theta", {})
+            for k in sorted(thetas, key=int):
+                jobs.append(_ppo_job(cfg, layout, f"strategy_{k}", f"bc_{k}",
+                                     {"kind": "strategy", "theta": [float(v) for v in thetas[k]]}))
+    return jobs
+
+
+def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict) -> Job:
+    pc = ppo_config(cfg, layout, reward)
+    conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
+            "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games}
+    return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
+
+
+def _fingerprint(layout: str, protocol: str, name: str) -> str | None:
+    """An id of a library artefact's current version (its manifest's created time and seed)."""
+    path = artifacts.artifact_path(protocol, layout, name, ".json")
+    if not path.is_file():
+        return None
+    doc = artifacts.read_manifest(path)
+    return f"{doc.get('created')}:{doc.get('seed')}"
+
+
+# ---- caching ------------------------------------------------------------------------------------
+
+def _stamp_path(job: Job) -> Path:
+    return cache_dir() / "train" / job.protocol / job.layout / f"{job.name}.done.json"
+
+
+def is_done(job: Job) -> bool:
+    """Whether ``job``'s artefacts exist and were made from exactly its config."""
+    stamp = _stamp_path(job)
+    if not stamp.is_file():
+        return _library_done(job)
+    try:
+        doc = json.loads(stamp.read_text())
+    except ValueError:
+        return False
+    if doc.get("key") != job.key:
+        return False
+    return all(Path(p).is_file() for p in doc.get("outputs", []))
+
+
+def _expected_names(job: Job) -> list[str]:
+    if job.kind == "bc":
+        return ["bc_all", "h_proxy"] + [f"bc_{k}" for k in sorted(set((job.config["assignments"] or {}).values()))]
+    return [job.name]
+
+
+def _library_done(job: Job) -> bool:
+    """No stamp in this cache, but the library (e.g. committed files) already holds this config's outputs."""
+    for name in _expected_names(job):
+        man = artifacts.artifact_path(job.protocol, job.layout, name, ".json")
+        if not man.is_file() or (job.kind != "irl" and not man.with_suffix(".pt").is_file()):
+            return False
+        try:
+            doc = artifacts.read_manifest(man)
+        except ArtifactError:
+            return False
+        if job.kind == "ppo":
+            if doc.get("config_key") != job.key:
+                return False
+        elif _normalise(doc.get("config")) != job.config[job.kind]:
+            return False
+    return True
+
+
+def _mark_done(job: Job, outputs: list[Path], metrics: dict) -> None:
+    doc = {"key": job.key, "job": job.label, "outputs": [str(p) for p in outputs], "metrics": metrics,
+           "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+    atomic_write_text(_stamp_path(job), json.dumps(doc, indent=2) + "\n")
+
+
+# ---- running one job ------------------------------------------------------------------------------
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run one job (in any process); returns {"job", "skipped", "metrics", "seconds"}."""
+    os.environ.update(job.env)
+    if is_done(job):
+        stamp = _stamp_path(job)
+        metrics = json.loads(stamp.read_text()).get("metrics", {}) if stamp.is_file() else {}
+        return {"job": job.label, "skipped": True, "metrics": metrics, "seconds": 0.0}
+    t0 = time.perf_counter()
+    runner = {"bc": _run_bc, "irl": _run_irl, "ppo": _run_ppo}[job.kind]
+    outputs, metrics = runner(job)
+    _mark_done(job, outputs, metrics)
+    return {"job": job.label, "skipped": False, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def _run_bc(job: Job) -> tuple[list[Path], dict]:
+    from mesh.learn.bc import BCConfig, train_bc_models
+
+    conf = dict(job.config["bc"])
+    conf["hidden"] = tuple(conf["hidden"])
+    res = train_bc_models(job.layout, job.protocol, BCConfig(**conf), assignments=job.config["assignments"] or {},
+                          command=job.command, log=lambda *a: None)
+    outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in res]
+    return outs, {n: {"bc_bc_soups": m.get("bc_bc_soups", {}).get("soups_mean")} for n, m in res.items()}
+
+
+def _run_irl(job: Job) -> tuple[list[Path], dict]:
+    from mesh.learn.irl import IRLConfig, fit_strategy_rewards
+
+    res = fit_strategy_rewards(job.layout, job.protocol, assignments=job.config["assignments"],
+                               config=IRLConfig(**job.config["irl"]), command=job.command, log=lambda *a: None)
+    return ([artifacts.artifact_path(job.protocol, job.layout, "irl_theta", ".json")],
+            {"theta_unit": res["theta_unit"]})
+
+
+def _progress_writer(job: Job, total: int):
+    path = job.workdir / "progress.json"
+
+    def write(row: dict) -> None:
+        atomic_write_text(path, json.dumps({"env_steps": row["env_steps"], "total": total,
+                                            "soups_mean": row["soups_mean"]}))
+    return write
+
+
+def _run_ppo(job: Job) -> tuple[list[Path], dict]:
+    import shutil
+
+    from mesh.agents.library import load
+    from mesh.learn.ppo import PPOConfig, train_ppo
+
+    config = PPOConfig.from_dict(job.config["ppo"])
+    partner = load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
+                   job.layout, protocol=job.protocol, seed=config.seed + 1)
+    res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps))
+    metrics = dict(res.metrics)
+    if job.config["eval_games"] > 0:
+        metrics["h_proxy"] = evaluate_policy(res.payload, job.layout, job.protocol, job.config["eval_games"],
+                                             config.seed)
+    folder = artifacts.artifact_dir(job.protocol, job.layout)
+    pt = artifacts.save_model(folder / f"{job.name}.pt", res.payload)
+    curve = folder / f"{job.name}.curve.csv"
+    shutil.copyfile(job.workdir / "curve.csv", curve)
+    artifacts.write_manifest(folder / f"{job.name}.json", job.command, config.seed, metrics, config.to_dict(),
+                             kind="ppo", layout=job.layout, protocol=job.protocol, name=job.name,
+                             partner=job.config["partner"], config_key=job.key)
+    return [pt, folder / f"{job.name}.json"], metrics
+
+
+def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int) -> dict[str, Any]:
+    """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
+    from mesh.agents.library import load
+    from mesh.agents.ppo_agent import PPOAgent
+    from mesh.evaluate.harness import play
+    from mesh.learn.ppo import PPOPolicy
+
+    pol = PPOPolicy.from_payload(payload)
+    out: dict[str, Any] = {"games": games}
+    target = CARROLL_PPO_BC.get(layout)
+    for idx in (0, 1):
+        roll = play(PPOAgent(pol, seed=seed), load("h_proxy", layout, protocol=protocol, seed=seed + 1), layout,
+                    games, seed=seed + 7919 * idx, agent_index=idx)
+        out[f"reward_mean_p{idx}"] = float(roll.total_reward.mean())
+        if target:
+            out[f"carroll_p{idx}"] = target[idx]
+    if target:
+        out["beats_carroll"] = bool(out["reward_mean_p0"] >= target[0] and out["reward_mean_p1"] >= target[1])
+    return out
+
+
+# ---- the whole pipeline ------------------------------------------------------------------------------
+
+@dataclass
+class PipelineReport:
+    results: list[dict[str, Any]]
+    seconds: float
+    notes: list[str]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"results": self.results, "seconds": round(self.seconds, 1), "notes": self.notes}
+
+
+def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport:
+    """Validate, then run the BC, IRL and PPO waves; ``progress`` is a :class:`Progress`-like sink."""
+    validate(cfg)
+    t0 = time.perf_counter()
+    results: list[dict[str, Any]] = []
+    notes: list[str] = []
+
+    def wave(jobs: list[Job]) -> None:
+        if not jobs:
+            return
+        if progress is not None:
+            progress.start(jobs, is_done)
+        out = executor.run(run_job, jobs, poll=progress.poll if progress is not None else None)
+        if progress is not None:
+            progress.finish(out)
+        results.extend(out)
+
+    if "bc" in cfg.stages:
+        wave([bc_job(cfg, lay) for lay in cfg.layouts])
+    if "irl" in cfg.stages and cfg.strategies:
+        jobs = []
+        for lay in cfg.layouts:
+            job = irl_job(cfg, lay)
+            if job is None:
+                notes.append(f"{lay}: no strategy assignments (run `mesh strategies fit`); baseline only.")
+            else:
+                jobs.append(job)
+        wave(jobs)
+    if "ppo" in cfg.stages:
+        jobs = []
+        for lay in cfg.layouts:
+            if not artifacts.artifact_path(cfg.protocol, lay, "bc_all").is_file():
+                raise ArtifactError(f"no bc_all for {lay} (protocol {cfg.protocol}); run the bc stage first.")
+            jobs.extend(ppo_jobs(cfg, lay))
+        wave(jobs)
+    return PipelineReport(results, time.perf_counter() - t0, notes)
+
+
+def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
+    return replace(cfg, stages=stages)
+
+
+__all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
+           "DEFAULT_STEPS", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
+           "irl_job", "ppo_jobs"]

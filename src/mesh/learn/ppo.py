@@ -1,0 +1,297 @@
+"""PPO against a fixed partner (PPO_BC and MESH's strategy policies), with stable-baselines3.
+
+:func:`train_ppo` trains one policy on :class:`mesh.learn.vecenv.OvercookedVecEnv` (N games, one
+batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard
+when installed), checkpoints every ``checkpoint_every`` steps into its work folder and resumes from
+the last checkpoint when run again with the same config. The trained actor is exported as a small
+torch-free-to-run payload (:func:`export_policy`) that :class:`mesh.agents.ppo_agent.PPOAgent` plays.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mesh.agents.base import Agent
+from mesh.errors import MeshError
+from mesh.learn.shaping import RewardConfig, TrainingReward
+from mesh.paths import atomic_write_text
+
+ACTIVATIONS = ("relu", "tanh")
+CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
+                "shaping_factor", "ent_coef", "steps_per_s")
+
+
+@dataclass
+class PPOConfig:
+    """Every PPO hyperparameter (saved beside the trained policy)."""
+
+    total_steps: int = 6_000_000
+    n_envs: int = 128
+    n_steps: int = 400  # steps per env per rollout (one 400-step episode)
+    n_epochs: int = 4
+    batch_size: int = 12_800  # SB3 minibatch size
+    learning_rate: float = 1e-3
+    lr_final: float = 1e-4  # learning rate annealed linearly to this
+    gamma: float = 0.99
+    gae_lambda: float = 0.98
+    clip_range: float = 0.1
+    ent_coef: float = 0.05  # entropy bonus at the start ...
+    ent_coef_final: float = 0.005  # ... annealed linearly to this
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    net_arch: tuple[int, ...] = (64, 64)
+    activation: str = "relu"
+    horizon: int = 400
+    threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
+    checkpoint_every: int = 1_000_000  # env steps between checkpoints
+    seed: int = 0
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.reward, dict):
+            self.reward = RewardConfig(**self.reward)
+        self.net_arch = tuple(int(h) for h in self.net_arch)
+
+    def validate(self) -> None:
+        """Raise :class:`MeshError` on a config that cannot train (checked before any training)."""
+        for name in ("total_steps", "n_envs", "n_steps", "n_epochs", "batch_size", "horizon", "threads",
+                     "checkpoint_every"):
+            if int(getattr(self, name)) < 1:
+                raise MeshError(f"PPO setting {name} must be at least 1, got {getattr(self, name)}.")
+        if self.activation not in ACTIVATIONS:
+            raise MeshError(f"unknown activation {self.activation!r}; choose relu or tanh.")
+        if not self.net_arch:
+            raise MeshError("the PPO network needs at least one hidden layer.")
+        if self.batch_size > self.n_envs * self.n_steps:
+            raise MeshError(f"PPO batch_size {self.batch_size} exceeds the rollout size "
+                            f"{self.n_envs * self.n_steps} (n_envs x n_steps).")
+        for name in ("learning_rate", "lr_final"):
+            if not getattr(self, name) > 0:
+                raise MeshError(f"PPO setting {name} must be positive.")
+        if not (self.clip_range > 0 and 0 < self.gamma <= 1 and 0 <= self.gae_lambda <= 1):
+            raise MeshError("PPO clip_range must be positive and gamma, gae_lambda within [0, 1].")
+        self.reward.validate()
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["net_arch"] = list(self.net_arch)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PPOConfig:
+        return cls(**d)
+
+
+@dataclass
+class PPOResult:
+    """What :func:`train_ppo` returns: the exported policy, its curve and summary metrics."""
+
+    payload: dict[str, Any]
+    curve: list[dict[str, float]]
+    metrics: dict[str, Any]
+
+
+# ---- schedules and callbacks ------------------------------------------------------------------------
+
+def _linear(start: float, end: float) -> Callable[[float], float]:
+    """SB3 schedule: ``progress_remaining`` 1 -> 0 maps ``start`` -> ``end``."""
+    return lambda remaining: end + (start - end) * remaining
+
+
+def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Callback(BaseCallback):
+        """Entropy schedule, learning-curve rows, checkpoints and progress after each rollout."""
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_start(self) -> None:
+            frac = min(1.0, self.model.num_timesteps / config.total_steps)
+            self.model.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac
+
+        def _on_rollout_end(self) -> None:
+            log = venv.episode_log
+            if not log:
+                return
+            row = dict(log[-1])
+            venv.episode_log.clear()
+            now = time.perf_counter()
+            row["wall_s"] = writer_state["wall0"] + (now - writer_state["t0"])
+            row["env_steps"] = int(self.model.num_timesteps)
+            row["ent_coef"] = float(self.model.ent_coef)
+            dt = now - writer_state["last_t"]
+            row["steps_per_s"] = (row["env_steps"] - writer_state["last_steps"]) / dt if dt > 0 else float("nan")
+            writer_state["last_t"], writer_state["last_steps"] = now, row["env_steps"]
+            _append_curve(workdir / "curve.csv", row)
+            writer_state["rows"].append(row)
+            for key in ("soups_mean", "soups_p0", "soups_p1", "return_mean", "shaping_factor", "steps_per_s"):
+                self.logger.record(f"mesh/{key}", row[key])
+            if progress is not None:
+                progress(row)
+            if row["env_steps"] - writer_state["last_ckpt"] >= config.checkpoint_every:
+                _save_checkpoint(self.model, workdir, config, row["wall_s"])
+                writer_state["last_ckpt"] = row["env_steps"]
+
+    return _Callback()
+
+
+def _append_curve(path: Path, row: dict[str, float]) -> None:
+    new = not path.exists()
+    with open(path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+        if new:
+            w.writeheader()
+        w.writerow(row)
+
+
+def read_curve(path: Path) -> list[dict[str, float]]:
+    """Rows of a ``curve.csv`` as floats."""
+    if not Path(path).exists():
+        return []
+    with open(path, newline="") as fh:
+        return [{k: float(v) for k, v in r.items() if v not in ("", None)} for r in csv.DictReader(fh)]
+
+
+def _save_checkpoint(model, workdir: Path, config: PPOConfig, wall_s: float) -> None:
+    tmp = workdir / "checkpoint.tmp.zip"
+    model.save(tmp)
+    tmp.replace(workdir / "checkpoint.zip")
+    meta = {"env_steps": int(model.num_timesteps), "wall_s": wall_s, "config": config.to_dict()}
+    atomic_write_text(workdir / "checkpoint.json", json.dumps(meta, indent=2) + "\n")
+
+
+def _truncate_curve(path: Path, env_steps: int) -> None:
+    """Drop curve rows written after the checkpoint a resumed run starts from."""
+    rows = [r for r in read_curve(path) if r.get("env_steps", 0) <= env_steps]
+    path.unlink(missing_ok=True)
+    for r in rows:
+        _append_curve(path, r)
+
+
+# ---- training ---------------------------------------------------------------------------------------
+
+def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
+              progress: Callable[[dict], None] | None = None, tensorboard: bool = True) -> PPOResult:
+    """Train PPO on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from mesh.learn.vecenv import OvercookedVecEnv
+
+    config.validate()
+    torch.set_num_threads(config.threads)
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    reward = TrainingReward(config.reward)
+    venv = OvercookedVecEnv(layout, partner, reward, n_envs=config.n_envs, horizon=config.horizon, seed=config.seed)
+    ckpt, meta_path = workdir / "checkpoint.zip", workdir / "checkpoint.json"
+    start_steps, wall0 = 0, 0.0
+    tb = str(workdir / "tb") if tensorboard and _has_tensorboard() else None
+    if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
+        meta = json.loads(meta_path.read_text())
+        start_steps, wall0 = int(meta["env_steps"]), float(meta["wall_s"])
+        venv.env_steps = start_steps
+        venv.seed(config.seed + start_steps)
+        model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
+        _truncate_curve(workdir / "curve.csv", start_steps)
+    else:
+        (workdir / "curve.csv").unlink(missing_ok=True)
+        act = torch.nn.ReLU if config.activation == "relu" else torch.nn.Tanh
+        arch = list(config.net_arch)
+        model = PPO(
+            "MlpPolicy", venv, learning_rate=_linear(config.learning_rate, config.lr_final),
+            n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+            gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu",
+            policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act}, tensorboard_log=tb,
+            verbose=0)
+    state = {"t0": time.perf_counter(), "wall0": wall0, "last_t": time.perf_counter(), "last_steps": start_steps,
+             "last_ckpt": start_steps, "rows": []}
+    callback = _make_callback(venv, config, workdir, progress, state)
+    remaining = config.total_steps - start_steps
+    if remaining > 0:
+        model.learn(remaining, callback=callback, reset_num_timesteps=start_steps == 0, progress_bar=False)
+    wall_s = wall0 + (time.perf_counter() - state["t0"])
+    curve = read_curve(workdir / "curve.csv")
+    payload = export_policy(model, config, layout)
+    tail = curve[-max(1, len(curve) // 10):] if curve else []
+    metrics = {"env_steps": int(model.num_timesteps), "train_wall_s": round(wall_s, 1),
+               "env_steps_per_s": round(model.num_timesteps / wall_s, 1) if wall_s > 0 else None,
+               "resumed_from": start_steps,
+               "final_soups_mean": _mean([r["soups_mean"] for r in tail]),
+               "final_soups_p0": _mean([r.get("soups_p0", math.nan) for r in tail]),
+               "final_soups_p1": _mean([r.get("soups_p1", math.nan) for r in tail])}
+    return PPOResult(payload, curve, metrics)
+
+
+def _mean(xs: list[float]) -> float | None:
+    xs = [x for x in xs if x == x]
+    return float(np.mean(xs)) if xs else None
+
+
+def _has_tensorboard() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+# ---- the exported policy ----------------------------------------------------------------------------
+
+def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
+    """The actor of a trained SB3 model as plain tensors: hidden Linear layers then the action head."""
+    pol = model.policy
+    lins = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")] + [pol.action_net]
+    return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation,
+            "weights": [lin.weight.detach().cpu().clone() for lin in lins],
+            "biases": [lin.bias.detach().cpu().clone() for lin in lins],
+            "config": json.dumps(config.to_dict())}
+
+
+class PPOPolicy:
+    """An exported PPO actor for inference in NumPy: ``probs(obs (N, 96)) -> (N, 6)``."""
+
+    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], activation: str = "relu",
+                 config: dict | None = None):
+        self.weights = [np.ascontiguousarray(np.asarray(w, np.float32).T) for w in weights]
+        self.biases = [np.asarray(b, np.float32) for b in biases]
+        self.activation = activation
+        self.config = config or {}
+
+    @classmethod
+    def from_payload(cls, p: dict[str, Any]) -> PPOPolicy:
+        if not isinstance(p, dict) or p.get("format") != "mesh-ppo-1":
+            raise MeshError("the file is not a MESH PPO policy.")
+        w = [np.asarray(t) for t in p["weights"]]
+        b = [np.asarray(t) for t in p["biases"]]
+        return cls(w, b, p.get("activation", "relu"), json.loads(p.get("config", "{}")))
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        h = np.asarray(obs, np.float32)
+        last = len(self.weights) - 1
+        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            h = h @ w + b
+            if k < last:
+                h = np.maximum(h, 0.0, out=h) if self.activation == "relu" else np.tanh(h, out=h)
+        return h
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        z = self.logits(obs).astype(np.float64)
+        z -= z.max(axis=1, keepdims=True)
+        e = np.exp(z)
+        return e / e.sum(axis=1, keepdims=True)
+
+
+__all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "export_policy", "read_curve", "CURVE_FIELDS"]

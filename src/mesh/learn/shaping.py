@@ -1,0 +1,99 @@
+"""Training rewards for PPO, read from the engine's events and batched over N games.
+
+Two kinds (:class:`RewardConfig`):
+
+* ``baseline`` (PPO_BC, Carroll et al. 2019): the shared soup value (20 per soup) plus the
+  learner's shaping (+3 onion in pot, +3 useful dish, +5 soup picked up from a pot), the shaping
+  multiplied by a factor annealed linearly from 1 to 0 over ``shaping_horizon`` environment steps;
+* ``strategy`` (MESH, paper §IV-B): ``theta . phi`` over the six IRL event features of the team
+  (:func:`event_features`), ``theta`` rescaled so that its largest weight is worth one soup (20),
+  plus the same annealed shaping.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mesh.env.events import Events
+from mesh.env.rewards import CARROLL_SHAPING, SHAPING_MODES, shaping_rewards
+from mesh.errors import MeshError
+from mesh.learn.irl_features import FEATURE_NAMES, N_IRL_FEATURES
+from mesh.learn.irl_features import event_features as _irl_event_features
+
+EVENT_FEATURES = FEATURE_NAMES
+N_EVENT_FEATURES = N_IRL_FEATURES
+SOUP_VALUE = 20.0
+REWARD_KINDS = ("baseline", "strategy")
+
+
+def event_features(events: Events) -> np.ndarray:
+    """The six IRL features of each chef for one step of N games: float32 (N, 2, 6)."""
+    return _irl_event_features(events.code, events.flags)
+
+
+def scale_theta(theta, value: float = SOUP_VALUE) -> np.ndarray:
+    """IRL weights rescaled so that the largest absolute weight equals ``value`` (one soup)."""
+    th = np.asarray(theta, np.float64).reshape(-1)
+    if th.shape != (N_EVENT_FEATURES,) or not np.all(np.isfinite(th)):
+        raise MeshError(f"strategy reward weights must be {N_EVENT_FEATURES} finite numbers, got {theta!r}.")
+    top = float(np.max(np.abs(th)))
+    if top == 0.0:
+        raise MeshError("strategy reward weights are all zero; the IRL step produced no reward.")
+    return (th * (value / top)).astype(np.float32)
+
+
+@dataclass
+class RewardConfig:
+    """What PPO maximises: ``kind`` baseline or strategy, the shaping schedule, the IRL weights."""
+
+    kind: str = "baseline"
+    theta: list[float] = field(default_factory=list)  # raw IRL weights (strategy only)
+    shaping_horizon: float = 2.5e6  # env steps over which the shaping factor falls from 1 to 0
+    shaping_mode: str = "own"  # "own": the learner's own shaping events; "shared": both chefs'
+    team_features: bool = True  # strategy reward over both chefs' events (the team's strategy)
+
+    def validate(self) -> None:
+        if self.kind not in REWARD_KINDS:
+            raise MeshError(f"unknown reward kind {self.kind!r}; choose one of {', '.join(REWARD_KINDS)}.")
+        if self.shaping_mode not in SHAPING_MODES:
+            raise MeshError(f"unknown shaping mode {self.shaping_mode!r}; choose 'own' or 'shared'.")
+        if self.shaping_horizon < 0:
+            raise MeshError("the reward-shaping horizon must be at least 0 steps.")
+        if self.kind == "strategy":
+            scale_theta(self.theta)
+
+
+class TrainingReward:
+    """Callable giving the learner's reward (N,) for one step, given the env steps done so far."""
+
+    def __init__(self, config: RewardConfig):
+        config.validate()
+        self.config = config
+        self.weights = scale_theta(config.theta) if config.kind == "strategy" else None
+
+    def factor(self, env_steps: float) -> float:
+        """The shaping multiplier after ``env_steps`` steps: 1 falling linearly to 0."""
+        h = self.config.shaping_horizon
+        return 0.0 if h <= 0 else max(0.0, 1.0 - env_steps / h)
+
+    def __call__(self, sparse: np.ndarray, events: Events, learner: np.ndarray, env_steps: float) -> np.ndarray:
+        n = sparse.shape[0]
+        rows = np.arange(n)
+        if self.weights is None:
+            out = np.asarray(sparse, np.float32).copy()
+        else:
+            feats = event_features(events)
+            feats = feats.sum(axis=1) if self.config.team_features else feats[rows, learner]
+            out = feats @ self.weights
+        f = self.factor(env_steps)
+        if f > 0.0:
+            dense = shaping_rewards(events, CARROLL_SHAPING)
+            own = dense.sum(axis=1) if self.config.shaping_mode == "shared" else dense[rows, learner]
+            out += np.float32(f) * own
+        return out
+
+
+__all__ = ["EVENT_FEATURES", "N_EVENT_FEATURES", "SOUP_VALUE", "RewardConfig", "TrainingReward",
+           "event_features", "scale_theta"]
