@@ -4,6 +4,7 @@ paired post-hoc tests with Bonferroni correction."""
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import pandas as pd
@@ -61,7 +62,9 @@ def anova_table_numpy(cells: np.ndarray) -> pd.DataFrame:
 
 
 def _anova_table_pingouin(long: pd.DataFrame, dv: str) -> pd.DataFrame:
-    aov = pg.rm_anova(data=long, dv=dv, within=[LAYOUT, AGENT], subject=SUBJECT, effsize="np2")
+    with warnings.catch_warnings():  # a measure without variance gives NaN F; reported as null
+        warnings.simplefilter("ignore", RuntimeWarning)
+        aov = pg.rm_anova(data=long, dv=dv, within=[LAYOUT, AGENT], subject=SUBJECT, effsize="np2")
     aov = aov.rename(columns=_norm)[["Source", "SS", "ddof1", "ddof2", "MS", "F", "p_unc", "np2"]]
     return aov.assign(Source=list(SOURCES))
 
