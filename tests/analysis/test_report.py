@@ -136,3 +136,15 @@ def test_module_command_reports_errors_in_one_line(tmp_path, capsys):
     assert main(["--synthetic", "1", "--out", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1
+
+
+def test_bad_likert_values_and_repeated_preferences_are_noted(tmp_path):
+    tables = make_study(10, None, seed=6)
+    tables["rounds"].loc[0, "q2"] = 7
+    tables["preferences"] = pd.concat([tables["preferences"], tables["preferences"].iloc[[0]].assign(choice="baseline")])
+    r = analyze(tables, tmp_path, measures=("subjective_fluency",), figures=False)
+    assert r["n_dropped_by_measure"]["subjective_fluency"] == 1
+    assert any("outside 1..5" in n for n in r["notes"]) and any("repeated preference" in n for n in r["notes"])
+    first = tables["preferences"].iloc[0]
+    assert sum(r["preference"][first["layout"]]["counts"].values()) == 10
+    assert all(isinstance(row["interaction_significant"], bool) for row in r["posthoc"]["subjective_fluency"])

@@ -68,6 +68,9 @@ def render(res: Results, figures: dict[str, str]) -> str:
             rows.append([r["layout"], f"{r['A']} vs {r['B']}", f"{_num(r['mean_A'], 2)} vs {_num(r['mean_B'], 2)}",
                          f"t({r['dof']:.0f})={_num(r['T'])}", fmt_p(r["p_corr"]), stars(r["p_corr"])])
         out += _table(["Layout", "Agents", "Means", "t", "Bonferroni p", ""], rows) + [""]
+        if not res.posthoc[m]["interaction_significant"].iloc[0]:
+            out += ["The layout × agent interaction is not significant, so (as in the paper) these per-layout "
+                    "post-hoc tests are shown for completeness only.", ""]
         if m in figures:
             out += [f"![{label}]({figures[m]})", ""]
     out += ["## Preference", ""]

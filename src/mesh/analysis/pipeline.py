@@ -12,7 +12,7 @@ from mesh.analysis.exclusions import Exclusions, apply_exclusions
 from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES, add_subjective, cell_data, cronbach_alpha
 from mesh.analysis.preference import preference_tests
 from mesh.analysis.synthetic import STUDY_AGENTS, STUDY_LAYOUTS
-from mesh.analysis.tables import validate_tables
+from mesh.analysis.tables import LIKERT_ITEMS, validate_tables
 
 
 @dataclass
@@ -66,7 +66,15 @@ def run_analysis(
     t = validate_tables(tables)
     exc = apply_exclusions(t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd)
     _check_population(t["participants"], exc)
-    rounds = add_subjective(t["rounds"][t["rounds"]["participant"].isin(exc.included)])
+    rounds = t["rounds"][t["rounds"]["participant"].isin(exc.included)].copy()
+    items = rounds[list(LIKERT_ITEMS)]
+    bad_items = items.notna() & ~items.isin([1, 2, 3, 4, 5])
+    if bad_items.to_numpy().any():
+        rounds[list(LIKERT_ITEMS)] = items.mask(bad_items)
+        res_notes = [f"{int(bad_items.to_numpy().sum())} Likert answer(s) outside 1..5 were treated as missing."]
+    else:
+        res_notes = []
+    rounds = add_subjective(rounds)
     layouts = _ordered(rounds["layout"], STUDY_LAYOUTS)
     agents = _ordered(rounds["agent"], STUDY_AGENTS)
     if len(layouts) < 2 or len(agents) < 2:
@@ -74,17 +82,24 @@ def run_analysis(
             f"The layout x agent ANOVA needs at least 2 layouts and 2 agents; the rounds have "
             f"{len(layouts)} layout(s) and {len(agents)} agent(s)."
         )
-    res = Results(len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=list(exc.notes))
+    res = Results(len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=exc.notes + res_notes)
     for m in measures:
         cd = cell_data(rounds, m, layouts, agents)
         res.cells[m], res.n_dropped[m] = cd.long, cd.n_dropped
         if cd.note:
             res.notes.append(cd.note)
         res.anova[m] = rm_anova2(cd.long, m, alpha)
-        res.posthoc[m] = posthoc_cells(cd.cells, layouts, agents)
+        interaction_p = res.anova[m]["p"].iloc[2]
+        res.posthoc[m] = posthoc_cells(cd.cells, layouts, agents).assign(
+            interaction_significant=bool(interaction_p < alpha)
+        )
     res.cronbach_alpha = cronbach_alpha(rounds)
 
     prefs = t["preferences"][t["preferences"]["participant"].isin(exc.included)]
+    dup = prefs.duplicated(["participant", "layout"], keep="last")
+    if dup.any():
+        res.notes.append(f"{int(dup.sum())} repeated preference answer(s) were replaced by the participant's last one.")
+        prefs = prefs[~dup]
     bad = ~prefs["choice"].isin(agents)
     if bad.any():
         res.notes.append(f"{int(bad.sum())} preference answer(s) naming no agent of the study were ignored.")
