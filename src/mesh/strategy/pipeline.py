@@ -25,7 +25,7 @@ class Settings:
     n_hidden_grid: tuple[int, ...] = PAPER_N_GRID
     k_grid: tuple[int, ...] | None = None
     representation: str = DEFAULT_REPRESENTATION
-    compare: tuple[str, ...] = ("onehot", "occupancy")
+    compare: tuple[str, ...] = ("state_index", "onehot", "occupancy")
     n_restarts: int = DEFAULT_RESTARTS
     max_iter: int = DEFAULT_MAX_ITER
     tol_per_symbol: float = DEFAULT_TOL_PER_SYMBOL

@@ -80,7 +80,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         n_hidden_grid: Sequence[int] = PAPER_N_GRID,
         k_grid: Sequence[int] | None = None,
         representation: str = DEFAULT_REPRESENTATION,
-        compare: Sequence[str] = ("onehot", "occupancy"),
+        compare: Sequence[str] = ("state_index", "onehot", "occupancy"),
         n_restarts: int = DEFAULT_RESTARTS,
         max_iter: int = DEFAULT_MAX_ITER,
         tol_per_symbol: float = DEFAULT_TOL_PER_SYMBOL,
