@@ -40,6 +40,8 @@ def test_preference_probability_and_missing_answers():
     p = t["preferences"]
     share = (p.loc[p["layout"] == "forced_coordination", "choice"] == "mesh").mean()
     assert 0.85 < share < 0.95
+    other = (p.loc[p["layout"] == "cramped_room", "choice"] == "mesh").mean()
+    assert 0.43 < other < 0.57  # layouts without a preference effect split evenly
     assert 0.45 < t["rounds"]["q1"].isna().mean() < 0.55
 
 

@@ -78,7 +78,7 @@ def render(res: Results, figures: dict[str, str]) -> str:
         out += ["No preference answers.", ""]
     else:
         rows = [[r["layout"], ", ".join(f"{a}: {r[f'n_{a}']}" for a in res.agents), f"χ²={_num(r['chi2'])}",
-                 fmt_p(r["p"]), str(r["preferred"] or "-") + (" " + stars(r["p"]) if stars(r["p"]) else "")]
+                 fmt_p(r["p"]), ("-" if pd.isna(r["preferred"]) else str(r["preferred"])) + (" " + stars(r["p"]) if stars(r["p"]) else "")]
                 for _, r in res.preference.iterrows()]
         out += _table(["Layout", "Counts", "χ² (uniform)", "p", "Preferred"], rows) + [""]
         if "preference" in figures:

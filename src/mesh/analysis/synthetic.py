@@ -39,9 +39,9 @@ _BASES = {
 _SDS = {"soups": 1.2, "human_idle_s": 4.0, "robot_idle_s": 4.0, "concurrent_s": 4.0, "functional_delay_s": 1.5}
 
 
-def _effect(effects: dict, measure: str, layout: str) -> float:
-    value = effects.get(measure, 0.0)
-    return float(value.get(layout, 0.0)) if isinstance(value, dict) else float(value)
+def _effect(effects: dict, measure: str, layout: str, default: float = 0.0) -> float:
+    value = effects.get(measure, default)
+    return float(value.get(layout, default)) if isinstance(value, dict) else float(value)
 
 
 def _check_effects(effects: dict) -> None:
@@ -130,7 +130,7 @@ def make_study(
     )[keep].reset_index(drop=True)
 
     # A preference is asked after both rounds of a layout; dropouts never answer their last one.
-    p_first = np.array([_effect({"preference": 0.5, **effects}, "preference", lay) for lay in layouts])
+    p_first = np.array([_effect(effects, "preference", lay, default=0.5) for lay in layouts])
     done = (np.arange(1, n_lay + 1)[None, :] * n_ag) <= n_played[:, None]
     done &= completed[:, None] | ((np.arange(1, n_lay + 1)[None, :] * n_ag) < n_played[:, None])
     first = rng.random((n_total, n_lay)) < p_first[lay_order]
