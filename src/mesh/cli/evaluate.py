@@ -1,0 +1,44 @@
+"""``mesh evaluate``: play a library agent with a partner on the batched engine and summarise."""
+
+from __future__ import annotations
+
+import json
+
+import typer
+
+from mesh.errors import MeshError
+
+
+def command(
+    agent: str = typer.Option(..., "--agent", help="Agent name (bc_all, h_proxy, h_all, bc:<k>, baseline, ...)."),
+    partner: str = typer.Option(..., "--partner", help="Partner name (treated as the human for fluency)."),
+    layout: str | None = typer.Option(None, "--layout", help="One layout."),
+    all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
+    games: int = typer.Option(100, "--games", min=1, help="Games per layout and player order."),
+    seed: int = typer.Option(0, "--seed"),
+    protocol: str = typer.Option("train", "--protocol", help="train or all: which library to load."),
+    agent_index: list[int] | None = typer.Option(None, "--agent-index", help="0 or 1 (default both)."),
+    horizon: int = typer.Option(400, "--horizon", min=1),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
+) -> None:
+    """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
+    from mesh.env.layout import STUDY_LAYOUTS
+    from mesh.evaluate.harness import evaluate
+
+    if all_layouts == (layout is not None):
+        raise MeshError("give exactly one of --layout NAME or --all.")
+    if protocol not in ("train", "all"):
+        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
+    indices = agent_index or [0, 1]
+    if any(i not in (0, 1) for i in indices):
+        raise MeshError("--agent-index must be 0 or 1.")
+    layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+    rows = [evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon, protocol=protocol)
+            for lay in layouts for i in indices]
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    for r in rows:
+        typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
+                   f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
+                   f"over {r['games']} games")

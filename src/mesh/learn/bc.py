@@ -1,0 +1,412 @@
+"""Behaviour cloning on the 2019 human trials (Carroll et al. 2019's BC, re-implemented).
+
+A 2x64 ReLU MLP maps one chef's 96 features (:func:`mesh.env.features.featurize`, the chef's own
+row) to logits over the 6 actions. Features are normalised by the training mean/std, stored in the
+model. Both chef positions of every trial in a set are training samples; Adam, batch 64, early
+stopping on a random 15% validation split.
+
+Models of the library (see :func:`train_bc_models`): ``bc_all`` (all teams of the protocol's data),
+``h_proxy`` (the test split only: the held-out human stand-in) and ``bc_<k>`` (``bc_all``
+fine-tuned on strategy k's teams).
+
+Idle steps: about 60% of recorded actions are STAY (a step is logged every 150 ms whether or not a
+key is pressed). ``stay_policy="keep"`` trains on all steps (Carroll et al.); ``"drop"`` leaves
+out every STAY step. ``"drop"`` gave more BC+BC soups on all five layouts (docs/policies.md), so it
+is the default; the held-out report scores both all steps and non-STAY steps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mesh.env.features import N_FEATURES, featurize
+from mesh.env.state import N_ACTIONS, STAY
+from mesh.learn import artifacts
+
+STAY_POLICIES = ("keep", "drop")
+
+
+@dataclass
+class BCConfig:
+    """Every BC hyperparameter (saved in each model file and manifest)."""
+
+    hidden: tuple[int, ...] = (64, 64)
+    lr: float = 1e-3
+    batch_size: int = 64
+    val_frac: float = 0.15
+    max_epochs: int = 60
+    patience: int = 5  # epochs without a better validation loss before stopping
+    stay_policy: str = "drop"  # "keep" (Carroll et al.) or "drop" STAY steps (measured better; see above)
+    finetune_lr: float = 3e-4  # bc_<k>: fine-tuning rate from bc_all's weights
+    finetune_max_epochs: int = 30
+    eval_games: int = 100  # BC+BC games (400 steps) reported per model
+    seed: int = 0
+    threads: int = 1  # torch threads (small batches are faster on one)
+
+    def __post_init__(self) -> None:
+        if self.stay_policy not in STAY_POLICIES:
+            raise ValueError(f"stay_policy must be one of {STAY_POLICIES}, got {self.stay_policy!r}")
+        self.hidden = tuple(int(h) for h in self.hidden)
+
+
+# ---- data -------------------------------------------------------------------------------------
+
+_FEATURE_CACHE: dict[str, np.ndarray] = {}
+
+
+def trial_features(trial) -> np.ndarray:
+    """(T, 2, 96) features of a trial's recorded states (cached by trial id)."""
+    key = f"{trial.trial_id}:{trial.n_steps}"
+    out = _FEATURE_CACHE.get(key)
+    if out is None:
+        out = featurize(trial.layout_obj, trial.states)[: trial.n_steps]
+        _FEATURE_CACHE[key] = out
+    return out
+
+
+def bc_dataset(trials, stay_policy: str = "keep") -> tuple[np.ndarray, np.ndarray]:
+    """Samples (X (M, 96) float32, y (M,) int64) from both chefs of every trial."""
+    xs, ys = [], []
+    for tr in trials:
+        f = trial_features(tr)
+        for i in range(2):
+            a = tr.actions[:, i].astype(np.int64)
+            keep = np.ones(len(a), bool) if stay_policy == "keep" else a != STAY
+            xs.append(f[keep, i])
+            ys.append(a[keep])
+    if not xs:
+        return np.zeros((0, N_FEATURES), np.float32), np.zeros(0, np.int64)
+    return np.concatenate(xs).astype(np.float32), np.concatenate(ys)
+
+
+# ---- model ------------------------------------------------------------------------------------
+
+class BCPolicy:
+    """A trained BC network for inference in NumPy: ``probs(obs (N, 96)) -> (N, 6)``."""
+
+    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
+                 config: dict | None = None):
+        self.weights = [np.asarray(w, np.float32) for w in weights]
+        self.biases = [np.asarray(b, np.float32) for b in biases]
+        self.mean = np.asarray(mean, np.float32)
+        self.std = np.asarray(std, np.float32)
+        self.config = config or {}
+        self._wt: list[np.ndarray] | None = None
+
+    def logits(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 6) logits; BLAS runs single-threaded (small matmuls are far slower with threads on busy cores)."""
+        if self._wt is None:
+            self._wt = [np.ascontiguousarray(w.T) for w in self.weights]
+        h = (np.asarray(obs, np.float32) - self.mean) / self.std
+        with _blas_one_thread():
+            for k, (w, b) in enumerate(zip(self._wt, self.biases, strict=True)):
+                h = h @ w + b
+                if k < len(self._wt) - 1:
+                    np.maximum(h, 0.0, out=h)
+        return h
+
+    def probs(self, obs: np.ndarray) -> np.ndarray:
+        z = self.logits(obs).astype(np.float64)
+        z -= z.max(axis=1, keepdims=True)
+        e = np.exp(z)
+        return e / e.sum(axis=1, keepdims=True)
+
+    # -- torch conversion and files --
+    def to_torch(self):
+        net = _make_net(self.weights[0].shape[1], tuple(w.shape[0] for w in self.weights[:-1]))
+        import torch
+
+        with torch.no_grad():
+            for lin, w, b in zip(_linears(net), self.weights, self.biases, strict=True):
+                lin.weight.copy_(torch.from_numpy(w))
+                lin.bias.copy_(torch.from_numpy(b))
+        return net
+
+    @classmethod
+    def from_torch(cls, net, mean: np.ndarray, std: np.ndarray, config: dict | None = None) -> BCPolicy:
+        lins = _linears(net)
+        return cls([lin.weight.detach().cpu().numpy().copy() for lin in lins],
+                   [lin.bias.detach().cpu().numpy().copy() for lin in lins], mean, std, config)
+
+    def save(self, path: Path) -> Path:
+        import torch
+
+        payload = {"format": "mesh-bc-1", "mean": torch.from_numpy(self.mean), "std": torch.from_numpy(self.std),
+                   "weights": [torch.from_numpy(w) for w in self.weights],
+                   "biases": [torch.from_numpy(b) for b in self.biases], "config": json.dumps(self.config)}
+        return artifacts.save_model(path, payload)
+
+    @classmethod
+    def load(cls, path: Path) -> BCPolicy:
+        p = artifacts.load_model(path)
+        if not isinstance(p, dict) or p.get("format") != "mesh-bc-1":
+            raise artifacts.ArtifactError(f"'{path}' is not a MESH BC model file.")
+        return cls([w.numpy() for w in p["weights"]], [b.numpy() for b in p["biases"]], p["mean"].numpy(),
+                   p["std"].numpy(), json.loads(p["config"]))
+
+
+_CONTROLLER = None
+
+
+def _blas_one_thread():
+    """A context limiting BLAS to one thread (threadpoolctl, a scikit-learn dependency)."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        from threadpoolctl import ThreadpoolController
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=1, user_api="blas")
+
+
+def _make_net(n_in: int, hidden: tuple[int, ...]):
+    import torch.nn as nn
+
+    layers: list[nn.Module] = []
+    prev = n_in
+    for h in hidden:
+        layers += [nn.Linear(prev, h), nn.ReLU()]
+        prev = h
+    layers.append(nn.Linear(prev, N_ACTIONS))
+    return nn.Sequential(*layers)
+
+
+def _linears(net) -> list:
+    import torch.nn as nn
+
+    return [m for m in net if isinstance(m, nn.Linear)]
+
+
+def norm_stats(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mean = X.mean(axis=0).astype(np.float32)
+    std = X.std(axis=0).astype(np.float32)
+    std[std < 1e-6] = 1.0
+    return mean, std
+
+
+@dataclass
+class FitInfo:
+    epochs: int
+    best_epoch: int
+    val_loss: float
+    val_accuracy: float
+    n_train: int
+    n_val: int
+    seconds: float
+    history: list[float] = field(default_factory=list)
+
+
+def fit_bc(X: np.ndarray, y: np.ndarray, config: BCConfig | None = None, init: BCPolicy | None = None,
+           finetune: bool = False) -> tuple[BCPolicy, FitInfo]:
+    """Train (or, from ``init``, fine-tune) a BC policy with early stopping on a validation split.
+
+    A fine-tuned model keeps ``init``'s normalisation; otherwise mean/std come from ``X``'s training part.
+    """
+    import torch
+    import torch.nn.functional as F
+
+    cfg = config or BCConfig()
+    if len(y) < 10:
+        raise ValueError(f"BC needs at least 10 samples, got {len(y)}.")
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    perm = rng.permutation(len(y))
+    n_val = max(1, int(round(cfg.val_frac * len(y))))
+    val, tr = perm[:n_val], perm[n_val:]
+    if init is not None:
+        mean, std = init.mean, init.std
+        net = init.to_torch()
+    else:
+        mean, std = norm_stats(X[tr])
+        net = _make_net(X.shape[1], cfg.hidden)
+    Xn = torch.from_numpy((X - mean) / std)
+    yt = torch.from_numpy(y.astype(np.int64))
+    Xtr, ytr, Xva, yva = Xn[tr], yt[tr], Xn[val], yt[val]
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.finetune_lr if finetune else cfg.lr, fused=True)
+    max_epochs = cfg.finetune_max_epochs if finetune else cfg.max_epochs
+
+    def val_stats() -> tuple[float, float]:
+        with torch.no_grad():
+            out = net(Xva)
+            return float(F.cross_entropy(out, yva)), float((out.argmax(1) == yva).float().mean())
+
+    best_loss, best_acc = val_stats()
+    best_state = {k: v.clone() for k, v in net.state_dict().items()}
+    best_epoch, bad, history, epoch = 0, 0, [best_loss], 0
+    gen = torch.Generator().manual_seed(cfg.seed)
+    for epoch in range(1, max_epochs + 1):
+        order = torch.randperm(len(ytr), generator=gen)
+        xe, ye = Xtr[order], ytr[order]
+        for s in range(0, len(order), cfg.batch_size):
+            loss = F.cross_entropy(net(xe[s : s + cfg.batch_size]), ye[s : s + cfg.batch_size])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+        vl, va = val_stats()
+        history.append(vl)
+        if vl < best_loss - 1e-5:
+            best_loss, best_acc, best_epoch, bad = vl, va, epoch, 0
+            best_state = {k: v.clone() for k, v in net.state_dict().items()}
+        else:
+            bad += 1
+            if bad >= cfg.patience:
+                break
+    net.load_state_dict(best_state)
+    policy = BCPolicy.from_torch(net, mean, std, asdict(cfg))
+    info = FitInfo(epoch, best_epoch, best_loss, best_acc, len(tr), n_val, time.perf_counter() - t0, history)
+    return policy, info
+
+
+# ---- metrics ----------------------------------------------------------------------------------
+
+def action_metrics(policy: BCPolicy, X: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """Accuracy (argmax) and mean negative log-likelihood of actions ``y`` under ``policy``."""
+    if len(y) == 0:
+        return {"accuracy": float("nan"), "nll": float("nan"), "n": 0}
+    p = policy.probs(X)
+    nll = -np.log(np.clip(p[np.arange(len(y)), y], 1e-12, None))
+    return {"accuracy": float((p.argmax(1) == y).mean()), "nll": float(nll.mean()), "n": int(len(y))}
+
+
+def majority_metrics(y_train: np.ndarray, y: np.ndarray) -> dict[str, float]:
+    """The majority-action predictor: accuracy of always predicting the commonest training action,
+    NLL of predicting the training action frequencies (add-one smoothed)."""
+    counts = np.bincount(y_train, minlength=N_ACTIONS).astype(np.float64) + 1.0
+    freq = counts / counts.sum()
+    if len(y) == 0:
+        return {"accuracy": float("nan"), "nll": float("nan"), "majority_action": int(freq.argmax())}
+    return {"accuracy": float((y == freq.argmax()).mean()), "nll": float(-np.log(freq[y]).mean()),
+            "majority_action": int(freq.argmax())}
+
+
+def heldout_report(policy: BCPolicy, train_trials, test_trials, stay_policy: str) -> dict:
+    """Held-out accuracy/NLL of ``policy`` on ``test_trials`` (all steps and non-STAY steps) vs majority."""
+    _, y_tr = bc_dataset(train_trials, stay_policy)
+    X_all, y_all = bc_dataset(test_trials, "keep")
+    X_mov, y_mov = bc_dataset(test_trials, "drop")
+    return {"heldout_trials": [t.trial_id for t in test_trials],
+            "all_steps": action_metrics(policy, X_all, y_all),
+            "all_steps_majority": majority_metrics(y_tr, y_all),
+            "non_stay_steps": action_metrics(policy, X_mov, y_mov),
+            "non_stay_steps_majority": majority_metrics(y_tr, y_mov)}
+
+
+# ---- the library ------------------------------------------------------------------------------
+
+def _strategy_assignments(layout: str, protocol: str) -> dict[str, int] | None:
+    try:
+        from mesh.strategy import load_assignments  # type: ignore[attr-defined]
+    except ImportError:
+        return None
+    try:
+        return load_assignments(layout, protocol)
+    except Exception:  # noqa: BLE001 - no assignment file yet: skip bc_<k>
+        return None
+
+
+def bcbc_soups(policy: BCPolicy, partner: BCPolicy | None, layout: str, games: int, seed: int) -> dict:
+    """Soups per 400 steps of ``policy`` with ``partner`` (itself by default), both player orders."""
+    from mesh.agents.bc_agent import BCAgent
+    from mesh.evaluate.harness import play
+
+    partner = partner or policy
+    out = {}
+    for idx in (0, 1):
+        res = play(BCAgent(policy, seed=seed), BCAgent(partner, seed=seed + 1), layout, games, seed, idx)
+        out[f"agent_index_{idx}"] = {"soups_mean": float(res.soups.mean()), "soups_sd": float(res.soups.std(ddof=1))}
+    out["soups_mean"] = float(np.mean([v["soups_mean"] for v in out.values()]))
+    return out
+
+
+def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | None = None,
+                    assignments: dict[str, int] | None = None, out_root: Path | None = None,
+                    command: str | None = None, names: tuple[str, ...] | None = None,
+                    log=print) -> dict[str, dict]:
+    """Train, save and describe a layout's BC models; returns {name: metrics}.
+
+    Saves ``bc_all``, ``h_proxy`` and (when strategy assignments exist, from ``assignments`` or
+    :func:`mesh.strategy.load_assignments`) ``bc_<k>`` into the protocol's artefact folder, each
+    with a manifest. ``names`` restricts which are trained (e.g. ``("bc_all",)``).
+    """
+    from mesh.data import load_trials
+
+    cfg = config or BCConfig()
+    artifacts.check_protocol(protocol)
+    trials = load_trials(layouts=[layout])
+    train = [t for t in trials if t.split == "train"]
+    test = [t for t in trials if t.split == "test"]
+    pool = train if protocol == "train" else trials
+    folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
+    cmd = command or f"python -m mesh.learn.bc --layout {layout} --protocol {protocol}"
+    results: dict[str, dict] = {}
+
+    def finish(name: str, policy: BCPolicy, info: FitInfo, teams, heldout: dict | None) -> None:
+        metrics = {"fit": {k: v for k, v in asdict(info).items() if k != "history"},
+                   "train_teams": [t.trial_id for t in teams]}
+        if heldout is not None:
+            metrics["heldout"] = heldout
+        if cfg.eval_games > 0:
+            metrics["bc_bc_soups"] = bcbc_soups(policy, None, layout, cfg.eval_games, cfg.seed)
+        policy.save(folder / f"{name}.pt")
+        artifacts.write_manifest(folder / f"{name}.json", cmd, cfg.seed, metrics, asdict(cfg),
+                                 kind="bc", layout=layout, protocol=protocol, name=name)
+        results[name] = metrics
+        soups = metrics.get("bc_bc_soups", {}).get("soups_mean", float("nan"))
+        part = "non_stay_steps" if cfg.stay_policy == "drop" else "all_steps"
+        acc = (heldout or {}).get(part, {}).get("accuracy", float("nan"))
+        log(f"{layout}/{protocol}/{name}: {info.epochs} epochs, {info.seconds:.1f}s, val loss {info.val_loss:.3f}, "
+            f"held-out acc ({part}) {acc:.3f}, BC+BC soups {soups:.2f}")
+
+    want = set(names) if names else None
+    base = None
+    if want is None or "bc_all" in want or any(n.startswith("bc_") and n != "bc_all" for n in want):
+        base, info = fit_bc(*bc_dataset(pool, cfg.stay_policy), cfg)
+        if want is None or "bc_all" in want:
+            finish("bc_all", base, info, pool, heldout_report(base, pool, test, cfg.stay_policy) if protocol == "train"
+                   else None)
+    if want is None or "h_proxy" in want:
+        hp, info = fit_bc(*bc_dataset(test, cfg.stay_policy), cfg)
+        finish("h_proxy", hp, info, test, heldout_report(hp, test, train, cfg.stay_policy))
+    assign = assignments if assignments is not None else _strategy_assignments(layout, protocol)
+    if assign and base is not None:
+        by_id = {t.trial_id: t for t in pool}
+        for k in sorted(set(assign.values())):
+            name = f"bc_{k}"
+            if want is not None and name not in want:
+                continue
+            teams = [by_id[tid] for tid, s in sorted(assign.items()) if s == k and tid in by_id]
+            if not teams:
+                continue
+            pol, info = fit_bc(*bc_dataset(teams, cfg.stay_policy), cfg, init=base, finetune=True)
+            finish(name, pol, info, teams, None)
+    return results
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mesh.learn.bc", description="Train a layout's BC models.")
+    ap.add_argument("--layout", action="append", required=True)
+    ap.add_argument("--protocol", default="train", choices=artifacts.PROTOCOLS)
+    ap.add_argument("--stay-policy", default=BCConfig.stay_policy, choices=STAY_POLICIES)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--games", type=int, default=BCConfig.eval_games)
+    ap.add_argument("--name", action="append", help="only these models (bc_all, h_proxy, bc_<k>)")
+    ap.add_argument("--out", type=Path, default=None, help="library root (default: the package's)")
+    a = ap.parse_args(argv)
+    cfg = BCConfig(stay_policy=a.stay_policy, seed=a.seed, eval_games=a.games)
+    argv_s = " ".join(sys.argv[1:]) if argv is None else " ".join(argv)
+    for lay in a.layout:
+        train_bc_models(lay, a.protocol, cfg, out_root=a.out, names=tuple(a.name) if a.name else None,
+                        command=f"python -m mesh.learn.bc {argv_s}".strip())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
