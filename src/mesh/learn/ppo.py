@@ -254,17 +254,28 @@ def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
     """The actor of a trained SB3 model as plain tensors: hidden Linear layers then the action head."""
     pol = model.policy
     lins = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")] + [pol.action_net]
-    return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation,
+    from mesh.env.layout import load_layout
+    from mesh.learn.vecenv import observation_scale
+
+    scale = torch_tensor(observation_scale(load_layout(layout)))
+    return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation, "obs_scale": scale,
             "weights": [lin.weight.detach().cpu().clone() for lin in lins],
             "biases": [lin.bias.detach().cpu().clone() for lin in lins],
             "config": json.dumps(config.to_dict())}
+
+
+def torch_tensor(x: np.ndarray):
+    import torch
+
+    return torch.from_numpy(np.ascontiguousarray(x))
 
 
 class PPOPolicy:
     """An exported PPO actor for inference in NumPy: ``probs(obs (N, 96)) -> (N, 6)``."""
 
     def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], activation: str = "relu",
-                 config: dict | None = None):
+                 config: dict | None = None, obs_scale: np.ndarray | None = None):
+        self.obs_scale = None if obs_scale is None else np.asarray(obs_scale, np.float32)
         self.weights = [np.ascontiguousarray(np.asarray(w, np.float32).T) for w in weights]
         self.biases = [np.asarray(b, np.float32) for b in biases]
         self.activation = activation
@@ -276,10 +287,14 @@ class PPOPolicy:
             raise MeshError("the file is not a MESH PPO policy.")
         w = [np.asarray(t) for t in p["weights"]]
         b = [np.asarray(t) for t in p["biases"]]
-        return cls(w, b, p.get("activation", "relu"), json.loads(p.get("config", "{}")))
+        scale = p.get("obs_scale")
+        return cls(w, b, p.get("activation", "relu"), json.loads(p.get("config", "{}")),
+                   None if scale is None else np.asarray(scale))
 
     def logits(self, obs: np.ndarray) -> np.ndarray:
         h = np.asarray(obs, np.float32)
+        if self.obs_scale is not None:
+            h = h * self.obs_scale
         last = len(self.weights) - 1
         for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             h = h @ w + b

@@ -4,7 +4,8 @@ Every :meth:`step_wait` makes one :meth:`Engine.step` call for all N games, one 
 and one batched partner inference. All games start together and last ``horizon`` steps, so they
 also end (and auto-reset) together; at each reset every game draws which chef the learner plays,
 so one policy learns both positions. Episodes are marked done at the horizon (no bootstrap, as in
-Carroll et al.). Finished episodes' soups and returns are kept in :attr:`episode_log`.
+Carroll et al.). The learner's features are scaled into [-1, 1] (:func:`observation_scale`).
+Finished episodes' soups and returns are kept in :attr:`episode_log`.
 """
 
 from __future__ import annotations
@@ -40,8 +41,11 @@ class OvercookedVecEnv(VecEnv):
         self.rules = rules
         self.rng = np.random.default_rng(seed)
         self.env_steps = int(env_steps)  # total env steps so far (drives the shaping schedule)
+        self.obs_scale = observation_scale(self.layout)
         low, high = feature_bounds(self.layout)
-        obs_space = spaces.Box(low=low, high=high, shape=(N_FEATURES,), dtype=np.float32)
+        obs_space = spaces.Box(low=low * self.obs_scale, high=high * self.obs_scale, shape=(N_FEATURES,),
+                               dtype=np.float32)
+        self.render_mode = None
         super().__init__(n_envs, obs_space, spaces.Discrete(N_ACTIONS))
         self._rows = np.arange(n_envs)
         self._obs = np.empty((n_envs, 2, N_FEATURES), np.float32)
@@ -64,7 +68,7 @@ class OvercookedVecEnv(VecEnv):
 
     def _observe(self) -> np.ndarray:
         featurize(self.layout, self.state, out=self._obs, rules=self.rules)
-        return self._obs[self._rows, self.learner]
+        return self._obs[self._rows, self.learner] * self.obs_scale
 
     def reset(self) -> np.ndarray:
         self._start_episodes()
@@ -127,8 +131,14 @@ class OvercookedVecEnv(VecEnv):
         return [seed] * self.num_envs
 
 
+def observation_scale(layout: Layout) -> np.ndarray:
+    """Per-feature factors putting every one of the 96 features into [-1, 1] on ``layout``."""
+    low, high = feature_bounds(layout)
+    return (1.0 / np.maximum(np.maximum(np.abs(low), np.abs(high)), 1.0)).astype(np.float32)
+
+
 def _masked_mean(x: np.ndarray, mask: np.ndarray) -> float:
     return float(x[mask].mean()) if mask.any() else float("nan")
 
 
-__all__ = ["OvercookedVecEnv", "HORIZON"]
+__all__ = ["OvercookedVecEnv", "HORIZON", "observation_scale"]

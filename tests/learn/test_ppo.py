@@ -1,0 +1,192 @@
+"""PPO with a fixed partner: the batched VecEnv, rewards, a tiny run that learns, resume, the agent."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mesh.agents import make_agent
+from mesh.agents.base import Agent
+from mesh.env.events import EV_POT_ONION
+from mesh.env.layout import load_layout
+from mesh.errors import MeshError
+from mesh.learn.ppo import PPOConfig, PPOPolicy, read_curve, train_ppo
+from mesh.learn.shaping import RewardConfig, TrainingReward, event_features, scale_theta
+from mesh.learn.vecenv import OvercookedVecEnv
+
+LAYOUT = "cramped_room"
+
+
+class CountingStay(Agent):
+    """Stays; records the batch sizes and indices it was asked for."""
+
+    def __init__(self):
+        super().__init__(0)
+        self.calls: list[int] = []
+        self.resets: list[np.ndarray] = []
+
+    def reset(self, layout, index, n=None):
+        super().reset(layout, index, n)
+        self.resets.append(self.index.copy())
+
+    def act(self, state, obs):
+        self.calls.append(state.n)
+        return np.full(state.n, 4, np.int64)
+
+
+def _env(partner, n=16, horizon=400, **reward):
+    return OvercookedVecEnv(LAYOUT, partner, TrainingReward(RewardConfig(**reward)), n_envs=n, horizon=horizon,
+                            seed=3)
+
+
+def test_vecenv_autoreset_learner_index_and_batched_partner():
+    partner = CountingStay()
+    env = _env(partner, n=32)
+    obs = env.reset()
+    assert obs.shape == (32, 96) and obs.dtype == np.float32
+    assert np.abs(obs).max() <= 1.0
+    seen = []
+    captured = []
+    step = env.engine.step
+
+    def spy(state, joint, **kw):
+        captured.append(joint.copy())
+        return step(state, joint, **kw)
+
+    env.engine.step = spy
+    for _episode in range(3):
+        learner = env.learner.copy()
+        seen.append(learner)
+        np.testing.assert_array_equal(partner.index, 1 - learner)
+        for t in range(400):
+            acts = np.full(32, 5 if t % 2 else 0)
+            obs, rew, done, infos = env.step(acts)
+            j = captured[-1]
+            rows = np.arange(32)
+            assert (j[rows, learner] == acts).all() and (j[rows, 1 - learner] == 4).all()
+            if t < 399:
+                assert not done.any()
+            else:
+                assert done.all() and "terminal_observation" in infos[0] and infos[0]["episode"]["l"] == 400
+        assert (env.state.t == 0).all()
+    assert all(n == 32 for n in partner.calls) and len(partner.calls) == 1200  # one batched call per step
+    both = np.concatenate(seen)
+    assert 0 < both.mean() < 1  # the learner plays both chefs
+    assert not all(np.array_equal(seen[0], s) for s in seen[1:])  # redrawn each episode
+    assert len(env.episode_log) == 3
+
+
+def test_reward_schedule_and_strategy_scaling():
+    r = TrainingReward(RewardConfig(shaping_horizon=1000))
+    assert r.factor(0) == 1.0 and r.factor(500) == 0.5 and r.factor(2000) == 0.0
+    w = scale_theta([0.5, -2.0, 0.1, 1.0, 0.0, 1.5])
+    assert np.abs(w).max() == pytest.approx(20.0) and w[1] == pytest.approx(-20.0)
+    with pytest.raises(MeshError):
+        scale_theta([0.0] * 6)
+    with pytest.raises(MeshError):
+        RewardConfig(kind="strategy", theta=[1.0, 2.0]).validate()
+    with pytest.raises(MeshError):
+        RewardConfig(kind="nope").validate()
+
+
+def test_strategy_reward_reads_event_features():
+    env = _env(make_agent("stay", None), n=4, kind="strategy", theta=[1, 0, 0, 0, 0, 0], shaping_horizon=0)
+    env.reset()
+    # walk the learner to an onion and into the pot by brute force: random actions until an onion lands
+    rng = np.random.default_rng(0)
+    got = []
+    for _ in range(2000):
+        obs, rew, done, _ = env.step(rng.integers(0, 6, 4))
+        got.append(rew)
+    got = np.concatenate(got)
+    assert set(np.unique(got)) <= {0.0, 20.0}  # only "onion into an empty pot" pays, scaled to one soup
+
+
+def test_event_features_shape():
+    from mesh.env.events import Events
+
+    ev = Events.empty(3)
+    ev.code[1, 0] = EV_POT_ONION
+    f = event_features(ev)
+    assert f.shape == (3, 2, 6) and f[1, 0, 1] == 1.0 and f.sum() == 1.0
+
+
+def _tiny_config(**kw) -> PPOConfig:
+    base = dict(total_steps=24_000, n_envs=16, n_steps=100, n_epochs=4, batch_size=400, learning_rate=3e-3,
+                lr_final=1e-3, clip_range=0.2, ent_coef=0.01, ent_coef_final=0.01, horizon=100,
+                checkpoint_every=1600, seed=0, reward=RewardConfig(shaping_horizon=1e9))
+    base.update(kw)
+    return PPOConfig(**base)
+
+
+def _onions_in_pot(payload, games=32) -> float:
+    from mesh.agents.ppo_agent import PPOAgent
+    from mesh.evaluate.harness import play
+
+    roll = play(PPOAgent(PPOPolicy.from_payload(payload), seed=1), make_agent("stay", None), LAYOUT, games, seed=0,
+                agent_index=0, horizon=100)
+    return float((roll.codes[:, :, 0] == EV_POT_ONION).sum() / games)
+
+
+def test_tiny_ppo_improves_over_untrained(tmp_path):
+    cfg = _tiny_config()
+    untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "u",
+                          tensorboard=False)
+    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "t", tensorboard=False)
+    curve = read_curve(tmp_path / "t" / "curve.csv")
+    assert len(curve) >= 10 and curve[-1]["env_steps"] == cfg.total_steps
+    assert np.mean([r["return_mean"] for r in curve[-3:]]) > np.mean([r["return_mean"] for r in curve[:3]]) + 1.0
+    assert _onions_in_pot(res.payload) > _onions_in_pot(untrained.payload) + 0.5
+
+
+def test_killed_run_resumes_from_checkpoint(tmp_path):
+    cfg = _tiny_config(total_steps=8000)
+
+    def interrupt(row):
+        if row["env_steps"] >= 4800:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, progress=interrupt, tensorboard=False)
+    assert (tmp_path / "checkpoint.zip").exists()
+    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, tensorboard=False)
+    assert res.metrics["resumed_from"] == 3200 and res.metrics["env_steps"] == 8000  # last checkpoint
+    steps = [r["env_steps"] for r in read_curve(tmp_path / "curve.csv")]
+    assert steps == sorted(set(steps)) and steps[-1] == 8000  # no duplicated rows after the resume
+    other = _tiny_config(total_steps=8000, seed=1)  # a different config starts afresh
+    assert train_ppo(LAYOUT, make_agent("stay", None), other, tmp_path, tensorboard=False).metrics["resumed_from"] == 0
+
+
+def test_config_validation():
+    with pytest.raises(MeshError):
+        _tiny_config(n_envs=0).validate()
+    with pytest.raises(MeshError):
+        _tiny_config(batch_size=10**7).validate()
+    with pytest.raises(MeshError):
+        _tiny_config(activation="gelu").validate()
+    cfg = _tiny_config()
+    assert PPOConfig.from_dict(cfg.to_dict()).to_dict() == cfg.to_dict()
+
+
+def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
+    import mesh.agents.ppo_agent  # noqa: F401  (registers the names)
+    from mesh.learn import artifacts
+    from mesh.learn.ppo import export_policy
+
+    monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path))
+    res = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "w", tensorboard=False)
+    folder = artifacts.artifact_dir("train", LAYOUT)
+    artifacts.save_model(folder / "baseline.pt", res.payload)
+    artifacts.save_model(folder / "strategy_1.pt", res.payload)
+    lay = load_layout(LAYOUT)
+    a = make_agent("baseline", lay, seed=0, protocol="train")
+    s = make_agent("strategy:1", lay, seed=0, protocol="train")
+    obs = np.random.default_rng(0).normal(size=(5, 2, 96)).astype(np.float32)
+    a.reset(lay, np.zeros(5, np.int64))
+    s.reset(lay, np.zeros(5, np.int64))
+    np.testing.assert_allclose(a.action_probs(None, obs), s.action_probs(None, obs))
+    np.testing.assert_allclose(a.action_probs(None, obs).sum(axis=1), 1.0)
+    assert a.act(None, obs).shape == (5,)
+    with pytest.raises(MeshError, match="mesh train"):
+        make_agent("strategy:7", lay, protocol="train")
+    assert export_policy is not None
