@@ -10,6 +10,9 @@ Two encodings (documented feature by feature in docs/observations.md):
 
 Written by hand in numba: the "closest object" features need path costs to moving objects every
 step, which we read from per-layout tables (``Layout.interact_cost``) instead of running a planner.
+Both kernels write every output value once per call (no zeroing pass): each chef's 46 own
+features go straight into its row and its partner's, and the lossless grids start from a
+per-layout terrain template, chef 1's being chef 0's with the own/partner channels exchanged.
 """
 
 from __future__ import annotations
@@ -64,31 +67,46 @@ def feature_names() -> list[str]:
 
 
 class FeatureTables:
-    """Static per-layout tables for :func:`featurize` (built once per layout and cached)."""
+    """Static per-layout tables for :func:`featurize` (built once per layout and cached).
+
+    "Closest" searches compare one int64 key per candidate, ``cost << 16 | cell``: its minimum is
+    the lowest cost, ties broken by the lowest cell index. ``counter_key[pose, k]`` holds the keys
+    of the counters, contiguous per pose; ``static_key[pose, cat]`` the best fixed tile (dispenser,
+    serving window) of each category, ``_NO_KEY`` where the layout has none.
+    """
 
     def __init__(self, layout: Layout):
         self.layout = layout
         n_poses = layout.n_cells * 4
-        cost = layout.interact_cost
-        self.cost = cost.astype(np.int32)
-        self.static_cell = np.full((n_poses, 6), -1, np.int32)
-        self.static_cost = np.full((n_poses, 6), _BIG, np.int32)
+        cost = layout.interact_cost.astype(np.int64)
+        if layout.n_cells >= 1 << 16 or cost.max() >= 1 << 40:
+            raise ValueError(f"layout '{layout.name}' is too large for the feature tables.")
+        self.counters = layout.counter_cells
+        self.counter_key = np.ascontiguousarray((cost[:, self.counters] << 16) | self.counters[None, :])
+        self.static_key = np.full((n_poses, 6), _NO_KEY, np.int64)
         statics = {CAT_ONION: ONION_DISP, CAT_TOMATO: TOMATO_DISP, CAT_DISH: DISH_DISP, CAT_SERVE: SERVE}
         for cat, code in statics.items():
             cells = layout.cells_of(code)
             if len(cells) == 0:
                 continue
-            sub = cost[:, cells]
-            best = np.argmin(sub, axis=1)  # first minimum = lowest cell index (cells are sorted)
-            self.static_cell[:, cat] = cells[best]
-            self.static_cost[:, cat] = sub[np.arange(n_poses), best]
-        self.counters = layout.counter_cells
+            self.static_key[:, cat] = ((cost[:, cells] << 16) | cells[None, :]).min(axis=1)
         self.pot_order = layout.pot_order
-        self.terrain = layout.terrain
-        self.facing = layout.facing
         self.width = layout.width
+        self.cell_x = (np.arange(layout.n_cells) % layout.width).astype(np.int32)
+        self.cell_y = (np.arange(layout.n_cells) // layout.width).astype(np.int32)
+        # Per pose: the 4 orientation one-hot values, then the 4 wall flags of its cell.
+        pose_static = np.zeros((n_poses, 8), np.float32)
+        for pose in range(n_poses):
+            c = pose // 4
+            pose_static[pose, pose % 4] = 1.0
+            for d in range(4):
+                nb = layout.facing[c * 4 + d]
+                if nb < 0 or layout.terrain[nb] != FLOOR:
+                    pose_static[pose, 4 + d] = 1.0
+        self.pose_static = pose_static
 
 
+_NO_KEY = np.int64(np.iinfo(np.int64).max)
 _TABLES: dict[int, FeatureTables] = {}
 
 
@@ -101,127 +119,112 @@ def tables_for(layout: Layout) -> FeatureTables:
     return tab
 
 
-@njit(cache=True)
-def _player_features(out, base, g, i, pos, ori, held, held_soup, obj, soup, cost, static_cell, static_cost,
-                     counters, pot_order, terrain, facing, width, cook_time, rules, best_cell, best_cost):
-    c0 = pos[g, i]
-    pose = c0 * 4 + ori[g, i]
-    px = c0 % width
-    py = c0 // width
-    out[base + ori[g, i]] = 1.0
-    h = held[g, i]
-    # held one-hot in the order onion, soup, dish, tomato
-    if h == 1:
-        out[base + 4] = 1.0
-    elif h == 4:
-        out[base + 5] = 1.0
-    elif h == 3:
-        out[base + 6] = 1.0
-    elif h == 2:
-        out[base + 7] = 1.0
-    for k in range(6):
-        best_cell[k] = static_cell[pose, k]
-        best_cost[k] = static_cost[pose, k]
-    for k in range(counters.shape[0]):
-        c = counters[k]
-        o = obj[g, c]
-        if o == 0:
-            cat = 5
-        elif o == 1:
-            cat = 0
-        elif o == 2:
-            cat = 1
-        elif o == 3:
-            cat = 2
-        else:
-            cat = 3
-        cc = cost[pose, c]
-        if cc < best_cost[cat] or (cc == best_cost[cat] and c < best_cell[cat]):
-            best_cost[cat] = cc
-            best_cell[cat] = c
-    # onion, tomato, dish, soup(+2), serving, empty counter
-    held_cat = -1
-    if h == 1:
-        held_cat = 0
-    elif h == 2:
-        held_cat = 1
-    elif h == 3:
-        held_cat = 2
-    elif h == 4:
-        held_cat = 3
-    slot = base + 8
-    for cat in range(6):
-        bc = best_cell[cat]
-        if cat != held_cat and bc >= 0:
-            out[slot] = (bc % width) - px
-            out[slot + 1] = (bc // width) - py
-        slot += 2
-        if cat == 3:
-            if h == 4:
-                out[slot] = held_soup[g, i, 0]
-                out[slot + 1] = held_soup[g, i, 1]
-            elif bc >= 0:
-                out[slot] = soup[g, bc, 0]
-                out[slot + 1] = soup[g, bc, 1]
-            slot += 2
-    # two closest pots (slot = base + 22)
-    for k in range(2):
-        pc = pot_order[pose, k]
-        if pc >= 0:
-            out[slot] = 1.0
-            if obj[g, pc] != 4:
-                out[slot + 1] = 1.0
-            else:
-                n_on = soup[g, pc, 0]
-                n_tom = soup[g, pc, 1]
-                tick = soup[g, pc, 2]
-                ct = cook_time[n_on, n_tom]
-                if n_on + n_tom == 3:
-                    out[slot + 2] = 1.0
-                ready = tick >= ct and tick >= 0 and (rules == 1 or n_on + n_tom == 3)
-                if tick >= 0 and not ready:
-                    out[slot + 3] = 1.0
-                    out[slot + 7] = ct - tick
-                if ready:
-                    out[slot + 4] = 1.0
-                out[slot + 5] = n_on
-                out[slot + 6] = n_tom
-            out[slot + 8] = (pc % width) - px
-            out[slot + 9] = (pc // width) - py
-        slot += 10
-    # walls (slot = base + 42)
-    for d in range(4):
-        nb = facing[c0 * 4 + d]
-        if nb < 0 or terrain[nb] != 0:
-            out[slot + d] = 1.0
+# Category of a counter's object (nothing, onion, tomato, dish, soup) and of a held object.
+_OBJ_CAT = np.array([CAT_EMPTY_COUNTER, CAT_ONION, CAT_TOMATO, CAT_DISH, CAT_SOUP], np.int64)
+_HELD_CAT = np.array([-1, CAT_ONION, CAT_TOMATO, CAT_DISH, CAT_SOUP], np.int64)
+# Slot (within the 4 held features: onion, soup, dish, tomato) of each held object code.
+_HELD_SLOT = np.array([-1, 0, 3, 2, 1], np.int64)
+
+
+@njit(cache=True, inline="always")
+def _put(out, g, i, k, v):
+    """Write chef i's own feature k into its row and into its partner's row (after 46 own ones)."""
+    out[g, i, k] = v
+    out[g, 1 - i, 46 + k] = v
 
 
 @njit(cache=True)
-def featurize_kernel(out, pos, ori, held, held_soup, obj, soup, cost, static_cell, static_cost, counters,
-                     pot_order, terrain, facing, width, cook_time, rules):
+def featurize_kernel(out, pos, ori, held, held_soup, obj, soup, counter_key, static_key, counters,
+                     pot_order, pose_static, cell_x, cell_y, cook_time, rules, obj_cat, held_cat_of,
+                     held_slot):
+    """Fill out[g, i] (96 float32) for every game g and chef i; every slot is written."""
     n = pos.shape[0]
-    npf = 46
-    own = np.zeros((2, npf), np.float32)
-    best_cell = np.empty(6, np.int32)
-    best_cost = np.empty(6, np.int32)
+    nk = counters.shape[0]
+    cat = np.empty(max(nk, 1), np.int64)
+    best = np.empty(6, np.int64)
+    no_key = np.iinfo(np.int64).max
     for g in range(n):
-        own[:] = 0.0
+        for k in range(nk):
+            cat[k] = obj_cat[obj[g, counters[k]]]
         for i in range(2):
-            _player_features(own[i], 0, g, i, pos, ori, held, held_soup, obj, soup, cost, static_cell,
-                             static_cost, counters, pot_order, terrain, facing, width, cook_time, rules,
-                             best_cell, best_cost)
+            c0 = pos[g, i]
+            pose = c0 * 4 + ori[g, i]
+            px = cell_x[c0]
+            py = cell_y[c0]
+            h = held[g, i]
+            for k in range(4):
+                _put(out, g, i, k, pose_static[pose, k])
+                _put(out, g, i, 42 + k, pose_static[pose, 4 + k])
+                _put(out, g, i, 4 + k, 0.0)
+            if h > 0:
+                _put(out, g, i, 4 + held_slot[h], 1.0)
+            for k in range(6):
+                best[k] = static_key[pose, k]
+            for k in range(nk):
+                key = counter_key[pose, k]
+                ck = cat[k]
+                if key < best[ck]:
+                    best[ck] = key
+            hc = held_cat_of[h]
+            # onion, tomato, dish, soup (+ its 2 counts), serving, empty counter: slots 8..21
+            slot = 8
+            for ct in range(6):
+                bk = best[ct]
+                if ct != hc and bk != no_key:
+                    bc = bk & 0xFFFF
+                    _put(out, g, i, slot, cell_x[bc] - px)
+                    _put(out, g, i, slot + 1, cell_y[bc] - py)
+                else:
+                    _put(out, g, i, slot, 0.0)
+                    _put(out, g, i, slot + 1, 0.0)
+                slot += 2
+                if ct == 3:
+                    if h == 4:
+                        _put(out, g, i, slot, held_soup[g, i, 0])
+                        _put(out, g, i, slot + 1, held_soup[g, i, 1])
+                    elif bk != no_key:
+                        bc = bk & 0xFFFF
+                        _put(out, g, i, slot, soup[g, bc, 0])
+                        _put(out, g, i, slot + 1, soup[g, bc, 1])
+                    else:
+                        _put(out, g, i, slot, 0.0)
+                        _put(out, g, i, slot + 1, 0.0)
+                    slot += 2
+            # the two closest pots: slots 22..41
+            for k in range(2):
+                base = 22 + 10 * k
+                pc = pot_order[pose, k]
+                for m in range(10):
+                    _put(out, g, i, base + m, 0.0)
+                if pc < 0:
+                    continue
+                _put(out, g, i, base, 1.0)
+                if obj[g, pc] != 4:
+                    _put(out, g, i, base + 1, 1.0)
+                else:
+                    n_on = soup[g, pc, 0]
+                    n_tom = soup[g, pc, 1]
+                    tick = soup[g, pc, 2]
+                    ctime = cook_time[n_on, n_tom]
+                    if n_on + n_tom == 3:
+                        _put(out, g, i, base + 2, 1.0)
+                    ready = tick >= ctime and tick >= 0 and (rules == 1 or n_on + n_tom == 3)
+                    if tick >= 0 and not ready:
+                        _put(out, g, i, base + 3, 1.0)
+                        _put(out, g, i, base + 7, ctime - tick)
+                    if ready:
+                        _put(out, g, i, base + 4, 1.0)
+                    _put(out, g, i, base + 5, n_on)
+                    _put(out, g, i, base + 6, n_tom)
+                _put(out, g, i, base + 8, cell_x[pc] - px)
+                _put(out, g, i, base + 9, cell_y[pc] - py)
         for i in range(2):
-            row = out[g, i]
-            j = 1 - i
-            for k in range(npf):
-                row[k] = own[i, k]
-                row[npf + k] = own[j, k]
             ci = pos[g, i]
-            cj = pos[g, j]
-            row[2 * npf] = (cj % width) - (ci % width)
-            row[2 * npf + 1] = (cj // width) - (ci // width)
-            row[2 * npf + 2] = ci % width
-            row[2 * npf + 3] = ci // width
+            cj = pos[g, 1 - i]
+            out[g, i, 92] = cell_x[cj] - cell_x[ci]
+            out[g, i, 93] = cell_y[cj] - cell_y[ci]
+            out[g, i, 94] = cell_x[ci]
+            out[g, i, 95] = cell_y[ci]
 
 
 def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, rules: str = "2019") -> np.ndarray:
@@ -229,9 +232,9 @@ def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, r
     tab = tables_for(layout)
     if out is None:
         out = np.empty((state.n, 2, N_FEATURES), np.float32)
-    featurize_kernel(out, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup, tab.cost,
-                     tab.static_cell, tab.static_cost, tab.counters, tab.pot_order, tab.terrain, tab.facing,
-                     tab.width, layout.cook_time, 0 if rules == "2019" else 1)
+    featurize_kernel(out, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup,
+                     tab.counter_key, tab.static_key, tab.counters, tab.pot_order, tab.pose_static, tab.cell_x,
+                     tab.cell_y, layout.cook_time, 0 if rules == "2019" else 1, _OBJ_CAT, _HELD_CAT, _HELD_SLOT)
     return out
 
 
@@ -248,74 +251,119 @@ LOSSLESS_CHANNELS = (
 assert len(LOSSLESS_CHANNELS) == N_LOSSLESS_CHANNELS
 
 
+_TERRAIN_CHANNEL = {POT: 10, COUNTER: 11, ONION_DISP: 12, TOMATO_DISP: 13, DISH_DISP: 14, SERVE: 15}
+
+
+class LosslessTables:
+    """Static per-layout tables for :func:`lossless`: the terrain channels as a ready grid."""
+
+    def __init__(self, layout: Layout):
+        self.layout = layout
+        grid = np.zeros((layout.n_cells, N_LOSSLESS_CHANNELS), np.float32)
+        for c, code in enumerate(layout.terrain):
+            ch = _TERRAIN_CHANNEL.get(int(code))
+            if ch is not None:
+                grid[c, ch] = 1.0
+        self.template = grid.ravel()  # flat (y, x, channel) order, as the output
+
+
+_LOSSLESS_TABLES: dict[int, LosslessTables] = {}
+
+
+def lossless_tables_for(layout: Layout) -> LosslessTables:
+    key = id(layout)
+    tab = _LOSSLESS_TABLES.get(key)
+    if tab is None or tab.layout is not layout:
+        tab = LosslessTables(layout)
+        _LOSSLESS_TABLES[key] = tab
+    return tab
+
+
+@njit(cache=True, inline="always")
+def _lossless_players(grid, g, i, pos, ori, held, held_soup):
+    """Chef i's view of both chefs on its flat grid: location, facing, then what each one holds."""
+    for k in range(2):
+        p = i if k == 0 else 1 - i
+        b = pos[g, p] * 26
+        grid[b + k] = 1
+        grid[b + 2 + 4 * k + ori[g, p]] = 1
+        h = held[g, p]
+        if h == 4:
+            grid[b + 18] = held_soup[g, p, 0]
+            grid[b + 19] = held_soup[g, p, 1]
+            grid[b + 21] = 1
+        elif h == 3:
+            grid[b + 22] = 1
+        elif h == 1:
+            grid[b + 23] = 1
+        elif h == 2:
+            grid[b + 24] = 1
+
+
 @njit(cache=True)
-def lossless_kernel(out, pos, ori, held, held_soup, obj, soup, t, terrain, width, cook_time, horizon, rules):
+def lossless_kernel(out, pos, ori, held, held_soup, obj, soup, t, terrain, template, cook_time, horizon, rules):
+    """Fill out[g, i] (flat H*W*26: cell-major, then channel) for every game and chef; all of it.
+
+    Chef 0's grid starts from the terrain template; chef 1's is a copy of it with the own/partner
+    channels (0..9) exchanged on the two chefs' cells, which is exact whenever the chefs stand on
+    different cells (else it is built from the shared part like chef 0's).
+    """
     n = pos.shape[0]
     n_cells = terrain.shape[0]
+    size = template.shape[0]
     for g in range(n):
-        for i in range(2):
-            grid = out[g, i]
-            grid[:] = 0
+        grid = out[g, 0]
+        for k in range(size):
+            grid[k] = template[k]
+        for c in range(n_cells):
+            o = obj[g, c]
+            if o == 0:
+                continue
+            b = c * 26
+            if o == 4:
+                n_on = soup[g, c, 0]
+                n_tom = soup[g, c, 1]
+                tick = soup[g, c, 2]
+                ct = cook_time[n_on, n_tom]
+                if terrain[c] == 5 and tick < 0:
+                    grid[b + 16] = n_on
+                    grid[b + 17] = n_tom
+                else:
+                    grid[b + 18] = n_on
+                    grid[b + 19] = n_tom
+                    ready = tick >= ct and (rules == 1 or n_on + n_tom == 3)
+                    if ready:
+                        grid[b + 21] = 1
+                    elif tick >= 0:
+                        grid[b + 20] = ct - tick
+            elif o == 3:
+                grid[b + 22] = 1
+            elif o == 1:
+                grid[b + 23] = 1
+            elif o == 2:
+                grid[b + 24] = 1
+        if horizon > 0 and horizon - t[g] < 40:
             for c in range(n_cells):
-                x = c % width
-                y = c // width
-                tt = terrain[c]
-                if tt == 5:
-                    grid[y, x, 10] = 1
-                elif tt == 1:
-                    grid[y, x, 11] = 1
-                elif tt == 2:
-                    grid[y, x, 12] = 1
-                elif tt == 3:
-                    grid[y, x, 13] = 1
-                elif tt == 4:
-                    grid[y, x, 14] = 1
-                elif tt == 6:
-                    grid[y, x, 15] = 1
-                o = obj[g, c]
-                if o == 4:
-                    n_on = soup[g, c, 0]
-                    n_tom = soup[g, c, 1]
-                    tick = soup[g, c, 2]
-                    ct = cook_time[n_on, n_tom]
-                    if tt == 5 and tick < 0:
-                        grid[y, x, 16] = n_on
-                        grid[y, x, 17] = n_tom
-                    else:
-                        grid[y, x, 18] = n_on
-                        grid[y, x, 19] = n_tom
-                        ready = tick >= ct and (rules == 1 or n_on + n_tom == 3)
-                        if ready:
-                            grid[y, x, 21] = 1
-                        elif tick >= 0:
-                            grid[y, x, 20] = ct - tick
-                elif o == 3:
-                    grid[y, x, 22] = 1
-                elif o == 1:
-                    grid[y, x, 23] = 1
-                elif o == 2:
-                    grid[y, x, 24] = 1
-            for k in range(2):
-                p = i if k == 0 else 1 - i
-                c = pos[g, p]
-                x = c % width
-                y = c // width
-                grid[y, x, k] = 1
-                grid[y, x, 2 + 4 * k + ori[g, p]] = 1
-                h = held[g, p]
-                if h == 4:
-                    grid[y, x, 18] = held_soup[g, p, 0]
-                    grid[y, x, 19] = held_soup[g, p, 1]
-                    grid[y, x, 21] = 1
-                elif h == 3:
-                    grid[y, x, 22] = 1
-                elif h == 1:
-                    grid[y, x, 23] = 1
-                elif h == 2:
-                    grid[y, x, 24] = 1
-            if horizon > 0 and horizon - t[g] < 40:
-                for c in range(n_cells):
-                    grid[c // width, c % width, 25] = 1
+                grid[c * 26 + 25] = 1
+        other = out[g, 1]
+        c0 = pos[g, 0]
+        c1 = pos[g, 1]
+        if c0 == c1:
+            for k in range(size):
+                other[k] = grid[k]
+            _lossless_players(grid, g, 0, pos, ori, held, held_soup)
+            _lossless_players(other, g, 1, pos, ori, held, held_soup)
+            continue
+        _lossless_players(grid, g, 0, pos, ori, held, held_soup)
+        for k in range(size):
+            other[k] = grid[k]
+        for c in (c0, c1):
+            b = c * 26
+            other[b] = grid[b + 1]
+            other[b + 1] = grid[b]
+            for d in range(4):
+                other[b + 2 + d] = grid[b + 6 + d]
+                other[b + 6 + d] = grid[b + 2 + d]
 
 
 def lossless(layout: Layout, state: GameState, horizon: int = 400, out: np.ndarray | None = None,
@@ -324,10 +372,16 @@ def lossless(layout: Layout, state: GameState, horizon: int = 400, out: np.ndarr
 
     ``urgency`` is 1 everywhere in the last 40 steps before ``horizon`` (0 disables it).
     """
+    tab = lossless_tables_for(layout)
+    shape = (state.n, 2, layout.height, layout.width, N_LOSSLESS_CHANNELS)
     if out is None:
-        out = np.empty((state.n, 2, layout.height, layout.width, N_LOSSLESS_CHANNELS), np.float32)
-    lossless_kernel(out, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup, state.t,
-                    layout.terrain, layout.width, layout.cook_time, horizon, 0 if rules == "2019" else 1)
+        out = np.empty(shape, np.float32)
+    contiguous = out.flags.c_contiguous
+    flat = out.reshape(state.n, 2, -1) if contiguous else np.empty((state.n, 2, tab.template.shape[0]), out.dtype)
+    lossless_kernel(flat, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup, state.t,
+                    layout.terrain, tab.template, layout.cook_time, horizon, 0 if rules == "2019" else 1)
+    if not contiguous:
+        out[...] = flat.reshape(shape)
     return out
 
 
