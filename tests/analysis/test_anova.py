@@ -87,6 +87,16 @@ def test_violated_sphericity_reports_greenhouse_geisser_p():
     assert row["ddof2_GG"] == pytest.approx(156 * row["eps"])
 
 
+def test_too_few_subjects_for_mauchly_applies_the_correction():
+    cells = np.random.default_rng(1).normal(size=(3, 5, 2))  # 2 residual df < 4 contrasts
+    long = pd.DataFrame(
+        [(s, LAYOUTS[i], AGENTS[j], cells[s, i, j]) for s in range(3) for i in range(5) for j in range(2)],
+        columns=["participant", "layout", "agent", "y"],
+    )
+    row = rm_anova2(long, "y").set_index("Source").loc["layout"]
+    assert np.isnan(row["p_spher"]) and not row["sphericity"] and row["p"] == row["p_GG_corr"]
+
+
 def test_gg_correction_is_conservative_for_large_F():
     assert gg_corrected_p(5.0, 4, 156, 0.5) > stats.f.sf(5.0, 4, 156)
     assert gg_corrected_p(5.0, 4, 156, 1.0) == pytest.approx(stats.f.sf(5.0, 4, 156))

@@ -58,9 +58,14 @@ def test_outlier_rule_uses_sqrt_of_mean_key_presses():
 def test_participant_without_rounds_counts_as_incomplete_and_unknown_rounds_are_noted():
     t = _tables()
     participants = pd.concat(
-        [t["participants"], pd.DataFrame([{"participant": "ghost", "completed": True, "condition_order": ""}])]
+        [
+            t["participants"],
+            pd.DataFrame([{"participant": "ghost", "completed": True, "condition_order": ""}]),
+        ]
     )
     rounds = pd.concat([t["rounds"], t["rounds"].iloc[:2].assign(participant="stranger")])
     exc = apply_exclusions(participants, rounds)
     assert exc.counts["incomplete"] == 1 and "ghost" not in exc.included
-    assert "stranger" not in exc.included and any("absent from the participants table" in n for n in exc.notes)
+    assert "stranger" not in exc.included and any(
+        "absent from the participants table" in n for n in exc.notes
+    )

@@ -46,30 +46,41 @@ def test_cell_data_averages_repeated_rounds_and_ignores_nan_values():
     nan_row = rounds.iloc[[0]].assign(soups=np.nan)
     cd = cell_data(pd.concat([rounds, extra, nan_row]), "soups", LAYOUTS, AGENTS)
     r0 = rounds.iloc[0]
-    cell = cd.long[(cd.long.participant == r0.participant) & (cd.long.layout == r0.layout) & (cd.long.agent == r0.agent)]
+    cell = cd.long[
+        (cd.long.participant == r0.participant) & (cd.long.layout == r0.layout) & (cd.long.agent == r0.agent)
+    ]
     assert cell["soups"].item() == r0["soups"] + 2
 
 
 def test_measure_missing_for_everybody_raises_a_clear_error():
     rounds = make_study(10, None, seed=1)["rounds"].assign(functional_delay_s=np.nan)
-    with pytest.raises(AnalysisError, match="'functional_delay_s' has a complete set of .* for 0 participant"):
+    with pytest.raises(
+        AnalysisError, match="'functional_delay_s' has a complete set of .* for 0 participant"
+    ):
         cell_data(rounds, "functional_delay_s", LAYOUTS, AGENTS)
 
 
 def test_preference_chi_square_reproduces_the_papers_forced_coordination_value():
     # 125 participants, 86 vs 39 gives the paper's chi2 = 17.67
     prefs = pd.DataFrame(
-        {"participant": [f"p{i}" for i in range(125)], "layout": "forced_coordination",
-         "choice": ["mesh"] * 86 + ["baseline"] * 39}
+        {
+            "participant": [f"p{i}" for i in range(125)],
+            "layout": "forced_coordination",
+            "choice": ["mesh"] * 86 + ["baseline"] * 39,
+        }
     )
     row = preference_tests(prefs, ["forced_coordination", "cramped_room"], AGENTS).set_index("layout")
     assert row.loc["forced_coordination", "chi2"] == pytest.approx(17.672, abs=1e-3)
-    assert row.loc["forced_coordination", "p"] < 0.001 and row.loc["forced_coordination", "preferred"] == "mesh"
+    assert (
+        row.loc["forced_coordination", "p"] < 0.001 and row.loc["forced_coordination", "preferred"] == "mesh"
+    )
     assert row.loc["forced_coordination", "n_baseline"] == 39
     assert row.loc["cramped_room", "n"] == 0 and np.isnan(row.loc["cramped_room", "p"])
 
 
 def test_preference_counts_agents_with_no_votes_and_ignores_unknown_choices():
-    prefs = pd.DataFrame({"participant": list("abcd"), "layout": "x", "choice": ["mesh", "mesh", "mesh", "robot?"]})
+    prefs = pd.DataFrame(
+        {"participant": list("abcd"), "layout": "x", "choice": ["mesh", "mesh", "mesh", "robot?"]}
+    )
     row = preference_tests(prefs, ["x"], AGENTS).iloc[0]
     assert row["n"] == 3 and row["n_baseline"] == 0 and row["chi2"] == pytest.approx(3.0)

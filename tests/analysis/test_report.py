@@ -17,12 +17,27 @@ from mesh.analysis.report import analyze, analyze_db
 from mesh.analysis.synthetic import make_study
 from mesh.errors import MeshError
 
-MEASURES = ["soups", "human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s", "subjective_fluency"]
+MEASURES = [
+    "soups",
+    "human_idle_s",
+    "robot_idle_s",
+    "concurrent_s",
+    "functional_delay_s",
+    "subjective_fluency",
+]
 
 
 def test_report_files_exist_and_json_is_strict(demo_report):
     out, result = demo_report
-    for name in ("report.md", "anova.csv", "posthoc.csv", "preference.csv", "exclusions.csv", "descriptives.csv", "result.json"):
+    for name in (
+        "report.md",
+        "anova.csv",
+        "posthoc.csv",
+        "preference.csv",
+        "exclusions.csv",
+        "descriptives.csv",
+        "result.json",
+    ):
         assert (out / name).stat().st_size > 0, name
     for m in MEASURES + ["preference"]:
         assert (out / "figures" / f"{m}.png").read_bytes()[:4] == b"\x89PNG"
@@ -77,7 +92,9 @@ def test_undefined_statistics_become_null(tmp_path):
 def test_no_completed_participants_is_a_one_sentence_error(tmp_path):
     tables = make_study(5, None, seed=1)
     tables["participants"]["completed"] = False
-    with pytest.raises(AnalysisError, match=r"^The study has no completed participants, so there is nothing to analyse\.$"):
+    with pytest.raises(
+        AnalysisError, match=r"^The study has no completed participants, so there is nothing to analyse\.$"
+    ):
         analyze(tables, tmp_path)
     assert issubclass(AnalysisError, MeshError)
 
@@ -128,7 +145,11 @@ def test_analyze_db_imports_load_tidy_lazily(tmp_path, monkeypatch):
 def test_module_command_prints_json(tmp_path, capsys):
     assert main(["--synthetic", "30", "--out", str(tmp_path), "--json", "--no-figures"]) == 0
     r = json.loads(capsys.readouterr().out)
-    assert r["n_participants"] == 30 + 2 and r["exclusions"] == {"incomplete": 2, "low_key_presses": 2, "key_press_outlier": 1}
+    assert r["n_participants"] == 30 + 2 and r["exclusions"] == {
+        "incomplete": 2,
+        "low_key_presses": 2,
+        "key_press_outlier": 1,
+    }
     assert math.isfinite(r["anova"]["soups"][1]["F"])
 
 
@@ -141,10 +162,14 @@ def test_module_command_reports_errors_in_one_line(tmp_path, capsys):
 def test_bad_likert_values_and_repeated_preferences_are_noted(tmp_path):
     tables = make_study(10, None, seed=6)
     tables["rounds"].loc[0, "q2"] = 7
-    tables["preferences"] = pd.concat([tables["preferences"], tables["preferences"].iloc[[0]].assign(choice="baseline")])
+    tables["preferences"] = pd.concat(
+        [tables["preferences"], tables["preferences"].iloc[[0]].assign(choice="baseline")]
+    )
     r = analyze(tables, tmp_path, measures=("subjective_fluency",), figures=False)
     assert r["n_dropped_by_measure"]["subjective_fluency"] == 1
-    assert any("outside 1..5" in n for n in r["notes"]) and any("repeated preference" in n for n in r["notes"])
+    assert any("outside 1..5" in n for n in r["notes"]) and any(
+        "repeated preference" in n for n in r["notes"]
+    )
     first = tables["preferences"].iloc[0]
     assert sum(r["preference"][first["layout"]]["counts"].values()) == 10
     assert all(isinstance(row["interaction_significant"], bool) for row in r["posthoc"]["subjective_fluency"])

@@ -15,7 +15,10 @@ def _by_layout(rows):
 
 def test_known_agent_effects_are_recovered_with_the_right_direction():
     effects = {"soups": {"forced_coordination": 2.0}, "robot_idle_s": -5.0, "subjective_fluency": 3.0}
-    res = run_analysis(make_study(40, effects, seed=11), measures=("soups", "robot_idle_s", "subjective_fluency", "human_idle_s"))
+    res = run_analysis(
+        make_study(40, effects, seed=11),
+        measures=("soups", "robot_idle_s", "subjective_fluency", "human_idle_s"),
+    )
 
     soups = res.anova["soups"].set_index("Source")
     assert soups.loc["layout * agent", "p"] < 0.01
@@ -62,6 +65,11 @@ def test_familywise_error_of_bonferroni_posthocs_is_at_most_near_alpha(null_rate
 def test_gg_correction_keeps_alpha_where_the_uncorrected_test_is_liberal():
     """Layout-dependent noise breaks sphericity of the interaction: the uncorrected F test rejects too
     often, the reported p (GG-corrected where Mauchly rejects) stays near alpha."""
-    noise = {"forced_coordination": 5.0, "cramped_room": 0.3, "coordination_ring": 0.3, "asymmetric_advantages": 0.3}
+    noise = {
+        "forced_coordination": 5.0,
+        "cramped_room": 0.3,
+        "coordination_ring": 0.3,
+        "asymmetric_advantages": 0.3,
+    }
     rates = simulate_power(12, None, measure="concurrent_s", n_sims=200, seed=7, noise_by_layout=noise)
     assert rates["anova"]["layout * agent"] <= 0.09 < rates["anova_uncorrected"]["layout * agent"], rates

@@ -17,7 +17,9 @@ from mesh.errors import MeshError
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run :func:`mesh.analysis.report.analyze` on a paper-like synthetic study."""
     ap = argparse.ArgumentParser(prog="python -m mesh.analysis", description=__doc__.splitlines()[0])
-    ap.add_argument("--synthetic", type=int, required=True, metavar="N", help="number of completing participants")
+    ap.add_argument(
+        "--synthetic", type=int, required=True, metavar="N", help="number of completing participants"
+    )
     ap.add_argument("--out", type=Path, required=True, help="output folder (report.md, CSVs, figures/)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -34,7 +36,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(result, indent=2, allow_nan=False))
     else:
-        print(f"{result['n_included']}/{result['n_participants']} participants analysed; report: {args.out / 'report.md'}")
+        print(
+            f"{result['n_included']}/{result['n_participants']} participants analysed; report: {args.out / 'report.md'}"
+        )
     return 0
 
 

@@ -47,7 +47,16 @@ def anova_table_numpy(cells: np.ndarray) -> pd.DataFrame:
     ss_ab = n * np.sum((m_ab - m_a[:, None] - m_b[None, :] + mu) ** 2)
     ss_as = b * np.sum((m_as - m_s[:, None] - m_a[None, :] + mu) ** 2)
     ss_bs = a * np.sum((m_bs - m_s[:, None] - m_b[None, :] + mu) ** 2)
-    resid = cells - m_ab[None] - m_as[:, :, None] - m_bs[:, None, :] + m_a[None, :, None] + m_b[None, None, :] + m_s[:, None, None] - mu
+    resid = (
+        cells
+        - m_ab[None]
+        - m_as[:, :, None]
+        - m_bs[:, None, :]
+        + m_a[None, :, None]
+        + m_b[None, None, :]
+        + m_s[:, None, None]
+        - mu
+    )
     ss_abs = np.sum(resid**2)
     ss = np.array([ss_a, ss_b, ss_ab])
     err = np.array([ss_as, ss_bs, ss_abs])
@@ -57,7 +66,16 @@ def anova_table_numpy(cells: np.ndarray) -> pd.DataFrame:
         F = (ss / d1) / (err / d2)
         np2 = ss / (ss + err)
     return pd.DataFrame(
-        {"Source": SOURCES, "SS": ss, "ddof1": d1, "ddof2": d2, "MS": ss / d1, "F": F, "p_unc": stats.f.sf(F, d1, d2), "np2": np2}
+        {
+            "Source": SOURCES,
+            "SS": ss,
+            "ddof1": d1,
+            "ddof2": d2,
+            "MS": ss / d1,
+            "F": F,
+            "p_unc": stats.f.sf(F, d1, d2),
+            "np2": np2,
+        }
     )
 
 
@@ -136,7 +154,18 @@ def posthoc_cells(cells: np.ndarray, layouts: list[str], agents: list[str]) -> p
             x, y = cells[:, i, ja], cells[:, i, jb]
             t, p, d = paired_t(x, y)
             rows.append(
-                dict(layout=layout, A=a, B=b, mean_A=x.mean(), mean_B=y.mean(), T=t, dof=len(x) - 1, p_unc=p, cohen_d=d, n=len(x))
+                dict(
+                    layout=layout,
+                    A=a,
+                    B=b,
+                    mean_A=x.mean(),
+                    mean_B=y.mean(),
+                    T=t,
+                    dof=len(x) - 1,
+                    p_unc=p,
+                    cohen_d=d,
+                    n=len(x),
+                )
             )
     out = pd.DataFrame(rows)
     out["p_corr"] = np.minimum(out["p_unc"] * len(out), 1.0)  # Bonferroni; NaN stays NaN

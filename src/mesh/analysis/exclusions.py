@@ -81,5 +81,7 @@ def apply_exclusions(
     notes = []
     unknown = sorted(with_rounds - set(ids))
     if unknown:
-        notes.append(f"{len(unknown)} participant(s) with rounds but absent from the participants table were ignored.")
+        notes.append(
+            f"{len(unknown)} participant(s) with rounds but absent from the participants table were ignored."
+        )
     return Exclusions([p for p in ids if reason[p] is None], counts, table, notes)

@@ -25,7 +25,11 @@ def stars(p: float | None) -> str:
 
 
 def _pretty(layout: str) -> str:
-    return layout.replace("_", " ").title().replace(" ", "\n", 1) if len(layout) > 14 else layout.replace("_", " ").title()
+    return (
+        layout.replace("_", " ").title().replace(" ", "\n", 1)
+        if len(layout) > 14
+        else layout.replace("_", " ").title()
+    )
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
@@ -35,7 +39,13 @@ def _save(fig: plt.Figure, path: Path) -> Path:
 
 
 def measure_boxplot(
-    long: pd.DataFrame, dv: str, label: str, posthoc: pd.DataFrame, layouts: list[str], agents: list[str], path: Path
+    long: pd.DataFrame,
+    dv: str,
+    label: str,
+    posthoc: pd.DataFrame,
+    layouts: list[str],
+    agents: list[str],
+    path: Path,
 ) -> Path:
     """Box plot of ``dv`` per layout (x) and agent (colour), with post-hoc marks from ``p_corr``."""
     fig, ax = plt.subplots(figsize=(1.6 * len(layouts) + 1.5, 3.8))
@@ -43,7 +53,9 @@ def measure_boxplot(
     top = float(long[dv].max())
     span = float(long[dv].max() - long[dv].min()) or 1.0
     for j, agent in enumerate(agents):
-        data = [long.loc[(long["layout"] == lay) & (long["agent"] == agent), dv].to_numpy() for lay in layouts]
+        data = [
+            long.loc[(long["layout"] == lay) & (long["agent"] == agent), dv].to_numpy() for lay in layouts
+        ]
         pos = np.arange(len(layouts)) - 0.4 + width * (j + 0.5)
         bp = ax.boxplot(data, positions=pos, widths=width * 0.85, patch_artist=True, showfliers=True)
         for box in bp["boxes"]:

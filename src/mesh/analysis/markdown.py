@@ -33,7 +33,9 @@ def effect_sentence(row: pd.Series) -> str:
 
 
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + ["| " + " | ".join(r) + " |" for r in rows]
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + [
+        "| " + " | ".join(r) + " |" for r in rows
+    ]
 
 
 def render(res: Results, figures: dict[str, str]) -> str:
@@ -57,29 +59,59 @@ def render(res: Results, figures: dict[str, str]) -> str:
         label = MEASURES[m][0]
         out += [f"## {label} (`{m}`)", ""]
         n = res.cells[m]["participant"].nunique()
-        out.append(f"n={n} participants" + (f" ({res.n_dropped[m]} dropped for missing cells)." if res.n_dropped[m] else "."))
+        out.append(
+            f"n={n} participants"
+            + (f" ({res.n_dropped[m]} dropped for missing cells)." if res.n_dropped[m] else ".")
+        )
         out.append("")
         rows = []
         for _, r in res.anova[m].iterrows():
-            rows.append([str(r["Source"]), effect_sentence(r), _num(r["eps"]), _num(r["p_spher"]), "yes" if r["sphericity"] else "no"])
+            rows.append(
+                [
+                    str(r["Source"]),
+                    effect_sentence(r),
+                    _num(r["eps"]),
+                    _num(r["p_spher"]),
+                    "yes" if r["sphericity"] else "no",
+                ]
+            )
         out += _table(["Effect", "Test", "GG ε", "Mauchly p", "Sphericity"], rows) + [""]
         rows = []
         for _, r in res.posthoc[m].iterrows():
-            rows.append([r["layout"], f"{r['A']} vs {r['B']}", f"{_num(r['mean_A'], 2)} vs {_num(r['mean_B'], 2)}",
-                         f"t({r['dof']:.0f})={_num(r['T'])}", fmt_p(r["p_corr"]), stars(r["p_corr"])])
+            rows.append(
+                [
+                    r["layout"],
+                    f"{r['A']} vs {r['B']}",
+                    f"{_num(r['mean_A'], 2)} vs {_num(r['mean_B'], 2)}",
+                    f"t({r['dof']:.0f})={_num(r['T'])}",
+                    fmt_p(r["p_corr"]),
+                    stars(r["p_corr"]),
+                ]
+            )
         out += _table(["Layout", "Agents", "Means", "t", "Bonferroni p", ""], rows) + [""]
         if not res.posthoc[m]["interaction_significant"].iloc[0]:
-            out += ["The layout × agent interaction is not significant, so (as in the paper) these per-layout "
-                    "post-hoc tests are shown for completeness only.", ""]
+            out += [
+                "The layout × agent interaction is not significant, so (as in the paper) these per-layout "
+                "post-hoc tests are shown for completeness only.",
+                "",
+            ]
         if m in figures:
             out += [f"![{label}]({figures[m]})", ""]
     out += ["## Preference", ""]
     if res.preference is None:
         out += ["No preference answers.", ""]
     else:
-        rows = [[r["layout"], ", ".join(f"{a}: {r[f'n_{a}']}" for a in res.agents), f"χ²={_num(r['chi2'])}",
-                 fmt_p(r["p"]), ("-" if pd.isna(r["preferred"]) else str(r["preferred"])) + (" " + stars(r["p"]) if stars(r["p"]) else "")]
-                for _, r in res.preference.iterrows()]
+        rows = [
+            [
+                r["layout"],
+                ", ".join(f"{a}: {r[f'n_{a}']}" for a in res.agents),
+                f"χ²={_num(r['chi2'])}",
+                fmt_p(r["p"]),
+                ("-" if pd.isna(r["preferred"]) else str(r["preferred"]))
+                + (" " + stars(r["p"]) if stars(r["p"]) else ""),
+            ]
+            for _, r in res.preference.iterrows()
+        ]
         out += _table(["Layout", "Counts", "χ² (uniform)", "p", "Preferred"], rows) + [""]
         if "preference" in figures:
             out += [f"![Preference]({figures['preference']})", ""]

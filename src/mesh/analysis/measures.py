@@ -65,7 +65,9 @@ def cell_cube(
     return cube, np.asarray(pids, dtype=object)
 
 
-def cube_to_long(cube: np.ndarray, pids: np.ndarray, layouts: list[str], agents: list[str], measure: str) -> pd.DataFrame:
+def cube_to_long(
+    cube: np.ndarray, pids: np.ndarray, layouts: list[str], agents: list[str], measure: str
+) -> pd.DataFrame:
     """Long table (participant, layout, agent, measure) of a (n, a, b) array."""
     n, a, b = cube.shape
     return pd.DataFrame(
@@ -107,5 +109,11 @@ def cell_data(rounds: pd.DataFrame, measure: str, layouts: list[str], agents: li
         )
     cells = cube[complete]
     n_dropped = len(cube) - n_complete
-    note = f"{measure}: {n_dropped} participant(s) dropped for missing (layout, agent) cells." if n_dropped else None
-    return CellData(measure, cells, cube_to_long(cells, pids[complete], layouts, agents, measure), n_dropped, note)
+    note = (
+        f"{measure}: {n_dropped} participant(s) dropped for missing (layout, agent) cells."
+        if n_dropped
+        else None
+    )
+    return CellData(
+        measure, cells, cube_to_long(cells, pids[complete], layouts, agents, measure), n_dropped, note
+    )

@@ -64,14 +64,18 @@ def run_analysis(
     if unknown:
         raise AnalysisError(f"Unknown measure(s) {unknown}; known measures are {list(MEASURES)}.")
     t = validate_tables(tables)
-    exc = apply_exclusions(t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd)
+    exc = apply_exclusions(
+        t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd
+    )
     _check_population(t["participants"], exc)
     rounds = t["rounds"][t["rounds"]["participant"].isin(exc.included)].copy()
     items = rounds[list(LIKERT_ITEMS)]
     bad_items = items.notna() & ~items.isin([1, 2, 3, 4, 5])
     if bad_items.to_numpy().any():
         rounds[list(LIKERT_ITEMS)] = items.mask(bad_items)
-        res_notes = [f"{int(bad_items.to_numpy().sum())} Likert answer(s) outside 1..5 were treated as missing."]
+        res_notes = [
+            f"{int(bad_items.to_numpy().sum())} Likert answer(s) outside 1..5 were treated as missing."
+        ]
     else:
         res_notes = []
     rounds = add_subjective(rounds)
@@ -82,7 +86,9 @@ def run_analysis(
             f"The layout x agent ANOVA needs at least 2 layouts and 2 agents; the rounds have "
             f"{len(layouts)} layout(s) and {len(agents)} agent(s)."
         )
-    res = Results(len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=exc.notes + res_notes)
+    res = Results(
+        len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=exc.notes + res_notes
+    )
     for m in measures:
         cd = cell_data(rounds, m, layouts, agents)
         res.cells[m], res.n_dropped[m] = cd.long, cd.n_dropped
@@ -98,7 +104,9 @@ def run_analysis(
     prefs = t["preferences"][t["preferences"]["participant"].isin(exc.included)]
     dup = prefs.duplicated(["participant", "layout"], keep="last")
     if dup.any():
-        res.notes.append(f"{int(dup.sum())} repeated preference answer(s) were replaced by the participant's last one.")
+        res.notes.append(
+            f"{int(dup.sum())} repeated preference answer(s) were replaced by the participant's last one."
+        )
         prefs = prefs[~dup]
     bad = ~prefs["choice"].isin(agents)
     if bad.any():

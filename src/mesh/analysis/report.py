@@ -15,21 +15,43 @@ from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES
 from mesh.analysis.pipeline import Results, run_analysis
 from mesh.paths import atomic_write_text
 
-ANOVA_KEYS = ("Source", "F", "ddof1", "ddof2", "p_unc", "p_GG_corr", "eps", "sphericity", "W_spher", "p_spher",
-              "np2", "ddof1_GG", "ddof2_GG", "p")
+ANOVA_KEYS = (
+    "Source",
+    "F",
+    "ddof1",
+    "ddof2",
+    "p_unc",
+    "p_GG_corr",
+    "eps",
+    "sphericity",
+    "W_spher",
+    "p_spher",
+    "np2",
+    "ddof1_GG",
+    "ddof2_GG",
+    "p",
+)
 
 
 def _stack(frames: dict[str, pd.DataFrame]) -> pd.DataFrame:
-    return pd.concat([f.assign(measure=m)[["measure", *f.columns]] for m, f in frames.items()], ignore_index=True)
+    return pd.concat(
+        [f.assign(measure=m)[["measure", *f.columns]] for m, f in frames.items()], ignore_index=True
+    )
 
 
 def descriptives(res: Results) -> pd.DataFrame:
     """Mean, SD, median and n per (measure, layout, agent) over the participants in each ANOVA."""
     parts = []
     for m, long in res.cells.items():
-        g = long.groupby(["layout", "agent"], sort=False)[m].agg(["mean", "std", "median", "count"]).reset_index()
+        g = (
+            long.groupby(["layout", "agent"], sort=False)[m]
+            .agg(["mean", "std", "median", "count"])
+            .reset_index()
+        )
         parts.append(g.assign(measure=m))
-    return pd.concat(parts, ignore_index=True)[["measure", "layout", "agent", "mean", "std", "median", "count"]]
+    return pd.concat(parts, ignore_index=True)[
+        ["measure", "layout", "agent", "mean", "std", "median", "count"]
+    ]
 
 
 def result_dict(res: Results, files: dict[str, str] | None = None) -> dict:
@@ -37,8 +59,13 @@ def result_dict(res: Results, files: dict[str, str] | None = None) -> dict:
     pref = {}
     if res.preference is not None:
         for _, r in res.preference.iterrows():
-            pref[r["layout"]] = {"chi2": r["chi2"], "p": r["p"], "n": r["n"], "preferred": r["preferred"],
-                                 "counts": {a: r[f"n_{a}"] for a in res.agents}}
+            pref[r["layout"]] = {
+                "chi2": r["chi2"],
+                "p": r["p"],
+                "n": r["n"],
+                "preferred": r["preferred"],
+                "counts": {a: r[f"n_{a}"] for a in res.agents},
+            }
     out = {
         "n_participants": res.n_participants,
         "n_included": len(res.exclusions.included),
@@ -77,7 +104,9 @@ def write_outputs(res: Results, out_dir: Path, figures: bool = True) -> dict[str
     if figures:
         for m in res.measures:
             rel = f"figures/{m}.png"
-            figs.measure_boxplot(res.cells[m], m, MEASURES[m][0], res.posthoc[m], res.layouts, res.agents, out_dir / rel)
+            figs.measure_boxplot(
+                res.cells[m], m, MEASURES[m][0], res.posthoc[m], res.layouts, res.agents, out_dir / rel
+            )
             fig_paths[m] = rel
         if res.preference is not None:
             figs.preference_bars(res.preference, res.agents, out_dir / "figures/preference.png")
@@ -102,7 +131,9 @@ def analyze(
 
     Returns the JSON-able result (see docs/analysis.md). Raises :class:`AnalysisError` on unusable input.
     """
-    res = run_analysis(tables, measures=measures, alpha=alpha, min_key_presses=min_key_presses, outlier_sd=outlier_sd)
+    res = run_analysis(
+        tables, measures=measures, alpha=alpha, min_key_presses=min_key_presses, outlier_sd=outlier_sd
+    )
     files = write_outputs(res, Path(out_dir), figures=figures)
     files["result"] = "result.json"
     result = result_dict(res, files)

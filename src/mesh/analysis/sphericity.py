@@ -40,7 +40,8 @@ def effect_contrasts(a: int, b: int) -> dict[str, np.ndarray]:
 
 @dataclass
 class Sphericity:
-    """Epsilon and Mauchly's test of one effect; ``W`` is NaN and ``p`` 1 when d <= 1."""
+    """Epsilon and Mauchly's test of one effect; ``W`` is NaN and ``p`` 1 when d <= 1, and ``p`` is
+    NaN with ``spherical`` False (so the GG correction applies) when there are fewer than d + 1 subjects."""
 
     eps: float
     W: float
@@ -66,6 +67,8 @@ def mauchly(M: np.ndarray, df_resid: int, k: int, alpha: float = 0.05) -> Spheri
     eps = gg_epsilon(M)
     if d <= 1:
         return Sphericity(eps, float("nan"), float("nan"), 1.0, True)
+    if df_resid < d:  # too few subjects: M is singular and the test undefined; correct anyway
+        return Sphericity(eps, float("nan"), float("nan"), float("nan"), False)
     sign, logdet = np.linalg.slogdet(M)
     tr = float(np.trace(M))
     log_w = logdet - d * np.log(tr / d) if sign > 0 and tr > 0 else -np.inf
@@ -82,9 +85,7 @@ def two_way_sphericity(cells: np.ndarray, alpha: float = 0.05) -> dict[str, Sphe
     """Epsilon and Mauchly's test for 'A', 'B', 'A*B' from a (n_subjects, a, b) array of cell values."""
     n, a, b = cells.shape
     S = np.cov(cells.reshape(n, a * b), rowvar=False, ddof=1)
-    return {
-        name: mauchly(C.T @ S @ C, n - 1, a * b, alpha) for name, C in effect_contrasts(a, b).items()
-    }
+    return {name: mauchly(C.T @ S @ C, n - 1, a * b, alpha) for name, C in effect_contrasts(a, b).items()}
 
 
 def gg_corrected_p(F: float, ddof1: float, ddof2: float, eps: float) -> float:

@@ -36,7 +36,13 @@ _BASES = {
     "concurrent_s": _BASE_CONCURRENT,
     "functional_delay_s": _BASE_DELAY,
 }
-_SDS = {"soups": 1.2, "human_idle_s": 4.0, "robot_idle_s": 4.0, "concurrent_s": 4.0, "functional_delay_s": 1.5}
+_SDS = {
+    "soups": 1.2,
+    "human_idle_s": 4.0,
+    "robot_idle_s": 4.0,
+    "concurrent_s": 4.0,
+    "functional_delay_s": 1.5,
+}
 
 
 def _effect(effects: dict, measure: str, layout: str, default: float = 0.0) -> float:
@@ -108,7 +114,9 @@ def make_study(
     for m in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s"):
         cols[m] = np.clip(cols[m], 0.0, 60.0)
     subj = np.array([_effect(effects, SUBJECTIVE, lay) for lay in layouts])
-    latent = rng.normal(0, 0.7, n_total)[pi] + sign[ai] * subj[li] / 4 + rng.normal(0, 0.6, len(k)) * scale[li]
+    latent = (
+        rng.normal(0, 0.7, n_total)[pi] + sign[ai] * subj[li] / 4 + rng.normal(0, 0.6, len(k)) * scale[li]
+    )
     items = np.clip(np.round(3 + latent[:, None] + rng.normal(0, 0.4, (len(k), 4))), 1, 5)
     items[rng.random(len(k)) < missing_q_rate] = np.nan
     rate = np.exp(rng.normal(np.log(150), 0.3, n_total)) * np.where(outlier, 25, 1)
@@ -161,7 +169,12 @@ PAPER_LIKE_EFFECTS: dict = {
     "soups": {"cramped_room": 1.0, "forced_coordination": 1.5},
     "robot_idle_s": -4.0,
     "human_idle_s": -2.0,
-    "concurrent_s": {"cramped_room": 2.5, "asymmetric_advantages": 4.0, "counter_circuit": 3.0, "forced_coordination": 5.0},
+    "concurrent_s": {
+        "cramped_room": 2.5,
+        "asymmetric_advantages": 4.0,
+        "counter_circuit": 3.0,
+        "forced_coordination": 5.0,
+    },
     "subjective_fluency": {"cramped_room": 2.0, "asymmetric_advantages": 2.0, "forced_coordination": 3.0},
     "preference": {"forced_coordination": 0.8, "coordination_ring": 0.3},
 }
