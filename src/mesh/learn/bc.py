@@ -288,15 +288,17 @@ def majority_metrics(y_train: np.ndarray, y: np.ndarray) -> dict[str, float]:
 
 
 def heldout_report(policy: BCPolicy, train_trials, test_trials, stay_policy: str) -> dict:
-    """Held-out accuracy/NLL of ``policy`` on ``test_trials`` (all steps and non-STAY steps) vs majority."""
-    _, y_tr = bc_dataset(train_trials, stay_policy)
+    """Held-out accuracy/NLL of ``policy`` on ``test_trials``, on all steps and on non-STAY steps, each
+    against the majority predictor fitted to the training trials' steps of the same kind."""
+    _, y_tr_all = bc_dataset(train_trials, "keep")
+    _, y_tr_mov = bc_dataset(train_trials, "drop")
     X_all, y_all = bc_dataset(test_trials, "keep")
     X_mov, y_mov = bc_dataset(test_trials, "drop")
-    return {"heldout_trials": [t.trial_id for t in test_trials],
+    return {"heldout_trials": [t.trial_id for t in test_trials], "stay_policy": stay_policy,
             "all_steps": action_metrics(policy, X_all, y_all),
-            "all_steps_majority": majority_metrics(y_tr, y_all),
+            "all_steps_majority": majority_metrics(y_tr_all, y_all),
             "non_stay_steps": action_metrics(policy, X_mov, y_mov),
-            "non_stay_steps_majority": majority_metrics(y_tr, y_mov)}
+            "non_stay_steps_majority": majority_metrics(y_tr_mov, y_mov)}
 
 
 # ---- the library ------------------------------------------------------------------------------

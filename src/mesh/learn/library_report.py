@@ -1,0 +1,86 @@
+"""Markdown tables of the pretrained library, read from its manifests (for docs/policies.md).
+
+``python -m mesh.learn.library_report [--root DIR]`` prints: BC held-out accuracy/NLL vs the
+majority predictor, BC+BC soups per 400 steps, and θ_k per layout and strategy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from mesh.env.layout import STUDY_LAYOUTS
+from mesh.learn import artifacts
+from mesh.learn.irl_features import FEATURE_NAMES
+
+
+def _manifest(root: Path, protocol: str, layout: str, name: str) -> dict | None:
+    path = root / protocol / layout / f"{name}.json"
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def heldout_table(root: Path) -> str:
+    """Held-out accuracy / NLL of bc_all (train protocol; held out: test split) and h_proxy (held out: train)."""
+    lines = ["| layout | model | held-out | acc (non-STAY) | majority acc | NLL (non-STAY) | majority NLL "
+             "| acc (all steps) | majority acc | NLL (all steps) | majority NLL |", "|" + "---|" * 11]
+    for lay in STUDY_LAYOUTS:
+        for name, held in (("bc_all", "test split"), ("h_proxy", "train split")):
+            m = _manifest(root, "train", lay, name)
+            if not m or "heldout" not in m["metrics"]:
+                continue
+            h = m["metrics"]["heldout"]
+            a, am, b, bm = h["non_stay_steps"], h["non_stay_steps_majority"], h["all_steps"], h["all_steps_majority"]
+            lines.append(f"| {lay} | {name} | {held} | {a['accuracy']:.3f} | {am['accuracy']:.3f} | {a['nll']:.3f} "
+                         f"| {am['nll']:.3f} | {b['accuracy']:.3f} | {bm['accuracy']:.3f} | {b['nll']:.3f} "
+                         f"| {bm['nll']:.3f} |")
+    return "\n".join(lines)
+
+
+def soups_table(root: Path) -> str:
+    """BC+BC (self-play) soups per 400 steps, mean over both player orders, per model."""
+    lines = ["| layout | protocol | model | teams | epochs | soups (chef 0 / chef 1) |", "|---|---|---|---|---|---|"]
+    for proto in artifacts.PROTOCOLS:
+        for lay in STUDY_LAYOUTS:
+            folder = root / proto / lay
+            if not folder.is_dir():
+                continue
+            for path in sorted(folder.glob("*.json")):
+                m = json.loads(path.read_text())
+                if m.get("kind") != "bc" or "bc_bc_soups" not in m["metrics"]:
+                    continue
+                s = m["metrics"]["bc_bc_soups"]
+                lines.append(f"| {lay} | {proto} | {m['name']} | {len(m['metrics']['train_teams'])} "
+                             f"| {m['metrics']['fit']['epochs']} | {s['agent_index_0']['soups_mean']:.2f} / "
+                             f"{s['agent_index_1']['soups_mean']:.2f} |")
+    return "\n".join(lines)
+
+
+def theta_table(root: Path) -> str:
+    """θ_k (unit-norm) per layout and strategy, with the number of teams."""
+    head = " | ".join(FEATURE_NAMES)
+    lines = [f"| protocol | layout | k | teams | {head} |", "|" + "---|" * (4 + len(FEATURE_NAMES))]
+    for proto in artifacts.PROTOCOLS:
+        for lay in STUDY_LAYOUTS:
+            m = _manifest(root, proto, lay, "irl_theta")
+            if not m:
+                continue
+            for k, unit in m["theta_unit"].items():
+                teams = len(m["metrics"]["per_strategy"][k]["teams"])
+                lines.append(f"| {proto} | {lay} | {k} | {teams} | " + " | ".join(f"{v:+.2f}" for v in unit) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mesh.learn.library_report")
+    ap.add_argument("--root", type=Path, default=None)
+    a = ap.parse_args(argv)
+    root = a.root or artifacts.pretrained_root()
+    for title, fn in (("Held-out action prediction", heldout_table), ("BC+BC soups per 400 steps", soups_table),
+                      ("IRL θ_k (unit norm)", theta_table)):
+        print(f"### {title}\n\n{fn(root)}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
