@@ -1,0 +1,1 @@
+"""The browser user study: server, study flow, game loop, storage, export, bots and benchmarks."""

@@ -1,0 +1,191 @@
+"""Bot participants that go through the real server protocol (HTTP + WebSocket).
+
+A bot plays the human's chef with an agent (a noisy "greedy" cook by default; ``"keys"`` presses
+random keys without reading the state), pressing a key only when its action is not "stay", and answers the questionnaires from :class:`AnswerModel`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import numpy as np
+import websockets
+
+from mesh.agents import make_agent
+from mesh.env.layout import load_layout, parse_layout
+from mesh.env.state import STAY
+from mesh.study.protocol import decode_state
+
+KEYS_ONLY = "keys"  # a human_agent that presses random keys without reading the state (cheap, for load)
+KEY_OF = {0: "ArrowUp", 1: "ArrowDown", 2: "ArrowRight", 3: "ArrowLeft", 5: " "}
+
+
+@dataclass
+class AnswerModel:
+    """How simulated participants answer.
+
+    Likert item k of a round: ``round(3.0 + 0.15 * (soups - 4) + effect * [agent is favoured] + b + e)``
+    clipped to 1..5, with a per-participant bias b ~ N(0, 0.5) shared by the four items and item noise
+    e ~ N(0, noise). Preference after a layout: the agent with more soups in that layout, chosen with
+    probability ``sigmoid(0.8 * soup difference + 2 * effect * ±1 for the favoured agent)``.
+    """
+
+    favoured: str | None = None
+    effect: float = 0.0
+    noise: float = 0.6
+    rng: np.random.Generator = field(default_factory=np.random.default_rng)
+
+    def __post_init__(self) -> None:
+        self.bias = float(self.rng.normal(0, 0.5))
+
+    def likert(self, agent: str, soups: int) -> list[int]:
+        mean = 3.0 + 0.15 * (soups - 4) + (self.effect if agent == self.favoured else 0.0) + self.bias
+        return [int(np.clip(round(mean + self.rng.normal(0, self.noise)), 1, 5)) for _ in range(4)]
+
+    def preference(self, options: list[tuple[str, str, int]]) -> str:
+        """``options``: (label, agent, soups) for each agent of the layout; returns a label."""
+        if len(options) == 1:
+            return options[0][0]
+        (la, aa, sa), (lb, ab, sb) = options[0], options[1]
+        z = 0.8 * (sa - sb)
+        if self.favoured == aa:
+            z += 2 * self.effect
+        elif self.favoured == ab:
+            z -= 2 * self.effect
+        p = 1.0 / (1.0 + math.exp(-z))
+        return la if self.rng.random() < p else lb
+
+
+@dataclass
+class BotResult:
+    pid: str
+    completed: bool = False
+    rounds: list[dict] = field(default_factory=list)
+    key_presses: int = 0
+    frames: int = 0
+    code: str = ""
+    error: str = ""
+
+
+class Bot:
+    """One simulated participant."""
+
+    def __init__(self, base: str, pid: str | None = None, *, human_agent: str = "greedy:0.15", seed: int = 0,
+                 answers: AnswerModel | None = None, label_agents: dict[str, str] | None = None,
+                 max_stages: int | None = None, press_stay: bool = False,
+                 client: httpx.AsyncClient | None = None):
+        self.base = base
+        self.pid = pid
+        self.human_agent = human_agent
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.answers = answers or AnswerModel(rng=np.random.default_rng(seed + 7))
+        self.label_agents = label_agents or {}
+        self.max_stages = max_stages
+        self.press_stay = press_stay
+        self.token = ""
+        self.result = BotResult(pid=pid or "")
+        self.played: dict[str, list[tuple[str, int]]] = {}
+        self.client = client
+
+    async def _post(self, client: httpx.AsyncClient, path: str, body: dict) -> dict:
+        r = await client.post(self.base + path, json=body, headers={"Authorization": f"Bearer {self.token}"} if self.token else {})
+        r.raise_for_status()
+        return r.json()
+
+    async def run(self) -> BotResult:
+        try:
+            async with contextlib.AsyncExitStack() as stack:
+                client = self.client or await stack.enter_async_context(
+                    httpx.AsyncClient(base_url=self.base, timeout=30))
+                body: dict[str, Any] = {"pid": self.pid} if self.pid else {}
+                st = await self._post(client, "/api/session", body)
+                self.token, self.result.pid = st["token"], st["pid"]
+                ws_url = self.base.replace("http://", "ws://") + "/ws?token=" + self.token
+                async with websockets.connect(ws_url, max_size=2**20, open_timeout=30) as ws:
+                    n = 0
+                    while st["stage"]["kind"] != "done":
+                        if self.max_stages is not None and n >= self.max_stages:
+                            return self.result
+                        st = await self._stage(client, ws, st)
+                        n += 1
+                self.result.completed = True
+                self.result.code = st["stage"].get("code", "")
+        except Exception as exc:  # noqa: BLE001 - reported, not raised: one bot's failure is data
+            self.result.error = f"{exc.__class__.__name__}: {exc}"
+        return self.result
+
+    async def _stage(self, client, ws, st: dict) -> dict:
+        s, idx = st["stage"], st["stage_index"]
+        kind = s["kind"]
+        if kind in ("tutorial", "round"):
+            await self.play(ws)
+            r = await client.get(self.base + "/api/state", headers={"Authorization": f"Bearer {self.token}"})
+            r.raise_for_status()
+            return r.json()
+        if kind == "consent":
+            answer: dict = {"agree": True}
+        elif kind == "instructions":
+            answer = {}
+        elif kind == "likert":
+            agent = self.label_agents.get(s["label"], s["label"])
+            soups = self.result.rounds[-1]["soups"] if self.result.rounds else 0
+            answer = {"q": self.answers.likert(agent, soups)}
+        elif kind == "preference":
+            layout = self.result.rounds[-1]["layout"] if self.result.rounds else ""
+            opts = [(lab, self.label_agents.get(lab, lab), dict(self.played.get(layout, [])).get(lab, 0))
+                    for lab in s["options"]]
+            answer = {"choice": self.answers.preference(opts)}
+        else:
+            raise RuntimeError(f"unknown stage {kind}")
+        return await self._post(client, "/api/submit", {"stage_index": idx, "kind": kind, "answer": answer})
+
+    async def play(self, ws) -> dict:
+        """Play the current round over ``ws`` until the server reports it done."""
+        await ws.send('{"type":"start"}')
+        layout = agent = None
+        human = 0
+        while True:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=60))
+            kind = msg.get("type")
+            if kind == "round":
+                lm = msg["layout"]
+                try:
+                    layout = load_layout(lm["name"])
+                except Exception:  # noqa: BLE001
+                    layout = parse_layout("\n".join(lm["grid"]), name=lm["name"])
+                human = msg["human_index"]
+                info = {"layout": lm["name"], "label": msg.get("label", ""), "kind": msg["kind"]}
+                if self.human_agent == KEYS_ONLY:
+                    continue
+                agent = make_agent(self.human_agent, layout, seed=int(self.rng.integers(1 << 30)))
+                agent.reset(layout, human)
+            elif kind == "s" and self.human_agent == KEYS_ONLY:
+                self.result.frames += 1
+                a = int(self.rng.integers(0, 6))
+                if a != STAY:
+                    self.result.key_presses += 1
+                    await ws.send(f'{{"type":"key","a":{a},"k":"bot","ts":{time.time() * 1000.0:.1f}}}')
+            elif kind == "s" and agent is not None:
+                self.result.frames += 1
+                state = decode_state(msg["state"], layout)
+                a = int(agent.act(state, None)[0])
+                if a != STAY or self.press_stay:
+                    self.result.key_presses += 1
+                    await ws.send(json.dumps({"type": "key", "a": a, "k": KEY_OF.get(a, "bot"),
+                                              "ts": time.time() * 1000.0}))
+            elif kind == "done":
+                info.update(soups=msg["soups"], score=msg["score"])
+                if info["kind"] == "round":
+                    self.result.rounds.append(info)
+                    self.played.setdefault(info["layout"], []).append((info["label"], msg["soups"]))
+                return info
+            elif kind == "error":
+                raise RuntimeError(msg.get("message", "server error"))

@@ -1,0 +1,166 @@
+"""The study configuration: study.toml, validated into a :class:`StudyConfig`."""
+
+from __future__ import annotations
+
+import os
+import secrets
+import tomllib
+from dataclasses import dataclass, field, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from mesh.study.errors import StudyConfigError
+
+ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    """All settings of a study; see the shipped ``study.toml`` for their meaning."""
+
+    title: str = "Cooking with an AI partner"
+    step_ms: float = 150.0
+    round_s: float = 60.0
+    tutorial_s: float = 90.0
+    layouts: tuple[str, ...] = ("cramped_room", "asymmetric_advantages", "coordination_ring",
+                                "forced_coordination", "counter_circuit")
+    agents: tuple[str, ...] = ("greedy", "random")
+    labels: tuple[str, ...] = ("A", "B")
+    agent_index: int = 1
+    tutorial: bool = True
+    tutorial_layout: str = "cramped_room"
+    tutorial_agent: str = "stay"
+    rules: str = "2019"
+    min_key_presses: int = 10
+    completion_code: str = ""
+    redirect_url: str = ""
+    pid_params: tuple[str, ...] = ("pid", "PROLIFIC_PID")
+    admin_token: str = ""
+    consent_text: str = ""
+    likert: tuple[str, ...] = ()
+    preference_question: str = "Which partner did you prefer in this kitchen?"
+    agent_seed: int = 0
+    flush_s: float = 1.0
+    max_games: int = 200
+    db: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def round_steps(self) -> int:
+        return max(1, round(self.round_s * 1000.0 / self.step_ms))
+
+    @property
+    def tutorial_steps(self) -> int:
+        return max(1, round(self.tutorial_s * 1000.0 / self.step_ms))
+
+    @property
+    def step_s(self) -> float:
+        return self.step_ms / 1000.0
+
+    def resolved_admin_token(self) -> str:
+        return self.admin_token or os.environ.get(ADMIN_ENV, "")
+
+    def label_of(self, agent: str) -> str:
+        return self.labels[self.agents.index(agent)]
+
+    def with_overrides(self, **kw: Any) -> StudyConfig:
+        cfg = replace(self, **kw)
+        cfg.validate()
+        return cfg
+
+    def validate(self) -> None:
+        """Raise :class:`StudyConfigError` naming the first bad setting."""
+        from mesh.agents.registry import agent_names
+        from mesh.env.layout import load_layout
+        from mesh.errors import LayoutError
+
+        if not 5 <= self.step_ms <= 5000:
+            raise StudyConfigError(f"step_ms must lie between 5 and 5000, got {self.step_ms}.")
+        if not 0 < self.round_s <= 3600 or not 0 < self.tutorial_s <= 3600:
+            raise StudyConfigError("round_s and tutorial_s must be positive numbers of seconds (at most 3600).")
+        if not self.layouts:
+            raise StudyConfigError("layouts must name at least one layout.")
+        if len(set(self.layouts)) != len(self.layouts):
+            raise StudyConfigError("layouts must not repeat a layout.")
+        for name in (*self.layouts, self.tutorial_layout):
+            try:
+                load_layout(name)
+            except LayoutError as exc:
+                raise StudyConfigError(f"study config: {exc}") from None
+        if not self.agents or len(set(self.agents)) != len(self.agents):
+            raise StudyConfigError("agents must name at least one agent, each once.")
+        if len(self.labels) != len(self.agents) or len(set(self.labels)) != len(self.labels):
+            raise StudyConfigError("labels must give one distinct label per agent.")
+        known = agent_names()
+        for a in (*self.agents, self.tutorial_agent):
+            if a.partition(":")[0] not in known:
+                raise StudyConfigError(f"unknown agent '{a}' in the study config; known agents: {', '.join(known)}.")
+        if self.agent_index not in (0, 1):
+            raise StudyConfigError("agent_index must be 0 or 1.")
+        if self.rules not in ("2019", "new"):
+            raise StudyConfigError("rules must be '2019' or 'new'.")
+        if len(self.likert) != 4:
+            raise StudyConfigError("likert must list the four questionnaire items.")
+        if self.redirect_url and not self.redirect_url.startswith(("https://", "http://")):
+            raise StudyConfigError("redirect_url must start with https:// or http://.")
+        if self.min_key_presses < 0 or self.max_games < 1 or not 0.05 <= self.flush_s <= 60:
+            raise StudyConfigError("min_key_presses, max_games and flush_s must be sensible positive numbers.")
+
+
+def _coerce(raw: dict, where: str) -> dict:
+    names = {f.name: f for f in fields(StudyConfig)}
+    out: dict[str, Any] = {}
+    for key, value in raw.items():
+        if key not in names or key == "extra":
+            raise StudyConfigError(f"{where}: unknown setting '{key}'.")
+        default = getattr(StudyConfig(), key)
+        try:
+            if isinstance(default, tuple):
+                if not isinstance(value, list):
+                    raise TypeError
+                value = tuple(str(v) for v in value)
+            elif isinstance(default, bool):
+                if not isinstance(value, bool):
+                    raise TypeError
+            elif isinstance(default, int):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise TypeError
+            elif isinstance(default, float):
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    raise TypeError
+                value = float(value)
+            elif isinstance(default, str) and not isinstance(value, str):
+                raise TypeError
+        except TypeError:
+            raise StudyConfigError(f"{where}: setting '{key}' has the wrong type "
+                                   f"({type(value).__name__}, expected {type(default).__name__}).") from None
+        out[key] = value
+    return out
+
+
+def default_config_text() -> str:
+    return (resources.files("mesh.study") / "study.toml").read_text(encoding="utf-8")
+
+
+def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig:
+    """The shipped defaults, updated by the TOML file at ``path`` and then by ``overrides``."""
+    raw = tomllib.loads(default_config_text())
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            raise StudyConfigError(f"the study config '{p}' cannot be read.") from None
+        try:
+            raw.update(tomllib.loads(text))
+        except tomllib.TOMLDecodeError as exc:
+            raise StudyConfigError(f"the study config '{p}' is not valid TOML ({exc}).") from None
+    raw.update(overrides)
+    cfg = StudyConfig(**_coerce(raw, str(path or "study.toml")))
+    cfg.validate()
+    return cfg
+
+
+def new_token() -> str:
+    return secrets.token_urlsafe(24)

@@ -1,0 +1,283 @@
+"""Storage: SQLAlchemy Core tables and every database operation, run on one writer thread.
+
+SQLite (WAL) by default, PostgreSQL (or any SQLAlchemy URL) when given. All operations go through
+:class:`Store`, whose single worker thread serialises writes: step batches queued before a round's
+completion are always written before the completion commits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hashlib
+import json
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy import event
+from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
+
+from mesh.study.errors import StudyDBError
+
+meta = sa.MetaData()
+
+participants = sa.Table(
+    "participants", meta,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("pid", sa.String(64), nullable=False, unique=True),
+    sa.Column("token_hash", sa.String(64), nullable=False, index=True),
+    sa.Column("number", sa.Integer, nullable=False),
+    sa.Column("plan", sa.Text, nullable=False),
+    sa.Column("condition_order", sa.Text, nullable=False),
+    sa.Column("stage", sa.Integer, nullable=False, default=0),
+    sa.Column("completed", sa.Boolean, nullable=False, default=False),
+    sa.Column("flagged", sa.Boolean, nullable=False, default=False),
+    sa.Column("completion_code", sa.String(64), nullable=False),
+    sa.Column("created_at", sa.Float, nullable=False),
+    sa.Column("updated_at", sa.Float, nullable=False),
+)
+
+rounds = sa.Table(
+    "rounds", meta,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("participant_id", sa.Integer, sa.ForeignKey("participants.id"), nullable=False, index=True),
+    sa.Column("stage_index", sa.Integer, nullable=False),
+    sa.Column("attempt", sa.Integer, nullable=False),
+    sa.Column("kind", sa.String(16), nullable=False),
+    sa.Column("layout", sa.String(64), nullable=False),
+    sa.Column("agent", sa.String(128), nullable=False),
+    sa.Column("label", sa.String(16), nullable=False),
+    sa.Column("agent_index", sa.Integer, nullable=False),
+    sa.Column("round_index", sa.Integer),
+    sa.Column("status", sa.String(16), nullable=False),
+    sa.Column("step_ms", sa.Float, nullable=False),
+    sa.Column("started_at", sa.Float, nullable=False),
+    sa.Column("finished_at", sa.Float),
+    sa.Column("n_steps", sa.Integer),
+    sa.Column("score", sa.Float),
+    sa.Column("soups", sa.Integer),
+    sa.Column("key_presses", sa.Integer),
+    sa.Column("flagged", sa.Boolean),
+    sa.Column("human_idle_s", sa.Float),
+    sa.Column("robot_idle_s", sa.Float),
+    sa.Column("concurrent_s", sa.Float),
+    sa.Column("functional_delay_s", sa.Float),
+    sa.Column("final_state", sa.Text),
+    sa.UniqueConstraint("participant_id", "stage_index", "attempt"),
+)
+
+steps = sa.Table(
+    "steps", meta,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("round_id", sa.Integer, sa.ForeignKey("rounds.id"), nullable=False, index=True),
+    sa.Column("t", sa.Integer, nullable=False),
+    sa.Column("state", sa.Text, nullable=False),
+    sa.Column("a0", sa.Integer, nullable=False),
+    sa.Column("a1", sa.Integer, nullable=False),
+    sa.Column("e0", sa.Integer, nullable=False),
+    sa.Column("e1", sa.Integer, nullable=False),
+    sa.Column("reward", sa.Float, nullable=False),
+    sa.Column("keys", sa.Text, nullable=False),
+    sa.Column("beliefs", sa.Text),
+    sa.Column("server_ts", sa.Float, nullable=False),
+    sa.Column("lateness_ms", sa.Float, nullable=False),
+)
+
+STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
+
+answers = sa.Table(
+    "answers", meta,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("participant_id", sa.Integer, sa.ForeignKey("participants.id"), nullable=False, index=True),
+    sa.Column("stage_index", sa.Integer, nullable=False),
+    sa.Column("kind", sa.String(16), nullable=False),
+    sa.Column("payload", sa.Text, nullable=False),
+    sa.Column("created_at", sa.Float, nullable=False),
+    sa.UniqueConstraint("participant_id", "stage_index"),
+)
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode("utf-8", "replace")).hexdigest()
+
+
+def open_engine(url: str) -> sa.Engine:
+    """A SQLAlchemy engine for ``url`` with the tables created; SQLite gets WAL mode."""
+    try:
+        eng = sa.create_engine(url, future=True)
+    except (ArgumentError, ValueError):
+        raise StudyDBError(f"'{url}' is not a database URL (expected e.g. sqlite:///study.db or "
+                           f"postgresql://user@host/db).") from None
+    except NoSuchModuleError:
+        raise StudyDBError(f"no SQLAlchemy driver for the database URL '{url}'.") from None
+    except ModuleNotFoundError as exc:
+        raise StudyDBError(f"the database driver '{exc.name}' for '{url}' is not installed.") from None
+    if eng.dialect.name == "sqlite":
+        @event.listens_for(eng, "connect")
+        def _pragmas(dbapi_conn, _record):  # noqa: ANN001
+            cur = dbapi_conn.cursor()
+            cur.execute("PRAGMA journal_mode=WAL")
+            cur.execute("PRAGMA synchronous=NORMAL")
+            cur.execute("PRAGMA busy_timeout=10000")
+            cur.close()
+    try:
+        meta.create_all(eng)
+    except OperationalError as exc:
+        raise StudyDBError(f"the database '{url}' cannot be opened ({str(exc.orig).strip()}).") from None
+    return eng
+
+
+class Conflict(Exception):
+    """A submission does not fit the participant's current stage."""
+
+
+class Store:
+    """Database operations; call them through :meth:`call` (async) or :meth:`submit` (a Future)."""
+
+    def __init__(self, url: str):
+        self.url = url
+        self.engine = open_engine(url)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mesh-db")
+
+    def submit(self, fn, *args: Any) -> Future:
+        return self._pool.submit(fn, *args)
+
+    async def call(self, fn, *args: Any):
+        return await asyncio.wrap_future(self._pool.submit(fn, *args))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True)
+        self.engine.dispose()
+
+    # -- participants ---------------------------------------------------------------------------
+    def participant(self, pid: str | None = None, token: str | None = None, pk: int | None = None):
+        q = sa.select(participants)
+        if pk is not None:
+            q = q.where(participants.c.id == pk)
+        elif pid is not None:
+            q = q.where(participants.c.pid == pid)
+        elif token is not None:
+            q = q.where(participants.c.token_hash == hash_token(token))
+        else:
+            return None
+        with self.engine.connect() as c:
+            row = c.execute(q).mappings().first()
+        return dict(row) if row else None
+
+    def create_participant(self, pid: str, token: str, plan_fn, order_fn, code_fn) -> dict:
+        """Insert a participant with the next counterbalancing number; returns its row."""
+        now = time.time()
+        with self.engine.begin() as c:
+            n = c.execute(sa.select(sa.func.count()).select_from(participants)).scalar_one()
+            plan = plan_fn(int(n))
+            c.execute(participants.insert().values(
+                pid=pid, token_hash=hash_token(token), number=int(n), plan=json.dumps(plan),
+                condition_order=order_fn(plan), stage=0, completed=False, flagged=False,
+                completion_code=code_fn(), created_at=now, updated_at=now))
+        return self.participant(pid=pid)
+
+    def submit_answer(self, pk: int, stage_index: int, kind: str, payload: dict) -> tuple[int, bool]:
+        """Store an answer and advance the stage; (new stage, duplicate?). Raises Conflict."""
+        with self.engine.begin() as c:
+            p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
+            dup = c.execute(sa.select(answers.c.id).where(answers.c.participant_id == pk,
+                                                         answers.c.stage_index == stage_index)).first()
+            if dup is not None:
+                return int(p["stage"]), True
+            if stage_index != p["stage"]:
+                raise Conflict(f"stage {stage_index} is not the current stage {p['stage']}.")
+            plan = json.loads(p["plan"])
+            if plan[stage_index]["kind"] != kind:
+                raise Conflict(f"stage {stage_index} is a {plan[stage_index]['kind']}, not a {kind}.")
+            c.execute(answers.insert().values(participant_id=pk, stage_index=stage_index, kind=kind,
+                                              payload=json.dumps(payload), created_at=time.time()))
+            new = stage_index + 1
+            done = plan[new]["kind"] == "done"
+            c.execute(participants.update().where(participants.c.id == pk).values(
+                stage=new, completed=bool(p["completed"] or done), updated_at=time.time()))
+        return new, False
+
+    # -- rounds ---------------------------------------------------------------------------------
+    def start_round(self, pk: int, stage_index: int, values: dict) -> int:
+        """Abort earlier unfinished attempts of this stage (dropping their steps) and open a new one."""
+        with self.engine.begin() as c:
+            old = c.execute(sa.select(rounds.c.id, rounds.c.attempt, rounds.c.status).where(
+                rounds.c.participant_id == pk, rounds.c.stage_index == stage_index)).all()
+            if any(r.status == "done" for r in old):
+                raise Conflict(f"stage {stage_index} was already played.")
+            stale = [r.id for r in old if r.status == "running"]
+            if stale:
+                c.execute(steps.delete().where(steps.c.round_id.in_(stale)))
+                c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
+            attempt = max((r.attempt for r in old), default=-1) + 1
+            res = c.execute(rounds.insert().values(participant_id=pk, stage_index=stage_index, attempt=attempt,
+                                                   status="running", started_at=time.time(), **values))
+            return int(res.inserted_primary_key[0])
+
+    def insert_steps(self, rows: list[dict]) -> None:
+        if rows:
+            with self.engine.begin() as c:
+                self._insert_steps(c, rows)
+
+    def _insert_steps(self, c: sa.Connection, rows: list[dict]) -> None:
+        """Bulk insert through the driver's executemany (half the cost of Core's for SQLite)."""
+        marks = {"qmark": "?", "format": "%s", "pyformat": "%s", "numeric": None, "named": None}
+        mark = marks.get(self.engine.dialect.paramstyle)
+        if mark is None:
+            c.execute(steps.insert(), rows)
+            return
+        sql = f"INSERT INTO steps ({', '.join(STEP_COLUMNS)}) VALUES ({', '.join([mark] * len(STEP_COLUMNS))})"
+        c.exec_driver_sql(sql, [tuple(r[k] for k in STEP_COLUMNS) for r in rows])
+
+    def abort_round(self, round_id: int) -> None:
+        with self.engine.begin() as c:
+            c.execute(steps.delete().where(steps.c.round_id == round_id))
+            c.execute(rounds.update().where(rounds.c.id == round_id, rounds.c.status == "running")
+                      .values(status="aborted"))
+
+    def finish_round(self, round_id: int, pk: int, stage_index: int, rows: list[dict], result: dict) -> int:
+        """Write the last steps, the result, and advance the participant, in one transaction."""
+        with self.engine.begin() as c:
+            if rows:
+                self._insert_steps(c, rows)
+            c.execute(rounds.update().where(rounds.c.id == round_id).values(
+                status="done", finished_at=time.time(), **result))
+            p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
+            values: dict[str, Any] = {"updated_at": time.time()}
+            if result.get("flagged"):
+                values["flagged"] = True
+            if p["stage"] == stage_index:
+                values["stage"] = stage_index + 1
+            c.execute(participants.update().where(participants.c.id == pk).values(**values))
+            return int(values.get("stage", p["stage"]))
+
+    def recover(self) -> int:
+        """After a crash: abort rounds left running and drop their partial steps; returns how many."""
+        with self.engine.begin() as c:
+            stale = [r.id for r in c.execute(sa.select(rounds.c.id).where(rounds.c.status == "running"))]
+            if stale:
+                c.execute(steps.delete().where(steps.c.round_id.in_(stale)))
+                c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
+        return len(stale)
+
+    # -- researcher view ------------------------------------------------------------------------
+    def progress(self) -> dict:
+        with self.engine.connect() as c:
+            ps = [dict(r) for r in c.execute(sa.select(
+                participants.c.id, participants.c.pid, participants.c.number, participants.c.stage,
+                participants.c.plan, participants.c.completed, participants.c.flagged,
+                participants.c.created_at).order_by(participants.c.id)).mappings()]
+            done = dict(c.execute(sa.select(rounds.c.participant_id, sa.func.count()).where(
+                rounds.c.status == "done", rounds.c.kind == "round").group_by(rounds.c.participant_id)).all())
+            n_steps = c.execute(sa.select(sa.func.count()).select_from(steps)).scalar_one()
+        for p in ps:
+            plan = json.loads(p.pop("plan"))
+            p["n_stages"] = len(plan)
+            p["stage_kind"] = plan[min(p["stage"], len(plan) - 1)]["kind"]
+            p["rounds_done"] = int(done.get(p["id"], 0))
+            p["rounds_total"] = sum(1 for s in plan if s["kind"] == "round")
+        return {"participants": ps, "n_participants": len(ps),
+                "n_completed": sum(bool(p["completed"]) for p in ps),
+                "n_flagged": sum(bool(p["flagged"]) for p in ps),
+                "rounds_done": sum(p["rounds_done"] for p in ps), "steps": int(n_steps)}

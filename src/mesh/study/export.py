@@ -1,0 +1,150 @@
+"""Export the study database: raw and tidy tables (CSV and Parquet) and the rounds as trials.
+
+``load_tidy(db_url)`` is the contract with the analysis (``mesh.analysis``): three DataFrames,
+``participants``, ``rounds`` (one row per played main round) and ``preferences``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import sqlalchemy as sa
+
+from mesh.env.events import EV_SERVE_SOUP
+from mesh.env.layout import load_layout
+from mesh.env.state import GameState
+from mesh.study.db import answers, open_engine, participants, rounds, steps
+from mesh.study.protocol import decode_state
+
+ROUND_COLUMNS = ["participant", "layout", "agent", "round_index", "soups", "key_presses", "human_idle_s",
+                 "robot_idle_s", "concurrent_s", "functional_delay_s", "q1", "q2", "q3", "q4"]
+
+
+def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
+    q = sa.select(table)
+    if where is not None:
+        q = q.where(where)
+    with eng.connect() as c:
+        return pd.DataFrame(c.execute(q).mappings().all(), columns=[col.name for col in table.columns])
+
+
+def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
+    ps = _read(eng, participants)
+    pid = dict(zip(ps["id"], ps["pid"], strict=True))
+    parts = pd.DataFrame({"participant": ps["pid"].astype(str), "completed": ps["completed"].astype(bool),
+                          "condition_order": ps["condition_order"].astype(str)})
+    rs = _read(eng, rounds, (rounds.c.status == "done") & (rounds.c.kind == "round"))
+    ans = _read(eng, answers)
+    likert: dict[tuple[int, int], list[int]] = {}
+    prefs = []
+    for row in ans.itertuples():
+        payload = json.loads(row.payload)
+        if row.kind == "likert":
+            likert[(row.participant_id, int(payload["round_index"]))] = payload["q"]
+        elif row.kind == "preference":
+            prefs.append({"participant": pid[row.participant_id], "layout": payload["layout"],
+                          "choice": payload["choice"]})
+    out = []
+    for r in rs.itertuples():
+        q = likert.get((r.participant_id, int(r.round_index)), [np.nan] * 4)
+        out.append({"participant": pid[r.participant_id], "layout": r.layout, "agent": r.agent,
+                    "round_index": int(r.round_index), "soups": int(r.soups), "key_presses": int(r.key_presses),
+                    "human_idle_s": float(r.human_idle_s), "robot_idle_s": float(r.robot_idle_s),
+                    "concurrent_s": float(r.concurrent_s), "functional_delay_s": float(r.functional_delay_s),
+                    "q1": float(q[0]), "q2": float(q[1]), "q3": float(q[2]), "q4": float(q[3])})
+    rounds_df = pd.DataFrame(out, columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
+    rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
+                                                         "key_presses": "int64"})
+    prefs_df = pd.DataFrame(prefs, columns=["participant", "layout", "choice"])
+    return {"participants": parts, "rounds": rounds_df, "preferences": prefs_df}
+
+
+def load_tidy(db_url: str) -> dict[str, pd.DataFrame]:
+    """The tidy tables ``participants``, ``rounds`` and ``preferences`` of a study database."""
+    eng = open_engine(db_url)
+    try:
+        return _tidy(eng)
+    finally:
+        eng.dispose()
+
+
+def round_trials(eng: sa.Engine) -> list:
+    """Every completed round (tutorial excluded) as a :class:`mesh.data.trials.Trial` (split "study")."""
+    from mesh.data.trials import Trial
+
+    ps = _read(eng, participants)
+    info = {r.id: (r.pid, int(r.number)) for r in ps.itertuples()}
+    rs = _read(eng, rounds, (rounds.c.status == "done") & (rounds.c.kind == "round"))
+    trials = []
+    for r in rs.itertuples():
+        st = _read(eng, steps, steps.c.round_id == int(r.id)).sort_values("t")
+        layout = load_layout(r.layout)
+        states = [decode_state(json.loads(s), layout) for s in st["state"]]
+        states.append(decode_state(json.loads(r.final_state), layout))
+        batch = GameState.concat(states)
+        batch.t[:] = np.arange(len(states), dtype=np.int32)
+        serves = ((st["e0"] == EV_SERVE_SOUP).astype(int) + (st["e1"] == EV_SERVE_SOUP).astype(int)).to_numpy()
+        pid, number = info[r.participant_id]
+        trials.append(Trial(
+            layout=r.layout, trial_id=f"{r.layout}-study-{pid}-{int(r.round_index)}", split="study",
+            worker=number, grid=layout.grid, actions=st[["a0", "a1"]].to_numpy(np.int8),
+            time_elapsed=(st["t"].to_numpy(np.float32) * float(r.step_ms) / 1000.0).astype(np.float32),
+            timestamps=st["server_ts"].to_numpy(np.float64) * 1000.0,
+            recorded_reward=(5.0 * serves).astype(np.float32), score=5 * int(r.soups), states=batch))
+    return trials
+
+
+def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for r in st.itertuples():
+        for key, action, client_ts, server_ts in json.loads(r.keys):
+            rows.append({"round_id": r.round_id, "t": r.t, "key": key, "action": action,
+                         "client_ts": client_ts, "server_ts": server_ts})
+    return pd.DataFrame(rows, columns=["round_id", "t", "key", "action", "client_ts", "server_ts"])
+
+
+def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
+    """Write every table as CSV and Parquet, and ``trials.npz`` (the trial store format); returns row counts."""
+    from mesh.data.trials import save_store
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    eng = open_engine(db_url)
+    try:
+        tables = {
+            "participants_raw": _read(eng, participants).drop(columns=["token_hash"]),
+            "rounds_raw": _read(eng, rounds).drop(columns=["final_state"]),
+            "answers": _read(eng, answers),
+        }
+        st = _read(eng, steps)
+        tables["keypresses"] = _keypresses(st)
+        tables["steps"] = st
+        tables.update(_tidy(eng))
+        counts = {}
+        for name, df in tables.items():
+            df.to_csv(out / f"{name}.csv", index=False)
+            df.to_parquet(out / f"{name}.parquet", index=False)
+            counts[name] = len(df)
+        trials = round_trials(eng)
+        save_store(trials, out / "trials.npz")
+        counts["trials"] = len(trials)
+        return counts
+    finally:
+        eng.dispose()
+
+
+def export_zip_bytes(db_url: str) -> bytes:
+    """The export as a zip archive in memory (the researcher view's download)."""
+    buf = io.BytesIO()
+    with tempfile.TemporaryDirectory(prefix="mesh-export-") as tmp:
+        export(db_url, tmp)
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(Path(tmp).iterdir()):
+                z.write(f, f.name)
+    return buf.getvalue()

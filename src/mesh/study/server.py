@@ -1,0 +1,575 @@
+"""The study server: a Starlette ASGI app (HTTP API, researcher view, WebSocket game) on uvicorn.
+
+Routes: ``/`` the participant page, ``/static/<file>`` its assets (served from memory, loaded once
+from the package: no request path reaches the file system), ``/healthz``, ``/api/session``,
+``/api/state``, ``/api/submit``, ``/ws`` (the game), ``/admin`` (+ ``/admin/progress.json``,
+``/admin/metrics``, ``/admin/export.zip``), which need the admin token.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import gc
+import hmac
+import html
+import json
+import re
+import secrets
+import sys
+from importlib import resources
+from typing import Any
+
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
+from starlette.routing import Route, WebSocketRoute
+from starlette.websockets import WebSocket, WebSocketDisconnect
+
+from mesh.study.config import StudyConfig, new_token
+from mesh.study.db import Conflict, Store
+from mesh.study.design import condition_order, plan_for
+from mesh.study.game import Game, Scheduler
+from mesh.study.protocol import layout_message
+
+PID_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+MAX_BODY = 16 * 1024
+MAX_WS_TEXT = 2048
+MAX_BAD_MESSAGES = 20
+MAX_MESSAGES_PER_S = 60
+KEY_NAMES = {"ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft", " ", "Space", "bot"}
+START_DELAY_S = 0.5
+CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+                 ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml", ".png": "image/png"}
+SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff", "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
+    "Cache-Control": "no-store",
+    "Content-Security-Policy": "default-src 'self'; connect-src 'self' ws: wss:; img-src 'self' data:; "
+                               "style-src 'self'; script-src 'self'; frame-ancestors 'none'",
+}
+
+
+class BadRequest(Exception):
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def _static_files() -> dict[str, tuple[bytes, str]]:
+    files: dict[str, tuple[bytes, str]] = {}
+    folder = resources.files("mesh.study") / "static"
+    for entry in folder.iterdir():
+        suffix = "." + entry.name.rsplit(".", 1)[-1] if "." in entry.name else ""
+        if entry.is_file() and suffix in CONTENT_TYPES:
+            files[entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
+    return files
+
+
+def _json(data: Any, status: int = 200) -> JSONResponse:
+    return JSONResponse(data, status_code=status, headers=SECURITY_HEADERS)
+
+
+def _error(status: int, message: str) -> JSONResponse:
+    return _json({"error": message}, status)
+
+
+async def _read_json(request: Request) -> dict:
+    length = request.headers.get("content-length")
+    if length is not None and (not length.isdigit() or int(length) > MAX_BODY):
+        raise BadRequest(413, "request body too large")
+    body = b""
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY:
+            raise BadRequest(413, "request body too large")
+    try:
+        data = json.loads(body.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise BadRequest(400, "the body must be a JSON object") from None
+    if not isinstance(data, dict):
+        raise BadRequest(400, "the body must be a JSON object")
+    return data
+
+
+class Connection:
+    """One participant's WebSocket: an outbox drained by a sender task, and the game being played."""
+
+    def __init__(self, ws: WebSocket, pk: int):
+        self.ws = ws
+        self.pk = pk
+        self.outbox: asyncio.Queue[str | None] = asyncio.Queue(maxsize=64)
+        self.game: Game | None = None
+        self.sender: asyncio.Task | None = None
+        self.closed = False
+
+    def push(self, msg: str | None) -> None:
+        if self.closed:
+            return
+        if self.outbox.full():
+            with contextlib.suppress(asyncio.QueueEmpty):
+                self.outbox.get_nowait()
+        self.outbox.put_nowait(msg)
+
+    async def send_loop(self) -> None:
+        try:
+            while True:
+                msg = await self.outbox.get()
+                if msg is None:
+                    await self.ws.close(code=4000)
+                    return
+                await self.ws.send_text(msg)
+        except Exception:  # noqa: BLE001 - a dead socket ends the sender quietly
+            self.closed = True
+
+
+class StudyApp:
+    """State shared by the handlers: config, store, scheduler and live connections."""
+
+    def __init__(self, cfg: StudyConfig, db_url: str, quiet: bool = False):
+        self.cfg = cfg
+        self.db_url = db_url
+        self.quiet = quiet
+        self.admin_token = cfg.resolved_admin_token()
+        self.store: Store | None = None
+        self.scheduler: Scheduler | None = None
+        self.conns: dict[int, Connection] = {}
+        self.static = _static_files()
+        self.finishing: set[asyncio.Task] = set()
+
+    # -- lifecycle ------------------------------------------------------------------------------
+    @contextlib.asynccontextmanager
+    async def lifespan(self, _app):
+        self.store = Store(self.db_url)
+        await asyncio.get_running_loop().run_in_executor(None, warm_up, self.cfg)
+        gc.collect()
+        gc.freeze()  # long-lived objects (numba, numpy, the app) leave the collector's generations
+        gc.set_threshold(20_000, 20, 20)
+        recovered = self.store.recover()
+        self.scheduler = Scheduler(self.store, flush_s=self.cfg.flush_s, on_finish=self._on_finish)
+        self.scheduler.start()
+        gc.callbacks.append(self.scheduler.metrics.gc_callback)
+        if not self.admin_token:
+            self.admin_token = secrets.token_urlsafe(18)
+            print(f"mesh study: admin token (set admin_token or MESH_STUDY_ADMIN_TOKEN to fix it): "
+                  f"{self.admin_token}", file=sys.stderr, flush=True)
+        if recovered and not self.quiet:
+            print(f"mesh study: {recovered} interrupted round(s) will restart.", file=sys.stderr, flush=True)
+        try:
+            yield
+        finally:
+            self.scheduler.stop()
+            if self.finishing:
+                await asyncio.gather(*self.finishing, return_exceptions=True)
+            await asyncio.get_running_loop().run_in_executor(None, self.store.close)
+
+    # -- participants ---------------------------------------------------------------------------
+    def _code(self) -> str:
+        return self.cfg.completion_code or secrets.token_hex(4).upper()
+
+    async def _auth(self, request: Request) -> dict:
+        auth = request.headers.get("authorization", "")
+        token = auth[7:].strip() if auth.lower().startswith("bearer ") else ""
+        if not token or len(token) > 100:
+            raise BadRequest(401, "missing or invalid session token")
+        p = await self.store.call(self.store.participant, None, token)
+        if p is None:
+            raise BadRequest(401, "missing or invalid session token")
+        return p
+
+    def _public_stage(self, plan: list[dict], i: int, p: dict) -> dict:
+        st = plan[i]
+        out: dict[str, Any] = {"kind": st["kind"]}
+        if st["kind"] in ("round", "tutorial"):
+            out.update(layout=st["layout"], label=st.get("label", ""), round_index=st.get("round_index"),
+                       seconds=(self.cfg.round_s if st["kind"] == "round" else self.cfg.tutorial_s))
+        elif st["kind"] == "likert":
+            out.update(label=st["label"], items=[q.replace("{label}", st["label"]) for q in self.cfg.likert])
+        elif st["kind"] == "preference":
+            out.update(question=self.cfg.preference_question, options=[o["label"] for o in st["options"]])
+        elif st["kind"] == "consent":
+            out.update(text=self.cfg.consent_text)
+        elif st["kind"] == "done":
+            code = p["completion_code"]
+            url = self.cfg.redirect_url.replace("{code}", code).replace("{pid}", p["pid"])
+            out.update(code=code, redirect=url)
+        return out
+
+    def _state_payload(self, p: dict) -> dict:
+        plan = json.loads(p["plan"])
+        i = min(int(p["stage"]), len(plan) - 1)
+        n_rounds = sum(1 for s in plan if s["kind"] == "round")
+        done_rounds = sum(1 for s in plan[:i] if s["kind"] == "round")
+        return {"pid": p["pid"], "stage_index": i, "n_stages": len(plan), "stage": self._public_stage(plan, i, p),
+                "rounds_done": done_rounds, "rounds_total": n_rounds, "title": self.cfg.title,
+                "step_ms": self.cfg.step_ms, "agent_index": self.cfg.agent_index}
+
+    async def session(self, request: Request) -> Response:
+        data = await _read_json(request)
+        pid, token = data.get("pid"), data.get("token")
+        if pid is not None and (not isinstance(pid, str) or not PID_RE.match(pid)):
+            raise BadRequest(400, "a participant id has 1 to 64 letters, digits, '.', '_' or '-'")
+        if token is not None and (not isinstance(token, str) or len(token) > 100):
+            raise BadRequest(400, "invalid session token")
+        st = self.store
+        p = None
+        if pid:
+            p = await st.call(st.participant, pid)
+            if p is not None and not (token and hmac.compare_digest(p["token_hash"], _hash(token))):
+                raise BadRequest(403, "this participant id already has a session in another browser")
+        elif token:
+            p = await st.call(st.participant, None, token)
+        if p is None:
+            token = new_token()
+            pid = pid or "p-" + secrets.token_hex(6)
+            cfg = self.cfg
+            try:
+                p = await st.call(st.create_participant, pid, token, lambda n: plan_for(cfg, n),
+                                  condition_order, self._code)
+            except Exception:  # noqa: BLE001 - a racing duplicate pid
+                raise BadRequest(403, "this participant id already has a session in another browser") from None
+        return _json({"token": token, **self._state_payload(p)})
+
+    async def state(self, request: Request) -> Response:
+        return _json(self._state_payload(await self._auth(request)))
+
+    async def submit(self, request: Request) -> Response:
+        p = await self._auth(request)
+        data = await _read_json(request)
+        idx, kind, answer = data.get("stage_index"), data.get("kind"), data.get("answer", {})
+        if not isinstance(idx, int) or isinstance(idx, bool) or not isinstance(kind, str) or not isinstance(answer, dict):
+            raise BadRequest(400, "a submission needs stage_index (int), kind (str) and answer (object)")
+        plan = json.loads(p["plan"])
+        if not 0 <= idx < len(plan):
+            raise BadRequest(409, "no such stage")
+        payload = _validate_answer(plan[idx], kind, answer)
+        try:
+            new, dup = await self.store.call(self.store.submit_answer, p["id"], idx, kind, payload)
+        except Conflict as exc:
+            raise BadRequest(409, str(exc)) from None
+        p = await self.store.call(self.store.participant, None, None, p["id"])
+        return _json({"ok": True, "duplicate": dup, **self._state_payload(p)})
+
+    # -- the game -------------------------------------------------------------------------------
+    async def websocket(self, ws: WebSocket) -> None:
+        token = ws.query_params.get("token", "")
+        p = await self.store.call(self.store.participant, None, token) if 0 < len(token) <= 100 else None
+        if p is None:
+            await ws.close(code=1008)
+            return
+        await ws.accept()
+        conn = Connection(ws, p["id"])
+        old = self.conns.get(p["id"])
+        if old is not None:
+            self._drop_game(old)
+            old.push(None)
+        self.conns[p["id"]] = conn
+        conn.sender = asyncio.create_task(conn.send_loop())
+        bad = 0
+        window_start, window_count = 0.0, 0
+        loop = asyncio.get_running_loop()
+        try:
+            while True:
+                msg = await ws.receive()
+                if msg["type"] == "websocket.disconnect":
+                    break
+                now = loop.time()
+                if now - window_start >= 1.0:
+                    window_start, window_count = now, 0
+                window_count += 1
+                if window_count > MAX_MESSAGES_PER_S:
+                    bad += window_count > 3 * MAX_MESSAGES_PER_S
+                    if bad > MAX_BAD_MESSAGES:
+                        break
+                    continue
+                ok = await self._handle(conn, msg.get("text"))
+                if not ok:
+                    bad += 1
+                    if bad > MAX_BAD_MESSAGES:
+                        break
+        except (WebSocketDisconnect, RuntimeError):
+            pass
+        finally:
+            self._drop_game(conn)
+            conn.closed = True
+            if self.conns.get(p["id"]) is conn:
+                del self.conns[p["id"]]
+            if conn.sender:
+                conn.sender.cancel()
+            with contextlib.suppress(Exception):
+                await ws.close(code=1008 if bad > MAX_BAD_MESSAGES else 1000)
+
+    def _drop_game(self, conn: Connection) -> None:
+        if conn.game is not None and not conn.game.finished:
+            self.scheduler.cancel(conn.game)
+        conn.game = None
+
+    async def _handle(self, conn: Connection, text: str | None) -> bool:
+        """Handle one client message; False if it was malformed."""
+        if not isinstance(text, str) or len(text) > MAX_WS_TEXT:
+            return False
+        try:
+            msg = json.loads(text)
+        except (ValueError, RecursionError):
+            return False
+        if not isinstance(msg, dict):
+            return False
+        kind = msg.get("type")
+        if kind == "key":
+            a, key, ts = msg.get("a"), msg.get("k", "bot"), msg.get("ts", 0)
+            if (not isinstance(a, int) or isinstance(a, bool) or not 0 <= a <= 5 or key not in KEY_NAMES
+                    or not isinstance(ts, int | float) or isinstance(ts, bool) or ts != ts or abs(ts) > 1e15):
+                return False
+            if conn.game is not None and not conn.game.finished:
+                conn.game.key(a, key, float(ts))
+            return True
+        if kind == "start":
+            await self._start(conn)
+            return True
+        if kind == "ping":
+            conn.push('{"type":"pong"}')
+            return True
+        return False
+
+    async def _start(self, conn: Connection) -> None:
+        self._drop_game(conn)
+        st = self.store
+        p = await st.call(st.participant, None, None, conn.pk)
+        plan = json.loads(p["plan"])
+        i = int(p["stage"])
+        stage = plan[min(i, len(plan) - 1)]
+        if stage["kind"] not in ("round", "tutorial"):
+            conn.push('{"type":"error","message":"there is no round to play now"}')
+            return
+        if len(self.scheduler.games) >= self.cfg.max_games:
+            conn.push('{"type":"error","message":"the server is full; please try again in a minute"}')
+            return
+        cfg = self.cfg
+        n_steps = cfg.round_steps if stage["kind"] == "round" else cfg.tutorial_steps
+        values = {"kind": stage["kind"], "layout": stage["layout"], "agent": stage["agent"],
+                  "label": stage.get("label", ""), "agent_index": cfg.agent_index,
+                  "round_index": stage.get("round_index"), "step_ms": cfg.step_ms}
+        try:
+            round_id = await st.call(st.start_round, conn.pk, i, values)
+        except Conflict:
+            conn.push('{"type":"error","message":"this round was already played"}')
+            return
+        if conn.closed or self.conns.get(conn.pk) is not conn:
+            st.submit(st.abort_round, round_id)
+            return
+        game = Game(round_id=round_id, participant_id=conn.pk, stage_index=i, stage=stage,
+                    layout=stage["layout"], agent=stage["agent"], agent_index=cfg.agent_index, n_steps=n_steps,
+                    step_s=cfg.step_s, rules=cfg.rules, seed=cfg.agent_seed * 1_000_003 + round_id,
+                    send=conn.push)
+        conn.game = game
+        hello = {"type": "round", "kind": stage["kind"], "stage_index": i, "label": stage.get("label", ""),
+                 "layout": layout_message(game.layout), "agent_index": cfg.agent_index,
+                 "human_index": game.human_index, "n_steps": n_steps, "step_ms": cfg.step_ms,
+                 "starts_in_ms": START_DELAY_S * 1000}
+        conn.push(json.dumps(hello))
+        conn.push(game.message())
+        self.scheduler.add(game, START_DELAY_S)
+
+    def _on_finish(self, game: Game) -> None:
+        task = asyncio.get_running_loop().create_task(self._finish(game))
+        self.finishing.add(task)
+        task.add_done_callback(self.finishing.discard)
+
+    async def _finish(self, game: Game) -> None:
+        st = self.store
+        result = game.result(self.cfg.min_key_presses)
+        try:
+            new_stage = await st.call(st.finish_round, game.round_id, game.participant_id, game.stage_index,
+                                      game.take_rows(), result)
+        except Exception as exc:  # noqa: BLE001
+            print(f"mesh study: could not store round {game.round_id}: {exc}", file=sys.stderr)
+            game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
+            return
+        game.send(json.dumps({"type": "done", "kind": game.kind, "soups": result["soups"],
+                              "score": result["score"], "stage_index": new_stage}))
+
+    # -- researcher view ------------------------------------------------------------------------
+    def _is_admin(self, request: Request) -> bool:
+        auth = request.headers.get("authorization", "")
+        token = auth[7:].strip() if auth.lower().startswith("bearer ") else request.query_params.get("token", "")
+        return bool(token) and bool(self.admin_token) and hmac.compare_digest(
+            token.encode("utf-8", "replace"), self.admin_token.encode())
+
+    async def admin(self, request: Request) -> Response:
+        if not self._is_admin(request):
+            return PlainTextResponse("unauthorised", status_code=401, headers={"WWW-Authenticate": "Bearer"})
+        prog = await self.store.call(self.store.progress)
+        return HTMLResponse(_admin_html(prog, self.scheduler, request.query_params.get("token", "")),
+                            headers=SECURITY_HEADERS)
+
+    async def admin_progress(self, request: Request) -> Response:
+        if not self._is_admin(request):
+            return _error(401, "unauthorised")
+        return _json(await self.store.call(self.store.progress))
+
+    async def admin_metrics(self, request: Request) -> Response:
+        if not self._is_admin(request):
+            return _error(401, "unauthorised")
+        m = self.scheduler.metrics
+        out = {**m.summary(), "live_games": len(self.scheduler.games), "connections": len(self.conns)}
+        if request.query_params.get("reset") == "1":
+            m.reset()
+        return _json(out)
+
+    async def admin_export(self, request: Request) -> Response:
+        if not self._is_admin(request):
+            return _error(401, "unauthorised")
+        from mesh.study.export import export_zip_bytes
+
+        data = await asyncio.get_running_loop().run_in_executor(None, export_zip_bytes, self.db_url)
+        return Response(data, media_type="application/zip",
+                        headers={"Content-Disposition": 'attachment; filename="mesh-study-export.zip"'})
+
+    # -- pages ----------------------------------------------------------------------------------
+    async def index(self, request: Request) -> Response:
+        body, ctype = self.static["index.html"]
+        return Response(body, media_type=ctype, headers=SECURITY_HEADERS)
+
+    async def static_file(self, request: Request) -> Response:
+        entry = self.static.get(request.path_params.get("name", ""))
+        if entry is None:
+            return PlainTextResponse("not found", status_code=404)
+        return Response(entry[0], media_type=entry[1], headers=SECURITY_HEADERS)
+
+    async def healthz(self, request: Request) -> Response:
+        return PlainTextResponse("ok")
+
+    async def public_config(self, request: Request) -> Response:
+        return _json({"title": self.cfg.title, "pid_params": list(self.cfg.pid_params)})
+
+
+def warm_up(cfg: StudyConfig) -> None:
+    """Compile the engine and features and build every configured agent once, before serving."""
+    import numpy as np
+
+    from mesh.agents import make_agent
+    from mesh.env.features import featurize
+    from mesh.study.game import engine_for
+
+    for layout in {*cfg.layouts, cfg.tutorial_layout}:
+        eng = engine_for(layout, cfg.rules)
+        for name in {*cfg.agents, cfg.tutorial_agent}:
+            agent = make_agent(name, eng.layout, seed=0)
+            agent.reset(eng.layout, cfg.agent_index)
+            state = eng.reset(1)
+            for _ in range(3):
+                a = int(agent.act(state, featurize(eng.layout, state))[0])
+                joint = np.full((1, 2), 4, np.int64)
+                joint[0, cfg.agent_index] = a
+                res = eng.step(state, joint)
+                agent.observe(joint, res)
+                agent.beliefs()
+
+
+def _hash(token: str) -> str:
+    from mesh.study.db import hash_token
+
+    return hash_token(token)
+
+
+def _validate_answer(stage: dict, kind: str, answer: dict) -> dict:
+    if kind != stage["kind"]:
+        raise BadRequest(409, f"this stage is a {stage['kind']}, not a {kind}")
+    if kind == "consent":
+        if answer.get("agree") is not True:
+            raise BadRequest(400, "consent needs agree: true")
+        return {"agree": True}
+    if kind == "instructions":
+        return {"ok": True}
+    if kind == "likert":
+        q = answer.get("q")
+        if (not isinstance(q, list) or len(q) != 4
+                or not all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 5 for v in q)):
+            raise BadRequest(400, "likert answers are four integers 1 to 5")
+        return {"q": q, "layout": stage["layout"], "agent": stage["agent"], "round_index": stage["round_index"]}
+    if kind == "preference":
+        label = answer.get("choice")
+        by_label = {o["label"]: o["agent"] for o in stage["options"]}
+        if label not in by_label:
+            raise BadRequest(400, f"choice must be one of {sorted(by_label)}")
+        return {"choice": by_label[label], "label": label, "layout": stage["layout"]}
+    raise BadRequest(409, f"a {kind} stage takes no submission")
+
+
+def _admin_html(prog: dict, scheduler: Scheduler, token: str) -> str:
+    rows = "".join(
+        f"<tr><td>{html.escape(p['pid'])}</td><td>{p['number']}</td><td>{html.escape(p['stage_kind'])} "
+        f"({p['stage']}/{p['n_stages']})</td><td>{p['rounds_done']}/{p['rounds_total']}</td>"
+        f"<td>{'yes' if p['completed'] else ''}</td><td>{'flagged' if p['flagged'] else ''}</td></tr>"
+        for p in prog["participants"])
+    m = scheduler.metrics.summary()
+    link = f"/admin/export.zip?token={html.escape(token)}" if token else "/admin/export.zip"
+    return (
+        "<!doctype html><html><head><meta charset='utf-8'><title>MESH study: progress</title>"
+        "<link rel='stylesheet' href='/static/style.css'></head><body class='admin'>"
+        "<h1>Study progress</h1>"
+        f"<p id='summary'>participants: <b>{prog['n_participants']}</b>, completed: <b>{prog['n_completed']}</b>, "
+        f"excluded (fewer key presses than required): <b>{prog['n_flagged']}</b>, rounds done: "
+        f"<b>{prog['rounds_done']}</b>, steps stored: {prog['steps']}, live games: {len(scheduler.games)}, "
+        f"p99 tick lateness: {m.get('p99_ms', 0):.1f} ms</p>"
+        f"<p><a id='export' href='{link}'>Download the export (zip)</a></p>"
+        "<table><tr><th>participant</th><th>#</th><th>stage</th><th>rounds</th><th>completed</th>"
+        f"<th>exclusion</th></tr>{rows}</table></body></html>")
+
+
+def create_app(cfg: StudyConfig, db_url: str, quiet: bool = False) -> Starlette:
+    """The ASGI app for ``cfg``, storing into ``db_url``."""
+    sa = StudyApp(cfg, db_url, quiet=quiet)
+
+    def wrap(handler):
+        async def endpoint(request: Request) -> Response:
+            try:
+                return await handler(request)
+            except BadRequest as exc:
+                return _error(exc.status, exc.message)
+        return endpoint
+
+    routes = [
+        Route("/", sa.index), Route("/healthz", sa.healthz), Route("/static/{name}", sa.static_file),
+        Route("/api/config", sa.public_config),
+        Route("/api/session", wrap(sa.session), methods=["POST"]),
+        Route("/api/state", wrap(sa.state)),
+        Route("/api/submit", wrap(sa.submit), methods=["POST"]),
+        Route("/admin", sa.admin), Route("/admin/progress.json", sa.admin_progress),
+        Route("/admin/metrics", sa.admin_metrics), Route("/admin/export.zip", sa.admin_export),
+        WebSocketRoute("/ws", sa.websocket),
+    ]
+    app = Starlette(routes=routes, lifespan=sa.lifespan)
+    app.state.study = sa
+    return app
+
+
+def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False) -> None:
+    """Run the server until interrupted."""
+    import uvicorn
+
+    sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
+    app = create_app(cfg, db_url, quiet=quiet)
+    uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=MAX_WS_TEXT * 2,
+                ws_ping_interval=20.0, ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10,
+                access_log=False, server_header=False)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """``python -m mesh.study.server --config FILE --db URL --port N``: what the test harnesses run."""
+    import argparse
+
+    from mesh.study.config import load_config
+
+    ap = argparse.ArgumentParser(prog="mesh-study-server")
+    ap.add_argument("--config")
+    ap.add_argument("--db", default="sqlite:///study.db")
+    ap.add_argument("--host", default="127.0.0.1")
+    ap.add_argument("--port", type=int, default=8000)
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    serve(load_config(args.config), args.db, args.host, args.port, quiet=args.quiet)
+
+
+if __name__ == "__main__":
+    main()
