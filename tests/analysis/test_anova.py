@@ -11,7 +11,7 @@ from statsmodels.stats.anova import AnovaRM
 
 from mesh.analysis.anova import anova_table_numpy, cell_array, posthoc_by_layout, rm_anova2
 from mesh.analysis.measures import cell_data
-from mesh.analysis.sphericity import gg_corrected_p, gg_epsilon, helmert, mauchly
+from mesh.analysis.sphericity import gg_corrected_p, gg_epsilon, helmert, mauchly, two_way_sphericity
 from mesh.analysis.synthetic import STUDY_AGENTS, STUDY_LAYOUTS, make_study
 
 LAYOUTS, AGENTS = list(STUDY_LAYOUTS), list(STUDY_AGENTS)
@@ -132,3 +132,17 @@ def test_numpy_table_has_expected_degrees_of_freedom():
     cells = np.random.default_rng(0).normal(size=(12, 5, 2))
     t = anova_table_numpy(cells)
     assert t["ddof1"].tolist() == [4, 1, 4] and t["ddof2"].tolist() == [44, 11, 44]
+
+
+def test_mauchly_rejects_at_about_alpha_under_sphericity_and_often_when_broken():
+    rng = np.random.default_rng(12)
+    scale = np.array([1.0, 1.0, 1.0, 1.0, 4.0])[None, :, None]
+    null = {"A": 0, "A*B": 0}
+    broken = 0
+    for _ in range(300):
+        s = two_way_sphericity(rng.normal(size=(26, 5, 2)))
+        for key in null:
+            null[key] += not s[key].spherical
+        broken += not two_way_sphericity(rng.normal(size=(26, 5, 2)) * scale)["A*B"].spherical
+    assert all(0.02 <= v / 300 <= 0.09 for v in null.values()), null
+    assert broken / 300 > 0.9
