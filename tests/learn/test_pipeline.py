@@ -1,0 +1,150 @@
+"""The training pipeline: config errors before training, caching, resume of a killed job, Ray."""
+
+from __future__ import annotations
+
+import pickle
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mesh.learn import artifacts
+from mesh.learn.executors import ExecutorError, InlineExecutor, make_executor
+from mesh.learn.pipeline import PipelineConfig, PipelineError, ppo_jobs, run_job, run_pipeline, validate
+
+TINY = {"n_envs": 8, "n_steps": 100, "batch_size": 400, "horizon": 100, "checkpoint_every": 800}
+
+
+def _fake_bc(layout: str, names=("bc_all", "h_proxy"), seed: int = 0) -> None:
+    from mesh.learn.bc import BCPolicy
+
+    rng = np.random.default_rng(seed)
+    shapes = [(64, 96), (64, 64), (6, 64)]
+    for name in names:
+        pol = BCPolicy([rng.normal(0, 0.1, s) for s in shapes], [np.zeros(s[0]) for s in shapes], np.zeros(96),
+                       np.ones(96), {"hidden": [64, 64]})
+        folder = artifacts.artifact_dir("train", layout)
+        pol.save(folder / f"{name}.pt")
+        artifacts.write_manifest(folder / f"{name}.json", "test", seed, {}, {"hidden": [64, 64]}, kind="bc")
+
+
+@pytest.fixture
+def lib(tmp_path, monkeypatch):
+    monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path / "lib"))
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
+    _fake_bc("cramped_room")
+    return tmp_path
+
+
+def _cfg(steps=1600, layouts=("cramped_room",), **kw) -> PipelineConfig:
+    return PipelineConfig(layouts=list(layouts), stages=("ppo",), strategies=False, steps=steps, eval_games=2,
+                          ppo=dict(TINY), command="mesh train --test", **kw)
+
+
+def test_configuration_errors_before_training(lib):
+    from typer.testing import CliRunner
+
+    from mesh.cli import app
+
+    bad = [PipelineConfig(layouts=["no_such_kitchen"]), PipelineConfig(layouts=[]),
+           PipelineConfig(layouts=["cramped_room"], stages=("bc", "dance")),
+           PipelineConfig(layouts=["cramped_room"], ppo={"n_envs": 0}),
+           PipelineConfig(layouts=["cramped_room"], ppo={"no_such_setting": 1}),
+           PipelineConfig(layouts=["cramped_room"], ppo={"reward": {"shaping_mode": "everyone"}}),
+           PipelineConfig(layouts=["cramped_room"], bc={"stay_policy": "sometimes"}),
+           PipelineConfig(layouts=["cramped_room"], steps=0)]
+    for cfg in bad:
+        with pytest.raises(Exception) as info:
+            validate(cfg)
+        assert isinstance(info.value, (PipelineError, artifacts.MeshError)), cfg
+    with pytest.raises(artifacts.MeshError):
+        validate(PipelineConfig(layouts=["cramped_room"], protocol="everything"))
+    with pytest.raises(ExecutorError):
+        make_executor("slurm")
+    with pytest.raises(ExecutorError):
+        make_executor("local", address="10.0.0.1:6379")
+    res = CliRunner().invoke(app, ["train", "--layout", "no_such_kitchen", "--steps", "100"])
+    assert isinstance(res.exception, PipelineError) and "no_such_kitchen" in str(res.exception)
+    res = CliRunner().invoke(app, ["train", "--layout", "cramped_room", "--executor", "slurm"])
+    assert isinstance(res.exception, ExecutorError)
+    assert not (lib / "cache" / "train").exists()  # nothing started
+
+
+def test_rerun_skips_finished_jobs_and_writes_manifests(lib):
+    first = run_pipeline(_cfg(), InlineExecutor())
+    (res,) = first.results
+    assert not res["skipped"] and res["metrics"]["env_steps"] == 1600
+    folder = artifacts.artifact_dir("train", "cramped_room")
+    man = artifacts.read_manifest(folder / "baseline.json")
+    assert man["command"] == "mesh train --test" and man["seed"] == 0 and man["kind"] == "ppo"
+    assert man["partner"] == "bc_all" and man["config"]["total_steps"] == 1600
+    assert "reward_mean_p0" in man["metrics"]["h_proxy"] and "reward_mean_p1" in man["metrics"]["h_proxy"]
+    assert (folder / "baseline.pt").is_file() and (folder / "baseline.curve.csv").is_file()
+    again = run_pipeline(_cfg(), InlineExecutor())
+    assert again.results[0]["skipped"]
+    changed = run_pipeline(_cfg(steps=800), InlineExecutor())
+    assert not changed.results[0]["skipped"]
+
+
+def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
+    (job,) = ppo_jobs(_cfg(steps=400_000), "cramped_room")
+    job_file = tmp_path / "job.pkl"
+    job_file.write_bytes(pickle.dumps(job))
+    code = ("import pickle, sys; from mesh.learn.pipeline import run_job; "
+            f"run_job(pickle.loads(open({str(job_file)!r}, 'rb').read()))")
+    proc = subprocess.Popen([sys.executable, "-c", code])
+    meta = job.workdir / "checkpoint.json"
+    deadline = time.monotonic() + 90
+    try:
+        while not meta.exists() and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert meta.exists(), "the job never wrote a checkpoint"
+    import json
+
+    done = json.loads(meta.read_text())["env_steps"]
+    assert done >= 800
+    # the killed job resumes (run in-process, interrupted again after its first rollout)
+    from mesh.learn import ppo as ppo_mod
+
+    seen = {}
+    real = ppo_mod.train_ppo
+
+    def spy(*a, **kw):
+        prog = kw.get("progress")
+
+        def stop(row):
+            seen.setdefault("first", row["env_steps"])
+            if prog:
+                prog(row)
+            raise KeyboardInterrupt
+
+        kw["progress"] = stop
+        return real(*a, **kw)
+
+    ppo_mod.train_ppo = spy
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_job(job)
+    finally:
+        ppo_mod.train_ppo = real
+    assert seen["first"] == done + 800  # the first rollout after the checkpoint, not a fresh start
+
+
+def test_two_jobs_on_a_local_ray_cluster(lib):
+    ray = pytest.importorskip("ray")
+    _fake_bc("forced_coordination")
+    ex = make_executor("ray")
+    try:
+        rep = run_pipeline(_cfg(steps=800, layouts=("cramped_room", "forced_coordination")), ex)
+    finally:
+        ex.close()
+    assert not ray.is_initialized()
+    assert [r["job"] for r in rep.results] == ["cramped_room/train/baseline", "forced_coordination/train/baseline"]
+    assert all(not r["skipped"] and r["metrics"]["env_steps"] == 800 for r in rep.results)
+    for lay in ("cramped_room", "forced_coordination"):
+        assert artifacts.artifact_path("train", lay, "baseline").is_file()
