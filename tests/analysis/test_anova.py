@@ -146,3 +146,15 @@ def test_mauchly_rejects_at_about_alpha_under_sphericity_and_often_when_broken()
         broken += not two_way_sphericity(rng.normal(size=(26, 5, 2)) * scale)["A*B"].spherical
     assert all(0.02 <= v / 300 <= 0.09 for v in null.values()), null
     assert broken / 300 > 0.9
+
+
+def test_posthoc_matches_pingouin_pairwise_tests_within_layout():
+    long = _long("concurrent_s", 13)
+    ref = pg.pairwise_tests(
+        data=long, dv="concurrent_s", within=["layout", "agent"], subject="participant", padjust="bonf"
+    ).rename(columns=lambda c: c.replace("-", "_"))
+    ref = ref[ref["Contrast"] == "layout * agent"].set_index("layout")
+    ours = posthoc_by_layout(long, "concurrent_s").set_index("layout")
+    for layout in LAYOUTS:
+        assert abs(ours.loc[layout, "T"]) == pytest.approx(abs(ref.loc[layout, "T"]))
+        assert ours.loc[layout, "p_corr"] == pytest.approx(ref.loc[layout, "p_corr"])
