@@ -16,14 +16,17 @@ from mesh.errors import MeshError
 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments, run :func:`mesh.analysis.report.analyze` on a paper-like synthetic study."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.analysis", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="python -m mesh.analysis",
+        description="Analyse a paper-like synthetic study (no database needed).",
+    )
     ap.add_argument(
         "--synthetic", type=int, required=True, metavar="N", help="number of completing participants"
     )
     ap.add_argument("--out", type=Path, required=True, help="output folder (report.md, CSVs, figures/)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="random seed of the synthetic study")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
-    ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures (faster)")
     args = ap.parse_args(argv)
     from mesh.analysis.report import analyze
     from mesh.analysis.synthetic import demo_study

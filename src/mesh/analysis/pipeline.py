@@ -68,16 +68,7 @@ def run_analysis(
         t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd
     )
     _check_population(t["participants"], exc)
-    rounds = t["rounds"][t["rounds"]["participant"].isin(exc.included)].copy()
-    items = rounds[list(LIKERT_ITEMS)]
-    bad_items = items.notna() & ~items.isin([1, 2, 3, 4, 5])
-    if bad_items.to_numpy().any():
-        rounds[list(LIKERT_ITEMS)] = items.mask(bad_items)
-        res_notes = [
-            f"{int(bad_items.to_numpy().sum())} Likert answer(s) outside 1..5 were treated as missing."
-        ]
-    else:
-        res_notes = []
+    rounds, res_notes = _clean_likert(t["rounds"][t["rounds"]["participant"].isin(exc.included)])
     rounds = add_subjective(rounds)
     layouts = _ordered(rounds["layout"], STUDY_LAYOUTS)
     agents = _ordered(rounds["agent"], STUDY_AGENTS)
@@ -100,8 +91,25 @@ def run_analysis(
             interaction_significant=bool(interaction_p < alpha)
         )
     res.cronbach_alpha = cronbach_alpha(rounds)
+    _add_preference(res, t["preferences"][t["preferences"]["participant"].isin(exc.included)])
+    return res
 
-    prefs = t["preferences"][t["preferences"]["participant"].isin(exc.included)]
+
+def _clean_likert(rounds: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
+    """Treat Likert answers outside 1..5 as missing; returns the rounds and a note if any were."""
+    items = rounds[list(LIKERT_ITEMS)]
+    bad = items.notna() & ~items.isin([1, 2, 3, 4, 5])
+    n_bad = int(bad.to_numpy().sum())
+    if not n_bad:
+        return rounds, []
+    rounds = rounds.copy()
+    rounds[list(LIKERT_ITEMS)] = items.mask(bad)
+    return rounds, [f"{n_bad} Likert answer(s) outside 1..5 were treated as missing."]
+
+
+def _add_preference(res: Results, prefs: pd.DataFrame) -> None:
+    """Run the preference tests on the included participants' answers, noting what was ignored."""
+    agents = res.agents
     dup = prefs.duplicated(["participant", "layout"], keep="last")
     if dup.any():
         res.notes.append(
@@ -114,5 +122,4 @@ def run_analysis(
     if len(prefs) == 0:
         res.notes.append("No preference answers from included participants: no preference test.")
     else:
-        res.preference = preference_tests(prefs, layouts, agents)
-    return res
+        res.preference = preference_tests(prefs, res.layouts, agents)
