@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from pathlib import Path
 
 import typer
 
@@ -74,8 +75,10 @@ def command(
     shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
     seed: int = typer.Option(0, help="Random seed of every stage."),
     eval_games: int = typer.Option(100, help="h_proxy games per position after PPO (0: none)."),
+    eval_every: int = typer.Option(500_000, help="Env steps between h_proxy checks during PPO (0: none)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     progress: bool = typer.Option(True, help="Show progress bars (stderr)."),
+    figure: Path | None = typer.Option(None, help="Also draw the learning curves (soups vs env steps) here."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
     from mesh.env.layout import STUDY_LAYOUTS
@@ -92,7 +95,7 @@ def command(
         ppo["reward"] = {"shaping_horizon": shaping_horizon}
     cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
                          stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies,
-                         steps=steps, seed=seed, eval_games=eval_games, ppo=ppo,
+                         steps=steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
                          command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
     validate(cfg)  # every configuration error before an executor starts
     ex = make_executor(executor, address, workers)
@@ -101,6 +104,10 @@ def command(
     finally:
         ex.close()
     doc = report.to_dict()
+    if figure is not None:
+        from mesh.learn.pipeline import learning_curve_figure
+
+        doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure))
     if as_json:
         typer.echo(json.dumps(doc, indent=2))
         return
@@ -113,6 +120,8 @@ def command(
             line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f}"
             if "carroll_p0" in hp:
                 line += f" (Carroll PPO_BC {hp['carroll_p0']} / {hp['carroll_p1']})"
+        if isinstance(m, dict) and m.get("time_to_carroll_s") is not None:
+            line += f"; reached Carroll's level after {m['time_to_carroll_s']:.0f} s"
         if isinstance(m, dict) and m.get("train_wall_s") is not None:
             line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s)"
         typer.echo(line)

@@ -52,6 +52,7 @@ class PipelineConfig:
     steps: int | None = None  # PPO env steps (default: DEFAULT_STEPS per layout)
     seed: int = 0
     eval_games: int = 100  # h_proxy games per position after training (0: none)
+    eval_every: int = 500_000  # env steps between h_proxy checks during PPO (curve eval_p0/p1; 0: none)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of PPOConfig fields
     bc: dict[str, Any] = field(default_factory=dict)  # overrides of BCConfig fields
     irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
@@ -201,7 +202,8 @@ def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
 def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict) -> Job:
     pc = ppo_config(cfg, layout, reward)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
-            "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games}
+            "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
+            "eval_every": cfg.eval_every}
     return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
 
 
@@ -240,22 +242,23 @@ def _expected_names(job: Job) -> list[str]:
     return [job.name]
 
 
+def _name_done(job: Job, name: str) -> bool:
+    """Whether the library holds ``name`` made from ``job``'s config (e.g. committed files)."""
+    man = artifacts.artifact_path(job.protocol, job.layout, name, ".json")
+    if not man.is_file() or (job.kind != "irl" and not man.with_suffix(".pt").is_file()):
+        return False
+    try:
+        doc = artifacts.read_manifest(man)
+    except ArtifactError:
+        return False
+    if job.kind == "ppo":
+        return doc.get("config_key") == job.key
+    return _normalise(doc.get("config")) == job.config[job.kind]
+
+
 def _library_done(job: Job) -> bool:
-    """No stamp in this cache, but the library (e.g. committed files) already holds this config's outputs."""
-    for name in _expected_names(job):
-        man = artifacts.artifact_path(job.protocol, job.layout, name, ".json")
-        if not man.is_file() or (job.kind != "irl" and not man.with_suffix(".pt").is_file()):
-            return False
-        try:
-            doc = artifacts.read_manifest(man)
-        except ArtifactError:
-            return False
-        if job.kind == "ppo":
-            if doc.get("config_key") != job.key:
-                return False
-        elif _normalise(doc.get("config")) != job.config[job.kind]:
-            return False
-    return True
+    """No stamp in this cache, but the library already holds this config's outputs."""
+    return all(_name_done(job, name) for name in _expected_names(job))
 
 
 def _mark_done(job: Job, outputs: list[Path], metrics: dict) -> None:
@@ -285,9 +288,10 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
 
     conf = dict(job.config["bc"])
     conf["hidden"] = tuple(conf["hidden"])
+    missing = tuple(n for n in _expected_names(job) if not _name_done(job, n))
     res = train_bc_models(job.layout, job.protocol, BCConfig(**conf), assignments=job.config["assignments"] or {},
-                          command=job.command, log=lambda *a: None)
-    outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in res]
+                          command=job.command, names=missing, log=lambda *a: None)
+    outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in _expected_names(job)]
     return outs, {n: {"bc_bc_soups": m.get("bc_bc_soups", {}).get("soups_mean")} for n, m in res.items()}
 
 
@@ -318,8 +322,17 @@ def _run_ppo(job: Job) -> tuple[list[Path], dict]:
     config = PPOConfig.from_dict(job.config["ppo"])
     partner = load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
                    job.layout, protocol=job.protocol, seed=config.seed + 1)
-    res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps))
+    games = job.config["eval_games"] or 50
+    every = job.config.get("eval_every", 0)
+
+    def check(payload: dict) -> tuple[float, float]:
+        ev = evaluate_policy(payload, job.layout, job.protocol, games, config.seed + 17)
+        return ev["reward_mean_p0"], ev["reward_mean_p1"]
+
+    res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps),
+                    evaluate=check if every else None, eval_every=max(every, 1))
     metrics = dict(res.metrics)
+    metrics["time_to_carroll_s"] = time_to_target(res.curve, job.layout)
     if job.config["eval_games"] > 0:
         metrics["h_proxy"] = evaluate_policy(res.payload, job.layout, job.protocol, job.config["eval_games"],
                                              config.seed)
@@ -331,6 +344,17 @@ def _run_ppo(job: Job) -> tuple[list[Path], dict]:
                              kind="ppo", layout=job.layout, protocol=job.protocol, name=job.name,
                              partner=job.config["partner"], config_key=job.key)
     return [pt, folder / f"{job.name}.json"], metrics
+
+
+def time_to_target(curve: list[dict], layout: str) -> float | None:
+    """Training wall seconds until the h_proxy checks first met Carroll's PPO_BC in both positions."""
+    target = CARROLL_PPO_BC.get(layout)
+    if not target:
+        return None
+    for row in curve:
+        if row.get("eval_p0", -1) >= target[0] and row.get("eval_p1", -1) >= target[1]:
+            return round(row["wall_s"], 1)
+    return None
 
 
 def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int) -> dict[str, Any]:
@@ -404,10 +428,44 @@ def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport
     return PipelineReport(results, time.perf_counter() - t0, notes)
 
 
+def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
+    """Mean soups per episode against env steps, one panel per layout, one line per PPO policy
+    (the paper's Figure 5, bottom row), from the library's ``<name>.curve.csv`` files."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mesh.learn.ppo import read_curve
+
+    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 2.8), squeeze=False, sharey=False)
+    for ax, lay in zip(axes[0], layouts, strict=True):
+        folder = artifacts.artifact_dir(protocol, lay)
+        files = sorted(folder.glob("*.curve.csv"), key=lambda p: (p.name != "baseline.curve.csv", p.name))
+        for f in files:
+            rows = read_curve(f)
+            if rows:
+                name = f.name.removesuffix(".curve.csv")
+                ax.plot([r["env_steps"] / 1e6 for r in rows], [r["soups_mean"] for r in rows],
+                        label=name.replace("strategy_", "strategy "), lw=1.6 if name == "baseline" else 1.0)
+        ax.set_title(lay.replace("_", " "), fontsize=9)
+        ax.set_xlabel("env steps (M)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        if files:
+            ax.legend(fontsize=6)
+    axes[0][0].set_ylabel("soups per episode (training partner)", fontsize=8)
+    fig.tight_layout()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out
+
+
 def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
     return replace(cfg, stages=stages)
 
 
 __all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
            "DEFAULT_STEPS", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
-           "irl_job", "ppo_jobs"]
+           "irl_job", "ppo_jobs", "learning_curve_figure", "time_to_target"]

@@ -27,7 +27,7 @@ from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
-                "shaping_factor", "ent_coef", "steps_per_s")
+                "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
 
 
 @dataclass
@@ -38,14 +38,14 @@ class PPOConfig:
     n_envs: int = 128
     n_steps: int = 400  # steps per env per rollout (one 400-step episode)
     n_epochs: int = 4
-    batch_size: int = 12_800  # SB3 minibatch size
-    learning_rate: float = 1e-3
-    lr_final: float = 1e-4  # learning rate annealed linearly to this
+    batch_size: int = 2048  # SB3 minibatch size (small: many updates per sample)
+    learning_rate: float = 6e-4
+    lr_final: float = 2e-4  # learning rate annealed linearly to this
     gamma: float = 0.99
     gae_lambda: float = 0.98
-    clip_range: float = 0.1
-    ent_coef: float = 0.05  # entropy bonus at the start ...
-    ent_coef_final: float = 0.005  # ... annealed linearly to this
+    clip_range: float = 0.2
+    ent_coef: float = 0.03  # entropy bonus at the start ...
+    ent_coef_final: float = 0.003  # ... annealed linearly to this
     vf_coef: float = 0.5
     max_grad_norm: float = 0.5
     net_arch: tuple[int, ...] = (64, 64)
@@ -107,7 +107,8 @@ def _linear(start: float, end: float) -> Callable[[float], float]:
     return lambda remaining: end + (start - end) * remaining
 
 
-def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict):
+def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict, layout: str,
+                   evaluate: Callable[[dict], tuple[float, float]] | None, eval_every: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Callback(BaseCallback):
@@ -132,7 +133,10 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
             row["ent_coef"] = float(self.model.ent_coef)
             dt = now - writer_state["last_t"]
             row["steps_per_s"] = (row["env_steps"] - writer_state["last_steps"]) / dt if dt > 0 else float("nan")
-            writer_state["last_t"], writer_state["last_steps"] = now, row["env_steps"]
+            if evaluate is not None and row["env_steps"] - writer_state["last_eval"] >= eval_every:
+                row["eval_p0"], row["eval_p1"] = evaluate(export_policy(self.model, config, layout))
+                writer_state["last_eval"] = row["env_steps"]
+            writer_state["last_t"], writer_state["last_steps"] = time.perf_counter(), row["env_steps"]
             _append_curve(workdir / "curve.csv", row)
             writer_state["rows"].append(row)
             for key in ("soups_mean", "soups_p0", "soups_p1", "return_mean", "shaping_factor", "steps_per_s"):
@@ -182,8 +186,15 @@ def _truncate_curve(path: Path, env_steps: int) -> None:
 # ---- training ---------------------------------------------------------------------------------------
 
 def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
-              progress: Callable[[dict], None] | None = None, tensorboard: bool = True) -> PPOResult:
-    """Train PPO on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any."""
+              progress: Callable[[dict], None] | None = None, tensorboard: bool = True,
+              evaluate: Callable[[dict], tuple[float, float]] | None = None, eval_every: int = 500_000
+              ) -> PPOResult:
+    """Train PPO on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any.
+
+    ``evaluate(payload) -> (reward position 0, reward position 1)``, when given, is called every
+    ``eval_every`` env steps and its figures go into the curve (``eval_p0``, ``eval_p1``); its time
+    counts in ``wall_s`` like the rest.
+    """
     import torch
     from stable_baselines3 import PPO
 
@@ -217,8 +228,8 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
             policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act}, tensorboard_log=tb,
             verbose=0)
     state = {"t0": time.perf_counter(), "wall0": wall0, "last_t": time.perf_counter(), "last_steps": start_steps,
-             "last_ckpt": start_steps, "rows": []}
-    callback = _make_callback(venv, config, workdir, progress, state)
+             "last_ckpt": start_steps, "last_eval": start_steps, "rows": []}
+    callback = _make_callback(venv, config, workdir, progress, state, layout, evaluate, eval_every)
     remaining = config.total_steps - start_steps
     if remaining > 0:
         model.learn(remaining, callback=callback, reset_num_timesteps=start_steps == 0, progress_bar=False)
