@@ -158,9 +158,11 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
         log(f"{layout}/{protocol} θ_{k} ({len(teams)} teams): " + ", ".join(
             f"{n}={v:+.2f}" for n, v in zip(FEATURE_NAMES, unit, strict=True)))
     units = {k: (np.asarray(v) / (np.linalg.norm(v) or 1.0)).tolist() for k, v in thetas.items()}
+    keys = sorted(units, key=int)
+    cosine = [[float(np.dot(units[a], units[b])) for b in keys] for a in keys]
     metrics = {"n_sample_segments": int(len(samples)), "n_human_segments": int(len(human)),
                "n_rollout_segments": int(len(rollouts)), "sample_mean_features": samples.mean(axis=0).tolist(),
-               "per_strategy": infos, "assignment_source": source}
+               "per_strategy": infos, "assignment_source": source, "theta_cosine": cosine}
     folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
     cmd = command or f"python -m mesh.learn.irl --layout {layout} --protocol {protocol}"
     doc = {"features": list(FEATURE_NAMES), "theta": thetas, "theta_unit": units}
