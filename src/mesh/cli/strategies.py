@@ -27,6 +27,7 @@ def fit(
     out: Path = typer.Option(Path("strategies"), "--out", help="Writes <out>/<protocol>/<layout>.json and _silhouette.png."),
     representation: str = typer.Option("state_index", "--representation", help="state_index (paper), onehot or occupancy."),
     restarts: int = typer.Option(5, "--restarts", help="Baum–Welch random restarts per N."),
+    screen_iter: int = typer.Option(0, "--screen-iter", help="If > 0: EM iterations each restart gets before only the best goes on (default 0: every restart to convergence)."),
     seed: int = typer.Option(0, "--seed", help="The seed every other seed derives from."),
     stability_seeds: int = typer.Option(10, "--stability-seeds", help="Refits for the stability ARI (0: skip)."),
     min_length: int = typer.Option(10, "--min-length", help="Fewest subtask events a team needs."),
@@ -54,7 +55,7 @@ def fit(
     else:
         sources = trial_sources(protocol, wanted)
     settings = Settings(
-        representation=representation, n_restarts=restarts, random_state=seed,
+        representation=representation, n_restarts=restarts, random_state=seed, screen_iter=screen_iter or None,
         n_stability_seeds=stability_seeds, min_length=min_length,
         on_bad_team="skip" if skip_bad_teams else "raise",
         extra={"command": "mesh strategies " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "mesh strategies fit"},

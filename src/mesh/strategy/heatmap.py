@@ -21,13 +21,14 @@ def grid_matrix(grid: Sequence[dict]) -> tuple[list[int], list[int], np.ndarray]
     return ns, ks, mat
 
 
-def _draw(ax, result: dict, vmin: float, vmax: float):
+def _draw(ax, result: dict, vmin: float, vmax: float, ylabel: bool = True):
     ns, ks, mat = grid_matrix(result["grid"])
     im = ax.imshow(mat, origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto")
     ax.set_xticks(range(len(ks)), [str(k) for k in ks])
     ax.set_yticks(range(len(ns)), [str(n) for n in ns])
     ax.set_xlabel("clusters K")
-    ax.set_ylabel("hidden states N")
+    if ylabel:
+        ax.set_ylabel("hidden states N")
     for i in range(len(ns)):
         for j in range(len(ks)):
             if not np.isnan(mat[i, j]):
@@ -54,14 +55,16 @@ def _save(fig, path: Path) -> Path:
 
 
 def plot_silhouette(result: dict, path: Path) -> Path:
-    """Heat map of one layout's grid, best cell outlined, saved as PNG at ``path``."""
+    """Heat map of one layout's grid (colours scaled to its best cell, which is outlined), as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(4, 3.4))
-    im = _draw(ax, result, 0.0, 1.0)
+    _, _, mat = grid_matrix(result["grid"])
+    top = float(np.nanmax(mat)) if np.isfinite(mat).any() else 1.0
+    im = _draw(ax, result, 0.0, max(top, 1e-6))
     fig.colorbar(im, ax=ax, label="silhouette")
     return _save(fig, Path(path))
 
@@ -75,8 +78,8 @@ def plot_silhouette_row(results: Sequence[dict], path: Path) -> Path:
 
     fig, axes = plt.subplots(1, len(results), figsize=(3.3 * len(results), 3.2), squeeze=False)
     im = None
-    for ax, res in zip(axes[0], results, strict=True):
-        im = _draw(ax, res, 0.0, 1.0)
+    for i, (ax, res) in enumerate(zip(axes[0], results, strict=True)):
+        im = _draw(ax, res, 0.0, 1.0, ylabel=i == 0)
     fig.colorbar(im, ax=list(axes[0]), label="silhouette", shrink=0.9)
     fig.suptitle(f"Silhouette over (N, K), {results[0]['protocol']} teams, {results[0]['representation']}",
                  fontsize=10, y=1.05)

@@ -13,6 +13,7 @@ from hmmlearn.hmm import CategoricalHMM
 DEFAULT_RESTARTS = 5
 DEFAULT_MAX_ITER = 200
 DEFAULT_TOL_PER_SYMBOL = 1e-4
+DEFAULT_SCREEN_ITER: int | None = None
 
 
 @dataclass
@@ -67,10 +68,15 @@ def fit_hmm(
     n_restarts: int = DEFAULT_RESTARTS,
     max_iter: int = DEFAULT_MAX_ITER,
     tol_per_symbol: float = DEFAULT_TOL_PER_SYMBOL,
+    screen_iter: int | None = DEFAULT_SCREEN_ITER,
 ) -> HMMFit:
     """Fit ``CategoricalHMM(n_hidden)`` to all ``sequences`` by Baum–Welch; keep the best restart.
 
     EM stops when the total log-likelihood gains less than ``tol_per_symbol`` × (number of symbols).
+    With ``screen_iter`` set, every restart first runs that many EM iterations and only the best one
+    is carried on to convergence (``restart_log_likelihoods`` are then the screening values); with
+    ``None`` (the default) every restart runs to convergence. Screening after 10 iterations is ~2×
+    faster but on the 2019 trials ends at clearly worse log-likelihoods, so it is off by default.
     """
     X = np.concatenate(sequences).reshape(-1, 1)
     lengths = [len(s) for s in sequences]
@@ -82,7 +88,7 @@ def fit_hmm(
             model = CategoricalHMM(
                 n_components=n_hidden,
                 n_features=n_features,
-                n_iter=max_iter,
+                n_iter=min(screen_iter, max_iter) if screen_iter else max_iter,
                 tol=tol_per_symbol * len(X),
                 random_state=seed,
                 implementation="scaling",
@@ -93,6 +99,14 @@ def fit_hmm(
             if ll > best_ll:
                 best, best_ll, best_seed = model, ll, seed
     assert best is not None
+    iters = int(best.monitor_.iter)
+    if screen_iter and not best.monitor_.converged and max_iter > screen_iter:
+        best.init_params = ""  # carry on from the screened parameters
+        best.n_iter = max_iter - screen_iter
+        with _quiet_hmmlearn():
+            best.fit(X, lengths)
+        best_ll = float(best.score(X, lengths))
+        iters += int(best.monitor_.iter)
     return HMMFit(
         model=best,
         n_hidden=n_hidden,
@@ -100,7 +114,7 @@ def fit_hmm(
         seed=best_seed,
         restart_seeds=seeds,
         restart_log_likelihoods=lls,
-        n_iter=int(best.monitor_.iter),
+        n_iter=iters,
         converged=bool(best.monitor_.converged),
     )
 

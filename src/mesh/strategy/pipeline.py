@@ -12,7 +12,13 @@ from sklearn.metrics import adjusted_rand_score
 from mesh.strategy.alphabet import Alphabet
 from mesh.strategy.clustering import KMEANS_N_INIT
 from mesh.strategy.describe import describe_strategies
-from mesh.strategy.hmm import DEFAULT_MAX_ITER, DEFAULT_RESTARTS, DEFAULT_TOL_PER_SYMBOL, top_emissions
+from mesh.strategy.hmm import (
+    DEFAULT_MAX_ITER,
+    DEFAULT_RESTARTS,
+    DEFAULT_SCREEN_ITER,
+    DEFAULT_TOL_PER_SYMBOL,
+    top_emissions,
+)
 from mesh.strategy.recogniser import PAPER_N_GRID, StrategyRecogniser, stability_seeds
 from mesh.strategy.representations import DEFAULT_REPRESENTATION
 from mesh.strategy.sequences import DEFAULT_MIN_LENGTH, OnBadTeam, sequences_from_table
@@ -29,6 +35,7 @@ class Settings:
     n_restarts: int = DEFAULT_RESTARTS
     max_iter: int = DEFAULT_MAX_ITER
     tol_per_symbol: float = DEFAULT_TOL_PER_SYMBOL
+    screen_iter: int | None = DEFAULT_SCREEN_ITER
     random_state: int = 0
     n_stability_seeds: int = 10
     min_length: int = DEFAULT_MIN_LENGTH
@@ -40,7 +47,7 @@ class Settings:
         return StrategyRecogniser(
             n_hidden_grid=self.n_hidden_grid, k_grid=self.k_grid, representation=self.representation,
             compare=self.compare, n_restarts=self.n_restarts, max_iter=self.max_iter,
-            tol_per_symbol=self.tol_per_symbol, random_state=self.random_state,
+            tol_per_symbol=self.tol_per_symbol, screen_iter=self.screen_iter, random_state=self.random_state,
         )
 
 

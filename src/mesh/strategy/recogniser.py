@@ -21,6 +21,7 @@ from mesh.strategy.errors import StrategyError
 from mesh.strategy.hmm import (
     DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
+    DEFAULT_SCREEN_ITER,
     DEFAULT_TOL_PER_SYMBOL,
     HMMFit,
     fit_hmm,
@@ -70,7 +71,8 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
     k_grid: numbers of strategies K to try; ``None`` means 2 … min(6, teams − 1).
     representation: features clustered to choose the strategies (see
         :mod:`mesh.strategy.representations`); the others in ``compare`` are scored and reported.
-    n_restarts, max_iter, tol_per_symbol: Baum–Welch settings (best log-likelihood kept).
+    n_restarts, max_iter, tol_per_symbol, screen_iter: Baum–Welch settings (best log-likelihood
+        kept; see :func:`mesh.strategy.hmm.fit_hmm`).
     random_state: the one seed all others (restarts, K-means) derive from.
     n_features: alphabet size; needed only when ``X`` is plain lists of symbols.
     """
@@ -84,6 +86,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         n_restarts: int = DEFAULT_RESTARTS,
         max_iter: int = DEFAULT_MAX_ITER,
         tol_per_symbol: float = DEFAULT_TOL_PER_SYMBOL,
+        screen_iter: int | None = DEFAULT_SCREEN_ITER,
         random_state: int = 0,
         n_features: int | None = None,
     ) -> None:
@@ -94,6 +97,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         self.n_restarts = n_restarts
         self.max_iter = max_iter
         self.tol_per_symbol = tol_per_symbol
+        self.screen_iter = screen_iter
         self.random_state = random_state
         self.n_features = n_features
 
@@ -154,7 +158,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         self.paths_: dict[int, list[np.ndarray]] = {}
         for n in n_grid:
             fit = fit_hmm(data.symbols, n, n_features, self.random_state, self.n_restarts,
-                          self.max_iter, self.tol_per_symbol)
+                          self.max_iter, self.tol_per_symbol, self.screen_iter)
             self.fits_[n] = fit
             self.paths_[n] = viterbi_paths(fit.model, data.symbols)
         self.trim_length_ = common_length(data.symbols)
@@ -198,7 +202,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
             other = StrategyRecogniser(
                 n_hidden_grid=(self.n_hidden_,), k_grid=(self.k_,), representation=self.representation,
                 compare=(), n_restarts=self.n_restarts, max_iter=self.max_iter,
-                tol_per_symbol=self.tol_per_symbol, random_state=seed, n_features=self.n_features,
+                tol_per_symbol=self.tol_per_symbol, screen_iter=self.screen_iter, random_state=seed, n_features=self.n_features,
             ).fit(X)
             aris.append(float(adjusted_rand_score(self.labels_, other.labels_)))
         return {"seeds": seeds, "ari": [round(a, 6) for a in aris],

@@ -1,0 +1,81 @@
+"""Markdown summaries of saved results and of the synthetic recovery check, for docs/strategies.md.
+
+``python -m mesh.strategy.report [RESULTS_DIR] [--synthetic]`` prints them.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from sklearn.metrics import adjusted_rand_score
+
+from mesh.strategy.alphabet import Alphabet
+from mesh.strategy.artefacts import PROTOCOLS, committed_results_dir, load_result
+from mesh.strategy.batch import STUDY_LAYOUTS
+from mesh.strategy.describe import format_descriptions
+from mesh.strategy.recogniser import StrategyRecogniser
+from mesh.strategy.representations import REPRESENTATIONS
+from mesh.strategy.sequences import TeamSequences
+from mesh.strategy.synthetic import generating_family, sample_teams
+
+
+def _cell(rep: dict) -> str:
+    return f"N={rep['n_hidden']} K={rep['k']} s={rep['silhouette']:.2f} {rep['sizes']} (ARI {rep['ari_vs_chosen']:.2f})"
+
+
+def results_table(root: Path, protocol: str, layouts: Sequence[str] = STUDY_LAYOUTS) -> str:
+    """One row per layout: chosen N, K, silhouette, sizes, stability; the other representations."""
+    lines = [
+        "| layout | teams | trim | N | K | silhouette | sizes | stability ARI (mean / min) | onehot | occupancy |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for layout in layouts:
+        r = load_result(layout, protocol, root)
+        st = r["stability"] or {}
+        reps = r["representations"]
+        lines.append(
+            f"| {layout} | {r['n_teams']} | {r['trim_length']} | {r['n_hidden']} | {r['k']} | {r['silhouette']:.3f} "
+            f"| {r['sizes']} | {st.get('mean', float('nan')):.2f} / {st.get('min', float('nan')):.2f} "
+            f"| {_cell(reps['onehot'])} | {_cell(reps['occupancy'])} |"
+        )
+    return "\n".join(lines)
+
+
+def synthetic_table(seeds: Sequence[int] = (0, 1, 2), families: Sequence[str] = ("roles2", "roles", "tempo")) -> str:
+    """ARI between recovered and generating groups, per family, seed and representation."""
+    reps = list(REPRESENTATIONS)
+    lines = ["| family | seed | " + " | ".join(reps) + " |", "|---|---|" + "---|" * len(reps)]
+    for fam in families:
+        for seed in seeds:
+            seqs, truth = sample_teams(generating_family(fam), teams_per_group=6, seed=seed)
+            rec = StrategyRecogniser(n_restarts=3, random_state=seed).fit(TeamSequences.from_mapping(seqs, Alphabet()))
+            y = [truth[t] for t in rec.teams_]
+            cells = []
+            for name in reps:
+                sel = rec.selections_[name]
+                cells.append(f"{adjusted_rand_score(y, sel.labels):.2f} (N={sel.n_hidden}, K={sel.k})")
+            lines.append(f"| {fam} | {seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str]) -> None:
+    """Print the tables (and descriptions) of ``argv[0]`` (default: the committed results)."""
+    args = [a for a in argv if not a.startswith("--")]
+    root = Path(args[0]) if args else committed_results_dir()
+    if "--synthetic" in argv:
+        print(synthetic_table())
+        return
+    for protocol in PROTOCOLS:
+        print(f"### protocol `{protocol}`\n")
+        print(results_table(root, protocol))
+        print()
+    if "--describe" in argv:
+        for protocol in PROTOCOLS:
+            for layout in STUDY_LAYOUTS:
+                print(f"```text\n{format_descriptions(load_result(layout, protocol, root))}\n```\n")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
