@@ -1,0 +1,111 @@
+"""``mesh bench``: benchmarks, each printed as ratios measured side by side in one run."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(no_args_is_help=True)
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "-"
+    return f"{v / 1e6:.2f}M" if v >= 1e6 else f"{v / 1e3:.1f}k" if v >= 1e3 else f"{v:.0f}"
+
+
+def _print_engine_table(rep: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    big, jb = rep["batch"]["vs_overcooked_ai"], rep["batch"]["vs_jaxmarl"]
+    table = Table(title="Engine steps per second (games x steps, observations of both players each step)")
+    for col in ("layout", f"mesh step+feat b{big}", "overcooked-ai step+feat b1", "x",
+                f"mesh step+lossless b{jb}", f"mesh step+feat b{jb}", f"jaxmarl step b{jb}", "x (lossless)"):
+        table.add_column(col, justify="left" if col == "layout" else "right")
+    for name, row in rep["layouts"].items():
+        mine = row["mesh"]
+        oc = row.get("overcooked_ai", {})
+        jm = row.get("jaxmarl", {})
+        r_oc, r_jm = row["speedup_vs_overcooked_ai"], row["speedup_vs_jaxmarl"]
+        table.add_row(name, _fmt(mine[f"step_featurize_b{big}"]), _fmt(oc.get("step_featurize_b1")),
+                      f"{r_oc:.0f}" if r_oc else "-", _fmt(mine[f"step_lossless_b{jb}"]),
+                      _fmt(mine[f"step_featurize_b{jb}"]), _fmt(jm.get(f"step_b{jb}")),
+                      f"{r_jm:.1f}" if r_jm else "-")
+    console = Console()
+    console.print(table)
+    for key in ("speedup_vs_overcooked_ai", "speedup_vs_jaxmarl", "speedup_vs_jaxmarl_featurize"):
+        v = rep[key]
+        console.print(f"{key}: {'null' if v is None else f'{v:.1f}'}")
+    for ref, info in rep["references"].items():
+        if info["status"] != "ok":
+            console.print(f"{ref}: {info['status']}" + (f" ({info['reason']})" if "reason" in info else ""))
+    console.print(f"took {rep['durations_s']['total']:.1f} s")
+
+
+@app.command()
+def engine(
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
+    quick: bool = typer.Option(False, "--quick", help="Short timings (about 45 s in all)."),
+    jaxmarl_python: Path | None = typer.Option(
+        None, help="Python of a virtualenv with jaxmarl (default: the cache's bench-venv if it exists)."),
+    install_jaxmarl: bool = typer.Option(False, help="First create the cache's bench-venv with jaxmarl."),
+    overcooked_ai: bool = typer.Option(True, help="Time overcooked-ai 1.1.0 (fetched into the cache)."),
+    jaxmarl: bool = typer.Option(True, help="Time JaxMARL's Overcooked when its virtualenv exists."),
+    layout: list[str] | None = typer.Option(None, help="Only these layouts (repeatable)."),
+    seconds: float | None = typer.Option(None, help="Seconds per timed case (overrides --quick's)."),
+) -> None:
+    """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
+    from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
+
+    if install_jaxmarl:
+        install_jaxmarl_venv()
+    rep = run_engine_bench(quick=quick, overcooked_ai=overcooked_ai, jaxmarl=jaxmarl,
+                           jaxmarl_python=jaxmarl_python, layouts=layout or None, seconds=seconds)
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2))
+    else:
+        _print_engine_table(rep)
+
+
+@app.command()
+def train(
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
+    quick: bool = typer.Option(False, "--quick", help="Short timing (within about 45 s)."),
+    layout: str = typer.Option("cramped_room", help="Layout to train on."),
+    n_envs: int | None = typer.Option(None, help="Parallel games (default: the pipeline's)."),
+    threads: int | None = typer.Option(None, help="Torch threads (default: the pipeline's)."),
+) -> None:
+    """PPO environment steps per second end to end (rollouts and updates), with the split."""
+    from mesh.learn.bench import run_train_bench
+
+    rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2))
+        return
+    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}: {rep['env_steps_per_s']:,.0f} env steps/s end to end "
+               f"(rollouts {rep['rollout_steps_per_s']:,.0f}/s, {rep['rollout_share']:.0%} of the time; updates "
+               f"{rep['update_samples_per_s']:,.0f} samples/s; VecEnv alone {rep['env_only_steps_per_s']:,.0f}/s), "
+               f"{rep['n_envs']} games, load {rep['machine']['load_avg_1m']}, took {rep['total_s']:.0f} s")
+
+
+@app.command()
+def study(
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
+    games: int = typer.Option(50, help="Concurrent bot games."),
+    step_ms: float = typer.Option(150.0, help="Step length (ms)."),
+    seconds: float = typer.Option(20.0, help="Length of each bot's round (s)."),
+    layout: str = typer.Option("cramped_room", help="Layout the bots play."),
+) -> None:
+    """The study server under load: N bot games on loopback, p99 step lateness (must stay < 20 ms)."""
+    from mesh.study.simulate import bench
+
+    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout)
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2))
+    else:
+        typer.echo(f"{rep['games_completed']}/{rep['games']} games at {step_ms:g} ms steps: p99 lateness "
+                   f"{rep['p99_lateness_ms']:.1f} ms (p50 {rep['p50_lateness_ms']:.1f}, max "
+                   f"{rep['max_lateness_ms']:.1f}); {'pass' if rep['pass'] else 'FAIL'}")
