@@ -21,10 +21,11 @@ def _print_engine_table(rep: dict) -> None:
     from rich.table import Table
 
     big, jb = rep["batch"]["vs_overcooked_ai"], rep["batch"]["vs_jaxmarl"]
-    table = Table(title="Engine steps per second (games x steps, observations of both players each step)")
-    for col in ("layout", f"mesh step+feat b{big}", "overcooked-ai step+feat b1", "x",
-                f"mesh step+lossless b{jb}", f"mesh step+feat b{jb}", f"jaxmarl step b{jb}", "x (lossless)"):
-        table.add_column(col, justify="left" if col == "layout" else "right")
+    table = Table(title="Steps per second (games x steps, both players observed each step)")
+    cols = ("layout", f"mesh\nfeat\nb{big}", "oc-ai\nfeat\nb1", "x\noc-ai", f"mesh\nlossless\nb{jb}",
+            f"mesh\nfeat\nb{jb}", f"jaxmarl\nstep\nb{jb}", "x\njaxmarl")
+    for col in cols:
+        table.add_column(col, justify="left" if col == "layout" else "right", no_wrap=True)
     for name, row in rep["layouts"].items():
         mine = row["mesh"]
         oc = row.get("overcooked_ai", {})
@@ -34,8 +35,10 @@ def _print_engine_table(rep: dict) -> None:
                       f"{r_oc:.0f}" if r_oc else "-", _fmt(mine[f"step_lossless_b{jb}"]),
                       _fmt(mine[f"step_featurize_b{jb}"]), _fmt(jm.get(f"step_b{jb}")),
                       f"{r_jm:.1f}" if r_jm else "-")
-    console = Console()
+    console = Console(width=max(Console().width, 110))
     console.print(table)
+    console.print("feat = step + featurize (96 features); lossless = step + lossless grid; x = speed-up; "
+                  "x jaxmarl uses lossless")
     for key in ("speedup_vs_overcooked_ai", "speedup_vs_jaxmarl", "speedup_vs_jaxmarl_featurize"):
         v = rep[key]
         console.print(f"{key}: {'null' if v is None else f'{v:.1f}'}")
