@@ -47,7 +47,7 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     if threads:
         cfg.threads = int(threads)
     if quick:
-        cfg.n_steps = 100
+        cfg.n_steps = 128  # 128 x 128 games = 8 minibatches of 2048
         cfg.batch_size = min(cfg.batch_size, cfg.n_envs * cfg.n_steps)
     n_roll = rollouts or (2 if quick else 6)
     torch.set_num_threads(cfg.threads)

@@ -202,6 +202,7 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
 
     config.validate()
     torch.set_num_threads(config.threads)
+    torch.distributions.Distribution.set_default_validate_args(False)  # ~10% faster rollouts
     workdir = Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     reward = TrainingReward(config.reward)
