@@ -77,6 +77,9 @@ def test_train_protocol_uses_train_split(tmp_path):
     )
     assert result.exit_code == 0, result.output
     assert sum(json.loads(result.stdout)["strategy_events"]["sizes"]) == 9
+    saved = json.loads((tmp_path / "train" / "strategy_events.json").read_text())
+    held = {**saved["holdout_assignments"], **saved["holdout_skipped"]}
+    assert sorted(held) == ["team04", "team08", "team12"]  # the test split, placed (or listed), not fitted
 
 
 def test_bad_layout_choice_is_a_strategy_error(tmp_path):

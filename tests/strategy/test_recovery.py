@@ -55,3 +55,26 @@ def test_stability_reports_ari_for_each_seed(roles2_teams):
     st = rec.stability(data, seeds=[11, 12, 13])
     assert st["seeds"] == [11, 12, 13] and len(st["ari"]) == 3
     assert st["min"] >= 0.9  # well-separated groups are found whatever the seed
+
+
+def test_predict_assigns_new_teams_to_their_generating_group(roles2_teams):
+    from mesh.strategy.synthetic import generating_family, sample_teams
+
+    seqs, truth = roles2_teams
+    rec = _fit(seqs, n_hidden_grid=(2, 3))
+    new, new_truth = sample_teams(generating_family("roles2"), teams_per_group=3, length_range=(200, 220), seed=9)
+    predicted = rec.predict(new)
+    # map fitted strategies to generating groups through the training teams, then compare
+    to_group = {int(s): truth[t] for t, s in rec.assignments_.items()}
+    assert [to_group[int(p)] for p in predicted] == list(new_truth.values())
+
+
+def test_predict_rejects_sequences_shorter_than_the_trim(roles2_teams):
+    import pytest
+
+    from mesh.strategy import StrategyError
+
+    seqs, _ = roles2_teams
+    rec = _fit(seqs, n_hidden_grid=(2,))
+    with pytest.raises(StrategyError, match="shorter than the"):
+        rec.predict({"tiny": [0, 1, 2]})

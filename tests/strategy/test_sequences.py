@@ -78,7 +78,7 @@ def test_fewer_teams_than_clusters_raise():
     with pytest.raises(StrategyError, match="at least 3 are needed"):
         StrategyRecogniser().fit(two)
     four = sequences_from_table(_table(n_teams=4), Alphabet())
-    with pytest.raises(StrategyError, match="Cannot split 4 teams into 5 strategies"):
+    with pytest.raises(StrategyError, match="Cannot split 4 teams into 5 strategies: K must be fewer"):
         StrategyRecogniser(k_grid=(2, 5)).fit(four)
 
 

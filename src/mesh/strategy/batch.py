@@ -27,10 +27,14 @@ class Source:
     layout: str
     table: pd.DataFrame
     alphabet: Alphabet
+    holdout: pd.DataFrame | None = None
 
 
 def trial_sources(protocol: str, layouts: list[str] | None) -> list[Source]:
-    """The 2019 trials' subtask tables (``mesh.data.subtasks``), one per layout, paper alphabet."""
+    """The 2019 trials' subtask tables (``mesh.data.subtasks``), one per layout, paper alphabet.
+
+    Under protocol ``train`` the test split comes along as each source's ``holdout``.
+    """
     check_protocol(protocol)
     for name in layouts or []:
         if name not in STUDY_LAYOUTS:
@@ -42,13 +46,15 @@ def trial_sources(protocol: str, layouts: list[str] | None) -> list[Source]:
             "The 2019 subtask table (mesh.data.subtasks) is not available; pass --input FILE with your own events."
         ) from None
     wanted = list(layouts or STUDY_LAYOUTS)
-    table = load_subtask_table(protocol=protocol, layouts=wanted)
+    table = load_subtask_table(protocol="all", layouts=wanted)
     out = []
     for name in wanted:
         part = table[table["layout"] == name]
-        if part.empty:
+        fit_part = part if protocol == "all" else part[part["split"] == "train"]
+        if fit_part.empty:
             raise StrategyError(f"The 2019 subtask table has no {protocol} teams for layout {name!r}.")
-        out.append(Source(name, part, Alphabet()))
+        holdout = None if protocol == "all" else part[part["split"] != "train"]
+        out.append(Source(name, fit_part, Alphabet(), holdout))
     return out
 
 
@@ -59,23 +65,29 @@ def file_sources(path: Path, protocol: str, layouts: list[str] | None, players=N
     file's stem.
     """
     check_protocol(protocol)
-    df = select_protocol(read_events(path), protocol, source=str(path))
+    events = read_events(path)
+    df = select_protocol(events, protocol, source=str(path))
+    rest = None if protocol == "all" else events[events["split"].astype(str) != "train"]
     alphabet = alphabet_for(df, players, subtasks)
     if "layout" not in df.columns:
         if layouts and len(layouts) > 1:
             raise StrategyError(f"{path} has no 'layout' column, so it is one dataset; give at most one --layout.")
         name = layouts[0] if layouts else Path(path).stem
-        return [Source(name, df, alphabet)]
+        return [Source(name, df, alphabet, rest)]
     present = list(pd.unique(df["layout"].astype(str)))
     wanted = layouts or present
     missing = [w for w in wanted if w not in present]
     if missing:
         raise StrategyError(f"{path} has no rows for layout {missing[0]!r}; its layouts are {', '.join(present)}.")
-    return [Source(w, df[df["layout"].astype(str) == w], alphabet) for w in wanted]
+    return [
+        Source(w, df[df["layout"].astype(str) == w], alphabet,
+               None if rest is None else rest[rest["layout"].astype(str) == w])
+        for w in wanted
+    ]
 
 
 def _fit_one(source: Source, protocol: str, settings: Settings) -> dict:
-    return recognise_layout(source.table, source.layout, protocol, source.alphabet, settings)
+    return recognise_layout(source.table, source.layout, protocol, source.alphabet, settings, holdout=source.holdout)
 
 
 def fit_sources(
@@ -93,8 +105,9 @@ def fit_sources(
             results[src.layout] = _fit_one(src, protocol, settings)
             note(src.layout)
     else:
+        biggest_first = sorted(sources, key=lambda src: -len(src.table))  # shortest makespan
         with ProcessPoolExecutor(max_workers=min(jobs, len(sources))) as pool:
-            futures = {pool.submit(_fit_one, src, protocol, settings): src.layout for src in sources}
+            futures = {pool.submit(_fit_one, src, protocol, settings): src.layout for src in biggest_first}
             for fut in as_completed(futures):
                 results[futures[fut]] = fut.result()
                 note(futures[fut])

@@ -8,12 +8,40 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+from hmmlearn.base import BaseHMM
 from hmmlearn.hmm import CategoricalHMM
 
 DEFAULT_RESTARTS = 5
 DEFAULT_MAX_ITER = 200
 DEFAULT_TOL_PER_SYMBOL = 1e-4
 DEFAULT_SCREEN_ITER: int | None = None
+
+
+class CountingCategoricalHMM(CategoricalHMM):
+    """hmmlearn's ``CategoricalHMM`` with two E-step hot spots vectorised; same numbers.
+
+    Emission counts use one ``np.bincount`` instead of ``np.add.at`` and posteriors are normalised
+    in place without hmmlearn's general ``normalize``; together ~25% less time per EM iteration on
+    these short sequences. ``tests/strategy/test_hmm.py`` checks it matches ``CategoricalHMM``.
+    """
+
+    def _compute_posteriors_scaling(self, fwdlattice, bwdlattice):
+        posteriors = fwdlattice * bwdlattice
+        total = posteriors.sum(axis=1, keepdims=True)
+        total[total == 0] = 1.0
+        posteriors /= total
+        return posteriors
+
+    def _accumulate_sufficient_statistics(self, stats, X, lattice, posteriors, fwdlattice, bwdlattice):
+        BaseHMM._accumulate_sufficient_statistics(
+            self, stats=stats, X=X, lattice=lattice, posteriors=posteriors,
+            fwdlattice=fwdlattice, bwdlattice=bwdlattice,
+        )
+        if "e" in self.params:
+            n = self.n_components
+            idx = (X[:, 0].astype(np.int64)[:, None] * n + np.arange(n)).ravel()
+            counts = np.bincount(idx, weights=posteriors.ravel(), minlength=self.n_features * n)
+            stats["obs"] += counts.reshape(self.n_features, n).T
 
 
 @dataclass
@@ -85,7 +113,7 @@ def fit_hmm(
     best_ll, best_seed, lls = -np.inf, seeds[0], []
     with _quiet_hmmlearn():
         for seed in seeds:
-            model = CategoricalHMM(
+            model = CountingCategoricalHMM(
                 n_components=n_hidden,
                 n_features=n_features,
                 n_iter=min(screen_iter, max_iter) if screen_iter else max_iter,

@@ -65,8 +65,14 @@ def recognise_layout(
     alphabet: Alphabet | None = None,
     settings: Settings | None = None,
     progress: Callable[[str], None] | None = None,
+    holdout: pd.DataFrame | None = None,
 ) -> dict:
-    """Fit, check stability and describe the strategies of one layout's teams."""
+    """Fit, check stability and describe the strategies of one layout's teams.
+
+    ``holdout`` (e.g. the test split under protocol ``train``) is not fitted on; each of its teams
+    gets the strategy :meth:`StrategyRecogniser.predict` gives it, saved as ``holdout_assignments``
+    (a team it cannot place is listed with the reason under ``holdout_skipped``).
+    """
     settings = settings or Settings()
     note = progress or (lambda _msg: None)
     data = sequences_from_table(table, alphabet, min_length=settings.min_length, on_bad_team=settings.on_bad_team)
@@ -86,6 +92,7 @@ def recognise_layout(
             "assignments": {t: int(s) for t, s in zip(rec.teams_, sel.labels, strict=True)},
         }
     fit = rec.fits_[rec.n_hidden_]
+    held, held_skipped = _predict_holdout(rec, holdout, data.alphabet)
     return {
         "layout": layout,
         "protocol": protocol,
@@ -99,6 +106,8 @@ def recognise_layout(
         "grid": rec.grid_,
         "assignments": rec.assignments_,
         "n_teams": len(rec.teams_),
+        "holdout_assignments": held,
+        "holdout_skipped": held_skipped,
         "skipped": data.skipped,
         "trim_length": rec.trim_length_,
         "alphabet": data.alphabet.to_json(),
@@ -119,6 +128,21 @@ def recognise_layout(
                      "kmeans_n_init": KMEANS_N_INIT, **settings.extra},
         "software": _versions(),
     }
+
+
+def _predict_holdout(rec: StrategyRecogniser, holdout: pd.DataFrame | None, alphabet: Alphabet):
+    if holdout is None or holdout.empty:
+        return None, None
+    from mesh.strategy.errors import StrategyError
+
+    seqs = sequences_from_table(holdout, alphabet, min_length=1, on_bad_team="skip")
+    assigned, skipped = {}, dict(seqs.skipped)
+    for team, sym in zip(seqs.teams, seqs.symbols, strict=True):
+        try:
+            assigned[team] = int(rec.predict({team: sym})[0])
+        except StrategyError as exc:
+            skipped[team] = str(exc)
+    return assigned, skipped
 
 
 def summary(result: dict) -> dict:

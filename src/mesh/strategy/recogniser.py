@@ -131,10 +131,11 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         if not n_grid or n_grid[0] < 1:
             raise StrategyError(f"The hidden-state grid {list(self.n_hidden_grid)} must hold positive integers.")
         k_grid = sorted({int(k) for k in (self.k_grid or default_k_grid(n_teams))})
-        if k_grid[0] < 2 or k_grid[-1] >= n_teams:
+        if k_grid[0] < 2:
+            raise StrategyError(f"K = {k_grid[0]} is not a clustering: the K grid must start at 2 or more.")
+        if k_grid[-1] >= n_teams:
             raise StrategyError(
-                f"Cannot split {n_teams} teams into {k_grid[-1] if k_grid[-1] >= n_teams else k_grid[0]} "
-                f"strategies: K must be at least 2 and fewer than the number of teams."
+                f"Cannot split {n_teams} teams into {k_grid[-1]} strategies: K must be fewer than the number of teams."
             )
         return n_grid, k_grid
 
@@ -207,6 +208,32 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
             aris.append(float(adjusted_rand_score(self.labels_, other.labels_)))
         return {"seeds": seeds, "ari": [round(a, 6) for a in aris],
                 "mean": round(float(np.mean(aris)), 6), "min": round(float(np.min(aris)), 6)}
+
+    def predict(self, X) -> np.ndarray:
+        """Strategy of new teams: Viterbi under the chosen HMM, then the nearest strategy centroid.
+
+        With a trimmed representation every new sequence must be at least ``trim_length_`` long.
+        """
+        self._check_fitted()
+        data = X if isinstance(X, TeamSequences) else TeamSequences.from_mapping(
+            dict(X) if isinstance(X, Mapping) else {str(i): s for i, s in enumerate(X)}, self.alphabet_, min_length=1
+        )
+        if data.alphabet.size != self.alphabet_.size:
+            raise StrategyError(
+                f"The new teams use {data.alphabet.size} symbols but the recogniser was fitted on {self.alphabet_.size}."
+            )
+        paths = viterbi_paths(self.fits_[self.n_hidden_].model, data.symbols)
+        if self.representation != "occupancy":
+            short = [t for t, p in zip(data.teams, paths, strict=True) if len(p) < self.trim_length_]
+            if short:
+                raise StrategyError(
+                    f"Team {short[0]!r} is shorter than the {self.trim_length_} events the fitted teams were trimmed to."
+                )
+            paths = [p[: self.trim_length_] for p in paths]
+        feats = represent(self.representation, paths, self.n_hidden_)
+        centroids = np.stack([self.features_[self.labels_ == k].mean(axis=0) for k in range(self.k_)])
+        dist = ((feats[:, None, :] - centroids[None, :, :]) ** 2).sum(axis=2)
+        return dist.argmin(axis=1).astype(np.int64)
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "labels_"):
