@@ -142,7 +142,8 @@ def _run_script(python: str | Path, script: str, args: list[str], timeout: float
 def _time_ours(name: str, batch: int, obs: str | None, seconds: float, seed: int = 0) -> dict:
     """Steps per second (games x steps) of Engine.step plus an observation of both players.
 
-    Timed in blocks of a few milliseconds: ``peak`` is the best block, ``mean`` the whole run.
+    Timed in blocks of 64k game-steps (about 20-40 ms at batch >= 256, like the references'
+    blocks): ``peak`` is the best block, ``mean`` the whole run.
     """
     from mesh.env import Engine, featurize, lossless
 
@@ -169,7 +170,7 @@ def _time_ours(name: str, batch: int, obs: str | None, seconds: float, seed: int
         eng.step(state, acts[k])
         observe()
     state.assign(slice(None), start)
-    block = max(1, min(HORIZON, 8192 // batch))  # steps per timed block
+    block = max(1, min(HORIZON, 65536 // batch))  # steps per timed block
     n = 0
     best = float("inf")
     t_start = time.perf_counter()
@@ -315,11 +316,21 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
         vs_jm_feat.append(r_jm_feat)
         table[name] = entry
 
+    def mean_ratio(ours_key: str, ref: str, ref_key: str) -> float | None:
+        vals = [row["mesh_mean"][ours_key] / row[ref][ref_key] if ref in row else None for row in table.values()]
+        return _min_ratio(vals)
+
+    from_means = {
+        "speedup_vs_overcooked_ai": mean_ratio(f"step_featurize_b{BIG_BATCH}", "overcooked_ai", "step_featurize_b1_mean"),
+        "speedup_vs_jaxmarl": mean_ratio(f"step_lossless_b{JAX_BATCH}", "jaxmarl", f"step_b{JAX_BATCH}_mean"),
+        "speedup_vs_jaxmarl_featurize": mean_ratio(f"step_featurize_b{JAX_BATCH}", "jaxmarl", f"step_b{JAX_BATCH}_mean"),
+    }
     durations["total"] = time.perf_counter() - t_start
     return {
         "speedup_vs_overcooked_ai": _min_ratio(vs_oc),
         "speedup_vs_jaxmarl": _min_ratio(vs_jm),
         "speedup_vs_jaxmarl_featurize": _min_ratio(vs_jm_feat),
+        "speedups_from_means": from_means,
         "definitions": {
             "speedup_vs_overcooked_ai": f"min over layouts of our step+featurize at batch {BIG_BATCH} / "
                                         "overcooked-ai step+featurize_state, one game",
@@ -327,7 +338,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
                                   f"jit(vmap(step)) at batch {JAX_BATCH} (its step returns its lossless grid)",
             "speedup_vs_jaxmarl_featurize": "the same with our 96-feature featurize instead of lossless",
             "units": "steps per second = games x steps per second; observations of both players each step",
-            "timing": "every case is timed in blocks of a few ms; the ratios use each side's best block "
+            "timing": "every case is timed in blocks of 10-60 ms; the ratios use each side's best block "
                       "('peak', least disturbed by other load on shared cores); '_mean' fields are whole runs",
         },
         "quick": quick,
