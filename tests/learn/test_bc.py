@@ -80,3 +80,14 @@ def test_finetune_keeps_normalisation(splits):
     tuned, info = fit_bc(X2, y2, BCConfig(finetune_max_epochs=1), init=base, finetune=True)
     np.testing.assert_array_equal(tuned.mean, base.mean)
     assert info.epochs == 1
+
+
+def test_validation_mask_is_fixed_per_trial(splits):
+    tr = splits[0][0]
+    from mesh.learn.bc import validation_mask
+
+    m = validation_mask(tr, 0.15, 0)
+    np.testing.assert_array_equal(m, validation_mask(tr, 0.15, 0))
+    assert abs(m.mean() - 0.15) < 0.03
+    X, y, v = bc_dataset([tr], "drop", 0.15, 0)
+    assert v.shape == y.shape and v.dtype == bool

@@ -21,6 +21,7 @@ import argparse
 import json
 import sys
 import time
+import zlib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -71,19 +72,39 @@ def trial_features(trial) -> np.ndarray:
     return out
 
 
-def bc_dataset(trials, stay_policy: str = "keep") -> tuple[np.ndarray, np.ndarray]:
-    """Samples (X (M, 96) float32, y (M,) int64) from both chefs of every trial."""
-    xs, ys = [], []
+def validation_mask(trial, val_frac: float, seed: int) -> np.ndarray:
+    """(T, 2) bool: which samples of a trial are validation samples.
+
+    Fixed by (seed, trial id), so a model fine-tuned from ``bc_all`` is validated on samples that
+    ``bc_all`` never trained on.
+    """
+    key = zlib.crc32(trial.trial_id.encode())
+    return np.random.default_rng([seed, key]).random((trial.n_steps, 2)) < val_frac
+
+
+def bc_dataset(trials, stay_policy: str = "keep", val_frac: float | None = None,
+               seed: int = 0) -> tuple[np.ndarray, ...]:
+    """Samples (X (M, 96) float32, y (M,) int64) from both chefs of every trial.
+
+    With ``val_frac`` also returns the (M,) validation mask of :func:`validation_mask`.
+    """
+    xs, ys, vs = [], [], []
     for tr in trials:
         f = trial_features(tr)
+        vm = validation_mask(tr, val_frac, seed) if val_frac is not None else None
         for i in range(2):
             a = tr.actions[:, i].astype(np.int64)
             keep = np.ones(len(a), bool) if stay_policy == "keep" else a != STAY
             xs.append(f[keep, i])
             ys.append(a[keep])
+            if vm is not None:
+                vs.append(vm[keep, i])
     if not xs:
-        return np.zeros((0, N_FEATURES), np.float32), np.zeros(0, np.int64)
-    return np.concatenate(xs).astype(np.float32), np.concatenate(ys)
+        X, y, v = np.zeros((0, N_FEATURES), np.float32), np.zeros(0, np.int64), np.zeros(0, bool)
+    else:
+        X, y = np.concatenate(xs).astype(np.float32), np.concatenate(ys)
+        v = np.concatenate(vs) if vs else None
+    return (X, y) if val_frac is None else (X, y, v)
 
 
 # ---- model ------------------------------------------------------------------------------------
@@ -203,10 +224,11 @@ class FitInfo:
 
 
 def fit_bc(X: np.ndarray, y: np.ndarray, config: BCConfig | None = None, init: BCPolicy | None = None,
-           finetune: bool = False) -> tuple[BCPolicy, FitInfo]:
+           finetune: bool = False, val_mask: np.ndarray | None = None) -> tuple[BCPolicy, FitInfo]:
     """Train (or, from ``init``, fine-tune) a BC policy with early stopping on a validation split.
 
-    A fine-tuned model keeps ``init``'s normalisation; otherwise mean/std come from ``X``'s training part.
+    The split is ``val_mask`` when given, else a random ``config.val_frac`` of the samples. A
+    fine-tuned model keeps ``init``'s normalisation; otherwise mean/std come from the training part.
     """
     import torch
     import torch.nn.functional as F
@@ -218,9 +240,13 @@ def fit_bc(X: np.ndarray, y: np.ndarray, config: BCConfig | None = None, init: B
     t0 = time.perf_counter()
     rng = np.random.default_rng(cfg.seed)
     torch.manual_seed(cfg.seed)
-    perm = rng.permutation(len(y))
-    n_val = max(1, int(round(cfg.val_frac * len(y))))
-    val, tr = perm[:n_val], perm[n_val:]
+    if val_mask is not None and 0 < int(val_mask.sum()) < len(y):
+        val, tr = np.flatnonzero(val_mask), np.flatnonzero(~val_mask)
+    else:
+        perm = rng.permutation(len(y))
+        n_val = max(1, int(round(cfg.val_frac * len(y))))
+        val, tr = perm[:n_val], perm[n_val:]
+    n_val = len(val)
     if init is not None:
         mean, std = init.mean, init.std
         net = init.to_torch()
@@ -367,15 +393,20 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
         log(f"{layout}/{protocol}/{name}: {info.epochs} epochs, {info.seconds:.1f}s, val loss {info.val_loss:.3f}, "
             f"held-out acc ({part}) {acc:.3f}, BC+BC soups {soups:.2f}")
 
+    def _split(ts):
+        return bc_dataset(ts, cfg.stay_policy, cfg.val_frac, cfg.seed)
+
     want = set(names) if names else None
     base = None
     if want is None or "bc_all" in want or any(n.startswith("bc_") and n != "bc_all" for n in want):
-        base, info = fit_bc(*bc_dataset(pool, cfg.stay_policy), cfg)
+        X, y, v = _split(pool)
+        base, info = fit_bc(X, y, cfg, val_mask=v)
         if want is None or "bc_all" in want:
             finish("bc_all", base, info, pool, heldout_report(base, pool, test, cfg.stay_policy) if protocol == "train"
                    else None)
     if want is None or "h_proxy" in want:
-        hp, info = fit_bc(*bc_dataset(test, cfg.stay_policy), cfg)
+        X, y, v = _split(test)
+        hp, info = fit_bc(X, y, cfg, val_mask=v)
         finish("h_proxy", hp, info, test, heldout_report(hp, test, train, cfg.stay_policy))
     assign = assignments if assignments is not None else _strategy_assignments(layout, protocol)
     if assign and base is not None:
@@ -387,7 +418,8 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
             teams = [by_id[tid] for tid, s in sorted(assign.items()) if s == k and tid in by_id]
             if not teams:
                 continue
-            pol, info = fit_bc(*bc_dataset(teams, cfg.stay_policy), cfg, init=base, finetune=True)
+            X, y, v = _split(teams)
+            pol, info = fit_bc(X, y, cfg, init=base, finetune=True, val_mask=v)
             finish(name, pol, info, teams, None)
     return results
 
