@@ -32,4 +32,8 @@ def test_committed_results_give_team_strategy_maps(layout, protocol):
     groups = load_assignments(layout, protocol)
     assert len(groups) == result["n_teams"] and set(groups.values()) == set(range(result["k"]))
     assert all(("train" in team) for team in groups) or protocol == "all"
+    if protocol == "train":  # test teams are placed, not fitted on
+        with_test = load_assignments(layout, protocol, include_holdout=True)
+        assert set(with_test) - set(groups) == set(result["holdout_assignments"])
+        assert all("test" in team for team in result["holdout_assignments"])
     assert (committed_results_dir() / protocol / f"{layout}_silhouette.png").is_file()

@@ -60,6 +60,16 @@ def load_result(layout: str, protocol: str = "all", root: Path | None = None) ->
         raise ArtifactError(f"The strategy result {path} is not valid JSON ({exc.msg}); refit it.") from None
 
 
-def load_assignments(layout: str, protocol: str = "all", root: Path | None = None) -> dict[str, int]:
-    """Team → strategy index of ``layout`` from the committed (or ``root``'s) result."""
-    return {str(t): int(s) for t, s in load_result(layout, protocol, root)["assignments"].items()}
+def load_assignments(
+    layout: str, protocol: str = "all", root: Path | None = None, include_holdout: bool = False
+) -> dict[str, int]:
+    """Team → strategy index of ``layout`` from the committed (or ``root``'s) result.
+
+    ``include_holdout`` adds the held-out teams (the test split under protocol ``train``) placed by
+    the fitted recogniser without refitting.
+    """
+    result = load_result(layout, protocol, root)
+    out = {str(t): int(s) for t, s in result["assignments"].items()}
+    if include_holdout:
+        out.update({str(t): int(s) for t, s in (result.get("holdout_assignments") or {}).items()})
+    return out

@@ -115,6 +115,14 @@ def format_descriptions(result: Mapping) -> str:
         f"N={result['n_hidden']} hidden states, K={result['k']} strategies, "
         f"silhouette {result['silhouette']:.3f}, stability ARI {_fmt(result.get('stability_ari'))}",
     ]
+    held = result.get("holdout_assignments")
+    if held is not None:
+        counts = Counter(held.values())
+        lines.append(
+            f"  held-out teams placed without refitting: {len(held)} ("
+            + ", ".join(f"strategy {k}: {counts[k]}" for k in sorted(counts)) + ")"
+            + (f", {len(result['holdout_skipped'])} not placed (too short)" if result.get("holdout_skipped") else "")
+        )
     for i, state in enumerate(result.get("hidden_states", [])):
         lines.append(f"  hidden state {i}: " + ", ".join(f"{n} {p:.2f}" for n, p in state))
     for d in result["strategies"]:
