@@ -48,3 +48,7 @@ def test_committed_library_is_complete_and_small(protocol, monkeypatch):
             assert path.stat().st_size < 200_000
             assert artifacts.read_manifest(path.with_suffix(".json"))["config"]["hidden"] == [64, 64]
         assert load("bc_all", layout, protocol=protocol, seed=1) is not None
+        theta = artifacts.read_manifest(artifacts.artifact_path(protocol, layout, "irl_theta", ".json"))
+        for k in theta["theta"]:
+            assert artifacts.artifact_path(protocol, layout, f"bc_{k}").is_file()
+            assert len(theta["theta"][k]) == 6
