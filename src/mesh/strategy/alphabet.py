@@ -7,7 +7,7 @@ name is ``"<player>:<subtask>"``. With the paper's 7 subtasks and 2 players ther
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -114,8 +114,3 @@ def _jsonable(value: Hashable) -> int | float | str:
         return value.item()
     return str(value)
 
-
-def symbol_names(alphabet: Alphabet, symbols: Sequence[int]) -> list[str]:
-    """Names of ``symbols``."""
-    names = alphabet.symbols
-    return [names[int(s)] for s in symbols]

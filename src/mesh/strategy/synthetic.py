@@ -22,8 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesh.strategy.alphabet import Alphabet
-
 _N_SUB = 7
 _ONION = (0, 1)  # pickup_onion, place_onion
 _SERVE = (2, 4, 6)  # pickup_dish, pickup_soup, serve_soup
@@ -107,7 +105,3 @@ def sample_teams(
             truth[team] = g
     return seqs, truth
 
-
-def paper_alphabet() -> Alphabet:
-    """The 2-player, 7-subtask alphabet the synthetic models emit over."""
-    return Alphabet()
