@@ -71,6 +71,17 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
+def git_dirty() -> bool | None:
+    """Whether tracked files under ``src/`` differ from HEAD (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+                             cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=10,
+                             check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return bool(out.stdout.strip())
+
+
 def save_model(path: Path, payload: dict[str, Any]) -> Path:
     """Atomically ``torch.save`` a dict (state dicts, tensors, plain values) to ``path``."""
     import torch
@@ -93,7 +104,7 @@ def load_model(path: Path) -> dict[str, Any]:
 def write_manifest(path: Path, command: str, seed: int | None, metrics: dict, config: dict,
                    **extra: Any) -> Path:
     """Write the JSON manifest beside an artefact (``path`` is the .json file)."""
-    doc = {"command": command, "seed": seed, "git_commit": git_commit(), "metrics": metrics,
+    doc = {"command": command, "seed": seed, "git_commit": git_commit(), "git_dirty": git_dirty(), "metrics": metrics,
            "config": config, "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), **extra}
     return atomic_write_text(Path(path), json.dumps(doc, indent=2, sort_keys=False) + "\n")
 
