@@ -18,6 +18,13 @@ def _stderr():
     return Console(stderr=True)
 
 
+def _command_line(argv: list[str]) -> str:
+    """The ``mesh strategies fit ...`` line as typed (argv after the program), for the saved result."""
+    if "strategies" in argv:
+        return "mesh " + " ".join(argv[argv.index("strategies"):])
+    return "mesh strategies fit (called from Python)"
+
+
 @app.command("fit")
 def fit(
     layout: list[str] = typer.Option(None, "--layout", help="Layout to fit (repeatable)."),
@@ -58,7 +65,7 @@ def fit(
         representation=representation, n_restarts=restarts, random_state=seed, screen_iter=screen_iter or None,
         n_stability_seeds=stability_seeds, min_length=min_length,
         on_bad_team="skip" if skip_bad_teams else "raise",
-        extra={"command": "mesh strategies " + " ".join(sys.argv[2:]) if len(sys.argv) > 2 else "mesh strategies fit"},
+        extra={"command": _command_line(sys.argv)},
     )
     console = _stderr()
     with Progress(TextColumn("fitting strategies"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),

@@ -108,9 +108,10 @@ def _sort_key(value: Hashable) -> tuple[int, float, str]:
 
 
 def _jsonable(value: Hashable) -> int | float | str:
-    if isinstance(value, int | float | str) and not isinstance(value, bool):
-        return value.item() if hasattr(value, "item") else value
+    """A player label as JSON: numbers stay numbers (numpy scalars unwrapped), the rest as text."""
     if hasattr(value, "item"):
-        return value.item()
+        value = value.item()
+    if isinstance(value, int | float | str) and not isinstance(value, bool):
+        return value
     return str(value)
 
