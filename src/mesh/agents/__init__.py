@@ -4,3 +4,13 @@ from mesh.agents.base import Agent, RandomAgent, StayAgent
 from mesh.agents.registry import agent_names, make_agent, register
 
 __all__ = ["Agent", "RandomAgent", "StayAgent", "make_agent", "register", "agent_names"]
+
+
+def load(name: str, layout, protocol: str = "train", seed: int | None = None, **kwargs) -> Agent:
+    """Any library agent by name without training (see :func:`mesh.agents.library.load`)."""
+    from mesh.agents.library import load as _load
+
+    return _load(name, layout, protocol=protocol, seed=seed, **kwargs)
+
+
+__all__ += ["load"]
