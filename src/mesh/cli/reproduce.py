@@ -52,6 +52,7 @@ def command(
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.evaluate import experiments, results
     from mesh.paths import atomic_write_text
+    from mesh.strategy.artefacts import committed_results_dir
 
     if protocol not in PROTOCOLS:
         raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
@@ -76,7 +77,8 @@ def command(
     fit: dict = {}
     commands = []
     for lay in layouts:
-        fit_args = ["strategies", "fit", "--layout", lay, "--protocol", strat_protocol, "--json"]
+        fit_args = ["strategies", "fit", "--layout", lay, "--protocol", strat_protocol, "--out",
+                    str(committed_results_dir()), "--json"]
         commands.append(f"`mesh {shlex.join(fit_args)}`")
         fit.update(json.loads(_run(fit_args)))
     lines += ["## 2. Strategies", "", ", ".join(commands), "",
