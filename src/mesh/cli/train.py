@@ -71,6 +71,7 @@ def command(
     stage: list[str] | None = typer.Option(None, "--stage", help="Only these stages: bc, irl, ppo (repeatable)."),
     strategies: bool = typer.Option(True, help="Also train the strategy policies (needs strategy assignments)."),
     steps: int | None = typer.Option(None, help="PPO environment steps (default: per layout)."),
+    strategy_steps: int | None = typer.Option(None, help="PPO steps of the strategy policies (default: --steps)."),
     n_envs: int | None = typer.Option(None, help="PPO parallel games."),
     shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
     seed: int = typer.Option(0, help="Random seed of every stage."),
@@ -95,7 +96,7 @@ def command(
         ppo["reward"] = {"shaping_horizon": shaping_horizon}
     cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
                          stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies,
-                         steps=steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
+                         steps=steps, strategy_steps=strategy_steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
                          command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
     validate(cfg)  # every configuration error before an executor starts
     ex = make_executor(executor, address, workers)

@@ -50,6 +50,7 @@ class PipelineConfig:
     stages: tuple[str, ...] = STAGES
     strategies: bool = True  # also train strategy_<k> (needs strategy assignments)
     steps: int | None = None  # PPO env steps (default: DEFAULT_STEPS per layout)
+    strategy_steps: int | None = None  # PPO env steps of the strategy policies (default: as the baseline)
     seed: int = 0
     eval_games: int = 100  # h_proxy games per position after training (0: none)
     eval_every: int = 500_000  # env steps between h_proxy checks during PPO (curve eval_p0/p1; 0: none)
@@ -109,7 +110,9 @@ def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None =
 
     over = dict(cfg.ppo)
     rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
-    steps = cfg.steps or over.pop("total_steps", None) or DEFAULT_STEPS.get(layout, 6_000_000)
+    strategy = rew.get("kind") == "strategy"
+    steps = ((cfg.strategy_steps if strategy else None) or cfg.steps or over.pop("total_steps", None)
+             or DEFAULT_STEPS.get(layout, 6_000_000))
     over.pop("total_steps", None)
     return _build(PPOConfig, {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)},
                   "PPO")
@@ -138,8 +141,9 @@ def validate(cfg: PipelineConfig) -> None:
     for st in cfg.stages:
         if st not in STAGES:
             raise PipelineError(f"unknown stage '{st}'; stages are {', '.join(STAGES)}.")
-    if cfg.steps is not None and cfg.steps < 1:
-        raise PipelineError("--steps must be at least 1.")
+    for name in ("steps", "strategy_steps"):
+        if getattr(cfg, name) is not None and getattr(cfg, name) < 1:
+            raise PipelineError(f"--{name.replace('_', '-')} must be at least 1.")
     if cfg.eval_games < 0:
         raise PipelineError("--eval-games must be at least 0.")
     if "bc" in cfg.stages:
@@ -446,8 +450,15 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
             rows = read_curve(f)
             if rows:
                 name = f.name.removesuffix(".curve.csv")
-                ax.plot([r["env_steps"] / 1e6 for r in rows], [r["soups_mean"] for r in rows],
-                        label=name.replace("strategy_", "strategy "), lw=1.6 if name == "baseline" else 1.0)
+                line, = ax.plot([r["env_steps"] / 1e6 for r in rows], [r["soups_mean"] for r in rows],
+                                label=name.replace("strategy_", "strategy "), lw=1.6 if name == "baseline" else 1.0)
+                ev = [r for r in rows if "eval_p0" in r and "eval_p1" in r]
+                if ev:
+                    ax.plot([r["env_steps"] / 1e6 for r in ev], [(r["eval_p0"] + r["eval_p1"]) / 40 for r in ev],
+                            ls=":", marker=".", ms=3, color=line.get_color(), label=f"{name} + h_proxy")
+        target = CARROLL_PPO_BC.get(lay)
+        if target:
+            ax.axhline(sum(target) / 40, color="grey", ls="--", lw=0.8, label="Carroll PPO_BC + H_proxy")
         ax.set_title(lay.replace("_", " "), fontsize=9)
         ax.set_xlabel("env steps (M)", fontsize=8)
         ax.tick_params(labelsize=7)
