@@ -16,6 +16,7 @@ from mesh.env.engine import Engine
 from mesh.env.events import EV_SERVE_SOUP, F_SERVE_REWARDED
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.layout import Layout, load_layout
+from mesh.threads import single_blas_thread
 
 FLUENCY_KEYS = ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")
 
@@ -65,6 +66,14 @@ def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: i
     actions, codes = np.zeros(shape, np.int8), np.zeros(shape, np.int8)
     flags, moved = np.zeros(shape, np.uint8), np.zeros(shape, bool)
     rewards = np.zeros((horizon, games), np.float32)
+    with single_blas_thread():
+        _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
+              moved, rewards)
+    return Rollout(lay.name, agent_index, actions, codes, flags, moved, rewards)
+
+
+def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
+          moved, rewards) -> None:
     for t in range(horizon):
         featurize(lay, state, out=obs, rules=rules)
         joint[:, agent_index] = agent.act(state, obs)
@@ -76,7 +85,6 @@ def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: i
         rewards[t] = res.reward
         agent.observe(joint, res)
         partner.observe(joint, res)
-    return Rollout(lay.name, agent_index, actions, codes, flags, moved, rewards)
 
 
 def _fluency_fn():

@@ -173,17 +173,11 @@ class BCPolicy:
                    p["std"].numpy(), json.loads(p["config"]))
 
 
-_CONTROLLER = None
-
-
 def _blas_one_thread():
-    """A context limiting BLAS to one thread (threadpoolctl, a scikit-learn dependency)."""
-    global _CONTROLLER
-    if _CONTROLLER is None:
-        from threadpoolctl import ThreadpoolController
+    """A context limiting BLAS to one thread (see :mod:`mesh.threads`)."""
+    from mesh.threads import single_blas_thread
 
-        _CONTROLLER = ThreadpoolController()
-    return _CONTROLLER.limit(limits=1, user_api="blas")
+    return single_blas_thread()
 
 
 def _make_net(n_in: int, hidden: tuple[int, ...]):

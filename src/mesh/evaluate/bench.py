@@ -1,0 +1,90 @@
+"""Benchmarks of the MoE agent and the evaluation harness (``mesh bench evaluate``)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from mesh.env import Engine, featurize
+from mesh.threads import single_blas_thread
+
+
+def _experts(layout: str, k: int, protocol: str) -> tuple[list, str]:
+    """K expert agents: the library's strategy policies if present, else copies of its PPO baseline
+    or BC model (same network shapes, so the cost per step is representative)."""
+    from mesh.agents.library import load
+    from mesh.errors import ArtifactError
+
+    try:
+        from mesh.agents.moe import strategy_count
+
+        have = strategy_count(layout, protocol)
+        return [load(f"strategy:{j % have}", layout, protocol=protocol) for j in range(k)], "strategy"
+    except ArtifactError:
+        pass
+    for fallback in ("baseline", "bc_all"):
+        try:
+            return [load(fallback, layout, protocol=protocol) for _ in range(k)], fallback
+        except ArtifactError:
+            continue
+    from mesh.agents.base import RandomAgent
+
+    return [RandomAgent() for _ in range(k)], "random"
+
+
+def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, ...] = (1, 16, 256),
+                  steps: int = 200, protocol: str = "train") -> dict:
+    """Seconds per step of MoE action selection plus belief update, for batches of games."""
+    from mesh.agents.base import RandomAgent
+    from mesh.agents.moe import MoEAgent
+
+    experts, kind = _experts(layout, k, protocol)
+    eng = Engine(layout)
+    rows = []
+    for n in batches:
+        moe = MoEAgent(experts, record=False)
+        partner = RandomAgent(seed=0)
+        state = eng.reset(n)
+        moe.reset(eng.layout, 0, n=n)
+        partner.reset(eng.layout, 1, n=n)
+        joint = np.zeros((n, 2), np.int64)
+        with single_blas_thread():
+            spent = _timed_steps(eng, state, moe, partner, joint, steps)
+        rows.append({"games": n, "ms_per_step": 1e3 * spent / steps, "ms_per_game_step": 1e3 * spent / steps / n})
+    return {"layout": layout, "k": k, "experts": kind, "rows": rows}
+
+
+def _timed_steps(eng, state, moe, partner, joint, steps: int) -> float:
+    spent = 0.0
+    for t in range(steps + 5):
+        obs = featurize(eng.layout, state)
+        t0 = time.perf_counter()
+        joint[:, 0] = moe.act(state, obs)
+        joint[:, 1] = partner.act(state, obs)
+        res = eng.step(state, joint)
+        moe.observe(joint, res)
+        if t >= 5:  # warm-up excluded
+            spent += time.perf_counter() - t0
+    return spent
+
+
+def harness_time(agents: tuple[str, ...] = ("mesh", "baseline"), partner: str = "h_proxy", games: int = 100,
+                 layouts: tuple[str, ...] | None = None, protocol: str = "train") -> dict:
+    """Wall time of evaluating agents × 2 positions × layouts × games (the ``mesh evaluate`` workload)."""
+    from mesh.env.layout import STUDY_LAYOUTS
+    from mesh.evaluate.experiments import per_game
+
+    layouts = layouts or STUDY_LAYOUTS
+    t0 = time.perf_counter()
+    done = []
+    skipped = []
+    for layout in layouts:
+        for agent in agents:
+            try:
+                for idx in (0, 1):
+                    per_game(agent, partner, layout, games, 0, idx, protocol)
+                done.append(f"{agent}@{layout}")
+            except Exception as exc:  # noqa: BLE001 - a missing artefact is reported, not fatal
+                skipped.append(f"{agent}@{layout}: {exc}")
+    return {"seconds": time.perf_counter() - t0, "games_per_position": games, "evaluated": done, "skipped": skipped}
