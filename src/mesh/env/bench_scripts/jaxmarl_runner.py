@@ -61,7 +61,7 @@ def bench_layout(name: str, batch: int, seconds: float, seed: int, modes: list[s
     _, state = reset(jax.random.split(k_reset, batch))
 
     # Pre-generated random joint actions and step keys for the per-step loop.
-    n_pre = 256
+    n_pre = max(256, SCAN_CHUNK)
     key, k_a, k_s = jax.random.split(key, 3)
     acts = jax.random.randint(k_a, (n_pre, 2, batch), 0, 6)
     keys = jax.random.split(k_s, n_pre * batch).reshape(n_pre, batch, -1)
@@ -95,25 +95,25 @@ def bench_layout(name: str, batch: int, seconds: float, seed: int, modes: list[s
                 break
         res["per_step"] = {"peak": PER_STEP_BLOCK * batch / best, "mean": n * batch / (t1 - t_start)}
 
-    def chunk(carry, _):
-        st, k = carry
-        k, k_act, k_step = jax.random.split(k, 3)
-        a = jax.random.randint(k_act, (2, batch), 0, 6)
-        ob, st, *_ = jax.vmap(env.step)(jax.random.split(k_step, batch), st,
-                                         {"agent_0": a[0], "agent_1": a[1]})
-        return (st, k), jnp.sum(ob["agent_0"][:, 0, 0, 0])
+    def chunk(st, x):
+        a, k = x
+        ob, st, *_ = jax.vmap(env.step)(k, st, {"agent_0": a[0], "agent_1": a[1]})
+        return st, jnp.sum(ob["agent_0"][:, 0, 0, 0])
+
+    # The scan reads pre-generated actions and step keys too (the first SCAN_CHUNK of them).
+    xs = (acts[:SCAN_CHUNK], keys[:SCAN_CHUNK])
 
     if "scan" in modes:
-        scan = jax.jit(lambda st, k: jax.lax.scan(chunk, (st, k), None, length=SCAN_CHUNK))
+        scan = jax.jit(lambda st, x: jax.lax.scan(chunk, st, x))
         t0 = time.perf_counter()
-        (state, key), s = scan(state, key)
+        state, s = scan(state, xs)
         jax.block_until_ready(s)
         res["compile_s"] += time.perf_counter() - t0
         m, best = 0, float("inf")
         t_start = time.perf_counter()
         while True:
             t0 = time.perf_counter()
-            (state, key), s = scan(state, key)
+            state, s = scan(state, xs)
             jax.block_until_ready(s)
             t1 = time.perf_counter()
             best = min(best, t1 - t0)
