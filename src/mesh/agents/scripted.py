@@ -123,7 +123,9 @@ class GreedyAgent(Agent):
         cost = self.layout.interact_cost
         other = int(state.pos[g, 1 - i]) * 4 + int(state.ori[g, 1 - i])
         mine, theirs = cost[pose, empty], cost[other, empty]
-        ok = mine < UNREACHABLE
+        ok = (mine < UNREACHABLE) & (theirs < UNREACHABLE)
+        if not ok.any():
+            ok = mine < UNREACHABLE
         if not ok.any():
             return None
         total = np.where(ok, mine + theirs, 1 << 30)
@@ -135,19 +137,23 @@ class GreedyAgent(Agent):
     def _target(self, state: GameState, g: int, i: int, pose: int) -> int | None:
         held = int(state.held[g, i])
         idle_open, busy, full_idle = self._pot_status(state, g)
-        if held == ONION:
-            return self._nearest(pose, idle_open) or (self._handover(state, g, i, pose) if idle_open else None)
-        if held == DISH:
-            return self._nearest(pose, busy) or (self._handover(state, g, i, pose) if busy else None)
-        if held == SOUP:
-            return self._nearest(pose, self._serve) or self._handover(state, g, i, pose)
+        if held in (ONION, DISH, SOUP):
+            goals = {ONION: idle_open, DISH: busy, SOUP: self._serve}[held]
+            t = self._nearest(pose, goals)
+            if t is None and len(goals):
+                t = self._handover(state, g, i, pose)
+            return t
         if held != NOTHING:  # a tomato: put it down
             return self._handover(state, g, i, pose)
         if full_idle:
             t = self._nearest(pose, full_idle)
             if t is not None:
                 return t
-        dishes = int((state.held[g] == DISH).sum() + (state.obj[g, self._counters] == DISH).sum())
+        cost = self.layout.interact_cost
+        other = int(state.pos[g, 1 - i]) * 4 + int(state.ori[g, 1 - i])
+        counter_dishes = self._objects_on_counters(state, g, DISH)
+        shared = (cost[pose, counter_dishes] < UNREACHABLE) & (cost[other, counter_dishes] < UNREACHABLE)
+        dishes = int((state.held[g] == DISH).sum() + shared.sum())
         if len(busy) > dishes:
             src = np.concatenate([self._dish_disp, self._objects_on_counters(state, g, DISH)])
             t = self._nearest(pose, src)

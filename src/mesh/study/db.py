@@ -106,11 +106,11 @@ def open_engine(url: str) -> sa.Engine:
     """A SQLAlchemy engine for ``url`` with the tables created; SQLite gets WAL mode."""
     try:
         eng = sa.create_engine(url, future=True)
+    except NoSuchModuleError:
+        raise StudyDBError(f"no SQLAlchemy driver for the database URL '{url}'.") from None
     except (ArgumentError, ValueError):
         raise StudyDBError(f"'{url}' is not a database URL (expected e.g. sqlite:///study.db or "
                            f"postgresql://user@host/db).") from None
-    except NoSuchModuleError:
-        raise StudyDBError(f"no SQLAlchemy driver for the database URL '{url}'.") from None
     except ModuleNotFoundError as exc:
         raise StudyDBError(f"the database driver '{exc.name}' for '{url}' is not installed.") from None
     if eng.dialect.name == "sqlite":
@@ -126,6 +126,19 @@ def open_engine(url: str) -> sa.Engine:
     except OperationalError as exc:
         raise StudyDBError(f"the database '{url}' cannot be opened ({str(exc.orig).strip()}).") from None
     return eng
+
+
+def require_existing(url: str) -> None:
+    """Raise StudyDBError when ``url`` names a SQLite file that does not exist (for export/analysis)."""
+    try:
+        u = sa.engine.make_url(url)
+    except ArgumentError:
+        raise StudyDBError(f"'{url}' is not a database URL (expected e.g. sqlite:///study.db).") from None
+    if u.get_backend_name() == "sqlite" and u.database and u.database != ":memory:":
+        from pathlib import Path
+
+        if not Path(u.database).is_file():
+            raise StudyDBError(f"the study database '{u.database}' does not exist.")
 
 
 class Conflict(Exception):

@@ -19,7 +19,7 @@ import sqlalchemy as sa
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import load_layout
 from mesh.env.state import GameState
-from mesh.study.db import answers, open_engine, participants, rounds, steps
+from mesh.study.db import answers, open_engine, participants, require_existing, rounds, steps
 from mesh.study.protocol import decode_state
 
 ROUND_COLUMNS = ["participant", "layout", "agent", "round_index", "soups", "key_presses", "human_idle_s",
@@ -67,6 +67,7 @@ def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
 
 def load_tidy(db_url: str) -> dict[str, pd.DataFrame]:
     """The tidy tables ``participants``, ``rounds`` and ``preferences`` of a study database."""
+    require_existing(db_url)
     eng = open_engine(db_url)
     try:
         return _tidy(eng)
@@ -113,6 +114,7 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
     """Write every table as CSV and Parquet, and ``trials.npz`` (the trial store format); returns row counts."""
     from mesh.data.trials import save_store
 
+    require_existing(db_url)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     eng = open_engine(db_url)

@@ -17,6 +17,7 @@ import json
 import re
 import secrets
 import sys
+import time
 from importlib import resources
 from typing import Any
 
@@ -90,6 +91,28 @@ async def _read_json(request: Request) -> dict:
     if not isinstance(data, dict):
         raise BadRequest(400, "the body must be a JSON object")
     return data
+
+
+class _RateLimiter:
+    """Per-connection budgets per second: keys up to ``keys_per_s``, other messages up to 5."""
+
+    def __init__(self, keys_per_s: float):
+        self.limits = {"key": keys_per_s}
+        self.window = 0.0
+        self.counts: dict[str, int] = {}
+
+    def allow(self, kind) -> bool:
+        now = time.monotonic()
+        if now - self.window >= 1.0:
+            self.window, self.counts = now, {}
+        k = kind if kind == "key" else "other"
+        self.counts[k] = self.counts.get(k, 0) + 1
+        return self.counts[k] <= self.limits.get(k, 5)
+
+    def tolerable(self, kind) -> bool:
+        """Over budget: dropped, and counted as bad once far over it."""
+        k = kind if kind == "key" else "other"
+        return self.counts[k] <= 3 * self.limits.get(k, 5)
 
 
 class Connection:
@@ -266,23 +289,13 @@ class StudyApp:
         self.conns[p["id"]] = conn
         conn.sender = asyncio.create_task(conn.send_loop())
         bad = 0
-        window_start, window_count = 0.0, 0
-        loop = asyncio.get_running_loop()
+        limiter = _RateLimiter(max(MAX_MESSAGES_PER_S, 2.0 * 1000.0 / self.cfg.step_ms))
         try:
             while True:
                 msg = await ws.receive()
                 if msg["type"] == "websocket.disconnect":
                     break
-                now = loop.time()
-                if now - window_start >= 1.0:
-                    window_start, window_count = now, 0
-                window_count += 1
-                if window_count > MAX_MESSAGES_PER_S:
-                    bad += window_count > 3 * MAX_MESSAGES_PER_S
-                    if bad > MAX_BAD_MESSAGES:
-                        break
-                    continue
-                ok = await self._handle(conn, msg.get("text"))
+                ok = await self._handle(conn, msg.get("text"), limiter)
                 if not ok:
                     bad += 1
                     if bad > MAX_BAD_MESSAGES:
@@ -304,8 +317,8 @@ class StudyApp:
             self.scheduler.cancel(conn.game)
         conn.game = None
 
-    async def _handle(self, conn: Connection, text: str | None) -> bool:
-        """Handle one client message; False if it was malformed."""
+    async def _handle(self, conn: Connection, text: str | None, limiter: _RateLimiter) -> bool:
+        """Handle one client message; False if it was malformed (or a flood)."""
         if not isinstance(text, str) or len(text) > MAX_WS_TEXT:
             return False
         try:
@@ -315,6 +328,8 @@ class StudyApp:
         if not isinstance(msg, dict):
             return False
         kind = msg.get("type")
+        if not limiter.allow(kind):
+            return limiter.tolerable(kind)
         if kind == "key":
             a, key, ts = msg.get("a"), msg.get("k", "bot"), msg.get("ts", 0)
             if (not isinstance(a, int) or isinstance(a, bool) or not 0 <= a <= 5 or key not in KEY_NAMES

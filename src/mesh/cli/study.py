@@ -1,0 +1,89 @@
+"""``mesh study``: serve the browser user study, export and analyse its data, simulate participants."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+app = typer.Typer(no_args_is_help=True)
+
+DEFAULT_DB = "sqlite:///study.db"
+
+
+@app.command()
+def serve(
+    config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
+    db: str | None = typer.Option(None, "--db", help="Database URL (default: the config's, else sqlite:///study.db)."),
+    host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
+    port: int = typer.Option(8000, help="TCP port."),
+) -> None:
+    """Run the study server (participants at /?pid=..., researchers at /admin?token=...)."""
+    from mesh.study.config import load_config
+    from mesh.study.db import open_engine
+    from mesh.study.server import serve as run
+
+    cfg = load_config(config)
+    url = db or cfg.db or DEFAULT_DB
+    open_engine(url).dispose()  # a bad URL fails here, in one sentence
+    typer.echo(f"mesh study: serving on http://{host}:{port}/ (database {url}, {len(cfg.layouts)} layouts, "
+               f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)", err=True)
+    run(cfg, url, host=host, port=port)
+
+
+@app.command()
+def export(
+    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
+) -> None:
+    """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
+    from mesh.study.export import export as run
+
+    counts = run(db, out)
+    typer.echo(json.dumps(counts))
+
+
+@app.command()
+def analyze(
+    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    out: Path = typer.Option(Path("study-analysis"), "--out", help="Folder for the report."),
+    as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+) -> None:
+    """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
+    try:
+        from mesh.analysis.report import analyze_db
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("mesh.analysis"):
+            typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
+            raise typer.Exit(1) from None
+        raise
+    result = analyze_db(db, out)
+    if as_json:
+        typer.echo(json.dumps(result, default=str))
+    else:
+        typer.echo(f"analysis written to {out}")
+
+
+@app.command()
+def simulate(
+    participants: int = typer.Option(30, "--participants", min=1, max=2000, help="Simulated participants."),
+    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL to fill."),
+    effect: float = typer.Option(0.5, "--effect", help="Likert points (and preference bias) for the favoured agent."),
+    favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
+    seed: int = typer.Option(0, "--seed"),
+    config: Path | None = typer.Option(None, "--config", help="study.toml (layouts, agents)."),
+    step_ms: float = typer.Option(10.0, help="Step length for the simulation (rounds keep their step count)."),
+    concurrency: int = typer.Option(10, min=1, max=100, help="Participants playing at once."),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
+    from mesh.study.simulate import simulate as run
+
+    res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
+              seed=seed, step_ms=step_ms, concurrency=concurrency)
+    typer.echo(json.dumps(res) if as_json else
+               f"{res['completed']}/{res['participants']} simulated participants completed "
+               f"({res['rounds']} rounds) in {res['seconds']} s into {db}")
+    if res["completed"] < res["participants"]:
+        raise typer.Exit(1)

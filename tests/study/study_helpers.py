@@ -1,0 +1,37 @@
+"""Shared helpers for the study tests: database counts and a bot run."""
+
+from __future__ import annotations
+
+import asyncio
+
+import sqlalchemy as sa
+
+from mesh.study.bot import Bot
+
+FAST = {"step_ms": 20.0, "round_s": 0.6, "tutorial_s": 0.3, "layouts": ["cramped_room", "forced_coordination"],
+        "agents": ["greedy", "random"], "labels": ["A", "B"], "flush_s": 0.2}
+ADMIN = "test-admin-token"
+
+
+def counts(db_url: str) -> dict:
+    eng = sa.create_engine(db_url)
+    with eng.connect() as c:
+        q = lambda sql: c.execute(sa.text(sql)).all()  # noqa: E731
+        out = {
+            "participants": q("select count(*) from participants")[0][0],
+            "rounds_done": q("select count(*) from rounds where status='done' and kind='round'")[0][0],
+            "tutorials_done": q("select count(*) from rounds where status='done' and kind='tutorial'")[0][0],
+            "answers": q("select count(*) from answers")[0][0],
+            "steps_per_done_round": [tuple(r) for r in q(
+                "select r.n_steps, count(s.id) from rounds r left join steps s on s.round_id = r.id "
+                "where r.status='done' group by r.id")],
+            "orphan_steps": q("select count(*) from steps s join rounds r on s.round_id = r.id "
+                              "where r.status != 'done'")[0][0],
+        }
+    eng.dispose()
+    return out
+
+
+def run_bot(base: str, pid: str | None = None, **kw):
+    kw.setdefault("label_agents", {"A": "greedy", "B": "random"})
+    return asyncio.run(Bot(base, pid, **kw).run())

@@ -1,0 +1,140 @@
+"""The server's HTTP API, flow, data and security, against a real server subprocess."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import httpx
+import numpy as np
+import pytest
+import websockets
+from study_helpers import ADMIN, counts, run_bot
+
+from mesh.env.engine import Engine
+from mesh.study.export import export, load_tidy
+
+
+def _session(base, **body):
+    r = httpx.post(base + "/api/session", json=body)
+    return r
+
+
+def _auth(tok):
+    return {"Authorization": f"Bearer {tok}"}
+
+
+def test_health_static_and_admin_auth(shared_server):
+    base = shared_server.base
+    assert httpx.get(base + "/healthz").status_code == 200
+    page = httpx.get(base + "/")
+    assert page.status_code == 200 and "game-canvas" in page.text
+    assert httpx.get(base + "/static/game.js").status_code == 200
+    for path in ["/static/../server.py", "/static/..%2f..%2fstudy.toml", "/static/%2e%2e/%2e%2e/etc/passwd",
+                 "/static/", "/etc/passwd", "/static/study.toml"]:
+        assert httpx.get(base + path).status_code == 404, path
+    for path in ["/admin", "/admin/progress.json", "/admin/export.zip", "/admin/metrics"]:
+        assert httpx.get(base + path).status_code == 401
+        assert httpx.get(base + path, params={"token": "wrong"}).status_code == 401
+    r = httpx.get(base + "/admin", params={"token": ADMIN})
+    assert r.status_code == 200 and "participants" in r.text
+
+
+def test_flow_idempotency_and_isolation(shared_server):
+    base = shared_server.base
+    a = _session(base, pid="iso-a").json()
+    b = _session(base, pid="iso-b").json()
+    assert a["stage"]["kind"] == "consent" and a["token"] != b["token"]
+    # The same pid without its token is refused; with it the session resumes.
+    assert _session(base, pid="iso-a").status_code == 403
+    assert _session(base, pid="iso-a", token=b["token"]).status_code == 403
+    again = _session(base, pid="iso-a", token=a["token"]).json()
+    assert again["stage_index"] == 0 and again["pid"] == "iso-a"
+    assert _session(base, pid="../../etc").status_code == 400
+    # Consent twice: the second is acknowledged as a duplicate and changes nothing.
+    body = {"stage_index": 0, "kind": "consent", "answer": {"agree": True}}
+    r1 = httpx.post(base + "/api/submit", json=body, headers=_auth(a["token"])).json()
+    r2 = httpx.post(base + "/api/submit", json=body, headers=_auth(a["token"])).json()
+    assert r1["stage_index"] == 1 and r2["duplicate"] and r2["stage_index"] == 1
+    # Skipping ahead, the wrong kind, bad answers, no token.
+    assert httpx.post(base + "/api/submit", json={"stage_index": 5, "kind": "likert", "answer": {"q": [1, 2, 3, 4]}},
+                      headers=_auth(a["token"])).status_code == 409
+    assert httpx.post(base + "/api/submit", json={"stage_index": 1, "kind": "consent", "answer": {}},
+                      headers=_auth(a["token"])).status_code == 409
+    assert httpx.post(base + "/api/submit", json=body).status_code == 401
+    assert httpx.get(base + "/api/state", headers=_auth("x" * 40)).status_code == 401
+    # b's state is untouched by a's submissions.
+    assert httpx.get(base + "/api/state", headers=_auth(b["token"])).json()["stage_index"] == 0
+    st = httpx.get(base + "/api/state", headers=_auth(a["token"])).json()
+    assert "agent" not in json.dumps(st["stage"])  # participants see labels, not agent names
+
+
+def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
+    res = run_bot(shared_server.base, "bot-full")
+    assert res.completed, res.error
+    assert len(res.rounds) == 4 and res.code
+    url = shared_server.db_url
+    c = counts(url)
+    assert c["rounds_done"] >= 4 and c["tutorials_done"] >= 1
+    assert all(n == k for n, k in c["steps_per_done_round"])  # every step of every round
+    assert c["orphan_steps"] == 0
+    tidy = load_tidy(url)
+    rounds = tidy["rounds"][tidy["rounds"]["participant"] == "bot-full"]
+    assert len(rounds) == 4 and rounds[["q1", "q2", "q3", "q4"]].notna().all().all()
+    assert set(rounds["agent"]) == {"greedy", "random"} and (rounds["key_presses"] >= 10).all()
+    prefs = tidy["preferences"][tidy["preferences"]["participant"] == "bot-full"]
+    assert len(prefs) == 2 and set(prefs["choice"]) <= {"greedy", "random"}
+    assert list(tidy["participants"].columns) == ["participant", "completed", "condition_order"]
+    # The export's trials replay exactly under the engine.
+    counts_out = export(url, tmp_path / "out")
+    assert counts_out["trials"] >= 4 and (tmp_path / "out" / "rounds.parquet").exists()
+    from mesh.data.trials import read_store
+
+    for tr in read_store(tmp_path / "out" / "trials.npz"):
+        eng = Engine(tr.layout)
+        s = tr.states.select(0)
+        for t in range(tr.n_steps):
+            eng.step(s, tr.actions[t : t + 1].astype(np.int64))
+            s.t[:] = t + 1
+            assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
+    r = httpx.get(shared_server.base + "/admin/export.zip", params={"token": ADMIN})
+    assert r.status_code == 200 and r.content[:2] == b"PK"
+
+
+def test_reconnect_mid_round_restarts_it_cleanly(make_server):
+    srv = make_server(tutorial_s=3.0, step_ms=20.0)
+
+    async def scenario():
+        async with httpx.AsyncClient(base_url=srv.base) as client:
+            st = (await client.post("/api/session", json={"pid": "recon"})).json()
+            tok = st["token"]
+            for idx, kind in [(0, "consent"), (1, "instructions")]:
+                await client.post("/api/submit", json={"stage_index": idx, "kind": kind, "answer": {"agree": True}},
+                                  headers=_auth(tok))
+            url = srv.base.replace("http", "ws") + "/ws?token=" + tok
+            async with websockets.connect(url) as ws:
+                await ws.send('{"type":"start"}')
+                n = 0
+                while n < 20:
+                    if json.loads(await asyncio.wait_for(ws.recv(), 10))["type"] == "s":
+                        n += 1
+            await asyncio.sleep(0.3)  # the server notices the drop and aborts the round
+            st2 = (await client.get("/api/state", headers=_auth(tok))).json()
+            return st, st2
+
+    st, st2 = asyncio.run(scenario())
+    assert st2["stage_index"] == 2 and st2["stage"]["kind"] == "tutorial"
+    c = counts(srv.db_url)
+    assert c["orphan_steps"] == 0 and c["tutorials_done"] == 0
+    res = run_bot(srv.base, "recon2")
+    assert res.completed, res.error
+
+
+def test_bad_database_url_is_one_sentence():
+    from mesh.study.db import open_engine
+    from mesh.study.errors import StudyDBError
+
+    with pytest.raises(StudyDBError, match="not a database URL"):
+        open_engine("definitely not a url")
+    with pytest.raises(StudyDBError, match="driver"):
+        open_engine("nosuchdb://x/y")
