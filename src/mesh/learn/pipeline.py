@@ -32,7 +32,7 @@ CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6
                   "coordination_ring": (126.4, 129.8), "forced_coordination": (58.9, 76.9),
                   "counter_circuit": (69.5, 57.6)}
 # Environment steps per layout (harder layouts need more, as in Carroll et al.).
-DEFAULT_STEPS = {"cramped_room": 8_000_000, "asymmetric_advantages": 6_000_000, "coordination_ring": 8_000_000,
+DEFAULT_STEPS = {"cramped_room": 8_000_000, "asymmetric_advantages": 6_000_000, "coordination_ring": 14_000_000,
                  "forced_coordination": 8_000_000, "counter_circuit": 8_000_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 
