@@ -10,6 +10,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 import urllib.request
 from pathlib import Path
 from typing import Any
@@ -52,9 +53,15 @@ class ServerProcess:
         self._dir = tempfile.TemporaryDirectory(prefix="mesh-study-")
         self.config_path = config_path
         if overrides:
-            text = Path(config_path).read_text(encoding="utf-8") if config_path else ""
+            values: dict[str, Any] = {}
+            if config_path:
+                from mesh.study.config import load_config
+
+                load_config(config_path)  # a bad file fails here, in one sentence
+                values = tomllib.loads(Path(config_path).read_text(encoding="utf-8"))
+            values.update(overrides)
             cfg = Path(self._dir.name) / "study.toml"
-            cfg.write_text(text + "\n" + dump_toml(overrides), encoding="utf-8")
+            cfg.write_text(dump_toml(values), encoding="utf-8")
             self.config_path = str(cfg)
         self.proc: subprocess.Popen | None = None
         self.log = Path(self._dir.name) / "server.log"

@@ -85,7 +85,7 @@ def bench(games: int = 50, step_ms: float = 150.0, seconds: float = 20.0, layout
     with ServerProcess(db_url, **overrides) as srv:
         if nice_bots:
             with contextlib.suppress(OSError):
-                os.nice(5)  # the load generator yields the CPU to the server under test
+                os.nice(10)  # the load generator yields the CPU to the server under test
         srv.metrics(reset=True)
         bots = [Bot(srv.base, f"bench-{i:04d}", human_agent=human_agent, seed=i, max_stages=3)
                 for i in range(games)]
