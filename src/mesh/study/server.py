@@ -164,7 +164,8 @@ class StudyApp:
     @contextlib.asynccontextmanager
     async def lifespan(self, _app):
         self.store = Store(self.db_url)
-        await asyncio.get_running_loop().run_in_executor(None, warm_up, self.cfg)
+        if not _WARM:
+            await asyncio.get_running_loop().run_in_executor(None, warm_up, self.cfg)
         gc.collect()
         gc.freeze()  # long-lived objects (numba, numpy, the app) leave the collector's generations
         gc.set_threshold(20_000, 20, 20)
@@ -458,8 +459,15 @@ class StudyApp:
         return _json({"title": self.cfg.title, "pid_params": list(self.cfg.pid_params)})
 
 
+_WARM: list[bool] = []
+
+
 def warm_up(cfg: StudyConfig) -> None:
-    """Compile the engine and features and build every configured agent once, before serving."""
+    """Compile the engine and features and build every configured agent once, before serving.
+
+    A missing model (say, an agent whose weights were not trained for a layout) fails here, with
+    the agent's one-sentence error, rather than in a participant's round.
+    """
     import numpy as np
 
     from mesh.agents import make_agent
@@ -479,6 +487,7 @@ def warm_up(cfg: StudyConfig) -> None:
                 res = eng.step(state, joint)
                 agent.observe(joint, res)
                 agent.beliefs()
+    _WARM.append(True)
 
 
 def _hash(token: str) -> str:
@@ -564,6 +573,7 @@ def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 80
     import uvicorn
 
     sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
+    warm_up(cfg)
     app = create_app(cfg, db_url, quiet=quiet)
     uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=MAX_WS_TEXT * 2,
                 ws_ping_interval=20.0, ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10,
@@ -583,7 +593,13 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--port", type=int, default=8000)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
-    serve(load_config(args.config), args.db, args.host, args.port, quiet=args.quiet)
+    from mesh.errors import MeshError
+
+    try:
+        serve(load_config(args.config), args.db, args.host, args.port, quiet=args.quiet)
+    except MeshError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":
