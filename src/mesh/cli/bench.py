@@ -112,3 +112,20 @@ def study(
         typer.echo(f"{rep['games_completed']}/{rep['games']} games at {step_ms:g} ms steps: p99 lateness "
                    f"{rep['p99_lateness_ms']:.1f} ms (p50 {rep['p50_lateness_ms']:.1f}, max "
                    f"{rep['max_lateness_ms']:.1f}); {'pass' if rep['pass'] else 'FAIL'}")
+
+
+@app.command()
+def evaluate(
+    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
+    quick: bool = typer.Option(False, "--quick", help="Fewer steps and games."),
+    protocol: str = typer.Option("train", help="Which library the experts and agents come from."),
+) -> None:
+    """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
+    from mesh.evaluate.bench import harness_time, moe_step_cost
+
+    rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol)}
+    rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
+    if not quick:
+        rep["harness"] = harness_time(games=100, protocol=protocol)
+        rep["harness_seconds"] = rep["harness"]["seconds"]
+    typer.echo(json.dumps(rep, indent=2) if as_json else json.dumps(rep, indent=1))

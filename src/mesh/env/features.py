@@ -227,6 +227,12 @@ def featurize_kernel(out, pos, ori, held, held_soup, obj, soup, counter_key, sta
             out[g, i, 95] = cell_y[ci]
 
 
+def _rules_code(rules: str) -> int:
+    if rules not in ("2019", "new"):
+        raise ValueError(f"unknown rules {rules!r}; choose '2019' or 'new'")
+    return 0 if rules == "2019" else 1
+
+
 def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, rules: str = "2019") -> np.ndarray:
     """The 96-feature observation of both players of every game: float32 array (N, 2, 96)."""
     tab = tables_for(layout)
@@ -234,7 +240,7 @@ def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, r
         out = np.empty((state.n, 2, N_FEATURES), np.float32)
     featurize_kernel(out, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup,
                      tab.counter_key, tab.static_key, tab.counters, tab.pot_order, tab.pose_static, tab.cell_x,
-                     tab.cell_y, layout.cook_time, 0 if rules == "2019" else 1, _OBJ_CAT, _HELD_CAT, _HELD_SLOT)
+                     tab.cell_y, layout.cook_time, _rules_code(rules), _OBJ_CAT, _HELD_CAT, _HELD_SLOT)
     return out
 
 
@@ -379,7 +385,7 @@ def lossless(layout: Layout, state: GameState, horizon: int = 400, out: np.ndarr
     contiguous = out.flags.c_contiguous
     flat = out.reshape(state.n, 2, -1) if contiguous else np.empty((state.n, 2, tab.template.shape[0]), out.dtype)
     lossless_kernel(flat, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup, state.t,
-                    layout.terrain, tab.template, layout.cook_time, horizon, 0 if rules == "2019" else 1)
+                    layout.terrain, tab.template, layout.cook_time, horizon, _rules_code(rules))
     if not contiguous:
         out[...] = flat.reshape(shape)
     return out
