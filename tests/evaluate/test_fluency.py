@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
 
-from mesh.env.events import EV_NOOP, EV_NONE, EV_POT_ONION
+from mesh.env.events import EV_NONE, EV_NOOP, EV_POT_ONION
 from mesh.evaluate.fluency import active_mask, fluency_metrics, pose_changed
 
-S, I, U = 4, 5, 0
+S, INT, U = 4, 5, 0
 
 
 def test_active_definition():
-    acts = np.array([[U, S], [I, I], [I, S]])
+    acts = np.array([[U, S], [INT, INT], [INT, S]])
     ev = np.array([[EV_NONE, EV_NONE], [EV_NOOP, EV_POT_ONION], [EV_POT_ONION, EV_NONE]])
     assert active_mask(acts, ev).tolist() == [[True, False], [False, True], [True, False]]
     moved = np.array([[False, False], [False, False], [False, False]])

@@ -69,6 +69,14 @@ def test_scripted_participant_completes_the_study(make_server, tmp_path):
         assert "Practice" in page.inner_text("#game-heading")
         _play(page, shots)
         page.click("#continue")
+        # Reload in the middle of the first main round: the page resumes there and the round restarts.
+        page.wait_for_selector("#view-game:not([hidden])")
+        page.click("#start-round")
+        page.wait_for_selector("#start-round", state="hidden", timeout=15000)
+        page.wait_for_timeout(800)
+        page.reload()
+        page.wait_for_selector("#view-game:not([hidden])")
+        assert "Partner" in page.inner_text("#game-heading") and page.is_visible("#start-round")
         rounds_played = 0
         prefs = 0
         for _ in range(20):
@@ -97,6 +105,7 @@ def test_scripted_participant_completes_the_study(make_server, tmp_path):
     assert not errors, errors
 
     c = counts(srv.db_url)
+    assert c["orphan_steps"] == 0  # the interrupted attempt left no steps behind
     assert c["participants"] == 1 and c["rounds_done"] == 4 and c["tutorials_done"] == 1
     assert c["answers"] == 2 + 4 + 2  # consent, instructions, 4 questionnaires, 2 preferences
     assert all(n == k for n, k in c["steps_per_done_round"])
