@@ -18,6 +18,7 @@ import re
 import secrets
 import sys
 import time
+from collections import deque
 from importlib import resources
 from typing import Any
 
@@ -116,12 +117,18 @@ class _RateLimiter:
 
 
 class Connection:
-    """One participant's WebSocket: an outbox drained by a sender task, and the game being played."""
+    """One participant's WebSocket: an outbox drained by a sender task, and the game being played.
+
+    A slow client loses frames (the newest is dropped once 64 wait), never control messages.
+    """
+
+    MAX_QUEUED = 64
 
     def __init__(self, ws: WebSocket, pk: int):
         self.ws = ws
         self.pk = pk
-        self.outbox: asyncio.Queue[str | None] = asyncio.Queue(maxsize=64)
+        self.outbox: deque[str | None] = deque()
+        self.wake = asyncio.Event()
         self.game: Game | None = None
         self.sender: asyncio.Task | None = None
         self.closed = False
@@ -129,15 +136,19 @@ class Connection:
     def push(self, msg: str | None) -> None:
         if self.closed:
             return
-        if self.outbox.full():
-            with contextlib.suppress(asyncio.QueueEmpty):
-                self.outbox.get_nowait()
-        self.outbox.put_nowait(msg)
+        if msg is not None and len(self.outbox) >= self.MAX_QUEUED and msg.startswith('{"type":"s"'):
+            return
+        self.outbox.append(msg)
+        self.wake.set()
 
     async def send_loop(self) -> None:
         try:
             while True:
-                msg = await self.outbox.get()
+                if not self.outbox:
+                    self.wake.clear()
+                    await self.wake.wait()
+                    continue
+                msg = self.outbox.popleft()
                 if msg is None:
                     await self.ws.close(code=4000)
                     return
