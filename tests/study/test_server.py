@@ -88,6 +88,10 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
     # The export's trials replay exactly under the engine.
     counts_out = export(url, tmp_path / "out")
     assert counts_out["trials"] >= 4 and (tmp_path / "out" / "rounds.parquet").exists()
+    import pandas as pd
+
+    sub = pd.read_csv(tmp_path / "out" / "subtasks.csv")
+    assert {"team", "t", "player", "subtask", "layout", "split"} <= set(sub.columns) and len(sub) > 0
     from mesh.data.trials import read_store
 
     for tr in read_store(tmp_path / "out" / "trials.npz"):

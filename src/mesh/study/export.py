@@ -111,7 +111,8 @@ def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
 
 
 def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
-    """Write every table as CSV and Parquet, and ``trials.npz`` (the trial store format); returns row counts."""
+    """Write every table as CSV and Parquet, ``trials.npz`` (the trial store format) and ``subtasks.csv``
+    (the team subtask sequences, ``mesh strategies fit --input``'s format); returns row counts."""
     from mesh.data.trials import save_store
 
     require_existing(db_url)
@@ -136,6 +137,11 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
         trials = round_trials(eng)
         save_store(trials, out / "trials.npz")
         counts["trials"] = len(trials)
+        from mesh.data.subtasks import subtask_table
+
+        sub = subtask_table(trials)  # the input of `mesh strategies fit --input subtasks.csv`
+        sub.to_csv(out / "subtasks.csv", index=False)
+        counts["subtask_events"] = len(sub)
         return counts
     finally:
         eng.dispose()
