@@ -33,7 +33,9 @@ CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6
                   "counter_circuit": (69.5, 57.6)}
 # Environment steps per layout (harder layouts need more, as in Carroll et al.).
 DEFAULT_STEPS = {"cramped_room": 8_000_000, "asymmetric_advantages": 6_000_000, "coordination_ring": 14_000_000,
-                 "forced_coordination": 8_000_000, "counter_circuit": 8_000_000}
+                 "forced_coordination": 8_000_000, "counter_circuit": 14_000_000}
+# Reward-shaping horizons that differ from RewardConfig's default (counter circuit needs longer).
+DEFAULT_SHAPING_HORIZON = {"counter_circuit": 6_000_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 
 
@@ -109,7 +111,10 @@ def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None =
     from mesh.learn.shaping import RewardConfig
 
     over = dict(cfg.ppo)
-    rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
+    base = asdict(RewardConfig())
+    if layout in DEFAULT_SHAPING_HORIZON:
+        base["shaping_horizon"] = float(DEFAULT_SHAPING_HORIZON[layout])
+    rew = {**base, **over.pop("reward", {}), **(reward or {})}
     strategy = rew.get("kind") == "strategy"
     steps = ((cfg.strategy_steps if strategy else None) or cfg.steps or over.pop("total_steps", None)
              or DEFAULT_STEPS.get(layout, 6_000_000))
