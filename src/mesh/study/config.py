@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import secrets
 import tomllib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -44,7 +44,6 @@ class StudyConfig:
     flush_s: float = 1.0
     max_games: int = 200
     db: str = ""
-    extra: dict = field(default_factory=dict)
 
     @property
     def round_steps(self) -> int:
@@ -112,7 +111,7 @@ def _coerce(raw: dict, where: str) -> dict:
     names = {f.name: f for f in fields(StudyConfig)}
     out: dict[str, Any] = {}
     for key, value in raw.items():
-        if key not in names or key == "extra":
+        if key not in names:
             raise StudyConfigError(f"{where}: unknown setting '{key}'.")
         default = getattr(StudyConfig(), key)
         try:

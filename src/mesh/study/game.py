@@ -26,7 +26,7 @@ from mesh.env.state import STAY
 from mesh.evaluate.fluency import fluency_metrics, pose_changed
 from mesh.study.protocol import encode_state_json
 
-MAX_QUEUED_ACTIONS = 3
+MAX_QUEUED_ACTIONS = 2  # a held key (auto-repeat) lags at most two steps behind
 MAX_KEYS_PER_STEP = 8
 
 _ENGINES: dict[tuple[str, str], Engine] = {}
