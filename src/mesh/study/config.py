@@ -139,7 +139,7 @@ def _coerce(raw: dict, where: str) -> dict:
 
 
 def default_config_text() -> str:
-    return (resources.files("mesh.study") / "study.toml").read_text(encoding="utf-8")
+    return (resources.files("mesh.study") / "static" / "study.toml").read_text(encoding="utf-8")
 
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig:
