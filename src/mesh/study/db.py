@@ -22,6 +22,16 @@ from mesh.study.errors import StudyDBError
 
 meta = sa.MetaData()
 
+# The database layout's version; bump it whenever a table or column changes. Databases written by
+# another version are refused with one sentence instead of being read wrongly.
+SCHEMA_VERSION = 1
+
+schema_info = sa.Table(
+    "schema_info", meta,
+    sa.Column("key", sa.String(64), primary_key=True),
+    sa.Column("value", sa.String(256), nullable=False),
+)
+
 participants = sa.Table(
     "participants", meta,
     sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
@@ -122,10 +132,39 @@ def open_engine(url: str) -> sa.Engine:
             cur.execute("PRAGMA busy_timeout=10000")
             cur.close()
     try:
+        _check_schema(eng, url)
         meta.create_all(eng)
+        with eng.begin() as c:
+            if c.execute(sa.select(schema_info.c.value).where(schema_info.c.key == "schema_version")).first() is None:
+                c.execute(schema_info.insert().values(key="schema_version", value=str(SCHEMA_VERSION)))
     except OperationalError as exc:
         raise StudyDBError(f"the database '{url}' cannot be opened ({str(exc.orig).strip()}).") from None
     return eng
+
+
+def _check_schema(eng: sa.Engine, url: str) -> None:
+    """Refuse a study database written with another schema version (or before versions existed)."""
+    existing = set(sa.inspect(eng).get_table_names())
+    study_tables = {t.name for t in meta.sorted_tables} - {"schema_info"}
+    if not existing & study_tables:
+        return  # a new database
+    version = None
+    if "schema_info" in existing:
+        with eng.connect() as c:
+            row = c.execute(sa.select(schema_info.c.value).where(schema_info.c.key == "schema_version")).first()
+        version = row[0] if row else None
+    if version != str(SCHEMA_VERSION):
+        found = "no schema version (an older layout)" if version is None else f"schema version {version}"
+        raise StudyDBError(f"the study database '{url}' has {found}; this mesh reads schema version "
+                           f"{SCHEMA_VERSION}, so use the mesh version that wrote it or a new database.")
+    insp = sa.inspect(eng)
+    for table in meta.sorted_tables:
+        if table.name in existing:
+            have = {col["name"] for col in insp.get_columns(table.name)}
+            missing = sorted({col.name for col in table.columns} - have)
+            if missing:
+                raise StudyDBError(f"the study database '{url}' lacks columns {missing} of table '{table.name}'; "
+                                   f"it was not written by this mesh version.")
 
 
 def require_existing(url: str) -> None:
