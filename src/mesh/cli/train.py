@@ -70,6 +70,7 @@ def command(
     workers: int = typer.Option(1, help="Local parallel jobs (1 runs them in this process)."),
     stage: list[str] | None = typer.Option(None, "--stage", help="Only these stages: bc, irl, ppo (repeatable)."),
     strategies: bool = typer.Option(True, help="Also train the strategy policies (needs strategy assignments)."),
+    baseline: bool = typer.Option(True, help="Train the PPO_BC baseline."),
     steps: int | None = typer.Option(None, help="PPO environment steps (default: per layout)."),
     strategy_steps: int | None = typer.Option(None, help="PPO steps of the strategy policies (default: --steps)."),
     n_envs: int | None = typer.Option(None, help="PPO parallel games."),
@@ -95,7 +96,7 @@ def command(
     if shaping_horizon is not None:
         ppo["reward"] = {"shaping_horizon": shaping_horizon}
     cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
-                         stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies,
+                         stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
                          steps=steps, strategy_steps=strategy_steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
                          command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
     validate(cfg)  # every configuration error before an executor starts

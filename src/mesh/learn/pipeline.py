@@ -51,6 +51,7 @@ class PipelineConfig:
     protocol: str = "train"
     stages: tuple[str, ...] = STAGES
     strategies: bool = True  # also train strategy_<k> (needs strategy assignments)
+    baseline: bool = True  # train the PPO_BC baseline
     steps: int | None = None  # PPO env steps (default: DEFAULT_STEPS per layout)
     strategy_steps: int | None = None  # PPO env steps of the strategy policies (default: as the baseline)
     seed: int = 0
@@ -197,7 +198,7 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
 
 def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
     """The PPO jobs of a layout, made after BC and IRL have run (their outputs are in the configs)."""
-    jobs = [_ppo_job(cfg, layout, "baseline", "bc_all", {"kind": "baseline"})]
+    jobs = [_ppo_job(cfg, layout, "baseline", "bc_all", {"kind": "baseline"})] if cfg.baseline else []
     if cfg.strategies and assignments(layout, cfg.protocol):
         path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json")
         if path.is_file():
