@@ -75,6 +75,7 @@ def command(
     strategy_steps: int | None = typer.Option(None, help="PPO steps of the strategy policies (default: --steps)."),
     n_envs: int | None = typer.Option(None, help="PPO parallel games."),
     shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
+    ppo_set: list[str] | None = typer.Option(None, "--ppo", help="A PPOConfig field, KEY=VALUE (repeatable)."),
     seed: int = typer.Option(0, help="Random seed of every stage."),
     eval_games: int = typer.Option(100, help="h_proxy games per position after PPO (0: none)."),
     eval_every: int = typer.Option(500_000, help="Env steps between h_proxy checks during PPO (0: none)."),
@@ -95,6 +96,14 @@ def command(
         ppo["n_envs"] = n_envs
     if shaping_horizon is not None:
         ppo["reward"] = {"shaping_horizon": shaping_horizon}
+    for item in ppo_set or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise PipelineError(f"--ppo takes KEY=VALUE, got '{item}'.")
+        try:
+            ppo[key] = json.loads(value)
+        except ValueError:
+            ppo[key] = value
     cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
                          stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
                          steps=steps, strategy_steps=strategy_steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,

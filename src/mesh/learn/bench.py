@@ -49,7 +49,7 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     if quick:
         cfg.n_steps = 128  # 128 x 128 games = 8 minibatches of 2048
         cfg.batch_size = min(cfg.batch_size, cfg.n_envs * cfg.n_steps)
-    n_roll = rollouts or (2 if quick else 6)
+    n_roll = rollouts or 6
     torch.set_num_threads(cfg.threads)
     partner, partner_name = _partner(layout)
     venv = OvercookedVecEnv(layout, partner, TrainingReward(cfg.reward), n_envs=cfg.n_envs, horizon=cfg.horizon,
