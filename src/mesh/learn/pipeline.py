@@ -448,7 +448,7 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
 
     from mesh.learn.ppo import read_curve
 
-    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 2.8), squeeze=False, sharey=False)
+    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 3.4), squeeze=False, sharey=False)
     for ax, lay in zip(axes[0], layouts, strict=True):
         folder = artifacts.artifact_dir(protocol, lay)
         files = sorted(folder.glob("*.curve.csv"), key=lambda p: (p.name != "baseline.curve.csv", p.name))
@@ -459,17 +459,17 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
                 line, = ax.plot([r["env_steps"] / 1e6 for r in rows], [r["soups_mean"] for r in rows],
                                 label=name.replace("strategy_", "strategy "), lw=1.6 if name == "baseline" else 1.0)
                 ev = [r for r in rows if "eval_p0" in r and "eval_p1" in r]
-                if ev:
+                if ev and name == "baseline":
                     ax.plot([r["env_steps"] / 1e6 for r in ev], [(r["eval_p0"] + r["eval_p1"]) / 40 for r in ev],
-                            ls=":", marker=".", ms=3, color=line.get_color(), label=f"{name} + h_proxy")
+                            ls=":", marker=".", ms=3, color=line.get_color(), label="baseline with h_proxy")
         target = CARROLL_PPO_BC.get(lay)
         if target:
-            ax.axhline(sum(target) / 40, color="grey", ls="--", lw=0.8, label="Carroll PPO_BC + H_proxy")
+            ax.axhline(sum(target) / 40, color="grey", ls="--", lw=0.8, label="Carroll PPO_BC with H_proxy")
         ax.set_title(lay.replace("_", " "), fontsize=9)
         ax.set_xlabel("env steps (M)", fontsize=8)
         ax.tick_params(labelsize=7)
         if files:
-            ax.legend(fontsize=6)
+            ax.legend(fontsize=5.5, loc="upper left", framealpha=0.6)
     axes[0][0].set_ylabel("soups per episode (training partner)", fontsize=8)
     fig.tight_layout()
     out = Path(out)
