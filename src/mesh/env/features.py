@@ -107,16 +107,21 @@ class FeatureTables:
 
 
 _NO_KEY = np.int64(np.iinfo(np.int64).max)
-_TABLES: dict[int, FeatureTables] = {}
+_TABLES: dict[tuple[type, int], object] = {}
+
+
+def _per_layout(cls, layout: Layout):
+    """One ``cls(layout)`` per layout object (tables are built once, then reused every step)."""
+    key = (cls, id(layout))
+    tab = _TABLES.get(key)
+    if tab is None or tab.layout is not layout:
+        tab = cls(layout)
+        _TABLES[key] = tab
+    return tab
 
 
 def tables_for(layout: Layout) -> FeatureTables:
-    key = id(layout)
-    tab = _TABLES.get(key)
-    if tab is None or tab.layout is not layout:
-        tab = FeatureTables(layout)
-        _TABLES[key] = tab
-    return tab
+    return _per_layout(FeatureTables, layout)
 
 
 # Category of a counter's object (nothing, onion, tomato, dish, soup) and of a held object.
@@ -273,16 +278,8 @@ class LosslessTables:
         self.template = grid.ravel()  # flat (y, x, channel) order, as the output
 
 
-_LOSSLESS_TABLES: dict[int, LosslessTables] = {}
-
-
 def lossless_tables_for(layout: Layout) -> LosslessTables:
-    key = id(layout)
-    tab = _LOSSLESS_TABLES.get(key)
-    if tab is None or tab.layout is not layout:
-        tab = LosslessTables(layout)
-        _LOSSLESS_TABLES[key] = tab
-    return tab
+    return _per_layout(LosslessTables, layout)
 
 
 @njit(cache=True, inline="always")
