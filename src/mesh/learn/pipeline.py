@@ -240,9 +240,9 @@ def is_done(job: Job) -> bool:
     try:
         doc = json.loads(stamp.read_text())
     except ValueError:
-        return False
-    if doc.get("key") != job.key:
-        return False
+        return _library_done(job)
+    if doc.get("key") != job.key:  # the stamp is another config's: the library may still hold this one
+        return _library_done(job)
     return all(Path(p).is_file() for p in doc.get("outputs", []))
 
 
