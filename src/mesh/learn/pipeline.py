@@ -77,7 +77,7 @@ class Job:
 
     @property
     def key(self) -> str:
-        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, self.config], sort_keys=True)
+        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, _keyed(self.config)], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
     @property
@@ -87,6 +87,21 @@ class Job:
     @property
     def workdir(self) -> Path:
         return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
+
+
+# Reward settings added after the first library was trained: at these values they are left out of
+# a job's key, so that artefacts trained before them keep their keys (and are not retrained).
+_LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
+# The strategy policies' reward: the task's soup value plus θ_kᵀφ scaled to Carroll's shaping size.
+STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
+
+
+def _keyed(config: dict[str, Any]) -> dict[str, Any]:
+    reward = config.get("ppo", {}).get("reward") if isinstance(config.get("ppo"), dict) else None
+    if not isinstance(reward, dict):
+        return config
+    reward = {k: v for k, v in reward.items() if not (k in _LATER_REWARD_DEFAULTS and v == _LATER_REWARD_DEFAULTS[k])}
+    return {**config, "ppo": {**config["ppo"], "reward": reward}}
 
 
 # ---- configs and validation ---------------------------------------------------------------------
@@ -205,7 +220,8 @@ def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
             thetas = artifacts.read_manifest(path).get("theta", {})
             for k in sorted(thetas, key=int):
                 jobs.append(_ppo_job(cfg, layout, f"strategy_{k}", f"bc_{k}",
-                                     {"kind": "strategy", "theta": [float(v) for v in thetas[k]]}))
+                                     {"kind": "strategy", "theta": [float(v) for v in thetas[k]],
+                                      **STRATEGY_REWARD}))
     return jobs
 
 

@@ -6,8 +6,12 @@ Two kinds (:class:`RewardConfig`):
   learner's shaping (+3 onion in pot, +3 useful dish, +5 soup picked up from a pot), the shaping
   multiplied by a factor annealed linearly from 1 to 0 over ``shaping_horizon`` environment steps;
 * ``strategy`` (MESH, paper §IV-B): ``theta . phi`` over the six IRL event features of the team
-  (:func:`event_features`), ``theta`` rescaled so that its largest weight is worth one soup (20),
-  plus the same annealed shaping.
+  (:func:`event_features`), ``theta`` rescaled so that its largest weight is worth ``theta_scale``
+  (default one soup, 20), plus the same annealed shaping. With ``task_reward`` the shared soup
+  value is added: the IRL term then acts as a strategy-specific, never-annealed shaping on top of
+  the task. ``mesh train`` uses that (``theta_scale`` 5) for the strategy policies, because the
+  MaxEnt weights learnt from a few teams are often negative on steps every soup needs (a dish
+  pick-up), and θᵀφ alone then pays the agent for not cooking.
 """
 
 from __future__ import annotations
@@ -53,6 +57,8 @@ class RewardConfig:
     shaping_horizon: float = 2.5e6  # env steps over which the shaping factor falls from 1 to 0
     shaping_mode: str = "own"  # "own": the learner's own shaping events; "shared": both chefs'
     team_features: bool = True  # strategy reward over both chefs' events (the team's strategy)
+    task_reward: bool = False  # strategy only: add the shared soup value to theta . phi
+    theta_scale: float = SOUP_VALUE  # strategy only: the largest |weight| after rescaling
 
     def validate(self) -> None:
         if self.kind not in REWARD_KINDS:
@@ -63,6 +69,8 @@ class RewardConfig:
             raise MeshError("the reward-shaping horizon must be at least 0 steps.")
         if self.kind == "strategy":
             scale_theta(self.theta)
+            if not self.theta_scale > 0:
+                raise MeshError("the strategy reward scale (theta_scale) must be positive.")
 
 
 class TrainingReward:
@@ -71,7 +79,7 @@ class TrainingReward:
     def __init__(self, config: RewardConfig):
         config.validate()
         self.config = config
-        self.weights = scale_theta(config.theta) if config.kind == "strategy" else None
+        self.weights = scale_theta(config.theta, config.theta_scale) if config.kind == "strategy" else None
 
     def factor(self, env_steps: float) -> float:
         """The shaping multiplier after ``env_steps`` steps: 1 falling linearly to 0."""
@@ -87,6 +95,8 @@ class TrainingReward:
             feats = event_features(events)
             feats = feats.sum(axis=1) if self.config.team_features else feats[rows, learner]
             out = feats @ self.weights
+            if self.config.task_reward:
+                out = out + np.asarray(sparse, np.float32)
         f = self.factor(env_steps)
         if f > 0.0:
             dense = shaping_rewards(events, CARROLL_SHAPING)
