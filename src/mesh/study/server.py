@@ -584,6 +584,11 @@ def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 80
     import uvicorn
 
     sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
+    # Agents run tiny matrix products each step: one BLAS thread for the whole server process
+    # (a multi-threaded BLAS is 10-100x slower for them on a busy machine; see mesh.threads).
+    from mesh.threads import single_blas_thread
+
+    single_blas_thread().__enter__()
     warm_up(cfg)
     app = create_app(cfg, db_url, quiet=quiet)
     uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=MAX_WS_TEXT * 2,
