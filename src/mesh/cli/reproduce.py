@@ -116,6 +116,20 @@ def command(
         lines += [f"MESH serves fewer soups than the baseline in: {cells}.", ""]
     else:
         lines += ["MESH serves at least as many soups as the baseline in every layout and position.", ""]
+    # MESH can only be as good as its experts: each strategy policy with the same partner.
+    from mesh.agents.moe import strategy_count
+
+    rows = []
+    for lay in layouts:
+        for k in range(strategy_count(lay, protocol)):
+            soups = [experiments.per_game(f"strategy:{k}", partner, lay, games, 0, idx, protocol)["soups"].mean()
+                     for idx in (0, 1)]
+            rows.append(f"| {lay} | strategy:{k} | {soups[0]:.2f} | {soups[1]:.2f} |")
+    lines += ["Each expert of the MoE with the same partner (soups per game, chef 1 / chef 2):", "",
+              "| layout | policy | chef 1 | chef 2 |", "|---|---|---|---|", *rows, "",
+              "Where MESH trails the baseline, compare these rows with the baseline's: the MoE mixes its "
+              "experts, so it cannot beat the baseline where every expert trails it. The manifests in "
+              f"`src/mesh/pretrained/{protocol}/<layout>/` give each policy's training steps.", ""]
 
     lines += ["## 4. Strategy identification and cross-play", ""]
     for lay in layouts:
@@ -130,7 +144,8 @@ def command(
         lines += [f"### {lay}", "",
                   f"Accuracy of argmax belief against `bc:<k>` partners: 30 s {ident['accuracy']['30s']:.2f}, "
                   f"60 s {ident['accuracy']['60s']:.2f}; time to first identification (s) per strategy: "
-                  f"{ident['time_to_identify_s']}; confusion at 60 s {ident['confusion']['60s']}.", "",
+                  f"{[None if t is None else round(t, 2) for t in ident['time_to_identify_s']]}; confusion at 60 s "
+                  f"(rows: true strategy, columns: argmax belief) {ident['confusion']['60s']}.", "",
                   f"![beliefs]({_rel(bfig, out)}) ![cross-play]({_rel(cfig, out)})", "",
                   f"Cross-play response (best policy per partner strategy): {cp['response']}; matched policy is "
                   f"best for {sum(cp['matched_is_best'])} of {cp['k']} strategies.", "",
