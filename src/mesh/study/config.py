@@ -25,7 +25,7 @@ class StudyConfig:
     tutorial_s: float = 90.0
     layouts: tuple[str, ...] = ("cramped_room", "asymmetric_advantages", "coordination_ring",
                                 "forced_coordination", "counter_circuit")
-    agents: tuple[str, ...] = ("greedy", "random")
+    agents: tuple[str, ...] = ("mesh", "baseline")
     labels: tuple[str, ...] = ("A", "B")
     agent_index: int = 1
     tutorial: bool = True
