@@ -32,7 +32,8 @@ def test_bench_study_50_games():
 
 def test_simulate_then_analyze(tmp_path):
     cfg = tmp_path / "study.toml"
-    cfg.write_text('layouts = ["cramped_room", "asymmetric_advantages"]\nround_s = 9.0\n')
+    cfg.write_text('layouts = ["cramped_room", "asymmetric_advantages"]\nround_s = 9.0\n'
+                   'agents = ["greedy", "random"]\n')
     db = f"sqlite:///{tmp_path}/sim.db"
     r = _mesh("study", "simulate", "--participants", "6", "--db", db, "--config", str(cfg), "--seed", "3", "--json")
     assert r.returncode == 0, r.stdout + r.stderr[-2000:]
