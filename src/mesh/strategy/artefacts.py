@@ -1,8 +1,8 @@
 """Saved strategy results: ``<root>/<protocol>/<layout>.json`` and reading them back.
 
-The repository commits the 2019-trial results under ``results/strategies/<protocol>/`` so later
+The package ships the 2019-trial results under ``src/mesh/pretrained/strategies/<protocol>/`` so later
 stages (policy training) read team → strategy maps without refitting; ``mesh strategies fit --all
---protocol P --out results/strategies`` remakes them.
+--protocol P --out src/mesh/pretrained/strategies`` remakes them.
 """
 
 from __future__ import annotations
@@ -20,11 +20,11 @@ RESULTS_ENV = "MESH_STRATEGY_RESULTS"
 
 
 def committed_results_dir() -> Path:
-    """The repository's ``results/strategies`` (or ``$MESH_STRATEGY_RESULTS`` when set)."""
+    """The package's ``pretrained/strategies`` (or ``$MESH_STRATEGY_RESULTS`` when set)."""
     env = os.environ.get(RESULTS_ENV)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[3] / "results" / "strategies"
+    return Path(__file__).resolve().parents[1] / "pretrained" / "strategies"
 
 
 def result_path(root: Path, layout: str, protocol: str) -> Path:
