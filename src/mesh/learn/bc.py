@@ -30,6 +30,7 @@ import numpy as np
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.state import N_ACTIONS, STAY
 from mesh.learn import artifacts
+from mesh.learn.mlp import softmax_rows
 
 STAY_POLICIES = ("keep", "drop")
 
@@ -134,10 +135,7 @@ class BCPolicy:
         return h
 
     def probs(self, obs: np.ndarray) -> np.ndarray:
-        z = self.logits(obs).astype(np.float64)
-        z -= z.max(axis=1, keepdims=True)
-        e = np.exp(z)
-        return e / e.sum(axis=1, keepdims=True)
+        return softmax_rows(self.logits(obs))
 
     # -- torch conversion and files --
     def to_torch(self):

@@ -22,6 +22,7 @@ import numpy as np
 
 from mesh.agents.base import Agent
 from mesh.errors import MeshError
+from mesh.learn.mlp import softmax_rows
 from mesh.learn.shaping import RewardConfig, TrainingReward
 from mesh.paths import atomic_write_text
 
@@ -315,10 +316,7 @@ class PPOPolicy:
         return h
 
     def probs(self, obs: np.ndarray) -> np.ndarray:
-        z = self.logits(obs).astype(np.float64)
-        z -= z.max(axis=1, keepdims=True)
-        e = np.exp(z)
-        return e / e.sum(axis=1, keepdims=True)
+        return softmax_rows(self.logits(obs))
 
 
 __all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "export_policy", "read_curve", "CURVE_FIELDS"]
