@@ -148,3 +148,48 @@ def test_two_jobs_on_a_local_ray_cluster(lib):
     assert all(not r["skipped"] and r["metrics"]["env_steps"] == 800 for r in rep.results)
     for lay in ("cramped_room", "forced_coordination"):
         assert artifacts.artifact_path("train", lay, "baseline").is_file()
+
+
+def test_settings_added_later_keep_old_job_keys_at_their_old_values():
+    from mesh.learn.pipeline import Job
+
+    conf = {"ppo": {"total_steps": 10, "reward": {"kind": "baseline"}}, "partner": "bc_all"}
+    old = Job("ppo", "cramped_room", "train", "baseline", conf, "")
+    at_old_values = {"ppo": {**conf["ppo"], "init_actor": "", "actor_warmup_steps": 0,
+                             "reward": {"kind": "baseline", "task_reward": False, "theta_scale": 20.0}},
+                     "partner": "bc_all"}
+    assert Job("ppo", "cramped_room", "train", "baseline", at_old_values, "").key == old.key
+    bc_start = {"ppo": {**conf["ppo"], "init_actor": "bc", "actor_warmup_steps": 300_000}, "partner": "bc_all"}
+    assert Job("ppo", "cramped_room", "train", "baseline", bc_start, "").key != old.key
+
+
+def test_library_policies_start_from_their_partners_bc_network_by_default():
+    from mesh.learn.pipeline import ppo_config
+
+    pc = ppo_config(PipelineConfig(layouts=["cramped_room"]), "cramped_room")
+    assert pc.init_actor == "bc" and pc.actor_warmup_steps > 0
+    assert ppo_config(PipelineConfig(layouts=["cramped_room"], ppo={"init_actor": ""}), "cramped_room").init_actor == ""
+
+
+def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
+    from mesh.agents.library import load
+    from mesh.learn.ppo import PPOPolicy
+
+    cfg = _cfg(ppo_seeds=[0, 2])
+    cfg.ppo["actor_warmup_steps"] = 0  # let the actors leave their common BC start at once
+    report = run_pipeline(cfg, InlineExecutor())
+    assert [r["job"] for r in report.results] == ["cramped_room/train/baseline", "cramped_room/train/baseline-s2"]
+    folder = artifacts.artifact_dir("train", "cramped_room")
+    assert artifacts.read_manifest(folder / "baseline-s2.json")["config"]["seed"] == 2
+    s0, s2 = load("baseline", "cramped_room"), load("baseline", "cramped_room", train_seed=2)
+    obs = np.random.default_rng(0).random((8, 96), dtype=np.float32)
+    assert isinstance(s2.policy, PPOPolicy) and not np.allclose(s0.policy.probs(obs), s2.policy.probs(obs))
+    with pytest.raises(artifacts.ArtifactError, match="--ppo-seed 1"):
+        load("baseline", "cramped_room", train_seed=1)
+    from mesh.evaluate.harness import evaluate
+
+    pooled = evaluate("baseline", "h_proxy", "cramped_room", games=3, horizon=50, train_seeds=(0, 2))
+    assert pooled["games"] == 6 and pooled["train_seeds"] == [0, 2] and len(pooled["seed_soups_means"]) == 2
+    assert pooled["soups_mean"] == pytest.approx(np.mean(pooled["seed_soups_means"]))
+    with pytest.raises(PipelineError, match="distinct"):
+        validate(_cfg(ppo_seeds=[1, 1]))

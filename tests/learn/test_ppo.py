@@ -190,3 +190,36 @@ def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
     with pytest.raises(MeshError, match="mesh train"):
         make_agent("strategy:7", lay, protocol="train")
     assert export_policy is not None
+
+
+def _states_obs(n=64):
+    from mesh.env.engine import Engine
+    from mesh.env.features import featurize
+
+    eng = Engine(load_layout(LAYOUT))
+    state = eng.reset(n)
+    rng = np.random.default_rng(5)
+    for _ in range(40):
+        eng.step(state, rng.integers(0, 6, (n, 2)))
+    return featurize(eng.layout, state)[:, 0]
+
+
+def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path):
+    from mesh.agents.library import load
+
+    partner = load("bc_all", LAYOUT, protocol="train", seed=1)
+    obs = _states_obs()
+    frozen = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", actor_warmup_steps=10**9),
+                       tmp_path / "f", tensorboard=False)
+    p_bc = partner.policy.probs(obs)
+    p_frozen = PPOPolicy.from_payload(frozen.payload).probs(obs)
+    assert np.abs(p_frozen - p_bc).max() < 1e-5  # same network, other input scaling
+    learnt = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc"), tmp_path / "l",
+                       tensorboard=False)
+    p_learnt = PPOPolicy.from_payload(learnt.payload).probs(obs)
+    assert np.abs(p_learnt - p_bc).max() > 1e-3  # without the warm-up the actor moves at once
+    with pytest.raises(MeshError, match="do not match"):
+        train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", net_arch=(32,)), tmp_path / "x",
+                  tensorboard=False)
+    with pytest.raises(MeshError):
+        _tiny_config(init_actor="sp").validate()

@@ -164,12 +164,12 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
 
 def _mesh_factory(complement: bool):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float = 0.9,
-                action_rule: str = "argmax", **kw) -> MoEAgent:
+                action_rule: str = "argmax", train_seed: int = 0, **kw) -> MoEAgent:
         from mesh.agents.registry import make_agent
 
         k = strategy_count(layout.name, protocol)
-        experts = [make_agent(f"strategy:{j}", layout, seed=None if seed is None else seed + j, protocol=protocol)
-                   for j in range(k)]
+        experts = [make_agent(f"strategy:{j}", layout, seed=None if seed is None else seed + j, protocol=protocol,
+                              train_seed=train_seed) for j in range(k)]
         response = complement_response(layout.name, protocol) if complement else None
         agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response)
         agent.name = "mesh-complement" if complement else "mesh"

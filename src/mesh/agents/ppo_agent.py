@@ -1,7 +1,7 @@
 """PPO chefs from the pretrained library: ``baseline`` (PPO_BC) and ``strategy:<k>`` (MESH's pi_k).
 
 Files: ``src/mesh/pretrained/<protocol>/<layout>/baseline.pt`` and ``strategy_<k>.pt`` (written by
-``mesh train``). The agent samples from the policy's action distribution (``greedy=True``: argmax).
+``mesh train``; ``train_seed=s`` > 0 loads ``baseline-s<s>.pt`` and so on). The agent samples from the policy's action distribution (``greedy=True``: argmax).
 """
 
 from __future__ import annotations
@@ -36,26 +36,33 @@ class PPOAgent(Agent):
         return probs.argmax(axis=1).astype(np.int64) if self.greedy else sample_actions(probs, self.rng)
 
 
-def load_ppo_policy(name: str, layout: str, protocol: str = "train"):
-    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout from the library."""
+def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0):
+    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``."""
     from mesh.learn.ppo import PPOPolicy
 
-    path = artifacts.require(artifacts.artifact_path(protocol, layout, name), name, layout, protocol)
+    file = artifacts.seeded_name(name, train_seed)
+    command = None
+    if int(train_seed) != 0:
+        command = f"{artifacts.train_command(layout, protocol)} --stage ppo --ppo-seed {int(train_seed)}"
+    path = artifacts.require(artifacts.artifact_path(protocol, layout, file), file, layout, protocol, command)
     try:
         return PPOPolicy.from_payload(artifacts.load_model(path))
     except MeshError as exc:
         raise artifacts.ArtifactError(f"'{path}' is not a MESH PPO policy ({exc}).") from None
 
 
-def _baseline(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False, **kw) -> Agent:
-    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol), seed=seed, greedy=greedy, name="baseline")
+def _baseline(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
+              train_seed: int = 0, **kw) -> Agent:
+    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
+                    name="baseline")
 
 
-def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False, **kw) -> Agent:
+def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
+              train_seed: int = 0, **kw) -> Agent:
     if arg is None or not str(arg).isdigit():
         raise MeshError(f"agent 'strategy' needs a strategy index, e.g. strategy:0 (got {arg!r}).")
     k = int(arg)
-    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol), seed=seed, greedy=greedy,
+    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
                     name=f"strategy:{k}")
 
 

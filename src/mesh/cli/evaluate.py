@@ -19,6 +19,8 @@ def command(
     protocol: str = typer.Option("train", "--protocol", help="train or all: which library to load."),
     agent_index: list[int] | None = typer.Option(None, "--agent-index", help="0 or 1 (default both)."),
     horizon: int = typer.Option(400, "--horizon", min=1),
+    train_seed: list[int] | None = typer.Option(None, "--train-seed", help="PPO training seed of the library "
+                                                "(repeatable: games of every seed pooled; default 0)."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
@@ -33,8 +35,11 @@ def command(
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")
     layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
-    rows = [evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon, protocol=protocol)
-            for lay in layouts for i in indices]
+    train_seeds = tuple(train_seed or [0])
+    if any(s < 0 for s in train_seeds):
+        raise MeshError("--train-seed must be at least 0.")
+    rows = [evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon, protocol=protocol,
+                     train_seeds=train_seeds) for lay in layouts for i in indices]
     if as_json:
         typer.echo(json.dumps(rows))
         return

@@ -77,6 +77,8 @@ def command(
     shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
     ppo_set: list[str] | None = typer.Option(None, "--ppo", help="A PPOConfig field, KEY=VALUE (repeatable)."),
     seed: int = typer.Option(0, help="Random seed of every stage."),
+    ppo_seed: list[int] | None = typer.Option(None, "--ppo-seed", help="PPO training seed (repeatable; default "
+                                              "--seed). Seed s > 0 saves baseline-s<s>, strategy_<k>-s<s>."),
     eval_games: int = typer.Option(100, help="h_proxy games per position after PPO (0: none)."),
     eval_every: int = typer.Option(500_000, help="Env steps between h_proxy checks during PPO (0: none)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
@@ -106,7 +108,7 @@ def command(
             ppo[key] = value
     cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
                          stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
-                         steps=steps, strategy_steps=strategy_steps, seed=seed, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
+                         steps=steps, strategy_steps=strategy_steps, seed=seed, ppo_seeds=list(ppo_seed) if ppo_seed else None, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
                          command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
     validate(cfg)  # every configuration error before an executor starts
     ex = make_executor(executor, address, workers)

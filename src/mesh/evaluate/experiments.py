@@ -18,19 +18,21 @@ from mesh.evaluate.harness import FLUENCY_KEYS, play
 STEP_S = 0.15  # seconds per step (the recorded 150 ms)
 
 
-def _load(name: str, layout: str, protocol: str, seed: int | None):
+def _load(name: str, layout: str, protocol: str, seed: int | None, train_seed: int = 0):
     from mesh.agents.library import load
 
-    return load(name, layout, protocol=protocol, seed=seed)
+    return load(name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
 
 
 def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent_index: int,
-             protocol: str = "train", horizon: int = 400, partner_protocol: str | None = None) -> pd.DataFrame:
-    """One row per game: soups, reward and fluency of ``agent`` with ``partner`` at ``agent_index``."""
+             protocol: str = "train", horizon: int = 400, partner_protocol: str | None = None,
+             train_seed: int = 0) -> pd.DataFrame:
+    """One row per game: soups, reward and fluency of ``agent`` with ``partner`` at ``agent_index``;
+    PPO agents (and MESH's experts) are those of PPO training seed ``train_seed``."""
     from mesh.evaluate.fluency import fluency_metrics
 
-    a = _load(agent, layout, protocol, seed)
-    p = _load(partner, layout, partner_protocol or protocol, seed + 1)
+    a = _load(agent, layout, protocol, seed, train_seed)
+    p = _load(partner, layout, partner_protocol or protocol, seed + 1, train_seed)
     roll = play(a, p, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index, horizon=horizon)
     human = 1 - agent_index
     rows = []
@@ -38,22 +40,26 @@ def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent
     for g in range(games):
         flu = fluency_metrics(roll.actions[:, g], roll.codes[:, g], human, moved=roll.moved[:, g])
         rows.append({"layout": layout, "agent": agent, "partner": partner, "agent_index": agent_index, "game": g,
-                     "seed": seed, "soups": int(soups[g]), "reward": float(roll.total_reward[g]),
+                     "seed": seed, "train_seed": train_seed, "soups": int(soups[g]), "reward": float(roll.total_reward[g]),
                      **{k: float(flu[k]) for k in FLUENCY_KEYS}})
     return pd.DataFrame(rows)
 
 
 def compare(agents: list[str], partner: str, layouts: list[str], games: int, seeds: list[int],
-            protocol: str = "train", horizon: int = 400, progress: Callable[[], None] | None = None) -> pd.DataFrame:
-    """Every agent with ``partner`` in every layout, both positions, each seed: a per-game table."""
+            protocol: str = "train", horizon: int = 400, progress: Callable[[], None] | None = None,
+            train_seeds: tuple[int, ...] = (0,)) -> pd.DataFrame:
+    """Every agent with ``partner`` in every layout, both positions, each evaluation seed and PPO
+    training seed: a per-game table."""
     frames = []
     for layout in layouts:
         for agent in agents:
             for idx in (0, 1):
-                for seed in seeds:
-                    frames.append(per_game(agent, partner, layout, games, seed, idx, protocol, horizon))
-                    if progress:
-                        progress()
+                for train_seed in train_seeds:
+                    for seed in seeds:
+                        frames.append(per_game(agent, partner, layout, games, seed, idx, protocol, horizon,
+                                               train_seed=train_seed))
+                        if progress:
+                            progress()
     return pd.concat(frames, ignore_index=True)
 
 
@@ -74,12 +80,14 @@ def welch_table(df: pd.DataFrame, a: str, b: str, measure: str = "soups") -> pd.
 
 
 def identification(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, gamma: float = 0.9,
-                   horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0)) -> dict:
+                   horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0),
+                   train_seeds: tuple[int, ...] = (0,)) -> dict:
     """Does MESH recognise its partner's strategy? MoE against every ``bc:<k>`` partner, both positions.
 
     Returns the confusion matrices of argmax belief vs the partner's true strategy at each checkpoint,
     accuracy, the mean time to first identification (seconds; games never identifying it count as
-    not identified) and the mean belief trace per true strategy.
+    not identified) and the mean belief trace per true strategy. With several ``train_seeds`` the
+    MoE of each PPO training seed plays ``games`` games per position and partner, all pooled.
     """
     from mesh.agents.library import load
     from mesh.agents.moe import strategy_count
@@ -90,13 +98,14 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
     first: list[list[float]] = [[] for _ in range(k)]
     never = np.zeros(k, int)
     mean_trace = np.zeros((k, horizon + 1, k))
+    runs = [(idx, ts) for idx in (0, 1) for ts in train_seeds]
     for true_k in range(k):
-        for idx in (0, 1):
-            moe = load("mesh", layout, protocol=protocol, seed=seed, gamma=gamma)
+        for idx, train_seed in runs:
+            moe = load("mesh", layout, protocol=protocol, seed=seed, gamma=gamma, train_seed=train_seed)
             partner = load(f"bc:{true_k}", layout, protocol=protocol, seed=seed + 1)
             play(moe, partner, layout, games, seed=seed + 31 * true_k + idx, agent_index=idx, horizon=horizon)
             trace = moe.belief_trace()  # (horizon + 1, games, k)
-            mean_trace[true_k] += trace.mean(axis=1) / 2
+            mean_trace[true_k] += trace.mean(axis=1) / len(runs)
             guess = trace.argmax(axis=2)  # (T+1, games)
             for c, s in zip(checkpoints_s, steps, strict=True):
                 for g in guess[s]:
@@ -108,7 +117,8 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
                     first[true_k].append((where[0] + 1) * STEP_S)
                 else:
                     never[true_k] += 1
-    out = {"layout": layout, "protocol": protocol, "k": k, "games_per_position": games, "gamma": gamma,
+    out = {"layout": layout, "protocol": protocol, "k": k, "games_per_position": games * len(train_seeds),
+           "gamma": gamma, "train_seeds": [int(s) for s in train_seeds],
            "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
            "accuracy": {f"{c:g}s": float(np.trace(m) / m.sum()) for c, m in confusion.items()},
            "time_to_identify_s": [float(np.mean(f)) if f else None for f in first],
@@ -117,7 +127,8 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
     return out
 
 
-def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, horizon: int = 400) -> dict:
+def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, horizon: int = 400,
+              train_seed: int = 0) -> dict:
     """Soups of every ``strategy:<i>`` policy with every ``bc:<j>`` partner (both positions pooled).
 
     ``response[j]`` is the policy that does best with strategy j's partner: MESH-complement's mapping.
@@ -130,7 +141,8 @@ def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int =
     for i in range(k):
         for j in range(k):
             soups = np.concatenate([
-                per_game(f"strategy:{i}", f"bc:{j}", layout, games, seed, idx, protocol, horizon)["soups"].to_numpy()
+                per_game(f"strategy:{i}", f"bc:{j}", layout, games, seed, idx, protocol, horizon,
+                         train_seed=train_seed)["soups"].to_numpy()
                 for idx in (0, 1)])
             mean[i, j] = soups.mean()
             sd[i, j] = soups.std(ddof=1)

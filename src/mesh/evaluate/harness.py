@@ -113,15 +113,34 @@ def summarise(roll: Rollout, agent_name: str, partner_name: str, fluency: bool =
 
 
 def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, seed: int = 0,
-             agent_index: int = 0, horizon: int = 400, protocol: str = "train", fluency: bool = True) -> dict:
-    """Play library agents by name (:func:`mesh.agents.library.load`) and summarise the games."""
+             agent_index: int = 0, horizon: int = 400, protocol: str = "train", fluency: bool = True,
+             train_seeds: tuple[int, ...] = (0,)) -> dict:
+    """Play library agents by name (:func:`mesh.agents.library.load`) and summarise the games.
+
+    With several ``train_seeds`` the PPO agents (and MESH's experts) of each training seed play
+    ``games`` games and the summary pools them; ``seed_soups_means`` gives each seed's mean.
+    """
     from mesh.agents.library import load
 
-    agent = load(agent_name, layout, protocol=protocol, seed=seed)
-    partner = load(partner_name, layout, protocol=protocol, seed=seed + 1)
-    roll = play(agent, partner, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index,
-                horizon=horizon)
+    rolls = []
+    for train_seed in train_seeds:
+        agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
+        partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed)
+        rolls.append(play(agent, partner, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index,
+                          horizon=horizon))
+    roll = rolls[0] if len(rolls) == 1 else concat_rollouts(rolls)
     out = summarise(roll, agent_name, partner_name, fluency)
     out["protocol"] = protocol
     out["seed"] = seed
+    out["train_seeds"] = [int(s) for s in train_seeds]
+    if len(rolls) > 1:
+        out["seed_soups_means"] = [float(r.soups.mean()) for r in rolls]
     return out
+
+
+def concat_rollouts(rolls: list[Rollout]) -> Rollout:
+    """One rollout of all the games of several (same layout, position and horizon)."""
+    first = rolls[0]
+    cat = [np.concatenate([getattr(r, f) for r in rolls], axis=1)
+           for f in ("actions", "codes", "flags", "moved", "rewards")]
+    return Rollout(first.layout, first.agent_index, *cat)

@@ -2,7 +2,8 @@
 
 Layout: ``src/mesh/pretrained/<protocol>/<layout>/<name>.pt`` plus ``<name>.json`` (the manifest:
 command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``h_proxy``,
-``bc_<k>``, ``baseline``, ``strategy_<k>``, and ``irl_theta.json`` (a manifest-style JSON only).
+``bc_<k>``, ``baseline``, ``strategy_<k>`` (PPO training seed s > 0: ``baseline-s<s>``,
+``strategy_<k>-s<s>``), and ``irl_theta.json`` (a manifest-style JSON only).
 ``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
 """
 
@@ -41,6 +42,14 @@ def artifact_dir(protocol: str, layout: str) -> Path:
 
 def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt") -> Path:
     return artifact_dir(protocol, layout) / f"{name}{suffix}"
+
+
+def seeded_name(name: str, train_seed: int = 0) -> str:
+    """A PPO policy's library name for a training seed: ``baseline`` (seed 0), ``baseline-s1``, ..."""
+    seed = int(train_seed)
+    if seed < 0:
+        raise MeshError(f"a training seed must be at least 0, got {seed}.")
+    return name if seed == 0 else f"{name}-s{seed}"
 
 
 def train_command(layout: str, protocol: str) -> str:

@@ -31,11 +31,15 @@ STAGES = ("bc", "irl", "ppo")
 CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6, 178.8),
                   "coordination_ring": (126.4, 129.8), "forced_coordination": (58.9, 76.9),
                   "counter_circuit": (69.5, 57.6)}
-# Environment steps per layout (harder layouts need more, as in Carroll et al.).
-DEFAULT_STEPS = {"cramped_room": 8_000_000, "asymmetric_advantages": 6_000_000, "coordination_ring": 14_000_000,
-                 "forced_coordination": 8_000_000, "counter_circuit": 14_000_000}
-# Reward-shaping horizons that differ from RewardConfig's default (counter circuit needs longer).
-DEFAULT_SHAPING_HORIZON = {"counter_circuit": 6_000_000}
+# Environment steps per layout. From a BC-initialised actor (DEFAULT_PPO) 4M steps beat Carroll et
+# al.'s figures everywhere (counter circuit 94.6 / 88.0 and coordination ring 172 / 179 at 4M).
+DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, "coordination_ring": 4_000_000,
+                 "forced_coordination": 4_000_000, "counter_circuit": 4_000_000}
+# PPO settings of every library policy unless --ppo overrides them: the actor starts as the training
+# partner's BC network (bc_all for the baseline, bc_<k> for strategy k) and only the critic learns
+# for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
+# (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
+DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 
 
@@ -55,6 +59,7 @@ class PipelineConfig:
     steps: int | None = None  # PPO env steps (default: DEFAULT_STEPS per layout)
     strategy_steps: int | None = None  # PPO env steps of the strategy policies (default: as the baseline)
     seed: int = 0
+    ppo_seeds: list[int] | None = None  # PPO training seeds (default [seed]); seed s > 0 names "<name>-s<s>"
     eval_games: int = 100  # h_proxy games per position after training (0: none)
     eval_every: int = 500_000  # env steps between h_proxy checks during PPO (curve eval_p0/p1; 0: none)
     ppo: dict[str, Any] = field(default_factory=dict)  # overrides of PPOConfig fields
@@ -92,16 +97,21 @@ class Job:
 # Reward settings added after the first library was trained: at these values they are left out of
 # a job's key, so that artefacts trained before them keep their keys (and are not retrained).
 _LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
+_LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
 # The strategy policies' reward: the task's soup value plus θ_kᵀφ scaled to Carroll's shaping size.
 STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 
 
 def _keyed(config: dict[str, Any]) -> dict[str, Any]:
-    reward = config.get("ppo", {}).get("reward") if isinstance(config.get("ppo"), dict) else None
-    if not isinstance(reward, dict):
+    ppo = config.get("ppo")
+    if not isinstance(ppo, dict):
         return config
-    reward = {k: v for k, v in reward.items() if not (k in _LATER_REWARD_DEFAULTS and v == _LATER_REWARD_DEFAULTS[k])}
-    return {**config, "ppo": {**config["ppo"], "reward": reward}}
+    ppo = {k: v for k, v in ppo.items() if not (k in _LATER_PPO_DEFAULTS and v == _LATER_PPO_DEFAULTS[k])}
+    reward = ppo.get("reward")
+    if isinstance(reward, dict):
+        ppo["reward"] = {k: v for k, v in reward.items()
+                         if not (k in _LATER_REWARD_DEFAULTS and v == _LATER_REWARD_DEFAULTS[k])}
+    return {**config, "ppo": ppo}
 
 
 # ---- configs and validation ---------------------------------------------------------------------
@@ -122,21 +132,26 @@ def irl_config(cfg: PipelineConfig):
     return _build(IRLConfig, {"seed": cfg.seed, **cfg.irl}, "IRL")
 
 
-def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None):
+def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None, seed: int | None = None):
     from mesh.learn.ppo import PPOConfig
     from mesh.learn.shaping import RewardConfig
 
-    over = dict(cfg.ppo)
+    over = {**DEFAULT_PPO, **cfg.ppo}
     base = asdict(RewardConfig())
-    if layout in DEFAULT_SHAPING_HORIZON:
-        base["shaping_horizon"] = float(DEFAULT_SHAPING_HORIZON[layout])
     rew = {**base, **over.pop("reward", {}), **(reward or {})}
     strategy = rew.get("kind") == "strategy"
     steps = ((cfg.strategy_steps if strategy else None) or cfg.steps or over.pop("total_steps", None)
              or DEFAULT_STEPS.get(layout, 6_000_000))
     over.pop("total_steps", None)
-    return _build(PPOConfig, {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)},
-                  "PPO")
+    conf = {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)}
+    if seed is not None:
+        conf["seed"] = int(seed)
+    return _build(PPOConfig, conf, "PPO")
+
+
+def ppo_seeds(cfg: PipelineConfig) -> list[int]:
+    """The PPO training seeds of a plan (``--ppo-seed``; default the plan's seed)."""
+    return [int(s) for s in cfg.ppo_seeds] if cfg.ppo_seeds else [int(cfg.seed)]
 
 
 def _build(cls, kwargs: dict[str, Any], what: str):
@@ -165,6 +180,9 @@ def validate(cfg: PipelineConfig) -> None:
     for name in ("steps", "strategy_steps"):
         if getattr(cfg, name) is not None and getattr(cfg, name) < 1:
             raise PipelineError(f"--{name.replace('_', '-')} must be at least 1.")
+    seeds = ppo_seeds(cfg)
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise PipelineError(f"PPO seeds must be distinct and at least 0, got {seeds}.")
     if cfg.eval_games < 0:
         raise PipelineError("--eval-games must be at least 0.")
     if "bc" in cfg.stages:
@@ -212,21 +230,27 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
 
 
 def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
-    """The PPO jobs of a layout, made after BC and IRL have run (their outputs are in the configs)."""
-    jobs = [_ppo_job(cfg, layout, "baseline", "bc_all", {"kind": "baseline"})] if cfg.baseline else []
+    """The PPO jobs of a layout, made after BC and IRL have run (their outputs are in the configs):
+    the baseline and every strategy policy, once per PPO seed."""
+    thetas: dict[str, list[float]] = {}
     if cfg.strategies and assignments(layout, cfg.protocol):
         path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json")
         if path.is_file():
             thetas = artifacts.read_manifest(path).get("theta", {})
-            for k in sorted(thetas, key=int):
-                jobs.append(_ppo_job(cfg, layout, f"strategy_{k}", f"bc_{k}",
-                                     {"kind": "strategy", "theta": [float(v) for v in thetas[k]],
-                                      **STRATEGY_REWARD}))
+    jobs = []
+    for seed in ppo_seeds(cfg):
+        if cfg.baseline:
+            jobs.append(_ppo_job(cfg, layout, "baseline", "bc_all", {"kind": "baseline"}, seed))
+        for k in sorted(thetas, key=int):
+            jobs.append(_ppo_job(cfg, layout, f"strategy_{k}", f"bc_{k}",
+                                 {"kind": "strategy", "theta": [float(v) for v in thetas[k]], **STRATEGY_REWARD},
+                                 seed))
     return jobs
 
 
-def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict) -> Job:
-    pc = ppo_config(cfg, layout, reward)
+def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict, seed: int) -> Job:
+    name = artifacts.seeded_name(name, seed)
+    pc = ppo_config(cfg, layout, reward, seed)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
             "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
@@ -500,5 +524,5 @@ def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
 
 
 __all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
-           "DEFAULT_STEPS", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
+           "DEFAULT_STEPS", "DEFAULT_PPO", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
            "irl_job", "ppo_jobs", "learning_curve_figure", "time_to_target"]

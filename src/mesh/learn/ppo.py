@@ -27,6 +27,7 @@ from mesh.learn.shaping import RewardConfig, TrainingReward
 from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
+INIT_ACTORS = ("", "bc")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
                 "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
 
@@ -55,6 +56,8 @@ class PPOConfig:
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
+    init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
+    actor_warmup_steps: int = 0  # env steps at the start in which only the critic learns (BC start)
     reward: RewardConfig = field(default_factory=RewardConfig)
 
     def __post_init__(self) -> None:
@@ -72,6 +75,12 @@ class PPOConfig:
             raise MeshError(f"unknown activation {self.activation!r}; choose relu or tanh.")
         if not self.net_arch:
             raise MeshError("the PPO network needs at least one hidden layer.")
+        if self.init_actor not in INIT_ACTORS:
+            raise MeshError(f"unknown init_actor {self.init_actor!r}; choose '' (random) or 'bc'.")
+        if self.init_actor and self.activation != "relu":
+            raise MeshError("a BC-initialised actor needs activation relu (the BC networks are ReLU).")
+        if self.actor_warmup_steps < 0:
+            raise MeshError("PPO setting actor_warmup_steps must be at least 0.")
         if self.batch_size > self.n_envs * self.n_steps:
             raise MeshError(f"PPO batch_size {self.batch_size} exceeds the rollout size "
                             f"{self.n_envs * self.n_steps} (n_envs x n_steps).")
@@ -121,6 +130,9 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
         def _on_rollout_start(self) -> None:
             frac = min(1.0, self.model.num_timesteps / config.total_steps)
             self.model.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac
+            learn_actor = self.model.num_timesteps >= config.actor_warmup_steps
+            for param in _actor_parameters(self.model.policy):
+                param.requires_grad_(learn_actor)
 
         def _on_rollout_end(self) -> None:
             log = venv.episode_log
@@ -149,6 +161,36 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
                 writer_state["last_ckpt"] = row["env_steps"]
 
     return _Callback()
+
+
+def _actor_parameters(policy) -> list:
+    """The parameters of the actor alone (the hidden policy layers and the action head)."""
+    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+
+
+def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
+    """Copy a BC network into the SB3 actor, so that PPO starts from the human model's policy.
+
+    The BC net reads ``(x - mean) / std``, the PPO actor ``x * obs_scale``; the first layer is
+    rewritten so that both compute the same logits: ``W' = W / (std * scale)``, ``b' = b - W (mean / std)``.
+    """
+    import torch
+
+    lins = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+    shapes = [tuple(lin.weight.shape) for lin in lins]
+    if shapes != [tuple(w.shape) for w in bc.weights]:
+        raise MeshError(f"the BC network's layers {[tuple(w.shape) for w in bc.weights]} do not match the PPO "
+                        f"actor's {shapes}; set net_arch to the BC hidden sizes.")
+    w0 = np.asarray(bc.weights[0], np.float64)
+    mean, std = np.asarray(bc.mean, np.float64), np.asarray(bc.std, np.float64)
+    first_w = w0 / (std * np.asarray(obs_scale, np.float64))[None, :]
+    first_b = np.asarray(bc.biases[0], np.float64) - w0 @ (mean / std)
+    weights = [first_w, *bc.weights[1:]]
+    biases = [first_b, *bc.biases[1:]]
+    with torch.no_grad():
+        for lin, w, b in zip(lins, weights, biases, strict=True):
+            lin.weight.copy_(torch.as_tensor(np.asarray(w), dtype=lin.weight.dtype))
+            lin.bias.copy_(torch.as_tensor(np.asarray(b), dtype=lin.bias.dtype))
 
 
 def _append_curve(path: Path, row: dict[str, float]) -> None:
@@ -188,9 +230,13 @@ def _truncate_curve(path: Path, env_steps: int) -> None:
 
 def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
               progress: Callable[[dict], None] | None = None, tensorboard: bool = True,
-              evaluate: Callable[[dict], tuple[float, float]] | None = None, eval_every: int = 500_000
-              ) -> PPOResult:
+              evaluate: Callable[[dict], tuple[float, float]] | None = None, eval_every: int = 500_000,
+              init_policy=None) -> PPOResult:
     """Train PPO on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any.
+
+    With ``config.init_actor == "bc"`` the actor starts as ``init_policy`` (a
+    :class:`mesh.learn.bc.BCPolicy`, by default the partner's own network) and, for the first
+    ``config.actor_warmup_steps`` steps, only the critic learns.
 
     ``evaluate(payload) -> (reward position 0, reward position 1)``, when given, is called every
     ``eval_every`` env steps and its figures go into the curve (``eval_p0``, ``eval_p1``); its time
@@ -229,6 +275,11 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
             vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu",
             policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act}, tensorboard_log=tb,
             verbose=0)
+        if config.init_actor == "bc":
+            bc = init_policy if init_policy is not None else getattr(partner, "policy", None)
+            if bc is None or not hasattr(bc, "mean"):
+                raise MeshError("init_actor 'bc' needs a BC policy to start from; the partner has none.")
+            init_actor_from_bc(model.policy, bc, venv.obs_scale)
     state = {"t0": time.perf_counter(), "wall0": wall0, "last_t": time.perf_counter(), "last_steps": start_steps,
              "last_ckpt": start_steps, "last_eval": start_steps, "rows": []}
     callback = _make_callback(venv, config, workdir, progress, state, layout, evaluate, eval_every)
@@ -319,4 +370,4 @@ class PPOPolicy:
         return softmax_rows(self.logits(obs))
 
 
-__all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "export_policy", "read_curve", "CURVE_FIELDS"]
+__all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "init_actor_from_bc", "export_policy", "read_curve", "CURVE_FIELDS"]
