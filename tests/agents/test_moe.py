@@ -120,3 +120,34 @@ def test_complement_response_acts_with_the_mapped_policy():
     assert (acts[1:] == 1).all()  # ... but answers with policy 0's action
     with pytest.raises(ValueError):
         MoEAgent(experts, response=[0, 2])
+
+
+def test_likelihood_belief_with_separate_human_models():
+    # the experts' own human predictions are useless (both predict 'stay'); the human models differ
+    experts = [FixedPolicy(a_robot=1, a_human=4), FixedPolicy(a_robot=2, a_human=4)]
+    humans = [FixedPolicy(a_robot=0, a_human=0, p=0.6), FixedPolicy(a_robot=0, a_human=5, p=0.6)]
+    paper = MoEAgent(experts, gamma=0.9)
+    play(paper, [5] * 10)
+    assert np.allclose(paper.beliefs(), 0.5)  # the experts cannot tell the partners apart
+    moe = MoEAgent(experts, gamma=0.9, human_models=humans, belief="likelihood")
+    acts = play(moe, [5] * 10)
+    # log-likelihood ratio per step: log(0.6 / 0.08); after t steps w_1 = 1 / (1 + ratio^-sum(gamma^j))
+    ratio = np.log(0.6 / 0.08)
+    d = sum(0.9 ** j for j in range(10)) * ratio
+    assert np.allclose(moe.beliefs()[:, 1], 1 / (1 + np.exp(-d)))
+    assert (acts[1:] == 2).all()
+    bc_mismatch = MoEAgent(experts, gamma=0.9, human_models=humans)  # Algorithm 2's rule, other human models
+    play(bc_mismatch, [5] * 10)
+    assert np.allclose(bc_mismatch.beliefs()[:, 1], 1.0)
+    with pytest.raises(ValueError):
+        MoEAgent(experts, human_models=humans[:1])
+    with pytest.raises(ValueError):
+        MoEAgent(experts, belief="vibes")
+
+
+def test_registered_variants_use_the_bc_models_of_the_library():
+    from mesh.agents.library import load
+
+    moe = load("mesh-bayes", "cramped_room")
+    assert moe.belief == "likelihood" and [h.name for h in moe.human_models] == ["bc:0", "bc:1"]
+    assert load("mesh-bc", "cramped_room").belief == "mismatch" and load("mesh", "cramped_room").human_models is None

@@ -16,6 +16,14 @@ Rules where the algorithm is ill-defined (documented and tested):
   every action perfectly): the weights are uniform;
 * K = 1: the single expert has weight 1.
 
+Two documented variants of the belief (not in the paper; measured in docs/results.md):
+
+* ``human_models``: agents that give π^H_k instead of the experts (``mesh-bc`` uses strategy k's
+  behaviour-cloned model ``bc_<k>``, the model of those humans, instead of the PPO policy
+  trained to play with them);
+* ``belief="likelihood"``: w_k ∝ exp(Σ_j γ^(t−j) log π^H_k(a_H_j | s_j)), a discounted Bayesian
+  posterior, instead of Algorithm 2's inverted mismatch, whose weights stay near 1/K.
+
 ``response`` turns the agent into MESH-complement: instead of matching the inferred strategy k
 with policy k, it acts with policy ``response[k]`` (for example the policy that the cross-play
 matrix says does best with strategy k's partners); the belief inference is unchanged.
@@ -28,6 +36,10 @@ import numpy as np
 from mesh.agents.base import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
+from mesh.learn.mlp import softmax_rows
+
+BELIEFS = ("mismatch", "likelihood")
+LIKELIHOOD_FLOOR = 1e-4  # smallest action probability a human model is taken to give (no -inf)
 
 
 class MoEAgent(Agent):
@@ -41,10 +53,17 @@ class MoEAgent(Agent):
     name = "mesh"
 
     def __init__(self, experts: list[Agent], gamma: float = 0.9, action_rule: str = "argmax",
-                 record: bool = True, seed: int | None = None, response: list[int] | None = None):
+                 record: bool = True, seed: int | None = None, response: list[int] | None = None,
+                 human_models: list[Agent] | None = None, belief: str = "mismatch"):
         super().__init__(seed)
         if not experts:
             raise ValueError("the MoE agent needs at least one expert")
+        if human_models is not None and len(human_models) != len(experts):
+            raise ValueError(f"give one human model per expert ({len(experts)}), got {len(human_models)}")
+        if belief not in BELIEFS:
+            raise ValueError(f"belief must be one of {', '.join(BELIEFS)}, got {belief!r}")
+        self.human_models = human_models
+        self.belief = belief
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
         if action_rule not in ("argmax", "sample"):
@@ -71,17 +90,18 @@ class MoEAgent(Agent):
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
-        for e in self.experts:
+        for e in self.experts + (self.human_models or []):
             e.reset(layout, self.index)
         self.d = np.zeros((self.n, self.k))
         self.w = np.full((self.n, self.k), 1.0 / self.k)
         self.trace = [self.w.copy()] if self.record else []
         self._human_probs = None
 
-    def _expert_probs(self, state: GameState, obs: np.ndarray, index: np.ndarray) -> np.ndarray:
-        """(K, N, 6) action probabilities of every expert, playing the chef at ``index``."""
+    def _expert_probs(self, state: GameState, obs: np.ndarray, index: np.ndarray,
+                      agents: list[Agent] | None = None) -> np.ndarray:
+        """(K, N, 6) action probabilities of every expert (or ``agents``), playing the chef at ``index``."""
         out = np.empty((self.k, state.n, 6))
-        for j, e in enumerate(self.experts):
+        for j, e in enumerate(agents or self.experts):
             saved = e.index
             e.index = index
             try:
@@ -93,7 +113,7 @@ class MoEAgent(Agent):
     def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         """The belief-weighted mixture Σ_k w_k π^R_k(·|s) (N, 6); also caches π^H_k(·|s) for observe."""
         robot = self._expert_probs(state, obs, self.index)
-        self._human_probs = self._expert_probs(state, obs, 1 - self.index)
+        self._human_probs = self._expert_probs(state, obs, 1 - self.index, self.human_models)
         return np.einsum("nk,kna->na", self.w @ self._response_matrix, robot)
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
@@ -109,9 +129,13 @@ class MoEAgent(Agent):
         n = self.n
         a_h = np.asarray(joint_actions)[np.arange(n), 1 - self.index]
         hp = self._human_probs  # (K, N, 6)
-        mismatch = hp.max(axis=2) - hp[:, np.arange(n), a_h]  # (K, N), >= 0
-        self.d = self.gamma * self.d + mismatch.T
-        self.w = weights_from_mismatch(self.d)
+        if self.belief == "mismatch":
+            mismatch = hp.max(axis=2) - hp[:, np.arange(n), a_h]  # (K, N), >= 0
+            self.d = self.gamma * self.d + mismatch.T
+            self.w = weights_from_mismatch(self.d)
+        else:  # d holds the discounted log-likelihood of the partner's actions under each model
+            self.d = self.gamma * self.d + np.log(np.maximum(hp[:, np.arange(n), a_h], LIKELIHOOD_FLOOR)).T
+            self.w = softmax_rows(self.d)
         self._human_probs = None
         if self.record:
             self.trace.append(self.w.copy())
@@ -162,17 +186,27 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
     return [int(r) for r in json.loads(path.read_text())["response"]]
 
 
-def _mesh_factory(complement: bool):
+HUMAN_MODELS = ("policy", "bc")
+
+
+def _mesh_factory(name: str, complement: bool = False, human_model: str = "policy", belief: str = "mismatch"):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float = 0.9,
                 action_rule: str = "argmax", train_seed: int = 0, **kw) -> MoEAgent:
         from mesh.agents.registry import make_agent
 
+        human = kw.get("human_model", human_model)
+        if human not in HUMAN_MODELS:
+            raise ValueError(f"human_model must be one of {', '.join(HUMAN_MODELS)}, got {human!r}")
         k = strategy_count(layout.name, protocol)
         experts = [make_agent(f"strategy:{j}", layout, seed=None if seed is None else seed + j, protocol=protocol,
                               train_seed=train_seed) for j in range(k)]
+        humans = None
+        if human == "bc":
+            humans = [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
         response = complement_response(layout.name, protocol) if complement else None
-        agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response)
-        agent.name = "mesh-complement" if complement else "mesh"
+        agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response,
+                         human_models=humans, belief=kw.get("belief", belief))
+        agent.name = name
         return agent
 
     return factory
@@ -181,8 +215,10 @@ def _mesh_factory(complement: bool):
 def _register() -> None:
     from mesh.agents.registry import register
 
-    register("mesh", _mesh_factory(False))
-    register("mesh-complement", _mesh_factory(True))
+    register("mesh", _mesh_factory("mesh"))  # Algorithm 2 as the paper writes it
+    register("mesh-complement", _mesh_factory("mesh-complement", complement=True))
+    register("mesh-bc", _mesh_factory("mesh-bc", human_model="bc"))  # π^H_k = bc_<k>
+    register("mesh-bayes", _mesh_factory("mesh-bayes", human_model="bc", belief="likelihood"))
 
 
 _register()

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import typer
 
 from mesh.errors import MeshError
@@ -41,6 +42,8 @@ def command(
     protocol: str = typer.Option("train", help="train (held-out, H_proxy partner) or all (the paper's)."),
     games: int | None = typer.Option(None, help="Games per position (default 100 for train, 25 for all)."),
     seeds: int = typer.Option(1, help="Evaluation seeds per condition."),
+    train_seeds: int = typer.Option(1, "--train-seeds", min=1, help="PPO training seeds 0..N-1 of the baseline "
+                                    "and of MESH's experts (each plays --games games per position)."),
     skip_train: bool = typer.Option(False, help="Use the library as it is; do not run `mesh train`."),
     out: Path = typer.Option(Path("docs/results.md"), help="The Markdown report to write."),
     figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures."),
@@ -90,21 +93,25 @@ def command(
     lines.append("")
     if not skip_train:
         for lay in layouts:
-            _run(["train", "--layout", lay, "--protocol", protocol])
+            _run(["train", "--layout", lay, "--protocol", protocol,
+                  *[a for s in range(train_seeds) for a in ("--ppo-seed", str(s))]])
 
     agents = ["mesh", "baseline"]
     seed_list = list(range(seeds))
+    tseeds = tuple(range(train_seeds))
     figures.mkdir(parents=True, exist_ok=True)
     with Progress(console=console, transient=True) as bar:
-        task = bar.add_task("evaluating", total=len(layouts) * len(agents) * 2 * len(seed_list))
+        task = bar.add_task("evaluating", total=len(layouts) * len(agents) * 2 * len(seed_list) * len(tseeds))
         df = experiments.compare(agents, partner, layouts, games, seed_list, protocol,
-                                 progress=lambda: bar.advance(task))
+                                 progress=lambda: bar.advance(task), train_seeds=tseeds)
     tab = experiments.welch_table(df, "mesh", "baseline")
     fig7 = results.figure7(df, figures / f"figure7_{protocol}.png", title=title)
     flu = results.summary_table(df)
     lines += ["## 3. MESH versus the PPO_BC baseline", "",
-              f"`mesh reproduce --protocol {protocol} --games {games} --seeds {seeds}`: {games} games per "
-              f"position per seed, partner `{partner}`, 400-step games; soups per game, mean and SD, Welch's t-test.",
+              f"`mesh reproduce --protocol {protocol} --games {games} --seeds {seeds} --train-seeds {train_seeds}`: "
+              f"{games} games per position per evaluation seed and per PPO training seed ({len(tseeds)}: "
+              f"{list(tseeds)}), partner `{partner}`, 400-step games; soups per game (all seeds pooled), mean "
+              "and SD, Welch's t-test.",
               "", results.markdown_table(tab), "", f"![Figure 7]({_rel(fig7, out)})", "",
               "Fluency (seconds, partner counted as the human; definition in docs/fluency.md):", "",
               results.markdown_table(flu[["layout", "agent", "agent_index", "soups_mean", "human_idle_s_mean",
@@ -116,13 +123,20 @@ def command(
         lines += [f"MESH serves fewer soups than the baseline in: {cells}.", ""]
     else:
         lines += ["MESH serves at least as many soups as the baseline in every layout and position.", ""]
+    if len(tseeds) > 1:
+        per_seed = (df.groupby(["layout", "agent_index", "agent", "train_seed"], sort=False)["soups"].mean()
+                    .unstack("train_seed").reset_index())
+        per_seed.columns = [c if isinstance(c, str) else f"seed {c}" for c in per_seed.columns]
+        lines += ["Mean soups per PPO training seed (the spread between seeds next to the SD between games):", "",
+                  results.markdown_table(per_seed), ""]
     # MESH can only be as good as its experts: each strategy policy with the same partner.
     from mesh.agents.moe import strategy_count
 
     rows = []
     for lay in layouts:
         for k in range(strategy_count(lay, protocol)):
-            soups = [experiments.per_game(f"strategy:{k}", partner, lay, games, 0, idx, protocol)["soups"].mean()
+            soups = [np.mean([experiments.per_game(f"strategy:{k}", partner, lay, games, 0, idx, protocol,
+                                                   train_seed=ts)["soups"].mean() for ts in tseeds])
                      for idx in (0, 1)]
             rows.append(f"| {lay} | strategy:{k} | {soups[0]:.2f} | {soups[1]:.2f} |")
     lines += ["Each expert of the MoE with the same partner (soups per game, chef 1 / chef 2):", "",
@@ -133,13 +147,14 @@ def command(
 
     lines += ["## 4. Strategy identification and cross-play", ""]
     for lay in layouts:
-        ident = experiments.identification(lay, protocol, games=max(10, games // 4))
+        ident = experiments.identification(lay, protocol, games=max(10, games // 4), train_seeds=tseeds)
         bfig = results.belief_figure(ident, figures / f"beliefs_{protocol}_{lay}.png")
         cp = experiments.crossplay(lay, protocol, games=max(10, games // 4))
         experiments.save_crossplay(cp)
         cfig = results.matrix_figure(cp["soups_mean"], figures / f"crossplay_{protocol}_{lay}.png",
                                      f"{lay}: soups of strategy:i with bc:j", "partner bc:j", "policy strategy:i")
-        comp = experiments.compare(["mesh-complement", "mesh"], partner, [lay], games, seed_list, protocol)
+        comp = experiments.compare(["mesh-complement", "mesh"], partner, [lay], games, seed_list, protocol,
+                                   train_seeds=tseeds)
         ctab = experiments.welch_table(comp, "mesh-complement", "mesh")
         lines += [f"### {lay}", "",
                   f"Accuracy of argmax belief against `bc:<k>` partners: 30 s {ident['accuracy']['30s']:.2f}, "

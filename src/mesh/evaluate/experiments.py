@@ -81,8 +81,8 @@ def welch_table(df: pd.DataFrame, a: str, b: str, measure: str = "soups") -> pd.
 
 def identification(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, gamma: float = 0.9,
                    horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0),
-                   train_seeds: tuple[int, ...] = (0,)) -> dict:
-    """Does MESH recognise its partner's strategy? MoE against every ``bc:<k>`` partner, both positions.
+                   train_seeds: tuple[int, ...] = (0,), agent: str = "mesh") -> dict:
+    """Does MESH recognise its partner's strategy? MoE ``agent`` against every ``bc:<k>`` partner, both positions.
 
     Returns the confusion matrices of argmax belief vs the partner's true strategy at each checkpoint,
     accuracy, the mean time to first identification (seconds; games never identifying it count as
@@ -101,7 +101,7 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
     runs = [(idx, ts) for idx in (0, 1) for ts in train_seeds]
     for true_k in range(k):
         for idx, train_seed in runs:
-            moe = load("mesh", layout, protocol=protocol, seed=seed, gamma=gamma, train_seed=train_seed)
+            moe = load(agent, layout, protocol=protocol, seed=seed, gamma=gamma, train_seed=train_seed)
             partner = load(f"bc:{true_k}", layout, protocol=protocol, seed=seed + 1)
             play(moe, partner, layout, games, seed=seed + 31 * true_k + idx, agent_index=idx, horizon=horizon)
             trace = moe.belief_trace()  # (horizon + 1, games, k)
@@ -117,7 +117,7 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
                     first[true_k].append((where[0] + 1) * STEP_S)
                 else:
                     never[true_k] += 1
-    out = {"layout": layout, "protocol": protocol, "k": k, "games_per_position": games * len(train_seeds),
+    out = {"layout": layout, "protocol": protocol, "agent": agent, "k": k, "games_per_position": games * len(train_seeds),
            "gamma": gamma, "train_seeds": [int(s) for s in train_seeds],
            "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
            "accuracy": {f"{c:g}s": float(np.trace(m) / m.sum()) for c, m in confusion.items()},

@@ -1,7 +1,8 @@
 """Markdown tables of the pretrained library, read from its manifests (for docs/policies.md).
 
 ``python -m mesh.learn.library_report [--root DIR]`` prints: BC held-out accuracy/NLL vs the
-majority predictor, BC+BC soups per 400 steps, and θ_k per layout and strategy.
+majority predictor, BC+BC soups per 400 steps, θ_k per layout and strategy, and every PPO policy's
+training steps, time and ``h_proxy`` reward in both positions (with Carroll et al.'s PPO_BC figure).
 """
 
 from __future__ import annotations
@@ -71,13 +72,40 @@ def theta_table(root: Path) -> str:
     return "\n".join(lines)
 
 
+def ppo_table(root: Path) -> str:
+    """Every PPO policy: steps, training seconds, time to Carroll's level, h_proxy reward per position."""
+    from mesh.learn.pipeline import CARROLL_PPO_BC
+
+    lines = ["| protocol | layout | policy | seed | start | steps | train s | to Carroll's level (s) "
+             "| h_proxy reward p0 | h_proxy reward p1 | Carroll PPO_BC p0 / p1 |", "|" + "---|" * 11]
+    for proto in artifacts.PROTOCOLS:
+        for lay in STUDY_LAYOUTS:
+            folder = root / proto / lay
+            if not folder.is_dir():
+                continue
+            mans = [json.loads(path.read_text()) for path in sorted(folder.glob("*.json"))]
+            mans = [m for m in mans if m.get("kind") == "ppo"]
+            mans.sort(key=lambda m: (m["config"]["seed"], m["name"].split("-")[0] != "baseline", m["name"]))
+            for m in mans:
+                met, hp = m["metrics"], m["metrics"].get("h_proxy", {})
+                target = CARROLL_PPO_BC.get(lay, ("", ""))
+                reach = met.get("time_to_carroll_s")
+                lines.append(f"| {proto} | {lay} | {m['name'].split('-')[0]} | {m['config']['seed']} "
+                             f"| {m['config'].get('init_actor') or 'random'} | {met['env_steps'] / 1e6:.1f}M "
+                             f"| {met['train_wall_s']:.0f} | {'—' if reach is None else f'{reach:.0f}'} "
+                             f"| {hp.get('reward_mean_p0', float('nan')):.1f} "
+                             f"| {hp.get('reward_mean_p1', float('nan')):.1f} | {target[0]} / {target[1]} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mesh.learn.library_report")
     ap.add_argument("--root", type=Path, default=None)
     a = ap.parse_args(argv)
     root = a.root or artifacts.pretrained_root()
     for title, fn in (("Held-out action prediction", heldout_table), ("BC+BC soups per 400 steps", soups_table),
-                      ("IRL θ_k (unit norm)", theta_table)):
+                      ("IRL θ_k (unit norm)", theta_table),
+                      ("PPO policies", ppo_table)):
         print(f"### {title}\n\n{fn(root)}\n")
     return 0
 
