@@ -189,9 +189,11 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
 HUMAN_MODELS = ("policy", "bc")
 
 
-def _mesh_factory(name: str, complement: bool = False, human_model: str = "policy", belief: str = "mismatch"):
-    def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float = 0.9,
+def _mesh_factory(name: str, complement: bool = False, human_model: str = "policy", belief: str = "mismatch",
+                  default_gamma: float = 0.9):
+    def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float | None = None,
                 action_rule: str = "argmax", train_seed: int = 0, **kw) -> MoEAgent:
+        gamma = default_gamma if gamma is None else gamma
         from mesh.agents.registry import make_agent
 
         human = kw.get("human_model", human_model)
@@ -217,8 +219,10 @@ def _register() -> None:
 
     register("mesh", _mesh_factory("mesh"))  # Algorithm 2 as the paper writes it
     register("mesh-complement", _mesh_factory("mesh-complement", complement=True))
-    register("mesh-bc", _mesh_factory("mesh-bc", human_model="bc"))  # π^H_k = bc_<k>
-    register("mesh-bayes", _mesh_factory("mesh-bayes", human_model="bc", belief="likelihood"))
+    # The variants' γ = 0.99 was chosen by identification accuracy against the bc:<k> partners
+    # (train-split models only; docs/results.md): 0.9 forgets too fast to tell strategies apart.
+    register("mesh-bc", _mesh_factory("mesh-bc", human_model="bc", default_gamma=0.99))  # π^H_k = bc_<k>
+    register("mesh-bayes", _mesh_factory("mesh-bayes", human_model="bc", belief="likelihood", default_gamma=0.99))
 
 
 _register()

@@ -79,7 +79,7 @@ def welch_table(df: pd.DataFrame, a: str, b: str, measure: str = "soups") -> pd.
     return pd.DataFrame(rows)
 
 
-def identification(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, gamma: float = 0.9,
+def identification(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, gamma: float | None = None,
                    horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0),
                    train_seeds: tuple[int, ...] = (0,), agent: str = "mesh") -> dict:
     """Does MESH recognise its partner's strategy? MoE ``agent`` against every ``bc:<k>`` partner, both positions.
@@ -118,7 +118,7 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
                 else:
                     never[true_k] += 1
     out = {"layout": layout, "protocol": protocol, "agent": agent, "k": k, "games_per_position": games * len(train_seeds),
-           "gamma": gamma, "train_seeds": [int(s) for s in train_seeds],
+           "gamma": moe.gamma, "train_seeds": [int(s) for s in train_seeds],
            "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
            "accuracy": {f"{c:g}s": float(np.trace(m) / m.sum()) for c, m in confusion.items()},
            "time_to_identify_s": [float(np.mean(f)) if f else None for f in first],
