@@ -96,7 +96,7 @@ def command(
             _run(["train", "--layout", lay, "--protocol", protocol,
                   *[a for s in range(train_seeds) for a in ("--ppo-seed", str(s))]])
 
-    agents = ["mesh", "baseline"]
+    agents = ["mesh", "mesh-bayes", "baseline"]
     seed_list = list(range(seeds))
     tseeds = tuple(range(train_seeds))
     figures.mkdir(parents=True, exist_ok=True)
@@ -105,6 +105,11 @@ def command(
         df = experiments.compare(agents, partner, layouts, games, seed_list, protocol,
                                  progress=lambda: bar.advance(task), train_seeds=tseeds)
     tab = experiments.welch_table(df, "mesh", "baseline")
+    bayes_tab = experiments.welch_table(df, "mesh-bayes", "baseline")
+    df.to_csv(figures / f"per_game_{protocol}.csv.gz", index=False)
+    summary = {"protocol": protocol, "partner": partner, "games": games, "seeds": seed_list,
+               "train_seeds": list(tseeds), "mesh_vs_baseline": tab.to_dict("records"),
+               "mesh_bayes_vs_baseline": bayes_tab.to_dict("records"), "identification": {}}
     fig7 = results.figure7(df, figures / f"figure7_{protocol}.png", title=title)
     flu = results.summary_table(df)
     lines += ["## 3. MESH versus the PPO_BC baseline", "",
@@ -123,6 +128,17 @@ def command(
         lines += [f"MESH serves fewer soups than the baseline in: {cells}.", ""]
     else:
         lines += ["MESH serves at least as many soups as the baseline in every layout and position.", ""]
+    lines += ["### A variant: MESH-Bayes", "",
+              "`mesh-bayes` keeps MESH's experts and mixture but infers the strategy with strategy k's BC model "
+              "`bc_<k>` as π^H_k and a discounted Bayesian posterior, w_k ∝ exp(Σ_j γ^(t−j) log π^H_k(a_j|s_j)), "
+              "γ = 0.99 (docs/results.md §4 shows why: it identifies the strategy far more often). Versus the "
+              "baseline, same games:", "", results.markdown_table(bayes_tab), ""]
+    worse = bayes_tab[bayes_tab["diff"] < 0]
+    if len(worse):
+        cells = ", ".join(f"{r.layout} (chef {r.agent_index + 1})" for r in worse.itertuples())
+        lines += [f"MESH-Bayes serves fewer soups than the baseline in: {cells}.", ""]
+    else:
+        lines += ["MESH-Bayes serves at least as many soups as the baseline in every layout and position.", ""]
     if len(tseeds) > 1:
         per_seed = (df.groupby(["layout", "agent_index", "agent", "train_seed"], sort=False)["soups"].mean()
                     .unstack("train_seed").reset_index())
@@ -145,10 +161,29 @@ def command(
               "experts, so it cannot beat the baseline where every expert trails it. The manifests in "
               f"`src/mesh/pretrained/{protocol}/<layout>/` give each policy's training steps.", ""]
 
-    lines += ["## 4. Strategy identification and cross-play", ""]
+    lines += ["## 4. Strategy identification and cross-play", "",
+              "Against every `bc:<k>` partner (both positions): accuracy of the argmax belief at 30 s and 60 s. "
+              "`mesh` is Algorithm 2 as written (π^H_k = the PPO policy k from the partner's seat, inverted "
+              "mismatch, γ 0.9); `mesh-bc` swaps in `bc_<k>` as π^H_k (γ 0.99); `mesh-bayes` also uses the "
+              "discounted likelihood.", "",
+              "| layout | K | mesh 30 s | mesh 60 s | mesh-bc 30 s | mesh-bc 60 s | mesh-bayes 30 s | mesh-bayes 60 s |",
+              "|---|---|---|---|---|---|---|---|"]
+    idents: dict[str, dict[str, dict]] = {}
     for lay in layouts:
-        ident = experiments.identification(lay, protocol, games=max(10, games // 4), train_seeds=tseeds)
+        idents[lay] = {ag: experiments.identification(lay, protocol, games=max(10, games // 4), train_seeds=tseeds,
+                                                      agent=ag)
+                       for ag in ("mesh", "mesh-bc", "mesh-bayes")}
+        acc = [f"{idents[lay][ag]['accuracy'][c]:.2f}" for ag in ("mesh", "mesh-bc", "mesh-bayes")
+               for c in ("30s", "60s")]
+        lines.append(f"| {lay} | {idents[lay]['mesh']['k']} | " + " | ".join(acc) + " |")
+        summary["identification"][lay] = {ag: {key: r[key] for key in ("accuracy", "confusion", "time_to_identify_s",
+                                                                      "gamma")}
+                                          for ag, r in idents[lay].items()}
+    lines.append("")
+    for lay in layouts:
+        ident, bayes = idents[lay]["mesh"], idents[lay]["mesh-bayes"]
         bfig = results.belief_figure(ident, figures / f"beliefs_{protocol}_{lay}.png")
+        bbfig = results.belief_figure(bayes, figures / f"beliefs_bayes_{protocol}_{lay}.png")
         cp = experiments.crossplay(lay, protocol, games=max(10, games // 4))
         experiments.save_crossplay(cp)
         cfig = results.matrix_figure(cp["soups_mean"], figures / f"crossplay_{protocol}_{lay}.png",
@@ -156,15 +191,19 @@ def command(
         comp = experiments.compare(["mesh-complement", "mesh"], partner, [lay], games, seed_list, protocol,
                                    train_seeds=tseeds)
         ctab = experiments.welch_table(comp, "mesh-complement", "mesh")
+        summary.setdefault("complement_vs_mesh", []).extend(ctab.to_dict("records"))
         lines += [f"### {lay}", "",
-                  f"Accuracy of argmax belief against `bc:<k>` partners: 30 s {ident['accuracy']['30s']:.2f}, "
-                  f"60 s {ident['accuracy']['60s']:.2f}; time to first identification (s) per strategy: "
-                  f"{[None if t is None else round(t, 2) for t in ident['time_to_identify_s']]}; confusion at 60 s "
-                  f"(rows: true strategy, columns: argmax belief) {ident['confusion']['60s']}.", "",
-                  f"![beliefs]({_rel(bfig, out)}) ![cross-play]({_rel(cfig, out)})", "",
-                  f"Cross-play response (best policy per partner strategy): {cp['response']}; matched policy is "
-                  f"best for {sum(cp['matched_is_best'])} of {cp['k']} strategies.", "",
+                  f"MESH: time to first identification (s) per strategy "
+                  f"{[None if t is None else round(t, 2) for t in ident['time_to_identify_s']]}, confusion at 60 s "
+                  f"(rows: true strategy, columns: argmax belief) {ident['confusion']['60s']}; MESH-Bayes: "
+                  f"{[None if t is None else round(t, 2) for t in bayes['time_to_identify_s']]}, "
+                  f"{bayes['confusion']['60s']}.", "",
+                  f"![beliefs]({_rel(bfig, out)}) ![beliefs, MESH-Bayes]({_rel(bbfig, out)}) "
+                  f"![cross-play]({_rel(cfig, out)})", "",
+                  f"Cross-play response (best policy per partner strategy; training seed 0): {cp['response']}; "
+                  f"matched policy is best for {sum(cp['matched_is_best'])} of {cp['k']} strategies.", "",
                   "MESH-complement versus MESH:", "", results.markdown_table(ctab), ""]
+    atomic_write_text(figures / f"summary_{protocol}.json", json.dumps(summary, indent=1, default=float) + "\n")
     lines += [f"_Generated by `mesh reproduce` in {time.time() - started:.0f} s._", ""]
     atomic_write_text(out, "\n".join(lines))
     typer.echo(f"wrote {out}")

@@ -92,7 +92,7 @@ def belief_figure(ident: dict, path: Path) -> Path:
         ax.set_ylim(0, 1)
     axes[0, 0].set_ylabel("belief")
     axes[0, -1].legend(fontsize=7)
-    fig.suptitle(f"{ident['layout']}: MESH belief over strategies", fontsize=10)
+    fig.suptitle(f"{ident['layout']}: {ident.get('agent', 'mesh')} belief over strategies", fontsize=10)
     fig.tight_layout()
     atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=120))
     plt.close(fig)
