@@ -125,6 +125,9 @@ def evaluate(
 
     rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol)}
     rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
+    rep["moe_bayes"] = moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol,
+                                     belief="likelihood")
+    rep["moe_bayes_ms_per_step_one_game"] = rep["moe_bayes"]["rows"][0]["ms_per_step"]
     if not quick:
         rep["harness"] = harness_time(games=100, protocol=protocol)
         rep["harness_seconds"] = rep["harness"]["seconds"]

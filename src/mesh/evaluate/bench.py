@@ -33,17 +33,34 @@ def _experts(layout: str, k: int, protocol: str) -> tuple[list, str]:
     return [RandomAgent() for _ in range(k)], "random"
 
 
+def _human_models(layout: str, k: int, protocol: str) -> list | None:
+    """K BC models ``bc:<k>`` for the likelihood belief (cycled if the layout has fewer), or None."""
+    from mesh.agents.library import load
+    from mesh.agents.moe import strategy_count
+    from mesh.errors import ArtifactError
+
+    try:
+        have = strategy_count(layout, protocol)
+        return [load(f"bc:{j % have}", layout, protocol=protocol) for j in range(k)]
+    except ArtifactError:
+        return None
+
+
 def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, ...] = (1, 16, 256),
-                  steps: int = 200, protocol: str = "train") -> dict:
-    """Seconds per step of MoE action selection plus belief update, for batches of games."""
+                  steps: int = 200, protocol: str = "train", belief: str = "mismatch") -> dict:
+    """Seconds per step of MoE action selection plus belief update, for batches of games.
+
+    ``belief="likelihood"`` times the MESH-Bayes variant (K BC human models as well as K experts).
+    """
     from mesh.agents.base import RandomAgent
     from mesh.agents.moe import MoEAgent
 
     experts, kind = _experts(layout, k, protocol)
+    humans = _human_models(layout, k, protocol) if belief == "likelihood" else None
     eng = Engine(layout)
     rows = []
     for n in batches:
-        moe = MoEAgent(experts, record=False)
+        moe = MoEAgent(experts, record=False, human_models=humans, belief=belief)
         partner = RandomAgent(seed=0)
         state = eng.reset(n)
         moe.reset(eng.layout, 0, n=n)
@@ -52,7 +69,8 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
         with single_blas_thread():
             spent = _timed_steps(eng, state, moe, partner, joint, steps)
         rows.append({"games": n, "ms_per_step": 1e3 * spent / steps, "ms_per_game_step": 1e3 * spent / steps / n})
-    return {"layout": layout, "k": k, "experts": kind, "rows": rows}
+    return {"layout": layout, "k": k, "experts": kind, "belief": belief,
+            "human_models": "bc" if humans else "experts", "rows": rows}
 
 
 def _timed_steps(eng, state, moe, partner, joint, steps: int) -> float:
