@@ -59,3 +59,11 @@ def test_crossplay_matrix_and_complement_response(fake_library):
     out = experiments.crossplay("cramped_room", games=2, horizon=50)
     assert np.array(out["soups_mean"]).shape == (3, 3)
     assert len(out["response"]) == 3 and all(0 <= r < 3 for r in out["response"])
+
+
+def test_whole_game_likelihood_tells_the_bc_partners_apart():
+    from mesh.evaluate.experiments import likelihood_identification
+
+    r = likelihood_identification("cramped_room", games=6)
+    assert np.asarray(r["confusion"]["bc"]).sum() == r["k"] * 2 * 6
+    assert r["accuracy"]["bc"] >= 0.8  # the BC models of the strategies differ enough over 400 steps

@@ -165,9 +165,12 @@ def command(
               "Against every `bc:<k>` partner (both positions): accuracy of the argmax belief at 30 s and 60 s. "
               "`mesh` is Algorithm 2 as written (π^H_k = the PPO policy k from the partner's seat, inverted "
               "mismatch, γ 0.9); `mesh-bc` swaps in `bc_<k>` as π^H_k (γ 0.99); `mesh-bayes` also uses the "
-              "discounted likelihood.", "",
-              "| layout | K | mesh 30 s | mesh 60 s | mesh-bc 30 s | mesh-bc 60 s | mesh-bayes 30 s | mesh-bayes 60 s |",
-              "|---|---|---|---|---|---|---|---|"]
+              "discounted likelihood. The last two columns are an offline check of what can be identified at "
+              "all: after whole games (baseline agent), the summed log-likelihood of the partner's actions "
+              "under each candidate human model (`mesh.evaluate.experiments.likelihood_identification`).", "",
+              "| layout | K | mesh 30 s | mesh 60 s | mesh-bc 30 s | mesh-bc 60 s | mesh-bayes 30 s | mesh-bayes 60 s "
+              "| whole game, bc_k models | whole game, strategy policies |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     idents: dict[str, dict[str, dict]] = {}
     for lay in layouts:
         idents[lay] = {ag: experiments.identification(lay, protocol, games=max(10, games // 4), train_seeds=tseeds,
@@ -175,10 +178,13 @@ def command(
                        for ag in ("mesh", "mesh-bc", "mesh-bayes")}
         acc = [f"{idents[lay][ag]['accuracy'][c]:.2f}" for ag in ("mesh", "mesh-bc", "mesh-bayes")
                for c in ("30s", "60s")]
+        offline = experiments.likelihood_identification(lay, protocol, games=max(10, games // 4))
+        acc += [f"{offline['accuracy']['bc']:.2f}", f"{offline['accuracy']['policy']:.2f}"]
         lines.append(f"| {lay} | {idents[lay]['mesh']['k']} | " + " | ".join(acc) + " |")
         summary["identification"][lay] = {ag: {key: r[key] for key in ("accuracy", "confusion", "time_to_identify_s",
                                                                       "gamma")}
                                           for ag, r in idents[lay].items()}
+        summary["identification"][lay]["whole_game_likelihood"] = offline
     lines.append("")
     for lay in layouts:
         ident, bayes = idents[lay]["mesh"], idents[lay]["mesh-bayes"]

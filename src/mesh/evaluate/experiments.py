@@ -127,6 +127,49 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
     return out
 
 
+def likelihood_identification(layout: str, protocol: str = "train", games: int = 25, seed: int = 0,
+                              horizon: int = 400, agent: str = "baseline", train_seed: int = 0) -> dict:
+    """Offline check of what can be identified: ``agent`` plays every ``bc:<k>`` partner (both
+    positions); afterwards each candidate human model scores the partner's actions of a whole game
+    (summed log-likelihood) and the best-scoring one is the guess. Candidates: the BC models
+    ``bc_<j>`` and, as Algorithm 2 uses them, the strategy policies ``strategy:<j>`` from the
+    partner's seat. Returns both confusion matrices (rows: true strategy) and accuracies.
+    """
+    from mesh.agents.library import load
+    from mesh.agents.moe import strategy_count
+    from mesh.env.engine import Engine
+    from mesh.env.features import featurize
+    from mesh.env.layout import load_layout
+
+    k = strategy_count(layout, protocol)
+    models = {"bc": [load(f"bc:{j}", layout, protocol=protocol).policy for j in range(k)],
+              "policy": [load(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed).policy
+                         for j in range(k)]}
+    confusion = {name: np.zeros((k, k), int) for name in models}
+    rows = np.arange(games)
+    for true_k in range(k):
+        for idx in (0, 1):
+            roll = play(load(agent, layout, protocol=protocol, seed=seed, train_seed=train_seed),
+                        load(f"bc:{true_k}", layout, protocol=protocol, seed=seed + 1), layout, games,
+                        seed=seed + 31 * true_k + idx, agent_index=idx, horizon=horizon)
+            eng = Engine(load_layout(layout))
+            state = eng.reset(games)
+            ll = {name: np.zeros((games, k)) for name in models}
+            for t in range(horizon):
+                obs = featurize(eng.layout, state)[:, 1 - idx]
+                a_h = roll.actions[t, :, 1 - idx].astype(np.int64)
+                for name, pols in models.items():
+                    for j, pol in enumerate(pols):
+                        ll[name][:, j] += np.log(np.maximum(pol.probs(obs)[rows, a_h], 1e-9))
+                eng.step(state, roll.actions[t].astype(np.int64), check=False)
+            for name in models:
+                for guess in ll[name].argmax(axis=1):
+                    confusion[name][true_k, guess] += 1
+    return {"layout": layout, "protocol": protocol, "k": k, "agent": agent, "games_per_position": games,
+            "confusion": {n: m.tolist() for n, m in confusion.items()},
+            "accuracy": {n: float(np.trace(m) / m.sum()) for n, m in confusion.items()}}
+
+
 def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int = 0, horizon: int = 400,
               train_seed: int = 0) -> dict:
     """Soups of every ``strategy:<i>`` policy with every ``bc:<j>`` partner (both positions pooled).
