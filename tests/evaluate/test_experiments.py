@@ -67,3 +67,17 @@ def test_whole_game_likelihood_tells_the_bc_partners_apart():
     r = likelihood_identification("cramped_room", games=6)
     assert np.asarray(r["confusion"]["bc"]).sum() == r["k"] * 2 * 6
     assert r["accuracy"]["bc"] >= 0.8  # the BC models of the strategies differ enough over 400 steps
+
+
+def test_report_verdict_names_worse_and_significant_cells():
+    import pandas as pd
+
+    from mesh.cli.reproduce import _verdict
+
+    tab = pd.DataFrame([{"layout": "a", "agent_index": 0, "diff": -1.0, "p": 0.01},
+                        {"layout": "a", "agent_index": 1, "diff": -0.1, "p": 0.6},
+                        {"layout": "b", "agent_index": 0, "diff": 0.5, "p": 0.02}])
+    text = _verdict(tab, "MESH")[0]
+    assert "fewer soups than the baseline in: a (chef 1), a (chef 2)" in text
+    assert "significantly (Welch p < 0.05) in: a (chef 1)." in text and "Significantly more in: b (chef 1)." in text
+    assert "every layout" in _verdict(tab[tab["diff"] > 0], "MESH")[0]
