@@ -79,9 +79,14 @@ def command(
     strat_protocol = "all" if protocol == "all" else "train"
     fit: dict = {}
     commands = []
+    # With --skip-train the library stays as it is, so the fit (deterministic) goes to the cache and
+    # only feeds the report; otherwise it replaces the committed assignments the training reads.
+    from mesh.paths import cache_dir
+
+    fit_out = cache_dir() / "reproduce" / "strategies" if skip_train else committed_results_dir()
     for lay in layouts:
         fit_args = ["strategies", "fit", "--layout", lay, "--protocol", strat_protocol, "--out",
-                    str(committed_results_dir()), "--json"]
+                    str(fit_out), "--json"]
         commands.append(f"`mesh {shlex.join(fit_args)}`")
         fit.update(json.loads(_run(fit_args)))
     lines += ["## 2. Strategies", "", ", ".join(commands), "",
