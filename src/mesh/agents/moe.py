@@ -189,14 +189,15 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
 HUMAN_MODELS = ("policy", "bc")
 
 
-def _mesh_factory(name: str, complement: bool = False, human_model: str = "policy", belief: str = "mismatch",
-                  default_gamma: float = 0.9):
+def _mesh_factory(name: str, complement: bool = False, default_human_model: str = "policy",
+                  default_belief: str = "mismatch", default_gamma: float = 0.9):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float | None = None,
-                action_rule: str = "argmax", train_seed: int = 0, **kw) -> MoEAgent:
-        gamma = default_gamma if gamma is None else gamma
+                action_rule: str = "argmax", train_seed: int = 0, human_model: str | None = None,
+                belief: str | None = None, **kw) -> MoEAgent:
         from mesh.agents.registry import make_agent
 
-        human = kw.get("human_model", human_model)
+        gamma = default_gamma if gamma is None else gamma
+        human = human_model or default_human_model
         if human not in HUMAN_MODELS:
             raise ValueError(f"human_model must be one of {', '.join(HUMAN_MODELS)}, got {human!r}")
         k = strategy_count(layout.name, protocol)
@@ -207,7 +208,7 @@ def _mesh_factory(name: str, complement: bool = False, human_model: str = "polic
             humans = [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
         response = complement_response(layout.name, protocol) if complement else None
         agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response,
-                         human_models=humans, belief=kw.get("belief", belief))
+                         human_models=humans, belief=belief or default_belief)
         agent.name = name
         return agent
 
@@ -221,8 +222,9 @@ def _register() -> None:
     register("mesh-complement", _mesh_factory("mesh-complement", complement=True))
     # The variants' γ = 0.99 was chosen by identification accuracy against the bc:<k> partners
     # (train-split models only; docs/results.md): 0.9 forgets too fast to tell strategies apart.
-    register("mesh-bc", _mesh_factory("mesh-bc", human_model="bc", default_gamma=0.99))  # π^H_k = bc_<k>
-    register("mesh-bayes", _mesh_factory("mesh-bayes", human_model="bc", belief="likelihood", default_gamma=0.99))
+    register("mesh-bc", _mesh_factory("mesh-bc", default_human_model="bc", default_gamma=0.99))  # π^H_k = bc_<k>
+    register("mesh-bayes", _mesh_factory("mesh-bayes", default_human_model="bc", default_belief="likelihood",
+                                               default_gamma=0.99))
 
 
 _register()

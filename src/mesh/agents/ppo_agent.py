@@ -1,7 +1,8 @@
 """PPO chefs from the pretrained library: ``baseline`` (PPO_BC) and ``strategy:<k>`` (MESH's pi_k).
 
 Files: ``src/mesh/pretrained/<protocol>/<layout>/baseline.pt`` and ``strategy_<k>.pt`` (written by
-``mesh train``; ``train_seed=s`` > 0 loads ``baseline-s<s>.pt`` and so on). The agent samples from the policy's action distribution (``greedy=True``: argmax).
+``mesh train``; ``train_seed=s`` > 0 loads ``baseline-s<s>.pt`` and so on). The agent samples
+from the policy's action distribution (``greedy=True``: argmax).
 """
 
 from __future__ import annotations

@@ -32,7 +32,8 @@ CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6
                   "coordination_ring": (126.4, 129.8), "forced_coordination": (58.9, 76.9),
                   "counter_circuit": (69.5, 57.6)}
 # Environment steps per layout. From a BC-initialised actor (DEFAULT_PPO) 4M steps beat Carroll et
-# al.'s figures everywhere (counter circuit 94.6 / 88.0 and coordination ring 172 / 179 at 4M).
+# al.'s figures everywhere (seed 0 with h_proxy: counter circuit 92.4 / 98.8, coordination ring
+# 181.0 / 190.4; docs/training.md).
 DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, "coordination_ring": 4_000_000,
                  "forced_coordination": 4_000_000, "counter_circuit": 4_000_000}
 # PPO settings of every library policy unless --ppo overrides them: the actor starts as the training
@@ -137,11 +138,10 @@ def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None =
     from mesh.learn.shaping import RewardConfig
 
     over = {**DEFAULT_PPO, **cfg.ppo}
-    base = asdict(RewardConfig())
-    rew = {**base, **over.pop("reward", {}), **(reward or {})}
+    rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
     strategy = rew.get("kind") == "strategy"
     steps = ((cfg.strategy_steps if strategy else None) or cfg.steps or over.pop("total_steps", None)
-             or DEFAULT_STEPS.get(layout, 6_000_000))
+             or DEFAULT_STEPS.get(layout, 4_000_000))
     over.pop("total_steps", None)
     conf = {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)}
     if seed is not None:

@@ -163,9 +163,14 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
     return _Callback()
 
 
+def _actor_linears(policy) -> list:
+    """The SB3 actor's Linear layers in order: the hidden policy layers, then the action head."""
+    return [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+
+
 def _actor_parameters(policy) -> list:
     """The parameters of the actor alone (the hidden policy layers and the action head)."""
-    return list(policy.mlp_extractor.policy_net.parameters()) + list(policy.action_net.parameters())
+    return [param for lin in _actor_linears(policy) for param in lin.parameters()]
 
 
 def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
@@ -176,7 +181,7 @@ def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
     """
     import torch
 
-    lins = [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
+    lins = _actor_linears(policy)
     shapes = [tuple(lin.weight.shape) for lin in lins]
     if shapes != [tuple(w.shape) for w in bc.weights]:
         raise MeshError(f"the BC network's layers {[tuple(w.shape) for w in bc.weights]} do not match the PPO "
@@ -316,8 +321,7 @@ def _has_tensorboard() -> bool:
 
 def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
     """The actor of a trained SB3 model as plain tensors: hidden Linear layers then the action head."""
-    pol = model.policy
-    lins = [m for m in pol.mlp_extractor.policy_net if hasattr(m, "weight")] + [pol.action_net]
+    lins = _actor_linears(model.policy)
     from mesh.env.layout import load_layout
     from mesh.learn.vecenv import observation_scale
 
