@@ -81,3 +81,16 @@ def test_report_verdict_names_worse_and_significant_cells():
     assert "fewer soups than the baseline in: a (chef 1), a (chef 2)" in text
     assert "significantly (Welch p < 0.05) in: a (chef 1)." in text and "Significantly more in: b (chef 1)." in text
     assert "every layout" in _verdict(tab[tab["diff"] > 0], "MESH")[0]
+
+
+def test_reproduce_checks_the_library_before_any_work(tmp_path):
+    from typer.testing import CliRunner
+
+    from mesh.cli import app
+    from mesh.errors import ArtifactError
+
+    out = tmp_path / "r.md"
+    res = CliRunner().invoke(app, ["reproduce", "--layout", "cramped_room", "--skip-train", "--train-seeds", "9",
+                                   "--out", str(out), "--figures", str(tmp_path / "f")])
+    assert isinstance(res.exception, ArtifactError) and "--ppo-seed 3" in str(res.exception)  # first missing
+    assert not out.exists() and not (tmp_path / "f").exists()

@@ -54,7 +54,7 @@ def command(
 
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.evaluate import experiments, results
-    from mesh.paths import atomic_write_text
+    from mesh.paths import atomic_write_text, cache_dir
     from mesh.strategy.artefacts import committed_results_dir
 
     if protocol not in PROTOCOLS:
@@ -67,6 +67,13 @@ def command(
         raise MeshError(f"unknown layout(s) {unknown}; the study layouts are {', '.join(STUDY_LAYOUTS)}.")
     partner, default_games, title = PROTOCOLS[protocol]
     games = games or default_games
+    if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits
+        from mesh.agents.library import load
+
+        for lay in layouts:
+            for train_seed in range(train_seeds):
+                for name in ("baseline", "mesh"):
+                    load(name, lay, protocol=protocol, train_seed=train_seed)
     console = Console(stderr=True)
     started = time.time()
     lines = [f"# MESH results — {title}", ""]
@@ -81,8 +88,6 @@ def command(
     commands = []
     # With --skip-train the library stays as it is, so the fit (deterministic) goes to the cache and
     # only feeds the report; otherwise it replaces the committed assignments the training reads.
-    from mesh.paths import cache_dir
-
     fit_out = cache_dir() / "reproduce" / "strategies" if skip_train else committed_results_dir()
     for lay in layouts:
         fit_args = ["strategies", "fit", "--layout", lay, "--protocol", strat_protocol, "--out",
@@ -153,7 +158,8 @@ def command(
     lines += ["Each expert of the MoE with the same partner (soups per game, chef 1 / chef 2):", "",
               "| layout | policy | chef 1 | chef 2 |", "|---|---|---|---|", *rows, "",
               "Where MESH trails the baseline, compare these rows with the baseline's: the MoE mixes its "
-              "experts, so it cannot beat the baseline where every expert trails it. The manifests in "
+              "experts and, with Algorithm 2's near-uniform weights, plays about as well as their average "
+              "(docs/moe.md). The manifests in "
               f"`src/mesh/pretrained/{protocol}/<layout>/` give each policy's training steps.", ""]
 
     lines += ["## 4. Strategy identification and cross-play", "",
