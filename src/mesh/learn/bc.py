@@ -31,6 +31,7 @@ from mesh.env.features import N_FEATURES, featurize
 from mesh.env.state import N_ACTIONS, STAY
 from mesh.learn import artifacts
 from mesh.learn.mlp import softmax_rows
+from mesh.threads import single_blas_thread
 
 STAY_POLICIES = ("keep", "drop")
 
@@ -127,7 +128,7 @@ class BCPolicy:
         if self._wt is None:
             self._wt = [np.ascontiguousarray(w.T) for w in self.weights]
         h = (np.asarray(obs, np.float32) - self.mean) / self.std
-        with _blas_one_thread():
+        with single_blas_thread():
             for k, (w, b) in enumerate(zip(self._wt, self.biases, strict=True)):
                 h = h @ w + b
                 if k < len(self._wt) - 1:
@@ -169,13 +170,6 @@ class BCPolicy:
             raise artifacts.ArtifactError(f"'{path}' is not a MESH BC model file.")
         return cls([w.numpy() for w in p["weights"]], [b.numpy() for b in p["biases"]], p["mean"].numpy(),
                    p["std"].numpy(), json.loads(p["config"]))
-
-
-def _blas_one_thread():
-    """A context limiting BLAS to one thread (see :mod:`mesh.threads`)."""
-    from mesh.threads import single_blas_thread
-
-    return single_blas_thread()
 
 
 def _make_net(n_in: int, hidden: tuple[int, ...]):
