@@ -47,3 +47,21 @@ def atomic_write_bytes(path: Path, data: bytes) -> Path:
 def atomic_write_text(path: Path, text: str) -> Path:
     """Atomically write ``text`` (UTF-8) to ``path``."""
     return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+
+
+def check_writable_dir(folder: Path) -> Path:
+    """``folder`` when files can be written in it (or it can be made), else a one-sentence MeshError.
+
+    Nothing is created: a folder that does not exist yet is judged by its nearest existing parent.
+    """
+    from mesh.errors import MeshError
+
+    folder = Path(folder).absolute()
+    probe = folder
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise MeshError(f"cannot write to {folder}: {probe} is not a folder.")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise MeshError(f"cannot write to {folder}: {probe} is not writable.")
+    return folder

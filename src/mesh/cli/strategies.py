@@ -31,7 +31,8 @@ def fit(
     all_layouts: bool = typer.Option(False, "--all", help="Fit every layout (the 5 study layouts, or every layout in --input)."),
     protocol: str = typer.Option("all", "--protocol", help="all: every team (as in the paper); train: train split only."),
     input_file: Path = typer.Option(None, "--input", help="Your own CSV/JSONL of (team, time, player, subtask) rows."),
-    out: Path = typer.Option(Path("strategies"), "--out", help="Writes <out>/<protocol>/<layout>.json and _silhouette.png."),
+    out: Path = typer.Option(None, "--out", help="Writes <out>/<protocol>/<layout>.json and _silhouette.png "
+                             "(default: the cache, $MESH_CACHE/strategies)."),
     representation: str = typer.Option("state_index", "--representation", help="state_index (paper), onehot or occupancy."),
     restarts: int = typer.Option(5, "--restarts", help="Baum–Welch random restarts per N."),
     screen_iter: int = typer.Option(0, "--screen-iter", help="If > 0: EM iterations each restart gets before only the best goes on (default 0: every restart to convergence)."),
@@ -55,6 +56,10 @@ def fit(
     if bool(layout) == all_layouts:
         raise StrategyError("Give either --layout NAME or --all (not both, not neither).")
     wanted = None if all_layouts else list(layout)
+    if out is None:
+        from mesh.paths import cache_dir
+
+        out = cache_dir() / "strategies"
     started = time.perf_counter()
     if input_file is not None:
         names = [s.strip() for s in subtasks.split(",")] if subtasks else None
@@ -68,11 +73,17 @@ def fit(
         extra={"command": _command_line(sys.argv)},
     )
     console = _stderr()
-    with Progress(TextColumn("fitting strategies"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
-                  TimeElapsedColumn(), console=console, transient=as_json) as bar:
-        task = bar.add_task("", total=len(sources))
-        results = fit_sources(sources, protocol, settings, jobs,
-                              done=lambda name: bar.update(task, advance=1, description=name))
+    if console.is_terminal:
+        with Progress(TextColumn("fitting strategies"), BarColumn(), MofNCompleteColumn(),
+                      TextColumn("{task.description}"), TimeElapsedColumn(), console=console, transient=as_json) as bar:
+            task = bar.add_task("", total=len(sources))
+            results = fit_sources(sources, protocol, settings, jobs,
+                                  done=lambda name: bar.update(task, advance=1, description=name))
+    else:  # a log file or a pipe: one line per finished layout instead of a bar
+        counter = iter(range(1, len(sources) + 1))
+        typer.echo(f"fitting strategies: {len(sources)} layout(s), protocol {protocol}", err=True)
+        results = fit_sources(sources, protocol, settings, jobs, done=lambda name: typer.echo(
+            f"fitted {name} ({next(counter)}/{len(sources)}) after {time.perf_counter() - started:.0f} s", err=True))
     paths = {name: write_outputs(res, out) for name, res in results.items()}
     if len(results) > 1:
         plot_silhouette_row(list(results.values()), out / protocol / "silhouette_all.png")
@@ -91,20 +102,61 @@ def show(
     layout: str = typer.Argument(..., help="Layout whose strategies to describe."),
     protocol: str = typer.Option("all", "--protocol", help="all or train."),
     results_dir: Path = typer.Option(
-        None, "--dir", help="Folder that `fit --out` wrote (default: ./strategies if it has the layout, else the committed results)."
+        None, "--dir", help="Folder that `fit --out` wrote (default: the committed results)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the strategy descriptions as JSON."),
 ) -> None:
     """Print what each strategy of a fitted layout is: teams, roles, typical orders, soups."""
-    from mesh.strategy.artefacts import committed_results_dir, load_result, result_path
+    from mesh.strategy.artefacts import committed_results_dir, load_result
     from mesh.strategy.describe import format_descriptions
 
-    root = results_dir
-    if root is None:
-        local = Path("strategies")
-        root = local if result_path(local, layout, protocol).is_file() else committed_results_dir()
-    result = load_result(layout, protocol, root)
+    result = load_result(layout, protocol, results_dir or committed_results_dir())
     if as_json:
         typer.echo(json.dumps({"layout": layout, "protocol": protocol, "strategies": result["strategies"]}))
         return
     typer.echo(format_descriptions(result))
+
+
+@app.command("verify")
+def verify_cmd(
+    layout: list[str] = typer.Option(None, "--layout", help="Only this layout (repeatable; default all five)."),
+    protocol: list[str] = typer.Option(None, "--protocol", help="Only this protocol (repeatable; default all, train)."),
+    no_stability: bool = typer.Option(False, "--no-stability", help="Skip the stability refits (faster)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Refit every committed (layout, protocol) result with its own settings and compare."""
+    from mesh.strategy.verify import verify
+
+    res = verify(list(layout or []) or None, list(protocol or []) or None, stability=not no_stability,
+                 progress=lambda msg: typer.echo(msg, err=True))
+    if as_json:
+        typer.echo(json.dumps({k: res[k] for k in ("pairs", "identical", "differences", "software",
+                                                    "committed_software")}))
+    else:
+        typer.echo(f"{res['identical']} of {res['pairs']} (layout, protocol) pairs identical to the committed results")
+        for d in res["differences"]:
+            typer.echo(f"  {d['protocol']}/{d['layout']}: {d['field']} committed {d['committed']} refit {d['refit']}")
+    if res["identical"] != res["pairs"]:
+        raise typer.Exit(1)
+
+
+@app.command("assign")
+def assign_cmd(
+    layout: str = typer.Option(..., "--layout", help="A study layout."),
+    protocol: str = typer.Option("train", "--protocol", help="Whose strategies: train (fitted on the train split) or all."),
+    split: str = typer.Option("test", "--split", help="Teams to label: test, train or all."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""
+    from mesh.strategy.verify import assign
+
+    res = assign(layout, protocol, split)
+    if as_json:
+        typer.echo(json.dumps(res))
+        return
+    held = "in-sample" if res["in_sample"] else "held out"
+    typer.echo(f"{layout} ({protocol} strategies, K = {res['k']}), {split} split, {held}:")
+    for team, k in res["teams"].items():
+        typer.echo(f"  {team}: strategy {k}")
+    for team, why in res["skipped"].items():
+        typer.echo(f"  {team}: not placed ({why})")

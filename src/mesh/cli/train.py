@@ -33,8 +33,12 @@ class RichProgress:
         for job in jobs:
             total = int(job.config["ppo"]["total_steps"]) if job.kind == "ppo" else 1
             done = is_done(job)
-            tid = self._bars.add_task(f"{job.kind} {job.label}", total=total, completed=total if done else 0,
-                                      note="cached" if done else "")
+            note, start = ("cached", total) if done else ("", 0)
+            resume = _resume_step(job) if not done else None
+            if resume:
+                note, start = f"resumes at step {resume:,}", resume
+                self.console.print(f"{job.label}: resuming from the checkpoint at env step {resume:,}")
+            tid = self._bars.add_task(f"{job.kind} {job.label}", total=total, completed=start, note=note)
             self._tasks.append((job, tid))
 
     def poll(self) -> None:
@@ -61,6 +65,20 @@ class RichProgress:
         self._bars = None
 
 
+def _resume_step(job) -> int | None:
+    """The env step a PPO job's checkpoint would resume from (None: no usable checkpoint)."""
+    meta = job.workdir / "checkpoint.json"
+    if job.kind != "ppo" or not meta.is_file() or not (job.workdir / "checkpoint.zip").is_file():
+        return None
+    try:
+        doc = json.loads(meta.read_text())
+    except (OSError, ValueError):
+        return None
+    if doc.get("config") != job.config["ppo"]:
+        return None
+    return int(doc.get("env_steps", 0)) or None
+
+
 def command(
     layout: list[str] | None = typer.Option(None, "--layout", help="Layout to train (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
@@ -84,15 +102,32 @@ def command(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     progress: bool = typer.Option(True, help="Show progress bars (stderr)."),
     figure: Path | None = typer.Option(None, help="Also draw the learning curves (soups vs env steps) here."),
+    out: Path | None = typer.Option(None, "--out", help="Write new artefacts under DIR/<protocol>/<layout>/ "
+                                    "(default: the cache, $MESH_CACHE/library; the shipped library is reused "
+                                    "either way)."),
+    into_package: bool = typer.Option(False, "--into-package", help="Write new artefacts into the installed "
+                                      "package's library (src/mesh/pretrained), replacing shipped files."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
+    import os
+
     from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.learn.artifacts import pretrained_root
+    from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
     from mesh.learn.executors import make_executor
+    from mesh.paths import check_writable_dir
     from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")
+    if out is not None and into_package:
+        raise PipelineError("give either --out DIR or --into-package, not both.")
+    if into_package:
+        os.environ[OUT_ENV] = str(pretrained_root())
+    elif out is not None:
+        os.environ[OUT_ENV] = str(Path(out).resolve())
+    check_writable_dir(output_root())
+    if figure is not None:
+        check_writable_dir(Path(figure).resolve().parent)
     ppo: dict = {}
     if n_envs is not None:
         ppo["n_envs"] = n_envs
@@ -140,4 +175,7 @@ def command(
         typer.echo(line)
     for note in report.notes:
         typer.echo(f"note: {note}")
-    typer.echo(f"took {report.seconds:.0f} s; artefacts in {pretrained_root() / protocol}")
+    made = sum(not r["skipped"] for r in report.results)
+    where = f"new artefacts in {output_root() / protocol}" if made else "nothing new to train"
+    typer.echo(f"took {report.seconds:.0f} s; {len(report.results) - made} of {len(report.results)} jobs taken "
+               f"from the library ({pretrained_root()}); {where}")

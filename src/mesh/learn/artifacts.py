@@ -5,6 +5,11 @@ command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``
 ``bc_<k>``, ``baseline``, ``strategy_<k>`` (PPO training seed s > 0: ``baseline-s<s>``,
 ``strategy_<k>-s<s>``), and ``irl_theta.json`` (a manifest-style JSON only).
 ``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
+
+Reading looks in two places, first the output library, then the shipped one; training writes only
+to the output library (:func:`output_root`): ``$MESH_LIBRARY_OUT`` when set (``mesh train --out
+DIR``), else ``$MESH_PRETRAINED`` when set, else the cache (``$MESH_CACHE/library``). The installed
+package's files are written only when asked (``mesh train --into-package``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,28 @@ def pretrained_root() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
 
 
+OUT_ENV = "MESH_LIBRARY_OUT"
+
+
+def output_root() -> Path:
+    """Where new artefacts go: ``$MESH_LIBRARY_OUT``, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
+    env = os.environ.get(OUT_ENV) or os.environ.get("MESH_PRETRAINED")
+    if env:
+        return Path(env)
+    from mesh.paths import cache_dir
+
+    return cache_dir() / "library"
+
+
+def library_roots() -> list[Path]:
+    """The folders an artefact is looked up in, in order: the output library, then the shipped one."""
+    roots: list[Path] = []
+    for root in (output_root(), pretrained_root()):
+        if root.resolve() not in [r.resolve() for r in roots]:
+            roots.append(root)
+    return roots
+
+
 def check_protocol(protocol: str) -> str:
     if protocol not in PROTOCOLS:
         raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
@@ -36,12 +63,18 @@ def check_protocol(protocol: str) -> str:
 
 
 def artifact_dir(protocol: str, layout: str) -> Path:
-    """``<root>/<protocol>/<layout>`` (not created)."""
-    return pretrained_root() / check_protocol(protocol) / layout
+    """The folder new artefacts of a layout are written to: ``<output root>/<protocol>/<layout>`` (not created)."""
+    return output_root() / check_protocol(protocol) / layout
 
 
 def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt") -> Path:
-    return artifact_dir(protocol, layout) / f"{name}{suffix}"
+    """The artefact file to read: the output library's if it has one, else the shipped library's path."""
+    check_protocol(protocol)
+    for root in library_roots():
+        path = root / protocol / layout / f"{name}{suffix}"
+        if path.is_file():
+            return path
+    return pretrained_root() / protocol / layout / f"{name}{suffix}"
 
 
 def seeded_name(name: str, train_seed: int = 0) -> str:

@@ -32,16 +32,36 @@ class Executor:
 
 
 class InlineExecutor(Executor):
-    """One job after the other in this process (``--workers 1``)."""
+    """One job after the other in this process (``--workers 1``).
+
+    Each job runs in a worker thread so that ``poll()`` keeps the progress bars live while it trains
+    (the job does the work; this thread only waits and polls).
+    """
 
     name = "inline"
 
     def run(self, fn, jobs, poll=None):
+        import threading
+
         out = []
         for job in jobs:
-            out.append(fn(job))
-            if poll:
-                poll()
+            box: dict[str, Any] = {}
+
+            def work(job=job, box=box) -> None:
+                try:
+                    box["result"] = fn(job)
+                except BaseException as exc:  # re-raised in the caller's thread below
+                    box["error"] = exc
+
+            thread = threading.Thread(target=work, name="mesh-job", daemon=True)
+            thread.start()
+            while thread.is_alive():
+                thread.join(timeout=0.5)
+                if poll:
+                    poll()
+            if "error" in box:
+                raise box["error"]
+            out.append(box["result"])
         return out
 
 

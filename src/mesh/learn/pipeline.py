@@ -7,9 +7,14 @@ Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.execu
 3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
    ``bc_<k>``, reward θ_kᵀφ), each evaluated with ``h_proxy`` in both positions.
 
-Every job is keyed by a hash of its config; a job whose artefacts carry that hash is skipped. A PPO
-job checkpoints into ``$MESH_CACHE/train/<protocol>/<layout>/<name>-<hash>/`` and a rerun of a
-killed job resumes there. :func:`plan` checks every setting before anything trains.
+Every job is keyed by a hash of what its result depends on: its config, its partner's version and
+the digest of the strategy assignments it is trained from (:func:`teams_digest`), but not the
+reporting settings (``eval_games``, ``eval_every``: :data:`REPORTING_KEYS`). A job whose artefacts
+carry that key, in the output library or the shipped one, is skipped; BC and IRL artefacts are also
+checked against the teams they record having been trained on, so refitting one layout's strategies
+retrains exactly that layout's affected jobs. A PPO job checkpoints into
+``$MESH_CACHE/train/<protocol>/<layout>/<name>-<hash>/`` and a rerun of a killed job resumes there.
+:func:`validate` checks every setting before anything trains.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +46,9 @@ DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, 
 # for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
 # (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
 DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
-_ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
+_ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_LIBRARY_OUT", "MESH_STRATEGY_RESULTS", "MESH_DATA")
+# Job settings that change what is reported about an artefact, not the artefact: left out of keys.
+REPORTING_KEYS = ("eval_games", "eval_every")
 
 
 class PipelineError(MeshError):
@@ -83,7 +90,8 @@ class Job:
 
     @property
     def key(self) -> str:
-        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, _keyed(self.config)], sort_keys=True)
+        keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
+        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
     @property
@@ -196,6 +204,21 @@ def validate(cfg: PipelineConfig) -> None:
                 ppo_config(cfg, lay, {"kind": "strategy", "theta": [1.0] * 6}).validate()
 
 
+def teams_of(assign: dict[str, int] | None, k: int) -> list[str]:
+    """The teams of strategy ``k`` in an assignment map, sorted."""
+    return sorted(t for t, s in (assign or {}).items() if int(s) == int(k))
+
+
+def teams_digest(assign: dict[str, int] | None, k: int | None = None) -> str:
+    """A digest of the assignments an artefact depends on: strategy ``k``'s teams, or (``k`` None)
+    the whole team → strategy map."""
+    if k is None:
+        blob = json.dumps(sorted((str(t), int(s)) for t, s in (assign or {}).items()))
+    else:
+        blob = json.dumps(teams_of(assign, k))
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
 def assignments(layout: str, protocol: str) -> dict[str, int] | None:
     """Team -> strategy of a layout from :mod:`mesh.strategy`, or None when there is none."""
     try:
@@ -233,7 +256,8 @@ def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
     """The PPO jobs of a layout, made after BC and IRL have run (their outputs are in the configs):
     the baseline and every strategy policy, once per PPO seed."""
     thetas: dict[str, list[float]] = {}
-    if cfg.strategies and assignments(layout, cfg.protocol):
+    assign = assignments(layout, cfg.protocol) if cfg.strategies else None
+    if assign:
         path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json")
         if path.is_file():
             thetas = artifacts.read_manifest(path).get("theta", {})
@@ -244,16 +268,19 @@ def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
         for k in sorted(thetas, key=int):
             jobs.append(_ppo_job(cfg, layout, f"strategy_{k}", f"bc_{k}",
                                  {"kind": "strategy", "theta": [float(v) for v in thetas[k]], **STRATEGY_REWARD},
-                                 seed))
+                                 seed, teams_digest(assign, int(k))))
     return jobs
 
 
-def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict, seed: int) -> Job:
+def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: dict, seed: int,
+             digest: str | None = None) -> Job:
     name = artifacts.seeded_name(name, seed)
     pc = ppo_config(cfg, layout, reward, seed)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
             "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
+    if digest is not None:  # strategy policies: the teams their partner and reward come from
+        conf["teams_digest"] = digest
     return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
 
 
@@ -303,7 +330,27 @@ def _name_done(job: Job, name: str) -> bool:
         return False
     if job.kind == "ppo":
         return doc.get("config_key") == job.key
-    return _normalise(doc.get("config")) == job.config[job.kind]
+    if _normalise(doc.get("config")) != job.config[job.kind]:
+        return False
+    return _trained_on_current_teams(job, name, doc)
+
+
+def _trained_on_current_teams(job: Job, name: str, doc: dict) -> bool:
+    """Whether a BC or IRL manifest records exactly the teams the job's assignments give it.
+
+    ``bc_<k>`` records its training teams (``metrics.train_teams``), ``irl_theta`` each strategy's
+    (``metrics.per_strategy[k].teams``); ``bc_all`` and ``h_proxy`` do not depend on the strategies.
+    """
+    assign = job.config.get("assignments") or {}
+    metrics = doc.get("metrics") if isinstance(doc.get("metrics"), dict) else {}
+    if job.kind == "bc":
+        k = name.removeprefix("bc_")
+        if not k.isdigit():
+            return True
+        return sorted(metrics.get("train_teams") or []) == teams_of(assign, int(k))
+    per = metrics.get("per_strategy") or {}
+    wanted = {str(k): teams_of(assign, k) for k in sorted(set(assign.values()))}
+    return {str(k): sorted(v.get("teams") or []) for k, v in per.items()} == wanted
 
 
 def _library_done(job: Job) -> bool:
@@ -519,10 +566,7 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     return out
 
 
-def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
-    return replace(cfg, stages=stages)
-
 
 __all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
-           "DEFAULT_STEPS", "DEFAULT_PPO", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
+           "DEFAULT_STEPS", "DEFAULT_PPO", "REPORTING_KEYS", "validate", "teams_digest", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
            "irl_job", "ppo_jobs", "learning_curve_figure", "time_to_target"]

@@ -1,0 +1,75 @@
+"""Carry library manifests over to the current job-key scheme without retraining (a migration).
+
+The PPO job key used to include the reporting settings ``eval_games`` / ``eval_every`` and no
+assignment digest. For each PPO manifest of the library this recomputes the key the artefact was
+made under (the old scheme, trying the evaluation settings the library was trained with) from the
+current job of the same name; only when that old key equals the manifest's ``config_key`` (so the
+artefact provably came from this job's config) is the key rewritten to the current scheme, with the
+old one kept as ``legacy_config_key``. Anything else is left alone (and will be retrained).
+
+    python -m mesh.learn.rekey [--protocol train --protocol all] [--dry-run]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+from pathlib import Path
+
+from mesh.learn import artifacts
+from mesh.learn.pipeline import Job, PipelineConfig, _keyed, ppo_jobs
+from mesh.paths import atomic_write_text
+
+_EVAL_TRIES = [(g, e) for g in (100, 50, 0) for e in (500_000, 1_000_000, 2_000_000, 0)]
+
+
+def legacy_key(job: Job, eval_games: int, eval_every: int) -> str:
+    """The key ``job`` had under the old scheme with those evaluation settings."""
+    conf = {k: v for k, v in job.config.items() if k != "teams_digest"}
+    conf.update(eval_games=eval_games, eval_every=eval_every)
+    blob = json.dumps([job.kind, job.layout, job.protocol, job.name, _keyed(conf)], sort_keys=True)
+    return hashlib.sha1(blob.encode()).hexdigest()[:12]
+
+
+def rekey(protocols: list[str], layouts: list[str], seeds: list[int], dry_run: bool = False) -> list[dict]:
+    """Rewrite the keys that provably match; returns one row per PPO manifest looked at."""
+    rows = []
+    for protocol in protocols:
+        for layout in layouts:
+            cfg = PipelineConfig(layouts=[layout], protocol=protocol, ppo_seeds=seeds)
+            for job in ppo_jobs(cfg, layout):
+                path = artifacts.pretrained_root() / protocol / layout / f"{job.name}.json"
+                if not path.is_file():
+                    continue
+                doc = artifacts.read_manifest(path)
+                old = doc.get("config_key")
+                status = "current" if old == job.key else "no match"
+                if old != job.key:
+                    for games, every in _EVAL_TRIES:
+                        if legacy_key(job, games, every) == old:
+                            status = f"rekeyed (was eval_games={games}, eval_every={every})"
+                            if not dry_run:
+                                doc["legacy_config_key"], doc["config_key"] = old, job.key
+                                atomic_write_text(path, json.dumps(doc, indent=2) + "\n")
+                            break
+                rows.append({"artefact": f"{protocol}/{layout}/{job.name}", "status": status})
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    from mesh.env.layout import STUDY_LAYOUTS
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--protocol", action="append", choices=artifacts.PROTOCOLS)
+    ap.add_argument("--ppo-seed", type=int, action="append")
+    ap.add_argument("--dry-run", action="store_true")
+    a = ap.parse_args(argv)
+    rows = rekey(a.protocol or list(artifacts.PROTOCOLS), list(STUDY_LAYOUTS), a.ppo_seed or [0, 1, 2], a.dry_run)
+    for r in rows:
+        print(f"{r['artefact']}: {r['status']}")
+    return 0 if all(r["status"] != "no match" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,72 @@
+"""Job keys: the shipped library is the cache, reporting settings are not part of a key, and a refit
+of one layout's strategies makes exactly that layout's affected jobs due."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from mesh.env.layout import STUDY_LAYOUTS
+from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, is_done, ppo_jobs, teams_digest
+from mesh.strategy.artefacts import committed_results_dir
+
+SEEDS = [0, 1, 2]
+
+
+def _jobs(protocol: str = "train", **kw):
+    out = []
+    for lay in STUDY_LAYOUTS:
+        cfg = PipelineConfig(layouts=[lay], protocol=protocol, ppo_seeds=SEEDS if protocol == "train" else [0], **kw)
+        out += [bc_job(cfg, lay), irl_job(cfg, lay), *ppo_jobs(cfg, lay)]
+    return out
+
+
+@pytest.fixture
+def clean_cache(tmp_path, monkeypatch):
+    monkeypatch.delenv("MESH_PRETRAINED", raising=False)
+    monkeypatch.delenv("MESH_LIBRARY_OUT", raising=False)
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
+    return tmp_path
+
+
+def test_shipped_library_satisfies_every_default_job(clean_cache):
+    jobs = _jobs("train") + _jobs("all")
+    assert len(jobs) == 98
+    assert [j.label for j in jobs if not is_done(j)] == []
+
+
+def test_reporting_settings_are_not_part_of_a_key(clean_cache):
+    a = {j.label: j.key for j in _jobs("train")}
+    b = {j.label: j.key for j in _jobs("train", eval_every=123_456, eval_games=3)}
+    assert a == b
+    c = {j.label: j.key for j in _jobs("train", seed=5, ppo={"ent_coef": 0.05})}  # real settings do change them
+    assert all(c[k] != a[k] for k in a)
+
+
+def test_changed_clusters_retrain_exactly_the_affected_jobs(clean_cache, monkeypatch):
+    results = clean_cache / "strategies"
+    shutil.copytree(committed_results_dir(), results)
+    path = results / "train" / "forced_coordination.json"
+    doc = json.loads(path.read_text())
+    team = next(t for t, s in sorted(doc["assignments"].items()) if s == 0)
+    doc["assignments"][team] = 1  # one team moves from strategy 0 to strategy 1
+    path.write_text(json.dumps(doc))
+    monkeypatch.setenv("MESH_STRATEGY_RESULTS", str(results))
+    due = sorted(j.label for j in _jobs("train") if not is_done(j))
+    expected = ["forced_coordination/train/bc", "forced_coordination/train/irl_theta"] + [
+        f"forced_coordination/train/strategy_{k}{'' if s == 0 else f'-s{s}'}" for k in (0, 1) for s in SEEDS]
+    assert due == sorted(expected)
+    assert teams_digest(doc["assignments"], 2) == teams_digest(
+        json.loads((committed_results_dir() / "train" / "forced_coordination.json").read_text())["assignments"], 2)
+
+
+def test_mesh_train_reuses_the_shipped_library_and_writes_nothing(clean_cache):
+    out = subprocess.run([sys.executable, "-m", "mesh", "train", "--layout", "cramped_room", "--protocol", "train",
+                          "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "5 of 5 jobs taken from the library" in out.stdout and "nothing new to train" in out.stdout
+    assert not (clean_cache / "cache" / "library").exists()
