@@ -1,9 +1,13 @@
-"""The pretrained agent library by name: ``bc_all``, ``h_proxy``, ``h_all``, ``bc:<k>``.
+"""The pretrained agent library by name: ``bc_all``, ``h_proxy``, ``h_all``, ``bc:<k>``,
+``h_chef:<trial_id>:<player>`` and ``h_population``.
 
 Models are read from ``src/mesh/pretrained/<protocol>/<layout>/<name>.pt`` (see
 :mod:`mesh.learn.artifacts`); a missing one raises :class:`mesh.errors.ArtifactError` naming the
 command that makes it. ``h_all`` is the ``all`` protocol's ``bc_all`` (the paper's human-(ALL)
-proxy) whatever protocol is asked for. :func:`load` gives any registered agent (also the PPO
+proxy) whatever protocol is asked for. ``h_chef:<trial_id>:<player>`` is one member of the held-out
+population (:mod:`mesh.learn.population`) and ``h_population`` all of them, one per game
+(:class:`mesh.agents.population_agent.PopulationAgent`); both come from the train library whatever
+protocol is asked for (under ``all`` the other models have seen these people). :func:`load` gives any registered agent (also the PPO
 agents other modules register) without training.
 """
 
@@ -43,14 +47,38 @@ def _bc_k_factory(layout: Layout, arg=None, seed=None, protocol: str = "train", 
                    name=f"bc:{int(arg)}")
 
 
+def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
+                    **kw) -> Agent:
+    from mesh.learn.population import load_population
+
+    pop = load_population(layout.name)
+    if not arg:
+        raise MeshError("agent 'h_chef' needs a member, e.g. "
+                        f"h_chef:{pop.names[0] if len(pop) else '<trial_id>:<player>'}.")
+    return BCAgent(pop.member_policy(pop.index(str(arg))), seed=seed, greedy=greedy, unstick=unstick,
+                   name=f"h_chef:{arg}")
+
+
+def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
+                          games_per_member: int | None = None, **kw) -> Agent:
+    from mesh.agents.population_agent import PopulationAgent
+    from mesh.learn.population import load_population
+
+    return PopulationAgent(load_population(layout.name), seed=seed, games_per_member=games_per_member,
+                           greedy=greedy, unstick=unstick)
+
+
 register("bc_all", _bc_factory("bc_all"))
 register("h_proxy", _bc_factory("h_proxy"))
 register("h_all", _bc_factory("bc_all", fixed_protocol="all"))
 register("bc", _bc_k_factory)
+register("h_chef", _h_chef_factory)
+register("h_population", _h_population_factory)
 
 
 def load(name: str, layout: Layout | str, protocol: str = "train", seed: int | None = None, **kwargs) -> Agent:
-    """Any library agent by name (``bc_all``, ``h_proxy``, ``h_all``, ``bc:<k>``, ``baseline``, ...)."""
+    """Any library agent by name (``bc_all``, ``h_proxy``, ``h_all``, ``bc:<k>``, ``h_chef:<trial>:<p>``,
+    ``h_population``, ``baseline``, ...)."""
     artifacts.check_protocol(protocol)
     lay = load_layout(layout) if isinstance(layout, str) else layout
     return make_agent(name, lay, seed=seed, protocol=protocol, **kwargs)

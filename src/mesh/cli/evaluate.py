@@ -11,10 +11,12 @@ from mesh.errors import MeshError
 
 def command(
     agent: str = typer.Option(..., "--agent", help="Agent name (bc_all, h_proxy, h_all, bc:<k>, baseline, ...)."),
-    partner: str = typer.Option(..., "--partner", help="Partner name (treated as the human for fluency)."),
+    partner: str = typer.Option(..., "--partner", help="Partner name (treated as the human for fluency): "
+                                 "h_proxy, h_population, h_chef:<trial_id>:<player>, ..."),
     layout: str | None = typer.Option(None, "--layout", help="One layout."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
-    games: int = typer.Option(100, "--games", min=1, help="Games per layout and player order."),
+    games: int = typer.Option(100, "--games", min=1, help="Games per layout and player order (with "
+                              "--partner h_population: per population member)."),
     seed: int = typer.Option(0, "--seed"),
     protocol: str = typer.Option("train", "--protocol", help="train or all: which library to load."),
     agent_index: list[int] | None = typer.Option(None, "--agent-index", help="0 or 1 (default both)."),
@@ -47,3 +49,6 @@ def command(
         typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
                    f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
                    f"over {r['games']} games")
+        if r.get("per_partner"):
+            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} games each; per member: "
+                       + ", ".join(f"{m['member']} {m['soups_mean']:.2f}" for m in r["per_partner"]))

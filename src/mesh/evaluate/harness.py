@@ -118,18 +118,32 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
     """Play library agents by name (:func:`mesh.agents.library.load`) and summarise the games.
 
     With several ``train_seeds`` the PPO agents (and MESH's experts) of each training seed play
-    ``games`` games and the summary pools them; ``seed_soups_means`` gives each seed's mean.
+    ``games`` games and the summary pools them; ``seed_soups_means`` gives each seed's mean. With the
+    partner ``h_population`` every member plays ``games`` games (game i with member i // games, the
+    same seeds whatever the agent: paired) and ``per_partner`` splits the games by member
+    (:func:`mesh.evaluate.population.per_partner`).
     """
     from mesh.agents.library import load
 
-    rolls = []
+    rolls, game_members, population = [], [], None
     for train_seed in train_seeds:
         agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
         partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed)
-        rolls.append(play(agent, partner, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index,
+        n = games
+        if hasattr(partner, "games_per_member"):  # h_population: `games` games with every member
+            partner.games_per_member, population = games, partner.population
+            n = games * len(population)
+        rolls.append(play(agent, partner, layout, n, seed=seed + 7919 * agent_index, agent_index=agent_index,
                           horizon=horizon))
+        game_members.append(getattr(partner, "game_members", None))
     roll = rolls[0] if len(rolls) == 1 else concat_rollouts(rolls)
     out = summarise(roll, agent_name, partner_name, fluency)
+    if population is not None:
+        from mesh.evaluate.population import holdout_strategies, per_partner
+
+        out["games_per_partner"] = games * len(rolls)
+        out["per_partner"] = per_partner(roll.soups, np.concatenate(game_members), population.members,
+                                         holdout_strategies(layout))
     out["protocol"] = protocol
     out["seed"] = seed
     out["train_seeds"] = [int(s) for s in train_seeds]

@@ -2,7 +2,8 @@
 
 Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.executors`):
 
-1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc.train_bc_models`);
+1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc.train_bc_models`),
+   then (protocol train) the held-out population (:func:`mesh.learn.population.train_population`);
 2. ``irl``: θ_k of every strategy k (:func:`mesh.learn.irl.fit_strategy_rewards`);
 3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
    ``bc_<k>``, reward θ_kᵀφ), each evaluated with ``h_proxy`` in both positions.
@@ -220,6 +221,17 @@ def bc_job(cfg: PipelineConfig, layout: str) -> Job:
     return Job("bc", layout, cfg.protocol, "bc", conf, cfg.command, _env())
 
 
+def population_job(cfg: PipelineConfig, layout: str) -> Job | None:
+    """The held-out population of a layout (protocol train only; planned once ``bc_all`` exists):
+    keyed by the BC config, ``bc_all``'s fingerprint and the test-split trial ids."""
+    if cfg.protocol != "train":
+        return None
+    from mesh.learn.population import population_config
+
+    conf = {"population": population_config(layout, bc_config(cfg))}
+    return Job("population", layout, cfg.protocol, "population", conf, cfg.command, _env())
+
+
 def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
     assign = assignments(layout, cfg.protocol)
     if not assign:
@@ -327,7 +339,7 @@ def run_job(job: Job) -> dict[str, Any]:
         metrics = json.loads(stamp.read_text()).get("metrics", {}) if stamp.is_file() else {}
         return {"job": job.label, "skipped": True, "metrics": metrics, "seconds": 0.0}
     t0 = time.perf_counter()
-    runner = {"bc": _run_bc, "irl": _run_irl, "ppo": _run_ppo}[job.kind]
+    runner = {"bc": _run_bc, "irl": _run_irl, "ppo": _run_ppo, "population": _run_population}[job.kind]
     outputs, metrics = runner(job)
     _mark_done(job, outputs, metrics)
     return {"job": job.label, "skipped": False, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 1)}
@@ -343,6 +355,20 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
                           command=job.command, names=missing, log=lambda *a: None)
     outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in _expected_names(job)]
     return outs, {n: {"bc_bc_soups": m.get("bc_bc_soups", {}).get("soups_mean")} for n, m in res.items()}
+
+
+def _run_population(job: Job) -> tuple[list[Path], dict]:
+    from mesh.learn.bc import BCConfig
+    from mesh.learn.population import NAME, population_config, train_population
+
+    conf = dict(job.config["population"]["bc"])
+    conf["hidden"] = tuple(conf["hidden"])
+    cfg = BCConfig(**conf)
+    if population_config(job.layout, cfg) != job.config["population"]:
+        raise ArtifactError(f"{job.label}: bc_all or the test split changed after planning; rerun `mesh train`.")
+    metrics = train_population(job.layout, cfg, command=job.command, log=lambda *a: None)
+    return ([artifacts.artifact_path(job.protocol, job.layout, NAME, s) for s in (".pt", ".json")],
+            metrics["summary"])
 
 
 def _run_irl(job: Job) -> tuple[list[Path], dict]:
@@ -459,6 +485,8 @@ def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport
 
     if "bc" in cfg.stages:
         wave([bc_job(cfg, lay) for lay in cfg.layouts])
+        # the held-out population fine-tunes bc_all, so it is planned after bc_all is final
+        wave([j for j in (population_job(cfg, lay) for lay in cfg.layouts) if j is not None])
     if "irl" in cfg.stages and cfg.strategies:
         jobs = []
         for lay in cfg.layouts:
@@ -525,4 +553,4 @@ def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
 
 __all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
            "DEFAULT_STEPS", "DEFAULT_PPO", "validate", "run_pipeline", "run_job", "is_done", "evaluate_policy", "bc_job",
-           "irl_job", "ppo_jobs", "learning_curve_figure", "time_to_target"]
+           "population_job", "irl_job", "ppo_jobs", "learning_curve_figure", "time_to_target"]
