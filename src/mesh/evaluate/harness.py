@@ -124,23 +124,20 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
     (:func:`mesh.evaluate.population.per_partner`).
     """
     from mesh.agents.library import load
+    from mesh.evaluate.population import games_for, holdout_strategies, per_partner
 
     rolls, game_members, population = [], [], None
     for train_seed in train_seeds:
         agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
         partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed)
-        n = games
-        if hasattr(partner, "games_per_member"):  # h_population: `games` games with every member
-            partner.games_per_member, population = games, partner.population
-            n = games * len(population)
+        n = games_for(partner, games)  # h_population: `games` games with every member
+        population = partner.population if hasattr(partner, "games_per_member") else None
         rolls.append(play(agent, partner, layout, n, seed=seed + 7919 * agent_index, agent_index=agent_index,
                           horizon=horizon))
         game_members.append(getattr(partner, "game_members", None))
     roll = rolls[0] if len(rolls) == 1 else concat_rollouts(rolls)
     out = summarise(roll, agent_name, partner_name, fluency)
     if population is not None:
-        from mesh.evaluate.population import holdout_strategies, per_partner
-
         out["games_per_partner"] = games * len(rolls)
         out["per_partner"] = per_partner(roll.soups, np.concatenate(game_members), population.members,
                                          holdout_strategies(layout))

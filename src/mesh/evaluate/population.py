@@ -4,6 +4,7 @@
 :class:`mesh.agents.population_agent.PopulationAgent`'s ``game_members``) and gives one row per
 member: its games, its mean soups and the held-out strategy label of its team (the train-protocol
 strategy result's ``holdout_assignments``; None where the team was not placed).
+:func:`games_for` says how many games a batch needs so that every member plays the same number.
 """
 
 from __future__ import annotations
@@ -22,6 +23,15 @@ def holdout_strategies(layout: str) -> dict[str, int]:
     except (ImportError, MeshError, OSError, ValueError):
         return {}
     return {str(t): int(s) for t, s in (result.get("holdout_assignments") or {}).items()}
+
+
+def games_for(partner, games: int) -> int:
+    """How many games to play with ``partner`` for ``games`` per partner: with the population partner
+    (it has ``games_per_member``) ``games`` with every member, set on the agent; else ``games``."""
+    if not hasattr(partner, "games_per_member"):
+        return games
+    partner.games_per_member = games
+    return games * len(partner.population)
 
 
 def per_partner(soups: np.ndarray, game_members: np.ndarray, members: list[tuple[str, int]],
