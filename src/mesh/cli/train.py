@@ -114,8 +114,8 @@ def command(
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
     from mesh.learn.executors import make_executor
-    from mesh.paths import check_writable_dir
     from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
+    from mesh.paths import check_writable_dir
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-from pathlib import Path
 
 from mesh.learn import artifacts
 from mesh.learn.pipeline import Job, PipelineConfig, _keyed, ppo_jobs
