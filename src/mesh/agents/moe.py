@@ -3,7 +3,9 @@
 With a library of K strategy policies {π_k}, the agent keeps belief weights w (uniform at the
 start) and, for every game of a batch, at each step:
 
-1. plays a_R = argmax_a Σ_k w_k π^R_k(a | s_t) (or samples from the mixture, ``action_rule="sample"``);
+1. plays a_R = argmax_a Σ_k w_k π^R_k(a | s_t) (``action_rule="argmax"``, as the paper writes it) or
+   samples from that mixture (``"sample"``, the library default, the same rule as the baseline's:
+   comparisons use one rule for every learned agent, docs/results.md);
 2. after the partner's action a_H, updates the discounted mismatch of each expert's human model
    d_k ← γ d_k + [max_a π^H_k(a | s_t) − π^H_k(a_H | s_t)]
    (so d_k = Σ_j γ^(t−j) [max_a π^H_k(a|s_j) − π^H_k(a_H_j|s_j)]), where π^H_k is policy k
@@ -192,10 +194,11 @@ HUMAN_MODELS = ("policy", "bc")
 def _mesh_factory(name: str, complement: bool = False, default_human_model: str = "policy",
                   default_belief: str = "mismatch", default_gamma: float = 0.9):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float | None = None,
-                action_rule: str = "argmax", train_seed: int = 0, human_model: str | None = None,
+                action_rule: str | None = None, train_seed: int = 0, human_model: str | None = None,
                 belief: str | None = None, **kw) -> MoEAgent:
-        from mesh.agents.registry import make_agent
+        from mesh.agents.registry import DEFAULT_ACTION_RULE, make_agent
 
+        action_rule = action_rule or DEFAULT_ACTION_RULE
         gamma = default_gamma if gamma is None else gamma
         human = human_model or default_human_model
         if human not in HUMAN_MODELS:

@@ -45,9 +45,32 @@ def agent_names() -> list[str]:
     return sorted(_FACTORIES)
 
 
-def make_agent(name: str, layout: Layout, seed: int | None = None, **kwargs) -> Agent:
-    """An agent by name, e.g. ``random``, ``stay``, ``greedy``, ``bc_all``, ``strategy:1``."""
+ACTION_RULES = ("sample", "argmax")
+# One action rule for every learned agent unless a caller asks otherwise: sampling from the policy,
+# as the PPO policies were trained and as Carroll et al. evaluate them (argmax can lock two
+# deterministic chefs into a loop); `mesh evaluate --action-rule argmax` gives the other.
+DEFAULT_ACTION_RULE = "sample"
+
+
+def check_action_rule(rule: str) -> str:
+    """``rule`` if it is ``sample`` or ``argmax``, else a one-sentence :class:`MeshError`."""
+    if rule not in ACTION_RULES:
+        raise MeshError(f"unknown action rule '{rule}'; use sample or argmax.")
+    return rule
+
+
+def make_agent(name: str, layout: Layout, seed: int | None = None, action_rule: str | None = None,
+               **kwargs) -> Agent:
+    """An agent by name, e.g. ``random``, ``stay``, ``greedy``, ``bc_all``, ``strategy:1``.
+
+    ``action_rule`` (``sample`` or ``argmax``) sets how a learned agent turns its action
+    distribution into actions: PPO and BC agents get ``greedy``, the MoE agents their mixture rule.
+    """
     _load_plugins()
+    if action_rule is not None:
+        check_action_rule(action_rule)
+        kwargs["action_rule"] = action_rule
+        kwargs.setdefault("greedy", action_rule == "argmax")
     base, _, arg = name.partition(":")
     factory = _FACTORIES.get(base)
     if factory is None:

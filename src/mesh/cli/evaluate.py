@@ -23,6 +23,8 @@ def command(
     horizon: int = typer.Option(400, "--horizon", min=1),
     train_seed: list[int] | None = typer.Option(None, "--train-seed", help="PPO training seed of the library "
                                                 "(repeatable: games of every seed pooled; default 0)."),
+    action_rule: str = typer.Option("sample", "--action-rule", help="How the agent acts on its policy: sample "
+                                    "(default, every learned agent) or argmax; partners always sample."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
@@ -36,12 +38,15 @@ def command(
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")
+    from mesh.agents.registry import check_action_rule
+
+    check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
     train_seeds = tuple(train_seed or [0])
     if any(s < 0 for s in train_seeds):
         raise MeshError("--train-seed must be at least 0.")
     rows = [evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon, protocol=protocol,
-                     train_seeds=train_seeds) for lay in layouts for i in indices]
+                     train_seeds=train_seeds, action_rule=action_rule) for lay in layouts for i in indices]
     if as_json:
         typer.echo(json.dumps(rows))
         return

@@ -18,22 +18,28 @@ from mesh.evaluate.harness import FLUENCY_KEYS, play
 STEP_S = 0.15  # seconds per step (the recorded 150 ms)
 
 
-def _load(name: str, layout: str, protocol: str, seed: int | None, train_seed: int = 0):
+def _load(name: str, layout: str, protocol: str, seed: int | None, train_seed: int = 0,
+          action_rule: str | None = None):
     from mesh.agents.library import load
 
-    return load(name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
+    return load(name, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
 
 
 def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent_index: int,
              protocol: str = "train", horizon: int = 400, partner_protocol: str | None = None,
-             train_seed: int = 0) -> pd.DataFrame:
+             train_seed: int = 0, action_rule: str | None = None) -> pd.DataFrame:
     """One row per game: soups, reward and fluency of ``agent`` with ``partner`` at ``agent_index``;
-    PPO agents (and MESH's experts) are those of PPO training seed ``train_seed``."""
+    PPO agents (and MESH's experts) are those of PPO training seed ``train_seed``; ``action_rule`` is
+    the agent's (the partner keeps its own). With the partner ``h_population`` ``games`` is per
+    member (game i with member i // games) and each row names its ``member``."""
     from mesh.evaluate.fluency import fluency_metrics
+    from mesh.evaluate.population import games_for
 
-    a = _load(agent, layout, protocol, seed, train_seed)
+    a = _load(agent, layout, protocol, seed, train_seed, action_rule)
     p = _load(partner, layout, partner_protocol or protocol, seed + 1, train_seed)
+    games = games_for(p, games)
     roll = play(a, p, layout, games, seed=seed + 7919 * agent_index, agent_index=agent_index, horizon=horizon)
+    members = getattr(p, "game_member_names", None)
     human = 1 - agent_index
     rows = []
     soups = roll.soups
@@ -41,15 +47,16 @@ def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent
         flu = fluency_metrics(roll.actions[:, g], roll.codes[:, g], human, moved=roll.moved[:, g])
         rows.append({"layout": layout, "agent": agent, "partner": partner, "agent_index": agent_index, "game": g,
                      "seed": seed, "train_seed": train_seed, "soups": int(soups[g]), "reward": float(roll.total_reward[g]),
+                     "member": None if members is None else str(members[g]),
                      **{k: float(flu[k]) for k in FLUENCY_KEYS}})
     return pd.DataFrame(rows)
 
 
 def compare(agents: list[str], partner: str, layouts: list[str], games: int, seeds: list[int],
             protocol: str = "train", horizon: int = 400, progress: Callable[[], None] | None = None,
-            train_seeds: tuple[int, ...] = (0,)) -> pd.DataFrame:
+            train_seeds: tuple[int, ...] = (0,), action_rule: str | None = None) -> pd.DataFrame:
     """Every agent with ``partner`` in every layout, both positions, each evaluation seed and PPO
-    training seed: a per-game table."""
+    training seed, all under one ``action_rule``: a per-game table."""
     frames = []
     for layout in layouts:
         for agent in agents:
@@ -57,7 +64,7 @@ def compare(agents: list[str], partner: str, layouts: list[str], games: int, see
                 for train_seed in train_seeds:
                     for seed in seeds:
                         frames.append(per_game(agent, partner, layout, games, seed, idx, protocol, horizon,
-                                               train_seed=train_seed))
+                                               train_seed=train_seed, action_rule=action_rule))
                         if progress:
                             progress()
     return pd.concat(frames, ignore_index=True)
@@ -202,3 +209,106 @@ def save_crossplay(result: dict) -> None:
 
     path = artifacts.artifact_path(result["protocol"], result["layout"], "crossplay", suffix=".json")
     atomic_write_text(path, json.dumps(result, indent=1))
+
+
+def population_labels(layout: str, protocol: str = "train") -> tuple[dict[str, int], bool]:
+    """Strategy label of every held-out population member's team under the ``protocol`` library's
+    strategies, and whether those labels are in-sample.
+
+    Under ``train`` the test-split teams were never fitted on: their labels are the fitted
+    recogniser's predictions (``holdout_assignments``; ``mesh strategies assign``). Under ``all``
+    every team was fitted on, so the labels are the fit's own assignments (in-sample).
+    """
+    from mesh.strategy.artefacts import load_result
+
+    result = load_result(layout, protocol)
+    if protocol == "train":
+        return {str(t): int(s) for t, s in (result.get("holdout_assignments") or {}).items()}, False
+    return {str(t): int(s) for t, s in result["assignments"].items() if "-test-" in str(t)}, True
+
+
+def population_identification(layout: str, protocol: str = "train", games: int = 10, seed: int = 0,
+                              horizon: int = 400, checkpoints_s: tuple[float, ...] = (30.0, 60.0),
+                              train_seeds: tuple[int, ...] = (0,), agent: str = "mesh",
+                              action_rule: str | None = None) -> dict:
+    """Does a MoE ``agent`` recognise the strategy of people it has never seen?
+
+    It plays every member of the held-out population (``h_population``, ``games`` games per member,
+    both positions, every PPO training seed); at each checkpoint its argmax belief is compared with
+    the member's team label from :func:`population_labels` (members whose team has no label are left
+    out and counted in ``unlabelled_members``). Returns accuracy and confusion per checkpoint,
+    accuracy per member at the last checkpoint, and the share of games per label.
+    """
+    from mesh.agents.library import load
+    from mesh.agents.moe import strategy_count
+    from mesh.evaluate.population import games_for
+
+    k = strategy_count(layout, protocol)
+    labels, in_sample = population_labels(layout, protocol)
+    steps = [min(horizon, int(round(c / STEP_S))) for c in checkpoints_s]
+    confusion = {c: np.zeros((k, k), int) for c in checkpoints_s}
+    member_hits: dict[str, list[int]] = {}
+    unlabelled: set[str] = set()
+    for idx in (0, 1):
+        for train_seed in train_seeds:
+            moe = load(agent, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
+            partner = load("h_population", layout, protocol=protocol, seed=seed + 1)
+            n = games_for(partner, games)
+            play(moe, partner, layout, n, seed=seed + 7919 * idx, agent_index=idx, horizon=horizon)
+            guess = moe.belief_trace().argmax(axis=2)  # (T+1, n)
+            names = partner.game_member_names
+            for g in range(n):
+                trial = str(names[g]).rsplit(":", 1)[0]
+                true_k = labels.get(trial)
+                if true_k is None or true_k >= k:
+                    unlabelled.add(str(names[g]))
+                    continue
+                for c, s in zip(checkpoints_s, steps, strict=True):
+                    confusion[c][true_k, guess[s, g]] += 1
+                member_hits.setdefault(str(names[g]), []).append(int(guess[steps[-1], g] == true_k))
+    last = f"{checkpoints_s[-1]:g}s"
+    return {"layout": layout, "protocol": protocol, "agent": agent, "k": k, "labels_in_sample": in_sample,
+            "games_per_member_per_position": games * len(train_seeds), "train_seeds": [int(s) for s in train_seeds],
+            "gamma": moe.gamma, "action_rule": moe.action_rule,
+            "members": len(member_hits), "unlabelled_members": sorted(unlabelled),
+            "label_counts": np.bincount([labels[m.rsplit(":", 1)[0]] for m in member_hits], minlength=k).tolist(),
+            "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
+            "accuracy": {f"{c:g}s": float(np.trace(m) / max(1, m.sum())) for c, m in confusion.items()},
+            "member_accuracy": {last: {m: float(np.mean(h)) for m, h in member_hits.items()}}}
+
+
+def paired_population_table(df: pd.DataFrame, a: str, b: str, measure: str = "soups") -> pd.DataFrame:
+    """Per layout and position: agents ``a`` and ``b`` paired by population member.
+
+    Each member's mean ``measure`` with ``a`` minus its mean with ``b`` (same games and seeds); the
+    mean difference over members, its 95% t confidence interval, and the paired t-test (two-sided)
+    over members. Rows of ``df`` must name their ``member`` (:func:`per_game` with ``h_population``).
+    """
+    rows = []
+    for (layout, idx), g in df.groupby(["layout", "agent_index"], sort=False):
+        per = g.groupby(["member", "agent"])[measure].mean().unstack("agent")
+        if a not in per or b not in per:
+            continue
+        per = per[[a, b]].dropna()
+        d = (per[a] - per[b]).to_numpy(float)
+        n = len(d)
+        if n < 2:
+            continue
+        mean, se = float(d.mean()), float(d.std(ddof=1) / np.sqrt(n))
+        half = float(stats.t.ppf(0.975, n - 1) * se) if se > 0 else 0.0
+        p = float(stats.ttest_1samp(d, 0.0).pvalue) if se > 0 else (1.0 if mean == 0 else 0.0)
+        rows.append({"layout": layout, "agent_index": int(idx), "members": n,
+                     "games_per_member": int(len(g[g["agent"] == a]) // n),
+                     f"{a}_mean": float(per[a].mean()), f"{b}_mean": float(per[b].mean()), "diff": mean,
+                     "ci_low": mean - half, "ci_high": mean + half, "p": p,
+                     "members_better": int((d > 0).sum()), "members_worse": int((d < 0).sum())})
+    return pd.DataFrame(rows)
+
+
+def paired_verdict(row: dict | pd.Series, alpha: float = 0.05) -> str:
+    """``wins``, ``loses`` or ``ties`` for one paired row: the 95% CI above 0, below 0, or across 0."""
+    if row["ci_low"] > 0:
+        return "wins"
+    if row["ci_high"] < 0:
+        return "loses"
+    return "ties"

@@ -114,8 +114,11 @@ def summarise(roll: Rollout, agent_name: str, partner_name: str, fluency: bool =
 
 def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, seed: int = 0,
              agent_index: int = 0, horizon: int = 400, protocol: str = "train", fluency: bool = True,
-             train_seeds: tuple[int, ...] = (0,)) -> dict:
+             train_seeds: tuple[int, ...] = (0,), action_rule: str | None = None) -> dict:
     """Play library agents by name (:func:`mesh.agents.library.load`) and summarise the games.
+
+    ``action_rule`` (``sample``/``argmax``; default: the library's, ``sample``) is the agent's; the
+    partner stands for a person and keeps its own (BC partners sample).
 
     With several ``train_seeds`` the PPO agents (and MESH's experts) of each training seed play
     ``games`` games and the summary pools them; ``seed_soups_means`` gives each seed's mean. With the
@@ -128,7 +131,7 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
 
     rolls, game_members, population = [], [], None
     for train_seed in train_seeds:
-        agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed)
+        agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
         partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed)
         n = games_for(partner, games)  # h_population: `games` games with every member
         population = partner.population if hasattr(partner, "games_per_member") else None
@@ -142,6 +145,9 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
         out["per_partner"] = per_partner(roll.soups, np.concatenate(game_members), population.members,
                                          holdout_strategies(layout))
     out["protocol"] = protocol
+    from mesh.agents.registry import DEFAULT_ACTION_RULE
+
+    out["action_rule"] = action_rule or DEFAULT_ACTION_RULE
     out["seed"] = seed
     out["train_seeds"] = [int(s) for s in train_seeds]
     if len(rolls) > 1:
