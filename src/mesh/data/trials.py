@@ -124,6 +124,11 @@ def _store_path() -> Path:
     return cache_dir() / f"trials-v{STORE_VERSION}.npz"
 
 
+def store_path() -> Path:
+    """Where the imported trials are stored (``$MESH_CACHE/trials-v<version>.npz``)."""
+    return _store_path()
+
+
 def save_store(trials: list[Trial], path: Path | None = None) -> Path:
     """Write trials into one compressed npz, atomically."""
     path = path or _store_path()

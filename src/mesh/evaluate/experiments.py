@@ -203,11 +203,11 @@ def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int =
 
 
 def save_crossplay(result: dict) -> None:
-    """Commit-able cross-play result beside the layout's policies (read by ``mesh-complement``)."""
+    """The cross-play result beside the layout's policies in the output library (read by ``mesh-complement``)."""
     from mesh.learn import artifacts
     from mesh.paths import atomic_write_text
 
-    path = artifacts.artifact_path(result["protocol"], result["layout"], "crossplay", suffix=".json")
+    path = artifacts.artifact_dir(result["protocol"], result["layout"]) / "crossplay.json"
     atomic_write_text(path, json.dumps(result, indent=1))
 
 
