@@ -98,7 +98,7 @@ def _table(df: pd.DataFrame) -> str:
 def step_data() -> Section:
     """Replay every recorded transition of the 2019 trials."""
     v = json.loads(_mesh(["data", "verify", "--json"]))
-    return Section(["## 1. Data", "", "`mesh data verify --json`: "
+    return Section(["## 2. Data", "", "`mesh data verify --json`: "
                     f"{v['matched']}/{v['transitions']} transitions and {v['reward_matched']} rewards reproduced, "
                     f"{v['serve_count_matches_score']}/{v['trials']} serve counts match the score.", ""], v)
 
@@ -127,7 +127,7 @@ def step_strategies(plan: Plan) -> Section:
     if changed and plan.skip_train:
         raise MeshError(f"the refitted strategies of {', '.join(changed)} differ from the committed ones the "
                         "library was trained on; run `mesh reproduce` without --skip-train.")
-    lines = ["## 2. Strategies", "", ", ".join(commands), "",
+    lines = ["## 3. Strategies", "", ", ".join(commands), "",
              "| layout | hidden states N | strategies K | silhouette | teams per strategy | stability ARI |",
              "|---|---|---|---|---|---|"]
     for lay, r in fit.items():
@@ -231,7 +231,7 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
                 "the population is not held out." if in_sample else
                 "No model of the library was fitted on these people: the `train` library, its strategies and "
                 "its BC models come from the train split only.")
-    lines = ["## 3. MESH with people it has never seen: the held-out population, paired", "",
+    lines = ["## 1. MESH with people it has never seen: the held-out population, paired", "",
              f"Partner `h_population`: one BC model per test-split chef (trial, player), fine-tuned from the train "
              f"split's `bc_all` on that chef's own actions (docs/policies.md). {who_sees} Every member plays "
              f"{plan.population_games} games per position with each agent and each of the {len(plan.train_seeds)} "
@@ -249,7 +249,7 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
     lines += _paired_sentences(tables[(plan.action_rule, "mesh-bayes")], "MESH-Bayes", "the baseline",
                                plan.action_rule) + [""]
     lines += ["### Both action rules", "",
-              "| agent | rule | cells won | cells tied | cells lost | mean difference over the 10 cells |",
+              "| agent | rule | cells won | cells tied | cells lost | mean difference over the cells |",
               "|---|---|---|---|---|---|"]
     summary = []
     for rule in (plan.action_rule, plan.other_rule):
@@ -511,7 +511,7 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
     title = PROTOCOLS[plan.protocol][2]
     lines = [f"# MESH results — {title}", "", *prov_lines, "",
              f"_Every sentence below that states a finding is generated from the numbers by `mesh reproduce "
-             f"--protocol {plan.protocol}`; the library was checked to match the strategies of section 2 before "
+             f"--protocol {plan.protocol}`; the library was checked to match the strategies of section 3 before "
              "anything was evaluated._", ""]
     for sec in (population, data, strategies, proxy, experts, ident, cross):
         lines += sec.lines
