@@ -11,6 +11,7 @@ from PIL import Image
 from mesh.env import Engine, load_layout, state_from_dict
 from mesh.env.render import (
     PALETTE,
+    caption_layout,
     default_caption,
     render_ascii,
     render_gif,
@@ -197,3 +198,54 @@ def test_gif_failure_leaves_nothing(layout, tmp_path):
     with pytest.raises(ValueError):
         render_gif(layout, frames, path, stride=0)
     assert list(tmp_path.iterdir()) == []
+
+
+def _text_box(img: Image.Image, top: int) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) of the caption text's pixels (darker than the band) below row ``top``."""
+    band = np.asarray(img.convert("L"))[top + 2:]  # below the separating line
+    ys, xs = np.nonzero(band < 160)
+    return int(xs.min()), int(ys.min()) + top + 2, int(xs.max()), int(ys.max()) + top + 2
+
+
+@pytest.mark.parametrize("scale", [16, 40, 64, 128])
+def test_caption_fits_the_frame(layout, hand_state, scale):
+    caption = "cramped_room-train-3  step 1200  score 110"
+    img = render_png(layout, hand_state, scale=scale, caption=caption, supersample=1)
+    kitchen = layout.height * scale
+    x0, y0, x1, y1 = _text_box(img, kitchen)
+    # the text lies inside the band on every side: nothing is cut off at the right or bottom edge
+    assert 0 < x0 and x1 < img.width - 1 and kitchen < y0 and y1 < img.height - 1
+    fit = caption_layout([caption], img.width, scale)
+    lines = fit.lines[0]
+    assert "".join("".join(line.split()) for line in lines) == "".join(caption.split())  # no text dropped
+    if scale >= 40:  # room enough to break only between fields: trial, step and score each stay whole
+        assert all(part in lines or any(part in line for line in lines)
+                   for part in ("cramped_room-train-3", "step 1200", "score 110"))
+    assert img.height == kitchen + fit.band
+    # all of the caption's ink is in the band: as much as the caption drawn alone on a wide canvas
+    from PIL import ImageDraw
+
+    from mesh.env.render import _font
+
+    wide = Image.new("L", (4000, 200), 255)
+    ImageDraw.Draw(wide).text((10, 100), caption, fill=PALETTE["caption_text"][0], font=_font(fit.font_size), anchor="lm")
+    ink_alone = int((np.asarray(wide) < 160).sum())
+    ink_band = int((np.asarray(img.convert("L"))[kitchen + 2:] < 160).sum())
+    assert abs(ink_band - ink_alone) < 0.05 * ink_alone, (ink_band, ink_alone)
+
+
+def test_scale_sets_the_size_and_gif_frames_share_one_caption_band(layout, hand_state, tmp_path):
+    small = render_png(layout, hand_state, scale=16, caption="t = 1")
+    big = render_png(layout, hand_state, scale=48, caption="t = 1")
+    assert big.width == 3 * small.width == layout.width * 48 and big.height > 2 * small.height
+    frames, _ = rollout(layout, Engine(layout).reset(), np.zeros((3, 2), int))
+    caps = ["short", "a much longer caption  step 1000  score 12345", "mid  step 2"]
+    for scale in (16, 40):
+        path = render_gif(layout, frames.select(np.arange(3)), tmp_path / f"s{scale}.gif", scale=scale,
+                          captions=caps)
+        fit = caption_layout(caps, layout.width * scale, scale)
+        with Image.open(path) as gif:
+            assert gif.size == (layout.width * scale, layout.height * scale + fit.band) and gif.n_frames == 3
+            gif.seek(1)  # the longest caption: all of it inside the frame
+            x0, _, x1, y1 = _text_box(gif.convert("RGB"), layout.height * scale)
+            assert 0 < x0 and x1 < gif.width - 1 and y1 < gif.height - 1

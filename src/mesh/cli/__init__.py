@@ -47,23 +47,73 @@ for _module, _name, _help in _SUBAPPS:
         app.command(name=_name, help=_help)(_mod.command)
 
 
-def main() -> None:
-    """Entry point of the ``mesh`` console script."""
+def _print_version(value: bool) -> None:
+    if value:
+        from mesh import __version__
+
+        typer.echo(f"mesh {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                 help="Print the version and exit."),
+) -> None:
+    """MESH: human-AI coordination by strategy matching."""
+
+
+def _command_path(argv: list[str]) -> str:
+    """``mesh data show`` for argv ``data show x --step 3``: the (sub-)command that the words name."""
+    command = typer.main.get_command(app)
+    path = ["mesh"]
+    for word in argv:
+        sub = getattr(command, "commands", {}).get(word)
+        if word.startswith("-") or sub is None:
+            break
+        command, path = sub, [*path, word]
+    return " ".join(path)
+
+
+def _usage_line(exc: typer.TyperException, argv: list[str]) -> str:
+    """click's message of a usage error on one line, with the help command of the sub-command."""
+    message = " ".join(exc.format_message().split())
+    if message and message[-1] not in ".?!":
+        message += "."
+    ctx = getattr(exc, "ctx", None)
+    path = ctx.command_path if ctx is not None else _command_path(argv)
+    return f"error: {message} Try '{path} --help' for help."
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``mesh`` console script: every error a user can cause ends in one line.
+
+    Usage errors (unknown command or option, bad or missing value) exit with status 2, other errors
+    with status 1. typer >= 0.29 ships its own click (``typer._click``), whose exceptions all derive
+    from :class:`typer.TyperException`; the commands run in click's non-standalone mode so that
+    they reach this function instead of click's multi-line report.
+    """
     try:
-        app(standalone_mode=False)
+        code = app(args=argv, prog_name="mesh", standalone_mode=False)
     except MeshError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(1)
-    except (typer.Exit, SystemExit) as exc:
-        code = getattr(exc, "exit_code", getattr(exc, "code", 0))
-        sys.exit(code if isinstance(code, int) else 1)
+    except typer.TyperException as exc:
+        if type(exc).__name__ == "NoArgsIsHelpError":  # `mesh` or `mesh data` alone: typer printed the help
+            if exc.format_message().strip():
+                exc.show()
+        elif getattr(exc, "exit_code", 1) == 2:  # click's UsageError and its subclasses
+            typer.echo(_usage_line(exc, sys.argv[1:] if argv is None else argv), err=True)
+        else:
+            typer.echo(f"error: {' '.join(exc.format_message().split())}", err=True)
+        sys.exit(getattr(exc, "exit_code", 1))
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(1)
-    except Exception as exc:  # click usage errors
-        import click
-
-        if isinstance(exc, click.exceptions.ClickException):
-            exc.show()
-            sys.exit(exc.exit_code)
-        raise
+    except OSError as exc:
+        if exc.filename is None:  # not about a file the user named: a bug, keep the traceback
+            raise
+        typer.echo(f"error: cannot use {exc.filename}: {exc.strerror or exc}.", err=True)
+        sys.exit(1)
+    # In non-standalone mode click returns the code of a typer.Exit (e.g. 0 after --help).
+    sys.exit(code if isinstance(code, int) and not isinstance(code, bool) else 0)

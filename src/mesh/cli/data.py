@@ -68,9 +68,11 @@ def subtasks(
     out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
+    from mesh.cli.outputs import check_output
     from mesh.data.subtasks import subtask_counts, subtask_table
     from mesh.errors import MeshError
 
+    check_output(out, "--out")
     if protocol not in ("all", "train", "test"):
         raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
     trials = _load(split=None if protocol == "all" else protocol)
@@ -116,28 +118,38 @@ def show(
     stop: int | None = typer.Option(None, help="Last step of the GIF (exclusive)."),
     stride: int = typer.Option(1, help="Keep every n-th step in the GIF."),
     fps: float = typer.Option(6.67, help="GIF frames per second (6.67 = the recorded 150 ms steps)."),
+    scale: int | None = typer.Option(None, min=8, max=512,
+                                     help="Pixels per kitchen cell (default 64 for the PNG, 40 for the GIF)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
     import numpy as np
 
+    from mesh.cli.outputs import check_output
     from mesh.data.trials import find_trial
     from mesh.env import render
     from mesh.errors import MeshError
 
+    check_output(png, "--png")
+    check_output(gif, "--gif")
     tr = find_trial(trial_id)
     lay = tr.layout_obj
     if not 0 <= step <= tr.n_steps:
         raise MeshError(f"step {step} is outside trial '{trial_id}' (0..{tr.n_steps}).")
+    # the recorded score (5 per soup), as `mesh data list` prints it
+    score = np.concatenate([[0], np.cumsum(tr.recorded_reward)])
+
+    def caption(i: int) -> str:
+        return f"{tr.trial_id}  step {i}  score {int(score[i])}"
+
     typer.echo(render.render_ascii(lay, tr.states, game=step))
     if png is not None:
-        render.render_png(lay, tr.states, game=step, path=png)
+        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 64, caption=caption(step))
         typer.echo(f"wrote {png}")
     if gif is not None:
         stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
         if not 0 <= start < stop_ or stride < 1:
             raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
         idx = np.arange(start, stop_, stride)
-        score = np.concatenate([[0], np.cumsum(tr.recorded_reward) * 4])
-        captions = [f"{tr.trial_id}  step {i}  score {int(score[i])}" for i in idx]
-        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, captions=captions)
+        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 40,
+                          captions=[caption(int(i)) for i in idx])
         typer.echo(f"wrote {gif} ({len(idx)} frames)")

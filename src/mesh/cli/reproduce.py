@@ -52,6 +52,7 @@ def command(
     from rich.console import Console
     from rich.progress import Progress
 
+    from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.evaluate import experiments, results
     from mesh.paths import atomic_write_text, cache_dir
@@ -65,6 +66,8 @@ def command(
     unknown = [x for x in layouts if x not in STUDY_LAYOUTS]
     if unknown:
         raise MeshError(f"unknown layout(s) {unknown}; the study layouts are {', '.join(STUDY_LAYOUTS)}.")
+    check_output(out, "--out")
+    check_output(figures, "--figures", kind="dir")
     partner, default_games, title = PROTOCOLS[protocol]
     games = games or default_games
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits

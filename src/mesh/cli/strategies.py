@@ -46,6 +46,7 @@ def fit(
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from mesh.cli.outputs import check_output
     from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
     from mesh.strategy.describe import format_descriptions
     from mesh.strategy.errors import StrategyError
@@ -54,6 +55,7 @@ def fit(
 
     if bool(layout) == all_layouts:
         raise StrategyError("Give either --layout NAME or --all (not both, not neither).")
+    check_output(out, "--out", kind="dir")
     wanted = None if all_layouts else list(layout)
     started = time.perf_counter()
     if input_file is not None:

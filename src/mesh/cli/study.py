@@ -38,8 +38,10 @@ def export(
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
+    from mesh.cli.outputs import check_output
     from mesh.study.export import export as run
 
+    check_output(out, "--out", kind="dir")
     counts = run(db, out)
     typer.echo(json.dumps(counts))
 
@@ -51,6 +53,9 @@ def analyze(
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
+    from mesh.cli.outputs import check_output
+
+    check_output(out, "--out", kind="dir")
     try:
         from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:

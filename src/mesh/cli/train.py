@@ -86,6 +86,7 @@ def command(
     figure: Path | None = typer.Option(None, help="Also draw the learning curves (soups vs env steps) here."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
+    from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.learn.artifacts import pretrained_root
     from mesh.learn.executors import make_executor
@@ -93,6 +94,7 @@ def command(
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")
+    check_output(figure, "--figure")
     ppo: dict = {}
     if n_envs is not None:
         ppo["n_envs"] = n_envs

@@ -19,7 +19,9 @@ from __future__ import annotations
 import importlib.util
 import math
 import os
+import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -41,7 +43,7 @@ from mesh.env.layout import (
 from mesh.env.state import DISH, NOTHING, ONION, SOUP, TOMATO, GameState
 from mesh.paths import atomic_write
 
-__all__ = ["render_ascii", "render_png", "render_gif", "rollout", "default_caption", "soup_status"]
+__all__ = ["render_ascii", "render_png", "render_gif", "rollout", "default_caption", "caption_layout", "soup_status"]
 
 # --------------------------------------------------------------------------------------------------
 # Shared helpers
@@ -442,8 +444,9 @@ def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path
                caption: str | None = None, supersample: int = SUPERSAMPLE) -> Image.Image:
     """Draw one game as an RGB image of ``scale`` pixels per cell, with an optional caption band below.
 
-    The image is (width * scale, height * scale) pixels, plus ``round(0.45 * scale)`` rows when a
-    caption is given (see :func:`default_caption`). Shapes are drawn ``supersample`` times larger and
+    The image is (width * scale, height * scale) pixels, plus a caption band when a caption is
+    given (see :func:`default_caption`); the caption is wrapped to fit the width
+    (:func:`caption_layout`). Shapes are drawn ``supersample`` times larger and
     downsampled for antialiasing. Written atomically to ``path`` (PNG) if given.
     """
     _check_game(state, game)
@@ -455,20 +458,90 @@ def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path
     big = _draw_state(layout, state, game, s)
     img = big.resize((layout.width * scale, layout.height * scale), Image.Resampling.LANCZOS)
     if caption is not None:
-        img = _add_caption(img, caption, scale)
+        layout_ = caption_layout([caption], img.width, scale)
+        img = _add_caption(img, layout_.lines[0], layout_)
     if path is not None:
         _save(path, lambda p: img.save(p, format="PNG", optimize=True))
     return img
 
 
-def _add_caption(img: Image.Image, caption: str, scale: int) -> Image.Image:
-    band = max(14, round(scale * 0.45))
-    out = Image.new("RGB", (img.width, img.height + band), PALETTE["caption_bg"])
+@dataclass(frozen=True)
+class CaptionLayout:
+    """How captions fit under a ``width``-pixel frame: font size, margins and the wrapped lines."""
+
+    font_size: int
+    margin: int
+    line_height: int
+    band: int  # rows added below the kitchen
+    lines: tuple[tuple[str, ...], ...]  # per caption, its lines
+
+
+def _wrap(text: str, font, room: int, break_words: bool = False) -> list[str] | None:
+    """Greedy lines of ``text`` no wider than ``room`` pixels, breaking between fields (runs of 2+
+    spaces, e.g. ``'trial  step 3  score 20'``), then between words; a word wider than ``room``
+    gives None, or with ``break_words`` is broken between characters."""
+    def fits(t: str) -> bool:
+        return font.getlength(t) <= room
+
+    pieces: list[str] = []
+    for field_ in (f for f in re.split(r" {2,}", text.strip()) if f):
+        pieces.extend([field_] if fits(field_) else field_.split(" "))
+    if not all(fits(p) for p in pieces):
+        if not break_words:
+            return None
+        chunks: list[str] = []
+        for piece in pieces:
+            if fits(piece):
+                chunks.append(piece)
+                continue
+            chunks.append("")
+            for ch in piece:
+                if chunks[-1] and not fits(chunks[-1] + ch):
+                    chunks.append("")
+                chunks[-1] += ch
+        pieces = chunks
+    lines: list[str] = []
+    for piece in pieces:
+        if lines and fits(f"{lines[-1]}  {piece}"):
+            lines[-1] = f"{lines[-1]}  {piece}"
+        else:
+            lines.append(piece)
+    return lines or [""]
+
+
+def caption_layout(captions: Sequence[str], width: int, scale: int) -> CaptionLayout:
+    """Fit every caption into ``width`` pixels: wrap at field and word breaks and, only when one word
+    is wider than the frame, shrink the font (to 7 px, then break inside words). All captions share
+    one layout, so that the frames of a GIF keep one size."""
+    margin = max(3, round(scale * 0.12))
+    room = max(1, width - 2 * margin)
+    size = max(10, round(scale * 0.26))
+    while True:
+        font = _font(size)
+        wrapped = [_wrap(c, font, room) for c in captions]
+        if all(w is not None for w in wrapped) or size <= 7:
+            break
+        size -= 1
+    # a word wider than the frame even at 7 px is broken between characters
+    lines = [tuple(w if w is not None else _wrap(c, font, room, break_words=True))
+             for c, w in zip(captions, wrapped, strict=True)]
+    ascent, descent = font.getmetrics()
+    line_height = ascent + descent + max(1, size // 5)
+    n = max(len(w) for w in lines)
+    band = max(14, n * line_height + 2 * max(2, margin // 2))
+    return CaptionLayout(size, margin, line_height, band, tuple(lines))
+
+
+def _add_caption(img: Image.Image, lines: Sequence[str], layout: CaptionLayout) -> Image.Image:
+    out = Image.new("RGB", (img.width, img.height + layout.band), PALETTE["caption_bg"])
     out.paste(img, (0, 0))
     d = ImageDraw.Draw(out)
     d.line((0, img.height, img.width, img.height), fill=PALETTE["caption_line"], width=1)
-    d.text((max(4, scale * 0.12), img.height + band / 2), caption, fill=PALETTE["caption_text"],
-           font=_font(max(8, round(band * 0.55))), anchor="lm")
+    font = _font(layout.font_size)
+    top = img.height + (layout.band - len(lines) * layout.line_height) / 2
+    for i, line in enumerate(lines):
+        d.text((layout.margin, top + (i + 0.5) * layout.line_height), line, fill=PALETTE["caption_text"],
+               font=font, anchor="lm")
     return out
 
 
@@ -531,18 +604,19 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
     keep = list(range(0, n, stride))
     if keep[-1] != n - 1:
         keep.append(n - 1)
-    images = []
+    images, caps = [], []
     for k in keep:
         st, g = frames[k]
         if captions is True:
-            cap = default_caption(st, g, None if scores is None else float(scores[k]))
+            caps.append(default_caption(st, g, None if scores is None else float(scores[k])))
         elif isinstance(captions, str):
-            cap = captions
+            caps.append(captions)
         elif captions:
-            cap = str(captions[k])
-        else:
-            cap = None
-        images.append(render_png(layout, st, g, scale=scale, caption=cap, supersample=2))
+            caps.append(str(captions[k]))
+        images.append(render_png(layout, st, g, scale=scale, supersample=2))
+    if caps:  # one caption layout for every frame: the frames keep one size
+        fit = caption_layout(caps, images[0].width, scale)
+        images = [_add_caption(im, lines, fit) for im, lines in zip(images, fit.lines, strict=True)]
     palette = _shared_palette(images, colours)
     quantised = [im.quantize(palette=palette, dither=Image.Dither.NONE) for im in images]
     frame_ms = max(20, round(1000.0 * stride / fps))

@@ -1,0 +1,48 @@
+"""Output paths of the commands, checked before any work starts.
+
+A command that writes a file or folder the user named calls :func:`check_output` first, so that
+``--out /proc/x`` fails at once, in one sentence, instead of after minutes of fitting.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+from mesh.errors import MeshError
+
+
+def _nearest_existing(path: Path) -> Path:
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return probe
+
+
+def check_output(path: Path | str | None, option: str, kind: str = "file") -> Path | None:
+    """Raise :class:`MeshError` now if the file (``kind="file"``) or folder (``"dir"``) ``path``,
+    given as ``option``, cannot be written; ``None`` passes. Creates nothing."""
+    if path is None:
+        return None
+    path = Path(path).expanduser()
+    if kind == "file" and path.is_dir():
+        raise MeshError(f"{option} {path} is a folder; give a file name.")
+    if kind == "dir" and path.exists() and not path.is_dir():
+        raise MeshError(f"{option} {path} is a file, not a folder.")
+    if kind == "file" and path.exists() and not os.access(path, os.W_OK):
+        raise MeshError(f"{option} {path} cannot be written (permission denied).")
+    # The folder that would receive the new entries: the path itself (an existing folder), else the
+    # nearest existing parent. Creating (and at once deleting) a temporary file there is the one test
+    # that also catches read-only mounts and pseudo file systems such as /proc.
+    start = path if kind == "dir" and path.is_dir() else path.parent
+    folder = _nearest_existing(start)
+    if not folder.is_dir():
+        raise MeshError(f"{option} {path} cannot be written: {folder} is a file, not a folder.")
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as exc:
+        reason = (exc.strerror or str(exc)).lower()
+        raise MeshError(f"{option} {path} cannot be written: {folder} does not accept new files ({reason}).") from None
+    return path
