@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,8 +18,8 @@ from mesh.learn.bc import (
     bc_dataset,
     fit_bc,
     majority_metrics,
-    train_bc_models,
 )
+from mesh.learn.bc_library import train_bc_models
 
 LAYOUT = "cramped_room"
 
@@ -91,3 +94,56 @@ def test_validation_mask_is_fixed_per_trial(splits):
     assert abs(m.mean() - 0.15) < 0.03
     X, y, v = bc_dataset([tr], "drop", 0.15, 0)
     assert v.shape == y.shape and v.dtype == bool
+
+
+def test_loading_an_agent_does_not_reach_the_harness():
+    # agents.library -> learn.bc must not lead to evaluate.harness, which imports agents.library back
+    code = ("import sys; import mesh.learn.bc; from mesh.agents.library import load; load('bc_all', 'cramped_room'); "
+            "print(sorted(m for m in sys.modules if m.startswith('mesh.evaluate')))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "[]"
+    r = subprocess.run([sys.executable, "-m", "mesh.learn.bc", "--help"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "--layout" in r.stdout  # the command the shipped manifests record still runs
+
+
+def _mesh_imports(module: str) -> set[str]:
+    """The mesh modules (and their packages) that ``module`` imports anywhere, functions included,
+    leaving out its ``if __name__ == "__main__":`` block."""
+    import ast
+    import importlib.util
+
+    def exists(name: str) -> bool:
+        try:
+            return importlib.util.find_spec(name) is not None
+        except ModuleNotFoundError:
+            return False
+
+    found: set[str] = set()
+
+    class Visitor(ast.NodeVisitor):
+        def visit_If(self, node):
+            test = node.test
+            if not (isinstance(test, ast.Compare) and getattr(test.left, "id", None) == "__name__"):
+                self.generic_visit(node)
+
+        def visit_Import(self, node):
+            found.update(a.name for a in node.names)
+
+        def visit_ImportFrom(self, node):
+            if node.module:
+                found.add(node.module)
+                found.update(f"{node.module}.{a.name}" for a in node.names)
+
+    Visitor().visit(ast.parse(Path(importlib.util.find_spec(module).origin).read_text()))
+    names = {n for n in found if n.startswith("mesh") and exists(n)}
+    return names | {".".join(n.split(".")[:i]) for n in names for i in range(1, n.count(".") + 1)}
+
+
+def test_bc_reaches_neither_the_harness_nor_the_agent_library():
+    seen, todo = set(), ["mesh.learn.bc"]
+    while todo:
+        for name in _mesh_imports(todo.pop()) - seen:
+            seen.add(name)
+            todo.append(name)
+    assert not {m for m in seen if m.startswith(("mesh.evaluate", "mesh.agents"))}, sorted(seen)

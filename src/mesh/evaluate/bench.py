@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from mesh.env import Engine, featurize
+from mesh.errors import MeshError
 from mesh.threads import single_blas_thread
 
 
@@ -103,6 +104,6 @@ def harness_time(agents: tuple[str, ...] = ("mesh", "baseline"), partner: str = 
                 for idx in (0, 1):
                     per_game(agent, partner, layout, games, 0, idx, protocol)
                 done.append(f"{agent}@{layout}")
-            except Exception as exc:  # noqa: BLE001 - a missing artefact is reported, not fatal
+            except MeshError as exc:  # a missing artefact (ArtifactError) is reported, not fatal
                 skipped.append(f"{agent}@{layout}: {exc}")
     return {"seconds": time.perf_counter() - t0, "games_per_position": games, "evaluated": done, "skipped": skipped}

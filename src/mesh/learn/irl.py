@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
+from mesh.errors import ArtifactError
 from mesh.learn import artifacts
 from mesh.learn.irl_features import (
     FEATURE_NAMES,
@@ -88,17 +89,6 @@ def source_log_weights(sources: list[np.ndarray]) -> np.ndarray:
     return np.concatenate([np.full(len(s), -np.log(max(len(s), 1))) for s in sources])
 
 
-def _assignments(layout: str, protocol: str) -> dict[str, int] | None:
-    try:
-        from mesh.strategy import load_assignments  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    try:
-        return load_assignments(layout, protocol)
-    except Exception:  # noqa: BLE001 - no assignment file yet
-        return None
-
-
 def bc_rollout_segments(layout: str, protocol: str, cfg: IRLConfig) -> np.ndarray:
     """Segments of bc_all+bc_all games from the library (both player orders)."""
     from mesh.agents.library import load
@@ -127,14 +117,17 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
 
     cfg = config or IRLConfig()
     artifacts.check_protocol(protocol)
-    assign = assignments if assignments is not None else _assignments(layout, protocol)
-    source = "given" if assignments is not None else "mesh.strategy"
+    assign, source = assignments, "given"
     if assign is None:
-        if not use_standin:
-            from mesh.strategy import load_assignments  # type: ignore[attr-defined]
+        from mesh.strategy import load_assignments
 
-            assign = load_assignments(layout, protocol)  # raises the one-sentence ArtifactError
-        else:
+        source = "mesh.strategy"
+        try:
+            assign = load_assignments(layout, protocol)  # a missing result: the one-sentence ArtifactError
+        except ArtifactError as exc:
+            if not use_standin:
+                raise
+            log(f"{layout}/{protocol}: {exc} Using the onion-role stand-in assignment instead.")
             assign, source = onion_role_assignments(layout, protocol), "standin:onion_role"
     trials = load_trials(split=None if protocol == "all" else "train", layouts=[layout])
     team_segs = {t.trial_id: segment_features(trial_team_features(t), cfg.segment_len) for t in trials}
@@ -169,14 +162,6 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
     artifacts.write_manifest(folder / "irl_theta.json", cmd, cfg.seed, metrics, asdict(cfg), kind="irl",
                              layout=layout, protocol=protocol, name="irl_theta", **doc)
     return {**doc, "metrics": metrics}
-
-
-def load_theta(layout: str, protocol: str = "train") -> dict[int, np.ndarray]:
-    """{k: θ_k} (per-event units) from the library's ``irl_theta.json``."""
-    path = artifacts.require(artifacts.artifact_path(protocol, layout, "irl_theta", ".json"), "irl_theta", layout,
-                             protocol)
-    doc = artifacts.read_manifest(path)
-    return {int(k): np.asarray(v, np.float64) for k, v in doc["theta"].items()}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
 Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.executors`):
 
-1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc.train_bc_models`);
+1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc_library.train_bc_models`);
 2. ``irl``: θ_k of every strategy k (:func:`mesh.learn.irl.fit_strategy_rewards`);
 3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
    ``bc_<k>``, reward θ_kᵀφ), each evaluated with ``h_proxy`` in both positions.
@@ -18,7 +18,7 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -334,7 +334,8 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def _run_bc(job: Job) -> tuple[list[Path], dict]:
-    from mesh.learn.bc import BCConfig, train_bc_models
+    from mesh.learn.bc import BCConfig
+    from mesh.learn.bc_library import train_bc_models
 
     conf = dict(job.config["bc"])
     conf["hidden"] = tuple(conf["hidden"])
@@ -517,10 +518,6 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     fig.savefig(out, dpi=130)
     plt.close(fig)
     return out
-
-
-def with_stages(cfg: PipelineConfig, stages: tuple[str, ...]) -> PipelineConfig:
-    return replace(cfg, stages=stages)
 
 
 __all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",

@@ -40,7 +40,7 @@ def _overcooked():
                 mod.__path__ = [path]
                 sys.modules[name] = mod
         from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts
-    except Exception:  # noqa: BLE001 - any failure: the plain import path
+    except (AttributeError, IndexError, ImportError):  # no package folder to stub: the plain import path
         for name in ("jaxmarl", "jaxmarl.environments"):
             sys.modules.pop(name, None)
         from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts
