@@ -66,18 +66,63 @@ def test_discounting_lets_the_belief_shift_back():
     assert np.isclose(moe_long.beliefs()[0, 0], moe_long.beliefs()[0, 1])
 
 
-def test_mismatch_formula_matches_a_direct_sum():
+def test_observe_updates_mismatch_and_weights_as_worked_by_hand():
+    # Expert A predicts the partner plays 'up' (p 0.8, every other action 0.04); expert B predicts
+    # 'interact' (p 0.5, others 0.1). gamma 0.5; the partner plays interact, interact, up.
+    #   step 1: mismatch A = 0.8 - 0.04 = 0.76, B = 0.5 - 0.5 = 0   -> d = [0.76, 0]    -> w = [0, 1]
+    #   step 2: d = 0.5 * [0.76, 0] + [0.76, 0] = [1.14, 0]             -> w = [0, 1]
+    #   step 3: mismatch A = 0, B = 0.5 - 0.1 = 0.4; d = [0.57, 0.4]; d~ = d / 0.97, w = (1 - d~) / 1
+    #           = [0.4, 0.57] / 0.97 = [0.41237..., 0.58762...]
+    moe = MoEAgent([FixedPolicy(a_robot=1, a_human=0, p=0.8), FixedPolicy(a_robot=2, a_human=5, p=0.5)], gamma=0.5)
+    expected_d = [[0.76, 0.0], [1.14, 0.0], [0.57, 0.4]]
+    expected_w = [[0.0, 1.0], [0.0, 1.0], [0.4 / 0.97, 0.57 / 0.97]]
+    eng = Engine("cramped_room")
+    s = eng.reset(1)
+    moe.reset(eng.layout, 0, n=1)
+    for a_h, d, w in zip([5, 5, 0], expected_d, expected_w, strict=True):
+        a_r = moe.act(s, featurize(eng.layout, s))
+        joint = np.array([[a_r[0], a_h]])
+        moe.observe(joint, eng.step(s, joint))
+        np.testing.assert_allclose(moe.d[0], d, atol=1e-12)
+        np.testing.assert_allclose(moe.beliefs()[0], w, atol=1e-12)
+    np.testing.assert_allclose(moe.beliefs()[0], [0.41237113, 0.58762887], atol=1e-8)
+
+
+class Scripted(Agent):
+    """Action probabilities read from a table, one row per call, for every chef: a state-free expert."""
+
+    def __init__(self, table: np.ndarray):
+        super().__init__()
+        self.table = table
+        self.calls = 0
+
+    def action_probs(self, state, obs):
+        row = self.table[self.calls // 2]  # the MoE asks twice per step: robot seat, then partner seat
+        self.calls += 1
+        return np.repeat(row[None], state.n, axis=0)
+
+
+def test_observe_keeps_the_discounted_sum_over_many_steps():
+    # three experts with random predictions, a random partner: after T steps of the real agent,
+    # d_k = sum_j gamma^(T-1-j) [max_a pi_k(a|s_j) - pi_k(a_H_j|s_j)] and w follows Algorithm 2
     rng = np.random.default_rng(0)
-    gamma = 0.8
-    terms = rng.random((12, 4))  # per step, per expert
-    d = np.zeros((1, 4))
-    for t in range(12):
-        d = gamma * d + terms[t][None]
-    direct = sum(gamma ** (11 - j) * terms[j] for j in range(12))
-    assert np.allclose(d[0], direct)
-    w = weights_from_mismatch(d)
+    steps, gamma = 12, 0.8
+    tables = [rng.dirichlet(np.ones(6), size=steps) for _ in range(3)]
+    partner = rng.integers(0, 6, steps)
+    moe = MoEAgent([Scripted(t) for t in tables], gamma=gamma)
+    eng = Engine("cramped_room")
+    s = eng.reset(1)
+    moe.reset(eng.layout, 1, n=1)  # the robot is chef 2, the partner chef 1
+    for t in range(steps):
+        a_r = moe.act(s, featurize(eng.layout, s))
+        joint = np.array([[partner[t], a_r[0]]])
+        moe.observe(joint, eng.step(s, joint))
+    terms = np.array([[tab[j].max() - tab[j][partner[j]] for tab in tables] for j in range(steps)])
+    direct = sum(gamma ** (steps - 1 - j) * terms[j] for j in range(steps))
+    np.testing.assert_allclose(moe.d[0], direct, rtol=1e-12)
     dt = direct / direct.sum()
-    assert np.allclose(w[0], (1 - dt) / (1 - dt).sum())
+    np.testing.assert_allclose(moe.beliefs()[0], (1 - dt) / (1 - dt).sum(), rtol=1e-12)
+    assert moe.belief_trace().shape == (steps + 1, 1, 3)
 
 
 def test_ill_defined_cases_have_documented_rules():

@@ -89,14 +89,54 @@ def test_batched_and_single_game_agree_bit_for_bit(layout):
 
 
 @pytest.mark.parametrize("layout", STUDY_LAYOUTS)
-def test_random_play_serves_soups(layout):
-    # Sanity: random interact-heavy play on many games does complete some soups.
+def test_random_play_puts_onions_in_pots(layout):
+    # Sanity: random interact-heavy play on many games moves onions into pots on every layout.
     eng, hist, acts = random_rollout(layout, "2019", n=256, steps=400, seed=3, interact_bias=0.5)
     s = hist[0].copy()
     total = 0
     for a in acts:
-        total += eng.step(s, a).events.code.__eq__(ev.EV_POT_ONION).sum()
+        total += (eng.step(s, a).events.code == ev.EV_POT_ONION).sum()
     assert total > 0
+
+
+N, S, E, W, STAY, ACT = range(6)
+# cramped_room (XXPXX / O  2O / X1  X / XDXSX): chef 1 starts at (1, 2), chef 2 at (3, 1) and stays.
+ONION_TRIP = [W, ACT, E, N, ACT]  # from (2, 1) facing the pot: onion from (0, 1), back into the pot (2, 0)
+FIRST_ONION = [N, W, ACT, E, N, ACT]  # from the start: up to (1, 1), the dispenser, then the pot
+TO_DISH_AND_BACK = [W, S, S, ACT, N, E, N]  # dish from (1, 3), back to (2, 1) facing the pot
+SERVE = [ACT, S, E, S, ACT]  # soup from the pot, down to (3, 2), into the window at (3, 3)
+
+
+def _one_soup_plan(rules: str, waits: int = 12) -> list[int]:
+    """Three onions, a dish, ``waits`` steps of waiting, then soup out of the pot and served.
+
+    The soup is ready 20 ticks after cooking starts (the starting step is tick 1): the 7 steps of the
+    dish trip plus 12 waits are exactly enough.
+    """
+    plan = FIRST_ONION + ONION_TRIP * 2
+    if rules == "new":
+        plan += [ACT]  # a full pot needs an interact to start cooking
+    return plan + TO_DISH_AND_BACK + [STAY] * waits + SERVE
+
+
+@pytest.mark.parametrize("rules", RULES)
+def test_a_planned_game_serves_a_soup_through_the_engine(rules):
+    plan = _one_soup_plan(rules)
+    eng = Engine("cramped_room", rules=rules)
+    s = eng.reset(4)  # four identical games: the batch serves four soups
+    score = np.zeros(4)
+    served_at = []
+    for t, a in enumerate(plan):
+        res = eng.step(s, np.tile([a, STAY], (4, 1)))
+        score += res.reward
+        if (res.events.code[:, 0] == ev.EV_SERVE_SOUP).any():
+            served_at.append(t)
+    assert served_at == [len(plan) - 1]  # the last action serves, no earlier one
+    np.testing.assert_array_equal(score, 20.0)  # one onion soup, 20 points, in every game
+    assert (s.held == NOTHING).all() and (s.obj[:, eng.layout.pot_cells] == NOTHING).all()
+    # one wait fewer and the soup is not ready when the chef reaches for it: nothing is served
+    s = eng.reset(1)
+    assert sum(float(eng.step(s, np.array([[a, STAY]])).reward[0]) for a in _one_soup_plan(rules, 11)) == 0.0
 
 
 @pytest.mark.parametrize("layout", STUDY_LAYOUTS)

@@ -89,17 +89,27 @@ def test_reward_schedule_and_strategy_scaling():
         RewardConfig(kind="nope").validate()
 
 
-def test_strategy_reward_reads_event_features():
+def test_strategy_reward_pays_theta_for_the_learners_events():
+    # theta puts weight only on "onion into an empty pot": scaled, one such event pays one soup (20)
     env = _env(make_agent("stay", None), n=4, kind="strategy", theta=[1, 0, 0, 0, 0, 0], shaping_horizon=0)
     env.reset()
-    # walk the learner to an onion and into the pot by brute force: random actions until an onion lands
-    rng = np.random.default_rng(0)
-    got = []
-    for _ in range(2000):
-        obs, rew, done, _ = env.step(rng.integers(0, 6, 4))
-        got.append(rew)
-    got = np.concatenate(got)
-    assert set(np.unique(got)) <= {0.0, 20.0}  # only "onion into an empty pot" pays, scaled to one soup
+    # cramped_room: chef 1 at (1, 2) walks up, takes an onion at (0, 1) and puts it into the pot at
+    # (2, 0) on step 6; chef 2 at (3, 1) takes one from (4, 1) and reaches the pot on step 5. A second
+    # onion goes into the (now partly filled) pot, which theta does not pay for.
+    plans = {0: [0, 3, 5, 2, 0, 5, 3, 5, 2, 0, 5], 1: [2, 5, 3, 0, 5, 2, 5, 3, 0, 5, 4]}
+    empty_pot_step = {0: 5, 1: 4}
+    learner = env.learner.copy()
+    assert set(learner) == {0, 1}, learner  # seed 3 draws both seats among the 4 games
+    rewards = []
+    for t in range(11):
+        acts = np.array([plans[int(i)][t] for i in learner])
+        _, rew, _, _ = env.step(acts)
+        rewards.append(rew)
+    rewards = np.array(rewards)  # (steps, games)
+    for g, i in enumerate(learner):
+        expected = np.zeros(11)
+        expected[empty_pot_step[int(i)]] = 20.0
+        np.testing.assert_array_equal(rewards[:, g], expected)
 
 
 def test_event_features_shape():
@@ -171,7 +181,6 @@ def test_config_validation():
 def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
     import mesh.agents.ppo_agent  # noqa: F401  (registers the names)
     from mesh.learn import artifacts
-    from mesh.learn.ppo import export_policy
 
     monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path))
     res = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "w", tensorboard=False)
@@ -189,7 +198,32 @@ def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
     assert a.act(None, obs).shape == (5,)
     with pytest.raises(MeshError, match="mesh train"):
         make_agent("strategy:7", lay, protocol="train")
-    assert export_policy is not None
+
+
+@pytest.mark.parametrize("activation, arch", [("relu", (64, 64)), ("tanh", (32,))])
+def test_exported_policy_gives_the_trained_actors_probabilities(activation, arch):
+    import torch
+    from stable_baselines3 import PPO
+
+    from mesh.learn.ppo import export_policy
+    from mesh.learn.vecenv import observation_scale
+
+    cfg = _tiny_config(activation=activation, net_arch=arch)
+    venv = _env(make_agent("stay", None), n=16, horizon=100)
+    act = torch.nn.ReLU if activation == "relu" else torch.nn.Tanh
+    model = PPO("MlpPolicy", venv, n_steps=50, batch_size=400, n_epochs=2, seed=0, device="cpu", verbose=0,
+                policy_kwargs={"net_arch": {"pi": list(arch), "vf": list(arch)}, "activation_fn": act})
+    before = [p.detach().clone() for p in model.policy.action_net.parameters()]
+    model.learn(800)  # one update: the actor is no longer its initialisation
+    assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.action_net.parameters(), strict=True))
+    raw = _states_obs()  # featurize's own scale, as the library agents see it
+    exported = PPOPolicy.from_payload(export_policy(model, cfg, LAYOUT))
+    with torch.no_grad():
+        scaled = torch.as_tensor(raw * observation_scale(load_layout(LAYOUT)), dtype=torch.float32)
+        trained = model.policy.get_distribution(scaled).distribution.probs.numpy()
+    np.testing.assert_allclose(exported.probs(raw), trained, atol=1e-5)
+    assert exported.activation == activation and len(exported.weights) == len(arch) + 1
+    assert np.abs(trained - trained.mean(axis=0)).max() > 1e-4  # the probabilities depend on the state
 
 
 def _states_obs(n=64):
