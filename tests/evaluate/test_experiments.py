@@ -55,10 +55,46 @@ def test_identification_recognises_the_partners_strategy(fake_library):
     assert all(t is not None and t < 15 for t in out["time_to_identify_s"])
 
 
-def test_crossplay_matrix_and_complement_response(fake_library):
-    out = experiments.crossplay("cramped_room", games=2, horizon=50)
-    assert np.array(out["soups_mean"]).shape == (3, 3)
-    assert len(out["response"]) == 3 and all(0 <= r < 3 for r in out["response"])
+def test_identification_on_the_shipped_library_counts_every_game():
+    from mesh.agents.library import load
+    from mesh.agents.moe import strategy_count
+    from mesh.evaluate.harness import play
+
+    games, horizon = 3, 200
+    out = experiments.identification("cramped_room", games=games, horizon=horizon, checkpoints_s=(15.0, 30.0))
+    k = strategy_count("cramped_room")
+    assert out["k"] == k == 2 and out["games_per_position"] == games
+    for c in ("15s", "30s"):
+        m = np.array(out["confusion"][c])
+        assert (m.sum(axis=1) == 2 * games).all()  # every game of both positions, once per true strategy
+        assert out["accuracy"][c] == np.trace(m) / m.sum()
+    # the 30 s column of strategy 0's partner, played again by hand with the same seeds
+    guesses = []
+    for idx in (0, 1):
+        moe = load("mesh", "cramped_room", seed=0)
+        play(moe, load("bc:0", "cramped_room", seed=1), "cramped_room", games, seed=idx, agent_index=idx,
+             horizon=horizon)
+        guesses += list(moe.belief_trace()[200].argmax(axis=1))
+    assert out["confusion"]["30s"][0] == np.bincount(guesses, minlength=k).tolist()
+    for t, never in zip(out["time_to_identify_s"], out["never_identified"], strict=True):
+        assert (t is None) == (never == 2 * games)
+        assert t is None or 0 < t <= horizon * experiments.STEP_S
+
+
+def test_crossplay_on_the_shipped_library_matches_the_games():
+    games, horizon = 2, 200
+    out = experiments.crossplay("cramped_room", games=games, horizon=horizon)
+    k = out["k"]
+    mean = np.array(out["soups_mean"])
+    assert k == 2 and mean.shape == (k, k) and out["games_per_position"] == games
+    # each cell is the mean soups of the games strategy:i plays with bc:j, both positions
+    i, j = 1, 0
+    soups = np.concatenate([experiments.per_game(f"strategy:{i}", f"bc:{j}", "cramped_room", games, 0, idx,
+                                                 horizon=horizon)["soups"].to_numpy() for idx in (0, 1)])
+    assert mean[i, j] == round(float(soups.mean()), 4)
+    assert (mean >= 0).all() and mean.max() > 0  # trained policies serve soups with the human models
+    assert out["response"] == mean.argmax(axis=0).tolist()
+    assert out["matched_is_best"] == [out["response"][j] == j for j in range(k)]
 
 
 def test_whole_game_likelihood_tells_the_bc_partners_apart():

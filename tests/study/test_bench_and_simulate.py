@@ -6,8 +6,6 @@ import json
 import subprocess
 import sys
 
-import pytest
-
 from mesh.study.export import load_tidy
 
 
@@ -46,10 +44,6 @@ def test_simulate_then_analyze(tmp_path):
     # The favoured agent (greedy, which also cooks more) gets higher ratings on average.
     means = rounds.assign(s=rounds[["q1", "q2", "q3", "q4"]].sum(axis=1)).groupby("agent")["s"].mean()
     assert means["greedy"] > means["random"]
-    try:
-        import mesh.analysis.report  # noqa: F401
-    except ModuleNotFoundError:
-        pytest.skip("mesh.analysis.report is not available yet")
     a = _mesh("study", "analyze", "--db", db, "--out", str(tmp_path / "an"), "--json")
     assert a.returncode == 0, a.stderr[-2000:]
     assert json.loads(a.stdout)["n_participants"] == 6
