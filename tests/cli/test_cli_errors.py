@@ -125,6 +125,8 @@ def _forbid(monkeypatch, target: str) -> None:
     (["reproduce", "--layout", "cramped_room", "--figures", "{bad}/figs"], "mesh.cli.reproduce._run"),
     (["study", "export", "--out", "{bad}/export"], "mesh.study.export.export"),
     (["study", "analyze", "--out", "{bad}/analysis"], "mesh.analysis.report.analyze_db"),
+    (["study", "simulate", "--participants", "1", "--db", "sqlite:///{bad}/s.db"], "mesh.study.simulate.simulate"),
+    (["study", "serve", "--db", "sqlite:///{bad}/s.db"], "mesh.study.server.serve"),
 ])
 def test_unwritable_outputs_fail_before_any_work(args, forbidden, tmp_path, monkeypatch, capsys):
     blocker = tmp_path / "a-file"

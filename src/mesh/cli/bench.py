@@ -58,7 +58,7 @@ def engine(
     overcooked_ai: bool = typer.Option(True, help="Time overcooked-ai 1.1.0 (fetched into the cache)."),
     jaxmarl: bool = typer.Option(True, help="Time JaxMARL's Overcooked when its virtualenv exists."),
     layout: list[str] | None = typer.Option(None, help="Only these layouts (repeatable)."),
-    seconds: float | None = typer.Option(None, help="Seconds per timed case (overrides --quick's)."),
+    seconds: float | None = typer.Option(None, min=0.1, help="Seconds per timed case (overrides --quick's)."),
 ) -> None:
     """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
     from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
@@ -78,8 +78,8 @@ def train(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
     quick: bool = typer.Option(False, "--quick", help="Short timing (within about 45 s)."),
     layout: str = typer.Option("cramped_room", help="Layout to train on."),
-    n_envs: int | None = typer.Option(None, help="Parallel games (default: the pipeline's)."),
-    threads: int | None = typer.Option(None, help="Torch threads (default: the pipeline's)."),
+    n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
+    threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
     """PPO environment steps per second end to end (rollouts and updates), with the split."""
     from mesh.learn.bench import run_train_bench
@@ -97,9 +97,9 @@ def train(
 @app.command()
 def study(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    games: int = typer.Option(50, help="Concurrent bot games."),
-    step_ms: float = typer.Option(150.0, help="Step length (ms)."),
-    seconds: float = typer.Option(20.0, help="Length of each bot's round (s)."),
+    games: int = typer.Option(50, min=1, help="Concurrent bot games."),
+    step_ms: float = typer.Option(150.0, min=1.0, help="Step length (ms)."),
+    seconds: float = typer.Option(20.0, min=0.5, help="Length of each bot's round (s)."),
     layout: str = typer.Option("cramped_room", help="Layout the bots play."),
 ) -> None:
     """The study server under load: N bot games on loopback, p99 step lateness (must stay < 20 ms)."""

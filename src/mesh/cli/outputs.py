@@ -46,3 +46,18 @@ def check_output(path: Path | str | None, option: str, kind: str = "file") -> Pa
         reason = (exc.strerror or str(exc)).lower()
         raise MeshError(f"{option} {path} cannot be written: {folder} does not accept new files ({reason}).") from None
     return path
+
+
+def check_database(url: str, option: str = "--db") -> None:
+    """For a SQLite database URL, :func:`check_output` on its file; other databases are checked on connecting."""
+    if not url.startswith("sqlite"):
+        return
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        database = make_url(url).database
+    except ArgumentError:
+        return  # the engine's own check names the bad URL
+    if database and database != ":memory:" and not database.startswith("file:"):
+        check_output(Path(database), option)

@@ -17,15 +17,17 @@ def serve(
     config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
     db: str | None = typer.Option(None, "--db", help="Database URL (default: the config's, else sqlite:///study.db)."),
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
-    port: int = typer.Option(8000, help="TCP port."),
+    port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
     """Run the study server (participants at /?pid=..., researchers at /admin?token=...)."""
+    from mesh.cli.outputs import check_database
     from mesh.study.config import load_config
     from mesh.study.db import open_engine
     from mesh.study.server import serve as run
 
     cfg = load_config(config)
     url = db or cfg.db or DEFAULT_DB
+    check_database(url)
     open_engine(url).dispose()  # a bad URL fails here, in one sentence
     typer.echo(f"mesh study: serving on http://{host}:{port}/ (database {url}, {len(cfg.layouts)} layouts, "
                f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)", err=True)
@@ -83,8 +85,10 @@ def simulate(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
+    from mesh.cli.outputs import check_database
     from mesh.study.simulate import simulate as run
 
+    check_database(db)
     res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
               seed=seed, step_ms=step_ms, concurrency=concurrency)
     typer.echo(json.dumps(res) if as_json else
