@@ -58,7 +58,7 @@ def engine(
     overcooked_ai: bool = typer.Option(True, help="Time overcooked-ai 1.1.0 (fetched into the cache)."),
     jaxmarl: bool = typer.Option(True, help="Time JaxMARL's Overcooked when its virtualenv exists."),
     layout: list[str] | None = typer.Option(None, help="Only these layouts (repeatable)."),
-    seconds: float | None = typer.Option(None, min=0.1, help="Seconds per timed case (overrides --quick's)."),
+    seconds: float | None = typer.Option(None, min=0.01, help="Seconds per timed case (overrides --quick's)."),
 ) -> None:
     """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
     from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
