@@ -35,9 +35,9 @@ def command(
     from rich.progress import Progress
 
     from mesh.agents.registry import check_action_rule
+    from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.evaluate.reproduce import PROTOCOLS, Plan, run
-    from mesh.paths import check_writable_dir
 
     if protocol not in PROTOCOLS:
         raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
@@ -49,8 +49,8 @@ def command(
     if unknown:
         raise MeshError(f"unknown layout(s) {unknown}; the study layouts are {', '.join(STUDY_LAYOUTS)}.")
     out = out or Path("docs/results.md" if protocol == "train" else "docs/results-paper.md")
-    check_writable_dir(out.resolve().parent)
-    check_writable_dir(figures.resolve())
+    check_output(out, "--out")
+    check_output(figures, "--figures", kind="dir")
     plan = Plan(layouts=layouts, protocol=protocol, games=games, population_games=population_games,
                 seeds=list(range(seeds)), train_seeds=tuple(range(train_seeds)), action_rule=action_rule,
                 skip_train=skip_train, out=out, figures=figures)

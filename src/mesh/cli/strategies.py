@@ -47,6 +47,7 @@ def fit(
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+    from mesh.cli.outputs import check_output
     from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
     from mesh.strategy.describe import format_descriptions
     from mesh.strategy.errors import StrategyError
@@ -60,6 +61,7 @@ def fit(
         from mesh.paths import cache_dir
 
         out = cache_dir() / "strategies"
+    check_output(out, "--out", kind="dir")
     started = time.perf_counter()
     if input_file is not None:
         names = [s.strip() for s in subtasks.split(",")] if subtasks else None

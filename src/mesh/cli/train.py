@@ -111,11 +111,11 @@ def command(
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
     import os
 
+    from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
     from mesh.learn.executors import make_executor
     from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
-    from mesh.paths import check_writable_dir
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")
@@ -125,9 +125,8 @@ def command(
         os.environ[OUT_ENV] = str(pretrained_root())
     elif out is not None:
         os.environ[OUT_ENV] = str(Path(out).resolve())
-    check_writable_dir(output_root())
-    if figure is not None:
-        check_writable_dir(Path(figure).resolve().parent)
+    check_output(output_root(), "--out", kind="dir")
+    check_output(figure, "--figure")
     ppo: dict = {}
     if n_envs is not None:
         ppo["n_envs"] = n_envs

@@ -2,7 +2,7 @@
 
 Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.executors`):
 
-1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc.train_bc_models`),
+1. ``bc``: ``bc_all``, ``h_proxy`` and ``bc_<k>`` of a layout (:func:`mesh.learn.bc_library.train_bc_models`),
    then (protocol train) the held-out population (:func:`mesh.learn.population.train_population`);
 2. ``irl``: θ_k of every strategy k (:func:`mesh.learn.irl.fit_strategy_rewards`);
 3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
@@ -393,7 +393,8 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def _run_bc(job: Job) -> tuple[list[Path], dict]:
-    from mesh.learn.bc import BCConfig, train_bc_models
+    from mesh.learn.bc import BCConfig
+    from mesh.learn.bc_library import train_bc_models
 
     conf = dict(job.config["bc"])
     conf["hidden"] = tuple(conf["hidden"])
