@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from mesh.agents import registry
 from mesh.agents.base import Agent
@@ -105,18 +106,42 @@ def test_whole_game_likelihood_tells_the_bc_partners_apart():
     assert r["accuracy"]["bc"] >= 0.8  # the BC models of the strategies differ enough over 400 steps
 
 
-def test_report_verdict_names_worse_and_significant_cells():
+def test_report_sentences_name_wins_ties_and_losses():
     import pandas as pd
 
-    from mesh.cli.reproduce import _verdict
+    from mesh.evaluate.reproduce import _paired_sentences, _welch_sentences
 
-    tab = pd.DataFrame([{"layout": "a", "agent_index": 0, "diff": -1.0, "p": 0.01},
-                        {"layout": "a", "agent_index": 1, "diff": -0.1, "p": 0.6},
-                        {"layout": "b", "agent_index": 0, "diff": 0.5, "p": 0.02}])
-    text = _verdict(tab, "MESH")[0]
-    assert "fewer soups than the baseline in: a (chef 1), a (chef 2)" in text
-    assert "significantly (Welch p < 0.05) in: a (chef 1)." in text and "Significantly more in: b (chef 1)." in text
-    assert "every layout" in _verdict(tab[tab["diff"] > 0], "MESH")[0]
+    tab = pd.DataFrame([{"layout": "a", "agent_index": 0, "diff": -1.0, "ci_low": -1.5, "ci_high": -0.5, "p": 0.01},
+                        {"layout": "a", "agent_index": 1, "diff": -0.1, "ci_low": -0.6, "ci_high": 0.4, "p": 0.6},
+                        {"layout": "b", "agent_index": 0, "diff": 0.5, "ci_low": 0.1, "ci_high": 0.9, "p": 0.02}])
+    text = _paired_sentences(tab, "MESH", "the baseline", "sample")[0]
+    assert "in 1 of 3 cells: b (chef 1); it ties (CI across 0) in 1;" in text
+    assert "significantly fewer in 1: a (chef 1)." in text
+    assert "+0.50 soups per game in b (chef 1), the smallest -1.00 in a (chef 1)" in text
+    welch = _welch_sentences(tab, "MESH", "argmax")[0]
+    assert "in 1 of 3 cells (b (chef 1)), significantly fewer in 1 (a (chef 1)), and neither in 1." in welch
+
+
+def test_paired_population_table_pairs_by_member():
+    import pandas as pd
+
+    from mesh.evaluate.experiments import paired_population_table, paired_verdict
+
+    rows = []
+    for m, (x, y) in enumerate([(3, 1), (4, 2), (5, 4), (2, 2)]):
+        for g in range(2):
+            rows += [{"layout": "a", "agent_index": 0, "member": f"t{m}:0", "agent": "mesh", "soups": x + g},
+                     {"layout": "a", "agent_index": 0, "member": f"t{m}:0", "agent": "baseline", "soups": y + g}]
+    tab = paired_population_table(pd.DataFrame(rows), "mesh", "baseline")
+    r = tab.iloc[0]
+    d = np.array([2.0, 2.0, 1.0, 0.0])
+    assert (r["members"], r["games_per_member"]) == (4, 2)
+    assert r["diff"] == pytest.approx(d.mean())
+    half = stats.t.ppf(0.975, 3) * d.std(ddof=1) / 2
+    assert (r["ci_low"], r["ci_high"]) == pytest.approx((d.mean() - half, d.mean() + half))
+    assert r["p"] == pytest.approx(stats.ttest_rel([3.5, 4.5, 5.5, 2.5], [1.5, 2.5, 4.5, 2.5]).pvalue)
+    assert (r["members_better"], r["members_worse"]) == (3, 0)
+    assert paired_verdict(r) == ("wins" if r["ci_low"] > 0 else "ties")
 
 
 def test_reproduce_checks_the_library_before_any_work(tmp_path):

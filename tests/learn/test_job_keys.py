@@ -68,5 +68,6 @@ def test_mesh_train_reuses_the_shipped_library_and_writes_nothing(clean_cache):
     out = subprocess.run([sys.executable, "-m", "mesh", "train", "--layout", "cramped_room", "--protocol", "train",
                           "--no-progress"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert "5 of 5 jobs taken from the library" in out.stdout and "nothing new to train" in out.stdout
+    # bc, population, irl, baseline, strategy_0, strategy_1: every one from the shipped library
+    assert "6 of 6 jobs taken from the library" in out.stdout and "nothing new to train" in out.stdout
     assert not (clean_cache / "cache" / "library").exists()
