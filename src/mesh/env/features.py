@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from mesh.env.features_overcooked_ai import OvercookedAITables, featurize_overcooked_ai
 from mesh.env.layout import (
     COUNTER,
     DIRECTIONS,
@@ -238,14 +239,28 @@ def _rules_code(rules: str) -> int:
     return 0 if rules == "2019" else 1
 
 
-def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, rules: str = "2019") -> np.ndarray:
-    """The 96-feature observation of both players of every game: float32 array (N, 2, 96)."""
-    tab = tables_for(layout)
+FEATURE_SPECS = ("default", "overcooked_ai")
+
+
+def featurize(layout: Layout, state: GameState, out: np.ndarray | None = None, rules: str = "2019",
+              spec: str = "default") -> np.ndarray:
+    """The 96-feature observation of both players of every game: float32 array (N, 2, 96).
+
+    ``spec="default"`` is this project's encoding (docs/observations.md); ``spec="overcooked_ai"``
+    is overcooked-ai's ``featurize_state`` as human_aware_rl calls it, value for value (same 96
+    slots and names; see :mod:`mesh.env.features_overcooked_ai`; ``rules`` does not enter it).
+    """
+    code = _rules_code(rules)
     if out is None:
         out = np.empty((state.n, 2, N_FEATURES), np.float32)
+    if spec == "overcooked_ai":
+        return featurize_overcooked_ai(layout, state, out, _per_layout(OvercookedAITables, layout))
+    if spec != "default":
+        raise ValueError(f"unknown feature spec {spec!r}; choose one of {', '.join(map(repr, FEATURE_SPECS))}.")
+    tab = tables_for(layout)
     featurize_kernel(out, state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup,
                      tab.counter_key, tab.static_key, tab.counters, tab.pot_order, tab.pose_static, tab.cell_x,
-                     tab.cell_y, layout.cook_time, _rules_code(rules), _OBJ_CAT, _HELD_CAT, _HELD_SLOT)
+                     tab.cell_y, layout.cook_time, code, _OBJ_CAT, _HELD_CAT, _HELD_SLOT)
     return out
 
 
@@ -388,5 +403,5 @@ def lossless(layout: Layout, state: GameState, horizon: int = 400, out: np.ndarr
     return out
 
 
-__all__ = ["featurize", "lossless", "feature_names", "player_feature_names", "N_FEATURES",
+__all__ = ["featurize", "lossless", "FEATURE_SPECS", "feature_names", "player_feature_names", "N_FEATURES",
            "N_LOSSLESS_CHANNELS", "LOSSLESS_CHANNELS", "DIRECTIONS", "FLOOR", "COUNTER", "POT"]

@@ -1,0 +1,191 @@
+"""Check ``featurize(..., spec="overcooked_ai")`` against overcooked-ai's own ``featurize_state``.
+
+``python -m mesh.env.compat_check [--states 50000] [--trials] [--json]`` plays games on the five
+study layouts under both rule sets (scripted cooks with random moves mixed in, so that pots fill,
+cook and get served and objects end up on counters), featurizes every visited state here and in
+overcooked-ai 1.1.0 (its sdist from the cache, fetched with pip if absent, run in a subprocess by
+``bench_scripts/overcooked_ai_features.py``) and counts equal rows. ``--trials`` adds every
+recorded state of the 2019 human trials (2019 rules). The default encoding is compared too, to
+show how often and where it differs (docs/observations.md explains each difference).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mesh.env.bench import LAYOUTS, BenchError, _run_script, overcooked_ai_source
+from mesh.env.engine import Engine
+from mesh.env.features import featurize
+from mesh.env.layout import STUDY_LAYOUTS, Layout, load_layout
+from mesh.env.state import GameState
+from mesh.env.statedict import state_to_dict
+
+OC_NAME = {ours: theirs for ours, theirs, _ in LAYOUTS}
+RULES = ("2019", "new")
+
+
+def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, games: int = 16) -> GameState:
+    """``n_states`` states visited in ``games`` games of scripted play (a batch, one state per row).
+
+    Chef 0 and chef 1 are greedy cooks (:class:`mesh.agents.scripted.GreedyAgent`); in game g a
+    random action replaces theirs with probability 0.6 * g / (games - 1), so the batch ranges from
+    tidy cooking to near-random play that leaves objects on counters and, under the newer rules,
+    starts pots that are not full.
+    """
+    from mesh.agents.scripted import GreedyAgent
+
+    eng = Engine(layout, rules=rules)
+    lay = eng.layout
+    games = max(1, min(games, n_states))
+    steps = -(-n_states // games)
+    rng = np.random.default_rng(seed)
+    cooks = [GreedyAgent(seed=seed + 1 + k, epsilon=0.02) for k in range(2)]
+    for k, cook in enumerate(cooks):
+        cook.reset(lay, np.full(games, k))
+    p_random = np.linspace(0.0, 0.6, games) if games > 1 else np.zeros(1)
+    state = eng.reset(games)
+    seen = []
+    for _ in range(steps):
+        seen.append(state.copy())
+        joint = np.stack([cooks[0].act(state), cooks[1].act(state)], axis=1)
+        noise = rng.random((games, 2)) < p_random[:, None]
+        joint = np.where(noise, rng.integers(0, 6, size=(games, 2)), joint)
+        eng.step(state, joint)
+    return GameState.concat(seen).select(np.arange(n_states))
+
+
+def trial_states() -> dict[str, GameState]:
+    """Every recorded state of the 2019 human trials, per layout (needs the imported trial data)."""
+    from mesh.data.trials import load_trials
+
+    out: dict[str, list[GameState]] = {}
+    for trial in load_trials():
+        out.setdefault(trial.layout, []).append(trial.states)
+    return {name: GameState.concat(parts) for name, parts in out.items()}
+
+
+def _without_cook_times(d: dict) -> dict:
+    """The state dict without the soups' ``cook_time``, so that overcooked-ai takes its own recipe times."""
+    soups = [o for o in d["objects"] if o["name"] == "soup"]
+    soups += [p["held_object"] for p in d["players"] if p["held_object"] and p["held_object"]["name"] == "soup"]
+    for soup in soups:
+        soup.pop("cook_time", None)
+    return d
+
+
+def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeout: float = 1800,
+                            fetch: bool = True) -> list[np.ndarray]:
+    """overcooked-ai's ``featurize_state`` of every state: one int16 (N, 2, 96) array per batch.
+
+    Each batch is (overcooked-ai layout name, layout, states). Raises :class:`BenchError` when
+    overcooked-ai cannot be fetched or run.
+    """
+    src = overcooked_ai_source(fetch=fetch)
+    with tempfile.TemporaryDirectory(prefix="mesh-compat-") as tmp:
+        inp, arrays = Path(tmp) / "states.json", Path(tmp) / "features.npy"
+        # The runner takes one list of states per layout name: batches of one layout share it.
+        layouts: dict[str, list[dict]] = {}
+        for oc_name, lay, states in batches:
+            layouts.setdefault(oc_name, []).extend(_without_cook_times(state_to_dict(states, lay, g))
+                                                   for g in range(states.n))
+        inp.write_text(json.dumps({"layouts": layouts}))
+        _run_script(sys.executable, "overcooked_ai_features.py",
+                    [str(src), "--states", str(inp), "--arrays", str(arrays)], timeout=timeout)
+        feats = np.load(arrays)
+    # Split the runner's output (layouts in first-seen order) back into the batches.
+    offsets, start = {}, 0
+    for oc_name, rows in layouts.items():
+        offsets[oc_name] = start
+        start += len(rows)
+    out = []
+    for oc_name, _, states in batches:
+        out.append(feats[offsets[oc_name]: offsets[oc_name] + states.n])
+        offsets[oc_name] += states.n
+    return out
+
+
+def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, rules: tuple[str, ...] = RULES,
+            seed: int = 0, trials: bool = False, fetch: bool = True) -> dict:
+    """Play, featurize both ways and count equal rows per (layout, rules); see the module docstring."""
+    t0 = time.perf_counter()
+    cases = [(name, r) for name in layouts for r in rules]
+    per_case = -(-n_states // len(cases))
+    batches = []
+    for k, (name, r) in enumerate(cases):
+        lay = load_layout(name)
+        batches.append((f"{name}/{r}/play", OC_NAME.get(name, name), lay, r,
+                        play_states(lay, r, per_case, seed=seed + 100 * k)))
+    if trials:
+        for name, states in trial_states().items():
+            batches.append((f"{name}/2019/trials", OC_NAME.get(name, name), load_layout(name), "2019", states))
+    t_play = time.perf_counter() - t0
+    theirs = overcooked_ai_featurize([(oc, lay, s) for _, oc, lay, _, s in batches], fetch=fetch)
+    t_ref = time.perf_counter() - t0 - t_play
+    report: dict = {"overcooked_ai": "1.1.0", "cases": {}}
+    total = equal = default_equal = 0
+    for (label, _, lay, r, states), ref in zip(batches, theirs, strict=True):
+        ours = featurize(lay, states, rules=r, spec="overcooked_ai")
+        default = featurize(lay, states, rules=r)
+        rows_equal = np.all(ours == ref, axis=2)
+        default_rows = np.all(default == ref, axis=2)
+        differing = np.flatnonzero(np.any(default != ref, axis=(0, 1)))
+        report["cases"][label] = {
+            "states": int(states.n), "rows": int(rows_equal.size), "rows_equal": int(rows_equal.sum()),
+            "default_rows_equal": int(default_rows.sum()),
+            "default_differs_at": [int(i) for i in differing],
+        }
+        if not rows_equal.all():
+            g, p = np.argwhere(~rows_equal)[0]
+            report["cases"][label]["first_mismatch"] = {
+                "state": state_to_dict(states, lay, int(g)), "player": int(p),
+                "indices": [int(i) for i in np.flatnonzero(ours[g, p] != ref[g, p])]}
+        total += rows_equal.size
+        equal += int(rows_equal.sum())
+        default_equal += int(default_rows.sum())
+    report.update({"states": total // 2, "rows": total, "rows_equal": equal, "all_equal": equal == total,
+                   "default_rows_equal": default_equal,
+                   "seconds": {"play": round(t_play, 1), "overcooked_ai": round(t_ref, 1),
+                               "total": round(time.perf_counter() - t0, 1)}})
+    return report
+
+
+def _print_table(rep: dict) -> None:
+    print(f"{'case':<38}{'states':>8}{'equal rows':>12}{'default equal':>15}  default differs at")
+    for label, c in rep["cases"].items():
+        print(f"{label:<38}{c['states']:>8}{c['rows_equal']:>8}/{c['rows']:<6}{c['default_rows_equal']:>8}"
+              f"       {','.join(map(str, c['default_differs_at'])) or '-'}")
+    print(f"total: {rep['rows_equal']}/{rep['rows']} rows equal on {rep['states']} states "
+          f"({'all equal' if rep['all_equal'] else 'MISMATCH'}); default spec equal on {rep['default_rows_equal']}; "
+          f"{rep['seconds']['total']} s (overcooked-ai {rep['seconds']['overcooked_ai']} s)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m mesh.env.compat_check", description=__doc__.splitlines()[0])
+    parser.add_argument("--states", type=int, default=50_000, help="states from play, over all layouts and rules")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--trials", action="store_true", help="also every recorded state of the 2019 trials")
+    parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
+    args = parser.parse_args(argv)
+    if args.states < 1:
+        parser.error("--states must be at least 1")
+    try:
+        rep = compare(args.states, seed=args.seed, trials=args.trials)
+    except BenchError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        _print_table(rep)
+    return 0 if rep["all_equal"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
