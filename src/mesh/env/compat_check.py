@@ -71,6 +71,29 @@ def trial_states() -> dict[str, GameState]:
     return {name: GameState.concat(parts) for name, parts in out.items()}
 
 
+def coverage(lay: Layout, states: GameState) -> dict:
+    """How many states show each situation the features must get right."""
+    from mesh.env.layout import COUNTER, POT
+
+    counters = lay.terrain == COUNTER
+    pots = lay.terrain == POT
+    on_counter = states.obj[:, counters]
+    pot_soup = states.obj[:, pots] == 4
+    tick = states.soup[:, pots, 2]
+    items = states.soup[:, pots, 0] + states.soup[:, pots, 1]
+    cook = lay.cook_time[states.soup[:, pots, 0], states.soup[:, pots, 1]]
+    return {
+        "object_on_counter": int((on_counter > 0).any(axis=1).sum()),
+        "soup_on_counter": int((on_counter == 4).any(axis=1).sum()),
+        "holding_soup": int((states.held == 4).any(axis=1).sum()),
+        "pot_idle_partial": int((pot_soup & (tick < 0) & (items < 3)).any(axis=1).sum()),
+        "pot_idle_full": int((pot_soup & (tick < 0) & (items == 3)).any(axis=1).sum()),
+        "pot_cooking": int((pot_soup & (tick >= 0) & (tick < cook)).any(axis=1).sum()),
+        "pot_cooking_not_full": int((pot_soup & (tick >= 0) & (items < 3)).any(axis=1).sum()),
+        "pot_ready": int((pot_soup & (tick >= cook)).any(axis=1).sum()),
+    }
+
+
 def _without_cook_times(d: dict) -> dict:
     """The state dict without the soups' ``cook_time``, so that overcooked-ai takes its own recipe times."""
     soups = [o for o in d["objects"] if o["name"] == "soup"]
@@ -140,6 +163,7 @@ def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, ru
             "states": int(states.n), "rows": int(rows_equal.size), "rows_equal": int(rows_equal.sum()),
             "default_rows_equal": int(default_rows.sum()),
             "default_differs_at": [int(i) for i in differing],
+            "coverage": coverage(lay, states),
         }
         if not rows_equal.all():
             g, p = np.argwhere(~rows_equal)[0]

@@ -61,6 +61,9 @@ class Layout:
     soup_value: np.ndarray = field(repr=False)
     cook_time: np.ndarray = field(repr=False)
     orders: tuple[tuple[int, int], ...] = ((3, 0),)
+    # Orders worth ``order_bonus`` times their value (overcooked-ai's ``start_bonus_orders``); fixed
+    # for the whole game, as in overcooked-ai, and already applied in ``soup_value``.
+    bonus_orders: tuple[tuple[int, int], ...] = ()
 
     @property
     def height(self) -> int:
@@ -183,16 +186,43 @@ class Layout:
         return "\n".join(self.grid)
 
 
-def _recipe_tables(spec: dict, where: str) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, int], ...]]:
-    """Soup value and cook time per (n_onions, n_tomatoes), following overcooked-ai's recipe settings."""
-    orders_spec = spec.get("start_all_orders") or [{"ingredients": ["onion"] * 3}]
+def _order_list(orders_spec, where: str) -> list[tuple[int, int]]:
+    if not isinstance(orders_spec, list | tuple):
+        raise LayoutError(f"{where}: orders must be a list of {{'ingredients': [...]}} dicts.")
     orders: list[tuple[int, int]] = []
     for order in orders_spec:
         ingredients = order.get("ingredients", []) if isinstance(order, dict) else []
+        if not isinstance(ingredients, list | tuple):
+            ingredients = []
         n_on, n_tom = ingredients.count("onion"), ingredients.count("tomato")
         if n_on + n_tom != len(ingredients) or not 1 <= len(ingredients) <= MAX_INGREDIENTS:
             raise LayoutError(f"{where}: an order must list 1 to 3 ingredients, each 'onion' or 'tomato'.")
         orders.append((n_on, n_tom))
+    return orders
+
+
+def _recipe_tables(spec: dict, where: str) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, int], ...],
+                                                     tuple[tuple[int, int], ...]]:
+    """Soup value and cook time per (n_onions, n_tomatoes), the orders and the bonus orders.
+
+    Follows overcooked-ai's recipe settings; a bonus order (``start_bonus_orders``, which must be
+    among the orders) is worth ``order_bonus`` (default 2) times its value.
+    """
+    orders_spec = spec.get("start_all_orders")
+    if orders_spec is None:  # a bare grid or no setting: the 2019 game's single onion soup
+        orders_spec = [{"ingredients": ["onion"] * 3}]
+    elif orders_spec == []:  # overcooked-ai: an empty list makes every soup of 1 to 3 items an order
+        orders_spec = [{"ingredients": ["onion"] * a + ["tomato"] * b}
+                       for a in range(MAX_INGREDIENTS + 1) for b in range(MAX_INGREDIENTS + 1 - a) if a + b]
+    orders = _order_list(orders_spec, where)
+    bonus = _order_list(spec.get("start_bonus_orders") or [], where)
+    if len(set(bonus)) != len(bonus) or not set(bonus) <= set(orders):
+        raise LayoutError(f"{where}: bonus orders must be distinct and each one of the layout's orders "
+                          "(start_all_orders).")
+    try:
+        order_bonus = float(spec.get("order_bonus", 2))
+    except (TypeError, ValueError):
+        raise LayoutError(f"{where}: order_bonus must be a number.") from None
     value = np.zeros((4, 4), dtype=np.float32)
     time = np.full((4, 4), int(spec.get("cook_time", DEFAULT_COOK_TIME)), dtype=np.int16)
     if "onion_time" in spec or "tomato_time" in spec:
@@ -213,7 +243,9 @@ def _recipe_tables(spec: dict, where: str) -> tuple[np.ndarray, np.ndarray, tupl
     if "recipe_values" in spec:
         for (a, b), v in zip(orders, spec["recipe_values"], strict=False):
             value[a, b] = float(v)
-    return value, time, tuple(orders)
+    for a, b in bonus:
+        value[a, b] *= order_bonus
+    return value, time, tuple(orders), tuple(bonus)
 
 
 def parse_layout(text: str, name: str = "custom", where: str | None = None) -> Layout:
@@ -251,11 +283,11 @@ def parse_layout(text: str, name: str = "custom", where: str | None = None) -> L
                 starts[ch] = y * width + x
     if set(starts) != {"1", "2"}:
         raise LayoutError(f"{where}: the grid must mark start cells '1' and '2' for both players.")
-    value, time, orders = _recipe_tables(spec, where)
+    value, time, orders, bonus = _recipe_tables(spec, where)
     if time.min() < 0 or time.max() > 1000:
         raise LayoutError(f"{where}: cook times must lie between 0 and 1000 ticks.")
     return Layout(name=name, grid=tuple(rows), start_cells=(starts["1"], starts["2"]),
-                  soup_value=value, cook_time=time, orders=orders)
+                  soup_value=value, cook_time=time, orders=orders, bonus_orders=bonus)
 
 
 def layout_names() -> list[str]:

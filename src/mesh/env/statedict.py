@@ -11,7 +11,9 @@ A legacy soup state is ``[ingredient, n_items, cook_time]`` with 0 meaning "not 
 
 Current overcooked-ai (``OvercookedState.to_dict``): players with ``held_object`` (None or an
 object dict), ``objects`` as a list, soups with ``_ingredients`` and ``cooking_tick`` (-1 idle),
-``bonus_orders``, ``all_orders`` and ``timestep``.
+``bonus_orders``, ``all_orders`` and ``timestep``. Bonus orders are part of the layout here
+(``Layout.bonus_orders``, fixed for the game as in overcooked-ai): a state dict whose
+``bonus_orders`` differ from its layout's is refused with a :class:`StateError`.
 """
 
 from __future__ import annotations
@@ -95,10 +97,33 @@ def state_from_dict(d: dict, layout: Layout) -> GameState:
         s.obj[0, c] = OBJECT_CODES[name]
         if name == "soup":
             s.soup[0, c] = _soup_numbers(obj, f"the soup at {obj.get('position')}")
+    _check_bonus_orders(d, layout)
     s.t[0] = int(d.get("timestep", 0))
     if s.pos[0, 0] == s.pos[0, 1]:
         raise StateError("both players stand on the same cell.")
     return s
+
+
+def _orders_dict(orders) -> list[dict]:
+    return [{"ingredients": ["onion"] * a + ["tomato"] * b} for a, b in orders]
+
+
+def _order_counts(orders: Any, what: str) -> set[tuple[int, int]]:
+    try:
+        names = [list(o["ingredients"]) if isinstance(o, dict) else list(o) for o in orders]
+    except (TypeError, KeyError):
+        raise StateError(f"the state's {what} must be a list of {{'ingredients': [...]}} dicts.") from None
+    return {(n.count("onion"), n.count("tomato")) for n in names}
+
+
+def _check_bonus_orders(d: dict, layout: Layout) -> None:
+    """A state's bonus orders must be its layout's: here they are fixed per layout (and game)."""
+    bonus = d.get("bonus_orders") or []
+    if _order_counts(bonus, "bonus_orders") != set(layout.bonus_orders):
+        theirs = sorted(_order_counts(bonus, "bonus_orders"))
+        raise StateError(f"the state's bonus orders {theirs} differ from layout '{layout.name}''s "
+                         f"{sorted(layout.bonus_orders)}; bonus orders are fixed per layout here "
+                         "(set them with the layout's start_bonus_orders).")
 
 
 def _legacy_soup(nums: np.ndarray, xy: list[int]) -> dict:
@@ -160,6 +185,5 @@ def state_to_dict(s: GameState, layout: Layout, game: int = 0) -> dict:
         o = int(s.obj[game, c])
         objects.append(_new_soup(s.soup[game, c], [x, y], layout) if o == SOUP
                        else {"name": OBJECT_NAMES[o], "position": [x, y]})
-    orders = [{"ingredients": ["onion"] * a + ["tomato"] * b} for a, b in layout.orders]
-    return {"players": players, "objects": objects, "bonus_orders": [], "all_orders": orders,
-            "timestep": int(s.t[game])}
+    return {"players": players, "objects": objects, "bonus_orders": _orders_dict(layout.bonus_orders),
+            "all_orders": _orders_dict(layout.orders), "timestep": int(s.t[game])}

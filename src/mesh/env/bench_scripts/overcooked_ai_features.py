@@ -86,13 +86,19 @@ def check_trajectory(path: str) -> dict:
     from overcooked_ai_py.agents.benchmarking import AgentEvaluator
     from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, OvercookedState
 
+    def mdp_of(params: dict):
+        params = dict(params)
+        name = params.pop("layout_name")
+        params.pop("old_dynamics", None)  # 1.1.0 has only the newer rules
+        return name, OvercookedGridworld.from_layout_name(name, **params)  # also configures Recipe
+
+    with open(path) as fh:
+        first = json.load(fh)["mdp_params"][0]
+    mdp_of(first)  # states carry orders (Recipes): Recipe must be configured before loading them
     traj = AgentEvaluator.load_traj_from_json(path)
     episodes = []
     for idx, states in enumerate(traj["ep_states"]):
-        params = dict(traj["mdp_params"][idx])
-        name = params.pop("layout_name")
-        params.pop("old_dynamics", None)  # 1.1.0 has only the newer rules
-        mdp = OvercookedGridworld.from_layout_name(name, **params)
+        name, mdp = mdp_of(traj["mdp_params"][idx])
         actions = traj["ep_actions"][idx]
         rewards = traj["ep_rewards"][idx]
         assert all(type(s) is OvercookedState for s in states) and all(type(a) is tuple for a in actions)
