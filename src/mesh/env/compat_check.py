@@ -31,8 +31,11 @@ OC_NAME = {ours: theirs for ours, theirs, _ in LAYOUTS}
 RULES = ("2019", "new")
 
 
-def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, games: int = 16) -> GameState:
+def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, games: int | None = None) -> GameState:
     """``n_states`` states visited in ``games`` games of scripted play (a batch, one state per row).
+
+    By default ``games`` is ``n_states // 300`` (1 to 16), so that every game lasts long enough
+    to cook and serve soups.
 
     Chef 0 and chef 1 are greedy cooks (:class:`mesh.agents.scripted.GreedyAgent`); in game g a
     random action replaces theirs with probability 0.6 * g / (games - 1), so the batch ranges from
@@ -43,7 +46,7 @@ def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, 
 
     eng = Engine(layout, rules=rules)
     lay = eng.layout
-    games = max(1, min(games, n_states))
+    games = max(1, min(games if games is not None else n_states // 300, 16, n_states))
     steps = -(-n_states // games)
     rng = np.random.default_rng(seed)
     cooks = [GreedyAgent(seed=seed + 1 + k, epsilon=0.02) for k in range(2)]

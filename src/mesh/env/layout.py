@@ -64,6 +64,7 @@ class Layout:
     # Orders worth ``order_bonus`` times their value (overcooked-ai's ``start_bonus_orders``); fixed
     # for the whole game, as in overcooked-ai, and already applied in ``soup_value``.
     bonus_orders: tuple[tuple[int, int], ...] = ()
+    order_bonus: float = 2.0
 
     @property
     def height(self) -> int:
@@ -202,8 +203,8 @@ def _order_list(orders_spec, where: str) -> list[tuple[int, int]]:
 
 
 def _recipe_tables(spec: dict, where: str) -> tuple[np.ndarray, np.ndarray, tuple[tuple[int, int], ...],
-                                                     tuple[tuple[int, int], ...]]:
-    """Soup value and cook time per (n_onions, n_tomatoes), the orders and the bonus orders.
+                                                     tuple[tuple[int, int], ...], float]:
+    """Soup value and cook time per (n_onions, n_tomatoes), the orders, the bonus orders and bonus.
 
     Follows overcooked-ai's recipe settings; a bonus order (``start_bonus_orders``, which must be
     among the orders) is worth ``order_bonus`` (default 2) times its value.
@@ -245,7 +246,7 @@ def _recipe_tables(spec: dict, where: str) -> tuple[np.ndarray, np.ndarray, tupl
             value[a, b] = float(v)
     for a, b in bonus:
         value[a, b] *= order_bonus
-    return value, time, tuple(orders), tuple(bonus)
+    return value, time, tuple(orders), tuple(bonus), order_bonus
 
 
 def parse_layout(text: str, name: str = "custom", where: str | None = None) -> Layout:
@@ -283,11 +284,12 @@ def parse_layout(text: str, name: str = "custom", where: str | None = None) -> L
                 starts[ch] = y * width + x
     if set(starts) != {"1", "2"}:
         raise LayoutError(f"{where}: the grid must mark start cells '1' and '2' for both players.")
-    value, time, orders, bonus = _recipe_tables(spec, where)
+    value, time, orders, bonus, order_bonus = _recipe_tables(spec, where)
     if time.min() < 0 or time.max() > 1000:
         raise LayoutError(f"{where}: cook times must lie between 0 and 1000 ticks.")
     return Layout(name=name, grid=tuple(rows), start_cells=(starts["1"], starts["2"]),
-                  soup_value=value, cook_time=time, orders=orders, bonus_orders=bonus)
+                  soup_value=value, cook_time=time, orders=orders, bonus_orders=bonus,
+                  order_bonus=order_bonus)
 
 
 def layout_names() -> list[str]:

@@ -43,6 +43,10 @@ TRAJ_KEYS = ("ep_states", "ep_actions", "ep_rewards", "ep_dones", "ep_returns", 
              "env_params")
 
 
+_RECIPE_KEYS = ("start_all_orders", "start_bonus_orders", "order_bonus", "recipe_values", "recipe_times",
+                "cook_time", "onion_time", "tomato_time", "onion_value", "tomato_value")
+
+
 class TrajectoryError(MeshError):
     """A trajectory file is malformed or does not fit its layout."""
 
@@ -80,6 +84,32 @@ def episode_from_trial(trial) -> Episode:
                    trial.recorded_reward.astype(np.float64) * 4, rules="2019", horizon=None)
 
 
+def play_episode(layout: Layout | str, agents, steps: int = 400, rules: str = "new") -> Episode:
+    """Play one game of ``steps`` steps with two agents (``mesh.agents`` objects) and record it.
+
+    ``agents[i]`` plays chef i and sees the default 96 features (as in :mod:`mesh.evaluate`).
+    """
+    from mesh.env.engine import Engine
+    from mesh.env.features import featurize
+
+    eng = Engine(load_layout(layout) if isinstance(layout, str) else layout, rules=rules)
+    lay = eng.layout
+    state = eng.reset(1)
+    for i, agent in enumerate(agents):
+        agent.reset(lay, np.array([i]))
+    seen, actions, rewards = [], np.zeros((steps, 2), np.int64), np.zeros(steps)
+    for k in range(steps):
+        seen.append(state.copy())
+        obs = featurize(lay, state, rules=rules)
+        actions[k] = [int(agent.act(state, obs)[0]) for agent in agents]
+        res = eng.step(state, actions[k][None, :])
+        rewards[k] = float(res.reward[0])
+        for agent in agents:
+            agent.observe(actions[k][None, :], res)
+    states = GameState.concat(seen) if seen else GameState.empty(0, lay.n_cells)
+    return Episode(lay, states, actions, rewards, rules=rules, horizon=steps)
+
+
 def _action_json(a: int) -> Any:
     return "interact" if a == 5 else list(_MOVES[a])
 
@@ -94,6 +124,21 @@ def _mdp_params(layout: Layout, rules: str) -> dict:
         "rew_shaping_params": None,
         "start_all_orders": _orders_dict(layout.orders),
     }
+    # Recipe settings only where they are not overcooked-ai's defaults (20 points, 20 ticks, bonus
+    # x2), so that the five shipped layouts' params are exactly what overcooked-ai writes; its
+    # from_layout_name(**mdp_params) takes them as overrides of the layout file.
+    def num(v: float) -> int | float:
+        return int(v) if float(v).is_integer() else float(v)
+
+    bonus = set(layout.bonus_orders)
+    values = [num(layout.soup_value[a, b] / (layout.order_bonus if (a, b) in bonus else 1)) for a, b in layout.orders]
+    times = [int(layout.cook_time[a, b]) for a, b in layout.orders]
+    if any(v != 20 for v in values):
+        params["recipe_values"] = values
+    if any(t != 20 for t in times):
+        params["recipe_times"] = times
+    if layout.order_bonus != 2:
+        params["order_bonus"] = num(layout.order_bonus)
     if rules == "2019":
         params["old_dynamics"] = True
     return params
@@ -130,7 +175,7 @@ def _layout_from_params(params: dict, where: str) -> Layout:
     ours = {v: k for k, v in OVERCOOKED_AI_NAMES.items()}.get(name, LAYOUT_ALIASES.get(name, name))
     terrain, starts = params.get("terrain"), params.get("start_player_positions")
     spec: dict[str, Any] = {}
-    for key in ("start_all_orders", "start_bonus_orders"):
+    for key in _RECIPE_KEYS:
         if params.get(key) is not None:
             spec[key] = params[key]
     if terrain is None:
@@ -148,7 +193,9 @@ def _layout_from_params(params: dict, where: str) -> Layout:
     if ours in layout_names():  # the shipped layout when it is the same kitchen with the same orders
         shipped = load_layout(ours)
         if (shipped.grid == built.grid and set(shipped.orders) == set(built.orders)
-                and set(shipped.bonus_orders) == set(built.bonus_orders)):
+                and set(shipped.bonus_orders) == set(built.bonus_orders)
+                and np.array_equal(shipped.soup_value, built.soup_value)
+                and np.array_equal(shipped.cook_time, built.cook_time)):
             return shipped
     return built
 
