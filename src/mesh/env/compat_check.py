@@ -107,10 +107,11 @@ def _without_cook_times(d: dict) -> dict:
 
 
 def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeout: float = 1800,
-                            fetch: bool = True) -> list[np.ndarray]:
+                            fetch: bool = True, with_timing: bool = False):
     """overcooked-ai's ``featurize_state`` of every state: one int16 (N, 2, 96) array per batch.
 
-    Each batch is (overcooked-ai layout name, layout, states). Raises :class:`BenchError` when
+    Each batch is (overcooked-ai layout name, layout, states). With ``with_timing`` it returns
+    ``(arrays, seconds of featurize_state per layout)``. Raises :class:`BenchError` when
     overcooked-ai cannot be fetched or run.
     """
     src = overcooked_ai_source(fetch=fetch)
@@ -122,9 +123,10 @@ def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeou
             layouts.setdefault(oc_name, []).extend(_without_cook_times(state_to_dict(states, lay, g))
                                                    for g in range(states.n))
         inp.write_text(json.dumps({"layouts": layouts}))
-        _run_script(sys.executable, "overcooked_ai_features.py",
-                    [str(src), "--states", str(inp), "--arrays", str(arrays)], timeout=timeout)
+        res = _run_script(sys.executable, "overcooked_ai_features.py",
+                          [str(src), "--states", str(inp), "--arrays", str(arrays)], timeout=timeout)
         feats = np.load(arrays)
+    timing = {name: v["featurize_s"] for name, v in res["featurize"].items()}
     # Split the runner's output (layouts in first-seen order) back into the batches.
     offsets, start = {}, 0
     for oc_name, rows in layouts.items():
@@ -134,7 +136,21 @@ def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeou
     for oc_name, _, states in batches:
         out.append(feats[offsets[oc_name]: offsets[oc_name] + states.n])
         offsets[oc_name] += states.n
+    if with_timing:
+        return out, timing
     return out
+
+
+def _states_per_s(lay: Layout, states: GameState, repeats: int = 5, **kw) -> float:
+    """The best of ``repeats`` batched ``featurize`` calls into one buffer, in states per second."""
+    buf = np.empty((states.n, 2, 96), np.float32)
+    featurize(lay, states, out=buf, **kw)  # compile or load the kernel
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        featurize(lay, states, out=buf, **kw)
+        best = min(best, time.perf_counter() - t0)
+    return states.n / best
 
 
 def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, rules: tuple[str, ...] = RULES,
@@ -152,7 +168,8 @@ def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, ru
         for name, states in trial_states().items():
             batches.append((f"{name}/2019/trials", OC_NAME.get(name, name), load_layout(name), "2019", states))
     t_play = time.perf_counter() - t0
-    theirs = overcooked_ai_featurize([(oc, lay, s) for _, oc, lay, _, s in batches], fetch=fetch)
+    theirs, their_s = overcooked_ai_featurize([(oc, lay, s) for _, oc, lay, _, s in batches], fetch=fetch,
+                                              with_timing=True)
     t_ref = time.perf_counter() - t0 - t_play
     report: dict = {"overcooked_ai": "1.1.0", "cases": {}}
     total = equal = default_equal = 0
@@ -176,6 +193,20 @@ def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, ru
         total += rows_equal.size
         equal += int(rows_equal.sum())
         default_equal += int(default_rows.sum())
+    # Throughput, side by side in this run: states per second (both players' 96 features).
+    speed = {}
+    for label, _, lay, r, states in batches:
+        if label.endswith("/play") and lay.name not in speed:
+            speed[lay.name] = {
+                "mesh_overcooked_ai": _states_per_s(lay, states, spec="overcooked_ai"),
+                "mesh_default": _states_per_s(lay, states, rules=r)}
+    n_by_oc: dict[str, int] = {}
+    for _, oc, _, _, states in batches:
+        n_by_oc[oc] = n_by_oc.get(oc, 0) + states.n
+    for name in speed:
+        oc = OC_NAME.get(name, name)
+        speed[name]["overcooked_ai_featurize_state"] = n_by_oc[oc] / their_s[oc]
+    report["states_per_s"] = speed
     report.update({"states": total // 2, "rows": total, "rows_equal": equal, "all_equal": equal == total,
                    "default_rows_equal": default_equal,
                    "seconds": {"play": round(t_play, 1), "overcooked_ai": round(t_ref, 1),
@@ -191,6 +222,10 @@ def _print_table(rep: dict) -> None:
     print(f"total: {rep['rows_equal']}/{rep['rows']} rows equal on {rep['states']} states "
           f"({'all equal' if rep['all_equal'] else 'MISMATCH'}); default spec equal on {rep['default_rows_equal']}; "
           f"{rep['seconds']['total']} s (overcooked-ai {rep['seconds']['overcooked_ai']} s)")
+    print("states per second (one state = both players' 96 features; mesh: one batched call per layout):")
+    for name, v in rep["states_per_s"].items():
+        print(f"  {name:<24} overcooked-ai featurize_state {v['overcooked_ai_featurize_state']:>9,.0f}   "
+              f"mesh spec=overcooked_ai {v['mesh_overcooked_ai']:>12,.0f}   mesh default {v['mesh_default']:>12,.0f}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 import types
 
 from overcooked_ai_runner import _shim  # the sibling script (this folder is sys.path[0])
@@ -69,16 +70,20 @@ def featurize_states(layouts: dict) -> tuple[list, dict]:
         planner = MotionPlanner(mdp, counter_goals=NO_COUNTERS_PARAMS["counter_goals"])
         mlam = types.SimpleNamespace(motion_planner=planner)
         feats = np.zeros((len(states), 2, 96), np.int16)
-        for k, d in enumerate(states):
-            state = OvercookedState.from_dict(d)
+        parsed = [OvercookedState.from_dict(d) for d in states]
+        featurize_s = 0.0
+        for k, state in enumerate(parsed):
+            t0 = time.perf_counter()
             rows = mdp.featurize_state(state, mlam)
+            featurize_s += time.perf_counter() - t0
             for p in range(2):
                 row = np.asarray(rows[p], dtype=np.float64)
                 if row.shape != (96,) or not np.array_equal(row, np.round(row)):
                     raise SystemExit(f"unexpected featurize_state output {row.shape} on {name}")
                 feats[k, p] = row
         blocks.append(feats)
-        info[name] = {"states": len(states), "planner_counter_goals": list(planner.counter_goals)}
+        info[name] = {"states": len(states), "featurize_s": featurize_s,
+                      "planner_counter_goals": list(planner.counter_goals)}
     return blocks, info
 
 
