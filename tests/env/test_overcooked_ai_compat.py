@@ -291,3 +291,18 @@ def test_bonus_orders_must_be_orders():
 @pytest.mark.parametrize("rules", RULES)
 def test_play_states_sample_size(rules):
     assert play_states("cramped_room", rules, 37, games=5).n == 37
+
+
+def test_wrappers_serve_the_overcooked_ai_features():
+    from mesh.env.pettingzoo_env import OvercookedParallelEnv
+
+    env = OvercookedParallelEnv("forced_coordination", rules="new", obs="features_overcooked_ai")
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        expected = featurize(env.game.layout, env.game.state, spec="overcooked_ai")[0]
+        for i, agent in enumerate(("player_0", "player_1")):
+            assert np.array_equal(obs[agent], expected[i]) and env.observation_space(agent).contains(obs[agent])
+        obs, *_ = env.step({a: int(rng.integers(6)) for a in ("player_0", "player_1")})
+    with pytest.raises(ValueError, match="features_overcooked_ai"):
+        OvercookedParallelEnv("cramped_room", obs="carroll")

@@ -27,7 +27,7 @@ from mesh.env.state import N_ACTIONS, GameState
 from mesh.env.statedict import state_from_dict
 from mesh.errors import ActionError, MeshError
 
-OBS_KINDS = ("features", "lossless")
+OBS_KINDS = ("features", "lossless", "features_overcooked_ai")
 RENDER_MODES = ("ansi", "rgb_array")
 DEFAULT_HORIZON = 400
 
@@ -73,9 +73,13 @@ def lossless_bounds(layout: Layout) -> tuple[np.ndarray, np.ndarray]:
 
 
 def observation_space(layout: Layout, obs: str = "features") -> spaces.Box:
-    """The Box of one chef's observation: (96,) features or the (H, W, 26) lossless grid."""
+    """The Box of one chef's observation: (96,) features or the (H, W, 26) lossless grid.
+
+    ``"features_overcooked_ai"`` (overcooked-ai's ``featurize_state``, see ``featurize(spec=...)``)
+    has the same 96 slots within the same bounds as ``"features"``.
+    """
     _check_obs(obs)
-    low, high = feature_bounds(layout) if obs == "features" else lossless_bounds(layout)
+    low, high = lossless_bounds(layout) if obs == "lossless" else feature_bounds(layout)
     return spaces.Box(low=low, high=high, dtype=np.float32)
 
 
@@ -84,6 +88,8 @@ def encode(layout: Layout, state: GameState, obs: str = "features", horizon: int
     """Both chefs' observations of every game: (N, 2, 96) or (N, 2, H, W, 26), a fresh float32 array."""
     if obs == "features":
         return featurize(layout, state, rules=rules)
+    if obs == "features_overcooked_ai":
+        return featurize(layout, state, rules=rules, spec="overcooked_ai")
     return lossless(layout, state, horizon=horizon, rules=rules)
 
 
@@ -102,7 +108,7 @@ def event_info(events: Events, g: int, p: int) -> dict[str, Any]:
 
 def _check_obs(obs: str) -> None:
     if obs not in OBS_KINDS:
-        raise ValueError(f"unknown observation kind {obs!r}; choose 'features' or 'lossless'")
+        raise ValueError(f"unknown observation kind {obs!r}; choose one of {', '.join(map(repr, OBS_KINDS))}.")
 
 
 # ---- rendering ------------------------------------------------------------------------------------
