@@ -15,7 +15,7 @@ import pytest
 
 from mesh.agents.scripted import GreedyAgent
 from mesh.env import Engine, GameState, bench, featurize, load_layout, state_from_dict, state_to_dict
-from mesh.env.compat_check import RULES, compare, overcooked_ai_featurize, play_states
+from mesh.env.compat_check import RULES, compare, overcooked_ai_featurize, overcooked_ai_replay, play_states
 from mesh.env.layout import parse_layout
 from mesh.env.state import SOUP
 from mesh.env.trajectories import (
@@ -197,7 +197,7 @@ def test_exported_trajectory_loads_and_replays_in_overcooked_ai(oc_src, tmp_path
     episodes = [play_episode("counter_circuit", _greedy_pair(1), 400), play_episode("cramped_room", _greedy_pair(3), 250)]
     assert all(ep.rewards.sum() > 0 for ep in episodes)  # soups were served, so replay checks rewards too
     path = save_overcooked_ai(tmp_path / "traj.json", episodes)
-    res = _runner(oc_src, "--trajectory", str(path))["trajectory"]["episodes"]
+    res = overcooked_ai_replay(path)
     written = json.loads(path.read_text())
     for k, (ep, got) in enumerate(zip(episodes, res, strict=True)):
         assert got["n_states"] == ep.length and got["transitions_checked"] == ep.length - 1

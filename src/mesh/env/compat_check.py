@@ -7,6 +7,8 @@ overcooked-ai 1.1.0 (its sdist from the cache, fetched with pip if absent, run i
 ``bench_scripts/overcooked_ai_features.py``) and counts equal rows. ``--trials`` adds every
 recorded state of the 2019 human trials (2019 rules). The default encoding is compared too, to
 show how often and where it differs (docs/observations.md explains each difference).
+``--trajectory FILE`` instead loads an overcooked-ai JSON trajectory file with overcooked-ai's own
+code and replays every step there (docs/engine.md).
 """
 
 from __future__ import annotations
@@ -141,6 +143,20 @@ def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeou
     return out
 
 
+def overcooked_ai_replay(path: str | Path, fetch: bool = True, timeout: float = 600) -> list[dict]:
+    """Load a JSON trajectory file with overcooked-ai 1.1.0's own code and replay every step there.
+
+    One dict per episode: ``layout_name``, ``n_states``, ``transitions_checked``,
+    ``mismatched_states`` and ``mismatched_rewards`` (``get_state_transition`` against the file's
+    next state and reward; 1.1.0 has only the newer rules), ``return`` and ``states`` (the
+    episode's states as overcooked-ai's ``to_dict`` writes them back).
+    """
+    src = overcooked_ai_source(fetch=fetch)
+    res = _run_script(sys.executable, "overcooked_ai_features.py",
+                      [str(src), "--trajectory", str(Path(path).resolve())], timeout=timeout)
+    return res["trajectory"]["episodes"]
+
+
 def _states_per_s(lay: Layout, states: GameState, repeats: int = 5, **kw) -> float:
     """The best of ``repeats`` batched ``featurize`` calls into one buffer, in states per second."""
     buf = np.empty((states.n, 2, 96), np.float32)
@@ -228,16 +244,35 @@ def _print_table(rep: dict) -> None:
               f"mesh spec=overcooked_ai {v['mesh_overcooked_ai']:>12,.0f}   mesh default {v['mesh_default']:>12,.0f}")
 
 
+def _print_replay(episodes: list[dict], as_json: bool) -> int:
+    for ep in episodes:
+        ep.pop("states")
+    if as_json:
+        print(json.dumps(episodes))
+        return 0
+    for k, ep in enumerate(episodes):
+        print(f"episode {k}: {ep['layout_name']}, {ep['n_states']} states, {ep['transitions_checked']} transitions "
+              f"replayed by overcooked-ai: {ep['mismatched_states']} next states and {ep['mismatched_rewards']} "
+              f"rewards differ; return {ep['return']}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m mesh.env.compat_check", description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=50_000, help="states from play, over all layouts and rules")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--trials", action="store_true", help="also every recorded state of the 2019 trials")
     parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
+    parser.add_argument("--trajectory", metavar="FILE", default=None,
+                        help="instead: load this JSON trajectory file in overcooked-ai and replay it there")
     args = parser.parse_args(argv)
     if args.states < 1:
         parser.error("--states must be at least 1")
+    if args.trajectory is not None and not Path(args.trajectory).is_file():
+        parser.error(f"trajectory file '{args.trajectory}' does not exist")
     try:
+        if args.trajectory is not None:
+            return _print_replay(overcooked_ai_replay(args.trajectory), args.json)
         rep = compare(args.states, seed=args.seed, trials=args.trials)
     except BenchError as exc:
         print(f"error: {exc}", file=sys.stderr)
