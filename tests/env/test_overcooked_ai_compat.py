@@ -279,6 +279,10 @@ def test_bonus_orders_pay_twice_and_travel_in_state_dicts():
     d["bonus_orders"] = []
     with pytest.raises(StateError, match="bonus orders"):
         state_from_dict(d, lay)
+    d = state_to_dict(s, lay)
+    d["all_orders"] = [{"ingredients": ["tomato", "tomato"]}]
+    with pytest.raises(StateError, match="the state's orders"):
+        state_from_dict(d, lay)
 
 
 def test_bonus_orders_must_be_orders():

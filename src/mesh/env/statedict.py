@@ -12,8 +12,9 @@ A legacy soup state is ``[ingredient, n_items, cook_time]`` with 0 meaning "not 
 Current overcooked-ai (``OvercookedState.to_dict``): players with ``held_object`` (None or an
 object dict), ``objects`` as a list, soups with ``_ingredients`` and ``cooking_tick`` (-1 idle),
 ``bonus_orders``, ``all_orders`` and ``timestep``. Bonus orders are part of the layout here
-(``Layout.bonus_orders``, fixed for the game as in overcooked-ai): a state dict whose
-``bonus_orders`` differ from its layout's is refused with a :class:`StateError`.
+(``Layout.bonus_orders``, fixed for the game as in overcooked-ai), and so are the orders: a
+state dict whose ``bonus_orders`` or (non-empty) ``all_orders`` differ from its layout's is
+refused with a :class:`StateError`.
 """
 
 from __future__ import annotations
@@ -117,13 +118,19 @@ def _order_counts(orders: Any, what: str) -> set[tuple[int, int]]:
 
 
 def _check_bonus_orders(d: dict, layout: Layout) -> None:
-    """A state's bonus orders must be its layout's: here they are fixed per layout (and game)."""
+    """A state's orders and bonus orders must be its layout's: here they are fixed per layout (and game)."""
+    orders = d.get("all_orders") or []
+    if orders and _order_counts(orders, "all_orders") != set(layout.orders):
+        theirs = sorted(_order_counts(orders, "all_orders"))
+        raise StateError(f"the state's orders (onions, tomatoes) {theirs} differ from those of layout "
+                         f"'{layout.name}' {sorted(layout.orders)}; orders are fixed per layout here "
+                         "(set them with the layout's start_all_orders).")
     bonus = d.get("bonus_orders") or []
     if _order_counts(bonus, "bonus_orders") != set(layout.bonus_orders):
         theirs = sorted(_order_counts(bonus, "bonus_orders"))
-        raise StateError(f"the state's bonus orders {theirs} differ from layout '{layout.name}''s "
-                         f"{sorted(layout.bonus_orders)}; bonus orders are fixed per layout here "
-                         "(set them with the layout's start_bonus_orders).")
+        raise StateError(f"the state's bonus orders (onions, tomatoes) {theirs} differ from those of layout "
+                         f"'{layout.name}' {sorted(layout.bonus_orders)}; bonus orders are fixed per layout "
+                         "here (set them with the layout's start_bonus_orders).")
 
 
 def _legacy_soup(nums: np.ndarray, xy: list[int]) -> dict:
