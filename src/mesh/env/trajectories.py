@@ -125,8 +125,8 @@ def _mdp_params(layout: Layout, rules: str) -> dict:
         "start_all_orders": _orders_dict(layout.orders),
     }
     # Recipe settings only where they are not overcooked-ai's defaults (20 points, 20 ticks, bonus
-    # x2), so that the five shipped layouts' params are exactly what overcooked-ai writes; its
-    # from_layout_name(**mdp_params) takes them as overrides of the layout file.
+    # x2): the five shipped layouts need none, and overcooked-ai's from_layout_name(**mdp_params)
+    # takes any given as overrides of its layout file (which may hold conflicting settings).
     def num(v: float) -> int | float:
         return int(v) if float(v).is_integer() else float(v)
 
