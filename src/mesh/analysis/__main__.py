@@ -11,7 +11,47 @@ import json
 import sys
 from pathlib import Path
 
+from mesh.analysis.options import ETA_SQUARED_KINDS, GG_RULES, KEY_PRESS_STATS, AnalysisOptions
+from mesh.analysis.sphericity import MAUCHLY_APPROXIMATIONS
 from mesh.errors import MeshError
+
+
+def add_option_arguments(ap: argparse.ArgumentParser) -> None:
+    """The :class:`AnalysisOptions` flags (the same as ``mesh study analyze``'s)."""
+    d = AnalysisOptions()
+    ap.add_argument("--alpha", type=float, default=d.alpha, help="significance level (default 0.05)")
+    ap.add_argument(
+        "--gg", choices=GG_RULES, default=d.gg, help="Greenhouse-Geisser correction (default mauchly)"
+    )
+    ap.add_argument(
+        "--mauchly",
+        choices=MAUCHLY_APPROXIMATIONS,
+        default=d.mauchly,
+        help="Mauchly chi-square approximation (default second-order)",
+    )
+    ap.add_argument(
+        "--key-press-stat",
+        choices=KEY_PRESS_STATS,
+        default=d.key_press_stat,
+        help="key-press outlier rule on the mean per round or the total (default mean)",
+    )
+    ap.add_argument(
+        "--eta-squared",
+        choices=ETA_SQUARED_KINDS,
+        default=d.eta_squared,
+        help="the eta squared report.md prints (default partial, the paper's)",
+    )
+
+
+def options_from_args(args: argparse.Namespace) -> AnalysisOptions:
+    """:class:`AnalysisOptions` from :func:`add_option_arguments`' flags."""
+    return AnalysisOptions(
+        alpha=args.alpha,
+        gg=args.gg,
+        mauchly=args.mauchly,
+        key_press_stat=args.key_press_stat,
+        eta_squared=args.eta_squared,
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,12 +67,28 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="random seed of the synthetic study")
     ap.add_argument("--json", action="store_true", help="print the result as JSON")
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures (faster)")
+    add_option_arguments(ap)
     args = ap.parse_args(argv)
     from mesh.analysis.report import analyze
     from mesh.analysis.synthetic import demo_study
 
+    source = {
+        "kind": "synthetic study",
+        "location": f"mesh.analysis.synthetic.demo_study({args.synthetic}, seed={args.seed})",
+    }
     try:
-        result = analyze(demo_study(args.synthetic, args.seed), args.out, figures=not args.no_figures)
+        options = options_from_args(args)
+    except MeshError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    try:
+        result = analyze(
+            demo_study(args.synthetic, args.seed),
+            args.out,
+            figures=not args.no_figures,
+            source=source,
+            options=options,
+        )
     except MeshError as err:
         print(f"error: {err}", file=sys.stderr)
         return 1

@@ -11,6 +11,7 @@ import pandas as pd
 import pingouin as pg
 from scipy import stats
 
+from mesh.analysis.effects import d_av, d_av_ci, eta_squared, sums_of_squares
 from mesh.analysis.measures import cell_cube
 from mesh.analysis.sphericity import gg_corrected_p, two_way_sphericity
 
@@ -39,27 +40,9 @@ def anova_table_numpy(cells: np.ndarray) -> pd.DataFrame:
     pandas overhead, for power simulations.
     """
     n, a, b = cells.shape
-    mu = cells.mean()
-    m_s, m_a, m_b = cells.mean(axis=(1, 2)), cells.mean(axis=(0, 2)), cells.mean(axis=(0, 1))
-    m_ab, m_as, m_bs = cells.mean(axis=0), cells.mean(axis=2), cells.mean(axis=1)
-    ss_a = n * b * np.sum((m_a - mu) ** 2)
-    ss_b = n * a * np.sum((m_b - mu) ** 2)
-    ss_ab = n * np.sum((m_ab - m_a[:, None] - m_b[None, :] + mu) ** 2)
-    ss_as = b * np.sum((m_as - m_s[:, None] - m_a[None, :] + mu) ** 2)
-    ss_bs = a * np.sum((m_bs - m_s[:, None] - m_b[None, :] + mu) ** 2)
-    resid = (
-        cells
-        - m_ab[None]
-        - m_as[:, :, None]
-        - m_bs[:, None, :]
-        + m_a[None, :, None]
-        + m_b[None, None, :]
-        + m_s[:, None, None]
-        - mu
-    )
-    ss_abs = np.sum(resid**2)
-    ss = np.array([ss_a, ss_b, ss_ab])
-    err = np.array([ss_as, ss_bs, ss_abs])
+    sums = sums_of_squares(cells)
+    ss = np.array([sums["A"], sums["B"], sums["AB"]])
+    err = np.array([sums["AS"], sums["BS"], sums["ABS"]])
     d1 = np.array([a - 1, b - 1, (a - 1) * (b - 1)], dtype=float)
     d2 = d1 * (n - 1)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -87,32 +70,52 @@ def _anova_table_pingouin(long: pd.DataFrame, dv: str) -> pd.DataFrame:
     return aov.assign(Source=list(SOURCES))
 
 
-def rm_anova2(long: pd.DataFrame, dv: str, alpha: float = 0.05, engine: str = "pingouin") -> pd.DataFrame:
+def rm_anova2(
+    long: pd.DataFrame,
+    dv: str,
+    alpha: float = 0.05,
+    engine: str = "pingouin",
+    *,
+    gg: str = "mauchly",
+    mauchly: str = "second-order",
+) -> pd.DataFrame:
     """Two-way RM ANOVA of ``dv`` on a complete long table (participant, layout, agent, dv).
 
     F, degrees of freedom, uncorrected p and partial eta squared come from ``pingouin.rm_anova``
-    (``engine="numpy"``: from :func:`anova_table_numpy`, the same numbers faster); epsilon, Mauchly's
-    test and the GG-corrected p come from :mod:`mesh.analysis.sphericity` for all three effects.
-    ``p`` is the p to report: ``p_GG_corr`` where Mauchly's test rejects sphericity, else ``p_unc``;
+    (``engine="numpy"``: from :func:`anova_table_numpy`, the same numbers faster); classical and
+    generalized eta squared (``n2``, ``ng2``) from :func:`mesh.analysis.effects.eta_squared`;
+    epsilon, Mauchly's test (``mauchly``: its chi-square approximation) and the GG-corrected p from
+    :mod:`mesh.analysis.sphericity` for all three effects. ``p`` is the p to report: ``p_GG_corr``
+    where ``gg_applied``, else ``p_unc``. ``gg``: ``"mauchly"`` applies the correction where
+    Mauchly's test rejects sphericity (the paper), ``"always"`` or ``"never"``.
     ``ddof1_GG``/``ddof2_GG`` are the corrected degrees of freedom.
     """
     cells, _, _ = cell_array(long, dv)
     aov = anova_table_numpy(cells) if engine == "numpy" else _anova_table_pingouin(long, dv)
-    return _with_sphericity(aov, cells, alpha)
+    return _with_sphericity(aov, cells, alpha, gg, mauchly)
 
 
-def rm_anova2_cells(cells: np.ndarray, alpha: float = 0.05) -> pd.DataFrame:
+def rm_anova2_cells(
+    cells: np.ndarray, alpha: float = 0.05, *, gg: str = "mauchly", mauchly: str = "second-order"
+) -> pd.DataFrame:
     """:func:`rm_anova2` on a complete (n, a, b) array with the numpy engine (for simulations)."""
-    return _with_sphericity(anova_table_numpy(cells), cells, alpha)
+    return _with_sphericity(anova_table_numpy(cells), cells, alpha, gg, mauchly)
 
 
-def _with_sphericity(aov: pd.DataFrame, cells: np.ndarray, alpha: float) -> pd.DataFrame:
-    spher = two_way_sphericity(cells, alpha)
+def _with_sphericity(
+    aov: pd.DataFrame, cells: np.ndarray, alpha: float, gg: str, mauchly: str
+) -> pd.DataFrame:
+    if gg not in ("mauchly", "always", "never"):
+        raise ValueError(f"gg must be 'mauchly', 'always' or 'never', not {gg!r}")
+    spher = two_way_sphericity(cells, alpha, mauchly)
+    eta = eta_squared(cells)
     rows = []
-    for (_, row), key in zip(aov.iterrows(), ("A", "B", "A*B"), strict=True):
+    for (i, row), key in zip(aov.iterrows(), ("A", "B", "A*B"), strict=True):
         s = spher[key]
         out = row.to_dict()
         out.update(
+            n2=eta["n2"].iloc[i],
+            ng2=eta["ng2"].iloc[i],
             eps=s.eps,
             sphericity=s.spherical,
             W_spher=s.W,
@@ -121,7 +124,8 @@ def _with_sphericity(aov: pd.DataFrame, cells: np.ndarray, alpha: float) -> pd.D
             ddof1_GG=row["ddof1"] * s.eps,
             ddof2_GG=row["ddof2"] * s.eps,
         )
-        out["p"] = out["p_unc"] if s.spherical else out["p_GG_corr"]
+        out["gg_applied"] = gg == "always" or (gg == "mauchly" and not s.spherical)
+        out["p"] = out["p_GG_corr"] if out["gg_applied"] else out["p_unc"]
         rows.append(out)
     return pd.DataFrame(rows)
 
@@ -135,24 +139,28 @@ def paired_t(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
     if np.allclose(diff, diff[0]):
         return float("nan"), float("nan"), float("nan")
     t, p = stats.ttest_rel(x, y)
-    sd_av = np.sqrt((x.var(ddof=1) + y.var(ddof=1)) / 2)
-    return float(t), float(p), float(diff.mean() / sd_av) if sd_av > 0 else float("nan")
+    return float(t), float(p), d_av(x, y)
 
 
-def posthoc_by_layout(long: pd.DataFrame, dv: str) -> pd.DataFrame:
+def posthoc_by_layout(long: pd.DataFrame, dv: str, ci_level: float | None = None) -> pd.DataFrame:
     """Paired t-tests between every pair of agents within each layout, Bonferroni-corrected over all
-    the measure's comparisons (n_layouts x n_agent_pairs); ``cohen_d`` is signed (A - B)."""
+    the measure's comparisons (n_layouts x n_agent_pairs); ``cohen_d`` is d_av, signed (A - B),
+    with ``cohen_d_ci_low``/``cohen_d_ci_high`` at ``ci_level`` when given
+    (:func:`mesh.analysis.effects.d_av_ci`)."""
     cells, layouts, agents = cell_array(long, dv)
-    return posthoc_cells(cells, layouts, agents)
+    return posthoc_cells(cells, layouts, agents, ci_level)
 
 
-def posthoc_cells(cells: np.ndarray, layouts: list[str], agents: list[str]) -> pd.DataFrame:
+def posthoc_cells(
+    cells: np.ndarray, layouts: list[str], agents: list[str], ci_level: float | None = None
+) -> pd.DataFrame:
     """:func:`posthoc_by_layout` on a complete (n, a, b) array with its level names."""
     rows = []
     for i, layout in enumerate(layouts):
         for (ja, a), (jb, b) in itertools.combinations(enumerate(agents), 2):
             x, y = cells[:, i, ja], cells[:, i, jb]
             t, p, d = paired_t(x, y)
+            ci = d_av_ci(x, y, ci_level) if ci_level is not None else None
             rows.append(
                 dict(
                     layout=layout,
@@ -165,6 +173,7 @@ def posthoc_cells(cells: np.ndarray, layouts: list[str], agents: list[str]) -> p
                     p_unc=p,
                     cohen_d=d,
                     n=len(x),
+                    **({"cohen_d_ci_low": ci[0], "cohen_d_ci_high": ci[1]} if ci is not None else {}),
                 )
             )
     out = pd.DataFrame(rows)

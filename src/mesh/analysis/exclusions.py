@@ -5,9 +5,11 @@ them:
 
 1. ``incomplete``: ``completed`` is false, or the participant has no recorded main rounds.
 2. ``low_key_presses``: fewer than ``min_key_presses`` (10) key presses in any round.
-3. ``key_press_outlier``: the square root of the participant's *mean* key presses per round lies more
-   than ``outlier_sd`` (3) sample standard deviations from the mean over the participants left after
-   rules 1-2. The mean (not the total) keeps participants with a missing round comparable.
+3. ``key_press_outlier``: the square root of the participant's *mean* key presses per round
+   (``key_press_stat="mean"``, the default) or *total* key presses (``"total"``) lies more than
+   ``outlier_sd`` (3) sample standard deviations from the mean over the participants left after
+   rules 1-2. The mean keeps participants with a missing round comparable; the paper does not say
+   which it used.
 """
 
 from __future__ import annotations
@@ -30,10 +32,14 @@ class Exclusions:
     notes: list[str] = field(default_factory=list)
 
 
-def sqrt_key_press_z(rounds: pd.DataFrame, participants: list[str]) -> pd.Series:
-    """z-score of sqrt(mean key presses per round) of each listed participant (NaN if undefined)."""
-    mean_kp = rounds[rounds["participant"].isin(participants)].groupby("participant")["key_presses"].mean()
-    root = np.sqrt(mean_kp.clip(lower=0))
+def sqrt_key_press_z(rounds: pd.DataFrame, participants: list[str], stat: str = "mean") -> pd.Series:
+    """z-score of sqrt(mean key presses per round), or of sqrt(total key presses) with
+    ``stat="total"``, of each listed participant (NaN if undefined)."""
+    if stat not in ("mean", "total"):
+        raise ValueError(f"stat must be 'mean' or 'total', not {stat!r}")
+    grouped = rounds[rounds["participant"].isin(participants)].groupby("participant")["key_presses"]
+    value = grouped.mean() if stat == "mean" else grouped.sum()
+    root = np.sqrt(value.clip(lower=0))
     sd = root.std(ddof=1)
     if len(root) < 2 or not np.isfinite(sd) or sd == 0:
         return pd.Series(0.0, index=root.index)
@@ -46,6 +52,7 @@ def apply_exclusions(
     *,
     min_key_presses: int = 10,
     outlier_sd: float = 3.0,
+    key_press_stat: str = "mean",
 ) -> Exclusions:
     """Apply the three rules in order and return who is left, with counts by rule."""
     ids = participants["participant"].tolist()
@@ -58,12 +65,13 @@ def apply_exclusions(
 
     min_kp = rounds.groupby("participant")["key_presses"].min()
     mean_kp = rounds.groupby("participant")["key_presses"].mean()
+    total_kp = rounds.groupby("participant")["key_presses"].sum()
     for pid in ids:
         if reason[pid] is None and min_kp.get(pid, np.nan) < min_key_presses:
             reason[pid] = "low_key_presses"
 
     left = [pid for pid in ids if reason[pid] is None]
-    z = sqrt_key_press_z(rounds, left)
+    z = sqrt_key_press_z(rounds, left, key_press_stat)
     for pid in left:
         if abs(z.get(pid, 0.0)) > outlier_sd:
             reason[pid] = "key_press_outlier"
@@ -74,6 +82,7 @@ def apply_exclusions(
             "participant": ids,
             "excluded_by": [reason[p] for p in ids],
             "mean_key_presses": [mean_kp.get(p, np.nan) for p in ids],
+            "total_key_presses": [total_kp.get(p, np.nan) for p in ids],
             "min_key_presses": [min_kp.get(p, np.nan) for p in ids],
             "sqrt_key_press_z": [z.get(p, np.nan) for p in ids],
         }

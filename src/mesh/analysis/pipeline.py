@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import pandas as pd
 
@@ -10,7 +10,8 @@ from mesh.analysis.anova import posthoc_cells, rm_anova2
 from mesh.analysis.errors import AnalysisError
 from mesh.analysis.exclusions import Exclusions, apply_exclusions
 from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES, add_subjective, cell_data, cronbach_alpha
-from mesh.analysis.preference import preference_tests
+from mesh.analysis.options import AnalysisOptions
+from mesh.analysis.preference import majority_summary, participant_majorities, preference_tests
 from mesh.analysis.synthetic import STUDY_AGENTS, STUDY_LAYOUTS
 from mesh.analysis.tables import LIKERT_ITEMS, validate_tables
 
@@ -29,9 +30,17 @@ class Results:
     anova: dict[str, pd.DataFrame] = field(default_factory=dict)
     posthoc: dict[str, pd.DataFrame] = field(default_factory=dict)
     preference: pd.DataFrame | None = None
+    majorities: pd.DataFrame | None = None
+    majority: dict | None = None
     cronbach_alpha: float | None = None
-    alpha: float = 0.05
+    options: AnalysisOptions = field(default_factory=AnalysisOptions)
+    n_simulated: int = 0
+    counts: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+
+    @property
+    def alpha(self) -> float:
+        return self.options.alpha
 
 
 def _ordered(values: pd.Series, known: tuple[str, ...]) -> list[str]:
@@ -51,21 +60,36 @@ def _check_population(participants: pd.DataFrame, exc: Exclusions) -> None:
         )
 
 
+def resolve_options(options: AnalysisOptions | None = None, **overrides) -> AnalysisOptions:
+    """``options`` (default: the paper's) with fields replaced by ``overrides`` (e.g. ``alpha=0.01``);
+    an unknown name raises :class:`AnalysisError`."""
+    base = options or AnalysisOptions()
+    unknown = sorted(set(overrides) - set(base.as_dict()))
+    if unknown:
+        raise AnalysisError(f"Unknown analysis option(s) {unknown}; known are {sorted(base.as_dict())}.")
+    return replace(base, **overrides) if overrides else base
+
+
 def run_analysis(
     tables: dict[str, pd.DataFrame],
     *,
     measures: tuple[str, ...] = DEFAULT_MEASURES,
-    alpha: float = 0.05,
-    min_key_presses: int = 10,
-    outlier_sd: float = 3.0,
+    options: AnalysisOptions | None = None,
+    **overrides,
 ) -> Results:
-    """Validate the tidy tables and run every test; raises :class:`AnalysisError` on unusable input."""
+    """Validate the tidy tables and run every test with ``options`` (see :func:`resolve_options`
+    for ``overrides``); raises :class:`AnalysisError` on unusable input."""
+    opts = resolve_options(options, **overrides)
     unknown = [m for m in measures if m not in MEASURES]
     if unknown:
         raise AnalysisError(f"Unknown measure(s) {unknown}; known measures are {list(MEASURES)}.")
     t = validate_tables(tables)
     exc = apply_exclusions(
-        t["participants"], t["rounds"], min_key_presses=min_key_presses, outlier_sd=outlier_sd
+        t["participants"],
+        t["rounds"],
+        min_key_presses=opts.min_key_presses,
+        outlier_sd=opts.outlier_sd,
+        key_press_stat=opts.key_press_stat,
     )
     _check_population(t["participants"], exc)
     rounds, res_notes = _clean_likert(t["rounds"][t["rounds"]["participant"].isin(exc.included)])
@@ -78,21 +102,41 @@ def run_analysis(
             f"{len(layouts)} layout(s) and {len(agents)} agent(s)."
         )
     res = Results(
-        len(t["participants"]), exc, layouts, agents, list(measures), alpha=alpha, notes=exc.notes + res_notes
+        len(t["participants"]),
+        exc,
+        layouts,
+        agents,
+        list(measures),
+        options=opts,
+        n_simulated=int(t["participants"]["simulated"].sum()),
+        counts=_counts(t),
+        notes=exc.notes + res_notes,
     )
     for m in measures:
         cd = cell_data(rounds, m, layouts, agents)
         res.cells[m], res.n_dropped[m] = cd.long, cd.n_dropped
         if cd.note:
             res.notes.append(cd.note)
-        res.anova[m] = rm_anova2(cd.long, m, alpha)
+        res.anova[m] = rm_anova2(cd.long, m, opts.alpha, gg=opts.gg, mauchly=opts.mauchly)
         interaction_p = res.anova[m]["p"].iloc[2]
-        res.posthoc[m] = posthoc_cells(cd.cells, layouts, agents).assign(
-            interaction_significant=bool(interaction_p < alpha)
+        res.posthoc[m] = posthoc_cells(cd.cells, layouts, agents, opts.ci_level).assign(
+            interaction_significant=bool(interaction_p < opts.alpha)
         )
     res.cronbach_alpha = cronbach_alpha(rounds)
     _add_preference(res, t["preferences"][t["preferences"]["participant"].isin(exc.included)])
     return res
+
+
+def _counts(t: dict[str, pd.DataFrame]) -> dict[str, int]:
+    """What the analysis read (before exclusions), for the provenance block."""
+    p = t["participants"]
+    return {
+        "participants": len(p),
+        "completed": int(p["completed"].sum()),
+        "simulated": int(p["simulated"].sum()),
+        "rounds": len(t["rounds"]),
+        "preference_answers": len(t["preferences"]),
+    }
 
 
 def _clean_likert(rounds: pd.DataFrame) -> tuple[pd.DataFrame, list[str]]:
@@ -123,3 +167,5 @@ def _add_preference(res: Results, prefs: pd.DataFrame) -> None:
         res.notes.append("No preference answers from included participants: no preference test.")
     else:
         res.preference = preference_tests(prefs, res.layouts, agents)
+        res.majorities = participant_majorities(prefs, agents)
+        res.majority = majority_summary(res.majorities, agents)

@@ -4,9 +4,10 @@ Computed here, not read from pingouin, because pingouin's two-way ``rm_anova`` r
 sphericity for all three effects only from version 0.7 on. For an effect with ``d`` degrees of
 freedom the covariance ``S`` of the (a*b) cells is projected on the effect's orthonormal contrasts
 (Kronecker products of normalised Helmert contrasts and averaging vectors): ``M = C' S C``. Then
-``eps = tr(M)^2 / (d tr(M^2))`` and Mauchly's ``W = det(M) / (tr(M)/d)^d`` with the chi-square
-approximation of R's ``mauchly.test`` (second-order term included, ``k`` = number of cells), which
-is also what pingouin >= 0.7 reports.
+``eps = tr(M)^2 / (d tr(M^2))`` and Mauchly's ``W = det(M) / (tr(M)/d)^d``. Its p comes from the
+chi-square approximation of R's ``mauchly.test`` (``approximation="second-order"``, the default:
+second-order term included, ``k`` = number of cells, which is also what pingouin >= 0.7 reports) or
+from the first-order chi-square alone (``"first-order"``, as SPSS reports it).
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
+
+MAUCHLY_APPROXIMATIONS: tuple[str, ...] = ("second-order", "first-order")
 
 
 def helmert(k: int) -> np.ndarray:
@@ -61,8 +64,13 @@ def gg_epsilon(M: np.ndarray) -> float:
     return float(min(np.trace(M) ** 2 / (d * tr2), 1.0))
 
 
-def mauchly(M: np.ndarray, df_resid: int, k: int, alpha: float = 0.05) -> Sphericity:
-    """Mauchly's test on a (d, d) contrast covariance with ``df_resid`` = n - 1 and ``k`` cells."""
+def mauchly(
+    M: np.ndarray, df_resid: int, k: int, alpha: float = 0.05, approximation: str = "second-order"
+) -> Sphericity:
+    """Mauchly's test on a (d, d) contrast covariance with ``df_resid`` = n - 1 and ``k`` cells;
+    ``approximation`` is one of :data:`MAUCHLY_APPROXIMATIONS`."""
+    if approximation not in MAUCHLY_APPROXIMATIONS:
+        raise ValueError(f"approximation must be one of {MAUCHLY_APPROXIMATIONS}, not {approximation!r}")
     d = M.shape[0]
     eps = gg_epsilon(M)
     if d <= 1:
@@ -77,15 +85,20 @@ def mauchly(M: np.ndarray, df_resid: int, k: int, alpha: float = 0.05) -> Spheri
     chi2 = -df_resid * f * log_w
     w2 = (d + 2) * (d - 1) * (d - 2) * (2 * d**3 + 6 * d**2 + 3 * k + 2) / (288 * (df_resid * d * f) ** 2)
     p1, p2 = stats.chi2.sf(chi2, dof), stats.chi2.sf(chi2, dof + 4)
-    p = float(np.clip(p1 + w2 * (p2 - p1), 0.0, 1.0))
+    p = float(np.clip(p1 + w2 * (p2 - p1), 0.0, 1.0)) if approximation == "second-order" else float(p1)
     return Sphericity(eps, float(np.exp(log_w)), float(chi2), p, bool(p > alpha))
 
 
-def two_way_sphericity(cells: np.ndarray, alpha: float = 0.05) -> dict[str, Sphericity]:
+def two_way_sphericity(
+    cells: np.ndarray, alpha: float = 0.05, approximation: str = "second-order"
+) -> dict[str, Sphericity]:
     """Epsilon and Mauchly's test for 'A', 'B', 'A*B' from a (n_subjects, a, b) array of cell values."""
     n, a, b = cells.shape
     S = np.cov(cells.reshape(n, a * b), rowvar=False, ddof=1)
-    return {name: mauchly(C.T @ S @ C, n - 1, a * b, alpha) for name, C in effect_contrasts(a, b).items()}
+    return {
+        name: mauchly(C.T @ S @ C, n - 1, a * b, alpha, approximation)
+        for name, C in effect_contrasts(a, b).items()
+    }
 
 
 def gg_corrected_p(F: float, ddof1: float, ddof2: float, eps: float) -> float:

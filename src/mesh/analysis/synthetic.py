@@ -158,7 +158,9 @@ def make_study(
         )
         for i in range(n_total)
     ]
-    participants = pd.DataFrame({"participant": names, "completed": completed, "condition_order": orders})
+    participants = pd.DataFrame(
+        {"participant": names, "completed": completed, "condition_order": orders, "simulated": True}
+    )
     return {"participants": participants, "rounds": rounds, "preferences": prefs}
 
 

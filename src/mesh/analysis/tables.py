@@ -50,6 +50,7 @@ def validate_tables(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
     """Check the required tables and columns and return coerced copies.
 
     ``participants`` and ``rounds`` are required; ``preferences`` may be absent (no preference test).
+    The optional ``participants.simulated`` column is coerced to bool (False when absent).
     Raises :class:`AnalysisError` naming the first table with missing columns.
     """
     for name in ("participants", "rounds"):
@@ -65,6 +66,8 @@ def validate_tables(tables: dict[str, pd.DataFrame]) -> dict[str, pd.DataFrame]:
     participants = out["participants"].copy()
     participants["participant"] = participants["participant"].astype(str)
     participants["completed"] = _as_bool(participants["completed"])
+    # optional: whether the participant was simulated (``mesh study simulate``); absent means people
+    participants["simulated"] = _as_bool(participants["simulated"]) if "simulated" in participants else False
     participants = participants.drop_duplicates("participant", keep="last").reset_index(drop=True)
 
     rounds = out["rounds"].copy()

@@ -49,16 +49,34 @@ def analyze(
     db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
     out: Path = typer.Option(Path("study-analysis"), "--out", help="Folder for the report."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
+    alpha: float = typer.Option(0.05, "--alpha", help="Significance level."),
+    gg: str = typer.Option("mauchly", "--gg", help="Greenhouse-Geisser correction: mauchly (where Mauchly's "
+                           "test rejects sphericity, the paper's), always or never."),
+    mauchly: str = typer.Option("second-order", "--mauchly", help="Mauchly's chi-square approximation: "
+                                "second-order (R's mauchly.test) or first-order (SPSS)."),
+    key_press_stat: str = typer.Option("mean", "--key-press-stat", help="The 3-SD key-press outlier rule on each "
+                                       "participant's mean key presses per round, or their total."),
+    eta_squared: str = typer.Option("partial", "--eta-squared", help="The eta squared report.md prints: partial "
+                                    "(the paper's), generalized or classical (all three are in the JSON/CSV)."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
     try:
+        from mesh.analysis.options import AnalysisOptions
         from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("mesh.analysis"):
             typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
             raise typer.Exit(1) from None
         raise
-    result = analyze_db(db, out)
+    from mesh.errors import MeshError
+
+    try:
+        options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
+                                  eta_squared=eta_squared)
+    except MeshError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    result = analyze_db(db, out, options=options)
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:

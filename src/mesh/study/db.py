@@ -46,6 +46,8 @@ participants = sa.Table(
     sa.Column("completion_code", sa.String(64), nullable=False),
     sa.Column("created_at", sa.Float, nullable=False),
     sa.Column("updated_at", sa.Float, nullable=False),
+    # set by `mesh study simulate` for its bots; reports on such data say so
+    sa.Column("simulated", sa.Boolean, nullable=False, default=False, server_default=sa.false()),
 )
 
 rounds = sa.Table(
@@ -95,6 +97,10 @@ steps = sa.Table(
 )
 
 STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
+
+# Columns added to schema version 1 later, each with a server default: a version-1 database without
+# one gets it when opened (ALTER TABLE ... ADD COLUMN), so older study databases stay readable.
+ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated",)}
 
 answers = sa.Table(
     "answers", meta,
@@ -157,6 +163,7 @@ def _check_schema(eng: sa.Engine, url: str) -> None:
         found = "no schema version (an older layout)" if version is None else f"schema version {version}"
         raise StudyDBError(f"the study database '{url}' has {found}; this mesh reads schema version "
                            f"{SCHEMA_VERSION}, so use the mesh version that wrote it or a new database.")
+    _add_missing_columns(eng, existing)
     insp = sa.inspect(eng)
     for table in meta.sorted_tables:
         if table.name in existing:
@@ -165,6 +172,20 @@ def _check_schema(eng: sa.Engine, url: str) -> None:
             if missing:
                 raise StudyDBError(f"the study database '{url}' lacks columns {missing} of table '{table.name}'; "
                                    f"it was not written by this mesh version.")
+
+
+def _add_missing_columns(eng: sa.Engine, existing: set[str]) -> None:
+    """Add the :data:`ADDED_COLUMNS` an existing database lacks (with their server defaults)."""
+    insp = sa.inspect(eng)
+    for name, cols in ADDED_COLUMNS.items():
+        if name not in existing:
+            continue
+        have = {col["name"] for col in insp.get_columns(name)}
+        for col in cols:
+            if col not in have:
+                ddl = sa.schema.CreateColumn(meta.tables[name].c[col]).compile(dialect=eng.dialect)
+                with eng.begin() as c:
+                    c.exec_driver_sql(f"ALTER TABLE {name} ADD COLUMN {ddl}")
 
 
 def require_existing(url: str) -> None:

@@ -1,7 +1,8 @@
 """Export the study database: raw and tidy tables (CSV and Parquet) and the rounds as trials.
 
 ``load_tidy(db_url)`` is the contract with the analysis (``mesh.analysis``): three DataFrames,
-``participants``, ``rounds`` (one row per played main round) and ``preferences``.
+``participants`` (with ``simulated``: a bot of ``mesh study simulate``), ``rounds`` (one row per
+played main round) and ``preferences``.
 """
 
 from __future__ import annotations
@@ -38,7 +39,8 @@ def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
     ps = _read(eng, participants)
     pid = dict(zip(ps["id"], ps["pid"], strict=True))
     parts = pd.DataFrame({"participant": ps["pid"].astype(str), "completed": ps["completed"].astype(bool),
-                          "condition_order": ps["condition_order"].astype(str)})
+                          "condition_order": ps["condition_order"].astype(str),
+                          "simulated": ps["simulated"].astype(bool)})
     rs = _read(eng, rounds, (rounds.c.status == "done") & (rounds.c.kind == "round"))
     ans = _read(eng, answers)
     likert: dict[tuple[int, int], list[int]] = {}

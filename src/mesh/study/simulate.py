@@ -40,7 +40,7 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     """Run ``participants`` bots through a server on 127.0.0.1 storing into ``db_url``.
 
     Rounds keep the configured number of steps (400 by default) unless ``round_s`` is given, but
-    play at ``step_ms`` per step. ``favoured`` (default: the first configured agent) gets ``effect``
+    play at ``step_ms`` per step. The bots' participants are flagged ``simulated`` in the database. ``favoured`` (default: the first configured agent) gets ``effect``
     extra Likert points and a preference bias (see :class:`mesh.study.bot.AnswerModel`).
     """
     cfg = load_config(config)
@@ -52,18 +52,36 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     label_agents = dict(zip(cfg.labels, cfg.agents, strict=True))
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    with ServerProcess(db_url, config_path=config, **overrides) as srv:
-        bots = []
-        for i in range(participants):
-            s = int(rng.integers(1 << 30))
-            model = AnswerModel(favoured=favoured, effect=effect, rng=np.random.default_rng(s))
-            bots.append(Bot(srv.base, f"sim-{seed}-{i:04d}", human_agent=human_agent, seed=s, answers=model,
-                            label_agents=label_agents))
-        results = asyncio.run(_run_bots(bots, concurrency))
+    pids = [f"sim-{seed}-{i:04d}" for i in range(participants)]
+    try:
+        with ServerProcess(db_url, config_path=config, **overrides) as srv:
+            bots = []
+            for pid in pids:
+                s = int(rng.integers(1 << 30))
+                model = AnswerModel(favoured=favoured, effect=effect, rng=np.random.default_rng(s))
+                bots.append(Bot(srv.base, pid, human_agent=human_agent, seed=s, answers=model,
+                                label_agents=label_agents))
+            results = asyncio.run(_run_bots(bots, concurrency))
+    finally:
+        mark_simulated(db_url, pids)
     failed = [r for r in results if not r.completed]
     return {"participants": participants, "completed": len(results) - len(failed),
             "errors": [r.error for r in failed][:5], "rounds": sum(len(r.rounds) for r in results),
             "seconds": round(time.perf_counter() - t0, 1), "db": db_url, "favoured": favoured, "effect": effect}
+
+
+def mark_simulated(db_url: str, pids: list[str]) -> int:
+    """Flag the participants ``pids`` of a study database as simulated; returns how many were found."""
+    from mesh.study.db import open_engine
+    from mesh.study.db import participants as table
+
+    eng = open_engine(db_url)
+    try:
+        with eng.begin() as c:
+            res = c.execute(table.update().where(table.c.pid.in_(pids)).values(simulated=True))
+        return int(res.rowcount)
+    finally:
+        eng.dispose()
 
 
 def bench(games: int = 50, step_ms: float = 150.0, seconds: float = 20.0, layout: str = "cramped_room",
