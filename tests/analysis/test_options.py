@@ -103,3 +103,13 @@ def test_module_command_rejects_a_bad_option_with_exit_2(tmp_path):
         text=True,
     )
     assert r.returncode == 2 and "Traceback" not in r.stderr and "alpha" in r.stderr
+
+
+def test_study_analyze_rejects_a_bad_option_value_and_an_unknown_flag_with_exit_2(tmp_path):
+    base = [sys.executable, "-m", "mesh", "study", "analyze", "--db", f"sqlite:///{tmp_path}/none.db"]
+    bad = subprocess.run([*base, "--gg", "sometimes"], capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.strip() == (
+        "error: The option gg='sometimes' is not one of mauchly, always, never."
+    )
+    unknown = subprocess.run([*base, "--no-such-flag"], capture_output=True, text=True)
+    assert unknown.returncode == 2 and "Traceback" not in unknown.stderr and "No such option" in unknown.stderr

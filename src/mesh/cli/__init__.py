@@ -50,7 +50,9 @@ for _module, _name, _help in _SUBAPPS:
 def main() -> None:
     """Entry point of the ``mesh`` console script."""
     try:
-        app(standalone_mode=False)
+        code = app(standalone_mode=False)  # a command's typer.Exit(n) comes back as n in this mode
+        if isinstance(code, int) and code:
+            sys.exit(code)
     except MeshError as exc:
         typer.echo(f"error: {exc}", err=True)
         sys.exit(1)
@@ -60,10 +62,11 @@ def main() -> None:
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(1)
-    except Exception as exc:  # click usage errors
+    except Exception as exc:  # click usage errors (typer >= 0.2x raises those of its own click copy)
         import click
 
-        if isinstance(exc, click.exceptions.ClickException):
+        usage = (click.exceptions.ClickException, getattr(typer, "TyperException", click.exceptions.ClickException))
+        if isinstance(exc, usage) and hasattr(exc, "show") and hasattr(exc, "exit_code"):
             exc.show()
             sys.exit(exc.exit_code)
         raise
