@@ -12,6 +12,7 @@ import pytest
 from statsmodels.stats.anova import AnovaRM
 
 from mesh.analysis.measures import add_subjective
+from mesh.provenance import file_digest
 from mesh.study.export import load_tidy
 
 N = 12
@@ -32,14 +33,15 @@ def simulated(tmp_path_factory):
     db = f"sqlite:///{tmp}/sim.db"
     r = _mesh("study", "simulate", "--participants", str(N), "--db", db, "--config", str(cfg), "--seed", "1")
     assert r.returncode == 0, r.stdout + r.stderr[-2000:]
-    a = _mesh("study", "analyze", "--db", db, "--out", str(tmp / "report"), "--json")
+    a = _mesh("study", "analyze", "--db", db, "--out", str(tmp / "report"), "--json", "--config", str(cfg))
     assert a.returncode == 0, a.stderr[-2000:]
-    return db, tmp / "report", json.loads(a.stdout)
+    return db, tmp / "report", json.loads(a.stdout), cfg
 
 
 def test_report_is_marked_simulated_with_its_provenance_first(simulated):
-    db, out, result = simulated
+    db, out, result, cfg = simulated
     prov = result["provenance"]
+    assert prov["digests"]["study_config"] == file_digest(cfg)
     assert prov["simulated"] is True and prov["n_simulated"] == N
     assert prov["source"] == {"kind": "database", "location": db}
     assert prov["counts"]["participants"] == N and prov["counts"]["rounds"] == N * 6
@@ -50,7 +52,7 @@ def test_report_is_marked_simulated_with_its_provenance_first(simulated):
 
 
 def test_three_eta_squared_and_per_participant_preference(simulated):
-    _, _, result = simulated
+    _, _, result, _ = simulated
     for rows in result["anova"].values():
         for row in rows:
             assert {"n2", "np2", "ng2"} <= set(row)
@@ -64,7 +66,7 @@ def test_three_eta_squared_and_per_participant_preference(simulated):
 
 
 def test_anova_matches_statsmodels_anovarm_on_the_simulated_study(simulated):
-    db, _, result = simulated
+    db, _, result, _ = simulated
     rounds = add_subjective(load_tidy(db)["rounds"])
     checked = 0
     for measure, rows in result["anova"].items():

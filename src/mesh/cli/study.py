@@ -58,6 +58,8 @@ def analyze(
                                        "participant's mean key presses per round, or their total."),
     eta_squared: str = typer.Option("partial", "--eta-squared", help="The eta squared report.md prints: partial "
                                     "(the paper's), generalized or classical (all three are in the JSON/CSV)."),
+    config: Path | None = typer.Option(None, "--config", help="The study.toml the data were collected with: "
+                                       "its digest goes into the report's provenance."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
     try:
@@ -76,7 +78,15 @@ def analyze(
     except MeshError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
-    result = analyze_db(db, out, options=options)
+    digests = {}
+    if config is not None:
+        if not config.is_file():
+            typer.echo(f"error: the study config '{config}' does not exist.", err=True)
+            raise typer.Exit(2)
+        from mesh.provenance import file_digest
+
+        digests["study_config"] = file_digest(config)
+    result = analyze_db(db, out, options=options, digests=digests)
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:
