@@ -84,7 +84,8 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
     assert set(rounds["agent"]) == {"greedy", "random"} and (rounds["key_presses"] >= 10).all()
     prefs = tidy["preferences"][tidy["preferences"]["participant"] == "bot-full"]
     assert len(prefs) == 2 and set(prefs["choice"]) <= {"greedy", "random"}
-    assert list(tidy["participants"].columns) == ["participant", "completed", "condition_order"]
+    assert list(tidy["participants"].columns) == ["participant", "completed", "condition_order", "simulated"]
+    assert not tidy["participants"]["simulated"].any()  # only `mesh study simulate` flags its bots
     # The export's trials replay exactly under the engine.
     counts_out = export(url, tmp_path / "out")
     assert counts_out["trials"] >= 4 and (tmp_path / "out" / "rounds.parquet").exists()
