@@ -26,7 +26,9 @@ def test_eta_squared_of_every_kind_matches_pingouin(measure, seed, kind):
     long = _long(measure, seed)
     ours = rm_anova2(long, measure)
     try:
-        ref = pg.rm_anova(data=long, dv=measure, within=["layout", "agent"], subject="participant", effsize=kind)
+        ref = pg.rm_anova(
+            data=long, dv=measure, within=["layout", "agent"], subject="participant", effsize=kind
+        )
     except (ValueError, AssertionError):
         pytest.skip(f"this pingouin has no two-way {kind}")
     np.testing.assert_allclose(ours[kind], ref[kind], rtol=1e-9)
@@ -44,7 +46,9 @@ def test_eta_squared_by_hand_on_a_small_array():
     sa = y.mean(axis=2)
     ss_as = 2 * ((sa - sa.mean(axis=1, keepdims=True) - sa.mean(axis=0, keepdims=True) + mu) ** 2).sum()
     ss = sums_of_squares(cells)
-    assert ss["A"] == pytest.approx(ss_a) and ss["S"] == pytest.approx(ss_s) and ss["AS"] == pytest.approx(ss_as)
+    assert (
+        ss["A"] == pytest.approx(ss_a) and ss["S"] == pytest.approx(ss_s) and ss["AS"] == pytest.approx(ss_as)
+    )
     parts = sum(ss[k] for k in ("A", "B", "AB", "S", "AS", "BS", "ABS"))
     assert parts == pytest.approx(ss_total)  # the decomposition is complete
     eta = eta_squared(cells)

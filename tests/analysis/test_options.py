@@ -80,12 +80,16 @@ def test_options_are_validated_and_overridable():
         AnalysisOptions(alpha=1.5)
     with pytest.raises(AnalysisError, match="Unknown analysis option"):
         resolve_options(None, colour="red")
-    assert resolve_options(AnalysisOptions(gg="always"), alpha=0.01) == AnalysisOptions(gg="always", alpha=0.01)
+    assert resolve_options(AnalysisOptions(gg="always"), alpha=0.01) == AnalysisOptions(
+        gg="always", alpha=0.01
+    )
 
 
 def test_report_lists_the_options_and_prints_the_chosen_eta(tmp_path):
     tables = make_study(16, {"soups": 1.0}, 5)
-    res = analyze(tables, tmp_path, figures=False, gg="always", eta_squared="generalized", key_press_stat="total")
+    res = analyze(
+        tables, tmp_path, figures=False, gg="always", eta_squared="generalized", key_press_stat="total"
+    )
     text = (tmp_path / "report.md").read_text()
     assert res["options"]["gg"] == "always" and res["options"]["key_press_stat"] == "total"
     assert "`gg=always`" in text and "√(total key presses over all rounds)" in text
@@ -112,4 +116,6 @@ def test_study_analyze_rejects_a_bad_option_value_and_an_unknown_flag_with_exit_
         "error: The option gg='sometimes' is not one of mauchly, always, never."
     )
     unknown = subprocess.run([*base, "--no-such-flag"], capture_output=True, text=True)
-    assert unknown.returncode == 2 and "Traceback" not in unknown.stderr and "No such option" in unknown.stderr
+    assert (
+        unknown.returncode == 2 and "Traceback" not in unknown.stderr and "No such option" in unknown.stderr
+    )

@@ -13,8 +13,13 @@ AGENTS = ["mesh", "baseline"]
 
 
 def test_layout_row_has_df_n_and_the_exact_binomial():
-    prefs = pd.DataFrame({"participant": [f"p{i}" for i in range(125)], "layout": "fc",
-                          "choice": ["mesh"] * 86 + ["baseline"] * 39})
+    prefs = pd.DataFrame(
+        {
+            "participant": [f"p{i}" for i in range(125)],
+            "layout": "fc",
+            "choice": ["mesh"] * 86 + ["baseline"] * 39,
+        }
+    )
     row = preference_tests(prefs, ["fc"], AGENTS).iloc[0]
     assert row["df"] == 1 and row["n"] == 125
     assert row["p_binom"] == pytest.approx(stats.binomtest(86, 125, 0.5).pvalue, rel=1e-12)
@@ -24,7 +29,9 @@ def test_layout_row_has_df_n_and_the_exact_binomial():
 
 def test_small_n_exact_binomial_differs_from_chi_square():
     # 5 of 6: chi2 p = 0.102, exact binomial p = 0.219
-    prefs = pd.DataFrame({"participant": list("abcdef"), "layout": "x", "choice": ["mesh"] * 5 + ["baseline"]})
+    prefs = pd.DataFrame(
+        {"participant": list("abcdef"), "layout": "x", "choice": ["mesh"] * 5 + ["baseline"]}
+    )
     row = preference_tests(prefs, ["x"], AGENTS).iloc[0]
     assert row["p"] == pytest.approx(0.1025, abs=1e-3) and row["p_binom"] == pytest.approx(0.21875)
 
@@ -39,8 +46,13 @@ def test_participant_majorities_with_ties_and_unknown_choices():
     rows = []
     for pid, choices in {"a": "MMMBB", "b": "BBBMM", "c": "MMBB", "d": "MMMMM", "e": "M?"}.items():
         for i, c in enumerate(choices):
-            rows.append({"participant": pid, "layout": f"l{i}",
-                         "choice": {"M": "mesh", "B": "baseline", "?": "robot"}[c]})
+            rows.append(
+                {
+                    "participant": pid,
+                    "layout": f"l{i}",
+                    "choice": {"M": "mesh", "B": "baseline", "?": "robot"}[c],
+                }
+            )
     maj = participant_majorities(pd.DataFrame(rows), AGENTS).set_index("participant")
     assert pd.isna(maj.loc["c", "majority"])  # a tie
     assert maj["majority"].drop("c").to_dict() == {"a": "mesh", "b": "baseline", "d": "mesh", "e": "mesh"}
