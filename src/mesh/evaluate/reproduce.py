@@ -364,6 +364,7 @@ def step_identification(plan: Plan) -> Section:
     from mesh.evaluate import experiments
 
     games = max(5, plan.population_games // 4)
+    in_games = max(10, plan.proxy_games // 4)
     lines = ["## 6. Does MESH recognise a person's strategy?", "",
              "### People it has never seen" if plan.protocol == "train" else "### The population (in-sample here)", "",
              "Each MoE variant plays every member of `h_population` (" f"{games} games per member, position and "
@@ -401,9 +402,9 @@ def step_identification(plan: Plan) -> Section:
               "|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|---|"]
     insample: dict = {}
     for lay in plan.layouts:
-        res = {a: experiments.identification(lay, plan.protocol, games=games, train_seeds=plan.train_seeds, agent=a)
-               for a in BELIEF_AGENTS}
-        offline = experiments.likelihood_identification(lay, plan.protocol, games=games)
+        res = {a: experiments.identification(lay, plan.protocol, games=in_games, train_seeds=plan.train_seeds,
+                                             agent=a) for a in BELIEF_AGENTS}
+        offline = experiments.likelihood_identification(lay, plan.protocol, games=in_games)
         insample[lay] = {a: {k: r[k] for k in ("accuracy", "confusion", "time_to_identify_s", "gamma")}
                          for a, r in res.items()}
         insample[lay]["whole_game_likelihood"] = offline
