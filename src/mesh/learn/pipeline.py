@@ -6,7 +6,8 @@ Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.execu
    then (protocol train) the held-out population (:func:`mesh.learn.population.train_population`);
 2. ``irl``: θ_k of every strategy k (:func:`mesh.learn.irl.fit_strategy_rewards`);
 3. ``ppo``: ``baseline`` (partner ``bc_all``, Carroll's reward) and ``strategy_<k>`` (partner
-   ``bc_<k>``, reward θ_kᵀφ), each evaluated with ``h_proxy`` in both positions.
+   ``bc_<k>``, reward 20 per soup + θ̂_kᵀφ with θ_k rescaled to largest weight 5 + the annealed
+   shaping: :data:`STRATEGY_REWARD`), each evaluated with ``h_proxy`` in both positions.
 
 Every job is keyed by a hash of what its result depends on: its config, its partner's version and
 the digest of the strategy assignments it is trained from (:func:`teams_digest`), but not the
@@ -108,7 +109,8 @@ class Job:
 # a job's key, so that artefacts trained before them keep their keys (and are not retrained).
 _LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
 _LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
-# The strategy policies' reward: the task's soup value plus θ_kᵀφ scaled to Carroll's shaping size.
+# The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
+# that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
 STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 
 

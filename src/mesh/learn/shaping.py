@@ -7,7 +7,7 @@ Two kinds (:class:`RewardConfig`):
   multiplied by a factor annealed linearly from 1 to 0 over ``shaping_horizon`` environment steps;
 * ``strategy`` (MESH, paper §IV-B): ``theta . phi`` over the six IRL event features of the team
   (:func:`event_features`), ``theta`` rescaled so that its largest weight is worth ``theta_scale``
-  (default one soup, 20), plus the same annealed shaping. With ``task_reward`` the shared soup
+  (the dataclass default is one soup, 20; the library uses 5), plus the same annealed shaping. With ``task_reward`` the shared soup
   value is added: the IRL term then acts as a strategy-specific, never-annealed shaping on top of
   the task. ``mesh train`` uses that (``theta_scale`` 5) for the strategy policies, because the
   MaxEnt weights learnt from a few teams are often negative on steps every soup needs (a dish
