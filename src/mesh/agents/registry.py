@@ -19,7 +19,8 @@ _FACTORIES: dict[str, Factory] = {
     "stay": lambda layout, arg=None, seed=None, **kw: StayAgent(seed=seed),
 }
 # Modules that register further agents when imported (missing ones are skipped).
-_PLUGINS = ("mesh.agents.scripted", "mesh.agents.library", "mesh.agents.ppo_agent", "mesh.agents.moe")
+_PLUGINS = ("mesh.agents.scripted", "mesh.agents.library", "mesh.agents.ppo_agent", "mesh.agents.moe",
+            "mesh.agents.adaptive")
 
 
 class UnknownAgentError(MeshError):

@@ -1,0 +1,197 @@
+"""MESH-adapt: a generalist-first adaptive partner (beyond the paper; docs/moe.md).
+
+The agent holds K + 1 policies, ``policies[0]`` the generalist (the PPO_BC ``baseline``) and
+``policies[1 + j]`` the strategy policy ``strategy:<j>``, and K human models ``bc_<k>`` (strategy
+k's behaviour-cloned humans). For every game it keeps a discounted posterior over the partner's
+strategy from the partner's actions,
+
+    w_k ∝ exp(Σ_j γ^(t−j) log π^H_k(a_H_j | s_j))      (uniform before the first action)
+
+and acts with one of two rules:
+
+* ``commit`` (default): the policy ``response[i][k*]`` (i: the chef the agent plays) of the
+  believed strategy k* = argmax_k w_k once w_k* ≥ ``threshold``, else the generalist; re-decided
+  every step;
+* ``mix``: the mixture Σ_k w_k π_response[i][k].
+
+``response[i][k]`` names, for each position and strategy, the policy that served most soups with
+validation chefs (train-split people, never the held-out population) whom the belief took for
+strategy k; 0 (the generalist) wherever no policy did better. With ``response`` all 0 the agent plays exactly as the
+baseline does (the same probabilities and the same random draws).
+
+Its action rule is the library's (``sample`` by default): it samples from (or takes the argmax of)
+the chosen policy's distribution, as every learned agent in a comparison does.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from mesh.agents.base import Agent, sample_actions
+from mesh.agents.moe import LIKELIHOOD_FLOOR
+from mesh.env.layout import Layout
+from mesh.env.state import GameState
+from mesh.learn.mlp import softmax_rows
+
+RULES = ("commit", "mix")
+NAME = "mesh-adapt"
+CHOICE_FILE = "adaptive"  # <layout>/adaptive.json in the train library: the validated choice
+
+
+class AdaptiveAgent(Agent):
+    """Generalist unless the belief over the partner's strategy is sure enough; see the module doc."""
+
+    name = NAME
+
+    def __init__(self, policies: list[Agent], human_models: list[Agent], response: list[int],
+                 gamma: float = 0.99, threshold: float = 0.9, rule: str = "commit",
+                 action_rule: str = "sample", record: bool = True, seed: int | None = None):
+        super().__init__(seed)
+        k = len(human_models)
+        if len(policies) != k + 1:
+            raise ValueError(f"give the generalist and one policy per strategy ({k + 1}), got {len(policies)}")
+        table = np.asarray(response, np.int64)
+        table = np.stack([table, table]) if table.ndim == 1 else table
+        if table.shape != (2, k) or table.min() < 0 or table.max() > k:
+            raise ValueError(f"response must map each of the {k} strategies (per position or for both) "
+                             f"to a policy 0..{k}")
+        if rule not in RULES:
+            raise ValueError(f"rule must be one of {', '.join(RULES)}, got {rule!r}")
+        if action_rule not in ("argmax", "sample"):
+            raise ValueError(f"action_rule must be 'argmax' or 'sample', got {action_rule!r}")
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        self.policies = policies
+        self.human_models = human_models
+        self.response = table  # (2, K): policy of strategy k when playing chef 0 / chef 1
+        self.gamma = float(gamma)
+        self.threshold = float(threshold)
+        self.rule = rule
+        self.action_rule = action_rule
+        self.record = record
+        self.d = np.zeros((0, k))
+        self.w = np.zeros((0, k))
+        self.trace: list[np.ndarray] = []
+        self.chosen = np.zeros(0, np.int64)
+        self._human_probs: np.ndarray | None = None
+
+    @property
+    def k(self) -> int:
+        return len(self.human_models)
+
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
+        for a in self.policies + self.human_models:
+            a.reset(layout, self.index)
+        self.d = np.zeros((self.n, self.k))
+        self.w = np.full((self.n, self.k), 1.0 / self.k)
+        self.trace = [self.w.copy()] if self.record else []
+        self.chosen = np.zeros(self.n, np.int64)
+        self._human_probs = None
+
+    def policy_weights(self) -> np.ndarray:
+        """(N, K + 1) weight of each policy in every game's action distribution at this step."""
+        rows = np.arange(self.n)
+        resp = self.response[self.index]  # (N, K)
+        out = np.zeros((self.n, self.k + 1))
+        if self.rule == "mix":
+            np.add.at(out, (np.repeat(rows, self.k), resp.ravel()), self.w.ravel())
+            return out
+        best = self.w.argmax(axis=1)
+        pick = np.where(self.w[rows, best] >= self.threshold, resp[rows, best], 0)
+        self.chosen = pick
+        out[rows, pick] = 1.0
+        return out
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        weights = self.policy_weights()
+        used = np.flatnonzero(weights.sum(axis=0) > 0)  # policies no game uses now are not evaluated
+        mix = np.zeros((obs.shape[0], 6))
+        for j in used:
+            mix += weights[:, j : j + 1] * self.policies[j].action_probs(state, obs)
+        partner = 1 - self.index
+        hp = np.empty((self.k, obs.shape[0], 6))
+        for j, h in enumerate(self.human_models):
+            saved = h.index
+            h.index = partner
+            try:
+                hp[j] = h.action_probs(state, obs)
+            finally:
+                h.index = saved
+        self._human_probs = hp
+        return mix
+
+    def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        mix = self.action_probs(state, obs)
+        if self.action_rule == "argmax":
+            return np.argmax(mix, axis=1).astype(np.int64)
+        return sample_actions(mix, self.rng)
+
+    def observe(self, joint_actions: np.ndarray, result) -> None:
+        if self._human_probs is None:
+            return
+        n = self.n
+        a_h = np.asarray(joint_actions)[np.arange(n), 1 - self.index]
+        like = self._human_probs[:, np.arange(n), a_h]  # (K, N)
+        self.d = self.gamma * self.d + np.log(np.maximum(like, LIKELIHOOD_FLOOR)).T
+        self.w = softmax_rows(self.d)
+        self._human_probs = None
+        if self.record:
+            self.trace.append(self.w.copy())
+
+    def beliefs(self) -> np.ndarray:
+        return self.w.copy()
+
+    def belief_trace(self) -> np.ndarray:
+        """Beliefs after every observed step, (T + 1, N, K) (the first row is uniform)."""
+        return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+
+
+def load_choice(layout: str, protocol: str = "train") -> dict:
+    """The validated configuration of ``layout`` (``<layout>/adaptive.json``: response, threshold,
+    gamma, rule), written by ``python -m mesh.evaluate.select_adaptive``; a plain generalist
+    (response all 0) if none is in the library."""
+    from mesh.agents.moe import strategy_count
+    from mesh.learn import artifacts
+
+    path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
+    if path.exists():
+        return json.loads(path.read_text())["choice"]
+    return {"response": [0] * strategy_count(layout, protocol), "threshold": 0.9, "gamma": 0.99, "rule": "commit"}
+
+
+def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: int | None = None,
+          action_rule: str = "sample", human_models: list[Agent] | None = None, **choice) -> AdaptiveAgent:
+    """MESH-adapt from the library: the baseline and strategy policies of ``train_seed``, the
+    ``bc_<k>`` human models (or ``human_models``), and the validated choice overridden by ``choice``."""
+    from mesh.agents.registry import make_agent
+
+    conf = {**load_choice(layout.name, protocol), **{k: v for k, v in choice.items() if v is not None}}
+    k = int(np.asarray(conf["response"]).shape[-1])
+    greedy = action_rule == "argmax"
+    policies = [make_agent("baseline", layout, protocol=protocol, train_seed=train_seed, greedy=greedy)]
+    policies += [make_agent(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed, greedy=greedy)
+                 for j in range(k)]
+    humans = human_models or [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
+    return AdaptiveAgent(policies, humans, np.asarray(conf["response"]).tolist(), gamma=float(conf["gamma"]),
+                         threshold=float(conf["threshold"]), rule=conf["rule"], action_rule=action_rule, seed=seed)
+
+
+def _factory(layout: Layout, arg=None, seed=None, protocol: str = "train", train_seed: int = 0,
+             action_rule: str | None = None, gamma: float | None = None, threshold: float | None = None,
+             rule: str | None = None, response: list[int] | None = None, **kw) -> AdaptiveAgent:
+    from mesh.agents.registry import DEFAULT_ACTION_RULE
+
+    return build(layout, protocol, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, gamma=gamma,
+                 threshold=threshold, rule=rule, response=response)
+
+
+def _register() -> None:
+    from mesh.agents.registry import register
+
+    register(NAME, _factory)
+
+
+_register()
