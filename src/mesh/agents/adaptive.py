@@ -1,6 +1,8 @@
 """MESH-adapt: a generalist-first adaptive partner (beyond the paper; docs/moe.md).
 
-The agent holds K + 1 policies, ``policies[0]`` the generalist (the PPO_BC ``baseline``) and
+The agent holds K + 1 policies, ``policies[0]`` the generalist (the PPO_BC ``baseline``, or
+``popgen``, the baseline fine-tuned with a population of train-split chefs, where validation
+chose it) and
 ``policies[1 + j]`` the strategy policy ``strategy:<j>``, and K human models ``bc_<k>`` (strategy
 k's behaviour-cloned humans). For every game it keeps a discounted posterior over the partner's
 strategy from the partner's actions,
@@ -159,7 +161,8 @@ def load_choice(layout: str, protocol: str = "train") -> dict:
     path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
     if path.exists():
         return json.loads(path.read_text())["choice"]
-    return {"response": [0] * strategy_count(layout, protocol), "threshold": 0.9, "gamma": 0.99, "rule": "commit"}
+    return {"response": [0] * strategy_count(layout, protocol), "threshold": 0.9, "gamma": 0.99, "rule": "commit",
+            "generalist": "baseline"}
 
 
 def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: int | None = None,
@@ -171,7 +174,8 @@ def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: in
     conf = {**load_choice(layout.name, protocol), **{k: v for k, v in choice.items() if v is not None}}
     k = int(np.asarray(conf["response"]).shape[-1])
     greedy = action_rule == "argmax"
-    policies = [make_agent("baseline", layout, protocol=protocol, train_seed=train_seed, greedy=greedy)]
+    generalist = conf.get("generalist", "baseline")
+    policies = [make_agent(generalist, layout, protocol=protocol, train_seed=train_seed, greedy=greedy)]
     policies += [make_agent(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed, greedy=greedy)
                  for j in range(k)]
     humans = human_models or [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
@@ -181,11 +185,12 @@ def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: in
 
 def _factory(layout: Layout, arg=None, seed=None, protocol: str = "train", train_seed: int = 0,
              action_rule: str | None = None, gamma: float | None = None, threshold: float | None = None,
-             rule: str | None = None, response: list[int] | None = None, **kw) -> AdaptiveAgent:
+             rule: str | None = None, response: list[int] | None = None, generalist: str | None = None,
+             **kw) -> AdaptiveAgent:
     from mesh.agents.registry import DEFAULT_ACTION_RULE
 
     return build(layout, protocol, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, gamma=gamma,
-                 threshold=threshold, rule=rule, response=response)
+                 threshold=threshold, rule=rule, response=response, generalist=generalist)
 
 
 def _register() -> None:

@@ -67,7 +67,15 @@ def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", gree
                     name=f"strategy:{k}")
 
 
+def _popgen(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
+            train_seed: int = 0, **kw) -> Agent:
+    """The baseline fine-tuned with a population of train-split chefs (:mod:`mesh.learn.population_ppo`)."""
+    return PPOAgent(load_ppo_policy("popgen", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
+                    name="popgen")
+
+
 register("baseline", _baseline)
+register("popgen", _popgen)
 register("strategy", _strategy)
 
 __all__ = ["PPOAgent", "load_ppo_policy"]

@@ -121,13 +121,17 @@ def evaluate(
     protocol: str = typer.Option("train", help="Which library the experts and agents come from."),
 ) -> None:
     """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
-    from mesh.evaluate.bench import harness_time, moe_step_cost
+    from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
 
     rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol)}
     rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
     rep["moe_bayes"] = moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol,
                                      belief="likelihood")
     rep["moe_bayes_ms_per_step_one_game"] = rep["moe_bayes"]["rows"][0]["ms_per_step"]
+    # MESH-adapt at its most expensive: forced coordination (K = 4), rule mix (all 5 policies + 4 BC models)
+    rep["adapt"] = agent_step_cost("mesh-adapt", "forced_coordination", steps=50 if quick else 200,
+                                   protocol=protocol, rule="mix", response=[[1, 2, 3, 4], [1, 2, 3, 4]])
+    rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
     if not quick:
         rep["harness"] = harness_time(games=100, protocol=protocol)
         rep["harness_seconds"] = rep["harness"]["seconds"]

@@ -74,6 +74,30 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
             "human_models": "bc" if humans else "experts", "rows": rows}
 
 
+def agent_step_cost(name: str, layout: str = "forced_coordination", batches: tuple[int, ...] = (1, 16, 256),
+                    steps: int = 200, protocol: str = "train", **kwargs) -> dict:
+    """Seconds per step of a registered agent's action selection and update (``act`` + ``observe``)
+    against a random partner, for batches of games; ``kwargs`` go to :func:`mesh.agents.make_agent`."""
+    from mesh.agents.base import RandomAgent
+    from mesh.agents.library import load
+
+    eng = Engine(layout)
+    rows = []
+    for n in batches:
+        agent = load(name, layout, protocol=protocol, seed=0, **kwargs)
+        if hasattr(agent, "record"):
+            agent.record = False
+        partner = RandomAgent(seed=0)
+        state = eng.reset(n)
+        agent.reset(eng.layout, 0, n=n)
+        partner.reset(eng.layout, 1, n=n)
+        joint = np.zeros((n, 2), np.int64)
+        with single_blas_thread():
+            spent = _timed_steps(eng, state, agent, partner, joint, steps)
+        rows.append({"games": n, "ms_per_step": 1e3 * spent / steps, "ms_per_game_step": 1e3 * spent / steps / n})
+    return {"agent": name, "layout": layout, "options": {k: str(v) for k, v in kwargs.items()}, "rows": rows}
+
+
 def _timed_steps(eng, state, moe, partner, joint, steps: int) -> float:
     spent = 0.0
     for t in range(steps + 5):

@@ -18,9 +18,9 @@ train teams, modelled from a ``bc_all`` that never saw their team):
 4. every candidate configuration plays the other fold's chefs with the response fitted that way;
    its score is the paired (same chef, same seeds) difference from the baseline per position.
 
-The chosen candidate of a layout is the one whose smaller paired difference over the two positions
-is largest; a candidate must beat the baseline's 0 to be chosen (else the layout plays the
-generalist). Its response table is then refitted on both folds and written to
+A candidate is admissible when its paired difference from the baseline is at least 0 in both
+positions; the chosen one is the admissible candidate with the largest sum of the two differences
+(the plain baseline, 0, when none is above it), over both generalists. Its response table is then refitted on both folds and written to
 ``<DIR>/train/<layout>/adaptive.json`` (``--write``), where ``mesh-adapt`` reads it.
 Reference agents (``mesh``, ``mesh-bayes``) are scored too, with the fold's own human models.
 """
@@ -54,17 +54,38 @@ CANDIDATES = (
 )
 
 
-def _policies(layout, k: int, train_seed: int):
+VALIDATION_STEPS = 1_000_000  # PPO steps of a fold's popgen (the shipped one may train longer)
+
+
+def fold_popgen(layout: str, fold, train_seed: int, steps: int = VALIDATION_STEPS, log=print):
+    """The fold's ``popgen``: the baseline of ``train_seed`` fine-tuned with the chefs outside the fold
+    (cached under ``$MESH_CACHE/validation/<layout>/``)."""
+    from mesh.agents.ppo_agent import PPOAgent
+    from mesh.learn import artifacts
+    from mesh.learn.population_ppo import train_popgen
+    from mesh.learn.ppo import PPOPolicy
+    from mesh.learn.validation_population import validation_dir
+
+    path = validation_dir(layout) / f"popgen_fold{fold.fold}_s{train_seed}_{steps}.pt"
+    if not path.exists():
+        work = validation_dir(layout) / "runs" / path.stem
+        payload, _ = train_popgen(layout, fold.partners, steps, train_seed, work, log=log)
+        artifacts.save_model(path, payload)
+    return PPOAgent(PPOPolicy.from_payload(artifacts.load_model(path)), name="popgen")
+
+
+def _policies(layout, k: int, train_seed: int, generalist=None):
     from mesh.agents.registry import make_agent
 
-    return [make_agent("baseline", layout, train_seed=train_seed)] + [
-        make_agent(f"strategy:{j}", layout, train_seed=train_seed) for j in range(k)]
+    first = generalist if generalist is not None else make_agent("baseline", layout, train_seed=train_seed)
+    return [first] + [make_agent(f"strategy:{j}", layout, train_seed=train_seed) for j in range(k)]
 
 
-def _adaptive(layout, fold, k: int, train_seed: int, response, rule="commit", threshold=0.9) -> AdaptiveAgent:
+def _adaptive(layout, fold, k: int, train_seed: int, response, rule="commit", threshold=0.9,
+              generalist=None) -> AdaptiveAgent:
     humans = [BCAgent(p) for p in fold.bc_k]
-    return AdaptiveAgent(_policies(layout, k, train_seed), humans, response, gamma=GAMMA, threshold=threshold,
-                         rule=rule)
+    return AdaptiveAgent(_policies(layout, k, train_seed, generalist), humans, response, gamma=GAMMA,
+                         threshold=threshold, rule=rule)
 
 
 def play_fold(agent, fold, layout, games: int, idx: int, seed: int = 0):
@@ -109,8 +130,10 @@ def paired(d: np.ndarray) -> dict:
             "p": round(p, 4), "members": n}
 
 
-def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (0, 1, 2), log=print) -> dict:
-    """Validation results and the chosen configuration of one layout (see the module doc)."""
+def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (0, 1, 2),
+                  generalist: str = "baseline", references: bool = True, log=print) -> dict:
+    """Validation results and the chosen configuration of one layout with one generalist (policy 0:
+    ``baseline``, or ``popgen`` trained per fold on the chefs outside it); see the module doc."""
     from mesh.agents.registry import make_agent
     from mesh.learn.validation_population import build_folds
 
@@ -118,41 +141,53 @@ def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (
     k = _k(layout)
     folds = build_folds(layout, log=log)
     n_pol = k + 1
-    # per fold: S (2, M, P) mean soups per chef, q (2, M, K) belief shares; games pooled over train seeds
-    S, Q, B = [], [], []
+
+    def gen(fold, ts):
+        return None if generalist == "baseline" else fold_popgen(layout, fold, ts, log=log)
+
+    # per fold: S (2, M, P) mean soups per chef, q (2, M, K) belief shares, base (2, M) the baseline's
+    S, Q, B, BASE = [], [], [], []
     for fold in folds:
         m = len(fold.population)
         s = np.zeros((2, m, n_pol))
         q = np.zeros((2, m, k))
+        base = np.zeros((2, m))
         for idx in (0, 1):
             for ts in train_seeds:
                 pols = _policies(lay, k, ts)
                 for p in range(1, n_pol):
                     s[idx, :, p] += play_fold(pols[p], fold, layout, games, idx).mean(axis=1) / len(train_seeds)
-                agent = _adaptive(lay, fold, k, ts, [0] * k)  # plays the baseline, records beliefs
+                agent = _adaptive(lay, fold, k, ts, [0] * k, generalist=gen(fold, ts))  # plays the generalist
                 s[idx, :, 0] += play_fold(agent, fold, layout, games, idx).mean(axis=1) / len(train_seeds)
                 guess = agent.belief_trace()[CHECK_STEP].argmax(axis=1).reshape(m, games)
                 for j in range(k):
                     q[idx, :, j] += (guess == j).mean(axis=1) / len(train_seeds)
+                if generalist != "baseline":
+                    base[idx] += play_fold(pols[0], fold, layout, games, idx).mean(axis=1) / len(train_seeds)
+        if generalist == "baseline":
+            base = s[:, :, 0].copy()
         S.append(s)
         Q.append(q)
+        BASE.append(base)
         B.append(np.array(fold.member_labels(), dtype=object))
     S_all = np.concatenate(S, axis=1)
     Q_all = np.concatenate(Q, axis=1)
+    base = np.concatenate(BASE, axis=1)
     labels = np.concatenate(B)
-    policies = ["baseline"] + [f"strategy:{j}" for j in range(k)]
+    policies = [generalist] + [f"strategy:{j}" for j in range(k)]
     fixed = {pol: [round(float(S_all[i, :, p].mean()), 4) for i in (0, 1)] for p, pol in enumerate(policies)}
-    oracle = [paired(S_all[i].max(axis=1) - S_all[i, :, 0]) for i in (0, 1)]
-    fixed_vs = {pol: [paired(S_all[i, :, p] - S_all[i, :, 0]) for i in (0, 1)] for p, pol in enumerate(policies)
-                if p > 0}
+    fixed["baseline"] = [round(float(base[i].mean()), 4) for i in (0, 1)]
+    oracle = [paired(np.maximum(S_all[i].max(axis=1), base[i]) - base[i]) for i in (0, 1)]
+    fixed_vs = {pol: [paired(S_all[i, :, p] - base[i]) for i in (0, 1)] for p, pol in enumerate(policies)
+                if pol != "baseline"}
     # identification on validation: belief at 30 s against the chef's team label (train fit's labels)
     known = np.array([lab is not None for lab in labels])
     ident = float(np.mean([Q_all[i, known, :][np.arange(known.sum()), labels[known].astype(int)].mean()
                            for i in (0, 1)]))
-    base = S_all[:, :, 0]
-    rows = {}
+    rows = {"generalist": {"rule": "commit", "threshold": 0.9, "response_kind": "none",
+                           "soups": [round(float(S_all[i, :, 0].mean()), 4) for i in (0, 1)],
+                           "vs_baseline": [paired(S_all[i, :, 0] - base[i]) for i in (0, 1)]}}
     for name, rule, thr, kind in CANDIDATES:
-        diff = [[], []]
         cand = np.zeros((2, 0))
         tables = []
         for f, fold in enumerate(folds):
@@ -163,41 +198,48 @@ def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (
             got = np.zeros((2, len(fold.population)))
             for idx in (0, 1):
                 for ts in train_seeds:
-                    agent = _adaptive(lay, fold, k, ts, resp, rule, thr)
+                    if not resp.any():  # every response is the generalist: its games are those already played
+                        got[idx] = S[f][idx, :, 0]
+                        break
+                    agent = _adaptive(lay, fold, k, ts, resp, rule, thr, generalist=gen(fold, ts))
                     got[idx] += play_fold(agent, fold, layout, games, idx).mean(axis=1) / len(train_seeds)
             cand = np.concatenate([cand, got], axis=1)
-        for i in (0, 1):
-            diff[i] = paired(cand[i] - base[i])
         rows[name] = {"rule": rule, "threshold": thr, "response_kind": kind, "cross_fitted_response": tables,
-                      "soups": [round(float(cand[i].mean()), 4) for i in (0, 1)], "vs_baseline": diff}
-        log(f"{layout}: {name}: soups {rows[name]['soups']} vs baseline "
-            f"{[round(float(base[i].mean()), 3) for i in (0, 1)]}: diff {[d['diff'] for d in diff]}")
+                      "soups": [round(float(cand[i].mean()), 4) for i in (0, 1)],
+                      "vs_baseline": [paired(cand[i] - base[i]) for i in (0, 1)]}
+    for name, r in rows.items():
+        log(f"{layout} [{generalist}]: {name}: soups {r['soups']} vs baseline "
+            f"{fixed['baseline']}: diff {[d['diff'] for d in r['vs_baseline']]}")
     refs = {}
-    for ref in ("mesh", "mesh-bayes"):
+    for ref in ("mesh", "mesh-bayes") if references else ():
         cand = np.zeros((2, 0))
         for fold in folds:
             got = np.zeros((2, len(fold.population)))
             for idx in (0, 1):
                 for ts in train_seeds:
-                    kw = {} if ref == "mesh" else {"human_models": [BCAgent(p) for p in fold.bc_k]}
                     agent = make_agent(ref, lay, train_seed=ts)
-                    if kw:
-                        agent.human_models = kw["human_models"]
+                    if ref == "mesh-bayes":  # the fold's own human models, as for MESH-adapt
+                        agent.human_models = [BCAgent(p) for p in fold.bc_k]
                     got[idx] += play_fold(agent, fold, layout, games, idx).mean(axis=1) / len(train_seeds)
             cand = np.concatenate([cand, got], axis=1)
         refs[ref] = {"soups": [round(float(cand[i].mean()), 4) for i in (0, 1)],
                      "vs_baseline": [paired(cand[i] - base[i]) for i in (0, 1)]}
-    score = {name: min(r["vs_baseline"][i]["diff"] for i in (0, 1)) for name, r in rows.items()}
-    best = max(score, key=score.get)
-    if score[best] > 0:
+    # admissible: no position below the baseline; score: the paired difference summed over positions
+    score = {name: round(sum(d["diff"] for d in r["vs_baseline"]), 4) if min(d["diff"] for d in r["vs_baseline"]) >= 0
+             else None for name, r in rows.items()}
+    ok = {n: v for n, v in score.items() if v is not None}
+    best = max(ok, key=ok.get) if ok else "generalist"
+    if best != "generalist" and ok[best] > 0:
         _, rule, thr, kind = next(c for c in CANDIDATES if c[0] == best)
-        choice = {"candidate": best, "rule": rule, "threshold": thr, "gamma": GAMMA,
-                  "response": fit_response(S_all, Q_all, kind).tolist()}
+        response = fit_response(S_all, Q_all, kind).tolist()
     else:
-        choice = {"candidate": "generalist", "rule": "commit", "threshold": 0.9, "gamma": GAMMA,
-                  "response": [[0] * k, [0] * k]}
-    log(f"{layout}: chosen {choice}")
-    return {"layout": layout, "k": k, "games_per_member_per_position": games * len(train_seeds),
+        best, rule, thr, response = "generalist", "commit", 0.9, [[0] * k, [0] * k]
+    choice = {"candidate": best, "generalist": generalist, "rule": rule, "threshold": thr, "gamma": GAMMA,
+              "response": response, "score": ok.get(best) or 0.0}
+    if best == "generalist" and generalist != "baseline" and score["generalist"] is None:
+        choice["score"] = -1.0  # the generalist itself is below the baseline somewhere: not eligible
+    log(f"{layout} [{generalist}]: chosen {choice}")
+    return {"layout": layout, "k": k, "generalist": generalist, "games_per_member_per_position": games,
             "train_seeds": list(train_seeds), "members": int(S_all.shape[1]),
             "folds": [{"teams": sorted(dict.fromkeys(t for t, _ in f.population.members)),
                        "members": len(f.population)} for f in folds],
@@ -207,6 +249,13 @@ def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (
             "score_min_diff": score, "choice": choice}
 
 
+def choose(results: list[dict]) -> dict:
+    """Of one layout's results (one per generalist), the choice with the largest score; the plain
+    baseline (score 0) when none beats it."""
+    best = max(results, key=lambda r: r["choice"]["score"])
+    return best if best["choice"]["score"] > 0 else next(r for r in results if r["generalist"] == "baseline")
+
+
 def write_choice(result: dict, root: Path) -> Path:
     """``<root>/train/<layout>/adaptive.json`` with the choice and the command that made it."""
     from mesh.learn import artifacts
@@ -214,9 +263,8 @@ def write_choice(result: dict, root: Path) -> Path:
     path = Path(root) / "train" / result["layout"] / f"{CHOICE_FILE}.json"
     return artifacts.write_manifest(path, "python -m mesh.evaluate.select_adaptive " + " ".join(sys.argv[1:]),
                                     0, {k: v for k, v in result.items() if k != "choice"},
-                                    {"games": result["games_per_member_per_position"],
-                                     "train_seeds": result["train_seeds"], "gamma": GAMMA,
-                                     "check_step": CHECK_STEP}, choice=result["choice"],
+                                    {"gamma": GAMMA, "check_step": CHECK_STEP,
+                                     "validation_steps": VALIDATION_STEPS}, choice=result["choice"],
                                     kind="adaptive-choice", layout=result["layout"], protocol="train")
 
 
@@ -227,13 +275,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--train-seed", type=int, action="append", help="PPO training seeds (default 0 1 2)")
     ap.add_argument("--write", type=Path, default=None, help="library root to write <layout>/adaptive.json into")
     ap.add_argument("--json", type=Path, default=None, help="write all results to this JSON file")
+    ap.add_argument("--generalist", action="append", choices=("baseline", "popgen"),
+                    help="generalists to try (default both; popgen trains one PPO per fold and seed)")
+    ap.add_argument("--popgen-seed", type=int, action="append",
+                    help="PPO training seeds of the popgen candidates (default 0; each is a training per fold)")
     a = ap.parse_args(argv)
     out = []
     for layout in a.layout or LAYOUTS:
         t0 = time.perf_counter()
-        res = select_layout(layout, a.games, tuple(a.train_seed or (0, 1, 2)))
-        res["seconds"] = round(time.perf_counter() - t0, 1)
+        results = []
+        for g in a.generalist or ("baseline", "popgen"):
+            seeds = tuple(a.train_seed or (0, 1, 2)) if g == "baseline" else tuple(a.popgen_seed or (0,))
+            results.append(select_layout(layout, a.games, seeds, generalist=g, references=g == "baseline"))
+        res = {"layout": layout, "by_generalist": results, "choice": choose(results)["choice"],
+               "seconds": round(time.perf_counter() - t0, 1)}
         out.append(res)
+        print(f"{layout}: chosen {res['choice']}")
         if a.write:
             print(f"wrote {write_choice(res, a.write)}")
     if a.json:
@@ -241,8 +298,10 @@ def main(argv: list[str] | None = None) -> int:
 
         atomic_write_text(a.json, json.dumps(out, indent=1) + "\n")
     for r in out:
-        print(f"{r['layout']}: oracle {[o['diff'] for o in r['oracle_vs_baseline']]}, "
-              f"identification@30s {r['identification_30s']}, chosen {r['choice']['candidate']}")
+        for g in r["by_generalist"]:
+            print(f"{r['layout']} [{g['generalist']}]: oracle {[o['diff'] for o in g['oracle_vs_baseline']]}, "
+                  f"identification@30s {g['identification_30s']}, score {g['score_min_diff']}")
+        print(f"{r['layout']}: chosen {r['choice']['generalist']} / {r['choice']['candidate']}")
     return 0
 
 

@@ -1,0 +1,109 @@
+"""PPO against a population of people: ``popgen``, the baseline fine-tuned with per-chef partners.
+
+The PPO_BC baseline trained with one partner, ``bc_all``, the average train-split human. Here its
+actor is the starting point, and PPO goes on with a partner drawn per game from a population of
+per-chef BC models (:class:`mesh.agents.population_agent.PopulationAgent`: each of the ``n_envs``
+games plays one chef, the chefs in equal shares): people differ, and a partner that has met many
+of them should do better with a new one than one that met their average.
+
+Settings (:data:`FINETUNE`): the task reward only (the shaping had ended in the baseline's own
+training), a lower learning rate and the baseline's final entropy bonus, and the critic alone
+learns for the first 300k steps (it starts untrained). For validation the partners are the chefs
+outside a validation fold (:mod:`mesh.learn.validation_population`), for the shipped policy every
+train-split chef (``train_split_chefs``); the test split is never used.
+Shipped as ``src/mesh/pretrained/train/<layout>/popgen[-s<S>].pt`` with a manifest.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+NAME = "popgen"
+FINETUNE = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.005, "ent_coef_final": 0.003,
+            "actor_warmup_steps": 300_000, "init_actor": "bc",
+            "reward": {"kind": "baseline", "shaping_horizon": 0.0}}
+
+
+class _ActorAsBC:
+    """A PPO actor seen as a BC network (mean 0, std 1 / obs_scale), so that
+    :func:`mesh.learn.ppo.init_actor_from_bc` copies it unchanged into a new PPO model."""
+
+    def __init__(self, payload: dict):
+        self.weights = [np.asarray(w, np.float64) for w in payload["weights"]]
+        self.biases = [np.asarray(b, np.float64) for b in payload["biases"]]
+        scale = np.asarray(payload["obs_scale"], np.float64)
+        self.mean = np.zeros_like(scale)
+        self.std = 1.0 / scale
+
+
+def finetune_config(steps: int, seed: int):
+    from mesh.learn.ppo import PPOConfig
+    from mesh.learn.shaping import RewardConfig
+
+    conf = {k: v for k, v in FINETUNE.items() if k != "reward"}
+    return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
+
+
+def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print) -> tuple[dict, dict]:
+    """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population); returns
+    (payload, metrics)."""
+    from mesh.agents.population_agent import PopulationAgent
+    from mesh.learn import artifacts
+    from mesh.learn.ppo import train_ppo
+
+    start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
+    config = finetune_config(steps, seed)
+    partner = PopulationAgent(partners, seed=seed + 1)
+    t0 = time.perf_counter()
+    res = train_ppo(layout, partner, config, Path(workdir), tensorboard=False, init_policy=_ActorAsBC(start))
+    log(f"{layout}/{NAME} seed {seed}: {steps} steps with {len(partners)} chefs in {time.perf_counter() - t0:.0f}s")
+    metrics = dict(res.metrics)
+    metrics["partners"] = partners.names
+    return res.payload, metrics
+
+
+def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str) -> Path:
+    """``<root>/train/<layout>/popgen[-sS].pt`` and its manifest."""
+    from mesh.learn import artifacts
+
+    folder = Path(root) / "train" / layout
+    name = artifacts.seeded_name(NAME, seed)
+    pt = artifacts.save_model(folder / f"{name}.pt", payload)
+    import json
+
+    artifacts.write_manifest(folder / f"{name}.json", command, seed, metrics, json.loads(payload["config"]),
+                             kind="ppo", layout=layout, protocol="train", name=name,
+                             partner="train-split chef population", start="baseline")
+    return pt
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
+    ``popgen`` (partners: every train-split chef)."""
+    import argparse
+    import sys
+
+    from mesh.learn.validation_population import train_split_chefs
+    from mesh.paths import cache_dir
+
+    ap = argparse.ArgumentParser(prog="python -m mesh.learn.population_ppo", description=main.__doc__)
+    ap.add_argument("--layout", action="append", required=True)
+    ap.add_argument("--seed", type=int, action="append", help="PPO training seeds (default 0)")
+    ap.add_argument("--steps", type=int, default=1_000_000)
+    ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
+    a = ap.parse_args(argv)
+    cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
+    for layout in a.layout:
+        chefs = train_split_chefs(layout)
+        for seed in a.seed or [0]:
+            work = cache_dir() / "runs" / f"popgen-{layout}-s{seed}-{a.steps}"
+            payload, metrics = train_popgen(layout, chefs, a.steps, seed, work)
+            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
