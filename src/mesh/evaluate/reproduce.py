@@ -30,8 +30,10 @@ PROTOCOLS = {
     "all": ("h_all", 25, "paper protocol: `all` library (every team), human-(ALL) proxy"),
     "train": ("h_proxy", 100, "held-out protocol: `train` library (train split), held-out people"),
 }
-AGENTS = ("mesh", "mesh-bayes", "baseline")
-BELIEF_AGENTS = ("mesh", "mesh-bc", "mesh-bayes")
+AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline")
+BELIEF_AGENTS = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")
+COMPARED = tuple(a for a in AGENTS if a != "baseline")  # each gets a paired table against the baseline
+TITLES = {"mesh": "MESH", "mesh-bayes": "MESH-Bayes", "mesh-adapt": "MESH-adapt"}
 ACTION_RULES = ("sample", "argmax")
 
 
@@ -221,7 +223,7 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
     frames, tables = {}, {}
     for rule in (plan.action_rule, plan.other_rule):
         frames[rule] = population_games(plan, rule, progress)
-        for who in ("mesh", "mesh-bayes"):
+        for who in COMPARED:
             tables[(rule, who)] = experiments.paired_population_table(frames[rule], who, "baseline")
     main = tables[(plan.action_rule, "mesh")]
     show = ["layout", "agent_index", "members", "games_per_member", "mesh_mean", "baseline_mean", "diff", "ci_low",
@@ -244,16 +246,17 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
              f"--protocol {plan.protocol} --json` (and `--agent baseline`) gives the per-member means.", "",
              f"### MESH versus the baseline, `{plan.action_rule}`", "", _table(main[show]), ""]
     lines += _paired_sentences(main, "MESH", "the baseline", plan.action_rule) + [""]
-    lines += ["### MESH-Bayes versus the baseline, same games", "",
-              _table(tables[(plan.action_rule, "mesh-bayes")][[c.replace("mesh_", "mesh-bayes_") for c in show]]), ""]
-    lines += _paired_sentences(tables[(plan.action_rule, "mesh-bayes")], "MESH-Bayes", "the baseline",
-                               plan.action_rule) + [""]
+    for who in COMPARED[1:]:
+        lines += [f"### {TITLES.get(who, who)} versus the baseline, same games", "",
+                  _table(tables[(plan.action_rule, who)][[c.replace("mesh_", f"{who}_") for c in show]]), ""]
+        lines += _paired_sentences(tables[(plan.action_rule, who)], TITLES.get(who, who), "the baseline",
+                                   plan.action_rule) + [""]
     lines += ["### Both action rules", "",
               "| agent | rule | cells won | cells tied | cells lost | mean difference over the cells |",
               "|---|---|---|---|---|---|"]
     summary = []
     for rule in (plan.action_rule, plan.other_rule):
-        for who in ("mesh", "mesh-bayes"):
+        for who in COMPARED:
             tab = tables[(rule, who)]
             v = [experiments.paired_verdict(r._asdict()) for r in tab.itertuples()]
             row = {"agent": who, "rule": rule, "wins": v.count("wins"), "ties": v.count("ties"),
@@ -286,6 +289,7 @@ def step_proxy(plan: Plan, progress: Callable[[], None] | None = None) -> Sectio
     df = frames[plan.action_rule]
     tab = experiments.welch_table(df, "mesh", "baseline")
     bayes = experiments.welch_table(df, "mesh-bayes", "baseline")
+    adapt = experiments.welch_table(df, "mesh-adapt", "baseline")
     other = experiments.welch_table(frames[plan.other_rule], "mesh", "baseline")
     df.to_csv(plan.figures / f"per_game_{plan.protocol}.csv.gz", index=False)
     fig7 = results.figure7(df, plan.figures / f"figure7_{plan.protocol}.png", title=PROTOCOLS[plan.protocol][2])
@@ -299,6 +303,8 @@ def step_proxy(plan: Plan, progress: Callable[[], None] | None = None) -> Sectio
     lines += _welch_sentences(tab, "MESH", plan.action_rule)
     lines += ["MESH-Bayes versus the baseline, same games:", "", _table(bayes), ""]
     lines += _welch_sentences(bayes, "MESH-Bayes", plan.action_rule)
+    lines += ["MESH-adapt versus the baseline, same games:", "", _table(adapt), ""]
+    lines += _welch_sentences(adapt, "MESH-adapt", plan.action_rule)
     lines += [f"Under `{plan.other_rule}` (both agents):", "", _table(other), ""]
     lines += _welch_sentences(other, "MESH", plan.other_rule)
     lines += ["Fluency (seconds, partner counted as the human; docs/fluency.md):", "",
@@ -310,6 +316,7 @@ def step_proxy(plan: Plan, progress: Callable[[], None] | None = None) -> Sectio
         per_seed.columns = [c if isinstance(c, str) else f"seed {c}" for c in per_seed.columns]
         lines += ["Mean soups per PPO training seed:", "", _table(per_seed), ""]
     return Section(lines, {"mesh_vs_baseline": tab.to_dict("records"), "mesh_bayes_vs_baseline": bayes.to_dict("records"),
+                           "mesh_adapt_vs_baseline": adapt.to_dict("records"),
                            f"mesh_vs_baseline_{plan.other_rule}": other.to_dict("records"), "frame": df})
 
 

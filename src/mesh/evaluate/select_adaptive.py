@@ -278,14 +278,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--generalist", action="append", choices=("baseline", "popgen"),
                     help="generalists to try (default both; popgen trains one PPO per fold and seed)")
     ap.add_argument("--popgen-seed", type=int, action="append",
-                    help="PPO training seeds of the popgen candidates (default 0; each is a training per fold)")
+                    help="PPO training seeds of the popgen candidates (default: the --train-seed ones; each is "
+                         "one training per fold)")
     a = ap.parse_args(argv)
     out = []
     for layout in a.layout or LAYOUTS:
         t0 = time.perf_counter()
         results = []
         for g in a.generalist or ("baseline", "popgen"):
-            seeds = tuple(a.train_seed or (0, 1, 2)) if g == "baseline" else tuple(a.popgen_seed or (0,))
+            seeds = tuple(a.train_seed or (0, 1, 2))
+            if g == "popgen" and a.popgen_seed:
+                seeds = tuple(a.popgen_seed)
             results.append(select_layout(layout, a.games, seeds, generalist=g, references=g == "baseline"))
         res = {"layout": layout, "by_generalist": results, "choice": choose(results)["choice"],
                "seconds": round(time.perf_counter() - t0, 1)}
