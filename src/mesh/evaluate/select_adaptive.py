@@ -268,6 +268,39 @@ def write_choice(result: dict, root: Path) -> Path:
                                     kind="adaptive-choice", layout=result["layout"], protocol="train")
 
 
+def _ci(d: dict) -> str:
+    return f"{d['diff']:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]"
+
+
+def report(results: list[dict]) -> str:
+    """Markdown: every candidate's validation soups and paired difference from the baseline."""
+    lines = ["| layout | generalist | candidate | chef 1: soups, vs baseline [95% CI] | chef 2: soups, vs baseline "
+             "[95% CI] | score |", "|---|---|---|---|---|---|"]
+    for r in results:
+        for g in r["by_generalist"]:
+            base = g["fixed_policies_soups"]["baseline"]
+            if g["generalist"] == "baseline":
+                lines.append(f"| {r['layout']} | – | baseline | {base[0]:.2f} | {base[1]:.2f} | 0 |")
+            rows = dict(g["candidates"])
+            rows.update({f"ref {n}": {"soups": v["soups"], "vs_baseline": v["vs_baseline"]}
+                         for n, v in g.get("references", {}).items()})
+            for name, c in rows.items():
+                sc = g["score_min_diff"].get(name, "")
+                sc = "not admissible" if sc is None else (f"{sc:+.2f}" if sc != "" else "")
+                lines.append(f"| {r['layout']} | {g['generalist']} | {name} | {c['soups'][0]:.2f}, "
+                             f"{_ci(c['vs_baseline'][0])} | {c['soups'][1]:.2f}, {_ci(c['vs_baseline'][1])} | {sc} |")
+            lines.append(f"| {r['layout']} | {g['generalist']} | per-chef oracle (not an agent) | "
+                         f"{_ci(g['oracle_vs_baseline'][0])} | {_ci(g['oracle_vs_baseline'][1])} | |")
+    lines += ["", "| layout | chosen generalist | chosen candidate | response (chef 1; chef 2) | identification "
+              "at 30 s (validation) |", "|---|---|---|---|---|"]
+    for r in results:
+        c = r["choice"]
+        g = next(x for x in r["by_generalist"] if x["generalist"] == c["generalist"])
+        lines.append(f"| {r['layout']} | {c['generalist']} | {c['candidate']} | {c['response'][0]}; "
+                     f"{c['response'][1]} | {g['identification_30s']:.2f} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.select_adaptive", description=__doc__.split("\n")[0])
     ap.add_argument("--layout", action="append", choices=LAYOUTS, help="layouts (default: all five)")
@@ -280,7 +313,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--popgen-seed", type=int, action="append",
                     help="PPO training seeds of the popgen candidates (default: the --train-seed ones; each is "
                          "one training per fold)")
+    ap.add_argument("--report", type=Path, default=None,
+                    help="print the markdown report of a saved --json result and stop (plays nothing)")
     a = ap.parse_args(argv)
+    if a.report:
+        print(report(json.loads(a.report.read_text())))
+        return 0
     out = []
     for layout in a.layout or LAYOUTS:
         t0 = time.perf_counter()

@@ -1,0 +1,94 @@
+"""The paired population table from two saved ``mesh evaluate --partner h_population --json`` outputs.
+
+``python -m mesh.evaluate.paired A.json B.json [--json OUT]`` prints, per (layout, position), agent
+A's and agent B's mean soups over the population members, the mean of the per-member differences
+A − B, its 95% t confidence interval, the paired t-test p and the verdict (wins / ties / loses), as
+:func:`mesh.evaluate.experiments.paired_population_table` does for per-game frames. Both files
+must come from the same games (same ``--games``, ``--seed`` and ``--train-seed`` list), so that
+each member's two means are paired.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from mesh.errors import MeshError
+
+
+def paired_rows(rows_a: list[dict], rows_b: list[dict]) -> list[dict]:
+    """One row per (layout, agent_index) present in both, members paired by name."""
+    index_b = {(r["layout"], r["agent_index"]): r for r in rows_b}
+    out = []
+    for ra in rows_a:
+        rb = index_b.get((ra["layout"], ra["agent_index"]))
+        if rb is None or not ra.get("per_partner") or not rb.get("per_partner"):
+            continue
+        if ra.get("train_seeds") != rb.get("train_seeds") or ra.get("games_per_partner") != rb.get("games_per_partner"):
+            raise MeshError(f"{ra['layout']} chef {ra['agent_index']}: the two files were not played with the same "
+                            "games (--games and --train-seed differ).")
+        mb = {m["member"]: m["soups_mean"] for m in rb["per_partner"]}
+        pairs = [(m["soups_mean"], mb[m["member"]]) for m in ra["per_partner"] if m["member"] in mb]
+        a, b = np.array(pairs, float).T
+        d = a - b
+        n = len(d)
+        mean, se = float(d.mean()), float(d.std(ddof=1) / np.sqrt(n))
+        half = float(stats.t.ppf(0.975, n - 1) * se) if se > 0 else 0.0
+        p = float(stats.ttest_1samp(d, 0.0).pvalue) if se > 0 else (1.0 if mean == 0 else 0.0)
+        lo, hi = mean - half, mean + half
+        out.append({"layout": ra["layout"], "agent_index": int(ra["agent_index"]), "members": n,
+                    "games_per_member": int(ra["games_per_partner"]), "a": ra["agent"], "b": rb["agent"],
+                    "a_mean": float(a.mean()), "b_mean": float(b.mean()), "diff": mean, "ci_low": lo, "ci_high": hi,
+                    "p": p, "members_better": int((d > 0).sum()), "members_worse": int((d < 0).sum()),
+                    "verdict": "wins" if lo > 0 else "loses" if hi < 0 else "ties"})
+    return out
+
+
+def markdown(rows: list[dict]) -> str:
+    if not rows:
+        return "(no paired cells)"
+    a, b = rows[0]["a"], rows[0]["b"]
+    lines = [f"| layout | chef | members | {a} | {b} | diff | 95% CI | p | better / worse members | verdict |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['layout']} | {r['agent_index'] + 1} | {r['members']} | {r['a_mean']:.2f} | "
+                     f"{r['b_mean']:.2f} | {r['diff']:+.2f} | [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}] | "
+                     f"{r['p']:.3g} | {r['members_better']} / {r['members_worse']} | {r['verdict']} |")
+    v = [r["verdict"] for r in rows]
+    lines += ["", f"{a} versus {b}: wins {v.count('wins')}, ties {v.count('ties')}, loses {v.count('loses')} "
+              f"of {len(rows)} cells; mean difference {np.mean([r['diff'] for r in rows]):+.3f} soups per game."]
+    return "\n".join(lines)
+
+
+def _read(path: Path) -> list[dict]:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        raise MeshError(f"'{path}' is not the JSON output of `mesh evaluate --json`.") from None
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.paired", description=__doc__.split("\n")[0])
+    ap.add_argument("a", type=Path)
+    ap.add_argument("b", type=Path)
+    ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
+    args = ap.parse_args(argv)
+    try:
+        rows = paired_rows(_read(args.a), _read(args.b))
+    except MeshError as exc:
+        print(f"error: {exc}")
+        return 1
+    print(markdown(rows))
+    if args.json:
+        from mesh.paths import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
