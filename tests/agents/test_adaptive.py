@@ -96,9 +96,27 @@ def test_all_zero_response_plays_exactly_as_the_baseline():
 
     base = play(load("baseline", "cramped_room"), load("h_proxy", "cramped_room"), "cramped_room", 4, seed=3,
                 agent_index=1, horizon=60)
-    adapt = play(load("mesh-adapt", "cramped_room", response=[[0, 0], [0, 0]]), load("h_proxy", "cramped_room"),
+    adapt = play(load("mesh-adapt", "cramped_room", response=[[0, 0], [0, 0]], generalist="baseline"),
+                 load("h_proxy", "cramped_room"),
                  "cramped_room", 4, seed=3, agent_index=1, horizon=60)
     assert np.array_equal(base.actions, adapt.actions)
+
+
+def test_shipped_cramped_room_choice_plays_as_popgen_and_forced_coordination_switches_by_seat():
+    """The validated choices: cramped room plays popgen in both seats; forced coordination plays popgen
+    as chef 1 and strategy 0's policy as chef 2 (docs/moe.md)."""
+    from mesh.agents.adaptive import load_choice
+    from mesh.agents.library import load
+    from mesh.evaluate.harness import play
+
+    assert load_choice("cramped_room")["generalist"] == "popgen"
+    ref = play(load("popgen", "cramped_room", train_seed=2), load("h_proxy", "cramped_room"), "cramped_room", 4,
+               seed=5, agent_index=0, horizon=60)
+    got = play(load("mesh-adapt", "cramped_room", train_seed=2), load("h_proxy", "cramped_room"), "cramped_room", 4,
+               seed=5, agent_index=0, horizon=60)
+    assert np.array_equal(ref.actions, got.actions)
+    fc = load("mesh-adapt", "forced_coordination")
+    assert fc.response.tolist() == [[0, 0, 0, 0], [1, 1, 1, 1]]
 
 
 def test_registered_agent_reads_the_validated_choice_and_plays_in_the_study():
