@@ -33,6 +33,27 @@ def serve(
 
 
 @app.command()
+def plan(
+    participants: int = typer.Option(..., "--participants", min=1, max=100_000, help="Participants (slots 0..N-1)."),
+    config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
+    as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
+) -> None:
+    """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
+    from mesh.study.config import load_config
+    from mesh.study.design import plan_report
+
+    rep = plan_report(load_config(config), participants)
+    if as_json:
+        typer.echo(json.dumps(rep))
+        return
+    typer.echo(f"{participants} participants, blocks of {rep['block_size']} ({rep['complete_blocks']} complete):")
+    for fam, ok in rep["balanced"].items():
+        vals = rep["counts"][fam].values()
+        typer.echo(f"  {fam}: {'balanced' if ok else 'unbalanced'} ({len(rep['counts'][fam])} cells, "
+                   f"counts {min(vals)}..{max(vals)})")
+
+
+@app.command()
 def export(
     db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),

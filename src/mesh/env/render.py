@@ -578,3 +578,96 @@ def _shared_palette(images: list[Image.Image], colours: int) -> Image.Image:
     pal = Image.new("P", (1, 1))
     pal.putpalette(flat + [0] * (768 - len(flat)))
     return pal
+
+
+# --------------------------------------------------------------------------------------------------
+# Sprites: the PNG renderer's art cut into tiles, for the study's browser kitchen
+# --------------------------------------------------------------------------------------------------
+
+SPRITE_COLUMNS = 16
+POT_LEVELS = 20  # cooking progress is drawn in this many steps (level -1: idle, POT_LEVELS: ready)
+_SOUP_NUMS = [(on, tom) for n in (1, 2, 3) for on in range(n, -1, -1) for tom in [n - on]]
+_OBJECT_SPRITES = {"onion": (ONION, None), "tomato": (TOMATO, None), "dish": (DISH, None),
+                   **{f"soup_{on}{tom}": (SOUP, (on, tom, 0)) for on, tom in _SOUP_NUMS}}
+
+
+class _SpriteLayout:
+    """What :func:`_pot_contents` reads of a layout: a cook time of POT_LEVELS ticks for every recipe."""
+
+    cook_time = np.full((4, 4), POT_LEVELS, dtype=np.int64)
+
+
+def _sprite_drawers() -> dict:
+    """Sprite name -> a function drawing it on a transparent tile of size ``s`` (the PNG renderer's code)."""
+    out: dict = {}
+
+    def tile(kind):
+        def draw(d, s):
+            if kind == FLOOR:
+                d.rectangle((0, 0, s - 1, s - 1), fill=PALETTE["floor"], outline=PALETTE["floor_line"],
+                            width=max(1, round(s * 0.012)))
+                return
+            _counter(d, 0, 0, s)
+            {ONION_DISP: lambda: _crate(d, 0, 0, s, "onion"), TOMATO_DISP: lambda: _crate(d, 0, 0, s, "tomato"),
+             DISH_DISP: lambda: _dish_stack(d, 0, 0, s), SERVE: lambda: _serve(d, 0, 0, s),
+             POT: lambda: _pot_body(d, 0, 0, s)}.get(kind, lambda: None)()
+        return draw
+
+    for name, kind in (("floor", FLOOR), ("counter", COUNTER), ("onion_crate", ONION_DISP),
+                       ("tomato_crate", TOMATO_DISP), ("dish_stack", DISH_DISP), ("serve", SERVE), ("pot", POT)):
+        out[name] = tile(kind)
+    for name, (code, nums) in _OBJECT_SPRITES.items():
+        out[name] = lambda d, s, code=code, nums=nums: _object(d, code, s / 2, s * 0.47, s * 0.24, nums)
+        for ori, (dx, dy) in enumerate(DIRECTIONS):
+            r = 0.32  # the chef's body radius in tiles, as in _chef
+            out[f"held_{name}_{ori}"] = (lambda d, s, code=code, nums=nums, dx=dx, dy=dy, r=r:
+                                         _object(d, code, s / 2 + dx * r * s * 1.05, s / 2 + dy * r * s * 1.05,
+                                                 s * 0.2, nums))
+    for p in range(2):
+        for ori in range(4):
+            out[f"chef{p}_{ori}"] = lambda d, s, p=p, ori=ori: _chef(d, p, ori, NOTHING, None, 0, 0, s)
+    for on, tom in _SOUP_NUMS:
+        for level in range(-1, POT_LEVELS + 1):
+            out[f"pot_{on}{tom}_{level}"] = (lambda d, s, on=on, tom=tom, level=level:
+                                             _pot_contents(d, _SpriteLayout, 0, 0, s, (on, tom, level)))
+    return out
+
+
+@lru_cache(maxsize=4)
+def sprite_atlas(tile: int = 64, supersample: int = SUPERSAMPLE) -> tuple[Image.Image, dict]:
+    """Every sprite of the kitchen as one RGBA atlas of ``tile``-pixel tiles, and its index.
+
+    The sprites are drawn by the same functions as :func:`render_png` (terrain tiles, objects on a
+    counter, each chef in each facing, held objects per facing, pot contents per recipe and cooking
+    level), so a client that composes them draws the same kitchen. The index: ``{"tile", "columns",
+    "pot_levels", "sprites": {name: [column, row]}, "palette": {...}, "players": [...]}``.
+    """
+    if tile < 8 or supersample < 1:
+        raise ValueError("tile must be at least 8 pixels and supersample at least 1.")
+    drawers = _sprite_drawers()
+    s = tile * supersample
+    rows = -(-len(drawers) // SPRITE_COLUMNS)
+    atlas = Image.new("RGBA", (SPRITE_COLUMNS * tile, rows * tile), (0, 0, 0, 0))
+    index: dict[str, list[int]] = {}
+    for k, (name, draw) in enumerate(drawers.items()):
+        big = Image.new("RGBA", (s, s), (0, 0, 0, 0))
+        draw(ImageDraw.Draw(big), s)
+        col, row = k % SPRITE_COLUMNS, k // SPRITE_COLUMNS
+        atlas.paste(big.resize((tile, tile), Image.Resampling.LANCZOS), (col * tile, row * tile))
+        index[name] = [col, row]
+    def hexa(rgb) -> str:
+        return "#" + "".join(f"{v:02x}" for v in rgb)
+
+    meta = {"tile": tile, "columns": SPRITE_COLUMNS, "pot_levels": POT_LEVELS, "sprites": index,
+            "palette": {k: hexa(v) for k, v in PALETTE.items()}, "players": [hexa(c) for c in PLAYER_COLOURS],
+            "players_dark": [hexa(c) for c in PLAYER_DARK]}
+    return atlas, meta
+
+
+def sprite_atlas_png(tile: int = 64) -> bytes:
+    """:func:`sprite_atlas` encoded as PNG bytes."""
+    import io
+
+    buf = io.BytesIO()
+    sprite_atlas(tile)[0].save(buf, format="PNG", optimize=True)
+    return buf.getvalue()

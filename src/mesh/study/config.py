@@ -28,6 +28,7 @@ class StudyConfig:
     agents: tuple[str, ...] = ("mesh", "baseline")
     labels: tuple[str, ...] = ("A", "B")
     agent_index: int = 1
+    counterbalance_agent_index: bool = False
     tutorial: bool = True
     tutorial_layout: str = "cramped_room"
     tutorial_agent: str = "stay"
@@ -36,8 +37,23 @@ class StudyConfig:
     completion_code: str = ""
     redirect_url: str = ""
     pid_params: tuple[str, ...] = ("pid", "PROLIFIC_PID")
+    require_pid: bool = False
+    allow_list: tuple[str, ...] = ()
+    allow_list_file: str = ""
+    max_participants: int = 0
+    new_sessions_per_minute: int = 60
+    slot_timeout_min: float = 30.0
     admin_token: str = ""
     consent_text: str = ""
+    instructions_text: str = ""
+    debrief_text: str = ""
+    demographics: bool = True
+    gender_options: tuple[str, ...] = ("Female", "Male", "Transgender", "Non-binary", "Other",
+                                       "Prefer not to say")
+    min_age: int = 18
+    max_age: int = 100
+    device_check: bool = True
+    min_screen_width: int = 900
     likert: tuple[str, ...] = ()
     preference_question: str = "Which partner did you prefer in this kitchen?"
     agent_seed: int = 0
@@ -62,6 +78,21 @@ class StudyConfig:
 
     def label_of(self, agent: str) -> str:
         return self.labels[self.agents.index(agent)]
+
+    def allowed_pids(self) -> frozenset[str] | None:
+        """The allow-list (``allow_list`` plus one pid per line of ``allow_list_file``); None: anyone."""
+        if not self.allow_list and not self.allow_list_file:
+            return None
+        pids = set(self.allow_list)
+        if self.allow_list_file:
+            text = Path(self.allow_list_file).read_text(encoding="utf-8")
+            pids |= {ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")}
+        return frozenset(pids)
+
+    def public_settings(self) -> dict[str, Any]:
+        """Every setting except secrets (what the export and the database record of a server run keep)."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "admin_token"}
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
 
     def with_overrides(self, **kw: Any) -> StudyConfig:
         cfg = replace(self, **kw)
@@ -103,6 +134,17 @@ class StudyConfig:
             raise StudyConfigError("likert must list the four questionnaire items.")
         if self.redirect_url and not self.redirect_url.startswith(("https://", "http://")):
             raise StudyConfigError("redirect_url must start with https:// or http://.")
+        if not self.gender_options:
+            raise StudyConfigError("gender_options must list at least one option.")
+        if not 0 <= self.min_age <= self.max_age <= 130:
+            raise StudyConfigError("min_age and max_age must satisfy 0 <= min_age <= max_age <= 130.")
+        if self.max_participants < 0 or self.new_sessions_per_minute < 1 or not 1 <= self.slot_timeout_min <= 10_000:
+            raise StudyConfigError("max_participants must be >= 0 (0: no cap), new_sessions_per_minute >= 1 and "
+                                   "slot_timeout_min between 1 and 10000 minutes.")
+        if self.min_screen_width < 0:
+            raise StudyConfigError("min_screen_width must be a non-negative number of pixels.")
+        if self.allow_list_file and not Path(self.allow_list_file).is_file():
+            raise StudyConfigError(f"the allow-list file '{self.allow_list_file}' does not exist.")
         if self.min_key_presses < 0 or self.max_games < 1 or not 0.05 <= self.flush_s <= 60:
             raise StudyConfigError("min_key_presses, max_games and flush_s must be sensible positive numbers.")
 

@@ -24,7 +24,7 @@ meta = sa.MetaData()
 
 # The database layout's version; bump it whenever a table or column changes. Databases written by
 # another version are refused with one sentence instead of being read wrongly.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 schema_info = sa.Table(
     "schema_info", meta,
@@ -32,20 +32,36 @@ schema_info = sa.Table(
     sa.Column("value", sa.String(256), nullable=False),
 )
 
+server_runs = sa.Table(
+    "server_runs", meta,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("started_at", sa.Float, nullable=False),
+    sa.Column("mesh_version", sa.String(64), nullable=False),
+    sa.Column("config", sa.Text, nullable=False),
+    sa.Column("agent_hashes", sa.Text, nullable=False),
+)
+
 participants = sa.Table(
     "participants", meta,
     sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("pid", sa.String(64), nullable=False, unique=True),
+    sa.Column("pid", sa.String(80), nullable=False, unique=True),
     sa.Column("token_hash", sa.String(64), nullable=False, index=True),
-    sa.Column("number", sa.Integer, nullable=False),
+    sa.Column("number", sa.Integer, nullable=False),  # the counterbalancing slot
+    sa.Column("condition", sa.Text, nullable=False),
     sa.Column("plan", sa.Text, nullable=False),
     sa.Column("condition_order", sa.Text, nullable=False),
     sa.Column("stage", sa.Integer, nullable=False, default=0),
     sa.Column("completed", sa.Boolean, nullable=False, default=False),
     sa.Column("flagged", sa.Boolean, nullable=False, default=False),
+    sa.Column("slot_released", sa.Boolean, nullable=False, default=False),
+    sa.Column("withdrawn", sa.Boolean, nullable=False, default=False),
     sa.Column("completion_code", sa.String(64), nullable=False),
+    sa.Column("study_id", sa.String(64), nullable=False, default=""),
+    sa.Column("session_id", sa.String(64), nullable=False, default=""),
     sa.Column("created_at", sa.Float, nullable=False),
     sa.Column("updated_at", sa.Float, nullable=False),
+    sa.Column("last_seen", sa.Float, nullable=False),
+    sa.Column("completed_at", sa.Float),
 )
 
 rounds = sa.Table(
@@ -60,12 +76,14 @@ rounds = sa.Table(
     sa.Column("label", sa.String(16), nullable=False),
     sa.Column("agent_index", sa.Integer, nullable=False),
     sa.Column("round_index", sa.Integer),
+    sa.Column("layout_position", sa.Integer),
+    sa.Column("run_id", sa.Integer),
+    sa.Column("agent_hash", sa.String(64), nullable=False, default=""),
     sa.Column("status", sa.String(16), nullable=False),
     sa.Column("step_ms", sa.Float, nullable=False),
     sa.Column("started_at", sa.Float, nullable=False),
     sa.Column("finished_at", sa.Float),
     sa.Column("n_steps", sa.Integer),
-    sa.Column("score", sa.Float),
     sa.Column("soups", sa.Integer),
     sa.Column("key_presses", sa.Integer),
     sa.Column("flagged", sa.Boolean),
@@ -73,6 +91,8 @@ rounds = sa.Table(
     sa.Column("robot_idle_s", sa.Float),
     sa.Column("concurrent_s", sa.Float),
     sa.Column("functional_delay_s", sa.Float),
+    sa.Column("focus_losses", sa.Integer),
+    sa.Column("focus_events", sa.Text),
     sa.Column("final_state", sa.Text),
     sa.UniqueConstraint("participant_id", "stage_index", "attempt"),
 )
@@ -184,6 +204,17 @@ class Conflict(Exception):
     """A submission does not fit the participant's current stage."""
 
 
+class Refused(Exception):
+    """A new session is refused (the study is full); the message is for the participant."""
+
+
+def _free_slot(held: set[int]) -> int:
+    n = 0
+    while n in held:
+        n += 1
+    return n
+
+
 class Store:
     """Database operations; call them through :meth:`call` (async) or :meth:`submit` (a Future)."""
 
@@ -202,6 +233,14 @@ class Store:
         self._pool.shutdown(wait=True)
         self.engine.dispose()
 
+    def record_run(self, mesh_version: str, config: dict, agent_hashes: dict) -> int:
+        """One row per server start: the mesh version, the whole config and the agents' artefact hashes."""
+        with self.engine.begin() as c:
+            res = c.execute(server_runs.insert().values(
+                started_at=time.time(), mesh_version=mesh_version, config=json.dumps(config, sort_keys=True),
+                agent_hashes=json.dumps(agent_hashes, sort_keys=True)))
+            return int(res.inserted_primary_key[0])
+
     # -- participants ---------------------------------------------------------------------------
     def participant(self, pid: str | None = None, token: str | None = None, pk: int | None = None):
         q = sa.select(participants)
@@ -217,17 +256,76 @@ class Store:
             row = c.execute(q).mappings().first()
         return dict(row) if row else None
 
-    def create_participant(self, pid: str, token: str, plan_fn, order_fn, code_fn) -> dict:
-        """Insert a participant with the next counterbalancing number; returns its row."""
+    def release_stale(self, c: sa.Connection, timeout_s: float) -> int:
+        """Give back the slots of unfinished participants silent for ``timeout_s``; returns how many."""
+        res = c.execute(participants.update().where(
+            participants.c.completed.is_(False), participants.c.slot_released.is_(False),
+            participants.c.last_seen < time.time() - timeout_s).values(slot_released=True))
+        return int(res.rowcount or 0)
+
+    def create_participant(self, pid: str, token: str, plan_fn, order_fn, code_fn, condition_fn, *,
+                           timeout_s: float = 1800.0, cap: int = 0, study_id: str = "",
+                           session_id: str = "") -> dict:
+        """Insert a participant in the lowest free counterbalancing slot; returns its row.
+
+        A slot is held by a completed participant or by one seen within ``timeout_s``; the others'
+        slots return to the pool first. ``cap`` (0: none) bounds the held slots: over it, Refused.
+        """
         now = time.time()
         with self.engine.begin() as c:
-            n = c.execute(sa.select(sa.func.count()).select_from(participants)).scalar_one()
-            plan = plan_fn(int(n))
+            self.release_stale(c, timeout_s)
+            held = {int(r[0]) for r in c.execute(sa.select(participants.c.number).where(
+                participants.c.slot_released.is_(False)))}
+            if cap and len(held) >= cap:
+                raise Refused("the study is full at the moment; thank you for your interest.")
+            slot = _free_slot(held)
+            plan = plan_fn(slot)
             c.execute(participants.insert().values(
-                pid=pid, token_hash=hash_token(token), number=int(n), plan=json.dumps(plan),
-                condition_order=order_fn(plan), stage=0, completed=False, flagged=False,
-                completion_code=code_fn(), created_at=now, updated_at=now))
+                pid=pid, token_hash=hash_token(token), number=slot, condition=json.dumps(condition_fn(slot)),
+                plan=json.dumps(plan), condition_order=order_fn(plan), stage=0, completed=False, flagged=False,
+                slot_released=False, withdrawn=False, completion_code=code_fn(), study_id=study_id,
+                session_id=session_id, created_at=now, updated_at=now, last_seen=now))
         return self.participant(pid=pid)
+
+    def touch(self, pk: int) -> None:
+        """The participant was seen now; a slot given back while they were away is taken again if still free."""
+        with self.engine.begin() as c:
+            p = c.execute(sa.select(participants.c.number, participants.c.slot_released, participants.c.withdrawn)
+                          .where(participants.c.id == pk)).first()
+            if p is None:
+                return
+            values: dict[str, Any] = {"last_seen": time.time()}
+            if p.slot_released and not p.withdrawn:
+                taken = c.execute(sa.select(participants.c.id).where(
+                    participants.c.number == p.number, participants.c.slot_released.is_(False),
+                    participants.c.id != pk)).first()
+                if taken is None:
+                    values["slot_released"] = False
+            c.execute(participants.update().where(participants.c.id == pk).values(**values))
+
+    def set_token(self, pk: int, token: str) -> None:
+        with self.engine.begin() as c:
+            c.execute(participants.update().where(participants.c.id == pk).values(
+                token_hash=hash_token(token), last_seen=time.time()))
+
+    def unlock(self, pid: str) -> bool:
+        """Let the next browser that opens ``pid`` take over the session (the old token stops working)."""
+        with self.engine.begin() as c:
+            res = c.execute(participants.update().where(participants.c.pid == pid).values(token_hash=""))
+            return bool(res.rowcount)
+
+    def reset(self, pid: str) -> bool:
+        """Withdraw ``pid``'s record (kept under ``pid~reset<id>``, its slot freed) so ``pid`` can start anew."""
+        with self.engine.begin() as c:
+            p = c.execute(sa.select(participants.c.id).where(participants.c.pid == pid)).first()
+            if p is None:
+                return False
+            c.execute(rounds.update().where(rounds.c.participant_id == p.id, rounds.c.status == "running")
+                      .values(status="aborted"))
+            c.execute(participants.update().where(participants.c.id == p.id).values(
+                pid=f"{pid}~reset{p.id}", token_hash="", withdrawn=True, slot_released=True,
+                updated_at=time.time()))
+            return True
 
     def submit_answer(self, pk: int, stage_index: int, kind: str, payload: dict) -> tuple[int, bool]:
         """Store an answer and advance the stage; (new stage, duplicate?). Raises Conflict."""
@@ -242,17 +340,17 @@ class Store:
             plan = json.loads(p["plan"])
             if plan[stage_index]["kind"] != kind:
                 raise Conflict(f"stage {stage_index} is a {plan[stage_index]['kind']}, not a {kind}.")
+            now = time.time()
             c.execute(answers.insert().values(participant_id=pk, stage_index=stage_index, kind=kind,
-                                              payload=json.dumps(payload), created_at=time.time()))
+                                              payload=json.dumps(payload), created_at=now))
             new = stage_index + 1
-            done = plan[new]["kind"] == "done"
-            c.execute(participants.update().where(participants.c.id == pk).values(
-                stage=new, completed=bool(p["completed"] or done), updated_at=time.time()))
+            values = _advance(p, plan, new, now)
+            c.execute(participants.update().where(participants.c.id == pk).values(**values))
         return new, False
 
     # -- rounds ---------------------------------------------------------------------------------
     def start_round(self, pk: int, stage_index: int, values: dict) -> int:
-        """Abort earlier unfinished attempts of this stage (dropping their steps) and open a new one."""
+        """Mark earlier unfinished attempts of this stage aborted (their steps are kept) and open a new one."""
         with self.engine.begin() as c:
             old = c.execute(sa.select(rounds.c.id, rounds.c.attempt, rounds.c.status).where(
                 rounds.c.participant_id == pk, rounds.c.stage_index == stage_index)).all()
@@ -260,11 +358,12 @@ class Store:
                 raise Conflict(f"stage {stage_index} was already played.")
             stale = [r.id for r in old if r.status == "running"]
             if stale:
-                c.execute(steps.delete().where(steps.c.round_id.in_(stale)))
                 c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
             attempt = max((r.attempt for r in old), default=-1) + 1
+            now = time.time()
             res = c.execute(rounds.insert().values(participant_id=pk, stage_index=stage_index, attempt=attempt,
-                                                   status="running", started_at=time.time(), **values))
+                                                   status="running", started_at=now, **values))
+            c.execute(participants.update().where(participants.c.id == pk).values(last_seen=now))
             return int(res.inserted_primary_key[0])
 
     def insert_steps(self, rows: list[dict]) -> None:
@@ -282,36 +381,36 @@ class Store:
         sql = f"INSERT INTO steps ({', '.join(STEP_COLUMNS)}) VALUES ({', '.join([mark] * len(STEP_COLUMNS))})"
         c.exec_driver_sql(sql, [tuple(r[k] for k in STEP_COLUMNS) for r in rows])
 
-    def abort_round(self, round_id: int) -> None:
+    def abort_round(self, round_id: int, rows: list[dict] | None = None, extra: dict | None = None) -> None:
+        """An interrupted attempt: its last steps are written and it is kept, marked aborted."""
         with self.engine.begin() as c:
-            c.execute(steps.delete().where(steps.c.round_id == round_id))
+            if rows:
+                self._insert_steps(c, rows)
             c.execute(rounds.update().where(rounds.c.id == round_id, rounds.c.status == "running")
-                      .values(status="aborted"))
+                      .values(status="aborted", finished_at=time.time(), **(extra or {})))
 
     def finish_round(self, round_id: int, pk: int, stage_index: int, rows: list[dict], result: dict) -> int:
         """Write the last steps, the result, and advance the participant, in one transaction."""
         with self.engine.begin() as c:
             if rows:
                 self._insert_steps(c, rows)
+            now = time.time()
             c.execute(rounds.update().where(rounds.c.id == round_id).values(
-                status="done", finished_at=time.time(), **result))
+                status="done", finished_at=now, **result))
             p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
-            values: dict[str, Any] = {"updated_at": time.time()}
+            values: dict[str, Any] = {"updated_at": now, "last_seen": now}
             if result.get("flagged"):
                 values["flagged"] = True
             if p["stage"] == stage_index:
-                values["stage"] = stage_index + 1
+                values.update(_advance(p, json.loads(p["plan"]), stage_index + 1, now))
             c.execute(participants.update().where(participants.c.id == pk).values(**values))
             return int(values.get("stage", p["stage"]))
 
     def recover(self) -> int:
-        """After a crash: abort rounds left running and drop their partial steps; returns how many."""
+        """After a crash: mark rounds left running aborted (their stored steps are kept); returns how many."""
         with self.engine.begin() as c:
-            stale = [r.id for r in c.execute(sa.select(rounds.c.id).where(rounds.c.status == "running"))]
-            if stale:
-                c.execute(steps.delete().where(steps.c.round_id.in_(stale)))
-                c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
-        return len(stale)
+            res = c.execute(rounds.update().where(rounds.c.status == "running").values(status="aborted"))
+        return int(res.rowcount or 0)
 
     # -- researcher view ------------------------------------------------------------------------
     def progress(self) -> dict:
@@ -319,17 +418,36 @@ class Store:
             ps = [dict(r) for r in c.execute(sa.select(
                 participants.c.id, participants.c.pid, participants.c.number, participants.c.stage,
                 participants.c.plan, participants.c.completed, participants.c.flagged,
-                participants.c.created_at).order_by(participants.c.id)).mappings()]
+                participants.c.completion_code, participants.c.slot_released, participants.c.withdrawn,
+                participants.c.study_id, participants.c.session_id, participants.c.created_at,
+                participants.c.last_seen, participants.c.completed_at).order_by(participants.c.id)).mappings()]
             done = dict(c.execute(sa.select(rounds.c.participant_id, sa.func.count()).where(
                 rounds.c.status == "done", rounds.c.kind == "round").group_by(rounds.c.participant_id)).all())
+            aborted = dict(c.execute(sa.select(rounds.c.participant_id, sa.func.count()).where(
+                rounds.c.status == "aborted").group_by(rounds.c.participant_id)).all())
             n_steps = c.execute(sa.select(sa.func.count()).select_from(steps)).scalar_one()
+        plans = {}
         for p in ps:
             plan = json.loads(p.pop("plan"))
+            plans[p["id"]] = plan
             p["n_stages"] = len(plan)
             p["stage_kind"] = plan[min(p["stage"], len(plan) - 1)]["kind"]
             p["rounds_done"] = int(done.get(p["id"], 0))
+            p["aborted_attempts"] = int(aborted.get(p["id"], 0))
             p["rounds_total"] = sum(1 for s in plan if s["kind"] == "round")
         return {"participants": ps, "n_participants": len(ps),
                 "n_completed": sum(bool(p["completed"]) for p in ps),
+                "n_active": sum(not p["completed"] and not p["slot_released"] for p in ps),
                 "n_flagged": sum(bool(p["flagged"]) for p in ps),
-                "rounds_done": sum(p["rounds_done"] for p in ps), "steps": int(n_steps)}
+                "rounds_done": sum(p["rounds_done"] for p in ps), "steps": int(n_steps),
+                "_plans": plans}
+
+
+def _advance(p: dict, plan: list[dict], new: int, now: float) -> dict:
+    """Participant columns after moving to stage ``new`` (completed when it is the last stage)."""
+    done = plan[min(new, len(plan) - 1)]["kind"] == "done"
+    values: dict[str, Any] = {"stage": new, "updated_at": now, "last_seen": now,
+                              "completed": bool(p["completed"] or done)}
+    if done and not p["completed"]:
+        values["completed_at"] = now
+    return values

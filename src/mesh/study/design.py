@@ -1,15 +1,26 @@
 """Counterbalancing and the per-participant plan of stages.
 
-Layout order: a balanced Latin square (Williams design) over the configured layouts, one row per
-participant number (cycling; for an odd number of layouts the reversed rows follow, so first-order
-carry-over is balanced over 2n participants). Agent order within a layout: the permutations of the
-agents, rotating with ``participant number + layout's position in the config``, so that each layout
-sees each agent order equally often and one participant's orders alternate between layouts.
+A participant's *slot* (0, 1, ...) fixes their condition. Slots come in blocks; one block crosses
+
+* the layout order: a row of a balanced Latin square (Williams design) over the configured layouts
+  (n rows, 2n for an odd number n of layouts), so every layout is equally often at every serial
+  position and first-order carry-over is balanced;
+* the agent order: a cyclic rotation ``v`` of the agents; in the layout at serial position ``p`` the
+  agents play in the order ``agents[(v + p + k) % K]``, k = 0..K-1, so within a block every agent is
+  equally often first in every layout and equally often at every round index, and one participant's
+  orders alternate between layouts;
+* the labels: a cyclic rotation ``w``; agent ``j`` is shown as ``labels[(j + w) % K]``;
+* optionally the AI chef's position (``counterbalance_agent_index``): chef 0 or chef 1.
+
+Over every complete block each cell of each of those factors is equally frequent
+(:func:`balance_counts`, :func:`is_balanced`). The server hands out the lowest free slot and takes
+a slot back when its participant abandons (see :meth:`mesh.study.db.Store.create_participant`), so
+the completed participants fill whole blocks despite drop-outs.
 """
 
 from __future__ import annotations
 
-from itertools import permutations
+from collections import Counter
 
 from mesh.study.config import StudyConfig
 
@@ -31,26 +42,71 @@ def balanced_latin_square(n: int) -> list[list[int]]:
     return rows
 
 
-def plan_for(cfg: StudyConfig, number: int) -> list[dict]:
-    """The stages participant ``number`` (0, 1, ...) goes through, in order."""
-    rows = balanced_latin_square(len(cfg.layouts))
-    order = [cfg.layouts[i] for i in rows[number % len(rows)]]
-    perms = list(permutations(cfg.agents))
-    stages: list[dict] = [{"kind": "consent"}, {"kind": "instructions"}]
+def agent_positions(cfg: StudyConfig) -> list[int]:
+    """The AI chef positions crossed in a block: both when counterbalanced, else the configured one."""
+    return [0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]
+
+
+def block_size(cfg: StudyConfig) -> int:
+    """Participants per complete block: Latin-square rows x agent orders x label orders x chef positions."""
+    k = len(cfg.agents)
+    return len(balanced_latin_square(len(cfg.layouts))) * k * k * len(agent_positions(cfg))
+
+
+def condition_for(cfg: StudyConfig, slot: int) -> dict:
+    """The factors of counterbalancing slot ``slot``: block, Latin-square row, rotations, chef position.
+
+    The agent rotation varies fastest, so any two consecutive slots already balance agent order.
+    """
+    if slot < 0:
+        raise ValueError("a slot is a non-negative integer")
+    k = len(cfg.agents)
+    rows = len(balanced_latin_square(len(cfg.layouts)))
+    positions = agent_positions(cfg)
+    c = slot % block_size(cfg)
+    agent_rotation, c = c % k, c // k
+    latin_row, c = c % rows, c // rows
+    label_rotation, c = c % k, c // k
+    return {"slot": slot, "block": slot // block_size(cfg), "latin_row": latin_row,
+            "agent_rotation": agent_rotation, "label_rotation": label_rotation,
+            "agent_index": positions[c % len(positions)]}
+
+
+def labels_for(cfg: StudyConfig, condition: dict) -> dict[str, str]:
+    """Agent name -> the label participants of this condition see."""
+    k = len(cfg.agents)
+    return {a: cfg.labels[(j + condition["label_rotation"]) % k] for j, a in enumerate(cfg.agents)}
+
+
+def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
+    """The stages of the participant in counterbalancing slot ``slot``, in order."""
+    cond = condition_for(cfg, slot)
+    row = balanced_latin_square(len(cfg.layouts))[cond["latin_row"]]
+    order = [cfg.layouts[i] for i in row]
+    label = labels_for(cfg, cond)
+    k = len(cfg.agents)
+    ai = cond["agent_index"]
+    stages: list[dict] = [{"kind": "consent"}]
+    if cfg.demographics:
+        stages.append({"kind": "demographics"})
+    stages.append({"kind": "instructions"})
+    if cfg.device_check:
+        stages.append({"kind": "check"})
     if cfg.tutorial:
-        stages.append({"kind": "tutorial", "layout": cfg.tutorial_layout, "agent": cfg.tutorial_agent})
+        stages.append({"kind": "tutorial", "layout": cfg.tutorial_layout, "agent": cfg.tutorial_agent,
+                       "agent_index": ai})
     round_index = 0
     for pos, layout in enumerate(order):
-        agents = perms[(number + cfg.layouts.index(layout)) % len(perms)]
+        agents = [cfg.agents[(cond["agent_rotation"] + pos + j) % k] for j in range(k)]
         for agent in agents:
-            stages.append({"kind": "round", "layout": layout, "agent": agent, "label": cfg.label_of(agent),
-                           "round_index": round_index, "layout_position": pos})
-            stages.append({"kind": "likert", "layout": layout, "agent": agent, "label": cfg.label_of(agent),
-                           "round_index": round_index})
+            common = {"layout": layout, "agent": agent, "label": label[agent], "round_index": round_index,
+                      "layout_position": pos}
+            stages.append({"kind": "round", **common, "agent_index": ai})
+            stages.append({"kind": "likert", **common})
             round_index += 1
         if len(agents) > 1:
-            stages.append({"kind": "preference", "layout": layout,
-                           "options": [{"agent": a, "label": cfg.label_of(a)} for a in agents]})
+            stages.append({"kind": "preference", "layout": layout, "layout_position": pos,
+                           "options": [{"agent": a, "label": label[a]} for a in agents]})
     stages.append({"kind": "done"})
     return stages
 
@@ -68,3 +124,56 @@ def condition_order(plan: list[dict]) -> str:
         else:
             parts[-1] += f">{st['agent']}"
     return "|".join(parts)
+
+
+def rounds_of(plan: list[dict]) -> list[dict]:
+    """The main rounds of a plan: layout, agent, label, round_index, layout_position, agent_index."""
+    return [{k: s[k] for k in ("layout", "agent", "label", "round_index", "layout_position", "agent_index")}
+            for s in plan if s["kind"] == "round"]
+
+
+CELL_FAMILIES = ("first_in_layout", "round_agent", "layout_position", "label_agent", "agent_index")
+
+
+def balance_counts(cfg: StudyConfig, plans: list[list[dict]]) -> dict[str, dict[str, int]]:
+    """How often each cell of each counterbalanced factor occurs over ``plans`` (every cell listed).
+
+    ``first_in_layout`` (layout, agent first there), ``round_agent`` (round index, agent),
+    ``layout_position`` (layout, serial position), ``label_agent`` (label, agent), ``agent_index``
+    (AI chef position, agent); keys are ``"a|b"``.
+    """
+    n_rounds = len(cfg.layouts) * len(cfg.agents)
+    cells: dict[str, Counter] = {
+        "first_in_layout": Counter({f"{lay}|{a}": 0 for lay in cfg.layouts for a in cfg.agents}),
+        "round_agent": Counter({f"{r}|{a}": 0 for r in range(n_rounds) for a in cfg.agents}),
+        "layout_position": Counter({f"{lay}|{p}": 0 for lay in cfg.layouts for p in range(len(cfg.layouts))}),
+        "label_agent": Counter({f"{lab}|{a}": 0 for lab in cfg.labels for a in cfg.agents}),
+        "agent_index": Counter({f"{i}|{a}": 0 for i in agent_positions(cfg) for a in cfg.agents}),
+    }
+    for plan in plans:
+        seen: set[str] = set()
+        for r in rounds_of(plan):
+            if r["layout"] not in seen:
+                seen.add(r["layout"])
+                cells["first_in_layout"][f"{r['layout']}|{r['agent']}"] += 1
+                cells["layout_position"][f"{r['layout']}|{r['layout_position']}"] += 1
+            cells["round_agent"][f"{r['round_index']}|{r['agent']}"] += 1
+            cells["label_agent"][f"{r['label']}|{r['agent']}"] += 1
+            cells["agent_index"][f"{r['agent_index']}|{r['agent']}"] += 1
+    return {k: dict(v) for k, v in cells.items()}
+
+
+def is_balanced(counts: dict[str, dict[str, int]]) -> dict[str, bool]:
+    """For each family of cells: are all its cells equally frequent?"""
+    return {k: len(set(v.values())) <= 1 for k, v in counts.items()}
+
+
+def plan_report(cfg: StudyConfig, participants: int) -> dict:
+    """``mesh study plan``: every participant's rounds for slots 0..N-1 and the balance of every cell."""
+    plans = [plan_for(cfg, n) for n in range(participants)]
+    counts = balance_counts(cfg, plans)
+    return {"participants": participants, "block_size": block_size(cfg),
+            "complete_blocks": participants // block_size(cfg), "balanced": is_balanced(counts),
+            "counts": counts,
+            "plans": [{"number": n, "condition": condition_for(cfg, n), "condition_order": condition_order(p),
+                       "rounds": rounds_of(p)} for n, p in enumerate(plans)]}

@@ -19,11 +19,18 @@ import sqlalchemy as sa
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import load_layout
 from mesh.env.state import GameState
-from mesh.study.db import answers, open_engine, participants, require_existing, rounds, steps
+from mesh.study.db import answers, open_engine, participants, require_existing, rounds, server_runs, steps
 from mesh.study.protocol import decode_state
 
-ROUND_COLUMNS = ["participant", "layout", "agent", "round_index", "soups", "key_presses", "human_idle_s",
-                 "robot_idle_s", "concurrent_s", "functional_delay_s", "q1", "q2", "q3", "q4"]
+PARTICIPANT_COLUMNS = ["participant", "completed", "condition_order", "excluded", "withdrawn", "study_id",
+                       "session_id", "age", "gender", "slot", "slot_released", "block", "latin_row",
+                       "agent_rotation", "label_rotation", "agent_index", "completion_code", "created_at",
+                       "completed_at", "screen_width", "screen_height", "touch"]
+ROUND_COLUMNS = ["participant", "layout", "agent", "label", "round_index", "layout_position", "agent_index",
+                 "attempt", "aborted_attempts", "soups", "key_presses", "excluded", "human_idle_s", "robot_idle_s",
+                 "concurrent_s", "functional_delay_s", "focus_losses", "q1", "q2", "q3", "q4", "started_at",
+                 "finished_at", "latin_row", "agent_hash", "mesh_version", "config_id", "study_id", "session_id"]
+PREFERENCE_COLUMNS = ["participant", "layout", "layout_position", "choice", "label"]
 
 
 def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
@@ -35,33 +42,72 @@ def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
 
 
 def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
+    """participants (one row each, demographics, Prolific ids, condition), rounds (one row per played
+    main round; soups are the unit of performance), preferences."""
     ps = _read(eng, participants)
-    pid = dict(zip(ps["id"], ps["pid"], strict=True))
-    parts = pd.DataFrame({"participant": ps["pid"].astype(str), "completed": ps["completed"].astype(bool),
-                          "condition_order": ps["condition_order"].astype(str)})
-    rs = _read(eng, rounds, (rounds.c.status == "done") & (rounds.c.kind == "round"))
+    runs = _read(eng, server_runs)
+    version = dict(zip(runs["id"], runs["mesh_version"], strict=True))
     ans = _read(eng, answers)
+    demo: dict[int, dict] = {}
+    check: dict[int, dict] = {}
     likert: dict[tuple[int, int], list[int]] = {}
     prefs = []
+    pid = dict(zip(ps["id"], ps["pid"], strict=True))
+    plans = {r.id: json.loads(r.plan) for r in ps.itertuples()}
     for row in ans.itertuples():
         payload = json.loads(row.payload)
         if row.kind == "likert":
             likert[(row.participant_id, int(payload["round_index"]))] = payload["q"]
+        elif row.kind == "demographics":
+            demo[row.participant_id] = payload
+        elif row.kind == "check":
+            check[row.participant_id] = payload
         elif row.kind == "preference":
+            st = plans[row.participant_id][int(row.stage_index)]
             prefs.append({"participant": pid[row.participant_id], "layout": payload["layout"],
-                          "choice": payload["choice"]})
+                          "layout_position": st.get("layout_position"), "choice": payload["choice"],
+                          "label": payload["label"]})
+    part_rows = []
+    info: dict[int, dict] = {}
+    for r in ps.itertuples():
+        cond = json.loads(r.condition)
+        d, ck = demo.get(r.id, {}), check.get(r.id, {})
+        row = {"participant": str(r.pid), "completed": bool(r.completed), "condition_order": str(r.condition_order),
+               "excluded": bool(r.flagged), "withdrawn": bool(r.withdrawn), "study_id": r.study_id,
+               "session_id": r.session_id, "age": d.get("age"), "gender": d.get("gender"), "slot": int(r.number),
+               "slot_released": bool(r.slot_released), "block": cond["block"], "latin_row": cond["latin_row"],
+               "agent_rotation": cond["agent_rotation"], "label_rotation": cond["label_rotation"],
+               "agent_index": cond["agent_index"], "completion_code": r.completion_code,
+               "created_at": float(r.created_at),
+               "completed_at": float(r.completed_at) if r.completed_at == r.completed_at and r.completed_at else None,
+               "screen_width": ck.get("width"), "screen_height": ck.get("height"), "touch": ck.get("touch")}
+        part_rows.append(row)
+        info[r.id] = row
+    parts = pd.DataFrame(part_rows, columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
+    all_rounds = _read(eng, rounds, rounds.c.kind == "round")
+    aborted = all_rounds[all_rounds["status"] == "aborted"].groupby(["participant_id", "stage_index"]).size()
+    rs = all_rounds[all_rounds["status"] == "done"]
     out = []
     for r in rs.itertuples():
         q = likert.get((r.participant_id, int(r.round_index)), [np.nan] * 4)
-        out.append({"participant": pid[r.participant_id], "layout": r.layout, "agent": r.agent,
-                    "round_index": int(r.round_index), "soups": int(r.soups), "key_presses": int(r.key_presses),
+        p = info[r.participant_id]
+        out.append({"participant": p["participant"], "layout": r.layout, "agent": r.agent, "label": r.label,
+                    "round_index": int(r.round_index), "layout_position": int(r.layout_position),
+                    "agent_index": int(r.agent_index), "attempt": int(r.attempt),
+                    "aborted_attempts": int(aborted.get((r.participant_id, r.stage_index), 0)),
+                    "soups": int(r.soups), "key_presses": int(r.key_presses), "excluded": p["excluded"],
                     "human_idle_s": float(r.human_idle_s), "robot_idle_s": float(r.robot_idle_s),
                     "concurrent_s": float(r.concurrent_s), "functional_delay_s": float(r.functional_delay_s),
-                    "q1": float(q[0]), "q2": float(q[1]), "q3": float(q[2]), "q4": float(q[3])})
+                    "focus_losses": int(r.focus_losses or 0),
+                    "q1": float(q[0]), "q2": float(q[1]), "q3": float(q[2]), "q4": float(q[3]),
+                    "started_at": float(r.started_at), "finished_at": float(r.finished_at),
+                    "latin_row": p["latin_row"], "agent_hash": r.agent_hash,
+                    "mesh_version": version.get(r.run_id, ""), "config_id": r.run_id,
+                    "study_id": p["study_id"], "session_id": p["session_id"]})
     rounds_df = pd.DataFrame(out, columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
-    prefs_df = pd.DataFrame(prefs, columns=["participant", "layout", "choice"])
+    prefs_df = pd.DataFrame(prefs, columns=PREFERENCE_COLUMNS)
     return {"participants": parts, "rounds": rounds_df, "preferences": prefs_df}
 
 
@@ -124,6 +170,7 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
             "participants_raw": _read(eng, participants).drop(columns=["token_hash"]),
             "rounds_raw": _read(eng, rounds).drop(columns=["final_state"]),
             "answers": _read(eng, answers),
+            "configs": _read(eng, server_runs),
         }
         st = _read(eng, steps)
         tables["keypresses"] = _keypresses(st)
@@ -156,3 +203,27 @@ def export_zip_bytes(db_url: str) -> bytes:
             for f in sorted(Path(tmp).iterdir()):
                 z.write(f, f.name)
     return buf.getvalue()
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mesh.study.export DB_URL OUT.zip``: the server's export, run in its own process."""
+    import sys
+
+    from mesh.errors import MeshError
+    from mesh.paths import atomic_write
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 2:
+        print("usage: python -m mesh.study.export DB_URL OUT.zip", file=sys.stderr)
+        return 2
+    try:
+        data = export_zip_bytes(args[0])
+    except MeshError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    atomic_write(Path(args[1]), lambda tmp: Path(tmp).write_bytes(data))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -26,8 +26,10 @@ from mesh.env.state import STAY
 from mesh.evaluate.fluency import fluency_metrics, pose_changed
 from mesh.study.protocol import encode_state_json
 
-MAX_QUEUED_ACTIONS = 2  # a held key (auto-repeat) lags at most two steps behind
+MAX_QUEUED_ACTIONS = 2  # distinct presses waiting for a step (the newest kept)
 MAX_KEYS_PER_STEP = 8
+MAX_FOCUS_EVENTS = 200
+MOVES = frozenset((0, 1, 2, 3))
 
 _ENGINES: dict[tuple[str, str], Engine] = {}
 
@@ -80,7 +82,7 @@ class Game:
 
     def __init__(self, *, round_id: int, participant_id: int, stage_index: int, stage: dict, layout: str,
                  agent: str, agent_index: int, n_steps: int, step_s: float, rules: str, seed: int,
-                 send: Callable[[str], None]):
+                 send: Callable[[str], None], agent_hash: str = ""):
         self.round_id = round_id
         self.participant_id = participant_id
         self.stage_index = stage_index
@@ -89,6 +91,7 @@ class Game:
         self.engine = engine_for(layout, rules)
         self.layout: Layout = self.engine.layout
         self.agent_name = agent
+        self.agent_hash = agent_hash
         self.agent = make_agent(agent, self.layout, seed=seed)
         self.agent_index = agent_index
         self.human_index = 1 - agent_index
@@ -98,8 +101,11 @@ class Game:
         self.step_s = step_s
         self.send = send
         self.queue: deque[int] = deque(maxlen=MAX_QUEUED_ACTIONS)
+        self.held: int | None = None  # the movement key held down, repeated every step until key-up
         self.keys: list[list] = []
         self.key_presses = 0
+        self.focus_events: list[list] = []
+        self.focus_losses = 0
         self.rows: list[dict] = []
         self.actions: list[tuple[int, int]] = []
         self.events: list[tuple[int, int]] = []
@@ -114,21 +120,45 @@ class Game:
         self.cancelled = False
         self.state_json = encode_state_json(self.state)
 
-    def key(self, action: int, key: str, client_ts: float) -> None:
-        """A key press from the browser: queued for the next step(s) and logged with both clocks."""
-        self.key_presses += 1
+    def _log_key(self, key: str, action: int, client_ts: float) -> None:
         if len(self.keys) < 4 * MAX_KEYS_PER_STEP:
             self.keys.append([key, action, client_ts, time.time() * 1000.0])
+
+    def key(self, action: int, key: str, client_ts: float, hold: bool = False) -> None:
+        """A key press: queued for the next step(s) and logged with both clocks.
+
+        ``hold``: the browser's key-down of a movement key, which also repeats every step until its
+        key-up (:meth:`release`); browser auto-repeat events are not sent, so a release never leaves
+        queued moves behind.
+        """
+        self.key_presses += 1
+        self._log_key(key, action, client_ts)
         self.queue.append(action)
+        if hold and action in MOVES:
+            self.held = action
+
+    def release(self, action: int, key: str, client_ts: float) -> None:
+        """Key-up: the held movement stops at once (a tap that has not been applied yet still is)."""
+        self._log_key("up:" + key, action, client_ts)
+        if self.held == action:
+            self.held = None
+
+    def focus(self, event: str) -> None:
+        """A focus/visibility change in the browser during the round (``blur``, ``focus``, ``hidden``, ``visible``)."""
+        if event in ("blur", "hidden"):
+            self.focus_losses += 1
+            self.held = None
+        if len(self.focus_events) < MAX_FOCUS_EVENTS:
+            self.focus_events.append([self.t, event, round(time.time() * 1000.0, 1)])
 
     def message(self, kind: str = "s") -> str:
         left = max(0.0, (self.n_steps - self.t) * self.step_s)
-        return (f'{{"type":"{kind}","t":{self.t},"left":{left:.2f},"score":{self.score:g},'
+        return (f'{{"type":"{kind}","t":{self.t},"left":{left:.2f},'
                 f'"soups":{self.soups},"state":{self.state_json}}}')
 
     def tick(self, lateness_ms: float) -> None:
         """Advance one step."""
-        human = self.queue.popleft() if self.queue else STAY
+        human = self.queue.popleft() if self.queue else (STAY if self.held is None else self.held)
         obs = featurize(self.layout, self.state)
         agent = int(self.agent.act(self.state, obs)[0])
         joint = np.zeros((1, 2), np.int64)
@@ -170,8 +200,11 @@ class Game:
         moved = pose_changed(np.asarray(self.pos), np.asarray(self.ori))
         flu = fluency_metrics(acts, evs, self.human_index, self.step_s, moved=moved)
         flagged = self.kind == "round" and self.key_presses < min_key_presses
-        return {"n_steps": self.t, "score": self.score, "soups": int(self.soups),
-                "key_presses": self.key_presses, "flagged": flagged, "final_state": self.state_json, **flu}
+        return {"n_steps": self.t, "soups": int(self.soups), "key_presses": self.key_presses, "flagged": flagged,
+                "final_state": self.state_json, **self.focus_record(), **flu}
+
+    def focus_record(self) -> dict:
+        return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
 
 
 class Scheduler:
@@ -204,13 +237,14 @@ class Scheduler:
         game.handle = self.loop.call_at(game.due, self._tick, game)
 
     def cancel(self, game: Game) -> None:
-        """Stop a game that did not finish; its partial steps are discarded."""
+        """Stop a game that did not finish; it is stored as an aborted attempt with every step played."""
         if game.handle:
             game.handle.cancel()
         game.cancelled = True
         if self.games.pop(game.round_id, None) is not None and not game.finished:
-            game.take_rows()
-            self.store.submit(self.store.abort_round, game.round_id)
+            extra = {"n_steps": game.t, "soups": int(game.soups), "key_presses": game.key_presses,
+                     "final_state": game.state_json, **game.focus_record()}
+            self.store.submit(self.store.abort_round, game.round_id, game.take_rows(), extra)
 
     def _tick(self, game: Game) -> None:
         assert self.loop is not None

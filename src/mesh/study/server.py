@@ -1,9 +1,10 @@
 """The study server: a Starlette ASGI app (HTTP API, researcher view, WebSocket game) on uvicorn.
 
 Routes: ``/`` the participant page, ``/static/<file>`` its assets (served from memory, loaded once
-from the package: no request path reaches the file system), ``/healthz``, ``/api/session``,
-``/api/state``, ``/api/submit``, ``/ws`` (the game), ``/admin`` (+ ``/admin/progress.json``,
-``/admin/metrics``, ``/admin/export.zip``), which need the admin token.
+from the package, plus the kitchen's sprite atlas drawn by :func:`mesh.env.render.sprite_atlas`: no
+request path reaches the file system), ``/healthz``, ``/api/session``, ``/api/state``,
+``/api/submit``, ``/ws`` (the game), ``/admin`` (+ ``/admin/progress.json``, ``/admin/metrics``,
+``/admin/export.zip``, ``POST /admin/unlock`` and ``/admin/reset``), which need the admin token.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ import asyncio
 import contextlib
 import gc
 import hmac
-import html
 import json
 import re
 import secrets
@@ -28,11 +28,12 @@ from starlette.responses import HTMLResponse, JSONResponse, PlainTextResponse, R
 from starlette.routing import Route, WebSocketRoute
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
+from mesh.study.admin import admin_html
 from mesh.study.config import StudyConfig, new_token
-from mesh.study.db import Conflict, Store
-from mesh.study.design import condition_order, plan_for
-from mesh.study.game import Game, Scheduler
-from mesh.study.protocol import layout_message
+from mesh.study.db import Conflict, Refused, Store
+from mesh.study.design import balance_counts, condition_for, condition_order, plan_for
+from mesh.study.game import Game, Scheduler, engine_for
+from mesh.study.protocol import encode_state, layout_message
 
 PID_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 MAX_BODY = 16 * 1024
@@ -40,6 +41,9 @@ MAX_WS_TEXT = 2048
 MAX_BAD_MESSAGES = 20
 MAX_MESSAGES_PER_S = 60
 KEY_NAMES = {"ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft", " ", "Space", "bot"}
+ARROWS = ("ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft")
+FOCUS_EVENTS = {"blur", "focus", "hidden", "visible"}
+SPRITE_TILE = 64
 START_DELAY_S = 0.5
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml", ".png": "image/png"}
@@ -47,7 +51,7 @@ SECURITY_HEADERS = {
     "X-Content-Type-Options": "nosniff", "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
     "Cache-Control": "no-store",
     "Content-Security-Policy": "default-src 'self'; connect-src 'self' ws: wss:; img-src 'self' data:; "
-                               "style-src 'self'; script-src 'self'; frame-ancestors 'none'",
+                               "style-src 'self'; script-src 'self'; frame-ancestors 'none'; form-action 'self'",
 }
 
 
@@ -59,12 +63,17 @@ class BadRequest(Exception):
 
 
 def _static_files() -> dict[str, tuple[bytes, str]]:
+    """The page's files from the package, and the sprite atlas of ``mesh data show``'s art."""
+    from mesh.env.render import sprite_atlas, sprite_atlas_png
+
     files: dict[str, tuple[bytes, str]] = {}
     folder = resources.files("mesh.study") / "static"
     for entry in folder.iterdir():
         suffix = "." + entry.name.rsplit(".", 1)[-1] if "." in entry.name else ""
-        if entry.is_file() and suffix in CONTENT_TYPES:
+        if entry.is_file() and suffix in CONTENT_TYPES and entry.name != "study.toml":
             files[entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
+    files["sprites.png"] = (sprite_atlas_png(SPRITE_TILE), "image/png")
+    files["sprites.json"] = (json.dumps(sprite_atlas(SPRITE_TILE)[1]).encode(), "application/json")
     return files
 
 
@@ -92,6 +101,40 @@ async def _read_json(request: Request) -> dict:
     if not isinstance(data, dict):
         raise BadRequest(400, "the body must be a JSON object")
     return data
+
+
+async def _read_form(request: Request) -> dict[str, str]:
+    """A small urlencoded form (the researcher view's buttons), parsed with the standard library."""
+    from urllib.parse import parse_qs
+
+    body = b""
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY:
+            raise BadRequest(413, "request body too large")
+    try:
+        return {k: v[0] for k, v in parse_qs(body.decode("utf-8"), max_num_fields=10).items()}
+    except (UnicodeDecodeError, ValueError):
+        raise BadRequest(400, "the body must be a form") from None
+
+
+class _TokenBucket:
+    """At most ``per_minute`` events a minute on average, bursts up to ``per_minute``."""
+
+    def __init__(self, per_minute: int):
+        self.capacity = float(per_minute)
+        self.tokens = float(per_minute)
+        self.rate = per_minute / 60.0
+        self.last = time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.capacity, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
 
 
 class _RateLimiter:
@@ -170,6 +213,11 @@ class StudyApp:
         self.conns: dict[int, Connection] = {}
         self.static = _static_files()
         self.finishing: set[asyncio.Task] = set()
+        self.allowed = cfg.allowed_pids()
+        self.new_sessions = _TokenBucket(cfg.new_sessions_per_minute)
+        self.run_id: int | None = None
+        self.agent_hashes: dict[str, str] = {}
+        self._initial: dict[str, dict] = {}
 
     # -- lifecycle ------------------------------------------------------------------------------
     @contextlib.asynccontextmanager
@@ -177,6 +225,10 @@ class StudyApp:
         self.store = Store(self.db_url)
         if not _WARM:
             await asyncio.get_running_loop().run_in_executor(None, warm_up, self.cfg)
+        self.agent_hashes = dict(_WARM)
+        from mesh import __version__
+
+        self.run_id = self.store.record_run(__version__, self.cfg.public_settings(), self.agent_hashes)
         gc.collect()
         gc.freeze()  # long-lived objects (numba, numpy, the app) leave the collector's generations
         gc.set_threshold(20_000, 20, 20)
@@ -189,7 +241,8 @@ class StudyApp:
             print(f"mesh study: admin token (set admin_token or MESH_STUDY_ADMIN_TOKEN to fix it): "
                   f"{self.admin_token}", file=sys.stderr, flush=True)
         if recovered and not self.quiet:
-            print(f"mesh study: {recovered} interrupted round(s) will restart.", file=sys.stderr, flush=True)
+            print(f"mesh study: {recovered} interrupted round(s) kept as aborted attempts; they will be "
+                  f"played again.", file=sys.stderr, flush=True)
         try:
             yield
         finally:
@@ -212,22 +265,37 @@ class StudyApp:
             raise BadRequest(401, "missing or invalid session token")
         return p
 
+    def _initial_state(self, layout: str) -> dict:
+        if layout not in self._initial:
+            eng = engine_for(layout, self.cfg.rules)
+            self._initial[layout] = {"layout": layout_message(eng.layout), "state": encode_state(eng.reset(1))}
+        return self._initial[layout]
+
     def _public_stage(self, plan: list[dict], i: int, p: dict) -> dict:
         st = plan[i]
+        cfg = self.cfg
         out: dict[str, Any] = {"kind": st["kind"]}
         if st["kind"] in ("round", "tutorial"):
-            out.update(layout=st["layout"], label=st.get("label", ""), round_index=st.get("round_index"),
-                       seconds=(self.cfg.round_s if st["kind"] == "round" else self.cfg.tutorial_s))
+            ai = int(st.get("agent_index", cfg.agent_index))
+            out.update(label=st.get("label", ""), round_index=st.get("round_index"),
+                       seconds=(cfg.round_s if st["kind"] == "round" else cfg.tutorial_s),
+                       human_index=1 - ai, **self._initial_state(st["layout"]))
         elif st["kind"] == "likert":
-            out.update(label=st["label"], items=[q.replace("{label}", st["label"]) for q in self.cfg.likert])
+            out.update(label=st["label"], items=[q.replace("{label}", st["label"]) for q in cfg.likert])
         elif st["kind"] == "preference":
-            out.update(question=self.cfg.preference_question, options=[o["label"] for o in st["options"]])
+            out.update(question=cfg.preference_question, options=[o["label"] for o in st["options"]])
         elif st["kind"] == "consent":
-            out.update(text=self.cfg.consent_text)
+            out.update(text=cfg.consent_text)
+        elif st["kind"] == "instructions":
+            out.update(text=cfg.instructions_text)
+        elif st["kind"] == "demographics":
+            out.update(gender_options=list(cfg.gender_options), min_age=cfg.min_age, max_age=cfg.max_age)
+        elif st["kind"] == "check":
+            out.update(min_width=cfg.min_screen_width)
         elif st["kind"] == "done":
             code = p["completion_code"]
-            url = self.cfg.redirect_url.replace("{code}", code).replace("{pid}", p["pid"])
-            out.update(code=code, redirect=url)
+            url = cfg.redirect_url.replace("{code}", code).replace("{pid}", p["pid"])
+            out.update(code=code, redirect=url, debrief=cfg.debrief_text)
         return out
 
     def _state_payload(self, p: dict) -> dict:
@@ -237,7 +305,10 @@ class StudyApp:
         done_rounds = sum(1 for s in plan[:i] if s["kind"] == "round")
         return {"pid": p["pid"], "stage_index": i, "n_stages": len(plan), "stage": self._public_stage(plan, i, p),
                 "rounds_done": done_rounds, "rounds_total": n_rounds, "title": self.cfg.title,
-                "step_ms": self.cfg.step_ms, "agent_index": self.cfg.agent_index}
+                "step_ms": self.cfg.step_ms}
+
+    def _touch(self, pk: int) -> None:
+        self.store.submit(self.store.touch, pk)
 
     async def session(self, request: Request) -> Response:
         data = await _read_json(request)
@@ -246,27 +317,60 @@ class StudyApp:
             raise BadRequest(400, "a participant id has 1 to 64 letters, digits, '.', '_' or '-'")
         if token is not None and (not isinstance(token, str) or len(token) > 100):
             raise BadRequest(400, "invalid session token")
+        ids = {}
+        for key in ("study_id", "session_id"):
+            v = data.get(key) or ""
+            if not isinstance(v, str) or (v and not PID_RE.match(v)):
+                raise BadRequest(400, f"{key} has 1 to 64 letters, digits, '.', '_' or '-'")
+            ids[key] = v
         st = self.store
         p = None
         if pid:
             p = await st.call(st.participant, pid)
-            if p is not None and not (token and hmac.compare_digest(p["token_hash"], _hash(token))):
-                raise BadRequest(403, "this participant id already has a session in another browser")
+            if p is not None and p["token_hash"] == "":
+                token = new_token()  # unlocked by the researcher: this browser takes the session over
+                await st.call(st.set_token, p["id"], token)
+            elif p is not None and not (token and hmac.compare_digest(p["token_hash"], _hash(token))):
+                raise BadRequest(403, "This participant id is already in use in another browser or on another "
+                                      "device. Please continue there, or ask the researcher to unlock it.")
         elif token:
             p = await st.call(st.participant, None, token)
         if p is None:
-            token = new_token()
-            pid = pid or "p-" + secrets.token_hex(6)
-            cfg = self.cfg
-            try:
-                p = await st.call(st.create_participant, pid, token, lambda n: plan_for(cfg, n),
-                                  condition_order, self._code)
-            except Exception:  # noqa: BLE001 - a racing duplicate pid
-                raise BadRequest(403, "this participant id already has a session in another browser") from None
+            p = await self._new_participant(pid, ids)
+            token = p.pop("_token")
+        else:
+            self._touch(p["id"])
         return _json({"token": token, **self._state_payload(p)})
 
+    async def _new_participant(self, pid: str | None, ids: dict) -> dict:
+        cfg = self.cfg
+        if cfg.require_pid and not pid:
+            raise BadRequest(400, "Please open this study from the link on the recruiting platform "
+                                  "(the link carries your participant id).")
+        if self.allowed is not None and pid not in self.allowed:
+            raise BadRequest(403, "This participant id is not on the list of invited participants.")
+        if not self.new_sessions.take():
+            raise BadRequest(429, "Many people are starting right now; please try again in a minute.")
+        token = new_token()
+        pid = pid or "p-" + secrets.token_hex(6)
+        st = self.store
+        try:
+            p = await st.call(lambda: st.create_participant(
+                pid, token, lambda n: plan_for(cfg, n), condition_order, self._code,
+                lambda n: condition_for(cfg, n), timeout_s=cfg.slot_timeout_min * 60.0, cap=cfg.max_participants,
+                study_id=ids["study_id"], session_id=ids["session_id"]))
+        except Refused as exc:
+            raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:]) from None
+        except Exception:  # noqa: BLE001 - a racing duplicate pid
+            raise BadRequest(403, "This participant id is already in use in another browser or on another "
+                                  "device. Please continue there, or ask the researcher to unlock it.") from None
+        p["_token"] = token
+        return p
+
     async def state(self, request: Request) -> Response:
-        return _json(self._state_payload(await self._auth(request)))
+        p = await self._auth(request)
+        self._touch(p["id"])
+        return _json(self._state_payload(p))
 
     async def submit(self, request: Request) -> Response:
         p = await self._auth(request)
@@ -277,7 +381,7 @@ class StudyApp:
         plan = json.loads(p["plan"])
         if not 0 <= idx < len(plan):
             raise BadRequest(409, "no such stage")
-        payload = _validate_answer(plan[idx], kind, answer)
+        payload = _validate_answer(self.cfg, plan[idx], kind, answer)
         try:
             new, dup = await self.store.call(self.store.submit_answer, p["id"], idx, kind, payload)
         except Conflict as exc:
@@ -295,13 +399,15 @@ class StudyApp:
         await ws.accept()
         conn = Connection(ws, p["id"])
         old = self.conns.get(p["id"])
-        if old is not None:
+        if old is not None:  # the study opened in another tab: that one is told and closed
             self._drop_game(old)
+            old.push('{"type":"replaced"}')
             old.push(None)
         self.conns[p["id"]] = conn
+        self._touch(p["id"])
         conn.sender = asyncio.create_task(conn.send_loop())
         bad = 0
-        limiter = _RateLimiter(max(MAX_MESSAGES_PER_S, 2.0 * 1000.0 / self.cfg.step_ms))
+        limiter = _RateLimiter(max(MAX_MESSAGES_PER_S, 4.0 * 1000.0 / self.cfg.step_ms))
         try:
             while True:
                 msg = await ws.receive()
@@ -340,15 +446,26 @@ class StudyApp:
         if not isinstance(msg, dict):
             return False
         kind = msg.get("type")
-        if not limiter.allow(kind):
-            return limiter.tolerable(kind)
-        if kind == "key":
+        if not limiter.allow("key" if kind in ("key", "down", "up") else kind):
+            return limiter.tolerable("key" if kind in ("key", "down", "up") else kind)
+        if kind in ("key", "down", "up"):
             a, key, ts = msg.get("a"), msg.get("k", "bot"), msg.get("ts", 0)
             if (not isinstance(a, int) or isinstance(a, bool) or not 0 <= a <= 5 or key not in KEY_NAMES
                     or not isinstance(ts, int | float) or isinstance(ts, bool) or ts != ts or abs(ts) > 1e15):
                 return False
+            game = conn.game
+            if game is not None and not game.finished:
+                if kind == "up":
+                    game.release(a, key, float(ts))
+                else:
+                    game.key(a, key, float(ts), hold=kind == "down")
+            return True
+        if kind == "focus":
+            ev = msg.get("e")
+            if ev not in FOCUS_EVENTS:
+                return False
             if conn.game is not None and not conn.game.finished:
-                conn.game.key(a, key, float(ts))
+                conn.game.focus(ev)
             return True
         if kind == "start":
             await self._start(conn)
@@ -372,10 +489,13 @@ class StudyApp:
             conn.push('{"type":"error","message":"the server is full; please try again in a minute"}')
             return
         cfg = self.cfg
+        ai = int(stage.get("agent_index", cfg.agent_index))
         n_steps = cfg.round_steps if stage["kind"] == "round" else cfg.tutorial_steps
+        agent_hash = self.agent_hashes.get(f"{stage['agent']}@{stage['layout']}", "")
         values = {"kind": stage["kind"], "layout": stage["layout"], "agent": stage["agent"],
-                  "label": stage.get("label", ""), "agent_index": cfg.agent_index,
-                  "round_index": stage.get("round_index"), "step_ms": cfg.step_ms}
+                  "label": stage.get("label", ""), "agent_index": ai, "round_index": stage.get("round_index"),
+                  "layout_position": stage.get("layout_position"), "step_ms": cfg.step_ms, "run_id": self.run_id,
+                  "agent_hash": agent_hash}
         try:
             round_id = await st.call(st.start_round, conn.pk, i, values)
         except Conflict:
@@ -385,12 +505,12 @@ class StudyApp:
             st.submit(st.abort_round, round_id)
             return
         game = Game(round_id=round_id, participant_id=conn.pk, stage_index=i, stage=stage,
-                    layout=stage["layout"], agent=stage["agent"], agent_index=cfg.agent_index, n_steps=n_steps,
+                    layout=stage["layout"], agent=stage["agent"], agent_index=ai, n_steps=n_steps,
                     step_s=cfg.step_s, rules=cfg.rules, seed=cfg.agent_seed * 1_000_003 + round_id,
-                    send=conn.push)
+                    send=conn.push, agent_hash=agent_hash)
         conn.game = game
         hello = {"type": "round", "kind": stage["kind"], "stage_index": i, "label": stage.get("label", ""),
-                 "layout": layout_message(game.layout), "agent_index": cfg.agent_index,
+                 "layout": layout_message(game.layout), "agent_index": ai,
                  "human_index": game.human_index, "n_steps": n_steps, "step_ms": cfg.step_ms,
                  "starts_in_ms": START_DELAY_S * 1000}
         conn.push(json.dumps(hello))
@@ -413,7 +533,7 @@ class StudyApp:
             game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
             return
         game.send(json.dumps({"type": "done", "kind": game.kind, "soups": result["soups"],
-                              "score": result["score"], "stage_index": new_stage}))
+                              "stage_index": new_stage}))
 
     # -- researcher view ------------------------------------------------------------------------
     def _is_admin(self, request: Request) -> bool:
@@ -422,17 +542,55 @@ class StudyApp:
         return bool(token) and bool(self.admin_token) and hmac.compare_digest(
             token.encode("utf-8", "replace"), self.admin_token.encode())
 
+    async def _progress(self) -> dict:
+        prog = await self.store.call(self.store.progress)
+        plans = prog.pop("_plans")
+        completed = [plans[p["id"]] for p in prog["participants"] if p["completed"] and not p["withdrawn"]]
+        held = [plans[p["id"]] for p in prog["participants"] if not p["slot_released"]]
+        prog["balance"] = {"completed": balance_counts(self.cfg, completed), "held": balance_counts(self.cfg, held)}
+        from mesh.study.design import block_size
+
+        prog["block_size"] = block_size(self.cfg)
+        return prog
+
     async def admin(self, request: Request) -> Response:
         if not self._is_admin(request):
             return PlainTextResponse("unauthorised", status_code=401, headers={"WWW-Authenticate": "Bearer"})
-        prog = await self.store.call(self.store.progress)
-        return HTMLResponse(_admin_html(prog, self.scheduler, request.query_params.get("token", "")),
+        prog = await self._progress()
+        note = request.query_params.get("note", "")
+        return HTMLResponse(admin_html(prog, self.scheduler, request.query_params.get("token", ""), note[:200]),
                             headers=SECURITY_HEADERS)
 
     async def admin_progress(self, request: Request) -> Response:
         if not self._is_admin(request):
             return _error(401, "unauthorised")
-        return _json(await self.store.call(self.store.progress))
+        return _json(await self._progress())
+
+    async def admin_action(self, request: Request) -> Response:
+        """POST /admin/unlock or /admin/reset with ``pid`` (form or JSON); redirects back to /admin for forms."""
+        if not self._is_admin(request):
+            return _error(401, "unauthorised")
+        action = request.url.path.rsplit("/", 1)[-1]
+        is_json = request.headers.get("content-type", "").startswith("application/json")
+        data = await (_read_json(request) if is_json else _read_form(request))
+        pid = data.get("pid")
+        if not isinstance(pid, str) or not PID_RE.match(pid):
+            raise BadRequest(400, "pid must be a participant id")
+        st = self.store
+        p = await st.call(st.participant, pid)
+        ok = await st.call(st.unlock if action == "unlock" else st.reset, pid)
+        if ok and p is not None and p["id"] in self.conns:  # a live game of that participant stops
+            conn = self.conns[p["id"]]
+            self._drop_game(conn)
+            conn.push('{"type":"replaced"}')
+            conn.push(None)
+        if is_json:
+            return _json({"ok": ok, "action": action, "pid": pid}, 200 if ok else 404)
+        from urllib.parse import quote
+
+        note = f"{action} {pid}: {'done' if ok else 'no such participant'}"
+        token = request.query_params.get("token", "")
+        return Response(status_code=303, headers={"Location": f"/admin?token={quote(token)}&note={quote(note)}"})
 
     async def admin_metrics(self, request: Request) -> Response:
         if not self._is_admin(request):
@@ -444,11 +602,22 @@ class StudyApp:
         return _json(out)
 
     async def admin_export(self, request: Request) -> Response:
+        """The export, built by a separate process (pandas and the trial replay never hold this loop)."""
         if not self._is_admin(request):
             return _error(401, "unauthorised")
-        from mesh.study.export import export_zip_bytes
+        import tempfile
+        from pathlib import Path
 
-        data = await asyncio.get_running_loop().run_in_executor(None, export_zip_bytes, self.db_url)
+        with tempfile.TemporaryDirectory(prefix="mesh-export-") as tmp:
+            out = Path(tmp) / "export.zip"
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "mesh.study.export", self.db_url, str(out),
+                stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE)
+            _, err = await proc.communicate()
+            if proc.returncode != 0 or not out.exists():
+                msg = err.decode("utf-8", "replace").strip().splitlines()
+                return _error(500, "the export failed: " + (msg[-1] if msg else f"exit {proc.returncode}"))
+            data = await asyncio.get_running_loop().run_in_executor(None, out.read_bytes)
         return Response(data, media_type="application/zip",
                         headers={"Content-Disposition": 'attachment; filename="mesh-study-export.zip"'})
 
@@ -470,35 +639,59 @@ class StudyApp:
         return _json({"title": self.cfg.title, "pid_params": list(self.cfg.pid_params)})
 
 
-_WARM: list[bool] = []
+_WARM: dict[str, str] = {}
+
+
+def agent_hash(agent, layout: str) -> str:  # noqa: ANN001
+    """A fingerprint of the trained artefacts an agent was built from ("builtin" for scripted agents).
+
+    Library agents (``mesh``, ``baseline``, ...) read their layout's artefact folder; its files' names
+    and bytes are hashed (SHA-256, first 16 hex digits).
+    """
+    import hashlib
+
+    if type(agent).__module__ in ("mesh.agents.base", "mesh.agents.scripted"):
+        return "builtin"
+    from mesh.learn import artifacts
+
+    folder = artifacts.artifact_dir("train", layout)
+    if not folder.is_dir():
+        return "unknown"
+    h = hashlib.sha256()
+    for f in sorted(folder.rglob("*")):
+        if f.is_file():
+            h.update(f.relative_to(folder).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
 
 
 def warm_up(cfg: StudyConfig) -> None:
     """Compile the engine and features and build every configured agent once, before serving.
 
     A missing model (say, an agent whose weights were not trained for a layout) fails here, with
-    the agent's one-sentence error, rather than in a participant's round.
+    the agent's one-sentence error, rather than in a participant's round. Records each agent's
+    artefact hash per layout.
     """
     import numpy as np
 
     from mesh.agents import make_agent
     from mesh.env.features import featurize
-    from mesh.study.game import engine_for
 
     for layout in {*cfg.layouts, cfg.tutorial_layout}:
         eng = engine_for(layout, cfg.rules)
         for name in {*cfg.agents, cfg.tutorial_agent}:
-            agent = make_agent(name, eng.layout, seed=0)
-            agent.reset(eng.layout, cfg.agent_index)
-            state = eng.reset(1)
-            for _ in range(3):
-                a = int(agent.act(state, featurize(eng.layout, state))[0])
-                joint = np.full((1, 2), 4, np.int64)
-                joint[0, cfg.agent_index] = a
-                res = eng.step(state, joint)
-                agent.observe(joint, res)
-                agent.beliefs()
-    _WARM.append(True)
+            for ai in ([0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]):
+                agent = make_agent(name, eng.layout, seed=0)
+                agent.reset(eng.layout, ai)
+                state = eng.reset(1)
+                for _ in range(3):
+                    a = int(agent.act(state, featurize(eng.layout, state))[0])
+                    joint = np.full((1, 2), 4, np.int64)
+                    joint[0, ai] = a
+                    res = eng.step(state, joint)
+                    agent.observe(joint, res)
+                    agent.beliefs()
+            _WARM[f"{name}@{layout}"] = agent_hash(agent, layout)
 
 
 def _hash(token: str) -> str:
@@ -507,7 +700,7 @@ def _hash(token: str) -> str:
     return hash_token(token)
 
 
-def _validate_answer(stage: dict, kind: str, answer: dict) -> dict:
+def _validate_answer(cfg: StudyConfig, stage: dict, kind: str, answer: dict) -> dict:
     if kind != stage["kind"]:
         raise BadRequest(409, f"this stage is a {stage['kind']}, not a {kind}")
     if kind == "consent":
@@ -516,12 +709,30 @@ def _validate_answer(stage: dict, kind: str, answer: dict) -> dict:
         return {"agree": True}
     if kind == "instructions":
         return {"ok": True}
+    if kind == "demographics":
+        age, gender = answer.get("age"), answer.get("gender")
+        if not isinstance(age, int) or isinstance(age, bool) or not cfg.min_age <= age <= cfg.max_age:
+            raise BadRequest(400, f"age must be a whole number from {cfg.min_age} to {cfg.max_age}")
+        if gender not in cfg.gender_options:
+            raise BadRequest(400, f"gender must be one of {list(cfg.gender_options)}")
+        return {"age": age, "gender": gender}
+    if kind == "check":
+        keys, width, height, touch = answer.get("keys"), answer.get("width"), answer.get("height"), answer.get("touch")
+        if not isinstance(keys, list) or not set(ARROWS) <= {k for k in keys if isinstance(k, str)}:
+            raise BadRequest(400, "the keyboard check needs all four arrow keys pressed")
+        if (not isinstance(width, int) or isinstance(width, bool) or not isinstance(height, int)
+                or isinstance(height, bool) or width < cfg.min_screen_width or not isinstance(touch, bool)):
+            raise BadRequest(400, f"the window must be at least {cfg.min_screen_width} pixels wide")
+        ua = answer.get("ua", "")
+        return {"keys": sorted(set(ARROWS)), "width": width, "height": height, "touch": touch,
+                "ua": ua[:300] if isinstance(ua, str) else ""}
     if kind == "likert":
         q = answer.get("q")
         if (not isinstance(q, list) or len(q) != 4
                 or not all(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 5 for v in q)):
             raise BadRequest(400, "likert answers are four integers 1 to 5")
-        return {"q": q, "layout": stage["layout"], "agent": stage["agent"], "round_index": stage["round_index"]}
+        return {"q": q, "layout": stage["layout"], "agent": stage["agent"], "round_index": stage["round_index"],
+                "label": stage["label"]}
     if kind == "preference":
         label = answer.get("choice")
         by_label = {o["label"]: o["agent"] for o in stage["options"]}
@@ -529,27 +740,6 @@ def _validate_answer(stage: dict, kind: str, answer: dict) -> dict:
             raise BadRequest(400, f"choice must be one of {sorted(by_label)}")
         return {"choice": by_label[label], "label": label, "layout": stage["layout"]}
     raise BadRequest(409, f"a {kind} stage takes no submission")
-
-
-def _admin_html(prog: dict, scheduler: Scheduler, token: str) -> str:
-    rows = "".join(
-        f"<tr><td>{html.escape(p['pid'])}</td><td>{p['number']}</td><td>{html.escape(p['stage_kind'])} "
-        f"({p['stage']}/{p['n_stages']})</td><td>{p['rounds_done']}/{p['rounds_total']}</td>"
-        f"<td>{'yes' if p['completed'] else ''}</td><td>{'flagged' if p['flagged'] else ''}</td></tr>"
-        for p in prog["participants"])
-    m = scheduler.metrics.summary()
-    link = f"/admin/export.zip?token={html.escape(token)}" if token else "/admin/export.zip"
-    return (
-        "<!doctype html><html><head><meta charset='utf-8'><title>MESH study: progress</title>"
-        "<link rel='stylesheet' href='/static/style.css'></head><body class='admin'>"
-        "<h1>Study progress</h1>"
-        f"<p id='summary'>participants: <b>{prog['n_participants']}</b>, completed: <b>{prog['n_completed']}</b>, "
-        f"excluded (fewer key presses than required): <b>{prog['n_flagged']}</b>, rounds done: "
-        f"<b>{prog['rounds_done']}</b>, steps stored: {prog['steps']}, live games: {len(scheduler.games)}, "
-        f"p99 tick lateness: {m.get('p99_ms', 0):.1f} ms</p>"
-        f"<p><a id='export' href='{link}'>Download the export (zip)</a></p>"
-        "<table><tr><th>participant</th><th>#</th><th>stage</th><th>rounds</th><th>completed</th>"
-        f"<th>exclusion</th></tr>{rows}</table></body></html>")
 
 
 def create_app(cfg: StudyConfig, db_url: str, quiet: bool = False) -> Starlette:
@@ -572,6 +762,8 @@ def create_app(cfg: StudyConfig, db_url: str, quiet: bool = False) -> Starlette:
         Route("/api/submit", wrap(sa.submit), methods=["POST"]),
         Route("/admin", sa.admin), Route("/admin/progress.json", sa.admin_progress),
         Route("/admin/metrics", sa.admin_metrics), Route("/admin/export.zip", sa.admin_export),
+        Route("/admin/unlock", wrap(sa.admin_action), methods=["POST"]),
+        Route("/admin/reset", wrap(sa.admin_action), methods=["POST"]),
         WebSocketRoute("/ws", sa.websocket),
     ]
     app = Starlette(routes=routes, lifespan=sa.lifespan)

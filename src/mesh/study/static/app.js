@@ -2,24 +2,55 @@
 "use strict";
 (function () {
   const $ = (id) => document.getElementById(id);
-  const VIEWS = ["loading", "error", "consent", "instructions", "game", "likert", "preference", "done"];
-  let token = null, current = null, game = null, frames = 0;
+  const VIEWS = ["loading", "error", "elsewhere", "consent", "demographics", "instructions", "check", "game",
+    "likert", "preference", "done"];
+  const ARROWS = ["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight"];
+  let token = null, current = null, game = null, renderer = null, frames = 0, stopped = false;
 
   function show(name) { for (const v of VIEWS) $("view-" + v).hidden = v !== name; }
   function fail(msg) { $("error-text").textContent = msg; show("error"); }
+  function paragraphs(el, text) {
+    el.textContent = "";
+    for (const para of String(text || "").split(/\n\s*\n/)) {
+      if (!para.trim()) continue;
+      const p = document.createElement("p"); p.textContent = para.trim(); el.appendChild(p);
+    }
+  }
+  function reconnecting(on) { $("reconnecting").hidden = !on; }
+  const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
+  // A request that waits out network failures (and 502/504 from a proxy) with a friendly banner.
   async function api(path, body) {
     const opts = { method: body === undefined ? "GET" : "POST", headers: { "Content-Type": "application/json" } };
     if (token) opts.headers.Authorization = "Bearer " + token;
     if (body !== undefined) opts.body = JSON.stringify(body);
-    const r = await fetch(path, opts);
-    const data = await r.json().catch(() => ({}));
-    if (!r.ok) { const e = new Error(data.error || ("HTTP " + r.status)); e.status = r.status; throw e; }
-    return data;
+    for (let attempt = 0; ; attempt++) {
+      let r;
+      try { r = await fetch(path, opts); } catch (e) { r = null; }
+      if (r && r.status !== 502 && r.status !== 504) {
+        reconnecting(false);
+        const data = await r.json().catch(() => ({}));
+        if (!r.ok) { const e = new Error(data.error || ("The server answered " + r.status + ".")); e.status = r.status; throw e; }
+        return data;
+      }
+      if (stopped) throw new Error("stopped");
+      reconnecting(true);
+      await sleep(Math.min(10000, 1000 * 2 ** Math.min(attempt, 4)));
+    }
+  }
+
+  // Only one tab at a time: a newly opened tab takes over, the older one says so and stops.
+  const channel = "BroadcastChannel" in window ? new BroadcastChannel("mesh-study") : null;
+  const tabId = Math.random().toString(36).slice(2);
+  if (channel) channel.onmessage = (ev) => { if (ev.data && ev.data.hello && ev.data.hello !== tabId) elsewhere(); };
+  function elsewhere() {
+    stopped = true; if (game) { game.close(); game = null; }
+    reconnecting(false); show("elsewhere");
   }
 
   async function boot() {
-    show("loading");
+    stopped = false; show("loading");
+    if (channel) channel.postMessage({ hello: tabId });
     try {
       const cfg = await api("/api/config");
       const params = new URLSearchParams(location.search);
@@ -28,18 +59,21 @@
       const stored = JSON.parse(localStorage.getItem("meshSession") || "{}");
       const body = {};
       if (pid) body.pid = pid;
+      if (params.get("STUDY_ID")) body.study_id = params.get("STUDY_ID");
+      if (params.get("SESSION_ID")) body.session_id = params.get("SESSION_ID");
       if (stored.token && (!pid || stored.pid === pid)) body.token = stored.token;
       const st = await api("/api/session", body);
       token = st.token;
       localStorage.setItem("meshSession", JSON.stringify({ token: st.token, pid: st.pid }));
       render(st);
-    } catch (e) { fail(e.message); }
+    } catch (e) { if (!stopped) fail(e.message); }
   }
 
   async function submit(kind, answer) {
     try {
       render(await api("/api/submit", { stage_index: current.stage_index, kind, answer }));
     } catch (e) {
+      if (stopped) return;
       if (e.status === 409) render(await api("/api/state")); else fail(e.message);
     }
   }
@@ -50,73 +84,135 @@
     $("progress").textContent = st.rounds_total ? "Rounds played: " + st.rounds_done + " of " + st.rounds_total : "";
     const s = st.stage;
     if (s.kind === "consent") {
-      $("consent-text").textContent = s.text; $("agree").checked = false; $("consent-submit").disabled = true; show("consent");
-    } else if (s.kind === "instructions") { show("instructions"); }
+      paragraphs($("consent-text"), s.text); $("agree").checked = false; $("consent-submit").disabled = true; show("consent");
+    } else if (s.kind === "demographics") { renderDemographics(s); }
+    else if (s.kind === "instructions") { paragraphs($("instructions-text"), s.text); show("instructions"); }
+    else if (s.kind === "check") { renderCheck(s); }
     else if (s.kind === "tutorial" || s.kind === "round") { renderGame(st); }
     else if (s.kind === "likert") { renderLikert(s); }
     else if (s.kind === "preference") { renderPreference(s); }
     else if (s.kind === "done") {
-      $("done-code").textContent = s.code; show("done");
+      $("done-code").textContent = s.code; paragraphs($("debrief-text"), s.debrief); show("done");
       if (s.redirect) {
         $("done-link").href = s.redirect; $("done-redirect").hidden = false;
-        setTimeout(() => { location.href = s.redirect; }, 5000);
+        setTimeout(() => { location.href = s.redirect; }, 3000);
       }
     }
   }
 
+  function renderDemographics(s) {
+    const age = $("age"); age.min = s.min_age; age.max = s.max_age; age.value = "";
+    const box = $("gender-options"); box.textContent = "";
+    s.gender_options.forEach((opt, i) => {
+      const label = document.createElement("label"); const input = document.createElement("input");
+      input.type = "radio"; input.name = "gender"; input.value = opt; input.id = "gender-" + i;
+      input.addEventListener("change", checkDemographics);
+      label.appendChild(input); label.appendChild(document.createTextNode(" " + opt)); box.appendChild(label);
+    });
+    $("demographics-submit").disabled = true; show("demographics");
+  }
+  function demographicsValues() {
+    const a = $("age"), g = document.querySelector('input[name="gender"]:checked');
+    const v = Number(a.value);
+    const ok = a.value !== "" && Number.isInteger(v) && v >= Number(a.min) && v <= Number(a.max);
+    return { age: ok ? v : null, gender: g ? g.value : null };
+  }
+  function checkDemographics() { const d = demographicsValues(); $("demographics-submit").disabled = d.age === null || d.gender === null; }
+
+  let checkKeys = new Set();
+  function coarseOnly() { return window.matchMedia && matchMedia("(pointer: coarse)").matches && !matchMedia("(any-pointer: fine)").matches; }
+  function renderCheck(s) {
+    checkKeys = new Set(); current.minWidth = s.min_width;
+    for (const k of ARROWS) $("check-" + k).classList.remove("pressed");
+    updateCheck(); show("check");
+  }
+  function updateCheck() {
+    const wide = window.innerWidth >= current.minWidth, touch = coarseOnly();
+    $("check-device").textContent = touch
+      ? "This study needs a desktop or laptop computer with a keyboard; it cannot be done on a phone or tablet."
+      : (wide ? "" : "Please make this window wider (or use a larger screen): the kitchen needs at least " + current.minWidth + " pixels.");
+    $("check-submit").disabled = !(wide && !touch && ARROWS.every((k) => checkKeys.has(k)));
+  }
+  window.addEventListener("keydown", (e) => {
+    if (!current || current.stage.kind !== "check" || !ARROWS.includes(e.key)) return;
+    e.preventDefault(); checkKeys.add(e.key); $("check-" + e.key).classList.add("pressed"); updateCheck();
+  });
+  window.addEventListener("resize", () => { if (current && current.stage.kind === "check") updateCheck(); });
+
   function tutorialHint(frame) {
-    const st = frame.state, me = st.p[game.human], held = me[2];
-    const inPots = st.o.filter((o) => o[1] === 4).map((o) => o);
-    const cooking = inPots.some((o) => o[4] >= 0);
-    if (held === 4) return "Bring the soup to the green serving window and press Space.";
-    if (held === 3) return cooking ? "When the pot's bar is full (green), face the pot and press Space to scoop the soup." : "Keep the dish; the soup needs three onions first.";
-    if (held === 1) return "Face the pot (dark circle) and press Space to drop the onion in.";
-    if (cooking) return "The soup is cooking! Fetch a dish from the rack (white plates): face it and press Space.";
-    return "Walk to an onion crate (yellow onions), face it with the arrow keys and press Space.";
+    const st = frame.state, me = st.p[current.stage.human_index], held = me[2];
+    const cooking = st.o.some((o) => o[1] === 4 && o[4] >= 0);
+    if (held === 4) return "Bring the soup to the serving window (the silver cover) and press Space.";
+    if (held === 3) return cooking ? "When the bar under the pot is full (green), face the pot and press Space to scoop the soup." : "Keep the dish; the soup needs three onions first.";
+    if (held === 1) return "Face the pot and press Space to drop the onion in.";
+    if (cooking) return "The soup is cooking! Fetch a dish from the stack of plates: face it and press Space.";
+    return "Walk to the onion crate, face it with the arrow keys and press Space.";
   }
 
-  function renderGame(st) {
+  function hud(soups, seconds) {
+    $("hud-score").textContent = "Soups: " + soups;
+    $("hud-time").textContent = "Time left: " + seconds + " s";
+  }
+
+  async function renderGame(st) {
     const s = st.stage;
     $("game-heading").textContent = s.kind === "tutorial" ? "Practice round" : "Round with Partner " + s.label;
     $("game-hint").textContent = s.kind === "tutorial"
-      ? "Practice: serve one onion soup. Hints appear here as you go."
+      ? "Practice: serve one onion soup. Hints appear here as you play."
       : "Work with Partner " + s.label + " to serve as many soups as you can in " + Math.round(s.seconds) + " seconds.";
-    $("hud-score").textContent = "Soups: 0"; $("hud-time").textContent = "Time left: " + Math.round(s.seconds) + " s";
+    hud(0, Math.round(s.seconds));
     $("round-done").hidden = true; $("start-round").hidden = false; $("start-round").disabled = false;
+    $("start-note").hidden = false;
     show("game");
+    // The new round's kitchen, drawn before Start.
+    if (!renderer) renderer = new window.MeshGame.Renderer($("game-canvas"));
+    try { await renderer.ready(); } catch (e) { fail("The game's pictures could not be loaded; please reload the page."); return; }
+    renderer.setLayout(s.layout, s.human_index, s.kind === "round" ? s.label : "");
+    renderer.show({ state: s.state });
   }
 
   async function startRound() {
     $("start-round").disabled = true;
     try {
-      if (!game || !game.ws || game.ws.readyState !== WebSocket.OPEN) {
+      if (!game || !game.isOpen()) {
         if (game) game.close();
-        game = new window.MeshGame.GameClient(token, $("game-canvas"), handlers);
+        game = new window.MeshGame.GameClient(token, renderer, handlers);
         await game.connect();
       }
       game.start();
-    } catch (e) { fail(e.message); }
+    } catch (e) { connectionLost(); }
   }
 
   const handlers = {
-    onRound() { $("start-round").hidden = true; frames = 0; $("game-canvas").focus(); },
+    onRound(m) {
+      $("start-round").hidden = true; $("start-note").hidden = true; frames = 0;
+      renderer.partnerLabel = current.stage.kind === "round" ? m.label : ""; $("game-canvas").focus();
+    },
     onFrame(m) {
       frames++;
-      $("hud-score").textContent = "Soups: " + m.soups;
-      $("hud-time").textContent = "Time left: " + Math.ceil(m.left) + " s";
-      if (current.stage.kind === "tutorial" && frames % 3 === 0) $("game-hint").textContent = tutorialHint(m);
+      hud(m.soups, Math.ceil(m.left));
+      if (current.stage.kind === "tutorial" && frames % 3 === 0 && game && game.active) $("game-hint").textContent = tutorialHint(m);
     },
     onDone(m) {
-      $("round-done-text").textContent = (m.kind === "tutorial" ? "Practice over. " : "Round over. ") +
-        "Soups served: " + m.soups + ".";
+      const text = (m.kind === "tutorial" ? "Practice over. " : "Round over. ") + "Soups served: " + m.soups + ".";
+      $("round-done-text").textContent = text;
+      $("game-hint").textContent = m.kind === "tutorial" ? "Well done: that is how a soup is served." : text;
       $("round-done").hidden = false; $("continue").focus();
     },
     onError(msg) { $("game-hint").textContent = msg; $("start-round").hidden = false; $("start-round").disabled = false; },
-    onClose(wasPlaying) {
+    onClose(wasPlaying, replaced) {
       game = null;
-      if (wasPlaying) { $("game-hint").textContent = "The connection was lost; the round will restart."; setTimeout(boot, 1000); }
+      if (replaced) { elsewhere(); return; }
+      if (wasPlaying) connectionLost();
     },
   };
+
+  // The connection dropped mid-round: say so kindly, wait for the server, and offer the round again.
+  async function connectionLost() {
+    reconnecting(true);
+    $("game-hint").textContent = "The connection was lost. Reconnecting… the round will start again from the beginning.";
+    try { render(await api("/api/state")); } catch (e) { if (!stopped) fail(e.message); }
+  }
 
   function renderLikert(s) {
     const form = $("likert-form");
@@ -158,11 +254,16 @@
 
   $("agree").addEventListener("change", () => { $("consent-submit").disabled = !$("agree").checked; });
   $("consent-submit").addEventListener("click", () => submit("consent", { agree: true }));
+  $("age").addEventListener("input", checkDemographics);
+  $("demographics-submit").addEventListener("click", () => { $("demographics-submit").disabled = true; submit("demographics", demographicsValues()); });
   $("instructions-continue").addEventListener("click", () => submit("instructions", {}));
+  $("check-submit").addEventListener("click", () => submit("check", {
+    keys: [...checkKeys], width: window.innerWidth, height: window.innerHeight, touch: coarseOnly(), ua: navigator.userAgent }));
   $("start-round").addEventListener("click", startRound);
   $("continue").addEventListener("click", async () => { try { render(await api("/api/state")); } catch (e) { fail(e.message); } });
   $("likert-submit").addEventListener("click", () => { $("likert-submit").disabled = true; submit("likert", { q: likertValues() }); });
   $("retry").addEventListener("click", boot);
+  $("take-over").addEventListener("click", () => location.reload());
   $("game-canvas").addEventListener("click", () => $("game-canvas").focus());
   $("game-canvas").addEventListener("blur", () => { if (game && game.active) $("focus-note").hidden = false; });
   $("game-canvas").addEventListener("focus", () => { $("focus-note").hidden = true; });

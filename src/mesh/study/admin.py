@@ -1,0 +1,74 @@
+"""The researcher view (``/admin``): progress, participants, counterbalancing counts, unlock/reset."""
+
+from __future__ import annotations
+
+import html
+import time
+
+
+def _when(ts: float | None) -> str:
+    return time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(ts)) if ts else ""
+
+
+def _status(p: dict) -> str:
+    if p["withdrawn"]:
+        return "reset"
+    if p["completed"]:
+        return "completed"
+    return "abandoned (slot returned)" if p["slot_released"] else "in progress"
+
+
+def _balance_table(counts: dict[str, dict[str, int]], title: str) -> str:
+    names = {"first_in_layout": "agent first in layout", "round_agent": "round index x agent",
+             "layout_position": "layout x serial position", "label_agent": "label x agent",
+             "agent_index": "AI chef position x agent"}
+    rows = []
+    for fam, cells in counts.items():
+        vals = set(cells.values())
+        mark = "balanced" if len(vals) <= 1 else f"min {min(vals)}, max {max(vals)}"
+        body = ", ".join(f"{html.escape(k.replace('|', ' / '))}: {v}" for k, v in cells.items())
+        rows.append(f"<tr><td>{names.get(fam, fam)}</td><td class='{'ok' if len(vals) <= 1 else 'off'}'>{mark}</td>"
+                    f"<td class='cells'>{body}</td></tr>")
+    return f"<h2>{title}</h2><table class='balance'><tr><th>cells</th><th></th><th>counts</th></tr>{''.join(rows)}</table>"
+
+
+def admin_html(prog: dict, scheduler, token: str, note: str = "") -> str:  # noqa: ANN001
+    """The researcher page (every value escaped; forms post back with the token in the query)."""
+    q = f"?token={html.escape(token)}" if token else ""
+    rows = []
+    for p in prog["participants"]:
+        pid = html.escape(p["pid"])
+        actions = "" if p["withdrawn"] else (
+            f"<form method='post' action='/admin/unlock{q}'><input type='hidden' name='pid' value='{pid}'>"
+            f"<button type='submit'>unlock</button></form>"
+            f"<form method='post' action='/admin/reset{q}'><input type='hidden' name='pid' value='{pid}'>"
+            f"<button type='submit'>reset</button></form>")
+        rows.append(
+            f"<tr><td>{pid}</td><td>{p['number']}</td><td>{html.escape(_status(p))}</td>"
+            f"<td>{html.escape(p['stage_kind'])} ({p['stage']}/{p['n_stages']})</td>"
+            f"<td>{p['rounds_done']}/{p['rounds_total']}</td><td>{p['aborted_attempts']}</td>"
+            f"<td>{'flagged' if p['flagged'] else ''}</td><td>{html.escape(p['completion_code'])}</td>"
+            f"<td>{html.escape(p['study_id'])}</td><td>{html.escape(p['session_id'])}</td>"
+            f"<td>{_when(p['created_at'])}</td><td>{_when(p['last_seen'])}</td><td>{_when(p['completed_at'])}</td>"
+            f"<td class='actions'>{actions}</td></tr>")
+    m = scheduler.metrics.summary()
+    note_html = f"<p id='note' class='hint'>{html.escape(note)}</p>" if note else ""
+    return (
+        "<!doctype html><html><head><meta charset='utf-8'><title>MESH study: progress</title>"
+        "<link rel='stylesheet' href='/static/style.css'></head><body class='admin'>"
+        f"<h1>Study progress</h1>{note_html}"
+        f"<p id='summary'>participants: <b>{prog['n_participants']}</b>, completed: <b>{prog['n_completed']}</b>, "
+        f"in progress: <b>{prog['n_active']}</b>, "
+        f"excluded (fewer key presses than required): <b>{prog['n_flagged']}</b>, rounds done: "
+        f"<b>{prog['rounds_done']}</b>, steps stored: {prog['steps']}, live games: {len(scheduler.games)}, "
+        f"p99 tick lateness: {m.get('p99_ms', 0):.1f} ms; counterbalancing block: {prog['block_size']} participants</p>"
+        f"<p><a id='export' href='/admin/export.zip{q}'>Download the export (zip)</a></p>"
+        + _balance_table(prog["balance"]["completed"], "Counterbalancing: completed participants")
+        + _balance_table(prog["balance"]["held"], "Counterbalancing: completed and in progress")
+        + "<h2>Participants</h2><p>Unlock lets the next browser that opens the participant's link take the "
+          "session over (where they left off); reset withdraws the record (kept in the export, marked) "
+          "and frees the id and its counterbalancing slot for a fresh start.</p>"
+          "<table id='participants'><tr><th>participant</th><th>slot</th><th>status</th><th>stage</th>"
+          "<th>rounds</th><th>aborted attempts</th><th>exclusion</th><th>completion code</th><th>STUDY_ID</th>"
+          "<th>SESSION_ID</th><th>started (UTC)</th><th>last seen</th><th>completed</th><th></th></tr>"
+        + "".join(rows) + "</table></body></html>")
