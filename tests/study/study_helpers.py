@@ -25,8 +25,8 @@ def counts(db_url: str) -> dict:
             "steps_per_done_round": [tuple(r) for r in q(
                 "select r.n_steps, count(s.id) from rounds r left join steps s on s.round_id = r.id "
                 "where r.status='done' group by r.id")],
-            "orphan_steps": q("select count(*) from steps s join rounds r on s.round_id = r.id "
-                              "where r.status != 'done'")[0][0],
+            "running_steps": q("select count(*) from steps s join rounds r on s.round_id = r.id "
+                               "where r.status = 'running'")[0][0],
         }
     eng.dispose()
     return out
@@ -35,3 +35,16 @@ def counts(db_url: str) -> dict:
 def run_bot(base: str, pid: str | None = None, **kw):
     kw.setdefault("label_agents", {"A": "greedy", "B": "random"})
     return asyncio.run(Bot(base, pid, **kw).run())
+
+
+async def resume(bot: Bot, token: str):
+    """Run ``bot`` on an existing session (its stored token, as a reloaded browser would)."""
+    orig = bot._post
+
+    async def post(client, path, body):
+        if path == "/api/session":
+            body = {**body, "token": token}
+        return await orig(client, path, body)
+
+    bot._post = post
+    return await bot.run()

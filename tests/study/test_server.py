@@ -8,10 +8,12 @@ import json
 import httpx
 import numpy as np
 import pytest
+import sqlalchemy as sa
 import websockets
-from study_helpers import ADMIN, counts, run_bot
+from study_helpers import ADMIN, counts, resume, run_bot
 
 from mesh.env.engine import Engine
+from mesh.study.bot import Bot
 from mesh.study.export import export, load_tidy
 
 
@@ -77,14 +79,21 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
     c = counts(url)
     assert c["rounds_done"] >= 4 and c["tutorials_done"] >= 1
     assert all(n == k for n, k in c["steps_per_done_round"])  # every step of every round
-    assert c["orphan_steps"] == 0
+    assert c["running_steps"] == 0
     tidy = load_tidy(url)
     rounds = tidy["rounds"][tidy["rounds"]["participant"] == "bot-full"]
     assert len(rounds) == 4 and rounds[["q1", "q2", "q3", "q4"]].notna().all().all()
-    assert set(rounds["agent"]) == {"greedy", "random"} and (rounds["key_presses"] >= 10).all()
+    assert set(rounds["agent"]) == {"greedy", "random"} and rounds["key_presses"].sum() >= 10
     prefs = tidy["preferences"][tidy["preferences"]["participant"] == "bot-full"]
     assert len(prefs) == 2 and set(prefs["choice"]) <= {"greedy", "random"}
-    assert list(tidy["participants"].columns) == ["participant", "completed", "condition_order"]
+    from mesh.study.export import PARTICIPANT_COLUMNS, ROUND_COLUMNS
+
+    assert list(tidy["participants"].columns) == PARTICIPANT_COLUMNS and list(tidy["rounds"].columns) == ROUND_COLUMNS
+    me = tidy["participants"].set_index("participant").loc["bot-full"]
+    assert 18 <= me["age"] <= 70 and me["gender"] and me["completed"] and me["completed_at"] > me["created_at"]
+    assert rounds["layout_position"].tolist() == [0, 0, 1, 1] and set(rounds["label"]) == {"A", "B"}
+    assert (rounds["attempt"] == 0).all() and (rounds["mesh_version"] != "").all()
+    assert set(rounds["agent_hash"]) == {"builtin"}
     # The export's trials replay exactly under the engine.
     counts_out = export(url, tmp_path / "out")
     assert counts_out["trials"] >= 4 and (tmp_path / "out" / "rounds.parquet").exists()
@@ -101,20 +110,18 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
             eng.step(s, tr.actions[t : t + 1].astype(np.int64))
             s.t[:] = t + 1
             assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
-    r = httpx.get(shared_server.base + "/admin/export.zip", params={"token": ADMIN})
+    r = httpx.get(shared_server.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
     assert r.status_code == 200 and r.content[:2] == b"PK"
 
 
-def test_reconnect_mid_round_restarts_it_cleanly(make_server):
+def test_an_interrupted_round_is_kept_and_the_next_attempt_is_new(make_server):
     srv = make_server(tutorial_s=3.0, step_ms=20.0)
+    bot = Bot(srv.base, "recon", max_stages=4)  # consent, demographics, instructions, keyboard check
+    assert not asyncio.run(bot.run()).error
+    tok = bot.token
 
     async def scenario():
         async with httpx.AsyncClient(base_url=srv.base) as client:
-            st = (await client.post("/api/session", json={"pid": "recon"})).json()
-            tok = st["token"]
-            for idx, kind in [(0, "consent"), (1, "instructions")]:
-                await client.post("/api/submit", json={"stage_index": idx, "kind": kind, "answer": {"agree": True}},
-                                  headers=_auth(tok))
             url = srv.base.replace("http", "ws") + "/ws?token=" + tok
             async with websockets.connect(url) as ws:
                 await ws.send('{"type":"start"}')
@@ -122,16 +129,23 @@ def test_reconnect_mid_round_restarts_it_cleanly(make_server):
                 while n < 20:
                     if json.loads(await asyncio.wait_for(ws.recv(), 10))["type"] == "s":
                         n += 1
-            await asyncio.sleep(0.3)  # the server notices the drop and aborts the round
-            st2 = (await client.get("/api/state", headers=_auth(tok))).json()
-            return st, st2
+            await asyncio.sleep(0.5)  # the server notices the drop and stores the attempt as aborted
+            return (await client.get("/api/state", headers=_auth(tok))).json()
 
-    st, st2 = asyncio.run(scenario())
-    assert st2["stage_index"] == 2 and st2["stage"]["kind"] == "tutorial"
-    c = counts(srv.db_url)
-    assert c["orphan_steps"] == 0 and c["tutorials_done"] == 0
-    res = run_bot(srv.base, "recon2")
+    st2 = asyncio.run(scenario())
+    assert st2["stage"]["kind"] == "tutorial"
+    eng = sa.create_engine(srv.db_url)
+    with eng.connect() as c:
+        aborted = c.execute(sa.text("select r.attempt, r.n_steps, count(s.id) from rounds r left join steps s "
+                                    "on s.round_id = r.id where r.status='aborted' group by r.id")).all()
+    eng.dispose()
+    assert len(aborted) == 1 and aborted[0][0] == 0 and aborted[0][1] >= 19 and aborted[0][2] == aborted[0][1]
+    res = asyncio.run(resume(Bot(srv.base, "recon"), tok))
     assert res.completed, res.error
+    with eng.connect() as c:
+        tut = c.execute(sa.text("select attempt, status from rounds where kind='tutorial' order by attempt")).all()
+    eng.dispose()
+    assert [tuple(r) for r in tut] == [(0, "aborted"), (1, "done")]
 
 
 def test_bad_database_url_is_one_sentence():

@@ -134,6 +134,13 @@ class Bot:
             answer: dict = {"agree": True}
         elif kind == "instructions":
             answer = {}
+        elif kind == "demographics":
+            opts = s["gender_options"]
+            answer = {"age": int(self.rng.integers(max(18, s["min_age"]), min(70, s["max_age"]) + 1)),
+                      "gender": opts[int(self.rng.integers(len(opts)))]}
+        elif kind == "check":
+            answer = {"keys": ["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight"], "width": max(1280, s["min_width"]),
+                      "height": 800, "touch": False, "ua": "mesh-bot"}
         elif kind == "likert":
             agent = self.label_agents.get(s["label"], s["label"])
             soups = self.result.rounds[-1]["soups"] if self.result.rounds else 0
@@ -182,7 +189,7 @@ class Bot:
                     await ws.send(json.dumps({"type": "key", "a": a, "k": KEY_OF.get(a, "bot"),
                                               "ts": time.time() * 1000.0}))
             elif kind == "done":
-                info.update(soups=msg["soups"], score=msg["score"])
+                info.update(soups=msg["soups"])
                 if info["kind"] == "round":
                     self.result.rounds.append(info)
                     self.played.setdefault(info["layout"], []).append((info["label"], msg["soups"]))
