@@ -1,15 +1,25 @@
-"""End to end in real headless Chromium: a scripted participant completes a (shortened) study."""
+"""End to end in real headless Chromium: a participant arrives from a Prolific-style URL, goes through
+consent, demographics, the keyboard check and every round to the completion redirect; a second tab,
+a held arrow key and a server killed mid-round along the way. The export is then checked."""
 
 from __future__ import annotations
 
 import io
+import json
 import time
+import zipfile
 from pathlib import Path
 
+import httpx
 import numpy as np
+import pandas as pd
 import pytest
 import sqlalchemy as sa
 from study_helpers import ADMIN, counts
+
+from mesh.env.engine import Engine
+from mesh.env.render import PALETTE, PLAYER_COLOURS, render_png
+from mesh.study.runner import free_port
 
 CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
@@ -20,69 +30,142 @@ pytestmark = [
     pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed at /usr/bin/chromium"),
 ]
 
-# Rounds shortened by the config: 3 s rounds at 100 ms steps, a 2 s tutorial, two layouts.
-E2E = {"step_ms": 100.0, "round_s": 3.0, "tutorial_s": 2.0, "layouts": ["cramped_room", "coordination_ring"],
-       "agents": ["greedy", "random"], "labels": ["A", "B"], "completion_code": "MESH-E2E",
-       "redirect_url": ""}
+# Rounds shortened by the config: 4 s rounds at 100 ms steps, a 2 s practice, two layouts.
+E2E = {"step_ms": 100.0, "round_s": 4.0, "tutorial_s": 2.0, "layouts": ["cramped_room", "coordination_ring"],
+       "agents": ["greedy", "random"], "labels": ["A", "B"], "completion_code": "MESH-E2E", "require_pid": True,
+       "flush_s": 0.2}
 KEYS = ["ArrowLeft", "ArrowUp", "ArrowRight", "ArrowDown", " "]
+STAY, LEFT = 4, 3
 
 
 def _near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 12) -> int:
     return int((np.abs(img[:, :, :3].astype(int) - np.array(rgb)).max(axis=2) <= tol).sum())
 
 
-def _play(page, shots: list) -> int:
-    """Press keys until the round is over; returns the presses. Takes one canvas screenshot mid-round."""
+def _start(page) -> None:
     page.click("#start-round")
     page.wait_for_selector("#start-round", state="hidden", timeout=15000)
     page.locator("#game-canvas").click()
+
+
+def _play(page, hold: bool = False) -> int:
+    """Press keys until the round is over; with ``hold``, first hold ArrowLeft (with auto-repeat
+    key-downs, as an OS sends them) for 0.6 s, release it and press nothing for 0.8 s."""
+    _start(page)
+    if hold:
+        page.wait_for_timeout(700)  # the round starts 0.5 s after Start
+        page.keyboard.down("ArrowLeft")
+        for _ in range(18):
+            page.wait_for_timeout(33)
+            page.keyboard.down("ArrowLeft")  # a repeat: Playwright marks it repeat=true
+        page.keyboard.up("ArrowLeft")
+        page.wait_for_timeout(800)
     presses = 0
     deadline = time.monotonic() + 30
     while not page.locator("#round-done").is_visible():
-        assert time.monotonic() < deadline, "the round did not end"
+        if time.monotonic() > deadline:
+            page.screenshot(path="/tmp/e2e-fail.png")
+            raise AssertionError("the round did not end: " + page.inner_text("#game-hint"))
         page.keyboard.press(KEYS[presses % len(KEYS)])
         presses += 1
-        if presses == 8 and not shots:
-            shots.append(page.locator("#game-canvas").screenshot())
         page.wait_for_timeout(60)
     return presses
 
 
-def test_scripted_participant_completes_the_study(make_server, tmp_path):
+def _canvas(page) -> np.ndarray:
     from PIL import Image
+
+    return np.asarray(Image.open(io.BytesIO(page.locator("#game-canvas").screenshot())).convert("RGB"))
+
+
+def test_prolific_participant_completes_the_study(make_server, tmp_path):
     from playwright.sync_api import sync_playwright
 
-    srv = make_server(**E2E)
-    shots: list[bytes] = []
+    port = free_port()
+    # /healthz stands in for Prolific's completion URL (https://app.prolific.com/submissions/complete?cc={code}).
+    srv = make_server(**E2E, redirect_url=f"http://127.0.0.1:{port}/healthz?cc={{code}}", port=port)
+    url = srv.base + "/?PROLIFIC_PID=5f0c9e1a2b3c4d5e6f708192&STUDY_ID=60aa11bb22cc33dd44ee55ff&SESSION_ID=sess-77"
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-        page = browser.new_page(viewport={"width": 1000, "height": 900})
+        ctx = browser.new_context(viewport={"width": 1100, "height": 1000})
+        page = ctx.new_page()
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-        page.goto(srv.base + "/?pid=e2e-participant")
+        page.goto(url)
+        page.wait_for_selector("#view-consent:not([hidden])")
+        assert "research study" in page.inner_text("#consent-text")
+        # A second tab with the same link: the older one says so and offers to continue there.
+        other = ctx.new_page()
+        other.goto(url)
+        other.wait_for_selector("#view-consent:not([hidden])")
+        page.wait_for_selector("#view-elsewhere:not([hidden])")
+        other.close()
+        page.click("#take-over")
         page.wait_for_selector("#view-consent:not([hidden])")
         assert page.is_disabled("#consent-submit")
         page.check("#agree")
         page.click("#consent-submit")
+        # Demographics: both answers needed.
+        page.wait_for_selector("#view-demographics:not([hidden])")
+        assert page.is_disabled("#demographics-submit")
+        page.fill("#age", "34")
+        assert page.is_disabled("#demographics-submit")
+        page.check('input[name="gender"][value="Non-binary"]')
+        page.click("#demographics-submit")
+        page.wait_for_selector("#view-instructions:not([hidden])")
+        assert "YOU" in page.inner_text("#instructions-text")
         page.click("#instructions-continue")
+        # The keyboard check: every arrow key once.
+        page.wait_for_selector("#view-check:not([hidden])")
+        for k in ["ArrowLeft", "ArrowUp", "ArrowDown"]:
+            page.keyboard.press(k)
+        assert page.is_disabled("#check-submit")
+        page.keyboard.press("ArrowRight")
+        page.click("#check-submit")
         page.wait_for_selector("#view-game:not([hidden])")
         assert "Practice" in page.inner_text("#game-heading")
-        _play(page, shots)
+        _play(page)
+        assert "Practice over" in page.inner_text("#round-done-text")
         page.click("#continue")
-        # Reload in the middle of the first main round: the page resumes there and the round restarts.
+
+        # Before Start: the new round's kitchen is drawn (the sprites of `mesh data show`), one HUD, full time.
         page.wait_for_selector("#view-game:not([hidden])")
-        page.click("#start-round")
-        page.wait_for_selector("#start-round", state="hidden", timeout=15000)
-        page.wait_for_timeout(800)
-        page.reload()
-        page.wait_for_selector("#view-game:not([hidden])")
-        assert "Partner" in page.inner_text("#game-heading") and page.is_visible("#start-round")
-        rounds_played = 0
-        prefs = 0
-        for _ in range(20):
+        page.wait_for_timeout(400)
+        assert page.inner_text("#hud-time") == "Time left: 4 s" and page.inner_text("#hud-score") == "Soups: 0"
+        before = _canvas(page)
+        st = httpx.get(srv.base + "/api/state", headers={"Authorization": "Bearer " + page.evaluate(
+            "JSON.parse(localStorage.getItem('meshSession')).token")}).json()["stage"]
+        eng = Engine(st["layout"]["name"])
+        w, h = eng.layout.width, eng.layout.height
+        cell = (before.shape[1] - 6) // w
+        top = round(cell * 0.32)
+        ref = np.asarray(render_png(eng.layout, eng.reset(1), scale=cell).convert("RGB")).astype(int)
+        kitchen = before[3 + top: 3 + top + h * cell, 3: 3 + w * cell].astype(int)
+        assert kitchen.shape == ref.shape
+        assert np.abs(kitchen - ref).mean() < 6.0, "the browser kitchen differs from render_png's"
+        assert _near(before, PALETTE["counter_top"]) > 2000 and _near(before, PALETTE["floor"]) > 2000
+        assert _near(before, PLAYER_COLOURS[0]) > 100 and _near(before, PLAYER_COLOURS[1]) > 100
+
+        # A held arrow key (with auto-repeats), then release: the chef stops at once.
+        _play(page, hold=True)
+        page.click("#continue")
+
+        # The server is killed mid-round: the page says it is reconnecting, and resumes once it is back.
+        rounds_played, prefs, killed = 1, 0, False
+        for _ in range(40):
             page.wait_for_timeout(100)
-            if page.locator("#view-game").is_visible():
-                _play(page, shots)
+            if page.locator("#view-game").is_visible() and page.is_visible("#start-round"):
+                if not killed:
+                    _start(page)
+                    page.wait_for_timeout(700)
+                    srv.kill()
+                    page.wait_for_selector("#reconnecting:not([hidden])", timeout=10000)
+                    srv.start()
+                    page.wait_for_selector("#reconnecting", state="hidden", timeout=30000)
+                    page.wait_for_selector("#start-round:not([hidden])", timeout=10000)
+                    killed = True
+                    continue
+                _play(page)
                 rounds_played += 1
                 page.click("#continue")
             elif page.locator("#view-likert").is_visible():
@@ -97,39 +180,50 @@ def test_scripted_participant_completes_the_study(make_server, tmp_path):
             elif page.locator("#view-done").is_visible():
                 break
         assert page.inner_text("#done-code") == "MESH-E2E"
-        # A reload at the end resumes the finished session (same code, no new participant).
-        page.reload()
-        page.wait_for_selector("#view-done:not([hidden])")
+        assert "Thank you for taking part" in page.inner_text("#debrief-text")
+        page.wait_for_url("**/healthz?cc=MESH-E2E", timeout=15000)  # the completion redirect
         browser.close()
-    assert rounds_played == 4 and prefs == 2
+    assert rounds_played == 4 and prefs == 2 and killed
     assert not errors, errors
+    pid = "5f0c9e1a2b3c4d5e6f708192"
 
     c = counts(srv.db_url)
-    assert c["orphan_steps"] == 0  # the interrupted attempt left no steps behind
+    assert c["running_steps"] == 0
     assert c["participants"] == 1 and c["rounds_done"] == 4 and c["tutorials_done"] == 1
-    assert c["answers"] == 2 + 4 + 2  # consent, instructions, 4 questionnaires, 2 preferences
+    assert c["answers"] == 4 + 4 + 2  # consent, demographics, instructions, check, 4 questionnaires, 2 preferences
     assert all(n == k for n, k in c["steps_per_done_round"])
-    assert sum(k for _, k in c["steps_per_done_round"]) == 4 * 30 + sum(
-        n for n, _ in c["steps_per_done_round"] if n != 30)
     eng = sa.create_engine(srv.db_url)
     with eng.connect() as conn:
-        keyed = conn.execute(sa.text("select r.key_presses, r.flagged from rounds r where r.status='done' "
-                                     "and r.kind='round'")).all()
-        sample = conn.execute(sa.text("select keys from steps where keys != '[]' limit 1")).scalar_one()
+        aborted = conn.execute(sa.text("select count(*) from rounds where status='aborted'")).scalar_one()
+        first = conn.execute(sa.text("select id, agent_index from rounds where status='done' and kind='round' "
+                                     "order by round_index limit 1")).one()
+        steps = conn.execute(sa.text("select t, a0, a1, keys from steps where round_id = :r order by t"),
+                             {"r": first.id}).all()
     eng.dispose()
-    assert all(k >= 10 and not f for k, f in keyed), keyed
-    assert '"Arrow' in sample or '" "' in sample  # key presses logged with both clocks
-    import httpx
+    assert aborted == 1  # the attempt the kill interrupted, kept
+    human = 1 - first.agent_index
+    acts = [s[1 + human] for s in steps]
+    keys = [json.loads(s[3]) for s in steps]
+    t_down = next(t for t, k in enumerate(keys) if any(e[0] == "ArrowLeft" for e in k))
+    t_up = next(t for t, k in enumerate(keys) if any(e[0] == "up:ArrowLeft" for e in k))
+    assert sum(e[0] == "ArrowLeft" for k in keys[: t_up + 1] for e in k) == 1  # auto-repeats are not sent
+    assert t_up - t_down >= 4 and all(a == LEFT for a in acts[t_down:t_up]), acts[t_down: t_up + 1]  # held: walks
+    quiet = [t for t in range(t_up, t_up + 6) if not keys[t]]
+    assert len(quiet) >= 5 and all(acts[t] == STAY for t in quiet), acts[t_up: t_up + 6]  # released: stops at once
 
+    # The export carries the Prolific ids, demographics, labels, positions and soups.
+    r = httpx.get(srv.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
+    assert r.status_code == 200
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    parts = pd.read_csv(z.open("participants.csv"))
+    rounds = pd.read_csv(z.open("rounds.csv"))
+    me = parts.set_index("participant").loc[pid]
+    assert me["study_id"] == "60aa11bb22cc33dd44ee55ff" and me["session_id"] == "sess-77"
+    assert me["age"] == 34 and me["gender"] == "Non-binary" and bool(me["completed"])
+    assert me["screen_width"] == 1100 and me["completion_code"] == "MESH-E2E"
+    assert len(rounds) == 4 and set(rounds["label"]) == {"A", "B"}
+    assert rounds["layout_position"].tolist() == [0, 0, 1, 1] and rounds["soups"].ge(0).all()
+    assert (rounds["study_id"] == "60aa11bb22cc33dd44ee55ff").all()
+    assert rounds["aborted_attempts"].sum() == 1 and rounds["attempt"].max() == 1
     prog = httpx.get(srv.base + "/admin/progress.json", params={"token": ADMIN}).json()
     assert prog["n_completed"] == 1 and prog["rounds_done"] == 4
-
-    # The screenshot shows the kitchen: counters, floor, both chefs (checked by pixels).
-    img = np.asarray(Image.open(io.BytesIO(shots[0])).convert("RGB"))
-    (tmp_path / "game.png").write_bytes(shots[0])
-    assert img.shape[0] > 150 and img.shape[1] > 200
-    assert _near(img, (0xA0, 0x70, 0x3C)) > 2000, "no counters drawn"
-    assert _near(img, (0xE9, 0xE4, 0xD8)) > 2000, "no floor drawn"
-    assert _near(img, (0x2C, 0x6F, 0xD6)) > 200, "the participant's chef is missing"
-    assert _near(img, (0xD6, 0x4B, 0x2C)) > 200, "the agent's chef is missing"
-    assert _near(img, (0x3B, 0x3B, 0x3B)) > 200, "no pot drawn"

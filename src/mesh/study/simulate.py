@@ -47,7 +47,8 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     steps = cfg.round_steps
     overrides: dict[str, Any] = {"step_ms": float(step_ms),
                                  "round_s": float(round_s) if round_s else steps * step_ms / 1000.0,
-                                 "tutorial_s": min(cfg.tutorial_s, 2.0), "max_games": max(200, concurrency)}
+                                 "tutorial_s": min(cfg.tutorial_s, 2.0), "max_games": max(200, concurrency),
+                                 "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants)}
     favoured = favoured or cfg.agents[0]
     label_agents = dict(zip(cfg.labels, cfg.agents, strict=True))
     rng = np.random.default_rng(seed)
@@ -80,7 +81,8 @@ def bench(games: int = 50, step_ms: float = 150.0, seconds: float = 20.0, layout
     tmp = tempfile.TemporaryDirectory(prefix="mesh-bench-")
     db_url = db_url or f"sqlite:///{tmp.name}/bench.db"
     overrides = {"step_ms": float(step_ms), "round_s": float(seconds), "tutorial": False, "layouts": [layout],
-                 "agents": [agent], "labels": ["A"], "max_games": max(200, games + 10)}
+                 "agents": [agent], "labels": ["A"], "max_games": max(200, games + 10), "demographics": False,
+                 "device_check": False, "new_sessions_per_minute": max(60, 2 * games)}
     t0 = time.perf_counter()
     with ServerProcess(db_url, **overrides) as srv:
         if nice_bots:

@@ -197,7 +197,7 @@
       const text = (m.kind === "tutorial" ? "Practice over. " : "Round over. ") + "Soups served: " + m.soups + ".";
       $("round-done-text").textContent = text;
       $("game-hint").textContent = m.kind === "tutorial" ? "Well done: that is how a soup is served." : text;
-      $("round-done").hidden = false; $("continue").focus();
+      $("round-done").hidden = false;  // not focused: a last Space press must not skip this screen
     },
     onError(msg) { $("game-hint").textContent = msg; $("start-round").hidden = false; $("start-round").disabled = false; },
     onClose(wasPlaying, replaced) {
