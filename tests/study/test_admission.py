@@ -1,0 +1,73 @@
+"""Who may start: required ids, the allow-list, the participant cap, the new-session rate limit,
+and the researcher's unlock and reset; a second connection of one participant replaces the first."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import httpx
+import websockets
+from study_helpers import ADMIN
+
+
+def _session(base: str, **body) -> httpx.Response:
+    return httpx.post(base + "/api/session", json=body)
+
+
+def test_admission_unlock_reset_and_second_connection(make_server):
+    srv = make_server(require_pid=True, allow_list=[f"a{i}" for i in range(1, 7)], max_participants=2,
+                      new_sessions_per_minute=4)
+    base = srv.base
+    r = _session(base)
+    assert r.status_code == 400 and "link on the recruiting platform" in r.json()["error"]
+    r = _session(base, pid="stranger")
+    assert r.status_code == 403 and "invited" in r.json()["error"]
+    a1 = _session(base, pid="a1", study_id="S1", session_id="X1").json()
+    a2 = _session(base, pid="a2").json()
+    r = _session(base, pid="a3")
+    assert r.status_code == 503 and "full" in r.json()["error"]  # the cap: two participants
+    # The same id in another browser (no token) gets a clear sentence, not a session.
+    r = _session(base, pid="a1")
+    assert r.status_code == 403 and "another browser" in r.json()["error"]
+
+    admin = {"Authorization": f"Bearer {ADMIN}"}
+    assert httpx.post(base + "/admin/unlock", json={"pid": "a1"}).status_code == 401
+    assert httpx.post(base + "/admin/unlock", json={"pid": "a1"}, headers=admin).json()["ok"]
+    moved = _session(base, pid="a1").json()  # the researcher unlocked it: this browser takes over
+    assert moved["token"] != a1["token"] and moved["stage_index"] == 0
+    assert httpx.get(base + "/api/state", headers={"Authorization": "Bearer " + a1["token"]}).status_code == 401
+    # Reset (a form post from the admin page) withdraws a2 and frees its slot: a2 may start afresh.
+    r = httpx.post(base + f"/admin/reset?token={ADMIN}", data={"pid": "a2"}, follow_redirects=False)
+    assert r.status_code == 303 and "reset" in r.headers["location"]
+    assert httpx.get(base + "/api/state", headers={"Authorization": "Bearer " + a2["token"]}).status_code == 401
+    fresh = _session(base, pid="a2").json()
+    assert fresh["token"] != a2["token"] and fresh["stage_index"] == 0
+    r = _session(base, pid="a4")  # four new sessions this minute already (a3 counted too)
+    assert r.status_code == 429 and "try again" in r.json()["error"]
+
+    prog = httpx.get(base + "/admin/progress.json", headers=admin).json()
+    rows = {p["pid"]: p for p in prog["participants"]}
+    assert rows["a1"]["study_id"] == "S1" and rows["a1"]["session_id"] == "X1"
+    withdrawn = [p for p in rows.values() if p["withdrawn"]]
+    assert len(withdrawn) == 1 and withdrawn[0]["pid"].startswith("a2~reset")
+    assert sorted(p["number"] for p in rows.values() if not p["slot_released"]) == [0, 1]
+    assert set(prog["balance"]["held"]) == {"first_in_layout", "round_agent", "layout_position", "label_agent",
+                                            "agent_index"}
+    page = httpx.get(base + "/admin", params={"token": ADMIN}).text
+    assert "Counterbalancing" in page and rows["a1"]["completion_code"] in page and "/admin/unlock" in page
+
+    async def two_connections():
+        url = base.replace("http", "ws") + "/ws?token=" + moved["token"]
+        async with websockets.connect(url) as first:
+            async with websockets.connect(url):
+                msg = json.loads(await asyncio.wait_for(first.recv(), 10))
+                try:
+                    await asyncio.wait_for(first.recv(), 10)
+                    closed = False
+                except websockets.ConnectionClosed:
+                    closed = True
+                return msg, closed
+
+    msg, closed = asyncio.run(two_connections())
+    assert msg == {"type": "replaced"} and closed
