@@ -90,7 +90,7 @@ def test_plan_cli_120_participants_is_exactly_balanced():
     assert set(r0) == {"layout", "agent", "label", "round_index", "layout_position", "agent_index"}
 
 
-def test_125_completions_with_random_dropouts_fill_slots_0_to_124(tmp_path, monkeypatch):
+def test_125_completions_with_random_dropouts_fill_slots_0_to_124(db_url, monkeypatch):
     """Arrivals every minute, 20-minute sessions, a quarter abandon midway; abandoned slots return
     after slot_timeout (30 min) and the cap (125) stops new starts. The completed participants then
     hold exactly slots 0..124: the first three blocks exactly balanced, whatever the drop-outs."""
@@ -103,7 +103,7 @@ def test_125_completions_with_random_dropouts_fill_slots_0_to_124(tmp_path, monk
     clock = [1_000_000.0]
     monkeypatch.setattr(dbmod.time, "time", lambda: clock[0])
     cfg = load_config()
-    store = Store(f"sqlite:///{tmp_path / 'slots.db'}")
+    store = Store(db_url)
     rng = np.random.default_rng(7)
     pending: list[tuple[float, int]] = []  # (completion time, participant id)
     refused = dropped = arrivals = 0

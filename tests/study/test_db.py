@@ -1,0 +1,97 @@
+"""The study database on SQLite and on a real PostgreSQL server: every Store operation, and one full
+simulated participant through the real server, exported and replayed."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import sqlalchemy as sa
+from study_helpers import counts, run_bot
+
+from mesh.env.engine import Engine
+from mesh.study.config import load_config
+from mesh.study.db import SCHEMA_VERSION, Conflict, Store, open_engine, rounds, steps
+from mesh.study.design import condition_for, condition_order, plan_for
+from mesh.study.export import export, load_tidy
+
+
+def _row(rid: int, t: int) -> dict:
+    return {"round_id": rid, "t": t, "state": "{}", "a0": 4, "a1": 2, "e0": 0, "e1": 0, "reward": 0.0, "keys": "[]",
+            "beliefs": None, "server_ts": 1.0 + t, "lateness_ms": 0.5}
+
+
+def test_store_operations(db_url):
+    cfg = load_config()
+    st = Store(db_url)
+    try:
+        def new(pid: str) -> dict:
+            return st.create_participant(pid, "tok-" + pid, lambda n: plan_for(cfg, n), condition_order,
+                                         lambda: "CODE", lambda n: condition_for(cfg, n), study_id="S", session_id="X")
+
+        a, b = new("pa"), new("pb")
+        assert (a["number"], b["number"]) == (0, 1) and json.loads(a["condition"])["slot"] == 0
+        assert st.participant(token="tok-pa")["id"] == a["id"] and st.participant(token="nope") is None
+        assert st.submit_answer(a["id"], 0, "consent", {"agree": True}) == (1, False)
+        assert st.submit_answer(a["id"], 0, "consent", {"agree": True}) == (1, True)  # idempotent
+        with pytest.raises(Conflict):
+            st.submit_answer(a["id"], 5, "likert", {})
+        values = {"kind": "round", "layout": "cramped_room", "agent": "greedy", "label": "A", "agent_index": 1,
+                  "round_index": 0, "layout_position": 0, "step_ms": 150.0, "run_id": None, "agent_hash": "h"}
+        r1 = st.start_round(a["id"], 7, values)
+        st.insert_steps([_row(r1, t) for t in range(3)])
+        r2 = st.start_round(a["id"], 7, values)  # the first attempt is aborted, its steps kept
+        st.abort_round(r2, [_row(r2, 0)], {"n_steps": 1})
+        r3 = st.start_round(a["id"], 7, values)
+        result = {"n_steps": 2, "soups": 1, "key_presses": 12, "flagged": False, "final_state": "{}",
+                  "focus_losses": 1, "focus_events": "[]", "human_idle_s": 0.0, "robot_idle_s": 0.0,
+                  "concurrent_s": 0.0, "functional_delay_s": 0.0}
+        st.finish_round(r3, a["id"], 7, [_row(r3, 0), _row(r3, 1)], result)
+        with pytest.raises(Conflict):
+            st.start_round(a["id"], 7, values)
+        with st.engine.connect() as c:
+            got = c.execute(sa.select(rounds.c.attempt, rounds.c.status).order_by(rounds.c.id)).all()
+            per = dict(c.execute(sa.select(steps.c.round_id, sa.func.count()).group_by(steps.c.round_id)).all())
+        assert [tuple(g) for g in got] == [(0, "aborted"), (1, "aborted"), (2, "done")]
+        assert per == {r1: 3, r2: 1, r3: 2}
+        r4 = st.start_round(b["id"], 7, values)
+        assert st.recover() == 1  # after a crash the running attempt is aborted, its steps kept
+        st.insert_steps([_row(r4, 0)])
+        assert st.unlock("pb") and st.participant(pid="pb")["token_hash"] == ""
+        assert st.reset("pa") and st.participant(pid="pa") is None
+        prog = st.progress()
+        assert prog["n_participants"] == 2 and prog["rounds_done"] == 1 and prog["steps"] == 7
+        assert new("pa")["number"] == 0  # the reset participant's slot was freed
+        run = st.record_run("1.0", {"x": 1}, {"greedy@cramped_room": "builtin"})
+        assert run >= 1
+    finally:
+        st.close()
+    eng = open_engine(db_url)
+    with eng.connect() as c:
+        assert c.execute(sa.text("select value from schema_info")).scalar_one() == str(SCHEMA_VERSION)
+    eng.dispose()
+
+
+def test_one_full_simulated_participant(db_url, make_server, tmp_path):
+    srv = make_server(db_url)
+    res = run_bot(srv.base, "full-1")
+    assert res.completed, res.error
+    srv.stop()
+    c = counts(db_url)
+    assert c["participants"] == 1 and c["rounds_done"] == 4 and c["tutorials_done"] == 1
+    assert all(n == k for n, k in c["steps_per_done_round"]) and c["running_steps"] == 0
+    tidy = load_tidy(db_url)
+    assert len(tidy["rounds"]) == 4 and tidy["rounds"][["q1", "q2", "q3", "q4"]].notna().all().all()
+    assert len(tidy["preferences"]) == 2 and tidy["participants"]["gender"].notna().all()
+    out = export(db_url, tmp_path / "out")
+    assert out["trials"] == 4 and out["configs"] == 1
+    from mesh.data.trials import read_store
+
+    for tr in read_store(tmp_path / "out" / "trials.npz"):  # the stored steps replay exactly
+        eng = Engine(tr.layout)
+        s = tr.states.select(0)
+        for t in range(tr.n_steps):
+            eng.step(s, tr.actions[t : t + 1].astype(np.int64))
+            s.t[:] = t + 1
+            assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
