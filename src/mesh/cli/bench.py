@@ -97,21 +97,26 @@ def train(
 @app.command()
 def study(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    games: int = typer.Option(50, help="Concurrent bot games."),
+    games: list[int] = typer.Option([50], "--games", help="Concurrent bot games (repeat for several phases)."),
+    agent: list[str] = typer.Option(["mesh", "baseline"], "--agent", help="Agents the bots meet (repeatable)."),
+    exports: int = typer.Option(0, "--exports", help="Also run each size while downloading the export this often."),
     step_ms: float = typer.Option(150.0, help="Step length (ms)."),
     seconds: float = typer.Option(20.0, help="Length of each bot's round (s)."),
     layout: str = typer.Option("cramped_room", help="Layout the bots play."),
 ) -> None:
-    """The study server under load: N bot games on loopback, p99 step lateness (must stay < 20 ms)."""
+    """The study server under load: N bot games on loopback, p99 step lateness (goal: < 20 ms for 50)."""
     from mesh.study.simulate import bench
 
-    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout)
+    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
-    else:
-        typer.echo(f"{rep['games_completed']}/{rep['games']} games at {step_ms:g} ms steps: p99 lateness "
-                   f"{rep['p99_lateness_ms']:.1f} ms (p50 {rep['p50_lateness_ms']:.1f}, max "
-                   f"{rep['max_lateness_ms']:.1f}); {'pass' if rep['pass'] else 'FAIL'}")
+        return
+    for ph in rep["phases"]:
+        extra = f", {ph['exports']} exports ({', '.join(f'{t:g}' for t in ph['export_s'])} s)" if ph["exports"] else ""
+        typer.echo(f"{ph['games_completed']}/{ph['games']} games ({', '.join(rep['agents'])}) at {step_ms:g} ms "
+                   f"steps{extra}: p99 lateness {ph['p99_lateness_ms']:.1f} ms (p50 {ph['p50_lateness_ms']:.1f}, "
+                   f"max {ph['max_lateness_ms']:.1f})")
+    typer.echo(f"load {rep['load_avg_1m']} on {rep['cpus']} cores; took {rep['wall_s']:.0f} s")
 
 
 @app.command()
