@@ -54,6 +54,7 @@ def _play(page, hold: bool = False) -> int:
     _start(page)
     if hold:
         page.wait_for_timeout(700)  # the round starts 0.5 s after Start
+        page.evaluate("window.dispatchEvent(new Event('blur')); window.dispatchEvent(new Event('focus'))")
         page.keyboard.down("ArrowLeft")
         for _ in range(18):
             page.wait_for_timeout(33)
@@ -195,12 +196,13 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     eng = sa.create_engine(srv.db_url)
     with eng.connect() as conn:
         aborted = conn.execute(sa.text("select count(*) from rounds where status='aborted'")).scalar_one()
-        first = conn.execute(sa.text("select id, agent_index from rounds where status='done' and kind='round' "
-                                     "order by round_index limit 1")).one()
+        first = conn.execute(sa.text("select id, agent_index, focus_losses, focus_events from rounds "
+                                     "where status='done' and kind='round' order by round_index limit 1")).one()
         steps = conn.execute(sa.text("select t, a0, a1, keys from steps where round_id = :r order by t"),
                              {"r": first.id}).all()
     eng.dispose()
     assert aborted == 1  # the attempt the kill interrupted, kept
+    assert first.focus_losses == 1 and [e[1] for e in json.loads(first.focus_events)] == ["blur", "focus"]
     human = 1 - first.agent_index
     acts = [s[1 + human] for s in steps]
     keys = [json.loads(s[3]) for s in steps]
