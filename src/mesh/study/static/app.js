@@ -30,6 +30,10 @@
       if (r && r.status !== 502 && r.status !== 504) {
         reconnecting(false);
         const data = await r.json().catch(() => ({}));
+        if (r.status === 401 && path !== "/api/session") {
+          const e = new Error("This session is no longer valid here: it was taken over by another browser or reset by the researcher. Please open the study link again.");
+          e.status = 401; throw e;
+        }
         if (!r.ok) { const e = new Error(data.error || ("The server answered " + r.status + ".")); e.status = r.status; throw e; }
         return data;
       }
