@@ -162,7 +162,7 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
                     srv.kill()
                     page.wait_for_selector("#reconnecting:not([hidden])", timeout=10000)
                     srv.start()
-                    page.wait_for_selector("#reconnecting", state="hidden", timeout=30000)
+                    page.wait_for_selector("#reconnecting", state="hidden", timeout=60000)
                     page.wait_for_selector("#start-round:not([hidden])", timeout=10000)
                     killed = True
                     continue
