@@ -80,7 +80,7 @@ class Bot:
     def __init__(self, base: str, pid: str | None = None, *, human_agent: str = "greedy:0.15", seed: int = 0,
                  answers: AnswerModel | None = None, label_agents: dict[str, str] | None = None,
                  max_stages: int | None = None, press_stay: bool = False,
-                 client: httpx.AsyncClient | None = None):
+                 client: httpx.AsyncClient | None = None, label_resolver=None):
         self.base = base
         self.pid = pid
         self.human_agent = human_agent
@@ -88,6 +88,9 @@ class Bot:
         self.rng = np.random.default_rng(seed)
         self.answers = answers or AnswerModel(rng=np.random.default_rng(seed + 7))
         self.label_agents = label_agents or {}
+        # ``await label_resolver(pid)`` -> {label: agent} for this participant (labels are counterbalanced;
+        # the simulator asks the researcher view, since participants never see agent names).
+        self.label_resolver = label_resolver
         self.max_stages = max_stages
         self.press_stay = press_stay
         self.token = ""
@@ -108,6 +111,8 @@ class Bot:
                 body: dict[str, Any] = {"pid": self.pid} if self.pid else {}
                 st = await self._post(client, "/api/session", body)
                 self.token, self.result.pid = st["token"], st["pid"]
+                if self.label_resolver is not None:
+                    self.label_agents = await self.label_resolver(self.result.pid)
                 ws_url = self.base.replace("http://", "ws://") + "/ws?token=" + self.token
                 async with websockets.connect(ws_url, max_size=2**20, open_timeout=30) as ws:
                     n = 0

@@ -34,6 +34,21 @@ async def _run_bots(bots: list[Bot], concurrency: int, stagger_s: float = 0.0) -
         await client.aclose()
 
 
+def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
+    """The {label: agent} map of a simulated participant, from its counterbalancing slot (admin view)."""
+    from mesh.study.design import condition_for, labels_for
+
+    async def resolve(pid: str) -> dict[str, str]:
+        async with httpx.AsyncClient(timeout=30) as client:
+            r = await client.get(srv.base + "/admin/progress.json",
+                                 headers={"Authorization": f"Bearer {srv.admin_token}"})
+            r.raise_for_status()
+        slot = next(p["number"] for p in r.json()["participants"] if p["pid"] == pid)
+        return {lab: agent for agent, lab in labels_for(cfg, condition_for(cfg, slot)).items()}
+
+    return resolve
+
+
 def simulate(participants: int, db_url: str, *, config: str | None = None, effect: float = 0.5,
              favoured: str | None = None, seed: int = 0, step_ms: float = 10.0, round_s: float | None = None,
              concurrency: int = 8, human_agent: str = "greedy:0.15") -> dict[str, Any]:
@@ -50,16 +65,16 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
                                  "tutorial_s": min(cfg.tutorial_s, 2.0), "max_games": max(200, concurrency),
                                  "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants)}
     favoured = favoured or cfg.agents[0]
-    label_agents = dict(zip(cfg.labels, cfg.agents, strict=True))
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     with ServerProcess(db_url, config_path=config, **overrides) as srv:
+        resolve = _label_resolver(srv, cfg)
         bots = []
         for i in range(participants):
             s = int(rng.integers(1 << 30))
             model = AnswerModel(favoured=favoured, effect=effect, rng=np.random.default_rng(s))
             bots.append(Bot(srv.base, f"sim-{seed}-{i:04d}", human_agent=human_agent, seed=s, answers=model,
-                            label_agents=label_agents))
+                            label_resolver=resolve))
         results = asyncio.run(_run_bots(bots, concurrency))
     failed = [r for r in results if not r.completed]
     return {"participants": participants, "completed": len(results) - len(failed),
