@@ -41,7 +41,7 @@ class StudyConfig:
     allow_list: tuple[str, ...] = ()
     allow_list_file: str = ""
     max_participants: int = 0
-    new_sessions_per_minute: int = 60
+    new_sessions_per_minute: int = 120
     slot_timeout_min: float = 30.0
     admin_token: str = ""
     consent_text: str = ""
