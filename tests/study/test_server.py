@@ -115,7 +115,8 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
 
 
 def test_an_interrupted_round_is_kept_and_the_next_attempt_is_new(make_server):
-    srv = make_server(tutorial_s=3.0, step_ms=20.0)
+    # The AI chef's position is counterbalanced too: slot 0 has the agent on chef 0 (the default is chef 1).
+    srv = make_server(tutorial_s=3.0, step_ms=20.0, counterbalance_agent_index=True)
     bot = Bot(srv.base, "recon", max_stages=4)  # consent, demographics, instructions, keyboard check
     assert not asyncio.run(bot.run()).error
     tok = bot.token
@@ -146,6 +147,10 @@ def test_an_interrupted_round_is_kept_and_the_next_attempt_is_new(make_server):
         tut = c.execute(sa.text("select attempt, status from rounds where kind='tutorial' order by attempt")).all()
     eng.dispose()
     assert [tuple(r) for r in tut] == [(0, "aborted"), (1, "done")]
+    with eng.connect() as c:
+        positions = {r[0] for r in c.execute(sa.text("select agent_index from rounds"))}
+    eng.dispose()
+    assert positions == {0}
 
 
 def test_bad_database_url_is_one_sentence():
