@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import sqlite3
 
+from mesh.study.config import load_config
 from mesh.study.db import Store, open_engine
+from mesh.study.design import condition_for, condition_order, plan_for
 from mesh.study.export import load_tidy
 from mesh.study.simulate import mark_simulated
 
 
 def _add_participant(url: str, pid: str) -> None:
+    cfg = load_config()
     st = Store(url)
     try:
-        st.create_participant(pid, f"token-{pid}", lambda n: [{"kind": "done"}], lambda plan: "", lambda: "CODE")
+        st.create_participant(pid, f"token-{pid}", lambda n: plan_for(cfg, n), condition_order, lambda: "CODE",
+                              lambda n: condition_for(cfg, n))
     finally:
         st.close()
 
