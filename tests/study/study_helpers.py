@@ -48,3 +48,19 @@ async def resume(bot: Bot, token: str):
 
     bot._post = post
     return await bot.run()
+
+
+def assert_trials_replay(path) -> None:
+    """Every exported trial's stored steps replay exactly under the engine."""
+    import numpy as np
+
+    from mesh.data.trials import read_store
+    from mesh.env.engine import Engine
+
+    for tr in read_store(path):
+        eng = Engine(tr.layout)
+        s = tr.states.select(0)
+        for t in range(tr.n_steps):
+            eng.step(s, tr.actions[t : t + 1].astype(np.int64))
+            s.t[:] = t + 1
+            assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)

@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 import sqlalchemy as sa
-from study_helpers import counts, run_bot
+from study_helpers import assert_trials_replay, counts, run_bot
 
-from mesh.env.engine import Engine
 from mesh.study.config import load_config
 from mesh.study.db import SCHEMA_VERSION, Conflict, Store, open_engine, rounds, steps
 from mesh.study.design import condition_for, condition_order, plan_for
@@ -86,12 +84,4 @@ def test_one_full_simulated_participant(db_url, make_server, tmp_path):
     assert len(tidy["preferences"]) == 2 and tidy["participants"]["gender"].notna().all()
     out = export(db_url, tmp_path / "out")
     assert out["trials"] == 4 and out["configs"] == 1
-    from mesh.data.trials import read_store
-
-    for tr in read_store(tmp_path / "out" / "trials.npz"):  # the stored steps replay exactly
-        eng = Engine(tr.layout)
-        s = tr.states.select(0)
-        for t in range(tr.n_steps):
-            eng.step(s, tr.actions[t : t + 1].astype(np.int64))
-            s.t[:] = t + 1
-            assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
+    assert_trials_replay(tmp_path / "out" / "trials.npz")  # the stored steps replay exactly

@@ -6,13 +6,11 @@ import asyncio
 import json
 
 import httpx
-import numpy as np
 import pytest
 import sqlalchemy as sa
 import websockets
-from study_helpers import ADMIN, counts, resume, run_bot
+from study_helpers import ADMIN, assert_trials_replay, counts, resume, run_bot
 
-from mesh.env.engine import Engine
 from mesh.study.bot import Bot
 from mesh.study.export import export, load_tidy
 
@@ -101,15 +99,7 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
 
     sub = pd.read_csv(tmp_path / "out" / "subtasks.csv")
     assert {"team", "t", "player", "subtask", "layout", "split"} <= set(sub.columns) and len(sub) > 0
-    from mesh.data.trials import read_store
-
-    for tr in read_store(tmp_path / "out" / "trials.npz"):
-        eng = Engine(tr.layout)
-        s = tr.states.select(0)
-        for t in range(tr.n_steps):
-            eng.step(s, tr.actions[t : t + 1].astype(np.int64))
-            s.t[:] = t + 1
-            assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
+    assert_trials_replay(tmp_path / "out" / "trials.npz")  # the stored steps replay exactly
     r = httpx.get(shared_server.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
     assert r.status_code == 200 and r.content[:2] == b"PK"
 

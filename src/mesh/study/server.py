@@ -85,7 +85,8 @@ def _error(status: int, message: str) -> JSONResponse:
     return _json({"error": message}, status)
 
 
-async def _read_json(request: Request) -> dict:
+async def _read_body(request: Request) -> bytes:
+    """The request body, at most ``MAX_BODY`` bytes (else 413), however it is sent."""
     length = request.headers.get("content-length")
     if length is not None and (not length.isdigit() or int(length) > MAX_BODY):
         raise BadRequest(413, "request body too large")
@@ -94,6 +95,11 @@ async def _read_json(request: Request) -> dict:
         body += chunk
         if len(body) > MAX_BODY:
             raise BadRequest(413, "request body too large")
+    return body
+
+
+async def _read_json(request: Request) -> dict:
+    body = await _read_body(request)
     try:
         data = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError):
@@ -107,11 +113,7 @@ async def _read_form(request: Request) -> dict[str, str]:
     """A small urlencoded form (the researcher view's buttons), parsed with the standard library."""
     from urllib.parse import parse_qs
 
-    body = b""
-    async for chunk in request.stream():
-        body += chunk
-        if len(body) > MAX_BODY:
-            raise BadRequest(413, "request body too large")
+    body = await _read_body(request)
     try:
         return {k: v[0] for k, v in parse_qs(body.decode("utf-8"), max_num_fields=10).items()}
     except (UnicodeDecodeError, ValueError):
