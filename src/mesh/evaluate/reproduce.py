@@ -502,7 +502,12 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
     rows = {(r["agent"], r["rule"]): r for r in population.data["summary"]}
     people = "people it has never seen" if plan.protocol == "train" else "the test-split people (in-sample here)"
     out = ["## Summary", ""]
-    for who, name in (("mesh", "MESH (Algorithm 2 as the paper writes it)"), ("mesh-bayes", "MESH-Bayes")):
+    names = {"mesh": "MESH (Algorithm 2 as the paper writes it)", "mesh-bayes": "MESH-Bayes",
+             "mesh-adapt": "MESH-adapt (docs/moe.md)"}
+    for who in [a for a in AGENTS if a != "baseline"]:
+        name = names.get(who, f"`{who}`")
+        if (who, plan.action_rule) not in rows:
+            continue
         a, b = rows[(who, plan.action_rule)], rows[(who, plan.other_rule)]
         out.append(f"* With {people}, {name} serves significantly more soups than the PPO_BC baseline in "
                    f"{a['wins']} of {a['wins'] + a['ties'] + a['loses']} (layout, position) cells, ties in {a['ties']} "
