@@ -12,6 +12,7 @@ Cells are numbered row-major: ``cell = y * width + x``. Directions follow overco
 from __future__ import annotations
 
 import ast
+import re
 from collections import deque
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -299,6 +300,30 @@ def layout_names() -> list[str]:
 
 
 _CACHE: dict[str, Layout] = {}
+_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,80}$")
+
+
+def _imported_layout_path(name: str) -> Path | None:
+    """A layout imported with a study's trials by ``mesh data import --study``
+    (``$MESH_CACHE/datasets/<dataset>/layouts/<name>.layout``), or None."""
+    from mesh.paths import cache_dir
+
+    if not _SAFE_NAME.match(name) or name.startswith("."):
+        return None
+    hits = sorted((cache_dir() / "datasets").glob(f"*/layouts/{name}.layout"))
+    return hits[0] if hits else None
+
+
+def imported_layout_names() -> list[str]:
+    """Names of the layouts imported with study trials (``mesh data import --study``)."""
+    from mesh.paths import cache_dir
+
+    return sorted({p.stem for p in (cache_dir() / "datasets").glob("*/layouts/*.layout")})
+
+
+def imported_note() -> str:
+    names = imported_layout_names()
+    return f"; imported with study data: {', '.join(names)}" if names else ""
 
 
 def load_layout(name_or_path: str | Path) -> Layout:
@@ -318,11 +343,28 @@ def load_layout(name_or_path: str | Path) -> Layout:
     else:
         name = LAYOUT_ALIASES.get(key, key)
         resource = resources.files("mesh.env") / "layouts" / f"{name}.layout"
-        if not resource.is_file():
-            raise LayoutError(f"unknown layout '{key}'; known layouts: {', '.join(layout_names())}.")
-        layout = parse_layout(resource.read_text(encoding="utf-8"), name=name)
+        imported = None if resource.is_file() else _imported_layout_path(name)
+        if imported is not None:
+            layout = parse_layout(imported.read_text(encoding="utf-8"), name=name, where=f"layout file '{imported}'")
+        elif not resource.is_file():
+            raise LayoutError(f"unknown layout '{key}'; known layouts: {', '.join(layout_names())}"
+                              f"{imported_note()}.")
+        else:
+            layout = parse_layout(resource.read_text(encoding="utf-8"), name=name)
     _CACHE[key] = layout
     return layout
+
+
+def layout_source(name_or_path: str | Path) -> str:
+    """The text of a layout as :func:`load_layout` reads it (a shipped layout or a ``.layout`` file)."""
+    layout = load_layout(name_or_path)  # raises LayoutError with the reason when it cannot be read
+    path = Path(str(name_or_path))
+    if path.suffix == ".layout" or path.exists():
+        return path.read_text(encoding="utf-8")
+    resource = resources.files("mesh.env") / "layouts" / f"{layout.name}.layout"
+    if resource.is_file():
+        return resource.read_text(encoding="utf-8")
+    return _imported_layout_path(layout.name).read_text(encoding="utf-8")
 
 
 def layout_from_grid(rows: list[str], name: str, **spec) -> Layout:

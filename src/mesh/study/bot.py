@@ -72,6 +72,7 @@ class BotResult:
     frames: int = 0
     code: str = ""
     error: str = ""
+    events: list[str] = field(default_factory=list)  # "partner_left", "ended" of human-human rounds
 
 
 class Bot:
@@ -130,8 +131,8 @@ class Bot:
     async def _stage(self, client, ws, st: dict) -> dict:
         s, idx = st["stage"], st["stage_index"]
         kind = s["kind"]
-        if kind in ("tutorial", "round"):
-            await self.play(ws)
+        if kind in ("tutorial", "round", "pair"):
+            await self.play(ws, pair=kind == "pair")
             r = await client.get(self.base + "/api/state", headers={"Authorization": f"Bearer {self.token}"})
             r.raise_for_status()
             return r.json()
@@ -159,14 +160,22 @@ class Bot:
             raise RuntimeError(f"unknown stage {kind}")
         return await self._post(client, "/api/submit", {"stage_index": idx, "kind": kind, "answer": answer})
 
-    async def play(self, ws) -> dict:
-        """Play the current round over ``ws`` until the server reports it done."""
-        await ws.send('{"type":"start"}')
+    async def play(self, ws, pair: bool = False) -> dict:
+        """Play the current round over ``ws`` until the server reports it done.
+
+        ``pair``: a round with another participant: join the lobby and wait to be paired; a partner
+        who leaves or a lobby time-out ends the call (the caller reads the new stage).
+        """
+        await ws.send('{"type":"join"}' if pair else '{"type":"start"}')
         layout = agent = None
         human = 0
+        info: dict = {}
         while True:
-            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=60))
+            msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=600 if pair else 60))
             kind = msg.get("type")
+            if kind in ("partner_left", "ended"):
+                self.result.events.append(kind)
+                return {"kind": kind}
             if kind == "round":
                 lm = msg["layout"]
                 try:
@@ -195,7 +204,7 @@ class Bot:
                                               "ts": time.time() * 1000.0}))
             elif kind == "done":
                 info.update(soups=msg["soups"])
-                if info["kind"] == "round":
+                if info["kind"] in ("round", "pair"):
                     self.result.rounds.append(info)
                     self.played.setdefault(info["layout"], []).append((info["label"], msg["soups"]))
                 return info

@@ -13,6 +13,9 @@ from typing import Any
 from mesh.study.errors import StudyConfigError
 
 ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
+# human-agent: every round with an agent; human-human: every round with another participant (paired
+# in a lobby); mixed: a block of rounds with another participant and the rounds with agents.
+MODES = ("human-agent", "human-human", "mixed")
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,12 @@ class StudyConfig:
     flush_s: float = 1.0
     max_games: int = 200
     db: str = ""
+    # human-human play (docs/study.md, "Human-human studies")
+    mode: str = "human-agent"
+    pair_layouts: tuple[str, ...] = ()
+    pair_block: str = "first"
+    lobby_timeout_s: float = 120.0
+    partner_left: str = "requeue"
 
     @property
     def round_steps(self) -> int:
@@ -68,6 +77,21 @@ class StudyConfig:
     @property
     def tutorial_steps(self) -> int:
         return max(1, round(self.tutorial_s * 1000.0 / self.step_ms))
+
+    @property
+    def has_agent_rounds(self) -> bool:
+        """Whether participants play rounds with the configured agents (modes human-agent and mixed)."""
+        return self.mode != "human-human"
+
+    @property
+    def has_pair_rounds(self) -> bool:
+        """Whether participants play rounds with each other (modes human-human and mixed)."""
+        return self.mode != "human-agent"
+
+    @property
+    def pair_layout_list(self) -> tuple[str, ...]:
+        """The layouts pairs play: ``pair_layouts``, or ``layouts`` when that is empty."""
+        return self.pair_layouts or self.layouts
 
     @property
     def step_s(self) -> float:
@@ -113,7 +137,17 @@ class StudyConfig:
             raise StudyConfigError("layouts must name at least one layout.")
         if len(set(self.layouts)) != len(self.layouts):
             raise StudyConfigError("layouts must not repeat a layout.")
-        for name in (*self.layouts, self.tutorial_layout):
+        if self.mode not in MODES:
+            raise StudyConfigError(f"mode must be one of {', '.join(MODES)}, got '{self.mode}'.")
+        if self.pair_block not in ("first", "last"):
+            raise StudyConfigError("pair_block must be 'first' or 'last'.")
+        if self.partner_left not in ("requeue", "finish"):
+            raise StudyConfigError("partner_left must be 'requeue' or 'finish'.")
+        if not 5 <= self.lobby_timeout_s <= 3600:
+            raise StudyConfigError("lobby_timeout_s must lie between 5 and 3600 seconds.")
+        if len(set(self.pair_layouts)) != len(self.pair_layouts):
+            raise StudyConfigError("pair_layouts must not repeat a layout.")
+        for name in (*self.layouts, *self.pair_layouts, self.tutorial_layout):
             try:
                 load_layout(name)
             except LayoutError as exc:

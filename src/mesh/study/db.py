@@ -39,6 +39,8 @@ server_runs = sa.Table(
     sa.Column("mesh_version", sa.String(64), nullable=False),
     sa.Column("config", sa.Text, nullable=False),
     sa.Column("agent_hashes", sa.Text, nullable=False),
+    # {layout as configured: the text of its .layout file}, so a study database is self-contained
+    sa.Column("layouts", sa.Text, nullable=False, default="{}", server_default="{}"),
 )
 
 participants = sa.Table(
@@ -64,6 +66,8 @@ participants = sa.Table(
     sa.Column("completed_at", sa.Float),
     # set by `mesh study simulate` for its bots; reports on such data say so
     sa.Column("simulated", sa.Boolean, nullable=False, default=False, server_default=sa.false()),
+    # why the session ended before its last stage ("lobby_timeout", "partner_left"); "" otherwise
+    sa.Column("ended", sa.String(32), nullable=False, default="", server_default=""),
 )
 
 rounds = sa.Table(
@@ -96,6 +100,10 @@ rounds = sa.Table(
     sa.Column("focus_losses", sa.Integer),
     sa.Column("focus_events", sa.Text),
     sa.Column("final_state", sa.Text),
+    # human-human rounds (kind "pair"): the partner, and the round whose steps record the game (the
+    # round of the participant playing chef 0; its own id there)
+    sa.Column("partner_id", sa.Integer),
+    sa.Column("pair_round_id", sa.Integer),
     sa.UniqueConstraint("participant_id", "stage_index", "attempt"),
 )
 
@@ -120,7 +128,9 @@ STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
 
 # Columns added to schema version 1 later, each with a server default: a version-1 database without
 # one gets it when opened (ALTER TABLE ... ADD COLUMN), so older study databases stay readable.
-ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated",)}
+ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated", "ended"),
+                                             "rounds": ("partner_id", "pair_round_id"),
+                                             "server_runs": ("layouts",)}
 
 answers = sa.Table(
     "answers", meta,
@@ -254,12 +264,15 @@ class Store:
         self._pool.shutdown(wait=True)
         self.engine.dispose()
 
-    def record_run(self, mesh_version: str, config: dict, agent_hashes: dict) -> int:
-        """One row per server start: the mesh version, the whole config and the agents' artefact hashes."""
+    def record_run(self, mesh_version: str, config: dict, agent_hashes: dict,
+                   layouts: dict[str, str] | None = None) -> int:
+        """One row per server start: the mesh version, the whole config, the agents' artefact hashes
+        and the text of every layout the config names."""
         with self.engine.begin() as c:
             res = c.execute(server_runs.insert().values(
                 started_at=time.time(), mesh_version=mesh_version, config=json.dumps(config, sort_keys=True),
-                agent_hashes=json.dumps(agent_hashes, sort_keys=True)))
+                agent_hashes=json.dumps(agent_hashes, sort_keys=True),
+                layouts=json.dumps(layouts or {}, sort_keys=True)))
             return int(res.inserted_primary_key[0])
 
     # -- participants ---------------------------------------------------------------------------
@@ -373,19 +386,32 @@ class Store:
     def start_round(self, pk: int, stage_index: int, values: dict) -> int:
         """Mark earlier unfinished attempts of this stage aborted (their steps are kept) and open a new one."""
         with self.engine.begin() as c:
-            old = c.execute(sa.select(rounds.c.id, rounds.c.attempt, rounds.c.status).where(
-                rounds.c.participant_id == pk, rounds.c.stage_index == stage_index)).all()
-            if any(r.status == "done" for r in old):
-                raise Conflict(f"stage {stage_index} was already played.")
-            stale = [r.id for r in old if r.status == "running"]
-            if stale:
-                c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
-            attempt = max((r.attempt for r in old), default=-1) + 1
-            now = time.time()
-            res = c.execute(rounds.insert().values(participant_id=pk, stage_index=stage_index, attempt=attempt,
-                                                   status="running", started_at=now, **values))
-            c.execute(participants.update().where(participants.c.id == pk).values(last_seen=now))
-            return int(res.inserted_primary_key[0])
+            return self._open_round(c, pk, stage_index, values)
+
+    def _open_round(self, c: sa.Connection, pk: int, stage_index: int, values: dict) -> int:
+        old = c.execute(sa.select(rounds.c.id, rounds.c.attempt, rounds.c.status).where(
+            rounds.c.participant_id == pk, rounds.c.stage_index == stage_index)).all()
+        if any(r.status == "done" for r in old):
+            raise Conflict(f"stage {stage_index} was already played.")
+        stale = [r.id for r in old if r.status == "running"]
+        if stale:
+            c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
+        attempt = max((r.attempt for r in old), default=-1) + 1
+        now = time.time()
+        res = c.execute(rounds.insert().values(participant_id=pk, stage_index=stage_index, attempt=attempt,
+                                               status="running", started_at=now, **values))
+        c.execute(participants.update().where(participants.c.id == pk).values(last_seen=now))
+        return int(res.inserted_primary_key[0])
+
+    def start_pair(self, sides: list[tuple[int, int, dict]]) -> list[int]:
+        """Open the rounds of both partners of a human-human game, ``sides`` = [(participant, stage,
+        values)] for chef 0 and chef 1, in one transaction; returns their round ids (Conflict if
+        either stage was already played). Chef 0's round records the steps."""
+        with self.engine.begin() as c:
+            ids = [self._open_round(c, pk, stage, values) for pk, stage, values in sides]
+            for rid, (other, _, _) in zip(ids, sides[::-1], strict=True):
+                c.execute(rounds.update().where(rounds.c.id == rid).values(partner_id=other, pair_round_id=ids[0]))
+            return ids
 
     def insert_steps(self, rows: list[dict]) -> None:
         if rows:
@@ -410,22 +436,54 @@ class Store:
             c.execute(rounds.update().where(rounds.c.id == round_id, rounds.c.status == "running")
                       .values(status="aborted", finished_at=time.time(), **(extra or {})))
 
+    def abort_pair(self, round_ids: list[int], rows: list[dict] | None = None,
+                   extras: list[dict] | None = None) -> None:
+        """An interrupted human-human game: its last steps are written and both rounds kept, aborted."""
+        with self.engine.begin() as c:
+            if rows:
+                self._insert_steps(c, rows)
+            for rid, extra in zip(round_ids, extras or [{}] * len(round_ids), strict=True):
+                c.execute(rounds.update().where(rounds.c.id == rid, rounds.c.status == "running")
+                          .values(status="aborted", finished_at=time.time(), **extra))
+
+    def finish_pair(self, sides: list[tuple[int, int, int, dict]], rows: list[dict]) -> list[int]:
+        """A finished human-human game: the last steps, both rounds' results and both participants'
+        advance, in one transaction; ``sides`` = [(round id, participant, stage, result)]. Returns
+        the participants' new stages."""
+        with self.engine.begin() as c:
+            if rows:
+                self._insert_steps(c, rows)
+            return [self._finish_round(c, rid, pk, stage, result) for rid, pk, stage, result in sides]
+
+    def end_session(self, pk: int, reason: str) -> int:
+        """End a participant's session early (their last, "done" stage, with their code); returns it."""
+        with self.engine.begin() as c:
+            p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
+            plan = json.loads(p["plan"])
+            now = time.time()
+            values = _advance(p, plan, len(plan) - 1, now)
+            c.execute(participants.update().where(participants.c.id == pk).values(ended=reason, **values))
+            return len(plan) - 1
+
     def finish_round(self, round_id: int, pk: int, stage_index: int, rows: list[dict], result: dict) -> int:
         """Write the last steps, the result, and advance the participant, in one transaction."""
         with self.engine.begin() as c:
             if rows:
                 self._insert_steps(c, rows)
-            now = time.time()
-            c.execute(rounds.update().where(rounds.c.id == round_id).values(
-                status="done", finished_at=now, **result))
-            p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
-            values: dict[str, Any] = {"updated_at": now, "last_seen": now}
-            if result.get("flagged"):
-                values["flagged"] = True
-            if p["stage"] == stage_index:
-                values.update(_advance(p, json.loads(p["plan"]), stage_index + 1, now))
-            c.execute(participants.update().where(participants.c.id == pk).values(**values))
-            return int(values.get("stage", p["stage"]))
+            return self._finish_round(c, round_id, pk, stage_index, result)
+
+    def _finish_round(self, c: sa.Connection, round_id: int, pk: int, stage_index: int, result: dict) -> int:
+        now = time.time()
+        c.execute(rounds.update().where(rounds.c.id == round_id).values(
+            status="done", finished_at=now, **result))
+        p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
+        values: dict[str, Any] = {"updated_at": now, "last_seen": now}
+        if result.get("flagged"):
+            values["flagged"] = True
+        if p["stage"] == stage_index:
+            values.update(_advance(p, json.loads(p["plan"]), stage_index + 1, now))
+        c.execute(participants.update().where(participants.c.id == pk).values(**values))
+        return int(values.get("stage", p["stage"]))
 
     def recover(self) -> int:
         """After a crash: mark rounds left running aborted (their stored steps are kept); returns how many."""
@@ -443,7 +501,7 @@ class Store:
                 participants.c.study_id, participants.c.session_id, participants.c.created_at,
                 participants.c.last_seen, participants.c.completed_at).order_by(participants.c.id)).mappings()]
             done = dict(c.execute(sa.select(rounds.c.participant_id, sa.func.count()).where(
-                rounds.c.status == "done", rounds.c.kind == "round").group_by(rounds.c.participant_id)).all())
+                rounds.c.status == "done", rounds.c.kind.in_(("round", "pair"))).group_by(rounds.c.participant_id)).all())
             aborted = dict(c.execute(sa.select(rounds.c.participant_id, sa.func.count()).where(
                 rounds.c.status == "aborted").group_by(rounds.c.participant_id)).all())
             n_steps = c.execute(sa.select(sa.func.count()).select_from(steps)).scalar_one()
@@ -455,7 +513,7 @@ class Store:
             p["stage_kind"] = plan[min(p["stage"], len(plan) - 1)]["kind"]
             p["rounds_done"] = int(done.get(p["id"], 0))
             p["aborted_attempts"] = int(aborted.get(p["id"], 0))
-            p["rounds_total"] = sum(1 for s in plan if s["kind"] == "round")
+            p["rounds_total"] = sum(1 for s in plan if s["kind"] in ("round", "pair"))
         return {"participants": ps, "n_participants": len(ps),
                 "n_completed": sum(bool(p["completed"]) for p in ps),
                 "n_active": sum(not p["completed"] and not p["slot_released"] for p in ps),

@@ -95,8 +95,11 @@ def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
     if cfg.tutorial:
         stages.append({"kind": "tutorial", "layout": cfg.tutorial_layout, "agent": cfg.tutorial_agent,
                        "agent_index": ai})
+    pairs = pair_stages(cfg, slot) if cfg.has_pair_rounds else []
+    if cfg.pair_block == "first":
+        stages += pairs
     round_index = 0
-    for pos, layout in enumerate(order):
+    for pos, layout in enumerate(order if cfg.has_agent_rounds else []):
         agents = [cfg.agents[(cond["agent_rotation"] + pos + j) % k] for j in range(k)]
         for agent in agents:
             common = {"layout": layout, "agent": agent, "label": label[agent], "round_index": round_index,
@@ -107,8 +110,20 @@ def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
         if len(agents) > 1:
             stages.append({"kind": "preference", "layout": layout, "layout_position": pos,
                            "options": [{"agent": a, "label": label[a]} for a in agents]})
+    if cfg.pair_block == "last":
+        stages += pairs
     stages.append({"kind": "done"})
     return stages
+
+
+def pair_stages(cfg: StudyConfig, slot: int) -> list[dict]:
+    """The human-human rounds of slot ``slot``: one ``pair`` stage per pair layout, in the order of a
+    Williams-square row. Which partner's order a pair plays is decided at pairing (the one who
+    waited first; see :mod:`mesh.study.lobby`)."""
+    rows = balanced_latin_square(len(cfg.pair_layout_list))
+    row = rows[slot % len(rows)]
+    return [{"kind": "pair", "layout": cfg.pair_layout_list[i], "pair_index": k, "layout_position": k}
+            for k, i in enumerate(row)]
 
 
 def condition_order(plan: list[dict]) -> str:

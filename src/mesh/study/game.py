@@ -206,6 +206,12 @@ class Game:
     def focus_record(self) -> dict:
         return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
 
+    def store_abort(self, store) -> None:  # noqa: ANN001
+        """Kept as an aborted attempt with every step played (see :meth:`Scheduler.cancel`)."""
+        extra = {"n_steps": self.t, "soups": int(self.soups), "key_presses": self.key_presses,
+                 "final_state": self.state_json, **self.focus_record()}
+        store.submit(store.abort_round, self.round_id, self.take_rows(), extra)
+
 
 class Scheduler:
     """Ticks all games on the running loop and batches their step rows to the database."""
@@ -242,9 +248,7 @@ class Scheduler:
             game.handle.cancel()
         game.cancelled = True
         if self.games.pop(game.round_id, None) is not None and not game.finished:
-            extra = {"n_steps": game.t, "soups": int(game.soups), "key_presses": game.key_presses,
-                     "final_state": game.state_json, **game.focus_record()}
-            self.store.submit(self.store.abort_round, game.round_id, game.take_rows(), extra)
+            game.store_abort(self.store)
 
     def _tick(self, game: Game) -> None:
         assert self.loop is not None

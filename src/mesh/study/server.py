@@ -33,6 +33,7 @@ from mesh.study.config import StudyConfig, new_token
 from mesh.study.db import Conflict, Refused, Store
 from mesh.study.design import balance_counts, condition_for, condition_order, plan_for
 from mesh.study.game import Game, Scheduler, engine_for
+from mesh.study.pairs import HUMAN, PairGame, PairSide
 from mesh.study.protocol import encode_state, layout_message
 
 PID_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
@@ -216,6 +217,9 @@ class StudyApp:
         self.allowed = cfg.allowed_pids()
         self.new_sessions = _TokenBucket(cfg.new_sessions_per_minute)
         self.run_id: int | None = None
+        # the lobby of human-human rounds: participant id -> (connection, joined at, time-out timer),
+        # first come first served in insertion order
+        self.lobby: dict[int, tuple[Connection, float, asyncio.TimerHandle]] = {}
         self.agent_hashes: dict[str, str] = {}
         self._initial: dict[str, dict] = {}
 
@@ -228,7 +232,8 @@ class StudyApp:
         self.agent_hashes = dict(_WARM)
         from mesh import __version__
 
-        self.run_id = self.store.record_run(__version__, self.cfg.public_settings(), self.agent_hashes)
+        self.run_id = self.store.record_run(__version__, self.cfg.public_settings(), self.agent_hashes,
+                                            layout_texts(self.cfg))
         gc.collect()
         gc.freeze()  # long-lived objects (numba, numpy, the app) leave the collector's generations
         gc.set_threshold(20_000, 20, 20)
@@ -275,7 +280,10 @@ class StudyApp:
         st = plan[i]
         cfg = self.cfg
         out: dict[str, Any] = {"kind": st["kind"]}
-        if st["kind"] in ("round", "tutorial"):
+        if st["kind"] == "pair":
+            out.update(label="", pair_index=st["pair_index"], seconds=cfg.round_s, human_index=None,
+                       lobby_timeout_s=cfg.lobby_timeout_s, **self._initial_state(st["layout"]))
+        elif st["kind"] in ("round", "tutorial"):
             ai = int(st.get("agent_index", cfg.agent_index))
             out.update(label=st.get("label", ""), round_index=st.get("round_index"),
                        seconds=(cfg.round_s if st["kind"] == "round" else cfg.tutorial_s),
@@ -295,14 +303,14 @@ class StudyApp:
         elif st["kind"] == "done":
             code = p["completion_code"]
             url = cfg.redirect_url.replace("{code}", code).replace("{pid}", p["pid"])
-            out.update(code=code, redirect=url, debrief=cfg.debrief_text)
+            out.update(code=code, redirect=url, debrief=cfg.debrief_text, ended=ENDED_NOTES.get(p.get("ended") or "", ""))
         return out
 
     def _state_payload(self, p: dict) -> dict:
         plan = json.loads(p["plan"])
         i = min(int(p["stage"]), len(plan) - 1)
-        n_rounds = sum(1 for s in plan if s["kind"] == "round")
-        done_rounds = sum(1 for s in plan[:i] if s["kind"] == "round")
+        n_rounds = sum(1 for s in plan if s["kind"] in ("round", "pair"))
+        done_rounds = sum(1 for s in plan[:i] if s["kind"] in ("round", "pair"))
         return {"pid": p["pid"], "stage_index": i, "n_stages": len(plan), "stage": self._public_stage(plan, i, p),
                 "rounds_done": done_rounds, "rounds_total": n_rounds, "title": self.cfg.title,
                 "step_ms": self.cfg.step_ms}
@@ -431,6 +439,11 @@ class StudyApp:
                 await ws.close(code=1008 if bad > MAX_BAD_MESSAGES else 1000)
 
     def _drop_game(self, conn: Connection) -> None:
+        self._leave_lobby(conn)
+        if isinstance(conn.game, PairSide):
+            side, conn.game = conn.game, None
+            self._partner_left(side)
+            return
         if conn.game is not None and not conn.game.finished:
             self.scheduler.cancel(conn.game)
         conn.game = None
@@ -469,6 +482,9 @@ class StudyApp:
             return True
         if kind == "start":
             await self._start(conn)
+            return True
+        if kind == "join":
+            await self._join(conn)
             return True
         if kind == "ping":
             conn.push('{"type":"pong"}')
@@ -522,7 +538,10 @@ class StudyApp:
         self.finishing.add(task)
         task.add_done_callback(self.finishing.discard)
 
-    async def _finish(self, game: Game) -> None:
+    async def _finish(self, game: Game | PairGame) -> None:
+        if isinstance(game, PairGame):
+            await self._finish_pair(game)
+            return
         st = self.store
         result = game.result(self.cfg.min_key_presses)
         try:
@@ -534,6 +553,149 @@ class StudyApp:
             return
         game.send(json.dumps({"type": "done", "kind": game.kind, "soups": result["soups"],
                               "stage_index": new_stage}))
+
+    # -- human-human rounds -------------------------------------------------------------------
+    async def _join(self, conn: Connection) -> None:
+        """A participant at a ``pair`` stage asks for a partner: paired with the first one waiting
+        (never with themself), else put in the lobby until one comes or the time-out ends the session."""
+        if conn.game is not None and not conn.game.finished:
+            return
+        st = self.store
+        p = await st.call(st.participant, None, None, conn.pk)
+        plan = json.loads(p["plan"])
+        if plan[min(int(p["stage"]), len(plan) - 1)]["kind"] != "pair":
+            conn.push('{"type":"error","message":"there is no round with a partner to play now"}')
+            return
+        if conn.closed or self.conns.get(conn.pk) is not conn:
+            return
+        self._enqueue(conn)
+
+    def _enqueue(self, conn: Connection) -> None:
+        if conn.pk in self.lobby:
+            return
+        for pk, (other, _, _) in list(self.lobby.items()):
+            if pk != conn.pk and not other.closed and self.conns.get(pk) is other:
+                self._leave_lobby(other)
+                task = asyncio.get_running_loop().create_task(self._start_pair(other, conn))
+                self.finishing.add(task)
+                task.add_done_callback(self.finishing.discard)
+                return
+        loop = asyncio.get_running_loop()
+        timeout = self.cfg.lobby_timeout_s
+        self.lobby[conn.pk] = (conn, time.time(), loop.call_later(timeout, self._lobby_timeout, conn))
+        conn.push(json.dumps({"type": "lobby", "timeout_s": timeout, "waiting": len(self.lobby)}))
+
+    def _leave_lobby(self, conn: Connection) -> None:
+        entry = self.lobby.get(conn.pk)
+        if entry is not None and entry[0] is conn:
+            entry[2].cancel()
+            del self.lobby[conn.pk]
+
+    def _lobby_timeout(self, conn: Connection) -> None:
+        if self.lobby.get(conn.pk, (None,))[0] is not conn:
+            return
+        del self.lobby[conn.pk]
+        self._spawn(self._end_session(conn, "lobby_timeout"))
+
+    def _spawn(self, coro) -> None:  # noqa: ANN001
+        task = asyncio.get_running_loop().create_task(coro)
+        self.finishing.add(task)
+        task.add_done_callback(self.finishing.discard)
+
+    async def _end_session(self, conn: Connection, reason: str) -> None:
+        """The session ends early with the participant's code (lobby time-out, or a partner left
+        under ``partner_left = "finish"``)."""
+        st = self.store
+        stage = await st.call(st.end_session, conn.pk, reason)
+        conn.push(json.dumps({"type": "ended", "reason": reason, "message": ENDED_NOTES[reason],
+                              "stage_index": stage}))
+
+    async def _start_pair(self, first: Connection, second: Connection) -> None:
+        """Open both rounds and start the game: the one who waited first plays chef 0 and their plan's
+        layout for this stage is played."""
+        st = self.store
+        cfg = self.cfg
+        ps = [await st.call(st.participant, None, None, c.pk) for c in (first, second)]
+        stages = []
+        for p in ps:
+            plan = json.loads(p["plan"])
+            stages.append((int(p["stage"]), plan[min(int(p["stage"]), len(plan) - 1)]))
+        conns = [first, second]
+        alive = [not c.closed and self.conns.get(c.pk) is c and s["kind"] == "pair" for c, (_, s) in
+                 zip(conns, stages, strict=True)]
+        if not all(alive) or len(self.scheduler.games) >= cfg.max_games:
+            for c, ok in zip(conns, alive, strict=True):
+                if ok:
+                    if len(self.scheduler.games) >= cfg.max_games:
+                        c.push('{"type":"error","message":"the server is full; please try again in a minute"}')
+                    else:
+                        self._enqueue(c)
+            return
+        layout = stages[0][1]["layout"]
+        sides = []
+        for chef, (p, (i, stage)) in enumerate(zip(ps, stages, strict=True)):
+            sides.append((p["id"], i, {"kind": "pair", "layout": layout, "agent": HUMAN, "label": "",
+                                       "agent_index": 1 - chef, "round_index": stage.get("pair_index"),
+                                       "layout_position": stage.get("layout_position"), "step_ms": cfg.step_ms,
+                                       "run_id": self.run_id, "agent_hash": HUMAN}))
+        try:
+            ids = await st.call(st.start_pair, sides)
+        except Conflict:
+            for c in conns:
+                c.push('{"type":"error","message":"this round was already played"}')
+            return
+        if not all(not c.closed and self.conns.get(c.pk) is c for c in conns):
+            st.submit(st.abort_pair, ids)
+            for c in conns:
+                if not c.closed and self.conns.get(c.pk) is c:
+                    c.push(json.dumps({"type": "partner_left", "message": PARTNER_LEFT[cfg.partner_left]}))
+                    self._after_partner_left(c)
+            return
+        game = PairGame(round_ids=ids, participant_ids=[p["id"] for p in ps], stage_indexes=[i for i, _ in stages],
+                        layout=layout, n_steps=cfg.round_steps, step_s=cfg.step_s, rules=cfg.rules,
+                        sends=[c.push for c in conns])
+        for chef, c in enumerate(conns):
+            c.game = game.sides[chef]
+            c.push(json.dumps({"type": "round", "kind": "pair", "stage_index": stages[chef][0], "label": "Partner",
+                               "layout": layout_message(game.layout), "agent_index": 1 - chef,
+                               "human_index": chef, "n_steps": cfg.round_steps, "step_ms": cfg.step_ms,
+                               "starts_in_ms": START_DELAY_S * 1000, "partner": True}))
+            c.push(game.message())
+        self.scheduler.add(game, START_DELAY_S)
+
+    def _partner_left(self, side: PairSide) -> None:
+        """``side``'s participant left (closed the page, lost the connection, opened another tab, was
+        reset): an unfinished game ends for both, and the partner is told and re-queued or finished."""
+        game = side.game
+        if game.finished:
+            return
+        self.scheduler.cancel(game)
+        other = side.other
+        conn = next((c for c in self.conns.values() if c.game is other), None)
+        if conn is None:
+            return
+        conn.game = None
+        conn.push(json.dumps({"type": "partner_left", "message": PARTNER_LEFT[self.cfg.partner_left]}))
+        self._after_partner_left(conn)
+
+    def _after_partner_left(self, conn: Connection) -> None:
+        if self.cfg.partner_left == "finish":
+            self._spawn(self._end_session(conn, "partner_left"))
+        else:
+            self._enqueue(conn)
+
+    async def _finish_pair(self, game: PairGame) -> None:
+        st = self.store
+        results = [game.result_for(i, self.cfg.min_key_presses) for i in (0, 1)]
+        sides = list(zip(game.round_ids, game.participant_ids, game.stage_indexes, results, strict=True))
+        try:
+            new = await st.call(st.finish_pair, sides, game.take_rows())
+        except Exception as exc:  # noqa: BLE001
+            print(f"mesh study: could not store pair round {game.round_ids}: {exc}", file=sys.stderr)
+            game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
+            return
+        for side, stage in zip(game.sides, new, strict=True):
+            side.send(json.dumps({"type": "done", "kind": "pair", "soups": int(game.soups), "stage_index": stage}))
 
     # -- researcher view ------------------------------------------------------------------------
     def _is_admin(self, request: Request) -> bool:
@@ -641,6 +803,24 @@ class StudyApp:
 
 _WARM: dict[str, str] = {}
 
+ENDED_NOTES = {
+    "lobby_timeout": "No other participant became free to play with you in time, so the study ends here. "
+                     "Thank you for waiting: your completion code is below.",
+    "partner_left": "Your partner left the study, so it ends here for you. Your completion code is below.",
+}
+PARTNER_LEFT = {
+    "requeue": "Your partner left, so this round has ended. You are waiting for a new partner; the round "
+               "will be played again from the beginning.",
+    "finish": "Your partner left, so this round has ended, and the study ends here for you.",
+}
+
+
+def layout_texts(cfg: StudyConfig) -> dict[str, str]:
+    """The text of every layout the config names (shipped names and .layout paths)."""
+    from mesh.env.layout import layout_source
+
+    return {name: layout_source(name) for name in {*cfg.layouts, *cfg.pair_layout_list, cfg.tutorial_layout}}
+
 
 def agent_hash(agent, layout: str) -> str:  # noqa: ANN001
     """A fingerprint of the trained artefacts an agent was built from ("builtin" for scripted agents).
@@ -677,9 +857,12 @@ def warm_up(cfg: StudyConfig) -> None:
     from mesh.agents import make_agent
     from mesh.env.features import featurize
 
-    for layout in {*cfg.layouts, cfg.tutorial_layout}:
+    for layout in cfg.pair_layout_list if cfg.has_pair_rounds else ():
+        engine_for(layout, cfg.rules).reset(1)
+    for layout in {*(cfg.layouts if cfg.has_agent_rounds else ()), cfg.tutorial_layout}:
         eng = engine_for(layout, cfg.rules)
-        for name in {*cfg.agents, cfg.tutorial_agent}:
+        agents = cfg.agents if cfg.has_agent_rounds else ()
+        for name in {*agents, cfg.tutorial_agent} if cfg.tutorial or agents else ():
             for ai in ([0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]):
                 agent = make_agent(name, eng.layout, seed=0)
                 agent.reset(eng.layout, ai)

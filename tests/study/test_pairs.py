@@ -1,0 +1,132 @@
+"""Human-human rounds through the real server: the lobby pairs first come first served (never a
+participant with themself), one tick drives both chefs, every step is stored once, a partner who
+leaves ends the round for both, a lobby time-out ends the session with a code."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+
+import sqlalchemy as sa
+import websockets
+from study_helpers import ADMIN
+
+from mesh.study.bot import Bot
+
+PAIR = {"mode": "human-human", "tutorial": False, "demographics": False, "device_check": False,
+        "layouts": ["cramped_room"], "pair_layouts": ["cramped_room", "forced_coordination"], "round_s": 1.0}
+
+
+def _rows(db_url: str, sql: str) -> list:
+    eng = sa.create_engine(db_url)
+    with eng.connect() as c:
+        out = [dict(r) for r in c.execute(sa.text(sql)).mappings()]
+    eng.dispose()
+    return out
+
+
+async def _bots(base: str, pids: list[str], delays: list[float] | None = None, **kw) -> list:
+    async def one(pid: str, delay: float):
+        await asyncio.sleep(delay)
+        return await Bot(base, pid, **kw).run()
+
+    return await asyncio.gather(*(one(p, d) for p, d in zip(pids, delays or [0.0] * len(pids), strict=True)))
+
+
+def test_two_participants_play_every_pair_round_together(make_server, tmp_path):
+    db = f"sqlite:///{tmp_path}/pairs.db"
+    srv = make_server(db, **PAIR)
+    res = asyncio.run(_bots(srv.base, ["hh-a", "hh-b"], [0.0, 0.3]))
+    assert [r.error for r in res] == ["", ""] and all(r.completed for r in res)
+    assert [len(r.rounds) for r in res] == [2, 2]
+    rounds = _rows(db, "select r.*, p.pid from rounds r join participants p on p.id = r.participant_id "
+                       "where r.status = 'done' order by r.id")
+    assert len(rounds) == 4 and {r["kind"] for r in rounds} == {"pair"}
+    by_id = {r["id"]: r for r in rounds}
+    for r in rounds:
+        assert r["partner_id"] != r["participant_id"]  # never with themself
+        primary = by_id[r["pair_round_id"]]
+        if primary["id"] != r["id"]:  # the partner's round of the same game: the other chef
+            assert primary["layout"] == r["layout"] and primary["partner_id"] == r["participant_id"]
+            assert (primary["agent_index"], r["agent_index"]) == (1, 0)
+    steps = _rows(db, "select round_id, count(*) as n, min(t) as t0, max(t) as t1 from steps group by round_id")
+    primaries = {r["id"] for r in rounds if r["pair_round_id"] == r["id"]}
+    assert {s["round_id"] for s in steps} == primaries  # each game's steps stored once
+    assert all(s["n"] == 50 and s["t0"] == 0 and s["t1"] == 49 for s in steps)
+    # the two layouts were played, each once per pair
+    assert sorted(r["layout"] for r in rounds if r["id"] in primaries) == ["cramped_room", "forced_coordination"]
+
+
+def test_lobby_time_out_ends_the_session_with_a_code(make_server, tmp_path):
+    db = f"sqlite:///{tmp_path}/alone.db"
+    srv = make_server(db, **PAIR, lobby_timeout_s=5.0, completion_code="ALONE-1")
+    (res,) = asyncio.run(_bots(srv.base, ["alone"]))
+    assert res.error == "" and res.completed and res.code == "ALONE-1" and res.events == ["ended"]
+    (p,) = _rows(db, "select ended, completed from participants")
+    assert p == {"ended": "lobby_timeout", "completed": 1}
+
+
+async def _leave_mid_round(base: str, pid: str) -> None:
+    """A participant who joins, plays a few steps and closes the page."""
+    async with __import__("httpx").AsyncClient(base_url=base, timeout=30) as client:
+        r = await client.post("/api/session", json={"pid": pid})
+        token = r.json()["token"]
+        for kind, answer in (("consent", {"agree": True}), ("instructions", {})):
+            st = (await client.get("/api/state", headers={"Authorization": f"Bearer {token}"})).json()
+            await client.post("/api/submit", json={"stage_index": st["stage_index"], "kind": kind, "answer": answer},
+                              headers={"Authorization": f"Bearer {token}"})
+    async with websockets.connect(base.replace("http://", "ws://") + "/ws?token=" + token) as ws:
+        await ws.send('{"type":"join"}')
+        frames = 0
+        while frames < 10:
+            msg = json.loads(await asyncio.wait_for(ws.recv(), 60))
+            frames += msg["type"] == "s"
+
+
+def test_partner_leaving_ends_the_round_for_both_and_requeues(make_server, tmp_path):
+    db = f"sqlite:///{tmp_path}/leave.db"
+    srv = make_server(db, **{**PAIR, "round_s": 3.0})
+
+    async def scenario():
+        stay = asyncio.create_task(Bot(srv.base, "stays").run())
+        await asyncio.sleep(0.5)
+        await _leave_mid_round(srv.base, "leaves")
+        await asyncio.sleep(0.5)
+        late = asyncio.create_task(Bot(srv.base, "comes-later").run())
+        return await asyncio.gather(stay, late)
+
+    stays, late = asyncio.run(scenario())
+    assert stays.error == "" and stays.completed and "partner_left" in stays.events
+    assert late.completed and late.events == []
+    aborted = _rows(db, "select r.status, p.pid, r.n_steps from rounds r join participants p "
+                        "on p.id = r.participant_id where r.status = 'aborted' order by p.pid")
+    assert [a["pid"] for a in aborted] == ["leaves", "stays"]  # one game, both rounds kept as aborted attempts
+    assert all(a["n_steps"] >= 9 for a in aborted), aborted  # the steps played before the partner left
+    done = _rows(db, "select p.pid from rounds r join participants p on p.id = r.participant_id "
+                     "where r.status = 'done'")
+    assert sorted(d["pid"] for d in done) == ["comes-later"] * 2 + ["stays"] * 2
+
+
+def test_partner_leaving_finishes_the_other_when_configured(make_server, tmp_path):
+    db = f"sqlite:///{tmp_path}/finish.db"
+    srv = make_server(db, **{**PAIR, "round_s": 3.0}, partner_left="finish")
+
+    async def scenario():
+        stay = asyncio.create_task(Bot(srv.base, "stays").run())
+        await asyncio.sleep(0.5)
+        await _leave_mid_round(srv.base, "leaves")
+        return await stay
+
+    stays = asyncio.run(scenario())
+    assert stays.completed and stays.events[0] == "partner_left" and stays.rounds == []
+    ended = _rows(db, "select pid, ended from participants order by pid")
+    assert ended == [{"pid": "leaves", "ended": ""}, {"pid": "stays", "ended": "partner_left"}]
+
+
+def test_admin_progress_counts_pair_rounds(make_server, tmp_path):
+    import httpx
+
+    srv = make_server(f"sqlite:///{tmp_path}/p.db", **PAIR)
+    asyncio.run(_bots(srv.base, ["x1", "x2"]))
+    prog = httpx.get(srv.base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()
+    assert [(p["rounds_done"], p["rounds_total"], p["completed"]) for p in prog["participants"]] == [(2, 2, True)] * 2
