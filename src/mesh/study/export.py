@@ -18,7 +18,7 @@ import pandas as pd
 import sqlalchemy as sa
 
 from mesh.env.events import EV_SERVE_SOUP
-from mesh.env.layout import load_layout
+from mesh.env.layout import Layout, load_layout, parse_layout
 from mesh.env.state import GameState
 from mesh.study.db import answers, open_engine, participants, require_existing, rounds, server_runs, steps
 from mesh.study.protocol import decode_state
@@ -26,12 +26,16 @@ from mesh.study.protocol import decode_state
 PARTICIPANT_COLUMNS = ["participant", "completed", "condition_order", "excluded", "withdrawn", "study_id",
                        "session_id", "age", "gender", "slot", "slot_released", "block", "latin_row",
                        "agent_rotation", "label_rotation", "agent_index", "completion_code", "created_at",
-                       "completed_at", "screen_width", "screen_height", "touch", "simulated"]
+                       "completed_at", "screen_width", "screen_height", "touch", "simulated", "ended"]
 ROUND_COLUMNS = ["participant", "layout", "agent", "label", "round_index", "layout_position", "agent_index",
                  "attempt", "aborted_attempts", "soups", "key_presses", "excluded", "human_idle_s", "robot_idle_s",
                  "concurrent_s", "functional_delay_s", "focus_losses", "q1", "q2", "q3", "q4", "started_at",
                  "finished_at", "latin_row", "agent_hash", "mesh_version", "config_id", "study_id", "session_id"]
 PREFERENCE_COLUMNS = ["participant", "layout", "layout_position", "choice", "label"]
+PAIR_ROUND_COLUMNS = ["participant", "partner", "layout", "pair_index", "chef", "attempt", "aborted_attempts",
+                      "soups", "key_presses", "excluded", "human_idle_s", "robot_idle_s", "concurrent_s",
+                      "functional_delay_s", "focus_losses", "started_at", "finished_at", "trial_id", "study_id",
+                      "session_id"]
 
 
 def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
@@ -82,7 +86,7 @@ def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
                "created_at": float(r.created_at),
                "completed_at": float(r.completed_at) if r.completed_at == r.completed_at and r.completed_at else None,
                "screen_width": ck.get("width"), "screen_height": ck.get("height"), "touch": ck.get("touch"),
-               "simulated": bool(r.simulated)}
+               "simulated": bool(r.simulated), "ended": str(r.ended or "")}
         part_rows.append(row)
         info[r.id] = row
     parts = pd.DataFrame(part_rows, columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
@@ -110,7 +114,58 @@ def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
     prefs_df = pd.DataFrame(prefs, columns=PREFERENCE_COLUMNS)
-    return {"participants": parts, "rounds": rounds_df, "preferences": prefs_df}
+    return {"participants": parts, "rounds": rounds_df, "preferences": prefs_df,
+            "pair_rounds": _pair_rounds(eng, info)}
+
+
+def _pair_rounds(eng: sa.Engine, info: dict[int, dict]) -> pd.DataFrame:
+    """One row per participant and played human-human round (the partner's round is another row);
+    ``trial_id`` names the game's trial in ``trials.npz``."""
+    rs = _read(eng, rounds, rounds.c.kind == "pair")
+    aborted = rs[rs["status"] == "aborted"].groupby(["participant_id", "stage_index"]).size()
+    names = _layout_names(eng)
+    out = []
+    for r in rs[rs["status"] == "done"].itertuples():
+        p = info[r.participant_id]
+        out.append({"participant": p["participant"], "partner": info[int(r.partner_id)]["participant"],
+                    "layout": names.get(r.layout, r.layout), "pair_index": int(r.round_index),
+                    "chef": 1 - int(r.agent_index), "attempt": int(r.attempt),
+                    "aborted_attempts": int(aborted.get((r.participant_id, r.stage_index), 0)),
+                    "soups": int(r.soups), "key_presses": int(r.key_presses), "excluded": p["excluded"],
+                    "human_idle_s": float(r.human_idle_s), "robot_idle_s": float(r.robot_idle_s),
+                    "concurrent_s": float(r.concurrent_s), "functional_delay_s": float(r.functional_delay_s),
+                    "focus_losses": int(r.focus_losses or 0), "started_at": float(r.started_at),
+                    "finished_at": float(r.finished_at),
+                    "trial_id": pair_trial_id(names.get(r.layout, r.layout), int(r.pair_round_id)),
+                    "study_id": p["study_id"], "session_id": p["session_id"]})
+    return pd.DataFrame(out, columns=PAIR_ROUND_COLUMNS)
+
+
+def pair_trial_id(layout_name: str, round_id: int) -> str:
+    """The trial id of a human-human game: ``<layout>-pair-<round id of chef 0>``."""
+    return f"{layout_name}-pair-{round_id}"
+
+
+def study_layouts(eng: sa.Engine) -> dict[str, Layout]:
+    """Every layout the study's server runs named (as configured: a name or a .layout path), parsed
+    from the text the database keeps; a layout without a stored text is loaded by name."""
+    runs = _read(eng, server_runs)
+    texts: dict[str, str] = {}
+    for blob in runs["layouts"] if "layouts" in runs else []:
+        texts.update(json.loads(blob or "{}"))
+    used = {str(x) for x in _read(eng, rounds)["layout"].unique()}
+    out: dict[str, Layout] = {}
+    for key in sorted(used | set(texts)):
+        if key in texts:
+            out[key] = parse_layout(texts[key], name=Path(key).stem if key.endswith(".layout") else key,
+                                    where=f"layout '{key}' stored in the study database")
+        else:
+            out[key] = load_layout(key)
+    return out
+
+
+def _layout_names(eng: sa.Engine) -> dict[str, str]:
+    return {k: v.name for k, v in study_layouts(eng).items()}
 
 
 def load_tidy(db_url: str) -> dict[str, pd.DataFrame]:
@@ -123,26 +178,35 @@ def load_tidy(db_url: str) -> dict[str, pd.DataFrame]:
         eng.dispose()
 
 
-def round_trials(eng: sa.Engine) -> list:
-    """Every completed round (tutorial excluded) as a :class:`mesh.data.trials.Trial` (split "study")."""
+def round_trials(eng: sa.Engine, kinds: tuple[str, ...] = ("round", "pair")) -> list:
+    """Every completed round (tutorial excluded) as a :class:`mesh.data.trials.Trial` (split "study"):
+    a human-agent round (kind ``round``) per participant, a human-human game (kind ``pair``) once,
+    from the round of the participant who played chef 0 (id ``<layout>-pair-<round id>``)."""
     from mesh.data.trials import Trial
 
     ps = _read(eng, participants)
     info = {r.id: (r.pid, int(r.number)) for r in ps.itertuples()}
-    rs = _read(eng, rounds, (rounds.c.status == "done") & (rounds.c.kind == "round"))
+    rs = _read(eng, rounds, (rounds.c.status == "done") & rounds.c.kind.in_(kinds))
+    layouts = study_layouts(eng)
     trials = []
     for r in rs.itertuples():
+        if r.kind == "pair" and int(r.pair_round_id) != int(r.id):
+            continue  # the partner's copy of a game recorded under chef 0's round
         st = _read(eng, steps, steps.c.round_id == int(r.id)).sort_values("t")
-        layout = load_layout(r.layout)
+        layout = layouts[r.layout]
         states = [decode_state(json.loads(s), layout) for s in st["state"]]
         states.append(decode_state(json.loads(r.final_state), layout))
         batch = GameState.concat(states)
         batch.t[:] = np.arange(len(states), dtype=np.int32)
         serves = ((st["e0"] == EV_SERVE_SOUP).astype(int) + (st["e1"] == EV_SERVE_SOUP).astype(int)).to_numpy()
         pid, number = info[r.participant_id]
+        if r.kind == "pair":
+            trial_id, worker = pair_trial_id(layout.name, int(r.id)), int(r.id)
+        else:
+            trial_id, worker = f"{layout.name}-study-{pid}-{int(r.round_index)}", number
         trials.append(Trial(
-            layout=r.layout, trial_id=f"{r.layout}-study-{pid}-{int(r.round_index)}", split="study",
-            worker=number, grid=layout.grid, actions=st[["a0", "a1"]].to_numpy(np.int8),
+            layout=layout.name, trial_id=trial_id, split="study",
+            worker=worker, grid=layout.grid, actions=st[["a0", "a1"]].to_numpy(np.int8),
             time_elapsed=(st["t"].to_numpy(np.float32) * float(r.step_ms) / 1000.0).astype(np.float32),
             timestamps=st["server_ts"].to_numpy(np.float64) * 1000.0,
             recorded_reward=(5.0 * serves).astype(np.float32), score=5 * int(r.soups), states=batch))
@@ -152,10 +216,12 @@ def round_trials(eng: sa.Engine) -> list:
 def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
     rows = []
     for r in st.itertuples():
-        for key, action, client_ts, server_ts in json.loads(r.keys):
+        for entry in json.loads(r.keys):  # human-human rounds add the chef who pressed
+            key, action, client_ts, server_ts = entry[:4]
             rows.append({"round_id": r.round_id, "t": r.t, "key": key, "action": action,
-                         "client_ts": client_ts, "server_ts": server_ts})
-    return pd.DataFrame(rows, columns=["round_id", "t", "key", "action", "client_ts", "server_ts"])
+                         "client_ts": client_ts, "server_ts": server_ts,
+                         "chef": entry[4] if len(entry) > 4 else None})
+    return pd.DataFrame(rows, columns=["round_id", "t", "key", "action", "client_ts", "server_ts", "chef"])
 
 
 def export(db_url: str, out_dir: str | Path) -> dict[str, int]:

@@ -92,11 +92,12 @@
     } else if (s.kind === "demographics") { renderDemographics(s); }
     else if (s.kind === "instructions") { paragraphs($("instructions-text"), s.text); show("instructions"); }
     else if (s.kind === "check") { renderCheck(s); }
-    else if (s.kind === "tutorial" || s.kind === "round") { renderGame(st); }
+    else if (s.kind === "tutorial" || s.kind === "round" || s.kind === "pair") { renderGame(st); }
     else if (s.kind === "likert") { renderLikert(s); }
     else if (s.kind === "preference") { renderPreference(s); }
     else if (s.kind === "done") {
       $("done-code").textContent = s.code; paragraphs($("debrief-text"), s.debrief); show("done");
+      $("done-ended").textContent = s.ended || ""; $("done-ended").hidden = !s.ended;
       if (s.redirect) {
         $("done-link").href = s.redirect; $("done-redirect").hidden = false;
         setTimeout(() => { location.href = s.redirect; }, 3000);
@@ -160,10 +161,16 @@
 
   async function renderGame(st) {
     const s = st.stage;
-    $("game-heading").textContent = s.kind === "tutorial" ? "Practice round" : "Round with Partner " + s.label;
+    const pair = s.kind === "pair";
+    $("game-heading").textContent = s.kind === "tutorial" ? "Practice round" : (pair ? "Round with another participant" : "Round with Partner " + s.label);
     $("game-hint").textContent = s.kind === "tutorial"
       ? "Practice: serve one onion soup. Hints appear here as you play."
-      : "Work with Partner " + s.label + " to serve as many soups as you can in " + Math.round(s.seconds) + " seconds.";
+      : (pair ? "You will cook together with another participant, who controls the chef marked Partner. Serve as many soups as you can in " + Math.round(s.seconds) + " seconds."
+        : "Work with Partner " + s.label + " to serve as many soups as you can in " + Math.round(s.seconds) + " seconds.");
+    $("start-round").textContent = pair ? "Find a partner" : "Start";
+    $("start-note").textContent = pair ? "Press the button to wait for another participant; the round starts as soon as you are paired."
+      : "Your chef is marked YOU. Press Start when you are ready.";
+    lobby(null);
     hud(0, Math.round(s.seconds));
     $("round-done").hidden = true; $("start-round").hidden = false; $("start-round").disabled = false;
     $("start-note").hidden = false;
@@ -171,7 +178,7 @@
     // The new round's kitchen, drawn before Start.
     if (!renderer) renderer = new window.MeshGame.Renderer($("game-canvas"));
     try { await renderer.ready(); } catch (e) { fail("The game's pictures could not be loaded; please reload the page."); return; }
-    renderer.setLayout(s.layout, s.human_index, s.kind === "round" ? s.label : "");
+    renderer.setLayout(s.layout, pair ? -1 : s.human_index, s.kind === "round" ? s.label : "");
     renderer.show({ state: s.state });
   }
 
@@ -183,14 +190,35 @@
         game = new window.MeshGame.GameClient(token, renderer, handlers);
         await game.connect();
       }
-      game.start();
+      game.start(current.stage.kind === "pair");
     } catch (e) { connectionLost(); }
+  }
+
+  // The lobby of a round with another participant: the time waited so far, counted here.
+  let lobbyTimer = null;
+  function lobby(m) {
+    if (lobbyTimer) { clearInterval(lobbyTimer); lobbyTimer = null; }
+    $("lobby").hidden = !m;
+    if (!m) return;
+    const since = Date.now();
+    $("lobby-wait").textContent = "0";
+    $("lobby-limit").textContent = "If nobody is free within " + Math.round(m.timeout_s) + " s, the study ends and you keep your completion code.";
+    $("start-round").hidden = true; $("start-note").hidden = true;
+    lobbyTimer = setInterval(() => { $("lobby-wait").textContent = String(Math.floor((Date.now() - since) / 1000)); }, 250);
   }
 
   const handlers = {
     onRound(m) {
-      $("start-round").hidden = true; $("start-note").hidden = true; frames = 0;
-      renderer.partnerLabel = current.stage.kind === "round" ? m.label : ""; $("game-canvas").focus();
+      $("start-round").hidden = true; $("start-note").hidden = true; frames = 0; lobby(null);
+      if (m.partner) $("game-hint").textContent = "You are paired! You control the chef marked YOU; your partner controls the other one.";
+      renderer.partnerLabel = current.stage.kind === "tutorial" ? "" : m.label; $("game-canvas").focus();
+    },
+    onLobby(m) { lobby(m); },
+    async onPartnerGone(m) {
+      lobby(null);
+      $("game-hint").textContent = m.message;
+      if (m.type === "ended") { try { render(await api("/api/state")); } catch (e) { if (!stopped) fail(e.message); } return; }
+      renderer.show({ state: current.stage.state });
     },
     onFrame(m) {
       frames++;

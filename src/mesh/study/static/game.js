@@ -109,12 +109,12 @@
         this.ws.onopen = () => resolve();
         this.ws.onerror = () => reject(new Error("connection failed"));
         this.ws.onmessage = (ev) => this.onMessage(JSON.parse(ev.data));
-        this.ws.onclose = () => { const was = this.active; this.stopListening(); if (this.h.onClose) this.h.onClose(was, this.replaced); };
+        this.ws.onclose = () => { const was = this.active || this.waiting; this.stopListening(); if (this.h.onClose) this.h.onClose(was, this.replaced); };
       });
     }
     isOpen() { return this.ws && this.ws.readyState === WebSocket.OPEN; }
     send(obj) { if (this.isOpen()) this.ws.send(JSON.stringify(obj)); }
-    start() { this.send({ type: "start" }); }
+    start(pair) { this.waiting = !!pair; this.send({ type: pair ? "join" : "start" }); }
     listen() {
       window.addEventListener("keydown", this.keyDown); window.addEventListener("keyup", this.keyUp);
       window.addEventListener("blur", this.blur); window.addEventListener("focus", this.focus);
@@ -128,7 +128,14 @@
     }
     focusEvent(e) { if (this.active) this.send({ type: "focus", e }); }
     onMessage(m) {
-      if (m.type === "round") {
+      if (m.type === "lobby") {
+        this.waiting = true; if (this.h.onLobby) this.h.onLobby(m);
+      } else if (m.type === "partner_left" || m.type === "ended") {
+        // human-human rounds: the partner left (the round ended for both), or the session ended
+        this.stopListening(); this.waiting = m.type === "partner_left";
+        if (this.h.onPartnerGone) this.h.onPartnerGone(m);
+      } else if (m.type === "round") {
+        this.waiting = false;
         this.renderer.setLayout(m.layout, m.human_index, m.label); this.active = true; this.listen();
         if (this.h.onRound) this.h.onRound(m);
       } else if (m.type === "s") {

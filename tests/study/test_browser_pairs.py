@@ -1,0 +1,123 @@
+"""Two real headless Chromium browsers (two contexts: two people) go through the lobby into one
+round together: both see the same kitchen at every step, each with their own chef marked, and the
+exported trial of their game replays exactly."""
+
+from __future__ import annotations
+
+import io
+import json
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+from study_helpers import ADMIN
+
+from mesh.data.replay import replay_trial
+from mesh.data.trials import read_store
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+        "--disable-sync", "--no-first-run"]
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed at /usr/bin/chromium"),
+]
+PAIRS = {"mode": "human-human", "step_ms": 100.0, "round_s": 4.0, "tutorial": False, "demographics": False,
+         "device_check": False, "layouts": ["cramped_room"], "pair_layouts": ["cramped_room"],
+         "completion_code": "MESH-PAIR", "flush_s": 0.2}
+KEYS = ["ArrowLeft", "ArrowUp", "ArrowRight", "ArrowDown", " "]
+
+
+def _frames(page) -> dict:
+    """Every WebSocket message the page receives, by type: {"round": [...], "s": {t: state}}."""
+    got: dict = {"round": [], "s": {}, "lobby": []}
+
+    def on_ws(ws):
+        def on_frame(payload):
+            m = json.loads(payload)
+            if m["type"] == "s":
+                got["s"][m["t"]] = m["state"]
+            elif m["type"] in got:
+                got[m["type"]].append(m)
+        ws.on("framereceived", on_frame)
+
+    page.on("websocket", on_ws)
+    return got
+
+
+def test_two_browsers_play_one_round_together(make_server):
+    from playwright.sync_api import sync_playwright
+
+    srv = make_server(**PAIRS)
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        pages, seen, errors = [], [], []
+        for name in ("pa", "pb"):
+            ctx = browser.new_context(viewport={"width": 1100, "height": 900})
+            page = ctx.new_page()
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            seen.append(_frames(page))
+            page.goto(srv.base + f"/?pid=pair-{name}")
+            page.wait_for_selector("#view-consent:not([hidden])")
+            page.check("#agree")
+            page.click("#consent-submit")
+            page.wait_for_selector("#view-instructions:not([hidden])")
+            page.click("#instructions-continue")
+            page.wait_for_selector("#view-game:not([hidden])")
+            assert page.inner_text("#game-heading") == "Round with another participant"
+            assert page.inner_text("#start-round") == "Find a partner"
+            pages.append(page)
+        # The first one waits in the lobby, with the time waited shown and counting.
+        pages[0].click("#start-round")
+        pages[0].wait_for_selector("#lobby:not([hidden])")
+        pages[0].wait_for_timeout(1300)
+        assert int(pages[0].inner_text("#lobby-wait")) >= 1 and "120 s" in pages[0].inner_text("#lobby-limit")
+        pages[1].click("#start-round")
+        for p in pages:
+            p.wait_for_selector("#start-round", state="hidden", timeout=15000)
+            p.wait_for_selector("#lobby", state="hidden", timeout=15000)
+        deadline, presses = time.monotonic() + 40, 0
+        while not all(p.locator("#round-done").is_visible() for p in pages):
+            assert time.monotonic() < deadline, "the round did not end"
+            for k, p in enumerate(pages):
+                if not p.locator("#round-done").is_visible():
+                    p.keyboard.press(KEYS[(presses + 2 * k) % len(KEYS)])
+            presses += 1
+            pages[0].wait_for_timeout(50)
+        texts = [p.inner_text("#round-done-text") for p in pages]
+        for p in pages:
+            p.click("#continue")
+            p.wait_for_selector("#view-done:not([hidden])")
+            assert p.inner_text("#done-code") == "MESH-PAIR"
+        browser.close()
+    assert not errors, errors
+    assert texts[0] == texts[1] and texts[0].startswith("Round over.")
+    # One game: each browser was told its own chef (0 and 1); both saw the same kitchen at every step.
+    assert sorted(s["round"][0]["human_index"] for s in seen) == [0, 1]
+    assert all(s["round"][0]["label"] == "Partner" for s in seen) and len(seen[0]["lobby"]) == 1
+    n_steps = 40
+    for s in seen:
+        assert set(s["s"]) == set(range(n_steps + 1))
+    assert seen[0]["s"] == seen[1]["s"]
+
+    # The export: the game is one trial that replays exactly, with the states both browsers saw.
+    r = httpx.get(srv.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
+    assert r.status_code == 200
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    with tempfile.TemporaryDirectory() as tmp:
+        (Path(tmp) / "trials.npz").write_bytes(z.read("trials.npz"))
+        (trial,) = read_store(Path(tmp) / "trials.npz")
+    assert trial.trial_id.startswith("cramped_room-pair-") and trial.n_steps == n_steps
+    rep = replay_trial(trial)
+    assert rep.state_match.all() and rep.reward_match.all()
+    chef0 = [s for s in seen if s["round"][0]["human_index"] == 0][0]
+    final = chef0["s"][n_steps]
+    assert [int(v) for v in trial.states.pos[-1]] == [final["p"][0][0], final["p"][1][0]]
+    assert (np.count_nonzero(trial.actions != 4, axis=0) > 3).all()  # both chefs were driven by their keys
+    pairs = __import__("pandas").read_csv(z.open("pair_rounds.csv"))
+    assert sorted(pairs["participant"]) == ["pair-pa", "pair-pb"] and set(pairs["trial_id"]) == {trial.trial_id}
+    assert sorted(pairs["chef"]) == [0, 1] and (pairs["key_presses"] > 3).all()
