@@ -103,17 +103,24 @@ def study(
     step_ms: float = typer.Option(150.0, min=1.0, help="Step length (ms)."),
     seconds: float = typer.Option(20.0, min=0.5, help="Length of each bot's round (s)."),
     layout: str = typer.Option("cramped_room", help="Layout the bots play."),
+    mode: str = typer.Option("human-agent", "--mode", help="human-agent (a bot with an agent per game) or "
+                             "human-human (two bots paired in the lobby per game; --games counts pairs)."),
 ) -> None:
     """The study server under load: N bot games on loopback, p99 step lateness (goal: < 20 ms for 50)."""
+    from mesh.errors import MeshError
     from mesh.study.simulate import bench
 
-    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports)
+    if mode not in ("human-agent", "human-human"):
+        raise MeshError(f"--mode must be human-agent or human-human, got '{mode}'.")
+    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports,
+                mode=mode)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
     for ph in rep["phases"]:
         extra = f", {ph['exports']} exports ({', '.join(f'{t:g}' for t in ph['export_s'])} s)" if ph["exports"] else ""
-        typer.echo(f"{ph['games_completed']}/{ph['games']} games ({', '.join(rep['agents'])}) at {step_ms:g} ms "
+        what = "pairs (human-human)" if rep["mode"] == "human-human" else f"games ({', '.join(rep['agents'])})"
+        typer.echo(f"{ph['games_completed']}/{ph['games']} {what} at {step_ms:g} ms "
                    f"steps{extra}: p99 lateness {ph['p99_lateness_ms']:.1f} ms (p50 {ph['p50_lateness_ms']:.1f}, "
                    f"max {ph['max_lateness_ms']:.1f})")
     typer.echo(f"load {rep['load_avg_1m']} on {rep['cpus']} cores; took {rep['wall_s']:.0f} s")

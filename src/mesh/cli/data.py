@@ -30,10 +30,34 @@ def _stderr():
 
 
 @app.command("import")
-def import_(force: bool = typer.Option(False, "--force", help="Re-import even if the cache exists.")) -> None:
-    """Fetch (if needed) and import the 76 trials into the cache."""
+def import_(
+    force: bool = typer.Option(False, "--force", help="Re-import even if the cache (or the dataset) exists."),
+    study: str | None = typer.Option(None, "--study", help="A study database URL (e.g. sqlite:///study.db): import "
+                                     "its games as a dataset instead of the 2019 trials."),
+    name: str | None = typer.Option(None, "--name", help="With --study: the dataset's name, the prefix of its "
+                                    "layout names (default: the database file's name)."),
+    rounds: str = typer.Option("pair", "--rounds", help="With --study: pair (human-human games), agent "
+                               "(human-agent rounds) or all."),
+    as_json: bool = typer.Option(False, "--json", help="With --study: print the summary as JSON."),
+) -> None:
+    """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
     from mesh.data.trials import _store_path
 
+    if study is not None:
+        from mesh.data.study_import import import_study
+
+        res = import_study(study, name=name, rounds=rounds, force=force)
+        if as_json:
+            typer.echo(json.dumps(res))
+            return
+        typer.echo(f"dataset {res['dataset']}: {res['trials']} trials, {res['transitions']} transitions in {res['path']}")
+        for lay, n in res["layouts"].items():
+            typer.echo(f"  layout {lay}: {n} trials")
+        return
+    if name is not None:
+        from mesh.errors import MeshError
+
+        raise MeshError("--name goes with --study DB_URL.")
     trials = _load(rebuild=force)
     typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {_store_path()}")
 
@@ -42,17 +66,19 @@ def import_(force: bool = typer.Option(False, "--force", help="Re-import even if
 def verify(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     chained: bool = typer.Option(False, "--chained", help="Also replay each trial from its start state alone."),
+    layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
+                                            "imported one (`mesh data import --study`)."),
 ) -> None:
     """Replay every recorded transition with the engine and count the matches."""
     from mesh.data.replay import verify as run
 
-    result = run(_load(), chained=chained)
+    result = run(_load(layouts=layout or None), chained=chained)
     if as_json:
         typer.echo(json.dumps(result))
         return
     from rich.table import Table
 
-    table = Table(title="replay of the 2019 trials (2019 rules)")
+    table = Table(title=f"replay of the {'trials of ' + ', '.join(layout) if layout else '2019 trials'} (2019 rules)")
     for col in ("split", "trials", "transitions", "matched", "reward_matched"):
         table.add_column(col, justify="right")
     for split, row in result["per_split"].items():
@@ -66,6 +92,8 @@ def subtasks(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
     protocol: str = typer.Option("all", help="all (both splits) or train."),
     out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
+    layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
+                                            "imported one (`mesh data import --study`)."),
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
     from mesh.cli.outputs import check_output
@@ -75,7 +103,7 @@ def subtasks(
     check_output(out, "--out")
     if protocol not in ("all", "train", "test"):
         raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
-    trials = _load(split=None if protocol == "all" else protocol)
+    trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None)
     table = subtask_table(trials)
     if out is not None:
         from mesh.paths import atomic_write

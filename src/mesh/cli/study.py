@@ -131,6 +131,10 @@ def simulate(
     config: Path | None = typer.Option(None, "--config", help="study.toml (layouts, agents)."),
     step_ms: float = typer.Option(10.0, help="Step length for the simulation (rounds keep their step count)."),
     concurrency: int = typer.Option(10, min=1, max=100, help="Participants playing at once."),
+    mode: str | None = typer.Option(None, "--mode", help="Override the config's mode: human-agent, human-human "
+                                    "(bots paired in the lobby play together) or mixed."),
+    layout: list[str] | None = typer.Option(None, "--layout", help="Layout (name or .layout file) of the mode's "
+                                            "rounds (repeatable; default: the config's)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
@@ -139,7 +143,8 @@ def simulate(
 
     check_database(db)
     res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
-              seed=seed, step_ms=step_ms, concurrency=concurrency)
+              seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
+              layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
                f"({res['rounds']} rounds) in {res['seconds']} s into {db}")

@@ -54,6 +54,18 @@ class Trial:
 
     @cached_property
     def layout_obj(self) -> Layout:
+        """The kitchen: from the recorded grid; for imported study trials the layout of that name
+        (its recipe settings too, as played), when its grid is the recorded one."""
+        if self.layout not in STUDY_LAYOUTS:
+            from mesh.env.layout import load_layout
+            from mesh.errors import LayoutError
+
+            try:
+                lay = load_layout(self.layout)
+            except LayoutError:
+                lay = None
+            if lay is not None and tuple(lay.grid) == tuple(self.grid):
+                return lay
         return layout_from_grid(list(self.grid), self.layout)
 
     def start_state(self) -> GameState:
@@ -179,17 +191,32 @@ def load_trials(split: str | None = None, layouts: list[str] | None = None, rebu
                 progress=None) -> list[Trial]:
     """The 76 human trials (imported on first use, then read from the cache).
 
-    ``split``: "train", "test" or None (both); ``layouts``: study names (or 2019 aliases).
+    ``split``: "train", "test" or None (both); ``layouts``: study names (or 2019 aliases), or the
+    names of layouts imported from a study database (``mesh data import --study``; their trials
+    have split "study" and come only when their layout is named).
     A corrupted cache is rebuilt from the source pickles, with a note on stderr.
     """
     if split not in (None, "train", "test", "all"):
         raise DataError(f"unknown split '{split}'; use train, test or all.")
     wanted = None
+    extra: list[Trial] = []
     if layouts:
         wanted = {LAYOUT_ALIASES.get(x, x) for x in layouts}
-        unknown = wanted - set(STUDY_LAYOUTS)
-        if unknown:
-            raise MeshError(f"unknown layout(s) {sorted(unknown)}; the trials cover {', '.join(STUDY_LAYOUTS)}.")
+        others = wanted - set(STUDY_LAYOUTS)
+        if others:
+            from mesh.data.study_import import imported_layouts, imported_trials
+
+            unknown = others - imported_layouts()
+            if unknown:
+                more = sorted(imported_layouts())
+                raise MeshError(f"unknown layout(s) {sorted(unknown)}; the trials cover {', '.join(STUDY_LAYOUTS)}"
+                                + (f" and the imported layouts {', '.join(more)}" if more else "") + ".")
+            extra = imported_trials(others)
+            if split in ("train", "test"):
+                extra = [t for t in extra if t.split == split]
+            wanted -= others
+            if not wanted:
+                return extra
     path = _store_path()
     trials = None
     if path.exists() and not rebuild:
@@ -206,13 +233,15 @@ def load_trials(split: str | None = None, layouts: list[str] | None = None, rebu
         trials = [t for t in trials if t.split == split]
     if wanted is not None:
         trials = [t for t in trials if t.layout in wanted]
-    return trials
+    return trials + extra
 
 
 def find_trial(trial_id: str) -> Trial:
     """A trial by id (``<layout>-<split>-<worker>``); the error lists a few valid ids."""
     trials = load_trials()
-    for tr in trials:
+    from mesh.data.study_import import imported_trials
+
+    for tr in [*trials, *imported_trials()]:
         if tr.trial_id == trial_id:
             return tr
     examples = ", ".join(t.trial_id for t in trials[:3])

@@ -176,12 +176,12 @@ def _build(cls, kwargs: dict[str, Any], what: str):
 
 def validate(cfg: PipelineConfig) -> None:
     """Every check that can fail before training: layouts, protocol, stages, and all configs."""
-    from mesh.env.layout import layout_names
+    from mesh.env.layout import imported_layout_names, layout_names
 
     artifacts.check_protocol(cfg.protocol)
     if not cfg.layouts:
         raise PipelineError("no layout to train; give --layout NAME or --all.")
-    known = set(layout_names())
+    known = set(layout_names()) | set(imported_layout_names())  # imported: `mesh data import --study`
     for lay in cfg.layouts:
         if lay not in known:
             raise PipelineError(f"unknown layout '{lay}'; known layouts: {', '.join(sorted(known))}.")

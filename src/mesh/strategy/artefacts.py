@@ -16,6 +16,7 @@ from mesh.paths import atomic_write_text
 from mesh.strategy.errors import StrategyError
 
 PROTOCOLS = ("all", "train")
+STUDY_LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced_coordination", "counter_circuit")
 RESULTS_ENV = "MESH_STRATEGY_RESULTS"
 
 
@@ -47,8 +48,18 @@ def write_result(root: Path, result: dict) -> Path:
 
 
 def load_result(layout: str, protocol: str = "all", root: Path | None = None) -> dict:
-    """A saved result; :class:`ArtifactError` naming the command that makes it when missing."""
+    """A saved result; :class:`ArtifactError` naming the command that makes it when missing.
+
+    Without ``root``: the committed results, else what ``mesh strategies fit`` saved by default
+    (``$MESH_CACHE/strategies``), which is where the strategies of a layout imported from a study
+    (``mesh data import --study``) are.
+    """
     path = result_path(root or committed_results_dir(), layout, protocol)
+    if root is None and not path.is_file() and layout not in STUDY_LAYOUTS:
+        from mesh.paths import cache_dir
+
+        cached = result_path(cache_dir() / "strategies", layout, protocol)
+        path = cached if cached.is_file() else path
     if not path.is_file():
         raise ArtifactError(
             f"No strategy result at {path}; make it with "

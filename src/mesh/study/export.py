@@ -146,13 +146,18 @@ def pair_trial_id(layout_name: str, round_id: int) -> str:
     return f"{layout_name}-pair-{round_id}"
 
 
+def stored_layout_texts(eng: sa.Engine) -> dict[str, str]:
+    """{layout as configured: its .layout text} over every server run of the database."""
+    texts: dict[str, str] = {}
+    for blob in _read(eng, server_runs)["layouts"]:
+        texts.update(json.loads(blob or "{}"))
+    return texts
+
+
 def study_layouts(eng: sa.Engine) -> dict[str, Layout]:
     """Every layout the study's server runs named (as configured: a name or a .layout path), parsed
     from the text the database keeps; a layout without a stored text is loaded by name."""
-    runs = _read(eng, server_runs)
-    texts: dict[str, str] = {}
-    for blob in runs["layouts"] if "layouts" in runs else []:
-        texts.update(json.loads(blob or "{}"))
+    texts = stored_layout_texts(eng)
     used = {str(x) for x in _read(eng, rounds)["layout"].unique()}
     out: dict[str, Layout] = {}
     for key in sorted(used | set(texts)):

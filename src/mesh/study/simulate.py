@@ -51,19 +51,32 @@ def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
 
 def simulate(participants: int, db_url: str, *, config: str | None = None, effect: float = 0.5,
              favoured: str | None = None, seed: int = 0, step_ms: float = 10.0, round_s: float | None = None,
-             concurrency: int = 8, human_agent: str = "greedy:0.15") -> dict[str, Any]:
+             concurrency: int = 8, human_agent: str = "greedy:0.15", mode: str | None = None,
+             layouts: list[str] | None = None) -> dict[str, Any]:
     """Run ``participants`` bots through a server on 127.0.0.1 storing into ``db_url``.
 
     Rounds keep the configured number of steps (400 by default) unless ``round_s`` is given, but
     play at ``step_ms`` per step. The bots' participants are flagged ``simulated`` in the database. ``favoured`` (default: the first configured agent) gets ``effect``
     extra Likert points and a preference bias (see :class:`mesh.study.bot.AnswerModel`).
+    ``mode`` overrides the config's (``human-human``: bots are paired in the lobby and play
+    together); ``layouts`` (names or .layout paths) replace the layouts of that mode's rounds.
     """
-    cfg = load_config(config)
+    extra: dict[str, Any] = {}
+    if mode is not None:
+        extra["mode"] = mode
+    if layouts:
+        base = load_config(config, **extra)
+        extra["pair_layouts" if base.mode == "human-human" else "layouts"] = list(layouts)
+    cfg = load_config(config, **extra)
+    if cfg.has_pair_rounds:
+        # bots arrive together; an odd one out waits at most this long in the lobby
+        extra["lobby_timeout_s"] = min(cfg.lobby_timeout_s, 30.0)
+        concurrency = max(2, concurrency)
     steps = cfg.round_steps
     overrides: dict[str, Any] = {"step_ms": float(step_ms),
                                  "round_s": float(round_s) if round_s else steps * step_ms / 1000.0,
                                  "tutorial_s": min(cfg.tutorial_s, 2.0), "max_games": max(200, concurrency),
-                                 "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants)}
+                                 "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants), **extra}
     favoured = favoured or cfg.agents[0]
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -114,14 +127,16 @@ async def _exports(base: str, token: str, n: int, start_s: float, every_s: float
     return took
 
 
-def _phase(srv: ServerProcess, games: int, seconds: float, exports: int, tag: str, human_agent: str) -> dict:
+def _phase(srv: ServerProcess, games: int, seconds: float, exports: int, tag: str, human_agent: str,
+           pairs: bool = False) -> dict:
     srv.metrics(reset=True)
+    per_game = 2 if pairs else 1
     bots = [Bot(srv.base, f"bench-{tag}-{i:04d}", human_agent=human_agent, seed=i, max_stages=3)
-            for i in range(games)]
+            for i in range(games * per_game)]
     stagger = 3.0
 
     async def run():
-        jobs = [_run_bots(bots, games, stagger_s=stagger)]
+        jobs = [_run_bots(bots, len(bots), stagger_s=stagger)]
         if exports:
             jobs.append(_exports(srv.base, srv.admin_token, exports, stagger + 1.0, seconds / (exports + 1)))
         return await asyncio.gather(*jobs)
@@ -129,7 +144,7 @@ def _phase(srv: ServerProcess, games: int, seconds: float, exports: int, tag: st
     out = asyncio.run(run())
     results, took = out[0], (out[1] if exports else [])
     m = srv.metrics()
-    played = sum(1 for r in results if r.rounds)
+    played = sum(1 for r in results if r.rounds) // per_game
     return {"games": games, "exports": exports, "export_s": took, "games_completed": played,
             "max_concurrent_games": m.get("max_concurrent_games", 0), "ticks": m.get("ticks", 0),
             "p50_lateness_ms": m.get("p50_ms"), "p99_lateness_ms": m.get("p99_ms", float("inf")),
@@ -138,7 +153,7 @@ def _phase(srv: ServerProcess, games: int, seconds: float, exports: int, tag: st
 
 def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 20.0, layout: str = "cramped_room",
           agents: tuple[str, ...] | list[str] = ("mesh", "baseline"), exports: int = 0, db_url: str | None = None,
-          human_agent: str = "keys", nice_bots: bool = True) -> dict[str, Any]:
+          human_agent: str = "keys", nice_bots: bool = True, mode: str = "human-agent") -> dict[str, Any]:
     """Bot clients each playing one round of ``seconds`` at ``step_ms`` against one server, in phases.
 
     One phase per entry of ``games`` (that many concurrent games; half meet each of two agents, as
@@ -147,6 +162,9 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
     bots run in this process (at a lower CPU priority, ``nice_bots``). The server measures every
     tick's lateness (actual minus scheduled time); each phase reports its percentiles over all ticks
     of all its games and the most games that were live at once.
+
+    ``mode="human-human"``: each game is a pair of bots, paired in the lobby, playing together (no
+    agent); ``games`` counts pairs.
     """
     import tempfile
 
@@ -158,6 +176,10 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
                  "agents": agents, "labels": [chr(65 + i) for i in range(len(agents))],
                  "max_games": max(200, max(sizes) + 10), "demographics": False, "device_check": False,
                  "new_sessions_per_minute": max(60, 4 * sum(sizes))}
+    pairs = mode == "human-human"
+    if pairs:
+        overrides.update(mode=mode, pair_layouts=[layout], agents=["greedy"], labels=["A"])
+        agents = ["human"]
     t0 = time.perf_counter()
     phases = []
     with ServerProcess(db_url, **overrides) as srv:
@@ -165,12 +187,12 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
             with contextlib.suppress(OSError):
                 os.nice(10)  # the load generator yields the CPU to the server under test
         for k, n in enumerate(sizes):
-            phases.append(_phase(srv, n, seconds, 0, f"{k}a", human_agent))
+            phases.append(_phase(srv, n, seconds, 0, f"{k}a", human_agent, pairs))
             if exports:
-                phases.append(_phase(srv, n, seconds, exports, f"{k}b", human_agent))
+                phases.append(_phase(srv, n, seconds, exports, f"{k}b", human_agent, pairs))
     tmp.cleanup()
     first = phases[0]
-    return {**first, "agents": agents, "layout": layout, "step_ms": step_ms, "seconds": seconds, "phases": phases,
+    return {**first, "mode": mode, "agents": agents, "layout": layout, "step_ms": step_ms, "seconds": seconds, "phases": phases,
             "goal_p99_under_20ms": bool(first["games_completed"] == first["games"] and first["p99_lateness_ms"] < 20.0),
             "load_avg_1m": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
             "wall_s": round(time.perf_counter() - t0, 1)}
