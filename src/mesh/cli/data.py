@@ -38,6 +38,8 @@ def import_(
                                     "layout names (default: the database file's name)."),
     rounds: str = typer.Option("pair", "--rounds", help="With --study: pair (human-human games), agent "
                                "(human-agent rounds) or all."),
+    test_share: float = typer.Option(0.25, "--test-share", help="With --study: the share of teams in the test "
+                                     "split (the held-out human proxy), spread over the games in played order."),
     as_json: bool = typer.Option(False, "--json", help="With --study: print the summary as JSON."),
 ) -> None:
     """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
@@ -46,11 +48,12 @@ def import_(
     if study is not None:
         from mesh.data.study_import import import_study
 
-        res = import_study(study, name=name, rounds=rounds, force=force)
+        res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
         if as_json:
             typer.echo(json.dumps(res))
             return
-        typer.echo(f"dataset {res['dataset']}: {res['trials']} trials, {res['transitions']} transitions in {res['path']}")
+        typer.echo(f"dataset {res['dataset']}: {res['trials']} trials ({len(res['test_trials'])} test), "
+                   f"{res['transitions']} transitions in {res['path']}")
         for lay, n in res["layouts"].items():
             typer.echo(f"  layout {lay}: {n} trials")
         return

@@ -7,7 +7,9 @@ layout is named ``<name>_<layout>`` (say ``lab_kitchen`` for ``kitchen.layout`` 
 study ``lab``), so imported data never mixes with the 2019 trials or with another dataset's, and
 ``mesh data verify|subtasks|list --layout``, ``mesh train --layout`` and ``mesh evaluate --layout``
 find its trials and kitchen by that name (:func:`mesh.data.trials.load_trials`,
-:func:`mesh.env.layout.load_layout`). Trials have split ``study``: train with ``--protocol all``.
+:func:`mesh.env.layout.load_layout`). As in the 2019 data, teams are split into ``train`` and
+``test`` (``test_share`` of them, spread evenly over the games in the order they were played): the
+test teams make the held-out human proxy ``h_proxy``; ``--protocol all`` trains on every team.
 """
 
 from __future__ import annotations
@@ -40,7 +42,16 @@ def default_name(db_url: str) -> str:
     return name if name[0].isalpha() else "s_" + name
 
 
-def import_study(db_url: str, name: str | None = None, rounds: str = "pair", force: bool = False) -> dict:
+def test_teams(n: int, share: float) -> list[bool]:
+    """Which of ``n`` teams (in the order played) are test teams: ``round(n * share)`` of them (at
+    least one when ``share`` > 0 and n > 1), spread evenly."""
+    k = min(n - 1, max(1 if share > 0 and n > 1 else 0, round(n * share)))
+    picks = {int((j + 0.5) * n / k) for j in range(k)} if k else set()
+    return [i in picks for i in range(n)]
+
+
+def import_study(db_url: str, name: str | None = None, rounds: str = "pair", force: bool = False,
+                 test_share: float = 0.25) -> dict:
     """Import the completed games of ``db_url`` as dataset ``name``; returns a summary.
 
     ``rounds``: ``pair`` (the human-human games, the team data MESH learns from), ``agent`` (the
@@ -55,6 +66,8 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     if not NAME_RE.match(name):
         raise DataError(f"the dataset name '{name}' must start with a letter and have at most 40 letters, "
                         f"digits or '_'.")
+    if not 0.0 <= test_share < 1.0:
+        raise DataError(f"--test-share must lie in [0, 1), got {test_share}.")
     if rounds not in KINDS:
         raise DataError(f"--rounds must be one of {', '.join(KINDS)}, got '{rounds}'.")
     folder = datasets_root() / name
@@ -81,9 +94,12 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
             renamed[lay.name] = new
             files[new] = texts.get(key) or layout_source(key)
     out = []
-    for t in trials:
-        new = renamed[t.layout]
-        out.append(replace(t, layout=new, trial_id=new + t.trial_id[len(t.layout):]))
+    for lay_name in sorted(renamed):
+        mine = [t for t in trials if t.layout == lay_name]
+        for t, test in zip(mine, test_teams(len(mine), test_share), strict=True):
+            new = renamed[lay_name]
+            out.append(replace(t, layout=new, trial_id=new + t.trial_id[len(t.layout):],
+                               split="test" if test else "train"))
     staging = datasets_root() / f".{name}.importing"
     shutil.rmtree(staging, ignore_errors=True)
     (staging / "layouts").mkdir(parents=True)
@@ -91,7 +107,8 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
         atomic_write_text(staging / "layouts" / f"{lay_name}.layout", text)
     save_store(out, staging / "trials.npz")
     summary = {"dataset": name, "source": db_url.split("@")[-1], "rounds": rounds, "trials": len(out),
-               "transitions": int(sum(t.n_steps for t in out)),
+               "transitions": int(sum(t.n_steps for t in out)), "test_share": test_share,
+               "test_trials": [t.trial_id for t in out if t.split == "test"],
                "layouts": {n: sum(t.layout == n for t in out) for n in sorted(files)},
                "imported_at": time.time()}
     atomic_write_text(staging / "source.json", json.dumps(summary, indent=1) + "\n")
