@@ -7,11 +7,13 @@ from __future__ import annotations
 import asyncio
 import json
 
+import httpx
 import sqlalchemy as sa
 import websockets
-from study_helpers import ADMIN
+from study_helpers import ADMIN, resume
 
 from mesh.study.bot import Bot
+from mesh.study.runner import ServerProcess
 
 PAIR = {"mode": "human-human", "tutorial": False, "demographics": False, "device_check": False,
         "layouts": ["cramped_room"], "pair_layouts": ["cramped_room", "forced_coordination"], "round_s": 1.0}
@@ -66,21 +68,38 @@ def test_lobby_time_out_ends_the_session_with_a_code(make_server, tmp_path):
     assert p == {"ended": "lobby_timeout", "completed": 1}
 
 
-async def _leave_mid_round(base: str, pid: str) -> None:
-    """A participant who joins, plays a few steps and closes the page."""
-    async with __import__("httpx").AsyncClient(base_url=base, timeout=30) as client:
+async def _ready(base: str, pid: str) -> str:
+    """A new participant through consent and instructions to the first pair stage; their token."""
+    async with httpx.AsyncClient(base_url=base, timeout=30) as client:
         r = await client.post("/api/session", json={"pid": pid})
         token = r.json()["token"]
         for kind, answer in (("consent", {"agree": True}), ("instructions", {})):
             st = (await client.get("/api/state", headers={"Authorization": f"Bearer {token}"})).json()
             await client.post("/api/submit", json={"stage_index": st["stage_index"], "kind": kind, "answer": answer},
                               headers={"Authorization": f"Bearer {token}"})
-    async with websockets.connect(base.replace("http://", "ws://") + "/ws?token=" + token) as ws:
+    return token
+
+
+def _ws(base: str, token: str):
+    return websockets.connect(base.replace("http://", "ws://") + "/ws?token=" + token)
+
+
+async def _until(ws, kind: str, frames: int = 0) -> list[str]:
+    """Messages received up to one of type ``kind`` (or up to ``frames`` state frames); their types."""
+    seen: list[str] = []
+    while True:
+        t = json.loads(await asyncio.wait_for(ws.recv(), 60))["type"]
+        seen.append(t)
+        if t == kind or (frames and seen.count("s") >= frames):
+            return seen
+
+
+async def _leave_mid_round(base: str, pid: str) -> None:
+    """A participant who joins, plays a few steps and closes the page."""
+    token = await _ready(base, pid)
+    async with _ws(base, token) as ws:
         await ws.send('{"type":"join"}')
-        frames = 0
-        while frames < 10:
-            msg = json.loads(await asyncio.wait_for(ws.recv(), 60))
-            frames += msg["type"] == "s"
+        await _until(ws, "", frames=10)
 
 
 def test_partner_leaving_ends_the_round_for_both_and_requeues(make_server, tmp_path):
@@ -124,9 +143,94 @@ def test_partner_leaving_finishes_the_other_when_configured(make_server, tmp_pat
 
 
 def test_admin_progress_counts_pair_rounds(make_server, tmp_path):
-    import httpx
-
     srv = make_server(f"sqlite:///{tmp_path}/p.db", **PAIR)
     asyncio.run(_bots(srv.base, ["x1", "x2"]))
     prog = httpx.get(srv.base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()
     assert [(p["rounds_done"], p["rounds_total"], p["completed"]) for p in prog["participants"]] == [(2, 2, True)] * 2
+
+
+def test_second_tab_never_pairs_with_itself_and_ends_the_round_for_the_partner(make_server, tmp_path):
+    srv = make_server(f"sqlite:///{tmp_path}/tabs.db", **{**PAIR, "round_s": 2.0})
+
+    async def scenario():
+        ta, tb = await _ready(srv.base, "tab-a"), await _ready(srv.base, "tab-b")
+        async with _ws(srv.base, ta) as a1:
+            await a1.send('{"type":"join"}')
+            assert await _until(a1, "lobby") == ["lobby"]
+            async with _ws(srv.base, ta) as a2:  # the same participant in a second tab joins too
+                assert (await _until(a1, "replaced"))[-1] == "replaced"
+                await a2.send('{"type":"join"}')
+                assert await _until(a2, "lobby") == ["lobby"]  # alone in the lobby: not paired with themself
+                async with _ws(srv.base, tb) as b:
+                    await b.send('{"type":"join"}')
+                    assert (await _until(b, "round"))[-1] == "round" and (await _until(a2, "round"))[-1] == "round"
+                    await _until(b, "", frames=10)
+                    async with _ws(srv.base, ta) as a3:  # a third tab mid-round: the round ends for both
+                        left = await _until(b, "partner_left")
+                        assert left[-1] == "partner_left" and (await _until(b, "lobby"))[-1] == "lobby"  # re-queued
+                        assert (await _until(a2, "replaced"))[-1] == "replaced"
+                        await a3.send('{"type":"join"}')
+                        assert (await _until(a3, "round"))[-1] == "round"
+                        return await _until(a3, "done"), await _until(b, "done")
+
+    done_a, done_b = asyncio.run(scenario())
+    assert done_a[-1] == done_b[-1] == "done"
+    rounds = _rows(srv.db_url, "select p.pid, r.status from rounds r join participants p on p.id = r.participant_id "
+                               "order by r.id")
+    # the first game (tab-a waited first: chef 0) aborted; in the second tab-b, re-queued, waited first
+    assert [(r["pid"], r["status"]) for r in rounds] == [("tab-a", "aborted"), ("tab-b", "aborted"),
+                                                         ("tab-b", "done"), ("tab-a", "done")]
+
+
+def test_sigkill_mid_pair_round_keeps_the_steps_and_both_go_on(make_server, tmp_path):
+    db = f"sqlite:///{tmp_path}/kill.db"
+    cfg = {**PAIR, "round_s": 3.0, "flush_s": 0.2}
+    srv = make_server(db, **cfg)
+
+    async def mid_round():
+        ta, tb = await _ready(srv.base, "kill-a"), await _ready(srv.base, "kill-b")
+        async with _ws(srv.base, ta) as a, _ws(srv.base, tb) as b:
+            await a.send('{"type":"join"}')
+            await _until(a, "lobby")
+            await b.send('{"type":"join"}')
+            await _until(a, "", frames=80)
+            srv.kill()
+        return ta, tb
+
+    ta, tb = asyncio.run(mid_round())
+    from study_helpers import FAST
+
+    srv2 = ServerProcess(db, admin_token=ADMIN, **{**FAST, **cfg}).start()
+    try:
+        rounds = _rows(db, "select r.id, r.status, r.pair_round_id, count(s.id) as kept from rounds r left join "
+                           "steps s on s.round_id = r.id group by r.id order by r.id")
+        assert [r["status"] for r in rounds] == ["aborted", "aborted"]
+        primary, partner = rounds
+        assert partner["kept"] == 0 and 80 - 50 - 10 <= primary["kept"] <= 80  # at most the last second is lost
+
+        async def both():
+            return await asyncio.gather(resume(Bot(srv2.base, "kill-a"), ta), resume(Bot(srv2.base, "kill-b"), tb))
+
+        res = asyncio.run(both())
+        assert all(r.completed and not r.error for r in res) and [len(r.rounds) for r in res] == [2, 2]
+    finally:
+        srv2.stop()
+
+
+def test_mixed_study_human_agent_rounds_then_a_human_human_block(make_server, tmp_path):
+    from mesh.study.export import load_tidy, open_engine, round_trials
+
+    db = f"sqlite:///{tmp_path}/mixed.db"
+    srv = make_server(db, **{**PAIR, "mode": "mixed", "pair_layouts": ["forced_coordination"], "pair_block": "last"})
+    res = asyncio.run(_bots(srv.base, ["mx-a", "mx-b"], label_agents={"A": "greedy", "B": "random"}))
+    assert all(r.completed and not r.error for r in res)
+    assert [[(x["kind"], x["layout"]) for x in r.rounds] for r in res] == [
+        [("round", "cramped_room"), ("round", "cramped_room"), ("pair", "forced_coordination")]] * 2
+    tidy = load_tidy(db)
+    assert len(tidy["rounds"]) == 4 and set(tidy["rounds"]["agent"]) == {"greedy", "random"}  # the agent analysis
+    assert sorted(tidy["pair_rounds"]["participant"]) == ["mx-a", "mx-b"]
+    assert set(tidy["pair_rounds"]["partner"]) == {"mx-a", "mx-b"} and len(set(tidy["pair_rounds"]["trial_id"])) == 1
+    eng = open_engine(db)
+    trials = round_trials(eng)
+    eng.dispose()
+    assert sorted(t.trial_id.split("-")[1] for t in trials) == ["pair"] + ["study"] * 4
