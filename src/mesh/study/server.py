@@ -858,7 +858,10 @@ def warm_up(cfg: StudyConfig) -> None:
     from mesh.env.features import featurize
 
     for layout in cfg.pair_layout_list if cfg.has_pair_rounds else ():
-        engine_for(layout, cfg.rules).reset(1)
+        eng = engine_for(layout, cfg.rules)  # compiled here, not in a pair's first tick
+        state = eng.reset(1)
+        for a in range(6):
+            eng.step(state, np.full((1, 2), a, np.int64), check=False)
     for layout in {*(cfg.layouts if cfg.has_agent_rounds else ()), cfg.tutorial_layout}:
         eng = engine_for(layout, cfg.rules)
         agents = cfg.agents if cfg.has_agent_rounds else ()
