@@ -218,7 +218,7 @@ def test_sigkill_mid_pair_round_keeps_the_steps_and_both_go_on(make_server, tmp_
 
 
 def test_mixed_study_human_agent_rounds_then_a_human_human_block(make_server, tmp_path):
-    from mesh.study.export import load_tidy, open_engine, round_trials
+    from mesh.study.export import load_pair_rounds, load_tidy, open_engine, round_trials
 
     db = f"sqlite:///{tmp_path}/mixed.db"
     srv = make_server(db, **{**PAIR, "mode": "mixed", "pair_layouts": ["forced_coordination"], "pair_block": "last"})
@@ -228,8 +228,9 @@ def test_mixed_study_human_agent_rounds_then_a_human_human_block(make_server, tm
         [("round", "cramped_room"), ("round", "cramped_room"), ("pair", "forced_coordination")]] * 2
     tidy = load_tidy(db)
     assert len(tidy["rounds"]) == 4 and set(tidy["rounds"]["agent"]) == {"greedy", "random"}  # the agent analysis
-    assert sorted(tidy["pair_rounds"]["participant"]) == ["mx-a", "mx-b"]
-    assert set(tidy["pair_rounds"]["partner"]) == {"mx-a", "mx-b"} and len(set(tidy["pair_rounds"]["trial_id"])) == 1
+    pairs = load_pair_rounds(db)
+    assert sorted(pairs["participant"]) == ["mx-a", "mx-b"]
+    assert set(pairs["partner"]) == {"mx-a", "mx-b"} and len(set(pairs["trial_id"])) == 1
     eng = open_engine(db)
     trials = round_trials(eng)
     eng.dispose()

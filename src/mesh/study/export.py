@@ -46,7 +46,7 @@ def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
         return pd.DataFrame(c.execute(q).mappings().all(), columns=[col.name for col in table.columns])
 
 
-def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
+def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
     """participants (one row each, demographics, Prolific ids, condition), rounds (one row per played
     main round; soups are the unit of performance), preferences."""
     ps = _read(eng, participants)
@@ -114,8 +114,10 @@ def _tidy(eng: sa.Engine) -> dict[str, pd.DataFrame]:
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
     prefs_df = pd.DataFrame(prefs, columns=PREFERENCE_COLUMNS)
-    return {"participants": parts, "rounds": rounds_df, "preferences": prefs_df,
-            "pair_rounds": _pair_rounds(eng, info)}
+    out = {"participants": parts, "rounds": rounds_df, "preferences": prefs_df}
+    if pairs:  # the human-human rounds (not part of the agent comparison's contract)
+        out["pair_rounds"] = _pair_rounds(eng, info)
+    return out
 
 
 def _pair_rounds(eng: sa.Engine, info: dict[int, dict]) -> pd.DataFrame:
@@ -179,6 +181,16 @@ def load_tidy(db_url: str) -> dict[str, pd.DataFrame]:
     eng = open_engine(db_url)
     try:
         return _tidy(eng)
+    finally:
+        eng.dispose()
+
+
+def load_pair_rounds(db_url: str) -> pd.DataFrame:
+    """The tidy ``pair_rounds`` table of a study database (one row per participant and human-human round)."""
+    require_existing(db_url)
+    eng = open_engine(db_url)
+    try:
+        return _tidy(eng, pairs=True)["pair_rounds"]
     finally:
         eng.dispose()
 
@@ -248,7 +260,7 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
         st = _read(eng, steps)
         tables["keypresses"] = _keypresses(st)
         tables["steps"] = st
-        tables.update(_tidy(eng))
+        tables.update(_tidy(eng, pairs=True))
         counts = {}
         for name, df in tables.items():
             df.to_csv(out / f"{name}.csv", index=False)
