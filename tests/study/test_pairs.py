@@ -235,3 +235,27 @@ def test_mixed_study_human_agent_rounds_then_a_human_human_block(make_server, tm
     trials = round_trials(eng)
     eng.dispose()
     assert sorted(t.trial_id.split("-")[1] for t in trials) == ["pair"] + ["study"] * 4
+
+
+def test_study_import_errors_are_one_sentence(tmp_path, monkeypatch, capsys):
+    import pytest
+
+    from mesh.cli import main
+
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "cache" / "datasets" / "lab").mkdir(parents=True)
+    cases = [
+        (["--study", f"sqlite:///{tmp_path}/none.db", "--name", "other"], "does not exist"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "9lab"], "must start with a letter"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "lab"], "exists already"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--test-share", "1.5"], "--test-share"),
+        (["--name", "lab"], "--name goes with --study"),
+    ]
+    for args, text in cases:
+        with pytest.raises(SystemExit) as exc:
+            main(["data", "import", *args])
+        err = capsys.readouterr().err.strip()
+        assert exc.value.code == 1 and text in err and "Traceback" not in err and len(err.splitlines()) == 1, err
+    with pytest.raises(SystemExit) as exc:
+        main(["data", "verify", "--layout", "nowhere_kitchen"])
+    assert exc.value.code == 1 and "unknown layout(s) ['nowhere_kitchen']" in capsys.readouterr().err
