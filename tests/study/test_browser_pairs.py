@@ -121,3 +121,37 @@ def test_two_browsers_play_one_round_together(make_server):
     pairs = __import__("pandas").read_csv(z.open("pair_rounds.csv"))
     assert sorted(pairs["participant"]) == ["pair-pa", "pair-pb"] and set(pairs["trial_id"]) == {trial.trial_id}
     assert sorted(pairs["chef"]) == [0, 1] and (pairs["key_presses"] > 3).all()
+
+
+def test_partner_leaves_then_lobby_times_out_in_the_browser(make_server):
+    from playwright.sync_api import sync_playwright
+
+    srv = make_server(**{**PAIRS, "round_s": 10.0, "lobby_timeout_s": 5.0})
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        pages, errors = [], []
+        for name in ("la", "lb"):
+            ctx = browser.new_context(viewport={"width": 1100, "height": 900})
+            page = ctx.new_page()
+            page.on("pageerror", lambda e: errors.append(str(e)))
+            page.goto(srv.base + f"/?pid=leave-{name}")
+            page.wait_for_selector("#view-consent:not([hidden])")
+            page.check("#agree")
+            page.click("#consent-submit")
+            page.wait_for_selector("#view-instructions:not([hidden])")
+            page.click("#instructions-continue")
+            page.wait_for_selector("#view-game:not([hidden])")
+            page.click("#start-round")
+            pages.append(page)
+        stays, leaves = pages
+        stays.wait_for_selector("#lobby", state="hidden", timeout=15000)
+        stays.wait_for_timeout(1500)  # mid-round
+        leaves.context.close()
+        stays.wait_for_selector("#lobby:not([hidden])", timeout=10000)  # re-queued
+        assert "Your partner left, so this round has ended" in stays.inner_text("#game-hint")
+        assert stays.inner_text("#hud-time") == "Time left: 10 s"
+        stays.wait_for_selector("#view-done:not([hidden])", timeout=15000)  # nobody came within 5 s
+        assert "No other participant became free" in stays.inner_text("#done-ended")
+        assert stays.inner_text("#done-code") == "MESH-PAIR"
+        browser.close()
+    assert not errors, errors

@@ -218,7 +218,8 @@
       lobby(null);
       $("game-hint").textContent = m.message;
       if (m.type === "ended") { try { render(await api("/api/state")); } catch (e) { if (!stopped) fail(e.message); } return; }
-      renderer.show({ state: current.stage.state });
+      hud(0, Math.round(current.stage.seconds));  // the round starts again from the beginning
+      renderer.setLayout(current.stage.layout, -1, ""); renderer.show({ state: current.stage.state });
     },
     onFrame(m) {
       frames++;
