@@ -259,3 +259,22 @@ def test_study_import_errors_are_one_sentence(tmp_path, monkeypatch, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["data", "verify", "--layout", "nowhere_kitchen"])
     assert exc.value.code == 1 and "unknown layout(s) ['nowhere_kitchen']" in capsys.readouterr().err
+
+
+def test_pair_games_stored_and_replayed_on_sqlite_and_postgresql(make_server, db_url):
+    from mesh.data.replay import replay_trial
+    from mesh.study.export import open_engine, round_trials
+
+    srv = make_server(db_url, **PAIR)
+    res = asyncio.run(_bots(srv.base, ["pg-a", "pg-b"]))
+    assert all(r.completed and not r.error for r in res)
+    srv.stop()
+    eng = open_engine(db_url)
+    trials = round_trials(eng)
+    with eng.connect() as c:
+        partners = sorted(tuple(r) for r in c.execute(sa.text(
+            "select participant_id, partner_id from rounds where kind = 'pair' and status = 'done'")))
+    eng.dispose()
+    assert len(trials) == 2 and all(t.n_steps == 50 for t in trials)
+    assert all(replay_trial(t).state_match.all() and replay_trial(t).reward_match.all() for t in trials)
+    assert partners == [(1, 2), (1, 2), (2, 1), (2, 1)]
