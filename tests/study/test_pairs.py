@@ -57,6 +57,8 @@ def test_two_participants_play_every_pair_round_together(make_server, tmp_path):
     assert all(s["n"] == 50 and s["t0"] == 0 and s["t1"] == 49 for s in steps)
     # the two layouts were played, each once per pair
     assert sorted(r["layout"] for r in rounds if r["id"] in primaries) == ["cramped_room", "forced_coordination"]
+    prog = httpx.get(srv.base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()
+    assert [(p["rounds_done"], p["rounds_total"], p["completed"]) for p in prog["participants"]] == [(2, 2, True)] * 2
 
 
 def test_lobby_time_out_ends_the_session_with_a_code(make_server, tmp_path):
@@ -140,13 +142,6 @@ def test_partner_leaving_finishes_the_other_when_configured(make_server, tmp_pat
     assert stays.completed and stays.events[0] == "partner_left" and stays.rounds == []
     ended = _rows(db, "select pid, ended from participants order by pid")
     assert ended == [{"pid": "leaves", "ended": ""}, {"pid": "stays", "ended": "partner_left"}]
-
-
-def test_admin_progress_counts_pair_rounds(make_server, tmp_path):
-    srv = make_server(f"sqlite:///{tmp_path}/p.db", **PAIR)
-    asyncio.run(_bots(srv.base, ["x1", "x2"]))
-    prog = httpx.get(srv.base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()
-    assert [(p["rounds_done"], p["rounds_total"], p["completed"]) for p in prog["participants"]] == [(2, 2, True)] * 2
 
 
 def test_second_tab_never_pairs_with_itself_and_ends_the_round_for_the_partner(make_server, tmp_path):
