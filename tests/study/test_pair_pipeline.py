@@ -10,7 +10,6 @@ import json
 from typer.testing import CliRunner
 
 from mesh.cli import app
-from mesh.study.simulate import simulate
 
 KITCHEN = '''{
     "grid":  """XXXPXXX
@@ -38,7 +37,9 @@ def test_human_human_study_to_trained_agents(tmp_path, monkeypatch):
     kitchen = tmp_path / "kitchen.layout"
     kitchen.write_text(KITCHEN, encoding="utf-8")
     db = f"sqlite:///{tmp_path}/lab.db"
-    sim = simulate(12, db, mode="human-human", layouts=[str(kitchen)], concurrency=12)
+    monkeypatch.chdir(tmp_path)  # the layout given as a relative path, as in the recipe of docs/study.md
+    sim = _run("study", "simulate", "--mode", "human-human", "--layout", "kitchen.layout", "--participants", "12",
+               "--concurrency", "12", "--db", db, "--json")
     assert sim["completed"] == 12 and sim["rounds"] == 12  # six games, each a round for both partners
 
     imp = _run("data", "import", "--study", db, "--name", "lab", "--json")
