@@ -48,3 +48,23 @@ def test_no_completed_participants_is_one_sentence(tmp_path):
                           str(tmp_path / "rep"), "--json"], capture_output=True, text=True)
     assert out.returncode == 1 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+
+
+def test_a_database_from_before_human_human_studies_gets_their_columns(tmp_path):
+    """A study database written before the human-human columns existed opens, gains them, and exports."""
+    import sqlalchemy as sa
+
+    path = tmp_path / "before.db"
+    open_engine(f"sqlite:///{path}").dispose()
+    con = sqlite3.connect(path)
+    for table, col in (("participants", "ended"), ("rounds", "partner_id"), ("rounds", "pair_round_id"),
+                       ("server_runs", "layouts")):
+        con.execute(f"alter table {table} drop column {col}")
+    con.commit()
+    con.close()
+    eng = open_engine(f"sqlite:///{path}")
+    cols = {t: {c["name"] for c in sa.inspect(eng).get_columns(t)} for t in ("participants", "rounds", "server_runs")}
+    eng.dispose()
+    assert "ended" in cols["participants"] and {"partner_id", "pair_round_id"} <= cols["rounds"]
+    assert "layouts" in cols["server_runs"]
+    assert set(load_tidy(f"sqlite:///{path}")) == {"participants", "rounds", "preferences"}

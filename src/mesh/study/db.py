@@ -126,8 +126,9 @@ steps = sa.Table(
 
 STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
 
-# Columns added to schema version 1 later, each with a server default: a version-1 database without
-# one gets it when opened (ALTER TABLE ... ADD COLUMN), so older study databases stay readable.
+# Columns added to the schema after its tables were first written (``simulated``; those of
+# human-human studies), each nullable or with a server default: a database of this schema version
+# without one gets it when opened (ALTER TABLE ... ADD COLUMN), so older study databases stay readable.
 ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated", "ended"),
                                              "rounds": ("partner_id", "pair_round_id"),
                                              "server_runs": ("layouts",)}
