@@ -273,3 +273,24 @@ def test_pair_games_stored_and_replayed_on_sqlite_and_postgresql(make_server, db
     assert len(trials) == 2 and all(t.n_steps == 50 for t in trials)
     assert all(replay_trial(t).state_match.all() and replay_trial(t).reward_match.all() for t in trials)
     assert partners == [(1, 2), (1, 2), (2, 1), (2, 1)]
+
+
+def test_a_pair_plays_each_pair_layout_once_whoever_waits_first():
+    from mesh.study.config import load_config
+    from mesh.study.design import plan_for
+    from mesh.study.server import pair_layout
+
+    cfg = load_config(None, **{**PAIR, "pair_layouts": ["cramped_room", "forced_coordination", "counter_circuit"]})
+    plans = [plan_for(cfg, slot) for slot in (0, 1)]
+    pair_stages = [[s for s in p if s["kind"] == "pair"] for p in plans]
+    assert [s["layout"] for s in pair_stages[0]] != [s["layout"] for s in pair_stages[1]]  # different orders
+    for firsts in ([0, 0, 0], [0, 1, 0], [1, 0, 1], [1, 1, 0]):  # who of the two waited first, round by round
+        played: list[set[str]] = [set(), set()]
+        for k, who in enumerate(firsts):
+            lay = pair_layout(plans[who], pair_stages[who][k], played[who], played[1 - who])
+            played[0].add(lay)
+            played[1].add(lay)
+        assert played[0] == set(cfg.pair_layouts), firsts
+    # a new partner who played the first waiter's next layout already: the one neither has played
+    lay = pair_layout(plans[0], pair_stages[0][1], {pair_stages[0][0]["layout"]}, {pair_stages[0][1]["layout"]})
+    assert lay == pair_stages[0][2]["layout"]

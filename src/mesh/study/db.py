@@ -437,6 +437,16 @@ class Store:
             c.execute(rounds.update().where(rounds.c.id == round_id, rounds.c.status == "running")
                       .values(status="aborted", finished_at=time.time(), **(extra or {})))
 
+    def played_pair_layouts(self, pks: list[int]) -> dict[int, set[str]]:
+        """The layouts each participant of ``pks`` has finished a human-human round on."""
+        with self.engine.connect() as c:
+            rows = c.execute(sa.select(rounds.c.participant_id, rounds.c.layout).where(
+                rounds.c.participant_id.in_(pks), rounds.c.kind == "pair", rounds.c.status == "done")).all()
+        out: dict[int, set[str]] = {pk: set() for pk in pks}
+        for pk, layout in rows:
+            out[int(pk)].add(str(layout))
+        return out
+
     def abort_pair(self, round_ids: list[int], rows: list[dict] | None = None,
                    extras: list[dict] | None = None) -> None:
         """An interrupted human-human game: its last steps are written and both rounds kept, aborted."""

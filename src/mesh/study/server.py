@@ -611,8 +611,9 @@ class StudyApp:
                               "stage_index": stage}))
 
     async def _start_pair(self, first: Connection, second: Connection) -> None:
-        """Open both rounds and start the game: the one who waited first plays chef 0 and their plan's
-        layout for this stage is played."""
+        """Open both rounds and start the game: the one who waited first plays chef 0, and the layout
+        is the first of their plan's pair layouts that neither partner has played yet (see
+        :func:`pair_layout`)."""
         st = self.store
         cfg = self.cfg
         ps = [await st.call(st.participant, None, None, c.pk) for c in (first, second)]
@@ -631,7 +632,8 @@ class StudyApp:
                     else:
                         self._enqueue(c)
             return
-        layout = stages[0][1]["layout"]
+        played = await st.call(st.played_pair_layouts, [p["id"] for p in ps])
+        layout = pair_layout(json.loads(ps[0]["plan"]), stages[0][1], *(played[p["id"]] for p in ps))
         sides = []
         for chef, (p, (i, stage)) in enumerate(zip(ps, stages, strict=True)):
             sides.append((p["id"], i, {"kind": "pair", "layout": layout, "agent": HUMAN, "label": "",
@@ -813,6 +815,23 @@ PARTNER_LEFT = {
                "will be played again from the beginning.",
     "finish": "Your partner left, so this round has ended, and the study ends here for you.",
 }
+
+
+def pair_layout(plan: list[dict], stage: dict, played_first: set[str], played_second: set[str]) -> str:
+    """The layout a new pair plays: in the order of the first waiter's plan (from their current
+    stage on, then the earlier ones), the first that neither has played, else the first the first
+    waiter has not played, else their current stage's. Partners who stay together so play every
+    pair layout once, whoever of them waits first each time."""
+    order = [s["layout"] for s in plan if s["kind"] == "pair"]
+    k = int(stage.get("pair_index", 0))
+    order = order[k:] + order[:k]
+    for lay in order:
+        if lay not in played_first and lay not in played_second:
+            return lay
+    for lay in order:
+        if lay not in played_first:
+            return lay
+    return stage["layout"]
 
 
 def layout_texts(cfg: StudyConfig) -> dict[str, str]:
