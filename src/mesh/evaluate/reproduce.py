@@ -233,7 +233,9 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
                 "the population is not held out." if in_sample else
                 "No model of the library was fitted on these people: the `train` library, its strategies and "
                 "its BC models come from the train split only.")
-    lines = ["## 1. MESH with people it has never seen: the held-out population, paired", "",
+    heading = ("MESH with the test-split people (in-sample for this library), paired" if in_sample else
+               "MESH with people it has never seen: the held-out population, paired")
+    lines = [f"## 1. {heading}", "",
              f"Partner `h_population`: one BC model per test-split chef (trial, player), fine-tuned from the train "
              f"split's `bc_all` on that chef's own actions (docs/policies.md). {who_sees} Every member plays "
              f"{plan.population_games} games per position with each agent and each of the {len(plan.train_seeds)} "
@@ -509,11 +511,15 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
         if (who, plan.action_rule) not in rows:
             continue
         a, b = rows[(who, plan.action_rule)], rows[(who, plan.other_rule)]
+        same = all(r["diff"] == 0 and r["ci_low"] == r["ci_high"] == 0
+                   for r in population.data["tables"][f"{plan.action_rule}/{who}"])
         out.append(f"* With {people}, {name} serves significantly more soups than the PPO_BC baseline in "
                    f"{a['wins']} of {a['wins'] + a['ties'] + a['loses']} (layout, position) cells, ties in {a['ties']} "
                    f"and serves significantly fewer in {a['loses']} (`{plan.action_rule}`, both agents; mean "
                    f"difference {a['mean_diff']:+.2f} soups per game); under `{plan.other_rule}`: {b['wins']} / "
-                   f"{b['ties']} / {b['loses']} ({b['mean_diff']:+.2f}).")
+                   f"{b['ties']} / {b['loses']} ({b['mean_diff']:+.2f})."
+                   + (" It served exactly the baseline's soups with every member: it played as the baseline."
+                      if same else ""))
     unseen = ident.data["unseen"]
     layouts = list(unseen)
     for who in BELIEF_AGENTS:
