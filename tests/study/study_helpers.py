@@ -64,3 +64,20 @@ def assert_trials_replay(path) -> None:
             eng.step(s, tr.actions[t : t + 1].astype(np.int64))
             s.t[:] = t + 1
             assert s.equals(tr.states.select(t + 1)), (tr.trial_id, t)
+
+
+# Debian's Chromium, as every browser test launches it (headless, no network chatter).
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync", "--no-first-run"]
+
+
+def browser_marks() -> list:
+    """``pytestmark`` of a browser test module: marked ``browser``, skipped without Chromium."""
+    from pathlib import Path
+
+    import pytest
+
+    return [pytest.mark.browser,
+            pytest.mark.skipif(not Path(CHROMIUM).exists(),
+                               reason="Debian's chromium is not installed at /usr/bin/chromium")]

@@ -8,27 +8,19 @@ import io
 import json
 import time
 import zipfile
-from pathlib import Path
 
 import httpx
 import numpy as np
 import pandas as pd
-import pytest
 import sqlalchemy as sa
-from study_helpers import ADMIN, counts
+from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks, counts
 
 from mesh.env.engine import Engine
 from mesh.env.render import PALETTE, PLAYER_COLOURS, render_png
 from mesh.study.runner import free_port
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run"]
-
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed at /usr/bin/chromium"),
-]
+ARGS = CHROMIUM_ARGS
+pytestmark = browser_marks()
 
 # Rounds shortened by the config: 4 s rounds at 100 ms steps, a 2 s practice, two layouts.
 E2E = {"step_ms": 100.0, "round_s": 4.0, "tutorial_s": 2.0, "layouts": ["cramped_room", "coordination_ring"],

@@ -13,19 +13,13 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-import pytest
-from study_helpers import ADMIN
+from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks
 
 from mesh.data.replay import replay_trial
 from mesh.data.trials import read_store
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--disable-component-update",
-        "--disable-sync", "--no-first-run"]
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not Path(CHROMIUM).exists(), reason="Debian's chromium is not installed at /usr/bin/chromium"),
-]
+ARGS = CHROMIUM_ARGS
+pytestmark = browser_marks()
 PAIRS = {"mode": "human-human", "step_ms": 100.0, "round_s": 4.0, "tutorial": False, "demographics": False,
          "device_check": False, "layouts": ["cramped_room"], "pair_layouts": ["cramped_room"],
          "completion_code": "MESH-PAIR", "flush_s": 0.2}
