@@ -77,6 +77,63 @@ class Metrics:
         self.ticks = 0
 
 
+class Controls:
+    """One browser's input: queued presses, the held movement key, the key and focus logs.
+
+    A press is queued (two at most); a held movement key (the browser's key-down) repeats every
+    step until its key-up (:meth:`release`); browser auto-repeat events are not sent, so a release
+    never leaves queued moves behind. ``player`` (a pair round's chef) is added to each key record;
+    ``None`` for the one participant of a human-agent round.
+    """
+
+    def __init__(self, player: int | None = None):
+        self.player = player
+        self.queue: deque[int] = deque(maxlen=MAX_QUEUED_ACTIONS)
+        self.held: int | None = None
+        self.keys: list[list] = []
+        self.key_presses = 0
+        self.focus_events: list[list] = []
+        self.focus_losses = 0
+
+    def _log(self, key: str, action: int, client_ts: float) -> None:
+        if len(self.keys) < 4 * MAX_KEYS_PER_STEP:
+            row = [key, action, client_ts, time.time() * 1000.0]
+            self.keys.append(row if self.player is None else [*row, self.player])
+
+    def key(self, action: int, key: str, client_ts: float, hold: bool = False) -> None:
+        """A key press: queued for the next step(s) and logged with both clocks."""
+        self.key_presses += 1
+        self._log(key, action, client_ts)
+        self.queue.append(action)
+        if hold and action in MOVES:
+            self.held = action
+
+    def release(self, action: int, key: str, client_ts: float) -> None:
+        """Key-up: the held movement stops at once (a tap that has not been applied yet still is)."""
+        self._log("up:" + key, action, client_ts)
+        if self.held == action:
+            self.held = None
+
+    def focus(self, event: str, t: int) -> None:
+        """A focus/visibility change at step ``t`` (``blur``, ``focus``, ``hidden``, ``visible``)."""
+        if event in ("blur", "hidden"):
+            self.focus_losses += 1
+            self.held = None
+        if len(self.focus_events) < MAX_FOCUS_EVENTS:
+            self.focus_events.append([t, event, round(time.time() * 1000.0, 1)])
+
+    def next_action(self) -> int:
+        """This step's action: the next queued press, else the held move, else stay."""
+        return self.queue.popleft() if self.queue else (STAY if self.held is None else self.held)
+
+    def take_keys(self) -> list[list]:
+        keys, self.keys = self.keys, []
+        return keys
+
+    def focus_record(self) -> dict:
+        return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
+
+
 class Game:
     """One round (or the tutorial) between a participant and an agent."""
 
@@ -100,12 +157,7 @@ class Game:
         self.n_steps = n_steps
         self.step_s = step_s
         self.send = send
-        self.queue: deque[int] = deque(maxlen=MAX_QUEUED_ACTIONS)
-        self.held: int | None = None  # the movement key held down, repeated every step until key-up
-        self.keys: list[list] = []
-        self.key_presses = 0
-        self.focus_events: list[list] = []
-        self.focus_losses = 0
+        self.controls = Controls()  # the participant's keyboard
         self.rows: list[dict] = []
         self.actions: list[tuple[int, int]] = []
         self.events: list[tuple[int, int]] = []
@@ -120,36 +172,21 @@ class Game:
         self.cancelled = False
         self.state_json = encode_state_json(self.state)
 
-    def _log_key(self, key: str, action: int, client_ts: float) -> None:
-        if len(self.keys) < 4 * MAX_KEYS_PER_STEP:
-            self.keys.append([key, action, client_ts, time.time() * 1000.0])
+    @property
+    def key_presses(self) -> int:
+        return self.controls.key_presses
 
     def key(self, action: int, key: str, client_ts: float, hold: bool = False) -> None:
-        """A key press: queued for the next step(s) and logged with both clocks.
-
-        ``hold``: the browser's key-down of a movement key, which also repeats every step until its
-        key-up (:meth:`release`); browser auto-repeat events are not sent, so a release never leaves
-        queued moves behind.
-        """
-        self.key_presses += 1
-        self._log_key(key, action, client_ts)
-        self.queue.append(action)
-        if hold and action in MOVES:
-            self.held = action
+        """A key press of the participant (:meth:`Controls.key`)."""
+        self.controls.key(action, key, client_ts, hold)
 
     def release(self, action: int, key: str, client_ts: float) -> None:
-        """Key-up: the held movement stops at once (a tap that has not been applied yet still is)."""
-        self._log_key("up:" + key, action, client_ts)
-        if self.held == action:
-            self.held = None
+        """A key-up of the participant (:meth:`Controls.release`)."""
+        self.controls.release(action, key, client_ts)
 
     def focus(self, event: str) -> None:
-        """A focus/visibility change in the browser during the round (``blur``, ``focus``, ``hidden``, ``visible``)."""
-        if event in ("blur", "hidden"):
-            self.focus_losses += 1
-            self.held = None
-        if len(self.focus_events) < MAX_FOCUS_EVENTS:
-            self.focus_events.append([self.t, event, round(time.time() * 1000.0, 1)])
+        """A focus/visibility change in the browser during the round (:meth:`Controls.focus`)."""
+        self.controls.focus(event, self.t)
 
     def message(self, kind: str = "s") -> str:
         left = max(0.0, (self.n_steps - self.t) * self.step_s)
@@ -158,7 +195,7 @@ class Game:
 
     def tick(self, lateness_ms: float) -> None:
         """Advance one step."""
-        human = self.queue.popleft() if self.queue else (STAY if self.held is None else self.held)
+        human = self.controls.next_action()
         obs = featurize(self.layout, self.state)
         agent = int(self.agent.act(self.state, obs)[0])
         joint = np.zeros((1, 2), np.int64)
@@ -173,10 +210,9 @@ class Game:
         a0, a1 = int(joint[0, 0]), int(joint[0, 1])
         self.rows.append({
             "round_id": self.round_id, "t": self.t, "state": before, "a0": a0, "a1": a1, "e0": e0, "e1": e1,
-            "reward": reward, "keys": json.dumps(self.keys) if self.keys else "[]",
+            "reward": reward, "keys": json.dumps(keys) if (keys := self.controls.take_keys()) else "[]",
             "beliefs": None if beliefs is None else json.dumps(np.round(np.asarray(beliefs)[0], 5).tolist()),
             "server_ts": time.time(), "lateness_ms": round(lateness_ms, 3)})
-        self.keys = []
         self.actions.append((a0, a1))
         self.events.append((e0, e1))
         self.pos.append((int(self.state.pos[0, 0]), int(self.state.pos[0, 1])))
@@ -204,7 +240,7 @@ class Game:
                 "final_state": self.state_json, **self.focus_record(), **flu}
 
     def focus_record(self) -> dict:
-        return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
+        return self.controls.focus_record()
 
     def store_abort(self, store) -> None:  # noqa: ANN001
         """Kept as an aborted attempt with every step played (see :meth:`Scheduler.cancel`)."""

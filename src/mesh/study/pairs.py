@@ -13,69 +13,17 @@ from __future__ import annotations
 import asyncio
 import json
 import time
-from collections import deque
 from collections.abc import Callable
 
 import numpy as np
 
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout
-from mesh.env.state import STAY
 from mesh.evaluate.fluency import fluency_metrics, pose_changed
-from mesh.study.game import MAX_FOCUS_EVENTS, MAX_KEYS_PER_STEP, MAX_QUEUED_ACTIONS, MOVES, engine_for
+from mesh.study.game import Controls, engine_for
 from mesh.study.protocol import encode_state_json
 
 HUMAN = "human"  # the ``agent`` of a human-human round
-
-
-class Controls:
-    """One browser's input: queued presses, the held movement key, the key and focus logs.
-
-    The same rules as a human-agent round (:meth:`mesh.study.game.Game.key`): a press is queued
-    (two at most), a held movement repeats every step until its key-up.
-    """
-
-    def __init__(self, player: int):
-        self.player = player
-        self.queue: deque[int] = deque(maxlen=MAX_QUEUED_ACTIONS)
-        self.held: int | None = None
-        self.keys: list[list] = []
-        self.key_presses = 0
-        self.focus_events: list[list] = []
-        self.focus_losses = 0
-
-    def _log(self, key: str, action: int, client_ts: float) -> None:
-        if len(self.keys) < 4 * MAX_KEYS_PER_STEP:
-            self.keys.append([key, action, client_ts, time.time() * 1000.0, self.player])
-
-    def key(self, action: int, key: str, client_ts: float, hold: bool = False) -> None:
-        self.key_presses += 1
-        self._log(key, action, client_ts)
-        self.queue.append(action)
-        if hold and action in MOVES:
-            self.held = action
-
-    def release(self, action: int, key: str, client_ts: float) -> None:
-        self._log("up:" + key, action, client_ts)
-        if self.held == action:
-            self.held = None
-
-    def focus(self, event: str, t: int) -> None:
-        if event in ("blur", "hidden"):
-            self.focus_losses += 1
-            self.held = None
-        if len(self.focus_events) < MAX_FOCUS_EVENTS:
-            self.focus_events.append([t, event, round(time.time() * 1000.0, 1)])
-
-    def next_action(self) -> int:
-        return self.queue.popleft() if self.queue else (STAY if self.held is None else self.held)
-
-    def take_keys(self) -> list[list]:
-        keys, self.keys = self.keys, []
-        return keys
-
-    def focus_record(self) -> dict:
-        return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
 
 
 class PairGame:
