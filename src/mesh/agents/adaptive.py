@@ -31,11 +31,10 @@ import json
 
 import numpy as np
 
-from mesh.agents.base import Agent, sample_actions
-from mesh.agents.moe import LIKELIHOOD_FLOOR
+from mesh.agents.base import Agent
+from mesh.agents.moe import act_by_rule, likelihood_update, seat_probs
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
-from mesh.learn.mlp import softmax_rows
 
 RULES = ("commit", "mix")
 NAME = "mesh-adapt"
@@ -113,32 +112,17 @@ class AdaptiveAgent(Agent):
         mix = np.zeros((obs.shape[0], 6))
         for j in used:
             mix += weights[:, j : j + 1] * self.policies[j].action_probs(state, obs)
-        partner = 1 - self.index
-        hp = np.empty((self.k, obs.shape[0], 6))
-        for j, h in enumerate(self.human_models):
-            saved = h.index
-            h.index = partner
-            try:
-                hp[j] = h.action_probs(state, obs)
-            finally:
-                h.index = saved
-        self._human_probs = hp
+        self._human_probs = seat_probs(self.human_models, state, obs, 1 - self.index)
         return mix
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
-        mix = self.action_probs(state, obs)
-        if self.action_rule == "argmax":
-            return np.argmax(mix, axis=1).astype(np.int64)
-        return sample_actions(mix, self.rng)
+        return act_by_rule(self.action_probs(state, obs), self.action_rule, self.rng)
 
     def observe(self, joint_actions: np.ndarray, result) -> None:
         if self._human_probs is None:
             return
-        n = self.n
-        a_h = np.asarray(joint_actions)[np.arange(n), 1 - self.index]
-        like = self._human_probs[:, np.arange(n), a_h]  # (K, N)
-        self.d = self.gamma * self.d + np.log(np.maximum(like, LIKELIHOOD_FLOOR)).T
-        self.w = softmax_rows(self.d)
+        a_h = np.asarray(joint_actions)[np.arange(self.n), 1 - self.index]
+        self.d, self.w = likelihood_update(self.d, self._human_probs, a_h, self.gamma)
         self._human_probs = None
         if self.record:
             self.trace.append(self.w.copy())

@@ -99,30 +99,14 @@ class MoEAgent(Agent):
         self.trace = [self.w.copy()] if self.record else []
         self._human_probs = None
 
-    def _expert_probs(self, state: GameState, obs: np.ndarray, index: np.ndarray,
-                      agents: list[Agent] | None = None) -> np.ndarray:
-        """(K, N, 6) action probabilities of every expert (or ``agents``), playing the chef at ``index``."""
-        out = np.empty((self.k, state.n, 6))
-        for j, e in enumerate(agents or self.experts):
-            saved = e.index
-            e.index = index
-            try:
-                out[j] = e.action_probs(state, obs)
-            finally:
-                e.index = saved
-        return out
-
     def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         """The belief-weighted mixture Σ_k w_k π^R_k(·|s) (N, 6); also caches π^H_k(·|s) for observe."""
-        robot = self._expert_probs(state, obs, self.index)
-        self._human_probs = self._expert_probs(state, obs, 1 - self.index, self.human_models)
+        robot = seat_probs(self.experts, state, obs, self.index)
+        self._human_probs = seat_probs(self.human_models or self.experts, state, obs, 1 - self.index)
         return np.einsum("nk,kna->na", self.w @ self._response_matrix, robot)
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
-        mix = self.action_probs(state, obs)
-        if self.action_rule == "argmax":
-            return np.argmax(mix, axis=1).astype(np.int64)
-        return sample_actions(mix, self.rng)
+        return act_by_rule(self.action_probs(state, obs), self.action_rule, self.rng)
 
     def observe(self, joint_actions: np.ndarray, result) -> None:
         """Update the beliefs from the partner's action at the state the agent just acted in."""
@@ -136,8 +120,7 @@ class MoEAgent(Agent):
             self.d = self.gamma * self.d + mismatch.T
             self.w = weights_from_mismatch(self.d)
         else:  # d holds the discounted log-likelihood of the partner's actions under each model
-            self.d = self.gamma * self.d + np.log(np.maximum(hp[:, np.arange(n), a_h], LIKELIHOOD_FLOOR)).T
-            self.w = softmax_rows(self.d)
+            self.d, self.w = likelihood_update(self.d, hp, a_h, self.gamma)
         self._human_probs = None
         if self.record:
             self.trace.append(self.w.copy())
@@ -148,6 +131,34 @@ class MoEAgent(Agent):
     def belief_trace(self) -> np.ndarray:
         """Beliefs after every observed step, shape (T + 1, N, K) (the first row is uniform)."""
         return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+
+
+def seat_probs(agents: list[Agent], state: GameState, obs: np.ndarray, index: int) -> np.ndarray:
+    """(K, N, 6) action probabilities of each agent as if it played the chef at ``index``."""
+    out = np.empty((len(agents), state.n, 6))
+    for j, e in enumerate(agents):
+        saved = e.index
+        e.index = index
+        try:
+            out[j] = e.action_probs(state, obs)
+        finally:
+            e.index = saved
+    return out
+
+
+def act_by_rule(probs: np.ndarray, rule: str, rng: np.random.Generator) -> np.ndarray:
+    """Actions (N,) from action distributions (N, 6) under ``rule``: ``argmax`` or ``sample``."""
+    if rule == "argmax":
+        return np.argmax(probs, axis=1).astype(np.int64)
+    return sample_actions(probs, rng)
+
+
+def likelihood_update(d: np.ndarray, human_probs: np.ndarray, a_h: np.ndarray,
+                      gamma: float) -> tuple[np.ndarray, np.ndarray]:
+    """One step of the discounted posterior: d ← γ d + log π^H_k(a_H | s) (floored); returns (d, softmax(d))."""
+    like = human_probs[:, np.arange(len(a_h)), a_h]  # (K, N)
+    d = gamma * d + np.log(np.maximum(like, LIKELIHOOD_FLOOR)).T
+    return d, softmax_rows(d)
 
 
 def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
