@@ -53,40 +53,25 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
 
     ``belief="likelihood"`` times the MESH-Bayes variant (K BC human models as well as K experts).
     """
-    from mesh.agents.base import RandomAgent
     from mesh.agents.moe import MoEAgent
 
     experts, kind = _experts(layout, k, protocol)
     humans = _human_models(layout, k, protocol) if belief == "likelihood" else None
-    eng = Engine(layout)
-    rows = []
-    for n in batches:
-        moe = MoEAgent(experts, record=False, human_models=humans, belief=belief)
-        partner = RandomAgent(seed=0)
-        state = eng.reset(n)
-        moe.reset(eng.layout, 0, n=n)
-        partner.reset(eng.layout, 1, n=n)
-        joint = np.zeros((n, 2), np.int64)
-        with single_blas_thread():
-            spent = _timed_steps(eng, state, moe, partner, joint, steps)
-        rows.append({"games": n, "ms_per_step": 1e3 * spent / steps, "ms_per_game_step": 1e3 * spent / steps / n})
+    rows = _step_cost_rows(layout, batches, steps,
+                           lambda: MoEAgent(experts, record=False, human_models=humans, belief=belief))
     return {"layout": layout, "k": k, "experts": kind, "belief": belief,
             "human_models": "bc" if humans else "experts", "rows": rows}
 
 
-def agent_step_cost(name: str, layout: str = "forced_coordination", batches: tuple[int, ...] = (1, 16, 256),
-                    steps: int = 200, protocol: str = "train", **kwargs) -> dict:
-    """Seconds per step of a registered agent's action selection and update (``act`` + ``observe``)
-    against a random partner, for batches of games; ``kwargs`` go to :func:`mesh.agents.make_agent`."""
+def _step_cost_rows(layout: str, batches: tuple[int, ...], steps: int, make_agent) -> list[dict]:
+    """Per batch size: a fresh agent from ``make_agent()`` plays chef 0 with a random partner for
+    ``steps`` steps, one BLAS thread; ms per step and per game-step."""
     from mesh.agents.base import RandomAgent
-    from mesh.agents.library import load
 
     eng = Engine(layout)
     rows = []
     for n in batches:
-        agent = load(name, layout, protocol=protocol, seed=0, **kwargs)
-        if hasattr(agent, "record"):
-            agent.record = False
+        agent = make_agent()
         partner = RandomAgent(seed=0)
         state = eng.reset(n)
         agent.reset(eng.layout, 0, n=n)
@@ -95,6 +80,22 @@ def agent_step_cost(name: str, layout: str = "forced_coordination", batches: tup
         with single_blas_thread():
             spent = _timed_steps(eng, state, agent, partner, joint, steps)
         rows.append({"games": n, "ms_per_step": 1e3 * spent / steps, "ms_per_game_step": 1e3 * spent / steps / n})
+    return rows
+
+
+def agent_step_cost(name: str, layout: str = "forced_coordination", batches: tuple[int, ...] = (1, 16, 256),
+                    steps: int = 200, protocol: str = "train", **kwargs) -> dict:
+    """Seconds per step of a registered agent's action selection and update (``act`` + ``observe``)
+    against a random partner, for batches of games; ``kwargs`` go to :func:`mesh.agents.make_agent`."""
+    from mesh.agents.library import load
+
+    def make():
+        agent = load(name, layout, protocol=protocol, seed=0, **kwargs)
+        if hasattr(agent, "record"):
+            agent.record = False
+        return agent
+
+    rows = _step_cost_rows(layout, batches, steps, make)
     return {"agent": name, "layout": layout, "options": {k: str(v) for k, v in kwargs.items()}, "rows": rows}
 
 
