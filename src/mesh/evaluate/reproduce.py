@@ -12,11 +12,13 @@ same seeds); agents are never scored against a model they use inside themselves 
 from __future__ import annotations
 
 import json
+import os
 import shlex
 import subprocess
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -75,8 +77,6 @@ class Plan:
 
 def _mesh(args: list[str], env: dict[str, str] | None = None) -> str:
     """Run a ``mesh`` sub-command in a child process; its stdout."""
-    import os
-
     cmd = [sys.executable, "-m", "mesh", *args]
     print(f"$ mesh {shlex.join(args)}", file=sys.stderr, flush=True)
     proc = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env={**os.environ, **(env or {})})
@@ -160,25 +160,31 @@ def library_mismatches(plan: Plan) -> list[str]:
     return due
 
 
-def step_library(plan: Plan, results_dir: str) -> Section:
-    """Train what is missing (unless ``skip_train``), then check that every job of the library is
-    done for the strategies the report uses."""
-    import os
-
-    env = {"MESH_STRATEGY_RESULTS": results_dir}
-    if not plan.skip_train:
-        for lay in plan.layouts:
-            _mesh(["train", "--layout", lay, "--protocol", plan.protocol, "--no-progress",
-                   *[a for s in plan.train_seeds for a in ("--ppo-seed", str(s))]], env=env)
+@contextmanager
+def strategies_from(results_dir: str):
+    """Within the block, strategy results (and so population labels and job keys) come from
+    ``results_dir`` (``$MESH_STRATEGY_RESULTS``); the variable is restored afterwards."""
     old = os.environ.get("MESH_STRATEGY_RESULTS")
     os.environ["MESH_STRATEGY_RESULTS"] = results_dir
     try:
-        due = library_mismatches(plan)
+        yield
     finally:
         if old is None:
             os.environ.pop("MESH_STRATEGY_RESULTS", None)
         else:
             os.environ["MESH_STRATEGY_RESULTS"] = old
+
+
+def step_library(plan: Plan, results_dir: str) -> Section:
+    """Train what is missing (unless ``skip_train``), then check that every job of the library is
+    done for the strategies the report uses."""
+    env = {"MESH_STRATEGY_RESULTS": results_dir}
+    if not plan.skip_train:
+        for lay in plan.layouts:
+            _mesh(["train", "--layout", lay, "--protocol", plan.protocol, "--no-progress",
+                   *[a for s in plan.train_seeds for a in ("--ppo-seed", str(s))]], env=env)
+    with strategies_from(results_dir):
+        due = library_mismatches(plan)
     if due:
         raise MeshError(f"the library does not match the strategies of this report ({len(due)} job(s) not done, "
                         f"e.g. {due[0]}); run `mesh reproduce` without --skip-train.")
@@ -541,14 +547,12 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
     data = step_data()
     strategies = step_strategies(plan)
     step_library(plan, strategies.data["results_dir"])
-    import os
-
-    os.environ["MESH_STRATEGY_RESULTS"] = strategies.data["results_dir"]
-    population = step_population(plan, progress)
-    proxy = step_proxy(plan, progress)
-    experts = step_experts(plan, proxy)
-    ident = step_identification(plan)
-    cross = step_crossplay(plan)
+    with strategies_from(strategies.data["results_dir"]):
+        population = step_population(plan, progress)
+        proxy = step_proxy(plan, progress)
+        experts = step_experts(plan, proxy)
+        ident = step_identification(plan)
+        cross = step_crossplay(plan)
     prov_lines, prov = provenance_lines(plan, strategies.data["results_dir"],
                                         {"trials": data.data["trials"], "transitions": data.data["transitions"],
                                          "layouts": len(plan.layouts)})
