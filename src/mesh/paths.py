@@ -15,6 +15,11 @@ def cache_dir() -> Path:
     return root
 
 
+def datasets_dir() -> Path:
+    """Where imported datasets live (``<cache>/datasets/<name>/``; written by ``mesh data import --study``)."""
+    return cache_dir() / "datasets"
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     """Write ``path`` through ``write(tmp_path)`` into a temporary file, then rename it into place.
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import subprocess
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -61,11 +62,31 @@ def file_digest(path: str | Path) -> str:
     return "sha256:" + h.hexdigest()[:16]
 
 
+def git_commit() -> str | None:
+    """The repository's HEAD commit (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def git_dirty() -> bool | None:
+    """Whether tracked files under ``src/`` differ from HEAD (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+                             cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=10,
+                             check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return bool(out.stdout.strip())
+
+
 def mesh_build() -> dict[str, Any]:
     """mesh's version, the git commit of its source tree (None outside a checkout) and whether
     tracked files under ``src/`` differ from that commit."""
     import mesh
-    from mesh.learn.artifacts import git_commit, git_dirty
 
     return {"mesh_version": mesh.__version__, "git_commit": git_commit(), "git_dirty": git_dirty()}
 

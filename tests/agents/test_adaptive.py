@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from mesh.agents.adaptive import AdaptiveAgent
-from mesh.agents.base import Agent
 from mesh.env import Engine, featurize
+from mesh.env.agent import Agent
 
 
 class OneAction(Agent):
@@ -92,7 +92,7 @@ def test_bad_configurations_are_refused():
 
 def test_all_zero_response_plays_exactly_as_the_baseline():
     from mesh.agents.library import load
-    from mesh.evaluate.harness import play
+    from mesh.rollouts.play import play
 
     base = play(load("baseline", "cramped_room"), load("h_proxy", "cramped_room"), "cramped_room", 4, seed=3,
                 agent_index=1, horizon=60)
@@ -107,7 +107,7 @@ def test_shipped_cramped_room_choice_plays_as_popgen_and_forced_coordination_swi
     as chef 1 and strategy 0's policy as chef 2 (docs/moe.md)."""
     from mesh.agents.adaptive import load_choice
     from mesh.agents.library import load
-    from mesh.evaluate.harness import play
+    from mesh.rollouts.play import play
 
     assert load_choice("cramped_room")["generalist"] == "popgen"
     ref = play(load("popgen", "cramped_room", train_seed=2), load("h_proxy", "cramped_room"), "cramped_room", 4,

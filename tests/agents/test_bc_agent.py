@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesh.agents.base import StayAgent
 from mesh.agents.bc_agent import BCAgent
+from mesh.env.agent import StayAgent
 from mesh.env.layout import load_layout
-from mesh.evaluate.harness import play
+from mesh.rollouts.play import play
 
 
 class FixedPolicy:

@@ -11,8 +11,8 @@ from mesh.agents.registry import agent_names
 from mesh.env import Engine, featurize
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import ArtifactError
-from mesh.learn import artifacts
 from mesh.learn.bc import BCConfig, fit_bc
+from mesh.policies import artifacts
 
 
 def test_names_are_registered():
@@ -100,7 +100,7 @@ def test_names_map_to_their_models(monkeypatch):
     train_all = load("bc_all", lay, protocol="train").policy.probs(obs)
     assert not np.allclose(train_all, h_all.policy.probs(obs))  # the protocols' models differ
     assert not np.allclose(load("h_proxy", lay).policy.probs(obs), train_all)
-    from mesh.learn.bc import BCPolicy
+    from mesh.policies.bc import BCPolicy
 
     direct = BCPolicy.load(artifacts.artifact_path("train", lay, "bc_1"))
     np.testing.assert_array_equal(load("bc:1", lay).policy.probs(obs), direct.probs(obs))

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mesh.agents.base import Agent
 from mesh.agents.moe import MoEAgent, weights_from_mismatch
 from mesh.env import Engine, featurize
+from mesh.env.agent import Agent
 
 
 class FixedPolicy(Agent):

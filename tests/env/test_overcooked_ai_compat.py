@@ -2,7 +2,7 @@
 
 The comparisons run overcooked-ai 1.1.0's own code (its sdist from the cache, fetched with pip if
 absent) in a subprocess, as the engine benchmark does; they are skipped only when the sdist
-cannot be fetched. ``python -m mesh.env.compat_check`` runs the same comparison on 50,000 states.
+cannot be fetched. ``python -m mesh.rollouts.compat_check`` runs the same comparison on 50,000 states.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ import pytest
 
 from mesh.agents.scripted import GreedyAgent
 from mesh.env import Engine, GameState, bench, featurize, load_layout, state_from_dict, state_to_dict
-from mesh.env.compat_check import RULES, compare, overcooked_ai_featurize, overcooked_ai_replay, play_states
 from mesh.env.layout import parse_layout
 from mesh.env.state import SOUP
 from mesh.env.trajectories import (
@@ -28,6 +27,13 @@ from mesh.env.trajectories import (
     to_overcooked_ai,
 )
 from mesh.errors import LayoutError, StateError
+from mesh.rollouts.compat_check import (
+    RULES,
+    compare,
+    overcooked_ai_featurize,
+    overcooked_ai_replay,
+    play_states,
+)
 
 TOMATO_KITCHEN = """{
     "grid": \"\"\"XXXPXTX
@@ -104,7 +110,7 @@ def _scramble(lay, states: GameState, rng) -> GameState:
 
 def test_featurize_equals_featurize_state_on_scrambled_states(oc_src):
     """Play states of the five layouts with random pots (any mix and tick), counters and hands."""
-    from mesh.env.compat_check import OC_NAME
+    from mesh.rollouts.compat_check import OC_NAME
 
     rng = np.random.default_rng(11)
     batches = []

@@ -15,8 +15,8 @@ from pettingzoo.test import parallel_api_test
 from pettingzoo.test.seed_test import parallel_seed_test
 from PIL import Image
 
-from mesh.agents.base import Agent, RandomAgent, StayAgent
 from mesh.env import Engine, featurize, load_layout, lossless, state_to_dict
+from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.events import (
     EV_PICKUP_DISH_DISPENSER,
     EV_PICKUP_SOUP_POT,

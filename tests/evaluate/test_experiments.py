@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from mesh.agents import registry
-from mesh.agents.base import Agent
+from mesh.env.agent import Agent
 from mesh.evaluate import experiments
 
 
@@ -59,7 +59,7 @@ def test_identification_recognises_the_partners_strategy(fake_library):
 def test_identification_on_the_shipped_library_counts_every_game():
     from mesh.agents.library import load
     from mesh.agents.moe import strategy_count
-    from mesh.evaluate.harness import play
+    from mesh.rollouts.play import play
 
     games, horizon = 3, 200
     out = experiments.identification("cramped_room", games=games, horizon=horizon, checkpoints_s=(15.0, 30.0))

@@ -7,9 +7,10 @@ import json
 import numpy as np
 from typer.testing import CliRunner
 
-from mesh.agents.base import RandomAgent, StayAgent
 from mesh.cli import app
-from mesh.evaluate.harness import evaluate, play
+from mesh.env.agent import RandomAgent, StayAgent
+from mesh.evaluate.harness import evaluate
+from mesh.rollouts.play import play
 
 KEYS = {"layout", "agent", "partner", "agent_index", "games", "soups_mean", "soups_sd", "reward_mean"}
 FLUENCY = {"human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s"}

@@ -11,15 +11,9 @@ import numpy as np
 import pytest
 
 from mesh.data import load_trials
-from mesh.learn.bc import (
-    BCConfig,
-    BCPolicy,
-    action_metrics,
-    bc_dataset,
-    fit_bc,
-    majority_metrics,
-)
+from mesh.learn.bc import BCConfig, action_metrics, bc_dataset, fit_bc, majority_metrics
 from mesh.learn.bc_library import train_bc_models
+from mesh.policies.bc import BCPolicy
 
 LAYOUT = "cramped_room"
 

@@ -10,15 +10,15 @@ import time
 import numpy as np
 import pytest
 
-from mesh.learn import artifacts
 from mesh.learn.executors import ExecutorError, InlineExecutor, make_executor
 from mesh.learn.pipeline import PipelineConfig, PipelineError, ppo_jobs, run_job, run_pipeline, validate
+from mesh.policies import artifacts
 
 TINY = {"n_envs": 8, "n_steps": 100, "batch_size": 400, "horizon": 100, "checkpoint_every": 800}
 
 
 def _fake_bc(layout: str, names=("bc_all", "h_proxy"), seed: int = 0) -> None:
-    from mesh.learn.bc import BCPolicy
+    from mesh.policies.bc import BCPolicy
 
     rng = np.random.default_rng(seed)
     shapes = [(64, 96), (64, 64), (6, 64)]
@@ -173,7 +173,7 @@ def test_library_policies_start_from_their_partners_bc_network_by_default():
 
 def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
     from mesh.agents.library import load
-    from mesh.learn.ppo import PPOPolicy
+    from mesh.policies.ppo import PPOPolicy
 
     cfg = _cfg(ppo_seeds=[0, 2])
     cfg.ppo["actor_warmup_steps"] = 0  # let the actors leave their common BC start at once

@@ -16,16 +16,11 @@ from mesh.env.features import featurize
 from mesh.env.layout import STUDY_LAYOUTS, load_layout
 from mesh.errors import ArtifactError, MeshError
 from mesh.evaluate.population import holdout_strategies, per_partner
-from mesh.learn import artifacts
-from mesh.learn.bc import BCConfig, BCPolicy, action_metrics
-from mesh.learn.population import (
-    Population,
-    chef_dataset,
-    heldout_trials,
-    load_population,
-    member_name,
-    order_members,
-)
+from mesh.learn.bc import BCConfig, action_metrics
+from mesh.learn.population import chef_dataset, heldout_trials
+from mesh.policies import artifacts
+from mesh.policies.bc import BCPolicy
+from mesh.policies.population import Population, load_population, member_name, order_members
 
 
 @pytest.fixture

@@ -9,9 +9,9 @@ def test_finetuning_starts_from_the_baselines_actor(tmp_path):
     """During the critic-only warm-up the actor does not move: after one rollout the exported
     policy acts exactly as the baseline it started from."""
     from mesh.agents.library import load
-    from mesh.learn.population import load_population
     from mesh.learn.population_ppo import train_popgen
-    from mesh.learn.ppo import PPOPolicy
+    from mesh.policies.population import load_population
+    from mesh.policies.ppo import PPOPolicy
 
     chefs = load_population("cramped_room")  # any population serves as the partners here
     payload, metrics = train_popgen("cramped_room", chefs, 128 * 400, 0, tmp_path, log=lambda *_: None)

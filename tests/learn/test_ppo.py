@@ -6,13 +6,14 @@ import numpy as np
 import pytest
 
 from mesh.agents import make_agent
-from mesh.agents.base import Agent
+from mesh.env.agent import Agent
 from mesh.env.events import EV_POT_ONION
 from mesh.env.layout import load_layout
 from mesh.errors import MeshError
-from mesh.learn.ppo import PPOConfig, PPOPolicy, read_curve, train_ppo
+from mesh.learn.ppo import PPOConfig, read_curve, train_ppo
 from mesh.learn.shaping import RewardConfig, TrainingReward, event_features, scale_theta
 from mesh.learn.vecenv import OvercookedVecEnv
+from mesh.policies.ppo import PPOPolicy
 
 LAYOUT = "cramped_room"
 
@@ -131,7 +132,7 @@ def _tiny_config(**kw) -> PPOConfig:
 
 def _onions_in_pot(payload, games=32) -> float:
     from mesh.agents.ppo_agent import PPOAgent
-    from mesh.evaluate.harness import play
+    from mesh.rollouts.play import play
 
     roll = play(PPOAgent(PPOPolicy.from_payload(payload), seed=1), make_agent("stay", None), LAYOUT, games, seed=0,
                 agent_index=0, horizon=100)
@@ -180,7 +181,7 @@ def test_config_validation():
 
 def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
     import mesh.agents.ppo_agent  # noqa: F401  (registers the names)
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path))
     res = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "w", tensorboard=False)

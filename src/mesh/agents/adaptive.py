@@ -31,8 +31,8 @@ import json
 
 import numpy as np
 
-from mesh.agents.base import Agent
 from mesh.agents.moe import act_by_rule, likelihood_update, seat_probs
+from mesh.env.agent import Agent
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 
@@ -140,7 +140,7 @@ def load_choice(layout: str, protocol: str = "train") -> dict:
     gamma, rule), written by ``python -m mesh.evaluate.select_adaptive``; a plain generalist
     (response all 0) if none is in the library."""
     from mesh.agents.moe import strategy_count
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
     if path.exists():

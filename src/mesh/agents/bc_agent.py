@@ -1,4 +1,4 @@
-"""A behaviour-cloned chef: :class:`BCAgent` wraps a :class:`mesh.learn.bc.BCPolicy`.
+"""A behaviour-cloned chef: :class:`BCAgent` wraps a :class:`mesh.policies.bc.BCPolicy`.
 
 It samples from the policy's action distribution (``greedy=True`` takes the argmax). The optional
 unsticking rule (Carroll et al. 2019's BC agents; on by default): when the chef's position and
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesh.agents.base import Agent, sample_actions
+from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 

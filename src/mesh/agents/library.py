@@ -2,10 +2,10 @@
 ``h_chef:<trial_id>:<player>`` and ``h_population``.
 
 Models are read from ``src/mesh/pretrained/<protocol>/<layout>/<name>.pt`` (see
-:mod:`mesh.learn.artifacts`); a missing one raises :class:`mesh.errors.ArtifactError` naming the
+:mod:`mesh.policies.artifacts`); a missing one raises :class:`mesh.errors.ArtifactError` naming the
 command that makes it. ``h_all`` is the ``all`` protocol's ``bc_all`` (the paper's human-(ALL)
 proxy) whatever protocol is asked for. ``h_chef:<trial_id>:<player>`` is one member of the held-out
-population (:mod:`mesh.learn.population`) and ``h_population`` all of them, one per game
+population (:mod:`mesh.policies.population`) and ``h_population`` all of them, one per game
 (:class:`mesh.agents.population_agent.PopulationAgent`); both come from the train library whatever
 protocol is asked for (under ``all`` the other models have seen these people). :func:`load` gives any registered agent (also the PPO
 agents other modules register) without training.
@@ -13,17 +13,17 @@ agents other modules register) without training.
 
 from __future__ import annotations
 
-from mesh.agents.base import Agent
 from mesh.agents.bc_agent import BCAgent
 from mesh.agents.registry import make_agent, register
+from mesh.env.agent import Agent
 from mesh.env.layout import Layout, load_layout
 from mesh.errors import MeshError
-from mesh.learn import artifacts
+from mesh.policies import artifacts
 
 
 def load_bc_policy(name: str, layout: str, protocol: str = "train"):
     """The BC policy ``name`` (``bc_all``, ``h_proxy``, ``bc_<k>``) of a layout from the library."""
-    from mesh.learn.bc import BCPolicy
+    from mesh.policies.bc import BCPolicy
 
     path = artifacts.require(artifacts.artifact_path(protocol, layout, name), name, layout, protocol)
     return BCPolicy.load(path)
@@ -49,7 +49,7 @@ def _bc_k_factory(layout: Layout, arg=None, seed=None, protocol: str = "train", 
 
 def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
                     **kw) -> Agent:
-    from mesh.learn.population import load_population
+    from mesh.policies.population import load_population
 
     pop = load_population(layout.name)
     if not arg:
@@ -62,7 +62,7 @@ def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, u
 def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
                           games_per_member: int | None = None, **kw) -> Agent:
     from mesh.agents.population_agent import PopulationAgent
-    from mesh.learn.population import load_population
+    from mesh.policies.population import load_population
 
     return PopulationAgent(load_population(layout.name), seed=seed, games_per_member=games_per_member,
                            greedy=greedy, unstick=unstick)

@@ -35,10 +35,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesh.agents.base import Agent, sample_actions
+from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
-from mesh.learn.mlp import softmax_rows
+from mesh.policies.mlp import softmax_rows
 
 BELIEFS = ("mismatch", "likelihood")
 LIKELIHOOD_FLOOR = 1e-4  # smallest action probability a human model is taken to give (no -inf)
@@ -176,7 +176,7 @@ def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
 
 def strategy_count(layout: str, protocol: str = "train") -> int:
     """How many strategy policies (``strategy_<k>.pt``) the library holds for a layout."""
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     k = 0
     while artifacts.artifact_path(protocol, layout, f"strategy_{k}").exists():
@@ -190,7 +190,7 @@ def complement_response(layout: str, protocol: str = "train") -> list[int] | Non
     """MESH-complement's mapping strategy k -> best policy, from the committed cross-play matrix."""
     import json
 
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json")
     if not path.exists():

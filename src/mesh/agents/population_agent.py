@@ -2,7 +2,7 @@
 
 :class:`PopulationAgent` plays N games at once; game ``i`` is played by member
 ``members[(i // games_per_member) % M]`` (members in the population's order, see
-:mod:`mesh.learn.population`). With ``games_per_member=None`` the N games are shared out in equal
+:mod:`mesh.policies.population`). With ``games_per_member=None`` the N games are shared out in equal
 blocks, ``ceil(N / M)`` per member. Actions are sampled as :class:`mesh.agents.bc_agent.BCAgent`
 samples them, with the same unsticking rule, from every game's member's probabilities computed in
 one batched call.
@@ -18,7 +18,7 @@ from mesh.env.state import GameState
 
 
 class PopulationAgent(BCAgent):
-    """One held-out chef per game, from a :class:`mesh.learn.population.Population`."""
+    """One held-out chef per game, from a :class:`mesh.policies.population.Population`."""
 
     name = "h_population"
 

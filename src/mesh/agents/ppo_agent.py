@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesh.agents.base import Agent, sample_actions
 from mesh.agents.registry import register
+from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 from mesh.errors import MeshError
-from mesh.learn import artifacts
+from mesh.policies import artifacts
 
 
 class PPOAgent(Agent):
@@ -39,7 +39,7 @@ class PPOAgent(Agent):
 
 def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0):
     """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``."""
-    from mesh.learn.ppo import PPOPolicy
+    from mesh.policies.ppo import PPOPolicy
 
     file = artifacts.seeded_name(name, train_seed)
     command = None

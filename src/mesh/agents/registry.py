@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 
-from mesh.agents.base import Agent, RandomAgent, StayAgent
+from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.layout import Layout
 from mesh.errors import ArtifactError, MeshError
 

@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mesh.agents.base import Agent
 from mesh.agents.registry import register
+from mesh.env.agent import Agent
 from mesh.env.layout import COUNTER, DISH_DISP, ONION_DISP, POT, SERVE, UNREACHABLE, Layout
 from mesh.env.state import DISH, NOTHING, ONION, SOUP, STAY, GameState
 

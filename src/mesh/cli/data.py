@@ -46,7 +46,7 @@ def import_(
     from mesh.data.trials import _store_path
 
     if study is not None:
-        from mesh.data.study_import import import_study
+        from mesh.study.trials_import import import_study
 
         res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
         if as_json:

@@ -113,9 +113,9 @@ def command(
 
     from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
     from mesh.learn.executors import make_executor
     from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
+    from mesh.policies.artifacts import OUT_ENV, output_root, pretrained_root
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")

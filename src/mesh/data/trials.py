@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mesh.env.layout import LAYOUT_ALIASES, STUDY_LAYOUTS, Layout, layout_from_grid
+from mesh.env.layout import LAYOUT_ALIASES, STUDY_LAYOUTS, Layout, imported_layout_names, layout_from_grid
 from mesh.env.state import GameState
 from mesh.env.statedict import state_from_dict
 from mesh.errors import DataError, MeshError
-from mesh.paths import atomic_write, cache_dir
+from mesh.paths import atomic_write, cache_dir, datasets_dir
 
 STORE_VERSION = 1
 _MOVES = {(0, -1): 0, (0, 1): 1, (1, 0): 2, (-1, 0): 3, (0, 0): 4}
@@ -204,8 +204,6 @@ def load_trials(split: str | None = None, layouts: list[str] | None = None, rebu
         wanted = {LAYOUT_ALIASES.get(x, x) for x in layouts}
         others = wanted - set(STUDY_LAYOUTS)
         if others:
-            from mesh.data.study_import import imported_layouts, imported_trials
-
             unknown = others - imported_layouts()
             if unknown:
                 more = sorted(imported_layouts())
@@ -239,10 +237,34 @@ def load_trials(split: str | None = None, layouts: list[str] | None = None, rebu
 def find_trial(trial_id: str) -> Trial:
     """A trial by id (``<layout>-<split>-<worker>``); the error lists a few valid ids."""
     trials = load_trials()
-    from mesh.data.study_import import imported_trials
-
     for tr in [*trials, *imported_trials()]:
         if tr.trial_id == trial_id:
             return tr
     examples = ", ".join(t.trial_id for t in trials[:3])
     raise DataError(f"no trial '{trial_id}'; ids look like {examples} (see `mesh data list`).")
+
+
+# ---- imported datasets (``mesh data import --study`` writes them; see mesh.study.trials_import) ----
+
+_STORES: dict[Path, tuple[float, list[Trial]]] = {}
+
+
+def imported_trials(layouts: set[str] | None = None) -> list[Trial]:
+    """The trials of every imported dataset in the cache (of ``layouts`` only, when given)."""
+    out = []
+    for path in sorted(datasets_dir().glob("*/trials.npz")):
+        mtime = path.stat().st_mtime
+        if path not in _STORES or _STORES[path][0] != mtime:
+            _STORES[path] = (mtime, read_store(path))
+        out.extend(t for t in _STORES[path][1] if layouts is None or t.layout in layouts)
+    return out
+
+
+def imported_layouts() -> set[str]:
+    """The names of the layouts of every imported dataset."""
+    return set(imported_layout_names())
+
+
+def forget_imported() -> None:
+    """Drop the imported datasets read so far (after a dataset is replaced)."""
+    _STORES.clear()

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from mesh.agents.base import Agent, RandomAgent, StayAgent
+from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.engine import Engine, StepResult
 from mesh.env.events import EVENT_NAMES, FLAG_NAMES, Events
 from mesh.env.features import LOSSLESS_CHANNELS, feature_names, featurize, lossless

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.errors import LayoutError
+from mesh.paths import datasets_dir
 
 # Terrain codes.
 FLOOR, COUNTER, ONION_DISP, TOMATO_DISP, DISH_DISP, POT, SERVE = range(7)
@@ -306,19 +307,15 @@ _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,80}$")
 def _imported_layout_path(name: str) -> Path | None:
     """A layout imported with a study's trials by ``mesh data import --study``
     (``$MESH_CACHE/datasets/<dataset>/layouts/<name>.layout``), or None."""
-    from mesh.paths import cache_dir
-
     if not _SAFE_NAME.match(name) or name.startswith("."):
         return None
-    hits = sorted((cache_dir() / "datasets").glob(f"*/layouts/{name}.layout"))
+    hits = sorted(datasets_dir().glob(f"*/layouts/{name}.layout"))
     return hits[0] if hits else None
 
 
 def imported_layout_names() -> list[str]:
     """Names of the layouts imported with study trials (``mesh data import --study``)."""
-    from mesh.paths import cache_dir
-
-    return sorted({p.stem for p in (cache_dir() / "datasets").glob("*/layouts/*.layout")})
+    return sorted({p.stem for p in datasets_dir().glob("*/layouts/*.layout")})
 
 
 def imported_note() -> str:

@@ -1,1 +1,1 @@
-"""Evaluation: fluency metrics shared by the simulation harness and the user study."""
+"""Evaluation in simulation: library agents by name, experiments, results tables, MESH-adapt selection."""

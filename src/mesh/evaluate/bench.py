@@ -29,7 +29,7 @@ def _experts(layout: str, k: int, protocol: str) -> tuple[list, str]:
             return [load(fallback, layout, protocol=protocol) for _ in range(k)], fallback
         except ArtifactError:
             continue
-    from mesh.agents.base import RandomAgent
+    from mesh.env.agent import RandomAgent
 
     return [RandomAgent() for _ in range(k)], "random"
 
@@ -66,7 +66,7 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
 def _step_cost_rows(layout: str, batches: tuple[int, ...], steps: int, make_agent) -> list[dict]:
     """Per batch size: a fresh agent from ``make_agent()`` plays chef 0 with a random partner for
     ``steps`` steps, one BLAS thread; ms per step and per game-step."""
-    from mesh.agents.base import RandomAgent
+    from mesh.env.agent import RandomAgent
 
     eng = Engine(layout)
     rows = []

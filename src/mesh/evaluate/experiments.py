@@ -1,6 +1,6 @@
 """MESH's simulation experiments: agent-vs-partner comparisons, strategy identification, cross-play.
 
-All functions play library agents by name on the batched harness (:func:`mesh.evaluate.harness.play`)
+All functions play library agents by name on the batched harness (:func:`mesh.rollouts.play.play`)
 and return plain dicts / DataFrames; :mod:`mesh.evaluate.results` turns them into tables and figures.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from mesh.evaluate.harness import FLUENCY_KEYS, play
+from mesh.rollouts.play import FLUENCY_KEYS, play
 
 STEP_S = 0.15  # seconds per step (the recorded 150 ms)
 
@@ -32,8 +32,8 @@ def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent
     PPO agents (and MESH's experts) are those of PPO training seed ``train_seed``; ``action_rule`` is
     the agent's (the partner keeps its own). With the partner ``h_population`` ``games`` is per
     member (game i with member i // games) and each row names its ``member``."""
-    from mesh.evaluate.fluency import fluency_metrics
     from mesh.evaluate.population import games_for
+    from mesh.rollouts.fluency import fluency_metrics
 
     a = _load(agent, layout, protocol, seed, train_seed, action_rule)
     p = _load(partner, layout, partner_protocol or protocol, seed + 1, train_seed)
@@ -204,8 +204,8 @@ def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int =
 
 def save_crossplay(result: dict) -> None:
     """The cross-play result beside the layout's policies in the output library (read by ``mesh-complement``)."""
-    from mesh.learn import artifacts
     from mesh.paths import atomic_write_text
+    from mesh.policies import artifacts
 
     path = artifacts.artifact_dir(result["protocol"], result["layout"]) / "crossplay.json"
     atomic_write_text(path, json.dumps(result, indent=1))

@@ -475,7 +475,7 @@ def _rel(path: Path, report: Path) -> str:
 
 def library_digest(protocol: str, layouts: list[str]) -> str:
     """A digest of the library the report evaluates: every manifest it reads, by content."""
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
     from mesh.provenance import digest, file_digest
 
     files = {}

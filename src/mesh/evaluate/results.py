@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from mesh.evaluate.harness import FLUENCY_KEYS
+from mesh.rollouts.play import FLUENCY_KEYS
 
 
 def summary_table(df: pd.DataFrame) -> pd.DataFrame:

@@ -40,7 +40,7 @@ from mesh.agents.adaptive import CHOICE_FILE, AdaptiveAgent
 from mesh.agents.bc_agent import BCAgent
 from mesh.agents.population_agent import PopulationAgent
 from mesh.env.layout import load_layout
-from mesh.evaluate.harness import play
+from mesh.rollouts.play import play
 
 LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced_coordination", "counter_circuit")
 GAMMA = 0.99
@@ -61,10 +61,10 @@ def fold_popgen(layout: str, fold, train_seed: int, steps: int = VALIDATION_STEP
     """The fold's ``popgen``: the baseline of ``train_seed`` fine-tuned with the chefs outside the fold
     (cached under ``$MESH_CACHE/validation/<layout>/``)."""
     from mesh.agents.ppo_agent import PPOAgent
-    from mesh.learn import artifacts
     from mesh.learn.population_ppo import train_popgen
-    from mesh.learn.ppo import PPOPolicy
     from mesh.learn.validation_population import validation_dir
+    from mesh.policies import artifacts
+    from mesh.policies.ppo import PPOPolicy
 
     path = validation_dir(layout) / f"popgen_fold{fold.fold}_s{train_seed}_{steps}.pt"
     if not path.exists():
@@ -258,7 +258,7 @@ def choose(results: list[dict]) -> dict:
 
 def write_choice(result: dict, root: Path) -> Path:
     """``<root>/train/<layout>/adaptive.json`` with the choice and the command that made it."""
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     path = Path(root) / "train" / result["layout"] / f"{CHOICE_FILE}.json"
     return artifacts.write_manifest(path, "python -m mesh.evaluate.select_adaptive " + " ".join(sys.argv[1:]),

@@ -17,19 +17,15 @@ is the default; the held-out report scores both all steps and non-STAY steps.
 
 from __future__ import annotations
 
-import json
 import time
 import zlib
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.state import N_ACTIONS, STAY
-from mesh.learn import artifacts
-from mesh.learn.mlp import softmax_rows
-from mesh.threads import single_blas_thread
+from mesh.policies.bc import BCPolicy, make_net
 
 STAY_POLICIES = ("keep", "drop")
 
@@ -107,87 +103,6 @@ def bc_dataset(trials, stay_policy: str = "keep", val_frac: float | None = None,
     return (X, y) if val_frac is None else (X, y, v)
 
 
-# ---- model ------------------------------------------------------------------------------------
-
-class BCPolicy:
-    """A trained BC network for inference in NumPy: ``probs(obs (N, 96)) -> (N, 6)``."""
-
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], mean: np.ndarray, std: np.ndarray,
-                 config: dict | None = None):
-        self.weights = [np.asarray(w, np.float32) for w in weights]
-        self.biases = [np.asarray(b, np.float32) for b in biases]
-        self.mean = np.asarray(mean, np.float32)
-        self.std = np.asarray(std, np.float32)
-        self.config = config or {}
-        self._wt: list[np.ndarray] | None = None
-
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 6) logits; BLAS runs single-threaded (small matmuls are far slower with threads on busy cores)."""
-        if self._wt is None:
-            self._wt = [np.ascontiguousarray(w.T) for w in self.weights]
-        h = (np.asarray(obs, np.float32) - self.mean) / self.std
-        with single_blas_thread():
-            for k, (w, b) in enumerate(zip(self._wt, self.biases, strict=True)):
-                h = h @ w + b
-                if k < len(self._wt) - 1:
-                    np.maximum(h, 0.0, out=h)
-        return h
-
-    def probs(self, obs: np.ndarray) -> np.ndarray:
-        return softmax_rows(self.logits(obs))
-
-    # -- torch conversion and files --
-    def to_torch(self):
-        net = _make_net(self.weights[0].shape[1], tuple(w.shape[0] for w in self.weights[:-1]))
-        import torch
-
-        with torch.no_grad():
-            for lin, w, b in zip(_linears(net), self.weights, self.biases, strict=True):
-                lin.weight.copy_(torch.from_numpy(w))
-                lin.bias.copy_(torch.from_numpy(b))
-        return net
-
-    @classmethod
-    def from_torch(cls, net, mean: np.ndarray, std: np.ndarray, config: dict | None = None) -> BCPolicy:
-        lins = _linears(net)
-        return cls([lin.weight.detach().cpu().numpy().copy() for lin in lins],
-                   [lin.bias.detach().cpu().numpy().copy() for lin in lins], mean, std, config)
-
-    def save(self, path: Path) -> Path:
-        import torch
-
-        payload = {"format": "mesh-bc-1", "mean": torch.from_numpy(self.mean), "std": torch.from_numpy(self.std),
-                   "weights": [torch.from_numpy(w) for w in self.weights],
-                   "biases": [torch.from_numpy(b) for b in self.biases], "config": json.dumps(self.config)}
-        return artifacts.save_model(path, payload)
-
-    @classmethod
-    def load(cls, path: Path) -> BCPolicy:
-        p = artifacts.load_model(path)
-        if not isinstance(p, dict) or p.get("format") != "mesh-bc-1":
-            raise artifacts.ArtifactError(f"'{path}' is not a MESH BC model file.")
-        return cls([w.numpy() for w in p["weights"]], [b.numpy() for b in p["biases"]], p["mean"].numpy(),
-                   p["std"].numpy(), json.loads(p["config"]))
-
-
-def _make_net(n_in: int, hidden: tuple[int, ...]):
-    import torch.nn as nn
-
-    layers: list[nn.Module] = []
-    prev = n_in
-    for h in hidden:
-        layers += [nn.Linear(prev, h), nn.ReLU()]
-        prev = h
-    layers.append(nn.Linear(prev, N_ACTIONS))
-    return nn.Sequential(*layers)
-
-
-def _linears(net) -> list:
-    import torch.nn as nn
-
-    return [m for m in net if isinstance(m, nn.Linear)]
-
-
 def norm_stats(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean = X.mean(axis=0).astype(np.float32)
     std = X.std(axis=0).astype(np.float32)
@@ -236,7 +151,7 @@ def fit_bc(X: np.ndarray, y: np.ndarray, config: BCConfig | None = None, init: B
         net = init.to_torch()
     else:
         mean, std = norm_stats(X[tr])
-        net = _make_net(X.shape[1], cfg.hidden)
+        net = make_net(X.shape[1], cfg.hidden)
     Xn = torch.from_numpy((X - mean) / std)
     yt = torch.from_numpy(y.astype(np.int64))
     Xtr, ytr, Xva, yva = Xn[tr], yt[tr], Xn[val], yt[val]

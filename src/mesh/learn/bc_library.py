@@ -17,9 +17,10 @@ import numpy as np
 
 from mesh.agents.bc_agent import BCAgent
 from mesh.errors import ArtifactError
-from mesh.evaluate.harness import play
-from mesh.learn import artifacts
-from mesh.learn.bc import STAY_POLICIES, BCConfig, BCPolicy, FitInfo, bc_dataset, fit_bc, heldout_report
+from mesh.learn.bc import STAY_POLICIES, BCConfig, FitInfo, bc_dataset, fit_bc, heldout_report
+from mesh.policies import artifacts
+from mesh.policies.bc import BCPolicy
+from mesh.rollouts.play import play
 
 
 def _strategy_assignments(layout: str, protocol: str, log) -> dict[str, int] | None:

@@ -28,7 +28,6 @@ from scipy.optimize import minimize
 from scipy.special import logsumexp
 
 from mesh.errors import ArtifactError
-from mesh.learn import artifacts
 from mesh.learn.irl_features import (
     FEATURE_NAMES,
     onion_role_assignments,
@@ -36,6 +35,7 @@ from mesh.learn.irl_features import (
     segment_features,
     trial_team_features,
 )
+from mesh.policies import artifacts
 
 
 @dataclass
@@ -92,7 +92,7 @@ def source_log_weights(sources: list[np.ndarray]) -> np.ndarray:
 def bc_rollout_segments(layout: str, protocol: str, cfg: IRLConfig) -> np.ndarray:
     """Segments of bc_all+bc_all games from the library (both player orders)."""
     from mesh.agents.library import load
-    from mesh.evaluate.harness import play
+    from mesh.rollouts.play import play
 
     segs = []
     for idx in (0, 1):

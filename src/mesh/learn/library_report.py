@@ -12,8 +12,8 @@ import json
 from pathlib import Path
 
 from mesh.env.layout import STUDY_LAYOUTS
-from mesh.learn import artifacts
 from mesh.learn.irl_features import FEATURE_NAMES
+from mesh.policies import artifacts
 
 
 def _manifest(root: Path, protocol: str, layout: str, name: str) -> dict | None:

@@ -30,8 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from mesh.errors import ArtifactError, MeshError
-from mesh.learn import artifacts
 from mesh.paths import atomic_write_text, cache_dir
+from mesh.policies import artifacts
 
 STAGES = ("bc", "irl", "ppo")
 # Carroll et al. 2019 PPO_BC + H_proxy (20 per soup, 400 steps), agent in position 0 / 1.
@@ -262,7 +262,7 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
     if not assign:
         return None
     conf = {"irl": _normalise(asdict(irl_config(cfg))), "assignments": assign,
-            "partner": _fingerprint(layout, cfg.protocol, "bc_all")}
+            "partner": artifacts.fingerprint(layout, cfg.protocol, "bc_all")}
     return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env())
 
 
@@ -291,20 +291,11 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
     name = artifacts.seeded_name(name, seed)
     pc = ppo_config(cfg, layout, reward, seed)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
-            "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
+            "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
     if digest is not None:  # strategy policies: the teams their partner and reward come from
         conf["teams_digest"] = digest
     return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
-
-
-def _fingerprint(layout: str, protocol: str, name: str) -> str | None:
-    """An id of a library artefact's current version (its manifest's created time and seed)."""
-    path = artifacts.artifact_path(protocol, layout, name, ".json")
-    if not path.is_file():
-        return None
-    doc = artifacts.read_manifest(path)
-    return f"{doc.get('created')}:{doc.get('seed')}"
 
 
 # ---- caching ------------------------------------------------------------------------------------
@@ -409,7 +400,8 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
 
 def _run_population(job: Job) -> tuple[list[Path], dict]:
     from mesh.learn.bc import BCConfig
-    from mesh.learn.population import NAME, population_config, train_population
+    from mesh.learn.population import population_config, train_population
+    from mesh.policies.population import NAME
 
     conf = dict(job.config["population"]["bc"])
     conf["hidden"] = tuple(conf["hidden"])
@@ -487,8 +479,8 @@ def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed:
     """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
     from mesh.agents.library import load
     from mesh.agents.ppo_agent import PPOAgent
-    from mesh.evaluate.harness import play
-    from mesh.learn.ppo import PPOPolicy
+    from mesh.policies.ppo import PPOPolicy
+    from mesh.rollouts.play import play
 
     pol = PPOPolicy.from_payload(payload)
     out: dict[str, Any] = {"games": games}

@@ -51,8 +51,8 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population); returns
     (payload, metrics)."""
     from mesh.agents.population_agent import PopulationAgent
-    from mesh.learn import artifacts
     from mesh.learn.ppo import train_ppo
+    from mesh.policies import artifacts
 
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
@@ -67,7 +67,7 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
 
 def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str) -> Path:
     """``<root>/train/<layout>/popgen[-sS].pt`` and its manifest."""
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     folder = Path(root) / "train" / layout
     name = artifacts.seeded_name(NAME, seed)

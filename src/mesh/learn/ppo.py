@@ -4,7 +4,8 @@
 batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard
 when installed), checkpoints every ``checkpoint_every`` steps into its work folder and resumes from
 the last checkpoint when run again with the same config. The trained actor is exported as a small
-torch-free-to-run payload (:func:`export_policy`) that :class:`mesh.agents.ppo_agent.PPOAgent` plays.
+torch-free-to-run payload (:func:`export_policy`, read by :class:`mesh.policies.ppo.PPOPolicy`) that
+:class:`mesh.agents.ppo_agent.PPOAgent` plays.
 """
 
 from __future__ import annotations
@@ -20,9 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from mesh.agents.base import Agent
+from mesh.env.agent import Agent
 from mesh.errors import MeshError
-from mesh.learn.mlp import softmax_rows
 from mesh.learn.shaping import RewardConfig, TrainingReward
 from mesh.paths import atomic_write_text
 
@@ -240,7 +240,7 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     """Train PPO on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any.
 
     With ``config.init_actor == "bc"`` the actor starts as ``init_policy`` (a
-    :class:`mesh.learn.bc.BCPolicy`, by default the partner's own network) and, for the first
+    :class:`mesh.policies.bc.BCPolicy`, by default the partner's own network) and, for the first
     ``config.actor_warmup_steps`` steps, only the critic learns.
 
     ``evaluate(payload) -> (reward position 0, reward position 1)``, when given, is called every
@@ -338,40 +338,4 @@ def torch_tensor(x: np.ndarray):
     return torch.from_numpy(np.ascontiguousarray(x))
 
 
-class PPOPolicy:
-    """An exported PPO actor for inference in NumPy: ``probs(obs (N, 96)) -> (N, 6)``."""
-
-    def __init__(self, weights: list[np.ndarray], biases: list[np.ndarray], activation: str = "relu",
-                 config: dict | None = None, obs_scale: np.ndarray | None = None):
-        self.obs_scale = None if obs_scale is None else np.asarray(obs_scale, np.float32)
-        self.weights = [np.ascontiguousarray(np.asarray(w, np.float32).T) for w in weights]
-        self.biases = [np.asarray(b, np.float32) for b in biases]
-        self.activation = activation
-        self.config = config or {}
-
-    @classmethod
-    def from_payload(cls, p: dict[str, Any]) -> PPOPolicy:
-        if not isinstance(p, dict) or p.get("format") != "mesh-ppo-1":
-            raise MeshError("the file is not a MESH PPO policy.")
-        w = [np.asarray(t) for t in p["weights"]]
-        b = [np.asarray(t) for t in p["biases"]]
-        scale = p.get("obs_scale")
-        return cls(w, b, p.get("activation", "relu"), json.loads(p.get("config", "{}")),
-                   None if scale is None else np.asarray(scale))
-
-    def logits(self, obs: np.ndarray) -> np.ndarray:
-        h = np.asarray(obs, np.float32)
-        if self.obs_scale is not None:
-            h = h * self.obs_scale
-        last = len(self.weights) - 1
-        for k, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
-            h = h @ w + b
-            if k < last:
-                h = np.maximum(h, 0.0, out=h) if self.activation == "relu" else np.tanh(h, out=h)
-        return h
-
-    def probs(self, obs: np.ndarray) -> np.ndarray:
-        return softmax_rows(self.logits(obs))
-
-
-__all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "init_actor_from_bc", "export_policy", "read_curve", "CURVE_FIELDS"]
+__all__ = ["PPOConfig", "PPOResult", "train_ppo", "init_actor_from_bc", "export_policy", "read_curve", "CURVE_FIELDS"]

@@ -16,9 +16,9 @@ import argparse
 import hashlib
 import json
 
-from mesh.learn import artifacts
 from mesh.learn.pipeline import Job, PipelineConfig, _keyed, ppo_jobs
 from mesh.paths import atomic_write_text
+from mesh.policies import artifacts
 
 _EVAL_TRIES = [(g, e) for g in (100, 50, 0) for e in (500_000, 1_000_000, 2_000_000, 0)]
 

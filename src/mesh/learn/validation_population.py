@@ -29,8 +29,10 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
-from mesh.learn.bc import BCConfig, BCPolicy, bc_dataset, fit_bc
-from mesh.learn.population import Population, _trial_order, chef_dataset, member_name
+from mesh.learn.bc import BCConfig, bc_dataset, fit_bc
+from mesh.learn.population import chef_dataset
+from mesh.policies.bc import BCPolicy
+from mesh.policies.population import Population, member_name, trial_order
 
 FOLDS = 2
 VERSION = 2  # of the files' contents (part of the cache key)
@@ -47,7 +49,7 @@ def train_teams(layout: str) -> list:
     from mesh.data import load_trials
 
     trials = [t for t in load_trials(layouts=[layout]) if t.split == "train"]
-    return sorted(trials, key=lambda t: _trial_order(t.trial_id))
+    return sorted(trials, key=lambda t: trial_order(t.trial_id))
 
 
 def fold_of(i: int) -> int:

@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from mesh.agents.base import Agent
+from mesh.env.agent import Agent
 from mesh.env.engine import Engine
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.gym_env import feature_bounds

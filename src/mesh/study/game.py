@@ -23,7 +23,7 @@ from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.features import featurize
 from mesh.env.layout import Layout, load_layout
 from mesh.env.state import STAY
-from mesh.evaluate.fluency import fluency_metrics, pose_changed
+from mesh.rollouts.fluency import fluency_metrics, pose_changed
 from mesh.study.protocol import encode_state_json
 
 MAX_QUEUED_ACTIONS = 2  # distinct presses waiting for a step (the newest kept)

@@ -19,7 +19,7 @@ import numpy as np
 
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout
-from mesh.evaluate.fluency import fluency_metrics, pose_changed
+from mesh.rollouts.fluency import fluency_metrics, pose_changed
 from mesh.study.game import Controls, engine_for
 from mesh.study.protocol import encode_state_json
 

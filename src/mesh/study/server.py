@@ -851,9 +851,9 @@ def agent_hash(agent, layout: str) -> str:  # noqa: ANN001
     """
     import hashlib
 
-    if type(agent).__module__ in ("mesh.agents.base", "mesh.agents.scripted"):
+    if type(agent).__module__ in ("mesh.env.agent", "mesh.agents.scripted"):
         return "builtin"
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     folder = artifacts.artifact_dir("train", layout)
     if not folder.is_dir():

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from mesh.env.events import EV_NONE, EV_NOOP, EV_POT_ONION
-from mesh.evaluate.fluency import active_mask, fluency_metrics, pose_changed
+from mesh.rollouts.fluency import active_mask, fluency_metrics, pose_changed
 
 S, INT, U = 4, 5, 0
 

@@ -1,6 +1,6 @@
 """Check ``featurize(..., spec="overcooked_ai")`` against overcooked-ai's own ``featurize_state``.
 
-``python -m mesh.env.compat_check [--states 50000] [--trials] [--json]`` plays games on the five
+``python -m mesh.rollouts.compat_check [--states 50000] [--trials] [--json]`` plays games on the five
 study layouts under both rule sets (scripted cooks with random moves mixed in, so that pots fill,
 cook and get served and objects end up on counters), featurizes every visited state here and in
 overcooked-ai 1.1.0 (its sdist from the cache, fetched with pip if absent, run in a subprocess by
@@ -258,7 +258,7 @@ def _print_replay(episodes: list[dict], as_json: bool) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m mesh.env.compat_check", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m mesh.rollouts.compat_check", description=__doc__.splitlines()[0])
     parser.add_argument("--states", type=int, default=50_000, help="states from play, over all layouts and rules")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--trials", action="store_true", help="also every recorded state of the 2019 trials")

@@ -1,5 +1,9 @@
 """The one agent interface every policy implements: BC, PPO, MoE, scripted, a human over a socket.
 
+It lives beside the engine because the game wrappers (:mod:`mesh.env.gym_env`,
+:mod:`mesh.env.pettingzoo_env`) play their partner through it; the agents themselves are in
+:mod:`mesh.agents` (``mesh.agents`` re-exports :class:`Agent`, :class:`RandomAgent`, :class:`StayAgent`).
+
 An agent plays one chef in each of N games at once. The harness (evaluation, the web study)
 calls, for every step:
 

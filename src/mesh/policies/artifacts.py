@@ -17,13 +17,13 @@ from __future__ import annotations
 import io
 import json
 import os
-import subprocess
 import time
 from pathlib import Path
 from typing import Any
 
 from mesh.errors import ArtifactError, MeshError
 from mesh.paths import atomic_write_bytes, atomic_write_text
+from mesh.provenance import git_commit, git_dirty
 
 PROTOCOLS = ("train", "all")
 
@@ -103,27 +103,6 @@ def require(path: Path, name: str, layout: str, protocol: str, command: str | No
     return Path(path)
 
 
-def git_commit() -> str | None:
-    """The repository's HEAD commit (None outside a git checkout)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=10, check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None
-
-
-def git_dirty() -> bool | None:
-    """Whether tracked files under ``src/`` differ from HEAD (None outside a git checkout)."""
-    try:
-        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
-                             cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=10,
-                             check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return bool(out.stdout.strip())
-
-
 def save_model(path: Path, payload: dict[str, Any]) -> Path:
     """Atomically ``torch.save`` a dict (state dicts, tensors, plain values) to ``path``."""
     import torch
@@ -156,3 +135,12 @@ def read_manifest(path: Path) -> dict:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
         raise ArtifactError(f"the manifest '{path}' is missing or unreadable ({exc.__class__.__name__}).") from None
+
+
+def fingerprint(layout: str, protocol: str, name: str) -> str | None:
+    """An id of a library artefact's current version (its manifest's created time and seed)."""
+    path = artifact_path(protocol, layout, name, ".json")
+    if not path.is_file():
+        return None
+    doc = read_manifest(path)
+    return f"{doc.get('created')}:{doc.get('seed')}"

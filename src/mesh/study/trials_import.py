@@ -22,14 +22,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from mesh.errors import DataError
-from mesh.paths import atomic_write_text, cache_dir
+from mesh.paths import atomic_write_text, datasets_dir
 
 NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,39}$")
 KINDS = {"pair": ("pair",), "agent": ("round",), "all": ("pair", "round")}
-
-
-def datasets_root() -> Path:
-    return cache_dir() / "datasets"
 
 
 def default_name(db_url: str) -> str:
@@ -57,7 +53,7 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     ``rounds``: ``pair`` (the human-human games, the team data MESH learns from), ``agent`` (the
     human-agent rounds) or ``all``. An existing dataset of that name is replaced only with ``force``.
     """
-    from mesh.data.trials import Trial, save_store
+    from mesh.data.trials import Trial, forget_imported, save_store
     from mesh.env.layout import layout_names, layout_source
     from mesh.study.db import open_engine, require_existing
     from mesh.study.export import round_trials, stored_layout_texts, study_layouts
@@ -70,7 +66,7 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
         raise DataError(f"--test-share must lie in [0, 1), got {test_share}.")
     if rounds not in KINDS:
         raise DataError(f"--rounds must be one of {', '.join(KINDS)}, got '{rounds}'.")
-    folder = datasets_root() / name
+    folder = datasets_dir() / name
     if folder.exists() and not force:
         raise DataError(f"the dataset '{name}' exists already ({folder}); pass --force to replace it.")
     require_existing(db_url)
@@ -100,7 +96,7 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
             new = renamed[lay_name]
             out.append(replace(t, layout=new, trial_id=new + t.trial_id[len(t.layout):],
                                split="test" if test else "train"))
-    staging = datasets_root() / f".{name}.importing"
+    staging = datasets_dir() / f".{name}.importing"
     shutil.rmtree(staging, ignore_errors=True)
     (staging / "layouts").mkdir(parents=True)
     for lay_name, text in files.items():
@@ -113,39 +109,16 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
                "imported_at": time.time()}
     atomic_write_text(staging / "source.json", json.dumps(summary, indent=1) + "\n")
     if folder.exists():  # replace the old dataset only once the new one is complete
-        old = datasets_root() / f".{name}.old"
+        old = datasets_dir() / f".{name}.old"
         shutil.rmtree(old, ignore_errors=True)
         folder.rename(old)
         staging.rename(folder)
         shutil.rmtree(old, ignore_errors=True)
     else:
         staging.rename(folder)
-    _STORES.clear()
+    forget_imported()
     from mesh.env import layout as layout_module
 
     for n in files:
         layout_module._CACHE.pop(n, None)
     return {**summary, "path": str(folder)}
-
-
-_STORES: dict[Path, tuple[float, list]] = {}
-
-
-def imported_trials(layouts: set[str] | None = None) -> list:
-    """The trials of every imported dataset (of ``layouts`` only, when given)."""
-    from mesh.data.trials import read_store
-
-    out = []
-    for path in sorted(datasets_root().glob("*/trials.npz")):
-        mtime = path.stat().st_mtime
-        if path not in _STORES or _STORES[path][0] != mtime:
-            _STORES[path] = (mtime, read_store(path))
-        out.extend(t for t in _STORES[path][1] if layouts is None or t.layout in layouts)
-    return out
-
-
-def imported_layouts() -> set[str]:
-    """The names of the layouts of every imported dataset."""
-    from mesh.env.layout import imported_layout_names
-
-    return set(imported_layout_names())
