@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from mesh.env import Engine, load_layout, state_from_dict
+from mesh.env import Engine, load_layout, sprites, state_from_dict
 from mesh.env.render import (
     PALETTE,
     caption_layout,
@@ -111,13 +111,17 @@ def test_png_size_and_pixels(layout, hand_state, tmp_path):
     img = render_png(layout, hand_state, scale=scale)
     assert img.mode == "RGB" and img.size == (layout.width * scale, layout.height * scale)
     floor = _centre(img, 2, 2, scale)
-    assert floor == PALETTE["floor"]
+    assert floor == sprites.frames()["floor"].getpixel((7, 7))[:3]  # Overcooked-AI's floor tile
     assert _centre(img, 1, 2, scale) != floor  # chef 1
     assert _centre(img, 3, 1, scale) != floor  # chef 2
     assert _centre(img, 2, 0, scale) != floor  # pot
-    # the chefs are drawn in their own colours and differ from each other
-    assert img.getpixel((1 * scale + 3 * scale // 16, 2 * scale + scale // 2)) != \
-        img.getpixel((3 * scale + 3 * scale // 16, 1 * scale + scale // 2))
+    # each chef wears its own hat: blue on chef 1's cell, green on chef 2's, never the other way
+    px = np.asarray(img)
+    for p, (x, y) in enumerate([(1, 2), (3, 1)]):
+        cell = px[y * scale:(y + 1) * scale, x * scale:(x + 1) * scale].reshape(-1, 3)
+        for q, colour in enumerate(sprites.hat_colours()):
+            n = int((cell == colour).all(axis=1).sum())
+            assert (n > scale) if p == q else (n == 0), (p, q, n)
     # caption band and file output
     path = tmp_path / "out" / "state.png"
     capped = render_png(layout, hand_state, scale=scale, path=path, caption=default_caption(hand_state, 0, 40))
@@ -210,7 +214,7 @@ def _text_box(img: Image.Image, top: int) -> tuple[int, int, int, int]:
 @pytest.mark.parametrize("scale", [16, 40, 64, 128])
 def test_caption_fits_the_frame(layout, hand_state, scale):
     caption = "cramped_room-train-3  step 1200  score 110"
-    img = render_png(layout, hand_state, scale=scale, caption=caption, supersample=1)
+    img = render_png(layout, hand_state, scale=scale, caption=caption)
     kitchen = layout.height * scale
     x0, y0, x1, y1 = _text_box(img, kitchen)
     # the text lies inside the band on every side: nothing is cut off at the right or bottom edge

@@ -15,8 +15,9 @@ import pandas as pd
 import sqlalchemy as sa
 from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks, counts
 
+from mesh.env import sprites
 from mesh.env.engine import Engine
-from mesh.env.render import PALETTE, PLAYER_COLOURS, render_png
+from mesh.env.render import render_png
 from mesh.study.runner import free_port
 
 ARGS = CHROMIUM_ARGS
@@ -66,9 +67,13 @@ def _play(page, hold: bool = False) -> int:
 
 
 def _canvas(page) -> np.ndarray:
+    """The canvas's own pixels (not a screenshot, which a fractional page offset may resample)."""
+    import base64
+
     from PIL import Image
 
-    return np.asarray(Image.open(io.BytesIO(page.locator("#game-canvas").screenshot())).convert("RGB"))
+    data = page.evaluate("document.getElementById('game-canvas').toDataURL('image/png')")
+    return np.asarray(Image.open(io.BytesIO(base64.b64decode(data.split(",", 1)[1]))).convert("RGB"))
 
 
 def test_prolific_participant_completes_the_study(make_server, tmp_path):
@@ -121,7 +126,8 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
         assert "Practice over" in page.inner_text("#round-done-text")
         page.click("#continue")
 
-        # Before Start: the new round's kitchen is drawn (the sprites of `mesh data show`), one HUD, full time.
+        # Before Start: the new round's kitchen is drawn (Overcooked-AI's sprites, as `mesh data show`
+        # draws them), the HUD in the canvas above it, full time.
         page.wait_for_selector("#view-game:not([hidden])")
         page.wait_for_timeout(400)
         assert page.inner_text("#hud-time") == "Time left: 4 s" and page.inner_text("#hud-score") == "Soups: 0"
@@ -130,14 +136,21 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
             "JSON.parse(localStorage.getItem('meshSession')).token")}).json()["stage"]
         eng = Engine(st["layout"]["name"])
         w, h = eng.layout.width, eng.layout.height
-        cell = (before.shape[1] - 6) // w
-        top = round(cell * 0.32)
+        cell = before.shape[1] // w
+        assert cell % sprites.FRAME == 0  # the 15-pixel art enlarged by a whole factor
+        top = round(cell * 0.9)
         ref = np.asarray(render_png(eng.layout, eng.reset(1), scale=cell).convert("RGB")).astype(int)
-        kitchen = before[3 + top: 3 + top + h * cell, 3: 3 + w * cell].astype(int)
+        kitchen = before[top: top + h * cell].astype(int)
         assert kitchen.shape == ref.shape
-        assert np.abs(kitchen - ref).mean() < 6.0, "the browser kitchen differs from render_png's"
-        assert _near(before, PALETTE["counter_top"]) > 2000 and _near(before, PALETTE["floor"]) > 2000
-        assert _near(before, PLAYER_COLOURS[0]) > 100 and _near(before, PLAYER_COLOURS[1]) > 100
+        differs = np.abs(kitchen - ref).max(axis=2) > 8
+        assert differs.mean() < 0.015, "the browser kitchen differs from render_png's"  # only the YOU frame
+        human = st["human_index"]
+        x, y = eng.layout.xy(int(eng.reset(1).pos[0, human]))
+        assert differs[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell].sum() == differs.sum() > 0
+        hud = before[:top]
+        assert _near(hud, (255, 255, 255), 40) > 200  # the HUD's text is drawn in the canvas
+        for colour in sprites.hat_colours():  # both hats in the HUD and on the chefs
+            assert _near(hud, colour, 4) > 10 and _near(kitchen, colour, 4) > 50
 
         # A held arrow key (with auto-repeats), then release: the chef stops at once.
         _play(page, hold=True)

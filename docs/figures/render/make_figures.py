@@ -107,7 +107,7 @@ def scripted_actions(layout, start: GameState, steps: int) -> np.ndarray:
 
 def main() -> None:
     layout, state = hand_made()
-    render_png(layout, state, path=HERE / "hand_made.png", scale=64, caption="t = 37   score = 40")
+    render_png(layout, state, path=HERE / "hand_made.png", scale=60, caption="t = 37   score = 40")
     print(render_ascii(layout, state))
 
     # one tile per study layout, each after 200 random joint actions
@@ -118,7 +118,7 @@ def main() -> None:
         lay = load_layout(name)
         acts = rng.choice(6, size=(200, 2), p=[0.15, 0.15, 0.15, 0.15, 0.05, 0.35])
         frames, scores = rollout(lay, Engine(lay).reset(), acts)
-        tiles.append(render_png(lay, frames.select(200), scale=40, caption=f"{name}   t = 200"))
+        tiles.append(render_png(lay, frames.select(200), scale=45, caption=f"{name}   t = 200"))
     gap = 12
     width = sum(t.width for t in tiles[:3]) + 2 * gap
     height = max(t.height for t in tiles[:3]) + gap + max(t.height for t in tiles[3:])
@@ -138,7 +138,7 @@ def main() -> None:
     start = Engine(lay).reset()
     acts = scripted_actions(lay, start, 100)
     frames, scores = rollout(lay, start, acts)
-    render_gif(lay, frames, HERE / "cramped_room.gif", fps=8, scale=48, scores=scores)
+    render_gif(lay, frames, HERE / "cramped_room.gif", fps=8, scale=45, scores=scores)
     print(f"score {scores[-1]:g} after {len(acts)} steps")
 
 

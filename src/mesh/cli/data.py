@@ -150,7 +150,7 @@ def show(
     stride: int = typer.Option(1, help="Keep every n-th step in the GIF."),
     fps: float = typer.Option(6.67, help="GIF frames per second (6.67 = the recorded 150 ms steps)."),
     scale: int | None = typer.Option(None, min=8, max=512,
-                                     help="Pixels per kitchen cell (default 64 for the PNG, 40 for the GIF)."),
+                                     help="Pixels per kitchen cell (default 60 for the PNG, 45 for the GIF; multiples of 15 enlarge the 15-pixel art exactly)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
     import numpy as np
@@ -174,13 +174,13 @@ def show(
 
     typer.echo(render.render_ascii(lay, tr.states, game=step))
     if png is not None:
-        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 64, caption=caption(step))
+        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 60, caption=caption(step))
         typer.echo(f"wrote {png}")
     if gif is not None:
         stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
         if not 0 <= start < stop_ or stride < 1:
             raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
         idx = np.arange(start, stop_, stride)
-        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 40,
+        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 45,
                           captions=[caption(int(i)) for i in idx])
         typer.echo(f"wrote {gif} ({len(idx)} frames)")

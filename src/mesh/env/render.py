@@ -1,7 +1,7 @@
 """Rendering game states: a plain-text grid, a PNG drawn with Pillow, and animated GIFs of trials.
 
-Everything is drawn by this module (no sprite assets), deterministically: the same state gives the
-same text and the same pixels. Quick start::
+The PNG and GIF kitchens are Overcooked-AI's own pixel art (:mod:`mesh.env.sprites`), drawn
+deterministically: the same state gives the same text and the same pixels. Quick start::
 
     from mesh.env import Engine
     from mesh.env.render import render_ascii, render_png, render_gif, rollout
@@ -17,7 +17,7 @@ same text and the same pixels. Quick start::
 from __future__ import annotations
 
 import importlib.util
-import math
+import io
 import os
 import re
 from collections.abc import Sequence
@@ -28,15 +28,14 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from mesh.env import sprites
 from mesh.env.layout import (
     COUNTER,
-    DIRECTIONS,
     DISH_DISP,
     FLOOR,
     ONION_DISP,
     POT,
     SERVE,
-    TERRAIN_CHARS,
     TOMATO_DISP,
     Layout,
 )
@@ -175,25 +174,10 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
 # PNG
 # --------------------------------------------------------------------------------------------------
 
-SUPERSAMPLE = 3  # draw at 3x and downsample with a Lanczos filter for smooth edges (GIFs use 2x)
-
 PALETTE = {
-    "floor": (240, 236, 228), "floor_line": (226, 220, 208),
-    "counter_side": (163, 138, 108), "counter_top": (205, 184, 153), "counter_edge": (140, 116, 88),
-    "crate": (122, 93, 63), "crate_edge": (88, 64, 40), "crate_slat": (139, 108, 75),
-    "onion": (238, 196, 104), "onion_edge": (168, 122, 44), "sprout": (96, 150, 70),
-    "tomato": (221, 70, 58), "tomato_edge": (150, 38, 30), "stem": (70, 140, 60),
-    "dish": (252, 252, 250), "dish_edge": (150, 150, 150), "dish_inner": (232, 232, 228),
-    "soup_onion": (236, 160, 52), "soup_tomato": (214, 72, 48),
-    "pot": (62, 65, 70), "pot_edge": (34, 36, 40), "pot_inner": (92, 96, 102), "pot_handle": (48, 50, 54),
-    "bar_bg": (60, 55, 50), "bar_cook": (245, 166, 35), "bar_ready": (64, 168, 84),
-    "serve_bg": (58, 84, 96), "serve_edge": (36, 54, 64), "cloche": (214, 222, 228), "cloche_edge": (150, 164, 174),
-    "shadow": (214, 208, 196),
-    "hat": (255, 255, 255), "hat_edge": (190, 190, 190),
+    "timer": (255, 0, 0), "timer_edge": (255, 255, 255),  # the cooking tick, red as in Overcooked-AI
     "caption_bg": (255, 255, 255), "caption_text": (40, 40, 40), "caption_line": (210, 205, 196),
 }
-PLAYER_COLOURS = ((47, 111, 176), (196, 72, 132))  # blue, magenta: distinct under colour blindness
-PLAYER_DARK = ((30, 74, 120), (136, 44, 90))
 
 
 def _font_path() -> str | None:
@@ -216,201 +200,23 @@ def _font(size: int) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
     return ImageFont.load_default(size=size)
 
 
-def _circle(d: ImageDraw.ImageDraw, cx: float, cy: float, r: float, fill, outline=None, width: float = 0) -> None:
-    d.ellipse((cx - r, cy - r, cx + r, cy + r), fill=fill, outline=outline,
-              width=max(1, round(width)) if outline is not None else 0)
+def _timer_text(layout: Layout, nums) -> str:
+    """The cooking tick written over a pot (Overcooked-AI's timer): ``''`` while the soup waits."""
+    n_on, n_tom, tick = (int(v) for v in nums)
+    return "" if tick < 0 or n_on + n_tom == 0 else str(min(tick, int(layout.cook_time[n_on, n_tom])))
 
 
-def _onion(d: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
-    d.polygon([(cx - r * 0.22, cy - r * 0.8), (cx, cy - r * 1.35), (cx + r * 0.22, cy - r * 0.8)],
-              fill=PALETTE["sprout"])
-    _circle(d, cx, cy, r, PALETTE["onion"], PALETTE["onion_edge"], r * 0.16)
-    d.arc((cx - r * 0.55, cy - r * 0.9, cx + r * 0.55, cy + r * 0.9), 250, 290, fill=PALETTE["onion_edge"],
-          width=max(1, round(r * 0.1)))
-
-
-def _tomato(d: ImageDraw.ImageDraw, cx: float, cy: float, r: float) -> None:
-    _circle(d, cx, cy, r, PALETTE["tomato"], PALETTE["tomato_edge"], r * 0.16)
-    for ang in (-90, -30, -150):
-        a = math.radians(ang)
-        d.line((cx, cy - r * 0.55, cx + math.cos(a) * r * 0.5, cy - r * 0.55 + math.sin(a) * r * 0.35),
-               fill=PALETTE["stem"], width=max(1, round(r * 0.22)))
-    _circle(d, cx, cy - r * 0.55, r * 0.14, PALETTE["stem"])
-
-
-def _dish(d: ImageDraw.ImageDraw, cx: float, cy: float, r: float, fill=None) -> None:
-    _circle(d, cx, cy, r, PALETTE["dish"], PALETTE["dish_edge"], r * 0.12)
-    _circle(d, cx, cy, r * 0.68, fill or PALETTE["dish_inner"])
-
-
-def _soup_colour(n_on: int, n_tom: int) -> tuple[int, int, int]:
-    total = max(1, n_on + n_tom)
-    a, b = PALETTE["soup_onion"], PALETTE["soup_tomato"]
-    return tuple(round((a[i] * n_on + b[i] * n_tom) / total) if n_on + n_tom else a[i] for i in range(3))
-
-
-def _soup(d: ImageDraw.ImageDraw, cx: float, cy: float, r: float, nums) -> None:
-    n_on, n_tom = int(nums[0]), int(nums[1])
-    _dish(d, cx, cy, r, fill=_soup_colour(n_on, n_tom))
-    # small ingredient flecks on top of the soup
-    for k, colour in enumerate(["onion"] * n_on + ["tomato"] * n_tom):
-        a = math.radians(-90 + 120 * k)
-        _circle(d, cx + math.cos(a) * r * 0.32, cy + math.sin(a) * r * 0.32, r * 0.15, PALETTE[colour],
-                PALETTE[colour + "_edge"], r * 0.05)
-
-
-def _object(d: ImageDraw.ImageDraw, code: int, cx: float, cy: float, r: float, nums=None) -> None:
-    if code == ONION:
-        _onion(d, cx, cy, r * 0.85)
-    elif code == TOMATO:
-        _tomato(d, cx, cy, r * 0.85)
-    elif code == DISH:
-        _dish(d, cx, cy, r)
-    elif code == SOUP:
-        _soup(d, cx, cy, r, nums if nums is not None else (3, 0, 0))
-
-
-def _counter(d: ImageDraw.ImageDraw, x0: float, y0: float, s: float) -> None:
-    d.rectangle((x0, y0, x0 + s, y0 + s), fill=PALETTE["counter_side"])
-    m = s * 0.05
-    d.rounded_rectangle((x0 + m, y0 + m, x0 + s - m, y0 + s - m * 2.2), radius=s * 0.06,
-                        fill=PALETTE["counter_top"], outline=PALETTE["counter_edge"], width=max(1, round(s * 0.015)))
-
-
-def _crate(d: ImageDraw.ImageDraw, x0: float, y0: float, s: float, item: str) -> None:
-    m = s * 0.13
-    d.rounded_rectangle((x0 + m, y0 + m, x0 + s - m, y0 + s - m * 1.2), radius=s * 0.05, fill=PALETTE["crate"],
-                        outline=PALETTE["crate_edge"], width=max(1, round(s * 0.03)))
-    for k in (1, 2):
-        yy = y0 + m + (s - 2.2 * m) * k / 3
-        d.line((x0 + m * 1.4, yy, x0 + s - m * 1.4, yy), fill=PALETTE["crate_slat"], width=max(1, round(s * 0.02)))
-    draw = _onion if item == "onion" else _tomato
-    r = s * 0.12
-    cx, cy = x0 + s / 2, y0 + s / 2
-    for dx, dy in ((-0.17, 0.1), (0.17, 0.1), (0.0, -0.1)):
-        draw(d, cx + dx * s, cy + dy * s, r)
-
-
-def _dish_stack(d: ImageDraw.ImageDraw, x0: float, y0: float, s: float) -> None:
-    cx, cy = x0 + s / 2, y0 + s / 2
-    for k in range(3):
-        _dish(d, cx + (k - 1) * s * 0.05, cy + (1 - k) * s * 0.07, s * 0.28)
-
-
-def _serve(d: ImageDraw.ImageDraw, x0: float, y0: float, s: float) -> None:
-    m = s * 0.12
-    d.rounded_rectangle((x0 + m, y0 + m, x0 + s - m, y0 + s - m * 1.2), radius=s * 0.08, fill=PALETTE["serve_bg"],
-                        outline=PALETTE["serve_edge"], width=max(1, round(s * 0.03)))
-    cx, cy = x0 + s / 2, y0 + s * 0.56
-    r = s * 0.24
-    d.pieslice((cx - r, cy - r, cx + r, cy + r), 180, 360, fill=PALETTE["cloche"], outline=PALETTE["cloche_edge"],
-               width=max(1, round(s * 0.015)))
-    d.rounded_rectangle((cx - r * 1.25, cy, cx + r * 1.25, cy + s * 0.05), radius=s * 0.02, fill=PALETTE["cloche"])
-    _circle(d, cx, cy - r - s * 0.03, s * 0.04, PALETTE["cloche"])
-
-
-def _pot_body(d: ImageDraw.ImageDraw, x0: float, y0: float, s: float) -> tuple[float, float, float]:
-    cx, cy = x0 + s / 2, y0 + s * 0.44
-    r = s * 0.33
-    for side in (-1, 1):
-        hx = cx + side * r * 1.05
-        d.rounded_rectangle((hx - s * 0.08, cy - s * 0.05, hx + s * 0.08, cy + s * 0.05), radius=s * 0.03,
-                            fill=PALETTE["pot_handle"])
-    _circle(d, cx, cy, r, PALETTE["pot"], PALETTE["pot_edge"], s * 0.025)
-    _circle(d, cx, cy, r * 0.78, PALETTE["pot_inner"])
-    return cx, cy, r
-
-
-def _pot_contents(d: ImageDraw.ImageDraw, layout: Layout, x0: float, y0: float, s: float, nums) -> None:
-    cx, cy, r = x0 + s / 2, y0 + s * 0.44, s * 0.33
-    n_on, n_tom = int(nums[0]), int(nums[1])
-    status = soup_status(layout, nums)
-    if status != "idle":
-        _circle(d, cx, cy, r * 0.78, _soup_colour(n_on, n_tom))
-    items = ["onion"] * n_on + ["tomato"] * n_tom
-    draw = {"onion": _onion, "tomato": _tomato}
-    spots = {1: [(0, 0)], 2: [(-0.4, 0), (0.4, 0)], 3: [(-0.4, 0.25), (0.4, 0.25), (0, -0.38)]}.get(len(items), [])
-    for item, (dx, dy) in zip(items, spots, strict=False):
-        draw[item](d, cx + dx * r, cy + dy * r + r * 0.08, r * 0.27)
-    if status == "idle":
-        return
-    # progress bar below the pot
-    bx0, bx1 = x0 + s * 0.14, x0 + s * 0.86
-    by0, by1 = y0 + s * 0.82, y0 + s * 0.92
-    d.rounded_rectangle((bx0, by0, bx1, by1), radius=(by1 - by0) / 2, fill=PALETTE["bar_bg"])
-    frac = _cook_fraction(layout, nums)
-    colour = PALETTE["bar_ready"] if status == "ready" else PALETTE["bar_cook"]
-    pad = (by1 - by0) * 0.2
-    if frac > 0:
-        fx1 = bx0 + pad + (bx1 - bx0 - 2 * pad) * frac
-        d.rounded_rectangle((bx0 + pad, by0 + pad, max(fx1, bx0 + pad + (by1 - by0)), by1 - pad),
-                            radius=(by1 - by0 - 2 * pad) / 2, fill=colour)
-    if status == "ready":
-        # a check-mark badge at the top right
-        bxc, byc, br = x0 + s * 0.82, y0 + s * 0.17, s * 0.14
-        _circle(d, bxc, byc, br, PALETTE["bar_ready"], (255, 255, 255), s * 0.025)
-        d.line([(bxc - br * 0.5, byc + br * 0.02), (bxc - br * 0.12, byc + br * 0.4), (bxc + br * 0.52, byc - br * 0.38)],
-               fill=(255, 255, 255), width=max(1, round(s * 0.035)), joint="curve")
-
-
-def _tile_origin(layout: Layout, cell: int, s: float) -> tuple[float, float]:
-    x, y = layout.xy(cell)
-    return x * s, y * s
-
-
-@lru_cache(maxsize=16)
-def _background(grid: tuple[str, ...], s: int) -> Image.Image:
-    """The static kitchen (terrain only), at the supersampled tile size ``s``; cached per grid."""
-    h, w = len(grid), len(grid[0])
-    img = Image.new("RGB", (w * s, h * s), PALETTE["floor"])
+def _draw_timers(img: Image.Image, layout: Layout, state: GameState, game: int, scale: int) -> None:
     d = ImageDraw.Draw(img)
-    lw = max(1, round(s * 0.012))
-    for y, row in enumerate(grid):
-        for x, ch in enumerate(row):
-            kind = TERRAIN_CHARS[ch]
-            x0, y0 = x * s, y * s
-            if kind == FLOOR:
-                d.rectangle((x0, y0, x0 + s - 1, y0 + s - 1), outline=PALETTE["floor_line"], width=lw)
-                continue
-            _counter(d, x0, y0, s)
-            if kind == ONION_DISP:
-                _crate(d, x0, y0, s, "onion")
-            elif kind == TOMATO_DISP:
-                _crate(d, x0, y0, s, "tomato")
-            elif kind == DISH_DISP:
-                _dish_stack(d, x0, y0, s)
-            elif kind == SERVE:
-                _serve(d, x0, y0, s)
-            elif kind == POT:
-                _pot_body(d, x0, y0, s)
-    return img
-
-
-def _chef(d: ImageDraw.ImageDraw, p: int, ori: int, held: int, held_soup, x0: float, y0: float, s: float) -> None:
-    cx, cy = x0 + s / 2, y0 + s / 2
-    dx, dy = DIRECTIONS[ori]
-    r = s * 0.32
-    _circle(d, cx + s * 0.03, cy + s * 0.05, r, PALETTE["shadow"])
-    # facing pointer: a wedge on the body's edge
-    px, py = -dy, dx  # perpendicular
-    tip = (cx + dx * r * 1.32, cy + dy * r * 1.32)
-    base = r * 0.5
-    d.polygon([tip, (cx + dx * r * 0.8 + px * base, cy + dy * r * 0.8 + py * base),
-               (cx + dx * r * 0.8 - px * base, cy + dy * r * 0.8 - py * base)], fill=PLAYER_DARK[p])
-    _circle(d, cx, cy, r, PLAYER_COLOURS[p], PLAYER_DARK[p], s * 0.03)
-    # hands either side of the facing direction
-    ang = math.atan2(dy, dx)
-    for side in (-1, 1):
-        a = ang + side * math.radians(55)
-        _circle(d, cx + math.cos(a) * r * 0.98, cy + math.sin(a) * r * 0.98, s * 0.075, PLAYER_DARK[p])
-    # chef's hat with the player number
-    hr = s * 0.18
-    hx, hy = cx - dx * s * 0.04, cy - dy * s * 0.04
-    _circle(d, hx, hy, hr, PALETTE["hat"], PALETTE["hat_edge"], s * 0.015)
-    font = _font(max(6, round(s * 0.25)))
-    d.text((hx, hy), str(p + 1), fill=PLAYER_DARK[p], font=font, anchor="mm")
-    if held != NOTHING:
-        _object(d, held, cx + dx * r * 1.05, cy + dy * r * 1.05, s * 0.2, held_soup)
+    font = _font(max(7, round(scale * 0.3)))
+    for c in layout.pot_cells:
+        if int(state.obj[game, c]) != SOUP:
+            continue
+        text = _timer_text(layout, state.soup[game, c])
+        if text:
+            x, y = layout.xy(int(c))
+            d.text(((x + 0.5) * scale, (y + 0.86) * scale), text, fill=PALETTE["timer"], font=font, anchor="ms",
+                   stroke_width=max(1, scale // 32), stroke_fill=PALETTE["timer_edge"])
 
 
 def default_caption(state: GameState, game: int = 0, score: float | None = None) -> str:
@@ -421,42 +227,22 @@ def default_caption(state: GameState, game: int = 0, score: float | None = None)
     return text
 
 
-def _draw_state(layout: Layout, state: GameState, game: int, s: int) -> Image.Image:
-    img = _background(layout.grid, s).copy()
-    d = ImageDraw.Draw(img)
-    obj, soup = state.obj[game], state.soup[game]
-    terrain = layout.terrain
-    for c in np.flatnonzero(obj):
-        x0, y0 = _tile_origin(layout, int(c), s)
-        code = int(obj[c])
-        if terrain[c] == POT:
-            if code == SOUP:
-                _pot_contents(d, layout, x0, y0, s, soup[c])
-        else:
-            _object(d, code, x0 + s / 2, y0 + s * 0.47, s * 0.24, soup[c])
-    for p in range(2):
-        x0, y0 = _tile_origin(layout, int(state.pos[game, p]), s)
-        _chef(d, p, int(state.ori[game, p]), int(state.held[game, p]), state.held_soup[game, p], x0, y0, s)
-    return img
-
-
-def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path | None = None, scale: int = 64,
-               caption: str | None = None, supersample: int = SUPERSAMPLE) -> Image.Image:
+def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path | None = None, scale: int = 60,
+               caption: str | None = None) -> Image.Image:
     """Draw one game as an RGB image of ``scale`` pixels per cell, with an optional caption band below.
 
-    The image is (width * scale, height * scale) pixels, plus a caption band when a caption is
-    given (see :func:`default_caption`); the caption is wrapped to fit the width
-    (:func:`caption_layout`). Shapes are drawn ``supersample`` times larger and
-    downsampled for antialiasing. Written atomically to ``path`` (PNG) if given.
+    The kitchen is Overcooked-AI's pixel art (:mod:`mesh.env.sprites`), enlarged without smoothing
+    (exactly when ``scale`` is a multiple of 15), with each cooking pot's tick written over it. The
+    image is (width * scale, height * scale) pixels, plus a caption band when a caption is given
+    (see :func:`default_caption`), wrapped to fit the width (:func:`caption_layout`). Written
+    atomically to ``path`` (PNG) if given.
     """
     _check_game(state, game)
     if scale < 8:
         raise ValueError(f"scale must be at least 8 pixels per cell, got {scale}.")
-    if supersample < 1:
-        raise ValueError(f"supersample must be at least 1, got {supersample}.")
-    s = scale * supersample
-    big = _draw_state(layout, state, game, s)
-    img = big.resize((layout.width * scale, layout.height * scale), Image.Resampling.LANCZOS)
+    small = sprites.compose(layout, state, game)
+    img = small.convert("RGB").resize((layout.width * scale, layout.height * scale), Image.Resampling.NEAREST)
+    _draw_timers(img, layout, state, game, scale)
     if caption is not None:
         layout_ = caption_layout([caption], img.width, scale)
         img = _add_caption(img, layout_.lines[0], layout_)
@@ -578,7 +364,7 @@ def _frame_list(states: Sequence[GameState] | GameState, game: int) -> list[tupl
 
 
 def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: str | Path, fps: float = 8.0,
-               scale: int = 40, stride: int = 1, captions: Sequence[str] | bool | None = True,
+               scale: int = 45, stride: int = 1, captions: Sequence[str] | bool | None = True,
                scores: Sequence[float] | None = None, game: int = 0, hold_last: float = 1.0,
                colours: int = 128) -> Path:
     """Write an animated GIF of a sequence of states, atomically; returns the path.
@@ -613,7 +399,7 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
             caps.append(captions)
         elif captions:
             caps.append(str(captions[k]))
-        images.append(render_png(layout, st, g, scale=scale, supersample=2))
+        images.append(render_png(layout, st, g, scale=scale))
     if caps:  # one caption layout for every frame: the frames keep one size
         fit = caption_layout(caps, images[0].width, scale)
         images = [_add_caption(im, lines, fit) for im, lines in zip(images, fit.lines, strict=True)]
@@ -631,15 +417,13 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
 
 
 def _shared_palette(images: list[Image.Image], colours: int) -> Image.Image:
-    """One palette for all frames: every colour the drawing uses, then adaptive colours for the edges.
-
-    The adaptive part is a median-cut palette of a mosaic of up to 12 frames spread over the sequence.
-    """
+    """One palette for all frames: every colour of the sprites and the captions, then adaptive colours
+    (a median-cut palette of a mosaic of up to 12 frames spread over the sequence) for the text's edges."""
     base: list[tuple[int, int, int]] = []
-    for c in [*PALETTE.values(), *PLAYER_COLOURS, *PLAYER_DARK, (255, 255, 255),
-              *(_soup_colour(a, 3 - a) for a in range(4))]:
+    for c in [*sprites.palette(), *PALETTE.values()]:
         if c not in base:
             base.append(c)
+    base = base[:max(0, min(256, colours) - 8)]
     colours = max(len(base) + 8, min(256, colours))
     picks = sorted({round(i) for i in np.linspace(0, len(images) - 1, min(12, len(images)))})
     w, h = images[0].size
@@ -655,93 +439,12 @@ def _shared_palette(images: list[Image.Image], colours: int) -> Image.Image:
 
 
 # --------------------------------------------------------------------------------------------------
-# Sprites: the PNG renderer's art cut into tiles, for the study's browser kitchen
+# The study's browser kitchen: the same frames in one sheet
 # --------------------------------------------------------------------------------------------------
 
-SPRITE_COLUMNS = 16
-POT_LEVELS = 20  # cooking progress is drawn in this many steps (level -1: idle, POT_LEVELS: ready)
-_SOUP_NUMS = [(on, tom) for n in (1, 2, 3) for on in range(n, -1, -1) for tom in [n - on]]
-_OBJECT_SPRITES = {"onion": (ONION, None), "tomato": (TOMATO, None), "dish": (DISH, None),
-                   **{f"soup_{on}{tom}": (SOUP, (on, tom, 0)) for on, tom in _SOUP_NUMS}}
 
-
-class _SpriteLayout:
-    """What :func:`_pot_contents` reads of a layout: a cook time of POT_LEVELS ticks for every recipe."""
-
-    cook_time = np.full((4, 4), POT_LEVELS, dtype=np.int64)
-
-
-def _sprite_drawers() -> dict:
-    """Sprite name -> a function drawing it on a transparent tile of size ``s`` (the PNG renderer's code)."""
-    out: dict = {}
-
-    def tile(kind):
-        def draw(d, s):
-            if kind == FLOOR:
-                d.rectangle((0, 0, s - 1, s - 1), fill=PALETTE["floor"], outline=PALETTE["floor_line"],
-                            width=max(1, round(s * 0.012)))
-                return
-            _counter(d, 0, 0, s)
-            {ONION_DISP: lambda: _crate(d, 0, 0, s, "onion"), TOMATO_DISP: lambda: _crate(d, 0, 0, s, "tomato"),
-             DISH_DISP: lambda: _dish_stack(d, 0, 0, s), SERVE: lambda: _serve(d, 0, 0, s),
-             POT: lambda: _pot_body(d, 0, 0, s)}.get(kind, lambda: None)()
-        return draw
-
-    for name, kind in (("floor", FLOOR), ("counter", COUNTER), ("onion_crate", ONION_DISP),
-                       ("tomato_crate", TOMATO_DISP), ("dish_stack", DISH_DISP), ("serve", SERVE), ("pot", POT)):
-        out[name] = tile(kind)
-    for name, (code, nums) in _OBJECT_SPRITES.items():
-        out[name] = lambda d, s, code=code, nums=nums: _object(d, code, s / 2, s * 0.47, s * 0.24, nums)
-        for ori, (dx, dy) in enumerate(DIRECTIONS):
-            r = 0.32  # the chef's body radius in tiles, as in _chef
-            out[f"held_{name}_{ori}"] = (lambda d, s, code=code, nums=nums, dx=dx, dy=dy, r=r:
-                                         _object(d, code, s / 2 + dx * r * s * 1.05, s / 2 + dy * r * s * 1.05,
-                                                 s * 0.2, nums))
-    for p in range(2):
-        for ori in range(4):
-            out[f"chef{p}_{ori}"] = lambda d, s, p=p, ori=ori: _chef(d, p, ori, NOTHING, None, 0, 0, s)
-    for on, tom in _SOUP_NUMS:
-        for level in range(-1, POT_LEVELS + 1):
-            out[f"pot_{on}{tom}_{level}"] = (lambda d, s, on=on, tom=tom, level=level:
-                                             _pot_contents(d, _SpriteLayout, 0, 0, s, (on, tom, level)))
-    return out
-
-
-@lru_cache(maxsize=4)
-def sprite_atlas(tile: int = 64, supersample: int = SUPERSAMPLE) -> tuple[Image.Image, dict]:
-    """Every sprite of the kitchen as one RGBA atlas of ``tile``-pixel tiles, and its index.
-
-    The sprites are drawn by the same functions as :func:`render_png` (terrain tiles, objects on a
-    counter, each chef in each facing, held objects per facing, pot contents per recipe and cooking
-    level), so a client that composes them draws the same kitchen. The index: ``{"tile", "columns",
-    "pot_levels", "sprites": {name: [column, row]}, "palette": {...}, "players": [...]}``.
-    """
-    if tile < 8 or supersample < 1:
-        raise ValueError("tile must be at least 8 pixels and supersample at least 1.")
-    drawers = _sprite_drawers()
-    s = tile * supersample
-    rows = -(-len(drawers) // SPRITE_COLUMNS)
-    atlas = Image.new("RGBA", (SPRITE_COLUMNS * tile, rows * tile), (0, 0, 0, 0))
-    index: dict[str, list[int]] = {}
-    for k, (name, draw) in enumerate(drawers.items()):
-        big = Image.new("RGBA", (s, s), (0, 0, 0, 0))
-        draw(ImageDraw.Draw(big), s)
-        col, row = k % SPRITE_COLUMNS, k // SPRITE_COLUMNS
-        atlas.paste(big.resize((tile, tile), Image.Resampling.LANCZOS), (col * tile, row * tile))
-        index[name] = [col, row]
-    def hexa(rgb) -> str:
-        return "#" + "".join(f"{v:02x}" for v in rgb)
-
-    meta = {"tile": tile, "columns": SPRITE_COLUMNS, "pot_levels": POT_LEVELS, "sprites": index,
-            "palette": {k: hexa(v) for k, v in PALETTE.items()}, "players": [hexa(c) for c in PLAYER_COLOURS],
-            "players_dark": [hexa(c) for c in PLAYER_DARK]}
-    return atlas, meta
-
-
-def sprite_atlas_png(tile: int = 64) -> bytes:
-    """:func:`sprite_atlas` encoded as PNG bytes."""
-    import io
-
+def sprite_atlas_png() -> bytes:
+    """:func:`mesh.env.sprites.atlas`'s sheet encoded as PNG bytes (the study page's ``sprites.png``)."""
     buf = io.BytesIO()
-    sprite_atlas(tile)[0].save(buf, format="PNG", optimize=True)
+    sprites.atlas()[0].save(buf, format="PNG", optimize=True)
     return buf.getvalue()

@@ -1,7 +1,7 @@
 """The study server: a Starlette ASGI app (HTTP API, researcher view, WebSocket game) on uvicorn.
 
 Routes: ``/`` the participant page, ``/static/<file>`` its assets (served from memory, loaded once
-from the package, plus the kitchen's sprite atlas drawn by :func:`mesh.env.render.sprite_atlas`: no
+from the package, plus the kitchen's sprite sheet of :func:`mesh.env.sprites.atlas`: no
 request path reaches the file system), ``/healthz``, ``/api/session``, ``/api/state``,
 ``/api/submit``, ``/ws`` (the game), ``/admin`` (+ ``/admin/progress.json``, ``/admin/metrics``,
 ``/admin/export.zip``, ``POST /admin/unlock`` and ``/admin/reset``), which need the admin token.
@@ -44,7 +44,6 @@ MAX_MESSAGES_PER_S = 60
 KEY_NAMES = {"ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft", " ", "Space", "bot"}
 ARROWS = ("ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft")
 FOCUS_EVENTS = {"blur", "focus", "hidden", "visible"}
-SPRITE_TILE = 64
 START_DELAY_S = 0.5
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml", ".png": "image/png"}
@@ -65,7 +64,8 @@ class BadRequest(Exception):
 
 def _static_files() -> dict[str, tuple[bytes, str]]:
     """The page's files from the package, and the sprite atlas of ``mesh data show``'s art."""
-    from mesh.env.render import sprite_atlas, sprite_atlas_png
+    from mesh.env.render import sprite_atlas_png
+    from mesh.env.sprites import atlas
 
     files: dict[str, tuple[bytes, str]] = {}
     folder = resources.files("mesh.study") / "static"
@@ -73,8 +73,8 @@ def _static_files() -> dict[str, tuple[bytes, str]]:
         suffix = "." + entry.name.rsplit(".", 1)[-1] if "." in entry.name else ""
         if entry.is_file() and suffix in CONTENT_TYPES and entry.name != "study.toml":
             files[entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
-    files["sprites.png"] = (sprite_atlas_png(SPRITE_TILE), "image/png")
-    files["sprites.json"] = (json.dumps(sprite_atlas(SPRITE_TILE)[1]).encode(), "application/json")
+    files["sprites.png"] = (sprite_atlas_png(), "image/png")
+    files["sprites.json"] = (json.dumps(atlas()[1]).encode(), "application/json")
     return files
 
 

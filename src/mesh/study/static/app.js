@@ -148,16 +148,19 @@
     const st = frame.state, me = st.p[current.stage.human_index], held = me[2];
     const cooking = st.o.some((o) => o[1] === 4 && o[4] >= 0);
     if (held === 4) return "Bring the soup to the serving window (the silver cover) and press Space.";
-    if (held === 3) return cooking ? "When the bar under the pot is full (green), face the pot and press Space to scoop the soup." : "Keep the dish; the soup needs three onions first.";
+    if (held === 3) return cooking ? "When the soup is ready (the red number stops and the pot fills with soup), face the pot and press Space to scoop it." : "Keep the dish; the soup needs three onions first.";
     if (held === 1) return "Face the pot and press Space to drop the onion in.";
-    if (cooking) return "The soup is cooking! Fetch a dish from the stack of plates: face it and press Space.";
+    if (cooking) return "The soup is cooking (the red number counts up)! Fetch a dish from the stack of plates: face it and press Space.";
     return "Walk to the onion crate, face it with the arrow keys and press Space.";
   }
 
+  // The HUD is drawn in the canvas; the same words stay in the page for screen readers.
   function hud(soups, seconds) {
     $("hud-score").textContent = "Soups: " + soups;
     $("hud-time").textContent = "Time left: " + seconds + " s";
+    if (renderer && renderer.layout) renderer.hud(soups, seconds);
   }
+  function partnerName(kind, label) { return kind === "round" ? "Partner " + label : "Partner"; }
 
   async function renderGame(st) {
     const s = st.stage;
@@ -169,7 +172,7 @@
         : "Work with Partner " + s.label + " to serve as many soups as you can in " + Math.round(s.seconds) + " seconds.");
     $("start-round").textContent = pair ? "Find a partner" : "Start";
     $("start-note").textContent = pair ? "Press the button to wait for another participant; the round starts as soon as you are paired."
-      : "Your chef is marked YOU. Press Start when you are ready.";
+      : "Your chef is the one in the coloured frame (YOU, above the kitchen). Press Start when you are ready.";
     lobby(null);
     hud(0, Math.round(s.seconds));
     $("round-done").hidden = true; $("start-round").hidden = false; $("start-round").disabled = false;
@@ -178,7 +181,8 @@
     // The new round's kitchen, drawn before Start.
     if (!renderer) renderer = new window.MeshGame.Renderer($("game-canvas"));
     try { await renderer.ready(); } catch (e) { fail("The game's pictures could not be loaded; please reload the page."); return; }
-    renderer.setLayout(s.layout, pair ? -1 : s.human_index, s.kind === "round" ? s.label : "");
+    renderer.setLayout(s.layout, pair ? -1 : s.human_index, partnerName(s.kind, s.label), st.step_ms);
+    hud(0, Math.round(s.seconds));
     renderer.show({ state: s.state });
   }
 
@@ -210,16 +214,17 @@
   const handlers = {
     onRound(m) {
       $("start-round").hidden = true; $("start-note").hidden = true; frames = 0; lobby(null);
-      if (m.partner) $("game-hint").textContent = "You are paired! You control the chef marked YOU; your partner controls the other one.";
-      renderer.partnerLabel = current.stage.kind === "tutorial" ? "" : m.label; $("game-canvas").focus();
+      if (m.partner) $("game-hint").textContent = "You are paired! You control the chef in the coloured frame (YOU, above the kitchen); your partner controls the other one.";
+      renderer.partnerLabel = partnerName(current.stage.kind, m.label); hud(0, Math.round(current.stage.seconds));
+      $("game-canvas").focus();
     },
     onLobby(m) { lobby(m); },
     async onPartnerGone(m) {
       lobby(null);
       $("game-hint").textContent = m.message;
       if (m.type === "ended") { try { render(await api("/api/state")); } catch (e) { if (!stopped) fail(e.message); } return; }
-      hud(0, Math.round(current.stage.seconds));  // the round starts again from the beginning
-      renderer.setLayout(current.stage.layout, -1, ""); renderer.show({ state: current.stage.state });
+      renderer.setLayout(current.stage.layout, -1, "", current.step_ms);  // the round starts again from the beginning
+      hud(0, Math.round(current.stage.seconds)); renderer.show({ state: current.stage.state });
     },
     onFrame(m) {
       frames++;

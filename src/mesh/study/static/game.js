@@ -1,12 +1,12 @@
 // The kitchen on a canvas and the game's WebSocket protocol (MESH study platform).
-// The kitchen is composed from /static/sprites.png, drawn by mesh.env.render (the art of
-// `mesh data show`); /static/sprites.json indexes it. Standard APIs only.
+// The kitchen is Overcooked-AI's pixel art, composed from /static/sprites.png (its four atlases in
+// one sheet, indexed by /static/sprites.json) by the rules of mesh.env.sprites, so the page draws
+// what `mesh data show` draws. Chefs glide between cells; the HUD is drawn in the canvas. Standard APIs only.
 "use strict";
 (function () {
   const OBJ = { NOTHING: 0, ONION: 1, TOMATO: 2, DISH: 3, SOUP: 4 };
   const KEYS = { ArrowUp: 0, ArrowDown: 1, ArrowRight: 2, ArrowLeft: 3, " ": 5 };
-  const TERRAIN = { " ": "floor", "1": "floor", "2": "floor", X: "counter", O: "onion_crate", T: "tomato_crate",
-    D: "dish_stack", S: "serve", P: "pot" };
+  const HELD = { 1: "-onion", 2: "-tomato", 3: "-dish" };
   const OBJ_NAME = { 1: "onion", 2: "tomato", 3: "dish" };
 
   let atlasPromise = null;
@@ -23,72 +23,144 @@
     return atlasPromise;
   }
 
-  function soupName(on, tom) {
-    const n = on + tom;
-    return n >= 1 && n <= 3 ? "soup_" + on + tom : "soup_30";
+  function soupFrame(status, on, tom) {
+    if (on + tom === 0) on = 1;
+    return "soup_" + status + "_tomato_" + Math.min(3, tom) + "_onion_" + Math.min(3, on);
   }
 
   class Renderer {
-    constructor(canvas) { this.canvas = canvas; this.ctx = canvas.getContext("2d"); this.layout = null; this.frame = null; this.atlas = null; }
+    constructor(canvas) {
+      this.canvas = canvas; this.ctx = canvas.getContext("2d"); this.layout = null; this.frame = null; this.atlas = null;
+      this.hudValues = { soups: 0, seconds: 0 }; this.tween = null;
+    }
     async ready() { this.atlas = await loadAtlas(); }
-    setLayout(layout, humanIndex, partnerLabel) {
+    // human: the participant's chef (-1: none yet); partnerLabel: the other chef's name in the HUD.
+    setLayout(layout, humanIndex, partnerLabel, stepMs) {
       this.layout = layout; this.human = humanIndex; this.partnerLabel = partnerLabel || "";
+      this.tweenMs = Math.min(90, 0.6 * (stepMs || 150));
       const wrap = this.canvas.parentElement && this.canvas.parentElement.parentElement;
       const maxW = Math.min(760, ((wrap && wrap.clientWidth) || 760) - 10);
-      this.cell = Math.max(32, Math.min(80, Math.floor(maxW / layout.width)));
-      this.top = Math.round(this.cell * 0.32);  // room for the "YOU" marker above the top row
+      // whole multiples of the 15-pixel art, so that it is enlarged exactly (as render_png does)
+      const t = this.atlas.meta.tile;
+      this.cell = t * Math.max(2, Math.min(5, Math.floor(maxW / (t * layout.width))));
+      this.top = Math.round(this.cell * 0.9);  // the HUD band above the kitchen
       this.canvas.width = layout.width * this.cell;
       this.canvas.height = layout.height * this.cell + this.top;
-      this.background = null;
+      this.background = null; this.frame = null; this.tween = null;
+      this.sheet = this.enlarged(this.cell / t);
     }
-    show(frame) { this.frame = frame; if (!this.pending) { this.pending = true; requestAnimationFrame(() => { this.pending = false; this.draw(); }); } }
-    sprite(name, x, y, size) {
-      const a = this.atlas, pos = a.meta.sprites[name];
+    // The atlas enlarged k times by repeating pixels, so that every sprite is then copied 1:1 (the
+    // browser's own nearest-neighbour scaling may shift a row at pixel boundaries).
+    enlarged(k) {
+      const img = this.atlas.img, w = img.width, h = img.height;
+      const src = document.createElement("canvas"); src.width = w; src.height = h;
+      const sc = src.getContext("2d"); sc.drawImage(img, 0, 0);
+      const from = sc.getImageData(0, 0, w, h).data;
+      const out = document.createElement("canvas"); out.width = w * k; out.height = h * k;
+      const oc = out.getContext("2d"), big = oc.createImageData(w * k, h * k), to = big.data;
+      for (let y = 0; y < h * k; y++) {
+        const row = Math.floor(y / k) * w;
+        for (let x = 0; x < w * k; x++) {
+          const i = 4 * (row + Math.floor(x / k)), j = 4 * (y * w * k + x);
+          to[j] = from[i]; to[j + 1] = from[i + 1]; to[j + 2] = from[i + 2]; to[j + 3] = from[i + 3];
+        }
+      }
+      oc.putImageData(big, 0, 0);
+      return out;
+    }
+    hud(soups, seconds) { this.hudValues = { soups, seconds }; this.request(); }
+    show(frame) {
+      const prev = this.frame;
+      if (prev && frame && prev.state && frame.state && this.tweenMs > 0) {
+        const from = prev.state.p.map((p) => p[0]);
+        if (frame.state.p.some((p, i) => p[0] !== from[i])) this.tween = { from, start: performance.now() };
+      }
+      this.frame = frame; this.request();
+    }
+    request() { if (!this.pending) { this.pending = true; requestAnimationFrame(() => { this.pending = false; this.draw(); }); } }
+    sprite(name, x, y) {
+      const pos = this.atlas.meta.frames[name], k = this.cell / this.atlas.meta.tile, s = this.cell;
       if (!pos) return;
-      const t = a.meta.tile, s = size || this.cell;
-      this.ctx.drawImage(a.img, pos[0] * t, pos[1] * t, t, t, x, y, s, s);
+      this.ctx.drawImage(this.sheet, pos[0] * k, pos[1] * k, s, s, Math.round(x), Math.round(y), s, s);
     }
+    xy(cell) { const w = this.layout.width; return [(cell % w) * this.cell, Math.floor(cell / w) * this.cell + this.top]; }
     drawBackground() {
       // The static kitchen, drawn once per round into an offscreen canvas.
       const L = this.layout, s = this.cell, off = document.createElement("canvas");
       off.width = this.canvas.width; off.height = this.canvas.height;
-      const keep = this.ctx; this.ctx = off.getContext("2d");
-      this.ctx.fillStyle = this.atlas.meta.palette.floor; this.ctx.fillRect(0, 0, off.width, off.height);
-      for (let y = 0; y < L.height; y++) for (let x = 0; x < L.width; x++) this.sprite(TERRAIN[L.grid[y][x]] || "counter", x * s, y * s + this.top);
+      const keep = this.ctx; this.ctx = off.getContext("2d"); this.ctx.imageSmoothingEnabled = false;
+      for (let y = 0; y < L.height; y++) for (let x = 0; x < L.width; x++) this.sprite(this.atlas.meta.terrain[L.grid[y][x]] || "counter", x * s, y * s + this.top);
       this.ctx = keep; this.background = off;
     }
     draw() {
       const L = this.layout, f = this.frame, ctx = this.ctx, s = this.cell;
       if (!L || !this.atlas) return;
       if (!this.background) this.drawBackground();
+      ctx.imageSmoothingEnabled = false;
+      ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
       ctx.drawImage(this.background, 0, 0);
+      this.drawHud();
       if (!f) return;
-      const st = f.state, cook = L.cook_time || 20, levels = this.atlas.meta.pot_levels;
+      const st = f.state, cook = L.cook_time || 20, timers = [];
       for (const [cell, obj, on, tom, tick] of st.o) {
-        const x = (cell % L.width) * s, y = Math.floor(cell / L.width) * s + this.top;
+        const [x, y] = this.xy(cell);
         if (L.grid[Math.floor(cell / L.width)][cell % L.width] === "P" && obj === OBJ.SOUP) {
-          const level = tick < 0 ? -1 : (tick >= cook ? levels : Math.floor(levels * tick / cook));
-          this.sprite("pot_" + on + tom + "_" + level, x, y);
+          this.sprite(soupFrame(tick >= 0 && tick >= cook ? "cooked" : "idle", on, tom), x, y);
+          if (tick >= 0) timers.push([String(Math.min(tick, cook)), x, y]);
         } else {
-          this.sprite(obj === OBJ.SOUP ? soupName(on, tom) : OBJ_NAME[obj], x, y);
+          this.sprite(obj === OBJ.SOUP ? soupFrame("done", on, tom) : OBJ_NAME[obj], x, y);
         }
       }
-      st.p.forEach((p, i) => this.drawChef(p, i));
+      for (const [text, x, y] of timers) {  // the cooking tick, red, as Overcooked-AI writes it
+        ctx.font = "bold " + Math.max(7, Math.round(s * 0.3)) + "px sans-serif";
+        ctx.textAlign = "center"; ctx.textBaseline = "alphabetic"; ctx.lineJoin = "round";
+        ctx.lineWidth = Math.max(2, s / 16); ctx.strokeStyle = "#ffffff"; ctx.strokeText(text, x + s / 2, y + s * 0.86);
+        ctx.fillStyle = "#ff0000"; ctx.fillText(text, x + s / 2, y + s * 0.86);
+      }
+      let k = 1;
+      if (this.tween) {
+        k = Math.min(1, (performance.now() - this.tween.start) / this.tweenMs);
+        if (k < 1) this.request(); else this.tween = null;
+      }
+      st.p.forEach((p, i) => this.drawChef(p, i, k));
     }
-    drawChef(p, i) {
+    drawChef(p, i, k) {
       const [cell, ori, held, on, tom] = p;
-      const L = this.layout, s = this.cell, ctx = this.ctx;
-      const x = (cell % L.width) * s, y = Math.floor(cell / L.width) * s + this.top;
-      this.sprite("chef" + i + "_" + ori, x, y);
-      if (held) this.sprite("held_" + (held === OBJ.SOUP ? soupName(on, tom) : OBJ_NAME[held]) + "_" + ori, x, y);
-      const you = i === this.human, text = you ? "YOU" : this.partnerLabel;
-      if (!text) return;
-      ctx.font = "bold " + Math.max(11, Math.round(s * 0.24)) + "px sans-serif";
-      ctx.textAlign = "center"; ctx.textBaseline = "middle"; ctx.lineJoin = "round";
-      ctx.lineWidth = Math.max(3, s * 0.07); ctx.strokeStyle = "#ffffff";
-      ctx.strokeText(text, x + s / 2, y - s * 0.02);
-      ctx.fillStyle = this.atlas.meta.players_dark[i]; ctx.fillText(text, x + s / 2, y - s * 0.02);
-      ctx.textAlign = "start";
+      const s = this.cell, ctx = this.ctx, meta = this.atlas.meta;
+      let [x, y] = this.xy(cell);
+      if (k < 1 && this.tween) {  // glide from the previous cell (a move of one cell only)
+        const [x0, y0] = this.xy(this.tween.from[i]);
+        if (Math.abs(x0 - x) + Math.abs(y0 - y) <= s) { x = x0 + (x - x0) * k; y = y0 + (y - y0) * k; }
+      }
+      if (i === this.human) {  // the participant's chef: a ring in its hat colour on the floor's edge
+        ctx.lineWidth = Math.max(2, s / 20); ctx.strokeStyle = meta.hat_colours[i];
+        ctx.strokeRect(x + ctx.lineWidth / 2, y + ctx.lineWidth / 2, s - ctx.lineWidth, s - ctx.lineWidth);
+      }
+      const dir = meta.directions[ori];
+      const body = held === OBJ.SOUP ? (on > 0 || tom === 0 ? "-soup-onion" : "-soup-tomato") : (HELD[held] || "");
+      this.sprite(dir + body, x, y);
+      this.sprite(dir + "-" + meta.hats[i] + "hat", x, y);
+    }
+    drawHud() {
+      // Two lines above the kitchen: soups and time left; then each chef's hat with YOU or the partner's name.
+      const ctx = this.ctx, h = this.top, w = this.canvas.width, meta = this.atlas.meta, t = meta.tile;
+      const pad = Math.round(h * 0.12), font = Math.max(10, Math.round(h * 0.3));
+      ctx.fillStyle = "#3b2a1a"; ctx.fillRect(0, 0, w, h);
+      ctx.font = "bold " + font + "px sans-serif"; ctx.textBaseline = "middle"; ctx.fillStyle = "#ffffff";
+      const v = this.hudValues;
+      ctx.textAlign = "left"; ctx.fillText("Soups: " + v.soups, pad, h * 0.28);
+      ctx.textAlign = "right"; ctx.fillText("Time left: " + v.seconds + " s", w - pad, h * 0.28);
+      ctx.textAlign = "left";
+      let x = pad;
+      for (const i of [this.human, 1 - this.human]) {
+        const name = i === this.human ? "YOU" : this.partnerLabel;
+        if (this.human < 0 || !name) continue;
+        const pos = meta.frames["SOUTH-" + meta.hats[i] + "hat"], iw = Math.round(font * 1.6), ih = Math.round(font * 0.8);
+        ctx.drawImage(this.atlas.img, pos[0], pos[1], t, Math.floor(t / 2), x, Math.round(h * 0.72 - ih / 2), iw, ih);
+        x += iw + pad / 2;
+        ctx.fillText(name, x, h * 0.72);
+        x += ctx.measureText(name).width + 2 * pad;
+      }
     }
   }
 
@@ -136,7 +208,7 @@
         if (this.h.onPartnerGone) this.h.onPartnerGone(m);
       } else if (m.type === "round") {
         this.waiting = false;
-        this.renderer.setLayout(m.layout, m.human_index, m.label); this.active = true; this.listen();
+        this.renderer.setLayout(m.layout, m.human_index, this.renderer.partnerLabel, m.step_ms); this.active = true; this.listen();
         if (this.h.onRound) this.h.onRound(m);
       } else if (m.type === "s") {
         this.renderer.show(m); if (this.h.onFrame) this.h.onFrame(m);
