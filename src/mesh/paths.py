@@ -15,6 +15,30 @@ def cache_dir() -> Path:
     return root
 
 
+def repo_root() -> Path | None:
+    """The checkout this package runs from (the folder holding ``pyproject.toml`` and ``src/mesh``), if any."""
+    root = Path(__file__).resolve().parents[2]
+    return root if (root / "pyproject.toml").is_file() and (root / "src" / "mesh").is_dir() else None
+
+
+def portable_path(path: str | Path) -> str:
+    """``path`` as a report or JSON file written for others should show it: ``$MESH_CACHE/...`` inside
+    the cache, relative to the checkout inside it, else as given (a path the user named).
+
+    Committed reports must not carry one machine's folders (a home, a worktree), so every generator
+    that records where its inputs came from passes them through here.
+    """
+    resolved = Path(path).expanduser().resolve()
+    cache = Path(os.environ.get("MESH_CACHE") or Path.home() / ".cache" / "mesh").expanduser().resolve()
+    if resolved == cache or cache in resolved.parents:
+        rel = resolved.relative_to(cache).as_posix()
+        return "$MESH_CACHE" if rel == "." else f"$MESH_CACHE/{rel}"
+    root = repo_root()
+    if root is not None and (resolved == root or root in resolved.parents):
+        return resolved.relative_to(root).as_posix()
+    return str(path)
+
+
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:
     """Write ``path`` through ``write(tmp_path)`` into a temporary file, then rename it into place.
 

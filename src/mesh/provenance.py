@@ -13,6 +13,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from mesh.paths import portable_path
+
 # Query parameters of a database URL that can carry a secret (dropped from reports).
 _SECRET_PARAMS = ("pass", "pwd", "secret", "token", "key", "auth", "cred")
 
@@ -43,7 +45,7 @@ def database_source(url: str) -> dict[str, str]:
 
 def trial_store_source(path: str | Path) -> dict[str, str]:
     """The ``source`` of :func:`build_provenance` for a trial store file or folder."""
-    return {"kind": "trial store", "location": str(path)}
+    return {"kind": "trial store", "location": portable_path(path)}
 
 
 def digest(value: Any) -> str:

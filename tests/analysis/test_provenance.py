@@ -31,13 +31,13 @@ def test_database_urls_lose_their_credentials():
 def test_provenance_fields_and_markdown():
     when = datetime(2026, 5, 1, 12, 0, 30, 123, tzinfo=UTC)
     p = build_provenance(
-        trial_store_source("~/.cache/mesh/trials.npz"),
+        trial_store_source("data/trials.npz"),
         {"trials": 80},
         digests={"strategies": digest({"k": 3}), "library": "sha256:0123456789abcdef"},
         created=when,
     )
     assert p["created_utc"] == "2026-05-01T12:00:30Z" and p["simulated"] is False and p["n_simulated"] == 0
-    assert p["source"] == {"kind": "trial store", "location": "~/.cache/mesh/trials.npz"}
+    assert p["source"] == {"kind": "trial store", "location": "data/trials.npz"}
     assert p["digests"]["strategies"] == digest({"k": 3}) != digest({"k": 4})
     assert p["mesh_version"] and "git_commit" in p
     md = provenance_markdown(p)

@@ -101,10 +101,10 @@ def test_version_and_help(capsys):
 
 
 def test_console_script_prints_one_line_and_exits_2():
-    r = subprocess.run([sys.executable, "-m", "mesh", "data", "list", "--json"], capture_output=True, text=True,
+    r = subprocess.run([sys.executable, "-m", "mesh", "data", "list", "--no-such-option"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == "error: No such option: --json. Try 'mesh data list --help' for help.\n"
+    assert r.stderr == "error: No such option: --no-such-option. Try 'mesh data list --help' for help.\n"
 
 
 def _forbid(monkeypatch, target: str) -> None:

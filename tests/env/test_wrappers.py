@@ -11,12 +11,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import api_test, parallel_api_test
 from pettingzoo.test.seed_test import parallel_seed_test
 from PIL import Image
 
 from mesh.agents.base import Agent, RandomAgent, StayAgent
-from mesh.env import Engine, featurize, load_layout, lossless, state_to_dict
+from mesh.env import Engine, featurize, load_layout, lossless, pettingzoo_env, state_to_dict
 from mesh.env.events import (
     EV_PICKUP_DISH_DISPENSER,
     EV_PICKUP_SOUP_POT,
@@ -301,7 +301,7 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="observation kind"):
         OvercookedParallelEnv("cramped_room", obs="pixels")
     with pytest.raises(ValueError, match="render_mode"):
-        OvercookedParallelEnv("cramped_room", render_mode="human")
+        OvercookedParallelEnv("cramped_room", render_mode="window")
     with pytest.raises(ValueError, match="partner"):
         OvercookedSingleAgentEnv("cramped_room", partner="bc")
     env = OvercookedParallelEnv("cramped_room")
@@ -348,3 +348,30 @@ def test_render_uses_the_render_module(monkeypatch):
     frame = genv.render()
     assert frame.shape == (20, 30, 3) and frame.dtype == np.uint8
     assert calls == [("ascii", "cramped_room", 1), ("png", "cramped_room", 0)]
+
+
+# ---- Gymnasium / PettingZoo conventions -----------------------------------------------------------
+
+def test_pettingzoo_env_constructor_and_max_cycles():
+    api_test(pettingzoo_env.env(layout="cramped_room", max_cycles=5), num_cycles=12)  # the AEC view passes PettingZoo's test
+    par = pettingzoo_env.parallel_env(layout="cramped_room", max_cycles=3)
+    par.reset()
+    for _ in range(3):
+        assert par.agents
+        _, _, _, trunc, _ = par.step({"player_0": STAY, "player_1": STAY})
+    assert par.agents == [] and all(trunc.values()) and par.max_cycles == 3
+    with pytest.raises(ValueError, match="max_cycles"):
+        OvercookedParallelEnv("cramped_room", horizon=10, max_cycles=3)
+
+
+def test_human_render_mode_prints_each_frame(capsys):
+    par = OvercookedParallelEnv("cramped_room", render_mode="human", horizon=2)
+    par.reset()
+    par.step({"player_0": STAY, "player_1": STAY})
+    out = capsys.readouterr().out
+    assert "cramped_room  t=0" in out and "cramped_room  t=1" in out
+    genv = OvercookedSingleAgentEnv("cramped_room", render_mode="human")
+    genv.reset(seed=0)
+    genv.step(STAY)
+    out = capsys.readouterr().out
+    assert out.count("cramped_room  t=") == 2 and genv.render() is None

@@ -60,8 +60,9 @@ def test_team_with_no_events_raises_or_is_listed_when_skipping():
 
 
 def test_too_short_and_empty_sequences_raise():
-    with pytest.raises(StrategyError, match="only 3 subtask events, fewer than the minimum of 10"):
+    with pytest.raises(StrategyError, match="only 3 subtask events, fewer than the minimum of 10") as err:
         sequences_from_table(_table(length=3), Alphabet())
+    assert "mesh strategies fit --skip-bad-teams" in str(err.value)  # names the option that leaves them out
     with pytest.raises(StrategyError, match="no subtask events"):
         TeamSequences.from_mapping({"a": []}, Alphabet())
 

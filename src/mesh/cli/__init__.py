@@ -14,6 +14,17 @@ import typer
 
 from mesh.errors import MeshError
 
+# typer 0.29's rich help prints the Python type after every option, `<bool>` after flags too, as if they
+# took a value; a flag shows no type (the one place typer lets a program choose what a parameter shows).
+_display_type_rich = typer.core.TyperOption.display_type_rich
+
+
+def _no_type_for_flags(self: typer.core.TyperOption, ctx) -> str | None:
+    return None if self.is_flag else _display_type_rich(self, ctx)
+
+
+typer.core.TyperOption.display_type_rich = _no_type_for_flags
+
 app = typer.Typer(
     name="mesh",
     help="MESH: human-AI coordination by strategy matching.",

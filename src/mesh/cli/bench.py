@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+
 app = typer.Typer(no_args_is_help=True)
 
 
@@ -130,7 +132,8 @@ def study(
 def evaluate(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
     quick: bool = typer.Option(False, "--quick", help="Fewer steps and games."),
-    protocol: str = typer.Option("train", help="Which library the experts and agents come from."),
+    protocol: str = typer.Option("train", callback=choice("train", "all"),
+                                  help="Which library the experts and agents come from: train or all."),
 ) -> None:
     """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
     from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost

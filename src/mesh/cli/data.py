@@ -7,6 +7,9 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+from mesh.paths import portable_path
+
 app = typer.Typer(no_args_is_help=True)
 
 
@@ -27,6 +30,12 @@ def _stderr():
     from rich.console import Console
 
     return Console(stderr=True)
+
+
+def _stdout():
+    from rich.console import Console
+
+    return Console()
 
 
 @app.command("import")
@@ -53,7 +62,7 @@ def import_(
             typer.echo(json.dumps(res))
             return
         typer.echo(f"dataset {res['dataset']}: {res['trials']} trials ({len(res['test_trials'])} test), "
-                   f"{res['transitions']} transitions in {res['path']}")
+                   f"{res['transitions']} transitions in {portable_path(res['path'])}")
         for lay, n in res["layouts"].items():
             typer.echo(f"  layout {lay}: {n} trials")
         return
@@ -62,7 +71,7 @@ def import_(
 
         raise MeshError("--name goes with --study DB_URL.")
     trials = _load(rebuild=force)
-    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {_store_path()}")
+    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {portable_path(_store_path())}")
 
 
 @app.command("verify")
@@ -86,14 +95,14 @@ def verify(
         table.add_column(col, justify="right")
     for split, row in result["per_split"].items():
         table.add_row(split, *(str(row[k]) for k in ("trials", "transitions", "matched", "reward_matched")))
-    _stderr().print(table)
+    _stdout().print(table)
     typer.echo(f"serve count matches score in {result['serve_count_matches_score']} of {result['trials']} trials")
 
 
 @app.command("subtasks")
 def subtasks(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
-    protocol: str = typer.Option("all", help="all (both splits) or train."),
+    protocol: str = typer.Option("all", callback=choice("all", "train", "test"), help="all (both splits) or train."),
     out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
     layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
                                             "imported one (`mesh data import --study`)."),
@@ -101,11 +110,8 @@ def subtasks(
     """Annotate every trial with the paper's 7 subtasks per player."""
     from mesh.cli.outputs import check_output
     from mesh.data.subtasks import subtask_counts, subtask_table
-    from mesh.errors import MeshError
 
     check_output(out, "--out")
-    if protocol not in ("all", "train", "test"):
-        raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
     trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None)
     table = subtask_table(trials)
     if out is not None:
@@ -128,13 +134,20 @@ def subtasks(
     for r in rows:
         c = r["counts"]
         t.add_row(r["trial_id"], str(r["score"]), *(f"{a}/{b}" for a, b in c.values()))
-    _stderr().print(t)
+    _stdout().print(t)
 
 
 @app.command("list")
-def list_(layout: str | None = typer.Option(None, help="Only this layout.")) -> None:
+def list_(
+    layout: str | None = typer.Option(None, help="Only this layout."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
+) -> None:
     """List the trials: id, split, steps, recorded score."""
     trials = _load(layouts=[layout] if layout else None)
+    if as_json:
+        typer.echo(json.dumps([{"trial_id": tr.trial_id, "layout": tr.layout, "split": tr.split,
+                                "steps": tr.n_steps, "score": tr.score, "soups": tr.soups} for tr in trials]))
+        return
     for tr in trials:
         typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soups)")
 

@@ -6,6 +6,7 @@ import json
 
 import typer
 
+from mesh.cli.options import choice
 from mesh.errors import MeshError
 
 
@@ -18,7 +19,7 @@ def command(
     games: int = typer.Option(100, "--games", min=1, help="Games per layout and player order (with "
                               "--partner h_population: per population member)."),
     seed: int = typer.Option(0, "--seed"),
-    protocol: str = typer.Option("train", "--protocol", help="train or all: which library to load."),
+    protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"), help="train or all: which library to load."),
     agent_index: list[int] | None = typer.Option(None, "--agent-index", help="0 or 1 (default both)."),
     horizon: int = typer.Option(400, "--horizon", min=1),
     train_seed: list[int] | None = typer.Option(None, "--train-seed", help="PPO training seed of the library "
@@ -33,8 +34,6 @@ def command(
 
     if all_layouts == (layout is not None):
         raise MeshError("give exactly one of --layout NAME or --all.")
-    if protocol not in ("train", "all"):
-        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")

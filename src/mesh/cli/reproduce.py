@@ -9,13 +9,14 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
 from mesh.errors import MeshError
 
 
 def command(
     layout: list[str] = typer.Option(None, "--layout", help="A study layout (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All 5 study layouts."),
-    protocol: str = typer.Option("train", help="train (held-out library and people) or all (the paper's)."),
+    protocol: str = typer.Option("train", callback=choice("train", "all"), help="train (held-out library and people) or all (the paper's)."),
     games: int | None = typer.Option(None, min=1, help="Games per position with the proxy partner "
                                      "(default 100 for train, 25 for all)."),
     population_games: int = typer.Option(20, "--population-games", min=1,
@@ -37,10 +38,8 @@ def command(
     from mesh.agents.registry import check_action_rule
     from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.reproduce import PROTOCOLS, Plan, run
+    from mesh.evaluate.reproduce import Plan, run
 
-    if protocol not in PROTOCOLS:
-        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
     if not layouts:

@@ -9,6 +9,9 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+from mesh.paths import portable_path
+
 app = typer.Typer(no_args_is_help=True)
 
 
@@ -29,7 +32,7 @@ def _command_line(argv: list[str]) -> str:
 def fit(
     layout: list[str] = typer.Option(None, "--layout", help="Layout to fit (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="Fit every layout (the 5 study layouts, or every layout in --input)."),
-    protocol: str = typer.Option("all", "--protocol", help="all: every team (as in the paper); train: train split only."),
+    protocol: str = typer.Option("all", "--protocol", callback=choice("all", "train"), help="all: every team (as in the paper); train: train split only."),
     input_file: Path = typer.Option(None, "--input", help="Your own CSV/JSONL of (team, time, player, subtask) rows."),
     out: Path = typer.Option(None, "--out", help="Writes <out>/<protocol>/<layout>.json and _silhouette.png "
                              "(default: the cache, $MESH_CACHE/strategies)."),
@@ -90,19 +93,20 @@ def fit(
     if len(results) > 1:
         plot_silhouette_row(list(results.values()), out / protocol / "silhouette_all.png")
     elapsed = time.perf_counter() - started
-    console.print(f"{len(results)} layout(s), protocol {protocol}, in {elapsed:.1f} s; results in {out / protocol}")
+    console.print(f"{len(results)} layout(s), protocol {protocol}, in {elapsed:.1f} s; results in {portable_path(out / protocol)}")
     if as_json:
         typer.echo(json.dumps({name: summary(res) for name, res in results.items()}))
         return
     for name, res in results.items():
         typer.echo(format_descriptions(res))
-        typer.echo(f"  saved: {paths[name]['json']}, {paths[name]['heatmap']}\n")
+        typer.echo(f"  saved: {portable_path(paths[name]['json'])}, {portable_path(paths[name]['heatmap'])}\n")
 
 
 @app.command("show")
 def show(
     layout: str = typer.Argument(..., help="Layout whose strategies to describe."),
-    protocol: str = typer.Option("all", "--protocol", help="all or train."),
+    protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"),
+                                  help="train (the strategies the shipped library is trained on) or all."),
     results_dir: Path = typer.Option(
         None, "--dir", help="Folder that `fit --out` wrote (default: the committed results)."
     ),
@@ -122,7 +126,7 @@ def show(
 @app.command("verify")
 def verify_cmd(
     layout: list[str] = typer.Option(None, "--layout", help="Only this layout (repeatable; default all five)."),
-    protocol: list[str] = typer.Option(None, "--protocol", help="Only this protocol (repeatable; default all, train)."),
+    protocol: list[str] = typer.Option(None, "--protocol", callback=choice("all", "train"), help="Only this protocol (repeatable; default all, train)."),
     no_stability: bool = typer.Option(False, "--no-stability", help="Skip the stability refits (faster)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
@@ -145,8 +149,8 @@ def verify_cmd(
 @app.command("assign")
 def assign_cmd(
     layout: str = typer.Option(..., "--layout", help="A study layout."),
-    protocol: str = typer.Option("train", "--protocol", help="Whose strategies: train (fitted on the train split) or all."),
-    split: str = typer.Option("test", "--split", help="Teams to label: test, train or all."),
+    protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"), help="Whose strategies: train (fitted on the train split) or all."),
+    split: str = typer.Option("test", "--split", callback=choice("test", "train", "all"), help="Teams to label: test, train or all."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""

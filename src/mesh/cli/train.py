@@ -9,6 +9,9 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+from mesh.paths import portable_path
+
 
 class RichProgress:
     """Progress bars for the jobs of each wave, fed from the jobs' progress files (stderr)."""
@@ -82,7 +85,7 @@ def _resume_step(job) -> int | None:
 def command(
     layout: list[str] | None = typer.Option(None, "--layout", help="Layout to train (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
-    protocol: str = typer.Option("train", help="Data protocol: train (train split) or all."),
+    protocol: str = typer.Option("train", callback=choice("train", "all"), help="Data protocol: train (train split) or all."),
     executor: str = typer.Option("local", help="Where jobs run: local (process pool) or ray."),
     address: str | None = typer.Option(None, help="Ray cluster address (default: start a local one)."),
     workers: int = typer.Option(1, help="Local parallel jobs (1 runs them in this process)."),
@@ -175,6 +178,6 @@ def command(
     for note in report.notes:
         typer.echo(f"note: {note}")
     made = sum(not r["skipped"] for r in report.results)
-    where = f"new artefacts in {output_root() / protocol}" if made else "nothing new to train"
+    where = f"new artefacts in {portable_path(output_root() / protocol)}" if made else "nothing new to train"
     typer.echo(f"took {report.seconds:.0f} s; {len(report.results) - made} of {len(report.results)} jobs taken "
-               f"from the library ({pretrained_root()}); {where}")
+               f"from the library ({portable_path(pretrained_root())}); {where}")

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.errors import MeshError
-from mesh.paths import cache_dir
+from mesh.paths import cache_dir, portable_path
 
 OVERCOOKED_AI_VERSION = "1.1.0"
 JAXMARL_VERSION = "0.2.0"
@@ -253,7 +253,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
             oc = _run_script(sys.executable, "overcooked_ai_runner.py",
                              [str(src), "--layouts", ",".join(r[1] for r in rows), "--seconds", str(ref_s)],
                              timeout=120 + 10 * ref_s * len(rows))
-            refs["overcooked_ai"] = {"status": "ok", "version": oc["version"], "source": str(src),
+            refs["overcooked_ai"] = {"status": "ok", "version": oc["version"], "source": portable_path(src),
                                      "measured": "get_state_transition + featurize_state (both players), 1 game"}
         except (BenchError, OSError, subprocess.SubprocessError) as exc:
             refs["overcooked_ai"] = {"status": "failed", "reason": str(exc)}
@@ -266,7 +266,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
     if not jaxmarl:
         refs["jaxmarl"] = {"status": "skipped"}
     elif not jpy.exists():
-        refs["jaxmarl"] = {"status": "absent", "reason": f"no Python at {jpy} (mesh bench engine --install-jaxmarl)"}
+        refs["jaxmarl"] = {"status": "absent", "reason": f"no Python at {portable_path(jpy)} (mesh bench engine --install-jaxmarl)"}
     else:
         t0 = time.perf_counter()
         batches = str(JAX_BATCH) if quick else f"1,{JAX_BATCH}"
@@ -276,7 +276,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
                              ["--layouts", ",".join(r[2] for r in rows), "--batches", batches, "--modes", modes,
                               "--seconds", str(ref_s), "--cache-dir", str(cache_dir() / "jax-cache")],
                              timeout=300 + 10 * ref_s * len(rows))
-            refs["jaxmarl"] = {"status": "ok", "version": jm["version"], "jax": jm["jax"], "python": str(jpy),
+            refs["jaxmarl"] = {"status": "ok", "version": jm["version"], "jax": jm["jax"], "python": portable_path(jpy),
                                "device": jm["device"], "modes": modes.split(","),
                                "measured": "jit(vmap(env.step)) incl. its lossless observation (uint8); "
                                            "the faster of per-step calls and lax.scan"}

@@ -28,7 +28,7 @@ from mesh.env.statedict import state_from_dict
 from mesh.errors import ActionError, MeshError
 
 OBS_KINDS = ("features", "lossless", "features_overcooked_ai")
-RENDER_MODES = ("ansi", "rgb_array")
+RENDER_MODES = ("human", "ansi", "rgb_array")
 DEFAULT_HORIZON = 400
 
 
@@ -115,11 +115,15 @@ def _check_obs(obs: str) -> None:
 
 def check_render_mode(render_mode: str | None) -> None:
     if render_mode is not None and render_mode not in RENDER_MODES:
-        raise ValueError(f"unknown render_mode {render_mode!r}; choose 'ansi', 'rgb_array' or None")
+        raise ValueError(f"unknown render_mode {render_mode!r}; choose 'human', 'ansi', 'rgb_array' or None")
 
 
 def render_frame(layout: Layout, state: GameState, render_mode: str | None) -> str | np.ndarray | None:
-    """A text frame (``ansi``) or an (H, W, 3) uint8 image (``rgb_array``) of game 0, via ``mesh.env.render``."""
+    """A text frame (``ansi``) or an (H, W, 3) uint8 image (``rgb_array``) of game 0, via ``mesh.env.render``.
+
+    ``human`` prints the text frame to the terminal and returns ``None`` (the wrappers call it after
+    every ``reset`` and ``step``, as Gymnasium and PettingZoo expect of that mode).
+    """
     if render_mode is None:
         return None
     try:
@@ -131,6 +135,9 @@ def render_frame(layout: Layout, state: GameState, render_mode: str | None) -> s
                         "use render_mode=None.") from None
     if render_mode == "ansi":
         return render.render_ascii(layout, state, 0)
+    if render_mode == "human":
+        print(render.render_ascii(layout, state, 0), flush=True)
+        return None
     return np.asarray(render.render_png(layout, state, 0).convert("RGB"), dtype=np.uint8)
 
 
@@ -248,6 +255,8 @@ class OvercookedSingleAgentEnv(gym.Env):
         self.learner_index = int(index)
         obs = self.game.reset(options.get("state"))
         self.partner.reset(self.layout, self.partner_index)
+        if self.render_mode == "human":
+            self.render()
         return obs[self.learner_index], {"learner_index": self.learner_index, "timestep": int(self.game.state.t[0])}
 
     def step(self, action) -> tuple[np.ndarray, float, bool, bool, dict]:
@@ -266,6 +275,8 @@ class OvercookedSingleAgentEnv(gym.Env):
         info = {"learner_index": me, "events": infos, "sparse_reward": infos[me]["sparse_reward"],
                 "shaped_reward": float(rewards[me] - infos[me]["sparse_reward"]),
                 "joint_action": joint.tolist(), "timestep": infos[me]["timestep"]}
+        if self.render_mode == "human":
+            self.render()
         return obs[me], float(rewards[me]), False, trunc, info
 
     def render(self) -> str | np.ndarray | None:

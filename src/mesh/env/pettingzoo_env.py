@@ -4,7 +4,7 @@ Agents ``"player_0"`` and ``"player_1"`` (engine players 0 and 1), ``Discrete(6)
 (up, down, right, left, stay, interact), ``Box`` observations: the 96 features (default) or the
 lossless (H, W, 26) grid (``obs="lossless"``). Rewards: the sparse soup reward, shared, plus
 ``shaping_factor`` x the shaping of :mod:`mesh.env.rewards`. Episodes are truncated at ``horizon``
-and never terminate. ``infos[agent]`` holds that chef's event of the step (name, code, cell, flags)
+and never terminate (``max_cycles``, PettingZoo's name, is the same as ``horizon``). ``infos[agent]`` holds that chef's event of the step (name, code, cell, flags)
 and the reward parts. See docs/observations.md.
 """
 
@@ -14,7 +14,8 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
 
 from mesh.env.gym_env import (
     DEFAULT_HORIZON,
@@ -43,8 +44,14 @@ class OvercookedParallelEnv(ParallelEnv):
 
     def __init__(self, layout: Layout | str = "cramped_room", rules: str = "2019",
                  horizon: int = DEFAULT_HORIZON, obs: str = "features", shaping_factor: float = 0.0,
-                 shaping: Shaping = CARROLL_SHAPING, shaping_mode: str = "own", render_mode: str | None = None):
+                 shaping: Shaping = CARROLL_SHAPING, shaping_mode: str = "own", render_mode: str | None = None,
+                 max_cycles: int | None = None):
         check_render_mode(render_mode)
+        if max_cycles is not None:
+            if horizon not in (DEFAULT_HORIZON, max_cycles):
+                raise ValueError(f"max_cycles ({max_cycles}) and horizon ({horizon}) are the same setting; give one.")
+            horizon = max_cycles
+        self.max_cycles = int(horizon)
         self.game = OvercookedGame(layout, rules, horizon, obs, shaping_factor, shaping, shaping_mode)
         self.layout = self.game.layout
         self.render_mode = render_mode
@@ -74,6 +81,8 @@ class OvercookedParallelEnv(ParallelEnv):
         obs = self.game.reset((options or {}).get("state"))
         self.agents = [] if self.game.done else list(AGENTS)
         t = int(self.game.state.t[0])
+        if self.render_mode == "human":
+            self.render()
         return ({a: obs[i] for i, a in enumerate(AGENTS)},
                 {a: {"timestep": t} for a in AGENTS})
 
@@ -94,6 +103,8 @@ class OvercookedParallelEnv(ParallelEnv):
                {a: infos[i] for i, a in enumerate(AGENTS)})
         if trunc:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return out
 
     def render(self) -> str | np.ndarray | None:
@@ -117,8 +128,14 @@ def _action(value: Any, agent: str) -> int:
 
 
 def parallel_env(**kwargs) -> OvercookedParallelEnv:
-    """PettingZoo-style constructor."""
+    """PettingZoo-style constructor of the parallel environment (the keywords of OvercookedParallelEnv)."""
     return OvercookedParallelEnv(**kwargs)
 
 
-__all__ = ["OvercookedParallelEnv", "parallel_env", "AGENTS"]
+def env(**kwargs) -> AECEnv:
+    """PettingZoo-style constructor of the turn-based (AEC) view: the parallel environment through
+    PettingZoo's own ``parallel_to_aec`` (the chefs' actions are gathered, then played at once)."""
+    return parallel_to_aec(parallel_env(**kwargs))
+
+
+__all__ = ["OvercookedParallelEnv", "parallel_env", "env", "AGENTS"]

@@ -489,6 +489,7 @@ def library_digest(protocol: str, layouts: list[str]) -> str:
 def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[str], dict]:
     """Where the report's numbers come from: the trial store, mesh's build, strategies, library."""
     from mesh.data.trials import store_path
+    from mesh.paths import portable_path
     from mesh.provenance import build_provenance, digest, provenance_markdown, trial_store_source
     from mesh.strategy.artefacts import load_result
 
@@ -500,7 +501,7 @@ def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[s
                                  "population_games": plan.population_games, "seeds": plan.seeds,
                                  "train_seeds": list(plan.train_seeds), "action_rule": plan.action_rule})},
         simulated=False)
-    prov["strategies_folder"] = results_dir
+    prov["strategies_folder"] = portable_path(results_dir)
     return provenance_markdown(prov).rstrip("\n").split("\n"), prov
 
 

@@ -64,7 +64,8 @@ class TeamSequences:
             reason = _length_problem(str(team), arr.size, min_length)
             if reason:
                 if on_bad_team == "raise":
-                    raise StrategyError(reason)
+                    raise StrategyError(f"{reason[:-1]}; leave such teams out (they are listed) with "
+                                        "`mesh strategies fit --skip-bad-teams` (Settings(on_bad_team='skip')).")
                 skipped[str(team)] = reason
                 continue
             teams.append(str(team))
