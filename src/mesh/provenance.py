@@ -14,6 +14,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import sqlalchemy as sa
+from sqlalchemy.exc import ArgumentError
+
+import mesh
 from mesh.paths import portable_path
 
 # Query parameters of a database URL that can carry a secret (dropped from reports).
@@ -27,9 +31,6 @@ def redact_url(url: str) -> str:
     ``postgresql://db.lab/study?sslmode=require``. A string SQLAlchemy cannot parse is returned
     with everything before an ``@`` cut off.
     """
-    import sqlalchemy as sa
-    from sqlalchemy.exc import ArgumentError
-
     try:
         u = sa.engine.make_url(url)
     except (ArgumentError, ValueError):
@@ -88,8 +89,6 @@ def git_dirty() -> bool | None:
 def mesh_build() -> dict[str, Any]:
     """mesh's version, the git commit of its source tree (None outside a checkout) and whether
     tracked files under ``src/`` differ from that commit."""
-    import mesh
-
     return {"mesh_version": mesh.__version__, "git_commit": git_commit(), "git_dirty": git_dirty()}
 
 

@@ -7,6 +7,8 @@ slower than one thread. Loops that step games (the evaluation harness, the web s
 
 from __future__ import annotations
 
+from threadpoolctl import ThreadpoolController
+
 _CONTROLLER = None
 
 
@@ -14,7 +16,5 @@ def single_blas_thread():
     """A context manager limiting BLAS (OpenBLAS/MKL) to one thread, via threadpoolctl."""
     global _CONTROLLER
     if _CONTROLLER is None:
-        from threadpoolctl import ThreadpoolController
-
         _CONTROLLER = ThreadpoolController()
     return _CONTROLLER.limit(limits=1, user_api="blas")

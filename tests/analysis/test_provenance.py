@@ -82,6 +82,7 @@ def test_analyze_db_names_the_database_without_credentials(tmp_path, monkeypatch
     export = types.ModuleType("mesh.study.export")
     export.load_tidy = lambda url: make_study(8, {"soups": 1.0}, seed=2)
     monkeypatch.setitem(sys.modules, "mesh.study.export", export)
+    monkeypatch.setattr("mesh.analysis.report.load_tidy", export.load_tidy)
     r = analyze_db("postgresql://ann:s3cret@db.lab/study", tmp_path, figures=False)
     assert r["provenance"]["source"] == {"kind": "database", "location": "postgresql://db.lab/study"}
     assert "s3cret" not in (tmp_path / "report.md").read_text() + (tmp_path / "result.json").read_text()

@@ -127,7 +127,7 @@ def test_everybody_excluded_names_the_rules(tmp_path):
         analyze(tables, tmp_path)
 
 
-def test_analyze_db_imports_load_tidy_lazily(tmp_path, monkeypatch):
+def test_analyze_db_reads_the_tidy_tables_through_load_tidy(tmp_path, monkeypatch):
     seen = {}
 
     def load_tidy(db_url):
@@ -137,6 +137,7 @@ def test_analyze_db_imports_load_tidy_lazily(tmp_path, monkeypatch):
     export = types.ModuleType("mesh.study.export")
     export.load_tidy = load_tidy
     monkeypatch.setitem(sys.modules, "mesh.study.export", export)
+    monkeypatch.setattr("mesh.analysis.report.load_tidy", load_tidy)
     r = analyze_db("sqlite:///study.db", tmp_path, figures=False)
     assert seen["url"] == "sqlite:///study.db" and r["n_included"] == 10
     assert (tmp_path / "report.md").exists()

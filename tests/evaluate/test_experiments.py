@@ -31,6 +31,7 @@ def fake_library(monkeypatch):
     registry.register("strategy", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
     registry.register("bc", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
     monkeypatch.setattr("mesh.agents.moe.strategy_count", lambda layout, protocol="train": 3)
+    monkeypatch.setattr("mesh.evaluate.experiments.strategy_count", lambda layout, protocol="train": 3)
     yield
     registry._FACTORIES.clear()
     registry._FACTORIES.update(saved)

@@ -109,6 +109,7 @@ def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
     done = json.loads(meta.read_text())["env_steps"]
     assert done >= 800
     # the killed job resumes (run in-process, interrupted again after its first rollout)
+    from mesh.learn import pipeline as pipeline_mod
     from mesh.learn import ppo as ppo_mod
 
     seen = {}
@@ -126,12 +127,12 @@ def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
         kw["progress"] = stop
         return real(*a, **kw)
 
-    ppo_mod.train_ppo = spy
+    pipeline_mod.train_ppo = spy  # the pipeline's own binding of train_ppo
     try:
         with pytest.raises(KeyboardInterrupt):
             run_job(job)
     finally:
-        ppo_mod.train_ppo = real
+        pipeline_mod.train_ppo = real
     assert seen["first"] == done + 800  # the first rollout after the checkpoint, not a fresh start
 
 

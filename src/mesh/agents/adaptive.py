@@ -31,10 +31,12 @@ import json
 
 import numpy as np
 
-from mesh.agents.moe import act_by_rule, likelihood_update, seat_probs
+from mesh.agents.moe import act_by_rule, likelihood_update, seat_probs, strategy_count
+from mesh.agents.registry import DEFAULT_ACTION_RULE, make_agent, register
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
+from mesh.policies import artifacts
 
 RULES = ("commit", "mix")
 NAME = "mesh-adapt"
@@ -139,9 +141,6 @@ def load_choice(layout: str, protocol: str = "train") -> dict:
     """The validated configuration of ``layout`` (``<layout>/adaptive.json``: response, threshold,
     gamma, rule), written by ``python -m mesh.evaluate.select_adaptive``; a plain generalist
     (response all 0) if none is in the library."""
-    from mesh.agents.moe import strategy_count
-    from mesh.policies import artifacts
-
     path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
     if path.exists():
         return json.loads(path.read_text())["choice"]
@@ -153,8 +152,6 @@ def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: in
           action_rule: str = "sample", human_models: list[Agent] | None = None, **choice) -> AdaptiveAgent:
     """MESH-adapt from the library: the baseline and strategy policies of ``train_seed``, the
     ``bc_<k>`` human models (or ``human_models``), and the validated choice overridden by ``choice``."""
-    from mesh.agents.registry import make_agent
-
     conf = {**load_choice(layout.name, protocol), **{k: v for k, v in choice.items() if v is not None}}
     k = int(np.asarray(conf["response"]).shape[-1])
     greedy = action_rule == "argmax"
@@ -171,15 +168,11 @@ def _factory(layout: Layout, arg=None, seed=None, protocol: str = "train", train
              action_rule: str | None = None, gamma: float | None = None, threshold: float | None = None,
              rule: str | None = None, response: list[int] | None = None, generalist: str | None = None,
              **kw) -> AdaptiveAgent:
-    from mesh.agents.registry import DEFAULT_ACTION_RULE
-
     return build(layout, protocol, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, gamma=gamma,
                  threshold=threshold, rule=rule, response=response, generalist=generalist)
 
 
 def _register() -> None:
-    from mesh.agents.registry import register
-
     register(NAME, _factory)
 
 

@@ -14,17 +14,18 @@ agents other modules register) without training.
 from __future__ import annotations
 
 from mesh.agents.bc_agent import BCAgent
+from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.registry import make_agent, register
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout, load_layout
 from mesh.errors import MeshError
 from mesh.policies import artifacts
+from mesh.policies.bc import BCPolicy
+from mesh.policies.population import load_population
 
 
 def load_bc_policy(name: str, layout: str, protocol: str = "train"):
     """The BC policy ``name`` (``bc_all``, ``h_proxy``, ``bc_<k>``) of a layout from the library."""
-    from mesh.policies.bc import BCPolicy
-
     path = artifacts.require(artifacts.artifact_path(protocol, layout, name), name, layout, protocol)
     return BCPolicy.load(path)
 
@@ -49,8 +50,6 @@ def _bc_k_factory(layout: Layout, arg=None, seed=None, protocol: str = "train", 
 
 def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
                     **kw) -> Agent:
-    from mesh.policies.population import load_population
-
     pop = load_population(layout.name)
     if not arg:
         raise MeshError("agent 'h_chef' needs a member, e.g. "
@@ -61,9 +60,6 @@ def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, u
 
 def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
                           games_per_member: int | None = None, **kw) -> Agent:
-    from mesh.agents.population_agent import PopulationAgent
-    from mesh.policies.population import load_population
-
     return PopulationAgent(load_population(layout.name), seed=seed, games_per_member=games_per_member,
                            greedy=greedy, unstick=unstick)
 

@@ -33,11 +33,15 @@ matrix says does best with strategy k's partners); the belief inference is uncha
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
+from mesh.agents.registry import DEFAULT_ACTION_RULE, make_agent, register
 from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
+from mesh.policies import artifacts
 from mesh.policies.mlp import softmax_rows
 
 BELIEFS = ("mismatch", "likelihood")
@@ -176,8 +180,6 @@ def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
 
 def strategy_count(layout: str, protocol: str = "train") -> int:
     """How many strategy policies (``strategy_<k>.pt``) the library holds for a layout."""
-    from mesh.policies import artifacts
-
     k = 0
     while artifacts.artifact_path(protocol, layout, f"strategy_{k}").exists():
         k += 1
@@ -188,10 +190,6 @@ def strategy_count(layout: str, protocol: str = "train") -> int:
 
 def complement_response(layout: str, protocol: str = "train") -> list[int] | None:
     """MESH-complement's mapping strategy k -> best policy, from the committed cross-play matrix."""
-    import json
-
-    from mesh.policies import artifacts
-
     path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json")
     if not path.exists():
         raise artifacts.missing_error("crossplay", layout, protocol,
@@ -207,8 +205,6 @@ def _mesh_factory(name: str, complement: bool = False, default_human_model: str 
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float | None = None,
                 action_rule: str | None = None, train_seed: int = 0, human_model: str | None = None,
                 belief: str | None = None, **kw) -> MoEAgent:
-        from mesh.agents.registry import DEFAULT_ACTION_RULE, make_agent
-
         action_rule = action_rule or DEFAULT_ACTION_RULE
         gamma = default_gamma if gamma is None else gamma
         human = human_model or default_human_model
@@ -230,8 +226,6 @@ def _mesh_factory(name: str, complement: bool = False, default_human_model: str 
 
 
 def _register() -> None:
-    from mesh.agents.registry import register
-
     register("mesh", _mesh_factory("mesh"))  # Algorithm 2 as the paper writes it
     register("mesh-complement", _mesh_factory("mesh-complement", complement=True))
     # The variants' γ = 0.99 was chosen by identification accuracy against the bc:<k> partners

@@ -15,6 +15,7 @@ from mesh.env.layout import Layout
 from mesh.env.state import GameState
 from mesh.errors import MeshError
 from mesh.policies import artifacts
+from mesh.policies.ppo import PPOPolicy
 
 
 class PPOAgent(Agent):
@@ -39,8 +40,6 @@ class PPOAgent(Agent):
 
 def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0):
     """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``."""
-    from mesh.policies.ppo import PPOPolicy
-
     file = artifacts.seeded_name(name, train_seed)
     command = None
     if int(train_seed) != 0:

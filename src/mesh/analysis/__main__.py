@@ -12,7 +12,9 @@ import sys
 from pathlib import Path
 
 from mesh.analysis.options import ETA_SQUARED_KINDS, GG_RULES, KEY_PRESS_STATS, AnalysisOptions
+from mesh.analysis.report import analyze
 from mesh.analysis.sphericity import MAUCHLY_APPROXIMATIONS
+from mesh.analysis.synthetic import demo_study
 from mesh.errors import MeshError
 
 
@@ -69,8 +71,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-figures", action="store_true", help="skip the PNG figures (faster)")
     add_option_arguments(ap)
     args = ap.parse_args(argv)
-    from mesh.analysis.report import analyze
-    from mesh.analysis.synthetic import demo_study
 
     source = {
         "kind": "synthetic study",

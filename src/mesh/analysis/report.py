@@ -15,7 +15,8 @@ from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES
 from mesh.analysis.options import AnalysisOptions
 from mesh.analysis.pipeline import Results, run_analysis
 from mesh.paths import atomic_write_text
-from mesh.provenance import build_provenance, digest
+from mesh.provenance import build_provenance, database_source, digest
+from mesh.study.export import load_tidy
 
 #: The ``source`` of the provenance block when :func:`analyze` is given tables directly.
 TABLES_SOURCE = {"kind": "tidy tables", "location": "passed to mesh.analysis.report.analyze"}
@@ -189,8 +190,5 @@ def analyze(
 def analyze_db(db_url: str, out_dir: Path, **kwargs) -> dict:
     """Load the tidy tables with ``mesh.study.export.load_tidy(db_url)`` and :func:`analyze` them
     (the provenance names the database, without credentials)."""
-    from mesh.provenance import database_source
-    from mesh.study.export import load_tidy
-
     kwargs.setdefault("source", database_source(db_url))
     return analyze(load_tidy(db_url), Path(out_dir), **kwargs)

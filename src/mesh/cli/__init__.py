@@ -12,6 +12,7 @@ import sys
 
 import typer
 
+from mesh import __version__
 from mesh.errors import MeshError
 
 # typer 0.29's rich help prints the Python type after every option, `<bool>` after flags too, as if they
@@ -60,8 +61,6 @@ for _module, _name, _help in _SUBAPPS:
 
 def _print_version(value: bool) -> None:
     if value:
-        from mesh import __version__
-
         typer.echo(f"mesh {__version__}")
         raise typer.Exit()
 

@@ -90,14 +90,8 @@ def analyze(
     from mesh.cli.outputs import check_output
 
     check_output(out, "--out", kind="dir")
-    try:
-        from mesh.analysis.options import AnalysisOptions
-        from mesh.analysis.report import analyze_db
-    except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith("mesh.analysis"):
-            typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
-            raise typer.Exit(1) from None
-        raise
+    from mesh.analysis.options import AnalysisOptions
+    from mesh.analysis.report import analyze_db
     from mesh.errors import MeshError
 
     try:

@@ -12,7 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from mesh.data.replay import replay_trial
+from mesh.data.trials import load_trials
 from mesh.env import events as ev
+from mesh.errors import MeshError
 
 SUBTASKS = ("pickup_onion", "place_onion", "pickup_dish", "place_dish", "pickup_soup", "place_soup", "serve_soup")
 
@@ -50,8 +53,6 @@ def annotate(codes: np.ndarray, cells: np.ndarray, width: int) -> list[tuple[int
 
 def trial_subtasks(trial) -> pd.DataFrame:
     """The team sequence ξ of one trial as a table (columns :data:`COLUMNS`)."""
-    from mesh.data.replay import replay_trial
-
     rep = replay_trial(trial)
     rows = annotate(rep.result.events.code, rep.result.events.cell, len(trial.grid[0]))
     df = pd.DataFrame(rows, columns=["t", "player", "subtask", "where", "x", "y"])
@@ -73,9 +74,6 @@ def subtask_table(trials) -> pd.DataFrame:
 
 def load_subtask_table(protocol: str = "all", layouts: list[str] | None = None) -> pd.DataFrame:
     """ξ of the 2019 trials: protocol ``all`` (both splits, as in the paper) or ``train`` (train split)."""
-    from mesh.data.trials import load_trials
-    from mesh.errors import MeshError
-
     if protocol not in ("all", "train", "test"):
         raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
     split = None if protocol == "all" else protocol

@@ -16,11 +16,20 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from mesh.env.layout import LAYOUT_ALIASES, STUDY_LAYOUTS, Layout, imported_layout_names, layout_from_grid
+from mesh.data.source import PICKLES, source_dir
+from mesh.env.layout import (
+    LAYOUT_ALIASES,
+    STUDY_LAYOUTS,
+    Layout,
+    imported_layout_names,
+    layout_from_grid,
+    load_layout,
+)
 from mesh.env.state import GameState
 from mesh.env.statedict import state_from_dict
-from mesh.errors import DataError, MeshError
+from mesh.errors import DataError, LayoutError, MeshError
 from mesh.paths import atomic_write, cache_dir, datasets_dir
 
 STORE_VERSION = 1
@@ -57,9 +66,6 @@ class Trial:
         """The kitchen: from the recorded grid; for imported study trials the layout of that name
         (its recipe settings too, as played), when its grid is the recorded one."""
         if self.layout not in STUDY_LAYOUTS:
-            from mesh.env.layout import load_layout
-            from mesh.errors import LayoutError
-
             try:
                 lay = load_layout(self.layout)
             except LayoutError:
@@ -83,10 +89,6 @@ def _parse_action(a) -> int:
 
 def import_pickles(folder: Path, progress=None) -> list[Trial]:
     """Parse both pickles into trials (slow: every state string is a Python literal)."""
-    import pandas as pd
-
-    from mesh.data.source import PICKLES
-
     trials: list[Trial] = []
     for split, fname in PICKLES.items():
         path = folder / fname
@@ -223,8 +225,6 @@ def load_trials(split: str | None = None, layouts: list[str] | None = None, rebu
         except DataError as exc:
             print(f"note: {exc} Rebuilding it from the source pickles.", file=sys.stderr)
     if trials is None:
-        from mesh.data.source import source_dir
-
         trials = import_pickles(source_dir(), progress=progress)
         save_store(trials, path)
     if split in ("train", "test"):

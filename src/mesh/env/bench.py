@@ -26,8 +26,10 @@ import tempfile
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
+from mesh.env import Engine, featurize, lossless
 from mesh.errors import MeshError
 from mesh.paths import cache_dir, portable_path
 
@@ -145,8 +147,6 @@ def _time_ours(name: str, batch: int, obs: str | None, seconds: float, seed: int
     Timed in blocks of 64k game-steps (about 20-40 ms at batch >= 256, like the references'
     blocks): ``peak`` is the best block, ``mean`` the whole run.
     """
-    from mesh.env import Engine, featurize, lossless
-
     eng = Engine(name)
     lay = eng.layout
     start = eng.reset(batch)
@@ -201,8 +201,6 @@ def _ours(names: list[str], quick: bool, seconds: float) -> dict:
 # ---- the whole run ----------------------------------------------------------------------------
 
 def _machine() -> dict:
-    import numba
-
     model = platform.processor() or ""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

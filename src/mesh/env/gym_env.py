@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import register, registry
 
 from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.engine import Engine, StepResult
@@ -295,8 +296,6 @@ def env_ids() -> list[str]:
 
 def register_envs() -> None:
     """Register the gymnasium ids (idempotent; lazy string entry points import nothing)."""
-    from gymnasium.envs.registration import register, registry
-
     entry = "mesh.env.gym_env:OvercookedSingleAgentEnv"
     if ENV_ID not in registry:
         register(id=ENV_ID, entry_point=entry, kwargs={"layout": "cramped_room"})

@@ -29,6 +29,7 @@ import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from mesh.env import sprites
+from mesh.env.engine import Engine
 from mesh.env.layout import (
     COUNTER,
     DISH_DISP,
@@ -343,8 +344,6 @@ def rollout(layout: Layout, start: GameState, actions, rules: str = "2019", game
     Returns the T + 1 states as one batch (frame k is the state after k steps) and the cumulative
     score before each frame, shape (T + 1,).
     """
-    from mesh.env.engine import Engine
-
     acts = np.asarray(actions, dtype=np.int64).reshape(-1, 2)
     eng = Engine(layout, rules=rules)
     cur = start.select(game)

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from mesh.env.engine import Engine
+from mesh.env.features import featurize
 from mesh.env.layout import LAYOUT_ALIASES, Layout, layout_from_grid, layout_names, load_layout
 from mesh.env.state import GameState
 from mesh.env.statedict import _orders_dict, state_from_dict, state_to_dict
@@ -89,9 +91,6 @@ def play_episode(layout: Layout | str, agents, steps: int = 400, rules: str = "n
 
     ``agents[i]`` plays chef i and sees the default 96 features (as in :mod:`mesh.evaluate`).
     """
-    from mesh.env.engine import Engine
-    from mesh.env.features import featurize
-
     eng = Engine(load_layout(layout) if isinstance(layout, str) else layout, rules=rules)
     lay = eng.layout
     state = eng.reset(1)

@@ -6,20 +6,20 @@ import time
 
 import numpy as np
 
+from mesh.agents.library import load
+from mesh.agents.moe import MoEAgent, strategy_count
 from mesh.env import Engine, featurize
-from mesh.errors import MeshError
+from mesh.env.agent import RandomAgent
+from mesh.env.layout import STUDY_LAYOUTS
+from mesh.errors import ArtifactError, MeshError
+from mesh.evaluate.experiments import per_game
 from mesh.threads import single_blas_thread
 
 
 def _experts(layout: str, k: int, protocol: str) -> tuple[list, str]:
     """K expert agents: the library's strategy policies if present, else copies of its PPO baseline
     or BC model (same network shapes, so the cost per step is representative)."""
-    from mesh.agents.library import load
-    from mesh.errors import ArtifactError
-
     try:
-        from mesh.agents.moe import strategy_count
-
         have = strategy_count(layout, protocol)
         return [load(f"strategy:{j % have}", layout, protocol=protocol) for j in range(k)], "strategy"
     except ArtifactError:
@@ -29,17 +29,12 @@ def _experts(layout: str, k: int, protocol: str) -> tuple[list, str]:
             return [load(fallback, layout, protocol=protocol) for _ in range(k)], fallback
         except ArtifactError:
             continue
-    from mesh.env.agent import RandomAgent
 
     return [RandomAgent() for _ in range(k)], "random"
 
 
 def _human_models(layout: str, k: int, protocol: str) -> list | None:
     """K BC models ``bc:<k>`` for the likelihood belief (cycled if the layout has fewer), or None."""
-    from mesh.agents.library import load
-    from mesh.agents.moe import strategy_count
-    from mesh.errors import ArtifactError
-
     try:
         have = strategy_count(layout, protocol)
         return [load(f"bc:{j % have}", layout, protocol=protocol) for j in range(k)]
@@ -53,8 +48,6 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
 
     ``belief="likelihood"`` times the MESH-Bayes variant (K BC human models as well as K experts).
     """
-    from mesh.agents.moe import MoEAgent
-
     experts, kind = _experts(layout, k, protocol)
     humans = _human_models(layout, k, protocol) if belief == "likelihood" else None
     rows = _step_cost_rows(layout, batches, steps,
@@ -66,8 +59,6 @@ def moe_step_cost(layout: str = "cramped_room", k: int = 4, batches: tuple[int, 
 def _step_cost_rows(layout: str, batches: tuple[int, ...], steps: int, make_agent) -> list[dict]:
     """Per batch size: a fresh agent from ``make_agent()`` plays chef 0 with a random partner for
     ``steps`` steps, one BLAS thread; ms per step and per game-step."""
-    from mesh.env.agent import RandomAgent
-
     eng = Engine(layout)
     rows = []
     for n in batches:
@@ -87,8 +78,6 @@ def agent_step_cost(name: str, layout: str = "forced_coordination", batches: tup
                     steps: int = 200, protocol: str = "train", **kwargs) -> dict:
     """Seconds per step of a registered agent's action selection and update (``act`` + ``observe``)
     against a random partner, for batches of games; ``kwargs`` go to :func:`mesh.agents.make_agent`."""
-    from mesh.agents.library import load
-
     def make():
         agent = load(name, layout, protocol=protocol, seed=0, **kwargs)
         if hasattr(agent, "record"):
@@ -116,9 +105,6 @@ def _timed_steps(eng, state, moe, partner, joint, steps: int) -> float:
 def harness_time(agents: tuple[str, ...] = ("mesh", "baseline"), partner: str = "h_proxy", games: int = 100,
                  layouts: tuple[str, ...] | None = None, protocol: str = "train") -> dict:
     """Wall time of evaluating agents × 2 positions × layouts × games (the ``mesh evaluate`` workload)."""
-    from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.experiments import per_game
-
     layouts = layouts or STUDY_LAYOUTS
     t0 = time.perf_counter()
     done = []

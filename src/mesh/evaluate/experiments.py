@@ -13,15 +13,23 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from mesh.agents.library import load
+from mesh.agents.moe import strategy_count
+from mesh.env.engine import Engine
+from mesh.env.features import featurize
+from mesh.env.layout import load_layout
+from mesh.evaluate.population import games_for
+from mesh.paths import atomic_write_text
+from mesh.policies import artifacts
+from mesh.rollouts.fluency import fluency_metrics
 from mesh.rollouts.play import FLUENCY_KEYS, play
+from mesh.strategy.artefacts import load_result
 
 STEP_S = 0.15  # seconds per step (the recorded 150 ms)
 
 
 def _load(name: str, layout: str, protocol: str, seed: int | None, train_seed: int = 0,
           action_rule: str | None = None):
-    from mesh.agents.library import load
-
     return load(name, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
 
 
@@ -32,9 +40,6 @@ def per_game(agent: str, partner: str, layout: str, games: int, seed: int, agent
     PPO agents (and MESH's experts) are those of PPO training seed ``train_seed``; ``action_rule`` is
     the agent's (the partner keeps its own). With the partner ``h_population`` ``games`` is per
     member (game i with member i // games) and each row names its ``member``."""
-    from mesh.evaluate.population import games_for
-    from mesh.rollouts.fluency import fluency_metrics
-
     a = _load(agent, layout, protocol, seed, train_seed, action_rule)
     p = _load(partner, layout, partner_protocol or protocol, seed + 1, train_seed)
     games = games_for(p, games)
@@ -96,9 +101,6 @@ def identification(layout: str, protocol: str = "train", games: int = 50, seed: 
     not identified) and the mean belief trace per true strategy. With several ``train_seeds`` the
     MoE of each PPO training seed plays ``games`` games per position and partner, all pooled.
     """
-    from mesh.agents.library import load
-    from mesh.agents.moe import strategy_count
-
     k = strategy_count(layout, protocol)
     steps = [min(horizon, int(round(c / STEP_S))) for c in checkpoints_s]
     confusion = {c: np.zeros((k, k), int) for c in checkpoints_s}
@@ -142,12 +144,6 @@ def likelihood_identification(layout: str, protocol: str = "train", games: int =
     ``bc_<j>`` and, as Algorithm 2 uses them, the strategy policies ``strategy:<j>`` from the
     partner's seat. Returns both confusion matrices (rows: true strategy) and accuracies.
     """
-    from mesh.agents.library import load
-    from mesh.agents.moe import strategy_count
-    from mesh.env.engine import Engine
-    from mesh.env.features import featurize
-    from mesh.env.layout import load_layout
-
     k = strategy_count(layout, protocol)
     models = {"bc": [load(f"bc:{j}", layout, protocol=protocol).policy for j in range(k)],
               "policy": [load(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed).policy
@@ -183,8 +179,6 @@ def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int =
 
     ``response[j]`` is the policy that does best with strategy j's partner: MESH-complement's mapping.
     """
-    from mesh.agents.moe import strategy_count
-
     k = strategy_count(layout, protocol)
     mean = np.zeros((k, k))
     sd = np.zeros((k, k))
@@ -204,9 +198,6 @@ def crossplay(layout: str, protocol: str = "train", games: int = 50, seed: int =
 
 def save_crossplay(result: dict) -> None:
     """The cross-play result beside the layout's policies in the output library (read by ``mesh-complement``)."""
-    from mesh.paths import atomic_write_text
-    from mesh.policies import artifacts
-
     path = artifacts.artifact_dir(result["protocol"], result["layout"]) / "crossplay.json"
     atomic_write_text(path, json.dumps(result, indent=1))
 
@@ -219,8 +210,6 @@ def population_labels(layout: str, protocol: str = "train") -> tuple[dict[str, i
     recogniser's predictions (``holdout_assignments``; ``mesh strategies assign``). Under ``all``
     every team was fitted on, so the labels are the fit's own assignments (in-sample).
     """
-    from mesh.strategy.artefacts import load_result
-
     result = load_result(layout, protocol)
     if protocol == "train":
         return {str(t): int(s) for t, s in (result.get("holdout_assignments") or {}).items()}, False
@@ -239,10 +228,6 @@ def population_identification(layout: str, protocol: str = "train", games: int =
     out and counted in ``unlabelled_members``). Returns accuracy and confusion per checkpoint,
     accuracy per member at the last checkpoint, and the share of games per label.
     """
-    from mesh.agents.library import load
-    from mesh.agents.moe import strategy_count
-    from mesh.evaluate.population import games_for
-
     k = strategy_count(layout, protocol)
     labels, in_sample = population_labels(layout, protocol)
     steps = [min(horizon, int(round(c / STEP_S))) for c in checkpoints_s]

@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from mesh.errors import MeshError
+from mesh.strategy.artefacts import load_result
+
 
 def holdout_strategies(layout: str) -> dict[str, int]:
     """Test-split team -> strategy of ``layout`` from the train-protocol strategy result ({} if none)."""
-    from mesh.errors import MeshError
-
     try:
-        from mesh.strategy.artefacts import load_result
-
         result = load_result(layout, "train")
-    except (ImportError, MeshError, OSError, ValueError):
+    except (MeshError, OSError, ValueError):
         return {}
     return {str(t): int(s) for t, s in (result.get("holdout_assignments") or {}).items()}
 

@@ -25,7 +25,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from mesh.agents.moe import strategy_count
+from mesh.data.trials import store_path
 from mesh.errors import MeshError
+from mesh.evaluate import experiments, results
+from mesh.evaluate.experiments import paired_verdict
+from mesh.evaluate.results import markdown_table
+from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, is_done, population_job, ppo_jobs
+from mesh.paths import atomic_write_text, cache_dir, portable_path
+from mesh.policies import artifacts
+from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source
+from mesh.strategy.artefacts import committed_results_dir, load_result
 
 PROTOCOLS = {
     # protocol: (proxy partner, default games per position with it, report title)
@@ -90,8 +100,6 @@ def cell(layout: str, idx: int) -> str:
 
 
 def _table(df: pd.DataFrame) -> str:
-    from mesh.evaluate.results import markdown_table
-
     return markdown_table(df)
 
 
@@ -110,9 +118,6 @@ def step_data() -> Section:
 def step_strategies(plan: Plan) -> Section:
     """Refit the strategies into the cache and compare them with the committed ones the library
     was trained from; the section's ``data["results_dir"]`` is the folder training must read."""
-    from mesh.paths import cache_dir
-    from mesh.strategy.artefacts import committed_results_dir, load_result
-
     out = cache_dir() / "reproduce" / "strategies"
     fit: dict = {}
     changed: list[str] = []
@@ -148,8 +153,6 @@ def step_strategies(plan: Plan) -> Section:
 
 def library_mismatches(plan: Plan) -> list[str]:
     """Library jobs that are not done for the strategies in force (empty: the library matches)."""
-    from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, is_done, population_job, ppo_jobs
-
     due = []
     for lay in plan.layouts:
         cfg = PipelineConfig(layouts=[lay], protocol=plan.protocol, ppo_seeds=list(plan.train_seeds))
@@ -195,15 +198,11 @@ def step_library(plan: Plan, results_dir: str) -> Section:
 
 def population_games(plan: Plan, rule: str, progress: Callable[[], None] | None = None) -> pd.DataFrame:
     """Every agent of :data:`AGENTS` with every population member, both positions, all seeds."""
-    from mesh.evaluate import experiments
-
     return experiments.compare(list(AGENTS), "h_population", plan.layouts, plan.population_games, plan.seeds,
                                plan.protocol, progress=progress, train_seeds=plan.train_seeds, action_rule=rule)
 
 
 def _paired_sentences(tab: pd.DataFrame, who: str, against: str, rule: str) -> list[str]:
-    from mesh.evaluate.experiments import paired_verdict
-
     verdicts = {v: [cell(r.layout, r.agent_index) for r in tab.itertuples() if paired_verdict(r._asdict()) == v]
                 for v in ("wins", "ties", "loses")}
     n = len(tab)
@@ -224,8 +223,6 @@ def _paired_sentences(tab: pd.DataFrame, who: str, against: str, rule: str) -> l
 
 def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> Section:
     """MESH, MESH-Bayes and the baseline with the held-out population, under both action rules."""
-    from mesh.evaluate import experiments
-
     frames, tables = {}, {}
     for rule in (plan.action_rule, plan.other_rule):
         frames[rule] = population_games(plan, rule, progress)
@@ -287,8 +284,6 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
 
 def step_proxy(plan: Plan, progress: Callable[[], None] | None = None) -> Section:
     """MESH, MESH-Bayes and the baseline with the proxy partner (h_proxy or h_all), both rules."""
-    from mesh.evaluate import experiments, results
-
     partner = plan.partner
     frames = {rule: experiments.compare(list(AGENTS), partner, plan.layouts, plan.proxy_games, plan.seeds,
                                         plan.protocol, progress=progress, train_seeds=plan.train_seeds,
@@ -342,9 +337,6 @@ def _welch_sentences(tab: pd.DataFrame, who: str, rule: str) -> list[str]:
 
 def step_experts(plan: Plan, proxy: Section) -> Section:
     """Each expert of the MoE with the proxy partner, beside MESH and the baseline."""
-    from mesh.agents.moe import strategy_count
-    from mesh.evaluate import experiments
-
     df = proxy.data["frame"]
     rows, data = [], []
     for lay in plan.layouts:
@@ -376,8 +368,6 @@ def step_experts(plan: Plan, proxy: Section) -> Section:
 def step_identification(plan: Plan) -> Section:
     """Belief accuracy against unseen people (held-out labels), then the in-sample check against
     the agent's own human models, then the offline whole-game likelihood check."""
-    from mesh.evaluate import experiments
-
     games = max(5, plan.population_games // 4)
     in_games = max(10, plan.proxy_games // 4)
     lines = ["## 6. Does MESH recognise a person's strategy?", "",
@@ -437,8 +427,6 @@ def step_identification(plan: Plan) -> Section:
 
 def step_crossplay(plan: Plan) -> Section:
     """Every strategy policy with every strategy's BC partner; MESH-complement versus MESH."""
-    from mesh.evaluate import experiments, results
-
     games = max(10, plan.proxy_games // 4)
     lines = ["## 7. Cross-play: is the matched policy the best response?", ""]
     data: dict = {"crossplay": {}, "complement_vs_mesh": []}
@@ -475,9 +463,6 @@ def _rel(path: Path, report: Path) -> str:
 
 def library_digest(protocol: str, layouts: list[str]) -> str:
     """A digest of the library the report evaluates: every manifest it reads, by content."""
-    from mesh.policies import artifacts
-    from mesh.provenance import digest, file_digest
-
     files = {}
     for lay in layouts:
         for root in artifacts.library_roots():
@@ -488,11 +473,6 @@ def library_digest(protocol: str, layouts: list[str]) -> str:
 
 def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[str], dict]:
     """Where the report's numbers come from: the trial store, mesh's build, strategies, library."""
-    from mesh.data.trials import store_path
-    from mesh.paths import portable_path
-    from mesh.provenance import build_provenance, digest, provenance_markdown, trial_store_source
-    from mesh.strategy.artefacts import load_result
-
     strategies = {lay: load_result(lay, plan.protocol, Path(results_dir))["assignments"] for lay in plan.layouts}
     prov = build_provenance(
         trial_store_source(store_path()), counts,
@@ -541,8 +521,6 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
 
 def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
     """Every step in order; writes the report and its summary JSON; returns the summary."""
-    from mesh.paths import atomic_write_text
-
     started = time.time()
     plan.figures.mkdir(parents=True, exist_ok=True)
     data = step_data()

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from mesh.paths import atomic_write
 from mesh.rollouts.play import FLUENCY_KEYS
 
 
@@ -35,10 +38,7 @@ def markdown_table(df: pd.DataFrame, floatfmt: str = ".2f") -> str:
 
 
 def _plt():
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     return plt
 
@@ -46,7 +46,6 @@ def _plt():
 def figure7(df: pd.DataFrame, path: Path, measure: str = "soups", title: str = "") -> Path:
     """Bars with SD per layout and position, one bar per agent (the paper's Figure 7 style)."""
     plt = _plt()
-    from mesh.paths import atomic_write
 
     layouts = list(dict.fromkeys(df["layout"]))
     agents = list(dict.fromkeys(df["agent"]))
@@ -76,7 +75,6 @@ def figure7(df: pd.DataFrame, path: Path, measure: str = "soups", title: str = "
 def belief_figure(ident: dict, path: Path) -> Path:
     """Mean MoE belief in each strategy over time, one panel per true partner strategy."""
     plt = _plt()
-    from mesh.paths import atomic_write
 
     trace = np.array(ident["mean_belief_trace"])  # (k, T', k)
     k = trace.shape[0]
@@ -102,7 +100,6 @@ def belief_figure(ident: dict, path: Path) -> Path:
 def matrix_figure(matrix: list[list[float]], path: Path, title: str, xlabel: str, ylabel: str) -> Path:
     """A labelled heat map of a small matrix (confusion or cross-play)."""
     plt = _plt()
-    from mesh.paths import atomic_write
 
     m = np.array(matrix, dtype=float)
     fig, ax = plt.subplots(figsize=(1.2 + 0.8 * m.shape[1], 1.0 + 0.7 * m.shape[0]))

@@ -38,8 +38,16 @@ from scipy import stats
 
 from mesh.agents.adaptive import CHOICE_FILE, AdaptiveAgent
 from mesh.agents.bc_agent import BCAgent
+from mesh.agents.moe import strategy_count
 from mesh.agents.population_agent import PopulationAgent
+from mesh.agents.ppo_agent import PPOAgent
+from mesh.agents.registry import make_agent
 from mesh.env.layout import load_layout
+from mesh.learn.population_ppo import train_popgen
+from mesh.learn.validation_population import build_folds, validation_dir
+from mesh.paths import atomic_write_text
+from mesh.policies import artifacts
+from mesh.policies.ppo import PPOPolicy
 from mesh.rollouts.play import play
 
 LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced_coordination", "counter_circuit")
@@ -60,12 +68,6 @@ VALIDATION_STEPS = 1_000_000  # PPO steps of a fold's popgen (the shipped one ma
 def fold_popgen(layout: str, fold, train_seed: int, steps: int = VALIDATION_STEPS, log=print):
     """The fold's ``popgen``: the baseline of ``train_seed`` fine-tuned with the chefs outside the fold
     (cached under ``$MESH_CACHE/validation/<layout>/``)."""
-    from mesh.agents.ppo_agent import PPOAgent
-    from mesh.learn.population_ppo import train_popgen
-    from mesh.learn.validation_population import validation_dir
-    from mesh.policies import artifacts
-    from mesh.policies.ppo import PPOPolicy
-
     path = validation_dir(layout) / f"popgen_fold{fold.fold}_s{train_seed}_{steps}.pt"
     if not path.exists():
         work = validation_dir(layout) / "runs" / path.stem
@@ -75,8 +77,6 @@ def fold_popgen(layout: str, fold, train_seed: int, steps: int = VALIDATION_STEP
 
 
 def _policies(layout, k: int, train_seed: int, generalist=None):
-    from mesh.agents.registry import make_agent
-
     first = generalist if generalist is not None else make_agent("baseline", layout, train_seed=train_seed)
     return [first] + [make_agent(f"strategy:{j}", layout, train_seed=train_seed) for j in range(k)]
 
@@ -97,8 +97,6 @@ def play_fold(agent, fold, layout, games: int, idx: int, seed: int = 0):
 
 
 def _k(layout: str) -> int:
-    from mesh.agents.moe import strategy_count
-
     return strategy_count(layout, "train")
 
 
@@ -134,9 +132,6 @@ def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (
                   generalist: str = "baseline", references: bool = True, log=print) -> dict:
     """Validation results and the chosen configuration of one layout with one generalist (policy 0:
     ``baseline``, or ``popgen`` trained per fold on the chefs outside it); see the module doc."""
-    from mesh.agents.registry import make_agent
-    from mesh.learn.validation_population import build_folds
-
     lay = load_layout(layout)
     k = _k(layout)
     folds = build_folds(layout, log=log)
@@ -258,8 +253,6 @@ def choose(results: list[dict]) -> dict:
 
 def write_choice(result: dict, root: Path) -> Path:
     """``<root>/train/<layout>/adaptive.json`` with the choice and the command that made it."""
-    from mesh.policies import artifacts
-
     path = Path(root) / "train" / result["layout"] / f"{CHOICE_FILE}.json"
     return artifacts.write_manifest(path, "python -m mesh.evaluate.select_adaptive " + " ".join(sys.argv[1:]),
                                     0, {k: v for k, v in result.items() if k != "choice"},
@@ -335,8 +328,6 @@ def main(argv: list[str] | None = None) -> int:
         if a.write:
             print(f"wrote {write_choice(res, a.write)}")
     if a.json:
-        from mesh.paths import atomic_write_text
-
         atomic_write_text(a.json, json.dumps(out, indent=1) + "\n")
     for r in out:
         for g in r["by_generalist"]:

@@ -22,6 +22,8 @@ import zlib
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+import torch
+import torch.nn.functional as F
 
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.state import N_ACTIONS, STAY
@@ -129,9 +131,6 @@ def fit_bc(X: np.ndarray, y: np.ndarray, config: BCConfig | None = None, init: B
     The split is ``val_mask`` when given, else a random ``config.val_frac`` of the samples. A
     fine-tuned model keeps ``init``'s normalisation; otherwise mean/std come from the training part.
     """
-    import torch
-    import torch.nn.functional as F
-
     cfg = config or BCConfig()
     if len(y) < 10:
         raise ValueError(f"BC needs at least 10 samples, got {len(y)}.")

@@ -16,17 +16,17 @@ from pathlib import Path
 import numpy as np
 
 from mesh.agents.bc_agent import BCAgent
+from mesh.data import load_trials
 from mesh.errors import ArtifactError
 from mesh.learn.bc import STAY_POLICIES, BCConfig, FitInfo, bc_dataset, fit_bc, heldout_report
 from mesh.policies import artifacts
 from mesh.policies.bc import BCPolicy
 from mesh.rollouts.play import play
+from mesh.strategy import load_assignments
 
 
 def _strategy_assignments(layout: str, protocol: str, log) -> dict[str, int] | None:
     """The layout's committed strategy assignments, or None (said through ``log``) when none are fitted."""
-    from mesh.strategy import load_assignments
-
     try:
         return load_assignments(layout, protocol)
     except ArtifactError as exc:
@@ -55,8 +55,6 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
     :func:`mesh.strategy.load_assignments`) ``bc_<k>`` into the protocol's artefact folder, each
     with a manifest. ``names`` restricts which are trained (e.g. ``("bc_all",)``).
     """
-    from mesh.data import load_trials
-
     cfg = config or BCConfig()
     artifacts.check_protocol(protocol)
     trials = load_trials(layouts=[layout])

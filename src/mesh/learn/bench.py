@@ -15,30 +15,27 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from mesh.agents import make_agent
+from mesh.agents.library import load
+from mesh.errors import MeshError
+from mesh.learn.pipeline import PipelineConfig, ppo_config
+from mesh.learn.shaping import TrainingReward
+from mesh.learn.vecenv import OvercookedVecEnv
 
 
 def _partner(layout: str):
-    from mesh.agents import make_agent
-    from mesh.errors import MeshError
-
     try:
-        from mesh.agents.library import load
-
         return load("bc_all", layout, protocol="train", seed=1), "bc_all"
-    except (MeshError, ImportError):
+    except MeshError:
         return make_agent("random", None, seed=1), "random"
 
 
 def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
                     n_envs: int | None = None, threads: int | None = None) -> dict[str, Any]:
     """Time PPO training; ``quick`` keeps it within about 45 s on two cores."""
-    import torch
-    from stable_baselines3 import PPO
-
-    from mesh.learn.pipeline import PipelineConfig, ppo_config
-    from mesh.learn.shaping import TrainingReward
-    from mesh.learn.vecenv import OvercookedVecEnv
-
     t_start = time.perf_counter()
     cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
     if n_envs:

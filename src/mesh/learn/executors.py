@@ -7,6 +7,9 @@ pipeline updates its progress bars from the jobs' progress files there).
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import multiprocessing as mp
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -41,8 +44,6 @@ class InlineExecutor(Executor):
     name = "inline"
 
     def run(self, fn, jobs, poll=None):
-        import threading
-
         out = []
         for job in jobs:
             box: dict[str, Any] = {}
@@ -74,9 +75,6 @@ class ProcessPoolExecutor(Executor):
         self.workers = int(workers)
 
     def run(self, fn, jobs, poll=None):
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
         if not jobs:
             return []
         with cf.ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)),
@@ -97,7 +95,7 @@ class RayExecutor(Executor):
 
     def __init__(self, address: str | None = None, cpus_per_job: float = 1.0):
         try:
-            import ray
+            import ray  # noqa: PLC0415  ray: optional extra (mesh[ray]), needed only by --executor ray
         except ImportError:
             raise ExecutorError("the ray executor needs Ray: pip install 'ray>=2.9'.") from None
         self.ray = ray

@@ -27,6 +27,8 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.special import logsumexp
 
+from mesh.agents.library import load
+from mesh.data import load_trials
 from mesh.errors import ArtifactError
 from mesh.learn.irl_features import (
     FEATURE_NAMES,
@@ -36,6 +38,8 @@ from mesh.learn.irl_features import (
     trial_team_features,
 )
 from mesh.policies import artifacts
+from mesh.rollouts.play import play
+from mesh.strategy import load_assignments
 
 
 @dataclass
@@ -91,9 +95,6 @@ def source_log_weights(sources: list[np.ndarray]) -> np.ndarray:
 
 def bc_rollout_segments(layout: str, protocol: str, cfg: IRLConfig) -> np.ndarray:
     """Segments of bc_all+bc_all games from the library (both player orders)."""
-    from mesh.agents.library import load
-    from mesh.rollouts.play import play
-
     segs = []
     for idx in (0, 1):
         a = load("bc_all", layout, protocol=protocol, seed=cfg.seed)
@@ -113,14 +114,10 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
     Assignments come from ``assignments``, else :func:`mesh.strategy.load_assignments`, else (only
     with ``use_standin``) :func:`mesh.learn.irl_features.onion_role_assignments`.
     """
-    from mesh.data import load_trials
-
     cfg = config or IRLConfig()
     artifacts.check_protocol(protocol)
     assign, source = assignments, "given"
     if assign is None:
-        from mesh.strategy import load_assignments
-
         source = "mesh.strategy"
         try:
             assign = load_assignments(layout, protocol)  # a missing result: the one-sentence ArtifactError

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mesh.data import load_trials
+from mesh.data.replay import replay_trial
 from mesh.env import events as ev
 
 FEATURE_NAMES = ("onion_in_empty_pot", "onion_in_partial_pot", "dish_pickup", "soup_pickup_pot",
@@ -45,8 +47,6 @@ def segment_features(team_steps: np.ndarray, length: int) -> np.ndarray:
 
 def trial_team_features(trial) -> np.ndarray:
     """(T, 6) team features of a human trial, from replaying it on the engine."""
-    from mesh.data.replay import replay_trial
-
     e = replay_trial(trial).result.events
     return event_features(e.code, e.flags).sum(axis=1)
 
@@ -58,9 +58,6 @@ def rollout_team_features(codes: np.ndarray, flags: np.ndarray) -> np.ndarray:
 
 def onion_role_assignments(layout: str, protocol: str = "train") -> dict[str, int]:
     """A stand-in strategy assignment (tests, development): 0 if chef 0 put more onions into pots, else 1."""
-    from mesh.data import load_trials
-    from mesh.data.replay import replay_trial
-
     trials = load_trials(split=None if protocol == "all" else "train", layouts=[layout])
     out = {}
     for tr in trials:

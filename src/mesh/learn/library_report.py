@@ -13,6 +13,7 @@ from pathlib import Path
 
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn.irl_features import FEATURE_NAMES
+from mesh.learn.pipeline import CARROLL_PPO_BC
 from mesh.policies import artifacts
 
 
@@ -74,8 +75,6 @@ def theta_table(root: Path) -> str:
 
 def ppo_table(root: Path) -> str:
     """Every PPO policy: steps, training seconds, time to Carroll's level, h_proxy reward per position."""
-    from mesh.learn.pipeline import CARROLL_PPO_BC
-
     lines = ["| protocol | layout | policy | seed | start | steps | train s | to Carroll's level (s) "
              "| h_proxy reward p0 | h_proxy reward p1 | Carroll PPO_BC p0 / p1 |", "|" + "---|" * 11]
     for proto in artifacts.PROTOCOLS:

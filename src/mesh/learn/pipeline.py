@@ -24,14 +24,31 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+import matplotlib.pyplot as plt
+
+from mesh.agents.library import load
+from mesh.agents.ppo_agent import PPOAgent
+from mesh.env.layout import imported_layout_names, layout_names
 from mesh.errors import ArtifactError, MeshError
+from mesh.learn.bc import BCConfig
+from mesh.learn.bc_library import train_bc_models
+from mesh.learn.irl import IRLConfig, fit_strategy_rewards
+from mesh.learn.population import population_config, train_population
+from mesh.learn.ppo import PPOConfig, read_curve, train_ppo
+from mesh.learn.shaping import RewardConfig
 from mesh.paths import atomic_write_text, cache_dir
 from mesh.policies import artifacts
+from mesh.policies.population import NAME
+from mesh.policies.ppo import PPOPolicy
+from mesh.rollouts.play import play
+from mesh.strategy import load_assignments
 
 STAGES = ("bc", "irl", "ppo")
 # Carroll et al. 2019 PPO_BC + H_proxy (20 per soup, 400 steps), agent in position 0 / 1.
@@ -133,21 +150,14 @@ def _normalise(d: Any) -> Any:
 
 
 def bc_config(cfg: PipelineConfig):
-    from mesh.learn.bc import BCConfig
-
     return _build(BCConfig, {"seed": cfg.seed, **cfg.bc}, "BC")
 
 
 def irl_config(cfg: PipelineConfig):
-    from mesh.learn.irl import IRLConfig
-
     return _build(IRLConfig, {"seed": cfg.seed, **cfg.irl}, "IRL")
 
 
 def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None, seed: int | None = None):
-    from mesh.learn.ppo import PPOConfig
-    from mesh.learn.shaping import RewardConfig
-
     over = {**DEFAULT_PPO, **cfg.ppo}
     rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
     strategy = rew.get("kind") == "strategy"
@@ -176,8 +186,6 @@ def _build(cls, kwargs: dict[str, Any], what: str):
 
 def validate(cfg: PipelineConfig) -> None:
     """Every check that can fail before training: layouts, protocol, stages, and all configs."""
-    from mesh.env.layout import imported_layout_names, layout_names
-
     artifacts.check_protocol(cfg.protocol)
     if not cfg.layouts:
         raise PipelineError("no layout to train; give --layout NAME or --all.")
@@ -225,10 +233,6 @@ def teams_digest(assign: dict[str, int] | None, k: int | None = None) -> str:
 def assignments(layout: str, protocol: str) -> dict[str, int] | None:
     """Team -> strategy of a layout from :mod:`mesh.strategy`, or None when there is none."""
     try:
-        from mesh.strategy import load_assignments
-    except ImportError:
-        return None
-    try:
         return load_assignments(layout, protocol)
     except (MeshError, OSError, KeyError, ValueError):
         return None
@@ -251,7 +255,6 @@ def population_job(cfg: PipelineConfig, layout: str) -> Job | None:
     keyed by the BC config, ``bc_all``'s fingerprint and the test-split trial ids."""
     if cfg.protocol != "train":
         return None
-    from mesh.learn.population import population_config
 
     conf = {"population": population_config(layout, bc_config(cfg))}
     return Job("population", layout, cfg.protocol, "population", conf, cfg.command, _env())
@@ -386,9 +389,6 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def _run_bc(job: Job) -> tuple[list[Path], dict]:
-    from mesh.learn.bc import BCConfig
-    from mesh.learn.bc_library import train_bc_models
-
     conf = dict(job.config["bc"])
     conf["hidden"] = tuple(conf["hidden"])
     missing = tuple(n for n in _expected_names(job) if not _name_done(job, n))
@@ -399,10 +399,6 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
 
 
 def _run_population(job: Job) -> tuple[list[Path], dict]:
-    from mesh.learn.bc import BCConfig
-    from mesh.learn.population import population_config, train_population
-    from mesh.policies.population import NAME
-
     conf = dict(job.config["population"]["bc"])
     conf["hidden"] = tuple(conf["hidden"])
     cfg = BCConfig(**conf)
@@ -414,8 +410,6 @@ def _run_population(job: Job) -> tuple[list[Path], dict]:
 
 
 def _run_irl(job: Job) -> tuple[list[Path], dict]:
-    from mesh.learn.irl import IRLConfig, fit_strategy_rewards
-
     res = fit_strategy_rewards(job.layout, job.protocol, assignments=job.config["assignments"],
                                config=IRLConfig(**job.config["irl"]), command=job.command, log=lambda *a: None)
     return ([artifacts.artifact_path(job.protocol, job.layout, "irl_theta", ".json")],
@@ -432,11 +426,6 @@ def _progress_writer(job: Job, total: int):
 
 
 def _run_ppo(job: Job) -> tuple[list[Path], dict]:
-    import shutil
-
-    from mesh.agents.library import load
-    from mesh.learn.ppo import PPOConfig, train_ppo
-
     config = PPOConfig.from_dict(job.config["ppo"])
     partner = load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
                    job.layout, protocol=job.protocol, seed=config.seed + 1)
@@ -477,11 +466,6 @@ def time_to_target(curve: list[dict], layout: str) -> float | None:
 
 def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int) -> dict[str, Any]:
     """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
-    from mesh.agents.library import load
-    from mesh.agents.ppo_agent import PPOAgent
-    from mesh.policies.ppo import PPOPolicy
-    from mesh.rollouts.play import play
-
     pol = PPOPolicy.from_payload(payload)
     out: dict[str, Any] = {"games": games}
     target = CARROLL_PPO_BC.get(layout)
@@ -551,12 +535,7 @@ def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport
 def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     """Mean soups per episode against env steps, one panel per layout, one line per PPO policy
     (the paper's Figure 5, bottom row), from the library's ``<name>.curve.csv`` files."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from mesh.learn.ppo import read_curve
 
     fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 3.4), squeeze=False, sharey=False)
     for ax, lay in zip(axes[0], layouts, strict=True):

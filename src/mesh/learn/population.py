@@ -22,6 +22,9 @@ from dataclasses import asdict
 
 import numpy as np
 
+from mesh.agents.library import load_bc_policy
+from mesh.data import load_trials
+from mesh.env.state import STAY
 from mesh.errors import MeshError
 from mesh.learn.bc import BCConfig, action_metrics, fit_bc, trial_features, validation_mask
 from mesh.policies import artifacts
@@ -31,8 +34,6 @@ from mesh.policies.population import NAME, PROTOCOL, Population, member_name, tr
 
 def heldout_trials(layout: str) -> list:
     """The layout's test-split trials, in member order."""
-    from mesh.data import load_trials
-
     trials = [t for t in load_trials(layouts=[layout]) if t.split == "test"]
     return sorted(trials, key=lambda t: trial_order(t.trial_id))
 
@@ -40,8 +41,6 @@ def heldout_trials(layout: str) -> list:
 def chef_dataset(trial, player: int, config: BCConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One chef's samples (X (M, 96) float32, y (M,) int64, validation mask (M,)) under the BC
     config's STAY policy and validation split."""
-    from mesh.env.state import STAY
-
     f = trial_features(trial)
     a = trial.actions[:, player].astype(np.int64)
     keep = np.ones(len(a), bool) if config.stay_policy == "keep" else a != STAY
@@ -69,8 +68,6 @@ def train_population(layout: str, config: BCConfig | None = None, base: BCPolicy
     the same config (and seed); its validation steps are its own column of the per-trial
     validation mask, on which ``bc_all`` is scored too.
     """
-    from mesh.agents.library import load_bc_policy
-
     cfg = config or BCConfig()
     base = base if base is not None else load_bc_policy("bc_all", layout, PROTOCOL)
     trials = heldout_trials(layout)

@@ -16,10 +16,20 @@ Shipped as ``src/mesh/pretrained/train/<layout>/popgen[-s<S>].pt`` with a manife
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+
+from mesh.agents.population_agent import PopulationAgent
+from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.shaping import RewardConfig
+from mesh.learn.validation_population import train_split_chefs
+from mesh.paths import cache_dir
+from mesh.policies import artifacts
 
 NAME = "popgen"
 FINETUNE = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.005, "ent_coef_final": 0.003,
@@ -40,9 +50,6 @@ class _ActorAsBC:
 
 
 def finetune_config(steps: int, seed: int):
-    from mesh.learn.ppo import PPOConfig
-    from mesh.learn.shaping import RewardConfig
-
     conf = {k: v for k, v in FINETUNE.items() if k != "reward"}
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
@@ -50,10 +57,6 @@ def finetune_config(steps: int, seed: int):
 def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print) -> tuple[dict, dict]:
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population); returns
     (payload, metrics)."""
-    from mesh.agents.population_agent import PopulationAgent
-    from mesh.learn.ppo import train_ppo
-    from mesh.policies import artifacts
-
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
     partner = PopulationAgent(partners, seed=seed + 1)
@@ -67,12 +70,9 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
 
 def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str) -> Path:
     """``<root>/train/<layout>/popgen[-sS].pt`` and its manifest."""
-    from mesh.policies import artifacts
-
     folder = Path(root) / "train" / layout
     name = artifacts.seeded_name(NAME, seed)
     pt = artifacts.save_model(folder / f"{name}.pt", payload)
-    import json
 
     artifacts.write_manifest(folder / f"{name}.json", command, seed, metrics, json.loads(payload["config"]),
                              kind="ppo", layout=layout, protocol="train", name=name,
@@ -83,12 +83,6 @@ def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
     ``popgen`` (partners: every train-split chef)."""
-    import argparse
-    import sys
-
-    from mesh.learn.validation_population import train_split_chefs
-    from mesh.paths import cache_dir
-
     ap = argparse.ArgumentParser(prog="python -m mesh.learn.population_ppo", description=main.__doc__)
     ap.add_argument("--layout", action="append", required=True)
     ap.add_argument("--seed", type=int, action="append", help="PPO training seeds (default 0)")

@@ -20,10 +20,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 
 from mesh.env.agent import Agent
+from mesh.env.layout import load_layout
 from mesh.errors import MeshError
 from mesh.learn.shaping import RewardConfig, TrainingReward
+from mesh.learn.vecenv import OvercookedVecEnv, observation_scale
 from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
@@ -119,8 +124,6 @@ def _linear(start: float, end: float) -> Callable[[float], float]:
 
 def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict, layout: str,
                    evaluate: Callable[[dict], tuple[float, float]] | None, eval_every: int):
-    from stable_baselines3.common.callbacks import BaseCallback
-
     class _Callback(BaseCallback):
         """Entropy schedule, learning-curve rows, checkpoints and progress after each rollout."""
 
@@ -179,8 +182,6 @@ def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
     The BC net reads ``(x - mean) / std``, the PPO actor ``x * obs_scale``; the first layer is
     rewritten so that both compute the same logits: ``W' = W / (std * scale)``, ``b' = b - W (mean / std)``.
     """
-    import torch
-
     lins = _actor_linears(policy)
     shapes = [tuple(lin.weight.shape) for lin in lins]
     if shapes != [tuple(w.shape) for w in bc.weights]:
@@ -247,11 +248,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     ``eval_every`` env steps and its figures go into the curve (``eval_p0``, ``eval_p1``); its time
     counts in ``wall_s`` like the rest.
     """
-    import torch
-    from stable_baselines3 import PPO
-
-    from mesh.learn.vecenv import OvercookedVecEnv
-
     config.validate()
     torch.set_num_threads(config.threads)
     torch.distributions.Distribution.set_default_validate_args(False)  # ~10% faster rollouts
@@ -311,7 +307,7 @@ def _mean(xs: list[float]) -> float | None:
 
 def _has_tensorboard() -> bool:
     try:
-        import tensorboard  # noqa: F401
+        import tensorboard  # noqa: F401, PLC0415  tensorboard: optional, curves are logged to it when installed
     except ImportError:
         return False
     return True
@@ -322,8 +318,6 @@ def _has_tensorboard() -> bool:
 def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
     """The actor of a trained SB3 model as plain tensors: hidden Linear layers then the action head."""
     lins = _actor_linears(model.policy)
-    from mesh.env.layout import load_layout
-    from mesh.learn.vecenv import observation_scale
 
     scale = torch_tensor(observation_scale(load_layout(layout)))
     return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation, "obs_scale": scale,
@@ -333,8 +327,6 @@ def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
 
 
 def torch_tensor(x: np.ndarray):
-    import torch
-
     return torch.from_numpy(np.ascontiguousarray(x))
 
 

@@ -16,6 +16,7 @@ import argparse
 import hashlib
 import json
 
+from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn.pipeline import Job, PipelineConfig, _keyed, ppo_jobs
 from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
@@ -57,8 +58,6 @@ def rekey(protocols: list[str], layouts: list[str], seeds: list[int], dry_run: b
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mesh.env.layout import STUDY_LAYOUTS
-
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--protocol", action="append", choices=artifacts.PROTOCOLS)
     ap.add_argument("--ppo-seed", type=int, action="append")

@@ -29,25 +29,25 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+from mesh.agents.library import load_bc_policy
+from mesh.data import load_trials
 from mesh.learn.bc import BCConfig, bc_dataset, fit_bc
 from mesh.learn.population import chef_dataset
+from mesh.paths import atomic_write_text, cache_dir
 from mesh.policies.bc import BCPolicy
 from mesh.policies.population import Population, member_name, trial_order
+from mesh.strategy import load_assignments
 
 FOLDS = 2
 VERSION = 2  # of the files' contents (part of the cache key)
 
 
 def validation_dir(layout: str) -> Path:
-    from mesh.paths import cache_dir
-
     return cache_dir() / "validation" / layout
 
 
 def train_teams(layout: str) -> list:
     """The layout's train-split trials in trial order."""
-    from mesh.data import load_trials
-
     trials = [t for t in load_trials(layouts=[layout]) if t.split == "train"]
     return sorted(trials, key=lambda t: trial_order(t.trial_id))
 
@@ -81,9 +81,6 @@ class ValidationFold:
 
 def build_folds(layout: str, config: BCConfig | None = None, log=print) -> list[ValidationFold]:
     """The layout's validation folds, from the cache or trained now (a few BC fits per fold)."""
-    from mesh.paths import atomic_write_text
-    from mesh.strategy import load_assignments
-
     cfg = config or BCConfig()
     teams = train_teams(layout)
     labels = {str(t): int(s) for t, s in load_assignments(layout, "train").items()}
@@ -149,8 +146,6 @@ def train_split_chefs(layout: str, config: BCConfig | None = None) -> Population
     """Every chef of the layout's train split, the library's ``bc_all`` fine-tuned on their steps
     (cached as ``$MESH_CACHE/validation/<layout>/train_chefs.pt``): the training partners of a
     population-trained policy that is shipped."""
-    from mesh.agents.library import load_bc_policy
-
     cfg = config or BCConfig()
     path = validation_dir(layout) / "train_chefs.pt"
     base = load_bc_policy("bc_all", layout, "train")

@@ -21,8 +21,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from mesh.errors import ArtifactError, MeshError
-from mesh.paths import atomic_write_bytes, atomic_write_text
+from mesh.paths import atomic_write_bytes, atomic_write_text, cache_dir
 from mesh.provenance import git_commit, git_dirty
 
 PROTOCOLS = ("train", "all")
@@ -42,7 +44,6 @@ def output_root() -> Path:
     env = os.environ.get(OUT_ENV) or os.environ.get("MESH_PRETRAINED")
     if env:
         return Path(env)
-    from mesh.paths import cache_dir
 
     return cache_dir() / "library"
 
@@ -105,8 +106,6 @@ def require(path: Path, name: str, layout: str, protocol: str, command: str | No
 
 def save_model(path: Path, payload: dict[str, Any]) -> Path:
     """Atomically ``torch.save`` a dict (state dicts, tensors, plain values) to ``path``."""
-    import torch
-
     buf = io.BytesIO()
     torch.save(payload, buf)
     return atomic_write_bytes(Path(path), buf.getvalue())
@@ -114,8 +113,6 @@ def save_model(path: Path, payload: dict[str, Any]) -> Path:
 
 def load_model(path: Path) -> dict[str, Any]:
     """Read a file written by :func:`save_model` (tensors and plain values only)."""
-    import torch
-
     try:
         return torch.load(Path(path), map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file

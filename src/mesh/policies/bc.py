@@ -10,6 +10,8 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
+import torch.nn as nn
 
 from mesh.env.state import N_ACTIONS
 from mesh.policies import artifacts
@@ -47,7 +49,6 @@ class BCPolicy:
     # -- torch conversion and files --
     def to_torch(self):
         net = make_net(self.weights[0].shape[1], tuple(w.shape[0] for w in self.weights[:-1]))
-        import torch
 
         with torch.no_grad():
             for lin, w, b in zip(linears(net), self.weights, self.biases, strict=True):
@@ -62,8 +63,6 @@ class BCPolicy:
                    [lin.bias.detach().cpu().numpy().copy() for lin in lins], mean, std, config)
 
     def save(self, path: Path) -> Path:
-        import torch
-
         payload = {"format": "mesh-bc-1", "mean": torch.from_numpy(self.mean), "std": torch.from_numpy(self.std),
                    "weights": [torch.from_numpy(w) for w in self.weights],
                    "biases": [torch.from_numpy(b) for b in self.biases], "config": json.dumps(self.config)}
@@ -79,8 +78,6 @@ class BCPolicy:
 
 
 def make_net(n_in: int, hidden: tuple[int, ...]):
-    import torch.nn as nn
-
     layers: list[nn.Module] = []
     prev = n_in
     for h in hidden:
@@ -91,8 +88,6 @@ def make_net(n_in: int, hidden: tuple[int, ...]):
 
 
 def linears(net) -> list:
-    import torch.nn as nn
-
     return [m for m in net if isinstance(m, nn.Linear)]
 
 

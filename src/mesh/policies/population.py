@@ -21,6 +21,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from mesh.errors import ArtifactError, MeshError
 from mesh.policies import artifacts
@@ -121,8 +122,6 @@ class Population:
 
     # -- files --
     def save(self, path: Path) -> Path:
-        import torch
-
         payload = {"format": FORMAT, "layout": self.layout, "members": json.dumps(self.members),
                    "mean": torch.from_numpy(self.mean), "std": torch.from_numpy(self.std),
                    "weights": [torch.from_numpy(w) for w in self.weights],

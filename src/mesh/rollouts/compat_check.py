@@ -22,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mesh.agents.scripted import GreedyAgent
+from mesh.data.trials import load_trials
 from mesh.env.bench import LAYOUTS, BenchError, _run_script, overcooked_ai_source
 from mesh.env.engine import Engine
 from mesh.env.features import featurize
-from mesh.env.layout import STUDY_LAYOUTS, Layout, load_layout
+from mesh.env.layout import COUNTER, POT, STUDY_LAYOUTS, Layout, load_layout
 from mesh.env.state import GameState
 from mesh.env.statedict import state_to_dict
 
@@ -44,8 +46,6 @@ def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, 
     tidy cooking to near-random play that leaves objects on counters and, under the newer rules,
     starts pots that are not full.
     """
-    from mesh.agents.scripted import GreedyAgent
-
     eng = Engine(layout, rules=rules)
     lay = eng.layout
     games = max(1, min(games if games is not None else n_states // 300, 16, n_states))
@@ -68,8 +68,6 @@ def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, 
 
 def trial_states() -> dict[str, GameState]:
     """Every recorded state of the 2019 human trials, per layout (needs the imported trial data)."""
-    from mesh.data.trials import load_trials
-
     out: dict[str, list[GameState]] = {}
     for trial in load_trials():
         out.setdefault(trial.layout, []).append(trial.states)
@@ -78,8 +76,6 @@ def trial_states() -> dict[str, GameState]:
 
 def coverage(lay: Layout, states: GameState) -> dict:
     """How many states show each situation the features must get right."""
-    from mesh.env.layout import COUNTER, POT
-
     counters = lay.terrain == COUNTER
     pots = lay.terrain == POT
     on_counter = states.obj[:, counters]

@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 
 from mesh.errors import ArtifactError
-from mesh.paths import atomic_write_text
+from mesh.paths import atomic_write_text, cache_dir
 from mesh.strategy.errors import StrategyError
 
 PROTOCOLS = ("all", "train")
@@ -56,8 +56,6 @@ def load_result(layout: str, protocol: str = "all", root: Path | None = None) ->
     """
     path = result_path(root or committed_results_dir(), layout, protocol)
     if root is None and not path.is_file() and layout not in STUDY_LAYOUTS:
-        from mesh.paths import cache_dir
-
         cached = result_path(cache_dir() / "strategies", layout, protocol)
         path = cached if cached.is_file() else path
     if not path.is_file():

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from mesh.data.subtasks import load_subtask_table
 from mesh.strategy.alphabet import Alphabet
 from mesh.strategy.artefacts import check_protocol, result_path, write_result
 from mesh.strategy.errors import StrategyError
@@ -39,12 +40,6 @@ def trial_sources(protocol: str, layouts: list[str] | None) -> list[Source]:
     for name in layouts or []:
         if name not in STUDY_LAYOUTS:
             raise StrategyError(f"Unknown layout {name!r}: choose one of {', '.join(STUDY_LAYOUTS)}.")
-    try:
-        from mesh.data.subtasks import load_subtask_table
-    except ModuleNotFoundError:
-        raise StrategyError(
-            "The 2019 subtask table (mesh.data.subtasks) is not available; pass --input FILE with your own events."
-        ) from None
     wanted = list(layouts or STUDY_LAYOUTS)
     table = load_subtask_table(protocol="all", layouts=wanted)
     out = []

@@ -5,7 +5,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.patches import Rectangle
 
 from mesh.paths import atomic_write
 
@@ -41,14 +44,10 @@ def _draw(ax, result: dict, vmin: float, vmax: float, ylabel: bool = True):
 
 
 def _rect(x: int, y: int):
-    from matplotlib.patches import Rectangle
-
     return Rectangle((x - 0.5, y - 0.5), 1, 1, fill=False, edgecolor="red", linewidth=2)
 
 
 def _save(fig, path: Path) -> Path:
-    import matplotlib.pyplot as plt
-
     atomic_write(path, lambda p: fig.savefig(p, format="png", dpi=120, bbox_inches="tight"))
     plt.close(fig)
     return path
@@ -56,10 +55,7 @@ def _save(fig, path: Path) -> Path:
 
 def plot_silhouette(result: dict, path: Path) -> Path:
     """Heat map of one layout's grid (colours scaled to its best cell, which is outlined), as PNG."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(4, 3.4))
     _, _, mat = grid_matrix(result["grid"])
@@ -71,10 +67,7 @@ def plot_silhouette(result: dict, path: Path) -> Path:
 
 def plot_silhouette_row(results: Sequence[dict], path: Path) -> Path:
     """All layouts side by side on one colour scale (Figure 5, top row)."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(results), figsize=(3.3 * len(results), 3.2), squeeze=False)
     im = None

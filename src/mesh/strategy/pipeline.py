@@ -5,13 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+import hmmlearn
 import numpy as np
 import pandas as pd
+import sklearn
 from sklearn.metrics import adjusted_rand_score
 
 from mesh.strategy.alphabet import Alphabet
 from mesh.strategy.clustering import KMEANS_N_INIT
 from mesh.strategy.describe import describe_strategies
+from mesh.strategy.errors import StrategyError
 from mesh.strategy.hmm import (
     DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
@@ -52,9 +55,6 @@ class Settings:
 
 
 def _versions() -> dict[str, str]:
-    import hmmlearn
-    import sklearn
-
     return {"hmmlearn": hmmlearn.__version__, "scikit-learn": sklearn.__version__, "numpy": np.__version__}
 
 
@@ -133,7 +133,6 @@ def recognise_layout(
 def _predict_holdout(rec: StrategyRecogniser, holdout: pd.DataFrame | None, alphabet: Alphabet):
     if holdout is None or holdout.empty:
         return None, None
-    from mesh.strategy.errors import StrategyError
 
     seqs = sequences_from_table(holdout, alphabet, min_length=1, on_bad_team="skip")
     assigned, skipped = {}, dict(seqs.skipped)

@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import fields
 
+import pandas as pd
+
 from mesh.strategy.artefacts import PROTOCOLS, committed_results_dir, load_result
 from mesh.strategy.batch import STUDY_LAYOUTS, Source, trial_sources
 from mesh.strategy.errors import StrategyError
@@ -114,7 +116,6 @@ def assign(layout: str, protocol: str = "train", split: str = "test") -> dict:
     if split not in SPLITS:
         raise StrategyError(f"Unknown split {split!r}: use train, test or all.")
     rec, src = fitted_recogniser(layout, protocol)
-    import pandas as pd
 
     table = pd.concat([t for t in (src.table, src.holdout) if t is not None])
     if split != "all":

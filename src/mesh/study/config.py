@@ -10,6 +10,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mesh.agents.registry import agent_names
+from mesh.env.layout import load_layout
+from mesh.errors import LayoutError
 from mesh.study.errors import StudyConfigError
 
 ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
@@ -125,10 +128,6 @@ class StudyConfig:
 
     def validate(self) -> None:
         """Raise :class:`StudyConfigError` naming the first bad setting."""
-        from mesh.agents.registry import agent_names
-        from mesh.env.layout import load_layout
-        from mesh.errors import LayoutError
-
         if not 5 <= self.step_ms <= 5000:
             raise StudyConfigError(f"step_ms must lie between 5 and 5000, got {self.step_ms}.")
         if not 0 < self.round_s <= 3600 or not 0 < self.tutorial_s <= 3600:

@@ -12,6 +12,7 @@ import hashlib
 import json
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import sqlalchemy as sa
@@ -226,8 +227,6 @@ def require_existing(url: str) -> None:
     except ArgumentError:
         raise StudyDBError(f"'{url}' is not a database URL (expected e.g. sqlite:///study.db).") from None
     if u.get_backend_name() == "sqlite" and u.database and u.database != ":memory:":
-        from pathlib import Path
-
         if not Path(u.database).is_file():
             raise StudyDBError(f"the study database '{u.database}' does not exist.")
 

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from mesh.errors import MeshError
+from mesh.study.config import load_config
 
 
 def dump_toml(values: dict[str, Any]) -> str:
@@ -55,8 +56,6 @@ class ServerProcess:
         if overrides:
             values: dict[str, Any] = {}
             if config_path:
-                from mesh.study.config import load_config
-
                 load_config(config_path)  # a bad file fails here, in one sentence
                 values = tomllib.loads(Path(config_path).read_text(encoding="utf-8"))
             values.update(overrides)

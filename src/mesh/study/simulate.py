@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import tempfile
 import time
 from typing import Any
 
@@ -13,6 +14,9 @@ import numpy as np
 
 from mesh.study.bot import AnswerModel, Bot
 from mesh.study.config import load_config
+from mesh.study.db import open_engine
+from mesh.study.db import participants as table
+from mesh.study.design import condition_for, labels_for
 from mesh.study.runner import ServerProcess
 
 
@@ -36,8 +40,6 @@ async def _run_bots(bots: list[Bot], concurrency: int, stagger_s: float = 0.0) -
 
 def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
     """The {label: agent} map of a simulated participant, from its counterbalancing slot (admin view)."""
-    from mesh.study.design import condition_for, labels_for
-
     async def resolve(pid: str) -> dict[str, str]:
         async with httpx.AsyncClient(timeout=30) as client:
             r = await client.get(srv.base + "/admin/progress.json",
@@ -101,9 +103,6 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
 
 def mark_simulated(db_url: str, pids: list[str]) -> int:
     """Flag the participants ``pids`` of a study database as simulated; returns how many were found."""
-    from mesh.study.db import open_engine
-    from mesh.study.db import participants as table
-
     eng = open_engine(db_url)
     try:
         with eng.begin() as c:
@@ -166,8 +165,6 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
     ``mode="human-human"``: each game is a pair of bots, paired in the lobby, playing together (no
     agent); ``games`` counts pairs.
     """
-    import tempfile
-
     sizes = [games] if isinstance(games, int) else list(games)
     agents = list(agents)
     tmp = tempfile.TemporaryDirectory(prefix="mesh-bench-")

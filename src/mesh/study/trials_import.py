@@ -21,8 +21,15 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import sqlalchemy as sa
+
+from mesh.data.trials import Trial, forget_imported, save_store
+from mesh.env import layout as layout_module
+from mesh.env.layout import layout_names, layout_source
 from mesh.errors import DataError
 from mesh.paths import atomic_write_text, datasets_dir
+from mesh.study.db import open_engine, require_existing
+from mesh.study.export import round_trials, stored_layout_texts, study_layouts
 
 NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,39}$")
 KINDS = {"pair": ("pair",), "agent": ("round",), "all": ("pair", "round")}
@@ -30,8 +37,6 @@ KINDS = {"pair": ("pair",), "agent": ("round",), "all": ("pair", "round")}
 
 def default_name(db_url: str) -> str:
     """The database's file stem (SQLite) or database name, made a valid dataset name."""
-    import sqlalchemy as sa
-
     u = sa.engine.make_url(db_url)
     raw = Path(u.database or "study").stem
     name = re.sub(r"[^A-Za-z0-9_]", "_", raw).strip("_") or "study"
@@ -53,11 +58,6 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     ``rounds``: ``pair`` (the human-human games, the team data MESH learns from), ``agent`` (the
     human-agent rounds) or ``all``. An existing dataset of that name is replaced only with ``force``.
     """
-    from mesh.data.trials import Trial, forget_imported, save_store
-    from mesh.env.layout import layout_names, layout_source
-    from mesh.study.db import open_engine, require_existing
-    from mesh.study.export import round_trials, stored_layout_texts, study_layouts
-
     name = name or default_name(db_url)
     if not NAME_RE.match(name):
         raise DataError(f"the dataset name '{name}' must start with a letter and have at most 40 letters, "
@@ -117,7 +117,6 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     else:
         staging.rename(folder)
     forget_imported()
-    from mesh.env import layout as layout_module
 
     for n in files:
         layout_module._CACHE.pop(n, None)

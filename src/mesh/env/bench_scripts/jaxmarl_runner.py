@@ -18,6 +18,7 @@ import sys
 import time
 import types
 import warnings
+from importlib.metadata import version
 
 SCAN_CHUNK = 64
 PER_STEP_BLOCK = 16
@@ -39,18 +40,18 @@ def _overcooked():
                 mod = types.ModuleType(name)
                 mod.__path__ = [path]
                 sys.modules[name] = mod
-        from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts
+        from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv
     except (AttributeError, IndexError, ImportError):  # no package folder to stub: the plain import path
         for name in ("jaxmarl", "jaxmarl.environments"):
             sys.modules.pop(name, None)
-        from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts
+        from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv
     return Overcooked, overcooked_layouts
 
 
 def bench_layout(name: str, batch: int, seconds: float, seed: int, modes: list[str]) -> dict:
     """Steps per second (games x steps) of one layout at one batch size, per driving mode."""
-    import jax
-    import jax.numpy as jnp
+    import jax  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv
+    import jax.numpy as jnp  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv
 
     overcooked, layouts = _overcooked()
     env = overcooked(layout=layouts[name])
@@ -140,12 +141,11 @@ def main() -> None:
     os.environ.setdefault("JAX_PLATFORMS", "cpu")
     warnings.filterwarnings("ignore")
     sys.stdout = sys.stderr  # keep stdout for the JSON whatever the libraries print
-    import jax
+    import jax  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv
 
     if args.cache_dir:
         jax.config.update("jax_compilation_cache_dir", args.cache_dir)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    from importlib.metadata import version
 
     modes = args.modes.split(",")
     out = {"version": version("jaxmarl"), "jax": jax.__version__, "python": sys.version.split()[0],

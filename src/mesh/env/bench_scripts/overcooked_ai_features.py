@@ -28,7 +28,9 @@ import json
 import sys
 import time
 import types
+import warnings
 
+import numpy as np
 from overcooked_ai_runner import _shim  # the sibling script (this folder is sys.path[0])
 
 STDOUT = sys.stdout
@@ -48,7 +50,7 @@ def _more_shims() -> None:
 
 def _in_memory_planners() -> None:
     """Planners are built in memory: ``from_pickle_or_compute`` would write pickles into the package."""
-    from overcooked_ai_py.planning.planners import MotionPlanner
+    from overcooked_ai_py.planning.planners import MotionPlanner  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
 
     MotionPlanner.from_pickle_or_compute = staticmethod(
         lambda mdp, counter_goals, custom_filename=None, force_compute=False, info=False: MotionPlanner(
@@ -56,9 +58,8 @@ def _in_memory_planners() -> None:
 
 
 def featurize_states(layouts: dict) -> tuple[list, dict]:
-    import numpy as np
-    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, OvercookedState
-    from overcooked_ai_py.planning.planners import NO_COUNTERS_PARAMS, MotionPlanner
+    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, OvercookedState  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
+    from overcooked_ai_py.planning.planners import NO_COUNTERS_PARAMS, MotionPlanner  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
 
     blocks = []
     info = {}
@@ -88,8 +89,8 @@ def featurize_states(layouts: dict) -> tuple[list, dict]:
 
 
 def check_trajectory(path: str) -> dict:
-    from overcooked_ai_py.agents.benchmarking import AgentEvaluator
-    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, OvercookedState
+    from overcooked_ai_py.agents.benchmarking import AgentEvaluator  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
+    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, OvercookedState  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
 
     def mdp_of(params: dict):
         params = dict(params)
@@ -120,7 +121,7 @@ def check_trajectory(path: str) -> dict:
 
 
 def recipe_tables(names: list[str]) -> dict:
-    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, Recipe
+    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld, Recipe  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
 
     out = {}
     for name in names:
@@ -150,14 +151,11 @@ def main() -> None:
     sys.stdout = sys.stderr  # anything the package prints stays off the result
     _shim()
     _more_shims()
-    import warnings
 
     warnings.filterwarnings("ignore")
     _in_memory_planners()
     out: dict = {"version": "1.1.0", "python": sys.version.split()[0]}
     if args.states:
-        import numpy as np
-
         with open(args.states) as fh:
             layouts = json.load(fh)["layouts"]
         blocks, out["featurize"] = featurize_states(layouts)

@@ -12,9 +12,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import random
 import sys
 import time
 import types
+import warnings
+
+import numpy as np
 
 STDOUT = sys.stdout
 BLOCK = 20  # steps per timed block
@@ -22,8 +26,6 @@ BLOCK = 20  # steps per timed block
 
 def _shim() -> None:
     """Make overcooked-ai 1.1.0 importable under NumPy 2 without gym installed."""
-    import numpy as np
-
     for name, value in (("Inf", np.inf), ("NaN", np.nan), ("int", int), ("float", float), ("bool", bool),
                         ("object", object), ("product", np.prod)):
         if name not in np.__dict__:
@@ -40,11 +42,9 @@ def _shim() -> None:
 
 def bench_layout(name: str, seconds: float, horizon: int, seed: int) -> dict:
     """Steps per second of get_state_transition + featurize_state (both players), one game."""
-    import random
-
-    from overcooked_ai_py.mdp.actions import Action
-    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld
-    from overcooked_ai_py.planning.planners import NO_COUNTERS_PARAMS, MotionPlanner
+    from overcooked_ai_py.mdp.actions import Action  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
+    from overcooked_ai_py.mdp.overcooked_mdp import OvercookedGridworld  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
+    from overcooked_ai_py.planning.planners import NO_COUNTERS_PARAMS, MotionPlanner  # noqa: PLC0415  overcooked-ai: optional reference simulator, importable only in this benchmark subprocess
 
     mdp = OvercookedGridworld.from_layout_name(name)
     t0 = time.perf_counter()
@@ -96,7 +96,6 @@ def main() -> None:
     sys.path.insert(0, args.src)
     sys.stdout = sys.stderr  # anything the package prints stays off the JSON channel
     _shim()
-    import warnings
 
     warnings.filterwarnings("ignore")
     out = {"version": "1.1.0", "python": sys.version.split()[0], "layouts": {}}

@@ -1,0 +1,150 @@
+"""The house's import rules, read from the source with ``ast`` (module-level and function-local imports).
+
+* no import cycle between the modules of ``src/mesh``;
+* no module imports from a floor above its own (the floors are listed, lowest first, in the
+  "Floors" section of docs/ARCHITECTURE.md);
+* imports inside functions only for the optional heavy dependencies, each line saying why;
+* every module under ``src/mesh`` is named in docs/ARCHITECTURE.md.
+"""
+
+from __future__ import annotations
+
+import ast
+import graphlib
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src"
+ARCHITECTURE = ROOT / "docs" / "ARCHITECTURE.md"
+
+# Third-party packages that may be imported inside a function: optional extras or heavy programs
+# that most runs never touch (ray: the parallel trainer; playwright: browser checks; overcooked_ai_py
+# and jax/jaxmarl: the reference simulators, run only by the benchmarks and the compatibility check;
+# tensorboard: optional learning-curve logging).
+OPTIONAL = ("ray", "playwright", "overcooked_ai_py", "jax", "jaxmarl", "tensorboard")
+# Modules whose function-local imports are being removed on another branch (the study server split);
+# until it lands their local imports are exempt. Empty this set once it has.
+PENDING_LOCAL_IMPORTS = {"mesh.study.server", "mesh.study.game", "mesh.study.pairs", "mesh.study.export"}
+# The command line (the top floor) imports a command's machinery inside the command, so that
+# `mesh --help` and every command start without loading the other commands' heavy libraries.
+LAZY_FLOOR = "mesh.cli"
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(SRC).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {module_name(p): p for p in sorted((SRC / "mesh").rglob("*.py"))}
+
+
+def _is_main_guard(node: ast.AST) -> bool:
+    t = getattr(node, "test", None)
+    return isinstance(node, ast.If) and isinstance(t, ast.Compare) and getattr(t.left, "id", None) == "__name__"
+
+
+def imports(module: str) -> list[tuple[str, int, bool]]:
+    """(imported name, line, inside a function) for every import of ``module``, ``if __name__ ==
+    "__main__":`` blocks left out (they run only as a script, never on import)."""
+    path = MODULES[module]
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found: list[tuple[str, int, bool]] = []
+
+    def visit(node: ast.AST, local: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if _is_main_guard(child):
+                continue
+            inner = local or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda)
+            if isinstance(child, ast.Import):
+                found.extend((a.name, child.lineno, local) for a in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                if child.level:
+                    base = package.split(".")[: len(package.split(".")) - child.level + 1]
+                    source = ".".join(base + ([child.module] if child.module else []))
+                else:
+                    source = child.module or ""
+                for a in child.names:  # `from pkg import module` imports the module
+                    full = f"{source}.{a.name}"
+                    found.append((full if full in MODULES else source, child.lineno, local))
+            visit(child, inner)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")), False)
+    return found
+
+
+def mesh_target(name: str) -> str | None:
+    """The module of ``src/mesh`` that importing ``name`` loads (None for third-party names)."""
+    while name and name not in MODULES:
+        name = name.rpartition(".")[0]
+    return name or None
+
+
+GRAPH = {m: {t for n, _, _ in imports(m) if (t := mesh_target(n)) and t != m} for m in MODULES}
+
+
+def floors() -> list[list[str]]:
+    """The floors of docs/ARCHITECTURE.md, lowest first: each a list of packages or modules."""
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    section = text.split("## Floors", 1)[1].split("\n## ", 1)[0]
+    rows = [re.match(r"^\s*(\d+)\s{2,}(mesh[\w.]*(?:,\s*mesh[\w.]*)*)\s*(?:\s{2}.*)?$", line)
+            for line in section.splitlines()]
+    table = sorted((int(m.group(1)), [p.strip() for p in m.group(2).split(",")]) for m in rows if m)
+    assert [n for n, _ in table] == list(range(len(table))), "floors must be numbered 0, 1, 2, ..."
+    return [packages for _, packages in table]
+
+
+def floor_of(module: str, table: list[list[str]]) -> int:
+    """The floor of the longest listed prefix of ``module``."""
+    best, length = None, -1
+    for i, packages in enumerate(table):
+        for p in packages:
+            if (module == p or module.startswith(p + ".")) and len(p) > length:
+                best, length = i, len(p)
+    assert best is not None, f"{module} is on no floor of docs/ARCHITECTURE.md"
+    return best
+
+
+def test_no_import_cycle():
+    try:
+        tuple(graphlib.TopologicalSorter(GRAPH).static_order())
+    except graphlib.CycleError as exc:
+        pytest.fail(f"import cycle: {' -> '.join(exc.args[1])}")
+
+
+def test_the_floors_only_look_down():
+    table = floors()
+    assert len(table) >= 10 and table[0][0] == "mesh"
+    upward = sorted(f"{m} (floor {floor_of(m, table)}) imports {t} (floor {floor_of(t, table)})"
+                    for m, targets in GRAPH.items() for t in targets if floor_of(t, table) > floor_of(m, table))
+    assert not upward, "\n".join(upward)
+
+
+def test_function_local_imports_only_for_optional_dependencies_with_a_reason():
+    bad = []
+    for m, path in MODULES.items():
+        lines = path.read_text(encoding="utf-8").splitlines()
+        for name, line, local in imports(m):
+            if not local or m in PENDING_LOCAL_IMPORTS or (m + ".").startswith(LAZY_FLOOR + "."):
+                continue
+            text = lines[line - 1]
+            reason = re.search(r"#\s*noqa:[\w, ]*PLC0415\s+\S.{3,}", text)
+            if name.split(".")[0] not in OPTIONAL or not reason:
+                bad.append(f"{path.relative_to(ROOT)}:{line}: {text.strip()}")
+    assert not bad, "function-local imports:\n" + "\n".join(bad)
+
+
+def test_the_graph_sees_both_kinds_of_import():
+    # the checks above would pass vacuously on a parser that missed imports
+    assert "mesh.env.engine" in GRAPH["mesh.rollouts.play"]
+    assert any(local for _, _, local in imports("mesh.learn.executors"))  # ray, inside a function
+
+
+def test_every_module_is_named_in_the_architecture_doc():
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    missing = [m for m in MODULES if m.count(".") and not re.search(rf"`{re.escape(m)}`", text)]
+    assert not missing, "modules not listed in docs/ARCHITECTURE.md: " + ", ".join(missing)
