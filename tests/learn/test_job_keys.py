@@ -71,3 +71,23 @@ def test_mesh_train_reuses_the_shipped_library_and_writes_nothing(clean_cache):
     # bc, population, irl, baseline, strategy_0, strategy_1: every one from the shipped library
     assert "6 of 6 jobs taken from the library" in out.stdout and "nothing new to train" in out.stdout
     assert not (clean_cache / "cache" / "library").exists()
+
+
+def test_the_output_library_travels_in_the_job_not_the_environment(clean_cache):
+    import os
+
+    from mesh.policies import artifacts
+
+    lib = clean_cache / "lib"
+    plain = bc_job(PipelineConfig(layouts=["cramped_room"]), "cramped_room")
+    job = bc_job(PipelineConfig(layouts=["cramped_room"], out=lib), "cramped_room")
+    assert job.out == str(lib.resolve()) and plain.out is None
+    assert job.key == plain.key  # where an artefact is written is not what it is
+    assert not any(k.endswith("LIBRARY_OUT") for k in job.env)
+    default = clean_cache / "cache" / "library"
+    assert artifacts.output_root() == default
+    with artifacts.writing_to(job.out):
+        assert artifacts.output_root() == lib.resolve()
+        assert artifacts.library_roots()[0] == lib.resolve()
+        assert artifacts.artifact_dir("train", "cramped_room") == lib.resolve() / "train" / "cramped_room"
+    assert artifacts.output_root() == default and not any("LIBRARY" in k for k in os.environ)

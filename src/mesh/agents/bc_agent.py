@@ -34,8 +34,8 @@ class BCAgent(Agent):
         self._act = np.zeros((0, self.stuck_steps), np.int64)
         self._filled = 0
 
-    def reset(self, layout: Layout, index) -> None:
-        super().reset(layout, index)
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
         self._pose = np.full((self.n, self.stuck_steps), -1, np.int64)
         self._act = np.zeros((self.n, self.stuck_steps), np.int64)
         self._filled = 0

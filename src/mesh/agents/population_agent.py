@@ -40,8 +40,8 @@ class PopulationAgent(BCAgent):
         per = self.games_per_member or -(-n // m)
         return (np.arange(n) // per) % m
 
-    def reset(self, layout: Layout, index) -> None:
-        super().reset(layout, index)
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
         self.game_members = self.assign(self.n)
 
     @property

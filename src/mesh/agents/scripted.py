@@ -21,7 +21,7 @@ import numpy as np
 from mesh.agents.registry import register
 from mesh.env.agent import Agent
 from mesh.env.layout import COUNTER, DISH_DISP, ONION_DISP, POT, SERVE, UNREACHABLE, Layout
-from mesh.env.state import DISH, NOTHING, ONION, SOUP, STAY, GameState
+from mesh.env.state import DISH, N_ACTIONS, NOTHING, ONION, SOUP, STAY, GameState
 
 INTERACT = 5
 
@@ -38,8 +38,8 @@ class GreedyAgent(Agent):
         self._last_pose = np.zeros(0, np.int64)
         self._stuck = np.zeros(0, np.int64)
 
-    def reset(self, layout: Layout, index) -> None:
-        super().reset(layout, index)
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
         self._last_pose = np.full(self.n, -1, np.int64)
         self._stuck = np.zeros(self.n, np.int64)
         t = layout.terrain
@@ -57,7 +57,49 @@ class GreedyAgent(Agent):
             out[g] = self._act_one(state, g)
         return out
 
+    def action_probs(self, state: GameState, obs=None) -> np.ndarray:
+        """The distribution :meth:`act` draws each game's action from, without drawing: ``epsilon``
+        spread over the 6 actions, the rest on the scripted choice (shared equally by the moves that
+        tie for the cheapest path, and by the 4 moves when no move helps or the chef is stuck)."""
+        if self.layout is None or self.n != state.n:
+            raise RuntimeError("call reset(layout, index) for the right number of games before action_probs().")
+        probs = np.full((state.n, N_ACTIONS), self.epsilon / N_ACTIONS)
+        for g in range(state.n):
+            choices = self._choices(state, g)
+            probs[g, choices] += (1.0 - self.epsilon) / len(choices)
+        return probs
+
     # -- one game -------------------------------------------------------------------------------
+    def _choices(self, state: GameState, g: int) -> list[int]:
+        """The actions :meth:`_act_one` picks from (equally likely) when it does not explore."""
+        i = int(self.index[g])
+        pos, ori = int(state.pos[g, i]), int(state.ori[g, i])
+        pose = pos * 4 + ori
+        target = self._target(state, g, i, pose)
+        if target is None:
+            return [STAY]
+        cost = self.layout.interact_cost
+        if cost[pose, target] == 1:
+            return [INTERACT]
+        costs = self._move_costs(state, g, i, pos, target)
+        stuck = (self._stuck[g] + 1 if pose == self._last_pose[g] else 0) >= self.stuck_steps
+        best = min(costs)
+        if stuck or best >= int(cost[pose, target]):
+            return [0, 1, 2, 3]
+        return [a for a in range(4) if costs[a] == best]
+
+    def _move_costs(self, state: GameState, g: int, i: int, pos: int, target: int) -> list[int]:
+        """The path cost to ``target`` after each of the 4 moves (blocked by the other chef: no move)."""
+        lay = self.layout
+        other = int(state.pos[g, 1 - i])
+        out = []
+        for a in range(4):
+            nxt = int(lay.move_to[pos * 4 + a])
+            if nxt == other:
+                nxt = pos
+            out.append(int(lay.interact_cost[nxt * 4 + a, target]))
+        return out
+
     def _pot_status(self, state: GameState, g: int):
         lay = self.layout
         idle_open, busy, full_idle = [], [], []
@@ -91,13 +133,10 @@ class GreedyAgent(Agent):
             self._stuck[g] = 0
             self._last_pose[g] = pose
             return INTERACT
-        other = int(state.pos[g, 1 - i])
+        costs = self._move_costs(state, g, i, pos, target)
         best, best_cost = STAY, int(cost[pose, target])
         for a in self.rng.permutation(4):
-            nxt = int(lay.move_to[pos * 4 + a])
-            if nxt == other:
-                nxt = pos
-            c = int(cost[nxt * 4 + a, target])
+            c = costs[a]
             if c < best_cost:
                 best, best_cost = int(a), c
         self._stuck[g] = self._stuck[g] + 1 if pose == self._last_pose[g] else 0

@@ -112,72 +112,68 @@ def command(
                                       "package's library (src/mesh/pretrained), replacing shipped files."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
-    import os
-
     from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
     from mesh.learn.executors import make_executor
     from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
-    from mesh.policies.artifacts import OUT_ENV, output_root, pretrained_root
+    from mesh.policies.artifacts import output_root, pretrained_root, writing_to
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")
     if out is not None and into_package:
         raise PipelineError("give either --out DIR or --into-package, not both.")
-    if into_package:
-        os.environ[OUT_ENV] = str(pretrained_root())
-    elif out is not None:
-        os.environ[OUT_ENV] = str(Path(out).resolve())
-    check_output(output_root(), "--out", kind="dir")
-    check_output(figure, "--figure")
-    ppo: dict = {}
-    if n_envs is not None:
-        ppo["n_envs"] = n_envs
-    if shaping_horizon is not None:
-        ppo["reward"] = {"shaping_horizon": shaping_horizon}
-    for item in ppo_set or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise PipelineError(f"--ppo takes KEY=VALUE, got '{item}'.")
+    library_out = pretrained_root() if into_package else (Path(out).resolve() if out is not None else None)
+    with writing_to(library_out):  # new artefacts go there, and are read from there first
+        check_output(output_root(), "--out", kind="dir")
+        check_output(figure, "--figure")
+        ppo: dict = {}
+        if n_envs is not None:
+            ppo["n_envs"] = n_envs
+        if shaping_horizon is not None:
+            ppo["reward"] = {"shaping_horizon": shaping_horizon}
+        for item in ppo_set or []:
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise PipelineError(f"--ppo takes KEY=VALUE, got '{item}'.")
+            try:
+                ppo[key] = json.loads(value)
+            except ValueError:
+                ppo[key] = value
+        cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
+                             stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
+                             steps=steps, strategy_steps=strategy_steps, seed=seed, ppo_seeds=list(ppo_seed) if ppo_seed else None, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
+                             command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]), out=library_out)
+        validate(cfg)  # every configuration error before an executor starts
+        ex = make_executor(executor, address, workers)
         try:
-            ppo[key] = json.loads(value)
-        except ValueError:
-            ppo[key] = value
-    cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
-                         stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
-                         steps=steps, strategy_steps=strategy_steps, seed=seed, ppo_seeds=list(ppo_seed) if ppo_seed else None, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
-                         command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
-    validate(cfg)  # every configuration error before an executor starts
-    ex = make_executor(executor, address, workers)
-    try:
-        report = run_pipeline(cfg, ex, RichProgress(enabled=progress))
-    finally:
-        ex.close()
-    doc = report.to_dict()
-    if figure is not None:
-        from mesh.learn.pipeline import learning_curve_figure
+            report = run_pipeline(cfg, ex, RichProgress(enabled=progress))
+        finally:
+            ex.close()
+        doc = report.to_dict()
+        if figure is not None:
+            from mesh.learn.pipeline import learning_curve_figure
 
-        doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure))
-    if as_json:
-        typer.echo(json.dumps(doc, indent=2))
-        return
-    for res in report.results:
-        m = res["metrics"]
-        took = "cached" if res["skipped"] else f"{res['seconds']:.0f} s"
-        line = f"{res['job']}: {took}"
-        hp = m.get("h_proxy") if isinstance(m, dict) else None
-        if hp and "reward_mean_p0" in hp:  # a PPO job's h_proxy games (a BC job's "h_proxy" is its model's fit)
-            line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f}"
-            if "carroll_p0" in hp:
-                line += f" (Carroll PPO_BC {hp['carroll_p0']} / {hp['carroll_p1']})"
-        if isinstance(m, dict) and m.get("time_to_carroll_s") is not None:
-            line += f"; reached Carroll's level after {m['time_to_carroll_s']:.0f} s"
-        if isinstance(m, dict) and m.get("train_wall_s") is not None:
-            line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s)"
-        typer.echo(line)
-    for note in report.notes:
-        typer.echo(f"note: {note}")
-    made = sum(not r["skipped"] for r in report.results)
-    where = f"new artefacts in {portable_path(output_root() / protocol)}" if made else "nothing new to train"
-    typer.echo(f"took {report.seconds:.0f} s; {len(report.results) - made} of {len(report.results)} jobs taken "
-               f"from the library ({portable_path(pretrained_root())}); {where}")
+            doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure))
+        if as_json:
+            typer.echo(json.dumps(doc, indent=2))
+            return
+        for res in report.results:
+            m = res["metrics"]
+            took = "cached" if res["skipped"] else f"{res['seconds']:.0f} s"
+            line = f"{res['job']}: {took}"
+            hp = m.get("h_proxy") if isinstance(m, dict) else None
+            if hp and "reward_mean_p0" in hp:  # a PPO job's h_proxy games (a BC job's "h_proxy" is its model's fit)
+                line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f}"
+                if "carroll_p0" in hp:
+                    line += f" (Carroll PPO_BC {hp['carroll_p0']} / {hp['carroll_p1']})"
+            if isinstance(m, dict) and m.get("time_to_carroll_s") is not None:
+                line += f"; reached Carroll's level after {m['time_to_carroll_s']:.0f} s"
+            if isinstance(m, dict) and m.get("train_wall_s") is not None:
+                line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s)"
+            typer.echo(line)
+        for note in report.notes:
+            typer.echo(f"note: {note}")
+        made = sum(not r["skipped"] for r in report.results)
+        where = f"new artefacts in {portable_path(output_root() / protocol)}" if made else "nothing new to train"
+        typer.echo(f"took {report.seconds:.0f} s; {len(report.results) - made} of {len(report.results)} jobs taken "
+                   f"from the library ({portable_path(pretrained_root())}); {where}")

@@ -18,7 +18,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,7 +34,7 @@ from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, is_done, popula
 from mesh.paths import atomic_write_text, cache_dir, portable_path
 from mesh.policies import artifacts
 from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source
-from mesh.strategy.artefacts import committed_results_dir, load_result
+from mesh.strategy.artefacts import committed_results_dir, load_result, results_from
 
 PROTOCOLS = {
     # protocol: (proxy partner, default games per position with it, report title)
@@ -163,21 +162,6 @@ def library_mismatches(plan: Plan) -> list[str]:
     return due
 
 
-@contextmanager
-def strategies_from(results_dir: str):
-    """Within the block, strategy results (and so population labels and job keys) come from
-    ``results_dir`` (``$MESH_STRATEGY_RESULTS``); the variable is restored afterwards."""
-    old = os.environ.get("MESH_STRATEGY_RESULTS")
-    os.environ["MESH_STRATEGY_RESULTS"] = results_dir
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop("MESH_STRATEGY_RESULTS", None)
-        else:
-            os.environ["MESH_STRATEGY_RESULTS"] = old
-
-
 def step_library(plan: Plan, results_dir: str) -> Section:
     """Train what is missing (unless ``skip_train``), then check that every job of the library is
     done for the strategies the report uses."""
@@ -186,7 +170,7 @@ def step_library(plan: Plan, results_dir: str) -> Section:
         for lay in plan.layouts:
             _mesh(["train", "--layout", lay, "--protocol", plan.protocol, "--no-progress",
                    *[a for s in plan.train_seeds for a in ("--ppo-seed", str(s))]], env=env)
-    with strategies_from(results_dir):
+    with results_from(results_dir):
         due = library_mismatches(plan)
     if due:
         raise MeshError(f"the library does not match the strategies of this report ({len(due)} job(s) not done, "
@@ -526,7 +510,7 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
     data = step_data()
     strategies = step_strategies(plan)
     step_library(plan, strategies.data["results_dir"])
-    with strategies_from(strategies.data["results_dir"]):
+    with results_from(strategies.data["results_dir"]):
         population = step_population(plan, progress)
         proxy = step_proxy(plan, progress)
         experts = step_experts(plan, proxy)

@@ -115,7 +115,9 @@ class RayExecutor(Executor):
             return []
         ray = self.ray
         remote = ray.remote(num_cpus=self.cpus_per_job, max_retries=0)(fn)
-        refs = [remote.remote(job) for job in jobs]
+        # a worker may run on another machine: it gets the job's environment overrides (job.env)
+        refs = [remote.options(runtime_env={"env_vars": dict(getattr(job, "env", None) or {})}).remote(job)
+                for job in jobs]
         pending = list(refs)
         while pending:
             _, pending = ray.wait(pending, num_returns=len(pending), timeout=0.5)

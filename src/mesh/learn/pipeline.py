@@ -65,7 +65,8 @@ DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, 
 # for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
 # (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
 DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
-_ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_LIBRARY_OUT", "MESH_STRATEGY_RESULTS", "MESH_DATA")
+# The user-facing overrides a job takes to the process that runs it (a Ray worker may run elsewhere).
+_ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 # Job settings that change what is reported about an artefact, not the artefact: left out of keys.
 REPORTING_KEYS = ("eval_games", "eval_every")
 
@@ -93,6 +94,7 @@ class PipelineConfig:
     bc: dict[str, Any] = field(default_factory=dict)  # overrides of BCConfig fields
     irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
     command: str = ""
+    out: Path | None = None  # the library new artefacts go to (None: the default; see policies.artifacts)
 
 
 @dataclass
@@ -105,7 +107,8 @@ class Job:
     name: str  # bc, irl_theta, baseline, strategy_<k>
     config: dict[str, Any]
     command: str
-    env: dict[str, str] = field(default_factory=dict)
+    env: dict[str, str] = field(default_factory=dict)  # user-facing overrides; executors pass them on
+    out: str | None = None  # the library new artefacts go to (PipelineConfig.out); not part of the key
 
     @property
     def key(self) -> str:
@@ -244,10 +247,14 @@ def _env() -> dict[str, str]:
     return {k: os.environ[k] for k in _ENV_KEYS if k in os.environ}
 
 
+def _out(cfg: PipelineConfig) -> str | None:
+    return None if cfg.out is None else str(Path(cfg.out).resolve())
+
+
 def bc_job(cfg: PipelineConfig, layout: str) -> Job:
     assign = assignments(layout, cfg.protocol) if cfg.strategies else None
     conf = {"bc": _normalise(asdict(bc_config(cfg))), "assignments": assign}
-    return Job("bc", layout, cfg.protocol, "bc", conf, cfg.command, _env())
+    return Job("bc", layout, cfg.protocol, "bc", conf, cfg.command, _env(), _out(cfg))
 
 
 def population_job(cfg: PipelineConfig, layout: str) -> Job | None:
@@ -257,7 +264,7 @@ def population_job(cfg: PipelineConfig, layout: str) -> Job | None:
         return None
 
     conf = {"population": population_config(layout, bc_config(cfg))}
-    return Job("population", layout, cfg.protocol, "population", conf, cfg.command, _env())
+    return Job("population", layout, cfg.protocol, "population", conf, cfg.command, _env(), _out(cfg))
 
 
 def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
@@ -266,7 +273,7 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
         return None
     conf = {"irl": _normalise(asdict(irl_config(cfg))), "assignments": assign,
             "partner": artifacts.fingerprint(layout, cfg.protocol, "bc_all")}
-    return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env())
+    return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env(), _out(cfg))
 
 
 def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
@@ -298,7 +305,7 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
             "eval_every": cfg.eval_every}
     if digest is not None:  # strategy policies: the teams their partner and reward come from
         conf["teams_digest"] = digest
-    return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
+    return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env(), _out(cfg))
 
 
 # ---- caching ------------------------------------------------------------------------------------
@@ -376,7 +383,11 @@ def _mark_done(job: Job, outputs: list[Path], metrics: dict) -> None:
 
 def run_job(job: Job) -> dict[str, Any]:
     """Run one job (in any process); returns {"job", "skipped", "metrics", "seconds"}."""
-    os.environ.update(job.env)
+    with artifacts.writing_to(job.out):
+        return _run_job(job)
+
+
+def _run_job(job: Job) -> dict[str, Any]:
     if is_done(job):
         stamp = _stamp_path(job)
         metrics = json.loads(stamp.read_text()).get("metrics", {}) if stamp.is_file() else {}
@@ -493,7 +504,13 @@ class PipelineReport:
 
 
 def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport:
-    """Validate, then run the BC, IRL and PPO waves; ``progress`` is a :class:`Progress`-like sink."""
+    """Validate, then run the BC, IRL and PPO waves; ``progress`` is a :class:`Progress`-like sink.
+    New artefacts go to ``cfg.out`` (None: the default output library)."""
+    with artifacts.writing_to(cfg.out):
+        return _run_pipeline(cfg, executor, progress)
+
+
+def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport:
     validate(cfg)
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []

@@ -7,9 +7,10 @@ command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``
 ``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
 
 Reading looks in two places, first the output library, then the shipped one; training writes only
-to the output library (:func:`output_root`): ``$MESH_LIBRARY_OUT`` when set (``mesh train --out
-DIR``), else ``$MESH_PRETRAINED`` when set, else the cache (``$MESH_CACHE/library``). The installed
-package's files are written only when asked (``mesh train --into-package``).
+to the output library (:func:`output_root`): the folder given to :func:`writing_to` (``mesh train
+--out DIR``, passed down as ``PipelineConfig.out``), else ``$MESH_PRETRAINED`` when set, else the
+cache (``$MESH_CACHE/library``). The installed package's files are written only when asked
+(``mesh train --into-package``).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import io
 import json
 import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -36,16 +39,29 @@ def pretrained_root() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
 
 
-OUT_ENV = "MESH_LIBRARY_OUT"
+_OUTPUT: list[Path] = []  # the folders of the enclosing writing_to() blocks, innermost last
+
+
+@contextmanager
+def writing_to(root: Path | str | None) -> Iterator[None]:
+    """Inside the block, new artefacts go to ``root`` (None: the default output library), and
+    reading looks there first."""
+    if root is None:
+        yield
+        return
+    _OUTPUT.append(Path(root))
+    try:
+        yield
+    finally:
+        _OUTPUT.pop()
 
 
 def output_root() -> Path:
-    """Where new artefacts go: ``$MESH_LIBRARY_OUT``, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
-    env = os.environ.get(OUT_ENV) or os.environ.get("MESH_PRETRAINED")
-    if env:
-        return Path(env)
-
-    return cache_dir() / "library"
+    """Where new artefacts go: the :func:`writing_to` folder, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
+    if _OUTPUT:
+        return _OUTPUT[-1]
+    env = os.environ.get("MESH_PRETRAINED")
+    return Path(env) if env else cache_dir() / "library"
 
 
 def library_roots() -> list[Path]:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from mesh.errors import ArtifactError
@@ -20,8 +22,24 @@ STUDY_LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "
 RESULTS_ENV = "MESH_STRATEGY_RESULTS"
 
 
+_RESULTS: list[Path] = []  # the folders of the enclosing results_from() blocks, innermost last
+
+
+@contextmanager
+def results_from(root: Path | str) -> Iterator[None]:
+    """Inside the block, strategy results (and so population labels and job keys) come from ``root``."""
+    _RESULTS.append(Path(root))
+    try:
+        yield
+    finally:
+        _RESULTS.pop()
+
+
 def committed_results_dir() -> Path:
-    """The package's ``pretrained/strategies`` (or ``$MESH_STRATEGY_RESULTS`` when set)."""
+    """The package's ``pretrained/strategies``; a :func:`results_from` folder, or
+    ``$MESH_STRATEGY_RESULTS`` when set, instead."""
+    if _RESULTS:
+        return _RESULTS[-1]
     env = os.environ.get(RESULTS_ENV)
     if env:
         return Path(env)

@@ -1,0 +1,81 @@
+"""One Agent interface: every registered agent honours reset(layout, index, n), act, observe,
+action_probs and beliefs (:class:`mesh.env.agent.Agent`)."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+
+from mesh.agents import Agent, agent_names, make_agent
+from mesh.agents.library import load
+from mesh.env import Engine, featurize, load_layout
+from mesh.env.state import N_ACTIONS, STAY
+
+LAYOUT = "cramped_room"
+# a prefixed name needs its argument
+ARGS = {"bc": "bc:0", "strategy": "strategy:0"}
+
+
+def _name(base: str) -> str:
+    if base == "h_chef":
+        return "h_chef:" + load("h_population", LAYOUT).members[0]
+    return ARGS.get(base, base)
+
+
+@pytest.fixture(scope="module")
+def layout():
+    return load_layout(LAYOUT)
+
+
+@pytest.mark.parametrize("base", agent_names())
+def test_every_registered_agent_honours_the_agent_interface(base: str, layout):
+    agent = make_agent(_name(base), layout, seed=3)
+    assert isinstance(agent, Agent)
+    params = inspect.signature(agent.reset).parameters
+    assert list(params)[:3] == ["layout", "index", "n"] and params["n"].default is None
+
+    n = 4
+    agent.reset(layout, 0, n=4)  # one seat for all n games
+    assert agent.n == n and (agent.index == 0).all()
+    eng = Engine(layout)
+    state = eng.reset(n)
+    joint = np.full((n, 2), STAY, np.int64)
+    for _ in range(12):
+        obs = featurize(layout, state)
+        probs = agent.action_probs(state, obs)
+        assert probs.shape == (n, N_ACTIONS) and (probs >= 0).all()
+        np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-6)
+        actions = np.asarray(agent.act(state, obs))
+        assert actions.shape == (n,) and ((actions >= 0) & (actions < N_ACTIONS)).all()
+        joint[:, 0] = actions
+        res = eng.step(state, joint)
+        agent.observe(joint.copy(), res)
+        beliefs = agent.beliefs()
+        assert beliefs is None or (beliefs.shape[0] == n and np.allclose(beliefs.sum(axis=1), 1.0))
+
+    agent.reset(layout, np.array([0, 1, 1, 0]))  # a seat per game
+    state = eng.reset(n)
+    obs = featurize(layout, state)
+    assert agent.n == n and agent.index.tolist() == [0, 1, 1, 0]
+    assert agent.action_probs(state, obs).shape == (n, N_ACTIONS)
+    assert np.asarray(agent.act(state, obs)).shape == (n,)
+
+
+def test_the_scripted_cook_acts_only_where_its_action_probs_allow(layout):
+    # GreedyAgent draws its actions itself; action_probs must describe that draw
+    agent = make_agent("greedy", layout, seed=0, epsilon=0.0)
+    agent.reset(layout, 0, n=8)
+    eng = Engine(layout)
+    state = eng.reset(8)
+    other = make_agent("greedy", layout, seed=1)
+    other.reset(layout, 1, n=8)
+    joint = np.zeros((8, 2), np.int64)
+    for _ in range(200):
+        obs = featurize(layout, state)
+        probs = agent.action_probs(state, obs)
+        joint[:, 0] = agent.act(state, obs)
+        joint[:, 1] = other.act(state, obs)
+        assert (probs[np.arange(8), joint[:, 0]] > 0).all()
+        eng.step(state, joint)
