@@ -110,7 +110,7 @@ def test_whole_game_likelihood_tells_the_bc_partners_apart():
 def test_report_sentences_name_wins_ties_and_losses():
     import pandas as pd
 
-    from mesh.evaluate.reproduce import _paired_sentences, _welch_sentences
+    from mesh.evaluate.reproduce_evaluations import _paired_sentences, _welch_sentences
 
     tab = pd.DataFrame([{"layout": "a", "agent_index": 0, "diff": -1.0, "ci_low": -1.5, "ci_high": -0.5, "p": 0.01},
                         {"layout": "a", "agent_index": 1, "diff": -0.1, "ci_low": -0.6, "ci_high": 0.4, "p": 0.6},

@@ -11,7 +11,8 @@ import sys
 import pytest
 
 from mesh.env.layout import STUDY_LAYOUTS
-from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, is_done, ppo_jobs, teams_digest
+from mesh.learn.jobs import is_done, teams_digest
+from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, ppo_jobs
 from mesh.strategy.artefacts import committed_results_dir
 
 SEEDS = [0, 1, 2]

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from mesh.learn.executors import ExecutorError, InlineExecutor, make_executor
-from mesh.learn.pipeline import PipelineConfig, PipelineError, ppo_jobs, run_job, run_pipeline, validate
+from mesh.learn.pipeline import PipelineConfig, PipelineError, ppo_jobs, run_pipeline, validate
+from mesh.learn.runners import run_job
 from mesh.policies import artifacts
 
 TINY = {"n_envs": 8, "n_steps": 100, "batch_size": 400, "horizon": 100, "checkpoint_every": 800}
@@ -109,8 +110,8 @@ def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
     done = json.loads(meta.read_text())["env_steps"]
     assert done >= 800
     # the killed job resumes (run in-process, interrupted again after its first rollout)
-    from mesh.learn import pipeline as pipeline_mod
     from mesh.learn import ppo as ppo_mod
+    from mesh.learn import runners as runners_mod
 
     seen = {}
     real = ppo_mod.train_ppo
@@ -127,12 +128,12 @@ def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
         kw["progress"] = stop
         return real(*a, **kw)
 
-    pipeline_mod.train_ppo = spy  # the pipeline's own binding of train_ppo
+    runners_mod.train_ppo = spy  # the job runner's own binding of train_ppo
     try:
         with pytest.raises(KeyboardInterrupt):
             run_job(job)
     finally:
-        pipeline_mod.train_ppo = real
+        runners_mod.train_ppo = real
     assert seen["first"] == done + 800  # the first rollout after the checkpoint, not a fresh start
 
 
@@ -152,7 +153,7 @@ def test_two_jobs_on_a_local_ray_cluster(lib):
 
 
 def test_settings_added_later_keep_old_job_keys_at_their_old_values():
-    from mesh.learn.pipeline import Job
+    from mesh.learn.jobs import Job
 
     conf = {"ppo": {"total_steps": 10, "reward": {"kind": "baseline"}}, "partner": "bc_all"}
     old = Job("ppo", "cramped_room", "train", "baseline", conf, "")

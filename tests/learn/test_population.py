@@ -181,7 +181,9 @@ def _fake_bc_all(layout: str, created: str) -> None:
 
 def test_population_job_is_cached_and_keyed_by_bc_all(tmp_path, monkeypatch):
     from mesh.data.trials import _store_path, load_trials
-    from mesh.learn.pipeline import PipelineConfig, _stamp_path, is_done, population_job, run_job
+    from mesh.learn.jobs import _stamp_path, is_done
+    from mesh.learn.pipeline import PipelineConfig, population_job
+    from mesh.learn.runners import run_job
 
     load_trials()  # imported into the cache if it is not there yet
     store = _store_path()

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from mesh.env.events import EV_PICKUP_DISH_DISPENSER, EV_SERVE_SOUP, Events
-from mesh.learn.pipeline import PipelineConfig, _keyed
+from mesh.learn.jobs import _keyed
+from mesh.learn.pipeline import PipelineConfig
 from mesh.learn.shaping import RewardConfig, TrainingReward
 
 

@@ -38,7 +38,8 @@ def command(
     from mesh.agents.registry import check_action_rule
     from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.reproduce import Plan, run
+    from mesh.evaluate.reproduce import run
+    from mesh.evaluate.reproduce_plan import Plan
 
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])

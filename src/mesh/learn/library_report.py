@@ -13,7 +13,7 @@ from pathlib import Path
 
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn.irl_features import FEATURE_NAMES
-from mesh.learn.pipeline import CARROLL_PPO_BC
+from mesh.learn.runners import CARROLL_PPO_BC
 from mesh.policies import artifacts
 
 

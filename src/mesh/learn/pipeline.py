@@ -9,22 +9,18 @@ Three waves of independent jobs, each run by an executor (:mod:`mesh.learn.execu
    ``bc_<k>``, reward 20 per soup + θ̂_kᵀφ with θ_k rescaled to largest weight 5 + the annealed
    shaping: :data:`STRATEGY_REWARD`), each evaluated with ``h_proxy`` in both positions.
 
-Every job is keyed by a hash of what its result depends on: its config, its partner's version and
-the digest of the strategy assignments it is trained from (:func:`teams_digest`), but not the
-reporting settings (``eval_games``, ``eval_every``: :data:`REPORTING_KEYS`). A job whose artefacts
-carry that key, in the output library or the shipped one, is skipped; BC and IRL artefacts are also
-checked against the teams they record having been trained on, so refitting one layout's strategies
-retrains exactly that layout's affected jobs. A PPO job checkpoints into
-``$MESH_CACHE/train/<protocol>/<layout>/<name>-<hash>/`` and a rerun of a killed job resumes there.
-:func:`validate` checks every setting before anything trains.
+This module plans the jobs (:class:`PipelineConfig` -> :func:`bc_job`, :func:`irl_job`,
+:func:`ppo_jobs`, ...), checks every setting before anything trains (:func:`validate`) and runs the
+waves (:func:`run_pipeline`). What a job is, its key and when it is done: :mod:`mesh.learn.jobs`
+(a job whose artefacts carry its key, in the output library or the shipped one, is skipped; BC and
+IRL artefacts are also checked against the teams they record having been trained on, so refitting
+one layout's strategies retrains exactly that layout's affected jobs). Running one job:
+:mod:`mesh.learn.runners`.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
-import shutil
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,28 +29,19 @@ from typing import Any
 import matplotlib
 import matplotlib.pyplot as plt
 
-from mesh.agents.library import load
-from mesh.agents.ppo_agent import PPOAgent
 from mesh.env.layout import imported_layout_names, layout_names
 from mesh.errors import ArtifactError, MeshError
 from mesh.learn.bc import BCConfig
-from mesh.learn.bc_library import train_bc_models
-from mesh.learn.irl import IRLConfig, fit_strategy_rewards
-from mesh.learn.population import population_config, train_population
-from mesh.learn.ppo import PPOConfig, read_curve, train_ppo
+from mesh.learn.irl import IRLConfig
+from mesh.learn.jobs import Job, _normalise, is_done, teams_digest
+from mesh.learn.population import population_config
+from mesh.learn.ppo import PPOConfig, read_curve
+from mesh.learn.runners import CARROLL_PPO_BC, run_job
 from mesh.learn.shaping import RewardConfig
-from mesh.paths import atomic_write_text, cache_dir
 from mesh.policies import artifacts
-from mesh.policies.population import NAME
-from mesh.policies.ppo import PPOPolicy
-from mesh.rollouts.play import play
 from mesh.strategy import load_assignments
 
 STAGES = ("bc", "irl", "ppo")
-# Carroll et al. 2019 PPO_BC + H_proxy (20 per soup, 400 steps), agent in position 0 / 1.
-CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6, 178.8),
-                  "coordination_ring": (126.4, 129.8), "forced_coordination": (58.9, 76.9),
-                  "counter_circuit": (69.5, 57.6)}
 # Environment steps per layout. From a BC-initialised actor (DEFAULT_PPO) 4M steps beat Carroll et
 # al.'s figures everywhere (seed 0 with h_proxy: counter circuit 92.4 / 98.8, coordination ring
 # 181.0 / 190.4; docs/training.md).
@@ -65,10 +52,11 @@ DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, 
 # for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
 # (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
 DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
+# The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
+# that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
+STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 # The user-facing overrides a job takes to the process that runs it (a Ray worker may run elsewhere).
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
-# Job settings that change what is reported about an artefact, not the artefact: left out of keys.
-REPORTING_KEYS = ("eval_games", "eval_every")
 
 
 class PipelineError(MeshError):
@@ -97,59 +85,14 @@ class PipelineConfig:
     out: Path | None = None  # the library new artefacts go to (None: the default; see policies.artifacts)
 
 
-@dataclass
-class Job:
-    """One unit of work; picklable so that any executor can run it."""
-
-    kind: str  # bc | irl | ppo
-    layout: str
-    protocol: str
-    name: str  # bc, irl_theta, baseline, strategy_<k>
-    config: dict[str, Any]
-    command: str
-    env: dict[str, str] = field(default_factory=dict)  # user-facing overrides; executors pass them on
-    out: str | None = None  # the library new artefacts go to (PipelineConfig.out); not part of the key
-
-    @property
-    def key(self) -> str:
-        keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
-        blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
-        return hashlib.sha1(blob.encode()).hexdigest()[:12]
-
-    @property
-    def label(self) -> str:
-        return f"{self.layout}/{self.protocol}/{self.name}"
-
-    @property
-    def workdir(self) -> Path:
-        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
 
 
-# Reward settings added after the first library was trained: at these values they are left out of
-# a job's key, so that artefacts trained before them keep their keys (and are not retrained).
-_LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
-_LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
-# The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
-# that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
-STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 
 
-def _keyed(config: dict[str, Any]) -> dict[str, Any]:
-    ppo = config.get("ppo")
-    if not isinstance(ppo, dict):
-        return config
-    ppo = {k: v for k, v in ppo.items() if not (k in _LATER_PPO_DEFAULTS and v == _LATER_PPO_DEFAULTS[k])}
-    reward = ppo.get("reward")
-    if isinstance(reward, dict):
-        ppo["reward"] = {k: v for k, v in reward.items()
-                         if not (k in _LATER_REWARD_DEFAULTS and v == _LATER_REWARD_DEFAULTS[k])}
-    return {**config, "ppo": ppo}
 
 
 # ---- configs and validation ---------------------------------------------------------------------
 
-def _normalise(d: Any) -> Any:
-    return json.loads(json.dumps(d))
 
 
 def bc_config(cfg: PipelineConfig):
@@ -218,19 +161,8 @@ def validate(cfg: PipelineConfig) -> None:
                 ppo_config(cfg, lay, {"kind": "strategy", "theta": [1.0] * 6}).validate()
 
 
-def teams_of(assign: dict[str, int] | None, k: int) -> list[str]:
-    """The teams of strategy ``k`` in an assignment map, sorted."""
-    return sorted(t for t, s in (assign or {}).items() if int(s) == int(k))
 
 
-def teams_digest(assign: dict[str, int] | None, k: int | None = None) -> str:
-    """A digest of the assignments an artefact depends on: strategy ``k``'s teams, or (``k`` None)
-    the whole team → strategy map."""
-    if k is None:
-        blob = json.dumps(sorted((str(t), int(s)) for t, s in (assign or {}).items()))
-    else:
-        blob = json.dumps(teams_of(assign, k))
-    return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
 
 def assignments(layout: str, protocol: str) -> dict[str, int] | None:
@@ -310,185 +242,38 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
 
 # ---- caching ------------------------------------------------------------------------------------
 
-def _stamp_path(job: Job) -> Path:
-    return cache_dir() / "train" / job.protocol / job.layout / f"{job.name}.done.json"
 
 
-def is_done(job: Job) -> bool:
-    """Whether ``job``'s artefacts exist and were made from exactly its config."""
-    stamp = _stamp_path(job)
-    if not stamp.is_file():
-        return _library_done(job)
-    try:
-        doc = json.loads(stamp.read_text())
-    except ValueError:
-        return _library_done(job)
-    if doc.get("key") != job.key:  # the stamp is another config's: the library may still hold this one
-        return _library_done(job)
-    return all(Path(p).is_file() for p in doc.get("outputs", []))
 
 
-def _expected_names(job: Job) -> list[str]:
-    if job.kind == "bc":
-        return ["bc_all", "h_proxy"] + [f"bc_{k}" for k in sorted(set((job.config["assignments"] or {}).values()))]
-    return [job.name]
 
 
-def _name_done(job: Job, name: str) -> bool:
-    """Whether the library holds ``name`` made from ``job``'s config (e.g. committed files)."""
-    man = artifacts.artifact_path(job.protocol, job.layout, name, ".json")
-    if not man.is_file() or (job.kind != "irl" and not man.with_suffix(".pt").is_file()):
-        return False
-    try:
-        doc = artifacts.read_manifest(man)
-    except ArtifactError:
-        return False
-    if job.kind == "ppo":
-        return doc.get("config_key") == job.key
-    if _normalise(doc.get("config")) != job.config[job.kind]:
-        return False
-    return _trained_on_current_teams(job, name, doc)
 
 
-def _trained_on_current_teams(job: Job, name: str, doc: dict) -> bool:
-    """Whether a BC or IRL manifest records exactly the teams the job's assignments give it.
-
-    ``bc_<k>`` records its training teams (``metrics.train_teams``), ``irl_theta`` each strategy's
-    (``metrics.per_strategy[k].teams``); ``bc_all`` and ``h_proxy`` do not depend on the strategies.
-    """
-    assign = job.config.get("assignments") or {}
-    metrics = doc.get("metrics") if isinstance(doc.get("metrics"), dict) else {}
-    if job.kind == "bc":
-        k = name.removeprefix("bc_")
-        if not k.isdigit():
-            return True
-        return sorted(metrics.get("train_teams") or []) == teams_of(assign, int(k))
-    per = metrics.get("per_strategy") or {}
-    wanted = {str(k): teams_of(assign, k) for k in sorted(set(assign.values()))}
-    return {str(k): sorted(v.get("teams") or []) for k, v in per.items()} == wanted
 
 
-def _library_done(job: Job) -> bool:
-    """No stamp in this cache, but the library already holds this config's outputs."""
-    return all(_name_done(job, name) for name in _expected_names(job))
 
 
-def _mark_done(job: Job, outputs: list[Path], metrics: dict) -> None:
-    doc = {"key": job.key, "job": job.label, "outputs": [str(p) for p in outputs], "metrics": metrics,
-           "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
-    atomic_write_text(_stamp_path(job), json.dumps(doc, indent=2) + "\n")
 
 
 # ---- running one job ------------------------------------------------------------------------------
 
-def run_job(job: Job) -> dict[str, Any]:
-    """Run one job (in any process); returns {"job", "skipped", "metrics", "seconds"}."""
-    with artifacts.writing_to(job.out):
-        return _run_job(job)
 
 
-def _run_job(job: Job) -> dict[str, Any]:
-    if is_done(job):
-        stamp = _stamp_path(job)
-        metrics = json.loads(stamp.read_text()).get("metrics", {}) if stamp.is_file() else {}
-        return {"job": job.label, "skipped": True, "metrics": metrics, "seconds": 0.0}
-    t0 = time.perf_counter()
-    runner = {"bc": _run_bc, "irl": _run_irl, "ppo": _run_ppo, "population": _run_population}[job.kind]
-    outputs, metrics = runner(job)
-    _mark_done(job, outputs, metrics)
-    return {"job": job.label, "skipped": False, "metrics": metrics, "seconds": round(time.perf_counter() - t0, 1)}
 
 
-def _run_bc(job: Job) -> tuple[list[Path], dict]:
-    conf = dict(job.config["bc"])
-    conf["hidden"] = tuple(conf["hidden"])
-    missing = tuple(n for n in _expected_names(job) if not _name_done(job, n))
-    res = train_bc_models(job.layout, job.protocol, BCConfig(**conf), assignments=job.config["assignments"] or {},
-                          command=job.command, names=missing, log=lambda *a: None)
-    outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in _expected_names(job)]
-    return outs, {n: {"bc_bc_soups": m.get("bc_bc_soups", {}).get("soups_mean")} for n, m in res.items()}
 
 
-def _run_population(job: Job) -> tuple[list[Path], dict]:
-    conf = dict(job.config["population"]["bc"])
-    conf["hidden"] = tuple(conf["hidden"])
-    cfg = BCConfig(**conf)
-    if population_config(job.layout, cfg) != job.config["population"]:
-        raise ArtifactError(f"{job.label}: bc_all or the test split changed after planning; rerun `mesh train`.")
-    metrics = train_population(job.layout, cfg, command=job.command, log=lambda *a: None)
-    return ([artifacts.artifact_path(job.protocol, job.layout, NAME, s) for s in (".pt", ".json")],
-            metrics["summary"])
 
 
-def _run_irl(job: Job) -> tuple[list[Path], dict]:
-    res = fit_strategy_rewards(job.layout, job.protocol, assignments=job.config["assignments"],
-                               config=IRLConfig(**job.config["irl"]), command=job.command, log=lambda *a: None)
-    return ([artifacts.artifact_path(job.protocol, job.layout, "irl_theta", ".json")],
-            {"theta_unit": res["theta_unit"]})
 
 
-def _progress_writer(job: Job, total: int):
-    path = job.workdir / "progress.json"
-
-    def write(row: dict) -> None:
-        atomic_write_text(path, json.dumps({"env_steps": row["env_steps"], "total": total,
-                                            "soups_mean": row["soups_mean"]}))
-    return write
 
 
-def _run_ppo(job: Job) -> tuple[list[Path], dict]:
-    config = PPOConfig.from_dict(job.config["ppo"])
-    partner = load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
-                   job.layout, protocol=job.protocol, seed=config.seed + 1)
-    games = job.config["eval_games"] or 50
-    every = job.config.get("eval_every", 0)
-
-    def check(payload: dict) -> tuple[float, float]:
-        ev = evaluate_policy(payload, job.layout, job.protocol, games, config.seed + 17)
-        return ev["reward_mean_p0"], ev["reward_mean_p1"]
-
-    res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps),
-                    evaluate=check if every else None, eval_every=max(every, 1))
-    metrics = dict(res.metrics)
-    metrics["time_to_carroll_s"] = time_to_target(res.curve, job.layout)
-    if job.config["eval_games"] > 0:
-        metrics["h_proxy"] = evaluate_policy(res.payload, job.layout, job.protocol, job.config["eval_games"],
-                                             config.seed)
-    folder = artifacts.artifact_dir(job.protocol, job.layout)
-    pt = artifacts.save_model(folder / f"{job.name}.pt", res.payload)
-    curve = folder / f"{job.name}.curve.csv"
-    shutil.copyfile(job.workdir / "curve.csv", curve)
-    artifacts.write_manifest(folder / f"{job.name}.json", job.command, config.seed, metrics, config.to_dict(),
-                             kind="ppo", layout=job.layout, protocol=job.protocol, name=job.name,
-                             partner=job.config["partner"], config_key=job.key)
-    return [pt, folder / f"{job.name}.json"], metrics
 
 
-def time_to_target(curve: list[dict], layout: str) -> float | None:
-    """Training wall seconds until the h_proxy checks first met Carroll's PPO_BC in both positions."""
-    target = CARROLL_PPO_BC.get(layout)
-    if not target:
-        return None
-    for row in curve:
-        if row.get("eval_p0", -1) >= target[0] and row.get("eval_p1", -1) >= target[1]:
-            return round(row["wall_s"], 1)
-    return None
 
 
-def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int) -> dict[str, Any]:
-    """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
-    pol = PPOPolicy.from_payload(payload)
-    out: dict[str, Any] = {"games": games}
-    target = CARROLL_PPO_BC.get(layout)
-    for idx in (0, 1):
-        roll = play(PPOAgent(pol, seed=seed), load("h_proxy", layout, protocol=protocol, seed=seed + 1), layout,
-                    games, seed=seed + 7919 * idx, agent_index=idx)
-        out[f"reward_mean_p{idx}"] = float(roll.total_reward.mean())
-        if target:
-            out[f"carroll_p{idx}"] = target[idx]
-    if target:
-        out["beats_carroll"] = bool(out["reward_mean_p0"] >= target[0] and out["reward_mean_p1"] >= target[1])
-    return out
 
 
 # ---- the whole pipeline ------------------------------------------------------------------------------
@@ -585,7 +370,6 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     return out
 
 
-__all__ = ["PipelineConfig", "Job", "PipelineError", "PipelineReport", "STAGES", "CARROLL_PPO_BC",
-           "DEFAULT_STEPS", "DEFAULT_PPO", "REPORTING_KEYS", "validate", "teams_digest", "run_pipeline", "run_job",
-           "is_done", "evaluate_policy", "bc_job", "population_job", "irl_job", "ppo_jobs", "learning_curve_figure",
-           "time_to_target"]
+__all__ = ["PipelineConfig", "PipelineError", "PipelineReport", "STAGES", "DEFAULT_STEPS", "DEFAULT_PPO",
+           "STRATEGY_REWARD", "validate", "run_pipeline", "bc_job", "population_job", "irl_job", "ppo_jobs",
+           "learning_curve_figure"]

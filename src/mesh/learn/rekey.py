@@ -17,7 +17,8 @@ import hashlib
 import json
 
 from mesh.env.layout import STUDY_LAYOUTS
-from mesh.learn.pipeline import Job, PipelineConfig, _keyed, ppo_jobs
+from mesh.learn.jobs import Job, _keyed
+from mesh.learn.pipeline import PipelineConfig, ppo_jobs
 from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
 
