@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -42,6 +43,29 @@ def portable_path(path: str | Path) -> str:
     if root is not None and (resolved == root or root in resolved.parents):
         return resolved.relative_to(root).as_posix()
     return str(path)
+
+
+class FolderOverride:
+    """A folder that a ``with`` block sets for the code it calls (the innermost block wins): how a
+    command hands a destination down without an environment variable."""
+
+    def __init__(self) -> None:
+        self._stack: list[Path] = []
+
+    @contextmanager
+    def use(self, root: Path | str | None) -> Iterator[None]:
+        """Inside the block, :meth:`get` is ``root`` (None: leave it as it is)."""
+        if root is not None:
+            self._stack.append(Path(root))
+        try:
+            yield
+        finally:
+            if root is not None:
+                self._stack.pop()
+
+    def get(self) -> Path | None:
+        """The folder of the innermost enclosing block, or None."""
+        return self._stack[-1] if self._stack else None
 
 
 def atomic_write(path: Path, write: Callable[[Path], None]) -> Path:

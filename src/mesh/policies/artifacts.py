@@ -19,15 +19,14 @@ import io
 import json
 import os
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from mesh.errors import ArtifactError, MeshError
-from mesh.paths import atomic_write_bytes, atomic_write_text, cache_dir
+from mesh.paths import FolderOverride, atomic_write_bytes, atomic_write_text, cache_dir
 from mesh.provenance import git_commit, git_dirty
 
 PROTOCOLS = ("train", "all")
@@ -39,27 +38,19 @@ def pretrained_root() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
 
 
-_OUTPUT: list[Path] = []  # the folders of the enclosing writing_to() blocks, innermost last
+_OUTPUT = FolderOverride()
 
 
-@contextmanager
-def writing_to(root: Path | str | None) -> Iterator[None]:
+def writing_to(root: Path | str | None) -> AbstractContextManager[None]:
     """Inside the block, new artefacts go to ``root`` (None: the default output library), and
     reading looks there first."""
-    if root is None:
-        yield
-        return
-    _OUTPUT.append(Path(root))
-    try:
-        yield
-    finally:
-        _OUTPUT.pop()
+    return _OUTPUT.use(root)
 
 
 def output_root() -> Path:
     """Where new artefacts go: the :func:`writing_to` folder, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
-    if _OUTPUT:
-        return _OUTPUT[-1]
+    if (root := _OUTPUT.get()) is not None:
+        return root
     env = os.environ.get("MESH_PRETRAINED")
     return Path(env) if env else cache_dir() / "library"
 

@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 from mesh.errors import ArtifactError
-from mesh.paths import atomic_write_text, cache_dir
+from mesh.paths import FolderOverride, atomic_write_text, cache_dir
 from mesh.strategy.errors import StrategyError
 
 PROTOCOLS = ("all", "train")
@@ -22,24 +21,19 @@ STUDY_LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "
 RESULTS_ENV = "MESH_STRATEGY_RESULTS"
 
 
-_RESULTS: list[Path] = []  # the folders of the enclosing results_from() blocks, innermost last
+_RESULTS = FolderOverride()
 
 
-@contextmanager
-def results_from(root: Path | str) -> Iterator[None]:
+def results_from(root: Path | str) -> AbstractContextManager[None]:
     """Inside the block, strategy results (and so population labels and job keys) come from ``root``."""
-    _RESULTS.append(Path(root))
-    try:
-        yield
-    finally:
-        _RESULTS.pop()
+    return _RESULTS.use(root)
 
 
 def committed_results_dir() -> Path:
     """The package's ``pretrained/strategies``; a :func:`results_from` folder, or
     ``$MESH_STRATEGY_RESULTS`` when set, instead."""
-    if _RESULTS:
-        return _RESULTS[-1]
+    if (root := _RESULTS.get()) is not None:
+        return root
     env = os.environ.get(RESULTS_ENV)
     if env:
         return Path(env)
