@@ -94,14 +94,15 @@ def test_125_completions_with_random_dropouts_fill_slots_0_to_124(db_url, monkey
     """Arrivals every minute, 20-minute sessions, a quarter abandon midway; abandoned slots return
     after slot_timeout (30 min) and the cap (125) stops new starts. The completed participants then
     hold exactly slots 0..124: the first three blocks exactly balanced, whatever the drop-outs."""
+    import time
+
     import numpy as np
     import sqlalchemy as sa
 
-    import mesh.study.db as dbmod
     from mesh.study.db import Refused, Store, participants
 
     clock = [1_000_000.0]
-    monkeypatch.setattr(dbmod.time, "time", lambda: clock[0])
+    monkeypatch.setattr(time, "time", lambda: clock[0])
     cfg = load_config()
     store = Store(db_url)
     rng = np.random.default_rng(7)

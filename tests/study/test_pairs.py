@@ -278,7 +278,7 @@ def test_pair_games_stored_and_replayed_on_sqlite_and_postgresql(make_server, db
 def test_a_pair_plays_each_pair_layout_once_whoever_waits_first():
     from mesh.study.config import load_config
     from mesh.study.design import plan_for
-    from mesh.study.server import pair_layout
+    from mesh.study.lobby import pair_layout
 
     cfg = load_config(None, **{**PAIR, "pair_layouts": ["cramped_room", "forced_coordination", "counter_circuit"]})
     plans = [plan_for(cfg, slot) for slot in (0, 1)]

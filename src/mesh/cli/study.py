@@ -129,7 +129,10 @@ def simulate(
     favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
     seed: int = typer.Option(0, "--seed"),
     config: Path | None = typer.Option(None, "--config", help="study.toml (layouts, agents)."),
-    step_ms: float = typer.Option(10.0, help="Step length for the simulation (rounds keep their step count)."),
+    step_ms: float | None = typer.Option(None, "--step-ms", min=5.0, max=5000.0,
+                                         help="Step length stored for the simulated rounds (default: the "
+                                              "config's; rounds keep their step count). The simulation runs in "
+                                              "lockstep, so it never changes what the bots play."),
     concurrency: int = typer.Option(10, min=1, max=100, help="Participants playing at once."),
     mode: str | None = typer.Option(None, "--mode", help="Override the config's mode: human-agent, human-human "
                                     "(bots paired in the lobby play together) or mixed."),

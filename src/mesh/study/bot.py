@@ -1,7 +1,14 @@
 """Bot participants that go through the real server protocol (HTTP + WebSocket).
 
 A bot plays the human's chef with an agent (a noisy "greedy" cook by default; ``"keys"`` presses
-random keys without reading the state), pressing a key only when its action is not "stay", and answers the questionnaires from :class:`AnswerModel`.
+random keys without reading the state), pressing a key only when its action is not "stay", and
+answers the questionnaires from :class:`AnswerModel`.
+
+Against a lockstep server (``lockstep = true``; the ``round`` message says so) the bot sends
+``{"type": "step", "t": t}`` after its key for each frame, and its key times are the frame's
+simulated time: what it plays then depends on its seed and the game, not on the machine's speed.
+:class:`Turns` orders the bots of one simulation where the server serves first come, first served
+(new sessions take the lowest free slot; the lobby pairs the first two waiting).
 """
 
 from __future__ import annotations
@@ -63,6 +70,38 @@ class AnswerModel:
         return la if self.rng.random() < p else lb
 
 
+class Turns:
+    """A fixed order for the bots' first-come-first-served requests: turn 0 opens the session, turn
+    ``1 + k`` asks for the ``k``-th round (``start``, or ``join`` for one with a partner). Bot ``i``
+    takes turn ``k`` once every bot has taken its turns before ``k`` and bots ``0..i-1`` their turn
+    ``k`` (a bot that has ended no longer holds anyone back). So sessions get their slots, rounds
+    their ids and pairs their partners in the same order however fast each bot runs."""
+
+    SESSION = 0
+
+    def __init__(self, n: int):
+        self.progress: list[tuple[float, int]] = [(self.SESSION, i) for i in range(n)]  # each bot's next turn
+        self.changed = asyncio.Condition()
+
+    async def wait(self, i: int, turn: int) -> None:
+        """Until bot ``i`` may take ``turn``."""
+        async with self.changed:
+            await self.changed.wait_for(
+                lambda: all(p > (turn, i) for j, p in enumerate(self.progress) if j != i))
+
+    async def done(self, i: int, turn: int) -> None:
+        """Bot ``i`` has taken ``turn`` (the server answered it)."""
+        async with self.changed:
+            self.progress[i] = (turn + 1, i)
+            self.changed.notify_all()
+
+    async def leave(self, i: int) -> None:
+        """Bot ``i`` takes no more turns (finished, ended early or failed)."""
+        async with self.changed:
+            self.progress[i] = (math.inf, i)
+            self.changed.notify_all()
+
+
 @dataclass
 class BotResult:
     pid: str
@@ -81,7 +120,8 @@ class Bot:
     def __init__(self, base: str, pid: str | None = None, *, human_agent: str = "greedy:0.15", seed: int = 0,
                  answers: AnswerModel | None = None, label_agents: dict[str, str] | None = None,
                  max_stages: int | None = None, press_stay: bool = False,
-                 client: httpx.AsyncClient | None = None, label_resolver=None):
+                 client: httpx.AsyncClient | None = None, label_resolver=None,
+                 turns: Turns | None = None, index: int = 0):
         self.base = base
         self.pid = pid
         self.human_agent = human_agent
@@ -98,6 +138,9 @@ class Bot:
         self.result = BotResult(pid=pid or "")
         self.played: dict[str, list[tuple[str, int]]] = {}
         self.client = client
+        self.turns = turns  # the simulation's order of sessions and lobby joins (None: no order)
+        self.index = index
+        self.opened = 0  # rounds asked for so far
 
     async def _post(self, client: httpx.AsyncClient, path: str, body: dict) -> dict:
         r = await client.post(self.base + path, json=body, headers={"Authorization": f"Bearer {self.token}"} if self.token else {})
@@ -106,11 +149,22 @@ class Bot:
 
     async def run(self) -> BotResult:
         try:
+            return await self._run()
+        finally:
+            if self.turns is not None:
+                await self.turns.leave(self.index)
+
+    async def _run(self) -> BotResult:
+        try:
             async with contextlib.AsyncExitStack() as stack:
                 client = self.client or await stack.enter_async_context(
                     httpx.AsyncClient(base_url=self.base, timeout=30))
                 body: dict[str, Any] = {"pid": self.pid} if self.pid else {}
+                if self.turns is not None:
+                    await self.turns.wait(self.index, Turns.SESSION)
                 st = await self._post(client, "/api/session", body)
+                if self.turns is not None:
+                    await self.turns.done(self.index, Turns.SESSION)
                 self.token, self.result.pid = st["token"], st["pid"]
                 if self.label_resolver is not None:
                     self.label_agents = await self.label_resolver(self.result.pid)
@@ -166,13 +220,23 @@ class Bot:
         ``pair``: a round with another participant: join the lobby and wait to be paired; a partner
         who leaves or a lobby time-out ends the call (the caller reads the new stage).
         """
+        self.opened += 1
+        turn: int | None = self.opened
+        if self.turns is not None:
+            await self.turns.wait(self.index, turn)
         await ws.send('{"type":"join"}' if pair else '{"type":"start"}')
         layout = agent = None
         human = 0
+        lockstep = False
+        step_ms = 0.0
         info: dict = {}
         while True:
             msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=600 if pair else 60))
             kind = msg.get("type")
+            if turn is not None and kind in ("lobby", "round", "partner_left", "ended", "error"):
+                if self.turns is not None:
+                    await self.turns.done(self.index, turn)
+                turn = None
             if kind in ("partner_left", "ended"):
                 self.result.events.append(kind)
                 return {"kind": kind}
@@ -183,25 +247,27 @@ class Bot:
                 except Exception:  # noqa: BLE001
                     layout = parse_layout("\n".join(lm["grid"]), name=lm["name"])
                 human = msg["human_index"]
+                lockstep = bool(msg.get("lockstep", False))
+                step_ms = float(msg.get("step_ms", 0.0))
                 info = {"layout": lm["name"], "label": msg.get("label", ""), "kind": msg["kind"]}
                 if self.human_agent == KEYS_ONLY:
                     continue
                 agent = make_agent(self.human_agent, layout, seed=int(self.rng.integers(1 << 30)))
                 agent.reset(layout, human)
-            elif kind == "s" and self.human_agent == KEYS_ONLY:
+            elif kind == "s" and (agent is not None or self.human_agent == KEYS_ONLY):
                 self.result.frames += 1
-                a = int(self.rng.integers(0, 6))
-                if a != STAY:
+                if self.human_agent == KEYS_ONLY:
+                    a = int(self.rng.integers(0, 6))
+                else:
+                    a = int(agent.act(decode_state(msg["state"], layout), None)[0])
+                # the key's time: the frame's simulated time in lockstep, else this machine's clock
+                ts = msg["t"] * step_ms if lockstep else time.time() * 1000.0
+                if a != STAY or (self.press_stay and self.human_agent != KEYS_ONLY):
                     self.result.key_presses += 1
-                    await ws.send(f'{{"type":"key","a":{a},"k":"bot","ts":{time.time() * 1000.0:.1f}}}')
-            elif kind == "s" and agent is not None:
-                self.result.frames += 1
-                state = decode_state(msg["state"], layout)
-                a = int(agent.act(state, None)[0])
-                if a != STAY or self.press_stay:
-                    self.result.key_presses += 1
-                    await ws.send(json.dumps({"type": "key", "a": a, "k": KEY_OF.get(a, "bot"),
-                                              "ts": time.time() * 1000.0}))
+                    key = "bot" if self.human_agent == KEYS_ONLY else KEY_OF.get(a, "bot")
+                    await ws.send(json.dumps({"type": "key", "a": a, "k": key, "ts": round(ts, 1)}))
+                if lockstep:
+                    await ws.send(f'{{"type":"step","t":{int(msg["t"])}}}')
             elif kind == "done":
                 info.update(soups=msg["soups"])
                 if info["kind"] in ("round", "pair"):

@@ -10,6 +10,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mesh.agents.registry import agent_names
+from mesh.env.layout import load_layout
+from mesh.errors import LayoutError
 from mesh.study.errors import StudyConfigError
 
 ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
@@ -69,6 +72,10 @@ class StudyConfig:
     pair_block: str = "first"
     lobby_timeout_s: float = 120.0
     partner_left: str = "requeue"
+    # simulated participants only (``mesh study simulate``): games step when the bots have sent their
+    # step, never on a timer, and stored times are simulated time (mesh.study.clock); a browser never
+    # sends steps, so a real study must leave it off
+    lockstep: bool = False
 
     @property
     def round_steps(self) -> int:
@@ -125,10 +132,6 @@ class StudyConfig:
 
     def validate(self) -> None:
         """Raise :class:`StudyConfigError` naming the first bad setting."""
-        from mesh.agents.registry import agent_names
-        from mesh.env.layout import load_layout
-        from mesh.errors import LayoutError
-
         if not 5 <= self.step_ms <= 5000:
             raise StudyConfigError(f"step_ms must lie between 5 and 5000, got {self.step_ms}.")
         if not 0 < self.round_s <= 3600 or not 0 < self.tutorial_s <= 3600:

@@ -10,14 +10,15 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import json
-import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
 from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.exc import ArgumentError, NoSuchModuleError, OperationalError
 
+from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.errors import StudyDBError
 
 meta = sa.MetaData()
@@ -226,8 +227,6 @@ def require_existing(url: str) -> None:
     except ArgumentError:
         raise StudyDBError(f"'{url}' is not a database URL (expected e.g. sqlite:///study.db).") from None
     if u.get_backend_name() == "sqlite" and u.database and u.database != ":memory:":
-        from pathlib import Path
-
         if not Path(u.database).is_file():
             raise StudyDBError(f"the study database '{u.database}' does not exist.")
 
@@ -250,8 +249,9 @@ def _free_slot(held: set[int]) -> int:
 class Store:
     """Database operations; call them through :meth:`call` (async) or :meth:`submit` (a Future)."""
 
-    def __init__(self, url: str):
+    def __init__(self, url: str, clock: Clock = WALL_CLOCK):
         self.url = url
+        self.clock = clock  # every time written (simulated time in lockstep simulations)
         self.engine = open_engine(url)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mesh-db")
 
@@ -271,7 +271,7 @@ class Store:
         and the text of every layout the config names."""
         with self.engine.begin() as c:
             res = c.execute(server_runs.insert().values(
-                started_at=time.time(), mesh_version=mesh_version, config=json.dumps(config, sort_keys=True),
+                started_at=self.clock.now(), mesh_version=mesh_version, config=json.dumps(config, sort_keys=True),
                 agent_hashes=json.dumps(agent_hashes, sort_keys=True),
                 layouts=json.dumps(layouts or {}, sort_keys=True)))
             return int(res.inserted_primary_key[0])
@@ -295,7 +295,7 @@ class Store:
         """Give back the slots of unfinished participants silent for ``timeout_s``; returns how many."""
         res = c.execute(participants.update().where(
             participants.c.completed.is_(False), participants.c.slot_released.is_(False),
-            participants.c.last_seen < time.time() - timeout_s).values(slot_released=True))
+            participants.c.last_seen < self.clock.now() - timeout_s).values(slot_released=True))
         return int(res.rowcount or 0)
 
     def create_participant(self, pid: str, token: str, plan_fn, order_fn, code_fn, condition_fn, *,
@@ -306,7 +306,7 @@ class Store:
         A slot is held by a completed participant or by one seen within ``timeout_s``; the others'
         slots return to the pool first. ``cap`` (0: none) bounds the held slots: over it, Refused.
         """
-        now = time.time()
+        now = self.clock.now()
         with self.engine.begin() as c:
             self.release_stale(c, timeout_s)
             held = {int(r[0]) for r in c.execute(sa.select(participants.c.number).where(
@@ -329,7 +329,7 @@ class Store:
                           .where(participants.c.id == pk)).first()
             if p is None:
                 return
-            values: dict[str, Any] = {"last_seen": time.time()}
+            values: dict[str, Any] = {"last_seen": self.clock.now(pk)}
             if p.slot_released and not p.withdrawn:
                 taken = c.execute(sa.select(participants.c.id).where(
                     participants.c.number == p.number, participants.c.slot_released.is_(False),
@@ -341,7 +341,7 @@ class Store:
     def set_token(self, pk: int, token: str) -> None:
         with self.engine.begin() as c:
             c.execute(participants.update().where(participants.c.id == pk).values(
-                token_hash=hash_token(token), last_seen=time.time()))
+                token_hash=hash_token(token), last_seen=self.clock.now(pk)))
 
     def unlock(self, pid: str) -> bool:
         """Let the next browser that opens ``pid`` take over the session (the old token stops working)."""
@@ -359,7 +359,7 @@ class Store:
                       .values(status="aborted"))
             c.execute(participants.update().where(participants.c.id == p.id).values(
                 pid=f"{pid}~reset{p.id}", token_hash="", withdrawn=True, slot_released=True,
-                updated_at=time.time()))
+                updated_at=self.clock.now(p.id)))
             return True
 
     def submit_answer(self, pk: int, stage_index: int, kind: str, payload: dict) -> tuple[int, bool]:
@@ -375,7 +375,7 @@ class Store:
             plan = json.loads(p["plan"])
             if plan[stage_index]["kind"] != kind:
                 raise Conflict(f"stage {stage_index} is a {plan[stage_index]['kind']}, not a {kind}.")
-            now = time.time()
+            now = self.clock.now(pk)
             c.execute(answers.insert().values(participant_id=pk, stage_index=stage_index, kind=kind,
                                               payload=json.dumps(payload), created_at=now))
             new = stage_index + 1
@@ -398,7 +398,7 @@ class Store:
         if stale:
             c.execute(rounds.update().where(rounds.c.id.in_(stale)).values(status="aborted"))
         attempt = max((r.attempt for r in old), default=-1) + 1
-        now = time.time()
+        now = self.clock.now(pk)
         res = c.execute(rounds.insert().values(participant_id=pk, stage_index=stage_index, attempt=attempt,
                                                status="running", started_at=now, **values))
         c.execute(participants.update().where(participants.c.id == pk).values(last_seen=now))
@@ -435,7 +435,7 @@ class Store:
             if rows:
                 self._insert_steps(c, rows)
             c.execute(rounds.update().where(rounds.c.id == round_id, rounds.c.status == "running")
-                      .values(status="aborted", finished_at=time.time(), **(extra or {})))
+                      .values(status="aborted", finished_at=self.clock.now(), **(extra or {})))
 
     def played_pair_layouts(self, pks: list[int]) -> dict[int, set[str]]:
         """The layouts each participant of ``pks`` has finished a human-human round on."""
@@ -455,7 +455,7 @@ class Store:
                 self._insert_steps(c, rows)
             for rid, extra in zip(round_ids, extras or [{}] * len(round_ids), strict=True):
                 c.execute(rounds.update().where(rounds.c.id == rid, rounds.c.status == "running")
-                          .values(status="aborted", finished_at=time.time(), **extra))
+                          .values(status="aborted", finished_at=self.clock.now(), **extra))
 
     def finish_pair(self, sides: list[tuple[int, int, int, dict]], rows: list[dict]) -> list[int]:
         """A finished human-human game: the last steps, both rounds' results and both participants'
@@ -471,7 +471,7 @@ class Store:
         with self.engine.begin() as c:
             p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
             plan = json.loads(p["plan"])
-            now = time.time()
+            now = self.clock.now(pk)
             values = _advance(p, plan, len(plan) - 1, now)
             c.execute(participants.update().where(participants.c.id == pk).values(ended=reason, **values))
             return len(plan) - 1
@@ -484,7 +484,7 @@ class Store:
             return self._finish_round(c, round_id, pk, stage_index, result)
 
     def _finish_round(self, c: sa.Connection, round_id: int, pk: int, stage_index: int, result: dict) -> int:
-        now = time.time()
+        now = self.clock.now(pk)
         c.execute(rounds.update().where(rounds.c.id == round_id).values(
             status="done", finished_at=now, **result))
         p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import sys
 import tempfile
 import zipfile
 from pathlib import Path
@@ -17,9 +18,13 @@ import numpy as np
 import pandas as pd
 import sqlalchemy as sa
 
+from mesh.data.subtasks import subtask_table
+from mesh.data.trials import Trial, save_store
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout, load_layout, parse_layout
 from mesh.env.state import GameState
+from mesh.errors import MeshError
+from mesh.paths import atomic_write
 from mesh.study.db import answers, open_engine, participants, require_existing, rounds, server_runs, steps
 from mesh.study.protocol import decode_state
 
@@ -46,101 +51,112 @@ def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
         return pd.DataFrame(c.execute(q).mappings().all(), columns=[col.name for col in table.columns])
 
 
+def _payloads(ans: pd.DataFrame, kind: str, columns: list[str]) -> pd.DataFrame:
+    """The answers of one kind: ``participant_id``, ``stage_index`` and the payload's ``columns``."""
+    sub = ans[ans["kind"] == kind]
+    data = pd.json_normalize(sub["payload"].map(json.loads).tolist())
+    data = data.reindex(columns=columns)
+    data.index = sub.index
+    return pd.concat([sub[["participant_id", "stage_index"]], data], axis=1)
+
+
+def _as_python(col: pd.Series) -> pd.Series:
+    """``col`` with missing values as None and its dtype inferred from the Python values (all None:
+    object), as a table built from rows of Python values would have it."""
+    return pd.Series(col.astype(object).where(col.notna(), None).tolist(), index=col.index, name=col.name)
+
+
+def _stages(ps: pd.DataFrame) -> pd.DataFrame:
+    """Every participant's plan, one row per stage: ``participant_id``, ``stage_index``, ``layout_position``."""
+    plans = ps[["id"]].assign(stage=ps["plan"].map(json.loads)).explode("stage").dropna(subset=["stage"])
+    stages = pd.json_normalize(plans["stage"].tolist()).reindex(columns=["layout_position"])
+    return pd.DataFrame({"participant_id": plans["id"].to_numpy(),
+                         "stage_index": plans.groupby("id").cumcount().to_numpy(),
+                         "layout_position": stages["layout_position"].to_numpy()})
+
+
+def _aborted(rs: pd.DataFrame) -> pd.Series:
+    """Aborted attempts per (participant, stage) of a rounds table."""
+    return rs[rs["status"] == "aborted"].groupby(["participant_id", "stage_index"]).size().rename("aborted_attempts")
+
+
 def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
     """participants (one row each, demographics, Prolific ids, condition), rounds (one row per played
     main round; soups are the unit of performance), preferences."""
     ps = _read(eng, participants)
     runs = _read(eng, server_runs)
-    version = dict(zip(runs["id"], runs["mesh_version"], strict=True))
     ans = _read(eng, answers)
-    demo: dict[int, dict] = {}
-    check: dict[int, dict] = {}
-    likert: dict[tuple[int, int], list[int]] = {}
-    prefs = []
-    pid = dict(zip(ps["id"], ps["pid"], strict=True))
-    plans = {r.id: json.loads(r.plan) for r in ps.itertuples()}
-    for row in ans.itertuples():
-        payload = json.loads(row.payload)
-        if row.kind == "likert":
-            likert[(row.participant_id, int(payload["round_index"]))] = payload["q"]
-        elif row.kind == "demographics":
-            demo[row.participant_id] = payload
-        elif row.kind == "check":
-            check[row.participant_id] = payload
-        elif row.kind == "preference":
-            st = plans[row.participant_id][int(row.stage_index)]
-            prefs.append({"participant": pid[row.participant_id], "layout": payload["layout"],
-                          "layout_position": st.get("layout_position"), "choice": payload["choice"],
-                          "label": payload["label"]})
-    part_rows = []
-    info: dict[int, dict] = {}
-    for r in ps.itertuples():
-        cond = json.loads(r.condition)
-        d, ck = demo.get(r.id, {}), check.get(r.id, {})
-        row = {"participant": str(r.pid), "completed": bool(r.completed), "condition_order": str(r.condition_order),
-               "excluded": bool(r.flagged), "withdrawn": bool(r.withdrawn), "study_id": r.study_id,
-               "session_id": r.session_id, "age": d.get("age"), "gender": d.get("gender"), "slot": int(r.number),
-               "slot_released": bool(r.slot_released), "block": cond["block"], "latin_row": cond["latin_row"],
-               "agent_rotation": cond["agent_rotation"], "label_rotation": cond["label_rotation"],
-               "agent_index": cond["agent_index"], "completion_code": r.completion_code,
-               "created_at": float(r.created_at),
-               "completed_at": float(r.completed_at) if r.completed_at == r.completed_at and r.completed_at else None,
-               "screen_width": ck.get("width"), "screen_height": ck.get("height"), "touch": ck.get("touch"),
-               "simulated": bool(r.simulated), "ended": str(r.ended or "")}
-        part_rows.append(row)
-        info[r.id] = row
-    parts = pd.DataFrame(part_rows, columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
+    cond = pd.json_normalize(ps["condition"].map(json.loads).tolist()).reindex(
+        columns=["block", "latin_row", "agent_rotation", "label_rotation", "agent_index"])
+    cond.index = ps.index
+    demo = _payloads(ans, "demographics", ["age", "gender"]).drop(columns="stage_index")
+    check = _payloads(ans, "check", ["width", "height", "touch"]).drop(columns="stage_index")
+    completed_at = ps["completed_at"].astype("float64")
+    parts = pd.concat([ps, cond], axis=1).assign(
+        participant=ps["pid"].astype(str), completed=ps["completed"].astype(bool),
+        condition_order=ps["condition_order"].astype(str), excluded=ps["flagged"].astype(bool),
+        withdrawn=ps["withdrawn"].astype(bool), slot=ps["number"].astype(int),
+        slot_released=ps["slot_released"].astype(bool), created_at=ps["created_at"].astype("float64"),
+        completed_at=completed_at.where(completed_at.notna() & (completed_at != 0)),
+        simulated=ps["simulated"].astype(bool), ended=ps["ended"].fillna("").astype(str))
+    parts = (parts.merge(demo, how="left", left_on="id", right_on="participant_id")
+             .merge(check.rename(columns={"width": "screen_width", "height": "screen_height"}), how="left",
+                    left_on="id", right_on="participant_id"))
+    for col in ("completed_at", "gender", "screen_width", "screen_height", "touch"):
+        parts[col] = _as_python(parts[col])
+    info = parts.set_index("id")[["participant", "excluded", "latin_row", "study_id", "session_id"]]
+    parts = parts.reindex(columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
+
     all_rounds = _read(eng, rounds, rounds.c.kind == "round")
-    aborted = all_rounds[all_rounds["status"] == "aborted"].groupby(["participant_id", "stage_index"]).size()
     rs = all_rounds[all_rounds["status"] == "done"]
-    out = []
-    for r in rs.itertuples():
-        q = likert.get((r.participant_id, int(r.round_index)), [np.nan] * 4)
-        p = info[r.participant_id]
-        out.append({"participant": p["participant"], "layout": r.layout, "agent": r.agent, "label": r.label,
-                    "round_index": int(r.round_index), "layout_position": int(r.layout_position),
-                    "agent_index": int(r.agent_index), "attempt": int(r.attempt),
-                    "aborted_attempts": int(aborted.get((r.participant_id, r.stage_index), 0)),
-                    "soups": int(r.soups), "key_presses": int(r.key_presses), "excluded": p["excluded"],
-                    "human_idle_s": float(r.human_idle_s), "robot_idle_s": float(r.robot_idle_s),
-                    "concurrent_s": float(r.concurrent_s), "functional_delay_s": float(r.functional_delay_s),
-                    "focus_losses": int(r.focus_losses or 0),
-                    "q1": float(q[0]), "q2": float(q[1]), "q3": float(q[2]), "q4": float(q[3]),
-                    "started_at": float(r.started_at), "finished_at": float(r.finished_at),
-                    "latin_row": p["latin_row"], "agent_hash": r.agent_hash,
-                    "mesh_version": version.get(r.run_id, ""), "config_id": r.run_id,
-                    "study_id": p["study_id"], "session_id": p["session_id"]})
-    rounds_df = pd.DataFrame(out, columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
+    likert = _payloads(ans, "likert", ["round_index", "q"])
+    q = pd.DataFrame(likert["q"].tolist(), index=likert.index, columns=["q1", "q2", "q3", "q4"], dtype="float64")
+    likert = pd.concat([likert[["participant_id"]], likert["round_index"].astype("int64"), q], axis=1)
+    version = runs.set_index("id")["mesh_version"]
+    r = (rs.astype({"round_index": "int64"})
+         .merge(_aborted(all_rounds), how="left", left_on=["participant_id", "stage_index"], right_index=True)
+         .merge(likert, how="left", on=["participant_id", "round_index"])
+         .merge(info, how="left", left_on="participant_id", right_index=True))
+    rounds_df = r.assign(
+        aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
+        mesh_version=r["run_id"].map(version).fillna(""), config_id=r["run_id"],
+        **{c: r[c].astype(int) for c in ("layout_position", "agent_index", "attempt")},
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
+                                                "started_at", "finished_at")})
+    rounds_df = rounds_df.reindex(columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
-    prefs_df = pd.DataFrame(prefs, columns=PREFERENCE_COLUMNS)
+
+    prefs = _payloads(ans, "preference", ["layout", "choice", "label"]).merge(
+        _stages(ps), how="left", on=["participant_id", "stage_index"])
+    prefs["participant"] = prefs["participant_id"].map(info["participant"])
+    prefs["layout_position"] = prefs["layout_position"].astype("int64")  # every preference stage has one
+    prefs_df = (prefs.reindex(columns=PREFERENCE_COLUMNS)
+                .sort_values(["participant", "layout_position"], kind="stable").reset_index(drop=True))
     out = {"participants": parts, "rounds": rounds_df, "preferences": prefs_df}
     if pairs:  # the human-human rounds (not part of the agent comparison's contract)
         out["pair_rounds"] = _pair_rounds(eng, info)
     return out
 
 
-def _pair_rounds(eng: sa.Engine, info: dict[int, dict]) -> pd.DataFrame:
+def _pair_rounds(eng: sa.Engine, info: pd.DataFrame) -> pd.DataFrame:
     """One row per participant and played human-human round (the partner's round is another row);
     ``trial_id`` names the game's trial in ``trials.npz``."""
     rs = _read(eng, rounds, rounds.c.kind == "pair")
-    aborted = rs[rs["status"] == "aborted"].groupby(["participant_id", "stage_index"]).size()
-    names = _layout_names(eng)
-    out = []
-    for r in rs[rs["status"] == "done"].itertuples():
-        p = info[r.participant_id]
-        out.append({"participant": p["participant"], "partner": info[int(r.partner_id)]["participant"],
-                    "layout": names.get(r.layout, r.layout), "pair_index": int(r.round_index),
-                    "chef": 1 - int(r.agent_index), "attempt": int(r.attempt),
-                    "aborted_attempts": int(aborted.get((r.participant_id, r.stage_index), 0)),
-                    "soups": int(r.soups), "key_presses": int(r.key_presses), "excluded": p["excluded"],
-                    "human_idle_s": float(r.human_idle_s), "robot_idle_s": float(r.robot_idle_s),
-                    "concurrent_s": float(r.concurrent_s), "functional_delay_s": float(r.functional_delay_s),
-                    "focus_losses": int(r.focus_losses or 0), "started_at": float(r.started_at),
-                    "finished_at": float(r.finished_at),
-                    "trial_id": pair_trial_id(names.get(r.layout, r.layout), int(r.pair_round_id)),
-                    "study_id": p["study_id"], "session_id": p["session_id"]})
-    return pd.DataFrame(out, columns=PAIR_ROUND_COLUMNS)
+    done = rs[rs["status"] == "done"]
+    layout = done["layout"].map(_layout_names(eng)).fillna(done["layout"]) if len(done) else done["layout"]
+    r = (done.assign(layout=layout)
+         .merge(_aborted(rs), how="left", left_on=["participant_id", "stage_index"], right_index=True)
+         .merge(info, how="left", left_on="participant_id", right_index=True))
+    out = r.assign(
+        partner=r["partner_id"].map(info["participant"]), pair_index=r["round_index"].astype("int64"),
+        chef=1 - r["agent_index"].astype(int), attempt=r["attempt"].astype(int),
+        soups=r["soups"].astype("int64"), key_presses=r["key_presses"].astype("int64"),
+        aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
+        trial_id=r["layout"] + "-pair-" + r["pair_round_id"].astype("int64").astype(str),
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
+                                                "started_at", "finished_at")})
+    return out.reindex(columns=PAIR_ROUND_COLUMNS).reset_index(drop=True)
 
 
 def pair_trial_id(layout_name: str, round_id: int) -> str:
@@ -199,8 +215,6 @@ def round_trials(eng: sa.Engine, kinds: tuple[str, ...] = ("round", "pair")) -> 
     """Every completed round (tutorial excluded) as a :class:`mesh.data.trials.Trial` (split "study"):
     a human-agent round (kind ``round``) per participant, a human-human game (kind ``pair``) once,
     from the round of the participant who played chef 0 (id ``<layout>-pair-<round id>``)."""
-    from mesh.data.trials import Trial
-
     ps = _read(eng, participants)
     info = {r.id: (r.pid, int(r.number)) for r in ps.itertuples()}
     rs = _read(eng, rounds, (rounds.c.status == "done") & rounds.c.kind.in_(kinds))
@@ -230,22 +244,29 @@ def round_trials(eng: sa.Engine, kinds: tuple[str, ...] = ("round", "pair")) -> 
     return trials
 
 
+KEYPRESS_COLUMNS = ["round_id", "t", "key", "action", "client_ts", "server_ts", "chef"]
+
+
 def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
-    rows = []
-    for r in st.itertuples():
-        for entry in json.loads(r.keys):  # human-human rounds add the chef who pressed
-            key, action, client_ts, server_ts = entry[:4]
-            rows.append({"round_id": r.round_id, "t": r.t, "key": key, "action": action,
-                         "client_ts": client_ts, "server_ts": server_ts,
-                         "chef": entry[4] if len(entry) > 4 else None})
-    return pd.DataFrame(rows, columns=["round_id", "t", "key", "action", "client_ts", "server_ts", "chef"])
+    """One row per logged key event of the steps' key logs (human-human rounds add the chef who pressed)."""
+    logs = st[["round_id", "t"]].assign(entry=st["keys"].map(json.loads)).explode("entry").dropna(subset=["entry"])
+    entries = pd.DataFrame(logs["entry"].tolist(), index=logs.index, columns=range(4) if logs.empty else None)
+    if 4 not in entries:
+        entries[4] = None  # no human-human round
+    out = pd.concat([logs[["round_id", "t"]], entries.set_axis(KEYPRESS_COLUMNS[2:], axis=1)], axis=1)
+    return out.reset_index(drop=True).reindex(columns=KEYPRESS_COLUMNS)
+
+
+def _write_table(out: Path, name: str, df: pd.DataFrame) -> None:
+    """``name``.csv and ``name``.parquet, each written atomically (never half a file)."""
+    atomic_write(out / f"{name}.csv", lambda tmp: df.to_csv(tmp, index=False))
+    atomic_write(out / f"{name}.parquet", lambda tmp: df.to_parquet(tmp, index=False))
 
 
 def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
     """Write every table as CSV and Parquet, ``trials.npz`` (the trial store format) and ``subtasks.csv``
-    (the team subtask sequences, ``mesh strategies fit --input``'s format); returns row counts."""
-    from mesh.data.trials import save_store
-
+    (the team subtask sequences, ``mesh strategies fit --input``'s format); returns row counts.
+    Every file is written atomically."""
     require_existing(db_url)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -263,16 +284,13 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
         tables.update(_tidy(eng, pairs=True))
         counts = {}
         for name, df in tables.items():
-            df.to_csv(out / f"{name}.csv", index=False)
-            df.to_parquet(out / f"{name}.parquet", index=False)
+            _write_table(out, name, df)
             counts[name] = len(df)
         trials = round_trials(eng)
         save_store(trials, out / "trials.npz")
         counts["trials"] = len(trials)
-        from mesh.data.subtasks import subtask_table
-
         sub = subtask_table(trials)  # the input of `mesh strategies fit --input subtasks.csv`
-        sub.to_csv(out / "subtasks.csv", index=False)
+        atomic_write(out / "subtasks.csv", lambda tmp: sub.to_csv(tmp, index=False))
         counts["subtask_events"] = len(sub)
         return counts
     finally:
@@ -292,11 +310,6 @@ def export_zip_bytes(db_url: str) -> bytes:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.study.export DB_URL OUT.zip``: the server's export, run in its own process."""
-    import sys
-
-    from mesh.errors import MeshError
-    from mesh.paths import atomic_write
-
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
         print("usage: python -m mesh.study.export DB_URL OUT.zip", file=sys.stderr)

@@ -4,13 +4,16 @@ Each game's next step is a timer (``loop.call_at``) on the shared loop, not a ta
 human's next queued action (stay if none), asks the agent, steps the engine, records the step and
 queues the new state for the browser. Lateness (actual minus scheduled tick time) is recorded per
 tick. Step rows are handed to the database thread in batches every ``flush_s`` seconds.
+
+In lockstep (simulated participants only) a game has no timer: it steps as soon as every human
+playing it has sent their step, so what is played depends on the bots' seeds and the game alone.
 """
 
 from __future__ import annotations
 
 import asyncio
-import json
 import time
+import traceback
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -19,17 +22,11 @@ import numpy as np
 
 from mesh.agents import make_agent
 from mesh.env.engine import Engine
-from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.features import featurize
-from mesh.env.layout import Layout, load_layout
-from mesh.env.state import STAY
-from mesh.evaluate.fluency import fluency_metrics, pose_changed
-from mesh.study.protocol import encode_state_json
-
-MAX_QUEUED_ACTIONS = 2  # distinct presses waiting for a step (the newest kept)
-MAX_KEYS_PER_STEP = 8
-MAX_FOCUS_EVENTS = 200
-MOVES = frozenset((0, 1, 2, 3))
+from mesh.env.layout import load_layout
+from mesh.study.clock import WALL_CLOCK, Clock
+from mesh.study.controls import Controls
+from mesh.study.record import RoundRecord
 
 _ENGINES: dict[tuple[str, str], Engine] = {}
 
@@ -77,100 +74,27 @@ class Metrics:
         self.ticks = 0
 
 
-class Controls:
-    """One browser's input: queued presses, the held movement key, the key and focus logs.
-
-    A press is queued (two at most); a held movement key (the browser's key-down) repeats every
-    step until its key-up (:meth:`release`); browser auto-repeat events are not sent, so a release
-    never leaves queued moves behind. ``player`` (a pair round's chef) is added to each key record;
-    ``None`` for the one participant of a human-agent round.
-    """
-
-    def __init__(self, player: int | None = None):
-        self.player = player
-        self.queue: deque[int] = deque(maxlen=MAX_QUEUED_ACTIONS)
-        self.held: int | None = None
-        self.keys: list[list] = []
-        self.key_presses = 0
-        self.focus_events: list[list] = []
-        self.focus_losses = 0
-
-    def _log(self, key: str, action: int, client_ts: float) -> None:
-        if len(self.keys) < 4 * MAX_KEYS_PER_STEP:
-            row = [key, action, client_ts, time.time() * 1000.0]
-            self.keys.append(row if self.player is None else [*row, self.player])
-
-    def key(self, action: int, key: str, client_ts: float, hold: bool = False) -> None:
-        """A key press: queued for the next step(s) and logged with both clocks."""
-        self.key_presses += 1
-        self._log(key, action, client_ts)
-        self.queue.append(action)
-        if hold and action in MOVES:
-            self.held = action
-
-    def release(self, action: int, key: str, client_ts: float) -> None:
-        """Key-up: the held movement stops at once (a tap that has not been applied yet still is)."""
-        self._log("up:" + key, action, client_ts)
-        if self.held == action:
-            self.held = None
-
-    def focus(self, event: str, t: int) -> None:
-        """A focus/visibility change at step ``t`` (``blur``, ``focus``, ``hidden``, ``visible``)."""
-        if event in ("blur", "hidden"):
-            self.focus_losses += 1
-            self.held = None
-        if len(self.focus_events) < MAX_FOCUS_EVENTS:
-            self.focus_events.append([t, event, round(time.time() * 1000.0, 1)])
-
-    def next_action(self) -> int:
-        """This step's action: the next queued press, else the held move, else stay."""
-        return self.queue.popleft() if self.queue else (STAY if self.held is None else self.held)
-
-    def take_keys(self) -> list[list]:
-        keys, self.keys = self.keys, []
-        return keys
-
-    def focus_record(self) -> dict:
-        return {"focus_losses": self.focus_losses, "focus_events": json.dumps(self.focus_events)}
-
-
-class Game:
+class Game(RoundRecord):
     """One round (or the tutorial) between a participant and an agent."""
 
     def __init__(self, *, round_id: int, participant_id: int, stage_index: int, stage: dict, layout: str,
                  agent: str, agent_index: int, n_steps: int, step_s: float, rules: str, seed: int,
-                 send: Callable[[str], None], agent_hash: str = ""):
-        self.round_id = round_id
+                 send: Callable[[str], None], agent_hash: str = "", clock: Clock = WALL_CLOCK,
+                 lockstep: bool = False):
+        super().__init__(round_id=round_id, participant_ids=[participant_id], engine=engine_for(layout, rules),
+                         n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep)
         self.participant_id = participant_id
         self.stage_index = stage_index
         self.stage = stage
         self.kind = stage["kind"]
-        self.engine = engine_for(layout, rules)
-        self.layout: Layout = self.engine.layout
         self.agent_name = agent
         self.agent_hash = agent_hash
         self.agent = make_agent(agent, self.layout, seed=seed)
         self.agent_index = agent_index
         self.human_index = 1 - agent_index
         self.agent.reset(self.layout, agent_index)
-        self.state = self.engine.reset(1)
-        self.n_steps = n_steps
-        self.step_s = step_s
-        self.send = send
-        self.controls = Controls()  # the participant's keyboard
-        self.rows: list[dict] = []
-        self.actions: list[tuple[int, int]] = []
-        self.events: list[tuple[int, int]] = []
-        self.pos: list[tuple[int, int]] = [tuple(int(v) for v in self.state.pos[0])]
-        self.ori: list[tuple[int, int]] = [tuple(int(v) for v in self.state.ori[0])]
-        self.score = 0.0
-        self.soups = 0
-        self.t = 0
-        self.due = 0.0
-        self.handle: asyncio.TimerHandle | None = None
-        self.finished = False
-        self.cancelled = False
-        self.state_json = encode_state_json(self.state)
+        self._send = send
+        self.controls = Controls(now=lambda: clock.now(participant_id))  # the participant's keyboard
 
     @property
     def key_presses(self) -> int:
@@ -188,74 +112,42 @@ class Game:
         """A focus/visibility change in the browser during the round (:meth:`Controls.focus`)."""
         self.controls.focus(event, self.t)
 
-    def message(self, kind: str = "s") -> str:
-        left = max(0.0, (self.n_steps - self.t) * self.step_s)
-        return (f'{{"type":"{kind}","t":{self.t},"left":{left:.2f},'
-                f'"soups":{self.soups},"state":{self.state_json}}}')
+    def send(self, msg: str) -> None:
+        self._send(msg)
 
-    def tick(self, lateness_ms: float) -> None:
-        """Advance one step."""
-        human = self.controls.next_action()
-        obs = featurize(self.layout, self.state)
-        agent = int(self.agent.act(self.state, obs)[0])
+    def joint_action(self) -> tuple[np.ndarray, list]:
         joint = np.zeros((1, 2), np.int64)
-        joint[0, self.human_index] = human
-        joint[0, self.agent_index] = agent
-        before = self.state_json
-        res = self.engine.step(self.state, joint, check=False)
-        e0, e1 = int(res.events.code[0, 0]), int(res.events.code[0, 1])
-        reward = float(res.reward[0])
-        self.agent.observe(joint, res)
-        beliefs = self.agent.beliefs()
-        a0, a1 = int(joint[0, 0]), int(joint[0, 1])
-        self.rows.append({
-            "round_id": self.round_id, "t": self.t, "state": before, "a0": a0, "a1": a1, "e0": e0, "e1": e1,
-            "reward": reward, "keys": json.dumps(keys) if (keys := self.controls.take_keys()) else "[]",
-            "beliefs": None if beliefs is None else json.dumps(np.round(np.asarray(beliefs)[0], 5).tolist()),
-            "server_ts": time.time(), "lateness_ms": round(lateness_ms, 3)})
-        self.actions.append((a0, a1))
-        self.events.append((e0, e1))
-        self.pos.append((int(self.state.pos[0, 0]), int(self.state.pos[0, 1])))
-        self.ori.append((int(self.state.ori[0, 0]), int(self.state.ori[0, 1])))
-        self.score += reward
-        self.soups += (e0 == EV_SERVE_SOUP) + (e1 == EV_SERVE_SOUP)
-        self.t += 1
-        self.state_json = encode_state_json(self.state)
-        if self.t >= self.n_steps or (self.kind == "tutorial" and self.soups >= 1):
-            self.finished = True
-        self.send(self.message())
+        joint[0, self.human_index] = self.controls.next_action()
+        joint[0, self.agent_index] = int(self.agent.act(self.state, featurize(self.layout, self.state))[0])
+        return joint, self.controls.take_keys()
 
-    def take_rows(self) -> list[dict]:
-        rows, self.rows = self.rows, []
-        return rows
+    def observe(self, joint: np.ndarray, res) -> list | None:  # noqa: ANN001
+        self.agent.observe(joint, res)
+        return self.agent.beliefs()
+
+    def done(self) -> bool:
+        return self.t >= self.n_steps or (self.kind == "tutorial" and self.soups >= 1)
 
     def result(self, min_key_presses: int) -> dict:
         """The round's summary for the rounds table (fluency per docs/fluency.md)."""
-        acts = np.asarray(self.actions, np.int64).reshape(-1, 2)
-        evs = np.asarray(self.events, np.int64).reshape(-1, 2)
-        moved = pose_changed(np.asarray(self.pos), np.asarray(self.ori))
-        flu = fluency_metrics(acts, evs, self.human_index, self.step_s, moved=moved)
         flagged = self.kind == "round" and self.key_presses < min_key_presses
-        return {"n_steps": self.t, "soups": int(self.soups), "key_presses": self.key_presses, "flagged": flagged,
-                "final_state": self.state_json, **self.focus_record(), **flu}
+        return {**self.played(self.controls), "flagged": flagged, **self.fluency(self.human_index)}
 
     def focus_record(self) -> dict:
         return self.controls.focus_record()
 
     def store_abort(self, store) -> None:  # noqa: ANN001
         """Kept as an aborted attempt with every step played (see :meth:`Scheduler.cancel`)."""
-        extra = {"n_steps": self.t, "soups": int(self.soups), "key_presses": self.key_presses,
-                 "final_state": self.state_json, **self.focus_record()}
-        store.submit(store.abort_round, self.round_id, self.take_rows(), extra)
+        store.submit(store.abort_round, self.round_id, self.take_rows(), self.played(self.controls))
 
 
 class Scheduler:
     """Ticks all games on the running loop and batches their step rows to the database."""
 
-    def __init__(self, store, flush_s: float = 1.0, on_finish: Callable[[Game], None] | None = None):
+    def __init__(self, store, flush_s: float = 1.0, on_finish: Callable[[RoundRecord], None] | None = None):
         self.store = store
         self.flush_s = flush_s
-        self.games: dict[int, Game] = {}
+        self.games: dict[int, RoundRecord] = {}
         self.metrics = Metrics()
         self.on_finish = on_finish
         self._flush_handle: asyncio.TimerHandle | None = None
@@ -271,14 +163,26 @@ class Scheduler:
         for g in list(self.games.values()):
             self.cancel(g)
 
-    def add(self, game: Game, delay_s: float) -> None:
+    def add(self, game: RoundRecord, delay_s: float) -> None:
+        """Schedule ``game``'s first step in ``delay_s`` (a lockstep game waits for its players instead)."""
         assert self.loop is not None
         self.games[game.round_id] = game
         self.metrics.max_games = max(self.metrics.max_games, len(self.games))
+        if game.lockstep:
+            return
         game.due = self.loop.time() + delay_s
         game.handle = self.loop.call_at(game.due, self._tick, game)
 
-    def cancel(self, game: Game) -> None:
+    def step_request(self, game: RoundRecord, player: int, t: int) -> None:
+        """Lockstep: ``player`` has sent everything for step ``t``; the game steps once all have.
+        A request for another step than the game's next is ignored."""
+        if not game.lockstep or game.finished or game.cancelled or t != game.t or game.round_id not in self.games:
+            return
+        game.ready.add(player)
+        if len(game.ready) >= game.humans:
+            self._step(game, 0.0)
+
+    def cancel(self, game: RoundRecord) -> None:
         """Stop a game that did not finish; it is stored as an aborted attempt with every step played."""
         if game.handle:
             game.handle.cancel()
@@ -286,7 +190,7 @@ class Scheduler:
         if self.games.pop(game.round_id, None) is not None and not game.finished:
             game.store_abort(self.store)
 
-    def _tick(self, game: Game) -> None:
+    def _tick(self, game: RoundRecord) -> None:
         assert self.loop is not None
         if game.cancelled:
             return
@@ -295,27 +199,31 @@ class Scheduler:
         self.metrics.lateness_ms.append(late)
         if late > 15.0:
             self.metrics.spikes.append((round(now, 3), round(late, 1), len(self.games)))
-        self.metrics.ticks += 1
-        try:
-            game.tick(late)
-        except Exception:  # noqa: BLE001 - a broken agent must not take the loop down
-            import traceback
-
-            traceback.print_exc()
-            self.cancel(game)
-            game.send('{"type":"error","message":"the game stopped because of a server error"}')
-            return
-        if game.finished:
-            self.games.pop(game.round_id, None)
-            game.handle = None
-            if self.on_finish:
-                self.on_finish(game)
+        if not self._step(game, late):
             return
         step = game.step_s
         game.due += step
         if game.due < now - step:  # far behind: do not burst, restart the schedule from now
             game.due = now
         game.handle = self.loop.call_at(game.due, self._tick, game)
+
+    def _step(self, game: RoundRecord, late: float) -> bool:
+        """One step of ``game``; False when it has ended (finished, or stopped by an error)."""
+        self.metrics.ticks += 1
+        try:
+            game.tick(late)
+        except Exception:  # noqa: BLE001 - a broken agent must not take the loop down
+            traceback.print_exc()
+            self.cancel(game)
+            game.send('{"type":"error","message":"the game stopped because of a server error"}')
+            return False
+        if game.finished:
+            self.games.pop(game.round_id, None)
+            game.handle = None
+            if self.on_finish:
+                self.on_finish(game)
+            return False
+        return True
 
     def _flush(self) -> None:
         rows: list[dict] = []

@@ -5,15 +5,21 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import os
+import tempfile
 import time
 from typing import Any
 
 import httpx
 import numpy as np
 
-from mesh.study.bot import AnswerModel, Bot
+from mesh.study.bot import AnswerModel, Bot, Turns
 from mesh.study.config import load_config
+from mesh.study.db import open_engine
+from mesh.study.db import participants as participants_table
+from mesh.study.design import condition_for, labels_for
 from mesh.study.runner import ServerProcess
+
+TUTORIAL_STEPS = 200  # a simulated tutorial ends at its first soup or after this many steps
 
 
 async def _run_bots(bots: list[Bot], concurrency: int, stagger_s: float = 0.0) -> list:
@@ -36,8 +42,6 @@ async def _run_bots(bots: list[Bot], concurrency: int, stagger_s: float = 0.0) -
 
 def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
     """The {label: agent} map of a simulated participant, from its counterbalancing slot (admin view)."""
-    from mesh.study.design import condition_for, labels_for
-
     async def resolve(pid: str) -> dict[str, str]:
         async with httpx.AsyncClient(timeout=30) as client:
             r = await client.get(srv.base + "/admin/progress.json",
@@ -50,16 +54,23 @@ def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
 
 
 def simulate(participants: int, db_url: str, *, config: str | None = None, effect: float = 0.5,
-             favoured: str | None = None, seed: int = 0, step_ms: float = 10.0, round_s: float | None = None,
+             favoured: str | None = None, seed: int = 0, step_ms: float | None = None, round_s: float | None = None,
              concurrency: int = 8, human_agent: str = "greedy:0.15", mode: str | None = None,
              layouts: list[str] | None = None) -> dict[str, Any]:
-    """Run ``participants`` bots through a server on 127.0.0.1 storing into ``db_url``.
+    """Run ``participants`` bots through a lockstep server on 127.0.0.1 storing into ``db_url``.
 
-    Rounds keep the configured number of steps (400 by default) unless ``round_s`` is given, but
-    play at ``step_ms`` per step. The bots' participants are flagged ``simulated`` in the database. ``favoured`` (default: the first configured agent) gets ``effect``
-    extra Likert points and a preference bias (see :class:`mesh.study.bot.AnswerModel`).
-    ``mode`` overrides the config's (``human-human``: bots are paired in the lobby and play
-    together); ``layouts`` (names or .layout paths) replace the layouts of that mode's rounds.
+    The server runs in lockstep (``lockstep = true``): each game steps as soon as its bots have sent
+    their step, and every stored time is simulated time, so the database and its export depend on
+    ``seed`` alone, not on the machine's speed or load. Bots play in waves of ``concurrency``; in
+    each wave they open their sessions and join the lobby in a fixed order (:class:`Turns`).
+    Rounds keep the configured number of steps unless ``round_s`` is given; ``step_ms`` (default:
+    the config's) is the step length stored and used by the fluency measures. The bots'
+    participants are flagged ``simulated`` in the database. ``favoured`` (default: the first
+    configured agent) gets ``effect`` extra Likert points and a preference bias (see
+    :class:`mesh.study.bot.AnswerModel`). ``mode`` overrides the config's (``human-human``: bots
+    are paired in the lobby and play together); ``layouts`` (names or .layout paths) replace the
+    layouts of that mode's rounds. The result counts the rounds in which no soup was served
+    (``zero_soup_rounds``).
     """
     extra: dict[str, Any] = {}
     if mode is not None:
@@ -69,18 +80,20 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
         extra["pair_layouts" if base.mode == "human-human" else "layouts"] = list(layouts)
     cfg = load_config(config, **extra)
     if cfg.has_pair_rounds:
-        # bots arrive together; an odd one out waits at most this long in the lobby
-        extra["lobby_timeout_s"] = min(cfg.lobby_timeout_s, 30.0)
-        concurrency = max(2, concurrency)
+        # an odd one out waits at most this long in the lobby (the only wall-clock wait left)
+        extra["lobby_timeout_s"] = min(cfg.lobby_timeout_s, 60.0)
+        concurrency = max(2, concurrency - concurrency % 2)  # waves of whole pairs
+    step_ms = float(step_ms or cfg.step_ms)
     steps = cfg.round_steps
-    overrides: dict[str, Any] = {"step_ms": float(step_ms),
+    overrides: dict[str, Any] = {"step_ms": step_ms, "lockstep": True, "completion_code": f"SIM{seed}",
                                  "round_s": float(round_s) if round_s else steps * step_ms / 1000.0,
-                                 "tutorial_s": min(cfg.tutorial_s, 2.0), "max_games": max(200, concurrency),
+                                 "tutorial_s": TUTORIAL_STEPS * step_ms / 1000.0, "max_games": max(200, concurrency),
                                  "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants), **extra}
     favoured = favoured or cfg.agents[0]
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     pids = [f"sim-{seed}-{i:04d}" for i in range(participants)]
+    results = []
     try:
         with ServerProcess(db_url, config_path=config, **overrides) as srv:
             resolve = _label_resolver(srv, cfg)
@@ -90,24 +103,31 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
                 model = AnswerModel(favoured=favoured, effect=effect, rng=np.random.default_rng(s))
                 bots.append(Bot(srv.base, pid, human_agent=human_agent, seed=s, answers=model,
                                 label_resolver=resolve))
-            results = asyncio.run(_run_bots(bots, concurrency))
+            for start in range(0, participants, concurrency):
+                wave = bots[start:start + concurrency]
+                turns = Turns(len(wave))
+                for i, bot in enumerate(wave):
+                    bot.turns, bot.index = turns, i
+                results += asyncio.run(_run_bots(wave, len(wave)))
     finally:
         mark_simulated(db_url, pids)
     failed = [r for r in results if not r.completed]
+    zero = [{"participant": r.pid, "layout": rd["layout"], "kind": rd["kind"]}
+            for r in results for rd in r.rounds if rd.get("soups", 0) == 0]
     return {"participants": participants, "completed": len(results) - len(failed),
             "errors": [r.error for r in failed][:5], "rounds": sum(len(r.rounds) for r in results),
-            "seconds": round(time.perf_counter() - t0, 1), "db": db_url, "favoured": favoured, "effect": effect}
+            "zero_soup_rounds": len(zero), "zero_soup_examples": zero[:5],
+            "seconds": round(time.perf_counter() - t0, 1), "db": db_url, "favoured": favoured, "effect": effect,
+            "step_ms": step_ms, "lockstep": True}
 
 
 def mark_simulated(db_url: str, pids: list[str]) -> int:
     """Flag the participants ``pids`` of a study database as simulated; returns how many were found."""
-    from mesh.study.db import open_engine
-    from mesh.study.db import participants as table
-
     eng = open_engine(db_url)
     try:
         with eng.begin() as c:
-            res = c.execute(table.update().where(table.c.pid.in_(pids)).values(simulated=True))
+            res = c.execute(participants_table.update().where(participants_table.c.pid.in_(pids))
+                            .values(simulated=True))
         return int(res.rowcount)
     finally:
         eng.dispose()
@@ -166,8 +186,6 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
     ``mode="human-human"``: each game is a pair of bots, paired in the lobby, playing together (no
     agent); ``games`` counts pairs.
     """
-    import tempfile
-
     sizes = [games] if isinstance(games, int) else list(games)
     agents = list(agents)
     tmp = tempfile.TemporaryDirectory(prefix="mesh-bench-")

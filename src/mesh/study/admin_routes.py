@@ -1,0 +1,116 @@
+"""The researcher's routes, behind the admin token: ``/admin`` (the progress page),
+``/admin/progress.json``, ``/admin/metrics``, ``/admin/export.zip`` and ``POST /admin/unlock`` and
+``/admin/reset``."""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import sys
+import tempfile
+from pathlib import Path
+from urllib.parse import quote
+
+from starlette.requests import Request
+from starlette.responses import HTMLResponse, PlainTextResponse, Response
+
+from mesh.study.admin import admin_html
+from mesh.study.design import balance_counts, block_size
+from mesh.study.game_socket import GameSocket
+from mesh.study.state import StudyState
+from mesh.study.web import (
+    PID_RE,
+    SECURITY_HEADERS,
+    BadRequest,
+    bearer_token,
+    error_response,
+    json_response,
+    read_form,
+    read_json,
+)
+
+
+class AdminRoutes:
+    """The researcher view's handlers; ``socket`` stops the live game of a participant unlocked or reset."""
+
+    def __init__(self, study: StudyState, socket: GameSocket):
+        self.study = study
+        self.socket = socket
+
+    def is_admin(self, request: Request) -> bool:
+        token = bearer_token(request, query_fallback=True)
+        admin = self.study.admin_token
+        return bool(token) and bool(admin) and hmac.compare_digest(token.encode("utf-8", "replace"), admin.encode())
+
+    async def _progress(self) -> dict:
+        cfg, st = self.study.cfg, self.study.store
+        prog = await st.call(st.progress)
+        plans = prog.pop("_plans")
+        completed = [plans[p["id"]] for p in prog["participants"] if p["completed"] and not p["withdrawn"]]
+        held = [plans[p["id"]] for p in prog["participants"] if not p["slot_released"]]
+        prog["balance"] = {"completed": balance_counts(cfg, completed), "held": balance_counts(cfg, held)}
+        prog["block_size"] = block_size(cfg)
+        return prog
+
+    async def admin(self, request: Request) -> Response:
+        if not self.is_admin(request):
+            return PlainTextResponse("unauthorised", status_code=401, headers={"WWW-Authenticate": "Bearer"})
+        prog = await self._progress()
+        note = request.query_params.get("note", "")
+        return HTMLResponse(admin_html(prog, self.study.scheduler, request.query_params.get("token", ""), note[:200]),
+                            headers=SECURITY_HEADERS)
+
+    async def progress(self, request: Request) -> Response:
+        if not self.is_admin(request):
+            return error_response(401, "unauthorised")
+        return json_response(await self._progress())
+
+    async def action(self, request: Request) -> Response:
+        """POST /admin/unlock or /admin/reset with ``pid`` (form or JSON); redirects back to /admin for forms."""
+        if not self.is_admin(request):
+            return error_response(401, "unauthorised")
+        action = request.url.path.rsplit("/", 1)[-1]
+        is_json = request.headers.get("content-type", "").startswith("application/json")
+        data = await (read_json(request) if is_json else read_form(request))
+        pid = data.get("pid")
+        if not isinstance(pid, str) or not PID_RE.match(pid):
+            raise BadRequest(400, "pid must be a participant id")
+        st = self.study.store
+        p = await st.call(st.participant, pid)
+        ok = await st.call(st.unlock if action == "unlock" else st.reset, pid)
+        if ok and p is not None and p["id"] in self.study.conns:  # a live game of that participant stops
+            conn = self.study.conns[p["id"]]
+            self.socket.drop_game(conn)
+            conn.push('{"type":"replaced"}')
+            conn.push(None)
+        if is_json:
+            return json_response({"ok": ok, "action": action, "pid": pid}, 200 if ok else 404)
+        note = f"{action} {pid}: {'done' if ok else 'no such participant'}"
+        token = request.query_params.get("token", "")
+        return Response(status_code=303, headers={"Location": f"/admin?token={quote(token)}&note={quote(note)}"})
+
+    async def metrics(self, request: Request) -> Response:
+        if not self.is_admin(request):
+            return error_response(401, "unauthorised")
+        sched = self.study.scheduler
+        out = {**sched.metrics.summary(), "live_games": len(sched.games), "connections": len(self.study.conns)}
+        if request.query_params.get("reset") == "1":
+            sched.metrics.reset()
+        return json_response(out)
+
+    async def export(self, request: Request) -> Response:
+        """The export, built by a separate process (pandas and the trial replay never hold this loop)."""
+        if not self.is_admin(request):
+            return error_response(401, "unauthorised")
+        with tempfile.TemporaryDirectory(prefix="mesh-export-") as tmp:
+            out = Path(tmp) / "export.zip"
+            proc = await asyncio.create_subprocess_exec(
+                sys.executable, "-m", "mesh.study.export", self.study.db_url, str(out),
+                stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE)
+            _, err = await proc.communicate()
+            if proc.returncode != 0 or not out.exists():
+                msg = err.decode("utf-8", "replace").strip().splitlines()
+                return error_response(500, "the export failed: " + (msg[-1] if msg else f"exit {proc.returncode}"))
+            data = await asyncio.get_running_loop().run_in_executor(None, out.read_bytes)
+        return Response(data, media_type="application/zip",
+                        headers={"Content-Disposition": 'attachment; filename="mesh-study-export.zip"'})

@@ -1,0 +1,196 @@
+"""Human-human rounds on the server: the lobby that pairs waiting participants, the pair game's
+start, a partner who leaves, and the storing of a finished pair game."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+import time
+
+from mesh.study.connection import Connection
+from mesh.study.db import Conflict
+from mesh.study.pairs import HUMAN, PairGame, PairSide
+from mesh.study.protocol import layout_message
+from mesh.study.state import StudyState
+
+START_DELAY_S = 0.5  # between the "round" message and a game's first step (real-time play)
+
+ENDED_NOTES = {
+    "lobby_timeout": "No other participant became free to play with you in time, so the study ends here. "
+                     "Thank you for waiting: your completion code is below.",
+    "partner_left": "Your partner left the study, so it ends here for you. Your completion code is below.",
+}
+PARTNER_LEFT = {
+    "requeue": "Your partner left, so this round has ended. You are waiting for a new partner; the round "
+               "will be played again from the beginning.",
+    "finish": "Your partner left, so this round has ended, and the study ends here for you.",
+}
+SERVER_FULL = '{"type":"error","message":"the server is full; please try again in a minute"}'
+ALREADY_PLAYED = '{"type":"error","message":"this round was already played"}'
+
+
+def pair_layout(plan: list[dict], stage: dict, played_first: set[str], played_second: set[str]) -> str:
+    """The layout a new pair plays: in the order of the first waiter's plan (from their current
+    stage on, then the earlier ones), the first that neither has played, else the first the first
+    waiter has not played, else their current stage's. Partners who stay together so play every
+    pair layout once, whoever of them waits first each time."""
+    order = [s["layout"] for s in plan if s["kind"] == "pair"]
+    k = int(stage.get("pair_index", 0))
+    order = order[k:] + order[:k]
+    for lay in order:
+        if lay not in played_first and lay not in played_second:
+            return lay
+    for lay in order:
+        if lay not in played_first:
+            return lay
+    return stage["layout"]
+
+
+def current_stage(p: dict) -> tuple[int, dict]:
+    """A participant row's stage index and stage (the last one once past the end)."""
+    plan = json.loads(p["plan"])
+    i = int(p["stage"])
+    return i, plan[min(i, len(plan) - 1)]
+
+
+class Lobby:
+    """Participants waiting for a partner, first come first served, and the pair games they start."""
+
+    def __init__(self, study: StudyState):
+        self.study = study
+        # participant id -> (connection, joined at, time-out timer), in insertion order
+        self.waiting: dict[int, tuple[Connection, float, asyncio.TimerHandle]] = {}
+
+    async def join(self, conn: Connection) -> None:
+        """A participant at a ``pair`` stage asks for a partner: paired with the first one waiting
+        (never with themself), else put in the lobby until one comes or the time-out ends the session."""
+        if conn.game is not None and not conn.game.finished:
+            return
+        st = self.study.store
+        p = await st.call(st.participant, None, None, conn.pk)
+        if current_stage(p)[1]["kind"] != "pair":
+            conn.push('{"type":"error","message":"there is no round with a partner to play now"}')
+            return
+        if not self.study.is_live(conn):
+            return
+        self.enqueue(conn)
+
+    def enqueue(self, conn: Connection) -> None:
+        if conn.pk in self.waiting:
+            return
+        for pk, (other, _, _) in list(self.waiting.items()):
+            if pk != conn.pk and self.study.is_live(other):
+                self.leave(other)
+                self.study.spawn(self._start_pair(other, conn))
+                return
+        timeout = self.study.cfg.lobby_timeout_s
+        timer = asyncio.get_running_loop().call_later(timeout, self._timeout, conn)
+        self.waiting[conn.pk] = (conn, time.time(), timer)
+        conn.push(json.dumps({"type": "lobby", "timeout_s": timeout, "waiting": len(self.waiting)}))
+
+    def leave(self, conn: Connection) -> None:
+        entry = self.waiting.get(conn.pk)
+        if entry is not None and entry[0] is conn:
+            entry[2].cancel()
+            del self.waiting[conn.pk]
+
+    def _timeout(self, conn: Connection) -> None:
+        if self.waiting.get(conn.pk, (None,))[0] is not conn:
+            return
+        del self.waiting[conn.pk]
+        self.study.spawn(self._end_session(conn, "lobby_timeout"))
+
+    async def _end_session(self, conn: Connection, reason: str) -> None:
+        """The session ends early with the participant's code (lobby time-out, or a partner left
+        under ``partner_left = "finish"``)."""
+        st = self.study.store
+        stage = await st.call(st.end_session, conn.pk, reason)
+        conn.push(json.dumps({"type": "ended", "reason": reason, "message": ENDED_NOTES[reason],
+                              "stage_index": stage}))
+
+    async def _start_pair(self, first: Connection, second: Connection) -> None:
+        """Open both rounds and start the game: the one who waited first plays chef 0, and the layout
+        is the first of their plan's pair layouts that neither partner has played yet (see
+        :func:`pair_layout`)."""
+        study, cfg = self.study, self.study.cfg
+        st, scheduler = study.store, study.scheduler
+        ps = [await st.call(st.participant, None, None, c.pk) for c in (first, second)]
+        stages = [current_stage(p) for p in ps]
+        conns = [first, second]
+        alive = [study.is_live(c) and s["kind"] == "pair" for c, (_, s) in zip(conns, stages, strict=True)]
+        full = len(scheduler.games) >= cfg.max_games
+        if not all(alive) or full:
+            for c, ok in zip(conns, alive, strict=True):
+                if ok and full:
+                    c.push(SERVER_FULL)
+                elif ok:
+                    self.enqueue(c)
+            return
+        played = await st.call(st.played_pair_layouts, [p["id"] for p in ps])
+        layout = pair_layout(json.loads(ps[0]["plan"]), stages[0][1], *(played[p["id"]] for p in ps))
+        sides = []
+        for chef, (p, (i, stage)) in enumerate(zip(ps, stages, strict=True)):
+            sides.append((p["id"], i, {"kind": "pair", "layout": layout, "agent": HUMAN, "label": "",
+                                       "agent_index": 1 - chef, "round_index": stage.get("pair_index"),
+                                       "layout_position": stage.get("layout_position"), "step_ms": cfg.step_ms,
+                                       "run_id": study.run_id, "agent_hash": HUMAN}))
+        try:
+            ids = await st.call(st.start_pair, sides)
+        except Conflict:
+            for c in conns:
+                c.push(ALREADY_PLAYED)
+            return
+        if not all(study.is_live(c) for c in conns):
+            st.submit(st.abort_pair, ids)
+            for c in conns:
+                if study.is_live(c):
+                    c.push(json.dumps({"type": "partner_left", "message": PARTNER_LEFT[cfg.partner_left]}))
+                    self._after_partner_left(c)
+            return
+        game = PairGame(round_ids=ids, participant_ids=[p["id"] for p in ps], stage_indexes=[i for i, _ in stages],
+                        layout=layout, n_steps=cfg.round_steps, step_s=cfg.step_s, rules=cfg.rules,
+                        sends=[c.push for c in conns], clock=study.clock, lockstep=cfg.lockstep)
+        for chef, c in enumerate(conns):
+            c.game = game.sides[chef]
+            c.push(json.dumps({"type": "round", "kind": "pair", "stage_index": stages[chef][0], "label": "Partner",
+                               "layout": layout_message(game.layout), "agent_index": 1 - chef,
+                               "human_index": chef, "n_steps": cfg.round_steps, "step_ms": cfg.step_ms,
+                               "starts_in_ms": START_DELAY_S * 1000, "partner": True, "lockstep": cfg.lockstep}))
+            c.push(game.message())
+        scheduler.add(game, START_DELAY_S)
+
+    def partner_left(self, side: PairSide) -> None:
+        """``side``'s participant left (closed the page, lost the connection, opened another tab, was
+        reset): an unfinished game ends for both, and the partner is told and re-queued or finished."""
+        game = side.game
+        if game.finished:
+            return
+        self.study.scheduler.cancel(game)
+        other = side.other
+        conn = next((c for c in self.study.conns.values() if c.game is other), None)
+        if conn is None:
+            return
+        conn.game = None
+        conn.push(json.dumps({"type": "partner_left", "message": PARTNER_LEFT[self.study.cfg.partner_left]}))
+        self._after_partner_left(conn)
+
+    def _after_partner_left(self, conn: Connection) -> None:
+        if self.study.cfg.partner_left == "finish":
+            self.study.spawn(self._end_session(conn, "partner_left"))
+        else:
+            self.enqueue(conn)
+
+    async def finish(self, game: PairGame) -> None:
+        """Store a finished pair game (both rounds, one transaction) and tell both browsers."""
+        st = self.study.store
+        results = [game.result_for(i, self.study.cfg.min_key_presses) for i in (0, 1)]
+        sides = list(zip(game.round_ids, game.participant_ids, game.stage_indexes, results, strict=True))
+        try:
+            new = await st.call(st.finish_pair, sides, game.take_rows())
+        except Exception as exc:  # noqa: BLE001
+            print(f"mesh study: could not store pair round {game.round_ids}: {exc}", file=sys.stderr)
+            game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
+            return
+        for side, stage in zip(game.sides, new, strict=True):
+            side.send(json.dumps({"type": "done", "kind": "pair", "soups": int(game.soups), "stage_index": stage}))

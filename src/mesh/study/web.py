@@ -1,0 +1,118 @@
+"""HTTP helpers of the study server: JSON replies with the security headers, bounded request
+bodies, the participant page's files served from memory, and the new-session rate limit."""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from importlib import resources
+from typing import Any
+from urllib.parse import parse_qs
+
+from starlette.requests import Request
+from starlette.responses import JSONResponse
+
+from mesh.env.render import sprite_atlas, sprite_atlas_png
+
+PID_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
+MAX_BODY = 16 * 1024
+SPRITE_TILE = 64
+CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
+                 ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml", ".png": "image/png"}
+SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff", "X-Frame-Options": "DENY", "Referrer-Policy": "no-referrer",
+    "Cache-Control": "no-store",
+    "Content-Security-Policy": "default-src 'self'; connect-src 'self' ws: wss:; img-src 'self' data:; "
+                               "style-src 'self'; script-src 'self'; frame-ancestors 'none'; form-action 'self'",
+}
+
+
+class BadRequest(Exception):
+    """A request the server refuses: ``status`` and a one-sentence ``message`` for the client."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def static_files() -> dict[str, tuple[bytes, str]]:
+    """The page's files from the package, and the sprite atlas of ``mesh data show``'s art."""
+    files: dict[str, tuple[bytes, str]] = {}
+    folder = resources.files("mesh.study") / "static"
+    for entry in folder.iterdir():
+        suffix = "." + entry.name.rsplit(".", 1)[-1] if "." in entry.name else ""
+        if entry.is_file() and suffix in CONTENT_TYPES and entry.name != "study.toml":
+            files[entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
+    files["sprites.png"] = (sprite_atlas_png(SPRITE_TILE), "image/png")
+    files["sprites.json"] = (json.dumps(sprite_atlas(SPRITE_TILE)[1]).encode(), "application/json")
+    return files
+
+
+def json_response(data: Any, status: int = 200) -> JSONResponse:
+    return JSONResponse(data, status_code=status, headers=SECURITY_HEADERS)
+
+
+def error_response(status: int, message: str) -> JSONResponse:
+    return json_response({"error": message}, status)
+
+
+def bearer_token(request: Request, query_fallback: bool = False) -> str:
+    """The ``Authorization: Bearer`` token (else, with ``query_fallback``, the ``token`` query parameter)."""
+    auth = request.headers.get("authorization", "")
+    if auth.lower().startswith("bearer "):
+        return auth[7:].strip()
+    return request.query_params.get("token", "") if query_fallback else ""
+
+
+async def read_body(request: Request) -> bytes:
+    """The request body, at most ``MAX_BODY`` bytes (else 413), however it is sent."""
+    length = request.headers.get("content-length")
+    if length is not None and (not length.isdigit() or int(length) > MAX_BODY):
+        raise BadRequest(413, "request body too large")
+    body = b""
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_BODY:
+            raise BadRequest(413, "request body too large")
+    return body
+
+
+async def read_json(request: Request) -> dict:
+    body = await read_body(request)
+    try:
+        data = json.loads(body.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise BadRequest(400, "the body must be a JSON object") from None
+    if not isinstance(data, dict):
+        raise BadRequest(400, "the body must be a JSON object")
+    return data
+
+
+async def read_form(request: Request) -> dict[str, str]:
+    """A small urlencoded form (the researcher view's buttons), parsed with the standard library."""
+    body = await read_body(request)
+    try:
+        return {k: v[0] for k, v in parse_qs(body.decode("utf-8"), max_num_fields=10).items()}
+    except (UnicodeDecodeError, ValueError):
+        raise BadRequest(400, "the body must be a form") from None
+
+
+class TokenBucket:
+    """At most ``per_minute`` events a minute on average, bursts up to ``per_minute``."""
+
+    def __init__(self, per_minute: int):
+        self.capacity = float(per_minute)
+        self.tokens = float(per_minute)
+        self.rate = per_minute / 60.0
+        self.last = time.monotonic()
+
+    def take(self) -> bool:
+        now = time.monotonic()
+        self.tokens = min(self.capacity, self.tokens + (now - self.last) * self.rate)
+        self.last = now
+        if self.tokens >= 1.0:
+            self.tokens -= 1.0
+            return True
+        return False
