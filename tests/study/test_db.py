@@ -4,6 +4,7 @@ simulated participant through the real server, exported and replayed."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 import sqlalchemy as sa
@@ -85,3 +86,39 @@ def test_one_full_simulated_participant(db_url, make_server, tmp_path):
     out = export(db_url, tmp_path / "out")
     assert out["trials"] == 4 and out["configs"] == 1
     assert_trials_replay(tmp_path / "out" / "trials.npz")  # the stored steps replay exactly
+
+
+def test_a_long_layout_path_and_label_play(db_url, make_server, tmp_path):
+    """What the config names is stored without a length limit: a 93-character layout path and a
+    17-character label (over the old String(64) and String(16) columns, which PostgreSQL enforced)
+    play to the end on both databases, and the export keeps them whole."""
+    from importlib import resources
+
+    text = (resources.files("mesh.env") / "layouts" / "cramped_room.layout").read_text()
+    stem = str(tmp_path / "layouts") + "/"
+    path = stem + "l" * (93 - len(stem) - len(".layout")) + ".layout"
+    assert len(path) == 93
+    Path(path).parent.mkdir()
+    Path(path).write_text(text)
+    label = "Partner-label-017"
+    assert len(label) == 17
+    srv = make_server(db_url, layouts=[path], labels=[label, "B"])
+    res = run_bot(srv.base, "long-1", label_agents={label: "greedy", "B": "random"})
+    assert res.completed, res.error
+    srv.stop()
+    tidy = load_tidy(db_url)
+    assert set(tidy["rounds"]["layout"]) == {path} and set(tidy["rounds"]["label"]) == {label, "B"}
+    assert counts(db_url)["rounds_done"] == 2
+
+
+def test_an_old_databases_length_limits_are_lifted(postgres_url):
+    """A PostgreSQL database written when rounds.layout was varchar(64) gets text columns when opened."""
+    eng = open_engine(postgres_url)
+    with eng.begin() as c:
+        c.exec_driver_sql("ALTER TABLE rounds ALTER COLUMN layout TYPE VARCHAR(64)")
+        c.exec_driver_sql("ALTER TABLE rounds ALTER COLUMN label TYPE VARCHAR(16)")
+    eng.dispose()
+    eng = open_engine(postgres_url)
+    cols = {c["name"]: c["type"] for c in sa.inspect(eng).get_columns("rounds")}
+    eng.dispose()
+    assert getattr(cols["layout"], "length", None) is None and getattr(cols["label"], "length", None) is None

@@ -57,7 +57,7 @@ participants = sa.Table(
     sa.Column("flagged", sa.Boolean, nullable=False, default=False),
     sa.Column("slot_released", sa.Boolean, nullable=False, default=False),
     sa.Column("withdrawn", sa.Boolean, nullable=False, default=False),
-    sa.Column("completion_code", sa.String(64), nullable=False),
+    sa.Column("completion_code", sa.Text, nullable=False),
     sa.Column("study_id", sa.String(64), nullable=False, default=""),
     sa.Column("session_id", sa.String(64), nullable=False, default=""),
     sa.Column("created_at", sa.Float, nullable=False),
@@ -77,9 +77,11 @@ rounds = sa.Table(
     sa.Column("stage_index", sa.Integer, nullable=False),
     sa.Column("attempt", sa.Integer, nullable=False),
     sa.Column("kind", sa.String(16), nullable=False),
-    sa.Column("layout", sa.String(64), nullable=False),
-    sa.Column("agent", sa.String(128), nullable=False),
-    sa.Column("label", sa.String(16), nullable=False),
+    # what the study config names (a layout may be a long file path): text of any length, as
+    # SQLite stores it, so that PostgreSQL takes every config SQLite takes
+    sa.Column("layout", sa.Text, nullable=False),
+    sa.Column("agent", sa.Text, nullable=False),
+    sa.Column("label", sa.Text, nullable=False),
     sa.Column("agent_index", sa.Integer, nullable=False),
     sa.Column("round_index", sa.Integer),
     sa.Column("layout_position", sa.Integer),
@@ -132,6 +134,11 @@ STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
 ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated", "ended"),
                                              "rounds": ("partner_id", "pair_round_id"),
                                              "server_runs": ("layouts",)}
+
+# Columns that once had a length limit (String(n)) and now hold text of any length: an existing
+# database whose column still has the limit gets ALTER COLUMN ... TYPE TEXT when opened.
+WIDENED_COLUMNS: dict[str, tuple[str, ...]] = {"rounds": ("layout", "agent", "label"),
+                                               "participants": ("completion_code",)}
 
 answers = sa.Table(
     "answers", meta,
@@ -195,6 +202,7 @@ def _check_schema(eng: sa.Engine, url: str) -> None:
         raise StudyDBError(f"the study database '{url}' has {found}; this mesh reads schema version "
                            f"{SCHEMA_VERSION}, so use the mesh version that wrote it or a new database.")
     _add_missing_columns(eng, existing)
+    _widen_columns(eng, existing)
     insp = sa.inspect(eng)
     for table in meta.sorted_tables:
         if table.name in existing:
@@ -217,6 +225,22 @@ def _add_missing_columns(eng: sa.Engine, existing: set[str]) -> None:
                 ddl = sa.schema.CreateColumn(meta.tables[name].c[col]).compile(dialect=eng.dialect)
                 with eng.begin() as c:
                     c.exec_driver_sql(f"ALTER TABLE {name} ADD COLUMN {ddl}")
+
+
+def _widen_columns(eng: sa.Engine, existing: set[str]) -> None:
+    """Lift the length limit of the :data:`WIDENED_COLUMNS` of an existing database (SQLite never
+    enforced one)."""
+    if eng.dialect.name == "sqlite":
+        return
+    insp = sa.inspect(eng)
+    for name, cols in WIDENED_COLUMNS.items():
+        if name not in existing:
+            continue
+        limited = {c["name"] for c in insp.get_columns(name) if getattr(c["type"], "length", None)}
+        for col in cols:
+            if col in limited:
+                with eng.begin() as c:
+                    c.exec_driver_sql(f"ALTER TABLE {name} ALTER COLUMN {col} TYPE TEXT")
 
 
 def require_existing(url: str) -> None:
