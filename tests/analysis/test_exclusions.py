@@ -18,7 +18,7 @@ def _tables(**kw):
 def test_counts_by_rule_match_the_simulated_problems():
     t = _tables(n_incomplete=3, n_low_key_presses=2, n_key_press_outliers=1)
     exc = apply_exclusions(t["participants"], t["rounds"])
-    assert exc.counts == {"incomplete": 3, "low_key_presses": 2, "key_press_outlier": 1}
+    assert exc.counts == {"incomplete": 3, "low_key_presses": 2, "out_of_design": 0, "key_press_outlier": 1}
     assert len(exc.included) == 27
     by = exc.table.set_index("participant")["excluded_by"]
     incomplete = set(t["participants"].loc[~t["participants"]["completed"], "participant"])

@@ -51,8 +51,8 @@ def test_json_contract(demo_report, demo_tables):
     _, r = demo_report
     assert r["n_participants"] == len(demo_tables["participants"])
     assert r["n_included"] == r["n_participants"] - sum(r["exclusions"].values())
-    assert set(r["exclusions"]) == {"incomplete", "low_key_presses", "key_press_outlier"}
-    assert all(v > 0 for v in r["exclusions"].values())
+    assert set(r["exclusions"]) == {"incomplete", "low_key_presses", "out_of_design", "key_press_outlier"}
+    assert all(v > 0 for k, v in r["exclusions"].items() if k != "out_of_design")  # the demo has no slots
     assert set(r["anova"]) == set(MEASURES) == set(r["posthoc"])
     for rows in r["anova"].values():
         assert [row["Source"] for row in rows] == ["layout", "agent", "layout * agent"]
@@ -148,6 +148,7 @@ def test_module_command_prints_json(tmp_path, capsys):
     assert r["n_participants"] == 30 + 2 and r["exclusions"] == {
         "incomplete": 2,
         "low_key_presses": 2,
+        "out_of_design": 0,
         "key_press_outlier": 1,
     }
     assert math.isfinite(r["anova"]["soups"][1]["F"])

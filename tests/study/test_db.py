@@ -122,3 +122,29 @@ def test_an_old_databases_length_limits_are_lifted(postgres_url):
     cols = {c["name"]: c["type"] for c in sa.inspect(eng).get_columns("rounds")}
     eng.dispose()
     assert getattr(cols["layout"], "length", None) is None and getattr(cols["label"], "length", None) is None
+
+
+def test_a_completion_the_key_press_rule_flags_frees_its_slot(db_url):
+    """A participant who completes with a flagged round (too few key presses) gives their slot back,
+    so the next newcomer refills it; an unflagged completion keeps its slot, and a flagged one does
+    not take its slot back when seen again."""
+    plan = [{"kind": "round"}, {"kind": "done"}]
+    st = Store(db_url)
+    try:
+        def new(pid: str) -> dict:
+            return st.create_participant(pid, "tok-" + pid, lambda n: plan, lambda p: "x", lambda: "CODE",
+                                         lambda n: {"slot": n})
+
+        values = {"kind": "round", "layout": "cramped_room", "agent": "greedy", "label": "A", "agent_index": 1,
+                  "round_index": 0, "layout_position": 0, "step_ms": 150.0, "run_id": None, "agent_hash": "h"}
+        a, b = new("fa"), new("fb")
+        for p, flagged in ((a, True), (b, False)):
+            rid = st.start_round(p["id"], 0, values)
+            st.finish_round(rid, p["id"], 0, [], {"n_steps": 1, "soups": 0, "key_presses": 2, "flagged": flagged})
+        assert st.participant(pid="fa")["completed"] and st.participant(pid="fa")["slot_released"]
+        assert not st.participant(pid="fb")["slot_released"]
+        st.touch(a["id"])
+        assert st.participant(pid="fa")["slot_released"]
+        assert new("fc")["number"] == a["number"] == 0  # refilled
+    finally:
+        st.close()

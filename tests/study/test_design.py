@@ -14,6 +14,7 @@ from mesh.study.design import (
     condition_for,
     condition_order,
     is_balanced,
+    nearest_balanced,
     plan_for,
 )
 from mesh.study.errors import StudyConfigError
@@ -88,6 +89,36 @@ def test_plan_cli_120_participants_is_exactly_balanced():
     assert len(rep["plans"]) == 120
     r0 = rep["plans"][0]["rounds"][0]
     assert set(r0) == {"layout", "agent", "label", "round_index", "layout_position", "agent_index"}
+
+
+@pytest.mark.parametrize(("overrides", "n", "expect"), [
+    ({}, 24, (None, 40)), ({}, 125, (120, 160)), ({}, 120, (120, 120)),
+    ({"counterbalance_agent_index": True}, 120, (80, 160)), ({"counterbalance_agent_index": True}, 24, (None, 80)),
+    ({"layouts": ["cramped_room", "forced_coordination"]}, 13, (8, 16)),
+])
+def test_the_nearest_balanced_sizes_are_balanced_and_nothing_between_is(overrides, n, expect):
+    cfg = load_config(None, **overrides)
+    below, above = nearest_balanced(cfg, n)
+    assert (below, above) == expect
+
+    def balanced(m: int) -> bool:
+        return all(is_balanced(balance_counts(cfg, [plan_for(cfg, k) for k in range(m)])).values())
+
+    for m in (below, above):
+        assert m is None or balanced(m)
+    assert not any(balanced(m) for m in range((below or 0) + 1, above) if m != n) and balanced(n) == (below == n)
+
+
+def test_plan_cli_names_the_nearest_balanced_sizes(tmp_path):
+    cfg = tmp_path / "study.toml"
+    cfg.write_text("counterbalance_agent_index = true\n")
+    r = subprocess.run([sys.executable, "-m", "mesh.cli", "study", "plan", "--participants", "120", "--config",
+                        str(cfg)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "the nearest balanced sizes are 80 and 160 (blocks of 80)" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "mesh.cli", "study", "plan", "--participants", "24"],
+                       capture_output=True, text=True, timeout=120)
+    assert "24 participants cannot be balanced" in r.stdout and "nearest balanced size is 40" in r.stdout
 
 
 def test_125_completions_with_random_dropouts_fill_slots_0_to_124(db_url, monkeypatch):

@@ -5,10 +5,13 @@ them:
 
 1. ``incomplete``: ``completed`` is false, or the participant has no recorded main rounds.
 2. ``low_key_presses``: fewer than ``min_key_presses`` (10) key presses in any round.
+2b. ``out_of_design``: a completed participant who does not own a counterbalancing slot
+   (``slot_released``: they were away past the slot time-out and a newcomer took their slot), unless
+   ``include_out_of_design``. The in-design finishers fill whole blocks; the others are listed.
 3. ``key_press_outlier``: the square root of the participant's *mean* key presses per round
    (``key_press_stat="mean"``, the default) or *total* key presses (``"total"``) lies more than
    ``outlier_sd`` (3) sample standard deviations from the mean over the participants left after
-   rules 1-2. The mean keeps participants with a missing round comparable; the paper does not say
+   rules 1-2b. The mean keeps participants with a missing round comparable; the paper does not say
    which it used.
 """
 
@@ -19,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-RULES: tuple[str, ...] = ("incomplete", "low_key_presses", "key_press_outlier")
+RULES: tuple[str, ...] = ("incomplete", "low_key_presses", "out_of_design", "key_press_outlier")
 
 
 @dataclass
@@ -53,8 +56,12 @@ def apply_exclusions(
     min_key_presses: int = 10,
     outlier_sd: float = 3.0,
     key_press_stat: str = "mean",
+    include_out_of_design: bool = False,
 ) -> Exclusions:
-    """Apply the three rules in order and return who is left, with counts by rule."""
+    """Apply the rules in order and return who is left, with counts by rule.
+
+    ``participants.slot_released`` (optional; absent: everyone owns their slot) marks who does not
+    own a slot; with ``include_out_of_design`` they are analysed like the others."""
     ids = participants["participant"].tolist()
     with_rounds = set(rounds["participant"])
     reason: dict[str, str | None] = dict.fromkeys(ids)
@@ -69,6 +76,13 @@ def apply_exclusions(
     for pid in ids:
         if reason[pid] is None and min_kp.get(pid, np.nan) < min_key_presses:
             reason[pid] = "low_key_presses"
+
+    if "slot_released" in participants and not include_out_of_design:
+        released = dict(zip(participants["participant"], participants["slot_released"].fillna(False).astype(bool),
+                            strict=True))
+        for pid in ids:
+            if reason[pid] is None and released[pid]:
+                reason[pid] = "out_of_design"
 
     left = [pid for pid in ids if reason[pid] is None]
     z = sqrt_key_press_z(rounds, left, key_press_stat)

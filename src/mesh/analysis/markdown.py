@@ -6,6 +6,7 @@ import math
 
 import pandas as pd
 
+from mesh.analysis.balance import balance_sentence
 from mesh.analysis.figures import stars
 from mesh.analysis.measures import MEASURES
 from mesh.analysis.options import ETA_SQUARED_COLUMNS, ETA_SQUARED_SYMBOLS
@@ -79,6 +80,7 @@ def render(res: Results, figures: dict[str, str], provenance: dict | None = None
         f"{res.n_participants} participants; {len(exc.included)} included after exclusions "
         f"({', '.join(f'{k}: {v}' for k, v in exc.counts.items())}).",
         f"Layouts: {', '.join(res.layouts)}. Agents: {', '.join(res.agents)}. α={res.alpha}.",
+        balance_sentence(res.balance),
         f"Cronbach's α of the four fluency items: {_num(res.cronbach_alpha)}.",
         "",
         f"Two-way repeated-measures ANOVA (layout × agent) per measure; Mauchly's test per effect and "

@@ -33,6 +33,8 @@ class AnalysisOptions:
     - ``eta_squared``: the η² printed in report.md: ``"partial"`` (the paper's η², e.g.
       F(1,124)=23.285 with η²=0.158), ``"generalized"`` or ``"classical"``.
     - ``ci_level``: confidence level of the Cohen's d_av intervals (0.95).
+    - ``include_out_of_design``: also analyse completed participants who do not own a
+      counterbalancing slot (default False: the in-design finishers only; the others are listed).
     """
 
     alpha: float = 0.05
@@ -43,6 +45,7 @@ class AnalysisOptions:
     mauchly: str = "second-order"
     eta_squared: str = "partial"
     ci_level: float = 0.95
+    include_out_of_design: bool = False
 
     def __post_init__(self) -> None:
         for name, allowed in (
@@ -84,4 +87,7 @@ class AnalysisOptions:
             f"effect size printed: {ETA_SQUARED_SYMBOLS[self.eta_squared]} ({self.eta_squared} η²; "
             "all three kinds are in anova.csv and result.json)",
             f"Cohen's d_av with {self.ci_level:.0%} confidence intervals",
+            "participants analysed: "
+            + ("every finisher, whether or not they own a counterbalancing slot (`include_out_of_design`)"
+               if self.include_out_of_design else "the in-design finishers (slot owners); the others are listed"),
         ]

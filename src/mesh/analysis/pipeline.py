@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, replace
 import pandas as pd
 
 from mesh.analysis.anova import posthoc_cells, rm_anova2
+from mesh.analysis.balance import design_balance
 from mesh.analysis.errors import AnalysisError
 from mesh.analysis.exclusions import Exclusions, apply_exclusions
 from mesh.analysis.measures import DEFAULT_MEASURES, MEASURES, add_subjective, cell_data, cronbach_alpha
@@ -37,6 +38,7 @@ class Results:
     n_simulated: int = 0
     counts: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    balance: dict | None = None
 
     @property
     def alpha(self) -> float:
@@ -90,6 +92,7 @@ def run_analysis(
         min_key_presses=opts.min_key_presses,
         outlier_sd=opts.outlier_sd,
         key_press_stat=opts.key_press_stat,
+        include_out_of_design=opts.include_out_of_design,
     )
     _check_population(t["participants"], exc)
     rounds, res_notes = _clean_likert(t["rounds"][t["rounds"]["participant"].isin(exc.included)])
@@ -112,6 +115,7 @@ def run_analysis(
         counts=_counts(t),
         notes=exc.notes + res_notes,
     )
+    res.balance = design_balance(t["rounds"], exc.included, layouts, agents)
     for m in measures:
         cd = cell_data(rounds, m, layouts, agents)
         res.cells[m], res.n_dropped[m] = cd.long, cd.n_dropped

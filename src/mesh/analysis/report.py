@@ -108,6 +108,9 @@ def result_dict(res: Results, files: dict[str, str] | None = None, provenance: d
         "n_participants": res.n_participants,
         "n_included": len(res.exclusions.included),
         "exclusions": res.exclusions.counts,
+        "out_of_design": res.exclusions.table.loc[
+            res.exclusions.table["excluded_by"] == "out_of_design", "participant"].tolist(),
+        "balance": res.balance,
         "layouts": res.layouts,
         "agents": res.agents,
         "alpha": res.alpha,

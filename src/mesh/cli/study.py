@@ -53,6 +53,12 @@ def plan(
         vals = rep["counts"][fam].values()
         typer.echo(f"  {fam}: {'balanced' if ok else 'unbalanced'} ({len(rep['counts'][fam])} cells, "
                    f"counts {min(vals)}..{max(vals)})")
+    near = rep["nearest_balanced"]
+    if not all(rep["balanced"].values()):
+        sizes = [str(n) for n in (near["below"], near["above"]) if n is not None]
+        typer.echo(f"{participants} participants cannot be balanced with these crossings; the nearest balanced "
+                   f"{'sizes are' if len(sizes) > 1 else 'size is'} {' and '.join(sizes)} "
+                   f"(blocks of {rep['block_size']}).")
 
 
 @app.command()
@@ -85,6 +91,8 @@ def analyze(
                                     "(the paper's), generalized or classical (all three are in the JSON/CSV)."),
     config: Path | None = typer.Option(None, "--config", help="The study.toml the data were collected with: "
                                        "its digest goes into the report's provenance."),
+    include_out_of_design: bool = typer.Option(False, "--include-out-of-design", help="Also analyse finishers "
+                                               "who do not own a counterbalancing slot (listed either way)."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
     from mesh.cli.outputs import check_output
@@ -102,7 +110,7 @@ def analyze(
 
     try:
         options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
-                                  eta_squared=eta_squared)
+                                  eta_squared=eta_squared, include_out_of_design=include_out_of_design)
     except MeshError as exc:
         typer.echo(f"error: {exc}", err=True)
         raise typer.Exit(2) from None
@@ -118,6 +126,14 @@ def analyze(
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:
+        bal = result.get("balance")
+        if bal is not None:
+            off = [f for f, ok in bal["balanced"].items() if not ok]
+            typer.echo(f"{bal['participants']} participants analysed: "
+                       + ("balanced in every cell family" if not off else "unbalanced in " + ", ".join(off)))
+        if result.get("out_of_design"):
+            typer.echo(f"{len(result['out_of_design'])} finisher(s) without a slot of their own not analysed "
+                       f"(--include-out-of-design adds them): {', '.join(result['out_of_design'])}")
         typer.echo(f"analysis written to {out}")
 
 

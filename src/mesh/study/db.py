@@ -327,8 +327,8 @@ class Store:
                            session_id: str = "") -> dict:
         """Insert a participant in the lowest free counterbalancing slot; returns its row.
 
-        A slot is held by a completed participant or by one seen within ``timeout_s``; the others'
-        slots return to the pool first. ``cap`` (0: none) bounds the held slots: over it, Refused.
+        A slot is held by a completed participant (unless the key-press rule flagged them) or by one
+        seen within ``timeout_s``; the others' slots return to the pool first. ``cap`` (0: none) bounds the held slots: over it, Refused.
         """
         now = time.time()
         with self.engine.begin() as c:
@@ -349,12 +349,13 @@ class Store:
     def touch(self, pk: int) -> None:
         """The participant was seen now; a slot given back while they were away is taken again if still free."""
         with self.engine.begin() as c:
-            p = c.execute(sa.select(participants.c.number, participants.c.slot_released, participants.c.withdrawn)
+            p = c.execute(sa.select(participants.c.number, participants.c.slot_released, participants.c.withdrawn,
+                                    participants.c.completed, participants.c.flagged)
                           .where(participants.c.id == pk)).first()
             if p is None:
                 return
             values: dict[str, Any] = {"last_seen": time.time()}
-            if p.slot_released and not p.withdrawn:
+            if p.slot_released and not p.withdrawn and not (p.completed and p.flagged):
                 taken = c.execute(sa.select(participants.c.id).where(
                     participants.c.number == p.number, participants.c.slot_released.is_(False),
                     participants.c.id != pk)).first()
@@ -517,6 +518,9 @@ class Store:
             values["flagged"] = True
         if p["stage"] == stage_index:
             values.update(_advance(p, json.loads(p["plan"]), stage_index + 1, now))
+        if values.get("completed") and (p["flagged"] or values.get("flagged")):
+            # a completion the key-press rule excludes frees its slot: the next newcomer refills it
+            values["slot_released"] = True
         c.execute(participants.update().where(participants.c.id == pk).values(**values))
         return int(values.get("stage", p["stage"]))
 

@@ -157,17 +157,25 @@ def balance_counts(cfg: StudyConfig, plans: list[list[dict]]) -> dict[str, dict[
     ``layout_position`` (layout, serial position), ``label_agent`` (label, agent), ``agent_index``
     (AI chef position, agent); keys are ``"a|b"``.
     """
-    n_rounds = len(cfg.layouts) * len(cfg.agents)
+    return cell_counts(cfg.layouts, cfg.agents, cfg.labels, agent_positions(cfg),
+                       [rounds_of(plan) for plan in plans])
+
+
+def cell_counts(layouts, agents, labels, positions, rounds_by_participant) -> dict[str, dict[str, int]]:
+    """:func:`balance_counts` from each participant's rounds (dicts with ``layout``, ``agent``,
+    ``label``, ``round_index``, ``layout_position``, ``agent_index``, in the order played), over
+    the cells these layouts, agents, labels and AI chef positions span."""
+    n_rounds = len(layouts) * len(agents)
     cells: dict[str, Counter] = {
-        "first_in_layout": Counter({f"{lay}|{a}": 0 for lay in cfg.layouts for a in cfg.agents}),
-        "round_agent": Counter({f"{r}|{a}": 0 for r in range(n_rounds) for a in cfg.agents}),
-        "layout_position": Counter({f"{lay}|{p}": 0 for lay in cfg.layouts for p in range(len(cfg.layouts))}),
-        "label_agent": Counter({f"{lab}|{a}": 0 for lab in cfg.labels for a in cfg.agents}),
-        "agent_index": Counter({f"{i}|{a}": 0 for i in agent_positions(cfg) for a in cfg.agents}),
+        "first_in_layout": Counter({f"{lay}|{a}": 0 for lay in layouts for a in agents}),
+        "round_agent": Counter({f"{r}|{a}": 0 for r in range(n_rounds) for a in agents}),
+        "layout_position": Counter({f"{lay}|{p}": 0 for lay in layouts for p in range(len(layouts))}),
+        "label_agent": Counter({f"{lab}|{a}": 0 for lab in labels for a in agents}),
+        "agent_index": Counter({f"{i}|{a}": 0 for i in positions for a in agents}),
     }
-    for plan in plans:
+    for played in rounds_by_participant:
         seen: set[str] = set()
-        for r in rounds_of(plan):
+        for r in played:
             if r["layout"] not in seen:
                 seen.add(r["layout"])
                 cells["first_in_layout"][f"{r['layout']}|{r['agent']}"] += 1
@@ -183,12 +191,43 @@ def is_balanced(counts: dict[str, dict[str, int]]) -> dict[str, bool]:
     return {k: len(set(v.values())) <= 1 for k, v in counts.items()}
 
 
+def balanced_sizes(cfg: StudyConfig) -> list[int]:
+    """The participant counts in 1..block size whose slots 0..N-1 balance every cell family.
+
+    Adding a complete block keeps every family balanced, so N is balanced exactly when N modulo the
+    block size is 0 or in this list."""
+    crossing = (cfg.layouts, cfg.agents, cfg.labels, agent_positions(cfg))
+    total = cell_counts(*crossing, [])
+    out = []
+    for n in range(block_size(cfg)):
+        for fam, cells in cell_counts(*crossing, [rounds_of(plan_for(cfg, n))]).items():
+            for key, k in cells.items():
+                total[fam][key] += k
+        if all(is_balanced(total).values()):
+            out.append(n + 1)
+    return out
+
+
+def nearest_balanced(cfg: StudyConfig, participants: int) -> tuple[int | None, int]:
+    """The largest balanced participant count below ``participants`` (None if none) and the smallest
+    above it; ``participants`` itself when it is balanced (then both are it)."""
+    size = block_size(cfg)
+    good = set(balanced_sizes(cfg)) | {size}
+    rem, base = participants % size, participants - participants % size
+    if rem == 0 or rem in good:
+        return participants, participants
+    below = max((base + g for g in good if g < rem), default=base if base > 0 else None)
+    above = min(base + g for g in good if g > rem)
+    return below, above
+
+
 def plan_report(cfg: StudyConfig, participants: int) -> dict:
     """``mesh study plan``: every participant's rounds for slots 0..N-1 and the balance of every cell."""
     plans = [plan_for(cfg, n) for n in range(participants)]
     counts = balance_counts(cfg, plans)
+    below, above = nearest_balanced(cfg, participants)
     return {"participants": participants, "block_size": block_size(cfg),
             "complete_blocks": participants // block_size(cfg), "balanced": is_balanced(counts),
-            "counts": counts,
+            "nearest_balanced": {"below": below, "above": above}, "counts": counts,
             "plans": [{"number": n, "condition": condition_for(cfg, n), "condition_order": condition_order(p),
                        "rounds": rounds_of(p)} for n, p in enumerate(plans)]}
