@@ -15,6 +15,11 @@ def cache_dir() -> Path:
     return root
 
 
+def datasets_dir() -> Path:
+    """Where imported datasets live (``<cache>/datasets/<name>/``; written by ``mesh data import --study``)."""
+    return cache_dir() / "datasets"
+
+
 def repo_root() -> Path | None:
     """The checkout this package runs from (the folder holding ``pyproject.toml`` and ``src/mesh``), if any."""
     root = Path(__file__).resolve().parents[2]
