@@ -119,6 +119,8 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
             page.keyboard.press(k)
         assert page.is_disabled("#check-submit")
         page.keyboard.press("ArrowRight")
+        assert page.is_disabled("#check-submit")  # the space bar is checked too
+        page.keyboard.press(" ")
         page.click("#check-submit")
         page.wait_for_selector("#view-game:not([hidden])")
         assert "Practice" in page.inner_text("#game-heading")
@@ -154,6 +156,7 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
 
         # A held arrow key (with auto-repeats), then release: the chef stops at once.
         _play(page, hold=True)
+        assert page.inner_text("#progress") == "Rounds played: 1 of 4"  # counted on the round-over screen
         page.click("#continue")
 
         # The server is killed mid-round: the page says it is reconnecting, and resumes once it is back.
@@ -234,3 +237,25 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert rounds["aborted_attempts"].sum() == 1 and rounds["attempt"].max() == 1
     prog = httpx.get(srv.base + "/admin/progress.json", params={"token": ADMIN}).json()
     assert prog["n_completed"] == 1 and prog["rounds_done"] == 4
+
+
+def test_a_phone_is_stopped_before_consent(make_server):
+    """A touch-only device (an emulated phone) is told the study needs a computer before any session,
+    so no participant (and no counterbalancing slot) is created."""
+    from playwright.sync_api import sync_playwright
+
+    srv = make_server(**E2E)
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        phone = browser.new_context(viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True)
+        page = phone.new_page()
+        page.goto(srv.base + "/?PROLIFIC_PID=5f0c9e1a2b3c4d5e6f708193")
+        page.wait_for_selector("#view-error:not([hidden])")
+        assert page.evaluate("matchMedia('(pointer: coarse)').matches")
+        assert "desktop or laptop" in page.inner_text("#error-text")
+        assert page.is_hidden("#view-consent")
+        desk = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
+        desk.goto(srv.base + "/?PROLIFIC_PID=5f0c9e1a2b3c4d5e6f708194")
+        desk.wait_for_selector("#view-consent:not([hidden])")
+        browser.close()
+    assert counts(srv.db_url)["participants"] == 1  # only the computer's

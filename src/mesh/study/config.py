@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from mesh.study.errors import StudyConfigError
+from mesh.study.texts import mode_texts
 
 ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
 # human-agent: every round with an agent; human-human: every round with another participant (paired
@@ -220,7 +221,8 @@ def default_config_text() -> str:
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig:
     """The shipped defaults, updated by the TOML file at ``path`` and then by ``overrides``."""
-    raw = tomllib.loads(default_config_text())
+    shipped = tomllib.loads(default_config_text())
+    raw = dict(shipped)
     if path is not None:
         p = Path(path)
         try:
@@ -232,6 +234,7 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig
         except tomllib.TOMLDecodeError as exc:
             raise StudyConfigError(f"the study config '{p}' is not valid TOML ({exc}).") from None
     raw.update(overrides)
+    raw = mode_texts(raw, shipped)  # texts left at the shipped wording follow the study's mode
     cfg = StudyConfig(**_coerce(raw, str(path or "study.toml")))
     cfg.validate()
     return cfg

@@ -5,6 +5,8 @@
   const VIEWS = ["loading", "error", "elsewhere", "consent", "demographics", "instructions", "check", "game",
     "likert", "preference", "done"];
   const ARROWS = ["ArrowUp", "ArrowDown", "ArrowLeft", "ArrowRight"];
+  const CHECK_KEYS = [...ARROWS, " "];  // the keyboard check: every key the game uses
+  const checkId = (k) => "check-" + (k === " " ? "Space" : k);
   let token = null, current = null, game = null, renderer = null, frames = 0, stopped = false;
 
   function show(name) { for (const v of VIEWS) $("view-" + v).hidden = v !== name; }
@@ -57,6 +59,11 @@
     if (channel) channel.postMessage({ hello: tabId });
     try {
       const cfg = await api("/api/config");
+      if (cfg.device_check !== false && coarseOnly()) {
+        // a phone or tablet: stopped before any session (and so any counterbalancing slot) exists
+        fail("This study needs a desktop or laptop computer with a keyboard; it cannot be done on a phone or tablet. Please open the link on a computer.");
+        $("retry").hidden = true; return;
+      }
       const params = new URLSearchParams(location.search);
       let pid = null;
       for (const name of cfg.pid_params) if (params.get(name)) { pid = params.get(name); break; }
@@ -82,10 +89,11 @@
     }
   }
 
+  function progress(done, total) { $("progress").textContent = total ? "Rounds played: " + done + " of " + total : ""; }
   function render(st) {
     current = st;
-    $("title").textContent = st.title;
-    $("progress").textContent = st.rounds_total ? "Rounds played: " + st.rounds_done + " of " + st.rounds_total : "";
+    $("title").textContent = st.title; document.title = st.title;
+    progress(st.rounds_done, st.rounds_total);
     const s = st.stage;
     if (s.kind === "consent") {
       paragraphs($("consent-text"), s.text); $("agree").checked = false; $("consent-submit").disabled = true; show("consent");
@@ -128,7 +136,7 @@
   function coarseOnly() { return window.matchMedia && matchMedia("(pointer: coarse)").matches && !matchMedia("(any-pointer: fine)").matches; }
   function renderCheck(s) {
     checkKeys = new Set(); current.minWidth = s.min_width;
-    for (const k of ARROWS) $("check-" + k).classList.remove("pressed");
+    for (const k of CHECK_KEYS) $(checkId(k)).classList.remove("pressed");
     updateCheck(); show("check");
   }
   function updateCheck() {
@@ -136,11 +144,11 @@
     $("check-device").textContent = touch
       ? "This study needs a desktop or laptop computer with a keyboard; it cannot be done on a phone or tablet."
       : (wide ? "" : "Please make this window wider (or use a larger screen): the kitchen needs at least " + current.minWidth + " pixels.");
-    $("check-submit").disabled = !(wide && !touch && ARROWS.every((k) => checkKeys.has(k)));
+    $("check-submit").disabled = !(wide && !touch && CHECK_KEYS.every((k) => checkKeys.has(k)));
   }
   window.addEventListener("keydown", (e) => {
-    if (!current || current.stage.kind !== "check" || !ARROWS.includes(e.key)) return;
-    e.preventDefault(); checkKeys.add(e.key); $("check-" + e.key).classList.add("pressed"); updateCheck();
+    if (!current || current.stage.kind !== "check" || !CHECK_KEYS.includes(e.key)) return;
+    e.preventDefault(); checkKeys.add(e.key); $(checkId(e.key)).classList.add("pressed"); updateCheck();
   });
   window.addEventListener("resize", () => { if (current && current.stage.kind === "check") updateCheck(); });
 
@@ -188,6 +196,7 @@
 
   async function startRound() {
     $("start-round").disabled = true;
+    if (current.stage.kind === "pair") prepareSound();  // a click: browsers let sound start now
     try {
       if (!game || !game.isOpen()) {
         if (game) game.close();
@@ -196,6 +205,40 @@
       }
       game.start(current.stage.kind === "pair");
     } catch (e) { connectionLost(); }
+  }
+
+  // A pair round starts when a partner is found, perhaps while this tab is in the background: a
+  // countdown on the kitchen, a chime for each second and the tab's title say so.
+  let audio = null, titleTimer = null;
+  function prepareSound() {
+    try { audio = audio || new (window.AudioContext || window.webkitAudioContext)(); audio.resume(); } catch (e) { audio = null; }
+  }
+  function chime(freq, ms) {
+    if (!audio) return;
+    try {
+      const osc = audio.createOscillator(), gain = audio.createGain(), t = audio.currentTime;
+      osc.frequency.value = freq; gain.gain.setValueAtTime(0.2, t); gain.gain.exponentialRampToValueAtTime(0.001, t + ms / 1000);
+      osc.connect(gain); gain.connect(audio.destination); osc.start(t); osc.stop(t + ms / 1000);
+    } catch (e) { /* no sound: the countdown and the title still show */ }
+  }
+  function alertStart(ms) {
+    const until = performance.now() + ms, base = document.title;
+    renderer.countdown(until);
+    let flip = false;
+    const tick = () => {
+      const left = Math.max(0, Math.ceil((until - performance.now()) / 1000));
+      document.title = left > 0 ? (flip ? base : "▶ Your round starts in " + left + " s!") : base;
+      flip = !flip;
+    };
+    for (let k = Math.ceil(ms / 1000); k >= 1; k--) setTimeout(() => chime(660, 180), ms - k * 1000);
+    setTimeout(() => chime(990, 350), ms);
+    restoreTitle(); tick(); titleTimer = setInterval(tick, 500);
+    document.body.dataset.countdown = "on";
+  }
+  function restoreTitle() {
+    if (titleTimer) { clearInterval(titleTimer); titleTimer = null; }
+    if (current) document.title = current.title;
+    delete document.body.dataset.countdown;
   }
 
   // The lobby of a round with another participant: the time waited so far, counted here.
@@ -214,7 +257,10 @@
   const handlers = {
     onRound(m) {
       $("start-round").hidden = true; $("start-note").hidden = true; frames = 0; lobby(null);
-      if (m.partner) $("game-hint").textContent = "You are paired! You control the chef in the coloured frame (YOU, above the kitchen); your partner controls the other one.";
+      if (m.partner) {
+        $("game-hint").textContent = "You are paired! You control the chef in the coloured frame (YOU, above the kitchen); your partner controls the other one.";
+        alertStart(m.starts_in_ms || 0);
+      }
       renderer.partnerLabel = partnerName(current.stage.kind, m.label); hud(0, Math.round(current.stage.seconds));
       $("game-canvas").focus();
     },
@@ -227,11 +273,13 @@
       hud(0, Math.round(current.stage.seconds)); renderer.show({ state: current.stage.state });
     },
     onFrame(m) {
+      if (!frames) restoreTitle();
       frames++;
       hud(m.soups, Math.ceil(m.left));
       if (current.stage.kind === "tutorial" && frames % 3 === 0 && game && game.active) $("game-hint").textContent = tutorialHint(m);
     },
     onDone(m) {
+      if (m.kind !== "tutorial") progress(current.rounds_done + 1, current.rounds_total);  // this round counts now
       const text = (m.kind === "tutorial" ? "Practice over. " : "Round over. ") + "Soups served: " + m.soups + ".";
       $("round-done-text").textContent = text;
       $("game-hint").textContent = m.kind === "tutorial" ? "Well done: that is how a soup is served." : text;

@@ -46,7 +46,7 @@
       this.top = Math.round(this.cell * 0.9);  // the HUD band above the kitchen
       this.canvas.width = layout.width * this.cell;
       this.canvas.height = layout.height * this.cell + this.top;
-      this.background = null; this.frame = null; this.tween = null;
+      this.background = null; this.tween = null;
       this.sheet = this.enlarged(this.cell / t);
     }
     // The atlas enlarged k times by repeating pixels, so that every sprite is then copied 1:1 (the
@@ -69,6 +69,7 @@
       return out;
     }
     hud(soups, seconds) { this.hudValues = { soups, seconds }; this.request(); }
+    countdown(until) { this.until = until; this.request(); }
     show(frame) {
       const prev = this.frame;
       if (prev && frame && prev.state && frame.state && this.tweenMs > 0) {
@@ -100,7 +101,7 @@
       ctx.clearRect(0, 0, this.canvas.width, this.canvas.height);
       ctx.drawImage(this.background, 0, 0);
       this.drawHud();
-      if (!f) return;
+      if (!f) { if (this.until) this.drawCountdown(); return; }
       const st = f.state, cook = L.cook_time || 20, timers = [];
       for (const [cell, obj, on, tom, tick] of st.o) {
         const [x, y] = this.xy(cell);
@@ -123,6 +124,20 @@
         if (k < 1) this.request(); else this.tween = null;
       }
       st.p.forEach((p, i) => this.drawChef(p, i, k));
+      if (this.until) this.drawCountdown();
+    }
+    drawCountdown() {
+      // Before a pair round: the seconds until it starts, over the kitchen.
+      const left = (this.until - performance.now()) / 1000, ctx = this.ctx, w = this.canvas.width, h = this.canvas.height;
+      if (left <= 0) { this.until = null; return; }
+      ctx.fillStyle = "rgba(0, 0, 0, 0.45)"; ctx.fillRect(0, this.top, w, h - this.top);
+      ctx.fillStyle = "#ffffff"; ctx.textAlign = "center"; ctx.textBaseline = "middle";
+      ctx.font = "bold " + Math.round(this.cell * 0.35) + "px sans-serif";
+      ctx.fillText("Your round starts in", w / 2, this.top + (h - this.top) * 0.3);
+      ctx.font = "bold " + Math.round(this.cell * 1.4) + "px sans-serif";
+      ctx.fillText(String(Math.ceil(left)), w / 2, this.top + (h - this.top) * 0.58);
+      ctx.textAlign = "start";
+      this.request();
     }
     drawChef(p, i, k) {
       const [cell, ori, held, on, tom] = p;
