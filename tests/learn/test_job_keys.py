@@ -39,6 +39,15 @@ def test_shipped_library_satisfies_every_default_job(clean_cache):
     assert [j.label for j in jobs if not is_done(j)] == []
 
 
+def test_the_ppo_loop_is_not_keyed_but_checkpoints_apart(clean_cache):
+    sb3 = [j for j in _jobs("train") if j.kind == "ppo"]
+    fast = [j for j in _jobs("train", ppo={"loop": "fast"}) if j.kind == "ppo"]
+    assert [j.key for j in sb3] == [j.key for j in fast]
+    assert all(j.config["ppo"]["loop"] == "fast" for j in fast)
+    assert not {j.workdir for j in sb3} & {j.workdir for j in fast}
+    assert all(is_done(j) for j in fast)  # the shipped library serves either loop
+
+
 def test_reporting_settings_are_not_part_of_a_key(clean_cache):
     a = {j.label: j.key for j in _jobs("train")}
     b = {j.label: j.key for j in _jobs("train", eval_every=123_456, eval_games=3)}

@@ -138,9 +138,10 @@ def _onions_in_pot(payload, games=32) -> float:
     return float((roll.codes[:, :, 0] == EV_POT_ONION).sum() / games)
 
 
-def test_tiny_ppo_improves_over_untrained(tmp_path):
-    cfg = _tiny_config()
-    untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "u",
+@pytest.mark.parametrize("loop", ["sb3", "fast"])
+def test_tiny_ppo_improves_over_untrained(tmp_path, loop):
+    cfg = _tiny_config(loop=loop)
+    untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1, loop=loop), tmp_path / "u",
                           tensorboard=False)
     res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "t", tensorboard=False)
     curve = read_curve(tmp_path / "t" / "curve.csv")
@@ -149,8 +150,9 @@ def test_tiny_ppo_improves_over_untrained(tmp_path):
     assert _onions_in_pot(res.payload) > _onions_in_pot(untrained.payload) + 0.5
 
 
-def test_killed_run_resumes_from_checkpoint(tmp_path):
-    cfg = _tiny_config(total_steps=8000)
+@pytest.mark.parametrize("loop", ["sb3", "fast"])
+def test_killed_run_resumes_from_checkpoint(tmp_path, loop):
+    cfg = _tiny_config(total_steps=8000, loop=loop)
 
     def interrupt(row):
         if row["env_steps"] >= 4800:
@@ -158,12 +160,12 @@ def test_killed_run_resumes_from_checkpoint(tmp_path):
 
     with pytest.raises(KeyboardInterrupt):
         train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, progress=interrupt, tensorboard=False)
-    assert (tmp_path / "checkpoint.zip").exists()
+    assert (tmp_path / ("checkpoint.zip" if loop == "sb3" else "checkpoint.pt")).exists()
     res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, tensorboard=False)
     assert res.metrics["resumed_from"] == 3200 and res.metrics["env_steps"] == 8000  # last checkpoint
     steps = [r["env_steps"] for r in read_curve(tmp_path / "curve.csv")]
     assert steps == sorted(set(steps)) and steps[-1] == 8000  # no duplicated rows after the resume
-    other = _tiny_config(total_steps=8000, seed=1)  # a different config starts afresh
+    other = _tiny_config(total_steps=8000, seed=1, loop=loop)  # a different config starts afresh
     assert train_ppo(LAYOUT, make_agent("stay", None), other, tmp_path, tensorboard=False).metrics["resumed_from"] == 0
 
 
@@ -174,6 +176,8 @@ def test_config_validation():
         _tiny_config(batch_size=10**7).validate()
     with pytest.raises(MeshError):
         _tiny_config(activation="gelu").validate()
+    with pytest.raises(MeshError, match="loop"):
+        _tiny_config(loop="jax").validate()
     cfg = _tiny_config()
     assert PPOConfig.from_dict(cfg.to_dict()).to_dict() == cfg.to_dict()
 
@@ -238,22 +242,23 @@ def _states_obs(n=64):
     return featurize(eng.layout, state)[:, 0]
 
 
-def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path):
+@pytest.mark.parametrize("loop", ["sb3", "fast"])
+def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path, loop):
     from mesh.agents.library import load
 
     partner = load("bc_all", LAYOUT, protocol="train", seed=1)
     obs = _states_obs()
-    frozen = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", actor_warmup_steps=10**9),
-                       tmp_path / "f", tensorboard=False)
+    frozen = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", actor_warmup_steps=10**9,
+                                                     loop=loop), tmp_path / "f", tensorboard=False)
     p_bc = partner.policy.probs(obs)
     p_frozen = PPOPolicy.from_payload(frozen.payload).probs(obs)
     assert np.abs(p_frozen - p_bc).max() < 1e-5  # same network, other input scaling
-    learnt = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc"), tmp_path / "l",
+    learnt = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", loop=loop), tmp_path / "l",
                        tensorboard=False)
     p_learnt = PPOPolicy.from_payload(learnt.payload).probs(obs)
     assert np.abs(p_learnt - p_bc).max() > 1e-3  # without the warm-up the actor moves at once
     with pytest.raises(MeshError, match="do not match"):
-        train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", net_arch=(32,)), tmp_path / "x",
-                  tensorboard=False)
+        train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", net_arch=(32,), loop=loop),
+                  tmp_path / "x", tensorboard=False)
     with pytest.raises(MeshError):
         _tiny_config(init_actor="sp").validate()

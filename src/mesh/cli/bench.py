@@ -81,17 +81,20 @@ def train(
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), with the split."""
+    """PPO environment steps per second end to end (rollouts and updates) of both loops, side by side."""
     from mesh.learn.bench import run_train_bench
 
     rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
-    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}: {rep['env_steps_per_s']:,.0f} env steps/s end to end "
-               f"(rollouts {rep['rollout_steps_per_s']:,.0f}/s, {rep['rollout_share']:.0%} of the time; updates "
-               f"{rep['update_samples_per_s']:,.0f} samples/s; VecEnv alone {rep['env_only_steps_per_s']:,.0f}/s), "
-               f"{rep['n_envs']} games, load {rep['machine']['load_avg_1m']}, took {rep['total_s']:.0f} s")
+    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}, {rep['n_envs']} games, load "
+               f"{rep['machine']['load_avg_1m']}, VecEnv alone {rep['env_only_steps_per_s']:,.0f} steps/s:")
+    for loop, r in rep["loops"].items():
+        typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end (rollouts "
+                   f"{r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time; updates "
+                   f"{r['update_samples_per_s']:,.0f} samples/s)")
+    typer.echo(f"  fast / sb3: {rep['speedup']:.2f}x; took {rep['total_s']:.0f} s")
 
 
 @app.command()

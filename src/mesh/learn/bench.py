@@ -1,10 +1,14 @@
-"""``mesh bench train``: PPO environment steps per second end to end, and where the time goes.
+"""``mesh bench train``: PPO environment steps per second end to end, both loops side by side.
 
-One PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the library
-has it, else ``random``) after a warm-up rollout: ``env_steps_per_s`` counts every env step over
-the whole loop (rollouts and gradient updates). The rollout and update shares are timed by wrapping
-SB3's ``collect_rollouts`` and ``train``; ``env_only_steps_per_s`` is the VecEnv alone (engine,
-features, partner, reward) under random learner actions.
+The same PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the
+library has it, else ``random``) with the ``sb3`` loop (stable-baselines3) and the ``fast`` loop
+(:mod:`mesh.learn.fast_ppo`), after a warm-up rollout and update of each. The timed rollouts
+alternate between the loops, one rollout and update of each per round, so that the load of a shared
+machine falls on both alike and cancels in their ratio (``speedup``). ``env_steps_per_s`` counts
+every env step over the whole loop (rollouts and gradient updates); the rollout and update shares
+are timed around SB3's ``collect_rollouts`` and ``train`` and the fast loop's ``collect`` and
+``update``; ``env_only_steps_per_s`` is the VecEnv alone (engine, features, partner, reward) under
+random learner actions.
 """
 
 from __future__ import annotations
@@ -15,6 +19,8 @@ import time
 from typing import Any
 
 import numpy as np
+
+LOOPS = ("sb3", "fast")
 
 
 def _partner(layout: str):
@@ -29,12 +35,40 @@ def _partner(layout: str):
         return make_agent("random", None, seed=1), "random"
 
 
-def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
-                    n_envs: int | None = None, threads: int | None = None) -> dict[str, Any]:
-    """Time PPO training; ``quick`` keeps it within about 45 s on two cores."""
+def _sb3_model(venv, cfg):
     import torch
     from stable_baselines3 import PPO
 
+    act = torch.nn.ReLU if cfg.activation == "relu" else torch.nn.Tanh
+    return PPO("MlpPolicy", venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
+               n_epochs=cfg.n_epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
+               ent_coef=cfg.ent_coef, seed=0, device="cpu", verbose=0,
+               policy_kwargs={"net_arch": {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)}, "activation_fn": act})
+
+
+def _timed(fn, times: dict[str, float], key: str):
+    def wrapper(*a, **k):
+        t = time.perf_counter()
+        out = fn(*a, **k)
+        times[key] += time.perf_counter() - t
+        return out
+    return wrapper
+
+
+def _figures(steps: int, wall: float, times: dict[str, float], epochs: int) -> dict[str, Any]:
+    return {"env_steps_per_s": round(steps / wall, 1),
+            "rollout_steps_per_s": round(steps / times["collect"], 1) if times["collect"] else None,
+            "update_samples_per_s": round(steps * epochs / times["train"], 1) if times["train"] else None,
+            "rollout_share": round(times["collect"] / wall, 3), "update_share": round(times["train"] / wall, 3),
+            "timed_s": round(wall, 2)}
+
+
+def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
+                    n_envs: int | None = None, threads: int | None = None) -> dict[str, Any]:
+    """Time PPO training with both loops; ``quick`` keeps it within about a minute on two cores."""
+    import torch
+
+    from mesh.learn.fast_ppo import FastPPO
     from mesh.learn.pipeline import PipelineConfig, ppo_config
     from mesh.learn.shaping import TrainingReward
     from mesh.learn.vecenv import OvercookedVecEnv
@@ -51,10 +85,14 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
         cfg.batch_size = min(cfg.batch_size, cfg.n_envs * cfg.n_steps)
     n_roll = rollouts or 6
     torch.set_num_threads(cfg.threads)
-    partner, partner_name = _partner(layout)
-    venv = OvercookedVecEnv(layout, partner, TrainingReward(cfg.reward), n_envs=cfg.n_envs, horizon=cfg.horizon,
-                            seed=0)
+    torch.distributions.Distribution.set_default_validate_args(False)  # as train_ppo
+    venvs = {}
+    for loop in LOOPS:
+        partner, partner_name = _partner(layout)
+        venvs[loop] = OvercookedVecEnv(layout, partner, TrainingReward(cfg.reward), n_envs=cfg.n_envs,
+                                       horizon=cfg.horizon, seed=0)
     # the VecEnv alone
+    venv = venvs["sb3"]
     venv.reset()
     acts = np.random.default_rng(0).integers(0, 6, (cfg.n_steps, cfg.n_envs))
     for a in acts[:20]:
@@ -63,37 +101,32 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     for a in acts:
         venv.step(a)
     env_only = cfg.n_steps * cfg.n_envs / (time.perf_counter() - t0)
-    act = torch.nn.ReLU if cfg.activation == "relu" else torch.nn.Tanh
-    model = PPO("MlpPolicy", venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
-                n_epochs=cfg.n_epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
-                ent_coef=cfg.ent_coef, seed=0, device="cpu", verbose=0,
-                policy_kwargs={"net_arch": {"pi": list(cfg.net_arch), "vf": list(cfg.net_arch)},
-                               "activation_fn": act})
     per_roll = cfg.n_steps * cfg.n_envs
+    times = {loop: {"collect": 0.0, "train": 0.0} for loop in LOOPS}
+    walls = dict.fromkeys(LOOPS, 0.0)
+    model = _sb3_model(venvs["sb3"], cfg)
     model.learn(per_roll)  # warm-up: first rollout and update
-    times = {"collect": 0.0, "train": 0.0}
-
-    def timed(fn, key):
-        def wrapper(*a, **k):
-            t = time.perf_counter()
-            out = fn(*a, **k)
-            times[key] += time.perf_counter() - t
-            return out
-        return wrapper
-
-    model.collect_rollouts = timed(model.collect_rollouts, "collect")
-    model.train = timed(model.train, "train")
-    t0 = time.perf_counter()
-    model.learn(per_roll * n_roll, reset_num_timesteps=False)
-    wall = time.perf_counter() - t0
+    model.collect_rollouts = _timed(model.collect_rollouts, times["sb3"], "collect")
+    model.train = _timed(model.train, times["sb3"], "train")
+    fast = FastPPO(venvs["fast"], cfg, per_roll * (n_roll + 1))
+    fast.collect()
+    fast.update()
+    fast.collect = _timed(fast.collect, times["fast"], "collect")
+    fast.update = _timed(fast.update, times["fast"], "train")
+    for _ in range(n_roll):
+        t0 = time.perf_counter()
+        model.learn(per_roll, reset_num_timesteps=False)
+        walls["sb3"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        fast.collect()
+        fast.update()
+        walls["fast"] += time.perf_counter() - t0
     steps = per_roll * n_roll
+    loops = {loop: _figures(steps, walls[loop], times[loop], cfg.n_epochs) for loop in LOOPS}
     return {
-        "env_steps_per_s": round(steps / wall, 1),
-        "rollout_steps_per_s": round(steps / times["collect"], 1) if times["collect"] else None,
-        "update_samples_per_s": round(steps * cfg.n_epochs / times["train"], 1) if times["train"] else None,
-        "rollout_share": round(times["collect"] / wall, 3), "update_share": round(times["train"] / wall, 3),
-        "env_only_steps_per_s": round(env_only, 1),
-        "timed_env_steps": steps, "timed_s": round(wall, 2),
+        "loops": loops,
+        "speedup": round(loops["fast"]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2),
+        "env_only_steps_per_s": round(env_only, 1), "timed_env_steps": steps,
         "layout": layout, "partner": partner_name, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
         "batch_size": cfg.batch_size, "n_epochs": cfg.n_epochs, "net_arch": list(cfg.net_arch),
         "torch_threads": cfg.threads, "quick": quick,
@@ -103,4 +136,4 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     }
 
 
-__all__ = ["run_train_bench"]
+__all__ = ["run_train_bench", "LOOPS"]

@@ -51,6 +51,9 @@ DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_LIBRARY_OUT", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 # Job settings that change what is reported about an artefact, not the artefact: left out of keys.
 REPORTING_KEYS = ("eval_games", "eval_every")
+# PPO settings left out of keys: which loop runs PPO (``sb3`` or ``fast``: the same algorithm and
+# hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
+UNKEYED_PPO = ("loop",)
 
 
 class PipelineError(MeshError):
@@ -93,6 +96,8 @@ class Job:
     @property
     def key(self) -> str:
         keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
+        if isinstance(keyed.get("ppo"), dict):
+            keyed["ppo"] = {k: v for k, v in keyed["ppo"].items() if k not in UNKEYED_PPO}
         blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
@@ -102,7 +107,9 @@ class Job:
 
     @property
     def workdir(self) -> Path:
-        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
+        loop = (self.config.get("ppo") or {}).get("loop", "sb3")
+        suffix = "" if loop == "sb3" else f"-{loop}"  # each loop checkpoints in its own folder
+        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}{suffix}"
 
 
 # Reward settings added after the first library was trained: at these values they are left out of

@@ -1,5 +1,8 @@
-"""PPO against a fixed partner (PPO_BC and MESH's strategy policies), with stable-baselines3.
+"""PPO against a fixed partner (PPO_BC and MESH's strategy policies).
 
+Two loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
+stable-baselines3's PPO (``sb3``) and :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in
+plain torch without SB3's per-step costs; TensorBoard is written by ``sb3`` only).
 :func:`train_ppo` trains one policy on :class:`mesh.learn.vecenv.OvercookedVecEnv` (N games, one
 batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard
 when installed), checkpoints every ``checkpoint_every`` steps into its work folder and resumes from
@@ -28,6 +31,8 @@ from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
 INIT_ACTORS = ("", "bc")
+# "sb3": stable-baselines3's PPO; "fast": the same algorithm in plain torch (mesh.learn.fast_ppo)
+LOOPS = ("sb3", "fast")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
                 "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
 
@@ -54,6 +59,7 @@ class PPOConfig:
     activation: str = "relu"
     horizon: int = 400
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
+    loop: str = "sb3"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
     init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
@@ -75,6 +81,8 @@ class PPOConfig:
             raise MeshError(f"unknown activation {self.activation!r}; choose relu or tanh.")
         if not self.net_arch:
             raise MeshError("the PPO network needs at least one hidden layer.")
+        if self.loop not in LOOPS:
+            raise MeshError(f"unknown PPO loop {self.loop!r}; choose one of {', '.join(LOOPS)}.")
         if self.init_actor not in INIT_ACTORS:
             raise MeshError(f"unknown init_actor {self.init_actor!r}; choose '' (random) or 'bc'.")
         if self.init_actor and self.activation != "relu":
@@ -117,8 +125,38 @@ def _linear(start: float, end: float) -> Callable[[float], float]:
     return lambda remaining: end + (start - end) * remaining
 
 
-def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict, layout: str,
-                   evaluate: Callable[[dict], tuple[float, float]] | None, eval_every: int):
+def _recorder(venv, config: PPOConfig, workdir: Path, progress, writer_state: dict, layout: str,
+              evaluate: Callable[[dict], tuple[float, float]] | None, eval_every: int,
+              actor: Callable[[], Any]) -> Callable[[int, float], dict | None]:
+    """``record(env_steps, ent_coef)``, called after each rollout by either loop: the learning-curve
+    row of the episodes that ended (with an ``h_proxy`` check every ``eval_every`` steps), progress."""
+
+    def record(env_steps: int, ent_coef: float) -> dict | None:
+        log = venv.episode_log
+        if not log:
+            return None
+        row = dict(log[-1])
+        venv.episode_log.clear()
+        now = time.perf_counter()
+        row["wall_s"] = writer_state["wall0"] + (now - writer_state["t0"])
+        row["env_steps"] = int(env_steps)
+        row["ent_coef"] = float(ent_coef)
+        dt = now - writer_state["last_t"]
+        row["steps_per_s"] = (row["env_steps"] - writer_state["last_steps"]) / dt if dt > 0 else float("nan")
+        if evaluate is not None and row["env_steps"] - writer_state["last_eval"] >= eval_every:
+            row["eval_p0"], row["eval_p1"] = evaluate(export_policy(actor(), config, layout))
+            writer_state["last_eval"] = row["env_steps"]
+        writer_state["last_t"], writer_state["last_steps"] = time.perf_counter(), row["env_steps"]
+        _append_curve(workdir / "curve.csv", row)
+        writer_state["rows"].append(row)
+        if progress is not None:
+            progress(row)
+        return row
+
+    return record
+
+
+def _make_callback(config: PPOConfig, workdir: Path, writer_state: dict, record):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Callback(BaseCallback):
@@ -131,31 +169,15 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
             frac = min(1.0, self.model.num_timesteps / config.total_steps)
             self.model.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac
             learn_actor = self.model.num_timesteps >= config.actor_warmup_steps
-            for param in _actor_parameters(self.model.policy):
+            for param in actor_parameters(self.model.policy):
                 param.requires_grad_(learn_actor)
 
         def _on_rollout_end(self) -> None:
-            log = venv.episode_log
-            if not log:
+            row = record(self.model.num_timesteps, self.model.ent_coef)
+            if row is None:
                 return
-            row = dict(log[-1])
-            venv.episode_log.clear()
-            now = time.perf_counter()
-            row["wall_s"] = writer_state["wall0"] + (now - writer_state["t0"])
-            row["env_steps"] = int(self.model.num_timesteps)
-            row["ent_coef"] = float(self.model.ent_coef)
-            dt = now - writer_state["last_t"]
-            row["steps_per_s"] = (row["env_steps"] - writer_state["last_steps"]) / dt if dt > 0 else float("nan")
-            if evaluate is not None and row["env_steps"] - writer_state["last_eval"] >= eval_every:
-                row["eval_p0"], row["eval_p1"] = evaluate(export_policy(self.model, config, layout))
-                writer_state["last_eval"] = row["env_steps"]
-            writer_state["last_t"], writer_state["last_steps"] = time.perf_counter(), row["env_steps"]
-            _append_curve(workdir / "curve.csv", row)
-            writer_state["rows"].append(row)
             for key in ("soups_mean", "soups_p0", "soups_p1", "return_mean", "shaping_factor", "steps_per_s"):
                 self.logger.record(f"mesh/{key}", row[key])
-            if progress is not None:
-                progress(row)
             if row["env_steps"] - writer_state["last_ckpt"] >= config.checkpoint_every:
                 _save_checkpoint(self.model, workdir, config, row["wall_s"])
                 writer_state["last_ckpt"] = row["env_steps"]
@@ -164,11 +186,14 @@ def _make_callback(venv, config: PPOConfig, workdir: Path, progress, writer_stat
 
 
 def _actor_linears(policy) -> list:
-    """The SB3 actor's Linear layers in order: the hidden policy layers, then the action head."""
+    """The actor's Linear layers in order: the hidden policy layers, then the action head (an SB3
+    policy or the ``fast`` loop's network)."""
+    if hasattr(policy, "actor_linears"):
+        return policy.actor_linears()
     return [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
 
 
-def _actor_parameters(policy) -> list:
+def actor_parameters(policy) -> list:
     """The parameters of the actor alone (the hidden policy layers and the action head)."""
     return [param for lin in _actor_linears(policy) for param in lin.parameters()]
 
@@ -248,7 +273,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     counts in ``wall_s`` like the rest.
     """
     import torch
-    from stable_baselines3 import PPO
 
     from mesh.learn.vecenv import OvercookedVecEnv
 
@@ -259,49 +283,70 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     workdir.mkdir(parents=True, exist_ok=True)
     reward = TrainingReward(config.reward)
     venv = OvercookedVecEnv(layout, partner, reward, n_envs=config.n_envs, horizon=config.horizon, seed=config.seed)
+    if config.loop == "sb3":
+        model, start_steps, wall0 = _sb3_start_or_resume(venv, config, workdir, tensorboard)
+        actor = model.policy
+    else:
+        from mesh.learn import fast_ppo
+
+        model, start_steps, wall0 = fast_ppo.start_or_resume(venv, config, workdir)
+        actor = model.model
+    if start_steps:
+        _truncate_curve(workdir / "curve.csv", start_steps)
+    else:
+        (workdir / "curve.csv").unlink(missing_ok=True)
+        if config.init_actor == "bc":
+            bc = init_policy if init_policy is not None else getattr(partner, "policy", None)
+            if bc is None or not hasattr(bc, "mean"):
+                raise MeshError("init_actor 'bc' needs a BC policy to start from; the partner has none.")
+            init_actor_from_bc(actor, bc, venv.obs_scale)
+    state = {"t0": time.perf_counter(), "wall0": wall0, "last_t": time.perf_counter(), "last_steps": start_steps,
+             "last_ckpt": start_steps, "last_eval": start_steps, "rows": []}
+    record = _recorder(venv, config, workdir, progress, state, layout, evaluate, eval_every, lambda: actor)
+    remaining = config.total_steps - start_steps
+    if config.loop == "sb3":
+        if remaining > 0:
+            model.learn(remaining, callback=_make_callback(config, workdir, state, record),
+                        reset_num_timesteps=start_steps == 0, progress_bar=False)
+    else:
+        fast_ppo.run_fast(model, config, workdir, record, lambda: wall0 + (time.perf_counter() - state["t0"]))
+    wall_s = wall0 + (time.perf_counter() - state["t0"])
+    curve = read_curve(workdir / "curve.csv")
+    payload = export_policy(actor, config, layout)
+    tail = curve[-max(1, len(curve) // 10):] if curve else []
+    metrics = {"env_steps": int(model.num_timesteps), "train_wall_s": round(wall_s, 1),
+               "env_steps_per_s": round(model.num_timesteps / wall_s, 1) if wall_s > 0 else None,
+               "resumed_from": start_steps, "loop": config.loop,
+               "final_soups_mean": _mean([r["soups_mean"] for r in tail]),
+               "final_soups_p0": _mean([r.get("soups_p0", math.nan) for r in tail]),
+               "final_soups_p1": _mean([r.get("soups_p1", math.nan) for r in tail])}
+    return PPOResult(payload, curve, metrics)
+
+
+def _sb3_start_or_resume(venv, config: PPOConfig, workdir: Path, tensorboard: bool):
+    """The SB3 model, resumed from ``workdir``'s checkpoint when its config matches; returns
+    (model, steps it resumed from, wall seconds of the earlier runs)."""
+    import torch
+    from stable_baselines3 import PPO
+
     ckpt, meta_path = workdir / "checkpoint.zip", workdir / "checkpoint.json"
-    start_steps, wall0 = 0, 0.0
     tb = str(workdir / "tb") if tensorboard and _has_tensorboard() else None
     if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
         meta = json.loads(meta_path.read_text())
         start_steps, wall0 = int(meta["env_steps"]), float(meta["wall_s"])
         venv.env_steps = start_steps
         venv.seed(config.seed + start_steps)
-        model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
-        _truncate_curve(workdir / "curve.csv", start_steps)
-    else:
-        (workdir / "curve.csv").unlink(missing_ok=True)
-        act = torch.nn.ReLU if config.activation == "relu" else torch.nn.Tanh
-        arch = list(config.net_arch)
-        model = PPO(
-            "MlpPolicy", venv, learning_rate=_linear(config.learning_rate, config.lr_final),
-            n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
-            gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
-            vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu",
-            policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act}, tensorboard_log=tb,
-            verbose=0)
-        if config.init_actor == "bc":
-            bc = init_policy if init_policy is not None else getattr(partner, "policy", None)
-            if bc is None or not hasattr(bc, "mean"):
-                raise MeshError("init_actor 'bc' needs a BC policy to start from; the partner has none.")
-            init_actor_from_bc(model.policy, bc, venv.obs_scale)
-    state = {"t0": time.perf_counter(), "wall0": wall0, "last_t": time.perf_counter(), "last_steps": start_steps,
-             "last_ckpt": start_steps, "last_eval": start_steps, "rows": []}
-    callback = _make_callback(venv, config, workdir, progress, state, layout, evaluate, eval_every)
-    remaining = config.total_steps - start_steps
-    if remaining > 0:
-        model.learn(remaining, callback=callback, reset_num_timesteps=start_steps == 0, progress_bar=False)
-    wall_s = wall0 + (time.perf_counter() - state["t0"])
-    curve = read_curve(workdir / "curve.csv")
-    payload = export_policy(model, config, layout)
-    tail = curve[-max(1, len(curve) // 10):] if curve else []
-    metrics = {"env_steps": int(model.num_timesteps), "train_wall_s": round(wall_s, 1),
-               "env_steps_per_s": round(model.num_timesteps / wall_s, 1) if wall_s > 0 else None,
-               "resumed_from": start_steps,
-               "final_soups_mean": _mean([r["soups_mean"] for r in tail]),
-               "final_soups_p0": _mean([r.get("soups_p0", math.nan) for r in tail]),
-               "final_soups_p1": _mean([r.get("soups_p1", math.nan) for r in tail])}
-    return PPOResult(payload, curve, metrics)
+        return PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb), start_steps, wall0
+    act = torch.nn.ReLU if config.activation == "relu" else torch.nn.Tanh
+    arch = list(config.net_arch)
+    model = PPO(
+        "MlpPolicy", venv, learning_rate=_linear(config.learning_rate, config.lr_final),
+        n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs, gamma=config.gamma,
+        gae_lambda=config.gae_lambda, clip_range=config.clip_range, ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef, max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu",
+        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "activation_fn": act}, tensorboard_log=tb,
+        verbose=0)
+    return model, 0, 0.0
 
 
 def _mean(xs: list[float]) -> float | None:
@@ -320,8 +365,9 @@ def _has_tensorboard() -> bool:
 # ---- the exported policy ----------------------------------------------------------------------------
 
 def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
-    """The actor of a trained SB3 model as plain tensors: hidden Linear layers then the action head."""
-    lins = _actor_linears(model.policy)
+    """The actor of a trained model (an SB3 model or policy, or the ``fast`` loop's network) as plain
+    tensors: hidden Linear layers then the action head."""
+    lins = _actor_linears(getattr(model, "policy", model))
     from mesh.env.layout import load_layout
     from mesh.learn.vecenv import observation_scale
 
@@ -374,4 +420,4 @@ class PPOPolicy:
         return softmax_rows(self.logits(obs))
 
 
-__all__ = ["PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "init_actor_from_bc", "export_policy", "read_curve", "CURVE_FIELDS"]
+__all__ = ["LOOPS", "PPOConfig", "PPOResult", "PPOPolicy", "train_ppo", "init_actor_from_bc", "export_policy", "read_curve", "CURVE_FIELDS"]
