@@ -138,7 +138,7 @@ def _onions_in_pot(payload, games=32) -> float:
     return float((roll.codes[:, :, 0] == EV_POT_ONION).sum() / games)
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast"])
+@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
 def test_tiny_ppo_improves_over_untrained(tmp_path, loop):
     cfg = _tiny_config(loop=loop)
     untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1, loop=loop), tmp_path / "u",
@@ -150,7 +150,7 @@ def test_tiny_ppo_improves_over_untrained(tmp_path, loop):
     assert _onions_in_pot(res.payload) > _onions_in_pot(untrained.payload) + 0.5
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast"])
+@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
 def test_killed_run_resumes_from_checkpoint(tmp_path, loop):
     cfg = _tiny_config(total_steps=8000, loop=loop)
 
@@ -242,7 +242,7 @@ def _states_obs(n=64):
     return featurize(eng.layout, state)[:, 0]
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast"])
+@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
 def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path, loop):
     from mesh.agents.library import load
 

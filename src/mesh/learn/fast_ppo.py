@@ -107,6 +107,7 @@ class FastPPO:
         self.values = np.empty((t, n), np.float32)
         self.rewards = np.empty((t, n), np.float32)
         self.dones = np.empty((t, n), np.float32)
+        self.weights: np.ndarray | None = None  # per-sample weights of the surrogate (None: all 1)
         self.last_obs = venv.reset()
 
     # ---- rollout ----------------------------------------------------------------------------------
@@ -151,6 +152,7 @@ class FastPPO:
         acts = torch.from_numpy(self.actions.reshape(size))
         old_logp = torch.from_numpy(self.logp.reshape(size))
         adv_t, ret_t = torch.from_numpy(adv.reshape(size)), torch.from_numpy(ret.reshape(size))
+        weights = None if self.weights is None else torch.from_numpy(self.weights.reshape(size))
         params = [p for p in self.model.parameters() if p.requires_grad]
         clip = cfg.clip_range
         last = {}
@@ -166,7 +168,10 @@ class FastPPO:
                 if a.numel() > 1:
                     a = (a - a.mean()) / (a.std() + 1e-8)
                 ratio = torch.exp(logp - old_logp.index_select(0, idx))
-                pg_loss = -torch.min(a * ratio, a * torch.clamp(ratio, 1 - clip, 1 + clip)).mean()
+                surrogate = torch.min(a * ratio, a * torch.clamp(ratio, 1 - clip, 1 + clip))
+                if weights is not None:
+                    surrogate = surrogate * weights.index_select(0, idx)
+                pg_loss = -surrogate.mean()
                 v_loss = torch.nn.functional.mse_loss(ret_t.index_select(0, idx), values)
                 loss = pg_loss - self.ent_coef * entropy.mean() + cfg.vf_coef * v_loss
                 self.opt.zero_grad(set_to_none=True)
@@ -196,12 +201,14 @@ class FastPPO:
         self.num_timesteps = int(doc["num_timesteps"])
 
 
-def start_or_resume(venv, config, workdir: Path) -> tuple[FastPPO, int, float]:
-    """A trainer for ``venv``, resumed from ``workdir``'s checkpoint when its config matches;
-    returns (trainer, steps it resumed from, wall seconds of the earlier runs)."""
+def start_or_resume(venv, config, workdir: Path, make: Callable[..., FastPPO] = FastPPO
+                    ) -> tuple[FastPPO, int, float]:
+    """A trainer ``make(venv, config, total_timesteps)`` for ``venv``, resumed from ``workdir``'s
+    checkpoint when its config matches; returns (trainer, steps it resumed from, wall seconds of the
+    earlier runs)."""
     ckpt, meta_path = workdir / "checkpoint.pt", workdir / "checkpoint.json"
     start_steps, wall0 = 0, 0.0
-    trainer = FastPPO(venv, config, config.total_steps)
+    trainer = make(venv, config, config.total_steps)
     if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
         meta = json.loads(meta_path.read_text())
         start_steps, wall0 = int(meta["env_steps"]), float(meta["wall_s"])
@@ -216,21 +223,28 @@ def run_fast(trainer: FastPPO, config, workdir: Path, record: Callable[[int, flo
              wall_s: Callable[[], float]) -> None:
     """Alternate rollouts and updates until ``config.total_steps``; checkpoint every
     ``config.checkpoint_every`` steps (``wall_s()`` gives the training wall time so far)."""
-    from mesh.learn.ppo import actor_parameters
-
     last_ckpt = trainer.num_timesteps
     while trainer.num_timesteps < config.total_steps:
-        frac = min(1.0, trainer.num_timesteps / config.total_steps)
-        trainer.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac
-        learn_actor = trainer.num_timesteps >= config.actor_warmup_steps
-        for param in actor_parameters(trainer.model):
-            param.requires_grad_(learn_actor)
+        set_schedules(trainer, trainer.num_timesteps)
         trainer.collect()
         trainer.update()
         record(trainer.num_timesteps, trainer.ent_coef)
         if trainer.num_timesteps - last_ckpt >= config.checkpoint_every:
             save_checkpoint(trainer, workdir, config, wall_s())
             last_ckpt = trainer.num_timesteps
+
+
+def set_schedules(trainer: FastPPO, steps_before: int) -> None:
+    """The entropy bonus and the actor warm-up for the rollout that starts after ``steps_before``
+    env steps (as the SB3 loop sets them at each rollout's start)."""
+    from mesh.learn.ppo import actor_parameters
+
+    config = trainer.config
+    frac = min(1.0, steps_before / config.total_steps)
+    trainer.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac
+    learn_actor = steps_before >= config.actor_warmup_steps
+    for param in actor_parameters(trainer.model):
+        param.requires_grad_(learn_actor)
 
 
 def save_checkpoint(trainer: FastPPO, workdir: Path, config, wall_s: float) -> None:
@@ -253,4 +267,4 @@ def timed_loop(trainer: FastPPO, rollouts: int) -> dict[str, float]:
     return times
 
 
-__all__ = ["FastPPO", "build_actor_critic", "gae", "start_or_resume", "run_fast", "save_checkpoint", "timed_loop"]
+__all__ = ["FastPPO", "build_actor_critic", "gae", "start_or_resume", "run_fast", "set_schedules", "save_checkpoint", "timed_loop"]

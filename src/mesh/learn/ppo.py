@@ -31,8 +31,9 @@ from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
 INIT_ACTORS = ("", "bc")
-# "sb3": stable-baselines3's PPO; "fast": the same algorithm in plain torch (mesh.learn.fast_ppo)
-LOOPS = ("sb3", "fast")
+# "sb3": stable-baselines3's PPO; "fast": the same algorithm in plain torch (mesh.learn.fast_ppo);
+# "overlap": fast's updates while a second process collects the next rollout (mesh.learn.overlap_ppo)
+LOOPS = ("sb3", "fast", "overlap")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
                 "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
 
@@ -287,9 +288,10 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
         model, start_steps, wall0 = _sb3_start_or_resume(venv, config, workdir, tensorboard)
         actor = model.policy
     else:
-        from mesh.learn import fast_ppo
+        from mesh.learn import fast_ppo, overlap_ppo
 
-        model, start_steps, wall0 = fast_ppo.start_or_resume(venv, config, workdir)
+        make = fast_ppo.FastPPO if config.loop == "fast" else overlap_ppo.OverlapPPO
+        model, start_steps, wall0 = fast_ppo.start_or_resume(venv, config, workdir, make)
         actor = model.model
     if start_steps:
         _truncate_curve(workdir / "curve.csv", start_steps)
@@ -309,7 +311,8 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
             model.learn(remaining, callback=_make_callback(config, workdir, state, record),
                         reset_num_timesteps=start_steps == 0, progress_bar=False)
     else:
-        fast_ppo.run_fast(model, config, workdir, record, lambda: wall0 + (time.perf_counter() - state["t0"]))
+        run = fast_ppo.run_fast if config.loop == "fast" else overlap_ppo.run_overlap
+        run(model, config, workdir, record, lambda: wall0 + (time.perf_counter() - state["t0"]))
     wall_s = wall0 + (time.perf_counter() - state["t0"])
     curve = read_curve(workdir / "curve.csv")
     payload = export_policy(actor, config, layout)
