@@ -91,10 +91,12 @@ def train(
     typer.echo(f"PPO on {rep['layout']} with {rep['partner']}, {rep['n_envs']} games, load "
                f"{rep['machine']['load_avg_1m']}, VecEnv alone {rep['env_only_steps_per_s']:,.0f} steps/s:")
     for loop, r in rep["loops"].items():
-        typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end (rollouts "
-                   f"{r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time; updates "
+        roll = (f"rollouts {r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time"
+                if r["rollout_steps_per_s"] else f"waiting for the rollout worker {r['rollout_share']:.0%} of the time")
+        typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end ({roll}; updates "
                    f"{r['update_samples_per_s']:,.0f} samples/s)")
-    typer.echo(f"  fast / sb3: {rep['speedup']:.2f}x; took {rep['total_s']:.0f} s")
+    ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
+    typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
 
 
 @app.command()

@@ -1,14 +1,16 @@
-"""``mesh bench train``: PPO environment steps per second end to end, both loops side by side.
+"""``mesh bench train``: PPO environment steps per second end to end, the loops side by side.
 
 The same PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the
-library has it, else ``random``) with the ``sb3`` loop (stable-baselines3) and the ``fast`` loop
-(:mod:`mesh.learn.fast_ppo`), after a warm-up rollout and update of each. The timed rollouts
-alternate between the loops, one rollout and update of each per round, so that the load of a shared
-machine falls on both alike and cancels in their ratio (``speedup``). ``env_steps_per_s`` counts
-every env step over the whole loop (rollouts and gradient updates); the rollout and update shares
-are timed around SB3's ``collect_rollouts`` and ``train`` and the fast loop's ``collect`` and
-``update``; ``env_only_steps_per_s`` is the VecEnv alone (engine, features, partner, reward) under
-random learner actions.
+library has it, else ``random``) with the ``sb3`` loop (stable-baselines3), the ``fast`` loop
+(:mod:`mesh.learn.fast_ppo`) and the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`), after a
+warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
+update of each per round, so that the load of a shared machine falls on all alike and cancels in
+their ratios to ``sb3`` (``speedup``). ``env_steps_per_s`` counts every env step over the whole loop
+(rollouts and gradient updates); the rollout and update shares are timed around SB3's
+``collect_rollouts`` and ``train`` and the fast loop's ``collect`` and ``update``; for ``overlap``,
+whose rollout runs in its worker during the update, ``rollout_share`` is the time spent waiting for
+the worker after the update. ``env_only_steps_per_s`` is the VecEnv alone (engine, features,
+partner, reward) under random learner actions.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-LOOPS = ("sb3", "fast")
+LOOPS = ("sb3", "fast", "overlap")
 
 
 def _partner(layout: str):
@@ -69,6 +71,7 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     import torch
 
     from mesh.learn.fast_ppo import FastPPO
+    from mesh.learn.overlap_ppo import OverlapPPO
     from mesh.learn.pipeline import PipelineConfig, ppo_config
     from mesh.learn.shaping import TrainingReward
     from mesh.learn.vecenv import OvercookedVecEnv
@@ -113,19 +116,37 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     fast.update()
     fast.collect = _timed(fast.collect, times["fast"], "collect")
     fast.update = _timed(fast.update, times["fast"], "train")
-    for _ in range(n_roll):
-        t0 = time.perf_counter()
-        model.learn(per_roll, reset_num_timesteps=False)
-        walls["sb3"] += time.perf_counter() - t0
-        t0 = time.perf_counter()
-        fast.collect()
-        fast.update()
-        walls["fast"] += time.perf_counter() - t0
+    overlap = OverlapPPO(venvs["overlap"], cfg, per_roll * (n_roll + 2))
+    try:
+        overlap.request()
+        overlap.receive()
+        overlap.prepare()
+        overlap.update()
+        overlap.update = _timed(overlap.update, times["overlap"], "train")
+        overlap.receive = _timed(overlap.receive, times["overlap"], "collect")
+        for _ in range(n_roll):
+            t0 = time.perf_counter()
+            model.learn(per_roll, reset_num_timesteps=False)
+            walls["sb3"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            fast.collect()
+            fast.update()
+            walls["fast"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            overlap.request()  # the worker collects the next rollout during this update
+            overlap.update()
+            overlap.receive()
+            overlap.prepare()
+            walls["overlap"] += time.perf_counter() - t0
+    finally:
+        overlap.close()
     steps = per_roll * n_roll
     loops = {loop: _figures(steps, walls[loop], times[loop], cfg.n_epochs) for loop in LOOPS}
+    loops["overlap"]["rollout_steps_per_s"] = None  # its rollouts run beside the updates: only the wait is timed
     return {
         "loops": loops,
-        "speedup": round(loops["fast"]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2),
+        "speedup": {loop: round(loops[loop]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2)
+                    for loop in LOOPS[1:]},
         "env_only_steps_per_s": round(env_only, 1), "timed_env_steps": steps,
         "layout": layout, "partner": partner_name, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
         "batch_size": cfg.batch_size, "n_epochs": cfg.n_epochs, "net_arch": list(cfg.net_arch),

@@ -172,7 +172,7 @@ class OverlapPPO(FastPPO):
         """Proximal log-probabilities, the current critic's values and the lag weights of the buffer."""
         import torch
 
-        buf, cfg = self.buf, self.config
+        buf = self.buf
         steps, n = buf["actions"].shape
         with torch.inference_mode():
             obs = torch.from_numpy(np.concatenate([buf["obs"].reshape(steps * n, -1), buf["last_obs"]]))
