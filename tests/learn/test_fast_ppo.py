@@ -7,8 +7,9 @@ import torch
 
 from mesh.agents import make_agent
 from mesh.learn.fast_ppo import build_actor_critic, gae
-from mesh.learn.ppo import PPOConfig, PPOPolicy, export_policy, train_ppo
+from mesh.learn.ppo import PPOConfig, export_policy, train_ppo
 from mesh.learn.shaping import RewardConfig
+from mesh.policies.ppo import PPOPolicy
 
 LAYOUT = "cramped_room"
 

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+from mesh.paths import portable_path
+
 app = typer.Typer(no_args_is_help=True)
 
 
@@ -29,6 +32,12 @@ def _stderr():
     return Console(stderr=True)
 
 
+def _stdout():
+    from rich.console import Console
+
+    return Console()
+
+
 @app.command("import")
 def import_(
     force: bool = typer.Option(False, "--force", help="Re-import even if the cache (or the dataset) exists."),
@@ -46,14 +55,14 @@ def import_(
     from mesh.data.trials import _store_path
 
     if study is not None:
-        from mesh.data.study_import import import_study
+        from mesh.study.trials_import import import_study
 
         res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
         if as_json:
             typer.echo(json.dumps(res))
             return
         typer.echo(f"dataset {res['dataset']}: {res['trials']} trials ({len(res['test_trials'])} test), "
-                   f"{res['transitions']} transitions in {res['path']}")
+                   f"{res['transitions']} transitions in {portable_path(res['path'])}")
         for lay, n in res["layouts"].items():
             typer.echo(f"  layout {lay}: {n} trials")
         return
@@ -62,7 +71,7 @@ def import_(
 
         raise MeshError("--name goes with --study DB_URL.")
     trials = _load(rebuild=force)
-    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {_store_path()}")
+    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {portable_path(_store_path())}")
 
 
 @app.command("verify")
@@ -86,14 +95,14 @@ def verify(
         table.add_column(col, justify="right")
     for split, row in result["per_split"].items():
         table.add_row(split, *(str(row[k]) for k in ("trials", "transitions", "matched", "reward_matched")))
-    _stderr().print(table)
+    _stdout().print(table)
     typer.echo(f"serve count matches score in {result['serve_count_matches_score']} of {result['trials']} trials")
 
 
 @app.command("subtasks")
 def subtasks(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
-    protocol: str = typer.Option("all", help="all (both splits) or train."),
+    protocol: str = typer.Option("all", callback=choice("all", "train", "test"), help="all (both splits) or train."),
     out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
     layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
                                             "imported one (`mesh data import --study`)."),
@@ -101,11 +110,8 @@ def subtasks(
     """Annotate every trial with the paper's 7 subtasks per player."""
     from mesh.cli.outputs import check_output
     from mesh.data.subtasks import subtask_counts, subtask_table
-    from mesh.errors import MeshError
 
     check_output(out, "--out")
-    if protocol not in ("all", "train", "test"):
-        raise MeshError(f"unknown protocol '{protocol}'; use all or train.")
     trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None)
     table = subtask_table(trials)
     if out is not None:
@@ -128,13 +134,20 @@ def subtasks(
     for r in rows:
         c = r["counts"]
         t.add_row(r["trial_id"], str(r["score"]), *(f"{a}/{b}" for a, b in c.values()))
-    _stderr().print(t)
+    _stdout().print(t)
 
 
 @app.command("list")
-def list_(layout: str | None = typer.Option(None, help="Only this layout.")) -> None:
+def list_(
+    layout: str | None = typer.Option(None, help="Only this layout."),
+    as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
+) -> None:
     """List the trials: id, split, steps, recorded score."""
     trials = _load(layouts=[layout] if layout else None)
+    if as_json:
+        typer.echo(json.dumps([{"trial_id": tr.trial_id, "layout": tr.layout, "split": tr.split,
+                                "steps": tr.n_steps, "score": tr.score, "soups": tr.soups} for tr in trials]))
+        return
     for tr in trials:
         typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soups)")
 
@@ -150,7 +163,7 @@ def show(
     stride: int = typer.Option(1, help="Keep every n-th step in the GIF."),
     fps: float = typer.Option(6.67, help="GIF frames per second (6.67 = the recorded 150 ms steps)."),
     scale: int | None = typer.Option(None, min=8, max=512,
-                                     help="Pixels per kitchen cell (default 64 for the PNG, 40 for the GIF)."),
+                                     help="Pixels per kitchen cell (default 60 for the PNG, 45 for the GIF; multiples of 15 enlarge the 15-pixel art exactly)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
     import numpy as np
@@ -174,13 +187,13 @@ def show(
 
     typer.echo(render.render_ascii(lay, tr.states, game=step))
     if png is not None:
-        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 64, caption=caption(step))
+        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 60, caption=caption(step))
         typer.echo(f"wrote {png}")
     if gif is not None:
         stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
         if not 0 <= start < stop_ or stride < 1:
             raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
         idx = np.arange(start, stop_, stride)
-        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 40,
+        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 45,
                           captions=[caption(int(i)) for i in idx])
         typer.echo(f"wrote {gif} ({len(idx)} frames)")
