@@ -74,7 +74,19 @@ def _popgen(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy
                     name="popgen")
 
 
+def _control(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
+             train_seed: int = 0, **kw) -> Agent:
+    """The equal-compute control: the baseline fine-tuned with popgen's recipe and its own partner
+    ``bc_all`` (:mod:`mesh.learn.population_ppo`, ``--control``)."""
+    return PPOAgent(load_ppo_policy(CONTROL_FILE, layout.name, "train", train_seed), seed=seed, greedy=greedy,
+                    name=CONTROL)
+
+
+CONTROL = "baseline+1M"
+CONTROL_FILE = "baseline_plus_1m"
+
 register("baseline", _baseline)
+register(CONTROL, _control)
 register("popgen", _popgen)
 register("strategy", _strategy)
 

@@ -20,7 +20,7 @@ _FACTORIES: dict[str, Factory] = {
 }
 # Modules that register further agents when imported (missing ones are skipped).
 _PLUGINS = ("mesh.agents.scripted", "mesh.agents.library", "mesh.agents.ppo_agent", "mesh.agents.moe",
-            "mesh.agents.adaptive")
+            "mesh.agents.adaptive", "mesh.agents.ground_truth")
 
 
 class UnknownAgentError(MeshError):

@@ -26,15 +26,18 @@ import numpy as np
 import pandas as pd
 
 from mesh.errors import MeshError
+from mesh.evaluate import matching_report
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 
 PROTOCOLS = {
     # protocol: (proxy partner, default games per position with it, report title)
     "all": ("h_all", 25, "paper protocol: `all` library (every team), human-(ALL) proxy"),
     "train": ("h_proxy", 100, "held-out protocol: `train` library (train split), held-out people"),
 }
-AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline")
+CONTROL = "baseline+1M"  # the equal-compute control (mesh.learn.population_ppo --control)
+AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline", CONTROL)
 BELIEF_AGENTS = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")
-COMPARED = tuple(a for a in AGENTS if a != "baseline")  # each gets a paired table against the baseline
+COMPARED = ("mesh", "mesh-bayes", "mesh-adapt")  # each gets paired tables against the baseline and the control
 TITLES = {"mesh": "MESH", "mesh-bayes": "MESH-Bayes", "mesh-adapt": "MESH-adapt"}
 ACTION_RULES = ("sample", "argmax")
 
@@ -55,6 +58,7 @@ class Plan:
     protocol: str = "train"
     games: int | None = None  # games per position with the proxy partner
     population_games: int = 20  # games per population member per position and PPO training seed
+    truth_games: int = 10  # games per ground-truth test partner per position and PPO training seed
     seeds: list[int] = field(default_factory=lambda: [0])
     train_seeds: tuple[int, ...] = (0, 1, 2)
     action_rule: str = "sample"  # the report's main rule; the other is summarised beside it
@@ -226,14 +230,16 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
     """MESH, MESH-Bayes and the baseline with the held-out population, under both action rules."""
     from mesh.evaluate import experiments
 
-    frames, tables = {}, {}
+    frames, tables, control = {}, {}, {}
     for rule in (plan.action_rule, plan.other_rule):
         frames[rule] = population_games(plan, rule, progress)
         for who in COMPARED:
-            tables[(rule, who)] = experiments.paired_population_table(frames[rule], who, "baseline")
+            tables[(rule, who)] = with_holm(experiments.paired_population_table(frames[rule], who, "baseline"))
+        for who in (*COMPARED, "baseline"):
+            control[(rule, who)] = _with_spread(frames[rule], who, CONTROL)
     main = tables[(plan.action_rule, "mesh")]
     show = ["layout", "agent_index", "members", "games_per_member", "mesh_mean", "baseline_mean", "diff", "ci_low",
-            "ci_high", "p", "members_better", "members_worse"]
+            "ci_high", "p", "p_holm", "verdict_holm", "members_better", "members_worse"]
     in_sample = plan.protocol == "all"
     who_sees = ("The `all` library was trained on every team, these people included, so for this protocol "
                 "the population is not held out." if in_sample else
@@ -259,28 +265,70 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
                   _table(tables[(plan.action_rule, who)][[c.replace("mesh_", f"{who}_") for c in show]]), ""]
         lines += _paired_sentences(tables[(plan.action_rule, who)], TITLES.get(who, who), "the baseline",
                                    plan.action_rule) + [""]
+    lines += control_lines(plan, control)
     lines += ["### Both action rules", "",
-              "| agent | rule | cells won | cells tied | cells lost | mean difference over the cells |",
-              "|---|---|---|---|---|---|"]
+              "| agent | against | rule | cells won | cells tied | cells lost | Holm won | Holm lost | "
+              "mean difference over the cells |", "|---|---|---|---|---|---|---|---|---|"]
     summary = []
     for rule in (plan.action_rule, plan.other_rule):
-        for who in COMPARED:
-            tab = tables[(rule, who)]
-            v = [experiments.paired_verdict(r._asdict()) for r in tab.itertuples()]
-            row = {"agent": who, "rule": rule, "wins": v.count("wins"), "ties": v.count("ties"),
-                   "loses": v.count("loses"), "mean_diff": float(tab["diff"].mean())}
-            summary.append(row)
-            lines.append(f"| {who} | {rule} | {row['wins']} | {row['ties']} | {row['loses']} | {row['mean_diff']:+.2f} |")
+        for ref, tabs in (("baseline", tables), (CONTROL, control)):
+            for who in COMPARED:
+                tab = tabs[(rule, who)]
+                v = [experiments.paired_verdict(r._asdict()) for r in tab.itertuples()]
+                row = {"agent": who, "against": ref, "rule": rule, "wins": v.count("wins"), "ties": v.count("ties"),
+                       "loses": v.count("loses"), "holm_wins": int((tab["verdict_holm"] == "wins").sum()),
+                       "holm_loses": int((tab["verdict_holm"] == "loses").sum()), "mean_diff": float(tab["diff"].mean())}
+                summary.append(row)
+                lines.append(f"| {who} | {ref} | {rule} | {row['wins']} | {row['ties']} | {row['loses']} | "
+                             f"{row['holm_wins']} | {row['holm_loses']} | {row['mean_diff']:+.2f} |")
     means = {rule: frames[rule].groupby("agent")["soups"].mean() for rule in frames}
     lines += ["", "Mean soups per game over all cells: " + "; ".join(
         f"`{rule}`: " + ", ".join(f"{a} {means[rule][a]:.2f}" for a in AGENTS) for rule in frames) + ".", ""]
     other = tables[(plan.other_rule, "mesh")]
     lines += _paired_sentences(other, "MESH", "the baseline", plan.other_rule) + [""]
-    data = {"summary": summary, "tables": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in tables.items()}}
+    data = {"summary": summary, "tables": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in tables.items()},
+            "control": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in control.items()}}
     for rule, df in frames.items():
         plan.figures.mkdir(parents=True, exist_ok=True)
         df.to_csv(plan.figures / f"per_game_population_{plan.protocol}_{rule}.csv.gz", index=False)
     return Section(lines, data)
+
+
+def _with_spread(frame: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
+    """The paired table of ``a`` against ``b`` with Holm over its cells and the per-seed differences."""
+    from mesh.evaluate import experiments
+
+    tab = with_holm(experiments.paired_population_table(frame, a, b))
+    spread = seed_spread(frame, a, b)
+    if tab.empty or spread.empty:
+        return tab
+    return tab.merge(spread[["layout", "agent_index", "seed_diffs"]], on=["layout", "agent_index"], how="left")
+
+
+def control_lines(plan: Plan, control: dict) -> list[str]:
+    """Every agent against the equal-compute control, Holm-corrected, with the spread over seeds."""
+    from mesh.evaluate.ground_truth import comparison_table
+
+    rule = plan.action_rule
+    lines = [f"### Against the equal-compute control `{CONTROL}`, `{rule}`", "",
+             f"`{CONTROL}` is the baseline fine-tuned with `popgen`'s exact recipe (1M steps, the same training seeds "
+             "and hyperparameters; `python -m mesh.learn.population_ppo --control`) but with the baseline's own "
+             "partner `bc_all`: an agent that trained beyond the baseline is measured against it, so that extra "
+             "training is not read as adaptation. Verdicts: paired t-test over members, uncorrected and Holm-corrected "
+             "over the cells; the last column gives the mean paired difference of each PPO training seed.", ""]
+    for who in (*COMPARED, "baseline"):
+        tab = control[(rule, who)]
+        rows = tab.to_dict("records")
+        wins = [cell(r["layout"], r["agent_index"]) for r in rows if r["verdict_holm"] == "wins"]
+        loses = [cell(r["layout"], r["agent_index"]) for r in rows if r["verdict_holm"] == "loses"]
+        lines += [f"#### {TITLES.get(who, who)} versus `{CONTROL}`", "", *comparison_table(rows, who, CONTROL), "",
+                  f"{TITLES.get(who, who)} serves more soups than the equal-compute control in "
+                  f"{sum(r['verdict'] == 'wins' for r in rows)} of {len(rows)} cells uncorrected and {len(wins)} after "
+                  f"Holm" + (f" ({', '.join(wins)})" if wins else "") + f"; fewer in "
+                  f"{sum(r['verdict'] == 'loses' for r in rows)} uncorrected and {len(loses)} after Holm"
+                  + (f" ({', '.join(loses)})" if loses else "")
+                  + (f"; mean difference {tab['diff'].mean():+.2f} soups per game." if len(tab) else "."), ""]
+    return lines
 
 
 # ---- 5. the proxy partner (one average person) ------------------------------------------------------
@@ -385,7 +433,8 @@ def step_identification(plan: Plan) -> Section:
              "Each MoE variant plays every member of `h_population` (" f"{games} games per member, position and "
              "training seed); its argmax belief at 30 s and 60 s is compared with the strategy label of the member's "
              "team: under `train` the label the fitted recogniser gives that unseen team (`mesh strategies assign "
-             "--split test`), under `all` the team's own cluster. Chance is the share of the largest label.", "",
+             "--split test`), under `all` the team's own cluster. Chance is the share of the largest label; Cohen's "
+             "κ (in brackets) is agreement beyond chance, 0 for always naming one label.", "",
              "| layout | K | members | largest label share | " + " | ".join(f"{a} 30 s | {a} 60 s" for a in BELIEF_AGENTS)
              + " |", "|---|---|---|---|" + "---|---|" * len(BELIEF_AGENTS)]
     unseen: dict = {}
@@ -393,12 +442,14 @@ def step_identification(plan: Plan) -> Section:
         res = {a: experiments.population_identification(lay, plan.protocol, games=games, train_seeds=plan.train_seeds,
                                                          agent=a, action_rule=plan.action_rule)
                for a in BELIEF_AGENTS}
-        unseen[lay] = {a: {k: r[k] for k in ("accuracy", "confusion", "members", "label_counts", "unlabelled_members",
-                                             "labels_in_sample", "gamma")} for a, r in res.items()}
+        unseen[lay] = {a: {**{k: r[k] for k in ("accuracy", "confusion", "members", "label_counts",
+                                                 "unlabelled_members", "labels_in_sample", "gamma")},
+                           "kappa": {c: cohen_kappa(m) for c, m in r["confusion"].items()}} for a, r in res.items()}
         first = res["mesh"]
         share = max(first["label_counts"]) / max(1, sum(first["label_counts"]))
         lines.append(f"| {lay} | {first['k']} | {first['members']} | {share:.2f} | "
-                     + " | ".join(f"{res[a]['accuracy']['30s']:.2f} | {res[a]['accuracy']['60s']:.2f}"
+                     + " | ".join(f"{res[a]['accuracy']['30s']:.2f} (κ {unseen[lay][a]['kappa']['30s']:.2f}) | "
+                                  f"{res[a]['accuracy']['60s']:.2f} (κ {unseen[lay][a]['kappa']['60s']:.2f})"
                                   for a in BELIEF_AGENTS) + " |")
         unseen[lay]["chance"] = share
     best = {a: float(np.mean([unseen[lay][a]["accuracy"]["30s"] for lay in plan.layouts])) for a in BELIEF_AGENTS}
@@ -507,12 +558,13 @@ def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[s
 def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
     """The report's opening: wins, ties and losses with the population and identification of
     unseen people, in sentences made from the sections' numbers."""
-    rows = {(r["agent"], r["rule"]): r for r in population.data["summary"]}
+    rows = {(r["agent"], r["rule"]): r for r in population.data["summary"] if r["against"] == "baseline"}
+    ctl = {(r["agent"], r["rule"]): r for r in population.data["summary"] if r["against"] == CONTROL}
     people = "people it has never seen" if plan.protocol == "train" else "the test-split people (in-sample here)"
     out = ["## Summary", ""]
     names = {"mesh": "MESH (Algorithm 2 as the paper writes it)", "mesh-bayes": "MESH-Bayes",
              "mesh-adapt": "MESH-adapt (docs/moe.md)"}
-    for who in [a for a in AGENTS if a != "baseline"]:
+    for who in COMPARED:
         name = names.get(who, f"`{who}`")
         if (who, plan.action_rule) not in rows:
             continue
@@ -526,13 +578,20 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
                    f"{b['ties']} / {b['loses']} ({b['mean_diff']:+.2f})."
                    + (" It served exactly the baseline's soups with every member: it played as the baseline."
                       if same else ""))
+        c = ctl[(who, plan.action_rule)]
+        out.append(f"* Against the equal-compute control `{CONTROL}` (the baseline trained as long, with its own "
+                   f"partner), {name} wins {c['wins']}, ties {c['ties']} and loses {c['loses']} of "
+                   f"{c['wins'] + c['ties'] + c['loses']} cells ({c['holm_wins']} wins and {c['holm_loses']} losses "
+                   f"after Holm; mean difference {c['mean_diff']:+.2f}).")
     unseen = ident.data["unseen"]
     layouts = list(unseen)
     for who in BELIEF_AGENTS:
         acc = [unseen[lay][who]["accuracy"]["30s"] for lay in layouts]
         above = sum(unseen[lay][who]["accuracy"]["30s"] > unseen[lay]["chance"] for lay in layouts)
+        kap = [unseen[lay][who]["kappa"]["30s"] for lay in layouts]
         out.append(f"* `{who}` names the strategy label of {people} at 30 s in {np.mean(acc):.0%} of games on "
-                   f"average ({min(acc):.0%}–{max(acc):.0%} by layout), above always naming the most common label "
+                   f"average ({min(acc):.0%}–{max(acc):.0%} by layout; Cohen's κ {np.nanmean(kap):.2f}, above 0.2 in "
+                   f"{sum(k > 0.2 for k in kap)} layouts), above always naming the most common label "
                    f"in {above} of {len(layouts)} layouts.")
     out.append("")
     return out
@@ -553,6 +612,10 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
         experts = step_experts(plan, proxy)
         ident = step_identification(plan)
         cross = step_crossplay(plan)
+        truth_lines, truth = matching_report.step_ground_truth(plan.layouts, plan.train_seeds, plan.truth_games)
+        model_lines, models = matching_report.step_human_models(plan.layouts)
+        verdict_lines = matching_report.people_verdicts(plan.layouts, population.data, ident.data["unseen"],
+                                                        plan.action_rule, truth)
     prov_lines, prov = provenance_lines(plan, strategies.data["results_dir"],
                                         {"trials": data.data["trials"], "transitions": data.data["transitions"],
                                          "layouts": len(plan.layouts)})
@@ -562,8 +625,10 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
              f"--protocol {plan.protocol}`; the library was checked to match the strategies of section 3 before "
              "anything was evaluated._", ""]
     lines += summary_lines(plan, population, ident)
+    lines += verdict_lines
     for sec in (population, data, strategies, proxy, experts, ident, cross):
         lines += sec.lines
+    lines += model_lines + truth_lines
     lines += [f"_Generated by `mesh reproduce` in {time.time() - started:.0f} s._", ""]
     atomic_write_text(plan.out, "\n".join(lines))
     summary = {"protocol": plan.protocol, "partner": plan.partner, "games": plan.proxy_games,
@@ -571,6 +636,6 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
                "action_rule": plan.action_rule, "provenance": prov, "population": population.data,
                **{k: v for k, v in proxy.data.items() if k != "frame"}, "experts": experts.data["experts"],
                "identification": ident.data, "crossplay": cross.data["crossplay"],
-               "complement_vs_mesh": cross.data["complement_vs_mesh"]}
+               "complement_vs_mesh": cross.data["complement_vs_mesh"], "ground_truth": truth, "human_models": models}
     atomic_write_text(plan.figures / f"summary_{plan.protocol}.json", json.dumps(summary, indent=1, default=float) + "\n")
     return summary

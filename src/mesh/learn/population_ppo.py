@@ -12,6 +12,12 @@ learns for the first 300k steps (it starts untrained). For validation the partne
 outside a validation fold (:mod:`mesh.learn.validation_population`), for the shipped policy every
 train-split chef (``train_split_chefs``); the test split is never used.
 Shipped as ``src/mesh/pretrained/train/<layout>/popgen[-s<S>].pt`` with a manifest.
+
+The equal-compute control ``baseline+1M`` (:data:`CONTROL`) is the same fine-tuning — the same
+function, steps, seeds and hyperparameters — with the baseline's own single partner ``bc_all`` (a
+population of one member) in place of the chefs: whatever ``popgen`` gains over it is the gain of
+having met many people, not of the extra training (``--control``; shipped as
+``baseline_plus_1m[-s<S>].pt``).
 """
 
 from __future__ import annotations
@@ -21,7 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
+from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
+
 NAME = "popgen"
+CONTROL_STEPS = 1_000_000  # the control's name says its steps: it is trained with exactly these
 FINETUNE = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.005, "ent_coef_final": 0.003,
             "actor_warmup_steps": 300_000, "init_actor": "bc",
             "reward": {"kind": "baseline", "shaping_horizon": 0.0}}
@@ -47,42 +56,56 @@ def finetune_config(steps: int, seed: int):
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
 
-def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print) -> tuple[dict, dict]:
-    """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population); returns
-    (payload, metrics)."""
+def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print,
+                 name: str = NAME) -> tuple[dict, dict]:
+    """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
+    partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
+    (payload, metrics). The control calls it with the one-member population ``bc_all``."""
     from mesh.agents.population_agent import PopulationAgent
     from mesh.learn import artifacts
+    from mesh.learn.population import Population
     from mesh.learn.ppo import train_ppo
 
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
-    partner = PopulationAgent(partners, seed=seed + 1)
+    partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
     t0 = time.perf_counter()
     res = train_ppo(layout, partner, config, Path(workdir), tensorboard=False, init_policy=_ActorAsBC(start))
-    log(f"{layout}/{NAME} seed {seed}: {steps} steps with {len(partners)} chefs in {time.perf_counter() - t0:.0f}s")
+    names = partners.names if isinstance(partners, Population) else partners.population.names
+    log(f"{layout}/{name} seed {seed}: {steps} steps with {len(names)} partners in {time.perf_counter() - t0:.0f}s")
     metrics = dict(res.metrics)
-    metrics["partners"] = partners.names
+    metrics["partners"] = names
     return res.payload, metrics
 
 
-def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str) -> Path:
-    """``<root>/train/<layout>/popgen[-sS].pt`` and its manifest."""
+def bc_all_partner(layout: str):
+    """The baseline's own partner ``bc_all`` as a one-member population (the control's partner)."""
+    from mesh.agents.library import load_bc_policy
+    from mesh.learn.population import Population
+
+    return Population.stack(layout, [("bc_all", 0)], [load_bc_policy("bc_all", layout, "train")])
+
+
+def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str,
+                file: str = NAME, partner: str = "train-split chef population") -> Path:
+    """``<root>/train/<layout>/<file>[-sS].pt`` (``popgen`` or the control) and its manifest."""
     from mesh.learn import artifacts
 
     folder = Path(root) / "train" / layout
-    name = artifacts.seeded_name(NAME, seed)
+    name = artifacts.seeded_name(file, seed)
     pt = artifacts.save_model(folder / f"{name}.pt", payload)
     import json
 
     artifacts.write_manifest(folder / f"{name}.json", command, seed, metrics, json.loads(payload["config"]),
                              kind="ppo", layout=layout, protocol="train", name=name,
-                             partner="train-split chef population", start="baseline")
+                             partner=partner, start="baseline")
     return pt
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
-    ``popgen`` (partners: every train-split chef)."""
+    ``popgen`` (partners: every train-split chef); with ``--control`` the equal-compute control
+    ``baseline+1M`` (partner ``bc_all``, 1M steps)."""
     import argparse
     import sys
 
@@ -94,14 +117,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, action="append", help="PPO training seeds (default 0)")
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
+    ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
     a = ap.parse_args(argv)
+    if a.control and a.steps != CONTROL_STEPS:
+        ap.error(f"{CONTROL} is trained with {CONTROL_STEPS} steps, as popgen is.")
     cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
+    name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
     for layout in a.layout:
-        chefs = train_split_chefs(layout)
+        partners = bc_all_partner(layout) if a.control else train_split_chefs(layout)
         for seed in a.seed or [0]:
-            work = cache_dir() / "runs" / f"popgen-{layout}-s{seed}-{a.steps}"
-            payload, metrics = train_popgen(layout, chefs, a.steps, seed, work)
-            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd)}")
+            work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}"
+            payload, metrics = train_popgen(layout, partners, a.steps, seed, work, name=name)
+            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, 'bc_all' if a.control else 'train-split chef population')}")
     return 0
 
 

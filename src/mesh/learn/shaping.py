@@ -12,6 +12,9 @@ Two kinds (:class:`RewardConfig`):
   the task. ``mesh train`` uses that (``theta_scale`` 5) for the strategy policies, because the
   MaxEnt weights learnt from a few teams are often negative on steps every soup needs (a dish
   pick-up), and θᵀφ alone then pays the agent for not cooking.
+* ``hidden_utility`` (ground-truth partners, :mod:`mesh.learn.hidden_utility`): ``utility . phi``
+  over the learner's *own* event features (the 6 IRL features and what separates styles), plus
+  the shared soup value; ``pots`` gives the layout's pot cells for the pot-use features.
 """
 
 from __future__ import annotations
@@ -23,13 +26,15 @@ import numpy as np
 from mesh.env.events import Events
 from mesh.env.rewards import CARROLL_SHAPING, SHAPING_MODES, shaping_rewards
 from mesh.errors import MeshError
+from mesh.learn.hidden_utility import N_FEATURES as N_UTILITY_FEATURES
+from mesh.learn.hidden_utility import chef_features, utility
 from mesh.learn.irl_features import FEATURE_NAMES, N_IRL_FEATURES
 from mesh.learn.irl_features import event_features as _irl_event_features
 
 EVENT_FEATURES = FEATURE_NAMES
 N_EVENT_FEATURES = N_IRL_FEATURES
 SOUP_VALUE = 20.0
-REWARD_KINDS = ("baseline", "strategy")
+REWARD_KINDS = ("baseline", "strategy", "hidden_utility")
 
 
 def event_features(events: Events) -> np.ndarray:
@@ -59,6 +64,8 @@ class RewardConfig:
     team_features: bool = True  # strategy reward over both chefs' events (the team's strategy)
     task_reward: bool = False  # strategy only: add the shared soup value to theta . phi
     theta_scale: float = SOUP_VALUE  # strategy only: the largest |weight| after rescaling
+    utility: list[float] = field(default_factory=list)  # hidden_utility only: weights of the own features
+    pots: list[int] = field(default_factory=list)  # hidden_utility only: the layout's pot cells
 
     def validate(self) -> None:
         if self.kind not in REWARD_KINDS:
@@ -71,6 +78,9 @@ class RewardConfig:
             scale_theta(self.theta)
             if not self.theta_scale > 0:
                 raise MeshError("the strategy reward scale (theta_scale) must be positive.")
+        if self.kind == "hidden_utility":
+            if len(self.utility) != N_UTILITY_FEATURES or not np.all(np.isfinite(self.utility)):
+                raise MeshError(f"a hidden utility needs {N_UTILITY_FEATURES} finite weights, got {self.utility!r}.")
 
 
 class TrainingReward:
@@ -89,7 +99,11 @@ class TrainingReward:
     def __call__(self, sparse: np.ndarray, events: Events, learner: np.ndarray, env_steps: float) -> np.ndarray:
         n = sparse.shape[0]
         rows = np.arange(n)
-        if self.weights is None:
+        if self.config.kind == "hidden_utility":
+            own = chef_features(events.code[rows, learner], events.flags[rows, learner],
+                                events.cell[rows, learner], np.asarray(self.config.pots, np.int64))
+            out = utility(own, self.config.utility) + np.asarray(sparse, np.float32)
+        elif self.weights is None:
             out = np.asarray(sparse, np.float32).copy()
         else:
             feats = event_features(events)

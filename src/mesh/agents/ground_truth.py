@@ -1,0 +1,161 @@
+"""Ground-truth partners and the agents that answer them, by name (:mod:`mesh.learn.ground_truth`).
+
+Partners (stand-ins for people whose strategy is known by construction):
+
+* ``gt:<split>`` (``gt:train``, ``gt:validation``, ``gt:test``): every partner of that split, one per
+  game (:class:`mesh.agents.pool_agent.PoolAgent`, so ``mesh evaluate`` reports per partner);
+* ``gt:<name>`` (e.g. ``gt:cook4``): one partner.
+
+Agents (PPO training seed ``train_seed`` as for every library policy):
+
+* ``gt_generalist``: the baseline fine-tuned with every training partner; ``gt_br:<k>``: fine-tuned
+  with the training partners of class k (the best response to the class);
+* ``gt-adapt``: :class:`mesh.agents.adaptive.AdaptiveAgent` over ``gt_generalist`` and the
+  ``gt_br:<k>``, its belief's human model of class k the mixture of that class's training
+  partners; rule and threshold from the validation choice (``gt_adapt.json``) or, without one,
+  commit to the believed class's response at 0.9;
+* ``gt-mesh``: Algorithm 2 over the ``gt_br:<k>`` (the experts are their own human models);
+* ``gt-mesh-bayes``: the same experts with the class mixtures as human models and the discounted
+  posterior (γ 0.99).
+"""
+
+from __future__ import annotations
+
+import json
+
+from mesh.agents.adaptive import AdaptiveAgent
+from mesh.agents.base import Agent
+from mesh.agents.moe import MoEAgent
+from mesh.agents.pool_agent import MixtureAgent, PoolAgent
+from mesh.agents.ppo_agent import PPOAgent, load_ppo_policy
+from mesh.agents.registry import DEFAULT_ACTION_RULE, register
+from mesh.env.layout import Layout
+from mesh.errors import MeshError
+from mesh.learn import artifacts
+
+POOL = "ground_truth"  # file stem of the partner pool
+GENERALIST = "gt_generalist"
+BR = "gt_br_{k}"
+SPLITS = ("train", "validation", "test")
+CHOICE = "gt_adapt"  # <layout>/gt_adapt.json: gt-adapt's validated rule
+DEFAULT_CHOICE = {"rule": "commit", "threshold": 0.9, "gamma": 0.99}
+
+
+def pool_command(layout: str) -> str:
+    return f"python -m mesh.learn.ground_truth --layout {layout} --out src/mesh/pretrained"
+
+
+def load_pool(layout: str) -> tuple[list[dict], list]:
+    """(partner records of the manifest: name, label, class, split, weights; their PPO policies)."""
+    from mesh.learn.ppo import PPOPolicy
+
+    pt = artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
+    doc = json.loads(pt.with_suffix(".json").read_text())
+    payload = artifacts.load_model(pt)
+    return doc["partners"], [PPOPolicy.from_payload(p) for p in payload["partners"]]
+
+
+def class_count(layout: str) -> int:
+    """How many style classes the layout's pool has."""
+    pt = artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
+    return len(json.loads(pt.with_suffix(".json").read_text())["classes"])
+
+
+def pool_agent(layout: str, split: str | None = None, label: int | None = None, name: str | None = None,
+               seed: int | None = None, greedy: bool = False) -> PoolAgent:
+    """The pool's partners of ``split`` (and class ``label``), or the one partner ``name``, as one partner."""
+    records, policies = load_pool(layout)
+    keep = [j for j, r in enumerate(records)
+            if (split is None or r["split"] == split) and (label is None or r["label"] == label)
+            and (name is None or r["name"] == name)]
+    if not keep:
+        names = ", ".join(r["name"] for r in records)
+        raise MeshError(f"no ground-truth partner of {layout} matches (split {split}, class {label}, name {name}); "
+                        f"name a split ({', '.join(SPLITS)}) or a partner ({names}).")
+    return PoolAgent([policies[j] for j in keep], [f"gt:{records[j]['name']}" for j in keep],
+                     [int(records[j]["label"]) for j in keep], seed=seed, greedy=greedy,
+                     name=f"gt:{name or split or 'all'}")
+
+
+def class_models(layout: str) -> list[Agent]:
+    """One human model per class: the mixture of that class's training partners."""
+    records, policies = load_pool(layout)
+    k = class_count(layout)
+    return [MixtureAgent([p for r, p in zip(records, policies, strict=True) if r["split"] == "train" and r["label"] == c],
+                         name=f"gt-model:{c}") for c in range(k)]
+
+
+def _ppo(file: str, layout: Layout, train_seed: int, seed, greedy: bool, name: str) -> PPOAgent:
+    return PPOAgent(load_ppo_policy(file, layout.name, "train", train_seed), seed=seed, greedy=greedy, name=name)
+
+
+def responses(layout: Layout, train_seed: int = 0, greedy: bool = False) -> list[Agent]:
+    """``gt_br:<k>`` for every class."""
+    return [_ppo(BR.format(k=k), layout, train_seed, None, greedy, f"gt_br:{k}") for k in range(class_count(layout.name))]
+
+
+def load_choice(layout: str) -> dict:
+    """gt-adapt's validated rule (``gt_adapt.json``), or :data:`DEFAULT_CHOICE`."""
+    path = artifacts.artifact_path("train", layout, CHOICE, suffix=".json")
+    return json.loads(path.read_text())["choice"] if path.exists() else dict(DEFAULT_CHOICE)
+
+
+def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, action_rule: str = DEFAULT_ACTION_RULE,
+             **choice) -> AdaptiveAgent:
+    """gt-adapt: the generalist, or the believed class's response (see the module doc)."""
+    conf = {**load_choice(layout.name), **{k: v for k, v in choice.items() if v is not None}}
+    greedy = action_rule == "argmax"
+    brs = responses(layout, train_seed, greedy)
+    policies = [_ppo(GENERALIST, layout, train_seed, None, greedy, GENERALIST), *brs]
+    k = len(brs)
+    agent = AdaptiveAgent(policies, class_models(layout.name), conf.get("response", list(range(1, k + 1))),
+                          gamma=float(conf["gamma"]), threshold=float(conf["threshold"]), rule=conf["rule"],
+                          action_rule=action_rule, seed=seed)
+    agent.name = "gt-adapt"
+    return agent
+
+
+def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, **kw) -> Agent:
+    if not arg:
+        raise MeshError(f"agent 'gt' needs a split or a partner, e.g. gt:test ({', '.join(SPLITS)}).")
+    return pool_agent(layout.name, split=arg if arg in SPLITS else None, name=None if arg in SPLITS else arg,
+                      seed=seed, greedy=greedy)
+
+
+def _br_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw) -> Agent:
+    if arg is None or not str(arg).isdigit():
+        raise MeshError(f"agent 'gt_br' needs a class index, e.g. gt_br:0 (got {arg!r}).")
+    return _ppo(BR.format(k=int(arg)), layout, train_seed, seed, greedy, f"gt_br:{int(arg)}")
+
+
+def _generalist_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw):
+    return _ppo(GENERALIST, layout, train_seed, seed, greedy, GENERALIST)
+
+
+def _adapt_factory(layout: Layout, arg=None, seed=None, train_seed: int = 0, action_rule: str | None = None,
+                   threshold: float | None = None, rule: str | None = None, gamma: float | None = None, **kw):
+    return adaptive(layout, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, threshold=threshold, rule=rule,
+                    gamma=gamma)
+
+
+def _mesh_factory(bayes: bool):
+    def factory(layout: Layout, arg=None, seed=None, train_seed: int = 0, action_rule: str | None = None,
+                gamma: float | None = None, **kw) -> MoEAgent:
+        agent = MoEAgent(responses(layout, train_seed), gamma=(0.99 if bayes else 0.9) if gamma is None else gamma,
+                         action_rule=action_rule or DEFAULT_ACTION_RULE, seed=seed,
+                         human_models=class_models(layout.name) if bayes else None,
+                         belief="likelihood" if bayes else "mismatch")
+        agent.name = "gt-mesh-bayes" if bayes else "gt-mesh"
+        return agent
+    return factory
+
+
+register("gt", _partner_factory)
+register("gt_br", _br_factory)
+register(GENERALIST, _generalist_factory)
+register("gt-adapt", _adapt_factory)
+register("gt-mesh", _mesh_factory(False))
+register("gt-mesh-bayes", _mesh_factory(True))
+
+__all__ = ["POOL", "GENERALIST", "BR", "SPLITS", "load_pool", "pool_agent", "class_models", "responses", "adaptive",
+           "class_count", "load_choice"]

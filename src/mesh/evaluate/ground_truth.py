@@ -1,0 +1,317 @@
+"""MESH validated on ground truth: partners whose style is known (:mod:`mesh.learn.ground_truth`).
+
+Per layout, against the pool's test partners (styles no policy trained with), and on validation
+partners for the one choice the adaptive agent makes:
+
+* :func:`recogniser_ari`: the HMM + K-means recogniser (the one fitted to people) clusters the
+  games of the test partners; adjusted Rand index against their labels;
+* :func:`identification`: a belief agent's argmax at 10 s and 30 s against the partner's label
+  (accuracy, Cohen's κ, the largest-label share);
+* :func:`oracle_gain`: the matched response ``gt_br:<label>`` minus the pool generalist, paired
+  by partner;
+* :func:`comparisons`: MESH, MESH-Bayes and the adaptive agent against the generalist, the
+  baseline and the equal-compute control ``baseline+1M``, paired by partner, Holm over the cells,
+  with the spread over training seeds;
+* :func:`select` chooses ``gt-adapt``'s rule on the validation partners and writes it.
+
+``python -m mesh.evaluate.ground_truth --layout L ... --json OUT`` runs them all (and ``--select``
+first); :func:`report_lines` makes the report section, every finding sentence from the numbers.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from sklearn.metrics import adjusted_rand_score
+
+from mesh.agents.base import Agent
+from mesh.agents.ground_truth import CHOICE, class_count, pool_agent
+from mesh.agents.library import load
+from mesh.data.subtasks import annotate
+from mesh.evaluate.experiments import STEP_S, paired_population_table
+from mesh.evaluate.harness import play
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+
+ADAPTIVE = ("gt-adapt", "gt-mesh", "gt-mesh-bayes")
+REFERENCES = ("gt_generalist", "baseline", "baseline+1M")
+BELIEF_AGENTS = ("gt-adapt", "gt-mesh", "gt-mesh-bayes")
+CHECKPOINTS_S = (10.0, 30.0)
+CANDIDATES = {  # gt-adapt's rules tried on validation partners
+    "generalist": {"rule": "commit", "threshold": 1.1},  # never sure enough: the generalist throughout
+    "commit-0.6": {"rule": "commit", "threshold": 0.6},
+    "commit-0.9": {"rule": "commit", "threshold": 0.9},
+    "mix": {"rule": "mix", "threshold": 0.0},
+}
+
+
+def games(agent: Agent, name: str, layout: str, split: str, n: int, seed: int, idx: int,
+          train_seed: int) -> tuple[pd.DataFrame, Agent, object]:
+    """``n`` games with every partner of ``split`` (agent at chef ``idx``): one row per game with its
+    partner (``member``) and label; also the agent and the rollout."""
+    partner = pool_agent(layout, split, seed=seed + 1)
+    partner.games_per_member = n
+    total = n * len(partner.population)
+    roll = play(agent, partner, layout, total, seed=seed + 7919 * idx, agent_index=idx)
+    df = pd.DataFrame({"layout": layout, "agent": name, "agent_index": idx, "train_seed": train_seed,
+                       "member": partner.game_member_names, "label": partner.game_labels,
+                       "game": np.arange(total), "soups": roll.soups.astype(int)})
+    return df, agent, roll
+
+
+def play_named(names: list[str], layout: str, split: str, n: int, train_seeds: tuple[int, ...], seed: int = 0,
+               action_rule: str | None = None, **choice) -> pd.DataFrame:
+    """Every agent of ``names`` with every partner of ``split``, both chefs, every training seed."""
+    frames = []
+    for name in names:
+        for ts in train_seeds:
+            for idx in (0, 1):
+                kw = choice if name == "gt-adapt" else {}
+                agent = load(name, layout, seed=seed, train_seed=ts, action_rule=action_rule, **kw)
+                frames.append(games(agent, name, layout, split, n, seed, idx, ts)[0])
+    return pd.concat(frames, ignore_index=True)
+
+
+# ---- the recogniser -------------------------------------------------------------------------------
+
+def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "baseline", seed: int = 0,
+                   n_hidden_grid: tuple[int, ...] = (2, 3, 4)) -> dict:
+    """Cluster the games of ``split``'s partners with the strategy recogniser (``agent`` as the
+    other chef, one fit per seat of the partner) and score the clusters against the labels (ARI);
+    K free (the recogniser's silhouette choice) and K fixed to the number of classes."""
+    from mesh.env.layout import load_layout
+    from mesh.strategy.recogniser import StrategyRecogniser
+    from mesh.strategy.sequences import sequences_from_table
+
+    width = len(load_layout(layout).grid[0])
+    k = class_count(layout)
+    out = {"layout": layout, "split": split, "games_per_partner": n, "agent": agent, "seats": []}
+    for idx in (0, 1):
+        df, _, roll = games(load(agent, layout, seed=seed), agent, layout, split, n, seed, idx, 0)
+        rows = []
+        for g in range(roll.codes.shape[1]):
+            for t, p, sub, _where, _x, _y in annotate(roll.codes[:, g], np.zeros_like(roll.codes[:, g]), width):
+                rows.append({"team": f"g{g:04d}", "t": t, "player": p, "subtask": sub})
+        data = sequences_from_table(pd.DataFrame(rows), min_length=2, on_bad_team="skip")
+        truth = {f"g{g:04d}": int(lab) for g, lab in enumerate(df["label"])}
+        seat = {"partner_chef": 2 - idx, "games": len(data)}
+        for key, grid in (("k_free", None), ("k_fixed", (k,))):
+            rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
+            labels = [truth[t] for t in rec.teams_]
+            seat[key] = {"k": int(rec.k_), "ari": float(adjusted_rand_score(labels, rec.labels_))}
+        out["seats"].append(seat)
+    out["ari_k_free"] = float(np.mean([s["k_free"]["ari"] for s in out["seats"]]))
+    out["ari_k_fixed"] = float(np.mean([s["k_fixed"]["ari"] for s in out["seats"]]))
+    return out
+
+
+# ---- identification -------------------------------------------------------------------------------
+
+def identification(layout: str, agent: str = "gt-adapt", split: str = "test", n: int = 6,
+                   train_seeds: tuple[int, ...] = (0,), seed: int = 0) -> dict:
+    """The belief's argmax at each of :data:`CHECKPOINTS_S` against the partner's label."""
+    k = class_count(layout)
+    steps = [int(round(c / STEP_S)) for c in CHECKPOINTS_S]
+    confusion = {c: np.zeros((k, k), int) for c in CHECKPOINTS_S}
+    for ts in train_seeds:
+        for idx in (0, 1):
+            df, moe, _ = games(load(agent, layout, seed=seed, train_seed=ts), agent, layout, split, n, seed, idx, ts)
+            guess = moe.belief_trace().argmax(axis=2)
+            for c, s in zip(CHECKPOINTS_S, steps, strict=True):
+                np.add.at(confusion[c], (df["label"].to_numpy(), guess[s]), 1)
+    first = next(iter(confusion.values()))
+    share = float(first.sum(axis=1).max() / max(1, first.sum()))
+    return {"layout": layout, "agent": agent, "split": split, "k": k, "largest_label_share": share,
+            "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
+            "accuracy": {f"{c:g}s": float(np.trace(m) / max(1, m.sum())) for c, m in confusion.items()},
+            "kappa": {f"{c:g}s": cohen_kappa(m) for c, m in confusion.items()}}
+
+
+# ---- oracle gain and comparisons ------------------------------------------------------------------
+
+def oracle_gain(frame: pd.DataFrame, generalist: str = "gt_generalist") -> pd.DataFrame:
+    """Per cell: the matched response (``gt_br:<label>`` of each partner) paired with the generalist."""
+    matched = frame[frame["agent"] == "gt_br:" + frame["label"].astype(str)].assign(agent="matched")
+    both = pd.concat([matched, frame[frame["agent"] == generalist]], ignore_index=True)
+    return with_holm(paired_population_table(both, "matched", generalist))
+
+
+def comparisons(frame: pd.DataFrame, agents=ADAPTIVE, references=REFERENCES) -> dict[str, pd.DataFrame]:
+    """``"<a> vs <b>"``: the paired table (Holm over its cells) with the seed spread beside it."""
+    out = {}
+    for a in agents:
+        for b in references:
+            if a not in set(frame["agent"]) or b not in set(frame["agent"]):
+                continue
+            tab = with_holm(paired_population_table(frame, a, b))
+            spread = seed_spread(frame, a, b)
+            if not spread.empty:
+                tab = tab.merge(spread[["layout", "agent_index", "seed_min", "seed_max", "seed_diffs"]],
+                                on=["layout", "agent_index"], how="left")
+            out[f"{a} vs {b}"] = tab
+    return out
+
+
+def select(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,), seed: int = 0,
+           write: Path | None = None) -> dict:
+    """gt-adapt's rule chosen on the validation partners: of the :data:`CANDIDATES` whose paired
+    difference from the generalist alone is ≥ 0 in both seats, the one with the largest sum."""
+    frames = [play_named(["gt-adapt"], layout, "validation", n, train_seeds, seed, **conf).assign(agent=name)
+              for name, conf in CANDIDATES.items()]
+    frame = pd.concat(frames, ignore_index=True)
+    scores = {}
+    for name in CANDIDATES:
+        if name == "generalist":
+            continue
+        tab = paired_population_table(frame, name, "generalist")
+        scores[name] = {"diff": [float(d) for d in tab["diff"]], "sum": float(tab["diff"].sum())}
+    admissible = {c: s for c, s in scores.items() if min(s["diff"]) >= 0}
+    chosen = max(admissible, key=lambda c: admissible[c]["sum"]) if admissible else "generalist"
+    choice = {**CANDIDATES[chosen], "gamma": 0.99, "name": chosen}
+    doc = {"layout": layout, "split": "validation", "games_per_partner": n, "train_seeds": list(train_seeds),
+           "candidates": scores, "choice": choice,
+           "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
+    if write is not None:
+        from mesh.paths import atomic_write_text
+
+        path = Path(write) / "train" / layout / f"{CHOICE}.json"
+        atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
+        doc["written"] = str(path)
+    return doc
+
+
+def evaluate_layout(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,), seed: int = 0,
+                    ari_games: int = 6) -> dict:
+    """Everything of the module doc for one layout (test partners)."""
+    k = class_count(layout)
+    names = [*ADAPTIVE, *REFERENCES, *[f"gt_br:{j}" for j in range(k)]]
+    frame = play_named(names, layout, "test", n, train_seeds, seed)
+    return {"layout": layout, "games_per_partner": n, "train_seeds": list(train_seeds),
+            "partners": sorted(set(frame["member"])),
+            "recogniser": recogniser_ari(layout, "test", ari_games, seed=seed),
+            "identification": {a: identification(layout, a, "test", n, train_seeds, seed) for a in BELIEF_AGENTS},
+            "oracle_gain": oracle_gain(frame).to_dict("records"),
+            "comparisons": {key: t.to_dict("records") for key, t in comparisons(frame).items()},
+            "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
+
+
+# ---- the report section -----------------------------------------------------------------------------
+
+def _cell(r: dict) -> str:
+    return f"{r['layout']} (chef {int(r['agent_index']) + 1})"
+
+
+def _verdicts(rows: list[dict]) -> tuple[dict, dict]:
+    raw = {v: [_cell(r) for r in rows if r["verdict"] == v] for v in ("wins", "ties", "loses")}
+    holm = {v: [_cell(r) for r in rows if r["verdict_holm"] == v] for v in ("wins", "ties", "loses")}
+    return raw, holm
+
+
+def comparison_table(rows: list[dict], a: str, b: str) -> list[str]:
+    """Markdown rows of one paired comparison with both verdicts and the seed spread."""
+    lines = [f"| cell | partners | {a} | {b} | diff | 95% CI | p | verdict | Holm p | Holm verdict | per seed |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        seeds = ", ".join(f"{d:+.2f}" for d in r.get("seed_diffs") or [])
+        lines.append(f"| {_cell(r)} | {r['members']} | {r[f'{a}_mean']:.2f} | {r[f'{b}_mean']:.2f} | {r['diff']:+.2f} "
+                     f"| [{r['ci_low']:+.2f}, {r['ci_high']:+.2f}] | {r['p']:.3g} | {r['verdict']} | {r['p_holm']:.3g} "
+                     f"| {r['verdict_holm']} | {seeds} |")
+    return lines
+
+
+def report_lines(results: list[dict]) -> list[str]:
+    """The ground-truth section: recogniser, identification, oracle gain, comparisons."""
+    lay_names = ", ".join(r["layout"] for r in results)
+    seeds = results[0]["train_seeds"] if results else []
+    lines = ["## Ground truth: partners whose strategy is known", "",
+             f"Layouts: {lay_names}. Partners from `python -m mesh.learn.ground_truth` (hidden utilities over "
+             "event features, docs/ground-truth.md), test split only (styles no policy trained with); "
+             f"{results[0]['games_per_partner'] if results else 0} games per partner per chef and PPO training seed "
+             f"{seeds}. Verdicts: paired t-test over partners, uncorrected and Holm-corrected over the cells of each "
+             "comparison.", "",
+             "| layout | recogniser ARI (K free) | ARI (K = classes) | " + " | ".join(
+                 f"{a} acc 10 s / 30 s | κ 10 s / 30 s" for a in BELIEF_AGENTS) + " | largest label share |",
+             "|---|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|"]
+    for r in results:
+        ident = r["identification"]
+        lines.append(f"| {r['layout']} | {r['recogniser']['ari_k_free']:.2f} | {r['recogniser']['ari_k_fixed']:.2f} | "
+                     + " | ".join(f"{ident[a]['accuracy']['10s']:.2f} / {ident[a]['accuracy']['30s']:.2f} | "
+                                  f"{ident[a]['kappa']['10s']:.2f} / {ident[a]['kappa']['30s']:.2f}"
+                                  for a in BELIEF_AGENTS)
+                     + f" | {ident[BELIEF_AGENTS[0]]['largest_label_share']:.2f} |")
+    ident30 = {a: [r["identification"][a]["accuracy"]["30s"] for r in results] for a in BELIEF_AGENTS}
+    kappa30 = {a: [r["identification"][a]["kappa"]["30s"] for r in results] for a in BELIEF_AGENTS}
+    aris = [r["recogniser"]["ari_k_fixed"] for r in results]
+    lines += ["", f"The recogniser's ARI with K set to the number of classes is {min(aris):.2f}–{max(aris):.2f} "
+              f"({sum(a >= 0.9 for a in aris)} of {len(aris)} layouts reach 0.9). At 30 s "
+              + "; ".join(f"`{a}` names the partner's class in {np.mean(ident30[a]):.0%} of games (κ "
+                          f"{np.mean(kappa30[a]):.2f}; ≥ 90 % in {sum(x >= 0.9 for x in ident30[a])} of {len(results)} "
+                          "layouts)" for a in BELIEF_AGENTS) + ".", ""]
+    gain_rows = [row for r in results for row in r["oracle_gain"]]
+    lines += ["### Oracle gain: the matched response over the pool generalist", "",
+              *comparison_table(gain_rows, "matched", "gt_generalist"), ""]
+    big = [_cell(g) for g in gain_rows if g["diff"] >= 1.0]
+    lines += [f"The matched response serves at least one soup per game more than the generalist in {len(big)} of "
+              f"{len(gain_rows)} cells" + (f" ({', '.join(big)})" if big else "") + "; Holm-significant gains: "
+              f"{sum(g['verdict_holm'] == 'wins' for g in gain_rows)}, losses: "
+              f"{sum(g['verdict_holm'] == 'loses' for g in gain_rows)}.", ""]
+    keys = list(results[0]["comparisons"]) if results else []
+    lines += ["### The adaptive agents against the generalist, the baseline and the equal-compute control", ""]
+    summary = ["| comparison | cells | wins | ties | loses | Holm wins | Holm loses | mean diff |",
+               "|---|---|---|---|---|---|---|---|"]
+    for key in keys:
+        rows = [row for r in results for row in r["comparisons"][key]]
+        a, b = key.split(" vs ")
+        raw, holm = _verdicts(rows)
+        summary.append(f"| {key} | {len(rows)} | {len(raw['wins'])} | {len(raw['ties'])} | {len(raw['loses'])} | "
+                       f"{len(holm['wins'])} | {len(holm['loses'])} | {np.mean([x['diff'] for x in rows]):+.2f} |")
+    lines += summary + [""]
+    for key in keys:
+        rows = [row for r in results for row in r["comparisons"][key]]
+        a, b = key.split(" vs ")
+        raw, holm = _verdicts(rows)
+        lines += [f"#### {a} versus {b}", "", *comparison_table(rows, a, b), "",
+                  f"`{a}` serves more soups than `{b}` in {len(raw['wins'])} of {len(rows)} cells uncorrected and "
+                  f"{len(holm['wins'])} after Holm" + (f" ({', '.join(holm['wins'])})" if holm["wins"] else "")
+                  + f"; fewer in {len(raw['loses'])} uncorrected and {len(holm['loses'])} after Holm"
+                  + (f" ({', '.join(holm['loses'])})" if holm["loses"] else "") + ".", ""]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mesh.evaluate.ground_truth --layout L [--select] [--json OUT] [--md OUT]``."""
+    import argparse
+
+    from mesh.paths import atomic_write_text
+
+    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.ground_truth", description=main.__doc__)
+    ap.add_argument("--layout", action="append", required=True)
+    ap.add_argument("--games", type=int, default=6, help="games per partner per chef and training seed")
+    ap.add_argument("--train-seed", type=int, action="append")
+    ap.add_argument("--select", action="store_true", help="choose gt-adapt's rule on validation partners first")
+    ap.add_argument("--write", type=Path, help="with --select: library root to write gt_adapt.json into")
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--md", type=Path)
+    a = ap.parse_args(argv)
+    seeds = tuple(a.train_seed or [0])
+    out = {"selection": {}, "results": []}
+    for layout in a.layout:
+        if a.select:
+            out["selection"][layout] = select(layout, a.games, seeds, write=a.write)
+            print(f"{layout}: gt-adapt chose {out['selection'][layout]['choice']['name']} on validation", flush=True)
+        out["results"].append(evaluate_layout(layout, a.games, seeds))
+        print(f"{layout}: evaluated", flush=True)
+    if a.json:
+        atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
+    text = "\n".join(report_lines(out["results"])) + "\n"
+    if a.md:
+        atomic_write_text(a.md, text)
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,105 @@
+"""The strategy-matching sections of ``mesh reproduce``: ground truth, human models, and per layout
+whether the 2019 people show strategies an adaptive partner can exploit.
+
+Every finding sentence is written here from the numbers (:mod:`mesh.evaluate.ground_truth`,
+:mod:`mesh.evaluate.human_models`, and the population and identification sections of
+:mod:`mesh.evaluate.reproduce`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
+from mesh.evaluate import ground_truth, human_models
+from mesh.learn import artifacts
+
+KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
+
+
+def pool_layouts(layouts: list[str]) -> list[str]:
+    """The layouts whose ground-truth pool is in the library."""
+    return [lay for lay in layouts if artifacts.artifact_path("train", lay, POOL).exists()]
+
+
+def response_seeds(layouts: list[str], train_seeds: tuple[int, ...]) -> tuple[int, ...]:
+    """The training seeds whose pool generalist exists in every one of ``layouts``."""
+    return tuple(s for s in train_seeds
+                 if all(artifacts.artifact_path("train", lay, artifacts.seeded_name(GENERALIST, s)).exists()
+                        for lay in layouts))
+
+
+def step_ground_truth(layouts: list[str], train_seeds: tuple[int, ...], games: int) -> tuple[list[str], dict]:
+    """The ground-truth section for the layouts that have a pool (the others listed with the command)."""
+    have = pool_layouts(layouts)
+    missing = [lay for lay in layouts if lay not in have]
+    seeds = response_seeds(have, train_seeds) if have else ()
+    note = ([f"Layouts without a ground-truth pool, not evaluated here: {', '.join(missing)} (make one with "
+             f"`{pool_command(missing[0])}`, one --layout per layout)."] if missing else [])
+    if not have or not seeds:
+        lines = ["## Ground truth: partners whose strategy is known", "",
+                 "No layout has a ground-truth pool with its responses." if not have else
+                 f"The pools of {', '.join(have)} have no pool generalist for training seeds {list(train_seeds)}.",
+                 *note, ""]
+        return lines, {"layouts": have, "missing": missing, "results": []}
+    results = [ground_truth.evaluate_layout(lay, games, seeds) for lay in have]
+    lines = ground_truth.report_lines(results)
+    return lines[:2] + note + ([""] if note else []) + lines[2:], {"layouts": have, "missing": missing,
+                                                                  "train_seeds": list(seeds), "results": results}
+
+
+def step_human_models(layouts: list[str]) -> tuple[list[str], dict]:
+    """How distinct the held-out population's members are."""
+    return human_models.report(layouts)
+
+
+def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: str, truth: dict,
+                    agent: str = "mesh-adapt", control: str = "baseline+1M") -> list[str]:
+    """Per layout: do the 2019 people show strategies an adaptive partner can exploit? Three measured
+    conditions: the held-out teams hold two or more labels, the belief names them beyond chance
+    (κ > 0.2 at 30 s), and the adaptive agent beats the equal-compute control (Holm) in a seat."""
+    rows = population["control"].get(f"{rule}/{agent}", [])
+    gt = {r["layout"]: r for r in truth.get("results", [])}
+    lines = ["## Can an adaptive partner exploit the 2019 people's strategies?", "",
+             f"Per layout, from the numbers above: the labels of the held-out teams, `{agent}`'s belief against them "
+             f"at 30 s (κ), and `{agent}` against the equal-compute control `{control}` (Holm over the 10 cells); "
+             "beside it, where a ground-truth pool exists, the same pipeline on partners whose strategy is known.", ""]
+    for lay in layouts:
+        u = unseen.get(lay, {}).get(agent)
+        if u is None:
+            continue
+        labels = int(np.count_nonzero(u["label_counts"]))
+        kappa = u["kappa"]["30s"]
+        cells = [r for r in rows if r["layout"] == lay]
+        wins = [r for r in cells if r["verdict_holm"] == "wins"]
+        why = []
+        if labels < 2:
+            why.append("every held-out team carries one strategy label, so there is nothing to tell apart")
+        if not kappa > KAPPA_CHANCE:
+            why.append(f"the belief does not name the held-out teams' labels beyond chance (κ {kappa:.2f})")
+        if not wins:
+            diffs = ", ".join(f"{r['diff']:+.2f}" for r in cells)
+            why.append(f"`{agent}` is not Holm-significantly ahead of `{control}` in either seat ({diffs})")
+        verdict = "yes" if not why else "no"
+        text = (f"* **{lay}: {verdict}.** " + ("Two or more labels, belief κ "
+                                              f"{kappa:.2f}, and a Holm-significant gain over the control."
+                                              if not why else "; ".join(why).capitalize() + "."))
+        g = gt.get(lay)
+        if g is not None:
+            ident = g["identification"]["gt-adapt"]
+            gain = float(np.mean([r["diff"] for r in g["oracle_gain"]]))
+            works = ident["kappa"]["30s"] > 0.8 and gain >= 0.5
+            text += (f" On ground truth the same pipeline names the partner's class at 30 s with κ "
+                     f"{ident['kappa']['30s']:.2f} and the matched response gains {gain:+.2f} soups per game over "
+                     "the pool generalist")
+            if why:
+                text += (", so the shortfall with people lies in the people (no separable, exploitable strategies), "
+                         "not in the pipeline." if works else
+                         ", so the pipeline itself falls short here too; the people are not the only reason.")
+            else:
+                text += "."
+        lines.append(text)
+    return lines + [""]
+
+
+__all__ = ["pool_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]

@@ -1,0 +1,109 @@
+"""Hidden utilities: linear rewards over a chef's own event features, for partners of known style.
+
+After Hidden-Utility Self-Play (Yu et al., ICLR 2023): a biased partner maximises w · φ(own events)
+(plus, here, the team's task reward, so that it still cooks). φ holds the paper's 6 IRL features
+(:mod:`mesh.learn.irl_features`, of the chef's own events) and what else separates play:
+
+* ``onion_pickup`` / ``dish_dispenser``: which ingredient or dish the chef fetches;
+* ``place_counter`` / ``pickup_counter``: whether it drops items on counters (passing) or
+  carries them to their goal;
+* ``pot_first`` / ``pot_second``: which pot it uses (pots in cell order; a one-pot layout never
+  fires the second).
+
+A *style class* is a sign pattern over these features (:data:`CLASSES`: ``cook`` fetches onions and
+fills pots, never plates; ``server`` plates, scoops and serves, never touches onions); a *style* is
+one weight vector drawn from its class (:func:`draw_styles`: magnitudes and the extra features
+vary), so held-out styles differ from the training styles in their weights while keeping their
+label. Weights are in soups' currency: the task reward gives 20 per soup.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mesh.env import events as ev
+from mesh.env.layout import Layout
+from mesh.learn.irl_features import FEATURE_NAMES as IRL_FEATURES
+from mesh.learn.irl_features import event_features
+
+EXTRA_FEATURES = ("onion_pickup", "dish_dispenser", "place_counter", "pickup_counter", "pot_first", "pot_second")
+FEATURE_NAMES = (*IRL_FEATURES, *EXTRA_FEATURES)
+N_FEATURES = len(FEATURE_NAMES)
+_F = {name: i for i, name in enumerate(FEATURE_NAMES)}
+
+_PLACE_COUNTER = (ev.EV_PLACE_ONION_COUNTER, ev.EV_PLACE_TOMATO_COUNTER, ev.EV_PLACE_DISH_COUNTER,
+                  ev.EV_PLACE_SOUP_COUNTER)
+_PICKUP_COUNTER = (ev.EV_PICKUP_ONION_COUNTER, ev.EV_PICKUP_TOMATO_COUNTER, ev.EV_PICKUP_DISH_COUNTER,
+                   ev.EV_PICKUP_SOUP_COUNTER)
+
+
+def pot_cells(layout: Layout) -> np.ndarray:
+    """Cell indices (row-major) of the layout's pots, in order."""
+    return np.flatnonzero(np.asarray([ch == "P" for row in layout.grid for ch in row]))
+
+
+def chef_features(code: np.ndarray, flags: np.ndarray, cell: np.ndarray, pots: np.ndarray) -> np.ndarray:
+    """(..., N_FEATURES) float32 features of each chef's own events (arrays of any shape (...))."""
+    code = np.asarray(code)
+    cell = np.asarray(cell)
+    into_pot = code == ev.EV_POT_ONION
+    extra = np.stack([
+        (code == ev.EV_PICKUP_ONION_DISPENSER) | (code == ev.EV_PICKUP_ONION_COUNTER),
+        code == ev.EV_PICKUP_DISH_DISPENSER,
+        np.isin(code, _PLACE_COUNTER),
+        np.isin(code, _PICKUP_COUNTER),
+        into_pot & (cell == (pots[0] if len(pots) else -2)),
+        into_pot & (cell == (pots[1] if len(pots) > 1 else -2)),
+    ], axis=-1).astype(np.float32)
+    return np.concatenate([event_features(code, flags), extra], axis=-1)
+
+
+# Sign patterns of the style classes: +1 the chef likes the event, -1 it avoids it (0: free).
+CLASSES: dict[str, dict[str, int]] = {
+    "cook": {"onion_in_empty_pot": 1, "onion_in_partial_pot": 1, "onion_pickup": 1, "dish_pickup": -1,
+             "soup_pickup_pot": -1, "soup_served": -1},
+    "server": {"dish_pickup": 1, "soup_pickup_pot": 1, "soup_served": 1, "onion_pickup": -1,
+               "onion_in_empty_pot": -1, "onion_in_partial_pot": -1},
+}
+FREE = ("place_counter", "pickup_counter", "pot_first", "pot_second")  # drawn per style, either sign
+
+
+@dataclass(frozen=True)
+class Style:
+    """One partner's hidden utility: its class label, name and weights over :data:`FEATURE_NAMES`."""
+
+    name: str
+    label: int
+    klass: str
+    weights: tuple[float, ...]
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "label": self.label, "class": self.klass,
+                "weights": dict(zip(FEATURE_NAMES, self.weights, strict=True))}
+
+
+def draw_styles(per_class: int, seed: int = 0, classes: tuple[str, ...] = tuple(CLASSES),
+                low: float = 3.0, high: float = 8.0, free: float = 3.0) -> list[Style]:
+    """``per_class`` styles of every class: the class's signs times magnitudes uniform in
+    [``low``, ``high``], the :data:`FREE` features uniform in [−``free``, ``free``]; reproducible by ``seed``."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for label, klass in enumerate(classes):
+        for i in range(per_class):
+            w = np.zeros(N_FEATURES)
+            for feat, sign in CLASSES[klass].items():
+                w[_F[feat]] = sign * rng.uniform(low, high)
+            for feat in FREE:
+                w[_F[feat]] = rng.uniform(-free, free)
+            out.append(Style(f"{klass}{i}", label, klass, tuple(float(round(x, 3)) for x in w)))
+    return out
+
+
+def utility(features: np.ndarray, weights) -> np.ndarray:
+    """w · φ over the last axis."""
+    return np.asarray(features, np.float32) @ np.asarray(weights, np.float32)
+
+
+__all__ = ["FEATURE_NAMES", "N_FEATURES", "CLASSES", "Style", "draw_styles", "chef_features", "pot_cells", "utility"]

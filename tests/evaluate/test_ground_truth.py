@@ -1,0 +1,85 @@
+"""Ground-truth evaluation on a small synthetic pool: a partner's label is recovered."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mesh.agents import ground_truth as gt_agents
+from mesh.agents.ppo_agent import PPOAgent
+from mesh.evaluate import ground_truth as gt_eval
+
+
+class Fixed:
+    """A policy with one action distribution whatever it sees."""
+
+    def __init__(self, probs):
+        self.p = np.asarray(probs, np.float64) / np.sum(probs)
+
+    def probs(self, obs):
+        return np.repeat(self.p[None], obs.shape[0], axis=0)
+
+
+def synthetic_pool(rng):
+    """Two classes: class 0 leans on moving up/right, class 1 on down/left; every style its own weights.
+    Per class 3 train, 1 validation and 2 test styles, as the shipped pool."""
+    records, policies = [], []
+    for label, favoured in enumerate(((0, 3), (1, 2))):
+        for i, split in enumerate(["train"] * 3 + ["validation"] + ["test"] * 2):
+            p = rng.uniform(0.5, 1.0, 6)
+            p[list(favoured)] += rng.uniform(2.0, 4.0, 2)
+            records.append({"name": f"c{label}s{i}", "label": label, "split": split})
+            policies.append(Fixed(p))
+    return records, policies
+
+
+@pytest.fixture
+def pool(monkeypatch):
+    records, policies = synthetic_pool(np.random.default_rng(3))
+    monkeypatch.setattr(gt_agents, "load_pool", lambda layout: (records, policies))
+    monkeypatch.setattr(gt_agents, "class_count", lambda layout: 2)
+    monkeypatch.setattr(gt_eval, "class_count", lambda layout: 2)
+    monkeypatch.setattr(gt_agents, "responses", lambda layout, train_seed=0, greedy=False:
+                        [PPOAgent(Fixed(np.ones(6))), PPOAgent(Fixed(np.ones(6)))])
+    return records
+
+
+def test_partner_label_is_recovered_from_its_actions(pool):
+    """The discounted posterior over the class models (mixtures of the training partners) names
+    the class of test partners it never met."""
+    res = gt_eval.identification("cramped_room", "gt-mesh-bayes", "test", n=5)
+    assert res["accuracy"]["30s"] >= 0.95 and res["kappa"]["30s"] >= 0.9
+    assert res["largest_label_share"] == 0.5
+    assert np.asarray(res["confusion"]["30s"]).sum() == 2 * 2 * 2 * 5  # chefs x classes x partners x games
+
+
+def test_shuffled_labels_are_not_recovered(pool):
+    """The same partners with labels swapped between classes' test partners: the belief follows
+    behaviour, so accuracy drops to chance or below (the check can fail)."""
+    for r in pool:
+        if r["split"] == "test" and r["name"].endswith("s4"):
+            r["label"] = 1 - r["label"]
+    res = gt_eval.identification("cramped_room", "gt-mesh-bayes", "test", n=5)
+    assert res["accuracy"]["30s"] <= 0.6 and res["kappa"]["30s"] <= 0.2
+
+
+def test_pool_partner_by_split_and_name(pool):
+    test = gt_agents.pool_agent("cramped_room", "test")
+    assert test.population.names == ["gt:c0s4", "gt:c0s5", "gt:c1s4", "gt:c1s5"]
+    assert test.population.labels == [0, 0, 1, 1]
+    one = gt_agents.pool_agent("cramped_room", name="c1s0")
+    assert one.population.labels == [1]
+    with pytest.raises(Exception, match="no ground-truth partner"):
+        gt_agents.pool_agent("cramped_room", name="nobody")
+
+
+def test_oracle_gain_pairs_each_partner_with_its_own_class_response():
+    rows = []
+    for member, label in (("a", 0), ("b", 0), ("c", 1)):
+        for agent, soups in (("gt_br:0", 6 if label == 0 else 1), ("gt_br:1", 1 if label == 0 else 7),
+                             ("gt_generalist", 4)):
+            rows.append({"layout": "L", "agent_index": 0, "member": member, "label": label, "agent": agent,
+                         "soups": soups, "train_seed": 0})
+    tab = gt_eval.oracle_gain(pd.DataFrame(rows)).iloc[0]
+    assert tab["matched_mean"] == pytest.approx((6 + 6 + 7) / 3) and tab["diff"] == pytest.approx((2 + 2 + 3) / 3)

@@ -1,0 +1,65 @@
+"""The equal-compute control baseline+1M: popgen's exact recipe with the baseline's own partner."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from mesh.env.layout import STUDY_LAYOUTS
+from mesh.learn import artifacts
+from mesh.learn import population_ppo as pp
+
+
+def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seeds(monkeypatch, tmp_path):
+    """`--control` and the popgen command run train_popgen with the same steps and seeds; only
+    the partners differ (bc_all alone against the train-split chefs)."""
+    calls = []
+
+    def fake_train(layout, partners, steps, seed, workdir, log=print, name=pp.NAME):
+        calls.append((name, layout, steps, seed, partners.names))
+        return {"config": json.dumps(pp.finetune_config(steps, seed).to_dict())}, {}
+
+    monkeypatch.setattr(pp, "train_popgen", fake_train)
+    monkeypatch.setattr(pp, "save_popgen", lambda *a, **k: tmp_path / "x.pt")
+    monkeypatch.setattr("mesh.learn.validation_population.train_split_chefs",
+                        lambda layout: pp.bc_all_partner(layout).__class__.stack(
+                            layout, [("t0", 0), ("t0", 1)], [artifacts_bc(layout)] * 2))
+    args = ["--layout", "cramped_room", "--seed", "0", "--seed", "2", "--out", str(tmp_path)]
+    assert pp.main([*args, "--control"]) == 0 and pp.main(args) == 0
+    control, popgen = calls[:2], calls[2:]
+    assert [(c[2], c[3]) for c in control] == [(c[2], c[3]) for c in popgen] == [(1_000_000, 0), (1_000_000, 2)]
+    assert {c[0] for c in control} == {pp.CONTROL} and control[0][4] == ["bc_all:0"]
+    assert len(popgen[0][4]) == 2
+
+
+def artifacts_bc(layout):
+    from mesh.agents.library import load_bc_policy
+
+    return load_bc_policy("bc_all", layout, "train")
+
+
+def test_control_refuses_other_step_counts(tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        pp.main(["--control", "--layout", "cramped_room", "--steps", "500000", "--out", str(tmp_path)])
+    assert exc.value.code == 2
+
+
+@pytest.mark.parametrize("layout", STUDY_LAYOUTS)
+def test_shipped_controls_match_popgens_recipe(layout):
+    """Every shipped control has popgen's PPO config (steps, seed, hyperparameters) for its seed,
+    started from the same baseline, with bc_all as its partner."""
+    found = 0
+    for seed in (0, 1, 2):
+        ctl = artifacts.artifact_path("train", layout, artifacts.seeded_name(pp.CONTROL_FILE, seed), ".json")
+        pop = artifacts.artifact_path("train", layout, artifacts.seeded_name(pp.NAME, seed), ".json")
+        if not (ctl.exists() and pop.exists()):
+            continue
+        c, p = json.loads(ctl.read_text()), json.loads(pop.read_text())
+        assert c["config"] == p["config"] and c["config"]["seed"] == seed
+        assert c["config"]["total_steps"] == pp.CONTROL_STEPS
+        assert c["metrics"]["env_steps"] == p["metrics"]["env_steps"]  # whole rollouts: 1,024,000
+        assert c["partner"] == "bc_all" and c["start"] == p["start"] == "baseline"
+        found += 1
+    if not found:
+        pytest.skip(f"no control shipped for {layout}")

@@ -1,0 +1,66 @@
+"""Hidden utilities: a chef's own event features, styles by class, and the partner reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mesh.env import events as ev
+from mesh.env.events import Events
+from mesh.env.layout import load_layout
+from mesh.errors import MeshError
+from mesh.learn.ground_truth import SPLIT_SIZES, pool_styles, split_of
+from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, chef_features, draw_styles, pot_cells
+from mesh.learn.shaping import RewardConfig, TrainingReward
+
+F = {n: i for i, n in enumerate(FEATURE_NAMES)}
+
+
+def test_features_say_what_each_chef_did_and_where():
+    pots = pot_cells(load_layout("asymmetric_advantages"))
+    assert len(pots) == 2
+    code = np.array([[ev.EV_PICKUP_ONION_DISPENSER, ev.EV_POT_ONION], [ev.EV_PLACE_DISH_COUNTER, ev.EV_POT_ONION]])
+    cell = np.array([[-1, pots[0]], [5, pots[1]]])
+    flags = np.array([[0, ev.F_POT_WAS_EMPTY], [0, 0]], np.uint8)
+    f = chef_features(code, flags, cell, pots)
+    assert f.shape == (2, 2, len(FEATURE_NAMES))
+    assert f[0, 0, F["onion_pickup"]] == 1 and f[0, 0].sum() == 1
+    assert f[0, 1, F["onion_in_empty_pot"]] == 1 and f[0, 1, F["pot_first"]] == 1 and f[0, 1, F["pot_second"]] == 0
+    assert f[1, 1, F["onion_in_partial_pot"]] == 1 and f[1, 1, F["pot_second"]] == 1
+    assert f[1, 0, F["place_counter"]] == 1 and f[1, 0].sum() == 1
+
+
+def test_styles_keep_their_class_signs_and_differ_in_weights():
+    styles = draw_styles(4, seed=1)
+    assert len(styles) == 4 * len(CLASSES)
+    for st in styles:
+        for feat, sign in CLASSES[st.klass].items():
+            assert np.sign(st.weights[F[feat]]) == sign
+    cooks = np.array([s.weights for s in styles if s.klass == "cook"])
+    assert len({tuple(w) for w in cooks}) == 4
+    assert draw_styles(4, seed=1) == styles  # reproducible
+
+
+def test_split_by_style_holds_every_label_in_every_split():
+    styles = pool_styles()
+    for split in ("train", "validation", "test"):
+        assert {s["label"] for s in styles if s["split"] == split} == set(range(len(CLASSES)))
+    assert [split_of(i) for i in range(sum(SPLIT_SIZES))] == ["train"] * 3 + ["validation"] + ["test"] * 2
+    names = {split: {s["name"] for s in styles if s["split"] == split} for split in ("train", "test")}
+    assert not names["train"] & names["test"]
+
+
+def test_partner_reward_is_its_own_utility_plus_the_soups():
+    w = np.zeros(len(FEATURE_NAMES))
+    w[F["dish_pickup"]] = 4.0
+    w[F["onion_pickup"]] = -2.0
+    reward = TrainingReward(RewardConfig(kind="hidden_utility", utility=w.tolist(), shaping_horizon=0.0))
+    e = Events.empty(2)
+    e.code[:] = [[ev.EV_PICKUP_DISH_DISPENSER, ev.EV_PICKUP_ONION_DISPENSER]] * 2
+    out = reward(np.array([20.0, 0.0]), e, np.array([0, 1]), 0)
+    assert out.tolist() == [24.0, -2.0]  # game 0: the learner (chef 0) took a dish and a soup was served
+
+
+def test_partner_reward_needs_every_weight():
+    with pytest.raises(MeshError, match="hidden utility"):
+        RewardConfig(kind="hidden_utility", utility=[1.0, 2.0]).validate()
