@@ -4,7 +4,10 @@ Partners (stand-ins for people whose strategy is known by construction):
 
 * ``gt:<split>`` (``gt:train``, ``gt:validation``, ``gt:test``): every partner of that split, one per
   game (:class:`mesh.agents.pool_agent.PoolAgent`, so ``mesh evaluate`` reports per partner);
-* ``gt:<name>`` (e.g. ``gt:cook4``): one partner.
+* ``gt:<name>`` (e.g. ``gt:cook4``): one partner;
+* ``gt:irl``: partners trained on each found strategy's IRL weights θ_k — the library's
+  ``strategy:<k>`` policies (PPO on θ_k with the task reward, training seed 0), labelled k (labels of
+  the people's strategies, not of the pool's classes).
 
 Agents (PPO training seed ``train_seed`` as for every library policy):
 
@@ -115,9 +118,20 @@ def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, actio
     return agent
 
 
+def irl_partners(layout: str, seed: int | None = None, greedy: bool = False) -> PoolAgent:
+    """The strategy policies ``strategy:<k>`` (trained on θ_k) as one labelled pool partner."""
+    from mesh.agents.moe import strategy_count
+
+    k = strategy_count(layout, "train")
+    return PoolAgent([load_ppo_policy(f"strategy_{j}", layout, "train", 0) for j in range(k)],
+                     [f"gt:irl{j}" for j in range(k)], list(range(k)), seed=seed, greedy=greedy, name="gt:irl")
+
+
 def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, **kw) -> Agent:
     if not arg:
-        raise MeshError(f"agent 'gt' needs a split or a partner, e.g. gt:test ({', '.join(SPLITS)}).")
+        raise MeshError(f"agent 'gt' needs a split or a partner, e.g. gt:test ({', '.join(SPLITS)}, irl).")
+    if arg == "irl":
+        return irl_partners(layout.name, seed, greedy)
     return pool_agent(layout.name, split=arg if arg in SPLITS else None, name=None if arg in SPLITS else arg,
                       seed=seed, greedy=greedy)
 

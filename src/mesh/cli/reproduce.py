@@ -20,6 +20,8 @@ def command(
                                      "(default 100 for train, 25 for all)."),
     population_games: int = typer.Option(20, "--population-games", min=1,
                                          help="Games per population member, position and PPO training seed."),
+    truth_games: int = typer.Option(10, "--truth-games", min=1,
+                                    help="Games per ground-truth test partner, position and PPO training seed."),
     seeds: int = typer.Option(1, min=1, help="Evaluation seeds per condition."),
     train_seeds: int = typer.Option(3, "--train-seeds", min=1, help="PPO training seeds 0..N-1 of the baseline "
                                     "and of MESH's experts."),
@@ -52,6 +54,7 @@ def command(
     check_output(out, "--out")
     check_output(figures, "--figures", kind="dir")
     plan = Plan(layouts=layouts, protocol=protocol, games=games, population_games=population_games,
+                truth_games=truth_games,
                 seeds=list(range(seeds)), train_seeds=tuple(range(train_seeds)), action_rule=action_rule,
                 skip_train=skip_train, out=out, figures=figures)
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits

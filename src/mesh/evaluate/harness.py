@@ -142,8 +142,10 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
     out = summarise(roll, agent_name, partner_name, fluency)
     if population is not None:
         out["games_per_partner"] = games * len(rolls)
+        labels = getattr(population, "labels", None)  # a ground-truth pool: every partner's own label
         out["per_partner"] = per_partner(roll.soups, np.concatenate(game_members), population.members,
-                                         holdout_strategies(layout))
+                                         holdout_strategies(layout) if labels is None else
+                                         dict(zip(population.names, labels, strict=True)))
     out["protocol"] = protocol
     from mesh.agents.registry import DEFAULT_ACTION_RULE
 

@@ -53,6 +53,10 @@ def step_human_models(layouts: list[str]) -> tuple[list[str], dict]:
     return human_models.report(layouts)
 
 
+def _sentence(text: str) -> str:
+    return text[:1].upper() + text[1:] + "."
+
+
 def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: str, truth: dict,
                     agent: str = "mesh-adapt", control: str = "baseline+1M") -> list[str]:
     """Per layout: do the 2019 people show strategies an adaptive partner can exploit? Three measured
@@ -83,7 +87,7 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
         verdict = "yes" if not why else "no"
         text = (f"* **{lay}: {verdict}.** " + ("Two or more labels, belief κ "
                                               f"{kappa:.2f}, and a Holm-significant gain over the control."
-                                              if not why else "; ".join(why).capitalize() + "."))
+                                              if not why else _sentence("; ".join(why))))
         g = gt.get(lay)
         if g is not None:
             ident = g["identification"]["gt-adapt"]

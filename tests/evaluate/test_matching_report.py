@@ -1,0 +1,27 @@
+"""The per-layout verdict on people: written from the numbers, with the measured reason where not."""
+
+from __future__ import annotations
+
+from mesh.evaluate.matching_report import people_verdicts
+
+
+def _row(layout, idx, diff, verdict):
+    return {"layout": layout, "agent_index": idx, "diff": diff, "verdict_holm": verdict}
+
+
+def test_verdicts_name_each_missing_condition():
+    population = {"control": {"sample/mesh-adapt": [
+        _row("a", 0, 0.4, "wins"), _row("a", 1, 0.1, "ties"),
+        _row("b", 0, 0.2, "ties"), _row("b", 1, -0.1, "ties"),
+        _row("c", 0, 0.0, "ties"), _row("c", 1, 0.0, "ties")]}}
+    unseen = {"a": {"mesh-adapt": {"label_counts": [5, 4], "kappa": {"30s": 0.5}}},
+              "b": {"mesh-adapt": {"label_counts": [9, 0], "kappa": {"30s": 0.0}}},
+              "c": {"mesh-adapt": {"label_counts": [3, 3], "kappa": {"30s": 0.05}}}}
+    truth = {"results": [{"layout": "c", "identification": {"gt-adapt": {"kappa": {"30s": 0.95}}},
+                          "oracle_gain": [{"diff": 1.5}, {"diff": 0.9}]}]}
+    lines = [x for x in people_verdicts(["a", "b", "c"], population, unseen, "sample", truth) if x.startswith("* ")]
+    assert lines[0].startswith("* **a: yes.**")
+    assert lines[1].startswith("* **b: no.**") and "one strategy label" in lines[1] and "κ 0.00" in lines[1]
+    assert "not Holm-significantly ahead" in lines[1] and "+0.20, -0.10" in lines[1]
+    assert lines[2].startswith("* **c: no.**") and "one strategy label" not in lines[2]
+    assert "lies in the people" in lines[2] and "+1.20 soups" in lines[2]
