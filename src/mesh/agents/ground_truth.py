@@ -28,7 +28,7 @@ import json
 
 from mesh.agents.adaptive import AdaptiveAgent
 from mesh.agents.base import Agent
-from mesh.agents.moe import MoEAgent
+from mesh.agents.moe import MoEAgent, strategy_count
 from mesh.agents.pool_agent import MixtureAgent, PoolAgent
 from mesh.agents.ppo_agent import PPOAgent, load_ppo_policy
 from mesh.agents.registry import DEFAULT_ACTION_RULE, register
@@ -120,8 +120,6 @@ def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, actio
 
 def irl_partners(layout: str, seed: int | None = None, greedy: bool = False) -> PoolAgent:
     """The strategy policies ``strategy:<k>`` (trained on θ_k) as one labelled pool partner."""
-    from mesh.agents.moe import strategy_count
-
     k = strategy_count(layout, "train")
     return PoolAgent([load_ppo_policy(f"strategy_{j}", layout, "train", 0) for j in range(k)],
                      [f"gt:irl{j}" for j in range(k)], list(range(k)), seed=seed, greedy=greedy, name="gt:irl")

@@ -31,9 +31,13 @@ from mesh.agents.base import Agent
 from mesh.agents.ground_truth import CHOICE, class_count, pool_agent
 from mesh.agents.library import load
 from mesh.data.subtasks import annotate
+from mesh.env.layout import load_layout
 from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.harness import play
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+from mesh.paths import atomic_write_text
+from mesh.strategy.recogniser import StrategyRecogniser
+from mesh.strategy.sequences import sequences_from_table
 
 ADAPTIVE = ("gt-adapt", "gt-mesh", "gt-mesh-bayes")
 REFERENCES = ("gt_generalist", "baseline", "baseline+1M")
@@ -81,9 +85,6 @@ def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "b
     """Cluster the games of ``split``'s partners with the strategy recogniser (``agent`` as the
     other chef, one fit per seat of the partner) and score the clusters against the labels (ARI);
     K free (the recogniser's silhouette choice) and K fixed to the number of classes."""
-    from mesh.env.layout import load_layout
-    from mesh.strategy.recogniser import StrategyRecogniser
-    from mesh.strategy.sequences import sequences_from_table
 
     width = len(load_layout(layout).grid[0])
     k = class_count(layout)
@@ -174,8 +175,6 @@ def select(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,), seed: i
            "candidates": scores, "choice": choice,
            "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
     if write is not None:
-        from mesh.paths import atomic_write_text
-
         path = Path(write) / "train" / layout / f"{CHOICE}.json"
         atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
         doc["written"] = str(path)
@@ -283,8 +282,6 @@ def report_lines(results: list[dict]) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.evaluate.ground_truth --layout L [--select] [--json OUT] [--md OUT]``."""
     import argparse
-
-    from mesh.paths import atomic_write_text
 
     ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.ground_truth", description=main.__doc__)
     ap.add_argument("--layout", action="append", required=True)

@@ -22,12 +22,21 @@ their seeds (partner j: seed ``PARTNER_SEED + j``).
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
 
-from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS
-from mesh.learn.hidden_utility import CLASSES, Style, draw_styles, pot_cells
+from mesh.agents.bc_agent import BCAgent
+from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS, pool_agent
+from mesh.agents.library import load_bc_policy
+from mesh.env.layout import load_layout
+from mesh.learn import artifacts
+from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, draw_styles, pot_cells
+from mesh.learn.population_ppo import save_popgen, train_popgen
+from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.shaping import RewardConfig
+from mesh.paths import cache_dir
 
 PER_CLASS = 6  # styles per class: 3 train, 1 validation, 2 test
 SPLIT_SIZES = (3, 1, 2)
@@ -62,11 +71,6 @@ def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED) -> list[dict
 
 def partner_config(layout: str, style: dict, steps: int, seed: int):
     """The PPO config of one ground-truth partner."""
-    from mesh.env.layout import load_layout
-    from mesh.learn.hidden_utility import FEATURE_NAMES
-    from mesh.learn.ppo import PPOConfig
-    from mesh.learn.shaping import RewardConfig
-
     reward = RewardConfig(kind="hidden_utility", shaping_horizon=0.0,
                           utility=[float(style["weights"][f]) for f in FEATURE_NAMES],
                           pots=[int(c) for c in pot_cells(load_layout(layout))])
@@ -75,10 +79,6 @@ def partner_config(layout: str, style: dict, steps: int, seed: int):
 
 def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path, log=print) -> tuple[dict, dict]:
     """PPO from ``bc_all`` on ``style``'s hidden utility, playing with ``bc_all``: (payload, metrics)."""
-    from mesh.agents.bc_agent import BCAgent
-    from mesh.agents.library import load_bc_policy
-    from mesh.learn.ppo import train_ppo
-
     bc_all = load_bc_policy("bc_all", layout, "train")
     t0 = time.perf_counter()
     res = train_ppo(layout, BCAgent(bc_all, seed=seed + 1), partner_config(layout, style, steps, seed),
@@ -90,8 +90,6 @@ def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path
 def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: list[dict], root: Path,
               command: str, steps: int) -> Path:
     """``<root>/train/<layout>/ground_truth.pt`` (the partners' actors) and its manifest."""
-    from mesh.learn import artifacts
-
     folder = Path(root) / "train" / layout
     pt = artifacts.save_model(folder / f"{POOL}.pt", {"format": "mesh-gt-pool-1", "layout": layout,
                                                        "partners": payloads})
@@ -107,10 +105,6 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
 def train_responses(layout: str, seed: int, root: Path, command: str, steps: int = RESPONSE_STEPS,
                     log=print) -> list[Path]:
     """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of ``seed``."""
-    from mesh.agents.ground_truth import pool_agent
-    from mesh.learn.population_ppo import save_popgen, train_popgen
-    from mesh.paths import cache_dir
-
     out = []
     jobs = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
     for file, k in jobs:
@@ -129,10 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.ground_truth --layout L [--seed S ...] --out ROOT``: the ground-truth
     partner pool of every layout (unless ``--responses-only``), then the responses and the pool
     generalist of every PPO training seed (unless ``--partners-only``)."""
-    import argparse
-
-    from mesh.paths import cache_dir
-
     ap = argparse.ArgumentParser(prog="python -m mesh.learn.ground_truth", description=main.__doc__)
     ap.add_argument("--layout", action="append", required=True)
     ap.add_argument("--seed", type=int, action="append", help="PPO training seeds of the responses (default 0)")
