@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mesh.agents.library import load
-from mesh.learn import artifacts
+from mesh.policies import artifacts
 
 LAYOUT = "cramped_room"
 

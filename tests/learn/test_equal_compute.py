@@ -7,8 +7,8 @@ import json
 import pytest
 
 from mesh.env.layout import STUDY_LAYOUTS
-from mesh.learn import artifacts
 from mesh.learn import population_ppo as pp
+from mesh.policies import artifacts
 
 
 def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seeds(monkeypatch, tmp_path):

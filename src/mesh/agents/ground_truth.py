@@ -27,14 +27,15 @@ from __future__ import annotations
 import json
 
 from mesh.agents.adaptive import AdaptiveAgent
-from mesh.agents.base import Agent
 from mesh.agents.moe import MoEAgent, strategy_count
 from mesh.agents.pool_agent import MixtureAgent, PoolAgent
 from mesh.agents.ppo_agent import PPOAgent, load_ppo_policy
 from mesh.agents.registry import DEFAULT_ACTION_RULE, register
+from mesh.env.agent import Agent
 from mesh.env.layout import Layout
 from mesh.errors import MeshError
-from mesh.learn import artifacts
+from mesh.policies import artifacts
+from mesh.policies.ppo import PPOPolicy
 
 POOL = "ground_truth"  # file stem of the partner pool
 GENERALIST = "gt_generalist"
@@ -50,8 +51,6 @@ def pool_command(layout: str) -> str:
 
 def load_pool(layout: str) -> tuple[list[dict], list]:
     """(partner records of the manifest: name, label, class, split, weights; their PPO policies)."""
-    from mesh.learn.ppo import PPOPolicy
-
     pt = artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
     doc = json.loads(pt.with_suffix(".json").read_text())
     payload = artifacts.load_model(pt)

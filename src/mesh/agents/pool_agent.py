@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesh.agents.base import Agent, sample_actions
+from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 

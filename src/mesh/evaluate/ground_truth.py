@@ -27,15 +27,15 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import adjusted_rand_score
 
-from mesh.agents.base import Agent
 from mesh.agents.ground_truth import CHOICE, class_count, pool_agent
 from mesh.agents.library import load
 from mesh.data.subtasks import annotate
+from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
 from mesh.evaluate.experiments import STEP_S, paired_population_table
-from mesh.evaluate.harness import play
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 from mesh.paths import atomic_write_text
+from mesh.rollouts.play import play
 from mesh.strategy.recogniser import StrategyRecogniser
 from mesh.strategy.sequences import sequences_from_table
 

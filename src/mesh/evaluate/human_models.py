@@ -20,9 +20,10 @@ import json
 import numpy as np
 
 from mesh.agents.library import load_bc_policy
-from mesh.learn import artifacts
 from mesh.learn.bc import BCConfig
-from mesh.learn.population import chef_dataset, heldout_trials, load_population
+from mesh.learn.population import chef_dataset, heldout_trials
+from mesh.policies import artifacts
+from mesh.policies.population import load_population
 
 
 def _held_out(layout: str) -> list[tuple[np.ndarray, np.ndarray]]:

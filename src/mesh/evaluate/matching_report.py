@@ -12,7 +12,7 @@ import numpy as np
 
 from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
 from mesh.evaluate import ground_truth, human_models
-from mesh.learn import artifacts
+from mesh.policies import artifacts
 
 KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
 

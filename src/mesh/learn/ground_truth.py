@@ -31,12 +31,12 @@ from mesh.agents.bc_agent import BCAgent
 from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS, pool_agent
 from mesh.agents.library import load_bc_policy
 from mesh.env.layout import load_layout
-from mesh.learn import artifacts
 from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, draw_styles, pot_cells
 from mesh.learn.population_ppo import save_popgen, train_popgen
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
+from mesh.policies import artifacts
 
 PER_CLASS = 6  # styles per class: 3 train, 1 validation, 2 test
 SPLIT_SIZES = (3, 1, 2)

@@ -62,9 +62,9 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
     from mesh.agents.population_agent import PopulationAgent
-    from mesh.learn import artifacts
-    from mesh.learn.population import Population
     from mesh.learn.ppo import train_ppo
+    from mesh.policies import artifacts
+    from mesh.policies.population import Population
 
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
@@ -81,7 +81,7 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
 def bc_all_partner(layout: str):
     """The baseline's own partner ``bc_all`` as a one-member population (the control's partner)."""
     from mesh.agents.library import load_bc_policy
-    from mesh.learn.population import Population
+    from mesh.policies.population import Population
 
     return Population.stack(layout, [("bc_all", 0)], [load_bc_policy("bc_all", layout, "train")])
 
@@ -89,7 +89,7 @@ def bc_all_partner(layout: str):
 def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str,
                 file: str = NAME, partner: str = "train-split chef population") -> Path:
     """``<root>/train/<layout>/<file>[-sS].pt`` (``popgen`` or the control) and its manifest."""
-    from mesh.learn import artifacts
+    from mesh.policies import artifacts
 
     folder = Path(root) / "train" / layout
     name = artifacts.seeded_name(file, seed)
