@@ -20,6 +20,7 @@ first); :func:`report_lines` makes the report section, every finding sentence fr
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -281,8 +282,6 @@ def report_lines(results: list[dict]) -> list[str]:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.evaluate.ground_truth --layout L [--select] [--json OUT] [--md OUT]``."""
-    import argparse
-
     ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.ground_truth", description=main.__doc__)
     ap.add_argument("--layout", action="append", required=True)
     ap.add_argument("--games", type=int, default=6, help="games per partner per chef and training seed")

@@ -26,7 +26,8 @@ import numpy as np
 import pandas as pd
 
 from mesh.errors import MeshError
-from mesh.evaluate import matching_report
+from mesh.evaluate import experiments, matching_report
+from mesh.evaluate.ground_truth import comparison_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 
 PROTOCOLS = {
@@ -296,8 +297,6 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
 
 def _with_spread(frame: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
     """The paired table of ``a`` against ``b`` with Holm over its cells and the per-seed differences."""
-    from mesh.evaluate import experiments
-
     tab = with_holm(experiments.paired_population_table(frame, a, b))
     spread = seed_spread(frame, a, b)
     if tab.empty or spread.empty:
@@ -307,8 +306,6 @@ def _with_spread(frame: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
 
 def control_lines(plan: Plan, control: dict) -> list[str]:
     """Every agent against the equal-compute control, Holm-corrected, with the spread over seeds."""
-    from mesh.evaluate.ground_truth import comparison_table
-
     rule = plan.action_rule
     lines = [f"### Against the equal-compute control `{CONTROL}`, `{rule}`", "",
              f"`{CONTROL}` is the baseline fine-tuned with `popgen`'s exact recipe (1M steps, the same training seeds "
