@@ -147,6 +147,15 @@ def evaluate(
     rep["adapt"] = agent_step_cost("mesh-adapt", "forced_coordination", steps=50 if quick else 200,
                                    protocol=protocol, rule="mix", response=[[1, 2, 3, 4], [1, 2, 3, 4]])
     rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
+    # gt-adapt under rule mix (every response and the generalist, and every class's training partners as
+    # its human models), where a ground-truth pool is shipped
+    from mesh.agents.ground_truth import GENERALIST
+    from mesh.policies import artifacts
+
+    if protocol == "train" and artifacts.artifact_path("train", "cramped_room", GENERALIST).exists():
+        rep["gt_adapt"] = agent_step_cost("gt-adapt", "cramped_room", steps=50 if quick else 200, protocol=protocol,
+                                          rule="mix")
+        rep["gt_adapt_ms_per_step_one_game"] = rep["gt_adapt"]["rows"][0]["ms_per_step"]
     if not quick:
         rep["harness"] = harness_time(games=100, protocol=protocol)
         rep["harness_seconds"] = rep["harness"]["seconds"]
