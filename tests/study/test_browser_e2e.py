@@ -15,8 +15,9 @@ import pandas as pd
 import sqlalchemy as sa
 from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks, counts
 
+from mesh.env import sprites
 from mesh.env.engine import Engine
-from mesh.env.render import PALETTE, PLAYER_COLOURS, render_png
+from mesh.env.render import render_png
 from mesh.study.runner import free_port
 
 ARGS = CHROMIUM_ARGS
@@ -66,9 +67,13 @@ def _play(page, hold: bool = False) -> int:
 
 
 def _canvas(page) -> np.ndarray:
+    """The canvas's own pixels (not a screenshot, which a fractional page offset may resample)."""
+    import base64
+
     from PIL import Image
 
-    return np.asarray(Image.open(io.BytesIO(page.locator("#game-canvas").screenshot())).convert("RGB"))
+    data = page.evaluate("document.getElementById('game-canvas').toDataURL('image/png')")
+    return np.asarray(Image.open(io.BytesIO(base64.b64decode(data.split(",", 1)[1]))).convert("RGB"))
 
 
 def test_prolific_participant_completes_the_study(make_server, tmp_path):
@@ -114,6 +119,8 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
             page.keyboard.press(k)
         assert page.is_disabled("#check-submit")
         page.keyboard.press("ArrowRight")
+        assert page.is_disabled("#check-submit")  # the space bar is checked too
+        page.keyboard.press(" ")
         page.click("#check-submit")
         page.wait_for_selector("#view-game:not([hidden])")
         assert "Practice" in page.inner_text("#game-heading")
@@ -121,7 +128,8 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
         assert "Practice over" in page.inner_text("#round-done-text")
         page.click("#continue")
 
-        # Before Start: the new round's kitchen is drawn (the sprites of `mesh data show`), one HUD, full time.
+        # Before Start: the new round's kitchen is drawn (Overcooked-AI's sprites, as `mesh data show`
+        # draws them), the HUD in the canvas above it, full time.
         page.wait_for_selector("#view-game:not([hidden])")
         page.wait_for_timeout(400)
         assert page.inner_text("#hud-time") == "Time left: 4 s" and page.inner_text("#hud-score") == "Soups: 0"
@@ -130,17 +138,25 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
             "JSON.parse(localStorage.getItem('meshSession')).token")}).json()["stage"]
         eng = Engine(st["layout"]["name"])
         w, h = eng.layout.width, eng.layout.height
-        cell = (before.shape[1] - 6) // w
-        top = round(cell * 0.32)
+        cell = before.shape[1] // w
+        assert cell % sprites.FRAME == 0  # the 15-pixel art enlarged by a whole factor
+        top = round(cell * 0.9)
         ref = np.asarray(render_png(eng.layout, eng.reset(1), scale=cell).convert("RGB")).astype(int)
-        kitchen = before[3 + top: 3 + top + h * cell, 3: 3 + w * cell].astype(int)
+        kitchen = before[top: top + h * cell].astype(int)
         assert kitchen.shape == ref.shape
-        assert np.abs(kitchen - ref).mean() < 6.0, "the browser kitchen differs from render_png's"
-        assert _near(before, PALETTE["counter_top"]) > 2000 and _near(before, PALETTE["floor"]) > 2000
-        assert _near(before, PLAYER_COLOURS[0]) > 100 and _near(before, PLAYER_COLOURS[1]) > 100
+        differs = np.abs(kitchen - ref).max(axis=2) > 8
+        assert differs.mean() < 0.015, "the browser kitchen differs from render_png's"  # only the YOU frame
+        human = st["human_index"]
+        x, y = eng.layout.xy(int(eng.reset(1).pos[0, human]))
+        assert differs[y * cell:(y + 1) * cell, x * cell:(x + 1) * cell].sum() == differs.sum() > 0
+        hud = before[:top]
+        assert _near(hud, (255, 255, 255), 40) > 200  # the HUD's text is drawn in the canvas
+        for colour in sprites.hat_colours():  # both hats in the HUD and on the chefs
+            assert _near(hud, colour, 4) > 10 and _near(kitchen, colour, 4) > 50
 
         # A held arrow key (with auto-repeats), then release: the chef stops at once.
         _play(page, hold=True)
+        assert page.inner_text("#progress") == "Rounds played: 1 of 4"  # counted on the round-over screen
         page.click("#continue")
 
         # The server is killed mid-round: the page says it is reconnecting, and resumes once it is back.
@@ -221,3 +237,25 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert rounds["aborted_attempts"].sum() == 1 and rounds["attempt"].max() == 1
     prog = httpx.get(srv.base + "/admin/progress.json", params={"token": ADMIN}).json()
     assert prog["n_completed"] == 1 and prog["rounds_done"] == 4
+
+
+def test_a_phone_is_stopped_before_consent(make_server):
+    """A touch-only device (an emulated phone) is told the study needs a computer before any session,
+    so no participant (and no counterbalancing slot) is created."""
+    from playwright.sync_api import sync_playwright
+
+    srv = make_server(**E2E)
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        phone = browser.new_context(viewport={"width": 390, "height": 844}, is_mobile=True, has_touch=True)
+        page = phone.new_page()
+        page.goto(srv.base + "/?PROLIFIC_PID=5f0c9e1a2b3c4d5e6f708193")
+        page.wait_for_selector("#view-error:not([hidden])")
+        assert page.evaluate("matchMedia('(pointer: coarse)').matches")
+        assert "desktop or laptop" in page.inner_text("#error-text")
+        assert page.is_hidden("#view-consent")
+        desk = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
+        desk.goto(srv.base + "/?PROLIFIC_PID=5f0c9e1a2b3c4d5e6f708194")
+        desk.wait_for_selector("#view-consent:not([hidden])")
+        browser.close()
+    assert counts(srv.db_url)["participants"] == 1  # only the computer's

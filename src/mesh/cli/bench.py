@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+
 app = typer.Typer(no_args_is_help=True)
 
 
@@ -81,17 +83,22 @@ def train(
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), with the split."""
+    """PPO environment steps per second end to end (rollouts and updates) of both loops, side by side."""
     from mesh.learn.bench import run_train_bench
 
     rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
-    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}: {rep['env_steps_per_s']:,.0f} env steps/s end to end "
-               f"(rollouts {rep['rollout_steps_per_s']:,.0f}/s, {rep['rollout_share']:.0%} of the time; updates "
-               f"{rep['update_samples_per_s']:,.0f} samples/s; VecEnv alone {rep['env_only_steps_per_s']:,.0f}/s), "
-               f"{rep['n_envs']} games, load {rep['machine']['load_avg_1m']}, took {rep['total_s']:.0f} s")
+    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}, {rep['n_envs']} games, load "
+               f"{rep['machine']['load_avg_1m']}, VecEnv alone {rep['env_only_steps_per_s']:,.0f} steps/s:")
+    for loop, r in rep["loops"].items():
+        roll = (f"rollouts {r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time"
+                if r["rollout_steps_per_s"] else f"waiting for the rollout worker {r['rollout_share']:.0%} of the time")
+        typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end ({roll}; updates "
+                   f"{r['update_samples_per_s']:,.0f} samples/s)")
+    ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
+    typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
 
 
 @app.command()
@@ -130,7 +137,8 @@ def study(
 def evaluate(
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
     quick: bool = typer.Option(False, "--quick", help="Fewer steps and games."),
-    protocol: str = typer.Option("train", help="Which library the experts and agents come from."),
+    protocol: str = typer.Option("train", callback=choice("train", "all"),
+                                  help="Which library the experts and agents come from: train or all."),
 ) -> None:
     """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
     from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
@@ -144,6 +152,15 @@ def evaluate(
     rep["adapt"] = agent_step_cost("mesh-adapt", "forced_coordination", steps=50 if quick else 200,
                                    protocol=protocol, rule="mix", response=[[1, 2, 3, 4], [1, 2, 3, 4]])
     rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
+    # gt-adapt under rule mix (every response and the generalist, and every class's training partners as
+    # its human models), where a ground-truth pool is shipped
+    from mesh.agents.ground_truth import GENERALIST
+    from mesh.policies import artifacts
+
+    if protocol == "train" and artifacts.artifact_path("train", "cramped_room", GENERALIST).exists():
+        rep["gt_adapt"] = agent_step_cost("gt-adapt", "cramped_room", steps=50 if quick else 200, protocol=protocol,
+                                          rule="mix")
+        rep["gt_adapt_ms_per_step_one_game"] = rep["gt_adapt"]["rows"][0]["ms_per_step"]
     if not quick:
         rep["harness"] = harness_time(games=100, protocol=protocol)
         rep["harness_seconds"] = rep["harness"]["seconds"]

@@ -9,17 +9,20 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
 from mesh.errors import MeshError
 
 
 def command(
     layout: list[str] = typer.Option(None, "--layout", help="A study layout (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All 5 study layouts."),
-    protocol: str = typer.Option("train", help="train (held-out library and people) or all (the paper's)."),
+    protocol: str = typer.Option("train", callback=choice("train", "all"), help="train (held-out library and people) or all (the paper's)."),
     games: int | None = typer.Option(None, min=1, help="Games per position with the proxy partner "
                                      "(default 100 for train, 25 for all)."),
     population_games: int = typer.Option(20, "--population-games", min=1,
                                          help="Games per population member, position and PPO training seed."),
+    truth_games: int = typer.Option(10, "--truth-games", min=1,
+                                    help="Games per ground-truth test partner, position and PPO training seed."),
     seeds: int = typer.Option(1, min=1, help="Evaluation seeds per condition."),
     train_seeds: int = typer.Option(3, "--train-seeds", min=1, help="PPO training seeds 0..N-1 of the baseline "
                                     "and of MESH's experts."),
@@ -37,10 +40,8 @@ def command(
     from mesh.agents.registry import check_action_rule
     from mesh.cli.outputs import check_output
     from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.reproduce import PROTOCOLS, Plan, run
+    from mesh.evaluate.reproduce import Plan, run
 
-    if protocol not in PROTOCOLS:
-        raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
     if not layouts:
@@ -52,6 +53,7 @@ def command(
     check_output(out, "--out")
     check_output(figures, "--figures", kind="dir")
     plan = Plan(layouts=layouts, protocol=protocol, games=games, population_games=population_games,
+                truth_games=truth_games,
                 seeds=list(range(seeds)), train_seeds=tuple(range(train_seeds)), action_rule=action_rule,
                 skip_train=skip_train, out=out, figures=figures)
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits

@@ -30,8 +30,8 @@ from pathlib import Path
 from typing import Any
 
 from mesh.errors import ArtifactError, MeshError
-from mesh.learn import artifacts
 from mesh.paths import atomic_write_text, cache_dir
+from mesh.policies import artifacts
 
 STAGES = ("bc", "irl", "ppo")
 # Carroll et al. 2019 PPO_BC + H_proxy (20 per soup, 400 steps), agent in position 0 / 1.
@@ -51,6 +51,9 @@ DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_LIBRARY_OUT", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 # Job settings that change what is reported about an artefact, not the artefact: left out of keys.
 REPORTING_KEYS = ("eval_games", "eval_every")
+# PPO settings left out of keys: which loop runs PPO (``sb3`` or ``fast``: the same algorithm and
+# hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
+UNKEYED_PPO = ("loop",)
 
 
 class PipelineError(MeshError):
@@ -93,6 +96,8 @@ class Job:
     @property
     def key(self) -> str:
         keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
+        if isinstance(keyed.get("ppo"), dict):
+            keyed["ppo"] = {k: v for k, v in keyed["ppo"].items() if k not in UNKEYED_PPO}
         blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
@@ -102,7 +107,9 @@ class Job:
 
     @property
     def workdir(self) -> Path:
-        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
+        loop = (self.config.get("ppo") or {}).get("loop", "sb3")
+        suffix = "" if loop == "sb3" else f"-{loop}"  # each loop checkpoints in its own folder
+        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}{suffix}"
 
 
 # Reward settings added after the first library was trained: at these values they are left out of
@@ -262,7 +269,7 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
     if not assign:
         return None
     conf = {"irl": _normalise(asdict(irl_config(cfg))), "assignments": assign,
-            "partner": _fingerprint(layout, cfg.protocol, "bc_all")}
+            "partner": artifacts.fingerprint(layout, cfg.protocol, "bc_all")}
     return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env())
 
 
@@ -291,20 +298,11 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
     name = artifacts.seeded_name(name, seed)
     pc = ppo_config(cfg, layout, reward, seed)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
-            "partner_id": _fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
+            "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
     if digest is not None:  # strategy policies: the teams their partner and reward come from
         conf["teams_digest"] = digest
     return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env())
-
-
-def _fingerprint(layout: str, protocol: str, name: str) -> str | None:
-    """An id of a library artefact's current version (its manifest's created time and seed)."""
-    path = artifacts.artifact_path(protocol, layout, name, ".json")
-    if not path.is_file():
-        return None
-    doc = artifacts.read_manifest(path)
-    return f"{doc.get('created')}:{doc.get('seed')}"
 
 
 # ---- caching ------------------------------------------------------------------------------------
@@ -409,7 +407,8 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
 
 def _run_population(job: Job) -> tuple[list[Path], dict]:
     from mesh.learn.bc import BCConfig
-    from mesh.learn.population import NAME, population_config, train_population
+    from mesh.learn.population import population_config, train_population
+    from mesh.policies.population import NAME
 
     conf = dict(job.config["population"]["bc"])
     conf["hidden"] = tuple(conf["hidden"])
@@ -487,8 +486,8 @@ def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed:
     """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
     from mesh.agents.library import load
     from mesh.agents.ppo_agent import PPOAgent
-    from mesh.evaluate.harness import play
-    from mesh.learn.ppo import PPOPolicy
+    from mesh.policies.ppo import PPOPolicy
+    from mesh.rollouts.play import play
 
     pol = PPOPolicy.from_payload(payload)
     out: dict[str, Any] = {"games": games}

@@ -22,7 +22,7 @@ import numpy as np
 from mesh.env.engine import Engine
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout
-from mesh.evaluate.fluency import fluency_metrics, pose_changed
+from mesh.rollouts.fluency import fluency_metrics, pose_changed
 from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.protocol import encode_state_json
 

@@ -1,7 +1,7 @@
 """The study server: a Starlette ASGI app (HTTP API, researcher view, WebSocket game) on uvicorn.
 
 Routes: ``/`` the participant page, ``/static/<file>`` its assets (served from memory, loaded once
-from the package, plus the kitchen's sprite atlas drawn by :func:`mesh.env.render.sprite_atlas`: no
+from the package, plus the kitchen's sprite sheet of :func:`mesh.env.sprites.atlas`: no
 request path reaches the file system), ``/healthz``, ``/api/session``, ``/api/state``,
 ``/api/submit`` (:mod:`mesh.study.participant_routes`), ``/ws`` (the game,
 :mod:`mesh.study.game_socket`, pairs through :mod:`mesh.study.lobby`), ``/admin`` (+

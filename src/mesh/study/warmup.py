@@ -9,7 +9,7 @@ import numpy as np
 from mesh.agents import make_agent
 from mesh.env.features import featurize
 from mesh.env.layout import layout_source
-from mesh.learn import artifacts
+from mesh.policies import artifacts
 from mesh.study.config import StudyConfig
 from mesh.study.game import engine_for
 
@@ -28,7 +28,7 @@ def agent_hash(agent, layout: str) -> str:  # noqa: ANN001
     Library agents (``mesh``, ``baseline``, ...) read their layout's artefact folder; its files' names
     and bytes are hashed (SHA-256, first 16 hex digits).
     """
-    if type(agent).__module__ in ("mesh.agents.base", "mesh.agents.scripted"):
+    if type(agent).__module__ in ("mesh.env.agent", "mesh.agents.scripted"):
         return "builtin"
     folder = artifacts.artifact_dir("train", layout)
     if not folder.is_dir():

@@ -13,11 +13,11 @@ from urllib.parse import parse_qs
 from starlette.requests import Request
 from starlette.responses import JSONResponse
 
-from mesh.env.render import sprite_atlas, sprite_atlas_png
+from mesh.env.render import sprite_atlas_png
+from mesh.env.sprites import atlas
 
 PID_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,64}$")
 MAX_BODY = 16 * 1024
-SPRITE_TILE = 64
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8",
                  ".css": "text/css; charset=utf-8", ".svg": "image/svg+xml", ".png": "image/png"}
 SECURITY_HEADERS = {
@@ -45,8 +45,8 @@ def static_files() -> dict[str, tuple[bytes, str]]:
         suffix = "." + entry.name.rsplit(".", 1)[-1] if "." in entry.name else ""
         if entry.is_file() and suffix in CONTENT_TYPES and entry.name != "study.toml":
             files[entry.name] = (entry.read_bytes(), CONTENT_TYPES[suffix])
-    files["sprites.png"] = (sprite_atlas_png(SPRITE_TILE), "image/png")
-    files["sprites.json"] = (json.dumps(sprite_atlas(SPRITE_TILE)[1]).encode(), "application/json")
+    files["sprites.png"] = (sprite_atlas_png(), "image/png")
+    files["sprites.json"] = (json.dumps(atlas()[1]).encode(), "application/json")
     return files
 
 
