@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.data.trials import store_path
+from mesh.evaluate import matching_report
 from mesh.evaluate.reproduce_evaluations import (
     step_crossplay,
     step_experts,
@@ -29,7 +30,7 @@ from mesh.evaluate.reproduce_evaluations import (
     step_proxy,
 )
 from mesh.evaluate.reproduce_inputs import step_data, step_library, step_strategies
-from mesh.evaluate.reproduce_plan import AGENTS, BELIEF_AGENTS, PROTOCOLS, Plan, Section
+from mesh.evaluate.reproduce_plan import BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
 from mesh.paths import atomic_write_text, portable_path
 from mesh.policies import artifacts
 from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source
@@ -50,6 +51,10 @@ from mesh.strategy.artefacts import load_result, results_from
 
 
 # ---- 4. the held-out population, paired -----------------------------------------------------------
+
+
+
+
 
 
 
@@ -96,7 +101,8 @@ def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[s
         trial_store_source(store_path()), counts,
         digests={"strategies": digest(strategies), "library": library_digest(plan.protocol, plan.layouts),
                  "plan": digest({"protocol": plan.protocol, "layouts": plan.layouts, "games": plan.proxy_games,
-                                 "population_games": plan.population_games, "seeds": plan.seeds,
+                                 "population_games": plan.population_games, "truth_games": plan.truth_games,
+                                 "seeds": plan.seeds,
                                  "train_seeds": list(plan.train_seeds), "action_rule": plan.action_rule})},
         simulated=False)
     prov["strategies_folder"] = portable_path(results_dir)
@@ -106,12 +112,13 @@ def provenance_lines(plan: Plan, results_dir: str, counts: dict) -> tuple[list[s
 def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
     """The report's opening: wins, ties and losses with the population and identification of
     unseen people, in sentences made from the sections' numbers."""
-    rows = {(r["agent"], r["rule"]): r for r in population.data["summary"]}
+    rows = {(r["agent"], r["rule"]): r for r in population.data["summary"] if r["against"] == "baseline"}
+    ctl = {(r["agent"], r["rule"]): r for r in population.data["summary"] if r["against"] == CONTROL}
     people = "people it has never seen" if plan.protocol == "train" else "the test-split people (in-sample here)"
     out = ["## Summary", ""]
     names = {"mesh": "MESH (Algorithm 2 as the paper writes it)", "mesh-bayes": "MESH-Bayes",
              "mesh-adapt": "MESH-adapt (docs/moe.md)"}
-    for who in [a for a in AGENTS if a != "baseline"]:
+    for who in COMPARED:
         name = names.get(who, f"`{who}`")
         if (who, plan.action_rule) not in rows:
             continue
@@ -125,13 +132,20 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
                    f"{b['ties']} / {b['loses']} ({b['mean_diff']:+.2f})."
                    + (" It served exactly the baseline's soups with every member: it played as the baseline."
                       if same else ""))
+        c = ctl[(who, plan.action_rule)]
+        out.append(f"* Against the equal-compute control `{CONTROL}` (the baseline trained as long, with its own "
+                   f"partner), {name} wins {c['wins']}, ties {c['ties']} and loses {c['loses']} of "
+                   f"{c['wins'] + c['ties'] + c['loses']} cells ({c['holm_wins']} wins and {c['holm_loses']} losses "
+                   f"after Holm; mean difference {c['mean_diff']:+.2f}).")
     unseen = ident.data["unseen"]
     layouts = list(unseen)
     for who in BELIEF_AGENTS:
         acc = [unseen[lay][who]["accuracy"]["30s"] for lay in layouts]
         above = sum(unseen[lay][who]["accuracy"]["30s"] > unseen[lay]["chance"] for lay in layouts)
+        kap = [unseen[lay][who]["kappa"]["30s"] for lay in layouts]
         out.append(f"* `{who}` names the strategy label of {people} at 30 s in {np.mean(acc):.0%} of games on "
-                   f"average ({min(acc):.0%}–{max(acc):.0%} by layout), above always naming the most common label "
+                   f"average ({min(acc):.0%}–{max(acc):.0%} by layout; Cohen's κ {np.nanmean(kap):.2f}, above 0.2 in "
+                   f"{sum(k > 0.2 for k in kap)} layouts), above always naming the most common label "
                    f"in {above} of {len(layouts)} layouts.")
     out.append("")
     return out
@@ -150,6 +164,10 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
         experts = step_experts(plan, proxy)
         ident = step_identification(plan)
         cross = step_crossplay(plan)
+        truth_lines, truth = matching_report.step_ground_truth(plan.layouts, plan.train_seeds, plan.truth_games)
+        model_lines, models = matching_report.step_human_models(plan.layouts)
+        verdict_lines = matching_report.people_verdicts(plan.layouts, population.data, ident.data["unseen"],
+                                                        plan.action_rule, truth)
     prov_lines, prov = provenance_lines(plan, strategies.data["results_dir"],
                                         {"trials": data.data["trials"], "transitions": data.data["transitions"],
                                          "layouts": len(plan.layouts)})
@@ -159,15 +177,18 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
              f"--protocol {plan.protocol}`; the library was checked to match the strategies of section 3 before "
              "anything was evaluated._", ""]
     lines += summary_lines(plan, population, ident)
+    lines += verdict_lines
     for sec in (population, data, strategies, proxy, experts, ident, cross):
         lines += sec.lines
+    lines += model_lines + truth_lines
     lines += [f"_Generated by `mesh reproduce` in {time.time() - started:.0f} s._", ""]
     atomic_write_text(plan.out, "\n".join(lines))
     summary = {"protocol": plan.protocol, "partner": plan.partner, "games": plan.proxy_games,
-               "population_games": plan.population_games, "seeds": plan.seeds, "train_seeds": list(plan.train_seeds),
+               "population_games": plan.population_games, "truth_games": plan.truth_games,
+               "seeds": plan.seeds, "train_seeds": list(plan.train_seeds),
                "action_rule": plan.action_rule, "provenance": prov, "population": population.data,
                **{k: v for k, v in proxy.data.items() if k != "frame"}, "experts": experts.data["experts"],
                "identification": ident.data, "crossplay": cross.data["crossplay"],
-               "complement_vs_mesh": cross.data["complement_vs_mesh"]}
+               "complement_vs_mesh": cross.data["complement_vs_mesh"], "ground_truth": truth, "human_models": models}
     atomic_write_text(plan.figures / f"summary_{plan.protocol}.json", json.dumps(summary, indent=1, default=float) + "\n")
     return summary

@@ -12,10 +12,12 @@ import pandas as pd
 from mesh.agents.moe import strategy_count
 from mesh.evaluate import experiments, results
 from mesh.evaluate.experiments import paired_verdict
+from mesh.evaluate.ground_truth import comparison_table
 from mesh.evaluate.reproduce_plan import (
     AGENTS,
     BELIEF_AGENTS,
     COMPARED,
+    CONTROL,
     PROTOCOLS,
     TITLES,
     Plan,
@@ -24,6 +26,7 @@ from mesh.evaluate.reproduce_plan import (
     _table,
     cell,
 )
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 
 
 def population_games(plan: Plan, rule: str, progress: Callable[[], None] | None = None) -> pd.DataFrame:
@@ -53,14 +56,16 @@ def _paired_sentences(tab: pd.DataFrame, who: str, against: str, rule: str) -> l
 
 def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> Section:
     """MESH, MESH-Bayes and the baseline with the held-out population, under both action rules."""
-    frames, tables = {}, {}
+    frames, tables, control = {}, {}, {}
     for rule in (plan.action_rule, plan.other_rule):
         frames[rule] = population_games(plan, rule, progress)
         for who in COMPARED:
-            tables[(rule, who)] = experiments.paired_population_table(frames[rule], who, "baseline")
+            tables[(rule, who)] = with_holm(experiments.paired_population_table(frames[rule], who, "baseline"))
+        for who in (*COMPARED, "baseline"):
+            control[(rule, who)] = _with_spread(frames[rule], who, CONTROL)
     main = tables[(plan.action_rule, "mesh")]
     show = ["layout", "agent_index", "members", "games_per_member", "mesh_mean", "baseline_mean", "diff", "ci_low",
-            "ci_high", "p", "members_better", "members_worse"]
+            "ci_high", "p", "p_holm", "verdict_holm", "members_better", "members_worse"]
     in_sample = plan.protocol == "all"
     who_sees = ("The `all` library was trained on every team, these people included, so for this protocol "
                 "the population is not held out." if in_sample else
@@ -86,28 +91,66 @@ def step_population(plan: Plan, progress: Callable[[], None] | None = None) -> S
                   _table(tables[(plan.action_rule, who)][[c.replace("mesh_", f"{who}_") for c in show]]), ""]
         lines += _paired_sentences(tables[(plan.action_rule, who)], TITLES.get(who, who), "the baseline",
                                    plan.action_rule) + [""]
+    lines += control_lines(plan, control)
     lines += ["### Both action rules", "",
-              "| agent | rule | cells won | cells tied | cells lost | mean difference over the cells |",
-              "|---|---|---|---|---|---|"]
+              "| agent | against | rule | cells won | cells tied | cells lost | Holm won | Holm lost | "
+              "mean difference over the cells |", "|---|---|---|---|---|---|---|---|---|"]
     summary = []
     for rule in (plan.action_rule, plan.other_rule):
-        for who in COMPARED:
-            tab = tables[(rule, who)]
-            v = [experiments.paired_verdict(r._asdict()) for r in tab.itertuples()]
-            row = {"agent": who, "rule": rule, "wins": v.count("wins"), "ties": v.count("ties"),
-                   "loses": v.count("loses"), "mean_diff": float(tab["diff"].mean())}
-            summary.append(row)
-            lines.append(f"| {who} | {rule} | {row['wins']} | {row['ties']} | {row['loses']} | {row['mean_diff']:+.2f} |")
+        for ref, tabs in (("baseline", tables), (CONTROL, control)):
+            for who in COMPARED:
+                tab = tabs[(rule, who)]
+                v = [experiments.paired_verdict(r._asdict()) for r in tab.itertuples()]
+                row = {"agent": who, "against": ref, "rule": rule, "wins": v.count("wins"), "ties": v.count("ties"),
+                       "loses": v.count("loses"), "holm_wins": int((tab["verdict_holm"] == "wins").sum()),
+                       "holm_loses": int((tab["verdict_holm"] == "loses").sum()), "mean_diff": float(tab["diff"].mean())}
+                summary.append(row)
+                lines.append(f"| {who} | {ref} | {rule} | {row['wins']} | {row['ties']} | {row['loses']} | "
+                             f"{row['holm_wins']} | {row['holm_loses']} | {row['mean_diff']:+.2f} |")
     means = {rule: frames[rule].groupby("agent")["soups"].mean() for rule in frames}
     lines += ["", "Mean soups per game over all cells: " + "; ".join(
         f"`{rule}`: " + ", ".join(f"{a} {means[rule][a]:.2f}" for a in AGENTS) for rule in frames) + ".", ""]
     other = tables[(plan.other_rule, "mesh")]
     lines += _paired_sentences(other, "MESH", "the baseline", plan.other_rule) + [""]
-    data = {"summary": summary, "tables": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in tables.items()}}
+    data = {"summary": summary, "tables": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in tables.items()},
+            "control": {f"{rule}/{who}": t.to_dict("records") for (rule, who), t in control.items()}}
     for rule, df in frames.items():
         plan.figures.mkdir(parents=True, exist_ok=True)
         df.to_csv(plan.figures / f"per_game_population_{plan.protocol}_{rule}.csv.gz", index=False)
     return Section(lines, data)
+
+
+def _with_spread(frame: pd.DataFrame, a: str, b: str) -> pd.DataFrame:
+    """The paired table of ``a`` against ``b`` with Holm over its cells and the per-seed differences."""
+    tab = with_holm(experiments.paired_population_table(frame, a, b))
+    spread = seed_spread(frame, a, b)
+    if tab.empty or spread.empty:
+        return tab
+    return tab.merge(spread[["layout", "agent_index", "seed_diffs"]], on=["layout", "agent_index"], how="left")
+
+
+def control_lines(plan: Plan, control: dict) -> list[str]:
+    """Every agent against the equal-compute control, Holm-corrected, with the spread over seeds."""
+    rule = plan.action_rule
+    lines = [f"### Against the equal-compute control `{CONTROL}`, `{rule}`", "",
+             f"`{CONTROL}` is the baseline fine-tuned with `popgen`'s exact recipe (1M steps, the same training seeds "
+             "and hyperparameters; `python -m mesh.learn.population_ppo --control`) but with the baseline's own "
+             "partner `bc_all`: an agent that trained beyond the baseline is measured against it, so that extra "
+             "training is not read as adaptation. Verdicts: paired t-test over members, uncorrected and Holm-corrected "
+             "over the cells; the last column gives the mean paired difference of each PPO training seed.", ""]
+    for who in (*COMPARED, "baseline"):
+        tab = control[(rule, who)]
+        rows = tab.to_dict("records")
+        wins = [cell(r["layout"], r["agent_index"]) for r in rows if r["verdict_holm"] == "wins"]
+        loses = [cell(r["layout"], r["agent_index"]) for r in rows if r["verdict_holm"] == "loses"]
+        lines += [f"#### {TITLES.get(who, who)} versus `{CONTROL}`", "", *comparison_table(rows, who, CONTROL), "",
+                  f"{TITLES.get(who, who)} serves more soups than the equal-compute control in "
+                  f"{sum(r['verdict'] == 'wins' for r in rows)} of {len(rows)} cells uncorrected and {len(wins)} after "
+                  f"Holm" + (f" ({', '.join(wins)})" if wins else "") + f"; fewer in "
+                  f"{sum(r['verdict'] == 'loses' for r in rows)} uncorrected and {len(loses)} after Holm"
+                  + (f" ({', '.join(loses)})" if loses else "")
+                  + (f"; mean difference {tab['diff'].mean():+.2f} soups per game." if len(tab) else "."), ""]
+    return lines
 
 
 def step_proxy(plan: Plan, progress: Callable[[], None] | None = None) -> Section:
@@ -199,7 +242,8 @@ def step_identification(plan: Plan) -> Section:
              "Each MoE variant plays every member of `h_population` (" f"{games} games per member, position and "
              "training seed); its argmax belief at 30 s and 60 s is compared with the strategy label of the member's "
              "team: under `train` the label the fitted recogniser gives that unseen team (`mesh strategies assign "
-             "--split test`), under `all` the team's own cluster. Chance is the share of the largest label.", "",
+             "--split test`), under `all` the team's own cluster. Chance is the share of the largest label; Cohen's "
+             "κ (in brackets) is agreement beyond chance, 0 for always naming one label.", "",
              "| layout | K | members | largest label share | " + " | ".join(f"{a} 30 s | {a} 60 s" for a in BELIEF_AGENTS)
              + " |", "|---|---|---|---|" + "---|---|" * len(BELIEF_AGENTS)]
     unseen: dict = {}
@@ -207,12 +251,14 @@ def step_identification(plan: Plan) -> Section:
         res = {a: experiments.population_identification(lay, plan.protocol, games=games, train_seeds=plan.train_seeds,
                                                          agent=a, action_rule=plan.action_rule)
                for a in BELIEF_AGENTS}
-        unseen[lay] = {a: {k: r[k] for k in ("accuracy", "confusion", "members", "label_counts", "unlabelled_members",
-                                             "labels_in_sample", "gamma")} for a, r in res.items()}
+        unseen[lay] = {a: {**{k: r[k] for k in ("accuracy", "confusion", "members", "label_counts",
+                                                 "unlabelled_members", "labels_in_sample", "gamma")},
+                           "kappa": {c: cohen_kappa(m) for c, m in r["confusion"].items()}} for a, r in res.items()}
         first = res["mesh"]
         share = max(first["label_counts"]) / max(1, sum(first["label_counts"]))
         lines.append(f"| {lay} | {first['k']} | {first['members']} | {share:.2f} | "
-                     + " | ".join(f"{res[a]['accuracy']['30s']:.2f} | {res[a]['accuracy']['60s']:.2f}"
+                     + " | ".join(f"{res[a]['accuracy']['30s']:.2f} (κ {unseen[lay][a]['kappa']['30s']:.2f}) | "
+                                  f"{res[a]['accuracy']['60s']:.2f} (κ {unseen[lay][a]['kappa']['60s']:.2f})"
                                   for a in BELIEF_AGENTS) + " |")
         unseen[lay]["chance"] = share
     best = {a: float(np.mean([unseen[lay][a]["accuracy"]["30s"] for lay in plan.layouts])) for a in BELIEF_AGENTS}

@@ -20,9 +20,10 @@ PROTOCOLS = {
     "all": ("h_all", 25, "paper protocol: `all` library (every team), human-(ALL) proxy"),
     "train": ("h_proxy", 100, "held-out protocol: `train` library (train split), held-out people"),
 }
-AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline")
+CONTROL = "baseline+1M"  # the equal-compute control (mesh.learn.population_ppo --control)
+AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline", CONTROL)
 BELIEF_AGENTS = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")
-COMPARED = tuple(a for a in AGENTS if a != "baseline")  # each gets a paired table against the baseline
+COMPARED = ("mesh", "mesh-bayes", "mesh-adapt")  # each gets paired tables against the baseline and the control
 TITLES = {"mesh": "MESH", "mesh-bayes": "MESH-Bayes", "mesh-adapt": "MESH-adapt"}
 ACTION_RULES = ("sample", "argmax")
 
@@ -43,6 +44,7 @@ class Plan:
     protocol: str = "train"
     games: int | None = None  # games per position with the proxy partner
     population_games: int = 20  # games per population member per position and PPO training seed
+    truth_games: int = 10  # games per ground-truth test partner per position and PPO training seed
     seeds: list[int] = field(default_factory=lambda: [0])
     train_seeds: tuple[int, ...] = (0, 1, 2)
     action_rule: str = "sample"  # the report's main rule; the other is summarised beside it

@@ -24,6 +24,11 @@ from mesh.policies import artifacts
 REPORTING_KEYS = ("eval_games", "eval_every")
 
 
+# PPO settings left out of keys: which loop runs PPO (``sb3`` or ``fast``: the same algorithm and
+# hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
+UNKEYED_PPO = ("loop",)
+
+
 @dataclass
 class Job:
     """One unit of work; picklable so that any executor can run it."""
@@ -40,6 +45,8 @@ class Job:
     @property
     def key(self) -> str:
         keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
+        if isinstance(keyed.get("ppo"), dict):
+            keyed["ppo"] = {k: v for k, v in keyed["ppo"].items() if k not in UNKEYED_PPO}
         blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
         return hashlib.sha1(blob.encode()).hexdigest()[:12]
 
@@ -49,15 +56,15 @@ class Job:
 
     @property
     def workdir(self) -> Path:
-        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
+        loop = (self.config.get("ppo") or {}).get("loop", "sb3")
+        suffix = "" if loop == "sb3" else f"-{loop}"  # each loop checkpoints in its own folder
+        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}{suffix}"
 
 
 # Reward settings added after the first library was trained: at these values they are left out of
 # a job's key, so that artefacts trained before them keep their keys (and are not retrained).
 _LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
 _LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
-
-
 
 
 def _keyed(config: dict[str, Any]) -> dict[str, Any]:

@@ -52,9 +52,6 @@ DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, 
 # for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
 # (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
 DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
-# The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
-# that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
-STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 # The user-facing overrides a job takes to the process that runs it (a Ray worker may run elsewhere).
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 
@@ -87,6 +84,9 @@ class PipelineConfig:
 
 
 
+# The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
+# that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
+STRATEGY_REWARD = {"task_reward": True, "theta_scale": 5.0}
 
 
 

@@ -58,6 +58,7 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     ``rounds``: ``pair`` (the human-human games, the team data MESH learns from), ``agent`` (the
     human-agent rounds) or ``all``. An existing dataset of that name is replaced only with ``force``.
     """
+
     name = name or default_name(db_url)
     if not NAME_RE.match(name):
         raise DataError(f"the dataset name '{name}' must start with a letter and have at most 40 letters, "
@@ -117,7 +118,6 @@ def import_study(db_url: str, name: str | None = None, rounds: str = "pair", for
     else:
         staging.rename(folder)
     forget_imported()
-
     for n in files:
         layout_module._CACHE.pop(n, None)
     return {**summary, "path": str(folder)}
