@@ -130,6 +130,10 @@ def study(
         typer.echo(f"{ph['games_completed']}/{ph['games']} {what} at {step_ms:g} ms "
                    f"steps{extra}: p99 lateness {ph['p99_lateness_ms']:.1f} ms (p50 {ph['p50_lateness_ms']:.1f}, "
                    f"max {ph['max_lateness_ms']:.1f})")
+    for quiet, busy in zip(rep["phases"], rep["phases"][1:], strict=False):
+        if quiet["games"] == busy["games"] and not quiet["exports"] and busy["exports"] and quiet["p99_lateness_ms"]:
+            typer.echo(f"{busy['games']} games: p99 lateness with exports / without = "
+                       f"{busy['p99_lateness_ms'] / quiet['p99_lateness_ms']:.2f}x")
     typer.echo(f"load {rep['load_avg_1m']} on {rep['cpus']} cores; took {rep['wall_s']:.0f} s")
 
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
+
 app = typer.Typer(no_args_is_help=True)
 
 DEFAULT_DB = "sqlite:///study.db"
@@ -65,12 +67,18 @@ def plan(
 def export(
     db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
+    priority: str = typer.Option("background", "--priority", callback=choice("background", "normal"),
+                                 help="background (nice 19, SCHED_IDLE: a running study's games come first) "
+                                      "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
     from mesh.study.export import export as run
+    from mesh.study.priority import background_priority
 
     check_output(out, "--out", kind="dir")
+    if priority == "background":
+        background_priority()
     counts = run(db, out)
     typer.echo(json.dumps(counts))
 

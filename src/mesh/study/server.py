@@ -776,8 +776,9 @@ class StudyApp:
 
         with tempfile.TemporaryDirectory(prefix="mesh-export-") as tmp:
             out = Path(tmp) / "export.zip"
+            # at background priority (mesh.study.priority): the export gives way to the games' ticks
             proc = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "mesh.study.export", self.db_url, str(out),
+                sys.executable, "-m", "mesh.study.priority", "mesh.study.export", self.db_url, str(out),
                 stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE)
             _, err = await proc.communicate()
             if proc.returncode != 0 or not out.exists():
