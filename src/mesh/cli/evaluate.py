@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import os
+from pathlib import Path
 
 import typer
 
 from mesh.cli.options import choice
 from mesh.errors import MeshError
+from mesh.policies.artifacts import OUT_ENV
 
 
 def command(
@@ -27,6 +30,8 @@ def command(
     action_rule: str = typer.Option("sample", "--action-rule", help="How the agent acts on its policy: sample "
                                     "(default, every learned agent) or argmax; partners always sample."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
+    library: Path | None = typer.Option(None, "--library", exists=True, file_okay=False, help="Read agents from DIR/<protocol>/<layout>/ first "
+                                        "(e.g. a `mesh train --out DIR` library), then from the shipped library."),
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
     from mesh.env.layout import STUDY_LAYOUTS
@@ -34,6 +39,8 @@ def command(
 
     if all_layouts == (layout is not None):
         raise MeshError("give exactly one of --layout NAME or --all.")
+    if library is not None:
+        os.environ[OUT_ENV] = str(Path(library).resolve())
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")

@@ -91,7 +91,10 @@ def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: in
     obs = venv.reset()
     try:
         while True:
-            msg = conn.recv()
+            try:
+                msg = conn.recv()
+            except EOFError:  # the learner is gone
+                break
             if msg is None:
                 break
             slot, (weights, biases, relu) = msg

@@ -1,0 +1,27 @@
+"""``mesh evaluate --library DIR`` plays the agents of DIR before the shipped library's."""
+
+from __future__ import annotations
+
+import pytest
+
+from mesh.cli import main
+from mesh.policies.artifacts import OUT_ENV, save_model
+
+
+def test_evaluate_reads_the_library_folder_first(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv(OUT_ENV, raising=False)  # restored after the test
+    folder = tmp_path / "train" / "cramped_room"
+    folder.mkdir(parents=True)
+    save_model(folder / "baseline.pt", {"format": "something else"})
+    args = ["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout", "cramped_room", "--games", "2",
+            "--agent-index", "0"]
+    with pytest.raises(SystemExit) as stop:
+        main([*args, "--library", str(tmp_path)])
+    out, err = capsys.readouterr()
+    assert stop.value.code == 1 and "not a MESH PPO policy" in err and err.count("\n") == 1
+    monkeypatch.delenv(OUT_ENV, raising=False)
+    try:
+        main(args)  # the shipped baseline
+    except SystemExit as done:
+        assert done.code in (0, None)
+    assert "agent=baseline" in capsys.readouterr().out
