@@ -114,7 +114,7 @@ class Job:
 
 # Reward settings added after the first library was trained: at these values they are left out of
 # a job's key, so that artefacts trained before them keep their keys (and are not retrained).
-_LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0}
+_LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0, "utility": [], "pots": []}
 _LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
 # The strategy policies' reward: the task's soup value (20 per soup) plus θ_kᵀφ with θ_k rescaled so
 # that its largest absolute weight is 5 (Carroll's shaping size), plus the annealed shaping.
