@@ -203,13 +203,19 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert all(n == k for n, k in c["steps_per_done_round"])
     eng = sa.create_engine(srv.db_url)
     with eng.connect() as conn:
-        aborted = conn.execute(sa.text("select count(*) from rounds where status='aborted'")).scalar_one()
+        aborted_rows = conn.execute(sa.text("select n_steps, soups, key_presses, focus_losses, finished_at, started_at "
+                                            "from rounds where status='aborted'")).all()
+        aborted = len(aborted_rows)
         first = conn.execute(sa.text("select id, agent_index, focus_losses, focus_events from rounds "
                                      "where status='done' and kind='round' order by round_index limit 1")).one()
         steps = conn.execute(sa.text("select t, a0, a1, keys from steps where round_id = :r order by t"),
                              {"r": first.id}).all()
     eng.dispose()
-    assert aborted == 1  # the attempt the kill interrupted, kept
+    assert aborted == 1  # the attempt the kill interrupted, kept ...
+    # ... with the summary of its last flush (steps are flushed every 0.2 s here)
+    n_steps, soups, presses, losses, finished, started = aborted_rows[0]
+    assert n_steps >= 1 and soups is not None and presses is not None and losses is not None
+    assert finished is not None and finished >= started
     assert first.focus_losses == 1 and [e[1] for e in json.loads(first.focus_events)] == ["blur", "focus"]
     human = 1 - first.agent_index
     acts = [s[1 + human] for s in steps]

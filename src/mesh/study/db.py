@@ -439,10 +439,19 @@ class Store:
                 c.execute(rounds.update().where(rounds.c.id == rid).values(partner_id=other, pair_round_id=ids[0]))
             return ids
 
-    def insert_steps(self, rows: list[dict]) -> None:
-        if rows:
-            with self.engine.begin() as c:
+    def insert_steps(self, rows: list[dict], summaries: list[tuple[int, dict]] | None = None) -> None:
+        """Step rows, and (round id, summary so far) of running rounds, in one transaction: a round
+        a crash interrupts keeps the summary of its last flush (n_steps, soups, key presses, focus
+        losses, final state; ``finished_at`` is that flush's time)."""
+        if not rows and not summaries:
+            return
+        with self.engine.begin() as c:
+            if rows:
                 self._insert_steps(c, rows)
+            now = self.clock.now()
+            for rid, summary in summaries or []:
+                c.execute(rounds.update().where(rounds.c.id == rid, rounds.c.status == "running")
+                          .values(finished_at=now, **summary))
 
     def _insert_steps(self, c: sa.Connection, rows: list[dict]) -> None:
         """Bulk insert through the driver's executemany (half the cost of Core's for SQLite)."""
@@ -525,7 +534,8 @@ class Store:
         return int(values.get("stage", p["stage"]))
 
     def recover(self) -> int:
-        """After a crash: mark rounds left running aborted (their stored steps are kept); returns how many."""
+        """After a crash: mark rounds left running aborted (their stored steps, and the summary of their
+        last flush, are kept); returns how many."""
         with self.engine.begin() as c:
             res = c.execute(rounds.update().where(rounds.c.status == "running").values(status="aborted"))
         return int(res.rowcount or 0)

@@ -136,6 +136,9 @@ class Game(RoundRecord):
     def focus_record(self) -> dict:
         return self.controls.focus_record()
 
+    def summaries(self) -> list[tuple[int, dict]]:
+        return [(self.round_id, self.played(self.controls))]
+
     def store_abort(self, store) -> None:  # noqa: ANN001
         """Kept as an aborted attempt with every step played (see :meth:`Scheduler.cancel`)."""
         store.submit(store.abort_round, self.round_id, self.take_rows(), self.played(self.controls))
@@ -227,9 +230,11 @@ class Scheduler:
 
     def _flush(self) -> None:
         rows: list[dict] = []
+        summaries: list[tuple[int, dict]] = []
         for g in self.games.values():
             rows.extend(g.take_rows())
-        if rows:
-            self.store.submit(self.store.insert_steps, rows)
+            summaries.extend(g.summaries())
+        if rows or summaries:
+            self.store.submit(self.store.insert_steps, rows, summaries)
         assert self.loop is not None
         self._flush_handle = self.loop.call_later(self.flush_s, self._flush)

@@ -52,6 +52,9 @@ class PairGame(RoundRecord):
         c = self.controls[player]
         return {**self.played(c), "flagged": c.key_presses < min_key_presses, **self.fluency(player)}
 
+    def summaries(self) -> list[tuple[int, dict]]:
+        return [(rid, self.played(c)) for rid, c in zip(self.round_ids, self.controls, strict=True)]
+
     def store_abort(self, store) -> None:  # noqa: ANN001
         """Both rounds kept as aborted attempts, with every step played (see Scheduler.cancel)."""
         store.submit(store.abort_pair, self.round_ids, self.take_rows(), [self.played(c) for c in self.controls])

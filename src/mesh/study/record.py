@@ -134,6 +134,11 @@ class RoundRecord:
         moved = pose_changed(np.asarray(self.pos), np.asarray(self.ori))
         return fluency_metrics(acts, evs, human_index, self.step_s, moved=moved)
 
+    def summaries(self) -> list[tuple[int, dict]]:
+        """(round id, :meth:`played` so far) of each human's round: written with every flush of the
+        steps, so that an attempt a crash interrupts keeps its summary (see Store.recover)."""
+        raise NotImplementedError
+
     def played(self, controls) -> dict:  # noqa: ANN001 - a mesh.study.controls.Controls
         """The columns every stored round gets, finished or aborted, for one participant's keyboard."""
         return {"n_steps": self.t, "soups": int(self.soups), "key_presses": controls.key_presses,
