@@ -22,7 +22,7 @@ ARGS = CHROMIUM_ARGS
 pytestmark = browser_marks()
 PAIRS = {"mode": "human-human", "step_ms": 100.0, "round_s": 4.0, "tutorial": False, "demographics": False,
          "device_check": False, "layouts": ["cramped_room"], "pair_layouts": ["cramped_room"],
-         "completion_code": "MESH-PAIR", "flush_s": 0.2}
+         "completion_code": "MESH-PAIR", "flush_s": 0.2, "pair_countdown_s": 2.0}
 KEYS = ["ArrowLeft", "ArrowUp", "ArrowRight", "ArrowDown", " "]
 
 
@@ -63,6 +63,7 @@ def test_two_browsers_play_one_round_together(make_server):
             page.click("#instructions-continue")
             page.wait_for_selector("#view-game:not([hidden])")
             assert page.inner_text("#game-heading") == "Round with another participant"
+            assert page.inner_text("#title") == "Cooking together" == page.title()  # the mode's texts
             assert page.inner_text("#start-round") == "Find a partner"
             pages.append(page)
         # The first one waits in the lobby, with the time waited shown and counting.
@@ -74,6 +75,12 @@ def test_two_browsers_play_one_round_together(make_server):
         for p in pages:
             p.wait_for_selector("#start-round", state="hidden", timeout=15000)
             p.wait_for_selector("#lobby", state="hidden", timeout=15000)
+        # Paired: a countdown on the kitchen and in the tab's title before the first step, then the title is back.
+        pages[0].wait_for_function("() => document.body.dataset.countdown === 'on'", timeout=5000)
+        pages[0].wait_for_function("() => document.title.startsWith('\u25B6 Your round starts in')", timeout=3000)
+        for p in pages:
+            p.wait_for_function("() => document.body.dataset.countdown === undefined", timeout=10000)
+            assert p.title() == "Cooking together"
         deadline, presses = time.monotonic() + 40, 0
         while not all(p.locator("#round-done").is_visible() for p in pages):
             assert time.monotonic() < deadline, "the round did not end"

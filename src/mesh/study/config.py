@@ -72,6 +72,7 @@ class StudyConfig:
     pair_layouts: tuple[str, ...] = ()
     pair_block: str = "first"
     lobby_timeout_s: float = 120.0
+    pair_countdown_s: float = 3.0
     partner_left: str = "requeue"
     # simulated participants only (``mesh study simulate``): games step when the bots have sent their
     # step, never on a timer, and stored times are simulated time (mesh.study.clock); a browser never
@@ -149,6 +150,8 @@ class StudyConfig:
             raise StudyConfigError("partner_left must be 'requeue' or 'finish'.")
         if not 5 <= self.lobby_timeout_s <= 3600:
             raise StudyConfigError("lobby_timeout_s must lie between 5 and 3600 seconds.")
+        if not 0 <= self.pair_countdown_s <= 30:
+            raise StudyConfigError("pair_countdown_s must lie between 0 and 30 seconds.")
         if len(set(self.pair_layouts)) != len(self.pair_layouts):
             raise StudyConfigError("pair_layouts must not repeat a layout.")
         for name in (*self.layouts, *self.pair_layouts, self.tutorial_layout):

@@ -12,6 +12,7 @@ playing it has sent their step, so what is played depends on the bots' seeds and
 from __future__ import annotations
 
 import asyncio
+import json
 import time
 import traceback
 from collections import deque
@@ -144,6 +145,11 @@ class Game(RoundRecord):
         store.submit(store.abort_round, self.round_id, self.take_rows(), self.played(self.controls))
 
 
+STOPPED = json.dumps({"type": "error", "message": (
+    "The round stopped because of a problem on the study server. It is kept, and it can be played again "
+    "from the beginning.")})
+
+
 class Scheduler:
     """Ticks all games on the running loop and batches their step rows to the database."""
 
@@ -218,7 +224,7 @@ class Scheduler:
         except Exception:  # noqa: BLE001 - a broken agent must not take the loop down
             traceback.print_exc()
             self.cancel(game)
-            game.send('{"type":"error","message":"the game stopped because of a server error"}')
+            game.send(STOPPED)
             return False
         if game.finished:
             self.games.pop(game.round_id, None)

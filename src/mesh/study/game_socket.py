@@ -20,7 +20,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from mesh.study.connection import Connection
 from mesh.study.db import Conflict
 from mesh.study.game import Game
-from mesh.study.lobby import START_DELAY_S, Lobby, current_stage
+from mesh.study.lobby import SAVE_FAILED, START_DELAY_S, Lobby, current_stage
 from mesh.study.pairs import PairGame, PairSide
 from mesh.study.protocol import layout_message
 from mesh.study.record import RoundRecord
@@ -32,6 +32,9 @@ MAX_MESSAGES_PER_S = 60
 KEY_NAMES = {"ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft", " ", "Space", "bot"}
 FOCUS_EVENTS = {"blur", "focus", "hidden", "visible"}
 KEY_KINDS = ("key", "down", "up", "step")  # counted against the key budget
+ROUND_FAILED = json.dumps({"type": "error", "message": (
+    "The round could not start because of a problem on the study server; please press Start to try "
+    "again, and tell the researcher if it happens again.")})
 
 
 class RateLimiter:
@@ -194,11 +197,24 @@ class GameSocket:
                   "label": stage.get("label", ""), "agent_index": ai, "round_index": stage.get("round_index"),
                   "layout_position": stage.get("layout_position"), "step_ms": cfg.step_ms, "run_id": study.run_id,
                   "agent_hash": agent_hash}
+        round_id = None
         try:
             round_id = await st.call(st.start_round, conn.pk, i, values)
+            self._open(conn, round_id, i, stage, ai, n_steps, agent_hash)
         except Conflict:
             conn.push('{"type":"error","message":"this round was already played"}')
-            return
+        except Exception as exc:  # noqa: BLE001 - the round ends with a sentence, the connection stays
+            print(f"mesh study: round {round_id} could not start ({type(exc).__name__}: {exc})", file=sys.stderr)
+            if round_id is not None:
+                st.submit(st.abort_round, round_id)  # the attempt is kept, aborted
+            conn.game = None
+            conn.push(ROUND_FAILED)
+
+    def _open(self, conn: Connection, round_id: int, i: int, stage: dict, ai: int, n_steps: int,
+              agent_hash: str) -> None:
+        """Start the game of the stored attempt ``round_id`` (:meth:`_start` handles a failure)."""
+        study, cfg = self.study, self.study.cfg
+        st = study.store
         if not study.is_live(conn):
             st.submit(st.abort_round, round_id)
             return
@@ -222,12 +238,14 @@ class GameSocket:
     async def _finish(self, game: Game) -> None:
         st = self.study.store
         result = game.result(self.study.cfg.min_key_presses)
+        rows = game.take_rows()
         try:
             new_stage = await st.call(st.finish_round, game.round_id, game.participant_id, game.stage_index,
-                                      game.take_rows(), result)
+                                      rows, result)
         except Exception as exc:  # noqa: BLE001
             print(f"mesh study: could not store round {game.round_id}: {exc}", file=sys.stderr)
-            game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
+            st.submit(st.abort_round, game.round_id, rows, game.played(game.controls))  # kept, aborted
+            game.send(SAVE_FAILED)
             return
         game.send(json.dumps({"type": "done", "kind": game.kind, "soups": result["soups"],
                               "stage_index": new_stage}))

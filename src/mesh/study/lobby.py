@@ -28,6 +28,12 @@ PARTNER_LEFT = {
 }
 SERVER_FULL = '{"type":"error","message":"the server is full; please try again in a minute"}'
 ALREADY_PLAYED = '{"type":"error","message":"this round was already played"}'
+SAVE_FAILED = json.dumps({"type": "error", "message": (
+    "The round could not be saved because of a problem on the study server; it is kept, and you can "
+    "play it again from the beginning.")})
+PAIRING_FAILED = json.dumps({"type": "error", "message": (
+    "The round with your partner could not start because of a problem on the study server, so you are "
+    "waiting for another partner (your waiting time goes on).")})
 
 
 def pair_layout(plan: list[dict], stage: dict, played_first: set[str], played_second: set[str]) -> str:
@@ -61,11 +67,15 @@ class Lobby:
         self.study = study
         # participant id -> (connection, joined at, time-out timer), in insertion order
         self.waiting: dict[int, tuple[Connection, float, asyncio.TimerHandle]] = {}
+        # participant id -> the loop time their lobby time-out ends the session; kept from joining the
+        # lobby until a pair game starts, so that a failed pairing does not restart (or lose) the wait
+        self.deadlines: dict[int, float] = {}
+        self.failed: set[frozenset[int]] = set()  # pairs whose game could not start: not paired again
 
     async def join(self, conn: Connection) -> None:
         """A participant at a ``pair`` stage asks for a partner: paired with the first one waiting
         (never with themself), else put in the lobby until one comes or the time-out ends the session."""
-        if conn.game is not None and not conn.game.finished:
+        if conn.game is not None and not conn.game.finished and not conn.game.cancelled:
             return
         st = self.study.store
         p = await st.call(st.participant, None, None, conn.pk)
@@ -79,15 +89,17 @@ class Lobby:
     def enqueue(self, conn: Connection) -> None:
         if conn.pk in self.waiting:
             return
+        loop = asyncio.get_running_loop()
+        deadline = self.deadlines.setdefault(conn.pk, loop.time() + self.study.cfg.lobby_timeout_s)
         for pk, (other, _, _) in list(self.waiting.items()):
-            if pk != conn.pk and self.study.is_live(other):
+            if pk != conn.pk and self.study.is_live(other) and frozenset((pk, conn.pk)) not in self.failed:
                 self.leave(other)
                 self.study.spawn(self._start_pair(other, conn))
                 return
-        timeout = self.study.cfg.lobby_timeout_s
-        timer = asyncio.get_running_loop().call_later(timeout, self._timeout, conn)
+        timer = loop.call_at(deadline, self._timeout, conn)
         self.waiting[conn.pk] = (conn, time.time(), timer)
-        conn.push(json.dumps({"type": "lobby", "timeout_s": timeout, "waiting": len(self.waiting)}))
+        conn.push(json.dumps({"type": "lobby", "timeout_s": max(0.0, deadline - loop.time()),
+                              "waiting": len(self.waiting)}))
 
     def leave(self, conn: Connection) -> None:
         entry = self.waiting.get(conn.pk)
@@ -99,12 +111,14 @@ class Lobby:
         if self.waiting.get(conn.pk, (None,))[0] is not conn:
             return
         del self.waiting[conn.pk]
+        self.deadlines.pop(conn.pk, None)
         self.study.spawn(self._end_session(conn, "lobby_timeout"))
 
     async def _end_session(self, conn: Connection, reason: str) -> None:
         """The session ends early with the participant's code (lobby time-out, or a partner left
         under ``partner_left = "finish"``)."""
         st = self.study.store
+        self.deadlines.pop(conn.pk, None)
         stage = await st.call(st.end_session, conn.pk, reason)
         conn.push(json.dumps({"type": "ended", "reason": reason, "message": ENDED_NOTES[reason],
                               "stage_index": stage}))
@@ -127,6 +141,21 @@ class Lobby:
                 elif ok:
                     self.enqueue(c)
             return
+        try:
+            await self._open_pair(conns, ps, stages)
+        except Exception as exc:  # noqa: BLE001 - any failure ends this pairing for both, never the lobby
+            print(f"mesh study: a pair round could not start ({type(exc).__name__}: {exc})", file=sys.stderr)
+            self.failed.add(frozenset(c.pk for c in conns))
+            for c in conns:
+                c.game = None
+                if study.is_live(c):
+                    c.push(PAIRING_FAILED)
+                    self.enqueue(c)  # back to waiting, with the time-out it had
+
+    async def _open_pair(self, conns: list[Connection], ps: list[dict], stages: list[tuple[int, dict]]) -> None:
+        """Store both rounds and start the pair game (:meth:`_start_pair` handles a failure)."""
+        study, cfg = self.study, self.study.cfg
+        st, scheduler = study.store, study.scheduler
         played = await st.call(st.played_pair_layouts, [p["id"] for p in ps])
         layout = pair_layout(json.loads(ps[0]["plan"]), stages[0][1], *(played[p["id"]] for p in ps))
         sides = []
@@ -148,17 +177,27 @@ class Lobby:
                     c.push(json.dumps({"type": "partner_left", "message": PARTNER_LEFT[cfg.partner_left]}))
                     self._after_partner_left(c)
             return
-        game = PairGame(round_ids=ids, participant_ids=[p["id"] for p in ps], stage_indexes=[i for i, _ in stages],
-                        layout=layout, n_steps=cfg.round_steps, step_s=cfg.step_s, rules=cfg.rules,
-                        sends=[c.push for c in conns], clock=study.clock, lockstep=cfg.lockstep)
+        try:
+            game = PairGame(round_ids=ids, participant_ids=[p["id"] for p in ps],
+                            stage_indexes=[i for i, _ in stages], layout=layout, n_steps=cfg.round_steps,
+                            step_s=cfg.step_s, rules=cfg.rules, sends=[c.push for c in conns], clock=study.clock,
+                            lockstep=cfg.lockstep)
+        except Exception:
+            st.submit(st.abort_pair, ids)  # both attempts kept
+            raise
+        for c in conns:
+            self.deadlines.pop(c.pk, None)
         for chef, c in enumerate(conns):
             c.game = game.sides[chef]
             c.push(json.dumps({"type": "round", "kind": "pair", "stage_index": stages[chef][0], "label": "Partner",
                                "layout": layout_message(game.layout), "agent_index": 1 - chef,
                                "human_index": chef, "n_steps": cfg.round_steps, "step_ms": cfg.step_ms,
-                               "starts_in_ms": START_DELAY_S * 1000, "partner": True, "lockstep": cfg.lockstep}))
+                               "starts_in_ms": cfg.pair_countdown_s * 1000, "partner": True,
+                               "lockstep": cfg.lockstep}))
             c.push(game.message())
-        scheduler.add(game, START_DELAY_S)
+        # a countdown (with chimes and the tab's title, in the page) before the first step: the
+        # partner found may be waiting in another tab
+        scheduler.add(game, cfg.pair_countdown_s)
 
     def partner_left(self, side: PairSide) -> None:
         """``side``'s participant left (closed the page, lost the connection, opened another tab, was
@@ -186,11 +225,13 @@ class Lobby:
         st = self.study.store
         results = [game.result_for(i, self.study.cfg.min_key_presses) for i in (0, 1)]
         sides = list(zip(game.round_ids, game.participant_ids, game.stage_indexes, results, strict=True))
+        rows = game.take_rows()
         try:
-            new = await st.call(st.finish_pair, sides, game.take_rows())
+            new = await st.call(st.finish_pair, sides, rows)
         except Exception as exc:  # noqa: BLE001
             print(f"mesh study: could not store pair round {game.round_ids}: {exc}", file=sys.stderr)
-            game.send('{"type":"error","message":"the round could not be saved; it will restart"}')
+            st.submit(st.abort_pair, game.round_ids, rows, [game.played(c) for c in game.controls])  # kept
+            game.send(SAVE_FAILED)
             return
         for side, stage in zip(game.sides, new, strict=True):
             side.send(json.dumps({"type": "done", "kind": "pair", "soups": int(game.soups), "stage_index": stage}))

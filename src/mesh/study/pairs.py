@@ -75,6 +75,10 @@ class PairSide:
         return self.game.finished
 
     @property
+    def cancelled(self) -> bool:
+        return self.game.cancelled
+
+    @property
     def other(self) -> PairSide:
         return self.game.sides[1 - self.player]
 

@@ -186,7 +186,8 @@ class ParticipantRoutes:
         return PlainTextResponse("ok")
 
     async def public_config(self, request: Request) -> Response:
-        return json_response({"title": self.study.cfg.title, "pid_params": list(self.study.cfg.pid_params)})
+        cfg = self.study.cfg
+        return json_response({"title": cfg.title, "pid_params": list(cfg.pid_params), "device_check": cfg.device_check})
 
 
 def validate_answer(cfg: StudyConfig, stage: dict, kind: str, answer: dict) -> dict:

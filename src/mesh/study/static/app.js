@@ -273,7 +273,7 @@
       hud(0, Math.round(current.stage.seconds)); renderer.show({ state: current.stage.state });
     },
     onFrame(m) {
-      if (!frames) restoreTitle();
+      if (m.t > 0 && document.body.dataset.countdown) restoreTitle();  // the round has begun
       frames++;
       hud(m.soups, Math.ceil(m.left));
       if (current.stage.kind === "tutorial" && frames % 3 === 0 && game && game.active) $("game-hint").textContent = tutorialHint(m);
@@ -285,7 +285,13 @@
       $("game-hint").textContent = m.kind === "tutorial" ? "Well done: that is how a soup is served." : text;
       $("round-done").hidden = false;  // not focused: a last Space press must not skip this screen
     },
-    onError(msg) { $("game-hint").textContent = msg; $("start-round").hidden = false; $("start-round").disabled = false; },
+    onError(msg) {
+      lobby(null); restoreTitle();
+      $("game-hint").textContent = msg; $("start-round").hidden = false; $("start-round").disabled = false;
+      if (current && current.stage.state && renderer) {  // the round starts again from the beginning
+        renderer.until = null; hud(0, Math.round(current.stage.seconds)); renderer.show({ state: current.stage.state });
+      }
+    },
     onClose(wasPlaying, replaced) {
       game = null;
       if (replaced) { elsewhere(); return; }

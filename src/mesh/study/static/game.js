@@ -232,6 +232,8 @@
       } else if (m.type === "replaced") {
         this.replaced = true; this.stopListening();
       } else if (m.type === "error") {
+        // the round (if any) has ended for everyone in it: the server keeps the attempt
+        this.stopListening(); this.waiting = false;
         if (this.h.onError) this.h.onError(m.message);
       }
     }
