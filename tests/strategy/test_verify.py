@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 
 from mesh.cli import app
 from mesh.strategy.artefacts import load_result
-from mesh.strategy.clustering import canonical_labels, kmeans_labels, partition_inertia, pick_restart
+from mesh.strategy.clustering import canonical_labels, kmeans_labels, pick_restart
+from mesh.strategy.exact_kmeans import partition_inertia
 
 
 def test_tie_rule_prefers_lower_inertia_then_smallest_canonical_labels():
@@ -22,12 +23,13 @@ def test_tie_rule_prefers_lower_inertia_then_smallest_canonical_labels():
     # two partitions of equal inertia (a symmetric square): the lexicographically smaller canonical one
     sq = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 0.0], [1.0, 1.0]])
     a, b = np.array([0, 0, 1, 1]), np.array([0, 1, 0, 1])
-    assert partition_inertia(sq, a) == partition_inertia(sq, b)
+    assert partition_inertia(sq.astype(int), a) == partition_inertia(sq.astype(int), b) == 1
     assert pick_restart(sq, [b, a]).tolist() == pick_restart(sq, [a, b]).tolist() == [0, 0, 1, 1]
 
 
 def test_restarts_are_scikit_learns_own_stream():
-    """The explicit restarts draw the same starts as KMeans(n_init=10, random_state=seed)."""
+    """The exact restarts draw the same starts as KMeans(n_init=10, random_state=seed) and, where no
+    team is tied between centres, end where scikit-learn's floating-point Lloyd does."""
     rng = np.random.default_rng(3)
     x = rng.integers(0, 4, size=(15, 30)).astype(float)
     with warnings.catch_warnings():

@@ -1,10 +1,10 @@
-"""K-means over team features and the silhouette score of a clustering.
+"""K-means over team features and the silhouette score of a clustering, both independent of the CPU.
 
-K-means is deterministic here: ``KMEANS_N_INIT`` one-start scikit-learn ``KMeans`` runs (k-means++
-starts, Lloyd iterations) draw their starts one after another from one ``numpy.random.RandomState``
-seeded with the fit's seed, which is the stream scikit-learn's own ``n_init`` loop uses, and the run
-kept is chosen by :func:`pick_restart`'s documented rule instead of scikit-learn's "first strictly
-lowest inertia" (so last-bit differences in the inertia cannot decide between equal partitions).
+K-means is deterministic and exact here (:mod:`mesh.strategy.exact_kmeans`): ``KMEANS_N_INIT`` k-means++
+starts drawn one after another from one ``numpy.random.RandomState`` seeded with the fit's seed (the
+stream scikit-learn's own ``n_init`` loop uses), Lloyd's iterations in integer arithmetic, and the run
+kept chosen by :func:`pick_restart`'s rule on exact inertias. Silhouettes are computed from pairwise
+distances without BLAS, so no BLAS kernel or thread count enters a decision or a score.
 
 K-means on these features has many local optima (16 teams in ~100 dimensions): a different team
 order or another seed often gives another partition. The fit is therefore reproducible for the
@@ -14,39 +14,22 @@ committed; it is not a global optimum.
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-from sklearn.cluster import KMeans
-from sklearn.exceptions import ConvergenceWarning
 from sklearn.metrics import silhouette_score
 
+from mesh.strategy.exact_kmeans import integer_grid, kmeans_runs, partition_inertia
+
 KMEANS_N_INIT = 10
-# Inertias are compared after rounding to this many significant digits, so that last-bit floating
-# point differences (summation order, SIMD width) cannot change which restart wins.
-INERTIA_DIGITS = 9
-
-
-def partition_inertia(features: np.ndarray, labels: np.ndarray) -> float:
-    """Within-cluster sum of squared distances to the cluster means, recomputed from the labels."""
-    total = 0.0
-    for c in np.unique(labels):
-        part = features[labels == c]
-        total += float(((part - part.mean(axis=0)) ** 2).sum())
-    return total
-
-
-def _round_sig(x: float, digits: int = INERTIA_DIGITS) -> float:
-    return float(f"{x:.{digits - 1}e}")
 
 
 def pick_restart(features: np.ndarray, candidates: list[np.ndarray]) -> np.ndarray:
-    """The tie rule: the lowest inertia (rounded to ``INERTIA_DIGITS`` significant digits); among
-    equal ones, the lexicographically smallest canonical label vector (:func:`canonical_labels`)."""
+    """The tie rule: the lowest exact inertia; among equal ones, the lexicographically smallest
+    canonical label vector (:func:`canonical_labels`)."""
+    grid = integer_grid(features)
     best_key, best = None, None
     for labels in candidates:
         canon = canonical_labels(labels)
-        key = (_round_sig(partition_inertia(features, canon)), tuple(canon.tolist()))
+        key = (partition_inertia(grid, canon), tuple(canon.tolist()))
         if best_key is None or key < best_key:
             best_key, best = key, canon
     assert best is not None
@@ -54,20 +37,13 @@ def pick_restart(features: np.ndarray, candidates: list[np.ndarray]) -> np.ndarr
 
 
 def kmeans_labels(features: np.ndarray, k: int, seed: int, n_init: int = KMEANS_N_INIT) -> np.ndarray:
-    """K-means labels: ``n_init`` one-start k-means++ runs from one stream seeded with ``seed``, the best
+    """K-means labels: ``n_init`` exact Lloyd runs from k-means++ starts seeded with ``seed``, the best
     by :func:`pick_restart`.
 
     Labels come back canonical (largest cluster 0; see :func:`canonical_labels`).
     """
-    features = np.ascontiguousarray(features, dtype=np.float64)
-    runs = []
-    stream = np.random.RandomState(int(seed))  # shared: each run draws its start after the previous one's
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)  # duplicate points: handled by the caller
-        for _ in range(n_init):
-            km = KMeans(n_clusters=k, n_init=1, init="k-means++", algorithm="lloyd", random_state=stream)
-            runs.append(km.fit_predict(features).astype(np.int64))
-    return pick_restart(features, runs)
+    grid = integer_grid(features)
+    return pick_restart(features, kmeans_runs(grid, k, seed, n_init))
 
 
 def silhouette(features: np.ndarray, labels: np.ndarray, k: int) -> float | None:
@@ -78,7 +54,18 @@ def silhouette(features: np.ndarray, labels: np.ndarray, k: int) -> float | None
     """
     if len(np.unique(labels)) < k or k < 2 or k >= len(labels):
         return None
-    return float(silhouette_score(features, labels))
+    return float(silhouette_score(pairwise_distances(features), labels, metric="precomputed"))
+
+
+def pairwise_distances(features: np.ndarray) -> np.ndarray:
+    """Euclidean distances between all teams by numpy differences, not BLAS products, so they are the
+    same on every CPU (and exact, before the square root, on integer features)."""
+    x = np.asarray(features, dtype=np.float64)
+    out = np.empty((len(x), len(x)))
+    for i, row in enumerate(x):  # one row at a time: memory O(teams × features)
+        diff = x - row
+        out[i] = (diff * diff).sum(axis=1)
+    return np.sqrt(out)
 
 
 def canonical_labels(labels: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ from sklearn.metrics import adjusted_rand_score
 from mesh.strategy.alphabet import Alphabet
 from mesh.strategy.clustering import KMEANS_N_INIT
 from mesh.strategy.describe import describe_strategies
+from mesh.strategy.exact_kmeans import FEATURE_BITS, MAX_TIE_PATHS
 from mesh.strategy.hmm import (
     DEFAULT_MAX_ITER,
     DEFAULT_RESTARTS,
@@ -125,7 +126,8 @@ def recognise_layout(
             "stability_seeds": None if stability is None else stability["seeds"],
         },
         "settings": {**{k: v for k, v in asdict(settings).items() if k != "extra"},
-                     "kmeans_n_init": KMEANS_N_INIT, **settings.extra},
+                     "kmeans_n_init": KMEANS_N_INIT, "kmeans": "exact", "kmeans_max_tie_paths": MAX_TIE_PATHS,
+                     "kmeans_feature_bits": FEATURE_BITS, **settings.extra},
         "software": _versions(),
     }
 

@@ -33,6 +33,7 @@ from mesh.strategy.sequences import TeamSequences
 PAPER_N_GRID: tuple[int, ...] = (2, 3, 4, 5, 6)
 MAX_K = 6
 STABILITY_SEEDS = 10
+SILHOUETTE_DECIMALS = 6  # silhouettes are saved, compared and selected at this precision
 
 
 def default_k_grid(n_teams: int) -> tuple[int, ...]:
@@ -172,14 +173,17 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         return self
 
     def _grid_search(self, rep: str, n_grid: list[int], k_grid: list[int]) -> Selection:
+        """The selection rule: the highest silhouette rounded to ``SILHOUETTE_DECIMALS`` (the precision
+        saved and compared); among equal ones, the smallest N, then the smallest K."""
         grid, best = [], None
         for n in n_grid:
             feats = represent(rep, self.paths_[n], n)
             for k in k_grid:
                 labels = kmeans_labels(feats, k, self.random_state)
                 score = silhouette(feats, labels, k)
-                grid.append({"n_hidden": n, "k": k, "silhouette": None if score is None else round(score, 6)})
-                if score is not None and (best is None or score > best[0] + 1e-12):
+                rounded = None if score is None else round(score, SILHOUETTE_DECIMALS)
+                grid.append({"n_hidden": n, "k": k, "silhouette": rounded})
+                if rounded is not None and (best is None or rounded > round(best[0], SILHOUETTE_DECIMALS)):
                     best = (score, n, k, labels)
         if best is None:
             raise StrategyError(

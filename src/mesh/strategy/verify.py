@@ -2,9 +2,12 @@
 fitted recogniser (``mesh strategies assign``).
 
 A committed result records the settings it was fitted with (``result["settings"]``); a refit uses
-exactly those on the same 2019 teams, so on the same software it must give the same numbers. The
-comparison covers everything downstream stages read (assignments, held-out assignments) and what the
-reports print (N, K, silhouette, sizes, the grid, stability, HMM log-likelihoods).
+exactly those on the same 2019 teams. The fit does not depend on the CPU's floating-point path (exact
+K-means, BLAS-free silhouettes; see :mod:`mesh.strategy.exact_kmeans`), so the refit must reproduce
+what decides exactly: the chosen (N, K), the sizes, the trim length, every team's strategy (in sample
+and held out). Scores are compared to a stated tolerance, twice the precision they are saved at
+(:data:`SCORE_TOLERANCE`): the silhouette, the grid's silhouettes, the stability ARIs, the HMM
+log-likelihoods.
 """
 
 from __future__ import annotations
@@ -19,8 +22,10 @@ from mesh.strategy.pipeline import Settings, _versions, recognise_layout
 from mesh.strategy.recogniser import StrategyRecogniser
 from mesh.strategy.sequences import sequences_from_table
 
-COMPARED = ("n_hidden", "k", "silhouette", "sizes", "assignments", "holdout_assignments", "grid",
-            "trim_length", "stability")
+DECIDING = ("n_hidden", "k", "sizes", "assignments", "holdout_assignments", "trim_length")
+SCORED = ("silhouette", "grid", "stability")
+# Absolute tolerances: silhouettes and ARIs are saved to 6 decimals, log-likelihoods to 4.
+SCORE_TOLERANCE = {"silhouette": 2e-6, "log_likelihood": 2e-4}
 SPLITS = ("train", "test", "all")
 
 
@@ -51,14 +56,30 @@ def refit(layout: str, protocol: str, stability: bool = True) -> dict:
                             holdout=src.holdout)
 
 
+def close(a, b, tol: float) -> bool:
+    """``a`` and ``b`` equal, numbers within ``tol`` (nested lists and dicts; ``None`` only to ``None``)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(close(a[k], b[k], tol) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(close(x, y, tol) for x, y in zip(a, b, strict=True))
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        return abs(a - b) <= tol
+    return a == b
+
+
 def differences(committed: dict, fresh: dict, stability: bool = True) -> list[dict]:
-    """Fields in which a refit differs from the committed result (empty: identical)."""
-    keys = [k for k in COMPARED if stability or k != "stability"]
-    out = [{"field": k, "committed": committed.get(k), "refit": fresh.get(k)}
-           for k in keys if committed.get(k) != fresh.get(k)]
+    """Fields in which a refit differs from the committed result (empty: identical): the deciding
+    fields exactly, the scores within :data:`SCORE_TOLERANCE`."""
+    def differs(key: str) -> bool:  # integers (seeds, N, K) within 2e-6 are equal
+        a, b = committed.get(key), fresh.get(key)
+        return a != b if key in DECIDING else not close(a, b, SCORE_TOLERANCE["silhouette"])
+
+    keys = [k for k in DECIDING + SCORED if stability or k != "stability"]
+    out = [{"field": k, "committed": committed.get(k), "refit": fresh.get(k)} for k in keys if differs(k)]
     lls = {n: h.get("log_likelihood") for n, h in (committed.get("hmm") or {}).items()}
     new = {n: h.get("log_likelihood") for n, h in (fresh.get("hmm") or {}).items()}
-    if lls != new:
+    if not close(lls, new, SCORE_TOLERANCE["log_likelihood"]):
         out.append({"field": "hmm.log_likelihood", "committed": lls, "refit": new})
     return out
 
