@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+import subprocess
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+
+from mesh.paths import portable_path
 
 # Query parameters of a database URL that can carry a secret (dropped from reports).
 _SECRET_PARAMS = ("pass", "pwd", "secret", "token", "key", "auth", "cred")
@@ -43,7 +46,7 @@ def database_source(url: str) -> dict[str, str]:
 
 def trial_store_source(path: str | Path) -> dict[str, str]:
     """The ``source`` of :func:`build_provenance` for a trial store file or folder."""
-    return {"kind": "trial store", "location": str(path)}
+    return {"kind": "trial store", "location": portable_path(path)}
 
 
 def digest(value: Any) -> str:
@@ -61,11 +64,31 @@ def file_digest(path: str | Path) -> str:
     return "sha256:" + h.hexdigest()[:16]
 
 
+def git_commit() -> str | None:
+    """The repository's HEAD commit (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
+                             capture_output=True, text=True, timeout=10, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def git_dirty() -> bool | None:
+    """Whether tracked files under ``src/`` differ from HEAD (None outside a git checkout)."""
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
+                             cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=10,
+                             check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return bool(out.stdout.strip())
+
+
 def mesh_build() -> dict[str, Any]:
     """mesh's version, the git commit of its source tree (None outside a checkout) and whether
     tracked files under ``src/`` differ from that commit."""
     import mesh
-    from mesh.learn.artifacts import git_commit, git_dirty
 
     return {"mesh_version": mesh.__version__, "git_commit": git_commit(), "git_dirty": git_dirty()}
 
