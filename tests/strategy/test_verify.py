@@ -57,7 +57,7 @@ def test_assign_rejects_unknown_split():
     assert result.exit_code == 1 and "Unknown split" in str(result.exception)
 
 
-@pytest.mark.slow
+@pytest.mark.reproduce
 def test_verify_refits_every_committed_pair_identically():
     result = CliRunner().invoke(app, ["strategies", "verify", "--json"])
     res = json.loads(result.stdout.strip().splitlines()[-1])
