@@ -126,7 +126,7 @@ def _forbid(monkeypatch, target: str) -> None:
     (["study", "export", "--out", "{bad}/export"], "mesh.study.export.export"),
     (["study", "analyze", "--out", "{bad}/analysis"], "mesh.analysis.report.analyze_db"),
     (["study", "simulate", "--participants", "1", "--db", "sqlite:///{bad}/s.db"], "mesh.study.simulate.simulate"),
-    (["study", "serve", "--db", "sqlite:///{bad}/s.db"], "mesh.study.server.serve"),
+    (["study", "serve", "--port", "0", "--db", "sqlite:///{bad}/s.db"], "mesh.study.server.warm_up"),
 ])
 def test_unwritable_outputs_fail_before_any_work(args, forbidden, tmp_path, monkeypatch, capsys):
     blocker = tmp_path / "a-file"

@@ -20,6 +20,7 @@ from mesh.env.layout import parse_layout
 from mesh.env.state import SOUP
 from mesh.env.trajectories import (
     Episode,
+    RulesWarning,
     TrajectoryError,
     from_overcooked_ai,
     load_overcooked_ai,
@@ -203,15 +204,26 @@ def test_exported_trajectory_loads_and_replays_in_overcooked_ai(oc_src, tmp_path
         assert got["n_states"] == ep.length and got["transitions_checked"] == ep.length - 1
         assert got["mismatched_states"] == 0 and got["mismatched_rewards"] == 0
         assert got["return"] == ep.rewards.sum()
+        assert got["chained_diverged_states"] == 0 and got["chained_return"] == ep.rewards.sum()
         assert got["states"] == written["ep_states"][k]  # overcooked-ai writes back what it read
     assert res[0]["layout_name"] == "counter_circuit_o_1order"
+
+
+def test_2019_rules_export_warns_and_the_chained_replay_shows_the_divergence(oc_src, tmp_path):
+    ep = play_episode("cramped_room", _greedy_pair(1), 400, rules="2019")
+    with pytest.warns(RulesWarning, match="ignores their 'old_dynamics' flag"):
+        path = save_overcooked_ai(tmp_path / "old.json", [ep])
+    got = overcooked_ai_replay(path)[0]
+    assert got["chained_diverged_states"] > 0  # overcooked-ai's own game drifts away from the recorded one
+    assert got["mismatched_states"] > 0 and got["chained_return"] != ep.rewards.sum()
 
 
 def test_trajectory_round_trip_is_exact(tmp_path):
     custom = parse_layout(TOMATO_KITCHEN, name="tomato_kitchen")
     episodes = [play_episode("forced_coordination", _greedy_pair(5), 120, rules="2019"),
                 play_episode(custom, _greedy_pair(7, epsilon=0.6), 200, rules="new")]
-    back = load_overcooked_ai(save_overcooked_ai(tmp_path / "t.json", episodes))
+    with pytest.warns(RulesWarning, match="1 of the exported episodes follow the 2019 rules"):
+        back = load_overcooked_ai(save_overcooked_ai(tmp_path / "t.json", episodes))
     for a, b in zip(episodes, back, strict=True):
         assert a.states.equals(b.states) and np.array_equal(a.actions, b.actions)
         assert np.array_equal(a.rewards, b.rewards) and (a.rules, a.horizon) == (b.rules, b.horizon)
@@ -230,7 +242,8 @@ def test_trial_export(tmp_path):
     from mesh.env.trajectories import episode_from_trial
 
     ep = episode_from_trial(trial)
-    d = to_overcooked_ai([ep])
+    with pytest.warns(RulesWarning):
+        d = to_overcooked_ai([ep])
     assert d["mdp_params"][0]["old_dynamics"] is True and len(d["ep_states"][0]) == 50
     assert from_overcooked_ai(json.loads(json.dumps(d)))[0].states.equals(states)
 

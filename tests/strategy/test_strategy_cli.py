@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from mesh.cli import app
+from mesh.errors import MeshError
 from mesh.strategy import StrategyError, load_assignments
 
 EXAMPLE = Path(str(resources.files("mesh") / "data" / "examples" / "strategy_events.csv"))
@@ -65,7 +66,7 @@ def test_artefacts_written(fitted):
 
 def test_show_prints_descriptions(fitted):
     out, _ = fitted
-    result = CliRunner().invoke(app, ["strategies", "show", "strategy_events", "--dir", str(out)])
+    result = CliRunner().invoke(app, ["strategies", "show", "strategy_events", "--dir", str(out), "--protocol", "all"])  # fit defaults to all
     assert result.exit_code == 0
     assert "Strategy 0:" in result.stdout and "player A does" in result.stdout
 
@@ -84,7 +85,7 @@ def test_train_protocol_uses_train_split(tmp_path):
 
 def test_bad_layout_choice_is_a_strategy_error(tmp_path):
     result = CliRunner().invoke(app, ["strategies", "fit", "--input", str(EXAMPLE), "--out", str(tmp_path)])
-    assert isinstance(result.exception, StrategyError)
+    assert isinstance(result.exception, MeshError) and "--layout NAME or --all" in str(result.exception)
     unknown = CliRunner().invoke(app, ["strategies", "fit", "--layout", "moon_base", "--out", str(tmp_path)])
     assert isinstance(unknown.exception, StrategyError) and "Unknown layout 'moon_base'" in str(unknown.exception)
 

@@ -52,7 +52,7 @@ def test_assign_labels_every_held_out_team():
 
 def test_assign_rejects_unknown_split():
     result = CliRunner().invoke(app, ["strategies", "assign", "--layout", "cramped_room", "--split", "dev"])
-    assert result.exit_code == 1 and "Unknown split" in str(result.exception)
+    assert result.exit_code == 2 and "'dev' is not one of test, train, all" in result.output  # a usage error
 
 
 @pytest.mark.slow

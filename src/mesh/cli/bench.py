@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress, quiet_for
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -63,12 +64,14 @@ def engine(
     seconds: float | None = typer.Option(None, min=0.01, help="Seconds per timed case (overrides --quick's)."),
 ) -> None:
     """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
-    from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
+    quiet = quiet_for(as_json)
+    with progress("timing the engine against overcooked-ai and JaxMARL", quiet=quiet):
+        from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
 
-    if install_jaxmarl:
-        install_jaxmarl_venv()
-    rep = run_engine_bench(quick=quick, overcooked_ai=overcooked_ai, jaxmarl=jaxmarl,
-                           jaxmarl_python=jaxmarl_python, layouts=layout or None, seconds=seconds)
+        if install_jaxmarl:
+            install_jaxmarl_venv()
+        rep = run_engine_bench(quick=quick, overcooked_ai=overcooked_ai, jaxmarl=jaxmarl,
+                               jaxmarl_python=jaxmarl_python, layouts=layout or None, seconds=seconds)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
     else:
@@ -84,9 +87,10 @@ def train(
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
     """PPO environment steps per second end to end (rollouts and updates), with the split."""
-    from mesh.learn.bench import run_train_bench
+    with progress(f"timing PPO training on {layout}", quiet=quiet_for(as_json)):
+        from mesh.learn.bench import run_train_bench
 
-    rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
+        rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
@@ -110,12 +114,14 @@ def study(
 ) -> None:
     """The study server under load: N bot games on loopback, p99 step lateness (goal: < 20 ms for 50)."""
     from mesh.errors import MeshError
-    from mesh.study.simulate import bench
 
     if mode not in ("human-agent", "human-human"):
         raise MeshError(f"--mode must be human-agent or human-human, got '{mode}'.")
-    rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports,
-                mode=mode)
+    with progress(f"timing the study server with {', '.join(map(str, games))} bot games", quiet=quiet_for(as_json)):
+        from mesh.study.simulate import bench
+
+        rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports,
+                    mode=mode)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
@@ -136,18 +142,23 @@ def evaluate(
                                   help="Which library the experts and agents come from: train or all."),
 ) -> None:
     """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
-    from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
+    steps = 50 if quick else 200
+    with progress("timing the MoE's action selection", total=3 if quick else 4, quiet=quiet_for(as_json)) as step:
+        from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
 
-    rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol)}
-    rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
-    rep["moe_bayes"] = moe_step_cost(k=4, batches=(1, 16, 256), steps=50 if quick else 200, protocol=protocol,
-                                     belief="likelihood")
-    rep["moe_bayes_ms_per_step_one_game"] = rep["moe_bayes"]["rows"][0]["ms_per_step"]
-    # MESH-adapt at its most expensive: forced coordination (K = 4), rule mix (all 5 policies + 4 BC models)
-    rep["adapt"] = agent_step_cost("mesh-adapt", "forced_coordination", steps=50 if quick else 200,
-                                   protocol=protocol, rule="mix", response=[[1, 2, 3, 4], [1, 2, 3, 4]])
-    rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
-    if not quick:
-        rep["harness"] = harness_time(games=100, protocol=protocol)
-        rep["harness_seconds"] = rep["harness"]["seconds"]
+        rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=steps, protocol=protocol)}
+        rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
+        step(description="timing MESH-Bayes's action selection")
+        rep["moe_bayes"] = moe_step_cost(k=4, batches=(1, 16, 256), steps=steps, protocol=protocol, belief="likelihood")
+        rep["moe_bayes_ms_per_step_one_game"] = rep["moe_bayes"]["rows"][0]["ms_per_step"]
+        step(description="timing MESH-adapt's action selection")
+        # MESH-adapt at its most expensive: forced coordination (K = 4), rule mix (all 5 policies + 4 BC models)
+        rep["adapt"] = agent_step_cost("mesh-adapt", "forced_coordination", steps=steps,
+                                       protocol=protocol, rule="mix", response=[[1, 2, 3, 4], [1, 2, 3, 4]])
+        rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
+        step(description=None if quick else "timing the evaluation workload (100 games)")
+        if not quick:
+            rep["harness"] = harness_time(games=100, protocol=protocol)
+            rep["harness_seconds"] = rep["harness"]["seconds"]
+            step()
     typer.echo(json.dumps(rep, indent=2) if as_json else json.dumps(rep, indent=1))

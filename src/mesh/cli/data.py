@@ -8,28 +8,31 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress, quiet_for
 from mesh.paths import portable_path
 
 app = typer.Typer(no_args_is_help=True)
 
 
-def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None):
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None, quiet: bool = False):
+    """The trials, read from the cache's store; fetched (with a note) and imported with a bar the first time."""
+    with progress("loading the trials", quiet=quiet):
+        from mesh.data.source import source_dir
+        from mesh.data.trials import _store_path, load_trials
+        from mesh.errors import DataError
 
-    from mesh.data.trials import _store_path, load_trials
-
-    if _store_path().exists() and not rebuild:
-        return load_trials(split=split, layouts=layouts)
-    with Progress(TextColumn("importing the 2019 trials"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  transient=True, console=_stderr()) as bar:
-        task = bar.add_task("import", total=76)
-        return load_trials(split=split, layouts=layouts, rebuild=rebuild, progress=lambda: bar.advance(task))
-
-
-def _stderr():
-    from rich.console import Console
-
-    return Console(stderr=True)
+        if _store_path().exists() and not rebuild:
+            return load_trials(split=split, layouts=layouts)
+        try:
+            source_dir(download=False)
+            fetched = True
+        except DataError:
+            fetched = False
+    if not fetched:
+        with progress("fetching overcooked-ai==1.1.0 (the 2019 trials) with pip", quiet=quiet):
+            source_dir()
+    with progress("importing the 2019 trials", total=76, quiet=quiet) as step:
+        return load_trials(split=split, layouts=layouts, rebuild=rebuild, progress=step)
 
 
 def _stdout():
@@ -55,9 +58,10 @@ def import_(
     from mesh.data.trials import _store_path
 
     if study is not None:
-        from mesh.data.study_import import import_study
+        with progress(f"importing the games of {study}", quiet=quiet_for(as_json)):
+            from mesh.data.study_import import import_study
 
-        res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
+            res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
         if as_json:
             typer.echo(json.dumps(res))
             return
@@ -82,9 +86,12 @@ def verify(
                                             "imported one (`mesh data import --study`)."),
 ) -> None:
     """Replay every recorded transition with the engine and count the matches."""
-    from mesh.data.replay import verify as run
+    quiet = quiet_for(as_json)
+    trials = _load(layouts=layout or None, quiet=quiet)
+    with progress(f"replaying {sum(t.n_steps for t in trials):,} transitions", total=len(trials), quiet=quiet) as step:
+        from mesh.data.replay import verify as run
 
-    result = run(_load(layouts=layout or None), chained=chained)
+        result = run(trials, chained=chained, progress=step)
     if as_json:
         typer.echo(json.dumps(result))
         return
@@ -109,11 +116,13 @@ def subtasks(
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
     from mesh.cli.outputs import check_output
-    from mesh.data.subtasks import subtask_counts, subtask_table
 
     check_output(out, "--out")
-    trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None)
-    table = subtask_table(trials)
+    trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None, quiet=quiet_for(as_json))
+    with progress("annotating the subtasks", quiet=quiet_for(as_json)):
+        from mesh.data.subtasks import subtask_counts, subtask_table
+
+        table = subtask_table(trials)
     if out is not None:
         from mesh.paths import atomic_write
 
@@ -143,7 +152,7 @@ def list_(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
 ) -> None:
     """List the trials: id, split, steps, recorded score."""
-    trials = _load(layouts=[layout] if layout else None)
+    trials = _load(layouts=[layout] if layout else None, quiet=quiet_for(as_json))
     if as_json:
         typer.echo(json.dumps([{"trial_id": tr.trial_id, "layout": tr.layout, "split": tr.split,
                                 "steps": tr.n_steps, "score": tr.score, "soups": tr.soups} for tr in trials]))
@@ -166,16 +175,18 @@ def show(
                                      help="Pixels per kitchen cell (default 64 for the PNG, 40 for the GIF)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
-    import numpy as np
-
     from mesh.cli.outputs import check_output
-    from mesh.data.trials import find_trial
-    from mesh.env import render
     from mesh.errors import MeshError
 
     check_output(png, "--png")
     check_output(gif, "--gif")
-    tr = find_trial(trial_id)
+    with progress(f"loading trial {trial_id}"):
+        import numpy as np
+
+        from mesh.data.trials import find_trial
+        from mesh.env import render
+
+        tr = find_trial(trial_id)
     lay = tr.layout_obj
     if not 0 <= step <= tr.n_steps:
         raise MeshError(f"step {step} is outside trial '{trial_id}' (0..{tr.n_steps}).")
@@ -187,13 +198,15 @@ def show(
 
     typer.echo(render.render_ascii(lay, tr.states, game=step))
     if png is not None:
-        render.render_png(lay, tr.states, game=step, path=png, scale=scale or 64, caption=caption(step))
+        with progress("drawing the PNG"):
+            render.render_png(lay, tr.states, game=step, path=png, scale=scale or 64, caption=caption(step))
         typer.echo(f"wrote {png}")
     if gif is not None:
         stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
         if not 0 <= start < stop_ or stride < 1:
             raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
         idx = np.arange(start, stop_, stride)
-        render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 40,
-                          captions=[caption(int(i)) for i in idx])
+        with progress(f"drawing {len(idx)} GIF frames"):
+            render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 40,
+                              captions=[caption(int(i)) for i in idx])
         typer.echo(f"wrote {gif} ({len(idx)} frames)")

@@ -7,6 +7,7 @@ import json
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress, quiet_for
 from mesh.errors import MeshError
 
 
@@ -29,23 +30,29 @@ def command(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
-    from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.harness import evaluate
-
     if all_layouts == (layout is not None):
         raise MeshError("give exactly one of --layout NAME or --all.")
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")
-    from mesh.agents.registry import check_action_rule
-
-    check_action_rule(action_rule)
-    layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
     train_seeds = tuple(train_seed or [0])
     if any(s < 0 for s in train_seeds):
         raise MeshError("--train-seed must be at least 0.")
-    rows = [evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon, protocol=protocol,
-                     train_seeds=train_seeds, action_rule=action_rule) for lay in layouts for i in indices]
+    rows = []
+    with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
+        from mesh.agents.registry import check_action_rule
+        from mesh.env.layout import STUDY_LAYOUTS
+        from mesh.evaluate.harness import evaluate
+
+        check_action_rule(action_rule)
+        layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+        cells = [(lay, i) for lay in layouts for i in indices]
+        step(0, total=len(cells))
+        for lay, i in cells:
+            step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")
+            rows.append(evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon,
+                                 protocol=protocol, train_seeds=train_seeds, action_rule=action_rule))
+            step()
     if as_json:
         typer.echo(json.dumps(rows))
         return

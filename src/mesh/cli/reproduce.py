@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress
 from mesh.errors import MeshError
 
 
@@ -32,13 +33,11 @@ def command(
     figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures and JSON."),
 ) -> None:
     """Run the whole MESH pipeline for some layouts and write the results report."""
-    from rich.console import Console
-    from rich.progress import Progress
-
-    from mesh.agents.registry import check_action_rule
-    from mesh.cli.outputs import check_output
-    from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.reproduce import Plan, run
+    with progress("loading the pipeline"):
+        from mesh.agents.registry import check_action_rule
+        from mesh.cli.outputs import check_output
+        from mesh.env.layout import STUDY_LAYOUTS
+        from mesh.evaluate.reproduce import Plan, run
 
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
@@ -60,7 +59,6 @@ def command(
             for ts in plan.train_seeds:
                 for name in ("baseline", "mesh"):
                     load(name, lay, protocol=protocol, train_seed=ts)
-    with Progress(console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("evaluating", total=None)
-        run(plan, progress=lambda: bar.advance(task))
+    with progress("reproducing: data, strategies, library, evaluation") as step:
+        run(plan, progress=step)
     typer.echo(f"wrote {out}")

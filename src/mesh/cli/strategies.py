@@ -10,15 +10,10 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress, quiet_for
 from mesh.paths import portable_path
 
 app = typer.Typer(no_args_is_help=True)
-
-
-def _stderr():
-    from rich.console import Console
-
-    return Console(stderr=True)
 
 
 def _command_line(argv: list[str]) -> str:
@@ -48,17 +43,11 @@ def fit(
     as_json: bool = typer.Option(False, "--json", help="Print only one JSON object (keyed by layout) on stdout."),
 ) -> None:
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     from mesh.cli.outputs import check_output
-    from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
-    from mesh.strategy.describe import format_descriptions
-    from mesh.strategy.errors import StrategyError
-    from mesh.strategy.heatmap import plot_silhouette_row
-    from mesh.strategy.pipeline import Settings, summary
+    from mesh.errors import MeshError
 
     if bool(layout) == all_layouts:
-        raise StrategyError("Give either --layout NAME or --all (not both, not neither).")
+        raise MeshError("Give either --layout NAME or --all (not both, not neither).")
     wanted = None if all_layouts else list(layout)
     if out is None:
         from mesh.paths import cache_dir
@@ -66,34 +55,34 @@ def fit(
         out = cache_dir() / "strategies"
     check_output(out, "--out", kind="dir")
     started = time.perf_counter()
-    if input_file is not None:
-        names = [s.strip() for s in subtasks.split(",")] if subtasks else None
-        sources = file_sources(input_file, protocol, wanted, subtasks=names)
-    else:
-        sources = trial_sources(protocol, wanted)
-    settings = Settings(
-        representation=representation, n_restarts=restarts, random_state=seed, screen_iter=screen_iter or None,
-        n_stability_seeds=stability_seeds, min_length=min_length,
-        on_bad_team="skip" if skip_bad_teams else "raise",
-        extra={"command": _command_line(sys.argv)},
-    )
-    console = _stderr()
-    if console.is_terminal:
-        with Progress(TextColumn("fitting strategies"), BarColumn(), MofNCompleteColumn(),
-                      TextColumn("{task.description}"), TimeElapsedColumn(), console=console, transient=as_json) as bar:
-            task = bar.add_task("", total=len(sources))
-            results = fit_sources(sources, protocol, settings, jobs,
-                                  done=lambda name: bar.update(task, advance=1, description=name))
-    else:  # a log file or a pipe: one line per finished layout instead of a bar
-        counter = iter(range(1, len(sources) + 1))
-        typer.echo(f"fitting strategies: {len(sources)} layout(s), protocol {protocol}", err=True)
-        results = fit_sources(sources, protocol, settings, jobs, done=lambda name: typer.echo(
-            f"fitted {name} ({next(counter)}/{len(sources)}) after {time.perf_counter() - started:.0f} s", err=True))
-    paths = {name: write_outputs(res, out) for name, res in results.items()}
-    if len(results) > 1:
-        plot_silhouette_row(list(results.values()), out / protocol / "silhouette_all.png")
+    quiet = quiet_for(as_json)
+    with progress(f"fitting strategies (protocol {protocol})", quiet=quiet) as step:
+        from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
+        from mesh.strategy.describe import format_descriptions
+        from mesh.strategy.heatmap import plot_silhouette_row
+        from mesh.strategy.pipeline import Settings, summary
+
+        if input_file is not None:
+            names = [s.strip() for s in subtasks.split(",")] if subtasks else None
+            sources = file_sources(input_file, protocol, wanted, subtasks=names)
+        else:
+            sources = trial_sources(protocol, wanted)
+        settings = Settings(
+            representation=representation, n_restarts=restarts, random_state=seed, screen_iter=screen_iter or None,
+            n_stability_seeds=stability_seeds, min_length=min_length,
+            on_bad_team="skip" if skip_bad_teams else "raise",
+            extra={"command": _command_line(sys.argv)},
+        )
+        step(0, description=f"fitting strategies: {len(sources)} layout(s), protocol {protocol}", total=len(sources))
+        results = fit_sources(sources, protocol, settings, jobs, done=lambda name: step(
+            description=f"fitting strategies: {name} done, protocol {protocol}"))
+        paths = {name: write_outputs(res, out) for name, res in results.items()}
+        if len(results) > 1:
+            plot_silhouette_row(list(results.values()), out / protocol / "silhouette_all.png")
     elapsed = time.perf_counter() - started
-    console.print(f"{len(results)} layout(s), protocol {protocol}, in {elapsed:.1f} s; results in {portable_path(out / protocol)}")
+    if not quiet:
+        typer.echo(f"{len(results)} layout(s), protocol {protocol}, in {elapsed:.1f} s; results in "
+                   f"{portable_path(out / protocol)}", err=True)
     if as_json:
         typer.echo(json.dumps({name: summary(res) for name, res in results.items()}))
         return
@@ -113,10 +102,11 @@ def show(
     as_json: bool = typer.Option(False, "--json", help="Print the strategy descriptions as JSON."),
 ) -> None:
     """Print what each strategy of a fitted layout is: teams, roles, typical orders, soups."""
-    from mesh.strategy.artefacts import committed_results_dir, load_result
-    from mesh.strategy.describe import format_descriptions
+    with progress(f"loading the strategies of {layout}", quiet=quiet_for(as_json)):
+        from mesh.strategy.artefacts import committed_results_dir, load_result
+        from mesh.strategy.describe import format_descriptions
 
-    result = load_result(layout, protocol, results_dir or committed_results_dir())
+        result = load_result(layout, protocol, results_dir or committed_results_dir())
     if as_json:
         typer.echo(json.dumps({"layout": layout, "protocol": protocol, "strategies": result["strategies"]}))
         return
@@ -131,10 +121,11 @@ def verify_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Refit every committed (layout, protocol) result with its own settings and compare."""
-    from mesh.strategy.verify import verify
+    with progress("refitting the committed strategies", quiet=quiet_for(as_json)) as step:
+        from mesh.strategy.verify import verify
 
-    res = verify(list(layout or []) or None, list(protocol or []) or None, stability=not no_stability,
-                 progress=lambda msg: typer.echo(msg, err=True))
+        res = verify(list(layout or []) or None, list(protocol or []) or None, stability=not no_stability,
+                     progress=lambda msg: step(0, description=f"refitting the committed strategies: {msg}"))
     if as_json:
         typer.echo(json.dumps({k: res[k] for k in ("pairs", "identical", "differences", "software",
                                                     "committed_software")}))
@@ -154,9 +145,10 @@ def assign_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""
-    from mesh.strategy.verify import assign
+    with progress(f"labelling the {split} teams of {layout}", quiet=quiet_for(as_json)):
+        from mesh.strategy.verify import assign
 
-    res = assign(layout, protocol, split)
+        res = assign(layout, protocol, split)
     if as_json:
         typer.echo(json.dumps(res))
         return

@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import typer
+
+from mesh.cli.progress import progress, quiet_for
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -19,19 +22,31 @@ def serve(
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
-    """Run the study server (participants at /?pid=..., researchers at /admin?token=...)."""
-    from mesh.cli.outputs import check_database
-    from mesh.study.config import load_config
-    from mesh.study.db import open_engine
-    from mesh.study.server import serve as run
+    """Run the study server (participants at /?pid=..., researchers at /admin?token=...).
 
-    cfg = load_config(config)
-    url = db or cfg.db or DEFAULT_DB
-    check_database(url)
-    open_engine(url).dispose()  # a bad URL fails here, in one sentence
-    typer.echo(f"mesh study: serving on http://{host}:{port}/ (database {url}, {len(cfg.layouts)} layouts, "
-               f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)", err=True)
-    run(cfg, url, host=host, port=port)
+    The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
+    port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
+    """
+    from mesh.study.runner import bind_socket, serve_on, socket_url
+
+    sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow
+    with sock:
+        with progress("reading the study's configuration and opening its database"):
+            from mesh.cli.outputs import check_database
+            from mesh.study.config import load_config
+            from mesh.study.db import open_engine
+
+            cfg = load_config(config)
+            url = db or cfg.db or DEFAULT_DB
+            check_database(url)
+            open_engine(url).dispose()  # a bad URL fails here, in one sentence
+
+        def listening() -> None:
+            typer.echo(f"mesh study: serving on {socket_url(sock)} (database {url}, {len(cfg.layouts)} layouts, "
+                       f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)")
+            sys.stdout.flush()
+
+        serve_on(sock, cfg, url, on_listening=listening, status=progress)
 
 
 @app.command()
@@ -62,10 +77,12 @@ def export(
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
-    from mesh.study.export import export as run
 
     check_output(out, "--out", kind="dir")
-    counts = run(db, out)
+    with progress(f"exporting {db}"):
+        from mesh.study.export import export as run
+
+        counts = run(db, out)
     typer.echo(json.dumps(counts))
 
 
@@ -114,7 +131,8 @@ def analyze(
         from mesh.provenance import file_digest
 
         digests["study_config"] = file_digest(config)
-    result = analyze_db(db, out, options=options, digests=digests)
+    with progress(f"analysing {db}", quiet=quiet_for(as_json)):
+        result = analyze_db(db, out, options=options, digests=digests)
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:
@@ -139,12 +157,14 @@ def simulate(
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
     from mesh.cli.outputs import check_database
-    from mesh.study.simulate import simulate as run
 
     check_database(db)
-    res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
-              seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
-              layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
+    with progress(f"simulating {participants} participants", quiet=quiet_for(as_json)):
+        from mesh.study.simulate import simulate as run
+
+        res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
+                  seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
+                  layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
                f"({res['rounds']} rounds) in {res['seconds']} s into {db}")

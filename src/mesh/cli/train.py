@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress as waiting
 from mesh.paths import portable_path
 
 
@@ -114,11 +115,12 @@ def command(
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
     import os
 
-    from mesh.cli.outputs import check_output
-    from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
-    from mesh.learn.executors import make_executor
-    from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
+    with waiting("loading the training pipeline", quiet=not progress):
+        from mesh.cli.outputs import check_output
+        from mesh.env.layout import STUDY_LAYOUTS
+        from mesh.learn.artifacts import OUT_ENV, output_root, pretrained_root
+        from mesh.learn.executors import make_executor
+        from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
 
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,8 +55,9 @@ def chained_replay_matches(trial: Trial) -> bool:
     return True
 
 
-def verify(trials: list[Trial], chained: bool = False) -> dict:
-    """Counts over all trials: transitions, matched states and rewards, serve counts vs score."""
+def verify(trials: list[Trial], chained: bool = False, progress: Callable[[], None] | None = None) -> dict:
+    """Counts over all trials: transitions, matched states and rewards, serve counts vs score
+    (``progress()`` is called after each trial)."""
     out = {"trials": 0, "transitions": 0, "matched": 0, "reward_matched": 0, "serve_count_matches_score": 0}
     per_split: dict[str, dict[str, int]] = {}
     failures = []
@@ -78,6 +80,8 @@ def verify(trials: list[Trial], chained: bool = False) -> dict:
             failures.append({"trial_id": tr.trial_id, "first_mismatch_step": bad})
         if chained:
             chain_ok += chained_replay_matches(tr)
+        if progress is not None:
+            progress()
     out["per_split"] = per_split
     out["failures"] = failures
     if chained:

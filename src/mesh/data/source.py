@@ -17,7 +17,7 @@ import tempfile
 from pathlib import Path
 
 from mesh.errors import DataError
-from mesh.paths import atomic_write_bytes, cache_dir
+from mesh.paths import atomic_write_bytes, cache_dir, portable_path
 
 PACKAGE = "overcooked-ai==1.1.0"
 PICKLES = {"train": "clean_train_trials.pickle", "test": "clean_test_trials.pickle"}
@@ -60,6 +60,8 @@ def source_dir(download: bool = True) -> Path:
 
 def fetch_sdist(dest: Path) -> None:
     """Download the overcooked-ai 1.1.0 sdist with pip and extract only the two trial pickles."""
+    print(f"note: fetching {PACKAGE} from PyPI with pip (its source archive, about 60 MB; only the two trial "
+          f"pickles are kept, in {portable_path(dest)}; its code is never imported).", file=sys.stderr, flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "--no-binary", ":all:", "-q", "-d", tmp, PACKAGE]
         proc = subprocess.run(cmd, capture_output=True, text=True)

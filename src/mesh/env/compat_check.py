@@ -148,8 +148,10 @@ def overcooked_ai_replay(path: str | Path, fetch: bool = True, timeout: float = 
 
     One dict per episode: ``layout_name``, ``n_states``, ``transitions_checked``,
     ``mismatched_states`` and ``mismatched_rewards`` (``get_state_transition`` against the file's
-    next state and reward; 1.1.0 has only the newer rules), ``return`` and ``states`` (the
-    episode's states as overcooked-ai's ``to_dict`` writes them back).
+    next state and reward; 1.1.0 has only the newer rules), ``return``, ``chained_diverged_states``
+    and ``chained_return`` (overcooked-ai's own states from the first one under the file's actions:
+    how many differ from the file's, and the reward they earn) and ``states`` (the episode's states
+    as overcooked-ai's ``to_dict`` writes them back).
     """
     src = overcooked_ai_source(fetch=fetch)
     res = _run_script(sys.executable, "overcooked_ai_features.py",
@@ -253,7 +255,9 @@ def _print_replay(episodes: list[dict], as_json: bool) -> int:
     for k, ep in enumerate(episodes):
         print(f"episode {k}: {ep['layout_name']}, {ep['n_states']} states, {ep['transitions_checked']} transitions "
               f"replayed by overcooked-ai: {ep['mismatched_states']} next states and {ep['mismatched_rewards']} "
-              f"rewards differ; return {ep['return']}")
+              f"rewards differ; return {ep['return']}; chained from the first state: "
+              f"{ep['chained_diverged_states']} of {ep['transitions_checked']} states diverge, "
+              f"return {ep['chained_return']}")
     return 0
 
 

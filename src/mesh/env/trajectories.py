@@ -15,7 +15,9 @@ joint action k (overcooked-ai drops the state after the last action).
 Here an episode is an :class:`Episode`. Export writes the layout by its overcooked-ai name
 (``counter_circuit`` is ``counter_circuit_o_1order`` there) with its terrain, start cells and
 orders, and marks 2019-rules episodes with ``"old_dynamics": true`` (current overcooked-ai's
-option for the older rules; 1.1.0 has only the newer ones). Import reads any file of that
+option for the older rules). overcooked-ai 1.1.0 ignores that flag and replays every file under its
+own, newer rules, so exporting 2019-rules episodes warns (:class:`RulesWarning`): a chained replay
+there diverges from the recorded states and scores differently. Import reads any file of that
 format: a layout named like a shipped one is that layout (if the terrain agrees), any other is
 built from ``terrain`` and ``start_player_positions``.
 """
@@ -23,6 +25,7 @@ built from ``terrain`` and ``start_player_positions``.
 from __future__ import annotations
 
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,6 +52,16 @@ _RECIPE_KEYS = ("start_all_orders", "start_bonus_orders", "order_bonus", "recipe
 
 class TrajectoryError(MeshError):
     """A trajectory file is malformed or does not fit its layout."""
+
+
+class RulesWarning(UserWarning):
+    """Episodes exported under rules that the reader (overcooked-ai 1.1.0) does not replay."""
+
+
+RULES_WARNING = ("{n} of the exported episodes follow the 2019 rules, but overcooked-ai 1.1.0 ignores their "
+                 "'old_dynamics' flag and replays them under its own, newer rules, so their states and "
+                 "returns will not reproduce there (`python -m mesh.env.compat_check --trajectory FILE` "
+                 "shows by how much).")
 
 
 @dataclass
@@ -145,7 +158,22 @@ def _mdp_params(layout: Layout, rules: str) -> dict:
 
 
 def to_overcooked_ai(episodes: list[Episode]) -> dict:
-    """The trajectory dict (JSON-ready) of ``episodes``, in overcooked-ai's format."""
+    """The trajectory dict (JSON-ready) of ``episodes``, in overcooked-ai's format.
+
+    Warns (:class:`RulesWarning`) when any episode follows the 2019 rules, which overcooked-ai
+    1.1.0 does not replay.
+    """
+    _warn_old_rules(episodes)
+    return _trajectory_dict(episodes)
+
+
+def _warn_old_rules(episodes: list[Episode]) -> None:
+    old = sum(ep.rules == "2019" for ep in episodes)
+    if old:
+        warnings.warn(RULES_WARNING.format(n=old), RulesWarning, stacklevel=3)  # at the exporting caller
+
+
+def _trajectory_dict(episodes: list[Episode]) -> dict:
     out: dict[str, list] = {k: [] for k in TRAJ_KEYS}
     for ep in episodes:
         T = ep.length
@@ -164,8 +192,10 @@ def to_overcooked_ai(episodes: list[Episode]) -> dict:
 
 
 def save_overcooked_ai(path: str | Path, episodes: list[Episode]) -> Path:
-    """Write ``episodes`` as an overcooked-ai JSON trajectory file (atomically)."""
-    return atomic_write_text(Path(path), json.dumps(to_overcooked_ai(episodes)))
+    """Write ``episodes`` as an overcooked-ai JSON trajectory file (atomically); warns like
+    :func:`to_overcooked_ai` about 2019-rules episodes."""
+    _warn_old_rules(episodes)
+    return atomic_write_text(Path(path), json.dumps(_trajectory_dict(episodes)))
 
 
 def _layout_from_params(params: dict, where: str) -> Layout:

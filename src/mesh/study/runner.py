@@ -1,7 +1,9 @@
-"""Start a study server as a subprocess on 127.0.0.1 (for simulations, benchmarks and tests)."""
+"""Start a study server: in this process on a socket bound first (``mesh study serve``), or as a
+subprocess on 127.0.0.1 (for simulations, benchmarks and tests)."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import signal
@@ -12,6 +14,8 @@ import tempfile
 import time
 import tomllib
 import urllib.request
+from collections.abc import Callable
+from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +37,71 @@ def dump_toml(values: dict[str, Any]) -> str:
         else:
             raise TypeError(f"cannot write setting {k}={v!r} as TOML")
     return "\n".join(lines) + "\n"
+
+
+def bind_socket(host: str, port: int) -> socket.socket:
+    """A TCP socket bound to ``host:port`` (port 0: any free one), not yet listening.
+
+    Binding is the check that a wrong host or a busy port fails at once, in one sentence, before
+    seconds of warming up; uvicorn then listens on this very socket. Connections before that are
+    refused, not queued, so a URL printed once the server listens answers at once.
+    """
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM,
+                                                             flags=socket.AI_PASSIVE)[0]
+    except socket.gaierror:
+        raise MeshError(f"cannot listen on {host}:{port}: {host} is neither an address nor a name this "
+                        "machine can resolve.") from None
+    sock = socket.socket(family, kind, proto)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn does: restarts need no wait
+    try:
+        sock.bind(address)
+    except OSError as exc:
+        sock.close()
+        reason = {errno.EADDRNOTAVAIL: f"{host} is not an address of this machine",
+                  errno.EADDRINUSE: "the port is in use (choose another --port, or --port 0 for any free one)",
+                  errno.EACCES: "permission denied (ports below 1024 need privileges)"}.get(
+                      exc.errno, (exc.strerror or str(exc)).lower())
+        raise MeshError(f"cannot listen on {host}:{port}: {reason}.") from None
+    return sock
+
+
+def socket_url(sock: socket.socket) -> str:
+    """``http://host:port/`` of a bound socket, with the port the system chose for port 0."""
+    host, port = sock.getsockname()[:2]
+    return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
+
+
+def serve_on(sock: socket.socket, cfg, db_url: str, on_listening: Callable[[], None] | None = None,
+             status: Callable[[str], AbstractContextManager] = lambda _what: nullcontext(), quiet: bool = False) -> None:
+    """Run the study server of ``cfg`` on the bound ``sock`` until interrupted; ``on_listening()`` is
+    called once it accepts connections (after its agents are built and its database is open).
+
+    Builds the agents first (:func:`mesh.study.server.warm_up`, inside ``status("building ...")``, a
+    progress display), as ``mesh.study.server.serve`` does.
+    """
+    with status("starting the study server"):
+        import uvicorn
+
+        from mesh.study import server
+        from mesh.threads import single_blas_thread
+
+    sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
+    single_blas_thread().__enter__()  # one BLAS thread for the whole server process (see mesh.threads)
+    with status(f"building the agents ({', '.join(cfg.agents)}) and compiling the engine"):
+        server.warm_up(cfg)
+    app = server.create_app(cfg, db_url, quiet=quiet)
+
+    class Server(uvicorn.Server):
+        async def startup(self, sockets=None):
+            await super().startup(sockets=sockets)
+            if self.started and on_listening is not None:
+                on_listening()
+
+    config = uvicorn.Config(app, log_level="warning", ws_max_size=server.MAX_WS_TEXT * 2, ws_ping_interval=20.0,
+                            ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10, access_log=False,
+                            server_header=False)
+    Server(config).run(sockets=[sock])
 
 
 def free_port() -> int:

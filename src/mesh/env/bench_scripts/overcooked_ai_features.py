@@ -112,9 +112,17 @@ def check_trajectory(path: str) -> dict:
             nxt, infos = mdp.get_state_transition(states[i], actions[i])
             mismatched_states += int(nxt != states[i + 1])
             mismatched_rewards += int(sum(infos["sparse_reward_by_agent"]) != rewards[i])
+        # chained: from the first state, overcooked-ai's own next states under the file's actions
+        state, chained_diverged, chained_return = states[0], 0, 0
+        for i, joint in enumerate(actions):
+            state, infos = mdp.get_state_transition(state, joint)
+            chained_return += sum(infos["sparse_reward_by_agent"])
+            if i + 1 < len(states):
+                chained_diverged += int(state != states[i + 1])
         episodes.append({"layout_name": name, "length": traj["ep_lengths"][idx], "n_states": len(states),
                          "transitions_checked": len(states) - 1, "mismatched_states": mismatched_states,
                          "mismatched_rewards": mismatched_rewards, "return": traj["ep_returns"][idx],
+                         "chained_diverged_states": chained_diverged, "chained_return": chained_return,
                          "states": [s.to_dict() for s in states]})
     return {"episodes": episodes}
 
