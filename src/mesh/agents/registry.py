@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from collections.abc import Callable
 
-from mesh.agents.base import Agent, RandomAgent, StayAgent
+from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.layout import Layout
 from mesh.errors import ArtifactError, MeshError
 
@@ -20,7 +20,7 @@ _FACTORIES: dict[str, Factory] = {
 }
 # Modules that register further agents when imported (missing ones are skipped).
 _PLUGINS = ("mesh.agents.scripted", "mesh.agents.library", "mesh.agents.ppo_agent", "mesh.agents.moe",
-            "mesh.agents.adaptive")
+            "mesh.agents.adaptive", "mesh.agents.ground_truth")
 
 
 class UnknownAgentError(MeshError):
