@@ -17,31 +17,29 @@ from mesh.policies import artifacts
 KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
 
 
-def pool_layouts(layouts: list[str]) -> list[str]:
-    """The layouts whose ground-truth pool is in the library."""
-    return [lay for lay in layouts if artifacts.artifact_path("train", lay, POOL).exists()]
+def ready_layouts(layouts: list[str], train_seed: int = 0) -> list[str]:
+    """The layouts whose ground-truth pool and pool generalist (of ``train_seed``) are in the library."""
+    return [lay for lay in layouts if artifacts.artifact_path("train", lay, POOL).exists()
+            and artifacts.artifact_path("train", lay, artifacts.seeded_name(GENERALIST, train_seed)).exists()]
 
 
 def response_seeds(layouts: list[str], train_seeds: tuple[int, ...]) -> tuple[int, ...]:
     """The training seeds whose pool generalist exists in every one of ``layouts``."""
-    return tuple(s for s in train_seeds
-                 if all(artifacts.artifact_path("train", lay, artifacts.seeded_name(GENERALIST, s)).exists()
-                        for lay in layouts))
+    return tuple(s for s in train_seeds if len(ready_layouts(layouts, s)) == len(layouts))
 
 
 def step_ground_truth(layouts: list[str], train_seeds: tuple[int, ...], games: int) -> tuple[list[str], dict]:
-    """The ground-truth section for the layouts that have a pool (the others listed with the command)."""
-    have = pool_layouts(layouts)
+    """The ground-truth section for the layouts whose pool and responses are in the library (the
+    others listed with the command that makes them)."""
+    have = ready_layouts(layouts, train_seeds[0])
     missing = [lay for lay in layouts if lay not in have]
-    seeds = response_seeds(have, train_seeds) if have else ()
-    note = ([f"Layouts without a ground-truth pool, not evaluated here: {', '.join(missing)} (make one with "
-             f"`{pool_command(missing[0])}`, one --layout per layout)."] if missing else [])
-    if not have or not seeds:
-        lines = ["## Ground truth: partners whose strategy is known", "",
-                 "No layout has a ground-truth pool with its responses." if not have else
-                 f"The pools of {', '.join(have)} have no pool generalist for training seeds {list(train_seeds)}.",
-                 *note, ""]
-        return lines, {"layouts": have, "missing": missing, "results": []}
+    seeds = response_seeds(have, train_seeds)
+    note = ([f"Layouts without a ground-truth pool and its responses, not evaluated here: {', '.join(missing)} "
+             f"(`{pool_command(missing[0])}`, one --layout per layout)."] if missing else [])
+    if not have:
+        return (["## Ground truth: partners whose strategy is known", "",
+                 "No layout has a ground-truth pool with its responses.", *note, ""],
+                {"layouts": have, "missing": missing, "results": []})
     results = [ground_truth.evaluate_layout(lay, games, seeds) for lay in have]
     lines = ground_truth.report_lines(results)
     return lines[:2] + note + ([""] if note else []) + lines[2:], {"layouts": have, "missing": missing,
@@ -106,4 +104,4 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
     return lines + [""]
 
 
-__all__ = ["pool_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
+__all__ = ["ready_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
