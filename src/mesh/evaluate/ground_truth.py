@@ -37,6 +37,7 @@ from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 from mesh.paths import atomic_write_text
 from mesh.rollouts.play import play
+from mesh.strategy.clustering import kmeans_labels
 from mesh.strategy.recogniser import StrategyRecogniser
 from mesh.strategy.sequences import sequences_from_table
 
@@ -96,17 +97,34 @@ def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "b
         for g in range(roll.codes.shape[1]):
             for t, p, sub, _where, _x, _y in annotate(roll.codes[:, g], np.zeros_like(roll.codes[:, g]), width):
                 rows.append({"team": f"g{g:04d}", "t": t, "player": p, "subtask": sub})
-        data = sequences_from_table(pd.DataFrame(rows), min_length=2, on_bad_team="skip")
+        table = pd.DataFrame(rows)
+        data = sequences_from_table(table, min_length=2, on_bad_team="skip")
         truth = {f"g{g:04d}": int(lab) for g, lab in enumerate(df["label"])}
-        seat = {"partner_chef": 2 - idx, "games": len(data)}
+        seat = {"partner_chef": 2 - idx, "games": len(data), "subtask_counts_ari": _counts_ari(table, truth, k, seed)}
         for key, grid in (("k_free", None), ("k_fixed", (k,))):
             rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
             labels = [truth[t] for t in rec.teams_]
-            seat[key] = {"k": int(rec.k_), "ari": float(adjusted_rand_score(labels, rec.labels_))}
+            seat[key] = {"k": int(rec.k_), "ari": float(adjusted_rand_score(labels, rec.labels_)),
+                         "representations": {name: float(adjusted_rand_score(labels, sel.labels))
+                                             for name, sel in rec.selections_.items()}}
         out["seats"].append(seat)
     out["ari_k_free"] = float(np.mean([s["k_free"]["ari"] for s in out["seats"]]))
+    out["subtask_counts_ari"] = float(np.mean([s["subtask_counts_ari"] for s in out["seats"]]))
     out["ari_k_fixed"] = float(np.mean([s["k_fixed"]["ari"] for s in out["seats"]]))
+    out["ari_k_fixed_by_representation"] = {
+        name: float(np.mean([s["k_fixed"]["representations"][name] for s in out["seats"]]))
+        for name in out["seats"][0]["k_fixed"]["representations"]}
     return out
+
+
+def _counts_ari(table: pd.DataFrame, truth: dict[str, int], k: int, seed: int) -> float:
+    """ARI of K-means on each game's standardised (player, subtask) counts: a reference that
+    shows how much of the label the subtask events carry without the HMM."""
+    counts = table.groupby(["team", "player", "subtask"]).size().unstack(["player", "subtask"], fill_value=0)
+    counts = counts.reindex(sorted(truth), fill_value=0)
+    x = counts.to_numpy(np.float64)
+    x = (x - x.mean(axis=0)) / np.where(x.std(axis=0) > 0, x.std(axis=0), 1.0)
+    return float(adjusted_rand_score([truth[t] for t in counts.index], kmeans_labels(x, k, seed)))
 
 
 # ---- identification -------------------------------------------------------------------------------
@@ -231,12 +249,15 @@ def report_lines(results: list[dict]) -> list[str]:
              f"{results[0]['games_per_partner'] if results else 0} games per partner per chef and PPO training seed "
              f"{seeds}. Verdicts: paired t-test over partners, uncorrected and Holm-corrected over the cells of each "
              "comparison.", "",
-             "| layout | recogniser ARI (K free) | ARI (K = classes) | " + " | ".join(
+             "| layout | recogniser ARI (K free) | ARI (K = classes) | ARI by representation (K = classes) | "
+             "subtask counts + K-means | " + " | ".join(
                  f"{a} acc 10 s / 30 s | κ 10 s / 30 s" for a in BELIEF_AGENTS) + " | largest label share |",
-             "|---|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|"]
+             "|---|---|---|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|"]
     for r in results:
         ident = r["identification"]
+        reps = ", ".join(f"{n} {v:.2f}" for n, v in r["recogniser"]["ari_k_fixed_by_representation"].items())
         lines.append(f"| {r['layout']} | {r['recogniser']['ari_k_free']:.2f} | {r['recogniser']['ari_k_fixed']:.2f} | "
+                     f"{reps} | {r['recogniser']['subtask_counts_ari']:.2f} | "
                      + " | ".join(f"{ident[a]['accuracy']['10s']:.2f} / {ident[a]['accuracy']['30s']:.2f} | "
                                   f"{ident[a]['kappa']['10s']:.2f} / {ident[a]['kappa']['30s']:.2f}"
                                   for a in BELIEF_AGENTS)
@@ -244,8 +265,10 @@ def report_lines(results: list[dict]) -> list[str]:
     ident30 = {a: [r["identification"][a]["accuracy"]["30s"] for r in results] for a in BELIEF_AGENTS}
     kappa30 = {a: [r["identification"][a]["kappa"]["30s"] for r in results] for a in BELIEF_AGENTS}
     aris = [r["recogniser"]["ari_k_fixed"] for r in results]
+    counts = [r["recogniser"]["subtask_counts_ari"] for r in results]
     lines += ["", f"The recogniser's ARI with K set to the number of classes is {min(aris):.2f}–{max(aris):.2f} "
-              f"({sum(a >= 0.9 for a in aris)} of {len(aris)} layouts reach 0.9). At 30 s "
+              f"({sum(a >= 0.9 for a in aris)} of {len(aris)} layouts reach 0.9; K-means on plain subtask counts "
+              f"{min(counts):.2f}–{max(counts):.2f}). At 30 s "
               + "; ".join(f"`{a}` names the partner's class in {np.mean(ident30[a]):.0%} of games (κ "
                           f"{np.mean(kappa30[a]):.2f}; ≥ 90 % in {sum(x >= 0.9 for x in ident30[a])} of {len(results)} "
                           "layouts)" for a in BELIEF_AGENTS) + ".", ""]
