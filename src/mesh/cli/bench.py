@@ -83,17 +83,22 @@ def train(
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), with the split."""
+    """PPO environment steps per second end to end (rollouts and updates) of both loops, side by side."""
     from mesh.learn.bench import run_train_bench
 
     rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
         return
-    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}: {rep['env_steps_per_s']:,.0f} env steps/s end to end "
-               f"(rollouts {rep['rollout_steps_per_s']:,.0f}/s, {rep['rollout_share']:.0%} of the time; updates "
-               f"{rep['update_samples_per_s']:,.0f} samples/s; VecEnv alone {rep['env_only_steps_per_s']:,.0f}/s), "
-               f"{rep['n_envs']} games, load {rep['machine']['load_avg_1m']}, took {rep['total_s']:.0f} s")
+    typer.echo(f"PPO on {rep['layout']} with {rep['partner']}, {rep['n_envs']} games, load "
+               f"{rep['machine']['load_avg_1m']}, VecEnv alone {rep['env_only_steps_per_s']:,.0f} steps/s:")
+    for loop, r in rep["loops"].items():
+        roll = (f"rollouts {r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time"
+                if r["rollout_steps_per_s"] else f"waiting for the rollout worker {r['rollout_share']:.0%} of the time")
+        typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end ({roll}; updates "
+                   f"{r['update_samples_per_s']:,.0f} samples/s)")
+    ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
+    typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
 
 
 @app.command()

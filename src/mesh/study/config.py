@@ -10,7 +10,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from mesh.agents.registry import agent_names
+from mesh.env.layout import load_layout
+from mesh.errors import LayoutError
 from mesh.study.errors import StudyConfigError
+from mesh.study.texts import mode_texts
 
 ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
 # human-agent: every round with an agent; human-human: every round with another participant (paired
@@ -69,6 +73,10 @@ class StudyConfig:
     pair_block: str = "first"
     lobby_timeout_s: float = 120.0
     partner_left: str = "requeue"
+    # simulated participants only (``mesh study simulate``): games step when the bots have sent their
+    # step, never on a timer, and stored times are simulated time (mesh.study.clock); a browser never
+    # sends steps, so a real study must leave it off
+    lockstep: bool = False
 
     @property
     def round_steps(self) -> int:
@@ -125,10 +133,6 @@ class StudyConfig:
 
     def validate(self) -> None:
         """Raise :class:`StudyConfigError` naming the first bad setting."""
-        from mesh.agents.registry import agent_names
-        from mesh.env.layout import load_layout
-        from mesh.errors import LayoutError
-
         if not 5 <= self.step_ms <= 5000:
             raise StudyConfigError(f"step_ms must lie between 5 and 5000, got {self.step_ms}.")
         if not 0 < self.round_s <= 3600 or not 0 < self.tutorial_s <= 3600:
@@ -220,7 +224,8 @@ def default_config_text() -> str:
 
 def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig:
     """The shipped defaults, updated by the TOML file at ``path`` and then by ``overrides``."""
-    raw = tomllib.loads(default_config_text())
+    shipped = tomllib.loads(default_config_text())
+    raw = dict(shipped)
     if path is not None:
         p = Path(path)
         try:
@@ -232,6 +237,7 @@ def load_config(path: str | Path | None = None, **overrides: Any) -> StudyConfig
         except tomllib.TOMLDecodeError as exc:
             raise StudyConfigError(f"the study config '{p}' is not valid TOML ({exc}).") from None
     raw.update(overrides)
+    raw = mode_texts(raw, shipped)  # texts left at the shipped wording follow the study's mode
     cfg = StudyConfig(**_coerce(raw, str(path or "study.toml")))
     cfg.validate()
     return cfg
