@@ -64,3 +64,15 @@ def test_partner_reward_is_its_own_utility_plus_the_soups():
 def test_partner_reward_needs_every_weight():
     with pytest.raises(MeshError, match="hidden utility"):
         RewardConfig(kind="hidden_utility", utility=[1.0, 2.0]).validate()
+
+
+def test_other_rewards_keep_their_config_and_job_keys():
+    """The hidden-utility fields appear only where set: the shipped library's PPO jobs stay done."""
+    from mesh.learn.pipeline import PipelineConfig, is_done, ppo_jobs
+    from mesh.learn.ppo import PPOConfig
+
+    assert not {"utility", "pots"} & set(PPOConfig().to_dict()["reward"])
+    hu = PPOConfig(reward=RewardConfig(kind="hidden_utility", utility=[1.0] * len(FEATURE_NAMES), pots=[2]))
+    assert PPOConfig.from_dict(hu.to_dict()).reward.utility == [1.0] * len(FEATURE_NAMES)
+    cfg = PipelineConfig(layouts=["cramped_room"], protocol="train", ppo_seeds=[0])
+    assert all(is_done(j) for j in ppo_jobs(cfg, "cramped_room"))

@@ -103,6 +103,7 @@ class PPOConfig:
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["net_arch"] = list(self.net_arch)
+        d["reward"] = self.reward.to_dict()
         return d
 
     @classmethod

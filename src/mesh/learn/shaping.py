@@ -19,7 +19,7 @@ Two kinds (:class:`RewardConfig`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
@@ -35,6 +35,7 @@ EVENT_FEATURES = FEATURE_NAMES
 N_EVENT_FEATURES = N_IRL_FEATURES
 SOUP_VALUE = 20.0
 REWARD_KINDS = ("baseline", "strategy", "hidden_utility")
+HIDDEN_UTILITY_FIELDS = ("utility", "pots")
 
 
 def event_features(events: Events) -> np.ndarray:
@@ -66,6 +67,15 @@ class RewardConfig:
     theta_scale: float = SOUP_VALUE  # strategy only: the largest |weight| after rescaling
     utility: list[float] = field(default_factory=list)  # hidden_utility only: weights of the own features
     pots: list[int] = field(default_factory=list)  # hidden_utility only: the layout's pot cells
+
+    def to_dict(self) -> dict:
+        """The settings as a dict; the hidden-utility fields only where set, so that every other
+        reward's dict (and the job keys made from it) is what it was before they existed."""
+        d = asdict(self)
+        for name in HIDDEN_UTILITY_FIELDS:
+            if not d[name]:
+                del d[name]
+        return d
 
     def validate(self) -> None:
         if self.kind not in REWARD_KINDS:
