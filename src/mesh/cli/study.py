@@ -8,6 +8,7 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import choice
 from mesh.cli.progress import progress, quiet_for
 
 app = typer.Typer(no_args_is_help=True)
@@ -80,6 +81,9 @@ def plan(
 def export(
     db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
+    priority: str = typer.Option("background", "--priority", callback=choice("background", "normal"),
+                                 help="background (nice 19, SCHED_IDLE: a running study's games come first) "
+                                      "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
@@ -87,7 +91,10 @@ def export(
     check_output(out, "--out", kind="dir")
     with progress(f"exporting {db}"):
         from mesh.study.export import export as run
+        from mesh.study.priority import background_priority
 
+        if priority == "background":
+            background_priority()
         counts = run(db, out)
     typer.echo(json.dumps(counts))
 
