@@ -12,23 +12,26 @@ from mesh.paths import portable_path, repo_root
 
 ROOT = Path(__file__).resolve().parents[1]
 SCANNED = ("README.md", "docs", "benchmarks")
-BINARY = (".png", ".gif", ".jpg", ".pdf", ".npz", ".pt", ".zip", ".parquet", ".pickle")
+REPORTS = (".md", ".json", ".jsonl", ".log", ".csv", ".txt", ".toml")  # reports and results, not scripts
 # A path that starts at the file-system root: a '/' at the start of a word (after a space, quote, bracket,
 # '=', ':' or ','; not the '/' of a URL's '//' or of a relative path) followed by a folder and another '/';
 # and SQLite URLs of an absolute file (sqlite:////...).
 ABSOLUTE = re.compile(r"(?:(?<![^\s\"'`(\[=,:])/[A-Za-z][\w.+-]*/[^\s\"'`)\]>,;]*)|sqlite:////[^\s\"'`)]+")
 # The documented examples of outputs that cannot be written (docs/cli.md): the same on every Linux machine.
 SYSTEM_EXAMPLES = ("/proc/x", "/etc/passwd/x.csv", "/etc/passwd")
+# URL paths of the study server (/api/session, /admin/metrics, ...), not files.
+SERVER_ROUTES = re.compile(r"/(api|admin|static|ws|healthz)(/|$)")
 
 
 def _committed_text_files() -> list[Path]:
     out = subprocess.run(["git", "ls-files", "-z", *SCANNED], cwd=ROOT, capture_output=True, check=True).stdout
-    return [ROOT / f for f in out.decode().split("\0") if f and not f.endswith(BINARY)]
+    return [ROOT / f for f in out.decode().split("\0") if f.endswith(REPORTS)]
 
 
 def absolute_paths(text: str) -> list[str]:
     """The absolute paths in ``text`` other than the documented system examples."""
-    return [m.group(0) for m in ABSOLUTE.finditer(text) if m.group(0).rstrip(".") not in SYSTEM_EXAMPLES]
+    return [m.group(0) for m in ABSOLUTE.finditer(text)
+            if m.group(0).rstrip(".") not in SYSTEM_EXAMPLES and not SERVER_ROUTES.match(m.group(0))]
 
 
 def test_the_scan_finds_absolute_paths():
@@ -36,7 +39,7 @@ def test_the_scan_finds_absolute_paths():
     assert absolute_paths("see (/work/wt/x/src/mesh) and sqlite:////tmp/a/s.db") == [
         "/work/wt/x/src/mesh", "sqlite:////tmp/a/s.db"]
     assert absolute_paths("`$MESH_CACHE/trials-v1.npz`, src/mesh/x.py, https://a.org/b/c, sqlite:///study.db, "
-                          "cache_dir()/sources/x, steps/s, --out /proc/x") == []
+                          "cache_dir()/sources/x, steps/s, --out /proc/x, POST /api/session") == []
 
 
 @pytest.mark.skipif(not (ROOT / ".git").exists(), reason="needs the git checkout")

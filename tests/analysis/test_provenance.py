@@ -41,7 +41,7 @@ def test_provenance_fields_and_markdown():
     assert p["digests"]["strategies"] == digest({"k": 3}) != digest({"k": 4})
     assert p["mesh_version"] and "git_commit" in p
     md = provenance_markdown(p)
-    assert md.startswith("## Provenance") and "trial store `~/.cache/mesh/trials.npz`" in md
+    assert md.startswith("## Provenance") and "trial store `data/trials.npz`" in md
     assert "**" not in md and "strategies `sha256:" in md
     sim = build_provenance(database_source("sqlite:///x.db"), {"participants": 12}, n_simulated=12)
     assert sim["simulated"] is True

@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.progress import progress
 from mesh.errors import MeshError
 
 
@@ -21,6 +22,8 @@ def command(
                                      "(default 100 for train, 25 for all)."),
     population_games: int = typer.Option(20, "--population-games", min=1,
                                          help="Games per population member, position and PPO training seed."),
+    truth_games: int = typer.Option(10, "--truth-games", min=1,
+                                    help="Games per ground-truth test partner, position and PPO training seed."),
     seeds: int = typer.Option(1, min=1, help="Evaluation seeds per condition."),
     train_seeds: int = typer.Option(3, "--train-seeds", min=1, help="PPO training seeds 0..N-1 of the baseline "
                                     "and of MESH's experts."),
@@ -32,13 +35,11 @@ def command(
     figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures and JSON."),
 ) -> None:
     """Run the whole MESH pipeline for some layouts and write the results report."""
-    from rich.console import Console
-    from rich.progress import Progress
-
-    from mesh.agents.registry import check_action_rule
-    from mesh.cli.outputs import check_output
-    from mesh.env.layout import STUDY_LAYOUTS
-    from mesh.evaluate.reproduce import Plan, run
+    with progress("loading the pipeline"):
+        from mesh.agents.registry import check_action_rule
+        from mesh.cli.outputs import check_output
+        from mesh.env.layout import STUDY_LAYOUTS
+        from mesh.evaluate.reproduce import Plan, run
 
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
@@ -51,6 +52,7 @@ def command(
     check_output(out, "--out")
     check_output(figures, "--figures", kind="dir")
     plan = Plan(layouts=layouts, protocol=protocol, games=games, population_games=population_games,
+                truth_games=truth_games,
                 seeds=list(range(seeds)), train_seeds=tuple(range(train_seeds)), action_rule=action_rule,
                 skip_train=skip_train, out=out, figures=figures)
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits
@@ -60,7 +62,6 @@ def command(
             for ts in plan.train_seeds:
                 for name in ("baseline", "mesh"):
                     load(name, lay, protocol=protocol, train_seed=ts)
-    with Progress(console=Console(stderr=True), transient=True) as bar:
-        task = bar.add_task("evaluating", total=None)
-        run(plan, progress=lambda: bar.advance(task))
+    with progress("reproducing: data, strategies, library, evaluation") as step:
+        run(plan, progress=step)
     typer.echo(f"wrote {out}")
