@@ -9,7 +9,8 @@ import sqlalchemy as sa
 from mesh.study.bot import Bot
 
 FAST = {"step_ms": 20.0, "round_s": 0.6, "tutorial_s": 0.3, "layouts": ["cramped_room", "forced_coordination"],
-        "agents": ["greedy", "random"], "labels": ["A", "B"], "flush_s": 0.2, "pair_countdown_s": 0.5}
+        "agents": ["greedy", "random"], "labels": ["A", "B"], "flush_s": 0.2, "pair_countdown_s": 0.5,
+        "new_sessions_per_client_per_minute": 1000}  # every test client is 127.0.0.1
 ADMIN = "test-admin-token"
 
 

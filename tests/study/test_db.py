@@ -11,7 +11,7 @@ import sqlalchemy as sa
 from study_helpers import assert_trials_replay, counts, run_bot
 
 from mesh.study.config import load_config
-from mesh.study.db import SCHEMA_VERSION, Conflict, Store, open_engine, rounds, steps
+from mesh.study.db import SCHEMA_VERSION, Conflict, Refused, Store, open_engine, participants, rounds, steps
 from mesh.study.design import condition_for, condition_order, plan_for
 from mesh.study.export import export, load_tidy
 
@@ -148,3 +148,39 @@ def test_a_completion_the_key_press_rule_flags_frees_its_slot(db_url):
         assert new("fc")["number"] == a["number"] == 0  # refilled
     finally:
         st.close()
+
+
+def test_a_slot_is_held_briefly_before_consent_and_for_good_after(db_url):
+    """A session that never gives consent holds its slot for ``hold_s`` only (and never counts for
+    the cap); one that gives consent after losing its slot gets the lowest free slot and its plan."""
+    cfg = load_config()
+    now = [1000.0]
+
+    class Clock:
+        def now(self, pk=None):  # noqa: ANN001, ANN202
+            return now[0]
+
+    st = Store(db_url, clock=Clock())
+    try:
+        def new(pid: str) -> dict:
+            return st.create_participant(pid, "tok-" + pid, lambda n: plan_for(cfg, n), condition_order,
+                                         lambda: "CODE", lambda n: condition_for(cfg, n), timeout_s=1800.0,
+                                         cap=1, hold_s=300.0)
+
+        a = new("ha")
+        assert new("hb")["number"] == 1  # the cap (1) counts only participants past consent
+        now[0] += 301.0  # both silent past the short hold
+        c = new("hc")
+        assert c["number"] == 0 and st.participant(pid="ha")["slot_released"]
+        slot = st.confirm_slot(a["id"], lambda n: plan_for(cfg, n), condition_order, lambda n: condition_for(cfg, n),
+                               cap=1)
+        assert slot == 1 and not st.participant(pid="ha")["slot_released"]  # hb's slot went back too
+        assert json.loads(st.participant(pid="ha")["condition"])["slot"] == 1
+        with st.engine.begin() as conn:
+            conn.execute(sa.update(participants).where(participants.c.id == a["id"]).values(stage=1))
+        with pytest.raises(Refused):  # one participant past consent: the cap is reached
+            st.confirm_slot(c["id"], lambda n: plan_for(cfg, n), condition_order, lambda n: condition_for(cfg, n),
+                            cap=1)
+    finally:
+        st.close()
+

@@ -159,6 +159,8 @@ def test_125_completions_with_random_dropouts_fill_slots_0_to_124(db_url, monkey
             except Refused:
                 refused += 1
                 continue
+            with store.engine.begin() as c:  # they give consent at once (the cap counts consented participants)
+                c.execute(participants.update().where(participants.c.id == p["id"]).values(stage=1))
             if rng.random() < 0.25:
                 dropped += 1  # never seen again
             else:

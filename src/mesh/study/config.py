@@ -49,6 +49,9 @@ class StudyConfig:
     allow_list_file: str = ""
     max_participants: int = 0
     new_sessions_per_minute: int = 120
+    new_sessions_per_client_per_minute: int = 10
+    pid_format: str = "prolific"
+    consent_hold_min: float = 5.0
     slot_timeout_min: float = 30.0
     admin_token: str = ""
     consent_text: str = ""
@@ -182,6 +185,11 @@ class StudyConfig:
         if self.max_participants < 0 or self.new_sessions_per_minute < 1 or not 1 <= self.slot_timeout_min <= 10_000:
             raise StudyConfigError("max_participants must be >= 0 (0: no cap), new_sessions_per_minute >= 1 and "
                                    "slot_timeout_min between 1 and 10000 minutes.")
+        if self.pid_format not in ("prolific", "any"):
+            raise StudyConfigError("pid_format must be 'prolific' (24 hexadecimal characters) or 'any'.")
+        if self.new_sessions_per_client_per_minute < 1 or not 0.5 <= self.consent_hold_min <= self.slot_timeout_min:
+            raise StudyConfigError("new_sessions_per_client_per_minute must be >= 1 and consent_hold_min between "
+                                   "0.5 minutes and slot_timeout_min.")
         if self.min_screen_width < 0:
             raise StudyConfigError("min_screen_width must be a non-negative number of pixels.")
         if self.allow_list_file and not Path(self.allow_list_file).is_file():

@@ -315,27 +315,43 @@ class Store:
             row = c.execute(q).mappings().first()
         return dict(row) if row else None
 
-    def release_stale(self, c: sa.Connection, timeout_s: float) -> int:
-        """Give back the slots of unfinished participants silent for ``timeout_s``; returns how many."""
+    def release_stale(self, c: sa.Connection, timeout_s: float, hold_s: float | None = None) -> int:
+        """Give back the slots of unfinished participants silent for ``timeout_s`` (``hold_s`` for one
+        who has not given consent yet, stage 0); returns how many."""
+        now = self.clock.now()
+        stale = participants.c.last_seen < now - timeout_s
+        if hold_s is not None:
+            stale = stale | ((participants.c.stage == 0) & (participants.c.last_seen < now - hold_s))
         res = c.execute(participants.update().where(
-            participants.c.completed.is_(False), participants.c.slot_released.is_(False),
-            participants.c.last_seen < self.clock.now() - timeout_s).values(slot_released=True))
+            participants.c.completed.is_(False), participants.c.slot_released.is_(False), stale)
+            .values(slot_released=True))
         return int(res.rowcount or 0)
+
+    @staticmethod
+    def _progressed_held(c: sa.Connection, but: int | None = None) -> int:
+        """Held slots of participants past consent (or finished): what ``max_participants`` counts."""
+        q = sa.select(sa.func.count()).select_from(participants).where(
+            participants.c.slot_released.is_(False), (participants.c.stage > 0) | participants.c.completed)
+        if but is not None:
+            q = q.where(participants.c.id != but)
+        return int(c.execute(q).scalar_one())
 
     def create_participant(self, pid: str, token: str, plan_fn, order_fn, code_fn, condition_fn, *,
                            timeout_s: float = 1800.0, cap: int = 0, study_id: str = "",
-                           session_id: str = "") -> dict:
+                           session_id: str = "", hold_s: float | None = None) -> dict:
         """Insert a participant in the lowest free counterbalancing slot; returns its row.
 
         A slot is held by a completed participant (unless the key-press rule flagged them) or by one
-        seen within ``timeout_s``; the others' slots return to the pool first. ``cap`` (0: none) bounds the held slots: over it, Refused.
+        seen within ``timeout_s`` (``hold_s`` before they give consent); the others' slots return to
+        the pool first. ``cap`` (0: none) bounds the participants past consent: over it, Refused (a
+        session that never gives consent does not count).
         """
         now = self.clock.now()
         with self.engine.begin() as c:
-            self.release_stale(c, timeout_s)
+            self.release_stale(c, timeout_s, hold_s)
             held = {int(r[0]) for r in c.execute(sa.select(participants.c.number).where(
                 participants.c.slot_released.is_(False)))}
-            if cap and len(held) >= cap:
+            if cap and self._progressed_held(c) >= cap:
                 raise Refused("the study is full at the moment; thank you for your interest.")
             slot = _free_slot(held)
             plan = plan_fn(slot)
@@ -345,6 +361,25 @@ class Store:
                 slot_released=False, withdrawn=False, completion_code=code_fn(), study_id=study_id,
                 session_id=session_id, created_at=now, updated_at=now, last_seen=now))
         return self.participant(pid=pid)
+
+    def confirm_slot(self, pk: int, plan_fn, order_fn, condition_fn, *, cap: int = 0) -> int:
+        """After consent the participant holds a slot for good: theirs if still held, else the lowest
+        free one (with its plan; nothing slot-specific has been played yet). Over ``cap``
+        participants past consent: Refused. Returns the slot."""
+        with self.engine.begin() as c:
+            p = c.execute(sa.select(participants).where(participants.c.id == pk)).mappings().one()
+            if cap and self._progressed_held(c, but=pk) >= cap:
+                raise Refused("the study is full at the moment; thank you for your interest.")
+            if not p["slot_released"] or p["withdrawn"]:
+                return int(p["number"])
+            held = {int(r[0]) for r in c.execute(sa.select(participants.c.number).where(
+                participants.c.slot_released.is_(False), participants.c.id != pk))}
+            slot = int(p["number"]) if int(p["number"]) not in held else _free_slot(held)
+            plan = plan_fn(slot)
+            c.execute(participants.update().where(participants.c.id == pk).values(
+                number=slot, condition=json.dumps(condition_fn(slot)), plan=json.dumps(plan),
+                condition_order=order_fn(plan), slot_released=False))
+            return slot
 
     def touch(self, pk: int) -> None:
         """The participant was seen now; a slot given back while they were away is taken again if still free."""

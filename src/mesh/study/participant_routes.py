@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import hmac
 import json
+import re
 import secrets
 from typing import Any
 
@@ -21,6 +22,10 @@ from mesh.study.state import StudyState
 from mesh.study.web import PID_RE, SECURITY_HEADERS, BadRequest, bearer_token, json_response, read_json
 
 ARROWS = ("ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft")
+PROLIFIC_PID_RE = re.compile(r"[0-9a-fA-F]{24}")  # Prolific's participant ids
+NOT_PROLIFIC = ("This link's participant id is not a Prolific id. Please open the study from the link on "
+                "Prolific.")
+BUSY = "Many people are starting right now; please try again in a minute."
 IN_USE = ("This participant id is already in use in another browser or on another device. Please continue "
           "there, or ask the researcher to unlock it.")
 
@@ -95,9 +100,12 @@ class ParticipantRoutes:
 
     async def session(self, request: Request) -> Response:
         data = await read_json(request)
+        cfg = self.study.cfg
         pid, token = data.get("pid"), data.get("token")
         if pid is not None and (not isinstance(pid, str) or not PID_RE.match(pid)):
             raise BadRequest(400, "a participant id has 1 to 64 letters, digits, '.', '_' or '-'")
+        if pid and cfg.require_pid and cfg.pid_format == "prolific" and not PROLIFIC_PID_RE.fullmatch(pid):
+            raise BadRequest(400, NOT_PROLIFIC)
         if token is not None and (not isinstance(token, str) or len(token) > 100):
             raise BadRequest(400, "invalid session token")
         ids = {}
@@ -108,8 +116,13 @@ class ParticipantRoutes:
             ids[key] = v
         st = self.study.store
         p = None
+        client = request.client.host if request.client else ""
         if pid:
             p = await st.call(st.participant, pid)
+            if not (p is not None and token and hmac.compare_digest(p["token_hash"], hash_token(token))):
+                # no session of this id in this browser: a new session, a take-over or an id in use
+                # all spend the client's budget first, so ids cannot be probed faster than sessions start
+                self._spend(client)
             if p is not None and p["token_hash"] == "":
                 token = new_token()  # unlocked by the researcher: this browser takes the session over
                 await st.call(st.set_token, p["id"], token)
@@ -117,12 +130,21 @@ class ParticipantRoutes:
                 raise BadRequest(403, IN_USE)
         elif token:
             p = await st.call(st.participant, None, token)
+            if p is None:
+                self._spend(client)
+        else:
+            self._spend(client)
         if p is None:
             p = await self._new_participant(pid, ids)
             token = p.pop("_token")
         else:
             self.study.touch(p["id"])
         return json_response({"token": token, **self.state_payload(p)})
+
+    def _spend(self, client: str) -> None:
+        """One new session of ``client`` (an IP address): over its own budget, 429."""
+        if not self.study.client_sessions.take(client):
+            raise BadRequest(429, BUSY)
 
     async def _new_participant(self, pid: str | None, ids: dict) -> dict:
         study, cfg = self.study, self.study.cfg
@@ -132,7 +154,7 @@ class ParticipantRoutes:
         if study.allowed is not None and pid not in study.allowed:
             raise BadRequest(403, "This participant id is not on the list of invited participants.")
         if not study.new_sessions.take():
-            raise BadRequest(429, "Many people are starting right now; please try again in a minute.")
+            raise BadRequest(429, BUSY)
         token = new_token()
         pid = pid or "p-" + secrets.token_hex(6)
         st = study.store
@@ -140,7 +162,7 @@ class ParticipantRoutes:
             p = await st.call(lambda: st.create_participant(
                 pid, token, lambda n: plan_for(cfg, n), condition_order, self._code,
                 lambda n: condition_for(cfg, n), timeout_s=cfg.slot_timeout_min * 60.0, cap=cfg.max_participants,
-                study_id=ids["study_id"], session_id=ids["session_id"]))
+                study_id=ids["study_id"], session_id=ids["session_id"], hold_s=cfg.consent_hold_min * 60.0))
         except Refused as exc:
             raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:]) from None
         except Exception:  # noqa: BLE001 - a racing duplicate pid
@@ -162,8 +184,15 @@ class ParticipantRoutes:
         plan = json.loads(p["plan"])
         if not 0 <= idx < len(plan):
             raise BadRequest(409, "no such stage")
-        payload = validate_answer(self.study.cfg, plan[idx], kind, answer)
+        cfg = self.study.cfg
+        payload = validate_answer(cfg, plan[idx], kind, answer)
         st = self.study.store
+        if kind == "consent":  # from now on the participant holds a slot for good (and counts for the cap)
+            try:
+                await st.call(lambda: st.confirm_slot(p["id"], lambda n: plan_for(cfg, n), condition_order,
+                                                      lambda n: condition_for(cfg, n), cap=cfg.max_participants))
+            except Refused as exc:
+                raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:]) from None
         try:
             _, dup = await st.call(st.submit_answer, p["id"], idx, kind, payload)
         except Conflict as exc:

@@ -88,7 +88,10 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     overrides: dict[str, Any] = {"step_ms": step_ms, "lockstep": True, "completion_code": f"SIM{seed}",
                                  "round_s": float(round_s) if round_s else steps * step_ms / 1000.0,
                                  "tutorial_s": TUTORIAL_STEPS * step_ms / 1000.0, "max_games": max(200, concurrency),
-                                 "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants), **extra}
+                                 "new_sessions_per_minute": max(cfg.new_sessions_per_minute, participants),
+                                 # every bot comes from 127.0.0.1: one client
+                                 "new_sessions_per_client_per_minute": max(cfg.new_sessions_per_client_per_minute,
+                                                                           participants), **extra}
     favoured = favoured or cfg.agents[0]
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
@@ -193,7 +196,8 @@ def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 
     overrides = {"step_ms": float(step_ms), "round_s": float(seconds), "tutorial": False, "layouts": [layout],
                  "agents": agents, "labels": [chr(65 + i) for i in range(len(agents))],
                  "max_games": max(200, max(sizes) + 10), "demographics": False, "device_check": False,
-                 "new_sessions_per_minute": max(60, 4 * sum(sizes))}
+                 "new_sessions_per_minute": max(60, 4 * sum(sizes)),
+                 "new_sessions_per_client_per_minute": max(60, 4 * sum(sizes))}
     pairs = mode == "human-human"
     if pairs:
         overrides.update(mode=mode, pair_layouts=[layout], agents=["greedy"], labels=["A"])

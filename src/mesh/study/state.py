@@ -19,7 +19,7 @@ from mesh.study.db import Store
 from mesh.study.game import Scheduler
 from mesh.study.record import RoundRecord
 from mesh.study.warmup import WARM, layout_texts, warm_up
-from mesh.study.web import TokenBucket, static_files
+from mesh.study.web import ClientBuckets, TokenBucket, static_files
 
 
 class StudyState:
@@ -42,6 +42,7 @@ class StudyState:
         self.finishing: set[asyncio.Task] = set()
         self.allowed = cfg.allowed_pids()
         self.new_sessions = TokenBucket(cfg.new_sessions_per_minute)
+        self.client_sessions = ClientBuckets(cfg.new_sessions_per_client_per_minute)
         self.run_id: int | None = None
         self.agent_hashes: dict[str, str] = {}
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 import time
+from collections import OrderedDict
 from importlib import resources
 from typing import Any
 from urllib.parse import parse_qs
@@ -116,3 +117,20 @@ class TokenBucket:
             self.tokens -= 1.0
             return True
         return False
+
+
+class ClientBuckets:
+    """A :class:`TokenBucket` per client (an IP address), for at most ``max_clients`` clients at once
+    (the least recently seen are forgotten first)."""
+
+    def __init__(self, per_minute: int, max_clients: int = 10_000):
+        self.per_minute = per_minute
+        self.max_clients = max_clients
+        self.buckets: OrderedDict[str, TokenBucket] = OrderedDict()
+
+    def take(self, client: str) -> bool:
+        bucket = self.buckets.pop(client, None) or TokenBucket(self.per_minute)
+        self.buckets[client] = bucket
+        while len(self.buckets) > self.max_clients:
+            self.buckets.popitem(last=False)
+        return bucket.take()
