@@ -83,7 +83,7 @@ def report(layouts: list[str]) -> tuple[list[str], dict]:
     """The report lines and numbers for every layout."""
     data = {lay: {"confusion": likelihood_confusion(lay), "spread": behaviour_spread(lay),
                   "collapsed": collapsed_members(lay)} for lay in layouts}
-    lines = ["### Do the human models differ?", "",
+    lines = ["## Do the human models differ?", "",
              "Each held-out chef's own BC model against the other chefs' models on that chef's held-out steps "
              "(mean log-likelihood per step, nats; `mesh.evaluate.human_models`), and the spread of behaviour "
              "between members on the states all chefs visited (total variation of the action distributions).", "",

@@ -64,7 +64,7 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
     gt = {r["layout"]: r for r in truth.get("results", [])}
     lines = ["## Can an adaptive partner exploit the 2019 people's strategies?", "",
              f"Per layout, from the numbers above: the labels of the held-out teams, `{agent}`'s belief against them "
-             f"at 30 s (κ), and `{agent}` against the equal-compute control `{control}` (Holm over the 10 cells); "
+             f"at 30 s (κ), and `{agent}` against the equal-compute control `{control}` (Holm over the {len(rows)} cells); "
              "beside it, where a ground-truth pool exists, the same pipeline on partners whose strategy is known.", ""]
     for lay in layouts:
         u = unseen.get(lay, {}).get(agent)
