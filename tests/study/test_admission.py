@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 
 import httpx
 import websockets
@@ -45,9 +46,14 @@ def test_admission_unlock_reset_and_second_connection(make_server):
     moved = _session(base, pid="a1").json()  # the researcher unlocked it: this browser takes over
     assert moved["token"] != a1["token"] and moved["stage_index"] == 1
     assert httpx.get(base + "/api/state", headers={"Authorization": "Bearer " + a1["token"]}).status_code == 401
-    # Reset (a form post from the admin page) withdraws a2 and frees its slot: a2 may start afresh.
-    r = httpx.post(base + f"/admin/reset?token={ADMIN}", data={"pid": "a2"}, follow_redirects=False)
-    assert r.status_code == 303 and "reset" in r.headers["location"]
+    # Reset (a form post from the logged-in admin page, with its CSRF token) withdraws a2 and frees
+    # its slot: a2 may start afresh. The same post without the CSRF token is refused.
+    researcher = httpx.Client(base_url=base, follow_redirects=False)
+    assert researcher.post("/admin/login", data={"token": ADMIN}).status_code == 303
+    csrf = re.search(r"name='csrf' value='([^']+)'", researcher.get("/admin").text).group(1)
+    assert researcher.post("/admin/reset", data={"pid": "a2"}).status_code == 403
+    r = researcher.post("/admin/reset", data={"pid": "a2", "csrf": csrf})
+    assert r.status_code == 303 and "reset" in r.headers["location"] and ADMIN not in r.headers["location"]
     assert httpx.get(base + "/api/state", headers={"Authorization": "Bearer " + a2["token"]}).status_code == 401
     fresh = _session(base, pid="a2").json()
     assert fresh["token"] != a2["token"] and fresh["stage_index"] == 0
@@ -62,7 +68,7 @@ def test_admission_unlock_reset_and_second_connection(make_server):
     assert sorted(p["number"] for p in rows.values() if not p["slot_released"]) == [0, 1]
     assert set(prog["balance"]["held"]) == {"first_in_layout", "round_agent", "layout_position", "label_agent",
                                             "agent_index"}
-    page = httpx.get(base + "/admin", params={"token": ADMIN}).text
+    page = researcher.get("/admin").text
     assert "Counterbalancing" in page and rows["a1"]["completion_code"] in page and "/admin/unlock" in page
 
     async def two_connections():

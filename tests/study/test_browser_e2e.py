@@ -228,7 +228,7 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert len(quiet) >= 5 and all(acts[t] == STAY for t in quiet), acts[t_up: t_up + 6]  # released: stops at once
 
     # The export carries the Prolific ids, demographics, labels, positions and soups.
-    r = httpx.get(srv.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
+    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
     assert r.status_code == 200
     z = zipfile.ZipFile(io.BytesIO(r.content))
     parts = pd.read_csv(z.open("participants.csv"))
@@ -241,7 +241,7 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert rounds["layout_position"].tolist() == [0, 0, 1, 1] and rounds["soups"].ge(0).all()
     assert (rounds["study_id"] == "60aa11bb22cc33dd44ee55ff").all()
     assert rounds["aborted_attempts"].sum() == 1 and rounds["attempt"].max() == 1
-    prog = httpx.get(srv.base + "/admin/progress.json", params={"token": ADMIN}).json()
+    prog = httpx.get(srv.base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"}).json()
     assert prog["n_completed"] == 1 and prog["rounds_done"] == 4
 
 

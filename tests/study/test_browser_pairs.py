@@ -106,7 +106,7 @@ def test_two_browsers_play_one_round_together(make_server):
     assert seen[0]["s"] == seen[1]["s"]
 
     # The export: the game is one trial that replays exactly, with the states both browsers saw.
-    r = httpx.get(srv.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
+    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
     assert r.status_code == 200
     z = zipfile.ZipFile(io.BytesIO(r.content))
     with tempfile.TemporaryDirectory() as tmp:

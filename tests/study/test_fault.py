@@ -61,7 +61,7 @@ def test_sigkill_mid_round_loses_nothing_completed(make_server, tmp_path):
     before, frames = asyncio.run(mid_round())
     assert before["rounds"] and before["answers"]
     # Restart on the same database.
-    srv2 = ServerProcess(db, admin_token="x", round_s=2.0, tutorial_s=0.3, step_ms=20.0,
+    srv2 = ServerProcess(db, admin_token="fault-admin-token", round_s=2.0, tutorial_s=0.3, step_ms=20.0,
                          layouts=["cramped_room", "forced_coordination"], agents=["greedy", "random"],
                          labels=["A", "B"], flush_s=0.2).start()
     try:

@@ -33,11 +33,14 @@ def test_health_static_and_admin_auth(shared_server):
     for path in ["/static/../server.py", "/static/..%2f..%2fstudy.toml", "/static/%2e%2e/%2e%2e/etc/passwd",
                  "/static/", "/etc/passwd", "/static/study.toml"]:
         assert httpx.get(base + path).status_code == 404, path
-    for path in ["/admin", "/admin/progress.json", "/admin/export.zip", "/admin/metrics"]:
+    for path in ["/admin/progress.json", "/admin/export.zip", "/admin/metrics"]:
         assert httpx.get(base + path).status_code == 401
-        assert httpx.get(base + path, params={"token": "wrong"}).status_code == 401
-    r = httpx.get(base + "/admin", params={"token": ADMIN})
-    assert r.status_code == 200 and "participants" in r.text
+        assert httpx.get(base + path, params={"token": ADMIN}).status_code == 401  # never from a URL
+    for params in ({}, {"token": ADMIN}):  # the login form, whatever the URL says
+        r = httpx.get(base + "/admin", params=params)
+        assert r.status_code == 200 and "Researcher login" in r.text and "participants" not in r.text
+    r = httpx.get(base + "/admin/progress.json", headers={"Authorization": f"Bearer {ADMIN}"})
+    assert r.status_code == 200 and "participants" in r.json()
 
 
 def test_flow_idempotency_and_isolation(shared_server):
@@ -100,8 +103,9 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
     sub = pd.read_csv(tmp_path / "out" / "subtasks.csv")
     assert {"team", "t", "player", "subtask", "layout", "split"} <= set(sub.columns) and len(sub) > 0
     assert_trials_replay(tmp_path / "out" / "trials.npz")  # the stored steps replay exactly
-    r = httpx.get(shared_server.base + "/admin/export.zip", params={"token": ADMIN}, timeout=120)
+    r = httpx.get(shared_server.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
     assert r.status_code == 200 and r.content[:2] == b"PK"
+    assert r.headers["cache-control"] == "no-store" and r.headers["x-content-type-options"] == "nosniff"
 
 
 def test_an_interrupted_round_is_kept_and_the_next_attempt_is_new(make_server):

@@ -8,6 +8,7 @@ in cramped_room. Each picture is the game view a few seconds into the round.
 
 from __future__ import annotations
 
+import secrets
 import sys
 import tempfile
 from pathlib import Path
@@ -43,7 +44,7 @@ def _play(pages, seconds: float) -> None:
 def agent_rounds(browser, tmp: Path) -> None:
     for layout in ("cramped_room", "forced_coordination"):
         cfg = {**COMMON, "layouts": [layout], "agents": ["greedy"], "labels": ["A"]}
-        with ServerProcess(f"sqlite:///{tmp}/{layout}.db", admin_token="x" * 32, **cfg) as srv:
+        with ServerProcess(f"sqlite:///{tmp}/{layout}.db", admin_token=secrets.token_urlsafe(24), **cfg) as srv:
             page = browser.new_page(viewport={"width": 900, "height": 900})
             _to_game(page, srv.base + "/?pid=screenshot")
             page.click("#start-round")
@@ -56,7 +57,7 @@ def agent_rounds(browser, tmp: Path) -> None:
 
 def pair_round(browser, tmp: Path) -> None:
     cfg = {**COMMON, "mode": "human-human", "layouts": ["cramped_room"], "pair_layouts": ["cramped_room"]}
-    with ServerProcess(f"sqlite:///{tmp}/pairs.db", admin_token="x" * 32, **cfg) as srv:
+    with ServerProcess(f"sqlite:///{tmp}/pairs.db", admin_token=secrets.token_urlsafe(24), **cfg) as srv:
         pages = []
         for name in ("a", "b"):
             page = browser.new_context(viewport={"width": 900, "height": 900}).new_page()

@@ -23,7 +23,7 @@ def serve(
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
-    """Run the study server (participants at /?pid=..., researchers at /admin?token=...).
+    """Run the study server (participants at /?pid=..., researchers at /admin, logging in with the admin token).
 
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
@@ -38,6 +38,9 @@ def serve(
             from mesh.study.db import open_engine
 
             cfg = load_config(config)
+            from mesh.study.admin_auth import check_admin_token
+
+            check_admin_token(cfg.resolved_admin_token())  # a weak token: one sentence, before anything slow
             url = db or cfg.db or DEFAULT_DB
             check_database(url)
             open_engine(url).dispose()  # a bad URL fails here, in one sentence

@@ -32,16 +32,27 @@ def _balance_table(counts: dict[str, dict[str, int]], title: str) -> str:
     return f"<h2>{title}</h2><table class='balance'><tr><th>cells</th><th></th><th>counts</th></tr>{''.join(rows)}</table>"
 
 
-def admin_html(prog: dict, scheduler, token: str, note: str = "") -> str:  # noqa: ANN001
-    """The researcher page (every value escaped; forms post back with the token in the query)."""
-    q = f"?token={html.escape(token)}" if token else ""
+def login_html(message: str = "") -> str:
+    """The researcher's login form: the admin token is posted once, never put in a URL."""
+    note = f"<p id='note' class='hint'>{html.escape(message)}</p>" if message else ""
+    return ("<!doctype html><html><head><meta charset='utf-8'><title>MESH study: researcher login</title>"
+            "<link rel='stylesheet' href='/static/style.css'></head><body class='admin'>"
+            f"<h1>Researcher login</h1>{note}"
+            "<form id='login' method='post' action='/admin/login'>"
+            "<label>Admin token: <input type='password' name='token' id='token' autocomplete='current-password'"
+            " required></label> <button type='submit'>Log in</button></form></body></html>")
+
+
+def admin_html(prog: dict, scheduler, csrf: str, note: str = "") -> str:  # noqa: ANN001
+    """The researcher page (every value escaped; its forms post the session's CSRF token)."""
+    guard = f"<input type='hidden' name='csrf' value='{html.escape(csrf)}'>"
     rows = []
     for p in prog["participants"]:
         pid = html.escape(p["pid"])
         actions = "" if p["withdrawn"] else (
-            f"<form method='post' action='/admin/unlock{q}'><input type='hidden' name='pid' value='{pid}'>"
+            f"<form method='post' action='/admin/unlock'>{guard}<input type='hidden' name='pid' value='{pid}'>"
             f"<button type='submit'>unlock</button></form>"
-            f"<form method='post' action='/admin/reset{q}'><input type='hidden' name='pid' value='{pid}'>"
+            f"<form method='post' action='/admin/reset'>{guard}<input type='hidden' name='pid' value='{pid}'>"
             f"<button type='submit'>reset</button></form>")
         rows.append(
             f"<tr><td>{pid}</td><td>{p['number']}</td><td>{html.escape(_status(p))}</td>"
@@ -56,13 +67,15 @@ def admin_html(prog: dict, scheduler, token: str, note: str = "") -> str:  # noq
     return (
         "<!doctype html><html><head><meta charset='utf-8'><title>MESH study: progress</title>"
         "<link rel='stylesheet' href='/static/style.css'></head><body class='admin'>"
-        f"<h1>Study progress</h1>{note_html}"
+        f"<h1>Study progress</h1><form id='logout' method='post' action='/admin/logout'>{guard}"
+        "<button type='submit'>Log out</button></form>"
+        f"{note_html}"
         f"<p id='summary'>participants: <b>{prog['n_participants']}</b>, completed: <b>{prog['n_completed']}</b>, "
         f"in progress: <b>{prog['n_active']}</b>, "
         f"excluded (fewer key presses than required): <b>{prog['n_flagged']}</b>, rounds done: "
         f"<b>{prog['rounds_done']}</b>, steps stored: {prog['steps']}, live games: {len(scheduler.games)}, "
         f"p99 tick lateness: {m.get('p99_ms', 0):.1f} ms; counterbalancing block: {prog['block_size']} participants</p>"
-        f"<p><a id='export' href='/admin/export.zip{q}'>Download the export (zip)</a></p>"
+        "<p><a id='export' href='/admin/export.zip'>Download the export (zip)</a></p>"
         + _balance_table(prog["balance"]["completed"], "Counterbalancing: completed participants")
         + _balance_table(prog["balance"]["held"], "Counterbalancing: completed and in progress")
         + "<h2>Participants</h2><p>Unlock lets the next browser that opens the participant's link take the "

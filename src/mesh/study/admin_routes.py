@@ -1,6 +1,7 @@
-"""The researcher's routes, behind the admin token: ``/admin`` (the progress page),
-``/admin/progress.json``, ``/admin/metrics``, ``/admin/export.zip`` and ``POST /admin/unlock`` and
-``/admin/reset``."""
+"""The researcher's routes: ``/admin`` (the login form, then the progress page), ``POST /admin/login``
+and ``/admin/logout``, ``/admin/progress.json``, ``/admin/metrics``, ``/admin/export.zip`` and ``POST
+/admin/unlock`` and ``/admin/reset``. A researcher logs in once with the admin token (a session cookie,
+:mod:`mesh.study.admin_auth`); scripts send ``Authorization: Bearer``. The token is never read from a URL."""
 
 from __future__ import annotations
 
@@ -12,15 +13,15 @@ from pathlib import Path
 from urllib.parse import quote
 
 from starlette.requests import Request
-from starlette.responses import HTMLResponse, PlainTextResponse, Response
+from starlette.responses import HTMLResponse, Response
 
-from mesh.study.admin import admin_html
+from mesh.study.admin import admin_html, login_html
+from mesh.study.admin_auth import COOKIE, cookie_header
 from mesh.study.design import balance_counts, block_size
 from mesh.study.game_socket import GameSocket
 from mesh.study.state import StudyState
 from mesh.study.web import (
     PID_RE,
-    SECURITY_HEADERS,
     BadRequest,
     bearer_token,
     error_response,
@@ -28,6 +29,10 @@ from mesh.study.web import (
     read_form,
     read_json,
 )
+
+
+def _client(request: Request) -> str:
+    return request.client.host if request.client else ""
 
 
 class AdminRoutes:
@@ -38,9 +43,44 @@ class AdminRoutes:
         self.socket = socket
 
     def is_admin(self, request: Request) -> bool:
-        token = bearer_token(request, query_fallback=True)
-        admin = self.study.admin_token
-        return bool(token) and bool(admin) and hmac.compare_digest(token.encode("utf-8", "replace"), admin.encode())
+        """A live login session (the cookie) or the admin token as a bearer token (throttled like logins)."""
+        auth = self.study.admin_sessions
+        if auth.csrf_of(request.cookies.get(COOKIE, "")) is not None:
+            return True
+        token = bearer_token(request)
+        if not token:
+            return False
+        client = _client(request)
+        if auth.throttled(client):
+            return False
+        if auth.token_ok(token):
+            return True
+        auth.failed(client)
+        return False
+
+    async def login(self, request: Request) -> Response:
+        """POST /admin/login with the form's ``token``: a session cookie and back to /admin."""
+        auth, client = self.study.admin_sessions, _client(request)
+        if auth.throttled(client):
+            return HTMLResponse(login_html("Too many failed logins from here; please wait 15 minutes."),
+                                status_code=429)
+        data = await read_form(request)
+        if not auth.token_ok(data.get("token", "")):
+            auth.failed(client)
+            await asyncio.sleep(0.5)  # a wrong guess costs time (the loop keeps running)
+            return HTMLResponse(login_html("That is not the admin token."), status_code=401)
+        sid, _ = auth.login()
+        return Response(status_code=303, headers={
+            "Location": "/admin", "Set-Cookie": cookie_header(sid, request.url.scheme == "https")})
+
+    async def logout(self, request: Request) -> Response:
+        sid = request.cookies.get(COOKIE, "")
+        data = await read_form(request)
+        csrf = self.study.admin_sessions.csrf_of(sid)
+        if csrf is not None and hmac.compare_digest(csrf, data.get("csrf", "")):
+            self.study.admin_sessions.logout(sid)
+        return Response(status_code=303, headers={
+            "Location": "/admin", "Set-Cookie": cookie_header("", request.url.scheme == "https", max_age=0)})
 
     async def _progress(self) -> dict:
         cfg, st = self.study.cfg, self.study.store
@@ -53,12 +93,12 @@ class AdminRoutes:
         return prog
 
     async def admin(self, request: Request) -> Response:
-        if not self.is_admin(request):
-            return PlainTextResponse("unauthorised", status_code=401, headers={"WWW-Authenticate": "Bearer"})
+        csrf = self.study.admin_sessions.csrf_of(request.cookies.get(COOKIE, ""))
+        if csrf is None:
+            return HTMLResponse(login_html())
         prog = await self._progress()
         note = request.query_params.get("note", "")
-        return HTMLResponse(admin_html(prog, self.study.scheduler, request.query_params.get("token", ""), note[:200]),
-                            headers=SECURITY_HEADERS)
+        return HTMLResponse(admin_html(prog, self.study.scheduler, csrf, note[:200]))
 
     async def progress(self, request: Request) -> Response:
         if not self.is_admin(request):
@@ -72,6 +112,9 @@ class AdminRoutes:
         action = request.url.path.rsplit("/", 1)[-1]
         is_json = request.headers.get("content-type", "").startswith("application/json")
         data = await (read_json(request) if is_json else read_form(request))
+        csrf = self.study.admin_sessions.csrf_of(request.cookies.get(COOKIE, ""))
+        if not bearer_token(request) and not (csrf and hmac.compare_digest(csrf, str(data.get("csrf", "")))):
+            raise BadRequest(403, "this form has expired; please reload the admin page")  # a cross-site post
         pid = data.get("pid")
         if not isinstance(pid, str) or not PID_RE.match(pid):
             raise BadRequest(400, "pid must be a participant id")
@@ -86,8 +129,7 @@ class AdminRoutes:
         if is_json:
             return json_response({"ok": ok, "action": action, "pid": pid}, 200 if ok else 404)
         note = f"{action} {pid}: {'done' if ok else 'no such participant'}"
-        token = request.query_params.get("token", "")
-        return Response(status_code=303, headers={"Location": f"/admin?token={quote(token)}&note={quote(note)}"})
+        return Response(status_code=303, headers={"Location": f"/admin?note={quote(note)}"})
 
     async def metrics(self, request: Request) -> Response:
         if not self.is_admin(request):

@@ -6,7 +6,9 @@ request path reaches the file system), ``/healthz``, ``/api/session``, ``/api/st
 ``/api/submit`` (:mod:`mesh.study.participant_routes`), ``/ws`` (the game,
 :mod:`mesh.study.game_socket`, pairs through :mod:`mesh.study.lobby`), ``/admin`` (+
 ``/admin/progress.json``, ``/admin/metrics``, ``/admin/export.zip``, ``POST /admin/unlock`` and
-``/admin/reset``, :mod:`mesh.study.admin_routes`), which need the admin token. The handlers share
+``/admin/reset``, :mod:`mesh.study.admin_routes`), which need a researcher login (``/admin/login``, a
+session cookie) or the admin token as a bearer token. Every HTTP response carries the security
+headers (no-store, nosniff, CSP, ...). The handlers share
 one :class:`mesh.study.state.StudyState`.
 """
 
@@ -18,11 +20,13 @@ from collections.abc import Awaitable, Callable
 
 import uvicorn
 from starlette.applications import Starlette
+from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import Response
 from starlette.routing import Route, WebSocketRoute
 
 from mesh.errors import MeshError
+from mesh.study.admin_auth import check_admin_token
 from mesh.study.admin_routes import AdminRoutes
 from mesh.study.config import StudyConfig, load_config
 from mesh.study.game_socket import MAX_WS_TEXT, GameSocket
@@ -30,7 +34,7 @@ from mesh.study.lobby import Lobby
 from mesh.study.participant_routes import ParticipantRoutes
 from mesh.study.state import StudyState
 from mesh.study.warmup import warm_up
-from mesh.study.web import BadRequest, error_response
+from mesh.study.web import BadRequest, SecurityHeaders, error_response
 from mesh.threads import single_blas_thread
 
 
@@ -58,18 +62,22 @@ def create_app(cfg: StudyConfig, db_url: str, quiet: bool = False) -> Starlette:
         Route("/api/state", _refusing(part.state)),
         Route("/api/submit", _refusing(part.submit), methods=["POST"]),
         Route("/admin", admin.admin), Route("/admin/progress.json", admin.progress),
+        Route("/admin/login", _refusing(admin.login), methods=["POST"]),
+        Route("/admin/logout", _refusing(admin.logout), methods=["POST"]),
         Route("/admin/metrics", admin.metrics), Route("/admin/export.zip", admin.export),
         Route("/admin/unlock", _refusing(admin.action), methods=["POST"]),
         Route("/admin/reset", _refusing(admin.action), methods=["POST"]),
         WebSocketRoute("/ws", socket.websocket),
     ]
-    app = Starlette(routes=routes, lifespan=lambda _app: study.lifespan(socket.on_finish))
+    app = Starlette(routes=routes, lifespan=lambda _app: study.lifespan(socket.on_finish),
+                    middleware=[Middleware(SecurityHeaders)])
     app.state.study = study
     return app
 
 
 def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False) -> None:
     """Run the server until interrupted."""
+    check_admin_token(cfg.resolved_admin_token())  # before the slow warm-up
     sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
     # Agents run tiny matrix products each step: one BLAS thread for the whole server process
     # (a multi-threaded BLAS is 10-100x slower for them on a busy machine; see mesh.threads).

@@ -12,6 +12,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from mesh import __version__
+from mesh.study.admin_auth import AdminSessions, check_admin_token
 from mesh.study.clock import WALL_CLOCK, Clock, VirtualClock
 from mesh.study.config import StudyConfig
 from mesh.study.connection import Connection
@@ -34,6 +35,8 @@ class StudyState:
         self.db_url = db_url
         self.quiet = quiet
         self.admin_token = cfg.resolved_admin_token()
+        check_admin_token(self.admin_token)  # a weak one is refused at start
+        self.admin_sessions = AdminSessions(self.admin_token)
         self.clock: Clock = VirtualClock() if cfg.lockstep else WALL_CLOCK
         self.store: Store | None = None
         self.scheduler: Scheduler | None = None
@@ -77,6 +80,7 @@ class StudyState:
         gc.callbacks.append(self.scheduler.metrics.gc_callback)
         if not self.admin_token:
             self.admin_token = secrets.token_urlsafe(18)
+            self.admin_sessions.admin_token = self.admin_token
             print(f"mesh study: admin token (set admin_token or MESH_STUDY_ADMIN_TOKEN to fix it): "
                   f"{self.admin_token}", file=sys.stderr, flush=True)
         if recovered and not self.quiet:

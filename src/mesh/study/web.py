@@ -59,12 +59,10 @@ def error_response(status: int, message: str) -> JSONResponse:
     return json_response({"error": message}, status)
 
 
-def bearer_token(request: Request, query_fallback: bool = False) -> str:
-    """The ``Authorization: Bearer`` token (else, with ``query_fallback``, the ``token`` query parameter)."""
+def bearer_token(request: Request) -> str:
+    """The ``Authorization: Bearer`` token ("" without one; a token is never read from the URL)."""
     auth = request.headers.get("authorization", "")
-    if auth.lower().startswith("bearer "):
-        return auth[7:].strip()
-    return request.query_params.get("token", "") if query_fallback else ""
+    return auth[7:].strip() if auth.lower().startswith("bearer ") else ""
 
 
 async def read_body(request: Request) -> bytes:
@@ -134,3 +132,25 @@ class ClientBuckets:
         while len(self.buckets) > self.max_clients:
             self.buckets.popitem(last=False)
         return bucket.take()
+
+
+class SecurityHeaders:
+    """ASGI middleware: every HTTP response gets the :data:`SECURITY_HEADERS` it does not set itself
+    (the export, errors and Starlette's own 404/405 answers included)."""
+
+    def __init__(self, app):  # noqa: ANN001
+        self.app = app
+        self.extra = [(k.lower().encode(), v.encode()) for k, v in SECURITY_HEADERS.items()]
+
+    async def __call__(self, scope, receive, send):  # noqa: ANN001
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+
+        async def send_with_headers(message):  # noqa: ANN001
+            if message["type"] == "http.response.start":
+                have = {k.lower() for k, _ in message.get("headers", [])}
+                message = {**message, "headers": [*message.get("headers", []),
+                                                  *((k, v) for k, v in self.extra if k not in have)]}
+            await send(message)
+
+        return await self.app(scope, receive, send_with_headers)
