@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from mesh.agents import make_agent
+from mesh.errors import MeshError
 from mesh.learn.fast_ppo import build_actor_critic, gae
 from mesh.learn.ppo import PPOConfig, export_policy, train_ppo
 from mesh.learn.shaping import RewardConfig
@@ -69,3 +71,30 @@ def test_fast_runs_repeat_exactly_with_a_seed(tmp_path):
     w = [[np.asarray(t) for t in r.payload["weights"]] for r in runs]
     assert all(np.array_equal(a, b) for a, b in zip(w[0], w[1], strict=True))
     assert not all(np.array_equal(a, b) for a, b in zip(w[0], w[2], strict=True))
+
+
+class _FailingPartner:
+    """A partner whose second move raises (as a broken partner model would, inside the worker)."""
+
+    def __init__(self):
+        self.moves = 0
+        self.rng = np.random.default_rng(0)
+
+    def reset(self, layout, index, n=None):
+        self.n = len(np.atleast_1d(index))
+
+    def act(self, state, obs):
+        self.moves += 1
+        if self.moves > 1:
+            raise ValueError("partner model broke")
+        return np.zeros(state.n, np.int64)
+
+    def observe(self, joint, result):
+        pass
+
+
+def test_a_failing_rollout_worker_ends_the_overlap_run_with_its_error(tmp_path):
+    cfg = PPOConfig(total_steps=3200, n_envs=16, n_steps=100, n_epochs=1, batch_size=400, horizon=100, loop="overlap",
+                    reward=RewardConfig(shaping_horizon=1e9))
+    with pytest.raises(MeshError, match="partner model broke"):
+        train_ppo(LAYOUT, _FailingPartner(), cfg, tmp_path, tensorboard=False)

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from mesh.errors import MeshError
 from mesh.learn.fast_ppo import FastPPO, save_checkpoint, set_schedules
 
 MAX_WEIGHT = 2.0  # cap on pi_prox / pi_behaviour (it stays near 1 with a lag of one update)
@@ -86,10 +87,10 @@ def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: in
     from mesh.threads import single_blas_thread
 
     slots = _Slots(shapes, slot_names)
-    venv = OvercookedVecEnv(**venv_args)
-    rng = np.random.default_rng(seed)
-    obs = venv.reset()
     try:
+        venv = OvercookedVecEnv(**venv_args)
+        rng = np.random.default_rng(seed)
+        obs = venv.reset()
         while True:
             try:
                 msg = conn.recv()
@@ -116,6 +117,8 @@ def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: in
             log = list(venv.episode_log)
             venv.episode_log.clear()
             conn.send((slot, log))
+    except Exception as exc:  # the learner raises it: one sentence, not a hang
+        conn.send((None, f"{type(exc).__name__}: {exc}"))
     finally:
         slots.close(unlink=False)
         conn.close()
@@ -161,9 +164,12 @@ class OverlapPPO(FastPPO):
 
     def receive(self) -> None:
         """Wait for the requested rollout; it becomes the buffer the next update learns from."""
-        if not self.worker.is_alive() and not self.conn.poll():
-            raise RuntimeError("the PPO rollout worker stopped")
-        slot, log = self.conn.recv()
+        try:
+            slot, log = self.conn.recv()
+        except EOFError:
+            raise MeshError(f"the PPO rollout worker stopped (exit code {self.worker.exitcode}).") from None
+        if slot is None:
+            raise MeshError(f"the PPO rollout worker failed: {log}")
         self.buf = self.slots.views[slot]
         self.pending = None
         self.venv.episode_log.extend(log)
