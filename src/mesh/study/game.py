@@ -12,6 +12,7 @@ playing it has sent their step, so what is played depends on the bots' seeds and
 from __future__ import annotations
 
 import asyncio
+import json
 import time
 import traceback
 from collections import deque
@@ -136,9 +137,17 @@ class Game(RoundRecord):
     def focus_record(self) -> dict:
         return self.controls.focus_record()
 
+    def summaries(self) -> list[tuple[int, dict]]:
+        return [(self.round_id, self.played(self.controls))]
+
     def store_abort(self, store) -> None:  # noqa: ANN001
         """Kept as an aborted attempt with every step played (see :meth:`Scheduler.cancel`)."""
         store.submit(store.abort_round, self.round_id, self.take_rows(), self.played(self.controls))
+
+
+STOPPED = json.dumps({"type": "error", "message": (
+    "The round stopped because of a problem on the study server. It is kept, and it can be played again "
+    "from the beginning.")})
 
 
 class Scheduler:
@@ -215,7 +224,7 @@ class Scheduler:
         except Exception:  # noqa: BLE001 - a broken agent must not take the loop down
             traceback.print_exc()
             self.cancel(game)
-            game.send('{"type":"error","message":"the game stopped because of a server error"}')
+            game.send(STOPPED)
             return False
         if game.finished:
             self.games.pop(game.round_id, None)
@@ -227,9 +236,11 @@ class Scheduler:
 
     def _flush(self) -> None:
         rows: list[dict] = []
+        summaries: list[tuple[int, dict]] = []
         for g in self.games.values():
             rows.extend(g.take_rows())
-        if rows:
-            self.store.submit(self.store.insert_steps, rows)
+            summaries.extend(g.summaries())
+        if rows or summaries:
+            self.store.submit(self.store.insert_steps, rows, summaries)
         assert self.loop is not None
         self._flush_handle = self.loop.call_later(self.flush_s, self._flush)
