@@ -14,8 +14,9 @@ from mesh.env import Engine, featurize, load_layout
 from mesh.env.state import N_ACTIONS, STAY
 
 LAYOUT = "cramped_room"
+GT_LAYOUT = "forced_coordination"  # the layout whose ground-truth pool and responses are shipped
 # a prefixed name needs its argument
-ARGS = {"bc": "bc:0", "strategy": "strategy:0"}
+ARGS = {"bc": "bc:0", "strategy": "strategy:0", "gt": "gt:test", "gt_br": "gt_br:0"}
 
 
 def _name(base: str) -> str:
@@ -30,7 +31,8 @@ def layout():
 
 
 @pytest.mark.parametrize("base", agent_names())
-def test_every_registered_agent_honours_the_agent_interface(base: str, layout):
+def test_every_registered_agent_honours_the_agent_interface(base: str):
+    layout = load_layout(GT_LAYOUT if base.startswith("gt") else LAYOUT)
     agent = make_agent(_name(base), layout, seed=3)
     assert isinstance(agent, Agent)
     params = inspect.signature(agent.reset).parameters

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from mesh.errors import MeshError
 from mesh.learn.fast_ppo import FastPPO, save_checkpoint, set_schedules
 from mesh.learn.vecenv import OvercookedVecEnv
 from mesh.threads import single_blas_thread
@@ -86,12 +87,15 @@ def _actor_forward(weights: list[np.ndarray], biases: list[np.ndarray], relu: bo
 def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: int) -> None:
     """The rollout process: on (slot, actor, env_steps) collect one rollout into that slot."""
     slots = _Slots(shapes, slot_names)
-    venv = OvercookedVecEnv(**venv_args)
-    rng = np.random.default_rng(seed)
-    obs = venv.reset()
     try:
+        venv = OvercookedVecEnv(**venv_args)
+        rng = np.random.default_rng(seed)
+        obs = venv.reset()
         while True:
-            msg = conn.recv()
+            try:
+                msg = conn.recv()
+            except EOFError:  # the learner is gone
+                break
             if msg is None:
                 break
             slot, (weights, biases, relu) = msg
@@ -113,6 +117,8 @@ def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: in
             log = list(venv.episode_log)
             venv.episode_log.clear()
             conn.send((slot, log))
+    except Exception as exc:  # the learner raises it: one sentence, not a hang
+        conn.send((None, f"{type(exc).__name__}: {exc}"))
     finally:
         slots.close(unlink=False)
         conn.close()
@@ -158,9 +164,12 @@ class OverlapPPO(FastPPO):
 
     def receive(self) -> None:
         """Wait for the requested rollout; it becomes the buffer the next update learns from."""
-        if not self.worker.is_alive() and not self.conn.poll():
-            raise RuntimeError("the PPO rollout worker stopped")
-        slot, log = self.conn.recv()
+        try:
+            slot, log = self.conn.recv()
+        except EOFError:
+            raise MeshError(f"the PPO rollout worker stopped (exit code {self.worker.exitcode}).") from None
+        if slot is None:
+            raise MeshError(f"the PPO rollout worker failed: {log}")
         self.buf = self.slots.views[slot]
         self.pending = None
         self.venv.episode_log.extend(log)
