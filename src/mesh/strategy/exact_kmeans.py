@@ -18,6 +18,7 @@ Features that are not integers (``occupancy``: shares of time) are first put on 
 from __future__ import annotations
 
 import itertools
+import math
 from fractions import Fraction
 
 import numpy as np
@@ -148,7 +149,7 @@ def lloyd(X: np.ndarray, start: np.ndarray, max_iter: int = MAX_ITER, tol: float
         while it < max_iter:
             if labels is None:
                 labels, num, ties = _assign(X, centres)
-                n_options = int(np.prod([len(v) for v in ties.values()])) if ties else 1
+                n_options = math.prod(len(v) for v in ties.values())  # Python ints: no overflow
                 if n_options > 1 and paths + n_options - 1 <= max_paths:
                     paths += n_options - 1
                     for choice in list(itertools.product(*ties.values()))[1:]:
