@@ -72,8 +72,9 @@ def pool_agent(layout: str, split: str | None = None, label: int | None = None, 
             and (name is None or r["name"] == name)]
     if not keep:
         names = ", ".join(r["name"] for r in records)
-        raise MeshError(f"no ground-truth partner of {layout} matches (split {split}, class {label}, name {name}); "
-                        f"name a split ({', '.join(SPLITS)}) or a partner ({names}).")
+        what = f"'{name}'" if name else f"of split {split}" + ("" if label is None else f" and class {label}")
+        raise MeshError(f"no ground-truth partner {what} in {layout}; name a split ({', '.join(SPLITS)}, irl) "
+                        f"or a partner ({names}).")
     return PoolAgent([policies[j] for j in keep], [f"gt:{records[j]['name']}" for j in keep],
                      [int(records[j]["label"]) for j in keep], seed=seed, greedy=greedy,
                      name=f"gt:{name or split or 'all'}")
