@@ -28,3 +28,20 @@ def test_members_are_paired_by_name_and_the_verdict_follows_the_interval():
 def test_files_of_different_games_are_refused():
     with pytest.raises(MeshError, match="same games"):
         paired_rows(rows("new", [1.0, 2.0]), rows("baseline", [1.0, 2.0], seeds=(0,)))
+
+
+def test_holm_is_over_the_files_cells_and_seeds_are_differenced():
+    def cells(agent, means_per_cell, seed_means):
+        out = []
+        for idx, means in enumerate(means_per_cell):
+            out += [{"layout": "cramped_room", "agent_index": idx, "agent": agent, "games_per_partner": 20,
+                     "train_seeds": [0, 1], "seed_soups_means": seed_means,
+                     "per_partner": [{"member": f"t-{i}:0", "soups_mean": m} for i, m in enumerate(means)]}]
+        return out
+
+    a = cells("new", [[10.0, 9.1, 8.0, 7.3, 6.2], [9.0, 9.5, 7.0, 7.4, 6.0]], [8.0, 9.0])
+    b = cells("old", [[9.0, 8.2, 7.1, 6.4, 5.1], [8.9, 9.0, 7.2, 6.9, 5.9]], [7.5, 8.0])
+    first, second = paired_rows(a, b)
+    assert first["verdict"] == "wins" and first["p_holm"] == pytest.approx(min(1.0, 2 * first["p"]))
+    assert second["p_holm"] >= second["p"] and second["verdict_holm"] == "ties"
+    assert first["seed_diffs"] == [0.5, 1.0]
