@@ -25,3 +25,6 @@ def test_verdicts_name_each_missing_condition():
     assert "not Holm-significantly ahead" in lines[1] and "+0.20, -0.10" in lines[1]
     assert lines[2].startswith("* **c: no.**") and "one strategy label" not in lines[2]
     assert "lies in the people" in lines[2] and "+1.20 soups" in lines[2]
+    truth["results"][0]["oracle_gain"] = [{"diff": 0.1}, {"diff": -0.3}]
+    lines = [x for x in people_verdicts(["c"], population, unseen, "sample", truth) if x.startswith("* ")]
+    assert "nothing to exploit" in lines[0] and "-0.10 soups" in lines[0]

@@ -8,10 +8,16 @@ Every finding sentence is written here from the numbers (:mod:`mesh.evaluate.gro
 
 from __future__ import annotations
 
+import argparse
+import json
+from pathlib import Path
+
 import numpy as np
 
 from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
 from mesh.evaluate import ground_truth, human_models
+from mesh.evaluate.significance import cohen_kappa
+from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
 
 KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
@@ -90,18 +96,67 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
         if g is not None:
             ident = g["identification"]["gt-adapt"]
             gain = float(np.mean([r["diff"] for r in g["oracle_gain"]]))
-            works = ident["kappa"]["30s"] > 0.8 and gain >= 0.5
+            identifies = ident["kappa"]["30s"] > 0.8
             text += (f" On ground truth the same pipeline names the partner's class at 30 s with κ "
                      f"{ident['kappa']['30s']:.2f} and the matched response gains {gain:+.2f} soups per game over "
                      "the pool generalist")
-            if why:
-                text += (", so the shortfall with people lies in the people (no separable, exploitable strategies), "
-                         "not in the pipeline." if works else
-                         ", so the pipeline itself falls short here too; the people are not the only reason.")
-            else:
+            if not why:
                 text += "."
+            elif identifies and gain >= 0.5:
+                text += (", so the shortfall with people lies in the people (no separable, exploitable strategies), "
+                         "not in the pipeline.")
+            elif identifies:
+                text += (": the belief works, but the responses leave nothing to exploit, with known strategies as "
+                         "with people, so adapting cannot pay here whoever the partner is.")
+            else:
+                text += ", so identification fails on ground truth as well."
         lines.append(text)
     return lines + [""]
 
 
-__all__ = ["ready_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
+def kappa_lines(unseen: dict, agents: tuple[str, ...] = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")) -> list[str]:
+    """Accuracy with Cohen's κ beside it for identification of unseen people (``unseen``: the
+    reproduce summary's ``identification.unseen``), κ computed from its confusion tables."""
+    lines = ["| layout | labels held by test teams | largest share | " + " | ".join(f"{a} acc / κ 30 s" for a in agents)
+             + " |", "|---|---|---|" + "---|" * len(agents)]
+    for lay, res in unseen.items():
+        for a in agents:
+            res[a].setdefault("kappa", {c: cohen_kappa(m) for c, m in res[a]["confusion"].items()})
+        first = res[agents[0]]
+        lines.append(f"| {lay} | {int(np.count_nonzero(first['label_counts']))} | {res['chance']:.2f} | "
+                     + " | ".join(f"{res[a]['accuracy']['30s']:.2f} / {res[a]['kappa']['30s']:.2f}" for a in agents)
+                     + " |")
+    return lines
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m mesh.evaluate.matching_report --summary S --control C [--truth T] [--md OUT]``: the
+    people section (identification with κ, the per-layout verdict) from saved numbers: a reproduce
+    summary (``docs/figures/results/summary_train.json``), the paired rows of the adaptive agent
+    against the control (``python -m mesh.evaluate.paired A.json CONTROL.json --json C``) and,
+    optionally, a ground-truth evaluation (``python -m mesh.evaluate.ground_truth --json T``)."""
+    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.matching_report", description=main.__doc__)
+    ap.add_argument("--summary", type=Path, required=True)
+    ap.add_argument("--control", type=Path, required=True)
+    ap.add_argument("--truth", type=Path)
+    ap.add_argument("--rule", default="sample")
+    ap.add_argument("--md", type=Path)
+    a = ap.parse_args(argv)
+    unseen = json.loads(a.summary.read_text())["identification"]["unseen"]
+    rows = json.loads(a.control.read_text())
+    truth = json.loads(a.truth.read_text()) if a.truth else {}
+    lines = ["### Identification of unseen people, with Cohen's κ", "", *kappa_lines(unseen), "",
+             *people_verdicts(list(unseen), {"control": {f"{a.rule}/mesh-adapt": rows}}, unseen, a.rule, truth)]
+    text = "\n".join(lines) + "\n"
+    if a.md:
+        atomic_write_text(a.md, text)
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
+
+
+__all__ = ["kappa_lines", "main", "ready_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
