@@ -9,7 +9,8 @@ from mesh.policies.artifacts import OUT_ENV, save_model
 
 
 def test_evaluate_reads_the_library_folder_first(tmp_path, monkeypatch, capsys):
-    monkeypatch.delenv(OUT_ENV, raising=False)  # restored after the test
+    monkeypatch.setenv(OUT_ENV, "")  # recorded, so the variable --library sets is removed after the test
+    monkeypatch.delenv(OUT_ENV)
     folder = tmp_path / "train" / "cramped_room"
     folder.mkdir(parents=True)
     save_model(folder / "baseline.pt", {"format": "something else"})

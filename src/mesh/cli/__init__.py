@@ -7,6 +7,7 @@ are printed as one sentence and the process exits with status 1, without a trace
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 
@@ -104,6 +105,17 @@ def main(argv: list[str] | None = None) -> None:
     from :class:`typer.TyperException`; the commands run in click's non-standalone mode so that
     they reach this function instead of click's multi-line report.
     """
+    try:
+        _run(argv)
+    finally:
+        if argv is None:  # the console script, about to exit (not a caller that goes on, such as a test)
+            # The interpreter's last collections over the many objects torch, numba and the models leave
+            # took seconds after the output (4 s of a 16 s `mesh evaluate` on a busy machine); frozen
+            # objects are not scanned, so the prompt comes back at once.
+            gc.freeze()
+
+
+def _run(argv: list[str] | None) -> None:
     try:
         code = app(args=argv, prog_name="mesh", standalone_mode=False)
     except MeshError as exc:

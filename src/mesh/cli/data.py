@@ -121,17 +121,14 @@ def subtasks(
     trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None, quiet=quiet_for(as_json))
     with progress("annotating the subtasks", quiet=quiet_for(as_json)):
         from mesh.data.subtasks import subtask_counts, subtask_table
-
-        table = subtask_table(trials)
-    if out is not None:
         from mesh.paths import atomic_write
 
-        atomic_write(out, lambda p: table.to_csv(p, index=False))
-    rows = []
-    for tr in trials:
-        sub = table[table["team"] == tr.trial_id]
-        rows.append({"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "score": tr.score,
-                     "counts": subtask_counts(sub)})
+        table = subtask_table(trials)
+        if out is not None:
+            atomic_write(out, lambda p: table.to_csv(p, index=False))
+        by_team = dict(tuple(table.groupby("team", sort=False)))
+        rows = [{"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "score": tr.score,
+                 "counts": subtask_counts(by_team.get(tr.trial_id, table.iloc[:0]))} for tr in trials]
     if as_json:
         typer.echo(json.dumps(rows))
         return

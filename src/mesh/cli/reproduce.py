@@ -56,12 +56,13 @@ def command(
                 seeds=list(range(seeds)), train_seeds=tuple(range(train_seeds)), action_rule=action_rule,
                 skip_train=skip_train, out=out, figures=figures)
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits
-        from mesh.agents.library import load
+        with progress("checking the library"):
+            from mesh.agents.library import load
 
-        for lay in layouts:
-            for ts in plan.train_seeds:
-                for name in ("baseline", "mesh"):
-                    load(name, lay, protocol=protocol, train_seed=ts)
+            for lay in layouts:
+                for ts in plan.train_seeds:
+                    for name in ("baseline", "mesh"):
+                        load(name, lay, protocol=protocol, train_seed=ts)
     with progress("reproducing: data, strategies, library, evaluation") as step:
         run(plan, progress=step)
     typer.echo(f"wrote {out}")

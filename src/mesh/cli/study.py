@@ -57,10 +57,11 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
-    from mesh.study.config import load_config
-    from mesh.study.design import plan_report
+    with progress("planning the rounds", quiet=quiet_for(as_json)):
+        from mesh.study.config import load_config
+        from mesh.study.design import plan_report
 
-    rep = plan_report(load_config(config), participants)
+        rep = plan_report(load_config(config), participants)
     if as_json:
         typer.echo(json.dumps(rep))
         return
@@ -123,8 +124,9 @@ def analyze(
 
     check_output(out, "--out", kind="dir")
     try:
-        from mesh.analysis.options import AnalysisOptions
-        from mesh.analysis.report import analyze_db
+        with progress("loading the analysis", quiet=quiet_for(as_json)):
+            from mesh.analysis.options import AnalysisOptions
+            from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("mesh.analysis"):
             typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)

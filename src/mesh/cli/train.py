@@ -15,7 +15,11 @@ from mesh.paths import portable_path
 
 
 class RichProgress:
-    """Progress bars for the jobs of each wave, fed from the jobs' progress files (stderr)."""
+    """Progress bars for the jobs of each wave, fed from the jobs' progress files (stderr); between
+    waves, while the next jobs are planned (their keys read the data), a ``planning`` row pulses.
+
+    ``open()`` before the pipeline, ``close()`` after it: one live display for the whole run.
+    """
 
     def __init__(self, enabled: bool = True):
         from rich.console import Console
@@ -24,15 +28,35 @@ class RichProgress:
         self.enabled = enabled
         self._bars = None
         self._tasks: list = []
+        self._planning = None
 
-    def start(self, jobs, is_done) -> None:
+    def open(self) -> None:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-        if not self.enabled:
+        if not self.enabled or self._bars is not None:
             return
         self._bars = Progress(TextColumn("{task.description:<44}"), BarColumn(), MofNCompleteColumn(),
-                              TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=self.console)
+                              TextColumn("{task.fields[note]}"), TimeElapsedColumn(), console=self.console,
+                              redirect_stdout=False)
         self._bars.start()
+        self._planning = self._bars.add_task("planning the jobs", total=None, note="")
+
+    def close(self) -> None:
+        if self._bars is None:
+            return
+        if self._planning is not None:
+            self._bars.remove_task(self._planning)
+            self._planning = None
+        self._bars.stop()
+        self._bars = None
+
+    def start(self, jobs, is_done) -> None:
+        if not self.enabled:
+            return
+        self.open()
+        if self._planning is not None:
+            self._bars.remove_task(self._planning)
+            self._planning = None
         self._tasks = []
         for job in jobs:
             total = int(job.config["ppo"]["total_steps"]) if job.kind == "ppo" else 1
@@ -62,11 +86,10 @@ class RichProgress:
         if self._bars is None:
             return
         for (_, tid), res in zip(self._tasks, results, strict=True):
-            task = self._bars.tasks[tid]
+            task = next(t for t in self._bars.tasks if t.id == tid)
             note = "cached" if res["skipped"] else f"{res['seconds']:.0f} s"
             self._bars.update(tid, completed=task.total, note=note)
-        self._bars.stop()
-        self._bars = None
+        self._planning = self._bars.add_task("planning the next jobs", total=None, note="")
 
 
 def _resume_step(job) -> int | None:
@@ -151,9 +174,12 @@ def command(
                          command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]))
     validate(cfg)  # every configuration error before an executor starts
     ex = make_executor(executor, address, workers)
+    bars = RichProgress(enabled=progress)
+    bars.open()
     try:
-        report = run_pipeline(cfg, ex, RichProgress(enabled=progress))
+        report = run_pipeline(cfg, ex, bars)
     finally:
+        bars.close()
         ex.close()
     doc = report.to_dict()
     if figure is not None:

@@ -15,7 +15,7 @@ import time
 import tomllib
 import urllib.request
 from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager, ExitStack, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -91,18 +91,23 @@ def serve_on(sock: socket.socket, cfg, db_url: str, on_listening: Callable[[], N
     single_blas_thread().__enter__()  # one BLAS thread for the whole server process (see mesh.threads)
     with status(f"building the agents ({', '.join(cfg.agents)}) and compiling the engine"):
         server.warm_up(cfg)
-    app = server.create_app(cfg, db_url, quiet=quiet)
 
     class Server(uvicorn.Server):
         async def startup(self, sockets=None):
             await super().startup(sockets=sockets)
+            starting.close()
             if self.started and on_listening is not None:
                 on_listening()
 
-    config = uvicorn.Config(app, log_level="warning", ws_max_size=server.MAX_WS_TEXT * 2, ws_ping_interval=20.0,
-                            ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10, access_log=False,
-                            server_header=False)
-    Server(config).run(sockets=[sock])
+    starting = ExitStack()  # a display until the server listens (opening the store, recovering rounds)
+    try:
+        starting.enter_context(status("opening the database and starting to listen"))
+        config = uvicorn.Config(server.create_app(cfg, db_url, quiet=quiet), log_level="warning",
+                                ws_max_size=server.MAX_WS_TEXT * 2, ws_ping_interval=20.0, ws_ping_timeout=20.0,
+                                limit_concurrency=2000, timeout_keep_alive=10, access_log=False, server_header=False)
+        Server(config).run(sockets=[sock])
+    finally:
+        starting.close()
 
 
 def free_port() -> int:
