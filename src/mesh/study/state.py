@@ -12,6 +12,7 @@ from collections.abc import Callable, Coroutine
 from typing import Any
 
 from mesh import __version__
+from mesh.study.admin_auth import AdminSessions, check_admin_token
 from mesh.study.clock import WALL_CLOCK, Clock, VirtualClock
 from mesh.study.config import StudyConfig
 from mesh.study.connection import Connection
@@ -19,7 +20,7 @@ from mesh.study.db import Store
 from mesh.study.game import Scheduler
 from mesh.study.record import RoundRecord
 from mesh.study.warmup import WARM, layout_texts, warm_up
-from mesh.study.web import TokenBucket, static_files
+from mesh.study.web import ClientBuckets, TokenBucket, static_files
 
 
 class StudyState:
@@ -34,6 +35,8 @@ class StudyState:
         self.db_url = db_url
         self.quiet = quiet
         self.admin_token = cfg.resolved_admin_token()
+        check_admin_token(self.admin_token)  # a weak one is refused at start
+        self.admin_sessions = AdminSessions(self.admin_token)
         self.clock: Clock = VirtualClock() if cfg.lockstep else WALL_CLOCK
         self.store: Store | None = None
         self.scheduler: Scheduler | None = None
@@ -42,6 +45,7 @@ class StudyState:
         self.finishing: set[asyncio.Task] = set()
         self.allowed = cfg.allowed_pids()
         self.new_sessions = TokenBucket(cfg.new_sessions_per_minute)
+        self.client_sessions = ClientBuckets(cfg.new_sessions_per_client_per_minute)
         self.run_id: int | None = None
         self.agent_hashes: dict[str, str] = {}
 
@@ -76,6 +80,7 @@ class StudyState:
         gc.callbacks.append(self.scheduler.metrics.gc_callback)
         if not self.admin_token:
             self.admin_token = secrets.token_urlsafe(18)
+            self.admin_sessions.admin_token = self.admin_token
             print(f"mesh study: admin token (set admin_token or MESH_STUDY_ADMIN_TOKEN to fix it): "
                   f"{self.admin_token}", file=sys.stderr, flush=True)
         if recovered and not self.quiet:
