@@ -23,7 +23,7 @@ def serve(
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
-    """Run the study server (participants at /?pid=..., researchers at /admin?token=...).
+    """Run the study server (participants at /?pid=..., researchers at /admin, logging in with the admin token).
 
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
@@ -38,6 +38,9 @@ def serve(
             from mesh.study.db import open_engine
 
             cfg = load_config(config)
+            from mesh.study.admin_auth import check_admin_token
+
+            check_admin_token(cfg.resolved_admin_token())  # a weak token: one sentence, before anything slow
             url = db or cfg.db or DEFAULT_DB
             check_database(url)
             open_engine(url).dispose()  # a bad URL fails here, in one sentence
@@ -57,10 +60,11 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
-    from mesh.study.config import load_config
-    from mesh.study.design import plan_report
+    with progress("planning the rounds", quiet=quiet_for(as_json)):
+        from mesh.study.config import load_config
+        from mesh.study.design import plan_report
 
-    rep = plan_report(load_config(config), participants)
+        rep = plan_report(load_config(config), participants)
     if as_json:
         typer.echo(json.dumps(rep))
         return
@@ -123,8 +127,9 @@ def analyze(
 
     check_output(out, "--out", kind="dir")
     try:
-        from mesh.analysis.options import AnalysisOptions
-        from mesh.analysis.report import analyze_db
+        with progress("loading the analysis", quiet=quiet_for(as_json)):
+            from mesh.analysis.options import AnalysisOptions
+            from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("mesh.analysis"):
             typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
