@@ -25,8 +25,8 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mesh.learn.pipeline import CARROLL_PPO_BC, time_to_target
 from mesh.learn.ppo import read_curve
+from mesh.learn.runners import CARROLL_PPO_BC, time_to_target
 
 
 def seed_curve(folders: list[Path], protocol: str, layout: str, seed: int) -> dict[str, Any] | None:
