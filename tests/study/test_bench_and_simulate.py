@@ -42,6 +42,7 @@ def test_simulate_then_analyze(tmp_path):
     rounds = tidy["rounds"]
     assert len(rounds) == 24 and rounds[["q1", "q2", "q3", "q4"]].notna().all().all()
     assert set(rounds["agent"]) == {"greedy", "random"} and len(tidy["preferences"]) == 12
+    assert res["zero_soup_rounds"] == int((rounds["soups"] == 0).sum())  # reported, and warned about
     # The favoured agent (greedy, which also cooks more) gets higher ratings on average.
     means = rounds.assign(s=rounds[["q1", "q2", "q3", "q4"]].sum(axis=1)).groupby("agent")["s"].mean()
     assert means["greedy"] > means["random"]

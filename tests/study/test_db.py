@@ -11,9 +11,10 @@ import sqlalchemy as sa
 from study_helpers import assert_trials_replay, counts, run_bot
 
 from mesh.study.config import load_config
-from mesh.study.db import SCHEMA_VERSION, Conflict, Store, open_engine, rounds, steps
+from mesh.study.db import Conflict, Store
 from mesh.study.design import condition_for, condition_order, plan_for
 from mesh.study.export import export, load_tidy
+from mesh.study.schema import SCHEMA_VERSION, open_engine, rounds, steps
 
 
 def _row(rid: int, t: int) -> dict:

@@ -8,9 +8,9 @@ import sys
 
 import pytest
 
-from mesh.study.db import SCHEMA_VERSION, open_engine
 from mesh.study.errors import StudyDBError
 from mesh.study.export import load_tidy
+from mesh.study.schema import SCHEMA_VERSION, open_engine
 
 
 def test_new_database_gets_the_current_version(tmp_path):

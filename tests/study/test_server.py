@@ -144,8 +144,8 @@ def test_an_interrupted_round_is_kept_and_the_next_attempt_is_new(make_server):
 
 
 def test_bad_database_url_is_one_sentence():
-    from mesh.study.db import open_engine
     from mesh.study.errors import StudyDBError
+    from mesh.study.schema import open_engine
 
     with pytest.raises(StudyDBError, match="not a database URL"):
         open_engine("definitely not a url")

@@ -5,9 +5,10 @@ from __future__ import annotations
 import sqlite3
 
 from mesh.study.config import load_config
-from mesh.study.db import Store, open_engine
+from mesh.study.db import Store
 from mesh.study.design import condition_for, condition_order, plan_for
 from mesh.study.export import load_tidy
+from mesh.study.schema import open_engine
 from mesh.study.simulate import mark_simulated
 
 

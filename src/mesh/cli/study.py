@@ -9,24 +9,25 @@ import typer
 
 app = typer.Typer(no_args_is_help=True)
 
-DEFAULT_DB = "sqlite:///study.db"
+DB_HELP = "Database URL (default: the config's, else $MESH_CACHE/study/study.db)."
 
 
 @app.command()
 def serve(
     config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
-    db: str | None = typer.Option(None, "--db", help="Database URL (default: the config's, else sqlite:///study.db)."),
+    db: str | None = typer.Option(None, "--db", help=DB_HELP),
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
     """Run the study server (participants at /?pid=..., researchers at /admin?token=...)."""
     from mesh.cli.outputs import check_database
     from mesh.study.config import load_config
-    from mesh.study.db import open_engine
+    from mesh.study.locations import default_study_db
+    from mesh.study.schema import open_engine
     from mesh.study.server import serve as run
 
     cfg = load_config(config)
-    url = db or cfg.db or DEFAULT_DB
+    url = db or cfg.db or default_study_db()
     check_database(url)
     open_engine(url).dispose()  # a bad URL fails here, in one sentence
     typer.echo(f"mesh study: serving on http://{host}:{port}/ (database {url}, {len(cfg.layouts)} layouts, "
@@ -63,21 +64,24 @@ def plan(
 
 @app.command()
 def export(
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    db: str | None = typer.Option(None, "--db", help="Database URL (default: $MESH_CACHE/study/study.db, "
+                                  "where mesh study serve stores)."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
     from mesh.study.export import export as run
+    from mesh.study.locations import default_study_db
 
     check_output(out, "--out", kind="dir")
-    counts = run(db, out)
+    counts = run(db or default_study_db(), out)
     typer.echo(json.dumps(counts))
 
 
 @app.command()
 def analyze(
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    db: str | None = typer.Option(None, "--db", help="Database URL (default: $MESH_CACHE/study/study.db, "
+                                  "where mesh study serve stores)."),
     out: Path = typer.Option(Path("study-analysis"), "--out", help="Folder for the report."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     alpha: float = typer.Option(0.05, "--alpha", help="Significance level."),
@@ -122,7 +126,9 @@ def analyze(
         from mesh.provenance import file_digest
 
         digests["study_config"] = file_digest(config)
-    result = analyze_db(db, out, options=options, digests=digests)
+    from mesh.study.locations import default_study_db
+
+    result = analyze_db(db or default_study_db(), out, options=options, digests=digests)
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:
@@ -140,7 +146,9 @@ def analyze(
 @app.command()
 def simulate(
     participants: int = typer.Option(30, "--participants", min=1, max=2000, help="Simulated participants."),
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL to fill."),
+    db: str | None = typer.Option(None, "--db", help="Database URL to fill: a new one, or one holding only "
+                                  "simulated participants (default: a new database in "
+                                  "$MESH_CACHE/study/simulated/, never a study's)."),
     effect: float = typer.Option(0.5, "--effect", help="Likert points (and preference bias) for the favoured agent."),
     favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
     seed: int = typer.Option(0, "--seed"),
@@ -158,14 +166,22 @@ def simulate(
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
     from mesh.cli.outputs import check_database
+    from mesh.study.locations import new_simulation_db
     from mesh.study.simulate import simulate as run
 
+    db = db or new_simulation_db(seed)
     check_database(db)
     res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
               seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
               layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
+    zero = res["zero_soup_rounds"]
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
-               f"({res['rounds']} rounds) in {res['seconds']} s into {db}")
+               f"({res['rounds']} rounds, {zero} without a soup) in {res['seconds']} s into {db}")
+    if zero:
+        first = res["zero_soup_examples"][0]
+        typer.echo(f"warning: {zero} of {res['rounds']} simulated rounds served no soup (the first: "
+                   f"{first['participant']} on {first['layout']}); such games give strategy fits few subtask "
+                   f"events (mesh strategies fit --skip-bad-teams leaves those teams out).", err=True)
     if res["completed"] < res["participants"]:
         raise typer.Exit(1)

@@ -17,6 +17,7 @@ import asyncio
 import contextlib
 import json
 import math
+import random
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -121,7 +122,7 @@ class Bot:
                  answers: AnswerModel | None = None, label_agents: dict[str, str] | None = None,
                  max_stages: int | None = None, press_stay: bool = False,
                  client: httpx.AsyncClient | None = None, label_resolver=None,
-                 turns: Turns | None = None, index: int = 0):
+                 turns: Turns | None = None, index: int = 0, jitter_s: float = 0.0):
         self.base = base
         self.pid = pid
         self.human_agent = human_agent
@@ -141,8 +142,21 @@ class Bot:
         self.turns = turns  # the simulation's order of sessions and lobby joins (None: no order)
         self.index = index
         self.opened = 0  # rounds asked for so far
+        # a random pause of up to jitter_s before every message (as on a loaded machine), drawn from
+        # a generator of its own so that it never changes what the bot plays or answers
+        self.jitter_s = jitter_s
+        self._jitter = random.Random()
+
+    async def _pause(self) -> None:
+        if self.jitter_s:
+            await asyncio.sleep(self._jitter.random() * self.jitter_s)
+
+    async def _send(self, ws, text: str) -> None:  # noqa: ANN001
+        await self._pause()
+        await ws.send(text)
 
     async def _post(self, client: httpx.AsyncClient, path: str, body: dict) -> dict:
+        await self._pause()
         r = await client.post(self.base + path, json=body, headers={"Authorization": f"Bearer {self.token}"} if self.token else {})
         r.raise_for_status()
         return r.json()
@@ -224,7 +238,7 @@ class Bot:
         turn: int | None = self.opened
         if self.turns is not None:
             await self.turns.wait(self.index, turn)
-        await ws.send('{"type":"join"}' if pair else '{"type":"start"}')
+        await self._send(ws, '{"type":"join"}' if pair else '{"type":"start"}')
         layout = agent = None
         human = 0
         lockstep = False
@@ -265,9 +279,9 @@ class Bot:
                 if a != STAY or (self.press_stay and self.human_agent != KEYS_ONLY):
                     self.result.key_presses += 1
                     key = "bot" if self.human_agent == KEYS_ONLY else KEY_OF.get(a, "bot")
-                    await ws.send(json.dumps({"type": "key", "a": a, "k": key, "ts": round(ts, 1)}))
+                    await self._send(ws, json.dumps({"type": "key", "a": a, "k": key, "ts": round(ts, 1)}))
                 if lockstep:
-                    await ws.send(f'{{"type":"step","t":{int(msg["t"])}}}')
+                    await self._send(ws, f'{{"type":"step","t":{int(msg["t"])}}}')
             elif kind == "done":
                 info.update(soups=msg["soups"])
                 if info["kind"] in ("round", "pair"):

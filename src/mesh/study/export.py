@@ -25,8 +25,8 @@ from mesh.env.layout import Layout, load_layout, parse_layout
 from mesh.env.state import GameState
 from mesh.errors import MeshError
 from mesh.paths import atomic_write
-from mesh.study.db import answers, open_engine, participants, require_existing, rounds, server_runs, steps
 from mesh.study.protocol import decode_state
+from mesh.study.schema import answers, open_engine, participants, require_existing, rounds, server_runs, steps
 
 PARTICIPANT_COLUMNS = ["participant", "completed", "condition_order", "excluded", "withdrawn", "study_id",
                        "session_id", "age", "gender", "slot", "slot_released", "block", "latin_row",

@@ -12,11 +12,12 @@ from starlette.requests import Request
 from starlette.responses import PlainTextResponse, Response
 
 from mesh.study.config import StudyConfig, new_token
-from mesh.study.db import Conflict, Refused, hash_token
+from mesh.study.db import Conflict, Refused
 from mesh.study.design import condition_for, condition_order, plan_for
 from mesh.study.game import engine_for
 from mesh.study.lobby import ENDED_NOTES
 from mesh.study.protocol import encode_state, layout_message
+from mesh.study.schema import hash_token
 from mesh.study.state import StudyState
 from mesh.study.web import PID_RE, SECURITY_HEADERS, BadRequest, bearer_token, json_response, read_json
 

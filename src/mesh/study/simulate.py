@@ -7,17 +7,20 @@ import contextlib
 import os
 import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
+import sqlalchemy as sa
 
 from mesh.study.bot import AnswerModel, Bot, Turns
 from mesh.study.config import load_config
-from mesh.study.db import open_engine
-from mesh.study.db import participants as participants_table
 from mesh.study.design import condition_for, labels_for
+from mesh.study.errors import StudyDBError
 from mesh.study.runner import ServerProcess
+from mesh.study.schema import open_engine
+from mesh.study.schema import participants as participants_table
 
 TUTORIAL_STEPS = 200  # a simulated tutorial ends at its first soup or after this many steps
 
@@ -56,7 +59,7 @@ def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
 def simulate(participants: int, db_url: str, *, config: str | None = None, effect: float = 0.5,
              favoured: str | None = None, seed: int = 0, step_ms: float | None = None, round_s: float | None = None,
              concurrency: int = 8, human_agent: str = "greedy:0.15", mode: str | None = None,
-             layouts: list[str] | None = None) -> dict[str, Any]:
+             layouts: list[str] | None = None, jitter_s: float = 0.0) -> dict[str, Any]:
     """Run ``participants`` bots through a lockstep server on 127.0.0.1 storing into ``db_url``.
 
     The server runs in lockstep (``lockstep = true``): each game steps as soon as its bots have sent
@@ -70,7 +73,8 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     :class:`mesh.study.bot.AnswerModel`). ``mode`` overrides the config's (``human-human``: bots
     are paired in the lobby and play together); ``layouts`` (names or .layout paths) replace the
     layouts of that mode's rounds. The result counts the rounds in which no soup was served
-    (``zero_soup_rounds``).
+    (``zero_soup_rounds``). ``jitter_s`` pauses every bot message at random up to that long (the
+    test that the data do not depend on speed).
     """
     extra: dict[str, Any] = {}
     if mode is not None:
@@ -93,6 +97,7 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
     pids = [f"sim-{seed}-{i:04d}" for i in range(participants)]
+    check_simulation_db(db_url, pids)
     results = []
     try:
         with ServerProcess(db_url, config_path=config, **overrides) as srv:
@@ -102,7 +107,7 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
                 s = int(rng.integers(1 << 30))
                 model = AnswerModel(favoured=favoured, effect=effect, rng=np.random.default_rng(s))
                 bots.append(Bot(srv.base, pid, human_agent=human_agent, seed=s, answers=model,
-                                label_resolver=resolve))
+                                label_resolver=resolve, jitter_s=jitter_s))
             for start in range(0, participants, concurrency):
                 wave = bots[start:start + concurrency]
                 turns = Turns(len(wave))
@@ -119,6 +124,29 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
             "zero_soup_rounds": len(zero), "zero_soup_examples": zero[:5],
             "seconds": round(time.perf_counter() - t0, 1), "db": db_url, "favoured": favoured, "effect": effect,
             "step_ms": step_ms, "lockstep": True}
+
+
+def check_simulation_db(db_url: str, pids: list[str]) -> None:
+    """Refuse a database a simulation must not fill: one with participants who are not simulated
+    (a study's), or with simulated participants of these very ids (the same seed ran there)."""
+    u = sa.engine.make_url(db_url)
+    if u.get_backend_name() == "sqlite" and u.database and not Path(u.database).is_file():
+        return  # a new file
+    eng = open_engine(db_url)
+    try:
+        with eng.connect() as c:
+            people = c.execute(sa.select(sa.func.count()).select_from(participants_table)
+                               .where(participants_table.c.simulated.is_(False))).scalar_one()
+            same = c.execute(sa.select(sa.func.count()).select_from(participants_table)
+                             .where(participants_table.c.pid.in_(pids))).scalar_one()
+    finally:
+        eng.dispose()
+    if people:
+        raise StudyDBError(f"the database '{db_url}' holds {people} participant(s) who are not simulated (a "
+                           f"study's data); simulate into another database (--db, or none for a new one).")
+    if same:
+        raise StudyDBError(f"the database '{db_url}' already holds the simulated participants of this seed; "
+                           f"use a new database (--db, or none for a new one) or another --seed.")
 
 
 def mark_simulated(db_url: str, pids: list[str]) -> int:

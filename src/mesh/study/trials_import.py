@@ -28,8 +28,8 @@ from mesh.env import layout as layout_module
 from mesh.env.layout import layout_names, layout_source
 from mesh.errors import DataError
 from mesh.paths import atomic_write_text, datasets_dir
-from mesh.study.db import open_engine, require_existing
 from mesh.study.export import round_trials, stored_layout_texts, study_layouts
+from mesh.study.schema import open_engine, require_existing
 
 NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]{0,39}$")
 KINDS = {"pair": ("pair",), "agent": ("round",), "all": ("pair", "round")}
