@@ -65,7 +65,10 @@ class ServerProcess:
         self.proc: subprocess.Popen | None = None
         self.log = Path(self._dir.name) / "server.log"
 
-    def start(self, timeout_s: float = 60.0) -> ServerProcess:
+    def start(self, timeout_s: float = 600.0) -> ServerProcess:
+        """Start the server and wait until it answers ``/healthz`` (its warm-up compiles the engine and
+        builds the agents: minutes on a loaded machine, hence the long ``timeout_s``); a server that
+        exits at start fails at once."""
         cmd = [sys.executable, "-m", "mesh.study.server", "--db", self.db_url, "--port", str(self.port), "--quiet"]
         if self.config_path:
             cmd += ["--config", self.config_path]
@@ -83,7 +86,7 @@ class ServerProcess:
             except OSError:
                 time.sleep(0.1)
         self.stop()
-        raise MeshError("the study server did not answer /healthz within a minute.")
+        raise MeshError(f"the study server did not answer /healthz within {timeout_s:g} s.")
 
     def kill(self) -> None:
         """SIGKILL, as in the fault test."""
