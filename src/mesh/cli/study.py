@@ -166,10 +166,14 @@ def simulate(
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
     from mesh.cli.outputs import check_database
+    from mesh.paths import portable_path
     from mesh.study.locations import new_simulation_db
     from mesh.study.simulate import simulate as run
 
-    db = db or new_simulation_db(seed)
+    shown = db
+    if db is None:
+        db = new_simulation_db(seed)
+        shown = "sqlite:///" + portable_path(db.removeprefix("sqlite:///"))  # $MESH_CACHE/study/simulated/...
     check_database(db)
     res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
               seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
@@ -177,7 +181,7 @@ def simulate(
     zero = res["zero_soup_rounds"]
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
-               f"({res['rounds']} rounds, {zero} without a soup) in {res['seconds']} s into {db}")
+               f"({res['rounds']} rounds, {zero} without a soup) in {res['seconds']} s into {shown}")
     if zero:
         first = res["zero_soup_examples"][0]
         typer.echo(f"warning: {zero} of {res['rounds']} simulated rounds served no soup (the first: "
