@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import typer
+
+from mesh.cli.options import choice
+from mesh.cli.progress import progress, quiet_for
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -19,20 +23,35 @@ def serve(
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
-    """Run the study server (participants at /?pid=..., researchers at /admin?token=...)."""
-    from mesh.cli.outputs import check_database
-    from mesh.study.config import load_config
-    from mesh.study.locations import default_study_db
-    from mesh.study.schema import open_engine
-    from mesh.study.server import serve as run
+    """Run the study server (participants at /?pid=..., researchers at /admin, logging in with the admin token).
 
-    cfg = load_config(config)
-    url = db or cfg.db or default_study_db()
-    check_database(url)
-    open_engine(url).dispose()  # a bad URL fails here, in one sentence
-    typer.echo(f"mesh study: serving on http://{host}:{port}/ (database {url}, {len(cfg.layouts)} layouts, "
-               f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)", err=True)
-    run(cfg, url, host=host, port=port)
+    The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
+    port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
+    """
+    from mesh.study.runner import bind_socket, serve_on, socket_url
+
+    sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow
+    with sock:
+        with progress("reading the study's configuration and opening its database"):
+            from mesh.cli.outputs import check_database
+            from mesh.study.config import load_config
+            from mesh.study.locations import default_study_db
+            from mesh.study.schema import open_engine
+
+            cfg = load_config(config)
+            from mesh.study.admin_auth import check_admin_token
+
+            check_admin_token(cfg.resolved_admin_token())  # a weak token: one sentence, before anything slow
+            url = db or cfg.db or default_study_db()
+            check_database(url)
+            open_engine(url).dispose()  # a bad URL fails here, in one sentence
+
+        def listening() -> None:
+            typer.echo(f"mesh study: serving on {socket_url(sock)} (database {url}, {len(cfg.layouts)} layouts, "
+                       f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)")
+            sys.stdout.flush()
+
+        serve_on(sock, cfg, url, on_listening=listening, status=progress)
 
 
 @app.command()
@@ -42,10 +61,11 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
-    from mesh.study.config import load_config
-    from mesh.study.design import plan_report
+    with progress("planning the rounds", quiet=quiet_for(as_json)):
+        from mesh.study.config import load_config
+        from mesh.study.design import plan_report
 
-    rep = plan_report(load_config(config), participants)
+        rep = plan_report(load_config(config), participants)
     if as_json:
         typer.echo(json.dumps(rep))
         return
@@ -67,14 +87,23 @@ def export(
     db: str | None = typer.Option(None, "--db", help="Database URL (default: $MESH_CACHE/study/study.db, "
                                   "where mesh study serve stores)."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
+    priority: str = typer.Option("background", "--priority", callback=choice("background", "normal"),
+                                 help="background (nice 19, SCHED_IDLE: a running study's games come first) "
+                                      "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
-    from mesh.study.export import export as run
     from mesh.study.locations import default_study_db
 
     check_output(out, "--out", kind="dir")
-    counts = run(db or default_study_db(), out)
+    db = db or default_study_db()
+    with progress(f"exporting {db}"):
+        from mesh.study.export import export as run
+        from mesh.study.priority import background_priority
+
+        if priority == "background":
+            background_priority()
+        counts = run(db, out)
     typer.echo(json.dumps(counts))
 
 
@@ -103,8 +132,9 @@ def analyze(
 
     check_output(out, "--out", kind="dir")
     try:
-        from mesh.analysis.options import AnalysisOptions
-        from mesh.analysis.report import analyze_db
+        with progress("loading the analysis", quiet=quiet_for(as_json)):
+            from mesh.analysis.options import AnalysisOptions
+            from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("mesh.analysis"):
             typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
@@ -128,7 +158,9 @@ def analyze(
         digests["study_config"] = file_digest(config)
     from mesh.study.locations import default_study_db
 
-    result = analyze_db(db or default_study_db(), out, options=options, digests=digests)
+    db = db or default_study_db()
+    with progress(f"analysing {db}", quiet=quiet_for(as_json)):
+        result = analyze_db(db, out, options=options, digests=digests)
     if as_json:
         typer.echo(json.dumps(result, default=str))
     else:
@@ -168,16 +200,18 @@ def simulate(
     from mesh.cli.outputs import check_database
     from mesh.paths import portable_path
     from mesh.study.locations import new_simulation_db
-    from mesh.study.simulate import simulate as run
 
     shown = db
     if db is None:
         db = new_simulation_db(seed)
         shown = "sqlite:///" + portable_path(db.removeprefix("sqlite:///"))  # $MESH_CACHE/study/simulated/...
     check_database(db)
-    res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
-              seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
-              layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
+    with progress(f"simulating {participants} participants", quiet=quiet_for(as_json)):
+        from mesh.study.simulate import simulate as run
+
+        res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
+                  seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
+                  layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
     zero = res["zero_soup_rounds"]
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
