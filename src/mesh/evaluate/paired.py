@@ -21,6 +21,7 @@ from scipy import stats
 
 from mesh.errors import MeshError
 from mesh.evaluate.significance import holm, verdict
+from mesh.paths import atomic_write_text
 
 
 def paired_rows(rows_a: list[dict], rows_b: list[dict]) -> list[dict]:
@@ -96,8 +97,6 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     print(markdown(rows))
     if args.json:
-        from mesh.paths import atomic_write_text
-
         atomic_write_text(args.json, json.dumps(rows, indent=1) + "\n")
     return 0
 

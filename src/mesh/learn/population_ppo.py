@@ -27,7 +27,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mesh.agents.library import load_bc_policy
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
+from mesh.policies.population import Population
 
 NAME = "popgen"
 CONTROL_STEPS = 1_000_000  # the control's name says its steps: it is trained with exactly these
@@ -64,7 +66,6 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     from mesh.agents.population_agent import PopulationAgent
     from mesh.learn.ppo import train_ppo
     from mesh.policies import artifacts
-    from mesh.policies.population import Population
 
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
@@ -80,9 +81,6 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
 
 def bc_all_partner(layout: str):
     """The baseline's own partner ``bc_all`` as a one-member population (the control's partner)."""
-    from mesh.agents.library import load_bc_policy
-    from mesh.policies.population import Population
-
     return Population.stack(layout, [("bc_all", 0)], [load_bc_policy("bc_all", layout, "train")])
 
 
