@@ -106,8 +106,8 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
                 text += (", so the shortfall with people lies in the people (no separable, exploitable strategies), "
                          "not in the pipeline.")
             elif identifies:
-                text += (": the belief works, but the responses leave nothing to exploit, with known strategies as "
-                         "with people, so adapting cannot pay here whoever the partner is.")
+                text += (": the belief works, but even with known strategies the class responses leave nothing to "
+                         "exploit, so in this layout adapting has not paid with any partner measured.")
             else:
                 text += ", so identification fails on ground truth as well."
         lines.append(text)
