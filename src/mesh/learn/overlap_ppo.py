@@ -81,11 +81,13 @@ def _actor_forward(weights: list[np.ndarray], biases: list[np.ndarray], relu: bo
     return h
 
 
-def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: int) -> None:
+def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: int, learner_end=None) -> None:
     """The rollout process: on (slot, actor, env_steps) collect one rollout into that slot."""
     from mesh.learn.vecenv import OvercookedVecEnv
     from mesh.threads import single_blas_thread
 
+    if learner_end is not None:  # forked: close the learner's end, so that its exit reaches us as EOF
+        learner_end.close()
     slots = _Slots(shapes, slot_names)
     try:
         venv = OvercookedVecEnv(**venv_args)
@@ -138,14 +140,16 @@ class OverlapPPO(FastPPO):
     def _start_worker(self) -> None:
         # fork where there is one: no re-import of the caller's script (spawn needs a __main__ guard) and
         # no second start-up; the worker runs NumPy and the engine only, never torch's thread pools
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        forked = "fork" in mp.get_all_start_methods()
+        ctx = mp.get_context("fork" if forked else "spawn")
         self.conn, child = ctx.Pipe()
         steps = self.venv.env_steps  # a resumed run goes on with fresh draws, as the other loops
         venv_args = {"layout": self.venv.layout, "partner": self.venv.partner, "reward": self.venv.reward_fn,
                      "n_envs": self.venv.num_envs, "horizon": self.venv.horizon, "seed": self.config.seed + steps,
                      "rules": self.venv.rules, "env_steps": steps}
         self.worker = ctx.Process(target=_worker, args=(child, self.slots.names, self.slots.shapes, venv_args,
-                                                        self.config.seed + 11 + steps), daemon=True)
+                                                        self.config.seed + 11 + steps,
+                                                        self.conn if forked else None), daemon=True)
         self.worker.start()
         child.close()
 
