@@ -72,7 +72,9 @@ class RichProgress:
 def _resume_step(job) -> int | None:
     """The env step a PPO job's checkpoint would resume from (None: no usable checkpoint)."""
     meta = job.workdir / "checkpoint.json"
-    if job.kind != "ppo" or not meta.is_file() or not (job.workdir / "checkpoint.zip").is_file():
+    if job.kind != "ppo" or not meta.is_file():
+        return None
+    if not any((job.workdir / name).is_file() for name in ("checkpoint.zip", "checkpoint.pt")):  # sb3, the others
         return None
     try:
         doc = json.loads(meta.read_text())

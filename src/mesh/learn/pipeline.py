@@ -51,7 +51,7 @@ DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_LIBRARY_OUT", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 # Job settings that change what is reported about an artefact, not the artefact: left out of keys.
 REPORTING_KEYS = ("eval_games", "eval_every")
-# PPO settings left out of keys: which loop runs PPO (``sb3`` or ``fast``: the same algorithm and
+# PPO settings left out of keys: which loop runs PPO (``sb3``, ``fast``, ``overlap``: the same algorithm and
 # hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
 UNKEYED_PPO = ("loop",)
 

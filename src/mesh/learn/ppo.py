@@ -60,7 +60,7 @@ class PPOConfig:
     activation: str = "relu"
     horizon: int = 400
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
-    loop: str = "sb3"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
+    loop: str = "overlap"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
     init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
