@@ -11,6 +11,8 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from threadpoolctl import ThreadpoolController
+
 _CONTROLLER = None
 _DEPTH = 0  # how many single_blas_thread blocks are open (the BLAS limit is process-wide)
 
@@ -27,8 +29,6 @@ def single_blas_thread() -> Iterator[None]:
             _DEPTH -= 1
         return
     if _CONTROLLER is None:
-        from threadpoolctl import ThreadpoolController
-
         _CONTROLLER = ThreadpoolController()
     with _CONTROLLER.limit(limits=1, user_api="blas"):
         _DEPTH += 1

@@ -68,7 +68,8 @@ def test_partner_reward_needs_every_weight():
 
 def test_other_rewards_keep_their_config_and_job_keys():
     """The hidden-utility fields appear only where set: the shipped library's PPO jobs stay done."""
-    from mesh.learn.pipeline import PipelineConfig, is_done, ppo_jobs
+    from mesh.learn.jobs import is_done
+    from mesh.learn.pipeline import PipelineConfig, ppo_jobs
     from mesh.learn.ppo import PPOConfig
 
     assert not {"utility", "pots"} & set(PPOConfig().to_dict()["reward"])

@@ -13,32 +13,36 @@ from mesh.cli.progress import progress, quiet_for
 
 app = typer.Typer(no_args_is_help=True)
 
-DEFAULT_DB = "sqlite:///study.db"
+DB_HELP = "Database URL (default: the config's, else $MESH_CACHE/study/study.db)."
 
 
 @app.command()
 def serve(
     config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
-    db: str | None = typer.Option(None, "--db", help="Database URL (default: the config's, else sqlite:///study.db)."),
+    db: str | None = typer.Option(None, "--db", help=DB_HELP),
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),
 ) -> None:
-    """Run the study server (participants at /?pid=..., researchers at /admin?token=...).
+    """Run the study server (participants at /?pid=..., researchers at /admin, logging in with the admin token).
 
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
     """
-    from mesh.study.runner import bind_socket, serve_on, socket_url
+    from mesh.study.runner import bind_socket, socket_url
 
     sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow
     with sock:
         with progress("reading the study's configuration and opening its database"):
             from mesh.cli.outputs import check_database
             from mesh.study.config import load_config
-            from mesh.study.db import open_engine
+            from mesh.study.locations import default_study_db
+            from mesh.study.schema import open_engine
 
             cfg = load_config(config)
-            url = db or cfg.db or DEFAULT_DB
+            from mesh.study.admin_auth import check_admin_token
+
+            check_admin_token(cfg.resolved_admin_token())  # a weak token: one sentence, before anything slow
+            url = db or cfg.db or default_study_db()
             check_database(url)
             open_engine(url).dispose()  # a bad URL fails here, in one sentence
 
@@ -47,6 +51,8 @@ def serve(
                        f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)")
             sys.stdout.flush()
 
+        with progress("starting the study server"):
+            from mesh.study.serving import serve_on
         serve_on(sock, cfg, url, on_listening=listening, status=progress)
 
 
@@ -57,10 +63,11 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
-    from mesh.study.config import load_config
-    from mesh.study.design import plan_report
+    with progress("planning the rounds", quiet=quiet_for(as_json)):
+        from mesh.study.config import load_config
+        from mesh.study.design import plan_report
 
-    rep = plan_report(load_config(config), participants)
+        rep = plan_report(load_config(config), participants)
     if as_json:
         typer.echo(json.dumps(rep))
         return
@@ -79,7 +86,8 @@ def plan(
 
 @app.command()
 def export(
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    db: str | None = typer.Option(None, "--db", help="Database URL (default: $MESH_CACHE/study/study.db, "
+                                  "where mesh study serve stores)."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
     priority: str = typer.Option("background", "--priority", callback=choice("background", "normal"),
                                  help="background (nice 19, SCHED_IDLE: a running study's games come first) "
@@ -87,8 +95,10 @@ def export(
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
     from mesh.cli.outputs import check_output
+    from mesh.study.locations import default_study_db
 
     check_output(out, "--out", kind="dir")
+    db = db or default_study_db()
     with progress(f"exporting {db}"):
         from mesh.study.export import export as run
         from mesh.study.priority import background_priority
@@ -101,7 +111,8 @@ def export(
 
 @app.command()
 def analyze(
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL."),
+    db: str | None = typer.Option(None, "--db", help="Database URL (default: $MESH_CACHE/study/study.db, "
+                                  "where mesh study serve stores)."),
     out: Path = typer.Option(Path("study-analysis"), "--out", help="Folder for the report."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     alpha: float = typer.Option(0.05, "--alpha", help="Significance level."),
@@ -123,8 +134,9 @@ def analyze(
 
     check_output(out, "--out", kind="dir")
     try:
-        from mesh.analysis.options import AnalysisOptions
-        from mesh.analysis.report import analyze_db
+        with progress("loading the analysis", quiet=quiet_for(as_json)):
+            from mesh.analysis.options import AnalysisOptions
+            from mesh.analysis.report import analyze_db
     except ModuleNotFoundError as exc:
         if exc.name and exc.name.startswith("mesh.analysis"):
             typer.echo("error: the analysis module (mesh.analysis.report) is not installed yet.", err=True)
@@ -146,6 +158,9 @@ def analyze(
         from mesh.provenance import file_digest
 
         digests["study_config"] = file_digest(config)
+    from mesh.study.locations import default_study_db
+
+    db = db or default_study_db()
     with progress(f"analysing {db}", quiet=quiet_for(as_json)):
         result = analyze_db(db, out, options=options, digests=digests)
     if as_json:
@@ -165,7 +180,9 @@ def analyze(
 @app.command()
 def simulate(
     participants: int = typer.Option(30, "--participants", min=1, max=2000, help="Simulated participants."),
-    db: str = typer.Option(DEFAULT_DB, "--db", help="Database URL to fill."),
+    db: str | None = typer.Option(None, "--db", help="Database URL to fill: a new one, or one holding only "
+                                  "simulated participants (default: a new database in "
+                                  "$MESH_CACHE/study/simulated/, never a study's)."),
     effect: float = typer.Option(0.5, "--effect", help="Likert points (and preference bias) for the favoured agent."),
     favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
     seed: int = typer.Option(0, "--seed"),
@@ -183,7 +200,13 @@ def simulate(
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
     from mesh.cli.outputs import check_database
+    from mesh.paths import portable_path
+    from mesh.study.locations import new_simulation_db
 
+    shown = db
+    if db is None:
+        db = new_simulation_db(seed)
+        shown = "sqlite:///" + portable_path(db.removeprefix("sqlite:///"))  # $MESH_CACHE/study/simulated/...
     check_database(db)
     with progress(f"simulating {participants} participants", quiet=quiet_for(as_json)):
         from mesh.study.simulate import simulate as run
@@ -191,8 +214,14 @@ def simulate(
         res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
                   seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
                   layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
+    zero = res["zero_soup_rounds"]
     typer.echo(json.dumps(res) if as_json else
                f"{res['completed']}/{res['participants']} simulated participants completed "
-               f"({res['rounds']} rounds) in {res['seconds']} s into {db}")
+               f"({res['rounds']} rounds, {zero} without a soup) in {res['seconds']} s into {shown}")
+    if zero:
+        first = res["zero_soup_examples"][0]
+        typer.echo(f"warning: {zero} of {res['rounds']} simulated rounds served no soup (the first: "
+                   f"{first['participant']} on {first['layout']}); such games give strategy fits few subtask "
+                   f"events (mesh strategies fit --skip-bad-teams leaves those teams out).", err=True)
     if res["completed"] < res["participants"]:
         raise typer.Exit(1)

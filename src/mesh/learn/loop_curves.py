@@ -21,10 +21,12 @@ import math
 from pathlib import Path
 from typing import Any
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
-from mesh.learn.pipeline import CARROLL_PPO_BC, time_to_target
 from mesh.learn.ppo import read_curve
+from mesh.learn.runners import CARROLL_PPO_BC, time_to_target
 
 
 def seed_curve(folders: list[Path], protocol: str, layout: str, seed: int) -> dict[str, Any] | None:
@@ -76,10 +78,7 @@ def compare(runs: dict[str, list[Path]], layouts: list[str], protocol: str = "tr
 
 def figure(result: dict[str, Any], layouts: list[str], out: Path) -> Path:
     """The curves of every run, one panel per layout."""
-    import matplotlib
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(layouts), figsize=(4.2 * len(layouts), 3.4), squeeze=False)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]

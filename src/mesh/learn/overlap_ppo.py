@@ -25,9 +25,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from mesh.errors import MeshError
 from mesh.learn.fast_ppo import FastPPO, save_checkpoint, set_schedules
+from mesh.learn.vecenv import OvercookedVecEnv
+from mesh.threads import single_blas_thread
 
 MAX_WEIGHT = 2.0  # cap on pi_prox / pi_behaviour (it stays near 1 with a lag of one update)
 _FIELDS = (("obs", np.float32, True), ("actions", np.int64, False), ("logp", np.float32, False),
@@ -83,9 +86,6 @@ def _actor_forward(weights: list[np.ndarray], biases: list[np.ndarray], relu: bo
 
 def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: int, learner_end=None) -> None:
     """The rollout process: on (slot, actor, env_steps) collect one rollout into that slot."""
-    from mesh.learn.vecenv import OvercookedVecEnv
-    from mesh.threads import single_blas_thread
-
     if learner_end is not None:  # forked: close the learner's end, so that its exit reaches us as EOF
         learner_end.close()
     slots = _Slots(shapes, slot_names)
@@ -183,8 +183,6 @@ class OverlapPPO(FastPPO):
 
     def prepare(self) -> None:
         """Proximal log-probabilities, the current critic's values and the lag weights of the buffer."""
-        import torch
-
         buf = self.buf
         steps, n = buf["actions"].shape
         with torch.inference_mode():

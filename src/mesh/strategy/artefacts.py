@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import json
 import os
+from contextlib import AbstractContextManager
 from pathlib import Path
 
 from mesh.errors import ArtifactError
-from mesh.paths import atomic_write_text
+from mesh.paths import FolderOverride, atomic_write_text, cache_dir
 from mesh.strategy.errors import StrategyError
 
 PROTOCOLS = ("all", "train")
@@ -20,8 +21,19 @@ STUDY_LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "
 RESULTS_ENV = "MESH_STRATEGY_RESULTS"
 
 
+_RESULTS = FolderOverride()
+
+
+def results_from(root: Path | str) -> AbstractContextManager[None]:
+    """Inside the block, strategy results (and so population labels and job keys) come from ``root``."""
+    return _RESULTS.use(root)
+
+
 def committed_results_dir() -> Path:
-    """The package's ``pretrained/strategies`` (or ``$MESH_STRATEGY_RESULTS`` when set)."""
+    """The package's ``pretrained/strategies``; a :func:`results_from` folder, or
+    ``$MESH_STRATEGY_RESULTS`` when set, instead."""
+    if (root := _RESULTS.get()) is not None:
+        return root
     env = os.environ.get(RESULTS_ENV)
     if env:
         return Path(env)
@@ -56,8 +68,6 @@ def load_result(layout: str, protocol: str = "all", root: Path | None = None) ->
     """
     path = result_path(root or committed_results_dir(), layout, protocol)
     if root is None and not path.is_file() and layout not in STUDY_LAYOUTS:
-        from mesh.paths import cache_dir
-
         cached = result_path(cache_dir() / "strategies", layout, protocol)
         path = cached if cached.is_file() else path
     if not path.is_file():

@@ -14,8 +14,6 @@ import tempfile
 import time
 import tomllib
 import urllib.request
-from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -73,36 +71,6 @@ def socket_url(sock: socket.socket) -> str:
     return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
 
 
-def serve_on(sock: socket.socket, cfg, db_url: str, on_listening: Callable[[], None] | None = None,
-             status: Callable[[str], AbstractContextManager] = lambda _what: nullcontext(), quiet: bool = False) -> None:
-    """Run the study server of ``cfg`` on the bound ``sock`` until interrupted; ``on_listening()`` is
-    called once it accepts connections (after its agents are built and its database is open).
-
-    Builds the agents first (:func:`mesh.study.server.warm_up`, inside ``status("building ...")``, a
-    progress display), as ``mesh.study.server.serve`` does.
-    """
-    with status("starting the study server"):
-        import uvicorn
-
-        from mesh.study import server
-        from mesh.threads import single_blas_thread
-
-    sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
-    single_blas_thread().__enter__()  # one BLAS thread for the whole server process (see mesh.threads)
-    with status(f"building the agents ({', '.join(cfg.agents)}) and compiling the engine"):
-        server.warm_up(cfg)
-    app = server.create_app(cfg, db_url, quiet=quiet)
-
-    class Server(uvicorn.Server):
-        async def startup(self, sockets=None):
-            await super().startup(sockets=sockets)
-            if self.started and on_listening is not None:
-                on_listening()
-
-    config = uvicorn.Config(app, log_level="warning", ws_max_size=server.MAX_WS_TEXT * 2, ws_ping_interval=20.0,
-                            ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10, access_log=False,
-                            server_header=False)
-    Server(config).run(sockets=[sock])
 
 
 def free_port() -> int:
@@ -134,7 +102,10 @@ class ServerProcess:
         self.proc: subprocess.Popen | None = None
         self.log = Path(self._dir.name) / "server.log"
 
-    def start(self, timeout_s: float = 60.0) -> ServerProcess:
+    def start(self, timeout_s: float = 600.0) -> ServerProcess:
+        """Start the server and wait until it answers ``/healthz`` (its warm-up compiles the engine and
+        builds the agents: minutes on a loaded machine, hence the long ``timeout_s``); a server that
+        exits at start fails at once."""
         cmd = [sys.executable, "-m", "mesh.study.server", "--db", self.db_url, "--port", str(self.port), "--quiet"]
         if self.config_path:
             cmd += ["--config", self.config_path]
@@ -152,7 +123,7 @@ class ServerProcess:
             except OSError:
                 time.sleep(0.1)
         self.stop()
-        raise MeshError("the study server did not answer /healthz within a minute.")
+        raise MeshError(f"the study server did not answer /healthz within {timeout_s:g} s.")
 
     def kill(self) -> None:
         """SIGKILL, as in the fault test."""
