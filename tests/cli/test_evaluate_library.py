@@ -5,12 +5,11 @@ from __future__ import annotations
 import pytest
 
 from mesh.cli import main
-from mesh.policies.artifacts import OUT_ENV, save_model
+from mesh.policies.artifacts import output_root, save_model
 
 
 def test_evaluate_reads_the_library_folder_first(tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv(OUT_ENV, "")  # recorded, so the variable --library sets is removed after the test
-    monkeypatch.delenv(OUT_ENV)
+    default = output_root()
     folder = tmp_path / "train" / "cramped_room"
     folder.mkdir(parents=True)
     save_model(folder / "baseline.pt", {"format": "something else"})
@@ -20,7 +19,7 @@ def test_evaluate_reads_the_library_folder_first(tmp_path, monkeypatch, capsys):
         main([*args, "--library", str(tmp_path)])
     out, err = capsys.readouterr()
     assert stop.value.code == 1 and "not a MESH PPO policy" in err and err.count("\n") == 1
-    monkeypatch.delenv(OUT_ENV, raising=False)
+    assert output_root() == default  # --library held only for that command
     try:
         main(args)  # the shipped baseline
     except SystemExit as done:

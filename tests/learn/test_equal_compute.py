@@ -22,7 +22,7 @@ def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seed
 
     monkeypatch.setattr(pp, "train_popgen", fake_train)
     monkeypatch.setattr(pp, "save_popgen", lambda *a, **k: tmp_path / "x.pt")
-    monkeypatch.setattr("mesh.learn.validation_population.train_split_chefs",
+    monkeypatch.setattr("mesh.learn.population_ppo.train_split_chefs",
                         lambda layout: pp.bc_all_partner(layout).__class__.stack(
                             layout, [("t0", 0), ("t0", 1)], [artifacts_bc(layout)] * 2))
     args = ["--layout", "cramped_room", "--seed", "0", "--seed", "2", "--out", str(tmp_path)]

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import typer
@@ -11,7 +10,6 @@ import typer
 from mesh.cli.options import choice
 from mesh.cli.progress import progress, quiet_for
 from mesh.errors import MeshError
-from mesh.policies.artifacts import OUT_ENV
 
 
 def command(
@@ -37,8 +35,6 @@ def command(
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
     if all_layouts == (layout is not None):
         raise MeshError("give exactly one of --layout NAME or --all.")
-    if library is not None:
-        os.environ[OUT_ENV] = str(Path(library).resolve())
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
         raise MeshError("--agent-index must be 0 or 1.")
@@ -50,16 +46,18 @@ def command(
         from mesh.agents.registry import check_action_rule
         from mesh.env.layout import STUDY_LAYOUTS
         from mesh.evaluate.harness import evaluate
+        from mesh.policies.artifacts import writing_to
 
-        check_action_rule(action_rule)
-        layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
-        cells = [(lay, i) for lay in layouts for i in indices]
-        step(0, total=len(cells))
-        for lay, i in cells:
-            step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")
-            rows.append(evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon,
-                                 protocol=protocol, train_seeds=train_seeds, action_rule=action_rule))
-            step()
+        with writing_to(None if library is None else Path(library).resolve()):  # DIR first, then shipped
+            check_action_rule(action_rule)
+            layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+            cells = [(lay, i) for lay in layouts for i in indices]
+            step(0, total=len(cells))
+            for lay, i in cells:
+                step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")
+                rows.append(evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon,
+                                     protocol=protocol, train_seeds=train_seeds, action_rule=action_rule))
+                step()
     if as_json:
         typer.echo(json.dumps(rows))
         return

@@ -28,7 +28,7 @@ def serve(
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
     """
-    from mesh.study.runner import bind_socket, serve_on, socket_url
+    from mesh.study.runner import bind_socket, socket_url
 
     sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow
     with sock:
@@ -51,6 +51,8 @@ def serve(
                        f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)")
             sys.stdout.flush()
 
+        with progress("starting the study server"):
+            from mesh.study.serving import serve_on
         serve_on(sock, cfg, url, on_listening=listening, status=progress)
 
 

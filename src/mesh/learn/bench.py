@@ -21,26 +21,29 @@ import time
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+
+from mesh.agents import make_agent
+from mesh.agents.library import load
+from mesh.errors import MeshError
+from mesh.learn.fast_ppo import FastPPO
+from mesh.learn.overlap_ppo import OverlapPPO
+from mesh.learn.pipeline import PipelineConfig, ppo_config
+from mesh.learn.shaping import TrainingReward
+from mesh.learn.vecenv import OvercookedVecEnv
 
 LOOPS = ("sb3", "fast", "overlap")
 
 
 def _partner(layout: str):
-    from mesh.agents import make_agent
-    from mesh.errors import MeshError
-
     try:
-        from mesh.agents.library import load
-
         return load("bc_all", layout, protocol="train", seed=1), "bc_all"
-    except (MeshError, ImportError):
+    except MeshError:
         return make_agent("random", None, seed=1), "random"
 
 
 def _sb3_model(venv, cfg):
-    import torch
-    from stable_baselines3 import PPO
-
     act = torch.nn.ReLU if cfg.activation == "relu" else torch.nn.Tanh
     return PPO("MlpPolicy", venv, learning_rate=cfg.learning_rate, n_steps=cfg.n_steps, batch_size=cfg.batch_size,
                n_epochs=cfg.n_epochs, gamma=cfg.gamma, gae_lambda=cfg.gae_lambda, clip_range=cfg.clip_range,
@@ -68,14 +71,6 @@ def _figures(steps: int, wall: float, times: dict[str, float], epochs: int) -> d
 def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
                     n_envs: int | None = None, threads: int | None = None) -> dict[str, Any]:
     """Time PPO training with both loops; ``quick`` keeps it within about a minute on two cores."""
-    import torch
-
-    from mesh.learn.fast_ppo import FastPPO
-    from mesh.learn.overlap_ppo import OverlapPPO
-    from mesh.learn.pipeline import PipelineConfig, ppo_config
-    from mesh.learn.shaping import TrainingReward
-    from mesh.learn.vecenv import OvercookedVecEnv
-
     t_start = time.perf_counter()
     cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
     if n_envs:

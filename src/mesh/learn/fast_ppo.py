@@ -24,7 +24,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import torch
+from torch import nn
 
+from mesh.learn.actor import actor_parameters
 from mesh.paths import atomic_write_bytes, atomic_write_text
 from mesh.threads import single_blas_thread
 
@@ -32,9 +35,6 @@ from mesh.threads import single_blas_thread
 def build_actor_critic(n_obs: int, n_actions: int, arch: tuple[int, ...], activation: str):
     """The actor and critic networks of SB3's ``MlpPolicy`` (``net_arch`` {pi: arch, vf: arch}),
     initialised as SB3 does (orthogonal, gain sqrt 2 in hidden layers, 0.01 action head, 1 value head)."""
-    import torch
-    from torch import nn
-
     act = nn.ReLU if activation == "relu" else nn.Tanh
 
     def mlp() -> nn.Sequential:
@@ -89,8 +89,6 @@ class FastPPO:
     """PPO state (networks, optimiser, schedules, random generator) and its rollout and update steps."""
 
     def __init__(self, venv, config, total_timesteps: int):
-        import torch
-
         self.venv, self.config = venv, config
         self.total_timesteps = int(total_timesteps)  # for the learning-rate schedule (SB3's total)
         self.num_timesteps = 0
@@ -114,8 +112,6 @@ class FastPPO:
 
     def collect(self) -> None:
         """``n_steps`` steps of every game with the current policy into the buffers."""
-        import torch
-
         venv, model = self.venv, self.model
         with torch.inference_mode(), single_blas_thread():
             for t in range(self.config.n_steps):
@@ -139,8 +135,6 @@ class FastPPO:
 
     def update(self) -> dict[str, float]:
         """``n_epochs`` passes of minibatch PPO over the rollout just collected."""
-        import torch
-
         cfg = self.config
         progress_remaining = 1.0 - self.num_timesteps / self.total_timesteps
         lr = cfg.lr_final + (cfg.learning_rate - cfg.lr_final) * progress_remaining
@@ -184,16 +178,12 @@ class FastPPO:
     # ---- checkpoints ------------------------------------------------------------------------------
 
     def state_bytes(self) -> bytes:
-        import torch
-
         buf = io.BytesIO()
         torch.save({"model": self.model.state_dict(), "opt": self.opt.state_dict(), "gen": self.gen.get_state(),
                     "num_timesteps": self.num_timesteps}, buf)
         return buf.getvalue()
 
     def load_state(self, path: Path) -> None:
-        import torch
-
         doc = torch.load(path, weights_only=False)
         self.model.load_state_dict(doc["model"])
         self.opt.load_state_dict(doc["opt"])
@@ -237,8 +227,6 @@ def run_fast(trainer: FastPPO, config, workdir: Path, record: Callable[[int, flo
 def set_schedules(trainer: FastPPO, steps_before: int) -> None:
     """The entropy bonus and the actor warm-up for the rollout that starts after ``steps_before``
     env steps (as the SB3 loop sets them at each rollout's start)."""
-    from mesh.learn.ppo import actor_parameters
-
     config = trainer.config
     frac = min(1.0, steps_before / config.total_steps)
     trainer.ent_coef = config.ent_coef + (config.ent_coef_final - config.ent_coef) * frac

@@ -22,13 +22,22 @@ having met many people, not of the extra training (``--control``; shipped as
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from mesh.agents.library import load_bc_policy
+from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
+from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.shaping import RewardConfig
+from mesh.learn.validation_population import train_split_chefs
+from mesh.paths import cache_dir
+from mesh.policies import artifacts
 from mesh.policies.population import Population
 
 NAME = "popgen"
@@ -51,9 +60,6 @@ class _ActorAsBC:
 
 
 def finetune_config(steps: int, seed: int):
-    from mesh.learn.ppo import PPOConfig
-    from mesh.learn.shaping import RewardConfig
-
     conf = {k: v for k, v in FINETUNE.items() if k != "reward"}
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
@@ -63,10 +69,6 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
-    from mesh.agents.population_agent import PopulationAgent
-    from mesh.learn.ppo import train_ppo
-    from mesh.policies import artifacts
-
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     config = finetune_config(steps, seed)
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
@@ -87,12 +89,9 @@ def bc_all_partner(layout: str):
 def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path, command: str,
                 file: str = NAME, partner: str = "train-split chef population") -> Path:
     """``<root>/train/<layout>/<file>[-sS].pt`` (``popgen`` or the control) and its manifest."""
-    from mesh.policies import artifacts
-
     folder = Path(root) / "train" / layout
     name = artifacts.seeded_name(file, seed)
     pt = artifacts.save_model(folder / f"{name}.pt", payload)
-    import json
 
     artifacts.write_manifest(folder / f"{name}.json", command, seed, metrics, json.loads(payload["config"]),
                              kind="ppo", layout=layout, protocol="train", name=name,
@@ -104,12 +103,6 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
     ``popgen`` (partners: every train-split chef); with ``--control`` the equal-compute control
     ``baseline+1M`` (partner ``bc_all``, 1M steps)."""
-    import argparse
-    import sys
-
-    from mesh.learn.validation_population import train_split_chefs
-    from mesh.paths import cache_dir
-
     ap = argparse.ArgumentParser(prog="python -m mesh.learn.population_ppo", description=main.__doc__)
     ap.add_argument("--layout", action="append", required=True)
     ap.add_argument("--seed", type=int, action="append", help="PPO training seeds (default 0)")

@@ -1,8 +1,10 @@
 """PPO against a fixed partner (PPO_BC and MESH's strategy policies).
 
-Two loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
-stable-baselines3's PPO (``sb3``) and :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in
-plain torch without SB3's per-step costs; TensorBoard is written by ``sb3`` only).
+Three loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
+stable-baselines3's PPO (``sb3``), :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in plain
+torch without SB3's per-step costs) and :mod:`mesh.learn.overlap_ppo` (``overlap``, the default:
+``fast``'s updates while a second process collects the next rollout). TensorBoard is written by
+``sb3`` only.
 :func:`train_ppo` trains one policy on :class:`mesh.learn.vecenv.OvercookedVecEnv` (N games, one
 batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard
 when installed), checkpoints every ``checkpoint_every`` steps into its work folder and resumes from
@@ -23,10 +25,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 
 from mesh.env.agent import Agent
+from mesh.env.layout import load_layout
 from mesh.errors import MeshError
+from mesh.learn import fast_ppo, overlap_ppo
+from mesh.learn.actor import actor_linears, actor_parameters
 from mesh.learn.shaping import RewardConfig, TrainingReward
+from mesh.learn.vecenv import OvercookedVecEnv, observation_scale
 from mesh.paths import atomic_write_text
 
 ACTIVATIONS = ("relu", "tanh")
@@ -60,7 +69,7 @@ class PPOConfig:
     activation: str = "relu"
     horizon: int = 400
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
-    loop: str = "sb3"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
+    loop: str = "overlap"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
     init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
@@ -159,8 +168,6 @@ def _recorder(venv, config: PPOConfig, workdir: Path, progress, writer_state: di
 
 
 def _make_callback(config: PPOConfig, workdir: Path, writer_state: dict, record):
-    from stable_baselines3.common.callbacks import BaseCallback
-
     class _Callback(BaseCallback):
         """Entropy schedule, learning-curve rows, checkpoints and progress after each rollout."""
 
@@ -187,17 +194,8 @@ def _make_callback(config: PPOConfig, workdir: Path, writer_state: dict, record)
     return _Callback()
 
 
-def _actor_linears(policy) -> list:
-    """The actor's Linear layers in order: the hidden policy layers, then the action head (an SB3
-    policy or the ``fast`` loop's network)."""
-    if hasattr(policy, "actor_linears"):
-        return policy.actor_linears()
-    return [m for m in policy.mlp_extractor.policy_net if hasattr(m, "weight")] + [policy.action_net]
 
 
-def actor_parameters(policy) -> list:
-    """The parameters of the actor alone (the hidden policy layers and the action head)."""
-    return [param for lin in _actor_linears(policy) for param in lin.parameters()]
 
 
 def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
@@ -206,9 +204,7 @@ def init_actor_from_bc(policy, bc, obs_scale: np.ndarray) -> None:
     The BC net reads ``(x - mean) / std``, the PPO actor ``x * obs_scale``; the first layer is
     rewritten so that both compute the same logits: ``W' = W / (std * scale)``, ``b' = b - W (mean / std)``.
     """
-    import torch
-
-    lins = _actor_linears(policy)
+    lins = actor_linears(policy)
     shapes = [tuple(lin.weight.shape) for lin in lins]
     if shapes != [tuple(w.shape) for w in bc.weights]:
         raise MeshError(f"the BC network's layers {[tuple(w.shape) for w in bc.weights]} do not match the PPO "
@@ -274,10 +270,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     ``eval_every`` env steps and its figures go into the curve (``eval_p0``, ``eval_p1``); its time
     counts in ``wall_s`` like the rest.
     """
-    import torch
-
-    from mesh.learn.vecenv import OvercookedVecEnv
-
     config.validate()
     torch.set_num_threads(config.threads)
     torch.distributions.Distribution.set_default_validate_args(False)  # ~10% faster rollouts
@@ -289,8 +281,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
         model, start_steps, wall0 = _sb3_start_or_resume(venv, config, workdir, tensorboard)
         actor = model.policy
     else:
-        from mesh.learn import fast_ppo, overlap_ppo
-
         make = fast_ppo.FastPPO if config.loop == "fast" else overlap_ppo.OverlapPPO
         model, start_steps, wall0 = fast_ppo.start_or_resume(venv, config, workdir, make)
         actor = model.model
@@ -330,9 +320,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
 def _sb3_start_or_resume(venv, config: PPOConfig, workdir: Path, tensorboard: bool):
     """The SB3 model, resumed from ``workdir``'s checkpoint when its config matches; returns
     (model, steps it resumed from, wall seconds of the earlier runs)."""
-    import torch
-    from stable_baselines3 import PPO
-
     ckpt, meta_path = workdir / "checkpoint.zip", workdir / "checkpoint.json"
     tb = str(workdir / "tb") if tensorboard and _has_tensorboard() else None
     if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
@@ -360,7 +347,7 @@ def _mean(xs: list[float]) -> float | None:
 
 def _has_tensorboard() -> bool:
     try:
-        import tensorboard  # noqa: F401
+        import tensorboard  # noqa: F401, PLC0415  tensorboard: optional, curves are logged to it when installed
     except ImportError:
         return False
     return True
@@ -371,9 +358,7 @@ def _has_tensorboard() -> bool:
 def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
     """The actor of a trained model (an SB3 model or policy, or the ``fast`` loop's network) as plain
     tensors: hidden Linear layers then the action head."""
-    lins = _actor_linears(getattr(model, "policy", model))
-    from mesh.env.layout import load_layout
-    from mesh.learn.vecenv import observation_scale
+    lins = actor_linears(getattr(model, "policy", model))
 
     scale = torch_tensor(observation_scale(load_layout(layout)))
     return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation, "obs_scale": scale,
@@ -383,8 +368,6 @@ def export_policy(model, config: PPOConfig, layout: str) -> dict[str, Any]:
 
 
 def torch_tensor(x: np.ndarray):
-    import torch
-
     return torch.from_numpy(np.ascontiguousarray(x))
 
 

@@ -7,9 +7,10 @@ command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``
 ``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
 
 Reading looks in two places, first the output library, then the shipped one; training writes only
-to the output library (:func:`output_root`): ``$MESH_LIBRARY_OUT`` when set (``mesh train --out
-DIR``), else ``$MESH_PRETRAINED`` when set, else the cache (``$MESH_CACHE/library``). The installed
-package's files are written only when asked (``mesh train --into-package``).
+to the output library (:func:`output_root`): the folder given to :func:`writing_to` (``mesh train
+--out DIR``, passed down as ``PipelineConfig.out``), else ``$MESH_PRETRAINED`` when set, else the
+cache (``$MESH_CACHE/library``). The installed package's files are written only when asked
+(``mesh train --into-package``).
 """
 
 from __future__ import annotations
@@ -18,11 +19,14 @@ import io
 import json
 import os
 import time
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from mesh.errors import ArtifactError, MeshError
-from mesh.paths import atomic_write_bytes, atomic_write_text
+from mesh.paths import FolderOverride, atomic_write_bytes, atomic_write_text, cache_dir
 from mesh.provenance import git_commit, git_dirty
 
 PROTOCOLS = ("train", "all")
@@ -34,17 +38,21 @@ def pretrained_root() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
 
 
-OUT_ENV = "MESH_LIBRARY_OUT"
+_OUTPUT = FolderOverride()
+
+
+def writing_to(root: Path | str | None) -> AbstractContextManager[None]:
+    """Inside the block, new artefacts go to ``root`` (None: the default output library), and
+    reading looks there first."""
+    return _OUTPUT.use(root)
 
 
 def output_root() -> Path:
-    """Where new artefacts go: ``$MESH_LIBRARY_OUT``, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
-    env = os.environ.get(OUT_ENV) or os.environ.get("MESH_PRETRAINED")
-    if env:
-        return Path(env)
-    from mesh.paths import cache_dir
-
-    return cache_dir() / "library"
+    """Where new artefacts go: the :func:`writing_to` folder, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
+    if (root := _OUTPUT.get()) is not None:
+        return root
+    env = os.environ.get("MESH_PRETRAINED")
+    return Path(env) if env else cache_dir() / "library"
 
 
 def library_roots() -> list[Path]:
@@ -105,8 +113,6 @@ def require(path: Path, name: str, layout: str, protocol: str, command: str | No
 
 def save_model(path: Path, payload: dict[str, Any]) -> Path:
     """Atomically ``torch.save`` a dict (state dicts, tensors, plain values) to ``path``."""
-    import torch
-
     buf = io.BytesIO()
     torch.save(payload, buf)
     return atomic_write_bytes(Path(path), buf.getvalue())
@@ -114,8 +120,6 @@ def save_model(path: Path, payload: dict[str, Any]) -> Path:
 
 def load_model(path: Path) -> dict[str, Any]:
     """Read a file written by :func:`save_model` (tensors and plain values only)."""
-    import torch
-
     try:
         return torch.load(Path(path), map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 - any unpickling failure means a bad file

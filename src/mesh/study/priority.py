@@ -9,6 +9,8 @@ when a core would otherwise idle), so a tick that wakes up preempts it at once.
 from __future__ import annotations
 
 import os
+import runpy
+import sys
 
 
 def background_priority(idle: bool = True) -> str:
@@ -33,9 +35,6 @@ def main(argv: list[str] | None = None) -> int:
     priority, lowered before the module (and pandas, numpy, ...) is even imported. The server starts
     its export this way: a ``preexec_fn`` would make Python fork the whole server process instead
     of spawning it."""
-    import runpy
-    import sys
-
     args = sys.argv[1:] if argv is None else argv
     if not args:
         print("usage: python -m mesh.study.priority MODULE [ARGS...]", file=sys.stderr)
