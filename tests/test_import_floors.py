@@ -25,9 +25,6 @@ ARCHITECTURE = ROOT / "docs" / "ARCHITECTURE.md"
 # and jax/jaxmarl: the reference simulators, run only by the benchmarks and the compatibility check;
 # tensorboard: optional learning-curve logging).
 OPTIONAL = ("ray", "playwright", "overcooked_ai_py", "jax", "jaxmarl", "tensorboard")
-# The command line (the top floor) imports a command's machinery inside the command, so that
-# `mesh --help` and every command start without loading the other commands' heavy libraries.
-LAZY_FLOOR = "mesh.cli"
 
 
 def module_name(path: Path) -> str:
@@ -126,7 +123,7 @@ def test_function_local_imports_only_for_optional_dependencies_with_a_reason():
     for m, path in MODULES.items():
         lines = path.read_text(encoding="utf-8").splitlines()
         for name, line, local in imports(m):
-            if not local or (m + ".").startswith(LAZY_FLOOR + "."):
+            if not local:
                 continue
             text = lines[line - 1]
             reason = re.search(r"#\s*noqa:[\w, ]*PLC0415\s+\S.{3,}", text)

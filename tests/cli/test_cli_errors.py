@@ -17,12 +17,12 @@ def _leaf_commands() -> list[tuple[list[str], object]]:
     out = []
 
     def walk(command, path):
-        subs = getattr(command, "commands", None)
-        if subs is None:
+        if not isinstance(command, typer.core.TyperGroup):
             out.append((path, command))
             return
-        for name, sub in sorted(subs.items()):
-            walk(sub, [*path, name])
+        ctx = typer.core._click.Context(command)  # a group's commands load when asked for (mesh.cli.lazy)
+        for name in sorted(command.list_commands(ctx)):
+            walk(command.get_command(ctx, name), [*path, name])
 
     walk(typer.main.get_command(app), [])
     return out

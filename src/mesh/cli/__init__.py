@@ -1,19 +1,19 @@
 """The ``mesh`` command line: one typer app with a sub-app per stage of the data flow.
 
-Each sub-app lives in its own module (``mesh.cli.<name>``) and imports heavy libraries inside its
-commands, so ``mesh --help`` stays fast. Errors a user can cause (:class:`mesh.errors.MeshError`)
+Each sub-app lives in its own module (``mesh.cli.<name>``), imported only when one of its commands
+runs (:mod:`mesh.cli.lazy`), so ``mesh --help`` stays fast. Errors a user can cause (:class:`mesh.errors.MeshError`)
 are printed as one sentence and the process exits with status 1, without a traceback.
 """
 
 from __future__ import annotations
 
 import gc
-import importlib
 import sys
 
 import typer
 
 from mesh import __version__
+from mesh.cli.lazy import lazy_group
 from mesh.errors import MeshError
 
 # typer 0.29's rich help prints the Python type after every option, `<bool>` after flags too, as if they
@@ -27,37 +27,26 @@ def _no_type_for_flags(self: typer.core.TyperOption, ctx) -> str | None:
 
 typer.core.TyperOption.display_type_rich = _no_type_for_flags
 
+# Each command's module, imported only when that command runs or shows its own help (mesh.cli.lazy);
+# the help strings are what `mesh --help` lists. Commands come before groups, as typer orders them.
+COMMANDS = {
+    "train": ("mesh.cli.train:command", "Train the policy library (BC, IRL, PPO)."),
+    "evaluate": ("mesh.cli.evaluate:command", "Evaluate agents with partners in simulation."),
+    "reproduce": ("mesh.cli.reproduce:command", "Run the whole MESH pipeline and write the report."),
+    "data": ("mesh.cli.data:app", "Import, verify, annotate and render the 2019 human trials."),
+    "strategies": ("mesh.cli.strategies:app", "Recognise team strategies (HMM, Viterbi, K-means)."),
+    "study": ("mesh.cli.study:app", "Run and analyse the browser user study."),
+    "bench": ("mesh.cli.bench:app", "Benchmarks, printed as side-by-side ratios."),
+}
+
 app = typer.Typer(
     name="mesh",
     help="MESH: human-AI coordination by strategy matching.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    cls=lazy_group(COMMANDS),
 )
-
-# (module, command group name, help); a module that is missing is skipped so that partial
-# installs still give a working CLI.
-_SUBAPPS = [
-    ("mesh.cli.data", "data", "Import, verify, annotate and render the 2019 human trials."),
-    ("mesh.cli.strategies", "strategies", "Recognise team strategies (HMM, Viterbi, K-means)."),
-    ("mesh.cli.train", "train", "Train the policy library (BC, IRL, PPO)."),
-    ("mesh.cli.evaluate", "evaluate", "Evaluate agents with partners in simulation."),
-    ("mesh.cli.study", "study", "Run and analyse the browser user study."),
-    ("mesh.cli.bench", "bench", "Benchmarks, printed as side-by-side ratios."),
-    ("mesh.cli.reproduce", "reproduce", "Run the whole MESH pipeline and write the report."),
-]
-
-for _module, _name, _help in _SUBAPPS:
-    try:
-        _mod = importlib.import_module(_module)
-    except ModuleNotFoundError as exc:  # only skip when the sub-app module itself is absent
-        if exc.name != _module:
-            raise
-        continue
-    if isinstance(getattr(_mod, "app", None), typer.Typer):
-        app.add_typer(_mod.app, name=_name, help=_help)
-    elif callable(getattr(_mod, "command", None)):
-        app.command(name=_name, help=_help)(_mod.command)
 
 
 def _print_version(value: bool) -> None:
@@ -79,8 +68,10 @@ def _command_path(argv: list[str]) -> str:
     command = typer.main.get_command(app)
     path = ["mesh"]
     for word in argv:
-        sub = getattr(command, "commands", {}).get(word)
-        if word.startswith("-") or sub is None:
+        if word.startswith("-") or not isinstance(command, typer.core.TyperGroup):
+            break
+        sub = command.get_command(typer.core._click.Context(command), word)
+        if sub is None:
             break
         command, path = sub, [*path, word]
     return " ".join(path)

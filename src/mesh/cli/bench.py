@@ -6,9 +6,18 @@ import json
 from pathlib import Path
 
 import typer
+from rich.console import Console
+from rich.table import Table
 
+from mesh.agents.ground_truth import GENERALIST
 from mesh.cli.options import choice
 from mesh.cli.progress import progress, quiet_for
+from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
+from mesh.errors import MeshError
+from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
+from mesh.learn.bench import run_train_bench
+from mesh.policies import artifacts
+from mesh.study.simulate import bench
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -20,9 +29,6 @@ def _fmt(v: float | None) -> str:
 
 
 def _print_engine_table(rep: dict) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
     big, jb = rep["batch"]["vs_overcooked_ai"], rep["batch"]["vs_jaxmarl"]
     table = Table(title="Steps per second (games x steps, both players observed each step)")
     cols = ("layout", f"mesh\nfeat\nb{big}", "oc-ai\nfeat\nb1", "x\noc-ai", f"mesh\nlossless\nb{jb}",
@@ -66,8 +72,6 @@ def engine(
     """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
     quiet = quiet_for(as_json)
     with progress("timing the engine against overcooked-ai and JaxMARL", quiet=quiet):
-        from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
-
         if install_jaxmarl:
             install_jaxmarl_venv()
         rep = run_engine_bench(quick=quick, overcooked_ai=overcooked_ai, jaxmarl=jaxmarl,
@@ -88,8 +92,6 @@ def train(
 ) -> None:
     """PPO environment steps per second end to end (rollouts and updates), of both loops, side by side."""
     with progress(f"timing PPO training on {layout}", quiet=quiet_for(as_json)):
-        from mesh.learn.bench import run_train_bench
-
         rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
         typer.echo(json.dumps(rep, indent=2))
@@ -118,13 +120,10 @@ def study(
                              "human-human (two bots paired in the lobby per game; --games counts pairs)."),
 ) -> None:
     """The study server under load: N bot games on loopback, p99 step lateness (goal: < 20 ms for 50)."""
-    from mesh.errors import MeshError
 
     if mode not in ("human-agent", "human-human"):
         raise MeshError(f"--mode must be human-agent or human-human, got '{mode}'.")
     with progress(f"timing the study server with {', '.join(map(str, games))} bot games", quiet=quiet_for(as_json)):
-        from mesh.study.simulate import bench
-
         rep = bench(games=games, step_ms=step_ms, seconds=seconds, layout=layout, agents=agent, exports=exports,
                     mode=mode)
     if as_json:
@@ -153,8 +152,6 @@ def evaluate(
     """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
     steps = 50 if quick else 200
     with progress("timing the MoE's action selection", total=3 if quick else 4, quiet=quiet_for(as_json)) as step:
-        from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
-
         rep = {"moe": moe_step_cost(k=4, batches=(1, 16, 256), steps=steps, protocol=protocol)}
         rep["moe_ms_per_step_one_game"] = rep["moe"]["rows"][0]["ms_per_step"]
         step(description="timing MESH-Bayes's action selection")
@@ -167,8 +164,6 @@ def evaluate(
         rep["adapt_ms_per_step_one_game"] = rep["adapt"]["rows"][0]["ms_per_step"]
         # gt-adapt under rule mix (every response and the generalist, and every class's training partners as
         # its human models), where a ground-truth pool is shipped
-        from mesh.agents.ground_truth import GENERALIST
-        from mesh.policies import artifacts
 
         if protocol == "train" and artifacts.artifact_path("train", "cramped_room", GENERALIST).exists():
             step(0, description="timing gt-adapt's action selection")

@@ -5,11 +5,22 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import typer
+from rich.console import Console
+from rich.table import Table
 
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress, quiet_for
-from mesh.paths import portable_path
+from mesh.data.replay import verify as run
+from mesh.data.source import source_dir
+from mesh.data.subtasks import subtask_counts, subtask_table
+from mesh.data.trials import _store_path, find_trial, load_trials
+from mesh.env import render
+from mesh.errors import DataError, MeshError
+from mesh.paths import atomic_write, portable_path
+from mesh.study.trials_import import import_study
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -17,10 +28,6 @@ app = typer.Typer(no_args_is_help=True)
 def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None, quiet: bool = False):
     """The trials, read from the cache's store; fetched (with a note) and imported with a bar the first time."""
     with progress("loading the trials", quiet=quiet):
-        from mesh.data.source import source_dir
-        from mesh.data.trials import _store_path, load_trials
-        from mesh.errors import DataError
-
         if _store_path().exists() and not rebuild:
             return load_trials(split=split, layouts=layouts)
         try:
@@ -36,8 +43,6 @@ def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | 
 
 
 def _stdout():
-    from rich.console import Console
-
     return Console()
 
 
@@ -55,12 +60,9 @@ def import_(
     as_json: bool = typer.Option(False, "--json", help="With --study: print the summary as JSON."),
 ) -> None:
     """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
-    from mesh.data.trials import _store_path
 
     if study is not None:
         with progress(f"importing the games of {study}", quiet=quiet_for(as_json)):
-            from mesh.study.trials_import import import_study
-
             res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
         if as_json:
             typer.echo(json.dumps(res))
@@ -71,8 +73,6 @@ def import_(
             typer.echo(f"  layout {lay}: {n} trials")
         return
     if name is not None:
-        from mesh.errors import MeshError
-
         raise MeshError("--name goes with --study DB_URL.")
     trials = _load(rebuild=force)
     typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {portable_path(_store_path())}")
@@ -89,13 +89,10 @@ def verify(
     quiet = quiet_for(as_json)
     trials = _load(layouts=layout or None, quiet=quiet)
     with progress(f"replaying {sum(t.n_steps for t in trials):,} transitions", total=len(trials), quiet=quiet) as step:
-        from mesh.data.replay import verify as run
-
         result = run(trials, chained=chained, progress=step)
     if as_json:
         typer.echo(json.dumps(result))
         return
-    from rich.table import Table
 
     table = Table(title=f"replay of the {'trials of ' + ', '.join(layout) if layout else '2019 trials'} (2019 rules)")
     for col in ("split", "trials", "transitions", "matched", "reward_matched"):
@@ -115,14 +112,10 @@ def subtasks(
                                             "imported one (`mesh data import --study`)."),
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
-    from mesh.cli.outputs import check_output
 
     check_output(out, "--out")
     trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None, quiet=quiet_for(as_json))
     with progress("annotating the subtasks", quiet=quiet_for(as_json)):
-        from mesh.data.subtasks import subtask_counts, subtask_table
-        from mesh.paths import atomic_write
-
         table = subtask_table(trials)
         if out is not None:
             atomic_write(out, lambda p: table.to_csv(p, index=False))
@@ -132,7 +125,6 @@ def subtasks(
     if as_json:
         typer.echo(json.dumps(rows))
         return
-    from rich.table import Table
 
     t = Table(title="subtasks per trial (player 0 / player 1)")
     for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve"):
@@ -172,17 +164,10 @@ def show(
                                      help="Pixels per kitchen cell (default 60 for the PNG, 45 for the GIF; multiples of 15 enlarge the 15-pixel art exactly)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
-    from mesh.cli.outputs import check_output
-    from mesh.errors import MeshError
 
     check_output(png, "--png")
     check_output(gif, "--gif")
     with progress(f"loading trial {trial_id}"):
-        import numpy as np
-
-        from mesh.data.trials import find_trial
-        from mesh.env import render
-
         tr = find_trial(trial_id)
     lay = tr.layout_obj
     if not 0 <= step <= tr.n_steps:

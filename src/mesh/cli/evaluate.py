@@ -7,9 +7,13 @@ from pathlib import Path
 
 import typer
 
+from mesh.agents.registry import check_action_rule
 from mesh.cli.options import choice
 from mesh.cli.progress import progress, quiet_for
+from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import MeshError
+from mesh.evaluate.harness import evaluate
+from mesh.policies.artifacts import writing_to
 
 
 def command(
@@ -43,11 +47,6 @@ def command(
         raise MeshError("--train-seed must be at least 0.")
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        from mesh.agents.registry import check_action_rule
-        from mesh.env.layout import STUDY_LAYOUTS
-        from mesh.evaluate.harness import evaluate
-        from mesh.policies.artifacts import writing_to
-
         with writing_to(None if library is None else Path(library).resolve()):  # DIR first, then shipped
             check_action_rule(action_rule)
             layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]

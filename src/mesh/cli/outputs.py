@@ -10,6 +10,9 @@ import os
 import tempfile
 from pathlib import Path
 
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import ArgumentError
+
 from mesh.errors import MeshError
 
 
@@ -52,8 +55,6 @@ def check_database(url: str, option: str = "--db") -> None:
     """For a SQLite database URL, :func:`check_output` on its file; other databases are checked on connecting."""
     if not url.startswith("sqlite"):
         return
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
 
     try:
         database = make_url(url).database

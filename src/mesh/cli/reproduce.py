@@ -9,9 +9,15 @@ from pathlib import Path
 
 import typer
 
+from mesh.agents.library import load
+from mesh.agents.registry import check_action_rule
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress
+from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import MeshError
+from mesh.evaluate.reproduce import run
+from mesh.evaluate.reproduce_plan import Plan
 
 
 def command(
@@ -35,13 +41,6 @@ def command(
     figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures and JSON."),
 ) -> None:
     """Run the whole MESH pipeline for some layouts and write the results report."""
-    with progress("loading the pipeline"):
-        from mesh.agents.registry import check_action_rule
-        from mesh.cli.outputs import check_output
-        from mesh.env.layout import STUDY_LAYOUTS
-        from mesh.evaluate.reproduce import run
-        from mesh.evaluate.reproduce_plan import Plan
-
     check_action_rule(action_rule)
     layouts = list(STUDY_LAYOUTS) if all_layouts else list(layout or [])
     if not layouts:
@@ -58,8 +57,6 @@ def command(
                 skip_train=skip_train, out=out, figures=figures)
     if skip_train:  # every policy the evaluation needs, before minutes of data checks and fits
         with progress("checking the library"):
-            from mesh.agents.library import load
-
             for lay in layouts:
                 for ts in plan.train_seeds:
                     for name in ("baseline", "mesh"):

@@ -10,8 +10,16 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress, quiet_for
-from mesh.paths import portable_path
+from mesh.errors import MeshError
+from mesh.paths import cache_dir, portable_path
+from mesh.strategy.artefacts import committed_results_dir, load_result
+from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
+from mesh.strategy.describe import format_descriptions
+from mesh.strategy.heatmap import plot_silhouette_row
+from mesh.strategy.pipeline import Settings, summary
+from mesh.strategy.verify import assign, verify
 
 app = typer.Typer(no_args_is_help=True)
 
@@ -43,25 +51,16 @@ def fit(
     as_json: bool = typer.Option(False, "--json", help="Print only one JSON object (keyed by layout) on stdout."),
 ) -> None:
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
-    from mesh.cli.outputs import check_output
-    from mesh.errors import MeshError
 
     if bool(layout) == all_layouts:
         raise MeshError("Give either --layout NAME or --all (not both, not neither).")
     wanted = None if all_layouts else list(layout)
     if out is None:
-        from mesh.paths import cache_dir
-
         out = cache_dir() / "strategies"
     check_output(out, "--out", kind="dir")
     started = time.perf_counter()
     quiet = quiet_for(as_json)
     with progress(f"fitting strategies (protocol {protocol})", quiet=quiet) as step:
-        from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
-        from mesh.strategy.describe import format_descriptions
-        from mesh.strategy.heatmap import plot_silhouette_row
-        from mesh.strategy.pipeline import Settings, summary
-
         if input_file is not None:
             names = [s.strip() for s in subtasks.split(",")] if subtasks else None
             sources = file_sources(input_file, protocol, wanted, subtasks=names)
@@ -103,9 +102,6 @@ def show(
 ) -> None:
     """Print what each strategy of a fitted layout is: teams, roles, typical orders, soups."""
     with progress(f"loading the strategies of {layout}", quiet=quiet_for(as_json)):
-        from mesh.strategy.artefacts import committed_results_dir, load_result
-        from mesh.strategy.describe import format_descriptions
-
         result = load_result(layout, protocol, results_dir or committed_results_dir())
     if as_json:
         typer.echo(json.dumps({"layout": layout, "protocol": protocol, "strategies": result["strategies"]}))
@@ -122,8 +118,6 @@ def verify_cmd(
 ) -> None:
     """Refit every committed (layout, protocol) result with its own settings and compare."""
     with progress("refitting the committed strategies", quiet=quiet_for(as_json)) as step:
-        from mesh.strategy.verify import verify
-
         res = verify(list(layout or []) or None, list(protocol or []) or None, stability=not no_stability,
                      progress=lambda msg: step(0, description=f"refitting the committed strategies: {msg}"))
     if as_json:
@@ -146,8 +140,6 @@ def assign_cmd(
 ) -> None:
     """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""
     with progress(f"labelling the {split} teams of {layout}", quiet=quiet_for(as_json)):
-        from mesh.strategy.verify import assign
-
         res = assign(layout, protocol, split)
     if as_json:
         typer.echo(json.dumps(res))

@@ -8,10 +8,16 @@ import sys
 from pathlib import Path
 
 import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from mesh.cli.options import choice
-from mesh.cli.progress import progress as waiting
+from mesh.cli.outputs import check_output
+from mesh.env.layout import STUDY_LAYOUTS
+from mesh.learn.executors import make_executor
+from mesh.learn.pipeline import PipelineConfig, PipelineError, learning_curve_figure, run_pipeline, validate
 from mesh.paths import portable_path
+from mesh.policies.artifacts import output_root, pretrained_root, writing_to
 
 
 class RichProgress:
@@ -22,8 +28,6 @@ class RichProgress:
     """
 
     def __init__(self, enabled: bool = True):
-        from rich.console import Console
-
         self.console = Console(stderr=True)
         self.enabled = enabled
         self._bars = None
@@ -31,8 +35,6 @@ class RichProgress:
         self._planning = None
 
     def open(self) -> None:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
         if not self.enabled or self._bars is not None:
             return
         self._bars = Progress(TextColumn("{task.description:<44}"), BarColumn(), MofNCompleteColumn(),
@@ -136,13 +138,6 @@ def command(
                                       "package's library (src/mesh/pretrained), replacing shipped files."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
-    with waiting("loading the training pipeline", quiet=not progress):
-        from mesh.cli.outputs import check_output
-        from mesh.env.layout import STUDY_LAYOUTS
-        from mesh.learn.executors import make_executor
-        from mesh.learn.pipeline import PipelineConfig, PipelineError, run_pipeline, validate
-        from mesh.policies.artifacts import output_root, pretrained_root, writing_to
-
     if all_layouts and layout:
         raise PipelineError("give either --layout or --all, not both.")
     if out is not None and into_package:
@@ -179,8 +174,6 @@ def command(
             ex.close()
         doc = report.to_dict()
         if figure is not None:
-            from mesh.learn.pipeline import learning_curve_figure
-
             doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure))
         if as_json:
             typer.echo(json.dumps(doc, indent=2))

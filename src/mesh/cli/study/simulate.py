@@ -1,0 +1,57 @@
+"""``mesh study simulate``: simulated participants through the real study server."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from mesh.cli.outputs import check_database
+from mesh.cli.progress import progress, quiet_for
+from mesh.paths import portable_path
+from mesh.study.locations import new_simulation_db
+from mesh.study.simulate import simulate as run
+
+
+def simulate(
+    participants: int = typer.Option(30, "--participants", min=1, max=2000, help="Simulated participants."),
+    db: str | None = typer.Option(None, "--db", help="Database URL to fill: a new one, or one holding only "
+                                  "simulated participants (default: a new database in "
+                                  "$MESH_CACHE/study/simulated/, never a study's)."),
+    effect: float = typer.Option(0.5, "--effect", help="Likert points (and preference bias) for the favoured agent."),
+    favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
+    seed: int = typer.Option(0, "--seed"),
+    config: Path | None = typer.Option(None, "--config", help="study.toml (layouts, agents)."),
+    step_ms: float | None = typer.Option(None, "--step-ms", min=5.0, max=5000.0,
+                                         help="Step length stored for the simulated rounds (default: the "
+                                              "config's; rounds keep their step count). The simulation runs in "
+                                              "lockstep, so it never changes what the bots play."),
+    concurrency: int = typer.Option(10, min=1, max=100, help="Participants playing at once."),
+    mode: str | None = typer.Option(None, "--mode", help="Override the config's mode: human-agent, human-human "
+                                    "(bots paired in the lobby play together) or mixed."),
+    layout: list[str] | None = typer.Option(None, "--layout", help="Layout (name or .layout file) of the mode's "
+                                            "rounds (repeatable; default: the config's)."),
+    as_json: bool = typer.Option(False, "--json"),
+) -> None:
+    """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
+    shown = db
+    if db is None:
+        db = new_simulation_db(seed)
+        shown = "sqlite:///" + portable_path(db.removeprefix("sqlite:///"))  # $MESH_CACHE/study/simulated/...
+    check_database(db)
+    with progress(f"simulating {participants} participants", quiet=quiet_for(as_json)):
+        res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
+                  seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
+                  layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
+    zero = res["zero_soup_rounds"]
+    typer.echo(json.dumps(res) if as_json else
+               f"{res['completed']}/{res['participants']} simulated participants completed "
+               f"({res['rounds']} rounds, {zero} without a soup) in {res['seconds']} s into {shown}")
+    if zero:
+        first = res["zero_soup_examples"][0]
+        typer.echo(f"warning: {zero} of {res['rounds']} simulated rounds served no soup (the first: "
+                   f"{first['participant']} on {first['layout']}); such games give strategy fits few subtask "
+                   f"events (mesh strategies fit --skip-bad-teams leaves those teams out).", err=True)
+    if res["completed"] < res["participants"]:
+        raise typer.Exit(1)

@@ -1,0 +1,38 @@
+"""The command line's lazy edge (mesh.cli.lazy): listing loads no command, running one loads only it."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import typer
+
+from mesh.cli import COMMANDS, app
+from mesh.cli.study import COMMANDS as STUDY_COMMANDS
+
+
+def _loaded_after(args: list[str]) -> set[str]:
+    """The mesh.cli modules loaded by ``mesh ARGS`` (run in a fresh interpreter)."""
+    code = ("import sys\nfrom mesh.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            "print(' '.join(m for m in sys.modules if m.startswith('mesh.cli.')), file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True)
+    return set(done.stderr.split("\n")[-2].split())
+
+
+def test_the_help_lists_every_command_without_loading_one():
+    loaded = _loaded_after(["--help"])
+    assert not loaded & {target.partition(":")[0] for target, _ in COMMANDS.values()}
+
+
+def test_a_study_command_loads_only_its_own_module():
+    loaded = _loaded_after(["study", "plan", "--help"])
+    assert "mesh.cli.study.plan" in loaded
+    assert not loaded & {"mesh.cli.study.serve", "mesh.cli.study.analyze", "mesh.cli.study.simulate", "mesh.cli.data"}
+
+
+def test_the_study_table_lists_each_command_by_its_own_docstring():
+    root = typer.main.get_command(app)
+    group = root.get_command(typer.core._click.Context(root), "study")
+    for name, (_, line) in STUDY_COMMANDS.items():
+        command = group.get_command(typer.core._click.Context(group), name)
+        assert command.help.split("\n\n")[0] == line, name
