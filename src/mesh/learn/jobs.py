@@ -24,7 +24,7 @@ from mesh.policies import artifacts
 REPORTING_KEYS = ("eval_games", "eval_every")
 
 
-# PPO settings left out of keys: which loop runs PPO (``sb3`` or ``fast``: the same algorithm and
+# PPO settings left out of keys: which loop runs PPO (``sb3``, ``fast``, ``overlap``: the same algorithm and
 # hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
 UNKEYED_PPO = ("loop",)
 

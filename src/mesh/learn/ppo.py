@@ -1,8 +1,10 @@
 """PPO against a fixed partner (PPO_BC and MESH's strategy policies).
 
-Two loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
-stable-baselines3's PPO (``sb3``) and :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in
-plain torch without SB3's per-step costs; TensorBoard is written by ``sb3`` only).
+Three loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
+stable-baselines3's PPO (``sb3``), :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in plain
+torch without SB3's per-step costs) and :mod:`mesh.learn.overlap_ppo` (``overlap``, the default:
+``fast``'s updates while a second process collects the next rollout). TensorBoard is written by
+``sb3`` only.
 :func:`train_ppo` trains one policy on :class:`mesh.learn.vecenv.OvercookedVecEnv` (N games, one
 batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard
 when installed), checkpoints every ``checkpoint_every`` steps into its work folder and resumes from
@@ -67,7 +69,7 @@ class PPOConfig:
     activation: str = "relu"
     horizon: int = 400
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
-    loop: str = "sb3"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
+    loop: str = "overlap"  # which implementation of the same PPO runs: LOOPS (not part of a job's key)
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
     init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
