@@ -33,7 +33,8 @@ def test_task_reward_keeps_cooking_worth_it_when_theta_punishes_dishes():
 def test_later_reward_fields_at_their_defaults_leave_job_keys_unchanged():
     from dataclasses import asdict
 
-    old = {k: v for k, v in asdict(RewardConfig()).items() if k not in ("task_reward", "theta_scale")}
+    later = ("task_reward", "theta_scale", "utility", "pots")  # fields added after the first library
+    old = {k: v for k, v in asdict(RewardConfig()).items() if k not in later}
     conf_old = {"ppo": {"lr": 1, "reward": old}}
     conf_new = {"ppo": {"lr": 1, "reward": asdict(RewardConfig())}}
     assert _keyed(conf_new) == conf_old
