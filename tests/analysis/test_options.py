@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -112,9 +113,10 @@ def test_module_command_rejects_a_bad_option_with_exit_2(tmp_path):
 def test_study_analyze_rejects_a_bad_option_value_and_an_unknown_flag_with_exit_2(tmp_path):
     base = [sys.executable, "-m", "mesh", "study", "analyze", "--db", f"sqlite:///{tmp_path}/none.db"]
     bad = subprocess.run([*base, "--gg", "sometimes"], capture_output=True, text=True)
-    assert bad.returncode == 2 and bad.stderr.strip() == (
-        "error: The option gg='sometimes' is not one of mauchly, always, never."
-    )
+    lines = bad.stderr.strip().splitlines()
+    assert bad.returncode == 2 and lines[-1] == "error: The option gg='sometimes' is not one of mauchly, always, never."
+    # On a slow machine the command's loading may report progress first (a line every 10 s), nothing else.
+    assert all(re.fullmatch(r".+:( \d+/\d+)? after \d+ s", line) for line in lines[:-1]), lines
     unknown = subprocess.run([*base, "--no-such-flag"], capture_output=True, text=True)
     assert (
         unknown.returncode == 2 and "Traceback" not in unknown.stderr and "No such option" in unknown.stderr

@@ -30,6 +30,7 @@ def test_the_admin_flow_in_chromium_leaves_no_token_in_any_url(make_server):
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
         ctx = browser.new_context(accept_downloads=True)
+        ctx.set_default_timeout(120_000)  # a hang guard: a loaded machine can take over 30 s for a click
         page = ctx.new_page()
         page.on("request", lambda req: urls.append(req.url))
         page.on("framenavigated", lambda frame: urls.append(frame.url))
