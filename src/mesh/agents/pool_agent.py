@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mesh.agents.population_agent import assign_games
 from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
@@ -55,9 +56,7 @@ class PoolAgent(Agent):
 
     def assign(self, n: int) -> np.ndarray:
         """(n,) member index of each of n games."""
-        m = len(self.policies)
-        per = self.games_per_member or -(-n // m)
-        return (np.arange(n) // per) % m
+        return assign_games(n, len(self.policies), self.games_per_member)
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)

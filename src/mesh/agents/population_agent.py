@@ -17,6 +17,12 @@ from mesh.env.layout import Layout
 from mesh.env.state import GameState
 
 
+def assign_games(n: int, m: int, games_per_member: int | None) -> np.ndarray:
+    """(n,) member index of each of n games over m members: consecutive blocks of ``games_per_member``
+    games (by default n split evenly), cycling when there are more games than blocks."""
+    per = games_per_member or -(-n // m)
+    return (np.arange(n) // per) % m
+
 class PopulationAgent(BCAgent):
     """One held-out chef per game, from a :class:`mesh.policies.population.Population`."""
 
@@ -36,9 +42,7 @@ class PopulationAgent(BCAgent):
 
     def assign(self, n: int) -> np.ndarray:
         """(n,) member index of each of n games."""
-        m = len(self.population)
-        per = self.games_per_member or -(-n // m)
-        return (np.arange(n) // per) % m
+        return assign_games(n, len(self.population), self.games_per_member)
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
