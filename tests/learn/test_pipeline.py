@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pickle
 import subprocess
 import sys
@@ -143,6 +144,8 @@ def test_two_jobs_on_a_local_ray_cluster(lib):
     ex = make_executor("ray")
     try:
         rep = run_pipeline(_cfg(steps=800, layouts=("cramped_room", "forced_coordination")), ex)
+        # jobs run at our priority, not Ray's default nice 15 (starved on a busy machine)
+        assert ex.run(os.nice, [0]) == [os.nice(0)]
     finally:
         ex.close()
     assert not ray.is_initialized()

@@ -103,8 +103,12 @@ class RayExecutor(Executor):
         self._started = False
         if not ray.is_initialized():
             try:
+                # Ray starts its workers at nice 15 by default: on a busy machine they then get almost
+                # no CPU (two 800-step jobs took > 10 min beside 7 busy processes). A cluster we start
+                # runs its jobs at the caller's priority; `nice mesh train ...` still lowers it.
+                extra = {} if address else {"_system_config": {"worker_niceness": 0}}
                 ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                         configure_logging=False)
+                         configure_logging=False, **extra)
             except (ConnectionError, RuntimeError, ValueError) as exc:
                 where = address or "a new local cluster"
                 raise ExecutorError(f"cannot start or reach the Ray cluster at {where} ({exc}).") from None
