@@ -90,7 +90,7 @@ def train(
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
 ) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), of both loops, side by side."""
+    """PPO environment steps per second end to end (rollouts and updates), of the loops side by side."""
     with progress(f"timing PPO training on {layout}", quiet=quiet_for(as_json)):
         rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
@@ -101,8 +101,10 @@ def train(
     for loop, r in rep["loops"].items():
         roll = (f"rollouts {r['rollout_steps_per_s']:,.0f}/s, {r['rollout_share']:.0%} of the time"
                 if r["rollout_steps_per_s"] else f"waiting for the rollout worker {r['rollout_share']:.0%} of the time")
+        helped = (f", {r['critic_parts_in_worker']:.0%} of critic gradients in the worker"
+                  if "critic_parts_in_worker" in r else "")
         typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end ({roll}; updates "
-                   f"{r['update_samples_per_s']:,.0f} samples/s)")
+                   f"{r['update_samples_per_s']:,.0f} samples/s{helped})")
     ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
     typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
 

@@ -2,14 +2,16 @@
 
 The same PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the
 library has it, else ``random``) with the ``sb3`` loop (stable-baselines3), the ``fast`` loop
-(:mod:`mesh.learn.fast_ppo`) and the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`), after a
-warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
+(:mod:`mesh.learn.fast_ppo`), the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`) and, as
+``overlap_solo``, the overlap loop with its worker never helping with the update (the overlap loop
+as it was before the worker helped; the same run), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
 update of each per round, so that the load of a shared machine falls on all alike and cancels in
 their ratios to ``sb3`` (``speedup``). ``env_steps_per_s`` counts every env step over the whole loop
 (rollouts and gradient updates); the rollout and update shares are timed around SB3's
 ``collect_rollouts`` and ``train`` and the fast loop's ``collect`` and ``update``; for ``overlap``,
 whose rollout runs in its worker during the update, ``rollout_share`` is the time spent waiting for
-the worker after the update. ``env_only_steps_per_s`` is the VecEnv alone (engine, features,
+the worker after the update, and ``critic_parts_in_worker`` the share of minibatches whose critic
+gradient the worker computed. ``env_only_steps_per_s`` is the VecEnv alone (engine, features,
 partner, reward) under random learner actions.
 """
 
@@ -33,7 +35,8 @@ from mesh.learn.pipeline import PipelineConfig, ppo_config
 from mesh.learn.shaping import TrainingReward
 from mesh.learn.vecenv import OvercookedVecEnv
 
-LOOPS = ("sb3", "fast", "overlap")
+LOOPS = ("sb3", "fast", "overlap", "overlap_solo")
+OVERLAPS = {"overlap": "auto", "overlap_solo": "never"}  # the OverlapPPO helper setting of each
 
 
 def _partner(layout: str):
@@ -111,14 +114,17 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     fast.update()
     fast.collect = _timed(fast.collect, times["fast"], "collect")
     fast.update = _timed(fast.update, times["fast"], "train")
-    overlap = OverlapPPO(venvs["overlap"], cfg, per_roll * (n_roll + 2))
+    overlaps = {loop: OverlapPPO(venvs[loop], cfg, per_roll * (n_roll + 2), helper=helper)
+                for loop, helper in OVERLAPS.items()}
     try:
-        overlap.request()
-        overlap.receive()
-        overlap.prepare()
-        overlap.update()
-        overlap.update = _timed(overlap.update, times["overlap"], "train")
-        overlap.receive = _timed(overlap.receive, times["overlap"], "collect")
+        for loop, overlap in overlaps.items():
+            overlap.request()
+            overlap.receive()
+            overlap.prepare()
+            overlap.update()
+            overlap.critic_parts = [0, 0]
+            overlap.update = _timed(overlap.update, times[loop], "train")
+            overlap.receive = _timed(overlap.receive, times[loop], "collect")
         for _ in range(n_roll):
             t0 = time.perf_counter()
             model.learn(per_roll, reset_num_timesteps=False)
@@ -127,17 +133,21 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
             fast.collect()
             fast.update()
             walls["fast"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            overlap.request()  # the worker collects the next rollout during this update
-            overlap.update()
-            overlap.receive()
-            overlap.prepare()
-            walls["overlap"] += time.perf_counter() - t0
+            for loop, overlap in overlaps.items():
+                t0 = time.perf_counter()
+                overlap.request()  # the worker collects the next rollout during this update
+                overlap.update()
+                overlap.receive()
+                overlap.prepare()
+                walls[loop] += time.perf_counter() - t0
     finally:
-        overlap.close()
+        for overlap in overlaps.values():
+            overlap.close()
     steps = per_roll * n_roll
     loops = {loop: _figures(steps, walls[loop], times[loop], cfg.n_epochs) for loop in LOOPS}
-    loops["overlap"]["rollout_steps_per_s"] = None  # its rollouts run beside the updates: only the wait is timed
+    for loop, overlap in overlaps.items():
+        loops[loop]["rollout_steps_per_s"] = None  # its rollouts run beside the updates: only the wait is timed
+        loops[loop]["critic_parts_in_worker"] = round(overlap.critic_parts[1] / max(1, sum(overlap.critic_parts)), 3)
     return {
         "loops": loops,
         "speedup": {loop: round(loops[loop]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2)
