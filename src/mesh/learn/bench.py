@@ -120,6 +120,7 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
         for loop, overlap in overlaps.items():
             overlap.request()
             overlap.receive()
+            overlap.request()  # the next rollout, collected during the update on this one
             overlap.prepare()
             overlap.update()
             overlap.critic_parts = [0, 0]
@@ -135,10 +136,10 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
             walls["fast"] += time.perf_counter() - t0
             for loop, overlap in overlaps.items():
                 t0 = time.perf_counter()
-                overlap.request()  # the worker collects the next rollout during this update
-                overlap.update()
                 overlap.receive()
+                overlap.request()  # the worker collects the next rollout during this update
                 overlap.prepare()
+                overlap.update()
                 walls[loop] += time.perf_counter() - t0
     finally:
         for overlap in overlaps.values():

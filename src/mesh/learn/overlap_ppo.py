@@ -43,6 +43,7 @@ from mesh.learn.vecenv import OvercookedVecEnv
 from mesh.threads import single_blas_thread
 
 MAX_WEIGHT = 2.0  # cap on pi_prox / pi_behaviour (it stays near 1 with a lag of one update)
+HELP_PROBE = 10  # minibatches the worker helps with before "auto" compares their wall time with the learner's alone
 HELPERS = ("auto", "never", "always")  # who computes minibatches' critic parts (see OverlapPPO)
 _FIELDS = (("obs", np.float32, True), ("actions", np.int64, False), ("logp", np.float32, False),
            ("rewards", np.float32, False), ("dones", np.float32, False), ("last_obs", np.float32, None))
@@ -260,14 +261,17 @@ class OverlapPPO(FastPPO):
         with share.lock:
             share.arrays["ictrl"][su.SLOT] = self.buf_slot
         offer = self.helper != "never" and bool(actor)  # in the actor's warm-up there is nothing to share
+        # wall seconds and counts of minibatches whose critic part the learner, the worker computed: on
+        # a machine too busy for the handovers to pay, the worker stops helping for the rest of the update
+        walls, counts = [0.0, 0.0], [0, 0]
         clip, last = cfg.clip_range, {}
         for _ in range(cfg.n_epochs):
             perm.copy_(torch.randperm(size, generator=self.gen))
             for start in range(0, size, cfg.batch_size):
                 stop = min(start + cfg.batch_size, size)
                 idx = perm[start:stop]
-                su.post(share, start, stop, offer)
                 t0 = time.perf_counter()
+                su.post(share, start, stop, offer)
                 mb_obs = obs.index_select(0, idx)
                 if actor:
                     loss, pg_loss, entropy = su.actor_loss(
@@ -293,7 +297,13 @@ class OverlapPPO(FastPPO):
                     off += p.numel()
                 torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                 self.opt.step()
+                walls[by_helper] += time.perf_counter() - t0
+                counts[by_helper] += 1
+                if (offer and self.helper == "auto" and counts[1] >= HELP_PROBE and counts[0]
+                        and walls[1] / counts[1] > walls[0] / counts[0]):
+                    offer = False
                 last = {"v_loss": v_loss} if not actor else {"pg_loss": pg_loss, "v_loss": v_loss, "entropy": entropy}
+        self.minibatch_walls = (walls, counts)
         return {k: float(v.detach().mean()) for k, v in last.items()}
 
     def _worker_alive(self) -> bool:
@@ -333,9 +343,9 @@ def run_overlap(trainer: OverlapPPO, config, workdir: Path, record: Callable[[in
             trainer.request()
         while trainer.pending is not None:
             trainer.receive()
-            trainer.prepare()
             if trainer.num_timesteps < config.total_steps:
                 trainer.request()  # the next rollout, with the actor before this update
+            trainer.prepare()
             set_schedules(trainer, trainer.num_timesteps - per_roll)
             trainer.update()
             record(trainer.num_timesteps, trainer.ent_coef)
