@@ -18,6 +18,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -152,4 +153,84 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     }
 
 
-__all__ = ["run_train_bench", "LOOPS"]
+
+
+def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
+                         n_envs: int | None = None, loops: tuple[str, ...] = ("fast", "overlap")) -> dict[str, Any]:
+    """``k`` policies (seeds 0..k-1, each its own ``bc_all`` partner) trained one after another with each
+    of ``loops`` against the same ``k`` trained together (:mod:`mesh.learn.multi_ppo`), same steps.
+
+    Rounds alternate: one rollout and update of every policy one at a time with each loop, then one of
+    the batch, so that a shared machine's load falls on all alike; ``speedup`` is one-at-a-time wall /
+    together wall, per loop."""
+    from mesh.learn.multi_ppo import MultiPPO  # noqa: PLC0415  kept beside the loop benchmark, imported on use
+
+    t_start = time.perf_counter()
+    cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
+    if n_envs:
+        cfg.n_envs = int(n_envs)
+    if quick:
+        cfg.n_steps = 128
+    cfg.batch_size = min(cfg.batch_size, cfg.n_envs * cfg.n_steps)
+    n_roll = rollouts or 3
+    torch.set_num_threads(cfg.threads)
+    configs = [replace(cfg, seed=s) for s in range(k)]
+
+    def venvs() -> list[OvercookedVecEnv]:
+        return [OvercookedVecEnv(layout, _partner(layout)[0], TrainingReward(c.reward), n_envs=c.n_envs,
+                                 horizon=c.horizon, seed=c.seed) for c in configs]
+
+    total = cfg.n_steps * cfg.n_envs * (n_roll + 2)
+    singles = {"fast": [FastPPO(v, c, total) for v, c in zip(venvs(), configs, strict=True)]}
+    if "overlap" in loops:
+        singles["overlap"] = [OverlapPPO(v, c, total) for v, c in zip(venvs(), configs, strict=True)]
+    singles = {loop: singles[loop] for loop in loops}
+    multi = MultiPPO(venvs(), configs)
+    multi.total_timesteps = total
+    walls = dict.fromkeys([*loops, "together"], 0.0)
+
+    try:
+        for loop, trainers in singles.items():  # warm-up: first rollout and update
+            for tr in trainers:
+                if loop == "fast":
+                    tr.collect()
+                else:
+                    tr.request()
+                    tr.receive()
+                    tr.prepare()
+                tr.update()
+        multi.collect()
+        multi.update()
+        for _ in range(n_roll):
+            for loop, trainers in singles.items():
+                t0 = time.perf_counter()
+                for tr in trainers:
+                    if loop == "fast":
+                        tr.collect()
+                        tr.update()
+                    else:
+                        tr.request()  # the worker collects the next rollout during this update
+                        tr.update()
+                        tr.receive()
+                        tr.prepare()
+                walls[loop] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            multi.collect()
+            multi.update()
+            walls["together"] += time.perf_counter() - t0
+    finally:
+        for tr in singles.get("overlap", []):
+            tr.close()
+    steps = k * cfg.n_steps * cfg.n_envs * n_roll
+    return {
+        "k": k, "env_steps_per_s": {name: round(steps / w, 1) for name, w in walls.items()},
+        "wall_s": {name: round(w, 2) for name, w in walls.items()},
+        "speedup": {loop: round(walls[loop] / walls["together"], 2) for loop in loops},
+        "timed_env_steps": steps, "layout": layout, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
+        "batch_size": cfg.batch_size, "quick": quick,
+        "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+        "total_s": round(time.perf_counter() - t_start, 1),
+    }
+
+
+__all__ = ["run_train_bench", "run_population_bench", "LOOPS"]

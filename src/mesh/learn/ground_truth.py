@@ -18,21 +18,30 @@ Files: ``<root>/train/<layout>/ground_truth.pt`` (every partner's actor) with
 ``ground_truth.json`` (styles, labels, splits, training metrics, the command), and
 ``gt_br_<k>[-sS].pt`` / ``gt_generalist[-sS].pt`` with manifests. Trainings are deterministic by
 their seeds (partner j: seed ``PARTNER_SEED + j``).
+
+Several policies train together in one process (``--together K``, :mod:`mesh.learn.multi_ppo`:
+each exactly as it trains alone, up to float rounding); ``--together 1`` trains one at a time with
+the default PPO loop. The batches run on an executor (``--executor local|ray``, ``--workers N``,
+:mod:`mesh.learn.executors`), so that Ray still spreads them over machines.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mesh.agents.bc_agent import BCAgent
 from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS, pool_agent
 from mesh.agents.library import load_bc_policy
 from mesh.env.layout import load_layout
+from mesh.learn.executors import EXECUTORS, make_executor
 from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, draw_styles, pot_cells
-from mesh.learn.population_ppo import save_popgen, train_popgen
+from mesh.learn.multi_ppo import PolicyJob, batches, train_many
+from mesh.learn.population_ppo import popgen_job, popgen_metrics, save_popgen, train_popgen
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
@@ -44,6 +53,7 @@ STYLE_SEED = 21
 PARTNER_SEED = 5000
 PARTNER_STEPS = 250_000
 RESPONSE_STEPS = 1_000_000  # as popgen and the control: equal compute
+TOGETHER = 12  # policies per batch by default (all 12 partners of a layout; see docs/benchmarks.md)
 PARTNER = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.01, "ent_coef_final": 0.005,
            "actor_warmup_steps": 50_000, "init_actor": "bc"}
 
@@ -77,14 +87,62 @@ def partner_config(layout: str, style: dict, steps: int, seed: int):
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=reward, **PARTNER)
 
 
-def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path, log=print) -> tuple[dict, dict]:
+def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path, log=print,
+                  ppo: dict | None = None) -> tuple[dict, dict]:
     """PPO from ``bc_all`` on ``style``'s hidden utility, playing with ``bc_all``: (payload, metrics)."""
     bc_all = load_bc_policy("bc_all", layout, "train")
     t0 = time.perf_counter()
-    res = train_ppo(layout, BCAgent(bc_all, seed=seed + 1), partner_config(layout, style, steps, seed),
+    res = train_ppo(layout, BCAgent(bc_all, seed=seed + 1), replace(partner_config(layout, style, steps, seed), **(ppo or {})),
                     Path(workdir), tensorboard=False, init_policy=bc_all)
     log(f"{layout}/{POOL} {style['name']} ({style['split']}): {steps} steps in {time.perf_counter() - t0:.0f}s")
     return res.payload, dict(res.metrics)
+
+
+def partner_workdir(layout: str, style: dict, steps: int, together: int) -> Path:
+    """Work folder of one partner's training (a batch's own, as each PPO loop checkpoints in its own)."""
+    return cache_dir() / "runs" / (f"{POOL}-{layout}-{style['name']}-{steps}" + ("-multi" if together > 1 else ""))
+
+
+@dataclass
+class PoolBatch:
+    """Partners of one layout trained in one process: ``(index in the pool, style)`` pairs."""
+
+    layout: str
+    members: list[tuple[int, dict]]
+    steps: int
+    together: int
+    env: dict = field(default_factory=dict)  # environment a worker on another machine needs (MESH_CACHE)
+    ppo: dict = field(default_factory=dict)  # PPO settings over the partner config's (smaller runs)
+
+
+def train_partner_batch(batch: PoolBatch) -> list[tuple[dict, dict]]:
+    """(payload, metrics) of every partner of ``batch``: trained together (:func:`train_many`), or
+    one at a time (:func:`train_partner`) when the batch has one member or ``together`` is 1."""
+    layout, steps = batch.layout, batch.steps
+    if batch.together == 1 or len(batch.members) == 1:
+        return [train_partner(layout, st, steps, PARTNER_SEED + j, partner_workdir(layout, st, steps, batch.together),
+                              ppo=batch.ppo) for j, st in batch.members]
+    bc_all = load_bc_policy("bc_all", layout, "train")
+    jobs = [PolicyJob(layout, BCAgent(bc_all, seed=PARTNER_SEED + j + 1),
+                      replace(partner_config(layout, st, steps, PARTNER_SEED + j), **batch.ppo),
+                      partner_workdir(layout, st, steps, batch.together), bc_all) for j, st in batch.members]
+    t0 = time.perf_counter()
+    results = train_many(jobs)
+    print(f"{layout}/{POOL} {', '.join(st['name'] for _, st in batch.members)}: {steps} steps each, together, "
+          f"in {time.perf_counter() - t0:.0f}s")
+    return [(r.payload, dict(r.metrics)) for r in results]
+
+
+def train_pool(layout: str, styles: list[dict], steps: int, together: int = TOGETHER, executor=None,
+               ppo: dict | None = None) -> tuple[list[dict], list[dict]]:
+    """Every partner of the pool, ``together`` per batch, the batches on ``executor`` (default: here,
+    one after another): (payloads, metrics) in pool order. ``ppo`` overrides PPO settings (tests)."""
+    env = {"MESH_CACHE": os.environ["MESH_CACHE"]} if "MESH_CACHE" in os.environ else {}
+    jobs = [PoolBatch(layout, b, steps, together, env, dict(ppo or {}))
+            for b in batches(list(enumerate(styles)), together)]
+    executor = executor or make_executor("local", workers=1)
+    out = [pm for res in executor.run(train_partner_batch, jobs) for pm in res]
+    return [p for p, _ in out], [m for _, m in out]
 
 
 def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: list[dict], root: Path,
@@ -102,17 +160,32 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
     return pt
 
 
-def train_responses(layout: str, seed: int, root: Path, command: str, steps: int = RESPONSE_STEPS,
-                    log=print) -> list[Path]:
-    """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of ``seed``."""
+def train_responses(layout: str, seed: int | list[int], root: Path, command: str, steps: int = RESPONSE_STEPS,
+                    log=print, together: int = TOGETHER) -> list[Path]:
+    """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of each
+    ``seed``; ``together`` of them per batch in one process (1: one at a time)."""
+    seeds = [seed] if isinstance(seed, int) else list(seed)
+    kinds = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
+    specs = [(s, file, k) for s in seeds for file, k in kinds]
     out = []
-    jobs = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
-    for file, k in jobs:
-        partners = pool_agent(layout, "train", label=k, seed=seed + 1)
-        work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{steps}"
-        payload, metrics = train_popgen(layout, partners, steps, seed, work, log=log, name=file)
-        who = "every training partner" if k is None else f"the training partners of class {CLASSES_LIST[k]}"
-        out.append(save_popgen(layout, payload, metrics, seed, root, command, file, f"ground truth: {who}"))
+    for batch in batches(specs, together):
+        if len(batch) == 1 or together == 1:
+            results = []
+            for s, file, k in batch:
+                work = cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}"
+                results.append(train_popgen(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s, work,
+                                            log=log, name=file))
+        else:
+            jobs = [popgen_job(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s,
+                               cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}-multi") for s, file, k in batch]
+            t0 = time.perf_counter()
+            trained = train_many(jobs)
+            log(f"{layout}/{', '.join(f'{file} seed {s}' for s, file, _ in batch)}: {steps} steps each, together, "
+                f"in {time.perf_counter() - t0:.0f}s")
+            results = [(r.payload, popgen_metrics(r, job.partner)) for r, job in zip(trained, jobs, strict=True)]
+        for (s, file, k), (payload, metrics) in zip(batch, results, strict=True):
+            who = "every training partner" if k is None else f"the training partners of class {CLASSES_LIST[k]}"
+            out.append(save_popgen(layout, payload, metrics, s, root, command, file, f"ground truth: {who}"))
     return out
 
 
@@ -132,24 +205,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--partners-only", action="store_true")
     ap.add_argument("--responses-only", action="store_true")
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
+    ap.add_argument("--together", type=int, default=TOGETHER,
+                    help=f"policies trained together in one process (default {TOGETHER}; 1: one at a time)")
+    ap.add_argument("--executor", choices=EXECUTORS, default="local", help="where the partner batches run")
+    ap.add_argument("--workers", type=int, default=1, help="local processes for the partner batches")
+    ap.add_argument("--address", default=None, help="Ray cluster address (--executor ray)")
     a = ap.parse_args(argv)
     if a.per_class != PER_CLASS:
         ap.error(f"the split is defined for {PER_CLASS} styles per class")
+    if a.together < 1:
+        ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
-    for layout in a.layout:
-        if not a.responses_only:
-            styles = pool_styles(a.per_class)
-            payloads, metrics = [], []
-            for j, st in enumerate(styles):
-                work = cache_dir() / "runs" / f"{POOL}-{layout}-{st['name']}-{a.partner_steps}"
-                p, m = train_partner(layout, st, a.partner_steps, PARTNER_SEED + j, work)
-                payloads.append(p)
-                metrics.append(m)
-            print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps)}")
-        if not a.partners_only:
-            for seed in a.seed or [0]:
-                for path in train_responses(layout, seed, a.out, cmd, a.steps):
+    executor = make_executor(a.executor, a.address, a.workers)
+    try:
+        for layout in a.layout:
+            if not a.responses_only:
+                styles = pool_styles(a.per_class)
+                payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor)
+                print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps)}")
+            if not a.partners_only:
+                for path in train_responses(layout, a.seed or [0], a.out, cmd, a.steps, together=a.together):
                     print(f"wrote {path}")
+    finally:
+        executor.close()
     return 0
 
 
@@ -157,4 +235,5 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["Style", "pool_styles", "split_of", "partner_config", "train_partner", "save_pool", "train_responses"]
+__all__ = ["Style", "TOGETHER", "PoolBatch", "pool_styles", "split_of", "partner_config", "train_partner",
+           "train_partner_batch", "train_pool", "save_pool", "train_responses"]

@@ -33,6 +33,7 @@ import numpy as np
 from mesh.agents.library import load_bc_policy
 from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
+from mesh.learn.multi_ppo import PolicyJob
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.learn.validation_population import train_split_chefs
@@ -64,20 +65,31 @@ def finetune_config(steps: int, seed: int):
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
 
+def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path) -> PolicyJob:
+    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`)."""
+    start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
+    partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
+    return PolicyJob(layout, partner, finetune_config(steps, seed), Path(workdir), _ActorAsBC(start))
+
+
+def popgen_metrics(res, partner) -> dict:
+    """A fine-tuning's metrics with the names of its partners."""
+    metrics = dict(res.metrics)
+    metrics["partners"] = partner.population.names
+    return metrics
+
+
 def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print,
                  name: str = NAME) -> tuple[dict, dict]:
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
-    start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
-    config = finetune_config(steps, seed)
-    partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
+    job = popgen_job(layout, partners, steps, seed, workdir)
     t0 = time.perf_counter()
-    res = train_ppo(layout, partner, config, Path(workdir), tensorboard=False, init_policy=_ActorAsBC(start))
-    names = partners.names if isinstance(partners, Population) else partners.population.names
-    log(f"{layout}/{name} seed {seed}: {steps} steps with {len(names)} partners in {time.perf_counter() - t0:.0f}s")
-    metrics = dict(res.metrics)
-    metrics["partners"] = names
+    res = train_ppo(layout, job.partner, job.config, job.workdir, tensorboard=False, init_policy=job.init_policy)
+    metrics = popgen_metrics(res, job.partner)
+    log(f"{layout}/{name} seed {seed}: {steps} steps with {len(metrics['partners'])} partners in "
+        f"{time.perf_counter() - t0:.0f}s")
     return res.payload, metrics
 
 

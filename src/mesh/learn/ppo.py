@@ -41,8 +41,9 @@ from mesh.paths import atomic_write_text
 ACTIVATIONS = ("relu", "tanh")
 INIT_ACTORS = ("", "bc")
 # "sb3": stable-baselines3's PPO; "fast": the same algorithm in plain torch (mesh.learn.fast_ppo);
-# "overlap": fast's updates while a second process collects the next rollout (mesh.learn.overlap_ppo)
-LOOPS = ("sb3", "fast", "overlap")
+# "overlap": fast's updates while a second process collects the next rollout (mesh.learn.overlap_ppo);
+# "multi": fast's algorithm with several policies stacked in one process (mesh.learn.multi_ppo)
+LOOPS = ("sb3", "fast", "overlap", "multi")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
                 "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
 
@@ -271,6 +272,13 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     counts in ``wall_s`` like the rest.
     """
     config.validate()
+    if config.loop == "multi":
+        if evaluate is not None:
+            raise MeshError("the multi PPO loop does not evaluate during training; choose loop fast or overlap.")
+        from mesh.learn.multi_ppo import PolicyJob, train_many  # noqa: PLC0415  multi_ppo builds on this module
+
+        return train_many([PolicyJob(layout, partner, config, Path(workdir), init_policy)],
+                          None if progress is None else lambda _, row: progress(row))[0]
     torch.set_num_threads(config.threads)
     torch.distributions.Distribution.set_default_validate_args(False)  # ~10% faster rollouts
     workdir = Path(workdir)
