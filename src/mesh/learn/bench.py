@@ -188,6 +188,7 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
     multi = MultiPPO(venvs(), configs)
     multi.total_timesteps = total
     walls = dict.fromkeys([*loops, "together"], 0.0)
+    split = {"fast": [0.0, 0.0], "together": [0.0, 0.0]}  # seconds in rollouts, in updates
 
     try:
         for loop, trainers in singles.items():  # warm-up: first rollout and update
@@ -206,8 +207,12 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
                 t0 = time.perf_counter()
                 for tr in trainers:
                     if loop == "fast":
+                        t1 = time.perf_counter()
                         tr.collect()
+                        t2 = time.perf_counter()
                         tr.update()
+                        split["fast"][0] += t2 - t1
+                        split["fast"][1] += time.perf_counter() - t2
                     else:
                         tr.request()  # the worker collects the next rollout during this update
                         tr.update()
@@ -216,8 +221,11 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
                 walls[loop] += time.perf_counter() - t0
             t0 = time.perf_counter()
             multi.collect()
+            t2 = time.perf_counter()
             multi.update()
             walls["together"] += time.perf_counter() - t0
+            split["together"][0] += t2 - t0
+            split["together"][1] += time.perf_counter() - t2
     finally:
         for tr in singles.get("overlap", []):
             tr.close()
@@ -226,6 +234,8 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
         "k": k, "env_steps_per_s": {name: round(steps / w, 1) for name, w in walls.items()},
         "wall_s": {name: round(w, 2) for name, w in walls.items()},
         "speedup": {loop: round(walls[loop] / walls["together"], 2) for loop in loops},
+        "rollout_speedup": round(split["fast"][0] / split["together"][0], 2) if "fast" in loops else None,
+        "update_speedup": round(split["fast"][1] / split["together"][1], 2) if "fast" in loops else None,
         "timed_env_steps": steps, "layout": layout, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
         "batch_size": cfg.batch_size, "quick": quick,
         "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
