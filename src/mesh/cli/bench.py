@@ -15,7 +15,7 @@ from mesh.cli.progress import progress, quiet_for
 from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
 from mesh.errors import MeshError
 from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
-from mesh.learn.bench import run_train_bench
+from mesh.learn.bench import run_population_bench, run_train_bench
 from mesh.policies import artifacts
 from mesh.study.simulate import bench
 
@@ -89,8 +89,13 @@ def train(
     layout: str = typer.Option("cramped_room", help="Layout to train on."),
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
+    population: int | None = typer.Option(None, "--population", min=1, help="Instead: K policies one at a time "
+                                          "(fast and overlap loops) against the same K trained together (multi)."),
 ) -> None:
     """PPO environment steps per second end to end (rollouts and updates), of both loops, side by side."""
+    if population:
+        _population_bench(population, quick, layout, n_envs, as_json)
+        return
     with progress(f"timing PPO training on {layout}", quiet=quiet_for(as_json)):
         rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
     if as_json:
@@ -105,6 +110,22 @@ def train(
                    f"{r['update_samples_per_s']:,.0f} samples/s)")
     ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
     typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
+
+
+def _population_bench(k: int, quick: bool, layout: str, n_envs: int | None, as_json: bool) -> None:
+    with progress(f"timing {k} PPO policies one at a time and together on {layout}", quiet=quiet_for(as_json)):
+        rep = run_population_bench(k, quick=quick, layout=layout, n_envs=n_envs)
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2))
+        return
+    typer.echo(f"{k} PPO policies on {rep['layout']}, {rep['n_envs']} games each, {rep['timed_env_steps']:,} env steps "
+               f"per arm, load {rep['load_avg_1m']}:")
+    for name, v in rep["env_steps_per_s"].items():
+        what = "together (multi loop, one process)" if name == "together" else f"one at a time ({name} loop)"
+        typer.echo(f"  {what}: {v:,.0f} env steps/s")
+    ratios = ", ".join(f"{loop} one at a time / together {x:.2f}x" for loop, x in rep["speedup"].items())
+    typer.echo(f"  wall {ratios} (rollouts {rep['rollout_speedup']:.2f}x, updates {rep['update_speedup']:.2f}x "
+               f"vs fast); took {rep['total_s']:.0f} s")
 
 
 @app.command()

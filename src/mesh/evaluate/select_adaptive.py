@@ -43,7 +43,8 @@ from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import make_agent
 from mesh.env.layout import load_layout
-from mesh.learn.population_ppo import train_popgen
+from mesh.learn.multi_ppo import batches, train_many
+from mesh.learn.population_ppo import popgen_job, train_popgen
 from mesh.learn.validation_population import build_folds, validation_dir
 from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
@@ -63,12 +64,36 @@ CANDIDATES = (
 
 
 VALIDATION_STEPS = 1_000_000  # PPO steps of a fold's popgen (the shipped one may train longer)
+TOGETHER = 6  # fold popgens trained together in one process (2 folds x 3 training seeds)
+
+
+def _fold_popgen_path(layout: str, fold, train_seed: int, steps: int) -> Path:
+    return validation_dir(layout) / f"popgen_fold{fold.fold}_s{train_seed}_{steps}.pt"
+
+
+def train_fold_popgens(layout: str, folds, train_seeds, steps: int = VALIDATION_STEPS, together: int = TOGETHER,
+                       log=print) -> None:
+    """Every fold's ``popgen`` of every training seed not yet cached, ``together`` per batch trained in
+    one process (:mod:`mesh.learn.multi_ppo`; 1: one at a time, as :func:`fold_popgen` trains them)."""
+    todo = [(fold, ts) for fold in folds for ts in train_seeds if not _fold_popgen_path(layout, fold, ts, steps).exists()]
+    for batch in batches(todo, together):
+        if len(batch) == 1:
+            fold_popgen(layout, *batch[0], steps=steps, log=log)
+            continue
+        paths = [_fold_popgen_path(layout, fold, ts, steps) for fold, ts in batch]
+        jobs = [popgen_job(layout, fold.partners, steps, ts, path.parent / "runs" / f"{path.stem}-multi")
+                for (fold, ts), path in zip(batch, paths, strict=True)]
+        t0 = time.perf_counter()
+        for res, path in zip(train_many(jobs), paths, strict=True):
+            artifacts.save_model(path, res.payload)
+        log(f"{layout}/popgen of folds and seeds {[(f.fold, ts) for f, ts in batch]}: {steps} steps each, together, "
+            f"in {time.perf_counter() - t0:.0f}s")
 
 
 def fold_popgen(layout: str, fold, train_seed: int, steps: int = VALIDATION_STEPS, log=print):
     """The fold's ``popgen``: the baseline of ``train_seed`` fine-tuned with the chefs outside the fold
     (cached under ``$MESH_CACHE/validation/<layout>/``)."""
-    path = validation_dir(layout) / f"popgen_fold{fold.fold}_s{train_seed}_{steps}.pt"
+    path = _fold_popgen_path(layout, fold, train_seed, steps)
     if not path.exists():
         work = validation_dir(layout) / "runs" / path.stem
         payload, _ = train_popgen(layout, fold.partners, steps, train_seed, work, log=log)
@@ -136,6 +161,9 @@ def select_layout(layout: str, games: int = 10, train_seeds: tuple[int, ...] = (
     k = _k(layout)
     folds = build_folds(layout, log=log)
     n_pol = k + 1
+
+    if generalist != "baseline":
+        train_fold_popgens(layout, folds, train_seeds, log=log)
 
     def gen(fold, ts):
         return None if generalist == "baseline" else fold_popgen(layout, fold, ts, log=log)
