@@ -55,8 +55,7 @@ def test_one_policy_alone_follows_the_fast_loop(tmp_path):
     job = _partner_job(0, tmp_path, "m")
     fast = train_ppo(LAYOUT, job.partner, replace(job.config, loop="fast"), tmp_path / "fast", tensorboard=False,
                      init_policy=job.init_policy)
-    multi = train_ppo(LAYOUT, _partner_job(0, tmp_path, "m").partner, replace(job.config, loop="multi"),
-                      tmp_path / "multi", tensorboard=False, init_policy=job.init_policy)
+    multi = train_many([_partner_job(0, tmp_path, "m")])[0]
     assert _max_diff(fast, multi) < TOL
     assert [r["return_mean"] for r in multi.curve] == pytest.approx([r["return_mean"] for r in fast.curve], abs=1e-4)
     assert multi.metrics["loop"] == "multi" and multi.metrics["env_steps"] == 2400

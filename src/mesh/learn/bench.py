@@ -29,6 +29,7 @@ from mesh.agents import make_agent
 from mesh.agents.library import load
 from mesh.errors import MeshError
 from mesh.learn.fast_ppo import FastPPO
+from mesh.learn.multi_ppo import MultiPPO
 from mesh.learn.overlap_ppo import OverlapPPO
 from mesh.learn.pipeline import PipelineConfig, ppo_config
 from mesh.learn.shaping import TrainingReward
@@ -163,8 +164,6 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
     Rounds alternate: one rollout and update of every policy one at a time with each loop, then one of
     the batch, so that a shared machine's load falls on all alike; ``speedup`` is one-at-a-time wall /
     together wall, per loop."""
-    from mesh.learn.multi_ppo import MultiPPO  # noqa: PLC0415  kept beside the loop benchmark, imported on use
-
     t_start = time.perf_counter()
     cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
     if n_envs:

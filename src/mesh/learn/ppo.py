@@ -42,7 +42,8 @@ ACTIVATIONS = ("relu", "tanh")
 INIT_ACTORS = ("", "bc")
 # "sb3": stable-baselines3's PPO; "fast": the same algorithm in plain torch (mesh.learn.fast_ppo);
 # "overlap": fast's updates while a second process collects the next rollout (mesh.learn.overlap_ppo);
-# "multi": fast's algorithm with several policies stacked in one process (mesh.learn.multi_ppo)
+# "multi": fast's algorithm, several policies together in one process (mesh.learn.multi_ppo.train_many);
+# one policy alone runs as "fast"
 LOOPS = ("sb3", "fast", "overlap", "multi")
 CURVE_FIELDS = ("env_steps", "wall_s", "soups_mean", "soups_p0", "soups_p1", "sparse_mean", "return_mean",
                 "shaping_factor", "ent_coef", "steps_per_s", "eval_p0", "eval_p1")
@@ -272,13 +273,6 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     counts in ``wall_s`` like the rest.
     """
     config.validate()
-    if config.loop == "multi":
-        if evaluate is not None:
-            raise MeshError("the multi PPO loop does not evaluate during training; choose loop fast or overlap.")
-        from mesh.learn.multi_ppo import PolicyJob, train_many  # noqa: PLC0415  multi_ppo builds on this module
-
-        return train_many([PolicyJob(layout, partner, config, Path(workdir), init_policy)],
-                          None if progress is None else lambda _, row: progress(row))[0]
     torch.set_num_threads(config.threads)
     torch.distributions.Distribution.set_default_validate_args(False)  # ~10% faster rollouts
     workdir = Path(workdir)
@@ -289,7 +283,7 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
         model, start_steps, wall0 = _sb3_start_or_resume(venv, config, workdir, tensorboard)
         actor = model.policy
     else:
-        make = fast_ppo.FastPPO if config.loop == "fast" else overlap_ppo.OverlapPPO
+        make = overlap_ppo.OverlapPPO if config.loop == "overlap" else fast_ppo.FastPPO
         model, start_steps, wall0 = fast_ppo.start_or_resume(venv, config, workdir, make)
         actor = model.model
     if start_steps:
@@ -310,7 +304,7 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
             model.learn(remaining, callback=_make_callback(config, workdir, state, record),
                         reset_num_timesteps=start_steps == 0, progress_bar=False)
     else:
-        run = fast_ppo.run_fast if config.loop == "fast" else overlap_ppo.run_overlap
+        run = overlap_ppo.run_overlap if config.loop == "overlap" else fast_ppo.run_fast
         run(model, config, workdir, record, lambda: wall0 + (time.perf_counter() - state["t0"]))
     wall_s = wall0 + (time.perf_counter() - state["t0"])
     curve = read_curve(workdir / "curve.csv")
