@@ -77,7 +77,7 @@ def train_fold_popgens(layout: str, folds, train_seeds, steps: int = VALIDATION_
     one process (:mod:`mesh.learn.multi_ppo`; 1: one at a time, as :func:`fold_popgen` trains them)."""
     todo = [(fold, ts) for fold in folds for ts in train_seeds if not _fold_popgen_path(layout, fold, ts, steps).exists()]
     for batch in batches(todo, together):
-        if len(batch) == 1:
+        if together == 1:
             fold_popgen(layout, *batch[0], steps=steps, log=log)
             continue
         paths = [_fold_popgen_path(layout, fold, ts, steps) for fold, ts in batch]

@@ -117,9 +117,9 @@ class PoolBatch:
 
 def train_partner_batch(batch: PoolBatch) -> list[tuple[dict, dict]]:
     """(payload, metrics) of every partner of ``batch``: trained together (:func:`train_many`), or
-    one at a time (:func:`train_partner`) when the batch has one member or ``together`` is 1."""
+    one at a time with the default loop (:func:`train_partner`) when ``together`` is 1."""
     layout, steps = batch.layout, batch.steps
-    if batch.together == 1 or len(batch.members) == 1:
+    if batch.together == 1:
         return [train_partner(layout, st, steps, PARTNER_SEED + j, partner_workdir(layout, st, steps, batch.together),
                               ppo=batch.ppo) for j, st in batch.members]
     bc_all = load_bc_policy("bc_all", layout, "train")
@@ -169,7 +169,7 @@ def train_responses(layout: str, seed: int | list[int], root: Path, command: str
     specs = [(s, file, k) for s in seeds for file, k in kinds]
     out = []
     for batch in batches(specs, together):
-        if len(batch) == 1 or together == 1:
+        if together == 1:
             results = []
             for s, file, k in batch:
                 work = cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}"
