@@ -121,11 +121,17 @@ def _population_bench(k: int, quick: bool, layout: str, n_envs: int | None, as_j
     typer.echo(f"{k} PPO policies on {rep['layout']}, {rep['n_envs']} games each, {rep['timed_env_steps']:,} env steps "
                f"per arm, load {rep['load_avg_1m']}:")
     for name, v in rep["env_steps_per_s"].items():
-        what = "together (multi loop, one process)" if name == "together" else f"one at a time ({name} loop)"
+        what = ("together (multi loop, one process)" if name == "together" else
+                f"together, split over {name.split('_')[1][:-4]} processes" if name.startswith("together_")
+                else f"one at a time ({name} loop)")
         typer.echo(f"  {what}: {v:,.0f} env steps/s")
     ratios = ", ".join(f"{loop} one at a time / together {x:.2f}x" for loop, x in rep["speedup"].items())
     typer.echo(f"  wall {ratios} (rollouts {rep['rollout_speedup']:.2f}x, updates {rep['update_speedup']:.2f}x "
-               f"vs fast); took {rep['total_s']:.0f} s")
+               f"vs fast)")
+    if rep["speedup_split"]:
+        typer.echo("  split over processes: " + ", ".join(f"{loop} one at a time / split {x:.2f}x"
+                                                         for loop, x in rep["speedup_split"].items()))
+    typer.echo(f"  took {rep['total_s']:.0f} s")
 
 
 @app.command()

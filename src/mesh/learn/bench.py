@@ -15,6 +15,7 @@ partner, reward) under random learner actions.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import platform
 import time
@@ -157,13 +158,16 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
 
 
 def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
-                         n_envs: int | None = None, loops: tuple[str, ...] = ("fast", "overlap")) -> dict[str, Any]:
+                         n_envs: int | None = None, loops: tuple[str, ...] = ("fast", "overlap"),
+                         processes: int = 2) -> dict[str, Any]:
     """``k`` policies (seeds 0..k-1, each its own ``bc_all`` partner) trained one after another with each
-    of ``loops`` against the same ``k`` trained together (:mod:`mesh.learn.multi_ppo`), same steps.
+    of ``loops`` against the same ``k`` trained together (:mod:`mesh.learn.multi_ppo`), same steps;
+    with ``processes`` > 1 also the ``k`` split into that many batches, each in its own process
+    (as ``--workers`` runs them).
 
     Rounds alternate: one rollout and update of every policy one at a time with each loop, then one of
-    the batch, so that a shared machine's load falls on all alike; ``speedup`` is one-at-a-time wall /
-    together wall, per loop."""
+    the batch (then one of the split batches, side by side), so that a shared machine's load falls on
+    all alike; ``speedup`` is one-at-a-time wall / together wall, per loop."""
     t_start = time.perf_counter()
     cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
     if n_envs:
@@ -185,8 +189,10 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
         singles["overlap"] = [OverlapPPO(v, c, total) for v, c in zip(venvs(), configs, strict=True)]
     singles = {loop: singles[loop] for loop in loops}
     multi = MultiPPO(venvs(), configs)
-    multi.total_timesteps = total
-    walls = dict.fromkeys([*loops, "together"], 0.0)
+    for tr in multi.trainers:
+        tr.total_timesteps = total
+    split_arms = _SplitBatch(layout, configs, total, processes) if processes > 1 else None
+    walls = dict.fromkeys([*loops, "together"] + ([f"together_{processes}proc"] if split_arms else []), 0.0)
     split = {"fast": [0.0, 0.0], "together": [0.0, 0.0]}  # seconds in rollouts, in updates
 
     try:
@@ -225,7 +231,13 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
             walls["together"] += time.perf_counter() - t0
             split["together"][0] += t2 - t0
             split["together"][1] += time.perf_counter() - t2
+            if split_arms:
+                t0 = time.perf_counter()
+                split_arms.round()
+                walls[f"together_{processes}proc"] += time.perf_counter() - t0
     finally:
+        if split_arms:
+            split_arms.close()
         for tr in singles.get("overlap", []):
             tr.close()
     steps = k * cfg.n_steps * cfg.n_envs * n_roll
@@ -233,6 +245,8 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
         "k": k, "env_steps_per_s": {name: round(steps / w, 1) for name, w in walls.items()},
         "wall_s": {name: round(w, 2) for name, w in walls.items()},
         "speedup": {loop: round(walls[loop] / walls["together"], 2) for loop in loops},
+        "speedup_split": ({loop: round(walls[loop] / walls[f"together_{processes}proc"], 2) for loop in loops}
+                          if split_arms else None),
         "rollout_speedup": round(split["fast"][0] / split["together"][0], 2) if "fast" in loops else None,
         "update_speedup": round(split["fast"][1] / split["together"][1], 2) if "fast" in loops else None,
         "timed_env_steps": steps, "layout": layout, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
@@ -240,6 +254,52 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
         "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
         "total_s": round(time.perf_counter() - t_start, 1),
     }
+
+
+def _split_worker(conn, layout: str, configs: list, total: int) -> None:
+    """One process of the split arm: a MultiPPO of its configs, one rollout and update per message."""
+    torch.set_num_threads(configs[0].threads)
+    venvs = [OvercookedVecEnv(layout, _partner(layout)[0], TrainingReward(c.reward), n_envs=c.n_envs,
+                              horizon=c.horizon, seed=c.seed) for c in configs]
+    multi = MultiPPO(venvs, configs)
+    for tr in multi.trainers:
+        tr.total_timesteps = total
+    conn.send("ready")
+    while conn.recv():
+        multi.collect()
+        multi.update()
+        conn.send("done")
+
+
+class _SplitBatch:
+    """The batch split over ``processes`` worker processes, stepped together (warm-up included)."""
+
+    def __init__(self, layout: str, configs: list, total: int, processes: int):
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self.conns, self.procs = [], []
+        for part in np.array_split(np.arange(len(configs)), processes):
+            if not len(part):
+                continue
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_split_worker, args=(theirs, layout, [configs[i] for i in part], total),
+                               daemon=True)
+            proc.start()
+            self.conns.append(mine)
+            self.procs.append(proc)
+        for conn in self.conns:
+            conn.recv()
+        self.round()  # warm-up
+
+    def round(self) -> None:
+        for conn in self.conns:
+            conn.send(True)
+        for conn in self.conns:
+            conn.recv()
+
+    def close(self) -> None:
+        for conn, proc in zip(self.conns, self.procs, strict=True):
+            conn.send(False)
+            proc.join(timeout=10)
 
 
 __all__ = ["run_train_bench", "run_population_bench", "LOOPS"]
