@@ -92,3 +92,29 @@ def test_a_pool_trained_together_loads_and_plays(tmp_path):
     assert [m["together"] for m in metrics] == [2, 2] and all(m["loop"] == "multi" for m in metrics)
     assert roll.soups.shape == (4,)
     assert partner.population.names == [f"gt:{styles[1]['name']}"]
+
+
+def test_an_interrupted_batch_resumes_from_its_checkpoints(tmp_path, monkeypatch):
+    from mesh.learn import multi_ppo
+
+    def jobs():
+        return [PolicyJob(LAYOUT, make_agent("random", None, seed=1 + s),
+                          PPOConfig(seed=s, **SMALL, total_steps=2400, checkpoint_every=800), tmp_path / f"r{s}")
+                for s in range(2)]
+
+    calls = {"n": 0}
+    update = multi_ppo.MultiPPO.update
+
+    def failing_update(self):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        update(self)
+
+    monkeypatch.setattr(multi_ppo.MultiPPO, "update", failing_update)
+    with pytest.raises(KeyboardInterrupt):
+        train_many(jobs())
+    monkeypatch.setattr(multi_ppo.MultiPPO, "update", update)
+    res = train_many(jobs())
+    assert [r.metrics["resumed_from"] for r in res] == [800, 800]
+    assert [[row["env_steps"] for row in r.curve] for r in res] == [[800, 1600, 2400]] * 2
