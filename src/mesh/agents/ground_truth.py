@@ -49,12 +49,19 @@ def pool_command(layout: str) -> str:
     return f"python -m mesh.learn.ground_truth --layout {layout} --out src/mesh/pretrained"
 
 
+def _pool_file(layout: str):
+    return artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
+
+
+def pool_records(layout: str) -> list[dict]:
+    """The partner records of the pool's manifest (name, label, class, split, weights), no policy loaded."""
+    return json.loads(_pool_file(layout).with_suffix(".json").read_text())["partners"]
+
+
 def load_pool(layout: str) -> tuple[list[dict], list]:
     """(partner records of the manifest: name, label, class, split, weights; their PPO policies)."""
-    pt = artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
-    doc = json.loads(pt.with_suffix(".json").read_text())
-    payload = artifacts.load_model(pt)
-    return doc["partners"], [PPOPolicy.from_payload(p) for p in payload["partners"]]
+    payload = artifacts.load_model(_pool_file(layout))
+    return pool_records(layout), [PPOPolicy.from_payload(p) for p in payload["partners"]]
 
 
 def class_count(layout: str) -> int:
@@ -169,5 +176,5 @@ register("gt-adapt", _adapt_factory)
 register("gt-mesh", _mesh_factory(False))
 register("gt-mesh-bayes", _mesh_factory(True))
 
-__all__ = ["POOL", "GENERALIST", "BR", "SPLITS", "load_pool", "pool_agent", "class_models", "responses", "adaptive",
+__all__ = ["POOL", "GENERALIST", "BR", "SPLITS", "load_pool", "pool_records", "pool_agent", "class_models", "responses", "adaptive",
            "class_count", "load_choice"]

@@ -33,6 +33,7 @@ COMMANDS = {
     "train": ("mesh.cli.train:command", "Train the policy library (BC, IRL, PPO)."),
     "evaluate": ("mesh.cli.evaluate:command", "Evaluate agents with partners in simulation."),
     "reproduce": ("mesh.cli.reproduce:command", "Run the whole MESH pipeline and write the report."),
+    "ledger": ("mesh.cli.ledger:command", "List the evaluations that touched the test split."),
     "data": ("mesh.cli.data:app", "Import, verify, annotate and render the 2019 human trials."),
     "strategies": ("mesh.cli.strategies:app", "Recognise team strategies (HMM, Viterbi, K-means)."),
     "study": ("mesh.cli.study:app", "Run and analyse the browser user study."),

@@ -7,16 +7,29 @@ from pathlib import Path
 
 import typer
 
+from mesh.agents.ground_truth import SPLITS, pool_records
 from mesh.agents.registry import check_action_rule
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
 from mesh.cli.progress import progress, quiet_for
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import MeshError
+from mesh.evaluate import test_ledger
 from mesh.evaluate.harness import evaluate
+from mesh.paths import portable_path
 from mesh.policies.artifacts import writing_to
 
 
+def _gt_test_members(names: list[str], layouts: list[str]) -> list[str]:
+    """The ground-truth test partners among ``gt:<name>`` names (only those read the pool's manifest)."""
+    named = [n.partition(":")[2] for n in names if n.startswith("gt:") and n.partition(":")[2] not in (*SPLITS, "irl")]
+    if not named:
+        return []
+    return [r["name"] for lay in layouts for r in pool_records(lay) if r["split"] == "test" and r["name"] in named]
+
+
 def command(
+    ctx: typer.Context,
     agent: str = typer.Option(..., "--agent", help="Agent name (bc_all, h_proxy, h_all, bc:<k>, baseline, ...)."),
     partner: str = typer.Option(..., "--partner", help="Partner name (treated as the human for fluency): "
                                  "h_proxy, h_population, h_chef:<trial_id>:<player>, ..."),
@@ -57,6 +70,12 @@ def command(
                 rows.append(evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon,
                                      protocol=protocol, train_seeds=train_seeds, action_rule=action_rule))
                 step()
+            tested = test_ledger.test_split_names([agent, partner], protocol, _gt_test_members([agent, partner], layouts))
+    if tested:  # before the numbers are shown: they have reached the test split
+        test_ledger.record(invocation(ctx), [agent], [partner], layouts,
+                           {"seed": seed, "train_seeds": list(train_seeds)}, games=games, protocol=protocol,
+                           action_rule=action_rule, agent_index=indices,
+                           library=None if library is None else portable_path(library))
     if as_json:
         typer.echo(json.dumps(rows))
         return

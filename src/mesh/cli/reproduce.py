@@ -11,16 +11,19 @@ import typer
 
 from mesh.agents.library import load
 from mesh.agents.registry import check_action_rule
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import MeshError
-from mesh.evaluate.reproduce import run
+from mesh.evaluate import test_ledger
+from mesh.evaluate.reproduce import held_out_use, run
 from mesh.evaluate.reproduce_plan import Plan
 
 
 def command(
+    ctx: typer.Context,
     layout: list[str] = typer.Option(None, "--layout", help="A study layout (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All 5 study layouts."),
     protocol: str = typer.Option("train", callback=choice("train", "all"), help="train (held-out library and people) or all (the paper's)."),
@@ -62,5 +65,9 @@ def command(
                     for name in ("baseline", "mesh"):
                         load(name, lay, protocol=protocol, train_seed=ts)
     with progress("reproducing: data, strategies, library, evaluation") as step:
-        run(plan, progress=step)
+        summary = run(plan, progress=step)
+    agents, partners = held_out_use(plan, summary)
+    test_ledger.record(invocation(ctx), agents, partners, layouts,
+                       {"seeds": plan.seeds, "train_seeds": list(plan.train_seeds)},
+                       [out, figures / f"summary_{protocol}.json"], protocol=protocol, action_rule=action_rule)
     typer.echo(f"wrote {out}")

@@ -9,10 +9,12 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress, quiet_for
 from mesh.errors import MeshError
+from mesh.evaluate import test_ledger
 from mesh.paths import cache_dir, portable_path
 from mesh.strategy.artefacts import committed_results_dir, load_result
 from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs
@@ -133,6 +135,7 @@ def verify_cmd(
 
 @app.command("assign")
 def assign_cmd(
+    ctx: typer.Context,
     layout: str = typer.Option(..., "--layout", help="A study layout."),
     protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"), help="Whose strategies: train (fitted on the train split) or all."),
     split: str = typer.Option("test", "--split", callback=choice("test", "train", "all"), help="Teams to label: test, train or all."),
@@ -141,6 +144,9 @@ def assign_cmd(
     """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""
     with progress(f"labelling the {split} teams of {layout}", quiet=quiet_for(as_json)):
         res = assign(layout, protocol, split)
+    if split != "train":  # the test split's teams have been labelled
+        test_ledger.record(invocation(ctx), [f"strategies:{protocol}"], [f"{split}-split teams"], [layout], {},
+                           split=split)
     if as_json:
         typer.echo(json.dumps(res))
         return

@@ -11,9 +11,11 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
 from mesh.cli.outputs import check_output
 from mesh.env.layout import STUDY_LAYOUTS
+from mesh.evaluate import test_ledger
 from mesh.learn.executors import make_executor
 from mesh.learn.pipeline import PipelineConfig, PipelineError, learning_curve_figure, run_pipeline, validate
 from mesh.paths import portable_path
@@ -111,6 +113,7 @@ def _resume_step(job) -> int | None:
 
 
 def command(
+    ctx: typer.Context,
     layout: list[str] | None = typer.Option(None, "--layout", help="Layout to train (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
     protocol: str = typer.Option("train", callback=choice("train", "all"), help="Data protocol: train (train split) or all."),
@@ -174,6 +177,12 @@ def command(
         finally:
             bars.close()
             ex.close()
+        checked = [r["job"] for r in report.results if not r["skipped"] and isinstance(r["metrics"], dict)
+                   and "time_to_carroll_s" in r["metrics"]]  # PPO jobs that ran: their checks played h_proxy
+        if checked and (eval_games > 0 or eval_every > 0):
+            test_ledger.record(invocation(ctx), checked, ["h_proxy"], cfg.layouts,
+                               {"seed": seed, "ppo_seeds": list(ppo_seed or [seed])}, protocol=protocol,
+                               eval_games=eval_games, eval_every=eval_every)
         doc = report.to_dict()
         if figure is not None:
             doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure))

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +35,7 @@ from mesh.agents.library import load
 from mesh.data.subtasks import annotate
 from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
+from mesh.evaluate import test_ledger
 from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 from mesh.paths import atomic_write_text
@@ -215,6 +218,13 @@ def evaluate_layout(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,)
             "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
 
 
+def evaluated_agents(results: list[dict]) -> list[str]:
+    """Every agent that played the test partners in ``results`` (of :func:`evaluate_layout`), first seen first."""
+    names = [m["agent"] for r in results for m in r["means"]]
+    names += [r["recogniser"]["agent"] for r in results if r["recogniser"].get("agent")]
+    return list(dict.fromkeys(names))
+
+
 # ---- the report section -----------------------------------------------------------------------------
 
 def _cell(r: dict) -> str:
@@ -322,6 +332,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{layout}: gt-adapt chose {out['selection'][layout]['choice']['name']} on validation", flush=True)
         out["results"].append(evaluate_layout(layout, a.games, seeds))
         print(f"{layout}: evaluated", flush=True)
+    test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth",
+                                   *(sys.argv[1:] if argv is None else argv)]),
+                       evaluated_agents(out["results"]), ["gt:test"], a.layout, {"seed": 0, "train_seeds": list(seeds)},
+                       [r for r in (a.json, a.md) if r is not None], games=a.games)
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
     text = "\n".join(report_lines(out["results"])) + "\n"

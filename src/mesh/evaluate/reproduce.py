@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.data.trials import store_path
-from mesh.evaluate import matching_report
+from mesh.evaluate import ground_truth, matching_report
 from mesh.evaluate.reproduce_evaluations import (
     step_crossplay,
     step_experts,
@@ -30,7 +30,7 @@ from mesh.evaluate.reproduce_evaluations import (
     step_proxy,
 )
 from mesh.evaluate.reproduce_inputs import step_data, step_library, step_strategies
-from mesh.evaluate.reproduce_plan import BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
+from mesh.evaluate.reproduce_plan import AGENTS, BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
 from mesh.paths import atomic_write_text, portable_path
 from mesh.policies import artifacts
 from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source
@@ -149,6 +149,17 @@ def summary_lines(plan: Plan, population: Section, ident: Section) -> list[str]:
                    f"in {above} of {len(layouts)} layouts.")
     out.append("")
     return out
+
+
+def held_out_use(plan: Plan, summary: dict) -> tuple[list[str], list[str]]:
+    """(agents, partners) of a finished run that played test-split partners, for the test ledger."""
+    agents = [*AGENTS, *(a for a in BELIEF_AGENTS if a not in AGENTS), "mesh-complement", "strategy:<k>"]
+    partners = ["h_population", plan.partner]
+    truth = summary.get("ground_truth") or {}
+    if truth.get("results"):
+        agents += [a for a in ground_truth.evaluated_agents(truth["results"]) if a not in agents]
+        partners.append("gt:test")
+    return agents, partners
 
 
 def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:

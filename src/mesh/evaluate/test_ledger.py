@@ -1,0 +1,133 @@
+"""The test-split ledger: one JSON line per evaluation that touched the held-out test split.
+
+The developers' guide says: choose on validation, report on test, touch the test split once per
+candidate and list every candidate that reached it. Every command that plays or labels test-split
+people, teams or partners (``mesh evaluate`` with a test-split partner, ``mesh strategies assign
+--split test``, ``mesh reproduce``, ``python -m mesh.evaluate.ground_truth``) appends one line here
+once its numbers exist: the UTC date, the command line, the git commit (and whether ``src/`` had
+uncommitted changes), the candidate agents, the partners and split, the layouts, the seeds and the
+result file, if any. Reports built from saved numbers (``python -m mesh.evaluate.paired``,
+``python -m mesh.evaluate.matching_report``) evaluate nothing and append nothing.
+
+The ledger is ``benchmarks/test_ledger.jsonl`` of the checkout (``$MESH_CACHE/test_ledger.jsonl``
+outside one); ``MESH_TEST_LEDGER`` names another file. Lines are only ever appended, never rewritten.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import os
+from collections.abc import Iterable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from mesh.errors import MeshError
+from mesh.paths import cache_dir, portable_path, repo_root
+from mesh.provenance import git_commit, git_dirty
+
+ENV = "MESH_TEST_LEDGER"
+LEDGER = Path("benchmarks") / "test_ledger.jsonl"
+# Partners (or agents) that are models of test-split people whatever the protocol: the held-out
+# proxy, the held-out population and its members, and the paper's human-(ALL) proxy (fitted on every team).
+TEST_MODELS = ("h_proxy", "h_population", "h_chef", "h_all")
+# Under protocol `all` the library's own human models were fitted on every team, the test split included.
+ALL_PROTOCOL_MODELS = ("bc_all", "bc")
+
+
+def ledger_path() -> Path:
+    """Where lines go: ``$MESH_TEST_LEDGER``, else the checkout's ``benchmarks/test_ledger.jsonl``,
+    else ``$MESH_CACHE/test_ledger.jsonl``."""
+    if os.environ.get(ENV):
+        return Path(os.environ[ENV]).expanduser()
+    root = repo_root()
+    return root / LEDGER if root is not None else cache_dir() / LEDGER.name
+
+
+def test_split_names(names: Iterable[str], protocol: str = "train",
+                     gt_test_members: Iterable[str] = ()) -> list[str]:
+    """The names among ``names`` (agents or partners) that play as test-split people or partners.
+
+    ``gt_test_members`` are the ground-truth pool's test partners (``gt:<name>`` names one of them).
+    """
+    members = set(gt_test_members)
+    out = []
+    for name in names:
+        base, _, arg = name.partition(":")
+        if (base in TEST_MODELS or (protocol == "all" and base in ALL_PROTOCOL_MODELS)
+                or (base == "gt" and (arg == "test" or arg in members))):
+            out.append(name)
+    return out
+
+
+def entry(command: str, agents: Iterable[str], partners: Iterable[str], layouts: Iterable[str],
+          seeds: dict[str, Any], result: str | Path | Iterable[str | Path] | None = None, split: str = "test",
+          **extra: Any) -> dict[str, Any]:
+    """One ledger line (a dict) for an evaluation that has just run at the current commit."""
+    if result is None:
+        results = []
+    elif isinstance(result, str | Path):
+        results = [portable_path(result)]
+    else:
+        results = [portable_path(r) for r in result]
+    return {"date": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "command": command,
+            "commit": git_commit(), "dirty": git_dirty(), "agents": list(agents), "partners": list(partners),
+            "split": split, "layouts": list(layouts), "seeds": seeds, "result": results, **extra}
+
+
+def append(line: dict[str, Any], path: Path | None = None) -> Path:
+    """Append ``line`` to the ledger as one JSON line; the file is never rewritten.
+
+    The whole line goes out in one ``write`` on a descriptor opened for appending, under an exclusive
+    ``flock``, so lines of concurrent evaluations never interleave and a crash leaves whole lines.
+    """
+    path = ledger_path() if path is None else Path(path)
+    data = (json.dumps(line, sort_keys=False, default=str) + "\n").encode()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        view = memoryview(data)
+        while view:  # a regular file takes the whole line at once; loop only in case it does not
+            view = view[os.write(fd, view):]
+    finally:
+        os.close(fd)  # closing releases the lock
+    return path
+
+
+def record(command: str, agents: Iterable[str], partners: Iterable[str], layouts: Iterable[str],
+           seeds: dict[str, Any], result: str | Path | Iterable[str | Path] | None = None, split: str = "test",
+           **extra: Any) -> Path:
+    """Append the line of an evaluation that touched ``split`` (see :func:`entry`); the ledger's path."""
+    return append(entry(command, agents, partners, layouts, seeds, result, split, **extra))
+
+
+def read(path: Path | None = None) -> list[dict[str, Any]]:
+    """Every line of the ledger, oldest first ([] if there is none yet)."""
+    path = ledger_path() if path is None else Path(path)
+    if not path.is_file():
+        return []
+    rows = []
+    for number, text in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
+        if not text.strip():
+            continue
+        try:
+            rows.append(json.loads(text))
+        except json.JSONDecodeError as exc:
+            raise MeshError(f"line {number} of the test ledger {path} is not JSON ({exc.msg}).") from None
+    return rows
+
+
+def summary_line(row: dict[str, Any]) -> str:
+    """One line of ``mesh ledger``: date, commit, agents with partners on layouts, the command."""
+    commit = (row.get("commit") or "unknown")[:10] + ("+dirty" if row.get("dirty") else "")
+    layouts = row.get("layouts") or []
+    where = ", ".join(layouts) if len(layouts) <= 2 else f"{len(layouts)} layouts"
+    note = f" [{row['recorded']}]" if row.get("recorded") else ""
+    return (f"{row.get('date', '?')}  {commit:<16} {', '.join(row.get('agents') or ['-'])} with "
+            f"{', '.join(row.get('partners') or ['-'])} ({row.get('split', 'test')}) on {where or '-'}{note}\n"
+            f"    $ {row.get('command', '?')}")
+
+
+__all__ = ["ENV", "LEDGER", "append", "entry", "ledger_path", "read", "record", "summary_line", "test_split_names"]

@@ -1,0 +1,148 @@
+"""The test-split ledger: test-split evaluations append one whole line each, others append nothing."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+
+import pytest
+
+from mesh.cli import main
+from mesh.evaluate import ground_truth, test_ledger
+from mesh.evaluate.reproduce import held_out_use
+from mesh.evaluate.reproduce_plan import AGENTS, Plan
+from mesh.paths import repo_root
+
+
+@pytest.fixture
+def ledger(tmp_path, monkeypatch):
+    path = tmp_path / "ledger.jsonl"
+    monkeypatch.setenv(test_ledger.ENV, str(path))
+    return path
+
+
+def _mesh(args: list[str], capsys) -> str:
+    try:
+        main(args)
+    except SystemExit as done:
+        assert done.code in (0, None), capsys.readouterr().err
+    return capsys.readouterr().out
+
+
+def test_a_test_split_evaluation_appends_one_line(ledger, capsys):
+    args = ["evaluate", "--agent", "random", "--partner", "h_proxy", "--layout", "cramped_room", "--games", "1",
+            "--horizon", "10", "--agent-index", "0", "--train-seed", "0", "--train-seed", "1"]
+    _mesh(args, capsys)
+    _mesh(args, capsys)
+    rows = test_ledger.read(ledger)
+    assert len(rows) == 2
+    row = rows[0]
+    assert row["command"] == ("mesh evaluate --agent random --partner h_proxy --layout cramped_room --games 1 "
+                              "--agent-index 0 --horizon 10 --train-seed 0 --train-seed 1")
+    assert row["agents"] == ["random"] and row["partners"] == ["h_proxy"] and row["split"] == "test"
+    assert row["layouts"] == ["cramped_room"] and row["seeds"] == {"seed": 0, "train_seeds": [0, 1]}
+    assert row["date"].endswith("Z") and row["result"] == [] and "commit" in row and "dirty" in row
+
+
+def test_train_and_validation_evaluations_append_nothing(ledger, capsys):
+    _mesh(["evaluate", "--agent", "random", "--partner", "bc_all", "--layout", "cramped_room", "--games", "1",
+           "--horizon", "10", "--agent-index", "0"], capsys)
+    _mesh(["evaluate", "--agent", "random", "--partner", "gt:validation", "--layout", "cramped_room", "--games", "1",
+           "--horizon", "10", "--agent-index", "0"], capsys)
+    assert not ledger.exists()
+
+
+def test_a_ground_truth_test_partner_by_name_is_a_test_evaluation(ledger, capsys):
+    _mesh(["evaluate", "--agent", "random", "--partner", "gt:cook3", "--layout", "cramped_room", "--games", "1",
+           "--horizon", "10", "--agent-index", "0"], capsys)  # a validation partner
+    assert not ledger.exists()
+    _mesh(["evaluate", "--agent", "random", "--partner", "gt:cook4", "--layout", "cramped_room", "--games", "1",
+           "--horizon", "10", "--agent-index", "0"], capsys)  # a test partner
+    assert [r["partners"] for r in test_ledger.read(ledger)] == [["gt:cook4"]]
+
+
+def test_which_names_are_test_split():
+    names = ["h_proxy", "h_population", "h_chef:t1:0", "h_all", "gt:test", "gt:cook4", "gt:cook0", "gt:train",
+             "gt:validation", "gt:irl", "bc_all", "bc:1", "baseline", "mesh"]
+    assert test_ledger.test_split_names(names, "train", ["cook4"]) == names[:6]
+    assert test_ledger.test_split_names(names, "all", ["cook4"]) == [*names[:6], "bc_all", "bc:1"]
+
+
+def test_strategy_labels_of_the_test_split_are_recorded(ledger, capsys, monkeypatch):
+    labels = {"teams": {}, "skipped": {}, "k": 2, "in_sample": False}  # the labelling itself: tests/strategy
+    monkeypatch.setattr("mesh.cli.strategies.assign", lambda layout, protocol, split: labels)
+    _mesh(["strategies", "assign", "--layout", "cramped_room", "--split", "train", "--json"], capsys)
+    assert not ledger.exists()
+    _mesh(["strategies", "assign", "--layout", "cramped_room", "--json"], capsys)
+    (row,) = test_ledger.read(ledger)
+    assert row["command"] == "mesh strategies assign --layout cramped_room --json"
+    assert row["agents"] == ["strategies:train"] and row["split"] == "test"
+
+
+def _append_many(path: str, worker: int) -> None:
+    for i in range(40):
+        test_ledger.append({"worker": worker, "i": i, "pad": str(worker) * 50_000}, path)
+
+
+def test_concurrent_appends_do_not_interleave(tmp_path):
+    path = tmp_path / "ledger.jsonl"
+    context = multiprocessing.get_context("fork")
+    workers = [context.Process(target=_append_many, args=(str(path), w)) for w in range(4)]
+    for p in workers:
+        p.start()
+    for p in workers:
+        p.join()
+        assert p.exitcode == 0
+    rows = [json.loads(line) for line in path.read_text().splitlines()]  # every line whole
+    assert sorted((r["worker"], r["i"]) for r in rows) == [(w, i) for w in range(4) for i in range(40)]
+    assert all(r["pad"] == str(r["worker"]) * 50_000 for r in rows)
+
+
+def test_appending_keeps_what_is_there(ledger):
+    ledger.write_text('{"command": "older", "recorded": "recorded from docs/results.md"}\n')
+    test_ledger.record("mesh evaluate x", ["a"], ["h_proxy"], ["cramped_room"], {"seed": 0})
+    assert [r["command"] for r in test_ledger.read()] == ["older", "mesh evaluate x"]
+
+
+def test_the_ledger_command_lists_the_lines(ledger, capsys):
+    assert "no evaluation has touched the test split" in _mesh(["ledger"], capsys)
+    test_ledger.record("mesh evaluate --agent mesh --partner h_population --all", ["mesh"], ["h_population"],
+                       ["cramped_room", "forced_coordination"], {"seed": 0}, "out.json")
+    out = _mesh(["ledger"], capsys)
+    assert "mesh with h_population (test) on cramped_room, forced_coordination" in out
+    assert "$ mesh evaluate --agent mesh --partner h_population --all" in out and "1 candidates" in out
+    assert [r["agents"] for r in json.loads(_mesh(["ledger", "--json"], capsys))] == [["mesh"]]
+
+
+def test_a_broken_line_is_one_clear_error(ledger, capsys):
+    ledger.write_text("{not json\n")
+    with pytest.raises(SystemExit) as stop:
+        main(["ledger"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 1 and "line 1 of the test ledger" in err and err.count("\n") == 1
+
+
+def test_without_the_variable_the_checkout_keeps_the_ledger(monkeypatch):
+    monkeypatch.delenv(test_ledger.ENV, raising=False)
+    if repo_root() is None:
+        pytest.skip("not running from a checkout")
+    assert test_ledger.ledger_path() == repo_root() / "benchmarks" / "test_ledger.jsonl"
+
+
+def test_the_ground_truth_evaluation_is_recorded(ledger, tmp_path, monkeypatch, capsys):
+    result = {"means": [{"agent": "gt-adapt"}, {"agent": "baseline"}], "recogniser": {"agent": "baseline"}}
+    monkeypatch.setattr(ground_truth, "evaluate_layout", lambda layout, n, seeds: {**result, "layout": layout})
+    monkeypatch.setattr(ground_truth, "report_lines", lambda results: ["report"])
+    ground_truth.main(["--layout", "cramped_room", "--games", "2", "--json", str(tmp_path / "gt.json")])
+    (row,) = test_ledger.read(ledger)
+    assert row["command"] == f"python -m mesh.evaluate.ground_truth --layout cramped_room --games 2 --json {tmp_path}/gt.json"
+    assert row["agents"] == ["gt-adapt", "baseline"] and row["partners"] == ["gt:test"]
+    assert row["result"] == [f"{tmp_path}/gt.json"] and row["seeds"]["train_seeds"] == [0]
+
+
+def test_a_reproduce_run_lists_every_candidate_and_partner():
+    agents, partners = held_out_use(Plan(layouts=["cramped_room"]), {"ground_truth": {"results": [
+        {"means": [{"agent": "gt-adapt"}, {"agent": "baseline"}], "recogniser": {"agent": "baseline"}}]}})
+    assert set(AGENTS) | {"mesh-bc", "gt-adapt"} <= set(agents) and len(agents) == len(set(agents))
+    assert partners == ["h_population", "h_proxy", "gt:test"]
+    assert held_out_use(Plan(layouts=["cramped_room"], protocol="all"), {})[1] == ["h_population", "h_all"]
