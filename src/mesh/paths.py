@@ -101,3 +101,12 @@ def atomic_write_text(path: Path, text: str) -> Path:
     """Atomically write ``text`` (UTF-8) to ``path``."""
     return atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
 
+
+
+def write_or_print(text: str, path: Path | None) -> None:
+    """Atomically write ``text`` to ``path``, or print it to stdout when ``path`` is None (a report's
+    ``--md`` option)."""
+    if path is None:
+        print(text)
+    else:
+        atomic_write_text(path, text)

@@ -17,6 +17,7 @@ from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks
 
 from mesh.data.replay import replay_trial
 from mesh.data.trials import read_store
+from mesh.study.browser_flow import consent_to_game
 
 ARGS = CHROMIUM_ARGS
 pytestmark = browser_marks()
@@ -55,13 +56,7 @@ def test_two_browsers_play_one_round_together(make_server):
             page = ctx.new_page()
             page.on("pageerror", lambda e: errors.append(str(e)))
             seen.append(_frames(page))
-            page.goto(srv.base + f"/?pid=pair-{name}")
-            page.wait_for_selector("#view-consent:not([hidden])")
-            page.check("#agree")
-            page.click("#consent-submit")
-            page.wait_for_selector("#view-instructions:not([hidden])")
-            page.click("#instructions-continue")
-            page.wait_for_selector("#view-game:not([hidden])")
+            consent_to_game(page, srv.base + f"/?pid=pair-{name}")
             assert page.inner_text("#game-heading") == "Round with another participant"
             assert page.inner_text("#title") == "Cooking together" == page.title()  # the mode's texts
             assert page.inner_text("#start-round") == "Find a partner"
@@ -135,13 +130,7 @@ def test_partner_leaves_then_lobby_times_out_in_the_browser(make_server):
             ctx = browser.new_context(viewport={"width": 1100, "height": 900})
             page = ctx.new_page()
             page.on("pageerror", lambda e: errors.append(str(e)))
-            page.goto(srv.base + f"/?pid=leave-{name}")
-            page.wait_for_selector("#view-consent:not([hidden])")
-            page.check("#agree")
-            page.click("#consent-submit")
-            page.wait_for_selector("#view-instructions:not([hidden])")
-            page.click("#instructions-continue")
-            page.wait_for_selector("#view-game:not([hidden])")
+            consent_to_game(page, srv.base + f"/?pid=leave-{name}")
             page.click("#start-round")
             pages.append(page)
         stays, leaves = pages

@@ -13,6 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from mesh.study.browser_flow import consent_to_game
 from mesh.study.runner import ServerProcess
 
 HERE = Path(__file__).parent
@@ -22,16 +23,6 @@ ARGS = ["--no-sandbox", "--disable-gpu", "--disable-background-networking", "--d
 COMMON = {"step_ms": 150.0, "round_s": 30.0, "tutorial": False, "demographics": False, "device_check": False,
           "flush_s": 0.2}
 KEYS = ["ArrowRight", "ArrowUp", " ", "ArrowLeft", "ArrowDown", " ", "ArrowLeft", "ArrowUp", " "]
-
-
-def _to_game(page, url: str) -> None:
-    page.goto(url)
-    page.wait_for_selector("#view-consent:not([hidden])")
-    page.check("#agree")
-    page.click("#consent-submit")
-    page.wait_for_selector("#view-instructions:not([hidden])")
-    page.click("#instructions-continue")
-    page.wait_for_selector("#view-game:not([hidden])")
 
 
 def _play(pages, seconds: float) -> None:
@@ -46,7 +37,7 @@ def agent_rounds(browser, tmp: Path) -> None:
         cfg = {**COMMON, "layouts": [layout], "agents": ["greedy"], "labels": ["A"]}
         with ServerProcess(f"sqlite:///{tmp}/{layout}.db", admin_token=secrets.token_urlsafe(24), **cfg) as srv:
             page = browser.new_page(viewport={"width": 900, "height": 900})
-            _to_game(page, srv.base + "/?pid=screenshot")
+            consent_to_game(page, srv.base + "/?pid=screenshot")
             page.click("#start-round")
             page.wait_for_selector("#start-round", state="hidden", timeout=15000)
             page.locator("#game-canvas").click()
@@ -61,7 +52,7 @@ def pair_round(browser, tmp: Path) -> None:
         pages = []
         for name in ("a", "b"):
             page = browser.new_context(viewport={"width": 900, "height": 900}).new_page()
-            _to_game(page, srv.base + f"/?pid=screenshot-{name}")
+            consent_to_game(page, srv.base + f"/?pid=screenshot-{name}")
             page.click("#start-round")
             pages.append(page)
         for p in pages:

@@ -31,7 +31,7 @@ import json
 
 import numpy as np
 
-from mesh.agents.moe import act_by_rule, likelihood_update, seat_probs, strategy_count
+from mesh.agents.moe import BeliefAgent, act_by_rule, likelihood_update, seat_probs, strategy_count
 from mesh.agents.registry import DEFAULT_ACTION_RULE, make_agent, register
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout
@@ -43,7 +43,7 @@ NAME = "mesh-adapt"
 CHOICE_FILE = "adaptive"  # <layout>/adaptive.json in the train library: the validated choice
 
 
-class AdaptiveAgent(Agent):
+class AdaptiveAgent(BeliefAgent):
     """Generalist unless the belief over the partner's strategy is sure enough; see the module doc."""
 
     name = NAME
@@ -51,8 +51,8 @@ class AdaptiveAgent(Agent):
     def __init__(self, policies: list[Agent], human_models: list[Agent], response: list[int],
                  gamma: float = 0.99, threshold: float = 0.9, rule: str = "commit",
                  action_rule: str = "sample", record: bool = True, seed: int | None = None):
-        super().__init__(seed)
         k = len(human_models)
+        super().__init__(seed, k, record)
         if len(policies) != k + 1:
             raise ValueError(f"give the generalist and one policy per strategy ({k + 1}), got {len(policies)}")
         table = np.asarray(response, np.int64)
@@ -73,12 +73,7 @@ class AdaptiveAgent(Agent):
         self.threshold = float(threshold)
         self.rule = rule
         self.action_rule = action_rule
-        self.record = record
-        self.d = np.zeros((0, k))
-        self.w = np.zeros((0, k))
-        self.trace: list[np.ndarray] = []
         self.chosen = np.zeros(0, np.int64)
-        self._human_probs: np.ndarray | None = None
 
     @property
     def k(self) -> int:
@@ -88,11 +83,8 @@ class AdaptiveAgent(Agent):
         super().reset(layout, index, n)
         for a in self.policies + self.human_models:
             a.reset(layout, self.index)
-        self.d = np.zeros((self.n, self.k))
-        self.w = np.full((self.n, self.k), 1.0 / self.k)
-        self.trace = [self.w.copy()] if self.record else []
+        self._start_beliefs()
         self.chosen = np.zeros(self.n, np.int64)
-        self._human_probs = None
 
     def policy_weights(self) -> np.ndarray:
         """(N, K + 1) weight of each policy in every game's action distribution at this step."""
@@ -124,17 +116,7 @@ class AdaptiveAgent(Agent):
         if self._human_probs is None:
             return
         a_h = np.asarray(joint_actions)[np.arange(self.n), 1 - self.index]
-        self.d, self.w = likelihood_update(self.d, self._human_probs, a_h, self.gamma)
-        self._human_probs = None
-        if self.record:
-            self.trace.append(self.w.copy())
-
-    def beliefs(self) -> np.ndarray:
-        return self.w.copy()
-
-    def belief_trace(self) -> np.ndarray:
-        """Beliefs after every observed step, (T + 1, N, K) (the first row is uniform)."""
-        return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+        self._believe(*likelihood_update(self.d, self._human_probs, a_h, self.gamma))
 
 
 def load_choice(layout: str, protocol: str = "train") -> dict:

@@ -48,7 +48,43 @@ BELIEFS = ("mismatch", "likelihood")
 LIKELIHOOD_FLOOR = 1e-4  # smallest action probability a human model is taken to give (no -inf)
 
 
-class MoEAgent(Agent):
+class BeliefAgent(Agent):
+    """An agent with a belief ``w`` (N, K) over the partner's strategy, its evidence ``d``, and (with
+    ``record``) the belief after every observed step: what MoE and MESH-adapt share."""
+
+    k: int
+
+    def __init__(self, seed: int | None, k: int, record: bool):
+        super().__init__(seed)
+        self.record = record
+        self.d = np.zeros((0, k))
+        self.w = np.zeros((0, k))
+        self.trace: list[np.ndarray] = []
+        self._human_probs: np.ndarray | None = None
+
+    def _start_beliefs(self) -> None:
+        """Uniform beliefs and no evidence for the ``n`` games just reset."""
+        self.d = np.zeros((self.n, self.k))
+        self.w = np.full((self.n, self.k), 1.0 / self.k)
+        self.trace = [self.w.copy()] if self.record else []
+        self._human_probs = None
+
+    def _believe(self, d: np.ndarray, w: np.ndarray) -> None:
+        """The evidence and beliefs after one observed step (the step's human-model cache spent)."""
+        self.d, self.w = d, w
+        self._human_probs = None
+        if self.record:
+            self.trace.append(self.w.copy())
+
+    def beliefs(self) -> np.ndarray:
+        return self.w.copy()
+
+    def belief_trace(self) -> np.ndarray:
+        """Beliefs after every observed step, shape (T + 1, N, K) (the first row is uniform)."""
+        return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+
+
+class MoEAgent(BeliefAgent):
     """Belief-weighted mixture over strategy experts, adapting online to the partner's actions.
 
     ``experts`` are agents whose ``action_probs`` depend only on (state, obs) and ``index``: the
@@ -61,7 +97,7 @@ class MoEAgent(Agent):
     def __init__(self, experts: list[Agent], gamma: float = 0.9, action_rule: str = "argmax",
                  record: bool = True, seed: int | None = None, response: list[int] | None = None,
                  human_models: list[Agent] | None = None, belief: str = "mismatch"):
-        super().__init__(seed)
+        super().__init__(seed, len(experts), record)
         if not experts:
             raise ValueError("the MoE agent needs at least one expert")
         if human_models is not None and len(human_models) != len(experts):
@@ -84,11 +120,6 @@ class MoEAgent(Agent):
         self._response_matrix[np.arange(k), self.response] = 1.0
         self.gamma = float(gamma)
         self.action_rule = action_rule
-        self.record = record
-        self.d = np.zeros((0, len(experts)))
-        self.w = np.zeros((0, len(experts)))
-        self.trace: list[np.ndarray] = []
-        self._human_probs: np.ndarray | None = None
 
     @property
     def k(self) -> int:
@@ -98,10 +129,7 @@ class MoEAgent(Agent):
         super().reset(layout, index, n)
         for e in self.experts + (self.human_models or []):
             e.reset(layout, self.index)
-        self.d = np.zeros((self.n, self.k))
-        self.w = np.full((self.n, self.k), 1.0 / self.k)
-        self.trace = [self.w.copy()] if self.record else []
-        self._human_probs = None
+        self._start_beliefs()
 
     def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         """The belief-weighted mixture Σ_k w_k π^R_k(·|s) (N, 6); also caches π^H_k(·|s) for observe."""
@@ -121,20 +149,10 @@ class MoEAgent(Agent):
         hp = self._human_probs  # (K, N, 6)
         if self.belief == "mismatch":
             mismatch = hp.max(axis=2) - hp[:, np.arange(n), a_h]  # (K, N), >= 0
-            self.d = self.gamma * self.d + mismatch.T
-            self.w = weights_from_mismatch(self.d)
+            d = self.gamma * self.d + mismatch.T
+            self._believe(d, weights_from_mismatch(d))
         else:  # d holds the discounted log-likelihood of the partner's actions under each model
-            self.d, self.w = likelihood_update(self.d, hp, a_h, self.gamma)
-        self._human_probs = None
-        if self.record:
-            self.trace.append(self.w.copy())
-
-    def beliefs(self) -> np.ndarray:
-        return self.w.copy()
-
-    def belief_trace(self) -> np.ndarray:
-        """Beliefs after every observed step, shape (T + 1, N, K) (the first row is uniform)."""
-        return np.stack(self.trace) if self.trace else np.zeros((0, self.n, self.k))
+            self._believe(*likelihood_update(self.d, hp, a_h, self.gamma))
 
 
 def seat_probs(agents: list[Agent], state: GameState, obs: np.ndarray, index: int) -> np.ndarray:

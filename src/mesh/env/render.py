@@ -30,16 +30,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from mesh.env import sprites
 from mesh.env.engine import Engine
-from mesh.env.layout import (
-    COUNTER,
-    DISH_DISP,
-    FLOOR,
-    ONION_DISP,
-    POT,
-    SERVE,
-    TOMATO_DISP,
-    Layout,
-)
+from mesh.env.layout import COUNTER, POT, TERRAIN_TO_CHAR, Layout
 from mesh.env.state import DISH, NOTHING, ONION, SOUP, TOMATO, GameState
 from mesh.paths import atomic_write
 
@@ -105,8 +96,9 @@ def _check_game(state: GameState, game: int) -> None:
 # ASCII
 # --------------------------------------------------------------------------------------------------
 
-_TERRAIN_TOKENS = {FLOOR: "   ", COUNTER: "XXX", ONION_DISP: "[O]", TOMATO_DISP: "[T]",
-                   DISH_DISP: "[D]", SERVE: "[S]"}
+# 3 characters per cell, from the layout file's character: floor blank, counter XXX, [O] [T] [D] [S] (pots apart)
+_TERRAIN_TOKENS = {kind: {" ": "   ", "X": "XXX"}.get(ch, f"[{ch}]") for kind, ch in TERRAIN_TO_CHAR.items()
+                   if kind != POT}
 
 
 def _ascii_legend(arrows: Sequence[str]) -> str:

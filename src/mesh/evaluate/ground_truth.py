@@ -38,7 +38,7 @@ from mesh.env.layout import load_layout
 from mesh.evaluate import test_ledger
 from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
-from mesh.paths import atomic_write_text
+from mesh.paths import atomic_write_text, write_or_print
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
 from mesh.strategy.recogniser import StrategyRecogniser
@@ -339,10 +339,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
     text = "\n".join(report_lines(out["results"])) + "\n"
-    if a.md:
-        atomic_write_text(a.md, text)
-    else:
-        print(text)
+    write_or_print(text, a.md)
     return 0
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
 from mesh.evaluate import ground_truth, human_models
 from mesh.evaluate.significance import cohen_kappa
-from mesh.paths import atomic_write_text
+from mesh.paths import write_or_print
 from mesh.policies import artifacts
 
 KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
@@ -148,10 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     lines = ["### Identification of unseen people, with Cohen's κ", "", *kappa_lines(unseen), "",
              *people_verdicts(list(unseen), {"control": {f"{a.rule}/mesh-adapt": rows}}, unseen, a.rule, truth)]
     text = "\n".join(lines) + "\n"
-    if a.md:
-        atomic_write_text(a.md, text)
-    else:
-        print(text)
+    write_or_print(text, a.md)
     return 0
 
 

@@ -21,10 +21,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mesh.learn.figures import finish_panel, layout_panels, save_figure
 from mesh.learn.ppo import read_curve
 from mesh.learn.runners import CARROLL_PPO_BC, time_to_target
 
@@ -78,9 +78,7 @@ def compare(runs: dict[str, list[Path]], layouts: list[str], protocol: str = "tr
 
 def figure(result: dict[str, Any], layouts: list[str], out: Path) -> Path:
     """The curves of every run, one panel per layout."""
-    matplotlib.use("Agg")
-
-    fig, axes = plt.subplots(1, len(layouts), figsize=(4.2 * len(layouts), 3.4), squeeze=False)
+    fig, axes = layout_panels(len(layouts), 4.2)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for ax, lay in zip(axes[0], layouts, strict=True):
         for colour, (label, per_layout) in zip(colours, result.items(), strict=False):
@@ -94,20 +92,10 @@ def figure(result: dict[str, Any], layouts: list[str], out: Path) -> Path:
             xs = sorted(grid)
             ax.plot(np.asarray(xs) / 1e6, [np.mean(grid[x]) for x in xs], color=colour, lw=1.8,
                     label=f"{label} ({len(seeds)} seeds)")
-        target = CARROLL_PPO_BC.get(lay)
-        if target:
-            ax.axhline(sum(target) / 2, color="grey", ls="--", lw=0.8, label="Carroll PPO_BC + H_proxy")
-        ax.set_title(lay.replace("_", " "), fontsize=9)
-        ax.set_xlabel("env steps (M)", fontsize=8)
-        ax.tick_params(labelsize=7)
+        finish_panel(ax, lay, 2, "Carroll PPO_BC + H_proxy")
         ax.legend(fontsize=6, loc="lower right", framealpha=0.6)
     axes[0][0].set_ylabel("reward with h_proxy (mean of both positions)", fontsize=8)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,17 +26,15 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-import matplotlib.pyplot as plt
-
 from mesh.env.layout import imported_layout_names, layout_names
 from mesh.errors import ArtifactError, MeshError
 from mesh.learn.bc import BCConfig
+from mesh.learn.figures import finish_panel, layout_panels, save_figure
 from mesh.learn.irl import IRLConfig
 from mesh.learn.jobs import Job, _normalise, is_done, teams_digest
 from mesh.learn.population import population_config
 from mesh.learn.ppo import PPOConfig, read_curve
-from mesh.learn.runners import CARROLL_PPO_BC, run_job
+from mesh.learn.runners import run_job
 from mesh.learn.shaping import RewardConfig
 from mesh.policies import artifacts
 from mesh.strategy import load_assignments
@@ -337,9 +335,7 @@ def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineRepor
 def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     """Mean soups per episode against env steps, one panel per layout, one line per PPO policy
     (the paper's Figure 5, bottom row), from the library's ``<name>.curve.csv`` files."""
-    matplotlib.use("Agg")
-
-    fig, axes = plt.subplots(1, len(layouts), figsize=(3.2 * len(layouts), 3.4), squeeze=False, sharey=False)
+    fig, axes = layout_panels(len(layouts), 3.2)
     for ax, lay in zip(axes[0], layouts, strict=True):
         folder = artifacts.artifact_dir(protocol, lay)
         files = sorted(folder.glob("*.curve.csv"), key=lambda p: (p.name != "baseline.curve.csv", p.name))
@@ -353,21 +349,11 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
                 if ev and name == "baseline":
                     ax.plot([r["env_steps"] / 1e6 for r in ev], [(r["eval_p0"] + r["eval_p1"]) / 40 for r in ev],
                             ls=":", marker=".", ms=3, color=line.get_color(), label="baseline with h_proxy")
-        target = CARROLL_PPO_BC.get(lay)
-        if target:
-            ax.axhline(sum(target) / 40, color="grey", ls="--", lw=0.8, label="Carroll PPO_BC with H_proxy")
-        ax.set_title(lay.replace("_", " "), fontsize=9)
-        ax.set_xlabel("env steps (M)", fontsize=8)
-        ax.tick_params(labelsize=7)
+        finish_panel(ax, lay, 40, "Carroll PPO_BC with H_proxy")
         if files:
             ax.legend(fontsize=5.5, loc="upper left", framealpha=0.6)
     axes[0][0].set_ylabel("soups per episode (training partner)", fontsize=8)
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out)
 
 
 __all__ = ["PipelineConfig", "PipelineError", "PipelineReport", "STAGES", "DEFAULT_STEPS", "DEFAULT_PPO",

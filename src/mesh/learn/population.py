@@ -1,17 +1,7 @@
-"""Fitting the held-out partner population (the stacked model and its file: :mod:`mesh.policies.population`).
-
-Every (test-split trial, player) of a layout is a member: the train protocol's ``bc_all``
-fine-tuned (as ``bc_<k>`` is: Adam ``finetune_lr``, at most ``finetune_max_epochs``, the same
-early stopping, ``bc_all``'s normalisation) on that chef's own (state, action) steps. Its
-validation steps are that chef's column of :func:`mesh.learn.bc.validation_mask`, so the manifest
-compares the member with ``bc_all`` on the same held-out steps (``bc_all`` of the train protocol
-never saw any test-split step).
-
-On disk (train library): ``<layout>/population.pt`` holds all members' weights stacked in float32
-(one file: the batched partner reads them as one array per layer, and the members share
-``bc_all``'s normalisation, stored once), ``<layout>/population.json`` the manifest. Members are
-ordered by trial id (its number as a number), then player; a member is named
-``<trial_id>:<player>``.
+"""Fitting the held-out partner population: every (test-split trial, player) of a layout is a member,
+the train protocol's ``bc_all`` fine-tuned on that chef's own (state, action) steps. What a member is,
+its validation steps and the stacked file (``<layout>/population.pt`` and ``.json``):
+:mod:`mesh.policies.population`.
 """
 
 from __future__ import annotations
