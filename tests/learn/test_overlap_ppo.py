@@ -6,7 +6,6 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-import pytest
 import torch
 
 from mesh.agents import make_agent
@@ -21,14 +20,16 @@ SMALL = dict(total_steps=3200, n_envs=16, n_steps=100, n_epochs=2, batch_size=40
              reward=RewardConfig(shaping_horizon=1e9))
 
 
-@pytest.mark.parametrize("helper", ["never", "always"])
-def test_overlap_update_equals_fast_update_whoever_computes_the_critic(tmp_path, helper):
+def test_overlap_update_equals_fast_update_whoever_computes_the_critic(tmp_path):
     cfg = PPOConfig(**SMALL)
     venv = OvercookedVecEnv(LAYOUT, make_agent("random", None, seed=1), TrainingReward(cfg.reward), n_envs=16,
                             horizon=100, seed=0)
-    trainer = overlap_ppo.OverlapPPO(venv, cfg, cfg.total_steps, helper=helper)
+    trainer = overlap_ppo.OverlapPPO(venv, cfg, cfg.total_steps, helper="always")
     try:
-        for k in range(2):  # the second rollout is one update behind: weights differ from 1
+        # the worker computes every critic part of the first update, the learner every one of the
+        # second (one update behind: its weights differ from 1)
+        for k, helper in enumerate(("always", "never")):
+            trainer.helper = helper
             trainer.request()
             trainer.receive()
             trainer.prepare()
@@ -39,7 +40,7 @@ def test_overlap_update_equals_fast_update_whoever_computes_the_critic(tmp_path,
             trainer.load_state(ckpt)
             assert FastPPO.update(trainer) == stats
             assert all(torch.equal(a, b) for a, b in zip(shared, trainer.model.parameters(), strict=True))
-        assert trainer.critic_parts[helper == "always"] == 2 * 2 * 4  # rollouts x epochs x minibatches
+        assert trainer.critic_parts == [2 * 4, 2 * 4]  # epochs x minibatches each
     finally:
         trainer.close()
 
