@@ -125,7 +125,7 @@ class MultiPPO:
         """Actor and critic layers of all K networks as (K, in, out) weights and (K, 1, out) biases."""
         def stack(lins_of) -> list:
             per = [lins_of(tr.model) for tr in self.trainers]
-            return [(torch.stack([ls[i].weight for ls in per]).transpose(1, 2),
+            return [(torch.stack([ls[i].weight for ls in per]).transpose(1, 2).contiguous(),
                      torch.stack([ls[i].bias for ls in per])[:, None, :]) for i in range(len(per[0]))]
 
         return (stack(lambda m: m.actor_linears()),
