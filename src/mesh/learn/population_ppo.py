@@ -33,7 +33,7 @@ import numpy as np
 from mesh.agents.library import load_bc_policy
 from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
-from mesh.learn.multi_ppo import PolicyJob
+from mesh.learn.multi_ppo import PolicyJob, batches, train_many
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.learn.validation_population import train_split_chefs
@@ -121,17 +121,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
     ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
+    ap.add_argument("--together", type=int, default=1,
+                    help="(layout, seed) policies trained together in one process (mesh.learn.multi_ppo; 1: one at a time)")
     a = ap.parse_args(argv)
     if a.control and a.steps != CONTROL_STEPS:
         ap.error(f"{CONTROL} is trained with {CONTROL_STEPS} steps, as popgen is.")
+    if a.together < 1:
+        ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
     name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
-    for layout in a.layout:
-        partners = bc_all_partner(layout) if a.control else train_split_chefs(layout)
-        for seed in a.seed or [0]:
+    partner_kind = "bc_all" if a.control else "train-split chef population"
+    runs = [(layout, seed) for layout in a.layout for seed in a.seed or [0]]
+    partners = {layout: bc_all_partner(layout) if a.control else train_split_chefs(layout) for layout in a.layout}
+    for batch in batches(runs, a.together):
+        if a.together == 1:
+            (layout, seed), = batch
             work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}"
-            payload, metrics = train_popgen(layout, partners, a.steps, seed, work, name=name)
-            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, 'bc_all' if a.control else 'train-split chef population')}")
+            results = [train_popgen(layout, partners[layout], a.steps, seed, work, name=name)]
+        else:
+            jobs = [popgen_job(layout, partners[layout], a.steps, seed,
+                               cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}-multi") for layout, seed in batch]
+            results = [(r.payload, popgen_metrics(r, job.partner)) for r, job in zip(train_many(jobs), jobs, strict=True)]
+        for (layout, seed), (payload, metrics) in zip(batch, results, strict=True):
+            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, partner_kind)}")
     return 0
 
 
