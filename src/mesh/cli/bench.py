@@ -119,7 +119,7 @@ def _population_bench(k: int, quick: bool, layout: str, n_envs: int | None, as_j
         typer.echo(json.dumps(rep, indent=2))
         return
     typer.echo(f"{k} PPO policies on {rep['layout']}, {rep['n_envs']} games each, {rep['timed_env_steps']:,} env steps "
-               f"per arm, load {rep['load_avg_1m']}:")
+               f"per arm, load {rep['load_avg_1m_start']} at the start, {rep['load_avg_1m']} at the end:")
     for name, v in rep["env_steps_per_s"].items():
         what = ("together (multi loop, one process)" if name == "together" else
                 f"together, split over {name.split('_')[1][:-4]} processes" if name.startswith("together_")

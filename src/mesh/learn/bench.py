@@ -169,6 +169,7 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
     the batch (then one of the split batches, side by side), so that a shared machine's load falls on
     all alike; ``speedup`` is one-at-a-time wall / together wall, per loop."""
     t_start = time.perf_counter()
+    load_start = round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
     cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
     if n_envs:
         cfg.n_envs = int(n_envs)
@@ -250,7 +251,7 @@ def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_roo
         "rollout_speedup": round(split["fast"][0] / split["together"][0], 2) if "fast" in loops else None,
         "update_speedup": round(split["fast"][1] / split["together"][1], 2) if "fast" in loops else None,
         "timed_env_steps": steps, "layout": layout, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
-        "batch_size": cfg.batch_size, "quick": quick,
+        "batch_size": cfg.batch_size, "quick": quick, "load_avg_1m_start": load_start,
         "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
         "total_s": round(time.perf_counter() - t_start, 1),
     }
