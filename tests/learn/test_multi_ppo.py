@@ -118,3 +118,12 @@ def test_an_interrupted_batch_resumes_from_its_checkpoints(tmp_path, monkeypatch
     res = train_many(jobs())
     assert [r.metrics["resumed_from"] for r in res] == [800, 800]
     assert [[row["env_steps"] for row in r.curve] for r in res] == [[800, 1600, 2400]] * 2
+
+
+def test_the_population_benchmark_times_every_arm_on_the_same_steps():
+    from mesh.learn.bench import run_population_bench
+
+    rep = run_population_bench(2, quick=True, n_envs=8, rollouts=1)
+    assert set(rep["env_steps_per_s"]) == {"fast", "overlap", "together", "together_2proc"}
+    assert rep["timed_env_steps"] == 2 * 128 * 8
+    assert all(x > 0 for x in rep["speedup"].values()) and set(rep["speedup_split"]) == {"fast", "overlap"}
