@@ -83,3 +83,38 @@ def test_oracle_gain_pairs_each_partner_with_its_own_class_response():
                          "soups": soups, "train_seed": 0})
     tab = gt_eval.oracle_gain(pd.DataFrame(rows)).iloc[0]
     assert tab["matched_mean"] == pytest.approx((6 + 6 + 7) / 3) and tab["diff"] == pytest.approx((2 + 2 + 3) / 3)
+
+
+def test_partner_table_joins_each_partners_games_in_order():
+    """Per-partner recognition: every game of a partner becomes one sequence, games in order."""
+    table = pd.DataFrame({"team": ["g0000", "g0000", "g0001", "g0002", "g0002"], "t": [3, 1, 0, 5, 5],
+                          "player": [0, 1, 1, 1, 0], "subtask": ["a", "b", "c", "d", "e"]})
+    out = gt_eval.partner_table(table, {"g0000": "p", "g0001": "q", "g0002": "p"}, horizon=10)
+    assert out["team"].tolist() == ["p", "p", "p", "p", "q"]
+    assert out["subtask"].tolist() == ["b", "a", "e", "d", "c"]  # game 0 (by time), then game 2 (player 0 first)
+    assert out["t"].tolist() == [1, 3, 25, 25, 10]
+
+
+def test_watched_adaptive_agent_plays_as_itself_and_records_its_policies():
+    """The adaptation measure must not change the games it measures, and its policy shares must be
+    those of the rule: with the class models told apart, each class's response takes over."""
+    from mesh.agents.adaptive import AdaptiveAgent
+    from mesh.agents.pool_agent import MixtureAgent
+    from mesh.rollouts.play import play
+
+    def agent():
+        policies = [PPOAgent(Fixed([1, 1, 1, 1, 1, 1])), PPOAgent(Fixed([1, 1, 1, 5, 1, 1])),
+                    PPOAgent(Fixed([1, 1, 1, 1, 1, 5]))]
+        models = [MixtureAgent([Fixed([8, 1, 1, 8, 1, 1])]), MixtureAgent([Fixed([1, 8, 8, 1, 1, 1])])]
+        return AdaptiveAgent(policies, models, [1, 2], threshold=0.9, seed=0)
+
+    partner = PPOAgent(Fixed([8, 1, 1, 8, 1, 1]))  # plays like class 0
+    plain = play(agent(), partner, "cramped_room", 3, seed=4, horizon=60)
+    watched = gt_eval._Watched(agent())
+    seen = play(watched, partner, "cramped_room", 3, seed=4, horizon=60)
+    assert np.array_equal(plain.actions, seen.actions)
+    share = np.stack(watched.weights).mean(axis=0)
+    assert np.allclose(share.sum(axis=1), 1.0)
+    assert share[:, 1].min() > 0.8 and share[:, 2].max() == 0.0  # class 0's response, never class 1's
+    # the generalist is uniform (most likely action: 0 by the argmax tie rule), class 0's response favours 3
+    assert np.allclose(np.stack(watched.differs).mean(axis=0), share[:, 1])

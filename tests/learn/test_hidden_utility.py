@@ -77,3 +77,17 @@ def test_other_rewards_keep_their_config_and_job_keys():
     assert PPOConfig.from_dict(hu.to_dict()).reward.utility == [1.0] * len(FEATURE_NAMES)
     cfg = PipelineConfig(layouts=["cramped_room"], protocol="train", ppo_seeds=[0])
     assert all(is_done(j) for j in ppo_jobs(cfg, "cramped_room"))
+
+
+def test_stronger_aversions_keep_the_styles_and_only_scale_the_avoided_events():
+    """``avoid`` maps the same draws onto a larger range: liked and free weights are unchanged, every
+    avoided weight lies in the new range, in the same order as before."""
+    base, pure = draw_styles(3, seed=2), draw_styles(3, seed=2, avoid=(10.0, 16.0))
+    for a, b in zip(base, pure, strict=True):
+        for feat, sign in CLASSES[a.klass].items():
+            wa, wb = a.weights[F[feat]], b.weights[F[feat]]
+            if sign > 0:
+                assert wa == wb
+            else:
+                assert -16.0 <= wb <= -10.0 and wb == pytest.approx(-(10 + (-wa - 3) / 5 * 6), abs=2e-3)
+        assert [a.weights[F[f]] for f in ("place_counter", "pot_first")] == [b.weights[F[f]] for f in ("place_counter", "pot_first")]

@@ -28,8 +28,9 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import adjusted_rand_score
 
-from mesh.agents.ground_truth import CHOICE, class_count, pool_agent
+from mesh.agents.ground_truth import CHOICE, class_count, load_pool, pool_agent
 from mesh.agents.library import load
+from mesh.agents.moe import act_by_rule
 from mesh.data.subtasks import annotate
 from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
@@ -83,24 +84,21 @@ def play_named(names: list[str], layout: str, split: str, n: int, train_seeds: t
 # ---- the recogniser -------------------------------------------------------------------------------
 
 def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "baseline", seed: int = 0,
-                   n_hidden_grid: tuple[int, ...] = (2, 3, 4)) -> dict:
+                   n_hidden_grid: tuple[int, ...] = (2, 3, 4), choose: bool = True) -> dict:
     """Cluster the games of ``split``'s partners with the strategy recogniser (``agent`` as the
     other chef, one fit per seat of the partner) and score the clusters against the labels (ARI);
-    K free (the recogniser's silhouette choice) and K fixed to the number of classes."""
-
-    width = len(load_layout(layout).grid[0])
+    K free (the recogniser's silhouette choice) and K fixed to the number of classes; per game
+    and per partner (each partner's games joined into one sequence, :func:`partner_table`), with
+    the per-partner representation chosen on the other partners (``choose``,
+    :func:`choose_representation`)."""
     k = class_count(layout)
     out = {"layout": layout, "split": split, "games_per_partner": n, "agent": agent, "seats": []}
     for idx in (0, 1):
-        df, _, roll = games(load(agent, layout, seed=seed), agent, layout, split, n, seed, idx, 0)
-        rows = []
-        for g in range(roll.codes.shape[1]):
-            for t, p, sub, _where, _x, _y in annotate(roll.codes[:, g], np.zeros_like(roll.codes[:, g]), width):
-                rows.append({"team": f"g{g:04d}", "t": t, "player": p, "subtask": sub})
-        table = pd.DataFrame(rows)
+        df, table = _subtask_games(layout, agent, split, n, seed, idx)
         data = sequences_from_table(table, min_length=2, on_bad_team="skip")
         truth = {f"g{g:04d}": int(lab) for g, lab in enumerate(df["label"])}
-        seat = {"partner_chef": 2 - idx, "games": len(data), "subtask_counts_ari": _counts_ari(table, truth, k, seed)}
+        seat = {"partner_chef": 2 - idx, "games": len(data), "subtask_counts_ari": _counts_ari(table, truth, k, seed),
+                "per_partner": _partner_ari(table, df, k, n_hidden_grid, seed)}
         for key, grid in (("k_free", None), ("k_fixed", (k,))):
             rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
             labels = [truth[t] for t in rec.teams_]
@@ -114,6 +112,76 @@ def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "b
     out["ari_k_fixed_by_representation"] = {
         name: float(np.mean([s["k_fixed"]["representations"][name] for s in out["seats"]]))
         for name in out["seats"][0]["k_fixed"]["representations"]}
+    out["per_partner_ari_by_representation"] = {
+        name: float(np.mean([s["per_partner"]["k_fixed"][name] for s in out["seats"]]))
+        for name in out["seats"][0]["per_partner"]["k_fixed"]}
+    out["per_partner_ari_k_free"] = float(np.mean([s["per_partner"]["k_free"] for s in out["seats"]]))
+    if choose:
+        rep = choose_representation(layout, n, agent, seed, n_hidden_grid, exclude=split)
+        out["per_partner_chosen"] = {**rep, "ari": out["per_partner_ari_by_representation"][rep["representation"]]}
+    return out
+
+
+def _subtask_games(layout: str, agent: str, split: str | None, n: int, seed: int, idx: int
+                   ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``n`` games of ``agent`` (chef ``idx``) with every partner of ``split``: the games' rows and
+    their event table (team ``g<index>``, players by chef)."""
+    width = len(load_layout(layout).grid[0])
+    df, _, roll = games(load(agent, layout, seed=seed), agent, layout, split, n, seed, idx, 0)
+    rows = []
+    for g in range(roll.codes.shape[1]):
+        for t, p, sub, _where, _x, _y in annotate(roll.codes[:, g], np.zeros_like(roll.codes[:, g]), width):
+            rows.append({"team": f"g{g:04d}", "t": t, "player": p, "subtask": sub})
+    return df, pd.DataFrame(rows)
+
+
+def choose_representation(layout: str, n: int = 6, agent: str = "baseline", seed: int = 0,
+                          n_hidden_grid: tuple[int, ...] = (2, 3, 4), exclude: str = "test") -> dict:
+    """The recogniser's representation for per-partner recognition, chosen on the partners outside
+    ``exclude`` (train and validation: the test partners' labels are not looked at): the largest
+    mean ARI over both seats with K = the number of classes; ties go to the recogniser's order."""
+    k = class_count(layout)
+    records, _ = load_pool(layout)
+    keep = {f"gt:{r['name']}" for r in records if r["split"] != exclude}
+    scores = []
+    for idx in (0, 1):
+        df, table = _subtask_games(layout, agent, None, n, seed + 1, idx)
+        inside = df["member"].isin(keep).to_numpy()
+        teams = {f"g{g:04d}" for g in np.flatnonzero(inside)}
+        sub = df[inside].reset_index(drop=True)
+        renamed = {f"g{g:04d}": f"g{j:04d}" for j, g in enumerate(np.flatnonzero(inside))}
+        tab = table[table["team"].isin(teams)]
+        tab = tab.assign(team=tab["team"].map(renamed))
+        scores.append(_partner_ari(tab, sub, k, n_hidden_grid, seed)["k_fixed"])
+    mean = {name: float(np.mean([s[name] for s in scores])) for name in scores[0]}
+    best = max(mean.values())
+    return {"representation": next(name for name, v in mean.items() if v == best), "chosen_on": sorted(keep),
+            "choice_ari": mean}
+
+
+def partner_table(table: pd.DataFrame, members: dict[str, str], horizon: int = 400) -> pd.DataFrame:
+    """The event table with each partner's games joined, in game order, into one sequence whose
+    team is the partner: the label belongs to the partner, and one 400-step game carries little of
+    it (docs/ground-truth.md, "Why"). ``table``'s teams are ``g<index>`` (the game's index)."""
+    game = table["team"].str[1:].astype(int)
+    return (table.assign(team=table["team"].map(members), t=game * horizon + table["t"])
+            .sort_values(["team", "t", "player"], kind="stable").reset_index(drop=True))
+
+
+def _partner_ari(table: pd.DataFrame, games_df: pd.DataFrame, k: int, n_hidden_grid, seed: int) -> dict:
+    """The recogniser on one sequence per partner (:func:`partner_table`): ARI of each
+    representation with K = ``k``, and of the default with K free (silhouette)."""
+    members = {f"g{g:04d}": m for g, m in enumerate(games_df["member"])}
+    label_of = dict(zip(games_df["member"], games_df["label"].astype(int), strict=False))
+    data = sequences_from_table(partner_table(table, members), min_length=2, on_bad_team="skip")
+    out = {"partners": len(data)}
+    for key, grid in (("k_fixed", (k,)), ("k_free", None)):
+        rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
+        labels = [label_of[t] for t in rec.teams_]
+        out[key] = ({name: float(adjusted_rand_score(labels, sel.labels)) for name, sel in rec.selections_.items()}
+                    if key == "k_fixed" else float(adjusted_rand_score(labels, rec.labels_)))
+        if key == "k_free":
+            out["k_free_k"] = int(rec.k_)
     return out
 
 
@@ -147,6 +215,60 @@ def identification(layout: str, agent: str = "gt-adapt", split: str = "test", n:
             "confusion": {f"{c:g}s": m.tolist() for c, m in confusion.items()},
             "accuracy": {f"{c:g}s": float(np.trace(m) / max(1, m.sum())) for c, m in confusion.items()},
             "kappa": {f"{c:g}s": cohen_kappa(m) for c, m in confusion.items()}}
+
+
+# ---- does the adaptive agent adapt? ----------------------------------------------------------------
+
+class _Watched(Agent):
+    """An :class:`~mesh.agents.adaptive.AdaptiveAgent` that plays exactly as itself (the same
+    distributions and random draws) and records, every step, each policy's weight in its action
+    distribution and whether its most likely action differs from its generalist's."""
+
+    def __init__(self, inner) -> None:
+        super().__init__()
+        self.inner = inner
+        self.name = inner.name
+        self.weights: list[np.ndarray] = []
+        self.differs: list[np.ndarray] = []
+
+    def reset(self, layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
+        self.inner.reset(layout, index, n)
+        self.weights, self.differs = [], []
+
+    def act(self, state, obs) -> np.ndarray:
+        self.weights.append(self.inner.policy_weights())
+        probs = self.inner.action_probs(state, obs)
+        general = self.inner.policies[0].action_probs(state, obs)
+        self.differs.append(probs.argmax(axis=1) != general.argmax(axis=1))
+        return act_by_rule(probs, self.inner.action_rule, self.rng)
+
+    def observe(self, joint_actions, result) -> None:
+        self.inner.observe(joint_actions, result)
+
+
+def adaptation(layout: str, split: str = "test", n: int = 6, train_seeds: tuple[int, ...] = (0,),
+               seed: int = 0) -> dict:
+    """Whether ``gt-adapt``'s play changes with the partner: per seat and partner class, the share
+    of steps each of its policies (the generalist, ``gt_br:<k>``) chose the action, and the share of
+    steps where its most likely action differs from the generalist's — over the same games as
+    :func:`identification` and the comparisons (same seeds)."""
+    k = class_count(layout)
+    policies = ["gt_generalist", *[f"gt_br:{j}" for j in range(k)]]
+    rows = []
+    for ts in train_seeds:
+        for idx in (0, 1):
+            watched = _Watched(load("gt-adapt", layout, seed=seed, train_seed=ts))
+            df, _, _ = games(watched, "gt-adapt", layout, split, n, seed, idx, ts)
+            share = np.stack(watched.weights).mean(axis=0)  # (N, K + 1)
+            differs = np.stack(watched.differs).mean(axis=0)
+            for g, label in enumerate(df["label"]):
+                rows.append({"train_seed": ts, "agent_index": idx, "label": int(label), "differs": float(differs[g]),
+                             **{p: float(share[g, j]) for j, p in enumerate(policies)}})
+    frame = pd.DataFrame(rows)
+    cells = frame.groupby(["agent_index", "label"])[["differs", *policies]].mean().round(4).reset_index()
+    return {"layout": layout, "split": split, "policies": policies, "games": len(frame),
+            "cells": cells.to_dict("records"), "differs": float(frame["differs"].mean())}
 
 
 # ---- oracle gain and comparisons ------------------------------------------------------------------
@@ -210,6 +332,7 @@ def evaluate_layout(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,)
             "partners": sorted(set(frame["member"])),
             "recogniser": recogniser_ari(layout, "test", ari_games, seed=seed),
             "identification": {a: identification(layout, a, "test", n, train_seeds, seed) for a in BELIEF_AGENTS},
+            "adaptation": adaptation(layout, "test", n, train_seeds, seed),
             "oracle_gain": oracle_gain(frame).to_dict("records"),
             "comparisons": {key: t.to_dict("records") for key, t in comparisons(frame).items()},
             "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
@@ -239,6 +362,26 @@ def comparison_table(rows: list[dict], a: str, b: str) -> list[str]:
     return lines
 
 
+def adaptation_lines(results: list[dict]) -> list[str]:
+    """The table of which policy ``gt-adapt`` played with each class, and how often its choice changed
+    its most likely action (results without an ``adaptation`` entry are left out)."""
+    have = [r for r in results if r.get("adaptation")]
+    if not have:
+        return []
+    lines = ["### Does gt-adapt adapt?", "",
+             "Share of steps on which each policy chose `gt-adapt`'s action (its rule's weight), and of steps where "
+             "its most likely action differs from its generalist's, per seat and test partner class:", "",
+             "| cell | partner class | " + " | ".join(have[0]["adaptation"]["policies"]) + " | action differs |",
+             "|---|---|" + "---|" * len(have[0]["adaptation"]["policies"]) + "---|"]
+    for r in have:
+        for c in r["adaptation"]["cells"]:
+            lines.append(f"| {_cell({'layout': r['layout'], 'agent_index': c['agent_index']})} | {c['label']} | "
+                         + " | ".join(f"{c[p]:.2f}" for p in r["adaptation"]["policies"]) + f" | {c['differs']:.2f} |")
+    lines += ["", "`gt-adapt`'s most likely action differs from the generalist's on "
+              + ", ".join(f"{r['adaptation']['differs']:.0%} of steps in {r['layout']}" for r in have) + ".", ""]
+    return lines
+
+
 def report_lines(results: list[dict]) -> list[str]:
     """The ground-truth section: recogniser, identification, oracle gain, comparisons."""
     lay_names = ", ".join(r["layout"] for r in results)
@@ -250,14 +393,16 @@ def report_lines(results: list[dict]) -> list[str]:
              f"{seeds}. Verdicts: paired t-test over partners, uncorrected and Holm-corrected over the cells of each "
              "comparison.", "",
              "| layout | recogniser ARI (K free) | ARI (K = classes) | ARI by representation (K = classes) | "
-             "subtask counts + K-means | " + " | ".join(
-                 f"{a} acc 10 s / 30 s | κ 10 s / 30 s" for a in BELIEF_AGENTS) + " | largest label share |",
-             "|---|---|---|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|"]
+             "subtask counts + K-means | per partner: ARI (representation chosen on train + validation partners) | "
+             + " | ".join(f"{a} acc 10 s / 30 s | κ 10 s / 30 s" for a in BELIEF_AGENTS) + " | largest label share |",
+             "|---|---|---|---|---|---|" + "---|---|" * len(BELIEF_AGENTS) + "---|"]
     for r in results:
         ident = r["identification"]
         reps = ", ".join(f"{n} {v:.2f}" for n, v in r["recogniser"]["ari_k_fixed_by_representation"].items())
+        chosen = r["recogniser"].get("per_partner_chosen")
+        per_partner = f"{chosen['ari']:.2f} ({chosen['representation']})" if chosen else "-"
         lines.append(f"| {r['layout']} | {r['recogniser']['ari_k_free']:.2f} | {r['recogniser']['ari_k_fixed']:.2f} | "
-                     f"{reps} | {r['recogniser']['subtask_counts_ari']:.2f} | "
+                     f"{reps} | {r['recogniser']['subtask_counts_ari']:.2f} | {per_partner} | "
                      + " | ".join(f"{ident[a]['accuracy']['10s']:.2f} / {ident[a]['accuracy']['30s']:.2f} | "
                                   f"{ident[a]['kappa']['10s']:.2f} / {ident[a]['kappa']['30s']:.2f}"
                                   for a in BELIEF_AGENTS)
@@ -272,6 +417,12 @@ def report_lines(results: list[dict]) -> list[str]:
               + "; ".join(f"`{a}` names the partner's class in {np.mean(ident30[a]):.0%} of games (κ "
                           f"{np.mean(kappa30[a]):.2f}; ≥ 90 % in {sum(x >= 0.9 for x in ident30[a])} of {len(results)} "
                           "layouts)" for a in BELIEF_AGENTS) + ".", ""]
+    per = [r["recogniser"]["per_partner_chosen"]["ari"] for r in results if r["recogniser"].get("per_partner_chosen")]
+    if per:
+        lines += [f"With each partner's games joined into one sequence (the label belongs to the partner, not to "
+                  f"one game) the recogniser's ARI is {min(per):.2f}–{max(per):.2f} ({sum(a >= 0.9 for a in per)} of "
+                  f"{len(per)} layouts reach 0.9).", ""]
+    lines += adaptation_lines(results)
     gain_rows = [row for r in results for row in r["oracle_gain"]]
     lines += ["### Oracle gain: the matched response over the pool generalist", "",
               *comparison_table(gain_rows, "matched", "gt_generalist"), ""]

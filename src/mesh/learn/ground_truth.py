@@ -60,10 +60,12 @@ def split_of(i: int, per_class: int = PER_CLASS, sizes: tuple[int, ...] = SPLIT_
     raise ValueError(f"style {i} is beyond the {per_class} styles of a class")
 
 
-def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED) -> list[dict]:
-    """Every style of the pool with its split (the same for every layout)."""
+def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED, avoid: tuple[float, float] | None = None
+                ) -> list[dict]:
+    """Every style of the pool with its split (the same for every layout); ``avoid``: see
+    :func:`mesh.learn.hidden_utility.draw_styles`."""
     out = []
-    for st in draw_styles(per_class, seed):
+    for st in draw_styles(per_class, seed, avoid=avoid):
         i = int(st.name[len(st.klass):])
         out.append({**st.as_dict(), "split": split_of(i, per_class)})
     return out
@@ -88,7 +90,7 @@ def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path
 
 
 def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: list[dict], root: Path,
-              command: str, steps: int) -> Path:
+              command: str, steps: int, avoid: tuple[float, float] | None = None) -> Path:
     """``<root>/train/<layout>/ground_truth.pt`` (the partners' actors) and its manifest."""
     folder = Path(root) / "train" / layout
     pt = artifacts.save_model(folder / f"{POOL}.pt", {"format": "mesh-gt-pool-1", "layout": layout,
@@ -96,20 +98,23 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
     partners = [{**st, "seed": PARTNER_SEED + j, "metrics": m} for j, (st, m) in enumerate(zip(styles, metrics, strict=True))]
     artifacts.write_manifest(folder / f"{POOL}.json", command, None, {"partners": len(partners)},
                              {"partner": PARTNER, "steps": steps, "classes": list(CLASSES), "style_seed": STYLE_SEED,
-                              "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES)},
+                              "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES),
+                              "avoid": list(avoid) if avoid else None},
                              kind="ground-truth pool", layout=layout, protocol="train", name=POOL,
                              classes=list(CLASSES), partners=partners)
     return pt
 
 
 def train_responses(layout: str, seed: int, root: Path, command: str, steps: int = RESPONSE_STEPS,
-                    log=print) -> list[Path]:
-    """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of ``seed``."""
+                    log=print, tag: str = "") -> list[Path]:
+    """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of ``seed``
+    against the pool the library holds (``root``'s first, inside :func:`artifacts.writing_to`);
+    ``tag`` keeps the work folders of different pools apart."""
     out = []
     jobs = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
     for file, k in jobs:
         partners = pool_agent(layout, "train", label=k, seed=seed + 1)
-        work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{steps}"
+        work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{steps}{tag}"
         payload, metrics = train_popgen(layout, partners, steps, seed, work, log=log, name=file)
         who = "every training partner" if k is None else f"the training partners of class {CLASSES_LIST[k]}"
         out.append(save_popgen(layout, payload, metrics, seed, root, command, file, f"ground truth: {who}"))
@@ -129,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--partner-steps", type=int, default=PARTNER_STEPS)
     ap.add_argument("--steps", type=int, default=RESPONSE_STEPS, help="steps of each response (equal compute: 1M)")
     ap.add_argument("--per-class", type=int, default=PER_CLASS)
+    ap.add_argument("--avoid", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="magnitudes of the avoided events (default: as the liked ones, 3 to 8)")
     ap.add_argument("--partners-only", action="store_true")
     ap.add_argument("--responses-only", action="store_true")
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
@@ -136,20 +143,23 @@ def main(argv: list[str] | None = None) -> int:
     if a.per_class != PER_CLASS:
         ap.error(f"the split is defined for {PER_CLASS} styles per class")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
-    for layout in a.layout:
-        if not a.responses_only:
-            styles = pool_styles(a.per_class)
-            payloads, metrics = [], []
-            for j, st in enumerate(styles):
-                work = cache_dir() / "runs" / f"{POOL}-{layout}-{st['name']}-{a.partner_steps}"
-                p, m = train_partner(layout, st, a.partner_steps, PARTNER_SEED + j, work)
-                payloads.append(p)
-                metrics.append(m)
-            print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps)}")
-        if not a.partners_only:
-            for seed in a.seed or [0]:
-                for path in train_responses(layout, seed, a.out, cmd, a.steps):
-                    print(f"wrote {path}")
+    avoid = tuple(a.avoid) if a.avoid else None
+    tag = f"-avoid{avoid[0]:g}-{avoid[1]:g}" if avoid else ""
+    with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
+        for layout in a.layout:
+            if not a.responses_only:
+                styles = pool_styles(a.per_class, avoid=avoid)
+                payloads, metrics = [], []
+                for j, st in enumerate(styles):
+                    work = cache_dir() / "runs" / f"{POOL}-{layout}-{st['name']}-{a.partner_steps}{tag}"
+                    p, m = train_partner(layout, st, a.partner_steps, PARTNER_SEED + j, work)
+                    payloads.append(p)
+                    metrics.append(m)
+                print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps, avoid)}")
+            if not a.partners_only:
+                for seed in a.seed or [0]:
+                    for path in train_responses(layout, seed, a.out, cmd, a.steps, tag=tag):
+                        print(f"wrote {path}")
     return 0
 
 

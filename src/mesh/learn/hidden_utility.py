@@ -85,16 +85,24 @@ class Style:
 
 
 def draw_styles(per_class: int, seed: int = 0, classes: tuple[str, ...] = tuple(CLASSES),
-                low: float = 3.0, high: float = 8.0, free: float = 3.0) -> list[Style]:
+                low: float = 3.0, high: float = 8.0, free: float = 3.0,
+                avoid: tuple[float, float] | None = None) -> list[Style]:
     """``per_class`` styles of every class: the class's signs times magnitudes uniform in
-    [``low``, ``high``], the :data:`FREE` features uniform in [−``free``, ``free``]; reproducible by ``seed``."""
+    [``low``, ``high``], the :data:`FREE` features uniform in [−``free``, ``free``]; reproducible by ``seed``.
+
+    ``avoid`` = (lo, hi): the magnitudes of the avoided events (sign −1) are mapped linearly from
+    [``low``, ``high``] onto [lo, hi] instead — the same random draws, so the same styles with
+    stronger aversions (purer classes)."""
     rng = np.random.default_rng(seed)
     out = []
     for label, klass in enumerate(classes):
         for i in range(per_class):
             w = np.zeros(N_FEATURES)
             for feat, sign in CLASSES[klass].items():
-                w[_F[feat]] = sign * rng.uniform(low, high)
+                size = rng.uniform(low, high)
+                if sign < 0 and avoid is not None:
+                    size = avoid[0] + (size - low) / (high - low) * (avoid[1] - avoid[0])
+                w[_F[feat]] = sign * size
             for feat in FREE:
                 w[_F[feat]] = rng.uniform(-free, free)
             out.append(Style(f"{klass}{i}", label, klass, tuple(float(round(x, 3)) for x in w)))
