@@ -135,9 +135,10 @@ def _z(x: np.ndarray) -> np.ndarray:
     return (x - x.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
 
 
-def crossplay(layout: str, split: str, n: int, train_seed: int = 0, seed: int = 0) -> dict:
+def crossplay(layout: str, split: str, n: int, train_seed: int = 0, seed: int = 0, noise_floor: bool = True) -> dict:
     """Soups per game of every response with every partner of ``split`` (mean over both seats),
-    by partner and by class; and the responses' disagreement on the generalist's states."""
+    by partner and by class; and the responses' disagreement on the generalist's states (with
+    ``noise_floor``, also against the same policies of the next training seed)."""
     k = class_count(layout)
     names = [*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"]
     rows = []
@@ -157,7 +158,7 @@ def crossplay(layout: str, split: str, n: int, train_seed: int = 0, seed: int = 
             "by_class": {a: {int(c): float(v) for c, v in r.items()} for a, r in by_class.iterrows()},
             "by_seat": {f"{a} chef {s + 1}": {int(c): float(v) for c, v in r.items()} for (a, s), r in by_seat.iterrows()},
             "by_partner": df.groupby(["agent", "member"])["soups"].mean().round(2).unstack("member").to_dict("index"),
-            "disagreement": disagreement(layout, [*names, *[f"{a}@{train_seed + 1}" for a in names[:-1]]],
+            "disagreement": disagreement(layout, [*names, *[f"{a}@{train_seed + 1}" for a in names[:-1] if noise_floor]],
                                          split, n, train_seed, seed)}
 
 
@@ -212,6 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--teammate", action="append", help="the partners' teammates (default: baseline, gt_generalist)")
     ap.add_argument("--crossplay-split", action="append", help="splits of the cross-play (default: train, test)")
     ap.add_argument("--train-seed", type=int, default=0)
+    ap.add_argument("--no-noise-floor", action="store_true",
+                    help="skip the comparison with the next training seed's policies (a library without them)")
     ap.add_argument("--json", type=Path)
     a = ap.parse_args(argv)
     k = class_count(a.layout)
@@ -224,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{mate}: {json.dumps(out['teammates'][mate]['separability']['cv_accuracy'])}", flush=True)
         print(f"{mate}: recogniser ARI {out['teammates'][mate]['recogniser']['mean_ari_label']}", flush=True)
     for split in a.crossplay_split or ["train", "test"]:
-        out["crossplay"][split] = crossplay(a.layout, split, a.games, a.train_seed)
+        out["crossplay"][split] = crossplay(a.layout, split, a.games, a.train_seed, noise_floor=not a.no_noise_floor)
         print(f"crossplay {split}: {json.dumps(out['crossplay'][split]['by_class'])}", flush=True)
         print(f"disagreement {split}: {json.dumps(out['crossplay'][split]['disagreement'])}", flush=True)
     if a.json:
