@@ -63,3 +63,21 @@ def test_shipped_controls_match_popgens_recipe(layout):
         found += 1
     if not found:
         pytest.skip(f"no control shipped for {layout}")
+
+
+def test_response_recipe_overrides_change_only_the_named_fields():
+    """The shipped recipe is the one without overrides; `--response-config KEY=VALUE` replaces a field
+    and refuses a field it must not touch."""
+    import argparse
+
+    from mesh.learn.ground_truth import _response_overrides
+
+    plain, changed = pp.finetune_config(1000, 3), pp.finetune_config(1000, 3, {"n_envs": 32})
+    assert plain.n_envs == 128 and changed.n_envs == 32
+    assert {k: v for k, v in changed.to_dict().items() if k != "n_envs"} == \
+        {k: v for k, v in plain.to_dict().items() if k != "n_envs"}
+    ap = argparse.ArgumentParser()
+    assert _response_overrides(["n_envs=32", "learning_rate=1e-3"], ap) == {"n_envs": 32, "learning_rate": 0.001}
+    for bad in (["total_steps=5"], ["n_envs"], ["nonsense=1"]):
+        with pytest.raises(SystemExit):
+            _response_overrides(bad, ap)

@@ -23,6 +23,7 @@ their seeds (partner j: seed ``PARTNER_SEED + j``).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -106,16 +107,17 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
 
 
 def train_responses(layout: str, seed: int, root: Path, command: str, steps: int = RESPONSE_STEPS,
-                    log=print, tag: str = "") -> list[Path]:
+                    log=print, tag: str = "", overrides: dict | None = None) -> list[Path]:
     """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of ``seed``
     against the pool the library holds (``root``'s first, inside :func:`artifacts.writing_to`);
-    ``tag`` keeps the work folders of different pools apart."""
+    ``tag`` keeps the work folders of different pools apart; ``overrides``: PPO fields of the
+    recipe replaced (:func:`mesh.learn.population_ppo.finetune_config`)."""
     out = []
     jobs = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
     for file, k in jobs:
         partners = pool_agent(layout, "train", label=k, seed=seed + 1)
         work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{steps}{tag}"
-        payload, metrics = train_popgen(layout, partners, steps, seed, work, log=log, name=file)
+        payload, metrics = train_popgen(layout, partners, steps, seed, work, log=log, name=file, overrides=overrides)
         who = "every training partner" if k is None else f"the training partners of class {CLASSES_LIST[k]}"
         out.append(save_popgen(layout, payload, metrics, seed, root, command, file, f"ground truth: {who}"))
     return out
@@ -136,6 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-class", type=int, default=PER_CLASS)
     ap.add_argument("--avoid", type=float, nargs=2, metavar=("LOW", "HIGH"),
                     help="magnitudes of the avoided events (default: as the liked ones, 3 to 8)")
+    ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
+                    help="replace a PPO field of the responses' recipe (e.g. n_envs=32); equal compute "
+                         "with the shipped control holds only without it")
     ap.add_argument("--partners-only", action="store_true")
     ap.add_argument("--responses-only", action="store_true")
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
@@ -144,7 +149,8 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"the split is defined for {PER_CLASS} styles per class")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
     avoid = tuple(a.avoid) if a.avoid else None
-    tag = f"-avoid{avoid[0]:g}-{avoid[1]:g}" if avoid else ""
+    overrides = _response_overrides(a.response_config, ap)
+    tag = (f"-avoid{avoid[0]:g}-{avoid[1]:g}" if avoid else "") + "".join(f"-{k}{v}" for k, v in overrides.items())
     with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
         for layout in a.layout:
             if not a.responses_only:
@@ -158,9 +164,28 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps, avoid)}")
             if not a.partners_only:
                 for seed in a.seed or [0]:
-                    for path in train_responses(layout, seed, a.out, cmd, a.steps, tag=tag):
+                    for path in train_responses(layout, seed, a.out, cmd, a.steps, tag=tag, overrides=overrides):
                         print(f"wrote {path}")
     return 0
+
+
+def _response_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
+    """``KEY=VALUE`` pairs as PPO fields (ints, floats or text); an unknown field is a usage error."""
+    fields = {f.name: f.type for f in dataclasses.fields(PPOConfig)}
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in fields or key in ("total_steps", "seed", "reward"):
+            ap.error(f"--response-config needs KEY=VALUE with a PPO field other than total_steps, seed and reward "
+                     f"(got {item!r}).")
+        try:
+            out[key] = int(value)
+        except ValueError:
+            try:
+                out[key] = float(value)
+            except ValueError:
+                out[key] = value
+    return out
 
 
 if __name__ == "__main__":

@@ -59,18 +59,20 @@ class _ActorAsBC:
         self.std = 1.0 / scale
 
 
-def finetune_config(steps: int, seed: int):
-    conf = {k: v for k, v in FINETUNE.items() if k != "reward"}
+def finetune_config(steps: int, seed: int, overrides: dict | None = None):
+    """The fine-tuning recipe (:data:`FINETUNE`) for ``steps`` and ``seed``; ``overrides`` replace
+    PPO fields (an experiment's recipe; every shipped policy uses none)."""
+    conf = {k: v for k, v in FINETUNE.items() if k != "reward"} | dict(overrides or {})
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
 
 def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print,
-                 name: str = NAME) -> tuple[dict, dict]:
+                 name: str = NAME, overrides: dict | None = None) -> tuple[dict, dict]:
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
-    config = finetune_config(steps, seed)
+    config = finetune_config(steps, seed, overrides)
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
     t0 = time.perf_counter()
     res = train_ppo(layout, partner, config, Path(workdir), tensorboard=False, init_policy=_ActorAsBC(start))
