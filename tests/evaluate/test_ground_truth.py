@@ -7,8 +7,11 @@ import pandas as pd
 import pytest
 
 from mesh.agents import ground_truth as gt_agents
+from mesh.agents.adaptive import AdaptiveAgent
+from mesh.agents.pool_agent import MixtureAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.evaluate import ground_truth as gt_eval
+from mesh.rollouts.play import play
 
 
 class Fixed:
@@ -98,10 +101,6 @@ def test_partner_table_joins_each_partners_games_in_order():
 def test_watched_adaptive_agent_plays_as_itself_and_records_its_policies():
     """The adaptation measure must not change the games it measures, and its policy shares must be
     those of the rule: with the class models told apart, each class's response takes over."""
-    from mesh.agents.adaptive import AdaptiveAgent
-    from mesh.agents.pool_agent import MixtureAgent
-    from mesh.rollouts.play import play
-
     def agent():
         policies = [PPOAgent(Fixed([1, 1, 1, 1, 1, 1])), PPOAgent(Fixed([1, 1, 1, 5, 1, 1])),
                     PPOAgent(Fixed([1, 1, 1, 1, 1, 5]))]

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 
 import pytest
 
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn import population_ppo as pp
+from mesh.learn.ground_truth import _response_overrides
 from mesh.policies import artifacts
 
 
@@ -68,10 +70,6 @@ def test_shipped_controls_match_popgens_recipe(layout):
 def test_response_recipe_overrides_change_only_the_named_fields():
     """The shipped recipe is the one without overrides; `--response-config KEY=VALUE` replaces a field
     and refuses a field it must not touch."""
-    import argparse
-
-    from mesh.learn.ground_truth import _response_overrides
-
     plain, changed = pp.finetune_config(1000, 3), pp.finetune_config(1000, 3, {"n_envs": 32})
     assert plain.n_envs == 128 and changed.n_envs == 32
     assert {k: v for k, v in changed.to_dict().items() if k != "n_envs"} == \

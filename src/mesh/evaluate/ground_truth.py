@@ -36,7 +36,7 @@ from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
 from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
-from mesh.paths import atomic_write_text
+from mesh.paths import atomic_write_text, portable_path
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
 from mesh.strategy.recogniser import StrategyRecogniser
@@ -318,7 +318,7 @@ def select(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,), seed: i
     if write is not None:
         path = Path(write) / "train" / layout / f"{CHOICE}.json"
         atomic_write_text(path, json.dumps(doc, indent=1) + "\n")
-        doc["written"] = str(path)
+        doc["written"] = portable_path(path)
     return doc
 
 
