@@ -36,3 +36,27 @@ def test_the_study_table_lists_each_command_by_its_own_docstring():
     for name, (_, line) in STUDY_COMMANDS.items():
         command = group.get_command(typer.core._click.Context(group), name)
         assert command.help.split("\n\n")[0] == line, name
+
+
+def test_help_of_every_command_imports_none_of_its_work():
+    """`mesh <command> --help` loads only the command's signature (mesh.cli.lazy.call defers the rest)."""
+    code = ("import sys\nfrom mesh.cli import main\n"
+            "for words in [a.split() for a in sys.argv[1:]]:\n"
+            "    try:\n        main([*words, '--help'])\n    except SystemExit as done:\n"
+            "        assert done.code in (0, None), words\n"
+            "print(' '.join(sys.modules), file=sys.stderr)")
+    paths = [*COMMANDS, *(f"study {name}" for name in STUDY_COMMANDS),
+             "data import", "data show", "strategies fit", "strategies assign", "bench engine", "bench evaluate"]
+    done = subprocess.run([sys.executable, "-c", code, *paths], capture_output=True, text=True, check=True)
+    loaded = set(done.stderr.split("\n")[-2].split())
+    assert "torch" not in loaded and "numpy" not in loaded and "sqlalchemy" not in loaded
+    assert "mesh.cli.evaluate" in loaded and "mesh.cli.study.serve" in loaded  # the signatures were read
+    work = {m for m in loaded if m.startswith("mesh.") and not m.startswith("mesh.cli") and m != "mesh.errors"}
+    assert not work and not {m for m in loaded if m.startswith("mesh.cli.actions.")}
+
+
+def test_evaluate_help_does_not_import_torch():
+    done = subprocess.run([sys.executable, "-c", "import sys\nfrom mesh.cli import main\ntry:\n"
+                           "    main(['evaluate', '--help'])\nexcept SystemExit:\n    pass\n"
+                           "print('torch' in sys.modules, file=sys.stderr)"], capture_output=True, text=True, check=True)
+    assert "Usage: mesh evaluate" in done.stdout and done.stderr.split("\n")[-2] == "False"

@@ -7,8 +7,11 @@ progress spinner, so a command never sits silent while torch or Starlette load).
 under ``mesh.cli`` can therefore import what it needs at its top: importing every floor at
 start-up would make ``mesh --help`` take about 7 s of CPU instead of 0.5 s.
 
-:func:`load` is the same deferral for a library that a command needs only after a quick check
-(``mesh study serve`` binds its address before it loads the server).
+:func:`call` defers a command's work the same way: a command's module holds only its typer
+signature and hands the parsed options to ``mesh.cli.actions.<name>``, imported when the command
+runs, so ``mesh <command> --help`` imports no work either. :func:`load` is the same deferral for a
+library that a command needs only after a quick check (``mesh study serve`` binds its address before
+it loads the server).
 """
 
 from __future__ import annotations
@@ -19,16 +22,34 @@ from difflib import get_close_matches
 from typing import Any
 
 import typer
+from typer._click.globals import get_current_context  # typer >= 0.29's own click, as below
 
 from mesh.cli.progress import progress, quiet_for
 
 _click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
+QUIET = "mesh.quiet"  # ctx.meta key: no spinner for this command line (--json to a pipe, --no-progress)
 
 
 def load(target: str) -> Any:
     """The object that ``"package.module:attribute"`` names, its module imported now."""
     module, _, attribute = target.partition(":")
     return getattr(importlib.import_module(module), attribute)
+
+
+def call(target: str, **params: Any) -> Any:
+    """Run a command's work: the function ``"package.module:function"`` names, called with the command's
+    parameters, its module imported now, behind the ``loading mesh <command>`` spinner.
+
+    A command's module holds only its typer signature and calls this (``call(target, **locals())``
+    first thing in the function), so that ``mesh <command> --help`` imports no work; the work lives in
+    :mod:`mesh.cli.actions`.
+    """
+    ctx = get_current_context(silent=True)
+    path = ctx.command_path if ctx is not None else target
+    quiet = bool(ctx.meta.get(QUIET, False)) if ctx is not None else True
+    with progress(f"loading {path}", quiet=quiet):
+        work = load(target)
+    return work(**params)
 
 
 def _as_command(obj: Any, name: str, help: str | None) -> _click.Command:
@@ -80,6 +101,7 @@ class LazyGroup(typer.core.TyperGroup):
                                                                             list[str]]:
         # no spinner where the command itself would show no progress
         self._quiet = quiet_for("--json" in args) or "--no-progress" in args
+        ctx.meta[QUIET] = self._quiet or bool(ctx.meta.get(QUIET))  # for the command's work (call)
         try:
             return self._click_resolve_command(ctx, args)
         except _click.exceptions.UsageError as exc:  # typer's suggestion, over the tabled names too

@@ -2,17 +2,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 
+from mesh.cli.lazy import call
 from mesh.cli.options import choice
-from mesh.cli.outputs import check_output
-from mesh.cli.progress import progress
-from mesh.study.export import export as run
-from mesh.study.locations import default_study_db
-from mesh.study.priority import background_priority
 
 
 def export(
@@ -24,10 +19,4 @@ def export(
                                       "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
-    check_output(out, "--out", kind="dir")
-    db = db or default_study_db()
-    with progress(f"exporting {db}"):
-        if priority == "background":
-            background_priority()
-        counts = run(db, out)
-    typer.echo(json.dumps(counts))
+    call("mesh.cli.actions.study_export:export", **locals())

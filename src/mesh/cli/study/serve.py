@@ -2,19 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import load
-from mesh.cli.outputs import check_database
-from mesh.cli.progress import progress
-from mesh.study import config as study_config
-from mesh.study.admin_auth import check_admin_token
-from mesh.study.locations import default_study_db
-from mesh.study.runner import bind_socket, socket_url
-from mesh.study.schema import open_engine
+from mesh.cli.lazy import call
 
 DB_HELP = "Database URL (default: the config's, else $MESH_CACHE/study/study.db)."
 
@@ -30,20 +22,4 @@ def serve(
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
     """
-    sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow
-    with sock:
-        with progress("reading the study's configuration and opening its database"):
-            cfg = study_config.load_config(config)
-            check_admin_token(cfg.resolved_admin_token())  # a weak token: one sentence, before anything slow
-            url = db or cfg.db or default_study_db()
-            check_database(url)
-            open_engine(url).dispose()  # a bad URL fails here, in one sentence
-
-        def listening() -> None:
-            typer.echo(f"mesh study: serving on {socket_url(sock)} (database {url}, {len(cfg.layouts)} layouts, "
-                       f"agents {', '.join(cfg.agents)}, {cfg.step_ms:g} ms steps)")
-            sys.stdout.flush()
-
-        with progress("starting the study server"):
-            serve_on = load("mesh.study.serving:serve_on")  # agents, torch, Starlette: after the bind
-        serve_on(sock, cfg, url, on_listening=listening, status=progress)
+    call("mesh.cli.actions.study_serve:serve", **locals())
