@@ -35,8 +35,10 @@ def train(
     layout: str = typer.Option("cramped_room", help="Layout to train on."),
     n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
     threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
+    population: int | None = typer.Option(None, "--population", min=1, help="Instead: K policies one at a time "
+                                          "(fast and overlap loops) against the same K trained together (multi)."),
 ) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), of both loops, side by side."""
+    """PPO environment steps per second end to end (rollouts and updates), of the loops side by side."""
     call("mesh.cli.actions.bench:train", **locals())
 
 

@@ -2,22 +2,26 @@
 
 The same PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the
 library has it, else ``random``) with the ``sb3`` loop (stable-baselines3), the ``fast`` loop
-(:mod:`mesh.learn.fast_ppo`) and the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`), after a
-warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
+(:mod:`mesh.learn.fast_ppo`), the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`) and, as
+``overlap_solo``, the overlap loop with its worker never helping with the update (the overlap loop
+as it was before the worker helped; the same run), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
 update of each per round, so that the load of a shared machine falls on all alike and cancels in
 their ratios to ``sb3`` (``speedup``). ``env_steps_per_s`` counts every env step over the whole loop
 (rollouts and gradient updates); the rollout and update shares are timed around SB3's
 ``collect_rollouts`` and ``train`` and the fast loop's ``collect`` and ``update``; for ``overlap``,
 whose rollout runs in its worker during the update, ``rollout_share`` is the time spent waiting for
-the worker after the update. ``env_only_steps_per_s`` is the VecEnv alone (engine, features,
+the worker after the update, and ``critic_parts_in_worker`` the share of minibatches whose critic
+gradient the worker computed. ``env_only_steps_per_s`` is the VecEnv alone (engine, features,
 partner, reward) under random learner actions.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
 import platform
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -28,12 +32,14 @@ from mesh.agents import make_agent
 from mesh.agents.library import load
 from mesh.errors import MeshError
 from mesh.learn.fast_ppo import FastPPO
+from mesh.learn.multi_ppo import MultiPPO
 from mesh.learn.overlap_ppo import OverlapPPO
 from mesh.learn.pipeline import PipelineConfig, ppo_config
 from mesh.learn.shaping import TrainingReward
 from mesh.learn.vecenv import OvercookedVecEnv
 
-LOOPS = ("sb3", "fast", "overlap")
+LOOPS = ("sb3", "fast", "overlap", "overlap_solo")
+OVERLAPS = {"overlap": "auto", "overlap_solo": "never"}  # the OverlapPPO helper setting of each
 
 
 def _partner(layout: str):
@@ -111,14 +117,18 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     fast.update()
     fast.collect = _timed(fast.collect, times["fast"], "collect")
     fast.update = _timed(fast.update, times["fast"], "train")
-    overlap = OverlapPPO(venvs["overlap"], cfg, per_roll * (n_roll + 2))
+    overlaps = {loop: OverlapPPO(venvs[loop], cfg, per_roll * (n_roll + 2), helper=helper)
+                for loop, helper in OVERLAPS.items()}
     try:
-        overlap.request()
-        overlap.receive()
-        overlap.prepare()
-        overlap.update()
-        overlap.update = _timed(overlap.update, times["overlap"], "train")
-        overlap.receive = _timed(overlap.receive, times["overlap"], "collect")
+        for loop, overlap in overlaps.items():
+            overlap.request()
+            overlap.receive()
+            overlap.request()  # the next rollout, collected during the update on this one
+            overlap.prepare()
+            overlap.update()
+            overlap.critic_parts = [0, 0]
+            overlap.update = _timed(overlap.update, times[loop], "train")
+            overlap.receive = _timed(overlap.receive, times[loop], "collect")
         for _ in range(n_roll):
             t0 = time.perf_counter()
             model.learn(per_roll, reset_num_timesteps=False)
@@ -127,17 +137,21 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
             fast.collect()
             fast.update()
             walls["fast"] += time.perf_counter() - t0
-            t0 = time.perf_counter()
-            overlap.request()  # the worker collects the next rollout during this update
-            overlap.update()
-            overlap.receive()
-            overlap.prepare()
-            walls["overlap"] += time.perf_counter() - t0
+            for loop, overlap in overlaps.items():
+                t0 = time.perf_counter()
+                overlap.receive()
+                overlap.request()  # the worker collects the next rollout during this update
+                overlap.prepare()
+                overlap.update()
+                walls[loop] += time.perf_counter() - t0
     finally:
-        overlap.close()
+        for overlap in overlaps.values():
+            overlap.close()
     steps = per_roll * n_roll
     loops = {loop: _figures(steps, walls[loop], times[loop], cfg.n_epochs) for loop in LOOPS}
-    loops["overlap"]["rollout_steps_per_s"] = None  # its rollouts run beside the updates: only the wait is timed
+    for loop, overlap in overlaps.items():
+        loops[loop]["rollout_steps_per_s"] = None  # its rollouts run beside the updates: only the wait is timed
+        loops[loop]["critic_parts_in_worker"] = round(overlap.critic_parts[1] / max(1, sum(overlap.critic_parts)), 3)
     return {
         "loops": loops,
         "speedup": {loop: round(loops[loop]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2)
@@ -152,4 +166,151 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
     }
 
 
-__all__ = ["run_train_bench", "LOOPS"]
+
+
+def run_population_bench(k: int, quick: bool = False, layout: str = "cramped_room", rollouts: int | None = None,
+                         n_envs: int | None = None, loops: tuple[str, ...] = ("fast", "overlap"),
+                         processes: int = 2) -> dict[str, Any]:
+    """``k`` policies (seeds 0..k-1, each its own ``bc_all`` partner) trained one after another with each
+    of ``loops`` against the same ``k`` trained together (:mod:`mesh.learn.multi_ppo`), same steps;
+    with ``processes`` > 1 also the ``k`` split into that many batches, each in its own process
+    (as ``--workers`` runs them).
+
+    Rounds alternate: one rollout and update of every policy one at a time with each loop, then one of
+    the batch (then one of the split batches, side by side), so that a shared machine's load falls on
+    all alike; ``speedup`` is one-at-a-time wall / together wall, per loop."""
+    t_start = time.perf_counter()
+    cfg = ppo_config(PipelineConfig(layouts=[layout]), layout)
+    if n_envs:
+        cfg.n_envs = int(n_envs)
+    if quick:
+        cfg.n_steps = 128
+    cfg.batch_size = min(cfg.batch_size, cfg.n_envs * cfg.n_steps)
+    n_roll = rollouts or 3
+    torch.set_num_threads(cfg.threads)
+    configs = [replace(cfg, seed=s) for s in range(k)]
+
+    def venvs() -> list[OvercookedVecEnv]:
+        return [OvercookedVecEnv(layout, _partner(layout)[0], TrainingReward(c.reward), n_envs=c.n_envs,
+                                 horizon=c.horizon, seed=c.seed) for c in configs]
+
+    total = cfg.n_steps * cfg.n_envs * (n_roll + 2)
+    singles = {"fast": [FastPPO(v, c, total) for v, c in zip(venvs(), configs, strict=True)]}
+    if "overlap" in loops:
+        singles["overlap"] = [OverlapPPO(v, c, total) for v, c in zip(venvs(), configs, strict=True)]
+    singles = {loop: singles[loop] for loop in loops}
+    multi = MultiPPO(venvs(), configs)
+    for tr in multi.trainers:
+        tr.total_timesteps = total
+    split_arms = _SplitBatch(layout, configs, total, processes) if processes > 1 else None
+    walls = dict.fromkeys([*loops, "together"] + ([f"together_{processes}proc"] if split_arms else []), 0.0)
+    split = {"fast": [0.0, 0.0], "together": [0.0, 0.0]}  # seconds in rollouts, in updates
+
+    try:
+        for loop, trainers in singles.items():  # warm-up: first rollout and update
+            for tr in trainers:
+                if loop == "fast":
+                    tr.collect()
+                else:
+                    tr.request()
+                    tr.receive()
+                    tr.prepare()
+                tr.update()
+        multi.collect()
+        multi.update()
+        for _ in range(n_roll):
+            for loop, trainers in singles.items():
+                t0 = time.perf_counter()
+                for tr in trainers:
+                    if loop == "fast":
+                        t1 = time.perf_counter()
+                        tr.collect()
+                        t2 = time.perf_counter()
+                        tr.update()
+                        split["fast"][0] += t2 - t1
+                        split["fast"][1] += time.perf_counter() - t2
+                    else:
+                        tr.request()  # the worker collects the next rollout during this update
+                        tr.update()
+                        tr.receive()
+                        tr.prepare()
+                walls[loop] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            multi.collect()
+            t2 = time.perf_counter()
+            multi.update()
+            walls["together"] += time.perf_counter() - t0
+            split["together"][0] += t2 - t0
+            split["together"][1] += time.perf_counter() - t2
+            if split_arms:
+                t0 = time.perf_counter()
+                split_arms.round()
+                walls[f"together_{processes}proc"] += time.perf_counter() - t0
+    finally:
+        if split_arms:
+            split_arms.close()
+        for tr in singles.get("overlap", []):
+            tr.close()
+    steps = k * cfg.n_steps * cfg.n_envs * n_roll
+    return {
+        "k": k, "env_steps_per_s": {name: round(steps / w, 1) for name, w in walls.items()},
+        "wall_s": {name: round(w, 2) for name, w in walls.items()},
+        "speedup": {loop: round(walls[loop] / walls["together"], 2) for loop in loops},
+        "speedup_split": ({loop: round(walls[loop] / walls[f"together_{processes}proc"], 2) for loop in loops}
+                          if split_arms else None),
+        "rollout_speedup": round(split["fast"][0] / split["together"][0], 2) if "fast" in loops else None,
+        "update_speedup": round(split["fast"][1] / split["together"][1], 2) if "fast" in loops else None,
+        "timed_env_steps": steps, "layout": layout, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
+        "batch_size": cfg.batch_size, "quick": quick,
+        "load_avg_1m": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+        "total_s": round(time.perf_counter() - t_start, 1),
+    }
+
+
+def _split_worker(conn, layout: str, configs: list, total: int) -> None:
+    """One process of the split arm: a MultiPPO of its configs, one rollout and update per message."""
+    torch.set_num_threads(configs[0].threads)
+    venvs = [OvercookedVecEnv(layout, _partner(layout)[0], TrainingReward(c.reward), n_envs=c.n_envs,
+                              horizon=c.horizon, seed=c.seed) for c in configs]
+    multi = MultiPPO(venvs, configs)
+    for tr in multi.trainers:
+        tr.total_timesteps = total
+    conn.send("ready")
+    while conn.recv():
+        multi.collect()
+        multi.update()
+        conn.send("done")
+
+
+class _SplitBatch:
+    """The batch split over ``processes`` worker processes, stepped together (warm-up included)."""
+
+    def __init__(self, layout: str, configs: list, total: int, processes: int):
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        self.conns, self.procs = [], []
+        for part in np.array_split(np.arange(len(configs)), processes):
+            if not len(part):
+                continue
+            mine, theirs = ctx.Pipe()
+            proc = ctx.Process(target=_split_worker, args=(theirs, layout, [configs[i] for i in part], total),
+                               daemon=True)
+            proc.start()
+            self.conns.append(mine)
+            self.procs.append(proc)
+        for conn in self.conns:
+            conn.recv()
+        self.round()  # warm-up
+
+    def round(self) -> None:
+        for conn in self.conns:
+            conn.send(True)
+        for conn in self.conns:
+            conn.recv()
+
+    def close(self) -> None:
+        for conn, proc in zip(self.conns, self.procs, strict=True):
+            conn.send(False)
+            proc.join(timeout=10)
+
+
+__all__ = ["run_train_bench", "run_population_bench", "LOOPS"]
