@@ -31,7 +31,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 from mesh.agents.bc_agent import BCAgent
@@ -70,10 +70,12 @@ def split_of(i: int, per_class: int = PER_CLASS, sizes: tuple[int, ...] = SPLIT_
     raise ValueError(f"style {i} is beyond the {per_class} styles of a class")
 
 
-def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED) -> list[dict]:
-    """Every style of the pool with its split (the same for every layout)."""
+def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED, avoid: tuple[float, float] | None = None
+                ) -> list[dict]:
+    """Every style of the pool with its split (the same for every layout); ``avoid``: see
+    :func:`mesh.learn.hidden_utility.draw_styles`."""
     out = []
-    for st in draw_styles(per_class, seed):
+    for st in draw_styles(per_class, seed, avoid=avoid):
         i = int(st.name[len(st.klass):])
         out.append({**st.as_dict(), "split": split_of(i, per_class)})
     return out
@@ -98,9 +100,10 @@ def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path
     return res.payload, dict(res.metrics)
 
 
-def partner_workdir(layout: str, style: dict, steps: int, together: int) -> Path:
-    """Work folder of one partner's training (a batch's own, as each PPO loop checkpoints in its own)."""
-    return cache_dir() / "runs" / (f"{POOL}-{layout}-{style['name']}-{steps}" + ("-multi" if together > 1 else ""))
+def partner_workdir(layout: str, style: dict, steps: int, together: int, tag: str = "") -> Path:
+    """Work folder of one partner's training (a batch's own, as each PPO loop checkpoints in its own);
+    ``tag`` keeps pools of other weights (``--avoid``) apart."""
+    return cache_dir() / "runs" / (f"{POOL}-{layout}-{style['name']}-{steps}{tag}" + ("-multi" if together > 1 else ""))
 
 
 @dataclass
@@ -113,6 +116,7 @@ class PoolBatch:
     together: int
     env: dict = field(default_factory=dict)  # environment a worker on another machine needs (MESH_CACHE)
     ppo: dict = field(default_factory=dict)  # PPO settings over the partner config's (smaller runs)
+    tag: str = ""  # work-folder tag of the pool (partner_workdir)
 
 
 def train_partner_batch(batch: PoolBatch) -> list[tuple[dict, dict]]:
@@ -120,12 +124,12 @@ def train_partner_batch(batch: PoolBatch) -> list[tuple[dict, dict]]:
     one at a time with the default loop (:func:`train_partner`) when ``together`` is 1."""
     layout, steps = batch.layout, batch.steps
     if batch.together == 1:
-        return [train_partner(layout, st, steps, PARTNER_SEED + j, partner_workdir(layout, st, steps, batch.together),
+        return [train_partner(layout, st, steps, PARTNER_SEED + j, partner_workdir(layout, st, steps, batch.together, batch.tag),
                               ppo=batch.ppo) for j, st in batch.members]
     bc_all = load_bc_policy("bc_all", layout, "train")
     jobs = [PolicyJob(layout, BCAgent(bc_all, seed=PARTNER_SEED + j + 1),
                       replace(partner_config(layout, st, steps, PARTNER_SEED + j), **batch.ppo),
-                      partner_workdir(layout, st, steps, batch.together), bc_all) for j, st in batch.members]
+                      partner_workdir(layout, st, steps, batch.together, batch.tag), bc_all) for j, st in batch.members]
     t0 = time.perf_counter()
     results = train_many(jobs)
     print(f"{layout}/{POOL} {', '.join(st['name'] for _, st in batch.members)}: {steps} steps each, together, "
@@ -134,11 +138,11 @@ def train_partner_batch(batch: PoolBatch) -> list[tuple[dict, dict]]:
 
 
 def train_pool(layout: str, styles: list[dict], steps: int, together: int = TOGETHER, executor=None,
-               ppo: dict | None = None) -> tuple[list[dict], list[dict]]:
+               ppo: dict | None = None, tag: str = "") -> tuple[list[dict], list[dict]]:
     """Every partner of the pool, ``together`` per batch, the batches on ``executor`` (default: here,
     one after another): (payloads, metrics) in pool order. ``ppo`` overrides PPO settings (tests)."""
     env = {"MESH_CACHE": os.environ["MESH_CACHE"]} if "MESH_CACHE" in os.environ else {}
-    jobs = [PoolBatch(layout, b, steps, together, env, dict(ppo or {}))
+    jobs = [PoolBatch(layout, b, steps, together, env, dict(ppo or {}), tag)
             for b in batches(list(enumerate(styles)), together)]
     executor = executor or make_executor("local", workers=1)
     out = [pm for res in executor.run(train_partner_batch, jobs) for pm in res]
@@ -146,7 +150,7 @@ def train_pool(layout: str, styles: list[dict], steps: int, together: int = TOGE
 
 
 def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: list[dict], root: Path,
-              command: str, steps: int) -> Path:
+              command: str, steps: int, avoid: tuple[float, float] | None = None) -> Path:
     """``<root>/train/<layout>/ground_truth.pt`` (the partners' actors) and its manifest."""
     folder = Path(root) / "train" / layout
     pt = artifacts.save_model(folder / f"{POOL}.pt", {"format": "mesh-gt-pool-1", "layout": layout,
@@ -154,16 +158,20 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
     partners = [{**st, "seed": PARTNER_SEED + j, "metrics": m} for j, (st, m) in enumerate(zip(styles, metrics, strict=True))]
     artifacts.write_manifest(folder / f"{POOL}.json", command, None, {"partners": len(partners)},
                              {"partner": PARTNER, "steps": steps, "classes": list(CLASSES), "style_seed": STYLE_SEED,
-                              "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES)},
+                              "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES),
+                              "avoid": list(avoid) if avoid else None},
                              kind="ground-truth pool", layout=layout, protocol="train", name=POOL,
                              classes=list(CLASSES), partners=partners)
     return pt
 
 
 def train_responses(layout: str, seed: int | list[int], root: Path, command: str, steps: int = RESPONSE_STEPS,
-                    log=print, together: int = TOGETHER) -> list[Path]:
+                    log=print, together: int = TOGETHER, tag: str = "", overrides: dict | None = None) -> list[Path]:
     """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of each
-    ``seed``; ``together`` of them per batch in one process (1: one at a time)."""
+    ``seed`` against the pool the library holds (``root``'s first, inside
+    :func:`artifacts.writing_to`); ``together`` of them per batch in one process (1: one at a time).
+    ``tag`` keeps the work folders of different pools apart; ``overrides``: PPO fields of the
+    recipe replaced (:func:`mesh.learn.population_ppo.finetune_config`)."""
     seeds = [seed] if isinstance(seed, int) else list(seed)
     kinds = [(BR.format(k=k), k) for k in range(len(CLASSES))] + [(GENERALIST, None)]
     specs = [(s, file, k) for s in seeds for file, k in kinds]
@@ -172,12 +180,13 @@ def train_responses(layout: str, seed: int | list[int], root: Path, command: str
         if together == 1:
             results = []
             for s, file, k in batch:
-                work = cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}"
+                work = cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}{tag}"
                 results.append(train_popgen(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s, work,
-                                            log=log, name=file))
+                                            log=log, name=file, overrides=overrides))
         else:
             jobs = [popgen_job(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s,
-                               cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}-multi") for s, file, k in batch]
+                               cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}{tag}-multi", overrides)
+                    for s, file, k in batch]
             t0 = time.perf_counter()
             trained = train_many(jobs)
             log(f"{layout}/{', '.join(f'{file} seed {s}' for s, file, _ in batch)}: {steps} steps each, together, "
@@ -202,6 +211,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--partner-steps", type=int, default=PARTNER_STEPS)
     ap.add_argument("--steps", type=int, default=RESPONSE_STEPS, help="steps of each response (equal compute: 1M)")
     ap.add_argument("--per-class", type=int, default=PER_CLASS)
+    ap.add_argument("--avoid", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                    help="magnitudes of the avoided events (default: as the liked ones, 3 to 8)")
+    ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
+                    help="replace a PPO field of the responses' recipe (e.g. n_envs=32); equal compute "
+                         "with the shipped control holds only without it")
     ap.add_argument("--partners-only", action="store_true")
     ap.add_argument("--responses-only", action="store_true")
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
@@ -216,19 +230,43 @@ def main(argv: list[str] | None = None) -> int:
     if a.together < 1:
         ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
+    avoid = tuple(a.avoid) if a.avoid else None
+    overrides = _response_overrides(a.response_config, ap)
+    tag = (f"-avoid{avoid[0]:g}-{avoid[1]:g}" if avoid else "") + "".join(f"-{k}{v}" for k, v in overrides.items())
     executor = make_executor(a.executor, a.address, a.workers)
     try:
-        for layout in a.layout:
-            if not a.responses_only:
-                styles = pool_styles(a.per_class)
-                payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor)
-                print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps)}")
-            if not a.partners_only:
-                for path in train_responses(layout, a.seed or [0], a.out, cmd, a.steps, together=a.together):
-                    print(f"wrote {path}")
+        with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
+            for layout in a.layout:
+                if not a.responses_only:
+                    styles = pool_styles(a.per_class, avoid=avoid)
+                    payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor, tag=tag)
+                    print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps, avoid)}")
+                if not a.partners_only:
+                    for path in train_responses(layout, a.seed or [0], a.out, cmd, a.steps, together=a.together,
+                                                tag=tag, overrides=overrides):
+                        print(f"wrote {path}")
     finally:
         executor.close()
     return 0
+
+
+def _response_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
+    """``KEY=VALUE`` pairs as PPO fields (ints, floats or text); an unknown field is a usage error."""
+    known = {f.name for f in fields(PPOConfig)}
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in known or key in ("total_steps", "seed", "reward"):
+            ap.error(f"--response-config needs KEY=VALUE with a PPO field other than total_steps, seed and reward "
+                     f"(got {item!r}).")
+        try:
+            out[key] = int(value)
+        except ValueError:
+            try:
+                out[key] = float(value)
+            except ValueError:
+                out[key] = value
+    return out
 
 
 if __name__ == "__main__":

@@ -33,7 +33,7 @@ import numpy as np
 from mesh.agents.library import load_bc_policy
 from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
-from mesh.learn.multi_ppo import PolicyJob
+from mesh.learn.multi_ppo import PolicyJob, batches, train_many
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.learn.validation_population import train_split_chefs
@@ -60,16 +60,19 @@ class _ActorAsBC:
         self.std = 1.0 / scale
 
 
-def finetune_config(steps: int, seed: int):
-    conf = {k: v for k, v in FINETUNE.items() if k != "reward"}
+def finetune_config(steps: int, seed: int, overrides: dict | None = None):
+    """The fine-tuning recipe (:data:`FINETUNE`) for ``steps`` and ``seed``; ``overrides`` replace
+    PPO fields (an experiment's recipe; every shipped policy uses none)."""
+    conf = {k: v for k, v in FINETUNE.items() if k != "reward"} | dict(overrides or {})
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
 
-def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path) -> PolicyJob:
-    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`)."""
+def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, overrides: dict | None = None) -> PolicyJob:
+    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`);
+    ``overrides``: see :func:`finetune_config`."""
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
-    return PolicyJob(layout, partner, finetune_config(steps, seed), Path(workdir), _ActorAsBC(start))
+    return PolicyJob(layout, partner, finetune_config(steps, seed, overrides), Path(workdir), _ActorAsBC(start))
 
 
 def popgen_metrics(res, partner) -> dict:
@@ -80,11 +83,11 @@ def popgen_metrics(res, partner) -> dict:
 
 
 def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print,
-                 name: str = NAME) -> tuple[dict, dict]:
+                 name: str = NAME, overrides: dict | None = None) -> tuple[dict, dict]:
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
-    job = popgen_job(layout, partners, steps, seed, workdir)
+    job = popgen_job(layout, partners, steps, seed, workdir, overrides)
     t0 = time.perf_counter()
     res = train_ppo(layout, job.partner, job.config, job.workdir, tensorboard=False, init_policy=job.init_policy)
     metrics = popgen_metrics(res, job.partner)
@@ -121,17 +124,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
     ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
+    ap.add_argument("--together", type=int, default=1,
+                    help="(layout, seed) policies trained together in one process (mesh.learn.multi_ppo; 1: one at a time)")
     a = ap.parse_args(argv)
     if a.control and a.steps != CONTROL_STEPS:
         ap.error(f"{CONTROL} is trained with {CONTROL_STEPS} steps, as popgen is.")
+    if a.together < 1:
+        ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
     name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
-    for layout in a.layout:
-        partners = bc_all_partner(layout) if a.control else train_split_chefs(layout)
-        for seed in a.seed or [0]:
+    partner_kind = "bc_all" if a.control else "train-split chef population"
+    runs = [(layout, seed) for layout in a.layout for seed in a.seed or [0]]
+    partners = {layout: bc_all_partner(layout) if a.control else train_split_chefs(layout) for layout in a.layout}
+    for batch in batches(runs, a.together):
+        if a.together == 1:
+            (layout, seed), = batch
             work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}"
-            payload, metrics = train_popgen(layout, partners, a.steps, seed, work, name=name)
-            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, 'bc_all' if a.control else 'train-split chef population')}")
+            results = [train_popgen(layout, partners[layout], a.steps, seed, work, name=name)]
+        else:
+            jobs = [popgen_job(layout, partners[layout], a.steps, seed,
+                               cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}-multi") for layout, seed in batch]
+            results = [(r.payload, popgen_metrics(r, job.partner)) for r, job in zip(train_many(jobs), jobs, strict=True)]
+        for (layout, seed), (payload, metrics) in zip(batch, results, strict=True):
+            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, partner_kind)}")
     return 0
 
 
