@@ -43,7 +43,10 @@ from mesh.learn.vecenv import OvercookedVecEnv
 from mesh.threads import single_blas_thread
 
 MAX_WEIGHT = 2.0  # cap on pi_prox / pi_behaviour (it stays near 1 with a lag of one update)
-HELP_PROBE = 10  # minibatches the worker helps with before "auto" compares their wall time with the learner's alone
+# "auto": once the rollout is in, minibatches go the faster way (with the worker's help or the learner
+# alone, by the mean wall seconds per minibatch of the last update that tried each); every
+# HELP_PROBE_EVERY updates the first HELP_PROBE minibatches after the rollout try the other way
+HELP_PROBE, HELP_PROBE_EVERY = 8, 4
 HELPERS = ("auto", "never", "always")  # who computes minibatches' critic parts (see OverlapPPO)
 _FIELDS = (("obs", np.float32, True), ("actions", np.int64, False), ("logp", np.float32, False),
            ("rewards", np.float32, False), ("dones", np.float32, False), ("last_obs", np.float32, None))
@@ -165,6 +168,8 @@ class OverlapPPO(FastPPO):
         self.next_slot = 0
         self.buf_slot = 0  # the slot the next update learns from
         self.critic_parts = [0, 0]  # critic parts computed by the learner, the worker (timing-dependent)
+        self.help_walls: list[float | None] = [None, None]  # s per post-rollout minibatch: alone, helped
+        self.updates = 0
         # fork where there is one: no re-import of the caller's script (spawn needs a __main__ guard) and
         # no second start-up; only a forked worker shares the networks and so can help with updates
         self.forked = "fork" in mp.get_all_start_methods()
@@ -260,10 +265,13 @@ class OverlapPPO(FastPPO):
         perm = share.tensors["perm"]
         with share.lock:
             share.arrays["ictrl"][su.SLOT] = self.buf_slot
-        offer = self.helper != "never" and bool(actor)  # in the actor's warm-up there is nothing to share
-        # wall seconds and counts of minibatches whose critic part the learner, the worker computed: on
-        # a machine too busy for the handovers to pay, the worker stops helping for the rest of the update
-        walls, counts = [0.0, 0.0], [0, 0]
+        can_offer = self.helper != "never" and bool(actor)  # in the actor's warm-up there is nothing to share
+        preferred = self.help_walls[1] is None or self.help_walls[0] is None or \
+            self.help_walls[1] <= self.help_walls[0]
+        probe = self.help_walls[not preferred] is None or self.updates % HELP_PROBE_EVERY == 0
+        self.updates += 1
+        worker_free = self.pending is None  # no rollout asked for: the worker is free from the start
+        walls, counts, after = [0.0, 0.0], [0, 0], 0  # post-rollout minibatches: seconds, counts (alone, helped)
         clip, last = cfg.clip_range, {}
         for _ in range(cfg.n_epochs):
             perm.copy_(torch.randperm(size, generator=self.gen))
@@ -271,6 +279,10 @@ class OverlapPPO(FastPPO):
                 stop = min(start + cfg.batch_size, size)
                 idx = perm[start:stop]
                 t0 = time.perf_counter()
+                if can_offer and not worker_free:
+                    worker_free = self.conn.poll()  # its rollout is in: it waits for work
+                offer = can_offer and (self.helper == "always" or worker_free and (
+                    preferred != (probe and after < HELP_PROBE) if self.helper == "auto" else True))
                 su.post(share, start, stop, offer)
                 mb_obs = obs.index_select(0, idx)
                 if actor:
@@ -297,13 +309,14 @@ class OverlapPPO(FastPPO):
                     off += p.numel()
                 torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
                 self.opt.step()
-                walls[by_helper] += time.perf_counter() - t0
-                counts[by_helper] += 1
-                if (offer and self.helper == "auto" and counts[1] >= HELP_PROBE and counts[0]
-                        and walls[1] / counts[1] > walls[0] / counts[0]):
-                    offer = False
+                if worker_free:
+                    walls[offer] += time.perf_counter() - t0
+                    counts[offer] += 1
+                    after += 1
                 last = {"v_loss": v_loss} if not actor else {"pg_loss": pg_loss, "v_loss": v_loss, "entropy": entropy}
-        self.minibatch_walls = (walls, counts)
+        for mode in (0, 1):
+            if counts[mode] >= HELP_PROBE // 2:
+                self.help_walls[mode] = walls[mode] / counts[mode]
         return {k: float(v.detach().mean()) for k, v in last.items()}
 
     def _worker_alive(self) -> bool:
