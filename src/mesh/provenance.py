@@ -65,8 +65,7 @@ def file_digest(path: str | Path) -> str:
     return "sha256:" + h.hexdigest()[:16]
 
 
-def git_commit() -> str | None:
-    """The repository's HEAD commit (None outside a git checkout)."""
+def _read_git_commit() -> str | None:
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
                              capture_output=True, text=True, timeout=10, check=True)
@@ -75,8 +74,7 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
-def git_dirty() -> bool | None:
-    """Whether tracked files under ``src/`` differ from HEAD (None outside a git checkout)."""
+def _read_git_dirty() -> bool | None:
     try:
         out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."],
                              cwd=Path(__file__).resolve().parent, capture_output=True, text=True, timeout=10,
@@ -84,6 +82,23 @@ def git_dirty() -> bool | None:
     except (OSError, subprocess.SubprocessError):
         return None
     return bool(out.stdout.strip())
+
+
+# The source tree's state when this process loaded mesh: a long run (a training pipeline, the study
+# server) records the code it runs, even if the checkout moves on while it works.
+_LOADED_COMMIT = _read_git_commit()
+_LOADED_DIRTY = _read_git_dirty()
+
+
+def git_commit() -> str | None:
+    """The repository's HEAD commit when this process loaded mesh (None outside a git checkout)."""
+    return _LOADED_COMMIT
+
+
+def git_dirty() -> bool | None:
+    """Whether tracked files under ``src/`` differed from HEAD when this process loaded mesh (None
+    outside a git checkout)."""
+    return _LOADED_DIRTY
 
 
 def mesh_build() -> dict[str, Any]:
