@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import typing
@@ -104,7 +105,10 @@ def test_console_script_prints_one_line_and_exits_2():
     r = subprocess.run([sys.executable, "-m", "mesh", "data", "list", "--no-such-option"], capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2 and r.stdout == ""
-    assert r.stderr == "error: No such option: --no-such-option. Try 'mesh data list --help' for help.\n"
+    *before, last = r.stderr.splitlines()
+    assert last == "error: No such option: --no-such-option. Try 'mesh data list --help' for help."
+    # on a busy machine the command group's loading may report progress first (a line every 10 s)
+    assert all(re.fullmatch(r"loading mesh .+: after \d+ s", line) for line in before), before
 
 
 def _forbid(monkeypatch, target: str) -> None:

@@ -145,7 +145,7 @@ def test_two_jobs_on_a_local_ray_cluster(lib):
     try:
         rep = run_pipeline(_cfg(steps=800, layouts=("cramped_room", "forced_coordination")), ex)
         # jobs run at our priority, not Ray's default nice 15 (starved on a busy machine)
-        assert ex.run(os.nice, [0]) == [os.nice(0)]
+        assert ex.run(lambda _job: os.nice(0), [None]) == [os.nice(0)]
     finally:
         ex.close()
     assert not ray.is_initialized()

@@ -12,6 +12,9 @@ FAST = {"step_ms": 20.0, "round_s": 0.6, "tutorial_s": 0.3, "layouts": ["cramped
         "agents": ["greedy", "random"], "labels": ["A", "B"], "flush_s": 0.2, "pair_countdown_s": 0.5,
         "new_sessions_per_client_per_minute": 1000}  # every test client is 127.0.0.1
 ADMIN = "test-admin-token"
+# a hang guard, not a timing bound: an export runs below the games' priority, and on a host kept busy
+# at load 10 it takes minutes
+EXPORT_HANG_GUARD_S = 600
 
 
 def counts(db_url: str) -> dict:

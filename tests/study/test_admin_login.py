@@ -11,7 +11,7 @@ import sys
 
 import httpx
 import pytest
-from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks
+from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, EXPORT_HANG_GUARD_S, browser_marks
 
 
 def _browser(test):  # noqa: ANN001, ANN202 - the browser marks on one test of the module
@@ -41,8 +41,8 @@ def test_the_admin_flow_in_chromium_leaves_no_token_in_any_url(make_server):
         page.click("#participants form[action='/admin/unlock'] button")
         page.wait_for_selector("#note")
         assert "unlock someone: done" in page.inner_text("#note")
-        with page.expect_download() as dl:
-            page.click("#export")
+        with page.expect_download(timeout=EXPORT_HANG_GUARD_S * 1000) as dl:
+            page.click("#export", timeout=EXPORT_HANG_GUARD_S * 1000)
         assert dl.value.suggested_filename == "mesh-study-export.zip"
         history = page.evaluate("history.length")
         links = page.eval_on_selector_all("a, form", "els => els.map(e => e.href || e.action)")

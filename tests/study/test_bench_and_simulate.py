@@ -10,7 +10,7 @@ import sys
 from mesh.study.export import load_tidy
 
 
-def _mesh(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
+def _mesh(*args: str, timeout: float = 900) -> subprocess.CompletedProcess:  # a hang guard (exports at load 10)
     return subprocess.run([sys.executable, "-m", "mesh.cli", *args], capture_output=True, text=True,
                           timeout=timeout)
 

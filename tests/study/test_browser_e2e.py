@@ -13,7 +13,7 @@ import httpx
 import numpy as np
 import pandas as pd
 import sqlalchemy as sa
-from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks, counts
+from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, EXPORT_HANG_GUARD_S, browser_marks, counts
 
 from mesh.env import sprites
 from mesh.env.engine import Engine
@@ -228,7 +228,8 @@ def test_prolific_participant_completes_the_study(make_server, tmp_path):
     assert len(quiet) >= 5 and all(acts[t] == STAY for t in quiet), acts[t_up: t_up + 6]  # released: stops at once
 
     # The export carries the Prolific ids, demographics, labels, positions and soups.
-    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
+    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"},
+                  timeout=EXPORT_HANG_GUARD_S)
     assert r.status_code == 200
     z = zipfile.ZipFile(io.BytesIO(r.content))
     parts = pd.read_csv(z.open("participants.csv"))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, browser_marks
+from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, EXPORT_HANG_GUARD_S, browser_marks
 
 from mesh.data.replay import replay_trial
 from mesh.data.trials import read_store
@@ -101,7 +101,8 @@ def test_two_browsers_play_one_round_together(make_server):
     assert seen[0]["s"] == seen[1]["s"]
 
     # The export: the game is one trial that replays exactly, with the states both browsers saw.
-    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
+    r = httpx.get(srv.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"},
+                  timeout=EXPORT_HANG_GUARD_S)
     assert r.status_code == 200
     z = zipfile.ZipFile(io.BytesIO(r.content))
     with tempfile.TemporaryDirectory() as tmp:

@@ -9,7 +9,7 @@ import httpx
 import pytest
 import sqlalchemy as sa
 import websockets
-from study_helpers import ADMIN, assert_trials_replay, counts, resume, run_bot
+from study_helpers import ADMIN, EXPORT_HANG_GUARD_S, assert_trials_replay, counts, resume, run_bot
 
 from mesh.study.bot import Bot
 from mesh.study.export import export, load_tidy
@@ -103,7 +103,8 @@ def test_a_bot_completes_and_every_step_is_stored(shared_server, tmp_path):
     sub = pd.read_csv(tmp_path / "out" / "subtasks.csv")
     assert {"team", "t", "player", "subtask", "layout", "split"} <= set(sub.columns) and len(sub) > 0
     assert_trials_replay(tmp_path / "out" / "trials.npz")  # the stored steps replay exactly
-    r = httpx.get(shared_server.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"}, timeout=120)
+    r = httpx.get(shared_server.base + "/admin/export.zip", headers={"Authorization": f"Bearer {ADMIN}"},
+                  timeout=EXPORT_HANG_GUARD_S)
     assert r.status_code == 200 and r.content[:2] == b"PK"
     assert r.headers["cache-control"] == "no-store" and r.headers["x-content-type-options"] == "nosniff"
 

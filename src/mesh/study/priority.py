@@ -1,9 +1,11 @@
 """Background work that must not delay the games: an export gives way to the game loop.
 
 The study server's game loop ticks every ``step_ms`` in real time; an export (pandas tables, the
-trial replay, the zip) is CPU work that can wait. :func:`background_priority` makes the calling
-process the host's lowest priority: nice 19 and, on Linux, the ``SCHED_IDLE`` policy (it runs only
-when a core would otherwise idle), so a tick that wakes up preempts it at once.
+trial replay, the zip) is CPU work that can wait. :func:`background_priority` lowers the calling
+process by :data:`BACKGROUND_NICE` (CFS then gives the server's ticks, at the caller's priority, about
+three times its share, and a tick that wakes up preempts it). Not nice 19 or ``SCHED_IDLE``: on a host
+kept busy by other processes at normal priority those get almost no CPU, and an export of a
+four-round study did not finish in 120 s at load 10 on 2 cores.
 """
 
 from __future__ import annotations
@@ -12,22 +14,15 @@ import os
 import runpy
 import sys
 
+BACKGROUND_NICE = 5  # added to the caller's nice value (weight 335 against 1,024 at nice 0)
 
-def background_priority(idle: bool = True) -> str:
-    """Lower this process's CPU priority as far as an unprivileged process may; returns what was set."""
-    done = []
+
+def background_priority() -> str:
+    """Lower this process's CPU priority by :data:`BACKGROUND_NICE`; returns what was set."""
     try:
-        os.nice(19 - os.nice(0))
-        done.append("nice 19")
+        return f"nice {os.nice(BACKGROUND_NICE)}"
     except OSError:
-        pass
-    if idle and hasattr(os, "sched_setscheduler") and hasattr(os, "SCHED_IDLE"):
-        try:
-            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-            done.append("SCHED_IDLE")
-        except OSError:
-            pass
-    return ", ".join(done) or "unchanged"
+        return "unchanged"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,7 @@ def export(
                                   "where mesh study serve stores)."),
     out: Path = typer.Option(..., "--out", help="Folder for the CSV/Parquet tables and trials.npz."),
     priority: str = typer.Option("background", "--priority", callback=choice("background", "normal"),
-                                 help="background (nice 19, SCHED_IDLE: a running study's games come first) "
+                                 help="background (nice +5: a running study's games come first) "
                                       "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
