@@ -3,8 +3,8 @@
 The same PPO run (the pipeline's default settings, on cramped room, partner ``bc_all`` when the
 library has it, else ``random``) with the ``sb3`` loop (stable-baselines3), the ``fast`` loop
 (:mod:`mesh.learn.fast_ppo`), the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`) and, as
-``overlap_solo``, the overlap loop with its worker never helping with the update (the overlap loop
-as it was before the worker helped; the same run), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
+``overlap_help``, the overlap loop with its worker helping with the update when that is faster
+(``OverlapPPO(helper="auto")``; the same run), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
 update of each per round, so that the load of a shared machine falls on all alike and cancels in
 their ratios to ``sb3`` (``speedup``). ``env_steps_per_s`` counts every env step over the whole loop
 (rollouts and gradient updates); the rollout and update shares are timed around SB3's
@@ -38,8 +38,8 @@ from mesh.learn.pipeline import PipelineConfig, ppo_config
 from mesh.learn.shaping import TrainingReward
 from mesh.learn.vecenv import OvercookedVecEnv
 
-LOOPS = ("sb3", "fast", "overlap", "overlap_solo")
-OVERLAPS = {"overlap": "auto", "overlap_solo": "never"}  # the OverlapPPO helper setting of each
+LOOPS = ("sb3", "fast", "overlap", "overlap_help")
+OVERLAPS = {"overlap": "never", "overlap_help": "auto"}  # the OverlapPPO helper setting of each
 
 
 def _partner(layout: str):
