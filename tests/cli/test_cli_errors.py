@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+import pkgutil
 import re
 import subprocess
 import sys
@@ -10,6 +12,7 @@ import typing
 import pytest
 import typer
 
+import mesh.cli.actions
 from mesh.cli import app, main
 
 
@@ -115,7 +118,17 @@ def _forbid(monkeypatch, target: str) -> None:
     def fail(*a, **k):
         raise AssertionError(f"{target} ran although the output path cannot be written")
 
-    monkeypatch.setattr(target, fail)
+    # A command's work module (mesh.cli.actions.*) and the modules it imports bind such functions by
+    # name. Import them all first, with the real function, then patch every binding: a module first
+    # imported while the patch is on would keep `fail` after the test (and break later tests).
+    for info in pkgutil.iter_modules(mesh.cli.actions.__path__):
+        importlib.import_module(f"mesh.cli.actions.{info.name}")
+    module, attr = target.rsplit(".", 1)
+    original = getattr(importlib.import_module(module), attr)
+    for mod in [m for name, m in sys.modules.items() if name.startswith("mesh") and m is not None]:
+        for name, value in list(vars(mod).items()):
+            if value is original:
+                monkeypatch.setattr(mod, name, fail)
 
 
 @pytest.mark.parametrize("args, forbidden", [
