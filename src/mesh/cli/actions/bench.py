@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import typer
@@ -69,16 +70,25 @@ def engine(as_json: bool, quick: bool, jaxmarl_python: Path | None, install_jaxm
         _print_engine_table(rep)
 
 
+def _timed(label: str, as_json: bool, measure: Callable[[], dict]) -> dict | None:
+    """Run ``measure`` behind a progress line; with ``--json`` print its report and return None."""
+    with progress(label, quiet=quiet_for(as_json)):
+        rep = measure()
+    if as_json:
+        typer.echo(json.dumps(rep, indent=2))
+        return None
+    return rep
+
+
 def train(as_json: bool, quick: bool, layout: str, n_envs: int | None, threads: int | None,
           population: int | None) -> None:
     """The work of ``mesh bench train`` (its options: :mod:`mesh.cli.bench`)."""
     if population:
         _population_bench(population, quick, layout, n_envs, as_json)
         return
-    with progress(f"timing PPO training on {layout}", quiet=quiet_for(as_json)):
-        rep = run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads)
-    if as_json:
-        typer.echo(json.dumps(rep, indent=2))
+    rep = _timed(f"timing PPO training on {layout}", as_json,
+                 lambda: run_train_bench(quick=quick, layout=layout, n_envs=n_envs, threads=threads))
+    if rep is None:
         return
     typer.echo(f"PPO on {rep['layout']} with {rep['partner']}, {rep['n_envs']} games, load "
                f"{rep['machine']['load_avg_1m']}, VecEnv alone {rep['env_only_steps_per_s']:,.0f} steps/s:")
@@ -94,10 +104,9 @@ def train(as_json: bool, quick: bool, layout: str, n_envs: int | None, threads: 
 
 
 def _population_bench(k: int, quick: bool, layout: str, n_envs: int | None, as_json: bool) -> None:
-    with progress(f"timing {k} PPO policies one at a time and together on {layout}", quiet=quiet_for(as_json)):
-        rep = run_population_bench(k, quick=quick, layout=layout, n_envs=n_envs)
-    if as_json:
-        typer.echo(json.dumps(rep, indent=2))
+    rep = _timed(f"timing {k} PPO policies one at a time and together on {layout}", as_json,
+                 lambda: run_population_bench(k, quick=quick, layout=layout, n_envs=n_envs))
+    if rep is None:
         return
     typer.echo(f"{k} PPO policies on {rep['layout']}, {rep['n_envs']} games each, {rep['timed_env_steps']:,} env steps "
                f"per arm, load {rep['load_avg_1m_start']} at the start, {rep['load_avg_1m']} at the end:")
