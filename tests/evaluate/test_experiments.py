@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -27,6 +29,10 @@ class Biased(Agent):
 @pytest.fixture
 def fake_library(monkeypatch):
     """strategy:<k> and bc:<k> prefer action k (k = 0, 1, 2): partner k is best predicted by policy k."""
+    # Every module that binds `strategy_count` by name is imported before the patch, so none keeps the stub.
+    for name in ("mesh.agents.adaptive", "mesh.agents.ground_truth", "mesh.evaluate.bench",
+                 "mesh.evaluate.reproduce_evaluations", "mesh.evaluate.select_adaptive"):
+        importlib.import_module(name)
     saved = dict(registry._FACTORIES)
     registry.register("strategy", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
     registry.register("bc", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
