@@ -4,7 +4,8 @@ The same PPO run (the pipeline's default settings, on cramped room, partner ``bc
 library has it, else ``random``) with the ``sb3`` loop (stable-baselines3), the ``fast`` loop
 (:mod:`mesh.learn.fast_ppo`), the ``overlap`` loop (:mod:`mesh.learn.overlap_ppo`) and, as
 ``overlap_help``, the overlap loop with its worker helping with the update when that is faster
-(``OverlapPPO(helper="auto")``; the same run), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
+(``OverlapPPO(helper="auto")``, what ``mesh train`` runs by default; the same run), while ``overlap``
+is timed with the learner alone (``helper="never"``), after a warm-up rollout and update of each. The timed rollouts alternate between the loops, one rollout and
 update of each per round, so that the load of a shared machine falls on all alike and cancels in
 their ratios to ``sb3`` (``speedup``). ``env_steps_per_s`` counts every env step over the whole loop
 (rollouts and gradient updates); the rollout and update shares are timed around SB3's
@@ -40,6 +41,7 @@ from mesh.learn.vecenv import OvercookedVecEnv
 
 LOOPS = ("sb3", "fast", "overlap", "overlap_help")
 OVERLAPS = {"overlap": "never", "overlap_help": "auto"}  # the OverlapPPO helper setting of each
+TRAINING_DEFAULT = "overlap_help"  # the arm that runs as `mesh train` does (PPOConfig.loop "overlap", helper "auto")
 
 
 def _partner(layout: str):
@@ -156,6 +158,7 @@ def run_train_bench(quick: bool = False, layout: str = "cramped_room", rollouts:
         "loops": loops,
         "speedup": {loop: round(loops[loop]["env_steps_per_s"] / loops["sb3"]["env_steps_per_s"], 2)
                     for loop in LOOPS[1:]},
+        "training_default": TRAINING_DEFAULT,
         "env_only_steps_per_s": round(env_only, 1), "timed_env_steps": steps,
         "layout": layout, "partner": partner_name, "n_envs": cfg.n_envs, "n_steps": cfg.n_steps,
         "batch_size": cfg.batch_size, "n_epochs": cfg.n_epochs, "net_arch": list(cfg.net_arch),

@@ -154,11 +154,12 @@ def _worker(conn, slot_names: list[str], shapes: dict, venv_args: dict, seed: in
 class OverlapPPO(FastPPO):
     """FastPPO whose rollouts come from a worker process, one update behind the learner."""
 
-    def __init__(self, venv, config, total_timesteps: int, helper: str = "never"):
-        """``helper``: "never" (the learner computes every critic part; the default, as measured
-        fastest on this project's shared machine: docs/benchmarks.md), "auto" (the worker computes
-        minibatches' critic parts when it is free and that was faster) or "always" (the learner
-        waits for the worker to compute every critic part; for tests). All three give the same run."""
+    def __init__(self, venv, config, total_timesteps: int, helper: str = "auto"):
+        """``helper``: "auto" (the default: the worker computes minibatches' critic parts when it is
+        free and that was faster; 2.1-2.2x sb3 on a quiet 2-core machine against 1.6-1.7x without
+        the help, and no slower at load 9: docs/benchmarks.md), "never" (the learner computes every
+        critic part) or "always" (the learner waits for the worker to compute every critic part; for
+        tests). All three give the same run, bit for bit."""
         if helper not in HELPERS:
             raise ValueError(f"helper must be one of {HELPERS}, got {helper!r}")
         super().__init__(venv, config, total_timesteps)

@@ -3,7 +3,8 @@
 Three loops run the same algorithm with the same hyperparameters (``PPOConfig.loop``):
 stable-baselines3's PPO (``sb3``), :mod:`mesh.learn.fast_ppo` (``fast``, the same updates in plain
 torch without SB3's per-step costs) and :mod:`mesh.learn.overlap_ppo` (``overlap``, the default:
-``fast``'s updates while a second process collects the next rollout). TensorBoard is written by
+``fast``'s updates while a second process collects the next rollout and, when free, computes the
+critic's share of the update). TensorBoard is written by
 ``sb3`` only.
 :func:`train_ppo` trains one policy on :class:`mesh.learn.vecenv.OvercookedVecEnv` (N games, one
 batched engine step per VecEnv step), writes its learning curve to ``curve.csv`` (and TensorBoard

@@ -100,7 +100,7 @@ def train(as_json: bool, quick: bool, layout: str, n_envs: int | None, threads: 
         typer.echo(f"  {loop}: {r['env_steps_per_s']:,.0f} env steps/s end to end ({roll}; updates "
                    f"{r['update_samples_per_s']:,.0f} samples/s{helped})")
     ratios = ", ".join(f"{loop} / sb3 {x:.2f}x" for loop, x in rep["speedup"].items())
-    typer.echo(f"  {ratios}; took {rep['total_s']:.0f} s")
+    typer.echo(f"  {ratios} ({rep['training_default']} is what mesh train runs); took {rep['total_s']:.0f} s")
 
 
 def _population_bench(k: int, quick: bool, layout: str, n_envs: int | None, as_json: bool) -> None:
