@@ -18,6 +18,8 @@ def command(
     executor: str = typer.Option("local", help="Where jobs run: local (process pool) or ray."),
     address: str | None = typer.Option(None, help="Ray cluster address (default: start a local one)."),
     workers: int = typer.Option(1, help="Local parallel jobs (1 runs them in this process)."),
+    together: int = typer.Option(1, min=1, help="PPO policies trained together in one job (the multi loop; "
+                                 "1: one per job, with the default loop). Needs --eval-every 0."),
     stage: list[str] | None = typer.Option(None, "--stage", help="Only these stages: bc, irl, ppo (repeatable)."),
     strategies: bool = typer.Option(True, help="Also train the strategy policies (needs strategy assignments)."),
     baseline: bool = typer.Option(True, help="Train the PPO_BC baseline."),

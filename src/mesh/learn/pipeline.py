@@ -20,6 +20,7 @@ one layout's strategies retrains exactly that layout's affected jobs). Running o
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import asdict, dataclass, field
@@ -32,9 +33,10 @@ from mesh.learn.bc import BCConfig
 from mesh.learn.figures import finish_panel, layout_panels, save_figure
 from mesh.learn.irl import IRLConfig
 from mesh.learn.jobs import Job, _normalise, is_done, teams_digest
+from mesh.learn.multi_ppo import SHARED, batches
 from mesh.learn.population import population_config
 from mesh.learn.ppo import PPOConfig, read_curve
-from mesh.learn.runners import run_job
+from mesh.learn.runners import run_job, run_ppo_batch
 from mesh.learn.shaping import RewardConfig
 from mesh.policies import artifacts
 from mesh.strategy import load_assignments
@@ -78,6 +80,7 @@ class PipelineConfig:
     irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
     command: str = ""
     out: Path | None = None  # the library new artefacts go to (None: the default; see policies.artifacts)
+    together: int = 1  # PPO policies trained together in one job (mesh.learn.multi_ppo; 1: one per job)
 
 
 
@@ -148,6 +151,12 @@ def validate(cfg: PipelineConfig) -> None:
         raise PipelineError(f"PPO seeds must be distinct and at least 0, got {seeds}.")
     if cfg.eval_games < 0:
         raise PipelineError("--eval-games must be at least 0.")
+    if cfg.together < 1:
+        raise PipelineError(f"--together must be at least 1, got {cfg.together}.")
+    if cfg.together > 1 and cfg.eval_every > 0:
+        raise PipelineError("--together trains without h_proxy checks during training; add --eval-every 0.")
+    if cfg.together > 1 and cfg.ppo.get("loop", "multi") != "multi":
+        raise PipelineError(f"--together trains with the multi loop; drop --ppo loop={cfg.ppo['loop']}.")
     if "bc" in cfg.stages:
         bc_config(cfg)
     if "irl" in cfg.stages and cfg.strategies:
@@ -230,12 +239,24 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
              digest: str | None = None) -> Job:
     name = artifacts.seeded_name(name, seed)
     pc = ppo_config(cfg, layout, reward, seed)
+    if cfg.together > 1:
+        pc.loop = "multi"  # not part of the key; its own work folder (Job.workdir)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
             "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
     if digest is not None:  # strategy policies: the teams their partner and reward come from
         conf["teams_digest"] = digest
     return Job("ppo", layout, cfg.protocol, name, conf, cfg.command, _env(), _out(cfg))
+
+
+def ppo_batches(jobs: list[Job], together: int) -> list[list[Job]]:
+    """PPO jobs in batches of at most ``together`` that can train in one process: jobs whose
+    :data:`mesh.learn.multi_ppo.SHARED` settings are equal, in plan order."""
+    groups: dict[str, list[Job]] = {}
+    for job in jobs:
+        key = json.dumps([job.config["ppo"].get(name) for name in SHARED], default=list)
+        groups.setdefault(key, []).append(job)
+    return [b for group in groups.values() for b in batches(group, together)]
 
 
 # ---- caching ------------------------------------------------------------------------------------
@@ -299,12 +320,19 @@ def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineRepor
     results: list[dict[str, Any]] = []
     notes: list[str] = []
 
-    def wave(jobs: list[Job]) -> None:
+    def wave(jobs: list[Job], together: int = 1) -> None:
         if not jobs:
             return
         if progress is not None:
             progress.start(jobs, is_done)
-        out = executor.run(run_job, jobs, poll=progress.poll if progress is not None else None)
+        poll = progress.poll if progress is not None else None
+        if together > 1:
+            done = [job for job in jobs if is_done(job)]
+            out = [run_job(job) for job in done]  # skipped at once
+            batched = executor.run(run_ppo_batch, ppo_batches([j for j in jobs if j not in done], together), poll=poll)
+            out += [res for batch in batched for res in batch]
+        else:
+            out = executor.run(run_job, jobs, poll=poll)
         if progress is not None:
             progress.finish(out)
         results.extend(out)
@@ -328,7 +356,7 @@ def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineRepor
             if not artifacts.artifact_path(cfg.protocol, lay, "bc_all").is_file():
                 raise ArtifactError(f"no bc_all for {lay} (protocol {cfg.protocol}); run the bc stage first.")
             jobs.extend(ppo_jobs(cfg, lay))
-        wave(jobs)
+        wave(jobs, cfg.together)
     return PipelineReport(results, time.perf_counter() - t0, notes)
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,7 @@ from mesh.learn.bc import BCConfig
 from mesh.learn.bc_library import train_bc_models
 from mesh.learn.irl import IRLConfig, fit_strategy_rewards
 from mesh.learn.jobs import Job, _expected_names, _mark_done, _name_done, _stamp_path, is_done
+from mesh.learn.multi_ppo import PolicyJob, train_many
 from mesh.learn.population import population_config, train_population
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.paths import atomic_write_text
@@ -90,10 +92,14 @@ def _progress_writer(job: Job, total: int):
     return write
 
 
+def _ppo_partner(job: Job, config: PPOConfig):
+    return load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
+                job.layout, protocol=job.protocol, seed=config.seed + 1)
+
+
 def _run_ppo(job: Job) -> tuple[list[Path], dict]:
     config = PPOConfig.from_dict(job.config["ppo"])
-    partner = load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
-                   job.layout, protocol=job.protocol, seed=config.seed + 1)
+    partner = _ppo_partner(job, config)
     games = job.config["eval_games"] or 50
     every = job.config.get("eval_every", 0)
 
@@ -103,6 +109,33 @@ def _run_ppo(job: Job) -> tuple[list[Path], dict]:
 
     res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps),
                     evaluate=check if every else None, eval_every=max(every, 1))
+    return _save_ppo(job, config, res)
+
+
+def run_ppo_batch(jobs: list[Job]) -> list[dict[str, Any]]:
+    """Train the PPO jobs of a batch together in this process (:func:`mesh.learn.multi_ppo.train_many`,
+    no ``h_proxy`` checks during training), then save and stamp each as :func:`run_job` does; a job
+    that is done is skipped. Each result's ``seconds`` is the batch's wall time."""
+    with artifacts.writing_to(jobs[0].out if jobs else None):
+        out = {i: _run_job(job) for i, job in enumerate(jobs) if is_done(job)}
+        todo = [(i, job) for i, job in enumerate(jobs) if i not in out]
+        if todo:
+            t0 = time.perf_counter()
+            configs = [PPOConfig.from_dict(job.config["ppo"]) for _, job in todo]
+            writers = [_progress_writer(job, cfg.total_steps) for (_, job), cfg in zip(todo, configs, strict=True)]
+            policies = [PolicyJob(job.layout, _ppo_partner(job, cfg), cfg, job.workdir)
+                        for (_, job), cfg in zip(todo, configs, strict=True)]
+            results = train_many(policies, progress=lambda j, row: writers[j](row))
+            for (i, job), cfg, res in zip(todo, configs, results, strict=True):
+                outputs, metrics = _save_ppo(job, replace(cfg, loop="multi"), res)
+                _mark_done(job, outputs, metrics)
+                out[i] = {"job": job.label, "skipped": False, "metrics": metrics,
+                          "seconds": round(time.perf_counter() - t0, 1)}
+    return [out[i] for i in range(len(jobs))]
+
+
+def _save_ppo(job: Job, config: PPOConfig, res) -> tuple[list[Path], dict]:
+    """The trained policy, its curve and manifest into the job's library; the final h_proxy games."""
     metrics = dict(res.metrics)
     metrics["time_to_carroll_s"] = time_to_target(res.curve, job.layout)
     if job.config["eval_games"] > 0:

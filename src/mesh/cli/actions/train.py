@@ -112,7 +112,7 @@ def _resume_step(job) -> int | None:
 
 
 def command(ctx: typer.Context, layout: list[str] | None, all_layouts: bool, protocol: str, executor: str,
-            address: str | None, workers: int, stage: list[str] | None, strategies: bool, baseline: bool,
+            address: str | None, workers: int, together: int, stage: list[str] | None, strategies: bool, baseline: bool,
             steps: int | None, strategy_steps: int | None, n_envs: int | None, shaping_horizon: float | None,
             ppo_set: list[str] | None, seed: int, ppo_seed: list[int] | None, eval_games: int,
             eval_every: int, as_json: bool, progress: bool, figure: Path | None, out: Path | None,
@@ -141,7 +141,7 @@ def command(ctx: typer.Context, layout: list[str] | None, all_layouts: bool, pro
                 ppo[key] = value
         cfg = PipelineConfig(layouts=list(STUDY_LAYOUTS) if all_layouts else list(layout or []), protocol=protocol,
                              stages=tuple(stage) if stage else ("bc", "irl", "ppo"), strategies=strategies, baseline=baseline,
-                             steps=steps, strategy_steps=strategy_steps, seed=seed, ppo_seeds=list(ppo_seed) if ppo_seed else None, eval_games=eval_games, eval_every=eval_every, ppo=ppo,
+                             steps=steps, strategy_steps=strategy_steps, seed=seed, ppo_seeds=list(ppo_seed) if ppo_seed else None, eval_games=eval_games, eval_every=eval_every, ppo=ppo, together=together,
                              command="mesh train " + " ".join(shlex.quote(a) for a in sys.argv[2:]), out=library_out)
         validate(cfg)  # every configuration error before an executor starts
         ex = make_executor(executor, address, workers)
