@@ -108,8 +108,12 @@ def test_killed_job_resumes_from_its_checkpoint(lib, tmp_path):
     assert meta.exists(), "the job never wrote a checkpoint"
     import json
 
-    done = json.loads(meta.read_text())["env_steps"]
-    assert done >= 800
+    import torch
+
+    # the checkpoint's own steps; a kill between writing checkpoint.pt and checkpoint.json leaves the
+    # .json one checkpoint behind, and the resume must go on from the .pt
+    done = int(torch.load(job.workdir / "checkpoint.pt", weights_only=False)["num_timesteps"])
+    assert done >= 800 and json.loads(meta.read_text())["env_steps"] in (done, done - 800)
     # the killed job resumes (run in-process, interrupted again after its first rollout)
     from mesh.learn import ppo as ppo_mod
     from mesh.learn import runners as runners_mod

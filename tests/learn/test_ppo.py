@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
 from mesh.agents import make_agent
 from mesh.env.agent import Agent
@@ -168,6 +169,32 @@ def test_killed_run_resumes_from_checkpoint(tmp_path, loop):
     assert steps == sorted(set(steps)) and steps[-1] == 8000  # no duplicated rows after the resume
     other = _tiny_config(total_steps=8000, seed=1, loop=loop)  # a different config starts afresh
     assert train_ppo(LAYOUT, make_agent("stay", None), other, tmp_path, tensorboard=False).metrics["resumed_from"] == 0
+
+
+@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
+def test_a_kill_between_the_checkpoint_and_its_json_resumes_from_the_checkpoint(tmp_path, loop):
+    """checkpoint.json one checkpoint behind its model file (a kill between the two writes): the
+    run goes on from the model file's steps, as an uninterrupted resume from there would."""
+    import json
+
+    cfg = _tiny_config(total_steps=8000, loop=loop)
+
+    def interrupt(row):
+        if row["env_steps"] >= 4800:
+            raise KeyboardInterrupt
+
+    for folder in (tmp_path / "lagging", tmp_path / "consistent"):
+        with pytest.raises(KeyboardInterrupt):
+            train_ppo(LAYOUT, make_agent("stay", None), cfg, folder, progress=interrupt, tensorboard=False)
+    meta_path = tmp_path / "lagging" / "checkpoint.json"
+    meta = json.loads(meta_path.read_text())
+    assert meta["env_steps"] == 3200
+    meta_path.write_text(json.dumps({**meta, "env_steps": 1600}))  # as if killed before the .json's write
+    lagging = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "lagging", tensorboard=False)
+    consistent = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "consistent", tensorboard=False)
+    assert lagging.metrics["resumed_from"] == consistent.metrics["resumed_from"] == 3200
+    for a, b in zip(lagging.payload["weights"], consistent.payload["weights"], strict=True):
+        assert torch.equal(a, b)
 
 
 def test_config_validation():

@@ -201,8 +201,10 @@ def start_or_resume(venv, config, workdir: Path, make: Callable[..., FastPPO] = 
     trainer = make(venv, config, config.total_steps)
     if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
         meta = json.loads(meta_path.read_text())
-        start_steps, wall0 = int(meta["env_steps"]), float(meta["wall_s"])
         trainer.load_state(ckpt)
+        # the steps come from checkpoint.pt itself: a run killed between writing it and checkpoint.json
+        # leaves the .json one checkpoint behind (the wall seconds are then that much short)
+        start_steps, wall0 = int(trainer.num_timesteps), float(meta["wall_s"])
         venv.env_steps = start_steps
         venv.seed(config.seed + start_steps)
         trainer.last_obs = venv.reset()

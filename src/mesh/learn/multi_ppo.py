@@ -235,6 +235,9 @@ def _resume_point(jobs: Sequence[PolicyJob]) -> tuple[int, list[float]] | None:
         meta = json.loads(meta_path.read_text())
         if meta.get("config") != job.config.to_dict():
             return None
+        # the steps of checkpoint.pt itself: a batch killed while writing its checkpoints leaves some
+        # a checkpoint ahead of the others (or of their .json), and then starts afresh
+        steps.add(int(torch.load(ckpt, weights_only=False)["num_timesteps"]))
         steps.add(int(meta["env_steps"]))
         walls.append(float(meta["wall_s"]))
     return (steps.pop(), walls) if len(steps) == 1 else None

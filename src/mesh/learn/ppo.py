@@ -327,10 +327,12 @@ def _sb3_start_or_resume(venv, config: PPOConfig, workdir: Path, tensorboard: bo
     tb = str(workdir / "tb") if tensorboard and _has_tensorboard() else None
     if ckpt.exists() and meta_path.exists() and json.loads(meta_path.read_text())["config"] == config.to_dict():
         meta = json.loads(meta_path.read_text())
-        start_steps, wall0 = int(meta["env_steps"]), float(meta["wall_s"])
+        model = PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb)
+        # the steps come from checkpoint.zip itself (a kill between the two writes leaves the .json behind)
+        start_steps, wall0 = int(model.num_timesteps), float(meta["wall_s"])
         venv.env_steps = start_steps
         venv.seed(config.seed + start_steps)
-        return PPO.load(ckpt, env=venv, device="cpu", tensorboard_log=tb), start_steps, wall0
+        return model, start_steps, wall0
     act = torch.nn.ReLU if config.activation == "relu" else torch.nn.Tanh
     arch = list(config.net_arch)
     model = PPO(
