@@ -183,8 +183,9 @@ class FastPPO:
                     "num_timesteps": self.num_timesteps}, buf)
         return buf.getvalue()
 
-    def load_state(self, path: Path) -> None:
-        doc = torch.load(path, weights_only=False)
+    def load_state(self, path: Path | dict) -> None:
+        """The trainer's state from a checkpoint file, or from its contents already read."""
+        doc = path if isinstance(path, dict) else torch.load(path, weights_only=False)
         self.model.load_state_dict(doc["model"])
         self.opt.load_state_dict(doc["opt"])
         self.gen.set_state(doc["gen"])

@@ -224,10 +224,11 @@ class MultiPPO:
                     tr.opt.step()
 
 
-def _resume_point(jobs: Sequence[PolicyJob]) -> tuple[int, list[float]] | None:
-    """(env steps, each policy's earlier wall seconds) when every job's folder holds a checkpoint of
-    this loop with its config at the same step; else None (the batch starts afresh)."""
-    steps, walls = set(), []
+def _resume_point(jobs: Sequence[PolicyJob]) -> tuple[int, list[float], list[dict]] | None:
+    """(env steps, each policy's earlier wall seconds, each checkpoint's contents) when every job's
+    folder holds a checkpoint of this loop with its config at the same step; else None (the batch
+    starts afresh). The contents are read once, here, and handed to ``load_state``."""
+    steps, walls, states = set(), [], []
     for job in jobs:
         ckpt, meta_path = Path(job.workdir) / "checkpoint.pt", Path(job.workdir) / "checkpoint.json"
         if not (ckpt.exists() and meta_path.exists()):
@@ -237,10 +238,11 @@ def _resume_point(jobs: Sequence[PolicyJob]) -> tuple[int, list[float]] | None:
             return None
         # the steps of checkpoint.pt itself: a batch killed while writing its checkpoints leaves some
         # a checkpoint ahead of the others (or of their .json), and then starts afresh
-        steps.add(int(torch.load(ckpt, weights_only=False)["num_timesteps"]))
+        states.append(torch.load(ckpt, weights_only=False))
+        steps.add(int(states[-1]["num_timesteps"]))
         steps.add(int(meta["env_steps"]))
         walls.append(float(meta["wall_s"]))
-    return (steps.pop(), walls) if len(steps) == 1 else None
+    return (steps.pop(), walls, states) if len(steps) == 1 else None
 
 
 def save_checkpoints(trainer: MultiPPO, jobs: Sequence[PolicyJob], walls: Sequence[float]) -> None:
@@ -267,7 +269,7 @@ def train_many(jobs: Sequence[PolicyJob], progress: Callable[[int, dict], None] 
     for j, job in enumerate(jobs):
         curve = Path(job.workdir) / "curve.csv"
         if start_steps:
-            trainer.trainers[j].load_state(Path(job.workdir) / "checkpoint.pt")
+            trainer.trainers[j].load_state(resume[2][j])
             venvs[j].env_steps = start_steps
             venvs[j].seed(job.config.seed + start_steps)
             _truncate_curve(curve, start_steps)

@@ -327,9 +327,10 @@ def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineRepor
             progress.start(jobs, is_done)
         poll = progress.poll if progress is not None else None
         if together > 1:
-            done = [job for job in jobs if is_done(job)]
-            out = [run_job(job) for job in done]  # skipped at once
-            batched = executor.run(run_ppo_batch, ppo_batches([j for j in jobs if j not in done], together), poll=poll)
+            done = [is_done(job) for job in jobs]  # read once: a skipped job takes no place in a batch
+            out = [run_job(job) for job, d in zip(jobs, done, strict=True) if d]  # skipped at once
+            todo = [job for job, d in zip(jobs, done, strict=True) if not d]
+            batched = executor.run(run_ppo_batch, ppo_batches(todo, together), poll=poll)
             out += [res for batch in batched for res in batch]
         else:
             out = executor.run(run_job, jobs, poll=poll)

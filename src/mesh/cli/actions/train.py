@@ -176,7 +176,9 @@ def command(ctx: typer.Context, layout: list[str] | None, all_layouts: bool, pro
             if isinstance(m, dict) and m.get("time_to_carroll_s") is not None:
                 line += f"; reached Carroll's level after {m['time_to_carroll_s']:.0f} s"
             if isinstance(m, dict) and m.get("train_wall_s") is not None:
-                line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s)"
+                line += f"; {m['env_steps']:,} steps in {m['train_wall_s']:.0f} s ({m['env_steps_per_s']:,.0f}/s"
+                k = m.get("together", 1)
+                line += f", one of {k} policies trained together)" if k > 1 else ")"
             typer.echo(line)
         for note in report.notes:
             typer.echo(f"note: {note}")
