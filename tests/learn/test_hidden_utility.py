@@ -91,3 +91,17 @@ def test_stronger_aversions_keep_the_styles_and_only_scale_the_avoided_events():
             else:
                 assert -16.0 <= wb <= -10.0 and wb == pytest.approx(-(10 + (-wa - 3) / 5 * 6), abs=2e-3)
         assert [a.weights[F[f]] for f in ("place_counter", "pot_first")] == [b.weights[F[f]] for f in ("place_counter", "pot_first")]
+
+
+def test_no_style_can_farm_its_utility():
+    """Likes are goal events only, and dropping an item and taking it back always costs: no
+    fetching from a dispenser is ever liked, and the two counter weights add up to at most -COUNTER_MARGIN."""
+    from mesh.learn.hidden_utility import COUNTER_MARGIN, avoid_range
+
+    pickups = ("onion_pickup", "dish_pickup", "dish_dispenser")
+    for avoid in (None, avoid_range("cramped_room"), avoid_range("forced_coordination")):
+        for st in draw_styles(6, seed=21, avoid=avoid):
+            w = dict(zip(FEATURE_NAMES, st.weights, strict=True))
+            assert all(w[f] <= 0 for f in pickups), st
+            assert w["place_counter"] + w["pickup_counter"] <= -COUNTER_MARGIN + 1e-3, st
+    assert avoid_range("cramped_room") == (10.0, 16.0) and avoid_range("forced_coordination") == (3.0, 8.0)

@@ -39,7 +39,7 @@ from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS, pool_agent
 from mesh.agents.library import load_bc_policy
 from mesh.env.layout import load_layout
 from mesh.learn.executors import EXECUTORS, make_executor
-from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, draw_styles, pot_cells
+from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, avoid_range, draw_styles, pot_cells
 from mesh.learn.multi_ppo import PolicyJob, batches, train_many
 from mesh.learn.population_ppo import popgen_job, popgen_metrics, save_popgen, train_popgen
 from mesh.learn.ppo import PPOConfig, train_ppo
@@ -50,8 +50,9 @@ from mesh.policies import artifacts
 PER_CLASS = 6  # styles per class: 3 train, 1 validation, 2 test
 SPLIT_SIZES = (3, 1, 2)
 STYLE_SEED = 21
+DESIGN = 2  # of the classes (mesh.learn.hidden_utility): 2 likes goal events only, no counter loop pays
 PARTNER_SEED = 5000
-PARTNER_STEPS = 250_000
+PARTNER_STEPS = 1_000_000  # strong aversions take longer to unlearn bc_all's habits than 250k steps
 RESPONSE_STEPS = 1_000_000  # as popgen and the control: equal compute
 TOGETHER = 12  # policies per batch by default (all 12 partners of a layout; see docs/benchmarks.md)
 PARTNER = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.01, "ent_coef_final": 0.005,
@@ -159,7 +160,7 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
     artifacts.write_manifest(folder / f"{POOL}.json", command, None, {"partners": len(partners)},
                              {"partner": PARTNER, "steps": steps, "classes": list(CLASSES), "style_seed": STYLE_SEED,
                               "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES),
-                              "avoid": list(avoid) if avoid else None},
+                              "avoid": list(avoid) if avoid else None, "design": DESIGN},
                              kind="ground-truth pool", layout=layout, protocol="train", name=POOL,
                              classes=list(CLASSES), partners=partners)
     return pt
@@ -212,7 +213,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=RESPONSE_STEPS, help="steps of each response (equal compute: 1M)")
     ap.add_argument("--per-class", type=int, default=PER_CLASS)
     ap.add_argument("--avoid", type=float, nargs=2, metavar=("LOW", "HIGH"),
-                    help="magnitudes of the avoided events (default: as the liked ones, 3 to 8)")
+                    help="magnitudes of the avoided events (default per layout: 10 to 16, forced "
+                         "coordination 3 to 8; mesh.learn.hidden_utility.AVOID_BY_LAYOUT)")
     ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
                     help="replace a PPO field of the responses' recipe (e.g. n_envs=32); equal compute "
                          "with the shipped control holds only without it")
@@ -230,13 +232,13 @@ def main(argv: list[str] | None = None) -> int:
     if a.together < 1:
         ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
-    avoid = tuple(a.avoid) if a.avoid else None
     overrides = _response_overrides(a.response_config, ap)
-    tag = (f"-avoid{avoid[0]:g}-{avoid[1]:g}" if avoid else "") + "".join(f"-{k}{v}" for k, v in overrides.items())
     executor = make_executor(a.executor, a.address, a.workers)
     try:
         with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
             for layout in a.layout:
+                avoid = tuple(a.avoid) if a.avoid else avoid_range(layout)
+                tag = f"-v{DESIGN}-avoid{avoid[0]:g}-{avoid[1]:g}" + "".join(f"-{k}{v}" for k, v in overrides.items())
                 if not a.responses_only:
                     styles = pool_styles(a.per_class, avoid=avoid)
                     payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor, tag=tag)

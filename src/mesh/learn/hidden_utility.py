@@ -10,11 +10,17 @@ After Hidden-Utility Self-Play (Yu et al., ICLR 2023): a biased partner maximise
 * ``pot_first`` / ``pot_second``: which pot it uses (pots in cell order; a one-pot layout never
   fires the second).
 
-A *style class* is a sign pattern over these features (:data:`CLASSES`: ``cook`` fetches onions and
-fills pots, never plates; ``server`` plates, scoops and serves, never touches onions); a *style* is
+A *style class* is a sign pattern over these features (:data:`CLASSES`: ``cook`` fills pots and
+never plates, scoops or serves; ``server`` scoops and serves and never touches onions); a *style* is
 one weight vector drawn from its class (:func:`draw_styles`: magnitudes and the extra features
 vary), so held-out styles differ from the training styles in their weights while keeping their
 label. Weights are in soups' currency: the task reward gives 20 per soup.
+
+No style can farm its utility. A class likes only *goal* events, which the kitchen bounds (onions
+into a pot until it is full, soups out of a pot and served), never a pickup: a liked pickup made
+a loop of picking an item up and putting it down again worth more than cooking (measured with the
+first classes, docs/ground-truth.md). For the same reason a style's two counter weights add up
+to at most −:data:`COUNTER_MARGIN`, so dropping an item and taking it back always costs.
 """
 
 from __future__ import annotations
@@ -61,13 +67,26 @@ def chef_features(code: np.ndarray, flags: np.ndarray, cell: np.ndarray, pots: n
 
 
 # Sign patterns of the style classes: +1 the chef likes the event, -1 it avoids it (0: free).
+# Likes are goal events only (see the module docstring); pickups are only ever avoided.
 CLASSES: dict[str, dict[str, int]] = {
-    "cook": {"onion_in_empty_pot": 1, "onion_in_partial_pot": 1, "onion_pickup": 1, "dish_pickup": -1,
-             "soup_pickup_pot": -1, "soup_served": -1},
-    "server": {"dish_pickup": 1, "soup_pickup_pot": 1, "soup_served": 1, "onion_pickup": -1,
-               "onion_in_empty_pot": -1, "onion_in_partial_pot": -1},
+    "cook": {"onion_in_empty_pot": 1, "onion_in_partial_pot": 1, "dish_pickup": -1, "soup_pickup_pot": -1,
+             "soup_served": -1},
+    "server": {"soup_pickup_pot": 1, "soup_served": 1, "onion_pickup": -1, "onion_in_empty_pot": -1,
+               "onion_in_partial_pot": -1},
 }
-FREE = ("place_counter", "pickup_counter", "pot_first", "pot_second")  # drawn per style, either sign
+FREE = ("place_counter", "pot_first", "pot_second")  # drawn per style, either sign
+COUNTER_MARGIN = 0.5  # place_counter + pickup_counter <= -COUNTER_MARGIN: no drop-and-take-back loop pays
+# Magnitudes of the avoided events in a pool (:func:`avoid_range`): strong enough that a class
+# refuses the other's work although every soup pays 20 — except where the layout forces the
+# roles (forced coordination: the pot side must cook *and* serve, the other side fetch onions
+# *and* dishes), where a refusal would stop every soup, so the aversions stay preferences.
+AVOID = (10.0, 16.0)
+AVOID_BY_LAYOUT = {"forced_coordination": (3.0, 8.0)}
+
+
+def avoid_range(layout: str) -> tuple[float, float]:
+    """The avoided events' magnitudes of ``layout``'s pool (:data:`AVOID`, :data:`AVOID_BY_LAYOUT`)."""
+    return AVOID_BY_LAYOUT.get(layout, AVOID)
 
 
 @dataclass(frozen=True)
@@ -88,7 +107,9 @@ def draw_styles(per_class: int, seed: int = 0, classes: tuple[str, ...] = tuple(
                 low: float = 3.0, high: float = 8.0, free: float = 3.0,
                 avoid: tuple[float, float] | None = None) -> list[Style]:
     """``per_class`` styles of every class: the class's signs times magnitudes uniform in
-    [``low``, ``high``], the :data:`FREE` features uniform in [−``free``, ``free``]; reproducible by ``seed``.
+    [``low``, ``high``], the :data:`FREE` features uniform in [−``free``, ``free``], ``pickup_counter``
+    uniform in the same range but at most −``place_counter`` − :data:`COUNTER_MARGIN`; reproducible
+    by ``seed``.
 
     ``avoid`` = (lo, hi): the magnitudes of the avoided events (sign −1) are mapped linearly from
     [``low``, ``high``] onto [lo, hi] instead — the same random draws, so the same styles with
@@ -105,6 +126,8 @@ def draw_styles(per_class: int, seed: int = 0, classes: tuple[str, ...] = tuple(
                 w[_F[feat]] = sign * size
             for feat in FREE:
                 w[_F[feat]] = rng.uniform(-free, free)
+            pickup = rng.uniform(-free, free)
+            w[_F["pickup_counter"]] = min(pickup, -w[_F["place_counter"]] - COUNTER_MARGIN)
             out.append(Style(f"{klass}{i}", label, klass, tuple(float(round(x, 3)) for x in w)))
     return out
 
@@ -114,4 +137,4 @@ def utility(features: np.ndarray, weights) -> np.ndarray:
     return np.asarray(features, np.float32) @ np.asarray(weights, np.float32)
 
 
-__all__ = ["FEATURE_NAMES", "N_FEATURES", "CLASSES", "Style", "draw_styles", "chef_features", "pot_cells", "utility"]
+__all__ = ["FEATURE_NAMES", "N_FEATURES", "CLASSES", "AVOID", "AVOID_BY_LAYOUT", "COUNTER_MARGIN", "avoid_range", "Style", "draw_styles", "chef_features", "pot_cells", "utility"]
