@@ -48,6 +48,11 @@ def test_split_by_style_holds_every_label_in_every_split():
     assert [split_of(i) for i in range(sum(SPLIT_SIZES))] == ["train"] * 3 + ["validation"] + ["test"] * 2
     names = {split: {s["name"] for s in styles if s["split"] == split} for split in ("train", "test")}
     assert not names["train"] & names["test"]
+    # the extra test styles come after the first ones, which keep their places (and so their seeds)
+    assert styles[:12] == pool_styles(extra_test=0)
+    assert [s["name"] for s in styles[12:]] == ["cook6", "cook7", "server6", "server7"]
+    assert {s["split"] for s in styles[12:]} == {"test"} and len(names["test"]) == 8
+    assert len({tuple(s["weights"].values()) for s in styles}) == len(styles)
 
 
 def test_partner_reward_is_its_own_utility_plus_the_soups():

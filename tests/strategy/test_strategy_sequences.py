@@ -87,6 +87,12 @@ def test_identical_teams_cannot_be_clustered():
     same = sequences_from_table(_table(n_teams=5), Alphabet())
     with pytest.raises(StrategyError, match="identical"):
         StrategyRecogniser(n_hidden_grid=(2,), n_restarts=1).fit(same)
+    # an evaluation against known labels scores them as one cluster instead (ARI 0)
+    rec = StrategyRecogniser(n_hidden_grid=(2,), n_restarts=1, on_identical="one_cluster").fit(same)
+    assert rec.k_ == 1 and rec.labels_.tolist() == [0] * 5
+    assert all(sel.k == 1 for sel in rec.selections_.values())
+    with pytest.raises(StrategyError, match="on_identical"):
+        StrategyRecogniser(on_identical="drop").fit(same)
 
 
 def test_unknown_representation_raises():

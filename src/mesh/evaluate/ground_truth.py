@@ -86,6 +86,8 @@ def play_named(names: list[str], layout: str, split: str, n: int, train_seeds: t
 
 # ---- the recogniser -------------------------------------------------------------------------------
 
+ONE = "one_cluster"  # games that all look alike to a representation are one cluster (ARI 0), not an error
+
 def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "baseline", seed: int = 0,
                    n_hidden_grid: tuple[int, ...] = (2, 3, 4), choose: bool = True) -> dict:
     """Cluster the games of ``split``'s partners with the strategy recogniser (``agent`` as the
@@ -103,7 +105,7 @@ def recogniser_ari(layout: str, split: str = "test", n: int = 6, agent: str = "b
         seat = {"partner_chef": 2 - idx, "games": len(data), "subtask_counts_ari": _counts_ari(table, truth, k, seed),
                 "per_partner": _partner_ari(table, df, k, n_hidden_grid, seed)}
         for key, grid in (("k_free", None), ("k_fixed", (k,))):
-            rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
+            rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed, on_identical=ONE).fit(data)
             labels = [truth[t] for t in rec.teams_]
             seat[key] = {"k": int(rec.k_), "ari": float(adjusted_rand_score(labels, rec.labels_)),
                          "representations": {name: float(adjusted_rand_score(labels, sel.labels))
@@ -179,7 +181,7 @@ def _partner_ari(table: pd.DataFrame, games_df: pd.DataFrame, k: int, n_hidden_g
     data = sequences_from_table(partner_table(table, members), min_length=2, on_bad_team="skip")
     out = {"partners": len(data)}
     for key, grid in (("k_fixed", (k,)), ("k_free", None)):
-        rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed).fit(data)
+        rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=grid, random_state=seed, on_identical=ONE).fit(data)
         labels = [label_of[t] for t in rec.teams_]
         out[key] = ({name: float(adjusted_rand_score(labels, sel.labels)) for name, sel in rec.selections_.items()}
                     if key == "k_fixed" else float(adjusted_rand_score(labels, rec.labels_)))

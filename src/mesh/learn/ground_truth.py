@@ -50,6 +50,10 @@ from mesh.policies import artifacts
 PER_CLASS = 6  # styles per class: 3 train, 1 validation, 2 test
 SPLIT_SIZES = (3, 1, 2)
 STYLE_SEED = 21
+# More test styles per class, drawn with STYLE_SEED + 1 and appended to the pool (indices after the
+# first styles, which keep theirs): a comparison paired over 2 x 2 test partners has 3 degrees of
+# freedom, too few for a Holm-corrected verdict on gains of a few tenths of a soup.
+EXTRA_TEST = 2
 DESIGN = 2  # of the classes (mesh.learn.hidden_utility): 2 likes goal events only, no counter loop pays
 PARTNER_SEED = 5000
 PARTNER_STEPS = 1_000_000  # strong aversions take longer to unlearn bc_all's habits than 250k steps
@@ -71,14 +75,18 @@ def split_of(i: int, per_class: int = PER_CLASS, sizes: tuple[int, ...] = SPLIT_
     raise ValueError(f"style {i} is beyond the {per_class} styles of a class")
 
 
-def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED, avoid: tuple[float, float] | None = None
-                ) -> list[dict]:
-    """Every style of the pool with its split (the same for every layout); ``avoid``: see
-    :func:`mesh.learn.hidden_utility.draw_styles`."""
+def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED, avoid: tuple[float, float] | None = None,
+                extra_test: int = EXTRA_TEST) -> list[dict]:
+    """Every style of the pool with its split: ``per_class`` styles of every class split by
+    :func:`split_of`, then ``extra_test`` more test styles per class drawn with ``seed + 1`` (named
+    on from ``per_class``: cook6, cook7, ...); ``avoid``: see :func:`mesh.learn.hidden_utility.draw_styles`."""
     out = []
     for st in draw_styles(per_class, seed, avoid=avoid):
         i = int(st.name[len(st.klass):])
         out.append({**st.as_dict(), "split": split_of(i, per_class)})
+    for st in draw_styles(extra_test, seed + 1, avoid=avoid) if extra_test else []:
+        i = int(st.name[len(st.klass):]) + per_class
+        out.append({**st.as_dict(), "name": f"{st.klass}{i}", "split": "test"})
     return out
 
 
@@ -159,7 +167,9 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
     partners = [{**st, "seed": PARTNER_SEED + j, "metrics": m} for j, (st, m) in enumerate(zip(styles, metrics, strict=True))]
     artifacts.write_manifest(folder / f"{POOL}.json", command, None, {"partners": len(partners)},
                              {"partner": PARTNER, "steps": steps, "classes": list(CLASSES), "style_seed": STYLE_SEED,
-                              "per_class": len(styles) // len(CLASSES), "split_sizes": list(SPLIT_SIZES),
+                              "per_class": PER_CLASS, "split_sizes": list(SPLIT_SIZES),
+                              "extra_test": (len(styles) - PER_CLASS * len(CLASSES)) // len(CLASSES),
+                              "extra_style_seed": STYLE_SEED + 1,
                               "avoid": list(avoid) if avoid else None, "design": DESIGN},
                              kind="ground-truth pool", layout=layout, protocol="train", name=POOL,
                              classes=list(CLASSES), partners=partners)
@@ -275,5 +285,5 @@ if __name__ == "__main__":
     raise SystemExit(main())
 
 
-__all__ = ["Style", "TOGETHER", "PoolBatch", "pool_styles", "split_of", "partner_config", "train_partner",
+__all__ = ["Style", "TOGETHER", "EXTRA_TEST", "PoolBatch", "pool_styles", "split_of", "partner_config", "train_partner",
            "train_partner_batch", "train_pool", "save_pool", "train_responses"]

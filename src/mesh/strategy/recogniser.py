@@ -76,6 +76,10 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         kept; see :func:`mesh.strategy.hmm.fit_hmm`).
     random_state: the one seed all others (restarts, K-means) derive from.
     n_features: alphabet size; needed only when ``X`` is plain lists of symbols.
+    on_identical: what a representation under which every team looks the same (no (N, K) pair
+        gives two distinct strategies) does: ``"raise"`` (a StrategyError: fitting a library needs
+        strategies) or ``"one_cluster"`` (every team in strategy 0, K = 1, silhouette NaN: what an
+        evaluation against known labels scores, ARI 0).
     """
 
     def __init__(
@@ -90,6 +94,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         screen_iter: int | None = DEFAULT_SCREEN_ITER,
         random_state: int = 0,
         n_features: int | None = None,
+        on_identical: str = "raise",
     ) -> None:
         self.n_hidden_grid = n_hidden_grid
         self.k_grid = k_grid
@@ -101,6 +106,7 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
         self.screen_iter = screen_iter
         self.random_state = random_state
         self.n_features = n_features
+        self.on_identical = on_identical
 
     # -- input -------------------------------------------------------------------------------
     def _coerce(self, X) -> TeamSequences:
@@ -151,6 +157,8 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
             return self._fit(X)
 
     def _fit(self, X) -> StrategyRecogniser:
+        if self.on_identical not in ("raise", "one_cluster"):
+            raise StrategyError(f"on_identical must be 'raise' or 'one_cluster', got {self.on_identical!r}.")
         data = self._coerce(X)
         n_grid, k_grid = self._check_grid(len(data))
         n_features = data.alphabet.size
@@ -185,6 +193,8 @@ class StrategyRecogniser(ClusterMixin, BaseEstimator):
                 grid.append({"n_hidden": n, "k": k, "silhouette": rounded})
                 if rounded is not None and (best is None or rounded > round(best[0], SILHOUETTE_DECIMALS)):
                     best = (score, n, k, labels)
+        if best is None and self.on_identical == "one_cluster":
+            return Selection(rep, n_grid[0], 1, float("nan"), np.zeros(len(self.paths_[n_grid[0]]), int), grid)
         if best is None:
             raise StrategyError(
                 f"No (N, K) pair gives {rep} features with at least two distinct strategies: "
