@@ -117,3 +117,19 @@ def test_watched_adaptive_agent_plays_as_itself_and_records_its_policies():
     assert share[:, 1].min() > 0.8 and share[:, 2].max() == 0.0  # class 0's response, never class 1's
     # the generalist is uniform (most likely action: 0 by the argmax tie rule), class 0's response favours 3
     assert np.allclose(np.stack(watched.differs).mean(axis=0), share[:, 1])
+
+
+def test_holm_corrects_over_the_cells_of_every_layout_together():
+    """Each layout's evaluation corrects over its two seats; the report corrects over all cells."""
+    def rows(layout, ps):
+        return [{"layout": layout, "agent_index": i, "diff": 0.3, "p": p, "p_holm": p, "verdict_holm": "wins"}
+                for i, p in enumerate(ps)]
+    results = [{"layout": "a", "oracle_gain": rows("a", [0.01, 0.02]), "comparisons": {"x vs y": rows("a", [0.001, 0.04])}},
+               {"layout": "b", "oracle_gain": rows("b", [0.03, 0.5]), "comparisons": {"x vs y": rows("b", [0.2, 0.01])}}]
+    gt_eval.holm_across_layouts(results)
+    og = [r["p_holm"] for res in results for r in res["oracle_gain"]]
+    assert og == pytest.approx([0.04, 0.06, 0.06, 0.5])  # Holm over 4 p-values: 4p, 3p, 2p (monotone), p
+    assert [r["verdict_holm"] for res in results for r in res["oracle_gain"]] == ["wins", "ties", "ties", "ties"]
+    cmp = [r["p_holm"] for res in results for r in res["comparisons"]["x vs y"]]
+    assert cmp == pytest.approx([0.004, 0.08, 0.2, 0.03])
+    assert results[0]["holm_over"] == ["a", "b"]

@@ -28,3 +28,12 @@ def test_verdicts_name_each_missing_condition():
     truth["results"][0]["oracle_gain"] = [{"diff": 0.1}, {"diff": -0.3}]
     lines = [x for x in people_verdicts(["c"], population, unseen, "sample", truth) if x.startswith("* ")]
     assert "nothing to exploit" in lines[0] and "-0.10 soups" in lines[0]
+    # gt-adapt ahead of the generalist in one seat uncorrected, in none after Holm: "a little"
+    truth["results"][0]["comparisons"] = {"gt-adapt vs gt_generalist": [
+        {"diff": 0.3, "verdict": "wins", "verdict_holm": "ties"}, {"diff": 0.1, "verdict": "ties", "verdict_holm": "ties"}]}
+    lines = [x for x in people_verdicts(["c"], population, unseen, "sample", truth) if x.startswith("* ")]
+    assert "+0.30, +0.10 over it" in lines[0] and "in 1 seat uncorrected, in none after Holm" in lines[0]
+    assert "nothing to exploit" not in lines[0]
+    truth["results"][0]["comparisons"]["gt-adapt vs gt_generalist"][0]["verdict_holm"] = "wins"
+    lines = [x for x in people_verdicts(["c"], population, unseen, "sample", truth) if x.startswith("* ")]
+    assert "lies in the people" in lines[0]

@@ -38,7 +38,7 @@ from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
 from mesh.evaluate import test_ledger
 from mesh.evaluate.experiments import STEP_S, paired_population_table
-from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+from mesh.evaluate.significance import cohen_kappa, holm, seed_spread, verdict, with_holm
 from mesh.paths import atomic_write_text, portable_path, write_or_print
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
@@ -343,6 +343,26 @@ def evaluate_layout(layout: str, n: int = 6, train_seeds: tuple[int, ...] = (0,)
             "means": frame.groupby(["agent", "agent_index"])["soups"].mean().round(3).reset_index().to_dict("records")}
 
 
+def holm_across_layouts(results: list[dict], alpha: float = 0.05) -> list[dict]:
+    """``results`` (of :func:`evaluate_layout`, one per layout) with every comparison's Holm
+    correction, and the oracle gain's, taken over the cells of *all* the layouts together (each
+    layout alone corrects over its two seats only); in place, and returned."""
+    tables = [lambda r: r["oracle_gain"]]
+    keys = sorted({key for r in results for key in r["comparisons"]})
+    tables += [lambda r, key=key: r["comparisons"].get(key, []) for key in keys]
+    for rows_of in tables:
+        rows = [row for r in results for row in rows_of(r)]
+        if not rows:
+            continue
+        adjusted = holm([row["p"] for row in rows], alpha)
+        for row, p in zip(rows, adjusted, strict=True):
+            row["p_holm"] = float(p)
+            row["verdict_holm"] = verdict(row["diff"], float(p), alpha)
+    for r in results:
+        r["holm_over"] = [x["layout"] for x in results]
+    return results
+
+
 def evaluated_agents(results: list[dict]) -> list[str]:
     """Every agent that played the test partners in ``results`` (of :func:`evaluate_layout`), first seen first."""
     names = [m["agent"] for r in results for m in r["means"]]
@@ -403,7 +423,8 @@ def report_lines(results: list[dict]) -> list[str]:
              "event features, docs/ground-truth.md), test split only (styles no policy trained with); "
              f"{results[0]['games_per_partner'] if results else 0} games per partner per chef and PPO training seed "
              f"{seeds}. Verdicts: paired t-test over partners, uncorrected and Holm-corrected over the cells of each "
-             "comparison.", "",
+             "comparison" + (f" in all {len(results)} layouts together ({2 * len(results)} cells)"
+                             if results and results[0].get("holm_over") else " within its layout") + ".", "",
              "| layout | recogniser ARI (K free) | ARI (K = classes) | ARI by representation (K = classes) | "
              "subtask counts + K-means | per partner: ARI (representation chosen on train + validation partners) | "
              + " | ".join(f"{a} acc 10 s / 30 s | κ 10 s / 30 s" for a in BELIEF_AGENTS) + " | largest label share |",
@@ -485,6 +506,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{layout}: gt-adapt chose {out['selection'][layout]['choice']['name']} on validation", flush=True)
         out["results"].append(evaluate_layout(layout, a.games, seeds))
         print(f"{layout}: evaluated", flush=True)
+    holm_across_layouts(out["results"])
     test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth",
                                    *(sys.argv[1:] if argv is None else argv)]),
                        evaluated_agents(out["results"]), ["gt:test"], a.layout, {"seed": 0, "train_seeds": list(seeds)},

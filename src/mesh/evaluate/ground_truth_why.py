@@ -106,7 +106,7 @@ def recogniser_variants(games: pd.DataFrame, events: pd.DataFrame, k: int, seed:
         out[key] = {}
         for name, table in (("team", ev), ("own", ev[ev["player"] == 0])):
             data = sequences_from_table(table, min_length=2, on_bad_team="skip")
-            rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=(k,), random_state=seed).fit(data)
+            rec = StrategyRecogniser(n_hidden_grid=n_hidden_grid, k_grid=(k,), random_state=seed, on_identical="one_cluster").fit(data)
             m = meta.loc[rec.teams_]
             lengths = np.asarray(data.lengths, np.float64)
             res = {"games": len(data), "n_hidden": int(rec.n_hidden_),

@@ -46,7 +46,7 @@ def step_ground_truth(layouts: list[str], train_seeds: tuple[int, ...], games: i
         return (["## Ground truth: partners whose strategy is known", "",
                  "No layout has a ground-truth pool with its responses.", *note, ""],
                 {"layouts": have, "missing": missing, "results": []})
-    results = [ground_truth.evaluate_layout(lay, games, seeds) for lay in have]
+    results = ground_truth.holm_across_layouts([ground_truth.evaluate_layout(lay, games, seeds) for lay in have])
     lines = ground_truth.report_lines(results)
     return lines[:2] + note + ([""] if note else []) + lines[2:], {"layouts": have, "missing": missing,
                                                                   "train_seeds": list(seeds), "results": results}
@@ -94,24 +94,37 @@ def people_verdicts(layouts: list[str], population: dict, unseen: dict, rule: st
                                               if not why else _sentence("; ".join(why))))
         g = gt.get(lay)
         if g is not None:
-            ident = g["identification"]["gt-adapt"]
-            gain = float(np.mean([r["diff"] for r in g["oracle_gain"]]))
-            identifies = ident["kappa"]["30s"] > 0.8
-            text += (f" On ground truth the same pipeline names the partner's class at 30 s with κ "
-                     f"{ident['kappa']['30s']:.2f} and the matched response gains {gain:+.2f} soups per game over "
-                     "the pool generalist")
-            if not why:
-                text += "."
-            elif identifies and gain >= 0.5:
-                text += (", so the shortfall with people lies in the people (no separable, exploitable strategies), "
-                         "not in the pipeline.")
-            elif identifies:
-                text += (": the belief works, but even with known strategies the class responses leave nothing to "
-                         "exploit, so in this layout adapting has not paid with any partner measured.")
-            else:
-                text += ", so identification fails on ground truth as well."
+            text += _truth_clause(g, bool(why))
         lines.append(text)
     return lines + [""]
+
+
+def _truth_clause(g: dict, short: bool) -> str:
+    """What the ground truth of a layout says beside the verdict on people: does the belief name
+    known classes, and does matching pay with them (``gt-adapt`` against the pool generalist,
+    uncorrected and Holm over the cells of every evaluated layout)?"""
+    ident = g["identification"]["gt-adapt"]
+    gain = float(np.mean([r["diff"] for r in g["oracle_gain"]]))
+    rows = g.get("comparisons", {}).get("gt-adapt vs gt_generalist", [])
+    diffs = ", ".join(f"{r['diff']:+.2f}" for r in rows)
+    raw = sum(r["verdict"] == "wins" for r in rows)
+    holm = sum(r["verdict_holm"] == "wins" for r in rows)
+    identifies = ident["kappa"]["30s"] > 0.8
+    text = (f" On ground truth the same pipeline names the partner's class at 30 s with κ "
+            f"{ident['kappa']['30s']:.2f}, the matched response gains {gain:+.2f} soups per game over the pool "
+            f"generalist, and `gt-adapt` gains {diffs} over it")
+    if not short:
+        return text + "."
+    if identifies and (holm or gain >= 0.5):
+        return text + (" (Holm-significant in a seat), so the pipeline exploits known strategies here and the shortfall "
+                       "with people lies in the people (no separable, exploitable strategies).")
+    if identifies and raw:
+        return text + (f" (significant in {raw} seat{'s' if raw > 1 else ''} uncorrected, in none after Holm): with "
+                       "known strategies matching pays a little, too little to show with people.")
+    if identifies:
+        return text + (": the belief works, but even with known strategies the class responses leave nothing to "
+                       "exploit, so in this layout adapting has not paid with any partner measured.")
+    return text + ", so identification fails on ground truth as well."
 
 
 def kappa_lines(unseen: dict, agents: tuple[str, ...] = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")) -> list[str]:
