@@ -347,9 +347,9 @@ def holm_across_layouts(results: list[dict], alpha: float = 0.05) -> list[dict]:
     """``results`` (of :func:`evaluate_layout`, one per layout) with every comparison's Holm
     correction, and the oracle gain's, taken over the cells of *all* the layouts together (each
     layout alone corrects over its two seats only); in place, and returned."""
-    tables = [lambda r: r["oracle_gain"]]
-    keys = sorted({key for r in results for key in r["comparisons"]})
-    tables += [lambda r, key=key: r["comparisons"].get(key, []) for key in keys]
+    tables = [lambda r: r.get("oracle_gain", [])]
+    keys = sorted({key for r in results for key in r.get("comparisons", {})})
+    tables += [lambda r, key=key: r.get("comparisons", {}).get(key, []) for key in keys]
     for rows_of in tables:
         rows = [row for r in results for row in rows_of(r)]
         if not rows:
