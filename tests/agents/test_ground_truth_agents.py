@@ -31,7 +31,8 @@ def test_shipped_pool_is_split_by_style_with_every_label_in_every_split():
 
 def test_partners_by_split_carry_their_labels():
     test = load("gt:test", LAYOUT, seed=1)
-    assert test.population.labels == [0, 0, 1, 1]
+    assert test.population.labels == [0, 0, 1, 1, 0, 0, 1, 1]  # the first styles' test partners, then the extra ones
+    assert test.population.names[4:] == ["gt:cook6", "gt:cook7", "gt:server6", "gt:server7"]
     one = load("gt:cook4", LAYOUT)
     assert one.population.names == ["gt:cook4"] and one.population.labels == [0]
 
