@@ -1,0 +1,60 @@
+"""A design choice on validation partners: the ground-truth responses' fine-tuning recipe.
+
+``python benchmarks/ground_truth_recipe_validation.py --library DIR [--games N] [--json OUT]``
+plays the shipped responses (``gt_br:<k>``, ``gt_generalist``) and those of the library DIR (the
+same names, trained with another recipe, e.g. ``python -m mesh.learn.ground_truth --responses-only
+--response-config n_envs=32 --out DIR``) with every *validation* partner of every layout, both
+seats, training seeds 0-2, and prints per layout the soups of the generalist and of the matched
+response with each class, and the oracle gain (matched minus generalist, paired by partner).
+The test partners are not touched.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from mesh.evaluate.ground_truth import oracle_gain, play_named
+from mesh.policies import artifacts
+
+LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced_coordination", "counter_circuit")
+NAMES = ["gt_br:0", "gt_br:1", "gt_generalist"]
+
+
+def measure(layout: str, games: int, seeds: tuple[int, ...]) -> dict:
+    """Soups by class of the generalist and the matched response, and the oracle gain per seat."""
+    frame = play_named(NAMES, layout, "validation", games, seeds)
+    by = frame.groupby(["agent", "label"])["soups"].mean()
+    gain = oracle_gain(frame)
+    return {"generalist": [float(by[("gt_generalist", k)]) for k in (0, 1)],
+            "matched": [float(by[(f"gt_br:{k}", k)]) for k in (0, 1)],
+            "oracle_gain_by_seat": [float(d) for d in gain["diff"]]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--library", type=Path, required=True, help="library root with the other recipe's responses")
+    ap.add_argument("--games", type=int, default=10)
+    ap.add_argument("--json", type=Path)
+    a = ap.parse_args()
+    seeds = (0, 1, 2)
+    out: dict = {"games_per_partner": a.games, "train_seeds": list(seeds), "split": "validation", "layouts": {}}
+    print("| layout | responses | generalist: cooks, servers | matched: cooks, servers | oracle gain chef 1, chef 2 |")
+    print("|---|---|---|---|---|")
+    for layout in LAYOUTS:
+        shipped = measure(layout, a.games, seeds)
+        with artifacts.writing_to(a.library):
+            other = measure(layout, a.games, seeds)
+        out["layouts"][layout] = {"shipped": shipped, "other": other}
+        for name, m in (("shipped", shipped), ("other recipe", other)):
+            print(f"| {layout} | {name} | {m['generalist'][0]:.2f}, {m['generalist'][1]:.2f} | "
+                  f"{m['matched'][0]:.2f}, {m['matched'][1]:.2f} | "
+                  f"{m['oracle_gain_by_seat'][0]:+.2f}, {m['oracle_gain_by_seat'][1]:+.2f} |", flush=True)
+    if a.json:
+        a.json.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
