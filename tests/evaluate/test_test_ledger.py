@@ -146,3 +146,18 @@ def test_a_reproduce_run_lists_every_candidate_and_partner():
     assert set(AGENTS) | {"mesh-bc", "gt-adapt"} <= set(agents) and len(agents) == len(set(agents))
     assert partners == ["h_population", "h_proxy", "gt:test"]
     assert held_out_use(Plan(layouts=["cramped_room"], protocol="all"), {})[1] == ["h_population", "h_all"]
+
+
+def test_the_ground_truth_diagnostics_record_the_test_partners_they_play(ledger, monkeypatch):
+    from mesh.evaluate import ground_truth_why as why
+
+    monkeypatch.setattr(why, "partner_games", lambda *a, **k: (None, None))
+    monkeypatch.setattr(why, "separability", lambda games: {"cv_accuracy": {}})
+    monkeypatch.setattr(why, "recogniser_variants", lambda *a: {"mean_ari_label": 0.0})
+    monkeypatch.setattr(why, "crossplay", lambda *a, **k: {"by_class": {}, "disagreement": {}})
+    why.main(["--layout", "cramped_room", "--split", "validation", "--crossplay-split", "validation"])
+    assert test_ledger.read(ledger) == []  # validation partners only: nothing to record
+    why.main(["--layout", "cramped_room", "--teammate", "baseline"])
+    (row,) = test_ledger.read(ledger)
+    assert row["command"] == "python -m mesh.evaluate.ground_truth_why --layout cramped_room --teammate baseline"
+    assert row["agents"] == ["baseline", "gt_br:0", "gt_br:1", "gt_generalist"] and row["partners"] == ["gt:test"]

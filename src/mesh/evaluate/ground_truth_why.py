@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +40,7 @@ from mesh.data.subtasks import SUBTASKS, annotate
 from mesh.env.engine import Engine
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.layout import load_layout
+from mesh.evaluate import test_ledger
 from mesh.paths import atomic_write_text
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
@@ -232,6 +235,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"disagreement {split}: {json.dumps(out['crossplay'][split]['disagreement'])}", flush=True)
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
+    splits = [a.split, *(a.crossplay_split or ["train", "test"])]
+    if "test" in splits:  # the test partners were played: the ledger lists who played them
+        mates = a.teammate or ["baseline", "gt_generalist"]
+        agents = list(dict.fromkeys([*(mates if a.split == "test" else []),
+                                     *([*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"]
+                                       if "test" in (a.crossplay_split or ["train", "test"]) else [])]))
+        test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth_why",
+                                       *(sys.argv[1:] if argv is None else argv)]),
+                           agents, ["gt:test"], [a.layout], {"seed": 0, "train_seed": a.train_seed},
+                           a.json, games=a.games)
     return 0
 
 
