@@ -161,3 +161,51 @@ def test_the_ground_truth_diagnostics_record_the_test_partners_they_play(ledger,
     (row,) = test_ledger.read(ledger)
     assert row["command"] == "python -m mesh.evaluate.ground_truth_why --layout cramped_room --teammate baseline"
     assert row["agents"] == ["baseline", "gt_br:0", "gt_br:1", "gt_generalist"] and row["partners"] == ["gt:test"]
+
+
+# Edits made before this check existed that say nothing on the line: (commit, line date) -> what changed.
+UNMARKED_EDITS = {("a58ce91e6c", "2026-12-20T20:20:53Z"): "the merge wrote $MESH_CACHE for an absolute --out folder"}
+
+
+def test_the_committed_ledger_only_ever_grows():
+    """Every commit that changed the ledger kept each line of its parents' versions, in order (a
+    merge interleaves two parents' lines), and changed a line only where it says it was edited by
+    hand (an ``edited`` or ``recorded`` field, on the line of the same date)."""
+    import shutil
+    import subprocess
+
+    root = repo_root()
+    if root is None or shutil.which("git") is None:
+        pytest.skip("not a git checkout")
+    rel = "benchmarks/test_ledger.jsonl"
+
+    def git(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True)
+
+    log = git("log", "--format=%H %P", "--", rel)
+    rows = [line.split() for line in log.stdout.splitlines()]
+    if log.returncode != 0 or len(rows) < 2:
+        pytest.skip("the ledger has no committed history here (a shallow clone or an archive)")
+    checked = 0
+    for commit, *parents in rows:
+        new = git("show", f"{commit}:{rel}").stdout.splitlines()
+        for parent in parents:
+            shown = git("show", f"{parent}:{rel}")
+            if shown.returncode != 0:
+                continue  # the parent has no ledger yet
+            at = 0
+            for i, line in enumerate(shown.stdout.splitlines()):
+                date = json.loads(line)["date"]
+                match = next((j for j in range(at, len(new)) if new[j] == line or _by_hand(new[j], date)
+                              or ((commit[:10], date) in UNMARKED_EDITS and json.loads(new[j])["date"] == date)),
+                             None)
+                assert match is not None, (f"{commit[:10]} removed or changed line {i + 1} of its parent "
+                                           f"{parent[:10]}'s ledger without saying so")
+                at = match + 1
+            checked += 1
+    assert checked >= 1
+
+
+def _by_hand(text: str, date: str) -> bool:
+    row = json.loads(text)
+    return row["date"] == date and bool(row.get("edited") or row.get("recorded"))
