@@ -9,7 +9,7 @@ import pytest
 
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn import population_ppo as pp
-from mesh.learn.ground_truth import _response_overrides
+from mesh.learn.population_ppo import recipe_overrides
 from mesh.policies import artifacts
 
 
@@ -18,9 +18,9 @@ def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seed
     the partners differ (bc_all alone against the train-split chefs)."""
     calls = []
 
-    def fake_train(layout, partners, steps, seed, workdir, log=print, name=pp.NAME):
-        calls.append((name, layout, steps, seed, partners.names))
-        return {"config": json.dumps(pp.finetune_config(steps, seed).to_dict())}, {}
+    def fake_train(layout, partners, steps, seed, workdir, log=print, name=pp.NAME, overrides=None):
+        calls.append((name, layout, steps, seed, partners.names, overrides, workdir.name))
+        return {"config": json.dumps(pp.finetune_config(steps, seed, overrides).to_dict())}, {}
 
     monkeypatch.setattr(pp, "train_popgen", fake_train)
     monkeypatch.setattr(pp, "save_popgen", lambda *a, **k: tmp_path / "x.pt")
@@ -33,6 +33,10 @@ def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seed
     assert [(c[2], c[3]) for c in control] == [(c[2], c[3]) for c in popgen] == [(1_000_000, 0), (1_000_000, 2)]
     assert {c[0] for c in control} == {pp.CONTROL} and control[0][4] == ["bc_all:0"]
     assert len(popgen[0][4]) == 2
+    assert all(c[5] == {} for c in calls)
+    # the control of an experiment's recipe: the same overrides as the responses', its own work folder
+    assert pp.main([*args, "--control", "--response-config", "n_envs=32"]) == 0
+    assert [c[5] for c in calls[4:]] == [{"n_envs": 32}] * 2 and calls[4][6].endswith("-n_envs32")
 
 
 def artifacts_bc(layout):
@@ -75,7 +79,7 @@ def test_response_recipe_overrides_change_only_the_named_fields():
     assert {k: v for k, v in changed.to_dict().items() if k != "n_envs"} == \
         {k: v for k, v in plain.to_dict().items() if k != "n_envs"}
     ap = argparse.ArgumentParser()
-    assert _response_overrides(["n_envs=32", "learning_rate=1e-3"], ap) == {"n_envs": 32, "learning_rate": 0.001}
+    assert recipe_overrides(["n_envs=32", "learning_rate=1e-3"], ap) == {"n_envs": 32, "learning_rate": 0.001}
     for bad in (["total_steps=5"], ["n_envs"], ["nonsense=1"]):
         with pytest.raises(SystemExit):
-            _response_overrides(bad, ap)
+            recipe_overrides(bad, ap)

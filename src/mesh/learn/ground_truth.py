@@ -31,7 +31,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mesh.agents.bc_agent import BCAgent
@@ -41,7 +41,7 @@ from mesh.env.layout import load_layout
 from mesh.learn.executors import EXECUTORS, make_executor
 from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, avoid_range, draw_styles, pot_cells
 from mesh.learn.multi_ppo import PolicyJob, batches, train_many
-from mesh.learn.population_ppo import popgen_job, popgen_metrics, save_popgen, train_popgen
+from mesh.learn.population_ppo import popgen_job, popgen_metrics, recipe_overrides, save_popgen, train_popgen
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.together < 1:
         ap.error("--together must be at least 1")
     cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
-    overrides = _response_overrides(a.response_config, ap)
+    overrides = recipe_overrides(a.response_config, ap)
     executor = make_executor(a.executor, a.address, a.workers)
     try:
         with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
@@ -260,25 +260,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         executor.close()
     return 0
-
-
-def _response_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
-    """``KEY=VALUE`` pairs as PPO fields (ints, floats or text); an unknown field is a usage error."""
-    known = {f.name for f in fields(PPOConfig)}
-    out: dict = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or key not in known or key in ("total_steps", "seed", "reward"):
-            ap.error(f"--response-config needs KEY=VALUE with a PPO field other than total_steps, seed and reward "
-                     f"(got {item!r}).")
-        try:
-            out[key] = int(value)
-        except ValueError:
-            try:
-                out[key] = float(value)
-            except ValueError:
-                out[key] = value
-    return out
 
 
 if __name__ == "__main__":

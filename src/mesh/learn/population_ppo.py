@@ -26,6 +26,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +115,25 @@ def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path
     return pt
 
 
+def recipe_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
+    """``KEY=VALUE`` pairs as PPO fields (ints, floats or text); an unknown field is a usage error."""
+    known = {f.name for f in fields(PPOConfig)}
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in known or key in ("total_steps", "seed", "reward"):
+            ap.error(f"--response-config needs KEY=VALUE with a PPO field other than total_steps, seed and reward "
+                     f"(got {item!r}).")
+        try:
+            out[key] = int(value)
+        except ValueError:
+            try:
+                out[key] = float(value)
+            except ValueError:
+                out[key] = value
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
     ``popgen`` (partners: every train-split chef); with ``--control`` the equal-compute control
@@ -126,11 +146,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
     ap.add_argument("--together", type=int, default=1,
                     help="(layout, seed) policies trained together in one process (mesh.learn.multi_ppo; 1: one at a time)")
+    ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
+                    help="replace a PPO field of the fine-tuning recipe, as python -m mesh.learn.ground_truth "
+                         "--response-config does: the control for responses trained with the same recipe "
+                         "(write it to a library of its own; the shipped control uses none)")
     a = ap.parse_args(argv)
     if a.control and a.steps != CONTROL_STEPS:
         ap.error(f"{CONTROL} is trained with {CONTROL_STEPS} steps, as popgen is.")
     if a.together < 1:
         ap.error("--together must be at least 1")
+    overrides = recipe_overrides(a.response_config, ap)
+    tag = "".join(f"-{k}{v}" for k, v in overrides.items())
     cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
     name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
     partner_kind = "bc_all" if a.control else "train-split chef population"
@@ -139,11 +165,12 @@ def main(argv: list[str] | None = None) -> int:
     for batch in batches(runs, a.together):
         if a.together == 1:
             (layout, seed), = batch
-            work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}"
-            results = [train_popgen(layout, partners[layout], a.steps, seed, work, name=name)]
+            work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}{tag}"
+            results = [train_popgen(layout, partners[layout], a.steps, seed, work, name=name, overrides=overrides)]
         else:
             jobs = [popgen_job(layout, partners[layout], a.steps, seed,
-                               cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}-multi") for layout, seed in batch]
+                               cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}{tag}-multi", overrides)
+                    for layout, seed in batch]
             results = [(r.payload, popgen_metrics(r, job.partner)) for r, job in zip(train_many(jobs), jobs, strict=True)]
         for (layout, seed), (payload, metrics) in zip(batch, results, strict=True):
             print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, partner_kind)}")
