@@ -39,6 +39,11 @@ def main() -> int:
     ap.add_argument("--json", type=Path)
     a = ap.parse_args()
     seeds = (0, 1, 2)
+    missing = [lay for lay in LAYOUTS for s in seeds
+               if not (a.library / "train" / lay / f"{artifacts.seeded_name('gt_generalist', s)}.pt").is_file()]
+    if missing:  # else the shipped responses would be read twice and compared with themselves
+        ap.error(f"{a.library} holds no gt_generalist of every layout and training seed 0-2 "
+                 f"(first missing: {missing[0]}); train them with python -m mesh.learn.ground_truth --responses-only.")
     out: dict = {"games_per_partner": a.games, "train_seeds": list(seeds), "split": "validation", "layouts": {}}
     print("| layout | responses | generalist: cooks, servers | matched: cooks, servers | oracle gain chef 1, chef 2 |")
     print("|---|---|---|---|---|")

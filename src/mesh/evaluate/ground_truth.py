@@ -38,7 +38,7 @@ from mesh.env.agent import Agent
 from mesh.env.layout import load_layout
 from mesh.evaluate import test_ledger
 from mesh.evaluate.experiments import STEP_S, paired_population_table
-from mesh.evaluate.significance import cohen_kappa, holm, seed_spread, verdict, with_holm
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 from mesh.paths import atomic_write_text, portable_path, write_or_print
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
@@ -347,17 +347,16 @@ def holm_across_layouts(results: list[dict], alpha: float = 0.05) -> list[dict]:
     """``results`` (of :func:`evaluate_layout`, one per layout) with every comparison's Holm
     correction, and the oracle gain's, taken over the cells of *all* the layouts together (each
     layout alone corrects over its two seats only); in place, and returned."""
-    tables = [lambda r: r.get("oracle_gain", [])]
-    keys = sorted({key for r in results for key in r.get("comparisons", {})})
-    tables += [lambda r, key=key: r.get("comparisons", {}).get(key, []) for key in keys]
-    for rows_of in tables:
-        rows = [row for r in results for row in rows_of(r)]
-        if not rows:
-            continue
-        adjusted = holm([row["p"] for row in rows], alpha)
-        for row, p in zip(rows, adjusted, strict=True):
-            row["p_holm"] = float(p)
-            row["verdict_holm"] = verdict(row["diff"], float(p), alpha)
+    tables: dict[str, list[dict]] = {}
+    for r in results:
+        tables.setdefault("oracle gain", []).extend(r.get("oracle_gain", []))
+        for key, rows in r.get("comparisons", {}).items():
+            tables.setdefault(key, []).extend(rows)
+    for rows in tables.values():
+        if rows:
+            corrected = with_holm(pd.DataFrame([{"diff": row["diff"], "p": row["p"]} for row in rows]), alpha)
+            for row, p, v in zip(rows, corrected["p_holm"], corrected["verdict_holm"], strict=True):
+                row["p_holm"], row["verdict_holm"] = float(p), v
     for r in results:
         r["holm_over"] = [x["layout"] for x in results]
     return results

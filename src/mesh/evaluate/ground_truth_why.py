@@ -223,27 +223,25 @@ def main(argv: list[str] | None = None) -> int:
     k = class_count(a.layout)
     out = {"layout": a.layout, "split": a.split, "games_per_partner_per_seat": a.games, "teammates": {},
            "crossplay": {}}
-    for mate in a.teammate or ["baseline", "gt_generalist"]:
+    mates, crossplay_splits = a.teammate or ["baseline", "gt_generalist"], a.crossplay_split or ["train", "test"]
+    for mate in mates:
         games, events = partner_games(a.layout, mate, a.split, a.games, train_seed=a.train_seed)
         out["teammates"][mate] = {"separability": separability(games),
                                   "recogniser": recogniser_variants(games, events, k)}
         print(f"{mate}: {json.dumps(out['teammates'][mate]['separability']['cv_accuracy'])}", flush=True)
         print(f"{mate}: recogniser ARI {out['teammates'][mate]['recogniser']['mean_ari_label']}", flush=True)
-    for split in a.crossplay_split or ["train", "test"]:
+    for split in crossplay_splits:
         out["crossplay"][split] = crossplay(a.layout, split, a.games, a.train_seed, noise_floor=not a.no_noise_floor)
         print(f"crossplay {split}: {json.dumps(out['crossplay'][split]['by_class'])}", flush=True)
         print(f"disagreement {split}: {json.dumps(out['crossplay'][split]['disagreement'])}", flush=True)
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
-    splits = [a.split, *(a.crossplay_split or ["train", "test"])]
-    if "test" in splits:  # the test partners were played: the ledger lists who played them
-        mates = a.teammate or ["baseline", "gt_generalist"]
-        agents = list(dict.fromkeys([*(mates if a.split == "test" else []),
-                                     *([*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"]
-                                       if "test" in (a.crossplay_split or ["train", "test"]) else [])]))
+    if "test" in (a.split, *crossplay_splits):  # the test partners were played: the ledger lists who played them
+        agents = [*(mates if a.split == "test" else []),
+                  *([*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"] if "test" in crossplay_splits else [])]
         test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth_why",
                                        *(sys.argv[1:] if argv is None else argv)]),
-                           agents, ["gt:test"], [a.layout], {"seed": 0, "train_seed": a.train_seed},
+                           list(dict.fromkeys(agents)), ["gt:test"], [a.layout], {"seed": 0, "train_seed": a.train_seed},
                            a.json, games=a.games)
     return 0
 

@@ -41,7 +41,14 @@ from mesh.env.layout import load_layout
 from mesh.learn.executors import EXECUTORS, make_executor
 from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, avoid_range, draw_styles, pot_cells
 from mesh.learn.multi_ppo import PolicyJob, batches, train_many
-from mesh.learn.population_ppo import popgen_job, popgen_metrics, recipe_overrides, save_popgen, train_popgen
+from mesh.learn.population_ppo import (
+    popgen_job,
+    popgen_metrics,
+    recipe_overrides,
+    recipe_tag,
+    save_popgen,
+    train_popgen,
+)
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
@@ -248,7 +255,7 @@ def main(argv: list[str] | None = None) -> int:
         with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
             for layout in a.layout:
                 avoid = tuple(a.avoid) if a.avoid else avoid_range(layout)
-                tag = f"-v{DESIGN}-avoid{avoid[0]:g}-{avoid[1]:g}" + "".join(f"-{k}{v}" for k, v in overrides.items())
+                tag = f"-v{DESIGN}-avoid{avoid[0]:g}-{avoid[1]:g}" + recipe_tag(overrides)
                 if not a.responses_only:
                     styles = pool_styles(a.per_class, avoid=avoid)
                     payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor, tag=tag)

@@ -134,6 +134,11 @@ def recipe_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
     return out
 
 
+def recipe_tag(overrides: dict) -> str:
+    """The work-folder suffix of a recipe with ``overrides`` ('' for the shipped recipe)."""
+    return "".join(f"-{k}{v}" for k, v in overrides.items())
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
     ``popgen`` (partners: every train-split chef); with ``--control`` the equal-compute control
@@ -156,7 +161,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.together < 1:
         ap.error("--together must be at least 1")
     overrides = recipe_overrides(a.response_config, ap)
-    tag = "".join(f"-{k}{v}" for k, v in overrides.items())
+    tag = recipe_tag(overrides)
     cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
     name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
     partner_kind = "bc_all" if a.control else "train-split chef population"
