@@ -6,13 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mesh.env import kernels
 from mesh.env.events import Events
+from mesh.env.kernels import RULES_2019, RULES_NEW, check_actions, step_kernel
 from mesh.env.layout import Layout, load_layout
 from mesh.env.state import GameState
 from mesh.errors import ActionError
 
-RULES = {"2019": kernels.RULES_2019, "new": kernels.RULES_NEW}
+RULES = {"2019": RULES_2019, "new": RULES_NEW}
 
 
 @dataclass
@@ -81,13 +81,13 @@ class Engine:
                 raise ActionError(f"actions must have shape ({n}, 2), got {acts.shape}.")
             if acts.dtype.kind not in "iu":
                 raise ActionError(f"actions must be integers 0..5, got dtype {acts.dtype}.")
-            bad = kernels.check_actions(acts)
+            bad = check_actions(acts)
             if bad >= 0:
                 g, p = divmod(int(bad), 2)
                 raise ActionError(f"action {int(acts.ravel()[bad])} for player {p} in game {g} is out of "
                                   f"range; actions are 0..5.")
         res = self._result(n, out)
-        kernels.step_kernel(
+        step_kernel(
             state.pos, state.ori, state.held, state.held_soup, state.obj, state.soup, state.t, acts,
             self._terrain, self._facing, self._move_to, self._pots, self._counters, self._value,
             self._cook_time, self._rules_code, res.reward, res.events.code, res.events.cell,
