@@ -8,7 +8,7 @@ import pytest
 
 from mesh.agents import ground_truth as gt_agents
 from mesh.agents.adaptive import AdaptiveAgent
-from mesh.agents.pool_agent import MixtureAgent
+from mesh.agents.members import MixtureAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.evaluate import ground_truth as gt_eval
 from mesh.rollouts.play import play

@@ -10,7 +10,7 @@ import pytest
 
 from mesh.agents.bc_agent import BCAgent
 from mesh.agents.library import load, load_bc_policy
-from mesh.agents.population_agent import PopulationAgent
+from mesh.agents.members import PopulationAgent
 from mesh.env.engine import Engine
 from mesh.env.features import featurize
 from mesh.env.layout import STUDY_LAYOUTS, load_layout

@@ -3,7 +3,8 @@
 Partners (stand-ins for people whose strategy is known by construction):
 
 * ``gt:<split>`` (``gt:train``, ``gt:validation``, ``gt:test``): every partner of that split, one per
-  game (:class:`mesh.agents.pool_agent.PoolAgent`, so ``mesh evaluate`` reports per partner);
+  game (:class:`mesh.agents.members.PopulationAgent` over a
+  :class:`mesh.agents.members.PolicyPool`, so ``mesh evaluate`` reports per partner);
 * ``gt:<name>`` (e.g. ``gt:cook4``): one partner;
 * ``gt:irl``: partners trained on each found strategy's IRL weights θ_k — the library's
   ``strategy:<k>`` policies (PPO on θ_k with the task reward, training seed 0), labelled k (labels of
@@ -27,9 +28,9 @@ from __future__ import annotations
 import json
 
 from mesh.agents.adaptive import AdaptiveAgent
+from mesh.agents.members import MixtureAgent, PolicyPool, PopulationAgent
 from mesh.agents.moe import MoEAgent, strategy_count
-from mesh.agents.pool_agent import MixtureAgent, PoolAgent
-from mesh.agents.ppo_agent import PPOAgent, load_ppo_policy
+from mesh.agents.ppo_agent import load_ppo_policy, ppo_factory
 from mesh.agents.registry import DEFAULT_ACTION_RULE, register
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout
@@ -71,7 +72,7 @@ def class_count(layout: str) -> int:
 
 
 def pool_agent(layout: str, split: str | None = None, label: int | None = None, name: str | None = None,
-               seed: int | None = None, greedy: bool = False) -> PoolAgent:
+               seed: int | None = None, greedy: bool = False) -> PopulationAgent:
     """The pool's partners of ``split`` (and class ``label``), or the one partner ``name``, as one partner."""
     records, policies = load_pool(layout)
     keep = [j for j, r in enumerate(records)
@@ -82,9 +83,9 @@ def pool_agent(layout: str, split: str | None = None, label: int | None = None, 
         what = f"'{name}'" if name else f"of split {split}" + ("" if label is None else f" and class {label}")
         raise MeshError(f"no ground-truth partner {what} in {layout}; name a split ({', '.join(SPLITS)}, irl) "
                         f"or a partner ({names}).")
-    return PoolAgent([policies[j] for j in keep], [f"gt:{records[j]['name']}" for j in keep],
-                     [int(records[j]["label"]) for j in keep], seed=seed, greedy=greedy,
-                     name=f"gt:{name or split or 'all'}")
+    pool = PolicyPool([policies[j] for j in keep], [f"gt:{records[j]['name']}" for j in keep],
+                      [int(records[j]["label"]) for j in keep])
+    return PopulationAgent(pool, seed=seed, greedy=greedy, unstick=False, name=f"gt:{name or split or 'all'}")
 
 
 def class_models(layout: str) -> list[Agent]:
@@ -95,13 +96,13 @@ def class_models(layout: str) -> list[Agent]:
                          name=f"gt-model:{c}") for c in range(k)]
 
 
-def _ppo(file: str, layout: Layout, train_seed: int, seed, greedy: bool, name: str) -> PPOAgent:
-    return PPOAgent(load_ppo_policy(file, layout.name, "train", train_seed), seed=seed, greedy=greedy, name=name)
+_br = ppo_factory(BR, "gt_br", index="a class index", fixed_protocol="train")
+_generalist = ppo_factory(GENERALIST, GENERALIST, fixed_protocol="train")
 
 
 def responses(layout: Layout, train_seed: int = 0, greedy: bool = False) -> list[Agent]:
     """``gt_br:<k>`` for every class."""
-    return [_ppo(BR.format(k=k), layout, train_seed, None, greedy, f"gt_br:{k}") for k in range(class_count(layout.name))]
+    return [_br(layout, k, greedy=greedy, train_seed=train_seed) for k in range(class_count(layout.name))]
 
 
 def load_choice(layout: str) -> dict:
@@ -116,7 +117,7 @@ def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, actio
     conf = {**load_choice(layout.name), **{k: v for k, v in choice.items() if v is not None}}
     greedy = action_rule == "argmax"
     brs = responses(layout, train_seed, greedy)
-    policies = [_ppo(GENERALIST, layout, train_seed, None, greedy, GENERALIST), *brs]
+    policies = [_generalist(layout, greedy=greedy, train_seed=train_seed), *brs]
     k = len(brs)
     agent = AdaptiveAgent(policies, class_models(layout.name), conf.get("response", list(range(1, k + 1))),
                           gamma=float(conf["gamma"]), threshold=float(conf["threshold"]), rule=conf["rule"],
@@ -125,11 +126,12 @@ def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, actio
     return agent
 
 
-def irl_partners(layout: str, seed: int | None = None, greedy: bool = False) -> PoolAgent:
+def irl_partners(layout: str, seed: int | None = None, greedy: bool = False) -> PopulationAgent:
     """The strategy policies ``strategy:<k>`` (trained on θ_k) as one labelled pool partner."""
     k = strategy_count(layout, "train")
-    return PoolAgent([load_ppo_policy(f"strategy_{j}", layout, "train", 0) for j in range(k)],
-                     [f"gt:irl{j}" for j in range(k)], list(range(k)), seed=seed, greedy=greedy, name="gt:irl")
+    pool = PolicyPool([load_ppo_policy(f"strategy_{j}", layout, "train", 0) for j in range(k)],
+                      [f"gt:irl{j}" for j in range(k)], list(range(k)))
+    return PopulationAgent(pool, seed=seed, greedy=greedy, unstick=False, name="gt:irl")
 
 
 def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, **kw) -> Agent:
@@ -139,16 +141,6 @@ def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, 
         return irl_partners(layout.name, seed, greedy)
     return pool_agent(layout.name, split=arg if arg in SPLITS else None, name=None if arg in SPLITS else arg,
                       seed=seed, greedy=greedy)
-
-
-def _br_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw) -> Agent:
-    if arg is None or not str(arg).isdigit():
-        raise MeshError(f"agent 'gt_br' needs a class index, e.g. gt_br:0 (got {arg!r}).")
-    return _ppo(BR.format(k=int(arg)), layout, train_seed, seed, greedy, f"gt_br:{int(arg)}")
-
-
-def _generalist_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw):
-    return _ppo(GENERALIST, layout, train_seed, seed, greedy, GENERALIST)
 
 
 def _adapt_factory(layout: Layout, arg=None, seed=None, train_seed: int = 0, action_rule: str | None = None,
@@ -170,8 +162,8 @@ def _mesh_factory(bayes: bool):
 
 
 register("gt", _partner_factory)
-register("gt_br", _br_factory)
-register(GENERALIST, _generalist_factory)
+register("gt_br", _br)
+register(GENERALIST, _generalist)
 register("gt-adapt", _adapt_factory)
 register("gt-mesh", _mesh_factory(False))
 register("gt-mesh-bayes", _mesh_factory(True))

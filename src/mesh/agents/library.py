@@ -6,7 +6,7 @@ Models are read from ``src/mesh/pretrained/<protocol>/<layout>/<name>.pt`` (see
 command that makes it. ``h_all`` is the ``all`` protocol's ``bc_all`` (the paper's human-(ALL)
 proxy) whatever protocol is asked for. ``h_chef:<trial_id>:<player>`` is one member of the held-out
 population (:mod:`mesh.policies.population`) and ``h_population`` all of them, one per game
-(:class:`mesh.agents.population_agent.PopulationAgent`); both come from the train library whatever
+(:class:`mesh.agents.members.PopulationAgent`); both come from the train library whatever
 protocol is asked for (under ``all`` the other models have seen these people). :func:`load` gives any registered agent (also the PPO
 agents other modules register) without training.
 """
@@ -14,7 +14,7 @@ agents other modules register) without training.
 from __future__ import annotations
 
 from mesh.agents.bc_agent import BCAgent
-from mesh.agents.population_agent import PopulationAgent
+from mesh.agents.members import PopulationAgent
 from mesh.agents.registry import make_agent, register
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout, load_layout
@@ -61,7 +61,7 @@ def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, u
 def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
                           games_per_member: int | None = None, **kw) -> Agent:
     return PopulationAgent(load_population(layout.name), seed=seed, games_per_member=games_per_member,
-                           greedy=greedy, unstick=unstick)
+                           greedy=greedy, unstick=unstick, name="h_population")
 
 
 register("bc_all", _bc_factory("bc_all"))

@@ -1,8 +1,13 @@
-"""PPO chefs from the pretrained library: ``baseline`` (PPO_BC) and ``strategy:<k>`` (MESH's pi_k).
+"""PPO chefs from the pretrained library: ``baseline`` (PPO_BC), ``strategy:<k>`` (MESH's pi_k),
+``popgen`` (the baseline fine-tuned with a population of train-split chefs) and ``baseline+1M`` (the
+equal-compute control: the baseline fine-tuned with popgen's recipe and its own partner ``bc_all``,
+train library only; both :mod:`mesh.learn.population_ppo`).
 
-Files: ``src/mesh/pretrained/<protocol>/<layout>/baseline.pt`` and ``strategy_<k>.pt`` (written by
-``mesh train``; ``train_seed=s`` > 0 loads ``baseline-s<s>.pt`` and so on). The agent samples
-from the policy's action distribution (``greedy=True``: argmax).
+Files: ``src/mesh/pretrained/<protocol>/<layout>/baseline.pt``, ``strategy_<k>.pt``, ``popgen.pt``,
+``baseline_plus_1m.pt`` (written by ``mesh train``; ``train_seed=s`` > 0 loads ``baseline-s<s>.pt``
+and so on). One factory, :func:`ppo_factory`, makes each of these agents (and the ground-truth
+experiment's PPO agents) from its file name. The agent samples from the policy's action
+distribution (``greedy=True``: argmax).
 """
 
 from __future__ import annotations
@@ -51,42 +56,32 @@ def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed:
         raise artifacts.ArtifactError(f"'{path}' is not a MESH PPO policy ({exc}).") from None
 
 
-def _baseline(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-              train_seed: int = 0, **kw) -> Agent:
-    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
-                    name="baseline")
+def ppo_factory(pattern: str, name: str, index: str = "an index", fixed_protocol: str | None = None):
+    """A registry factory for the library's PPO policy file ``pattern``, played as agent ``name``
+    (``train_seed=s`` > 0 loads its ``-s<s>`` file).
 
-
-def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-              train_seed: int = 0, **kw) -> Agent:
-    if arg is None or not str(arg).isdigit():
-        raise MeshError(f"agent 'strategy' needs a strategy index, e.g. strategy:0 (got {arg!r}).")
-    k = int(arg)
-    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
-                    name=f"strategy:{k}")
-
-
-def _popgen(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-            train_seed: int = 0, **kw) -> Agent:
-    """The baseline fine-tuned with a population of train-split chefs (:mod:`mesh.learn.population_ppo`)."""
-    return PPOAgent(load_ppo_policy("popgen", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
-                    name="popgen")
-
-
-def _control(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-             train_seed: int = 0, **kw) -> Agent:
-    """The equal-compute control: the baseline fine-tuned with popgen's recipe and its own partner
-    ``bc_all`` (:mod:`mesh.learn.population_ppo`, ``--control``)."""
-    return PPOAgent(load_ppo_policy(CONTROL_FILE, layout.name, "train", train_seed), seed=seed, greedy=greedy,
-                    name=CONTROL)
+    With ``{k}`` in ``pattern`` the agent takes an index: ``name:<k>`` loads ``pattern.format(k=k)``
+    (``index`` says what it counts, for the error without one). ``fixed_protocol`` fixes the library
+    (else the caller's ``protocol``).
+    """
+    def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
+                train_seed: int = 0, **kw) -> Agent:
+        file, agent = pattern, name
+        if "{k}" in pattern:
+            if arg is None or not str(arg).isdigit():
+                raise MeshError(f"agent '{name}' needs {index}, e.g. {name}:0 (got {arg!r}).")
+            file, agent = pattern.format(k=int(arg)), f"{name}:{int(arg)}"
+        policy = load_ppo_policy(file, layout.name, fixed_protocol or protocol, train_seed)
+        return PPOAgent(policy, seed=seed, greedy=greedy, name=agent)
+    return factory
 
 
 CONTROL = "baseline+1M"
 CONTROL_FILE = "baseline_plus_1m"
 
-register("baseline", _baseline)
-register(CONTROL, _control)
-register("popgen", _popgen)
-register("strategy", _strategy)
+register("baseline", ppo_factory("baseline", "baseline"))
+register(CONTROL, ppo_factory(CONTROL_FILE, CONTROL, fixed_protocol="train"))
+register("popgen", ppo_factory("popgen", "popgen"))
+register("strategy", ppo_factory("strategy_{k}", "strategy", index="a strategy index"))
 
-__all__ = ["PPOAgent", "load_ppo_policy"]
+__all__ = ["PPOAgent", "load_ppo_policy", "ppo_factory"]

@@ -1,7 +1,7 @@
 """Scores against the held-out population, split by member (``per_partner`` of ``mesh evaluate``).
 
 :func:`per_partner` takes the soups of every game and the member each game was played with (the
-:class:`mesh.agents.population_agent.PopulationAgent`'s ``game_members``) and gives one row per
+:class:`mesh.agents.members.PopulationAgent`'s ``game_members``) and gives one row per
 member: its games, its mean soups and the held-out strategy label of its team (the train-protocol
 strategy result's ``holdout_assignments``; None where the team was not placed).
 :func:`games_for` says how many games a batch needs so that every member plays the same number.

@@ -38,8 +38,8 @@ from scipy import stats
 
 from mesh.agents.adaptive import CHOICE_FILE, AdaptiveAgent
 from mesh.agents.bc_agent import BCAgent
+from mesh.agents.members import PopulationAgent
 from mesh.agents.moe import strategy_count
-from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import make_agent
 from mesh.env.layout import load_layout

@@ -2,7 +2,7 @@
 
 The PPO_BC baseline trained with one partner, ``bc_all``, the average train-split human. Here its
 actor is the starting point, and PPO goes on with a partner drawn per game from a population of
-per-chef BC models (:class:`mesh.agents.population_agent.PopulationAgent`: each of the ``n_envs``
+per-chef BC models (:class:`mesh.agents.members.PopulationAgent`: each of the ``n_envs``
 games plays one chef, the chefs in equal shares): people differ, and a partner that has met many
 of them should do better with a new one than one that met their average.
 
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.agents.library import load_bc_policy
-from mesh.agents.population_agent import PopulationAgent
+from mesh.agents.members import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
 from mesh.learn.multi_ppo import PolicyJob, batches, train_many
 from mesh.learn.ppo import PPOConfig, train_ppo
