@@ -38,6 +38,7 @@ COMMANDS = {
     "strategies": ("mesh.cli.strategies:app", "Recognise team strategies (HMM, Viterbi, K-means)."),
     "study": ("mesh.cli.study:app", "Run and analyse the browser user study."),
     "bench": ("mesh.cli.bench:app", "Benchmarks, printed as side-by-side ratios."),
+    "run": ("mesh.cli.run:app", "Run an experiment of the paper or the project (mesh.experiments)."),
 }
 
 app = typer.Typer(

@@ -13,32 +13,26 @@ outside a validation fold (:mod:`mesh.learn.validation_population`), for the shi
 train-split chef (``train_split_chefs``); the test split is never used.
 Shipped as ``src/mesh/pretrained/train/<layout>/popgen[-s<S>].pt`` with a manifest.
 
-The equal-compute control ``baseline+1M`` (:data:`CONTROL`) is the same fine-tuning — the same
+The equal-compute control ``baseline+1M`` (:data:`mesh.agents.ppo_agent.CONTROL`) is the same fine-tuning — the same
 function, steps, seeds and hyperparameters — with the baseline's own single partner ``bc_all`` (a
 population of one member) in place of the chefs: whatever ``popgen`` gains over it is the gain of
-having met many people, not of the extra training (``--control``; shipped as
-``baseline_plus_1m[-s<S>].pt``).
+having met many people, not of the extra training (``mesh run popgen --control``,
+:mod:`mesh.experiments.popgen`; shipped as ``baseline_plus_1m[-s<S>].pt``).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
-from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
 
 from mesh.agents.library import load_bc_policy
 from mesh.agents.population_agent import PopulationAgent
-from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
-from mesh.learn.multi_ppo import PolicyJob, batches, train_many
+from mesh.learn.multi_ppo import PolicyJob
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
-from mesh.learn.validation_population import train_split_chefs
-from mesh.paths import cache_dir
 from mesh.policies import artifacts
 from mesh.policies.population import Population
 
@@ -113,74 +107,3 @@ def save_popgen(layout: str, payload: dict, metrics: dict, seed: int, root: Path
                              kind="ppo", layout=layout, protocol="train", name=name,
                              partner=partner, start="baseline")
     return pt
-
-
-def recipe_overrides(items: list[str], ap: argparse.ArgumentParser) -> dict:
-    """``KEY=VALUE`` pairs as PPO fields (ints, floats or text); an unknown field is a usage error."""
-    known = {f.name for f in fields(PPOConfig)}
-    out: dict = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or key not in known or key in ("total_steps", "seed", "reward"):
-            ap.error(f"--response-config needs KEY=VALUE with a PPO field other than total_steps, seed and reward "
-                     f"(got {item!r}).")
-        try:
-            out[key] = int(value)
-        except ValueError:
-            try:
-                out[key] = float(value)
-            except ValueError:
-                out[key] = value
-    return out
-
-
-def recipe_tag(overrides: dict) -> str:
-    """The work-folder suffix of a recipe with ``overrides`` ('' for the shipped recipe)."""
-    return "".join(f"-{k}{v}" for k, v in overrides.items())
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.learn.population_ppo --layout L --seed S --steps N --out ROOT``: the shipped
-    ``popgen`` (partners: every train-split chef); with ``--control`` the equal-compute control
-    ``baseline+1M`` (partner ``bc_all``, 1M steps)."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.learn.population_ppo", description=main.__doc__)
-    ap.add_argument("--layout", action="append", required=True)
-    ap.add_argument("--seed", type=int, action="append", help="PPO training seeds (default 0)")
-    ap.add_argument("--steps", type=int, default=1_000_000)
-    ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
-    ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
-    ap.add_argument("--together", type=int, default=1,
-                    help="(layout, seed) policies trained together in one process (mesh.learn.multi_ppo; 1: one at a time)")
-    ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
-                    help="replace a PPO field of the fine-tuning recipe, as python -m mesh.learn.ground_truth "
-                         "--response-config does: the control for responses trained with the same recipe "
-                         "(write it to a library of its own; the shipped control uses none)")
-    a = ap.parse_args(argv)
-    if a.control and a.steps != CONTROL_STEPS:
-        ap.error(f"{CONTROL} is trained with {CONTROL_STEPS} steps, as popgen is.")
-    if a.together < 1:
-        ap.error("--together must be at least 1")
-    overrides = recipe_overrides(a.response_config, ap)
-    tag = recipe_tag(overrides)
-    cmd = "python -m mesh.learn.population_ppo " + " ".join(sys.argv[1:] if argv is None else argv)
-    name, file = (CONTROL, CONTROL_FILE) if a.control else (NAME, NAME)
-    partner_kind = "bc_all" if a.control else "train-split chef population"
-    runs = [(layout, seed) for layout in a.layout for seed in a.seed or [0]]
-    partners = {layout: bc_all_partner(layout) if a.control else train_split_chefs(layout) for layout in a.layout}
-    for batch in batches(runs, a.together):
-        if a.together == 1:
-            (layout, seed), = batch
-            work = cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}{tag}"
-            results = [train_popgen(layout, partners[layout], a.steps, seed, work, name=name, overrides=overrides)]
-        else:
-            jobs = [popgen_job(layout, partners[layout], a.steps, seed,
-                               cache_dir() / "runs" / f"{file}-{layout}-s{seed}-{a.steps}{tag}-multi", overrides)
-                    for layout, seed in batch]
-            results = [(r.payload, popgen_metrics(r, job.partner)) for r, job in zip(train_many(jobs), jobs, strict=True)]
-        for (layout, seed), (payload, metrics) in zip(batch, results, strict=True):
-            print(f"wrote {save_popgen(layout, payload, metrics, seed, a.out, cmd, file, partner_kind)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

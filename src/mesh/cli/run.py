@@ -1,0 +1,124 @@
+"""``mesh run NAME [options]``: one experiment of the wing (:mod:`mesh.experiments`), its options made
+from its ``Config`` dataclass.
+
+``mesh run --help`` lists :data:`mesh.experiments.EXPERIMENTS` and imports no experiment; ``mesh
+run NAME`` imports that experiment's module, turns every field of its ``Config`` into a typer option
+(the convention is in the :mod:`mesh.experiments` docstring) and calls ``main(Config(...))``. A
+:class:`mesh.experiments.ConfigError` from the config is a usage error (one line, status 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import typing
+from types import ModuleType, NoneType, UnionType
+from typing import Any
+
+import typer
+
+from mesh.experiments import EXPERIMENTS, ConfigError, experiment
+
+_click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
+
+
+def _option_type(annotation: Any) -> Any:
+    """The annotation typer gets for a field: ``X | None`` stays optional, ``list[X]`` repeatable."""
+    if isinstance(annotation, UnionType) or typing.get_origin(annotation) is typing.Union:
+        args = [a for a in typing.get_args(annotation) if a is not NoneType]
+        if len(args) != 1:
+            raise TypeError(f"an experiment option must have one type, not {annotation}")
+        return typing.Optional[_option_type(args[0])]  # noqa: UP045  typer reads typing.Optional
+    return annotation
+
+
+def _parameter(f: dataclasses.Field, annotation: Any) -> inspect.Parameter:
+    """One option of ``mesh run NAME``: ``--field-name``, its type, default and help from the field."""
+    flag = "--" + f.name.replace("_", "-")
+    if f.default is not dataclasses.MISSING:
+        default = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        default = f.default_factory()
+    else:
+        default = ...  # required
+    if annotation is bool:
+        names = [flag] if default is False else [f"{flag}/--no-{flag[2:]}"]
+    else:
+        names = [flag]
+    if isinstance(default, list) and not default:
+        default = None  # typer's repeatable option with nothing given: the field's own empty default
+    option = typer.Option(default, *names, help=f.metadata.get("help"), show_default=default not in (None, ...))
+    return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option,
+                             annotation=_option_type(annotation))
+
+
+def _command(name: str, module: ModuleType) -> Any:
+    """The typer command function of experiment ``name``: its signature made from ``module.Config``."""
+    config_class = module.Config
+    hints = typing.get_type_hints(config_class)
+    config_fields = dataclasses.fields(config_class)
+
+    def run(**values: Any) -> None:
+        given = {k: (list(v) if isinstance(v, list | tuple) and typing.get_origin(hints[k]) is list else v)
+                 for k, v in values.items() if not (v is None and _has_default(k, config_fields))}
+        try:
+            config = config_class(**given)
+        except ConfigError as exc:
+            raise _click.exceptions.UsageError(str(exc)) from None
+        code = module.main(config)
+        if code:
+            raise typer.Exit(code)
+
+    run.__signature__ = inspect.Signature([_parameter(f, hints[f.name]) for f in config_fields])
+    run.__doc__ = "\n\n".join(" ".join(p.split()) for p in (module.__doc__ or "").strip().split("\n\n"))
+    run.__name__ = name.replace("-", "_")
+    return run
+
+
+def _has_default(name: str, config_fields: tuple[dataclasses.Field, ...]) -> bool:
+    f = next(f for f in config_fields if f.name == name)
+    return f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
+
+
+class ExperimentGroup(typer.core.TyperGroup):
+    """``mesh run``'s commands: the experiments of :data:`EXPERIMENTS`, each imported when it runs or
+    shows its own help (the group's help lists the table's lines)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._listing = False
+
+    def list_commands(self, ctx: _click.Context) -> list[str]:
+        return list(EXPERIMENTS)
+
+    def get_command(self, ctx: _click.Context, cmd_name: str) -> _click.Command | None:
+        if cmd_name not in EXPERIMENTS:
+            return None
+        if self._listing:
+            return typer.core.TyperCommand(name=cmd_name, help=EXPERIMENTS[cmd_name][1])
+        outer = typer.Typer(add_completion=False)
+        outer.command(name=cmd_name)(_command(cmd_name, experiment(cmd_name)))
+
+        @outer.callback()
+        def _group() -> None:  # a callback makes `outer` a group even with one command
+            """Holds the one command."""
+
+        return typer.main.get_command(outer).commands[cmd_name]
+
+    def format_help(self, ctx: _click.Context, formatter: _click.HelpFormatter) -> None:
+        self._listing = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+
+
+app = typer.Typer(
+    name="run",
+    help="Run an experiment of the paper or the project: mesh run NAME [options] (mesh run NAME --help).",
+    no_args_is_help=True,
+    add_completion=False,
+    cls=ExperimentGroup,
+)
+
+__all__ = ["ExperimentGroup", "app"]
