@@ -8,9 +8,10 @@ import multiprocessing
 import pytest
 
 from mesh.cli import main
-from mesh.evaluate import ground_truth, test_ledger
+from mesh.evaluate import test_ledger
 from mesh.evaluate.reproduce import held_out_use
 from mesh.evaluate.reproduce_plan import AGENTS, Plan
+from mesh.experiments.ground_truth import evaluation as ground_truth
 from mesh.paths import repo_root
 
 
@@ -133,9 +134,11 @@ def test_the_ground_truth_evaluation_is_recorded(ledger, tmp_path, monkeypatch, 
     result = {"means": [{"agent": "gt-adapt"}, {"agent": "baseline"}], "recogniser": {"agent": "baseline"}}
     monkeypatch.setattr(ground_truth, "evaluate_layout", lambda layout, n, seeds: {**result, "layout": layout})
     monkeypatch.setattr(ground_truth, "report_lines", lambda results: ["report"])
-    ground_truth.main(["--layout", "cramped_room", "--games", "2", "--json", str(tmp_path / "gt.json")])
+    with pytest.raises(SystemExit) as done:
+        main(["run", "ground-truth-eval", "--layout", "cramped_room", "--games", "2", "--json", str(tmp_path / "gt.json")])
+    assert done.value.code == 0
     (row,) = test_ledger.read(ledger)
-    assert row["command"] == f"python -m mesh.evaluate.ground_truth --layout cramped_room --games 2 --json {tmp_path}/gt.json"
+    assert row["command"] == f"mesh run ground-truth-eval --layout cramped_room --games 2 --json {tmp_path}/gt.json"
     assert row["agents"] == ["gt-adapt", "baseline"] and row["partners"] == ["gt:test"]
     assert row["result"] == [f"{tmp_path}/gt.json"] and row["seeds"]["train_seeds"] == [0]
 
@@ -149,17 +152,17 @@ def test_a_reproduce_run_lists_every_candidate_and_partner():
 
 
 def test_the_ground_truth_diagnostics_record_the_test_partners_they_play(ledger, monkeypatch):
-    from mesh.evaluate import ground_truth_why as why
+    from mesh.experiments.ground_truth import why
 
     monkeypatch.setattr(why, "partner_games", lambda *a, **k: (None, None))
     monkeypatch.setattr(why, "separability", lambda games: {"cv_accuracy": {}})
     monkeypatch.setattr(why, "recogniser_variants", lambda *a: {"mean_ari_label": 0.0})
     monkeypatch.setattr(why, "crossplay", lambda *a, **k: {"by_class": {}, "disagreement": {}})
-    why.main(["--layout", "cramped_room", "--split", "validation", "--crossplay-split", "validation"])
+    why.main(why.Config(layout="cramped_room", split="validation", crossplay_split=["validation"]))
     assert test_ledger.read(ledger) == []  # validation partners only: nothing to record
-    why.main(["--layout", "cramped_room", "--teammate", "baseline"])
+    why.main(why.Config(layout="cramped_room", teammate=["baseline"]))
     (row,) = test_ledger.read(ledger)
-    assert row["command"] == "python -m mesh.evaluate.ground_truth_why --layout cramped_room --teammate baseline"
+    assert row["command"] == "mesh run ground-truth-why --layout cramped_room --teammate baseline"
     assert row["agents"] == ["baseline", "gt_br:0", "gt_br:1", "gt_generalist"] and row["partners"] == ["gt:test"]
 
 

@@ -16,10 +16,10 @@ import pytest
 
 from mesh.agents import make_agent
 from mesh.agents.bc_agent import BCAgent
-from mesh.agents.ground_truth import pool_agent
 from mesh.agents.library import load_bc_policy
 from mesh.errors import MeshError
-from mesh.learn.ground_truth import partner_config, pool_styles, save_pool, train_pool
+from mesh.experiments.ground_truth.agents import pool_agent
+from mesh.experiments.ground_truth.pool import partner_config, pool_styles, save_pool, train_pool
 from mesh.learn.multi_ppo import PolicyJob, train_many
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.policies import artifacts

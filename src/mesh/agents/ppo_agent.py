@@ -76,7 +76,7 @@ def _popgen(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy
 def _control(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
              train_seed: int = 0, **kw) -> Agent:
     """The equal-compute control: the baseline fine-tuned with popgen's recipe and its own partner
-    ``bc_all`` (:mod:`mesh.learn.population_ppo`, ``--control``)."""
+    ``bc_all`` (:mod:`mesh.learn.population_ppo`, ``mesh run popgen --control``)."""
     return PPOAgent(load_ppo_policy(CONTROL_FILE, layout.name, "train", train_seed), seed=seed, greedy=greedy,
                     name=CONTROL)
 

@@ -2,12 +2,19 @@
 
 Names with a prefix (``bc:<k>``, ``strategy:<k>``) are resolved by the factory registered for the
 prefix (``bc``, ``strategy``), which receives the part after the colon.
+
+Plugins: the library's agent modules (:data:`_PLUGINS`) and every module declared as an entry point
+of the group ``mesh.agents`` (``[project.entry-points."mesh.agents"]`` in pyproject.toml, e.g. the
+ground-truth experiment's agents) are imported before a name is looked up; each registers its names
+with :func:`register`. A plugin whose module is not installed is skipped.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable
+from importlib.metadata import entry_points
 
 from mesh.env.agent import Agent, RandomAgent, StayAgent
 from mesh.env.layout import Layout
@@ -18,9 +25,10 @@ _FACTORIES: dict[str, Factory] = {
     "random": lambda layout, arg=None, seed=None, **kw: RandomAgent(seed=seed),
     "stay": lambda layout, arg=None, seed=None, **kw: StayAgent(seed=seed),
 }
-# Modules that register further agents when imported (missing ones are skipped).
+# The library's modules that register further agents when imported; more come as entry points.
 _PLUGINS = ("mesh.agents.scripted", "mesh.agents.library", "mesh.agents.ppo_agent", "mesh.agents.moe",
-            "mesh.agents.adaptive", "mesh.agents.ground_truth")
+            "mesh.agents.adaptive")
+ENTRY_POINTS = "mesh.agents"  # entry-point group of agent plugins: name = "module" (it registers on import)
 
 
 class UnknownAgentError(MeshError):
@@ -32,8 +40,15 @@ def register(name: str, factory: Factory) -> None:
     _FACTORIES[name] = factory
 
 
+@functools.cache
+def plugin_modules() -> tuple[str, ...]:
+    """The modules that register agents: the library's, then those of the ``mesh.agents`` entry points
+    (read once per process)."""
+    return (*_PLUGINS, *(ep.module for ep in entry_points(group=ENTRY_POINTS)))
+
+
 def _load_plugins() -> None:
-    for mod in _PLUGINS:
+    for mod in plugin_modules():
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -1,7 +1,7 @@
 """The strategy-matching sections of ``mesh reproduce``: ground truth, human models, and per layout
 whether the 2019 people show strategies an adaptive partner can exploit.
 
-Every finding sentence is written here from the numbers (:mod:`mesh.evaluate.ground_truth`,
+Every finding sentence is written here from the numbers (:mod:`mesh.experiments.ground_truth.evaluation`,
 :mod:`mesh.evaluate.human_models`, and the population and identification sections of
 :mod:`mesh.evaluate.reproduce`).
 """
@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
-from mesh.evaluate import ground_truth, human_models
+from mesh.evaluate import human_models
 from mesh.evaluate.significance import cohen_kappa
+from mesh.experiments.ground_truth import evaluation as ground_truth
+from mesh.experiments.ground_truth.agents import GENERALIST, POOL, pool_command
 from mesh.paths import write_or_print
 from mesh.policies import artifacts
 
@@ -147,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
     people section (identification with κ, the per-layout verdict) from saved numbers: a reproduce
     summary (``docs/figures/results/summary_train.json``), the paired rows of the adaptive agent
     against the control (``python -m mesh.evaluate.paired A.json CONTROL.json --json C``) and,
-    optionally, a ground-truth evaluation (``python -m mesh.evaluate.ground_truth --json T``)."""
+    optionally, a ground-truth evaluation (``mesh run ground-truth-eval --json T``)."""
     ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.matching_report", description=main.__doc__)
     ap.add_argument("--summary", type=Path, required=True)
     ap.add_argument("--control", type=Path, required=True)

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from mesh.data.trials import store_path
-from mesh.evaluate import ground_truth, matching_report
+from mesh.evaluate import matching_report
 from mesh.evaluate.reproduce_evaluations import (
     step_crossplay,
     step_experts,
@@ -31,6 +31,7 @@ from mesh.evaluate.reproduce_evaluations import (
 )
 from mesh.evaluate.reproduce_inputs import step_data, step_library, step_strategies
 from mesh.evaluate.reproduce_plan import AGENTS, BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
+from mesh.experiments.ground_truth import evaluation as ground_truth
 from mesh.paths import atomic_write_text, portable_path
 from mesh.policies import artifacts
 from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source

@@ -3,7 +3,7 @@
 The developers' guide says: choose on validation, report on test, touch the test split once per
 candidate and list every candidate that reached it. Every command that plays or labels test-split
 people, teams or partners (``mesh evaluate`` with a test-split partner, ``mesh strategies assign
---split test``, ``mesh reproduce``, ``python -m mesh.evaluate.ground_truth``) appends one line here
+--split test``, ``mesh reproduce``, ``mesh run ground-truth-eval``) appends one line here
 once its numbers exist: the UTC date, the command line, the git commit (and whether ``src/`` had
 uncommitted changes), the candidate agents, the partners and split, the layouts, the seeds and the
 result file, if any. Reports built from saved numbers (``python -m mesh.evaluate.paired``,

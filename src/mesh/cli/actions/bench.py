@@ -10,11 +10,11 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from mesh.agents.ground_truth import GENERALIST
 from mesh.cli.progress import progress, quiet_for
 from mesh.env.bench import install_jaxmarl_venv, run_engine_bench
 from mesh.errors import MeshError
 from mesh.evaluate.bench import agent_step_cost, harness_time, moe_step_cost
+from mesh.experiments.ground_truth.agents import GENERALIST
 from mesh.learn.bench import run_population_bench, run_train_bench
 from mesh.policies import artifacts
 from mesh.study.simulate import bench

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import typer
 
-from mesh.agents.ground_truth import SPLITS, pool_records
 from mesh.agents.registry import check_action_rule
 from mesh.cli.actions.ledger import invocation
 from mesh.cli.progress import progress, quiet_for
@@ -15,6 +14,7 @@ from mesh.env.layout import STUDY_LAYOUTS
 from mesh.errors import MeshError
 from mesh.evaluate import test_ledger
 from mesh.evaluate.harness import evaluate
+from mesh.experiments.ground_truth.agents import SPLITS, pool_records
 from mesh.paths import portable_path
 from mesh.policies.artifacts import writing_to
 

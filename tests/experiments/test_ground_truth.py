@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mesh.agents import ground_truth as gt_agents
 from mesh.agents.adaptive import AdaptiveAgent
 from mesh.agents.pool_agent import MixtureAgent
 from mesh.agents.ppo_agent import PPOAgent
-from mesh.evaluate import ground_truth as gt_eval
+from mesh.experiments.ground_truth import agents as gt_agents
+from mesh.experiments.ground_truth import evaluation as gt_eval
 from mesh.rollouts.play import play
 
 

@@ -1,8 +1,8 @@
-"""The ground-truth partner pool and the library that answers it (partners of known style).
+"""Train the ground-truth partner pool of every layout and the responses that answer it.
 
-Per layout (``python -m mesh.learn.ground_truth --layout L --out src/mesh/pretrained``):
+Per layout (``mesh run ground-truth --layout L --out src/mesh/pretrained``):
 
-1. **Partners.** :func:`mesh.learn.hidden_utility.draw_styles` draws ``per_class`` styles of every
+1. **Partners.** :func:`mesh.experiments.ground_truth.utility.draw_styles` draws ``per_class`` styles of every
    style class; each partner is PPO fine-tuned from ``bc_all`` (a human-like start) on its hidden
    utility plus the task reward (:data:`PARTNER`), playing with ``bc_all``. Every partner carries
    its class label. Styles are split by *style*, not by seed (:func:`split_of`): within each
@@ -27,28 +27,28 @@ the default PPO loop. The batches run on an executor (``--executor local|ray``, 
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mesh.agents.bc_agent import BCAgent
-from mesh.agents.ground_truth import BR, GENERALIST, POOL, SPLITS, pool_agent
 from mesh.agents.library import load_bc_policy
 from mesh.env.layout import load_layout
-from mesh.learn.executors import EXECUTORS, make_executor
-from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, avoid_range, draw_styles, pot_cells
-from mesh.learn.multi_ppo import PolicyJob, batches, train_many
-from mesh.learn.population_ppo import (
-    popgen_job,
-    popgen_metrics,
-    recipe_overrides,
-    recipe_tag,
-    save_popgen,
-    train_popgen,
+from mesh.experiments import ConfigError, command_line
+from mesh.experiments.ground_truth.agents import BR, GENERALIST, POOL, SPLITS, pool_agent
+from mesh.experiments.ground_truth.utility import (
+    CLASSES,
+    FEATURE_NAMES,
+    Style,
+    avoid_range,
+    draw_styles,
+    pot_cells,
 )
+from mesh.experiments.popgen import recipe_overrides, recipe_tag
+from mesh.learn.executors import EXECUTORS, make_executor
+from mesh.learn.multi_ppo import PolicyJob, batches, train_many
+from mesh.learn.population_ppo import popgen_job, popgen_metrics, save_popgen, train_popgen
 from mesh.learn.ppo import PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
@@ -61,7 +61,7 @@ STYLE_SEED = 21
 # first styles, which keep theirs): a comparison paired over 2 x 2 test partners has 3 degrees of
 # freedom, too few for a Holm-corrected verdict on gains of a few tenths of a soup.
 EXTRA_TEST = 2
-DESIGN = 2  # of the classes (mesh.learn.hidden_utility): 2 likes goal events only, no counter loop pays
+DESIGN = 2  # of the classes (mesh.experiments.ground_truth.utility): 2 likes goal events only, no counter loop pays
 PARTNER_SEED = 5000
 PARTNER_STEPS = 1_000_000  # strong aversions take longer to unlearn bc_all's habits than 250k steps
 RESPONSE_STEPS = 1_000_000  # as popgen and the control: equal compute
@@ -86,7 +86,7 @@ def pool_styles(per_class: int = PER_CLASS, seed: int = STYLE_SEED, avoid: tuple
                 extra_test: int = EXTRA_TEST) -> list[dict]:
     """Every style of the pool with its split: ``per_class`` styles of every class split by
     :func:`split_of`, then ``extra_test`` more test styles per class drawn with ``seed + 1`` (named
-    on from ``per_class``: cook6, cook7, ...); ``avoid``: see :func:`mesh.learn.hidden_utility.draw_styles`."""
+    on from ``per_class``: cook6, cook7, ...); ``avoid``: see :func:`mesh.experiments.ground_truth.utility.draw_styles`."""
     out = []
     for st in draw_styles(per_class, seed, avoid=avoid):
         i = int(st.name[len(st.klass):])
@@ -219,37 +219,46 @@ def train_responses(layout: str, seed: int | list[int], root: Path, command: str
 CLASSES_LIST = list(CLASSES)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.learn.ground_truth --layout L [--seed S ...] --out ROOT``: the ground-truth
-    partner pool of every layout (unless ``--responses-only``), then the responses and the pool
-    generalist of every PPO training seed (unless ``--partners-only``)."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.learn.ground_truth", description=main.__doc__)
-    ap.add_argument("--layout", action="append", required=True)
-    ap.add_argument("--seed", type=int, action="append", help="PPO training seeds of the responses (default 0)")
-    ap.add_argument("--partner-steps", type=int, default=PARTNER_STEPS)
-    ap.add_argument("--steps", type=int, default=RESPONSE_STEPS, help="steps of each response (equal compute: 1M)")
-    ap.add_argument("--per-class", type=int, default=PER_CLASS)
-    ap.add_argument("--avoid", type=float, nargs=2, metavar=("LOW", "HIGH"),
-                    help="magnitudes of the avoided events (default per layout: 10 to 16, forced "
-                         "coordination 3 to 8; mesh.learn.hidden_utility.AVOID_BY_LAYOUT)")
-    ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
-                    help="replace a PPO field of the responses' recipe (e.g. n_envs=32); equal compute "
-                         "with the shipped control holds only without it")
-    ap.add_argument("--partners-only", action="store_true")
-    ap.add_argument("--responses-only", action="store_true")
-    ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
-    ap.add_argument("--together", type=int, default=TOGETHER,
-                    help=f"policies trained together in one process (default {TOGETHER}; 1: one at a time)")
-    ap.add_argument("--executor", choices=EXECUTORS, default="local", help="where the partner batches run")
-    ap.add_argument("--workers", type=int, default=1, help="local processes for the partner batches")
-    ap.add_argument("--address", default=None, help="Ray cluster address (--executor ray)")
-    a = ap.parse_args(argv)
-    if a.per_class != PER_CLASS:
-        ap.error(f"the split is defined for {PER_CLASS} styles per class")
-    if a.together < 1:
-        ap.error("--together must be at least 1")
-    cmd = "python -m mesh.learn.ground_truth " + " ".join(sys.argv[1:] if argv is None else argv)
-    overrides = recipe_overrides(a.response_config, ap)
+@dataclass
+class Config:
+    """``mesh run ground-truth``'s options."""
+
+    layout: list[str] = field(metadata={"help": "layouts (repeat the option for more)"})
+    out: Path = field(metadata={"help": "library root (e.g. src/mesh/pretrained)"})
+    seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds of the responses (default 0)"})
+    partner_steps: int = field(default=PARTNER_STEPS, metadata={"help": "PPO steps of each partner"})
+    steps: int = field(default=RESPONSE_STEPS, metadata={"help": "steps of each response (equal compute: 1M)"})
+    per_class: int = field(default=PER_CLASS, metadata={"help": f"styles per class (the split needs {PER_CLASS})"})
+    avoid: tuple[float, float] | None = field(default=None, metadata={
+        "help": "LOW HIGH: magnitudes of the avoided events (default per layout: 10 to 16, forced coordination "
+                "3 to 8; mesh.experiments.ground_truth.utility.AVOID_BY_LAYOUT)"})
+    response_config: list[str] = field(default_factory=list, metadata={
+        "help": "KEY=VALUE: replace a PPO field of the responses' recipe (e.g. n_envs=32); equal compute with "
+                "the shipped control holds only without it"})
+    partners_only: bool = field(default=False, metadata={"help": "train the pool only"})
+    responses_only: bool = field(default=False, metadata={"help": "train the responses only (against --out's pool)"})
+    together: int = field(default=TOGETHER, metadata={
+        "help": f"policies trained together in one process (default {TOGETHER}; 1: one at a time)"})
+    executor: str = field(default="local", metadata={"help": f"where the partner batches run ({', '.join(EXECUTORS)})"})
+    workers: int = field(default=1, metadata={"help": "local processes for the partner batches"})
+    address: str | None = field(default=None, metadata={"help": "Ray cluster address (--executor ray)"})
+
+    def __post_init__(self) -> None:
+        if self.per_class != PER_CLASS:
+            raise ConfigError(f"the split is defined for {PER_CLASS} styles per class.")
+        if self.together < 1:
+            raise ConfigError("--together must be at least 1.")
+        if self.executor not in EXECUTORS:
+            raise ConfigError(f"unknown executor {self.executor!r}; choose one of {', '.join(EXECUTORS)}.")
+        recipe_overrides(self.response_config)
+
+
+def main(config: Config) -> int:
+    """The ground-truth partner pool of every layout (unless ``responses_only``), then the responses
+    and the pool generalist of every PPO training seed (unless ``partners_only``), into ``out``."""
+    a = config
+    cmd = command_line("ground-truth", config)
+    overrides = recipe_overrides(a.response_config)
     executor = make_executor(a.executor, a.address, a.workers)
     try:
         with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
@@ -269,9 +278,5 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
-__all__ = ["Style", "TOGETHER", "EXTRA_TEST", "PoolBatch", "pool_styles", "split_of", "partner_config", "train_partner",
+__all__ = ["Config", "main", "Style", "TOGETHER", "EXTRA_TEST", "PoolBatch", "pool_styles", "split_of", "partner_config", "train_partner",
            "train_partner_batch", "train_pool", "save_pool", "train_responses"]

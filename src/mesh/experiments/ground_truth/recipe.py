@@ -1,8 +1,9 @@
-"""A design choice on validation partners: the ground-truth responses' fine-tuning recipe.
+"""Compare the responses of two fine-tuning recipes on the validation partners.
 
-``python benchmarks/ground_truth_recipe_validation.py --library DIR [--games N] [--json OUT]``
+A design choice on validation partners, the ground-truth responses' fine-tuning recipe:
+``mesh run ground-truth-recipe --library DIR [--games N] [--json OUT]``
 plays the shipped responses (``gt_br:<k>``, ``gt_generalist``) and those of the library DIR (the
-same names, trained with another recipe, e.g. ``python -m mesh.learn.ground_truth --responses-only
+same names, trained with another recipe, e.g. ``mesh run ground-truth --responses-only
 --response-config n_envs=32 --out DIR``) with every *validation* partner of every layout, both
 seats, training seeds 0-2, and prints per layout the soups of the generalist and of the matched
 response with each class, and the oracle gain (matched minus generalist, paired by partner).
@@ -11,11 +12,12 @@ The test partners are not touched.
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
-from mesh.evaluate.ground_truth import oracle_gain, play_named
+from mesh.experiments import ConfigError
+from mesh.experiments.ground_truth.evaluation import oracle_gain, play_named
 from mesh.policies import artifacts
 
 LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced_coordination", "counter_circuit")
@@ -32,18 +34,29 @@ def measure(layout: str, games: int, seeds: tuple[int, ...]) -> dict:
             "oracle_gain_by_seat": [float(d) for d in gain["diff"]]}
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--library", type=Path, required=True, help="library root with the other recipe's responses")
-    ap.add_argument("--games", type=int, default=10)
-    ap.add_argument("--json", type=Path)
-    a = ap.parse_args()
-    seeds = (0, 1, 2)
-    missing = [lay for lay in LAYOUTS for s in seeds
-               if not (a.library / "train" / lay / f"{artifacts.seeded_name('gt_generalist', s)}.pt").is_file()]
-    if missing:  # else the shipped responses would be read twice and compared with themselves
-        ap.error(f"{a.library} holds no gt_generalist of every layout and training seed 0-2 "
-                 f"(first missing: {missing[0]}); train them with python -m mesh.learn.ground_truth --responses-only.")
+SEEDS = (0, 1, 2)
+
+
+@dataclass
+class Config:
+    """``mesh run ground-truth-recipe``'s options."""
+
+    library: Path = field(metadata={"help": "library root with the other recipe's responses"})
+    games: int = field(default=10, metadata={"help": "games per validation partner per seat and training seed"})
+    json: Path | None = field(default=None, metadata={"help": "write the measurements as JSON here"})
+
+    def __post_init__(self) -> None:
+        missing = [lay for lay in LAYOUTS for s in SEEDS
+                   if not (Path(self.library) / "train" / lay / f"{artifacts.seeded_name('gt_generalist', s)}.pt").is_file()]
+        if missing:  # else the shipped responses would be read twice and compared with themselves
+            raise ConfigError(f"{self.library} holds no gt_generalist of every layout and training seed 0-2 "
+                              f"(first missing: {missing[0]}); train them with mesh run ground-truth --responses-only.")
+
+
+def main(config: Config) -> int:
+    """Both recipes' responses with every validation partner, a table row per layout and recipe."""
+    a = config
+    seeds = SEEDS
     out: dict = {"games_per_partner": a.games, "train_seeds": list(seeds), "split": "validation", "layouts": {}}
     print("| layout | responses | generalist: cooks, servers | matched: cooks, servers | oracle gain chef 1, chef 2 |")
     print("|---|---|---|---|---|")
@@ -61,5 +74,4 @@ def main() -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+__all__ = ["Config", "main", "measure"]

@@ -1,4 +1,6 @@
-"""MESH validated on ground truth: partners whose style is known (:mod:`mesh.learn.ground_truth`).
+"""Validate MESH on partners whose style is known: recogniser, agents, verdicts.
+
+The partners are the ground-truth pool (:mod:`mesh.experiments.ground_truth.pool`).
 
 Per layout, against the pool's test partners (styles no policy trained with), and on validation
 partners for the one choice the adaptive agent makes:
@@ -14,23 +16,20 @@ partners for the one choice the adaptive agent makes:
   with the spread over training seeds;
 * :func:`select` chooses ``gt-adapt``'s rule on the validation partners and writes it.
 
-``python -m mesh.evaluate.ground_truth --layout L ... --json OUT`` runs them all (and ``--select``
+``mesh run ground-truth-eval --layout L ... --json OUT`` runs them all (and ``--select``
 first); :func:`report_lines` makes the report section, every finding sentence from the numbers.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
-import shlex
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from sklearn.metrics import adjusted_rand_score
 
-from mesh.agents.ground_truth import CHOICE, class_count, load_pool, pool_agent
 from mesh.agents.library import load
 from mesh.agents.moe import act_by_rule
 from mesh.data.subtasks import annotate
@@ -39,6 +38,8 @@ from mesh.env.layout import load_layout
 from mesh.evaluate import test_ledger
 from mesh.evaluate.experiments import STEP_S, paired_population_table
 from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+from mesh.experiments import command_line
+from mesh.experiments.ground_truth.agents import CHOICE, class_count, load_pool, pool_agent
 from mesh.paths import atomic_write_text, portable_path, write_or_print
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
@@ -418,7 +419,7 @@ def report_lines(results: list[dict]) -> list[str]:
     lay_names = ", ".join(r["layout"] for r in results)
     seeds = results[0]["train_seeds"] if results else []
     lines = ["## Ground truth: partners whose strategy is known", "",
-             f"Layouts: {lay_names}. Partners from `python -m mesh.learn.ground_truth` (hidden utilities over "
+             f"Layouts: {lay_names}. Partners from `mesh run ground-truth` (hidden utilities over "
              "event features, docs/ground-truth.md), test split only (styles no policy trained with); "
              f"{results[0]['games_per_partner'] if results else 0} games per partner per chef and PPO training seed "
              f"{seeds}. Verdicts: paired t-test over partners, uncorrected and Holm-corrected over the cells of each "
@@ -486,17 +487,23 @@ def report_lines(results: list[dict]) -> list[str]:
     return lines
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.evaluate.ground_truth --layout L [--select] [--json OUT] [--md OUT]``."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.ground_truth", description=main.__doc__)
-    ap.add_argument("--layout", action="append", required=True)
-    ap.add_argument("--games", type=int, default=6, help="games per partner per chef and training seed")
-    ap.add_argument("--train-seed", type=int, action="append")
-    ap.add_argument("--select", action="store_true", help="choose gt-adapt's rule on validation partners first")
-    ap.add_argument("--write", type=Path, help="with --select: library root to write gt_adapt.json into")
-    ap.add_argument("--json", type=Path)
-    ap.add_argument("--md", type=Path)
-    a = ap.parse_args(argv)
+@dataclass
+class Config:
+    """``mesh run ground-truth-eval``'s options."""
+
+    layout: list[str] = field(metadata={"help": "layouts (repeat the option for more)"})
+    games: int = field(default=6, metadata={"help": "games per partner per chef and training seed"})
+    train_seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0)"})
+    select: bool = field(default=False, metadata={"help": "choose gt-adapt's rule on validation partners first"})
+    write: Path | None = field(default=None, metadata={"help": "with --select: library root to write gt_adapt.json into"})
+    json: Path | None = field(default=None, metadata={"help": "write the results as JSON here"})
+    md: Path | None = field(default=None, metadata={"help": "write the report section here (default: print it)"})
+
+
+def main(config: Config) -> int:
+    """Select (with ``select``), evaluate every layout, Holm across layouts, record the test
+    partners' use in the ledger, and write the JSON and the report."""
+    a = config
     seeds = tuple(a.train_seed or [0])
     out = {"selection": {}, "results": []}
     for layout in a.layout:
@@ -506,8 +513,7 @@ def main(argv: list[str] | None = None) -> int:
         out["results"].append(evaluate_layout(layout, a.games, seeds))
         print(f"{layout}: evaluated", flush=True)
     holm_across_layouts(out["results"])
-    test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth",
-                                   *(sys.argv[1:] if argv is None else argv)]),
+    test_ledger.record(command_line("ground-truth-eval", config),
                        evaluated_agents(out["results"]), ["gt:test"], a.layout, {"seed": 0, "train_seeds": list(seeds)},
                        [r for r in (a.json, a.md) if r is not None], games=a.games)
     if a.json:
@@ -517,5 +523,3 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from mesh.data.subtasks import SUBTASKS
-from mesh.evaluate import ground_truth_why as why
+from mesh.experiments.ground_truth import why
 
 
 def _games(rng, gap: float) -> pd.DataFrame:

@@ -1,4 +1,8 @@
-"""Ground-truth partners and the agents that answer them, by name (:mod:`mesh.learn.ground_truth`).
+"""Ground-truth partners and the agents that answer them, by name (:mod:`mesh.experiments.ground_truth.pool`).
+
+This module is the ``mesh.agents`` entry point ``ground-truth`` (pyproject.toml): the agent registry
+imports it before it looks a name up, and it registers its names with the public
+:func:`mesh.agents.registry.register`, so ``mesh.agents.load`` / ``make_agent`` know them.
 
 Partners (stand-ins for people whose strategy is known by construction):
 
@@ -46,7 +50,8 @@ DEFAULT_CHOICE = {"rule": "commit", "threshold": 0.9, "gamma": 0.99}
 
 
 def pool_command(layout: str) -> str:
-    return f"python -m mesh.learn.ground_truth --layout {layout} --out src/mesh/pretrained"
+    """The command that trains ``layout``'s pool (named in the missing-artefact error)."""
+    return f"mesh run ground-truth --layout {layout} --out src/mesh/pretrained"
 
 
 def _pool_file(layout: str):

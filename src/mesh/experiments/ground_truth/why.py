@@ -1,14 +1,14 @@
-"""Why strategy matching gains little on the ground-truth pool: three small measurements.
+"""Why matching gains little on a ground-truth pool: separability, recognisers, cross-play.
 
-``python -m mesh.evaluate.ground_truth_why --layout L [--games N] --json OUT`` (docs/ground-truth.md,
-section "Why"):
+``mesh run ground-truth-why --layout L [--games N] --json OUT`` (docs/ground-truth.md, section
+"Why"), three small measurements:
 
 * :func:`separability` — how differently the classes play in what the recogniser sees: the
   partner's own and its teammate's subtask counts per game, per class; and the cross-validated
   accuracy of a logistic regression on per-game counts (leave one *partner* out, so it scores
   styles it never saw): an upper bound for any recogniser of those counts;
 * :func:`recogniser_variants` — the HMM + K-means recogniser on the team sequence (as
-  :func:`mesh.evaluate.ground_truth.recogniser_ari`) and on the partner's own subtasks, K fixed to
+  :func:`mesh.experiments.ground_truth.evaluation.recogniser_ari`) and on the partner's own subtasks, K fixed to
   the number of classes: ARI against the label, against the partner's identity, and the mean
   number of subtasks per cluster; and plain K-means on the partner's own subtask counts, per game
   and on each partner's mean over its games;
@@ -20,10 +20,8 @@ section "Why"):
 
 from __future__ import annotations
 
-import argparse
 import json
-import shlex
-import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -34,13 +32,14 @@ from sklearn.model_selection import LeaveOneGroupOut, StratifiedKFold, cross_val
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 
-from mesh.agents.ground_truth import class_count, pool_agent
 from mesh.agents.library import load
 from mesh.data.subtasks import SUBTASKS, annotate
 from mesh.env.engine import Engine
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.layout import load_layout
 from mesh.evaluate import test_ledger
+from mesh.experiments import command_line
+from mesh.experiments.ground_truth.agents import class_count, pool_agent
 from mesh.paths import atomic_write_text
 from mesh.rollouts.play import play
 from mesh.strategy.clustering import kmeans_labels
@@ -207,19 +206,26 @@ def disagreement(layout: str, names: list[str], split: str, n: int, train_seed: 
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.evaluate.ground_truth_why --layout L [--games N] [--json OUT]``."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.ground_truth_why", description=main.__doc__)
-    ap.add_argument("--layout", required=True)
-    ap.add_argument("--games", type=int, default=10, help="games per partner per seat")
-    ap.add_argument("--split", default="test")
-    ap.add_argument("--teammate", action="append", help="the partners' teammates (default: baseline, gt_generalist)")
-    ap.add_argument("--crossplay-split", action="append", help="splits of the cross-play (default: train, test)")
-    ap.add_argument("--train-seed", type=int, default=0)
-    ap.add_argument("--no-noise-floor", action="store_true",
-                    help="skip the comparison with the next training seed's policies (a library without them)")
-    ap.add_argument("--json", type=Path)
-    a = ap.parse_args(argv)
+@dataclass
+class Config:
+    """``mesh run ground-truth-why``'s options."""
+
+    layout: str = field(metadata={"help": "the layout"})
+    games: int = field(default=10, metadata={"help": "games per partner per seat"})
+    split: str = field(default="test", metadata={"help": "the partners' split"})
+    teammate: list[str] = field(default_factory=list, metadata={
+        "help": "the partners' teammates (default: baseline, gt_generalist)"})
+    crossplay_split: list[str] = field(default_factory=list, metadata={
+        "help": "splits of the cross-play (default: train, test)"})
+    train_seed: int = field(default=0, metadata={"help": "PPO training seed of the responses"})
+    noise_floor: bool = field(default=True, metadata={
+        "help": "compare with the next training seed's policies (--no-noise-floor: a library without them)"})
+    json: Path | None = field(default=None, metadata={"help": "write the measurements as JSON here"})
+
+
+def main(config: Config) -> int:
+    """Separability and recognisers per teammate, cross-play per split; the test partners' use in the ledger."""
+    a = config
     k = class_count(a.layout)
     out = {"layout": a.layout, "split": a.split, "games_per_partner_per_seat": a.games, "teammates": {},
            "crossplay": {}}
@@ -231,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{mate}: {json.dumps(out['teammates'][mate]['separability']['cv_accuracy'])}", flush=True)
         print(f"{mate}: recogniser ARI {out['teammates'][mate]['recogniser']['mean_ari_label']}", flush=True)
     for split in crossplay_splits:
-        out["crossplay"][split] = crossplay(a.layout, split, a.games, a.train_seed, noise_floor=not a.no_noise_floor)
+        out["crossplay"][split] = crossplay(a.layout, split, a.games, a.train_seed, noise_floor=a.noise_floor)
         print(f"crossplay {split}: {json.dumps(out['crossplay'][split]['by_class'])}", flush=True)
         print(f"disagreement {split}: {json.dumps(out['crossplay'][split]['disagreement'])}", flush=True)
     if a.json:
@@ -239,12 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     if "test" in (a.split, *crossplay_splits):  # the test partners were played: the ledger lists who played them
         agents = [*(mates if a.split == "test" else []),
                   *([*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"] if "test" in crossplay_splits else [])]
-        test_ledger.record(shlex.join(["python", "-m", "mesh.evaluate.ground_truth_why",
-                                       *(sys.argv[1:] if argv is None else argv)]),
+        test_ledger.record(command_line("ground-truth-why", config),
                            list(dict.fromkeys(agents)), ["gt:test"], [a.layout], {"seed": 0, "train_seed": a.train_seed},
                            a.json, games=a.games)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -9,8 +9,14 @@ from mesh.env import events as ev
 from mesh.env.events import Events
 from mesh.env.layout import load_layout
 from mesh.errors import MeshError
-from mesh.learn.ground_truth import SPLIT_SIZES, pool_styles, split_of
-from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, chef_features, draw_styles, pot_cells
+from mesh.experiments.ground_truth.pool import SPLIT_SIZES, pool_styles, split_of
+from mesh.experiments.ground_truth.utility import (
+    CLASSES,
+    FEATURE_NAMES,
+    chef_features,
+    draw_styles,
+    pot_cells,
+)
 from mesh.learn.shaping import RewardConfig, TrainingReward
 
 F = {n: i for i, n in enumerate(FEATURE_NAMES)}
@@ -101,7 +107,7 @@ def test_stronger_aversions_keep_the_styles_and_only_scale_the_avoided_events():
 def test_no_style_can_farm_its_utility():
     """Likes are goal events only, and dropping an item and taking it back always costs: no
     fetching from a dispenser is ever liked, and the two counter weights add up to at most -COUNTER_MARGIN."""
-    from mesh.learn.hidden_utility import COUNTER_MARGIN, avoid_range
+    from mesh.experiments.ground_truth.utility import COUNTER_MARGIN, avoid_range
 
     pickups = ("onion_pickup", "dish_pickup", "dish_dispenser")
     for avoid in (None, avoid_range("cramped_room"), avoid_range("forced_coordination")):

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 
 import pytest
 
+from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE
+from mesh.cli import main as mesh_main
 from mesh.env.layout import STUDY_LAYOUTS
+from mesh.experiments import ConfigError, popgen
+from mesh.experiments.popgen import recipe_overrides
 from mesh.learn import population_ppo as pp
-from mesh.learn.population_ppo import recipe_overrides
 from mesh.policies import artifacts
 
 
 def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seeds(monkeypatch, tmp_path):
-    """`--control` and the popgen command run train_popgen with the same steps and seeds; only
+    """`mesh run popgen --control` and `mesh run popgen` run train_popgen with the same steps and seeds; only
     the partners differ (bc_all alone against the train-split chefs)."""
     calls = []
 
@@ -22,20 +24,24 @@ def test_control_and_popgen_are_trained_by_one_call_with_the_same_steps_and_seed
         calls.append((name, layout, steps, seed, partners.names, overrides, workdir.name))
         return {"config": json.dumps(pp.finetune_config(steps, seed, overrides).to_dict())}, {}
 
-    monkeypatch.setattr(pp, "train_popgen", fake_train)
-    monkeypatch.setattr(pp, "save_popgen", lambda *a, **k: tmp_path / "x.pt")
-    monkeypatch.setattr("mesh.learn.population_ppo.train_split_chefs",
+    monkeypatch.setattr(popgen, "train_popgen", fake_train)
+    monkeypatch.setattr(popgen, "save_popgen", lambda *a, **k: tmp_path / "x.pt")
+    monkeypatch.setattr(popgen, "train_split_chefs",
                         lambda layout: pp.bc_all_partner(layout).__class__.stack(
                             layout, [("t0", 0), ("t0", 1)], [artifacts_bc(layout)] * 2))
-    args = ["--layout", "cramped_room", "--seed", "0", "--seed", "2", "--out", str(tmp_path)]
-    assert pp.main([*args, "--control"]) == 0 and pp.main(args) == 0
-    control, popgen = calls[:2], calls[2:]
-    assert [(c[2], c[3]) for c in control] == [(c[2], c[3]) for c in popgen] == [(1_000_000, 0), (1_000_000, 2)]
-    assert {c[0] for c in control} == {pp.CONTROL} and control[0][4] == ["bc_all:0"]
-    assert len(popgen[0][4]) == 2
+    args = ["run", "popgen", "--layout", "cramped_room", "--seed", "0", "--seed", "2", "--out", str(tmp_path)]
+    for argv in ([*args, "--control"], args):
+        with pytest.raises(SystemExit) as exc:
+            mesh_main(argv)
+        assert exc.value.code == 0
+    control, chefs = calls[:2], calls[2:]
+    assert [(c[2], c[3]) for c in control] == [(c[2], c[3]) for c in chefs] == [(1_000_000, 0), (1_000_000, 2)]
+    assert {c[0] for c in control} == {CONTROL} and control[0][4] == ["bc_all:0"]
+    assert len(chefs[0][4]) == 2
     assert all(c[5] == {} for c in calls)
     # the control of an experiment's recipe: the same overrides as the responses', its own work folder
-    assert pp.main([*args, "--control", "--response-config", "n_envs=32"]) == 0
+    assert popgen.main(popgen.Config(layout=["cramped_room"], out=tmp_path, seed=[0, 2], control=True,
+                                     response_config=["n_envs=32"])) == 0
     assert [c[5] for c in calls[4:]] == [{"n_envs": 32}] * 2 and calls[4][6].endswith("-n_envs32")
 
 
@@ -45,10 +51,11 @@ def artifacts_bc(layout):
     return load_bc_policy("bc_all", layout, "train")
 
 
-def test_control_refuses_other_step_counts(tmp_path):
+def test_control_refuses_other_step_counts(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        pp.main(["--control", "--layout", "cramped_room", "--steps", "500000", "--out", str(tmp_path)])
+        mesh_main(["run", "popgen", "--control", "--layout", "cramped_room", "--steps", "500000", "--out", str(tmp_path)])
     assert exc.value.code == 2
+    assert capsys.readouterr().err.startswith("error: baseline+1M is trained with 1000000 steps")
 
 
 @pytest.mark.parametrize("layout", STUDY_LAYOUTS)
@@ -57,7 +64,7 @@ def test_shipped_controls_match_popgens_recipe(layout):
     started from the same baseline, with bc_all as its partner."""
     found = 0
     for seed in (0, 1, 2):
-        ctl = artifacts.artifact_path("train", layout, artifacts.seeded_name(pp.CONTROL_FILE, seed), ".json")
+        ctl = artifacts.artifact_path("train", layout, artifacts.seeded_name(CONTROL_FILE, seed), ".json")
         pop = artifacts.artifact_path("train", layout, artifacts.seeded_name(pp.NAME, seed), ".json")
         if not (ctl.exists() and pop.exists()):
             continue
@@ -78,8 +85,7 @@ def test_response_recipe_overrides_change_only_the_named_fields():
     assert plain.n_envs == 128 and changed.n_envs == 32
     assert {k: v for k, v in changed.to_dict().items() if k != "n_envs"} == \
         {k: v for k, v in plain.to_dict().items() if k != "n_envs"}
-    ap = argparse.ArgumentParser()
-    assert recipe_overrides(["n_envs=32", "learning_rate=1e-3"], ap) == {"n_envs": 32, "learning_rate": 0.001}
+    assert recipe_overrides(["n_envs=32", "learning_rate=1e-3"]) == {"n_envs": 32, "learning_rate": 0.001}
     for bad in (["total_steps=5"], ["n_envs"], ["nonsense=1"]):
-        with pytest.raises(SystemExit):
-            recipe_overrides(bad, ap)
+        with pytest.raises(ConfigError):
+            recipe_overrides(bad)

@@ -21,6 +21,10 @@ into a pot until it is full, soups out of a pot and served), never a pickup: a l
 a loop of picking an item up and putting it down again worth more than cooking (measured with the
 first classes, docs/ground-truth.md). For the same reason a style's two counter weights add up
 to at most −:data:`COUNTER_MARGIN`, so dropping an item and taking it back always costs.
+
+The partners train on the reward kind ``hidden_utility`` (:func:`make_reward`), registered with
+the trainer's public hook :func:`mesh.learn.shaping.register_reward_kind` when this module is
+imported, and declared as a ``mesh.rewards`` entry point so that a worker process finds it.
 """
 
 from __future__ import annotations
@@ -30,9 +34,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from mesh.env import events as ev
+from mesh.env.events import Events
 from mesh.env.layout import Layout
+from mesh.errors import MeshError
 from mesh.learn.irl_features import FEATURE_NAMES as IRL_FEATURES
 from mesh.learn.irl_features import event_features
+from mesh.learn.shaping import Reward, RewardConfig, register_reward_kind
 
 EXTRA_FEATURES = ("onion_pickup", "dish_dispenser", "place_counter", "pickup_counter", "pot_first", "pot_second")
 FEATURE_NAMES = (*IRL_FEATURES, *EXTRA_FEATURES)
@@ -137,4 +144,23 @@ def utility(features: np.ndarray, weights) -> np.ndarray:
     return np.asarray(features, np.float32) @ np.asarray(weights, np.float32)
 
 
-__all__ = ["FEATURE_NAMES", "N_FEATURES", "CLASSES", "AVOID", "AVOID_BY_LAYOUT", "COUNTER_MARGIN", "avoid_range", "Style", "draw_styles", "chef_features", "pot_cells", "utility"]
+def make_reward(config: RewardConfig) -> Reward:
+    """The ``hidden_utility`` reward of ``config``: ``utility . phi`` over the learner's *own* event
+    features (:func:`chef_features`, ``config.pots`` the layout's pot cells) plus the shared soup
+    value; a one-sentence :class:`MeshError` unless ``config.utility`` holds :data:`N_FEATURES` finite weights."""
+    if len(config.utility) != N_FEATURES or not np.all(np.isfinite(config.utility)):
+        raise MeshError(f"a hidden utility needs {N_FEATURES} finite weights, got {config.utility!r}.")
+    weights = list(config.utility)
+    pots = np.asarray(config.pots, np.int64)
+
+    def reward(sparse: np.ndarray, events: Events, learner: np.ndarray, env_steps: float) -> np.ndarray:
+        rows = np.arange(sparse.shape[0])
+        own = chef_features(events.code[rows, learner], events.flags[rows, learner], events.cell[rows, learner], pots)
+        return utility(own, weights) + np.asarray(sparse, np.float32)
+
+    return reward
+
+
+register_reward_kind("hidden_utility", make_reward)
+
+__all__ = ["make_reward", "FEATURE_NAMES", "N_FEATURES", "CLASSES", "AVOID", "AVOID_BY_LAYOUT", "COUNTER_MARGIN", "avoid_range", "Style", "draw_styles", "chef_features", "pot_cells", "utility"]
