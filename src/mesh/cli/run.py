@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import typing
-from types import ModuleType, NoneType, UnionType
+from types import ModuleType
 from typing import Any
 
 import typer
@@ -20,16 +20,6 @@ import typer
 from mesh.experiments import EXPERIMENTS, ConfigError, experiment
 
 _click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
-
-
-def _option_type(annotation: Any) -> Any:
-    """The annotation typer gets for a field: ``X | None`` stays optional, ``list[X]`` repeatable."""
-    if isinstance(annotation, UnionType) or typing.get_origin(annotation) is typing.Union:
-        args = [a for a in typing.get_args(annotation) if a is not NoneType]
-        if len(args) != 1:
-            raise TypeError(f"an experiment option must have one type, not {annotation}")
-        return typing.Optional[_option_type(args[0])]  # noqa: UP045  typer reads typing.Optional
-    return annotation
 
 
 def _parameter(f: dataclasses.Field, annotation: Any) -> inspect.Parameter:
@@ -48,8 +38,7 @@ def _parameter(f: dataclasses.Field, annotation: Any) -> inspect.Parameter:
     if isinstance(default, list) and not default:
         default = None  # typer's repeatable option with nothing given: the field's own empty default
     option = typer.Option(default, *names, help=f.metadata.get("help"), show_default=default not in (None, ...))
-    return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option,
-                             annotation=_option_type(annotation))
+    return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=annotation)
 
 
 def _command(name: str, module: ModuleType) -> Any:
