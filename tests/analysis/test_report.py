@@ -10,9 +10,9 @@ import types
 import numpy as np
 import pandas as pd
 import pytest
+from mesh.analysis.__main__ import main
 
 from mesh.analysis import AnalysisError
-from mesh.analysis.__main__ import main
 from mesh.analysis.report import analyze, analyze_db
 from mesh.analysis.synthetic import make_study
 from mesh.errors import MeshError

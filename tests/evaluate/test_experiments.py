@@ -31,7 +31,7 @@ def fake_library(monkeypatch):
     """strategy:<k> and bc:<k> prefer action k (k = 0, 1, 2): partner k is best predicted by policy k."""
     # Every module that binds `strategy_count` by name is imported before the patch, so none keeps the stub.
     for name in ("mesh.agents.adaptive", "mesh.agents.ground_truth", "mesh.evaluate.bench",
-                 "mesh.evaluate.reproduce_evaluations", "mesh.evaluate.select_adaptive"):
+                 "mesh.experiments.reproduce.evaluations", "mesh.experiments.select_adaptive"):
         importlib.import_module(name)
     saved = dict(registry._FACTORIES)
     registry.register("strategy", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
@@ -113,22 +113,6 @@ def test_whole_game_likelihood_tells_the_bc_partners_apart():
     assert r["accuracy"]["bc"] >= 0.8  # the BC models of the strategies differ enough over 400 steps
 
 
-def test_report_sentences_name_wins_ties_and_losses():
-    import pandas as pd
-
-    from mesh.evaluate.reproduce_evaluations import _paired_sentences, _welch_sentences
-
-    tab = pd.DataFrame([{"layout": "a", "agent_index": 0, "diff": -1.0, "ci_low": -1.5, "ci_high": -0.5, "p": 0.01},
-                        {"layout": "a", "agent_index": 1, "diff": -0.1, "ci_low": -0.6, "ci_high": 0.4, "p": 0.6},
-                        {"layout": "b", "agent_index": 0, "diff": 0.5, "ci_low": 0.1, "ci_high": 0.9, "p": 0.02}])
-    text = _paired_sentences(tab, "MESH", "the baseline", "sample")[0]
-    assert "in 1 of 3 cells: b (chef 1); it ties (CI across 0) in 1;" in text
-    assert "significantly fewer in 1: a (chef 1)." in text
-    assert "+0.50 soups per game in b (chef 1), the smallest -1.00 in a (chef 1)" in text
-    welch = _welch_sentences(tab, "MESH", "argmax")[0]
-    assert "in 1 of 3 cells (b (chef 1)), significantly fewer in 1 (a (chef 1)), and neither in 1." in welch
-
-
 def test_paired_population_table_pairs_by_member():
     import pandas as pd
 
@@ -149,16 +133,3 @@ def test_paired_population_table_pairs_by_member():
     assert r["p"] == pytest.approx(stats.ttest_rel([3.5, 4.5, 5.5, 2.5], [1.5, 2.5, 4.5, 2.5]).pvalue)
     assert (r["members_better"], r["members_worse"]) == (3, 0)
     assert paired_verdict(r) == ("wins" if r["ci_low"] > 0 else "ties")
-
-
-def test_reproduce_checks_the_library_before_any_work(tmp_path):
-    from typer.testing import CliRunner
-
-    from mesh.cli import app
-    from mesh.errors import ArtifactError
-
-    out = tmp_path / "r.md"
-    res = CliRunner().invoke(app, ["reproduce", "--layout", "cramped_room", "--skip-train", "--train-seeds", "9",
-                                   "--out", str(out), "--figures", str(tmp_path / "f")])
-    assert isinstance(res.exception, ArtifactError) and "--ppo-seed 3" in str(res.exception)  # first missing
-    assert not out.exists() and not (tmp_path / "f").exists()

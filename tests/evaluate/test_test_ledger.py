@@ -9,8 +9,6 @@ import pytest
 
 from mesh.cli import main
 from mesh.evaluate import ground_truth, test_ledger
-from mesh.evaluate.reproduce import held_out_use
-from mesh.evaluate.reproduce_plan import AGENTS, Plan
 from mesh.paths import repo_root
 
 
@@ -138,14 +136,6 @@ def test_the_ground_truth_evaluation_is_recorded(ledger, tmp_path, monkeypatch, 
     assert row["command"] == f"python -m mesh.evaluate.ground_truth --layout cramped_room --games 2 --json {tmp_path}/gt.json"
     assert row["agents"] == ["gt-adapt", "baseline"] and row["partners"] == ["gt:test"]
     assert row["result"] == [f"{tmp_path}/gt.json"] and row["seeds"]["train_seeds"] == [0]
-
-
-def test_a_reproduce_run_lists_every_candidate_and_partner():
-    agents, partners = held_out_use(Plan(layouts=["cramped_room"]), {"ground_truth": {"results": [
-        {"means": [{"agent": "gt-adapt"}, {"agent": "baseline"}], "recogniser": {"agent": "baseline"}}]}})
-    assert set(AGENTS) | {"mesh-bc", "gt-adapt"} <= set(agents) and len(agents) == len(set(agents))
-    assert partners == ["h_population", "h_proxy", "gt:test"]
-    assert held_out_use(Plan(layouts=["cramped_room"], protocol="all"), {})[1] == ["h_population", "h_all"]
 
 
 def test_the_ground_truth_diagnostics_record_the_test_partners_they_play(ledger, monkeypatch):

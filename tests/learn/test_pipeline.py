@@ -202,7 +202,7 @@ def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
     assert pooled["soups_mean"] == pytest.approx(np.mean(pooled["seed_soups_means"]))
     with pytest.raises(PipelineError, match="distinct"):
         validate(_cfg(ppo_seeds=[1, 1]))
-    from mesh.learn.library_report import ppo_table
+    from mesh.experiments.library_report import ppo_table
 
     rows = [r for r in ppo_table(artifacts.pretrained_root()).splitlines() if "| cramped_room | baseline |" in r]
     assert [r.split(" | ")[3] for r in rows] == ["0", "2"] and all("| bc | 0.0M |" in r for r in rows)

@@ -121,7 +121,7 @@ class AdaptiveAgent(BeliefAgent):
 
 def load_choice(layout: str, protocol: str = "train") -> dict:
     """The validated configuration of ``layout`` (``<layout>/adaptive.json``: response, threshold,
-    gamma, rule), written by ``python -m mesh.evaluate.select_adaptive``; a plain generalist
+    gamma, rule), written by ``mesh run select-adaptive``; a plain generalist
     (response all 0) if none is in the library."""
     path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
     if path.exists():

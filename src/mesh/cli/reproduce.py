@@ -1,6 +1,8 @@
 """``mesh reproduce``: data → strategies → library → evaluation, and the results report.
 
-The steps live in :mod:`mesh.evaluate.reproduce`; this module only reads the options.
+The reproduce experiment (:mod:`mesh.experiments.reproduce`, also ``mesh run reproduce``) does the
+work; this module reads its options (the fields of its ``Config``), checks the output paths and runs it
+with the command line's progress bars.
 """
 
 from __future__ import annotations
@@ -9,12 +11,14 @@ from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
+from mesh.cli.lazy import call, load
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import progress
+from mesh.experiments import ConfigError
 
 
 def command(
-    ctx: typer.Context,
     layout: list[str] = typer.Option(None, "--layout", help="A study layout (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All 5 study layouts."),
     protocol: str = typer.Option("train", callback=choice("train", "all"), help="train (held-out library and people) or all (the paper's)."),
@@ -35,4 +39,13 @@ def command(
     figures: Path = typer.Option(Path("docs/figures/results"), help="Folder for the report's figures and JSON."),
 ) -> None:
     """Run the whole MESH pipeline for some layouts and write the results report."""
-    call("mesh.cli.actions.reproduce:command", **locals())
+    try:
+        config = call("mesh.experiments.reproduce:Config", layout=list(layout or []), all=all_layouts,
+                      protocol=protocol, games=games, population_games=population_games, truth_games=truth_games,
+                      seeds=seeds, train_seeds=train_seeds, action_rule=action_rule, skip_train=skip_train,
+                      out=out, figures=figures)
+    except ConfigError as exc:
+        raise typer.core._click.exceptions.UsageError(str(exc)) from None
+    check_output(config.report, "--out")
+    check_output(figures, "--figures", kind="dir")
+    raise typer.Exit(load("mesh.experiments.reproduce:main")(config, progress=progress))

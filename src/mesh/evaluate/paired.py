@@ -1,27 +1,23 @@
 """The paired population table from two saved ``mesh evaluate --partner h_population --json`` outputs.
 
-``python -m mesh.evaluate.paired A.json B.json [--json OUT]`` prints, per (layout, position), agent
+:func:`paired_rows` gives, per (layout, position), agent
 A's and agent B's mean soups over the population members, the mean of the per-member differences
 A − B, its 95% t confidence interval, the paired t-test p and the verdict (wins / ties / loses), as
 :func:`mesh.evaluate.experiments.paired_population_table` does for per-game frames. Both files
 must come from the same games (same ``--games``, ``--seed`` and ``--train-seed`` list), so that
 each member's two means are paired. Beside the uncorrected verdict: the p-value and verdict
 Holm-corrected over the file's cells (``p_holm``, ``verdict_holm``), and the difference of every
-training seed's mean (``seed_diffs``, from the files' ``seed_soups_means``).
+training seed's mean (``seed_diffs``, from the files' ``seed_soups_means``); :func:`markdown` the table.
+``mesh run paired --a A.json --b B.json`` prints it.
 """
 
 from __future__ import annotations
-
-import argparse
-import json
-from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
 from mesh.errors import MeshError
 from mesh.evaluate.significance import holm, verdict
-from mesh.paths import atomic_write_text
 
 
 def paired_rows(rows_a: list[dict], rows_b: list[dict]) -> list[dict]:
@@ -58,6 +54,7 @@ def paired_rows(rows_a: list[dict], rows_b: list[dict]) -> list[dict]:
 
 
 def markdown(rows: list[dict]) -> str:
+    """The paired rows as a Markdown table with a summary sentence."""
     if not rows:
         return "(no paired cells)"
     a, b = rows[0]["a"], rows[0]["b"]
@@ -75,31 +72,3 @@ def markdown(rows: list[dict]) -> str:
               f"of {len(rows)} cells (after Holm: wins {h.count('wins')}, loses {h.count('loses')}); mean difference "
               f"{np.mean([r['diff'] for r in rows]):+.3f} soups per game."]
     return "\n".join(lines)
-
-
-def _read(path: Path) -> list[dict]:
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        raise MeshError(f"'{path}' is not the JSON output of `mesh evaluate --json`.") from None
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.paired", description=__doc__.split("\n")[0])
-    ap.add_argument("a", type=Path)
-    ap.add_argument("b", type=Path)
-    ap.add_argument("--json", type=Path, default=None, help="also write the rows here")
-    args = ap.parse_args(argv)
-    try:
-        rows = paired_rows(_read(args.a), _read(args.b))
-    except MeshError as exc:
-        print(f"error: {exc}")
-        return 1
-    print(markdown(rows))
-    if args.json:
-        atomic_write_text(args.json, json.dumps(rows, indent=1) + "\n")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -223,9 +223,3 @@ def heldout_report(policy: BCPolicy, train_trials, test_trials, stay_policy: str
             "all_steps_majority": majority_metrics(y_tr_all, y_all),
             "non_stay_steps": action_metrics(policy, X_mov, y_mov),
             "non_stay_steps_majority": majority_metrics(y_tr_mov, y_mov)}
-
-
-if __name__ == "__main__":  # `python -m mesh.learn.bc ...`, the command the shipped manifests record
-    from mesh.learn.bc_library import main
-
-    raise SystemExit(main())

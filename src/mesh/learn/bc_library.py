@@ -8,8 +8,6 @@ never reaches the evaluation harness (that imports the library back).
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import asdict
 from pathlib import Path
 
@@ -18,7 +16,7 @@ import numpy as np
 from mesh.agents.bc_agent import BCAgent
 from mesh.data import load_trials
 from mesh.errors import ArtifactError
-from mesh.learn.bc import STAY_POLICIES, BCConfig, FitInfo, bc_dataset, fit_bc, heldout_report
+from mesh.learn.bc import BCConfig, FitInfo, bc_dataset, fit_bc, heldout_report
 from mesh.policies import artifacts
 from mesh.policies.bc import BCPolicy
 from mesh.rollouts.play import play
@@ -62,7 +60,7 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
     test = [t for t in trials if t.split == "test"]
     pool = train if protocol == "train" else trials
     folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
-    cmd = command or f"python -m mesh.learn.bc --layout {layout} --protocol {protocol}"
+    cmd = command or f"mesh train --layout {layout} --protocol {protocol} --stage bc"
     results: dict[str, dict] = {}
 
     def finish(name: str, policy: BCPolicy, info: FitInfo, teams, heldout: dict | None) -> None:
@@ -111,26 +109,3 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
             pol, info = fit_bc(X, y, cfg, init=base, finetune=True, val_mask=v)
             finish(name, pol, info, teams, None)
     return results
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mesh.learn.bc", description="Train a layout's BC models.")
-    ap.add_argument("--layout", action="append", required=True)
-    ap.add_argument("--protocol", default="train", choices=artifacts.PROTOCOLS)
-    ap.add_argument("--stay-policy", default=BCConfig.stay_policy, choices=STAY_POLICIES)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--games", type=int, default=BCConfig.eval_games)
-    ap.add_argument("--name", action="append", help="only these models (bc_all, h_proxy, bc_<k>)")
-    ap.add_argument("--out", type=Path, default=None, help="library root (default: the package's)")
-    a = ap.parse_args(argv)
-    cfg = BCConfig(stay_policy=a.stay_policy, seed=a.seed, eval_games=a.games)
-    argv_s = " ".join(sys.argv[1:]) if argv is None else " ".join(argv)
-    for lay in a.layout:
-        train_bc_models(lay, a.protocol, cfg, out_root=a.out, names=tuple(a.name) if a.name else None,
-                        command=f"python -m mesh.learn.bc {argv_s}".strip())
-    return 0
-
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

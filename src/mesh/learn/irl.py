@@ -18,8 +18,6 @@ sample-set standard deviation for fitting; θ is reported back in per-event unit
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -154,27 +152,8 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
                "n_rollout_segments": int(len(rollouts)), "sample_mean_features": samples.mean(axis=0).tolist(),
                "per_strategy": infos, "assignment_source": source, "theta_cosine": cosine}
     folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
-    cmd = command or f"python -m mesh.learn.irl --layout {layout} --protocol {protocol}"
+    cmd = command or f"mesh train --layout {layout} --protocol {protocol} --stage irl"
     doc = {"features": list(FEATURE_NAMES), "theta": thetas, "theta_unit": units}
     artifacts.write_manifest(folder / "irl_theta.json", cmd, cfg.seed, metrics, asdict(cfg), kind="irl",
                              layout=layout, protocol=protocol, name="irl_theta", **doc)
     return {**doc, "metrics": metrics}
-
-
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mesh.learn.irl", description="Fit θ_k per strategy of a layout.")
-    ap.add_argument("--layout", action="append", required=True)
-    ap.add_argument("--protocol", default="train", choices=artifacts.PROTOCOLS)
-    ap.add_argument("--standin", action="store_true", help="use the onion-role stand-in assignment if none exist")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, default=None)
-    a = ap.parse_args(argv)
-    argv_s = " ".join(sys.argv[1:]) if argv is None else " ".join(argv)
-    for lay in a.layout:
-        fit_strategy_rewards(lay, a.protocol, config=IRLConfig(seed=a.seed), out_root=a.out,
-                             command=f"python -m mesh.learn.irl {argv_s}".strip(), use_standin=a.standin)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import asyncio
 import hmac
-import sys
 import tempfile
 from pathlib import Path
 from urllib.parse import quote
@@ -19,6 +18,7 @@ from mesh.study.admin import admin_html, login_html
 from mesh.study.admin_auth import COOKIE, cookie_header
 from mesh.study.design import balance_counts, block_size
 from mesh.study.game_socket import GameSocket
+from mesh.study.priority import background_command
 from mesh.study.state import StudyState
 from mesh.study.web import (
     PID_RE,
@@ -148,7 +148,7 @@ class AdminRoutes:
             out = Path(tmp) / "export.zip"
             # at background priority (mesh.study.priority): the export gives way to the games' ticks
             proc = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "mesh.study.priority", "mesh.study.export", self.study.db_url, str(out),
+                *background_command("mesh.study.export", self.study.db_url, str(out)),
                 stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.PIPE)
             _, err = await proc.communicate()
             if proc.returncode != 0 or not out.exists():

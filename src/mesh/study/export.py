@@ -309,10 +309,11 @@ def export_zip_bytes(db_url: str) -> bytes:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.study.export DB_URL OUT.zip``: the server's export, run in its own process."""
+    """``main([DB_URL, OUT.zip])``: the server's export, run in its own process
+    (:func:`mesh.study.priority.background_command`)."""
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
-        print("usage: python -m mesh.study.export DB_URL OUT.zip", file=sys.stderr)
+        print("usage: main([DB_URL, OUT.zip])", file=sys.stderr)
         return 2
     try:
         data = export_zip_bytes(args[0])
@@ -321,7 +322,3 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     atomic_write(Path(args[1]), lambda tmp: Path(tmp).write_bytes(data))
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

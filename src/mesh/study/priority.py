@@ -11,7 +11,6 @@ four-round study did not finish in 120 s at load 10 on 2 cores.
 from __future__ import annotations
 
 import os
-import runpy
 import sys
 
 BACKGROUND_NICE = 5  # added to the caller's nice value (weight 335 against 1,024 at nice 0)
@@ -25,20 +24,11 @@ def background_priority() -> str:
         return "unchanged"
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.study.priority MODULE ARGS...``: run ``python -m MODULE ARGS...`` at background
-    priority, lowered before the module (and pandas, numpy, ...) is even imported. The server starts
-    its export this way: a ``preexec_fn`` would make Python fork the whole server process instead
-    of spawning it."""
-    args = sys.argv[1:] if argv is None else argv
-    if not args:
-        print("usage: python -m mesh.study.priority MODULE [ARGS...]", file=sys.stderr)
-        return 2
-    background_priority()
-    sys.argv = [args[0], *args[1:]]
-    runpy.run_module(args[0], run_name="__main__", alter_sys=True)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+def background_command(module: str, *args: str) -> list[str]:
+    """The command line of a child process that runs ``module``'s ``main(args)`` at background priority,
+    lowered before the module (and pandas, numpy, ...) is even imported; its exit status is ``main``'s.
+    The server starts its export this way: a ``preexec_fn`` would make Python fork the whole server
+    process instead of spawning it."""
+    code = ("import sys; from mesh.study.priority import background_priority; background_priority(); "
+            f"from {module} import main; raise SystemExit(main(sys.argv[1:]))")
+    return [sys.executable, "-c", code, *args]

@@ -106,7 +106,7 @@ class ServerProcess:
         """Start the server and wait until it answers ``/healthz`` (its warm-up compiles the engine and
         builds the agents: minutes on a loaded machine, hence the long ``timeout_s``); a server that
         exits at start fails at once."""
-        cmd = [sys.executable, "-m", "mesh.study.server", "--db", self.db_url, "--port", str(self.port), "--quiet"]
+        cmd = [sys.executable, "-m", "mesh", "study", "serve", "--db", self.db_url, "--port", str(self.port)]
         if self.config_path:
             cmd += ["--config", self.config_path]
         env = {**os.environ, "MESH_STUDY_ADMIN_TOKEN": self.admin_token}

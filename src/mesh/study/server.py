@@ -14,7 +14,6 @@ one :class:`mesh.study.state.StudyState`.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from collections.abc import Awaitable, Callable
 
@@ -25,10 +24,9 @@ from starlette.requests import Request
 from starlette.responses import Response
 from starlette.routing import Route, WebSocketRoute
 
-from mesh.errors import MeshError
 from mesh.study.admin_auth import check_admin_token
 from mesh.study.admin_routes import AdminRoutes
-from mesh.study.config import StudyConfig, load_config
+from mesh.study.config import StudyConfig
 from mesh.study.game_socket import MAX_WS_TEXT, GameSocket
 from mesh.study.lobby import Lobby
 from mesh.study.participant_routes import ParticipantRoutes
@@ -87,23 +85,3 @@ def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 80
     uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=MAX_WS_TEXT * 2,
                 ws_ping_interval=20.0, ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10,
                 access_log=False, server_header=False)
-
-
-def main(argv: list[str] | None = None) -> None:
-    """``python -m mesh.study.server --config FILE --db URL --port N``: what the test harnesses run."""
-    ap = argparse.ArgumentParser(prog="mesh-study-server")
-    ap.add_argument("--config")
-    ap.add_argument("--db", required=True)
-    ap.add_argument("--host", default="127.0.0.1")
-    ap.add_argument("--port", type=int, default=8000)
-    ap.add_argument("--quiet", action="store_true")
-    args = ap.parse_args(argv)
-    try:
-        serve(load_config(args.config), args.db, args.host, args.port, quiet=args.quiet)
-    except MeshError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(1)
-
-
-if __name__ == "__main__":
-    main()

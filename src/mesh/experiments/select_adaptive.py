@@ -1,6 +1,6 @@
-"""Choosing MESH-adapt's configuration on a validation split of the train teams (never the test split).
+"""Choose MESH-adapt's configuration on a validation split of the train teams (never the test split).
 
-``python -m mesh.evaluate.select_adaptive [--layout L ...] [--games G] [--write DIR] [--json PATH]``
+``mesh run select-adaptive [--layout L ...] [--games G] [--write DIR] [--json PATH]``
 
 For every layout, on the validation folds of :mod:`mesh.learn.validation_population` (chefs of
 train teams, modelled from a ``bc_all`` that never saw their team):
@@ -27,10 +27,9 @@ Reference agents (``mesh``, ``mesh-bayes``) are scored too, with the fold's own 
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +42,7 @@ from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import make_agent
 from mesh.env.layout import load_layout
+from mesh.experiments import ConfigError, command_line
 from mesh.learn.multi_ppo import batches, train_many
 from mesh.learn.population_ppo import popgen_job, train_popgen
 from mesh.learn.validation_population import build_folds, validation_dir
@@ -279,10 +279,10 @@ def choose(results: list[dict]) -> dict:
     return best if best["choice"]["score"] > 0 else next(r for r in results if r["generalist"] == "baseline")
 
 
-def write_choice(result: dict, root: Path) -> Path:
-    """``<root>/train/<layout>/adaptive.json`` with the choice and the command that made it."""
+def write_choice(result: dict, root: Path, command: str) -> Path:
+    """``<root>/train/<layout>/adaptive.json`` with the choice and ``command``, the command that made it."""
     path = Path(root) / "train" / result["layout"] / f"{CHOICE_FILE}.json"
-    return artifacts.write_manifest(path, "python -m mesh.evaluate.select_adaptive " + " ".join(sys.argv[1:]),
+    return artifacts.write_manifest(path, command,
                                     0, {k: v for k, v in result.items() if k != "choice"},
                                     {"gamma": GAMMA, "check_step": CHECK_STEP,
                                      "validation_steps": VALIDATION_STEPS}, choice=result["choice"],
@@ -322,24 +322,42 @@ def report(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.select_adaptive", description=__doc__.split("\n")[0])
-    ap.add_argument("--layout", action="append", choices=LAYOUTS, help="layouts (default: all five)")
-    ap.add_argument("--games", type=int, default=10, help="games per validation chef per position and seed")
-    ap.add_argument("--train-seed", type=int, action="append", help="PPO training seeds (default 0 1 2)")
-    ap.add_argument("--write", type=Path, default=None, help="library root to write <layout>/adaptive.json into")
-    ap.add_argument("--json", type=Path, default=None, help="write all results to this JSON file")
-    ap.add_argument("--generalist", action="append", choices=("baseline", "popgen"),
-                    help="generalists to try (default both; popgen trains one PPO per fold and seed)")
-    ap.add_argument("--popgen-seed", type=int, action="append",
-                    help="PPO training seeds of the popgen candidates (default: the --train-seed ones; each is "
-                         "one training per fold)")
-    ap.add_argument("--report", type=Path, default=None,
-                    help="print the markdown report of a saved --json result and stop (plays nothing)")
-    a = ap.parse_args(argv)
+@dataclass
+class Config:
+    """What the selection plays, and where its choice and results go."""
+
+    layout: list[str] = field(default_factory=list, metadata={"help": "Layouts (default: all five; repeatable)."})
+    games: int = field(default=10, metadata={"help": "Games per validation chef per position and seed."})
+    train_seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)."})
+    write: Path | None = field(default=None,
+                               metadata={"help": "Library root to write <layout>/adaptive.json into."})
+    json: Path | None = field(default=None, metadata={"help": "Write all results to this JSON file."})
+    generalist: list[str] = field(default_factory=list, metadata={
+        "help": "Generalists to try, baseline or popgen (default both; popgen trains one PPO per fold and seed)."})
+    popgen_seed: list[int] = field(default_factory=list, metadata={
+        "help": "PPO training seeds of the popgen candidates (default: the --train-seed ones; each is one "
+                "training per fold)."})
+    report: Path | None = field(default=None, metadata={
+        "help": "Print the markdown report of a saved --json result and stop (plays nothing)."})
+
+    def __post_init__(self) -> None:
+        bad = [x for x in self.layout if x not in LAYOUTS]
+        if bad:
+            raise ConfigError(f"unknown layout '{bad[0]}'; the layouts are {', '.join(LAYOUTS)}.")
+        bad = [x for x in self.generalist if x not in ("baseline", "popgen")]
+        if bad:
+            raise ConfigError(f"unknown generalist '{bad[0]}'; choose baseline or popgen.")
+        if self.games < 1:
+            raise ConfigError(f"--games must be at least 1, not {self.games}.")
+
+
+def main(config: Config) -> int:
+    """Select per layout (or print a saved report); write the choices and results where asked."""
+    a = config
     if a.report:
         print(report(json.loads(a.report.read_text())))
         return 0
+    command = command_line("select-adaptive", config)
     out = []
     for layout in a.layout or LAYOUTS:
         t0 = time.perf_counter()
@@ -354,7 +372,7 @@ def main(argv: list[str] | None = None) -> int:
         out.append(res)
         print(f"{layout}: chosen {res['choice']}")
         if a.write:
-            print(f"wrote {write_choice(res, a.write)}")
+            print(f"wrote {write_choice(res, a.write, command)}")
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1) + "\n")
     for r in out:
@@ -363,7 +381,3 @@ def main(argv: list[str] | None = None) -> int:
                   f"identification@30s {g['identification_30s']}, score {g['score_min_diff']}")
         print(f"{r['layout']}: chosen {r['choice']['generalist']} / {r['choice']['candidate']}")
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

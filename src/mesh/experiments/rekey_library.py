@@ -1,4 +1,4 @@
-"""Carry library manifests over to the current job-key scheme without retraining (a migration).
+"""Carry the library's PPO manifests over to the current job-key scheme without retraining (a migration).
 
 The PPO job key used to include the reporting settings ``eval_games`` / ``eval_every`` and no
 assignment digest. For each PPO manifest of the library this recomputes the key the artefact was
@@ -7,16 +7,17 @@ current job of the same name; only when that old key equals the manifest's ``con
 artefact provably came from this job's config) is the key rewritten to the current scheme, with the
 old one kept as ``legacy_config_key``. Anything else is left alone (and will be retrained).
 
-    python -m mesh.learn.rekey [--protocol train --protocol all] [--dry-run]
+    mesh run rekey-library [--protocol train --protocol all] [--dry-run]
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
+from dataclasses import dataclass, field
 
 from mesh.env.layout import STUDY_LAYOUTS
+from mesh.experiments import ConfigError
 from mesh.learn.jobs import Job, _keyed
 from mesh.learn.pipeline import PipelineConfig, ppo_jobs
 from mesh.paths import atomic_write_text
@@ -58,17 +59,25 @@ def rekey(protocols: list[str], layouts: list[str], seeds: list[int], dry_run: b
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--protocol", action="append", choices=artifacts.PROTOCOLS)
-    ap.add_argument("--ppo-seed", type=int, action="append")
-    ap.add_argument("--dry-run", action="store_true")
-    a = ap.parse_args(argv)
+@dataclass
+class Config:
+    """Which manifests to look at, and whether to rewrite them."""
+
+    protocol: list[str] = field(default_factory=list, metadata={"help": "train or all (default both; repeatable)."})
+    ppo_seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)."})
+    dry_run: bool = field(default=False, metadata={"help": "Report what would change; write nothing."})
+
+    def __post_init__(self) -> None:
+        bad = [p for p in self.protocol if p not in artifacts.PROTOCOLS]
+        if bad:
+            raise ConfigError(f"unknown protocol '{bad[0]}'; choose {' or '.join(artifacts.PROTOCOLS)}.")
+
+
+def main(config: Config) -> int:
+    """Rekey what provably matches; 1 when a manifest matched no known scheme (it will be retrained)."""
+    a = config
     rows = rekey(a.protocol or list(artifacts.PROTOCOLS), list(STUDY_LAYOUTS), a.ppo_seed or [0, 1, 2], a.dry_run)
     for r in rows:
         print(f"{r['artefact']}: {r['status']}")
     return 0 if all(r["status"] != "no match" for r in rows) else 1
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""The first steps of ``mesh reproduce``: the trials (1), the strategies (2) and the check that the
+"""The first steps of the reproduce experiment: the trials (1), the strategies (2) and the check that the
 policy library was trained on those strategies (3)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import json
 import shlex
 
 from mesh.errors import MeshError
-from mesh.evaluate.reproduce_plan import Plan, Section, _mesh
+from mesh.experiments.reproduce.plan import Plan, Section, _mesh
 from mesh.learn.jobs import is_done
 from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, population_job, ppo_jobs
 from mesh.paths import cache_dir

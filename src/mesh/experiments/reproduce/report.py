@@ -2,9 +2,9 @@
 evaluation) and writes the results report with its provenance and summary.
 
 Each step is a function that does one thing and returns its numbers together with the report lines
-made from them (:class:`mesh.evaluate.reproduce_plan.Section`); every sentence that states a finding
-is written from those numbers, never by hand (:mod:`mesh.evaluate.reproduce_inputs`,
-:mod:`mesh.evaluate.reproduce_evaluations`). ``mesh.cli.reproduce`` only parses options.
+made from them (:class:`mesh.experiments.reproduce.plan.Section`); every sentence that states a finding
+is written from those numbers, never by hand (:mod:`mesh.experiments.reproduce.inputs`,
+:mod:`mesh.experiments.reproduce.evaluations`). ``mesh.cli.reproduce`` only parses options.
 
 Fair comparison rules (docs/results.md): every learned agent of a table acts under the same action
 rule; the held-out population table pairs agents by person (each member plays every agent with the
@@ -21,67 +21,21 @@ from pathlib import Path
 import numpy as np
 
 from mesh.data.trials import store_path
-from mesh.evaluate import ground_truth, matching_report
-from mesh.evaluate.reproduce_evaluations import (
+from mesh.evaluate import ground_truth
+from mesh.experiments.reproduce import matching
+from mesh.experiments.reproduce.evaluations import (
     step_crossplay,
     step_experts,
     step_identification,
     step_population,
     step_proxy,
 )
-from mesh.evaluate.reproduce_inputs import step_data, step_library, step_strategies
-from mesh.evaluate.reproduce_plan import AGENTS, BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
+from mesh.experiments.reproduce.inputs import step_data, step_library, step_strategies
+from mesh.experiments.reproduce.plan import AGENTS, BELIEF_AGENTS, COMPARED, CONTROL, PROTOCOLS, Plan, Section
 from mesh.paths import atomic_write_text, portable_path
 from mesh.policies import artifacts
 from mesh.provenance import build_provenance, digest, file_digest, provenance_markdown, trial_store_source
 from mesh.strategy.artefacts import load_result, results_from
-
-# ---- 1. data --------------------------------------------------------------------------------------
-
-
-
-# ---- 2. strategies --------------------------------------------------------------------------------
-
-
-
-# ---- 3. library -----------------------------------------------------------------------------------
-
-
-
-
-
-# ---- 4. the held-out population, paired -----------------------------------------------------------
-
-
-
-
-
-
-
-
-
-
-
-# ---- 5. the proxy partner (one average person) ------------------------------------------------------
-
-
-
-
-
-# ---- 6. the experts ---------------------------------------------------------------------------------
-
-
-
-# ---- 7. identification --------------------------------------------------------------------------------
-
-
-
-# ---- 8. cross-play ------------------------------------------------------------------------------------
-
-
-
-# ---- the report ------------------------------------------------------------------------------------------
-
 
 
 def library_digest(protocol: str, layouts: list[str]) -> str:
@@ -175,9 +129,9 @@ def run(plan: Plan, progress: Callable[[], None] | None = None) -> dict:
         experts = step_experts(plan, proxy)
         ident = step_identification(plan)
         cross = step_crossplay(plan)
-        truth_lines, truth = matching_report.step_ground_truth(plan.layouts, plan.train_seeds, plan.truth_games)
-        model_lines, models = matching_report.step_human_models(plan.layouts)
-        verdict_lines = matching_report.people_verdicts(plan.layouts, population.data, ident.data["unseen"],
+        truth_lines, truth = matching.step_ground_truth(plan.layouts, plan.train_seeds, plan.truth_games)
+        model_lines, models = matching.step_human_models(plan.layouts)
+        verdict_lines = matching.people_verdicts(plan.layouts, population.data, ident.data["unseen"],
                                                         plan.action_rule, truth)
     prov_lines, prov = provenance_lines(plan, strategies.data["results_dir"],
                                         {"trials": data.data["trials"], "transitions": data.data["transitions"],

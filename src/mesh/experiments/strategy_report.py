@@ -1,12 +1,12 @@
-"""Markdown summaries of saved results and of the synthetic recovery check, for docs/strategies.md.
+"""Print Markdown summaries of saved strategy results and of the synthetic recovery check (docs/strategies.md).
 
-``python -m mesh.strategy.report [RESULTS_DIR] [--synthetic]`` prints them.
+``mesh run strategy-report [--results DIR] [--synthetic] [--describe]`` prints them.
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from sklearn.metrics import adjusted_rand_score
@@ -60,22 +60,29 @@ def synthetic_table(seeds: Sequence[int] = (0, 1, 2), families: Sequence[str] = 
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str]) -> None:
-    """Print the tables (and descriptions) of ``argv[0]`` (default: the committed results)."""
-    args = [a for a in argv if not a.startswith("--")]
-    root = Path(args[0]) if args else committed_results_dir()
-    if "--synthetic" in argv:
+@dataclass
+class Config:
+    """Which results to summarise."""
+
+    results: Path | None = field(default=None, metadata={
+        "help": "A folder of strategy results (default: the committed ones)."})
+    synthetic: bool = field(default=False, metadata={
+        "help": "Print the synthetic recovery table instead (fits HMMs on sequences from known models)."})
+    describe: bool = field(default=False, metadata={"help": "Also print what sets each strategy apart."})
+
+
+def main(config: Config) -> int:
+    """Print the tables (and descriptions) of the results folder."""
+    root = config.results or committed_results_dir()
+    if config.synthetic:
         print(synthetic_table())
-        return
+        return 0
     for protocol in PROTOCOLS:
         print(f"### protocol `{protocol}`\n")
         print(results_table(root, protocol))
         print()
-    if "--describe" in argv:
+    if config.describe:
         for protocol in PROTOCOLS:
             for layout in STUDY_LAYOUTS:
                 print(f"```text\n{format_descriptions(load_result(layout, protocol, root))}\n```\n")
-
-
-if __name__ == "__main__":
-    main(sys.argv[1:])
+    return 0

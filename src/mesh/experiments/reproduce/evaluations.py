@@ -1,4 +1,4 @@
-"""The evaluation steps of ``mesh reproduce``: the held-out population, paired (4), the proxy partner (5),
+"""The evaluation steps of the reproduce experiment: the held-out population, paired (4), the proxy partner (5),
 the experts (6), strategy identification (7) and cross-play (8); every finding sentence is written
 here from the numbers."""
 
@@ -13,7 +13,8 @@ from mesh.agents.moe import strategy_count
 from mesh.evaluate import experiments, results
 from mesh.evaluate.experiments import paired_verdict
 from mesh.evaluate.ground_truth import comparison_table
-from mesh.evaluate.reproduce_plan import (
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+from mesh.experiments.reproduce.plan import (
     AGENTS,
     BELIEF_AGENTS,
     COMPARED,
@@ -26,7 +27,6 @@ from mesh.evaluate.reproduce_plan import (
     _table,
     cell,
 )
-from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
 
 
 def population_games(plan: Plan, rule: str, progress: Callable[[], None] | None = None) -> pd.DataFrame:
@@ -134,7 +134,7 @@ def control_lines(plan: Plan, control: dict) -> list[str]:
     rule = plan.action_rule
     lines = [f"### Against the equal-compute control `{CONTROL}`, `{rule}`", "",
              f"`{CONTROL}` is the baseline fine-tuned with `popgen`'s exact recipe (1M steps, the same training seeds "
-             "and hyperparameters; `python -m mesh.learn.population_ppo --control`) but with the baseline's own "
+             "and hyperparameters; `mesh run popgen --control`) but with the baseline's own "
              "partner `bc_all`: an agent that trained beyond the baseline is measured against it, so that extra "
              "training is not read as adaptation. Verdicts: paired t-test over members, uncorrected and Holm-corrected "
              "over the cells; the last column gives the mean paired difference of each PPO training seed.", ""]

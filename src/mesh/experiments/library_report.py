@@ -1,14 +1,14 @@
-"""Markdown tables of the pretrained library, read from its manifests (for docs/policies.md).
+"""Print the Markdown tables of the pretrained library, read from its manifests (for docs/policies.md).
 
-``python -m mesh.learn.library_report [--root DIR]`` prints: BC held-out accuracy/NLL vs the
+``mesh run library-report [--root DIR]`` prints: BC held-out accuracy/NLL vs the
 majority predictor, BC+BC soups per 400 steps, θ_k per layout and strategy, and every PPO policy's
 training steps, time and ``h_proxy`` reward in both positions (with Carroll et al.'s PPO_BC figure).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mesh.env.layout import STUDY_LAYOUTS
@@ -97,17 +97,19 @@ def ppo_table(root: Path) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m mesh.learn.library_report")
-    ap.add_argument("--root", type=Path, default=None)
-    a = ap.parse_args(argv)
-    root = a.root or artifacts.pretrained_root()
+@dataclass
+class Config:
+    """Which library to read."""
+
+    root: Path | None = field(default=None, metadata={"help": "Library root (default: the shipped one)."})
+
+
+def main(config: Config) -> int:
+    """Print the four tables."""
+    root = config.root or artifacts.pretrained_root()
     for title, fn in (("Held-out action prediction", heldout_table), ("BC+BC soups per 400 steps", soups_table),
                       ("IRL θ_k (unit norm)", theta_table),
                       ("PPO policies", ppo_table)):
         print(f"### {title}\n\n{fn(root)}\n")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mesh.evaluate.matching_report import people_verdicts
+from mesh.experiments.reproduce.matching import people_verdicts
 
 
 def _row(layout, idx, diff, verdict):

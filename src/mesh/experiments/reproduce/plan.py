@@ -1,4 +1,4 @@
-"""What ``mesh reproduce`` runs (:class:`Plan`), what each of its steps returns (:class:`Section`), and the
+"""What the reproduce experiment runs (:class:`Plan`), what each of its steps returns (:class:`Section`), and the
 helpers the steps share (running a ``mesh`` sub-command, table cells)."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ PROTOCOLS = {
     "all": ("h_all", 25, "paper protocol: `all` library (every team), human-(ALL) proxy"),
     "train": ("h_proxy", 100, "held-out protocol: `train` library (train split), held-out people"),
 }
-CONTROL = "baseline+1M"  # the equal-compute control (mesh.learn.population_ppo --control)
+CONTROL = "baseline+1M"  # the equal-compute control (mesh run popgen --control)
 AGENTS = ("mesh", "mesh-bayes", "mesh-adapt", "baseline", CONTROL)
 BELIEF_AGENTS = ("mesh", "mesh-bc", "mesh-bayes", "mesh-adapt")
 COMPARED = ("mesh", "mesh-bayes", "mesh-adapt")  # each gets paired tables against the baseline and the control

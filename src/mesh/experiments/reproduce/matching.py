@@ -1,23 +1,19 @@
-"""The strategy-matching sections of ``mesh reproduce``: ground truth, human models, and per layout
-whether the 2019 people show strategies an adaptive partner can exploit.
+"""The strategy-matching sections of the reproduce report: ground truth, human models, and per layout
+whether the 2019 people show strategies an adaptive partner can exploit (also the ``matching-report``
+experiment's, from saved numbers).
 
 Every finding sentence is written here from the numbers (:mod:`mesh.evaluate.ground_truth`,
 :mod:`mesh.evaluate.human_models`, and the population and identification sections of
-:mod:`mesh.evaluate.reproduce`).
+:mod:`mesh.experiments.reproduce.evaluations`).
 """
 
 from __future__ import annotations
-
-import argparse
-import json
-from pathlib import Path
 
 import numpy as np
 
 from mesh.agents.ground_truth import GENERALIST, POOL, pool_command
 from mesh.evaluate import ground_truth, human_models
 from mesh.evaluate.significance import cohen_kappa
-from mesh.paths import write_or_print
 from mesh.policies import artifacts
 
 KAPPA_CHANCE = 0.2  # identification counts as above chance beyond this κ
@@ -142,31 +138,4 @@ def kappa_lines(unseen: dict, agents: tuple[str, ...] = ("mesh", "mesh-bc", "mes
     return lines
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``python -m mesh.evaluate.matching_report --summary S --control C [--truth T] [--md OUT]``: the
-    people section (identification with κ, the per-layout verdict) from saved numbers: a reproduce
-    summary (``docs/figures/results/summary_train.json``), the paired rows of the adaptive agent
-    against the control (``python -m mesh.evaluate.paired A.json CONTROL.json --json C``) and,
-    optionally, a ground-truth evaluation (``python -m mesh.evaluate.ground_truth --json T``)."""
-    ap = argparse.ArgumentParser(prog="python -m mesh.evaluate.matching_report", description=main.__doc__)
-    ap.add_argument("--summary", type=Path, required=True)
-    ap.add_argument("--control", type=Path, required=True)
-    ap.add_argument("--truth", type=Path)
-    ap.add_argument("--rule", default="sample")
-    ap.add_argument("--md", type=Path)
-    a = ap.parse_args(argv)
-    unseen = json.loads(a.summary.read_text())["identification"]["unseen"]
-    rows = json.loads(a.control.read_text())
-    truth = json.loads(a.truth.read_text()) if a.truth else {}
-    lines = ["### Identification of unseen people, with Cohen's κ", "", *kappa_lines(unseen), "",
-             *people_verdicts(list(unseen), {"control": {f"{a.rule}/mesh-adapt": rows}}, unseen, a.rule, truth)]
-    text = "\n".join(lines) + "\n"
-    write_or_print(text, a.md)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
-__all__ = ["kappa_lines", "main", "ready_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
+__all__ = ["kappa_lines", "ready_layouts", "response_seeds", "step_ground_truth", "step_human_models", "people_verdicts"]
