@@ -101,15 +101,6 @@ def test_report_lists_the_options_and_prints_the_chosen_eta(tmp_path):
     assert ng2 in text
 
 
-def test_module_command_rejects_a_bad_option_with_exit_2(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "mesh.analysis", "--synthetic", "10", "--out", str(tmp_path), "--alpha", "2"],
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 2 and "Traceback" not in r.stderr and "alpha" in r.stderr
-
-
 def test_study_analyze_rejects_a_bad_option_value_and_an_unknown_flag_with_exit_2(tmp_path):
     base = [sys.executable, "-m", "mesh", "study", "analyze", "--db", f"sqlite:///{tmp_path}/none.db"]
     bad = subprocess.run([*base, "--gg", "sometimes"], capture_output=True, text=True)

@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import math
 import sys
 import types
 
 import numpy as np
 import pandas as pd
 import pytest
-from mesh.analysis.__main__ import main
 
 from mesh.analysis import AnalysisError
 from mesh.analysis.report import analyze, analyze_db
@@ -141,24 +139,6 @@ def test_analyze_db_reads_the_tidy_tables_through_load_tidy(tmp_path, monkeypatc
     r = analyze_db("sqlite:///study.db", tmp_path, figures=False)
     assert seen["url"] == "sqlite:///study.db" and r["n_included"] == 10
     assert (tmp_path / "report.md").exists()
-
-
-def test_module_command_prints_json(tmp_path, capsys):
-    assert main(["--synthetic", "30", "--out", str(tmp_path), "--json", "--no-figures"]) == 0
-    r = json.loads(capsys.readouterr().out)
-    assert r["n_participants"] == 30 + 2 and r["exclusions"] == {
-        "incomplete": 2,
-        "low_key_presses": 2,
-        "out_of_design": 0,
-        "key_press_outlier": 1,
-    }
-    assert math.isfinite(r["anova"]["soups"][1]["F"])
-
-
-def test_module_command_reports_errors_in_one_line(tmp_path, capsys):
-    assert main(["--synthetic", "1", "--out", str(tmp_path)]) == 1
-    err = capsys.readouterr().err
-    assert err.startswith("error: ") and err.count("\n") == 1
 
 
 def test_bad_likert_values_and_repeated_preferences_are_noted(tmp_path):

@@ -37,3 +37,23 @@ def test_verdicts_name_each_missing_condition():
     truth["results"][0]["comparisons"]["gt-adapt vs gt_generalist"][0]["verdict_holm"] = "wins"
     lines = [x for x in people_verdicts(["c"], population, unseen, "sample", truth) if x.startswith("* ")]
     assert "lies in the people" in lines[0]
+
+
+def test_the_experiment_writes_the_section_from_a_saved_summary(tmp_path):
+    import json
+
+    from mesh.experiments.matching_report import Config, main
+    from mesh.paths import repo_root
+
+    summary = repo_root() / "docs" / "figures" / "results" / "summary_train.json"
+    rows = json.loads(summary.read_text())["population"]["control"]["sample/mesh-adapt"]
+    (tmp_path / "control.json").write_text(json.dumps(rows))
+    assert main(Config(summary=summary, control=tmp_path / "control.json", md=tmp_path / "people.md")) == 0
+    text = (tmp_path / "people.md").read_text()
+    assert text.startswith("### Identification of unseen people, with Cohen's κ\n")
+    verdicts = [line for line in text.splitlines() if line.startswith("* **")]
+    assert [v.split(":")[0] for v in verdicts] == [f"* **{lay}" for lay in json.loads(summary.read_text())[
+        "identification"]["unseen"]]
+    # the same verdicts, word for word up to the ground-truth clause, as the committed report
+    report = (repo_root() / "docs" / "results.md").read_text()
+    assert all(v.split(" On ground truth")[0] in report for v in verdicts)

@@ -97,8 +97,6 @@ def test_loading_an_agent_does_not_reach_the_harness():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     assert r.stdout.strip() == "[]"
-    r = subprocess.run([sys.executable, "-m", "mesh.learn.bc", "--help"], capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and "--layout" in r.stdout  # the command the shipped manifests record still runs
 
 
 def _mesh_imports(module: str) -> set[str]:
@@ -135,6 +133,11 @@ def _mesh_imports(module: str) -> set[str]:
 
 
 def test_bc_reaches_neither_the_harness_nor_the_agent_library():
+    import importlib.util
+
+    # no file circle either: bc.py runs nothing as a script (the `__main__` shim into bc_library is gone)
+    assert "mesh.learn.bc_library" not in _mesh_imports("mesh.learn.bc")
+    assert "__main__" not in Path(importlib.util.find_spec("mesh.learn.bc").origin).read_text()
     seen, todo = set(), ["mesh.learn.bc"]
     while todo:
         for name in _mesh_imports(todo.pop()) - seen:
