@@ -6,8 +6,8 @@ people, teams or partners (``mesh evaluate`` with a test-split partner, ``mesh s
 --split test``, ``mesh reproduce``, ``python -m mesh.evaluate.ground_truth``) appends one line here
 once its numbers exist: the UTC date, the command line, the git commit (and whether ``src/`` had
 uncommitted changes), the candidate agents, the partners and split, the layouts, the seeds and the
-result file, if any. Reports built from saved numbers (``python -m mesh.evaluate.paired``,
-``python -m mesh.evaluate.matching_report``) evaluate nothing and append nothing.
+result file, if any. Reports built from saved numbers (``mesh run paired``,
+``mesh run matching-report``) evaluate nothing and append nothing.
 
 The ledger is ``benchmarks/test_ledger.jsonl`` of the checkout (``$MESH_CACHE/test_ledger.jsonl``
 outside one); ``MESH_TEST_LEDGER`` names another file. Lines are only ever appended, never rewritten.
