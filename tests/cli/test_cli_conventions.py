@@ -34,6 +34,7 @@ def test_protocol_commands_found():
 @pytest.mark.parametrize("path", PROTOCOL_COMMANDS, ids=[" ".join(p) for p in PROTOCOL_COMMANDS])
 def test_a_bad_protocol_is_a_usage_error(path, capsys):
     required = {"evaluate": ["--agent", "bc_all", "--partner", "h_proxy", "--all"],
+                "run bc-models": ["--layout", "cramped_room"], "run irl-rewards": ["--layout", "cramped_room"],
                 "strategies show": ["cramped_room"], "strategies assign": ["--layout", "cramped_room"]}
     code, out, err = _run([*path, *required.get(" ".join(path), []), "--protocol", "nope"], capsys)
     assert code == 2 and out == "" and err.count("\n") == 1

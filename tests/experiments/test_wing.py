@@ -20,9 +20,6 @@ from mesh.experiments import EXPERIMENTS
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "src" / "mesh"
 WING = SRC / "experiments"
-# Experiments still inside mesh.evaluate that the second experiments helper moves into the wing; until
-# then they are on the wing's floor of docs/ARCHITECTURE.md and may import it.
-MOVING = ("evaluate/reproduce.py", "evaluate/reproduce_evaluations.py", "evaluate/matching_report.py")
 
 
 def _imports(path: Path) -> list[tuple[str, list[str], int]]:
@@ -40,7 +37,7 @@ def test_the_library_never_imports_the_wing():
     bad = []
     for path in sorted(SRC.rglob("*.py")):
         rel = path.relative_to(SRC).as_posix()
-        if rel.startswith(("experiments/", "cli/")) or rel in MOVING:
+        if rel.startswith(("experiments/", "cli/")):
             continue
         for module, names, line in _imports(path):
             if module == "mesh.experiments" or module.startswith("mesh.experiments.") or \

@@ -17,6 +17,7 @@ from typing import Any
 
 import typer
 
+from mesh.cli.options import choice
 from mesh.experiments import EXPERIMENTS, ConfigError, experiment
 
 _click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
@@ -37,8 +38,22 @@ def _parameter(f: dataclasses.Field, annotation: Any) -> inspect.Parameter:
         names = [flag]
     if isinstance(default, list) and not default:
         default = None  # typer's repeatable option with nothing given: the field's own empty default
-    option = typer.Option(default, *names, help=f.metadata.get("help"), show_default=default not in (None, ...))
+    annotation, allowed = _choices(annotation)
+    option = typer.Option(default, *names, help=f.metadata.get("help"), show_default=default not in (None, ...),
+                          callback=choice(*allowed) if allowed else None)
     return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=option, annotation=annotation)
+
+
+def _choices(annotation: Any) -> tuple[Any, tuple[str, ...]]:
+    """A ``Literal[...]`` (or ``list[Literal[...]]``) field as ``str`` (``list[str]``) with its allowed
+    values, checked by the same callback as every other command's choices (one line, status 2)."""
+    if typing.get_origin(annotation) is typing.Literal:
+        return str, typing.get_args(annotation)
+    if typing.get_origin(annotation) is list:
+        (inner,) = typing.get_args(annotation)
+        if typing.get_origin(inner) is typing.Literal:
+            return list[str], typing.get_args(inner)
+    return annotation, ()
 
 
 def _command(name: str, module: ModuleType) -> Any:

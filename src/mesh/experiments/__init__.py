@@ -48,6 +48,8 @@ from mesh.errors import MeshError
 
 # name -> (module, the first line of its docstring), sorted by name; `mesh run --help` lists them.
 EXPERIMENTS: dict[str, tuple[str, str]] = {
+    "bc-models": ("mesh.experiments.bc_models",
+                  "Train a layout's BC models (bc_all, h_proxy, bc_<k>) into a library, with other BC settings if asked."),
     "ground-truth": ("mesh.experiments.ground_truth.pool",
                      "Train the ground-truth partner pool of every layout and the responses that answer it."),
     "ground-truth-eval": ("mesh.experiments.ground_truth.evaluation",
@@ -56,8 +58,26 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
                             "Compare the responses of two fine-tuning recipes on the validation partners."),
     "ground-truth-why": ("mesh.experiments.ground_truth.why",
                          "Why matching gains little on a ground-truth pool: separability, recognisers, cross-play."),
+    "irl-rewards": ("mesh.experiments.irl_rewards",
+                    "Fit the MaxEnt IRL rewards θ_k of every strategy of a layout (irl_theta.json), outside the pipeline."),
+    "library-report": ("mesh.experiments.library_report",
+                       "Print the Markdown tables of the pretrained library, read from its manifests (for docs/policies.md)."),
+    "matching-report": ("mesh.experiments.matching_report",
+                        "Write the people section of the results from saved numbers: identification with κ, the per-layout verdict."),
+    "paired": ("mesh.experiments.paired",
+               "Print the paired population table of two saved ``mesh evaluate --partner h_population --json`` outputs."),
     "popgen": ("mesh.experiments.popgen",
                "Fine-tune the baseline with the train-split chefs (popgen) or bc_all (the control baseline+1M)."),
+    "rekey-library": ("mesh.experiments.rekey_library",
+                      "Carry the library's PPO manifests over to the current job-key scheme without retraining (a migration)."),
+    "reproduce": ("mesh.experiments.reproduce",
+                  "Reproduce the results end to end: data → strategies → library → evaluation, and the results report."),
+    "select-adaptive": ("mesh.experiments.select_adaptive",
+                        "Choose MESH-adapt's configuration on a validation split of the train teams (never the test split)."),
+    "strategy-report": ("mesh.experiments.strategy_report",
+                        "Print Markdown summaries of saved strategy results and of the synthetic recovery check (docs/strategies.md)."),
+    "synthetic-analysis": ("mesh.experiments.synthetic_analysis",
+                           "Analyse a paper-like synthetic study (no database needed): the report, its tables and figures."),
 }
 
 

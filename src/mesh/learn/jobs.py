@@ -44,7 +44,7 @@ class Job:
 
     @property
     def key(self) -> str:
-        keyed = {k: v for k, v in _keyed(self.config).items() if k not in REPORTING_KEYS}
+        keyed = {k: v for k, v in keyed_config(self.config).items() if k not in REPORTING_KEYS}
         if isinstance(keyed.get("ppo"), dict):
             keyed["ppo"] = {k: v for k, v in keyed["ppo"].items() if k not in UNKEYED_PPO}
         blob = json.dumps([self.kind, self.layout, self.protocol, self.name, keyed], sort_keys=True)
@@ -67,7 +67,7 @@ _LATER_REWARD_DEFAULTS = {"task_reward": False, "theta_scale": 20.0, "utility": 
 _LATER_PPO_DEFAULTS = {"init_actor": "", "actor_warmup_steps": 0}
 
 
-def _keyed(config: dict[str, Any]) -> dict[str, Any]:
+def keyed_config(config: dict[str, Any]) -> dict[str, Any]:
     ppo = config.get("ppo")
     if not isinstance(ppo, dict):
         return config

@@ -1,4 +1,4 @@
-"""The evaluation steps of ``mesh reproduce``: the held-out population, paired (4), the proxy partner (5),
+"""The evaluation steps of the reproduce experiment: the held-out population, paired (4), the proxy partner (5),
 the experts (6), strategy identification (7) and cross-play (8); every finding sentence is written
 here from the numbers."""
 
@@ -12,7 +12,9 @@ import pandas as pd
 from mesh.agents.moe import strategy_count
 from mesh.evaluate import experiments, results
 from mesh.evaluate.experiments import paired_verdict
-from mesh.evaluate.reproduce_plan import (
+from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
+from mesh.experiments.ground_truth.evaluation import comparison_table
+from mesh.experiments.reproduce.plan import (
     AGENTS,
     BELIEF_AGENTS,
     COMPARED,
@@ -25,8 +27,6 @@ from mesh.evaluate.reproduce_plan import (
     _table,
     cell,
 )
-from mesh.evaluate.significance import cohen_kappa, seed_spread, with_holm
-from mesh.experiments.ground_truth.evaluation import comparison_table
 
 
 def population_games(plan: Plan, rule: str, progress: Callable[[], None] | None = None) -> pd.DataFrame:

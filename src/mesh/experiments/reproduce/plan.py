@@ -1,4 +1,4 @@
-"""What ``mesh reproduce`` runs (:class:`Plan`), what each of its steps returns (:class:`Section`), and the
+"""What the reproduce experiment runs (:class:`Plan`), what each of its steps returns (:class:`Section`), and the
 helpers the steps share (running a ``mesh`` sub-command, table cells)."""
 
 from __future__ import annotations
