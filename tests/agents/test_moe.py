@@ -196,12 +196,3 @@ def test_registered_variants_use_the_bc_models_of_the_library():
     moe = load("mesh-bayes", "cramped_room")
     assert moe.belief == "likelihood" and [h.name for h in moe.human_models] == ["bc:0", "bc:1"]
     assert load("mesh-bc", "cramped_room").belief == "mismatch" and load("mesh", "cramped_room").human_models is None
-
-
-def test_step_cost_benchmark_times_both_beliefs():
-    from mesh.evaluate.bench import moe_step_cost
-
-    paper = moe_step_cost(k=4, batches=(1, 4), steps=3)
-    bayes = moe_step_cost(k=4, batches=(1, 4), steps=3, belief="likelihood")
-    assert paper["human_models"] == "experts" and bayes["human_models"] == "bc" and bayes["experts"] == "strategy"
-    assert [r["games"] for r in bayes["rows"]] == [1, 4] and all(r["ms_per_step"] > 0 for r in bayes["rows"])

@@ -51,7 +51,9 @@ def test_help_of_every_command_imports_none_of_its_work():
     loaded = set(done.stderr.split("\n")[-2].split())
     assert "torch" not in loaded and "numpy" not in loaded and "sqlalchemy" not in loaded
     assert "mesh.cli.evaluate" in loaded and "mesh.cli.study.serve" in loaded  # the signatures were read
-    work = {m for m in loaded if m.startswith("mesh.") and not m.startswith("mesh.cli") and m != "mesh.errors"}
+    # mesh.paths (standard library only) tells `mesh bench` where the checkout's benchmarks/ are
+    work = {m for m in loaded if m.startswith("mesh.") and not m.startswith("mesh.cli")
+            and m not in ("mesh.errors", "mesh.paths")}
     assert not work and not {m for m in loaded if m.startswith("mesh.cli.actions.")}
 
 

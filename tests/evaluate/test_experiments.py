@@ -30,7 +30,7 @@ class Biased(Agent):
 def fake_library(monkeypatch):
     """strategy:<k> and bc:<k> prefer action k (k = 0, 1, 2): partner k is best predicted by policy k."""
     # Every module that binds `strategy_count` by name is imported before the patch, so none keeps the stub.
-    for name in ("mesh.agents.adaptive", "mesh.agents.ground_truth", "mesh.evaluate.bench",
+    for name in ("mesh.agents.adaptive", "mesh.agents.ground_truth",
                  "mesh.evaluate.reproduce_evaluations", "mesh.evaluate.select_adaptive"):
         importlib.import_module(name)
     saved = dict(registry._FACTORIES)

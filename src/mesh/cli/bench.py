@@ -1,69 +1,148 @@
-"""``mesh bench``: benchmarks, each printed as ratios measured side by side in one run."""
+"""``mesh bench NAME [options]``: run the benchmark ``benchmarks/NAME.py`` of the checkout.
+
+Benchmarks are not part of the installed package: each is one module of the repository's
+``benchmarks/`` folder with a docstring and a function ``main`` whose parameters are typer options.
+``mesh bench --help`` lists them by the first line of their docstrings, read with ``ast`` (nothing
+imported); ``mesh bench NAME ...`` loads ``benchmarks/NAME.py`` by its path and runs its ``main`` as
+a typer command with the remaining arguments, so each benchmark's options are written once, in its
+own file.
+"""
 
 from __future__ import annotations
 
+import ast
+import importlib.util
+import sys
 from pathlib import Path
+from types import ModuleType
 
 import typer
 
-from mesh.cli.lazy import call
-from mesh.cli.options import choice
+from mesh.errors import MeshError
+from mesh.paths import repo_root
 
-app = typer.Typer(no_args_is_help=True)
-
-
-@app.command()
-def engine(
-    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    quick: bool = typer.Option(False, "--quick", help="Short timings (about 45 s in all)."),
-    jaxmarl_python: Path | None = typer.Option(
-        None, help="Python of a virtualenv with jaxmarl (default: the cache's bench-venv if it exists)."),
-    install_jaxmarl: bool = typer.Option(False, help="First create the cache's bench-venv with jaxmarl."),
-    overcooked_ai: bool = typer.Option(True, help="Time overcooked-ai 1.1.0 (fetched into the cache)."),
-    jaxmarl: bool = typer.Option(True, help="Time JaxMARL's Overcooked when its virtualenv exists."),
-    layout: list[str] | None = typer.Option(None, help="Only these layouts (repeatable)."),
-    seconds: float | None = typer.Option(None, min=0.01, help="Seconds per timed case (overrides --quick's)."),
-) -> None:
-    """This engine's batched step + observation against overcooked-ai and JaxMARL, side by side."""
-    call("mesh.cli.actions.bench:engine", **locals())
+_click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
+PACKAGE = "benchmarks"  # the name the folder's modules are loaded under (they import each other by it)
 
 
-@app.command()
-def train(
-    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    quick: bool = typer.Option(False, "--quick", help="Short timing (within about 45 s)."),
-    layout: str = typer.Option("cramped_room", help="Layout to train on."),
-    n_envs: int | None = typer.Option(None, min=1, help="Parallel games (default: the pipeline's)."),
-    threads: int | None = typer.Option(None, min=1, help="Torch threads (default: the pipeline's)."),
-    population: int | None = typer.Option(None, "--population", min=1, help="Instead: K policies one at a time "
-                                          "(fast and overlap loops) against the same K trained together (multi)."),
-) -> None:
-    """PPO environment steps per second end to end (rollouts and updates), of the loops side by side."""
-    call("mesh.cli.actions.bench:train", **locals())
+def benchmarks_dir() -> Path:
+    """The ``benchmarks/`` folder of the checkout this package runs from; a user error without one."""
+    root = repo_root()
+    if root is None or not (root / PACKAGE).is_dir():
+        raise MeshError("benchmarks run from a checkout of the repository: clone it, `pip install -e .` there "
+                        "and run `mesh bench` from that install.")
+    return root / PACKAGE
 
 
-@app.command()
-def study(
-    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    games: list[int] = typer.Option([50], "--games", min=1, help="Concurrent bot games (repeat for several phases)."),
-    agent: list[str] = typer.Option(["mesh", "baseline"], "--agent", help="Agents the bots meet (repeatable)."),
-    exports: int = typer.Option(0, "--exports", min=0, help="Also run each size while downloading the export this often."),
-    step_ms: float = typer.Option(150.0, min=1.0, help="Step length (ms)."),
-    seconds: float = typer.Option(20.0, min=0.5, help="Length of each bot's round (s)."),
-    layout: str = typer.Option("cramped_room", help="Layout the bots play."),
-    mode: str = typer.Option("human-agent", "--mode", help="human-agent (a bot with an agent per game) or "
-                             "human-human (two bots paired in the lobby per game; --games counts pairs)."),
-) -> None:
-    """The study server under load: N bot games on loopback, p99 step lateness (goal: < 20 ms for 50)."""
-    call("mesh.cli.actions.bench:study", **locals())
+def _is_benchmark(tree: ast.Module) -> bool:
+    """A module of the convention: a ``main`` whose parameters all default to ``typer.Option(...)`` (or
+    ``typer.Argument(...)``), and no ``if __name__ == "__main__"`` (a script of its own is not one)."""
+    mains = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main"]
+    guard = any(isinstance(n, ast.If) and isinstance(n.test, ast.Compare)
+                and getattr(n.test.left, "id", None) == "__name__" for n in tree.body)
+    if len(mains) != 1 or guard:
+        return False
+    args = mains[0].args
+    defaults = [*args.defaults, *(d for d in args.kw_defaults if d is not None)]
+    return len(defaults) == len(args.args) + len(args.kwonlyargs) and all(
+        isinstance(d, ast.Call) and getattr(d.func, "attr", getattr(d.func, "id", None)) in ("Option", "Argument")
+        for d in defaults)
 
 
-@app.command()
-def evaluate(
-    as_json: bool = typer.Option(False, "--json", help="Print the report as JSON only."),
-    quick: bool = typer.Option(False, "--quick", help="Fewer steps and games."),
-    protocol: str = typer.Option("train", callback=choice("train", "all"),
-                                  help="Which library the experts and agents come from: train or all."),
-) -> None:
-    """MoE action-selection cost (K = 4 experts, 1 to 256 games) and the evaluation workload's wall time."""
-    call("mesh.cli.actions.bench:evaluate", **locals())
+def available() -> dict[str, str]:
+    """Benchmark name -> first line of its docstring, for every ``benchmarks/*.py`` of the convention."""
+    found = {}
+    for path in sorted(benchmarks_dir().glob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        if _is_benchmark(tree):
+            doc = (ast.get_docstring(tree) or "").strip()
+            found[path.stem] = doc.splitlines()[0] if doc else ""
+    return found
+
+
+def load_benchmark(name: str) -> ModuleType:
+    """The module ``benchmarks/NAME.py``, loaded by its path as ``benchmarks.NAME``.
+
+    The folder itself becomes the package ``benchmarks`` (no ``__init__.py`` needed), so that a
+    benchmark can import its neighbours, e.g. ``from benchmarks.references.runners import ...``.
+    """
+    folder = benchmarks_dir()
+    path = folder / f"{name}.py"
+    if not path.is_file():
+        raise MeshError(f"no benchmark {name!r} in {folder}.")
+    package = sys.modules.get(PACKAGE)
+    if package is None or Path(list(getattr(package, "__path__", [""]))[0]).resolve() != folder.resolve():
+        spec = importlib.util.spec_from_file_location(PACKAGE, folder / "__init__.py",
+                                                      submodule_search_locations=[str(folder)])
+        package = importlib.util.module_from_spec(spec)
+        sys.modules[PACKAGE] = package
+    full = f"{PACKAGE}.{name}"
+    if full in sys.modules:
+        return sys.modules[full]
+    spec = importlib.util.spec_from_file_location(full, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[full] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(full, None)
+        raise
+    return module
+
+
+def _command(name: str) -> _click.Command:
+    """The click command of ``benchmarks/NAME.py``'s ``main``, named NAME."""
+    module = load_benchmark(name)
+    if not callable(getattr(module, "main", None)):
+        raise MeshError(f"benchmarks/{name}.py has no function main.")
+    holder = typer.Typer(add_completion=False)
+    holder.command(name=name)(module.main)
+    command = typer.main.get_command(holder)  # one command and no callback: the command itself
+    command.name = name
+    return command
+
+
+class BenchGroup(typer.core.TyperGroup):
+    """The benchmarks of ``benchmarks/`` as commands: listed from their docstrings, loaded when run."""
+
+    _listing = False
+
+    def list_commands(self, ctx: _click.Context) -> list[str]:
+        try:
+            return list(available())
+        except MeshError:
+            return []
+
+    def get_command(self, ctx: _click.Context, cmd_name: str) -> _click.Command | None:
+        if self._listing:  # the group's own help: the docstring's line, nothing imported
+            return typer.core.TyperCommand(name=cmd_name, help=available().get(cmd_name, ""))
+        if cmd_name not in available():
+            return None
+        return _command(cmd_name)
+
+    def resolve_command(self, ctx: _click.Context, args: list[str]) -> tuple[str | None, _click.Command | None,
+                                                                            list[str]]:
+        names = available()  # a MeshError (exit 1) without a checkout
+        if args and args[0] not in names and not args[0].startswith("-"):
+            raise _click.exceptions.UsageError(
+                f"No benchmark {args[0]!r}; the benchmarks are {', '.join(names) or 'none'}.", ctx)
+        return super().resolve_command(ctx, args)
+
+    def format_help(self, ctx: _click.Context, formatter: _click.HelpFormatter) -> None:
+        self._listing = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            self._listing = False
+        if repo_root() is None:
+            formatter.write_paragraph()
+            formatter.write_text("No benchmarks here: benchmarks run from a checkout of the repository.")
+
+
+app = typer.Typer(cls=BenchGroup, no_args_is_help=True,
+                  help="Benchmarks of the checkout's benchmarks/ folder, printed as side-by-side ratios.")
+
+
+@app.callback()
+def _group() -> None:
+    """Benchmarks of the checkout's benchmarks/ folder (``mesh bench NAME --help``: its options)."""

@@ -62,8 +62,8 @@ class RulesWarning(UserWarning):
 
 RULES_WARNING = ("{n} of the exported episodes follow the 2019 rules, but overcooked-ai 1.1.0 ignores their "
                  "'old_dynamics' flag and replays them under its own, newer rules, so their states and "
-                 "returns will not reproduce there (`python -m mesh.rollouts.compat_check --trajectory FILE` "
-                 "shows by how much).")
+                 "returns will not reproduce there (`mesh bench overcooked_ai_compat --trajectory FILE` in a "
+                 "checkout shows by how much).")
 
 
 @dataclass

@@ -1,11 +1,9 @@
-"""Simulated participants through the real server, and the load benchmark (``mesh bench study``)."""
+"""Simulated participants through the real server (the load benchmark, ``mesh bench study``, is
+benchmarks/study.py)."""
 
 from __future__ import annotations
 
 import asyncio
-import contextlib
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -162,87 +160,3 @@ def mark_simulated(db_url: str, pids: list[str]) -> int:
         return int(res.rowcount)
     finally:
         eng.dispose()
-
-
-async def _exports(base: str, token: str, n: int, start_s: float, every_s: float) -> list[float]:
-    """``n`` downloads of /admin/export.zip during the games; each one's wall time (s)."""
-    took = []
-    async with httpx.AsyncClient(timeout=300) as client:
-        await asyncio.sleep(start_s)
-        for _ in range(n):
-            t = time.perf_counter()
-            r = await client.get(base + "/admin/export.zip", headers={"Authorization": f"Bearer {token}"})
-            r.raise_for_status()
-            took.append(round(time.perf_counter() - t, 2))
-            await asyncio.sleep(every_s)
-    return took
-
-
-def _phase(srv: ServerProcess, games: int, seconds: float, exports: int, tag: str, human_agent: str,
-           pairs: bool = False) -> dict:
-    srv.metrics(reset=True)
-    per_game = 2 if pairs else 1
-    bots = [Bot(srv.base, f"bench-{tag}-{i:04d}", human_agent=human_agent, seed=i, max_stages=3)
-            for i in range(games * per_game)]
-    stagger = 3.0
-
-    async def run():
-        jobs = [_run_bots(bots, len(bots), stagger_s=stagger)]
-        if exports:
-            jobs.append(_exports(srv.base, srv.admin_token, exports, stagger + 1.0, seconds / (exports + 1)))
-        return await asyncio.gather(*jobs)
-
-    out = asyncio.run(run())
-    results, took = out[0], (out[1] if exports else [])
-    m = srv.metrics()
-    played = sum(1 for r in results if r.rounds) // per_game
-    return {"games": games, "exports": exports, "export_s": took, "games_completed": played,
-            "max_concurrent_games": m.get("max_concurrent_games", 0), "ticks": m.get("ticks", 0),
-            "p50_lateness_ms": m.get("p50_ms"), "p99_lateness_ms": m.get("p99_ms", float("inf")),
-            "max_lateness_ms": m.get("max_ms"), "errors": [r.error for r in results if r.error][:5]}
-
-
-def bench(games: int | list[int] = 50, step_ms: float = 150.0, seconds: float = 20.0, layout: str = "cramped_room",
-          agents: tuple[str, ...] | list[str] = ("mesh", "baseline"), exports: int = 0, db_url: str | None = None,
-          human_agent: str = "keys", nice_bots: bool = True, mode: str = "human-agent") -> dict[str, Any]:
-    """Bot clients each playing one round of ``seconds`` at ``step_ms`` against one server, in phases.
-
-    One phase per entry of ``games`` (that many concurrent games; half meet each of two agents, as
-    the counterbalancing alternates them), and with ``exports`` > 0 a second phase of the same size
-    during which the export is downloaded ``exports`` times, side by side on the same server. The
-    bots run in this process (at a lower CPU priority, ``nice_bots``). The server measures every
-    tick's lateness (actual minus scheduled time); each phase reports its percentiles over all ticks
-    of all its games and the most games that were live at once.
-
-    ``mode="human-human"``: each game is a pair of bots, paired in the lobby, playing together (no
-    agent); ``games`` counts pairs.
-    """
-    sizes = [games] if isinstance(games, int) else list(games)
-    agents = list(agents)
-    tmp = tempfile.TemporaryDirectory(prefix="mesh-bench-")
-    db_url = db_url or f"sqlite:///{tmp.name}/bench.db"
-    overrides = {"step_ms": float(step_ms), "round_s": float(seconds), "tutorial": False, "layouts": [layout],
-                 "agents": agents, "labels": [chr(65 + i) for i in range(len(agents))],
-                 "max_games": max(200, max(sizes) + 10), "demographics": False, "device_check": False,
-                 "new_sessions_per_minute": max(60, 4 * sum(sizes)),
-                 "new_sessions_per_client_per_minute": max(60, 4 * sum(sizes))}
-    pairs = mode == "human-human"
-    if pairs:
-        overrides.update(mode=mode, pair_layouts=[layout], agents=["greedy"], labels=["A"])
-        agents = ["human"]
-    t0 = time.perf_counter()
-    phases = []
-    with ServerProcess(db_url, **overrides) as srv:
-        if nice_bots:
-            with contextlib.suppress(OSError):
-                os.nice(10)  # the load generator yields the CPU to the server under test
-        for k, n in enumerate(sizes):
-            phases.append(_phase(srv, n, seconds, 0, f"{k}a", human_agent, pairs))
-            if exports:
-                phases.append(_phase(srv, n, seconds, exports, f"{k}b", human_agent, pairs))
-    tmp.cleanup()
-    first = phases[0]
-    return {**first, "mode": mode, "agents": agents, "layout": layout, "step_ms": step_ms, "seconds": seconds, "phases": phases,
-            "goal_p99_under_20ms": bool(first["games_completed"] == first["games"] and first["p99_lateness_ms"] < 20.0),
-            "load_avg_1m": round(os.getloadavg()[0], 2), "cpus": os.cpu_count(),
-            "wall_s": round(time.perf_counter() - t0, 1)}

@@ -1,35 +1,33 @@
-"""Check ``featurize(..., spec="overcooked_ai")`` against overcooked-ai's own ``featurize_state``.
+"""Check ``featurize(..., spec="overcooked_ai")`` against overcooked-ai 1.1.0's own ``featurize_state``.
 
-``python -m mesh.rollouts.compat_check [--states 50000] [--trials] [--json]`` plays games on the five
+``mesh bench overcooked_ai_compat [--states 50000] [--trials] [--json]`` plays games on the five
 study layouts under both rule sets (scripted cooks with random moves mixed in, so that pots fill,
 cook and get served and objects end up on counters), featurizes every visited state here and in
 overcooked-ai 1.1.0 (its sdist from the cache, fetched with pip if absent, run in a subprocess by
-``bench_scripts/overcooked_ai_features.py``) and counts equal rows. ``--trials`` adds every
+``references/overcooked_ai_features.py``) and counts equal rows. ``--trials`` adds every
 recorded state of the 2019 human trials (2019 rules). The default encoding is compared too, to
 show how often and where it differs (docs/observations.md explains each difference).
 ``--trajectory FILE`` instead loads an overcooked-ai JSON trajectory file with overcooked-ai's own
-code and replays every step there (docs/engine.md).
+code and replays every step there (docs/engine.md). Exit status 1 when a row differs.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+import typer
 
-from mesh.agents.scripted import GreedyAgent
-from mesh.data.trials import load_trials
-from mesh.env.bench import LAYOUTS, BenchError, _run_script, overcooked_ai_source
-from mesh.env.engine import Engine
-from mesh.env.features import featurize
-from mesh.env.layout import COUNTER, POT, STUDY_LAYOUTS, Layout, load_layout
-from mesh.env.state import GameState
-from mesh.env.statedict import state_to_dict
+from benchmarks.engine import LAYOUTS
+from benchmarks.references.runners import overcooked_ai_source, run_runner
+
+if TYPE_CHECKING:
+    from mesh.env.layout import Layout
+    from mesh.env.state import GameState
 
 OC_NAME = {ours: theirs for ours, theirs, _ in LAYOUTS}
 RULES = ("2019", "new")
@@ -46,6 +44,12 @@ def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, 
     tidy cooking to near-random play that leaves objects on counters and, under the newer rules,
     starts pots that are not full.
     """
+    import numpy as np  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+
+    from mesh.agents.scripted import GreedyAgent  # noqa: PLC0415  heavy: as above
+    from mesh.env.engine import Engine  # noqa: PLC0415  heavy: as above
+    from mesh.env.state import GameState  # noqa: PLC0415  heavy: as above
+
     eng = Engine(layout, rules=rules)
     lay = eng.layout
     games = max(1, min(games if games is not None else n_states // 300, 16, n_states))
@@ -68,6 +72,9 @@ def play_states(layout: str | Layout, rules: str, n_states: int, seed: int = 0, 
 
 def trial_states() -> dict[str, GameState]:
     """Every recorded state of the 2019 human trials, per layout (needs the imported trial data)."""
+    from mesh.data.trials import load_trials  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+    from mesh.env.state import GameState  # noqa: PLC0415  heavy: as above
+
     out: dict[str, list[GameState]] = {}
     for trial in load_trials():
         out.setdefault(trial.layout, []).append(trial.states)
@@ -76,6 +83,8 @@ def trial_states() -> dict[str, GameState]:
 
 def coverage(lay: Layout, states: GameState) -> dict:
     """How many states show each situation the features must get right."""
+    from mesh.env.layout import COUNTER, POT  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+
     counters = lay.terrain == COUNTER
     pots = lay.terrain == POT
     on_counter = states.obj[:, counters]
@@ -112,6 +121,10 @@ def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeou
     ``(arrays, seconds of featurize_state per layout)``. Raises :class:`BenchError` when
     overcooked-ai cannot be fetched or run.
     """
+    import numpy as np  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+
+    from mesh.env.statedict import state_to_dict  # noqa: PLC0415  heavy: as above
+
     src = overcooked_ai_source(fetch=fetch)
     with tempfile.TemporaryDirectory(prefix="mesh-compat-") as tmp:
         inp, arrays = Path(tmp) / "states.json", Path(tmp) / "features.npy"
@@ -121,7 +134,7 @@ def overcooked_ai_featurize(batches: list[tuple[str, Layout, GameState]], timeou
             layouts.setdefault(oc_name, []).extend(_without_cook_times(state_to_dict(states, lay, g))
                                                    for g in range(states.n))
         inp.write_text(json.dumps({"layouts": layouts}))
-        res = _run_script(sys.executable, "overcooked_ai_features.py",
+        res = run_runner(sys.executable, "overcooked_ai_features.py",
                           [str(src), "--states", str(inp), "--arrays", str(arrays)], timeout=timeout)
         feats = np.load(arrays)
     timing = {name: v["featurize_s"] for name, v in res["featurize"].items()}
@@ -150,13 +163,17 @@ def overcooked_ai_replay(path: str | Path, fetch: bool = True, timeout: float = 
     as overcooked-ai's ``to_dict`` writes them back).
     """
     src = overcooked_ai_source(fetch=fetch)
-    res = _run_script(sys.executable, "overcooked_ai_features.py",
+    res = run_runner(sys.executable, "overcooked_ai_features.py",
                       [str(src), "--trajectory", str(Path(path).resolve())], timeout=timeout)
     return res["trajectory"]["episodes"]
 
 
 def _states_per_s(lay: Layout, states: GameState, repeats: int = 5, **kw) -> float:
     """The best of ``repeats`` batched ``featurize`` calls into one buffer, in states per second."""
+    import numpy as np  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+
+    from mesh.env.features import featurize  # noqa: PLC0415  heavy: as above
+
     buf = np.empty((states.n, 2, 96), np.float32)
     featurize(lay, states, out=buf, **kw)  # compile or load the kernel
     best = float("inf")
@@ -167,9 +184,19 @@ def _states_per_s(lay: Layout, states: GameState, repeats: int = 5, **kw) -> flo
     return states.n / best
 
 
-def compare(n_states: int = 50_000, layouts: tuple[str, ...] = STUDY_LAYOUTS, rules: tuple[str, ...] = RULES,
+def compare(n_states: int = 50_000, layouts: tuple[str, ...] | None = None, rules: tuple[str, ...] = RULES,
             seed: int = 0, trials: bool = False, fetch: bool = True) -> dict:
-    """Play, featurize both ways and count equal rows per (layout, rules); see the module docstring."""
+    """Play, featurize both ways and count equal rows per (layout, rules); see the module docstring.
+
+    ``layouts``: the five study layouts by default.
+    """
+    import numpy as np  # noqa: PLC0415  heavy: `mesh bench overcooked_ai_compat --help` reads only main's signature
+
+    from mesh.env.features import featurize  # noqa: PLC0415  heavy: as above
+    from mesh.env.layout import STUDY_LAYOUTS, load_layout  # noqa: PLC0415  heavy: as above
+    from mesh.env.statedict import state_to_dict  # noqa: PLC0415  heavy: as above
+
+    layouts = STUDY_LAYOUTS if layouts is None else layouts
     t0 = time.perf_counter()
     cases = [(name, r) for name in layouts for r in rules]
     per_case = -(-n_states // len(cases))
@@ -257,32 +284,22 @@ def _print_replay(episodes: list[dict], as_json: bool) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m mesh.rollouts.compat_check", description=__doc__.splitlines()[0])
-    parser.add_argument("--states", type=int, default=50_000, help="states from play, over all layouts and rules")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--trials", action="store_true", help="also every recorded state of the 2019 trials")
-    parser.add_argument("--json", action="store_true", help="print the whole report as JSON")
-    parser.add_argument("--trajectory", metavar="FILE", default=None,
-                        help="instead: load this JSON trajectory file in overcooked-ai and replay it there")
-    args = parser.parse_args(argv)
-    if args.states < 1:
-        parser.error("--states must be at least 1")
-    if args.trajectory is not None and not Path(args.trajectory).is_file():
-        parser.error(f"trajectory file '{args.trajectory}' does not exist")
-    try:
-        if args.trajectory is not None:
-            return _print_replay(overcooked_ai_replay(args.trajectory), args.json)
-        rep = compare(args.states, seed=args.seed, trials=args.trials)
-    except BenchError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 1
-    if args.json:
+def main(
+    states: int = typer.Option(50_000, min=1, help="States from play, over all layouts and rules."),
+    seed: int = typer.Option(0, help="Seed of the scripted play."),
+    trials: bool = typer.Option(False, "--trials", help="Also every recorded state of the 2019 trials."),
+    as_json: bool = typer.Option(False, "--json", help="Print the whole report as JSON."),
+    trajectory: Path | None = typer.Option(None, exists=True, dir_okay=False, metavar="FILE",
+                                           help="Instead: load this JSON trajectory file in overcooked-ai and replay it there."),
+) -> None:
+    """Check featurize(spec="overcooked_ai") against overcooked-ai's featurize_state (exit 1 on a mismatch)."""
+    if trajectory is not None:
+        _print_replay(overcooked_ai_replay(trajectory), as_json)
+        return
+    rep = compare(states, seed=seed, trials=trials)
+    if as_json:
         print(json.dumps(rep))
     else:
         _print_table(rep)
-    return 0 if rep["all_equal"] else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    if not rep["all_equal"]:
+        raise typer.Exit(1)

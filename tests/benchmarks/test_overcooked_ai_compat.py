@@ -2,11 +2,13 @@
 
 The comparisons run overcooked-ai 1.1.0's own code (its sdist from the cache, fetched with pip if
 absent) in a subprocess, as the engine benchmark does; they are skipped only when the sdist
-cannot be fetched. ``python -m mesh.rollouts.compat_check`` runs the same comparison on 50,000 states.
+cannot be fetched. ``mesh bench overcooked_ai_compat`` runs the same comparison on 50,000 states;
+``benchmarks/overcooked_ai_compat.py`` is loaded by its path.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import sys
 
@@ -14,7 +16,8 @@ import numpy as np
 import pytest
 
 from mesh.agents.scripted import GreedyAgent
-from mesh.env import Engine, GameState, bench, featurize, load_layout, state_from_dict, state_to_dict
+from mesh.cli.bench import load_benchmark
+from mesh.env import Engine, GameState, featurize, load_layout, state_from_dict, state_to_dict
 from mesh.env.layout import parse_layout
 from mesh.env.state import SOUP
 from mesh.env.trajectories import (
@@ -28,13 +31,11 @@ from mesh.env.trajectories import (
     to_overcooked_ai,
 )
 from mesh.errors import LayoutError, StateError
-from mesh.rollouts.compat_check import (
-    RULES,
-    compare,
-    overcooked_ai_featurize,
-    overcooked_ai_replay,
-    play_states,
-)
+
+compat = load_benchmark("overcooked_ai_compat")
+runners = importlib.import_module("benchmarks.references.runners")
+RULES, compare, play_states = compat.RULES, compat.compare, compat.play_states
+overcooked_ai_featurize, overcooked_ai_replay = compat.overcooked_ai_featurize, compat.overcooked_ai_replay
 
 TOMATO_KITCHEN = """{
     "grid": \"\"\"XXXPXTX
@@ -50,13 +51,13 @@ TOMATO_KITCHEN = """{
 @pytest.fixture(scope="module")
 def oc_src():
     try:
-        return bench.overcooked_ai_source(fetch=True)
-    except (bench.BenchError, OSError) as exc:
+        return runners.overcooked_ai_source(fetch=True)
+    except (runners.BenchError, OSError) as exc:
         pytest.skip(f"the overcooked-ai 1.1.0 sdist cannot be fetched ({exc})")
 
 
 def _runner(src, *args, timeout=600) -> dict:
-    return bench._run_script(sys.executable, "overcooked_ai_features.py", [str(src), *args], timeout=timeout)
+    return runners.run_runner(sys.executable, "overcooked_ai_features.py", [str(src), *args], timeout=timeout)
 
 
 # ---- featurize(spec="overcooked_ai") against overcooked-ai's featurize_state ----------------------------
@@ -111,7 +112,7 @@ def _scramble(lay, states: GameState, rng) -> GameState:
 
 def test_featurize_equals_featurize_state_on_scrambled_states(oc_src):
     """Play states of the five layouts with random pots (any mix and tick), counters and hands."""
-    from mesh.rollouts.compat_check import OC_NAME
+    OC_NAME = compat.OC_NAME
 
     rng = np.random.default_rng(11)
     batches = []

@@ -11,12 +11,13 @@ which removes Python's dispatch cost. Each is timed in short blocks: ``peak`` is
 from __future__ import annotations
 
 import argparse
+import functools
+import importlib.machinery
 import importlib.util
 import json
 import os
 import sys
 import time
-import types
 import warnings
 from importlib.metadata import version
 
@@ -25,19 +26,24 @@ PER_STEP_BLOCK = 16
 STDOUT = sys.stdout
 
 
+@functools.cache
 def _overcooked():
     """JaxMARL's Overcooked class and layouts, without importing its other environments.
 
     ``import jaxmarl`` imports every environment it ships (seconds of start-up); the parent
-    packages are stood in by bare package modules so only the Overcooked modules load. Falls back
-    to the normal import if that fails.
+    packages are stood in by bare package modules (with a module spec, which the import machinery
+    asks for) so only the Overcooked modules load. Falls back to the normal import if that fails.
+    Loaded once: a second lookup of the stood-in package would fail (``find_spec`` refuses a module
+    without a spec, the error that stopped every layout after the first).
     """
     try:
         spec = importlib.util.find_spec("jaxmarl")
         root = list(spec.submodule_search_locations)[0]
         for name, path in (("jaxmarl", root), ("jaxmarl.environments", os.path.join(root, "environments"))):
             if name not in sys.modules:
-                mod = types.ModuleType(name)
+                package = importlib.machinery.ModuleSpec(name, None, is_package=True)
+                package.submodule_search_locations = [path]
+                mod = importlib.util.module_from_spec(package)
                 mod.__path__ = [path]
                 sys.modules[name] = mod
         from jaxmarl.environments.overcooked import Overcooked, overcooked_layouts  # noqa: PLC0415  jax/jaxmarl: optional reference simulator, importable only in the benchmark venv

@@ -1,1 +1,0 @@
-"""Stand-alone runner scripts for the reference simulators (run in subprocesses, never imported)."""
