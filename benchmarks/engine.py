@@ -132,6 +132,12 @@ def _machine() -> dict:
             "numpy": np.__version__, "numba": numba.__version__}
 
 
+def _where(python: Path) -> str:
+    """An environment's Python as a report shows it: its folder made portable, the link itself not followed
+    (a virtual environment's ``bin/python`` links to the system's interpreter)."""
+    return f"{portable_path(python.parent)}/{python.name}"
+
+
 def _min_ratio(ratios: list[float | None]) -> float | None:
     vals = [r for r in ratios if r is not None]
     return min(vals) if vals and len(vals) == len(ratios) else None
@@ -182,7 +188,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
     if not jaxmarl:
         refs["jaxmarl"] = {"status": "skipped"}
     elif not jpy.exists():
-        refs["jaxmarl"] = {"status": "absent", "reason": f"no Python at {portable_path(jpy)} (mesh bench engine --install-jaxmarl)"}
+        refs["jaxmarl"] = {"status": "absent", "reason": f"no Python at {_where(jpy)} (mesh bench engine --install-jaxmarl)"}
     else:
         t0 = time.perf_counter()
         batches = str(JAX_BATCH) if quick else f"1,{JAX_BATCH}"
@@ -192,7 +198,7 @@ def run_engine_bench(quick: bool = False, overcooked_ai: bool = True, jaxmarl: b
                              ["--layouts", ",".join(r[2] for r in rows), "--batches", batches, "--modes", modes,
                               "--seconds", str(ref_s), "--cache-dir", str(jax_cache())],
                              timeout=300 + 10 * ref_s * len(rows))
-            refs["jaxmarl"] = {"status": "ok", "version": jm["version"], "jax": jm["jax"], "python": portable_path(jpy),
+            refs["jaxmarl"] = {"status": "ok", "version": jm["version"], "jax": jm["jax"], "python": _where(jpy),
                                "device": jm["device"], "modes": modes.split(","),
                                "pinned": "benchmarks/references/jaxmarl-0.2.0.txt" if python is None else None,
                                "measured": "jit(vmap(env.step)) incl. its lossless observation (uint8); "

@@ -3,6 +3,7 @@ and run by their ``main`` (mesh.cli.bench)."""
 
 from __future__ import annotations
 
+import ast
 import json
 import subprocess
 import sys
@@ -42,14 +43,10 @@ def test_listing_imports_no_benchmark():
     assert "numpy" not in loaded
 
 
-def test_only_modules_of_the_convention_are_benchmarks(tmp_path):
+def test_only_modules_of_the_convention_are_benchmarks():
     scripts = {"script": 'def main():\n    pass\n\n\nif __name__ == "__main__":\n    main()\n',
-               "plain": "def main(n=3):\n    pass\n",
+               "no_main": '"""Helpers."""\ndef run():\n    pass\n',
                "good": '"""A bench."""\nimport typer\n\n\ndef main(n: int = typer.Option(3)):\n    pass\n'}
-    for name, text in scripts.items():
-        (tmp_path / f"{name}.py").write_text(text)
-    import ast
-
     assert [n for n, t in scripts.items() if dispatch._is_benchmark(ast.parse(t))] == ["good"]
 
 

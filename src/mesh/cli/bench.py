@@ -35,18 +35,12 @@ def benchmarks_dir() -> Path:
 
 
 def _is_benchmark(tree: ast.Module) -> bool:
-    """A module of the convention: a ``main`` whose parameters all default to ``typer.Option(...)`` (or
-    ``typer.Argument(...)``), and no ``if __name__ == "__main__"`` (a script of its own is not one)."""
-    mains = [n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "main"]
+    """A module of the convention: a top-level ``main`` (its parameters are the command's options; typer
+    turns each default into one) and no ``if __name__ == "__main__"`` (a script of its own is not one)."""
+    has_main = any(isinstance(n, ast.FunctionDef) and n.name == "main" for n in tree.body)
     guard = any(isinstance(n, ast.If) and isinstance(n.test, ast.Compare)
                 and getattr(n.test.left, "id", None) == "__name__" for n in tree.body)
-    if len(mains) != 1 or guard:
-        return False
-    args = mains[0].args
-    defaults = [*args.defaults, *(d for d in args.kw_defaults if d is not None)]
-    return len(defaults) == len(args.args) + len(args.kwonlyargs) and all(
-        isinstance(d, ast.Call) and getattr(d.func, "attr", getattr(d.func, "id", None)) in ("Option", "Argument")
-        for d in defaults)
+    return has_main and not guard
 
 
 def available() -> dict[str, str]:
