@@ -145,7 +145,7 @@ def harness_time(agents: tuple[str, ...] = ("mesh", "baseline"), partner: str = 
 
 def _train_or_all(value: str) -> str:
     if value not in ("train", "all"):
-        raise typer.BadParameter(f"must be train or all, not '{value}'.")
+        raise typer.BadParameter(f"'{value}' is not one of train, all.")
     return value
 
 
