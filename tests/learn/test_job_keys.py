@@ -40,13 +40,16 @@ def test_shipped_library_satisfies_every_default_job(clean_cache):
     assert [j.label for j in jobs if not is_done(j)] == []
 
 
-def test_the_ppo_loop_is_not_keyed_but_checkpoints_apart(clean_cache):
-    sb3 = [j for j in _jobs("train") if j.kind == "ppo"]
-    fast = [j for j in _jobs("train", ppo={"loop": "fast"}) if j.kind == "ppo"]
-    assert [j.key for j in sb3] == [j.key for j in fast]
-    assert all(j.config["ppo"]["loop"] == "fast" for j in fast)
-    assert not {j.workdir for j in sb3} & {j.workdir for j in fast}
-    assert all(is_done(j) for j in fast)  # the shipped library serves either loop
+def test_an_older_config_naming_its_loop_keys_as_today(clean_cache):
+    """Configs saved before the one PPO loop carry ``loop``; it is not part of a key, so their
+    jobs (and the shipped library's manifests) keep their keys."""
+    from dataclasses import replace
+
+    jobs = [j for j in _jobs("train") if j.kind == "ppo"]
+    assert all("loop" not in j.config["ppo"] for j in jobs)
+    older = [replace(j, config={**j.config, "ppo": {**j.config["ppo"], "loop": "overlap"}}) for j in jobs]
+    assert [j.key for j in older] == [j.key for j in jobs]
+    assert all(is_done(j) for j in older)
 
 
 def test_reporting_settings_are_not_part_of_a_key(clean_cache):

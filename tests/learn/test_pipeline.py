@@ -209,8 +209,8 @@ def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
 
 
 def test_together_trains_a_batch_in_one_job_as_each_alone(lib, tmp_path, monkeypatch):
-    """`--together 2` over three PPO seeds: two batches (2 + 1), each policy what the fast loop
-    trains alone (up to float rounding), manifests naming the multi loop; a rerun skips all."""
+    """`--together 2` over three PPO seeds: two batches (2 + 1), each policy what it trains to
+    alone (up to float rounding), manifests saying how many trained together; a rerun skips all."""
     def batched() -> PipelineConfig:
         cfg = _cfg(ppo_seeds=[0, 1, 2], together=2, eval_every=0)
         cfg.ppo["actor_warmup_steps"] = 0
@@ -223,23 +223,23 @@ def test_together_trains_a_batch_in_one_job_as_each_alone(lib, tmp_path, monkeyp
     assert sorted(r["metrics"]["together"] for r in report.results) == [1, 2, 2]
     folder = artifacts.artifact_dir("train", "cramped_room")
     man = artifacts.read_manifest(folder / "baseline-s1.json")
-    assert man["config"]["loop"] == "multi" and man["metrics"]["loop"] == "multi" and "h_proxy" in man["metrics"]
+    assert "loop" not in man["config"] and man["metrics"]["together"] == 2 and "h_proxy" in man["metrics"]
     together = artifacts.load_model(folder / "baseline-s1.pt")
     again = run_pipeline(batched(), InlineExecutor())
     assert all(r["skipped"] for r in again.results)
-    # the same job alone with the fast loop, into another library
+    # the same job alone, into another library
     monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path / "lib_alone"))
     monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache_alone"))
     _fake_bc("cramped_room")
     alone_cfg = _cfg(ppo_seeds=[1], eval_every=0)
-    alone_cfg.ppo.update(actor_warmup_steps=0, loop="fast")
+    alone_cfg.ppo.update(actor_warmup_steps=0)
     run_pipeline(alone_cfg, InlineExecutor())
     alone = artifacts.load_model(artifacts.artifact_dir("train", "cramped_room") / "baseline-s1.pt")
     for a, b in zip(together["weights"] + together["biases"], alone["weights"] + alone["biases"], strict=True):
         assert np.abs(a.numpy() - b.numpy()).max() < 1e-4
     with pytest.raises(PipelineError, match="--eval-every 0"):
         validate(_cfg(together=2))
-    with pytest.raises(PipelineError, match="loop=sb3"):
-        sb3 = _cfg(together=2, eval_every=0)
-        sb3.ppo["loop"] = "sb3"
-        validate(sb3)
+    with pytest.raises(PipelineError, match="loop"):  # one loop: the setting that chose one is gone
+        old = _cfg(together=2, eval_every=0)
+        old.ppo["loop"] = "sb3"
+        validate(old)

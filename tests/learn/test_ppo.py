@@ -1,4 +1,4 @@
-"""PPO with a fixed partner: the batched VecEnv, rewards, a tiny run that learns, resume, the agent."""
+"""PPO with a fixed partner: the training games, rewards, a tiny run that learns, resume, the agent."""
 
 from __future__ import annotations
 
@@ -11,9 +11,9 @@ from mesh.env.agent import Agent
 from mesh.env.events import EV_POT_ONION
 from mesh.env.layout import load_layout
 from mesh.errors import MeshError
+from mesh.learn.games import TrainingGames
 from mesh.learn.ppo import PPOConfig, read_curve, train_ppo
 from mesh.learn.shaping import RewardConfig, TrainingReward, event_features, scale_theta
-from mesh.learn.vecenv import OvercookedVecEnv
 from mesh.policies.ppo import PPOPolicy
 
 LAYOUT = "cramped_room"
@@ -37,11 +37,11 @@ class CountingStay(Agent):
 
 
 def _env(partner, n=16, horizon=400, **reward):
-    return OvercookedVecEnv(LAYOUT, partner, TrainingReward(RewardConfig(**reward)), n_envs=n, horizon=horizon,
+    return TrainingGames(LAYOUT, partner, TrainingReward(RewardConfig(**reward)), n_envs=n, horizon=horizon,
                             seed=3)
 
 
-def test_vecenv_autoreset_learner_index_and_batched_partner():
+def test_games_restart_together_redraw_the_learner_and_batch_the_partner():
     partner = CountingStay()
     env = _env(partner, n=32)
     obs = env.reset()
@@ -62,14 +62,14 @@ def test_vecenv_autoreset_learner_index_and_batched_partner():
         np.testing.assert_array_equal(partner.index, 1 - learner)
         for t in range(400):
             acts = np.full(32, 5 if t % 2 else 0)
-            obs, rew, done, infos = env.step(acts)
+            obs, rew, done = env.step(acts)
             j = captured[-1]
             rows = np.arange(32)
             assert (j[rows, learner] == acts).all() and (j[rows, 1 - learner] == 4).all()
             if t < 399:
                 assert not done.any()
             else:
-                assert done.all() and "terminal_observation" in infos[0] and infos[0]["episode"]["l"] == 400
+                assert done.all()
         assert (env.state.t == 0).all()
     assert all(n == 32 for n in partner.calls) and len(partner.calls) == 1200  # one batched call per step
     both = np.concatenate(seen)
@@ -105,7 +105,7 @@ def test_strategy_reward_pays_theta_for_the_learners_events():
     rewards = []
     for t in range(11):
         acts = np.array([plans[int(i)][t] for i in learner])
-        _, rew, _, _ = env.step(acts)
+        _, rew, _ = env.step(acts)
         rewards.append(rew)
     rewards = np.array(rewards)  # (steps, games)
     for g, i in enumerate(learner):
@@ -140,44 +140,40 @@ def _onions_in_pot(payload, games=32) -> float:
     return float((roll.codes[:, :, 0] == EV_POT_ONION).sum() / games)
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
-def test_tiny_ppo_improves_over_untrained(tmp_path, loop):
-    cfg = _tiny_config(loop=loop)
-    untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1, loop=loop), tmp_path / "u",
-                          tensorboard=False)
-    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "t", tensorboard=False)
+def test_tiny_ppo_improves_over_untrained(tmp_path):
+    cfg = _tiny_config()
+    untrained = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "u")
+    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "t")
     curve = read_curve(tmp_path / "t" / "curve.csv")
     assert len(curve) >= 10 and curve[-1]["env_steps"] == cfg.total_steps
     assert np.mean([r["return_mean"] for r in curve[-3:]]) > np.mean([r["return_mean"] for r in curve[:3]]) + 1.0
     assert _onions_in_pot(res.payload) > _onions_in_pot(untrained.payload) + 0.5
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
-def test_killed_run_resumes_from_checkpoint(tmp_path, loop):
-    cfg = _tiny_config(total_steps=8000, loop=loop)
+def test_killed_run_resumes_from_checkpoint(tmp_path):
+    cfg = _tiny_config(total_steps=8000)
 
     def interrupt(row):
         if row["env_steps"] >= 4800:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, progress=interrupt, tensorboard=False)
-    assert (tmp_path / ("checkpoint.zip" if loop == "sb3" else "checkpoint.pt")).exists()
-    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, tensorboard=False)
+        train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path, progress=interrupt)
+    assert (tmp_path / "checkpoint.pt").exists()
+    res = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path)
     assert res.metrics["resumed_from"] == 3200 and res.metrics["env_steps"] == 8000  # last checkpoint
     steps = [r["env_steps"] for r in read_curve(tmp_path / "curve.csv")]
     assert steps == sorted(set(steps)) and steps[-1] == 8000  # no duplicated rows after the resume
-    other = _tiny_config(total_steps=8000, seed=1, loop=loop)  # a different config starts afresh
-    assert train_ppo(LAYOUT, make_agent("stay", None), other, tmp_path, tensorboard=False).metrics["resumed_from"] == 0
+    other = _tiny_config(total_steps=8000, seed=1)  # a different config starts afresh
+    assert train_ppo(LAYOUT, make_agent("stay", None), other, tmp_path).metrics["resumed_from"] == 0
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
-def test_a_kill_between_the_checkpoint_and_its_json_resumes_from_the_checkpoint(tmp_path, loop):
+def test_a_kill_between_the_checkpoint_and_its_json_resumes_from_the_checkpoint(tmp_path):
     """checkpoint.json one checkpoint behind its model file (a kill between the two writes): the
     run goes on from the model file's steps, as an uninterrupted resume from there would."""
     import json
 
-    cfg = _tiny_config(total_steps=8000, loop=loop)
+    cfg = _tiny_config(total_steps=8000)
 
     def interrupt(row):
         if row["env_steps"] >= 4800:
@@ -185,13 +181,13 @@ def test_a_kill_between_the_checkpoint_and_its_json_resumes_from_the_checkpoint(
 
     for folder in (tmp_path / "lagging", tmp_path / "consistent"):
         with pytest.raises(KeyboardInterrupt):
-            train_ppo(LAYOUT, make_agent("stay", None), cfg, folder, progress=interrupt, tensorboard=False)
+            train_ppo(LAYOUT, make_agent("stay", None), cfg, folder, progress=interrupt)
     meta_path = tmp_path / "lagging" / "checkpoint.json"
     meta = json.loads(meta_path.read_text())
     assert meta["env_steps"] == 3200
     meta_path.write_text(json.dumps({**meta, "env_steps": 1600}))  # as if killed before the .json's write
-    lagging = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "lagging", tensorboard=False)
-    consistent = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "consistent", tensorboard=False)
+    lagging = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "lagging")
+    consistent = train_ppo(LAYOUT, make_agent("stay", None), cfg, tmp_path / "consistent")
     assert lagging.metrics["resumed_from"] == consistent.metrics["resumed_from"] == 3200
     for a, b in zip(lagging.payload["weights"], consistent.payload["weights"], strict=True):
         assert torch.equal(a, b)
@@ -204,10 +200,10 @@ def test_config_validation():
         _tiny_config(batch_size=10**7).validate()
     with pytest.raises(MeshError):
         _tiny_config(activation="gelu").validate()
-    with pytest.raises(MeshError, match="loop"):
-        _tiny_config(loop="jax").validate()
     cfg = _tiny_config()
     assert PPOConfig.from_dict(cfg.to_dict()).to_dict() == cfg.to_dict()
+    assert "loop" not in cfg.to_dict()
+    assert PPOConfig.from_dict({**cfg.to_dict(), "loop": "overlap"}) == cfg  # a config saved by an older version
 
 
 def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
@@ -215,7 +211,7 @@ def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
     from mesh.policies import artifacts
 
     monkeypatch.setenv("MESH_PRETRAINED", str(tmp_path))
-    res = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "w", tensorboard=False)
+    res = train_ppo(LAYOUT, make_agent("stay", None), _tiny_config(total_steps=1), tmp_path / "w")
     folder = artifacts.artifact_dir("train", LAYOUT)
     artifacts.save_model(folder / "baseline.pt", res.payload)
     artifacts.save_model(folder / "strategy_1.pt", res.payload)
@@ -233,29 +229,23 @@ def test_library_agents_baseline_and_strategy(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("activation, arch", [("relu", (64, 64)), ("tanh", (32,))])
-def test_exported_policy_gives_the_trained_actors_probabilities(activation, arch):
-    import torch
-    from stable_baselines3 import PPO
+def test_exported_policy_gives_the_actors_probabilities(activation, arch):
+    from mesh.learn.games import observation_scale
+    from mesh.learn.ppo import ActorCritic, export_policy
 
-    from mesh.learn.ppo import export_policy
-    from mesh.learn.vecenv import observation_scale
-
-    cfg = _tiny_config(activation=activation, net_arch=arch)
-    venv = _env(make_agent("stay", None), n=16, horizon=100)
-    act = torch.nn.ReLU if activation == "relu" else torch.nn.Tanh
-    model = PPO("MlpPolicy", venv, n_steps=50, batch_size=400, n_epochs=2, seed=0, device="cpu", verbose=0,
-                policy_kwargs={"net_arch": {"pi": list(arch), "vf": list(arch)}, "activation_fn": act})
-    before = [p.detach().clone() for p in model.policy.action_net.parameters()]
-    model.learn(800)  # one update: the actor is no longer its initialisation
-    assert any(not torch.equal(a, b) for a, b in zip(before, model.policy.action_net.parameters(), strict=True))
+    torch.manual_seed(0)
+    net = ActorCritic(96, 6, arch, activation)
+    with torch.no_grad():
+        for p in net.action_head.parameters():
+            p.normal_()  # an untrained head gives near-uniform probabilities
     raw = _states_obs()  # featurize's own scale, as the library agents see it
-    exported = PPOPolicy.from_payload(export_policy(model, cfg, LAYOUT))
+    exported = PPOPolicy.from_payload(export_policy(net, _tiny_config(activation=activation, net_arch=arch), LAYOUT))
     with torch.no_grad():
         scaled = torch.as_tensor(raw * observation_scale(load_layout(LAYOUT)), dtype=torch.float32)
-        trained = model.policy.get_distribution(scaled).distribution.probs.numpy()
-    np.testing.assert_allclose(exported.probs(raw), trained, atol=1e-5)
+        probs = torch.softmax(net(scaled)[0], dim=1).numpy()
+    np.testing.assert_allclose(exported.probs(raw), probs, atol=1e-5)
     assert exported.activation == activation and len(exported.weights) == len(arch) + 1
-    assert np.abs(trained - trained.mean(axis=0)).max() > 1e-4  # the probabilities depend on the state
+    assert np.abs(probs - probs.mean(axis=0)).max() > 1e-3  # the probabilities depend on the state
 
 
 def _states_obs(n=64):
@@ -270,23 +260,20 @@ def _states_obs(n=64):
     return featurize(eng.layout, state)[:, 0]
 
 
-@pytest.mark.parametrize("loop", ["sb3", "fast", "overlap"])
-def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path, loop):
+def test_bc_initialised_actor_starts_as_the_bc_policy_and_warmup_freezes_it(tmp_path):
     from mesh.agents.library import load
 
     partner = load("bc_all", LAYOUT, protocol="train", seed=1)
     obs = _states_obs()
-    frozen = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", actor_warmup_steps=10**9,
-                                                     loop=loop), tmp_path / "f", tensorboard=False)
+    frozen = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", actor_warmup_steps=10**9), tmp_path / "f")
     p_bc = partner.policy.probs(obs)
     p_frozen = PPOPolicy.from_payload(frozen.payload).probs(obs)
     assert np.abs(p_frozen - p_bc).max() < 1e-5  # same network, other input scaling
-    learnt = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", loop=loop), tmp_path / "l",
-                       tensorboard=False)
+    learnt = train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc"), tmp_path / "l")
     p_learnt = PPOPolicy.from_payload(learnt.payload).probs(obs)
     assert np.abs(p_learnt - p_bc).max() > 1e-3  # without the warm-up the actor moves at once
     with pytest.raises(MeshError, match="do not match"):
-        train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", net_arch=(32,), loop=loop),
-                  tmp_path / "x", tensorboard=False)
+        train_ppo(LAYOUT, partner, _tiny_config(total_steps=3200, init_actor="bc", net_arch=(32,)),
+                  tmp_path / "x")
     with pytest.raises(MeshError):
         _tiny_config(init_actor="sp").validate()

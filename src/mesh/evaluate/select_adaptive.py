@@ -43,8 +43,8 @@ from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import make_agent
 from mesh.env.layout import load_layout
-from mesh.learn.multi_ppo import batches, train_many
 from mesh.learn.population_ppo import popgen_job, train_popgen
+from mesh.learn.ppo import batches, train_many
 from mesh.learn.validation_population import build_folds, validation_dir
 from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
@@ -74,7 +74,7 @@ def _fold_popgen_path(layout: str, fold, train_seed: int, steps: int) -> Path:
 def train_fold_popgens(layout: str, folds, train_seeds, steps: int = VALIDATION_STEPS, together: int = TOGETHER,
                        log=print) -> None:
     """Every fold's ``popgen`` of every training seed not yet cached, ``together`` per batch trained in
-    one process (:mod:`mesh.learn.multi_ppo`; 1: one at a time, as :func:`fold_popgen` trains them)."""
+    one process (:mod:`mesh.learn.ppo`; 1: one at a time, as :func:`fold_popgen` trains them)."""
     todo = [(fold, ts) for fold in folds for ts in train_seeds if not _fold_popgen_path(layout, fold, ts, steps).exists()]
     for batch in batches(todo, together):
         if together == 1:

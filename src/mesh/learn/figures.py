@@ -1,5 +1,4 @@
-"""What the learning-curve figures share (:func:`mesh.learn.pipeline.learning_curve_figure`,
-:mod:`mesh.learn.loop_curves`): one panel per layout with Carroll et al.'s PPO_BC level, saved as PNG."""
+"""What the learning-curve figures share (:func:`mesh.learn.pipeline.learning_curve_figure`): one panel per layout with Carroll et al.'s PPO_BC level, saved as PNG."""
 
 from __future__ import annotations
 

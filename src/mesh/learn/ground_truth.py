@@ -19,7 +19,7 @@ Files: ``<root>/train/<layout>/ground_truth.pt`` (every partner's actor) with
 ``gt_br_<k>[-sS].pt`` / ``gt_generalist[-sS].pt`` with manifests. Trainings are deterministic by
 their seeds (partner j: seed ``PARTNER_SEED + j``).
 
-Several policies train together in one process (``--together K``, :mod:`mesh.learn.multi_ppo`:
+Several policies train together in one process (``--together K``, :mod:`mesh.learn.ppo`:
 each exactly as it trains alone, up to float rounding); ``--together 1`` trains one at a time with
 the default PPO loop. The batches run on an executor (``--executor local|ray``, ``--workers N``,
 :mod:`mesh.learn.executors`), so that Ray still spreads them over machines.
@@ -40,7 +40,6 @@ from mesh.agents.library import load_bc_policy
 from mesh.env.layout import load_layout
 from mesh.learn.executors import EXECUTORS, make_executor
 from mesh.learn.hidden_utility import CLASSES, FEATURE_NAMES, Style, avoid_range, draw_styles, pot_cells
-from mesh.learn.multi_ppo import PolicyJob, batches, train_many
 from mesh.learn.population_ppo import (
     popgen_job,
     popgen_metrics,
@@ -49,7 +48,7 @@ from mesh.learn.population_ppo import (
     save_popgen,
     train_popgen,
 )
-from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.ppo import PolicyJob, PPOConfig, batches, train_many, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
 from mesh.policies import artifacts
@@ -111,7 +110,7 @@ def train_partner(layout: str, style: dict, steps: int, seed: int, workdir: Path
     bc_all = load_bc_policy("bc_all", layout, "train")
     t0 = time.perf_counter()
     res = train_ppo(layout, BCAgent(bc_all, seed=seed + 1), replace(partner_config(layout, style, steps, seed), **(ppo or {})),
-                    Path(workdir), tensorboard=False, init_policy=bc_all)
+                    Path(workdir), init_policy=bc_all)
     log(f"{layout}/{POOL} {style['name']} ({style['split']}): {steps} steps in {time.perf_counter() - t0:.0f}s")
     return res.payload, dict(res.metrics)
 

@@ -24,8 +24,8 @@ from mesh.policies import artifacts
 REPORTING_KEYS = ("eval_games", "eval_every")
 
 
-# PPO settings left out of keys: which loop runs PPO (``sb3``, ``fast``, ``overlap``: the same algorithm and
-# hyperparameters, shown to learn the same per env step in docs/benchmarks.md); the manifest records it.
+# PPO settings left out of keys: ``loop``, which of four implementations of the one algorithm trained a
+# policy before there was one loop (mesh.learn.ppo); a config that still carries it keys as one without.
 UNKEYED_PPO = ("loop",)
 
 
@@ -56,9 +56,7 @@ class Job:
 
     @property
     def workdir(self) -> Path:
-        loop = (self.config.get("ppo") or {}).get("loop", "sb3")
-        suffix = "" if loop == "sb3" else f"-{loop}"  # each loop checkpoints in its own folder
-        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}{suffix}"
+        return cache_dir() / "train" / self.protocol / self.layout / f"{self.name}-{self.key}"
 
 
 # Reward settings added after the first library was trained: at these values they are left out of

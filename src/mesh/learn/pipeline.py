@@ -33,9 +33,8 @@ from mesh.learn.bc import BCConfig
 from mesh.learn.figures import finish_panel, layout_panels, save_figure
 from mesh.learn.irl import IRLConfig
 from mesh.learn.jobs import Job, _normalise, is_done, teams_digest
-from mesh.learn.multi_ppo import SHARED, batches
 from mesh.learn.population import population_config
-from mesh.learn.ppo import PPOConfig, read_curve
+from mesh.learn.ppo import SHARED, PPOConfig, batches, read_curve
 from mesh.learn.runners import run_job, run_ppo_batch
 from mesh.learn.shaping import RewardConfig
 from mesh.policies import artifacts
@@ -80,7 +79,7 @@ class PipelineConfig:
     irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
     command: str = ""
     out: Path | None = None  # the library new artefacts go to (None: the default; see policies.artifacts)
-    together: int = 1  # PPO policies trained together in one job (mesh.learn.multi_ppo; 1: one per job)
+    together: int = 1  # PPO policies trained together in one job (mesh.learn.ppo; 1: one per job)
 
 
 
@@ -155,8 +154,6 @@ def validate(cfg: PipelineConfig) -> None:
         raise PipelineError(f"--together must be at least 1, got {cfg.together}.")
     if cfg.together > 1 and cfg.eval_every > 0:
         raise PipelineError("--together trains without h_proxy checks during training; add --eval-every 0.")
-    if cfg.together > 1 and cfg.ppo.get("loop", "multi") != "multi":
-        raise PipelineError(f"--together trains with the multi loop; drop --ppo loop={cfg.ppo['loop']}.")
     if "bc" in cfg.stages:
         bc_config(cfg)
     if "irl" in cfg.stages and cfg.strategies:
@@ -239,8 +236,6 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
              digest: str | None = None) -> Job:
     name = artifacts.seeded_name(name, seed)
     pc = ppo_config(cfg, layout, reward, seed)
-    if cfg.together > 1:
-        pc.loop = "multi"  # not part of the key; its own work folder (Job.workdir)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
             "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
@@ -251,7 +246,7 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
 
 def ppo_batches(jobs: list[Job], together: int) -> list[list[Job]]:
     """PPO jobs in batches of at most ``together`` that can train in one process: jobs whose
-    :data:`mesh.learn.multi_ppo.SHARED` settings are equal, in plan order."""
+    :data:`mesh.learn.ppo.SHARED` settings are equal, in plan order."""
     groups: dict[str, list[Job]] = {}
     for job in jobs:
         key = json.dumps([job.config["ppo"].get(name) for name in SHARED], default=list)

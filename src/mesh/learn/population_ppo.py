@@ -34,8 +34,7 @@ import numpy as np
 from mesh.agents.library import load_bc_policy
 from mesh.agents.population_agent import PopulationAgent
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
-from mesh.learn.multi_ppo import PolicyJob, batches, train_many
-from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.ppo import PolicyJob, PPOConfig, batches, train_many, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.learn.validation_population import train_split_chefs
 from mesh.paths import cache_dir
@@ -69,7 +68,7 @@ def finetune_config(steps: int, seed: int, overrides: dict | None = None):
 
 
 def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, overrides: dict | None = None) -> PolicyJob:
-    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`);
+    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.ppo`);
     ``overrides``: see :func:`finetune_config`."""
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
@@ -90,7 +89,7 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
     job = popgen_job(layout, partners, steps, seed, workdir, overrides)
     t0 = time.perf_counter()
-    res = train_ppo(layout, job.partner, job.config, job.workdir, tensorboard=False, init_policy=job.init_policy)
+    res = train_ppo(layout, job.partner, job.config, job.workdir, init_policy=job.init_policy)
     metrics = popgen_metrics(res, job.partner)
     log(f"{layout}/{name} seed {seed}: {steps} steps with {len(metrics['partners'])} partners in "
         f"{time.perf_counter() - t0:.0f}s")
@@ -150,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="library root (e.g. src/mesh/pretrained)")
     ap.add_argument("--control", action="store_true", help=f"train the equal-compute control {CONTROL} instead")
     ap.add_argument("--together", type=int, default=1,
-                    help="(layout, seed) policies trained together in one process (mesh.learn.multi_ppo; 1: one at a time)")
+                    help="(layout, seed) policies trained together in one process (mesh.learn.ppo; 1: one at a time)")
     ap.add_argument("--response-config", action="append", default=[], metavar="KEY=VALUE",
                     help="replace a PPO field of the fine-tuning recipe, as python -m mesh.learn.ground_truth "
                          "--response-config does: the control for responses trained with the same recipe "

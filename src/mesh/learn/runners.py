@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +21,8 @@ from mesh.learn.bc import BCConfig
 from mesh.learn.bc_library import train_bc_models
 from mesh.learn.irl import IRLConfig, fit_strategy_rewards
 from mesh.learn.jobs import Job, _expected_names, _mark_done, _name_done, _stamp_path, is_done
-from mesh.learn.multi_ppo import PolicyJob, train_many
 from mesh.learn.population import population_config, train_population
-from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.ppo import PolicyJob, PPOConfig, train_many, train_ppo
 from mesh.paths import atomic_write_text
 from mesh.policies import artifacts
 from mesh.policies.population import NAME
@@ -113,7 +111,7 @@ def _run_ppo(job: Job) -> tuple[list[Path], dict]:
 
 
 def run_ppo_batch(jobs: list[Job]) -> list[dict[str, Any]]:
-    """Train the PPO jobs of a batch together in this process (:func:`mesh.learn.multi_ppo.train_many`,
+    """Train the PPO jobs of a batch together in this process (:func:`mesh.learn.ppo.train_many`,
     no ``h_proxy`` checks during training), then save and stamp each as :func:`run_job` does; a job
     that is done is skipped. Each result's ``seconds`` is the batch's wall time."""
     with artifacts.writing_to(jobs[0].out if jobs else None):
@@ -127,7 +125,7 @@ def run_ppo_batch(jobs: list[Job]) -> list[dict[str, Any]]:
                         for (_, job), cfg in zip(todo, configs, strict=True)]
             results = train_many(policies, progress=lambda j, row: writers[j](row))
             for (i, job), cfg, res in zip(todo, configs, results, strict=True):
-                outputs, metrics = _save_ppo(job, replace(cfg, loop="multi"), res)
+                outputs, metrics = _save_ppo(job, cfg, res)
                 _mark_done(job, outputs, metrics)
                 out[i] = {"job": job.label, "skipped": False, "metrics": metrics,
                           "seconds": round(time.perf_counter() - t0, 1)}
