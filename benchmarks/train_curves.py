@@ -8,8 +8,9 @@ folder). Each run is its own subprocess with ``PYTHONPATH`` at its arm's source.
 curves are kept in the cache (its source never changes) and reused; the new arm always trains.
 
 Reports, at every env step both arms recorded (one row per rollout), the soups per episode of
-each arm: mean over seeds and the seed spread (min, max), and whether the new loop's mean lies
-within the old loop's spread.
+each arm: mean over seeds and the seed spread (min, max), whether the new loop's mean lies
+within the old loop's spread (or above, or below it), whether the two spreads overlap, and the
+difference of the means.
 
 Run: ``mesh bench train_curves --json`` (or load this file and run :func:`main` with typer).
 """
@@ -78,10 +79,15 @@ def compare(old: dict[int, list[dict]], new: dict[int, list[dict]]) -> dict:
     rows = []
     for s in steps:
         so, sn = _stats(o[s]), _stats(n[s])
-        rows.append({"env_steps": s, "old": so, "new": sn, "new_within_old_spread": so["min"] <= sn["mean"] <= so["max"]})
-    last = rows[-1] if rows else None
-    return {"rows": rows, "within": sum(r["new_within_old_spread"] for r in rows), "matched_steps": len(rows),
-            "final": last}
+        rows.append({"env_steps": s, "old": so, "new": sn, "new_minus_old": round(sn["mean"] - so["mean"], 3),
+                     "new_within_old_spread": so["min"] <= sn["mean"] <= so["max"],
+                     "spreads_overlap": sn["min"] <= so["max"] and so["min"] <= sn["max"]})
+    return {"rows": rows, "matched_steps": len(rows), "within": sum(r["new_within_old_spread"] for r in rows),
+            "spreads_overlap": sum(r["spreads_overlap"] for r in rows),
+            "new_above_old_spread": sum(r["new"]["mean"] > r["old"]["max"] for r in rows),
+            "new_below_old_spread": sum(r["new"]["mean"] < r["old"]["min"] for r in rows),
+            "mean_new_minus_old": round(sum(r["new_minus_old"] for r in rows) / max(1, len(rows)), 3),
+            "final": rows[-1] if rows else None}
 
 
 def main(layouts: str = typer.Option("cramped_room,counter_circuit", help="comma-separated layouts"),
@@ -130,7 +136,10 @@ def main(layouts: str = typer.Option("cramped_room,counter_circuit", help="comma
         print(text)
         return
     for lay, cmp in report["layouts"].items():
-        print(f"{lay}: new mean within the old seed spread at {cmp['within']}/{cmp['matched_steps']} matched steps")
+        print(f"{lay}: at {cmp['matched_steps']} matched steps the new mean lies within the old seed spread at "
+              f"{cmp['within']}, above it at {cmp['new_above_old_spread']}, below it at {cmp['new_below_old_spread']}; "
+              f"the spreads overlap at {cmp['spreads_overlap']}; mean difference new - old "
+              f"{cmp['mean_new_minus_old']:+.2f} soups")
         for r in cmp["rows"]:
             print(f"  {r['env_steps']:>9}  old {r['old']['mean']:6.2f} [{r['old']['min']:.2f}, {r['old']['max']:.2f}]"
                   f"  new {r['new']['mean']:6.2f} [{r['new']['min']:.2f}, {r['new']['max']:.2f}]"

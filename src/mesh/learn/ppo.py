@@ -199,7 +199,7 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_values:
 # ---- one policy's state -----------------------------------------------------------------------------
 
 class Learner:
-    """One policy: its games, network, Adam, generator, schedules and rollout buffers (views of the batch's)."""
+    """One policy: its games, network, Adam, random generator, schedules and step count."""
 
     def __init__(self, games: TrainingGames, config: PPOConfig):
         self.games, self.config = games, config
