@@ -15,7 +15,6 @@ from pathlib import Path
 
 from mesh.agents.ppo_agent import CONTROL, CONTROL_FILE  # the control's agent name and library file
 from mesh.experiments import ConfigError, command_line
-from mesh.learn.multi_ppo import batches, train_many
 from mesh.learn.population_ppo import (
     CONTROL_STEPS,
     NAME,
@@ -25,7 +24,7 @@ from mesh.learn.population_ppo import (
     save_popgen,
     train_popgen,
 )
-from mesh.learn.ppo import PPOConfig
+from mesh.learn.ppo import PPOConfig, batches, train_many
 from mesh.learn.validation_population import train_split_chefs
 from mesh.paths import cache_dir
 
@@ -64,7 +63,7 @@ class Config:
     steps: int = field(default=1_000_000, metadata={"help": "PPO steps of each fine-tuning"})
     control: bool = field(default=False, metadata={"help": f"train the equal-compute control {CONTROL} instead"})
     together: int = field(default=1, metadata={"help": "(layout, seed) policies trained together in one process "
-                                                       "(mesh.learn.multi_ppo; 1: one at a time)"})
+                                                       "(mesh.learn.ppo.train_many; 1: one at a time)"})
     response_config: list[str] = field(default_factory=list, metadata={
         "help": "KEY=VALUE: replace a PPO field of the fine-tuning recipe, as mesh run ground-truth "
                 "--response-config does (write it to a library of its own; the shipped control uses none)"})

@@ -30,8 +30,7 @@ import numpy as np
 
 from mesh.agents.library import load_bc_policy
 from mesh.agents.members import PopulationAgent
-from mesh.learn.multi_ppo import PolicyJob
-from mesh.learn.ppo import PPOConfig, train_ppo
+from mesh.learn.ppo import PolicyJob, PPOConfig, train_ppo
 from mesh.learn.shaping import RewardConfig
 from mesh.policies import artifacts
 from mesh.policies.population import Population
@@ -63,7 +62,7 @@ def finetune_config(steps: int, seed: int, overrides: dict | None = None):
 
 
 def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, overrides: dict | None = None) -> PolicyJob:
-    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`);
+    """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.ppo`);
     ``overrides``: see :func:`finetune_config`."""
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
@@ -84,7 +83,7 @@ def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, lo
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
     job = popgen_job(layout, partners, steps, seed, workdir, overrides)
     t0 = time.perf_counter()
-    res = train_ppo(layout, job.partner, job.config, job.workdir, tensorboard=False, init_policy=job.init_policy)
+    res = train_ppo(layout, job.partner, job.config, job.workdir, init_policy=job.init_policy)
     metrics = popgen_metrics(res, job.partner)
     log(f"{layout}/{name} seed {seed}: {steps} steps with {len(metrics['partners'])} partners in "
         f"{time.perf_counter() - t0:.0f}s")
