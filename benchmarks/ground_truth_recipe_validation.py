@@ -22,9 +22,10 @@ LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring", "forced
 NAMES = ["gt_br:0", "gt_br:1", "gt_generalist"]
 
 
-def measure(layout: str, games: int, seeds: tuple[int, ...]) -> dict:
-    """Soups by class of the generalist and the matched response, and the oracle gain per seat."""
-    frame = play_named(NAMES, layout, "validation", games, seeds)
+def measure(layout: str, games: int, seeds: tuple[int, ...], library: Path | None = None) -> dict:
+    """Soups by class of the generalist and the matched response, and the oracle gain per seat (the
+    agents and partners of ``library`` first, else the shipped ones)."""
+    frame = play_named(NAMES, layout, "validation", games, seeds, library=library)
     by = frame.groupby(["agent", "label"])["soups"].mean()
     gain = oracle_gain(frame)
     return {"generalist": [float(by[("gt_generalist", k)]) for k in (0, 1)],
@@ -49,8 +50,7 @@ def main() -> int:
     print("|---|---|---|---|---|")
     for layout in LAYOUTS:
         shipped = measure(layout, a.games, seeds)
-        with artifacts.writing_to(a.library):
-            other = measure(layout, a.games, seeds)
+        other = measure(layout, a.games, seeds, a.library)
         out["layouts"][layout] = {"shipped": shipped, "other": other}
         for name, m in (("shipped", shipped), ("other recipe", other)):
             print(f"| {layout} | {name} | {m['generalist'][0]:.2f}, {m['generalist'][1]:.2f} | "

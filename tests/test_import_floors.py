@@ -3,7 +3,8 @@
 * no import cycle between the modules of ``src/mesh``;
 * no module imports from a floor above its own (the floors are listed, lowest first, in the
   "Floors" section of docs/ARCHITECTURE.md);
-* imports inside functions only for the optional heavy dependencies, each line saying why;
+* imports inside functions only for the optional heavy dependencies and in the command line's
+  bodies (``mesh.cli``: ``--help`` imports none of the floors below it), each line saying why;
 * every module under ``src/mesh`` is named in docs/ARCHITECTURE.md.
 """
 
@@ -25,6 +26,9 @@ ARCHITECTURE = ROOT / "docs" / "ARCHITECTURE.md"
 # and jax/jaxmarl: the reference simulators, run only by the benchmarks and the compatibility check;
 # tensorboard: optional learning-curve logging).
 OPTIONAL = ("ray", "playwright", "overcooked_ai_py", "jax", "jaxmarl", "tensorboard")
+# Packages whose functions may import anything: a command's body imports its work when it runs, so that
+# `mesh --help` and `mesh <command> --help` load no torch, numba or SQLAlchemy (tests/cli/test_help_imports.py).
+LOCAL_IMPORTS_ANYWHERE = ("mesh.cli",)
 
 
 def module_name(path: Path) -> str:
@@ -118,7 +122,11 @@ def test_the_floors_only_look_down():
     assert not upward, "\n".join(upward)
 
 
-def test_function_local_imports_only_for_optional_dependencies_with_a_reason():
+def _imports_anything(module: str) -> bool:
+    return any(module == p or module.startswith(p + ".") for p in LOCAL_IMPORTS_ANYWHERE)
+
+
+def test_function_local_imports_only_for_optional_dependencies_or_the_cli_with_a_reason():
     bad = []
     for m, path in MODULES.items():
         lines = path.read_text(encoding="utf-8").splitlines()
@@ -127,7 +135,7 @@ def test_function_local_imports_only_for_optional_dependencies_with_a_reason():
                 continue
             text = lines[line - 1]
             reason = re.search(r"#\s*noqa:[\w, ]*PLC0415\s+\S.{3,}", text)
-            if name.split(".")[0] not in OPTIONAL or not reason:
+            if (name.split(".")[0] not in OPTIONAL and not _imports_anything(m)) or not reason:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: {text.strip()}")
     assert not bad, "function-local imports:\n" + "\n".join(bad)
 
@@ -136,6 +144,8 @@ def test_the_graph_sees_both_kinds_of_import():
     # the checks above would pass vacuously on a parser that missed imports
     assert "mesh.env.engine" in GRAPH["mesh.rollouts.play"]
     assert any(local for _, _, local in imports("mesh.learn.executors"))  # ray, inside a function
+    assert ("mesh.learn.pipeline", True) in {(n, local) for n, _, local in imports("mesh.cli.train")}  # a body's
+    assert not _imports_anything("mesh.learn") and not _imports_anything("mesh.client")
 
 
 def test_every_module_is_named_in_the_architecture_doc():

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+import ast
 import importlib
-import pkgutil
 import re
 import subprocess
 import sys
 import typing
+from pathlib import Path
 
 import pytest
 import typer
 
-import mesh.cli.actions
+import mesh.cli
 from mesh.cli import app, main
 
 
@@ -24,7 +25,7 @@ def _leaf_commands() -> list[tuple[list[str], object]]:
         if not isinstance(command, typer.core.TyperGroup):
             out.append((path, command))
             return
-        ctx = typer.core._click.Context(command)  # a group's commands load when asked for (mesh.cli.lazy)
+        ctx = typer.core._click.Context(command)
         for name in sorted(command.list_commands(ctx)):
             walk(command.get_command(ctx, name), [*path, name])
 
@@ -114,15 +115,27 @@ def test_console_script_prints_one_line_and_exits_2():
     assert all(re.fullmatch(r"loading mesh .+: after \d+ s", line) for line in before), before
 
 
+def _work_modules() -> list[str]:
+    """Every mesh module that a module of mesh.cli imports (its bodies' imports included)."""
+    found = set()
+    for path in Path(mesh.cli.__file__).parent.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("mesh."):
+                found.add(node.module)
+            elif isinstance(node, ast.Import):
+                found.update(a.name for a in node.names if a.name.startswith("mesh."))
+    return sorted(found)
+
+
 def _forbid(monkeypatch, target: str) -> None:
     def fail(*a, **k):
         raise AssertionError(f"{target} ran although the output path cannot be written")
 
-    # A command's work module (mesh.cli.actions.*) and the modules it imports bind such functions by
+    # A command's body imports its work when it runs, and the modules it imports bind such functions by
     # name. Import them all first, with the real function, then patch every binding: a module first
     # imported while the patch is on would keep `fail` after the test (and break later tests).
-    for info in pkgutil.iter_modules(mesh.cli.actions.__path__):
-        importlib.import_module(f"mesh.cli.actions.{info.name}")
+    for module in _work_modules():
+        importlib.import_module(module)
     module, attr = target.rsplit(".", 1)
     original = getattr(importlib.import_module(module), attr)
     for mod in [m for name, m in sys.modules.items() if name.startswith("mesh") and m is not None]:

@@ -70,7 +70,7 @@ def test_which_names_are_test_split():
 
 def test_strategy_labels_of_the_test_split_are_recorded(ledger, capsys, monkeypatch):
     labels = {"teams": {}, "skipped": {}, "k": 2, "in_sample": False}  # the labelling itself: tests/strategy
-    monkeypatch.setattr("mesh.cli.actions.strategies.assign", lambda layout, protocol, split: labels)
+    monkeypatch.setattr("mesh.strategy.verify.assign", lambda layout, protocol, split: labels)
     _mesh(["strategies", "assign", "--layout", "cramped_room", "--split", "train", "--json"], capsys)
     assert not ledger.exists()
     _mesh(["strategies", "assign", "--layout", "cramped_room", "--json"], capsys)

@@ -12,7 +12,7 @@ import pytest
 
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn.jobs import is_done, teams_digest
-from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, ppo_jobs
+from mesh.learn.pipeline import PipelineConfig, bc_job, irl_job, library_ppo, ppo_jobs
 from mesh.strategy.artefacts import committed_results_dir
 
 SEEDS = [0, 1, 2]
@@ -42,7 +42,7 @@ def test_shipped_library_satisfies_every_default_job(clean_cache):
 
 def test_the_ppo_loop_is_not_keyed_but_checkpoints_apart(clean_cache):
     sb3 = [j for j in _jobs("train") if j.kind == "ppo"]
-    fast = [j for j in _jobs("train", ppo={"loop": "fast"}) if j.kind == "ppo"]
+    fast = [j for j in _jobs("train", ppo=library_ppo(loop="fast")) if j.kind == "ppo"]
     assert [j.key for j in sb3] == [j.key for j in fast]
     assert all(j.config["ppo"]["loop"] == "fast" for j in fast)
     assert not {j.workdir for j in sb3} & {j.workdir for j in fast}
@@ -53,7 +53,7 @@ def test_reporting_settings_are_not_part_of_a_key(clean_cache):
     a = {j.label: j.key for j in _jobs("train")}
     b = {j.label: j.key for j in _jobs("train", eval_every=123_456, eval_games=3)}
     assert a == b
-    c = {j.label: j.key for j in _jobs("train", seed=5, ppo={"ent_coef": 0.05})}  # real settings do change them
+    c = {j.label: j.key for j in _jobs("train", seed=5, ppo=library_ppo(ent_coef=0.05))}  # real settings do change them
     assert all(c[k] != a[k] for k in a)
 
 
@@ -96,8 +96,8 @@ def test_the_output_library_travels_in_the_job_not_the_environment(clean_cache):
     assert not any(k.endswith("LIBRARY_OUT") for k in job.env)
     default = clean_cache / "cache" / "library"
     assert artifacts.output_root() == default
-    with artifacts.writing_to(job.out):
-        assert artifacts.output_root() == lib.resolve()
-        assert artifacts.library_roots()[0] == lib.resolve()
-        assert artifacts.artifact_dir("train", "cramped_room") == lib.resolve() / "train" / "cramped_room"
+    assert artifacts.output_root(job.out) == lib.resolve()
+    assert artifacts.library_roots(job.out)[0] == lib.resolve()
+    assert artifacts.artifact_dir("train", "cramped_room", job.out) == lib.resolve() / "train" / "cramped_room"
     assert artifacts.output_root() == default and not any("LIBRARY" in k for k in os.environ)
+    assert not hasattr(artifacts, "writing_to")  # no folder is left set for the code a job calls

@@ -22,7 +22,6 @@ from mesh.errors import MeshError
 from mesh.learn.ground_truth import partner_config, pool_styles, save_pool, train_pool
 from mesh.learn.multi_ppo import PolicyJob, train_many
 from mesh.learn.ppo import PPOConfig, train_ppo
-from mesh.policies import artifacts
 from mesh.rollouts.play import play
 
 LAYOUT = "cramped_room"
@@ -84,11 +83,10 @@ def test_a_batch_needs_equal_array_shapes(tmp_path):
 
 def test_a_pool_trained_together_loads_and_plays(tmp_path):
     styles = [pool_styles()[0], pool_styles()[6]]  # one cook, one server
-    with artifacts.writing_to(tmp_path / "lib"):
-        payloads, metrics = train_pool(LAYOUT, styles, 800, together=2, ppo=SMALL)
-        save_pool(LAYOUT, styles, payloads, metrics, tmp_path / "lib", "test", 800)
-        partner = pool_agent(LAYOUT, name=styles[1]["name"], seed=3)
-        roll = play(partner, make_agent("random", None), LAYOUT, 4, seed=0, horizon=60)
+    payloads, metrics = train_pool(LAYOUT, styles, 800, together=2, ppo=SMALL)
+    save_pool(LAYOUT, styles, payloads, metrics, tmp_path / "lib", "test", 800)
+    partner = pool_agent(LAYOUT, name=styles[1]["name"], seed=3, library=tmp_path / "lib")
+    roll = play(partner, make_agent("random", None), LAYOUT, 4, seed=0, horizon=60)
     assert [m["together"] for m in metrics] == [2, 2] and all(m["loop"] == "multi" for m in metrics)
     assert roll.soups.shape == (4,)
     assert partner.population.names == [f"gt:{styles[1]['name']}"]

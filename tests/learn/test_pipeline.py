@@ -7,12 +7,13 @@ import pickle
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from mesh.learn.executors import ExecutorError, InlineExecutor, make_executor
-from mesh.learn.pipeline import PipelineConfig, PipelineError, ppo_jobs, run_pipeline, validate
+from mesh.learn.pipeline import PipelineConfig, PipelineError, library_ppo, ppo_jobs, run_pipeline, validate
 from mesh.learn.runners import run_job
 from mesh.policies import artifacts
 
@@ -42,7 +43,7 @@ def lib(tmp_path, monkeypatch):
 
 def _cfg(steps=1600, layouts=("cramped_room",), **kw) -> PipelineConfig:
     return PipelineConfig(layouts=list(layouts), stages=("ppo",), strategies=False, steps=steps, eval_games=2,
-                          ppo=dict(TINY), command="mesh train --test", **kw)
+                          ppo=library_ppo(**TINY), command="mesh train --test", **kw)
 
 
 def test_configuration_errors_before_training(lib):
@@ -52,9 +53,8 @@ def test_configuration_errors_before_training(lib):
 
     bad = [PipelineConfig(layouts=["no_such_kitchen"]), PipelineConfig(layouts=[]),
            PipelineConfig(layouts=["cramped_room"], stages=("bc", "dance")),
-           PipelineConfig(layouts=["cramped_room"], ppo={"n_envs": 0}),
-           PipelineConfig(layouts=["cramped_room"], ppo={"no_such_setting": 1}),
-           PipelineConfig(layouts=["cramped_room"], ppo={"reward": {"shaping_mode": "everyone"}}),
+           PipelineConfig(layouts=["cramped_room"], ppo=library_ppo(n_envs=0)),
+           PipelineConfig(layouts=["cramped_room"], ppo=library_ppo(reward={"shaping_mode": "everyone"})),
            PipelineConfig(layouts=["cramped_room"], bc={"stay_policy": "sometimes"}),
            PipelineConfig(layouts=["cramped_room"], steps=0)]
     for cfg in bad:
@@ -177,7 +177,7 @@ def test_library_policies_start_from_their_partners_bc_network_by_default():
 
     pc = ppo_config(PipelineConfig(layouts=["cramped_room"]), "cramped_room")
     assert pc.init_actor == "bc" and pc.actor_warmup_steps > 0
-    assert ppo_config(PipelineConfig(layouts=["cramped_room"], ppo={"init_actor": ""}), "cramped_room").init_actor == ""
+    assert ppo_config(PipelineConfig(layouts=["cramped_room"], ppo=library_ppo(init_actor="")), "cramped_room").init_actor == ""
 
 
 def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
@@ -185,7 +185,7 @@ def test_ppo_seeds_train_seeded_policies_that_agents_load_by_train_seed(lib):
     from mesh.policies.ppo import PPOPolicy
 
     cfg = _cfg(ppo_seeds=[0, 2])
-    cfg.ppo["actor_warmup_steps"] = 0  # let the actors leave their common BC start at once
+    cfg.ppo.actor_warmup_steps = 0  # let the actors leave their common BC start at once
     report = run_pipeline(cfg, InlineExecutor())
     assert [r["job"] for r in report.results] == ["cramped_room/train/baseline", "cramped_room/train/baseline-s2"]
     folder = artifacts.artifact_dir("train", "cramped_room")
@@ -213,7 +213,7 @@ def test_together_trains_a_batch_in_one_job_as_each_alone(lib, tmp_path, monkeyp
     trains alone (up to float rounding), manifests naming the multi loop; a rerun skips all."""
     def batched() -> PipelineConfig:
         cfg = _cfg(ppo_seeds=[0, 1, 2], together=2, eval_every=0)
-        cfg.ppo["actor_warmup_steps"] = 0
+        cfg.ppo.actor_warmup_steps = 0
         return cfg
 
     report = run_pipeline(batched(), InlineExecutor())
@@ -232,7 +232,7 @@ def test_together_trains_a_batch_in_one_job_as_each_alone(lib, tmp_path, monkeyp
     monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache_alone"))
     _fake_bc("cramped_room")
     alone_cfg = _cfg(ppo_seeds=[1], eval_every=0)
-    alone_cfg.ppo.update(actor_warmup_steps=0, loop="fast")
+    alone_cfg.ppo = replace(alone_cfg.ppo, actor_warmup_steps=0, loop="fast")
     run_pipeline(alone_cfg, InlineExecutor())
     alone = artifacts.load_model(artifacts.artifact_dir("train", "cramped_room") / "baseline-s1.pt")
     for a, b in zip(together["weights"] + together["biases"], alone["weights"] + alone["biases"], strict=True):
@@ -241,5 +241,5 @@ def test_together_trains_a_batch_in_one_job_as_each_alone(lib, tmp_path, monkeyp
         validate(_cfg(together=2))
     with pytest.raises(PipelineError, match="loop=sb3"):
         sb3 = _cfg(together=2, eval_every=0)
-        sb3.ppo["loop"] = "sb3"
+        sb3.ppo.loop = "sb3"
         validate(sb3)

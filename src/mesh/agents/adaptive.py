@@ -119,29 +119,30 @@ class AdaptiveAgent(BeliefAgent):
         self._believe(*likelihood_update(self.d, self._human_probs, a_h, self.gamma))
 
 
-def load_choice(layout: str, protocol: str = "train") -> dict:
+def load_choice(layout: str, protocol: str = "train", library: artifacts.Library = None) -> dict:
     """The validated configuration of ``layout`` (``<layout>/adaptive.json``: response, threshold,
     gamma, rule), written by ``python -m mesh.evaluate.select_adaptive``; a plain generalist
     (response all 0) if none is in the library."""
-    path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json")
+    path = artifacts.artifact_path(protocol, layout, CHOICE_FILE, suffix=".json", library=library)
     if path.exists():
         return json.loads(path.read_text())["choice"]
-    return {"response": [0] * strategy_count(layout, protocol), "threshold": 0.9, "gamma": 0.99, "rule": "commit",
+    return {"response": [0] * strategy_count(layout, protocol, library), "threshold": 0.9, "gamma": 0.99, "rule": "commit",
             "generalist": "baseline"}
 
 
 def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: int | None = None,
-          action_rule: str = "sample", human_models: list[Agent] | None = None, **choice) -> AdaptiveAgent:
+          action_rule: str = "sample", human_models: list[Agent] | None = None, library: artifacts.Library = None,
+          **choice) -> AdaptiveAgent:
     """MESH-adapt from the library: the baseline and strategy policies of ``train_seed``, the
     ``bc_<k>`` human models (or ``human_models``), and the validated choice overridden by ``choice``."""
-    conf = {**load_choice(layout.name, protocol), **{k: v for k, v in choice.items() if v is not None}}
+    conf = {**load_choice(layout.name, protocol, library), **{k: v for k, v in choice.items() if v is not None}}
     k = int(np.asarray(conf["response"]).shape[-1])
     greedy = action_rule == "argmax"
     generalist = conf.get("generalist", "baseline")
-    policies = [make_agent(generalist, layout, protocol=protocol, train_seed=train_seed, greedy=greedy)]
-    policies += [make_agent(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed, greedy=greedy)
-                 for j in range(k)]
-    humans = human_models or [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
+    policies = [make_agent(generalist, layout, protocol=protocol, train_seed=train_seed, greedy=greedy, library=library)]
+    policies += [make_agent(f"strategy:{j}", layout, protocol=protocol, train_seed=train_seed, greedy=greedy,
+                            library=library) for j in range(k)]
+    humans = human_models or [make_agent(f"bc:{j}", layout, protocol=protocol, library=library) for j in range(k)]
     return AdaptiveAgent(policies, humans, np.asarray(conf["response"]).tolist(), gamma=float(conf["gamma"]),
                          threshold=float(conf["threshold"]), rule=conf["rule"], action_rule=action_rule, seed=seed)
 
@@ -149,8 +150,8 @@ def build(layout: Layout, protocol: str = "train", train_seed: int = 0, seed: in
 def _factory(layout: Layout, arg=None, seed=None, protocol: str = "train", train_seed: int = 0,
              action_rule: str | None = None, gamma: float | None = None, threshold: float | None = None,
              rule: str | None = None, response: list[int] | None = None, generalist: str | None = None,
-             **kw) -> AdaptiveAgent:
-    return build(layout, protocol, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, gamma=gamma,
+             library: artifacts.Library = None, **kw) -> AdaptiveAgent:
+    return build(layout, protocol, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, library=library, gamma=gamma,
                  threshold=threshold, rule=rule, response=response, generalist=generalist)
 
 

@@ -49,31 +49,32 @@ def pool_command(layout: str) -> str:
     return f"python -m mesh.learn.ground_truth --layout {layout} --out src/mesh/pretrained"
 
 
-def _pool_file(layout: str):
-    return artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
+def _pool_file(layout: str, library: artifacts.Library = None):
+    return artifacts.require(artifacts.artifact_path("train", layout, POOL, library=library), POOL, layout, "train", pool_command(layout))
 
 
-def pool_records(layout: str) -> list[dict]:
-    """The partner records of the pool's manifest (name, label, class, split, weights), no policy loaded."""
-    return json.loads(_pool_file(layout).with_suffix(".json").read_text())["partners"]
+def pool_records(layout: str, library: artifacts.Library = None) -> list[dict]:
+    """The partner records of the pool's manifest (name, label, class, split, weights), no policy loaded
+    (the pool of the output library ``library`` first, as every function here)."""
+    return json.loads(_pool_file(layout, library).with_suffix(".json").read_text())["partners"]
 
 
-def load_pool(layout: str) -> tuple[list[dict], list]:
+def load_pool(layout: str, library: artifacts.Library = None) -> tuple[list[dict], list]:
     """(partner records of the manifest: name, label, class, split, weights; their PPO policies)."""
-    payload = artifacts.load_model(_pool_file(layout))
-    return pool_records(layout), [PPOPolicy.from_payload(p) for p in payload["partners"]]
+    payload = artifacts.load_model(_pool_file(layout, library))
+    return pool_records(layout, library), [PPOPolicy.from_payload(p) for p in payload["partners"]]
 
 
-def class_count(layout: str) -> int:
+def class_count(layout: str, library: artifacts.Library = None) -> int:
     """How many style classes the layout's pool has."""
-    pt = artifacts.require(artifacts.artifact_path("train", layout, POOL), POOL, layout, "train", pool_command(layout))
+    pt = artifacts.require(artifacts.artifact_path("train", layout, POOL, library=library), POOL, layout, "train", pool_command(layout))
     return len(json.loads(pt.with_suffix(".json").read_text())["classes"])
 
 
 def pool_agent(layout: str, split: str | None = None, label: int | None = None, name: str | None = None,
-               seed: int | None = None, greedy: bool = False) -> PoolAgent:
+               seed: int | None = None, greedy: bool = False, library: artifacts.Library = None) -> PoolAgent:
     """The pool's partners of ``split`` (and class ``label``), or the one partner ``name``, as one partner."""
-    records, policies = load_pool(layout)
+    records, policies = load_pool(layout, library)
     keep = [j for j, r in enumerate(records)
             if (split is None or r["split"] == split) and (label is None or r["label"] == label)
             and (name is None or r["name"] == name)]
@@ -87,82 +88,85 @@ def pool_agent(layout: str, split: str | None = None, label: int | None = None, 
                      name=f"gt:{name or split or 'all'}")
 
 
-def class_models(layout: str) -> list[Agent]:
+def class_models(layout: str, library: artifacts.Library = None) -> list[Agent]:
     """One human model per class: the mixture of that class's training partners."""
-    records, policies = load_pool(layout)
-    k = class_count(layout)
+    records, policies = load_pool(layout, library)
+    k = class_count(layout, library)
     return [MixtureAgent([p for r, p in zip(records, policies, strict=True) if r["split"] == "train" and r["label"] == c],
                          name=f"gt-model:{c}") for c in range(k)]
 
 
-def _ppo(file: str, layout: Layout, train_seed: int, seed, greedy: bool, name: str) -> PPOAgent:
-    return PPOAgent(load_ppo_policy(file, layout.name, "train", train_seed), seed=seed, greedy=greedy, name=name)
+def _ppo(file: str, layout: Layout, train_seed: int, seed, greedy: bool, name: str, library: artifacts.Library = None) -> PPOAgent:
+    return PPOAgent(load_ppo_policy(file, layout.name, "train", train_seed, library), seed=seed, greedy=greedy, name=name)
 
 
-def responses(layout: Layout, train_seed: int = 0, greedy: bool = False) -> list[Agent]:
+def responses(layout: Layout, train_seed: int = 0, greedy: bool = False, library: artifacts.Library = None) -> list[Agent]:
     """``gt_br:<k>`` for every class."""
-    return [_ppo(BR.format(k=k), layout, train_seed, None, greedy, f"gt_br:{k}") for k in range(class_count(layout.name))]
+    return [_ppo(BR.format(k=k), layout, train_seed, None, greedy, f"gt_br:{k}", library)
+            for k in range(class_count(layout.name, library))]
 
 
-def load_choice(layout: str) -> dict:
+def load_choice(layout: str, library: artifacts.Library = None) -> dict:
     """gt-adapt's validated rule (``gt_adapt.json``), or :data:`DEFAULT_CHOICE`."""
-    path = artifacts.artifact_path("train", layout, CHOICE, suffix=".json")
+    path = artifacts.artifact_path("train", layout, CHOICE, suffix=".json", library=library)
     return json.loads(path.read_text())["choice"] if path.exists() else dict(DEFAULT_CHOICE)
 
 
 def adaptive(layout: Layout, train_seed: int = 0, seed: int | None = None, action_rule: str = DEFAULT_ACTION_RULE,
-             **choice) -> AdaptiveAgent:
+             library: artifacts.Library = None, **choice) -> AdaptiveAgent:
     """gt-adapt: the generalist, or the believed class's response (see the module doc)."""
-    conf = {**load_choice(layout.name), **{k: v for k, v in choice.items() if v is not None}}
+    conf = {**load_choice(layout.name, library), **{k: v for k, v in choice.items() if v is not None}}
     greedy = action_rule == "argmax"
-    brs = responses(layout, train_seed, greedy)
-    policies = [_ppo(GENERALIST, layout, train_seed, None, greedy, GENERALIST), *brs]
+    brs = responses(layout, train_seed, greedy, library)
+    policies = [_ppo(GENERALIST, layout, train_seed, None, greedy, GENERALIST, library), *brs]
     k = len(brs)
-    agent = AdaptiveAgent(policies, class_models(layout.name), conf.get("response", list(range(1, k + 1))),
+    agent = AdaptiveAgent(policies, class_models(layout.name, library), conf.get("response", list(range(1, k + 1))),
                           gamma=float(conf["gamma"]), threshold=float(conf["threshold"]), rule=conf["rule"],
                           action_rule=action_rule, seed=seed)
     agent.name = "gt-adapt"
     return agent
 
 
-def irl_partners(layout: str, seed: int | None = None, greedy: bool = False) -> PoolAgent:
+def irl_partners(layout: str, seed: int | None = None, greedy: bool = False, library: artifacts.Library = None) -> PoolAgent:
     """The strategy policies ``strategy:<k>`` (trained on θ_k) as one labelled pool partner."""
-    k = strategy_count(layout, "train")
-    return PoolAgent([load_ppo_policy(f"strategy_{j}", layout, "train", 0) for j in range(k)],
+    k = strategy_count(layout, "train", library)
+    return PoolAgent([load_ppo_policy(f"strategy_{j}", layout, "train", 0, library) for j in range(k)],
                      [f"gt:irl{j}" for j in range(k)], list(range(k)), seed=seed, greedy=greedy, name="gt:irl")
 
 
-def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, **kw) -> Agent:
+def _partner_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, library: artifacts.Library = None, **kw) -> Agent:
     if not arg:
         raise MeshError(f"agent 'gt' needs a split or a partner, e.g. gt:test ({', '.join(SPLITS)}, irl).")
     if arg == "irl":
-        return irl_partners(layout.name, seed, greedy)
+        return irl_partners(layout.name, seed, greedy, library)
     return pool_agent(layout.name, split=arg if arg in SPLITS else None, name=None if arg in SPLITS else arg,
-                      seed=seed, greedy=greedy)
+                      seed=seed, greedy=greedy, library=library)
 
 
-def _br_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw) -> Agent:
+def _br_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, library: artifacts.Library = None,
+                **kw) -> Agent:
     if arg is None or not str(arg).isdigit():
         raise MeshError(f"agent 'gt_br' needs a class index, e.g. gt_br:0 (got {arg!r}).")
-    return _ppo(BR.format(k=int(arg)), layout, train_seed, seed, greedy, f"gt_br:{int(arg)}")
+    return _ppo(BR.format(k=int(arg)), layout, train_seed, seed, greedy, f"gt_br:{int(arg)}", library)
 
 
-def _generalist_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, **kw):
-    return _ppo(GENERALIST, layout, train_seed, seed, greedy, GENERALIST)
+def _generalist_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0, library: artifacts.Library = None,
+                        **kw):
+    return _ppo(GENERALIST, layout, train_seed, seed, greedy, GENERALIST, library)
 
 
 def _adapt_factory(layout: Layout, arg=None, seed=None, train_seed: int = 0, action_rule: str | None = None,
-                   threshold: float | None = None, rule: str | None = None, gamma: float | None = None, **kw):
-    return adaptive(layout, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, threshold=threshold, rule=rule,
-                    gamma=gamma)
+                   threshold: float | None = None, rule: str | None = None, gamma: float | None = None, library: artifacts.Library = None, **kw):
+    return adaptive(layout, train_seed, seed, action_rule or DEFAULT_ACTION_RULE, library, threshold=threshold,
+                    rule=rule, gamma=gamma)
 
 
 def _mesh_factory(bayes: bool):
     def factory(layout: Layout, arg=None, seed=None, train_seed: int = 0, action_rule: str | None = None,
-                gamma: float | None = None, **kw) -> MoEAgent:
-        agent = MoEAgent(responses(layout, train_seed), gamma=(0.99 if bayes else 0.9) if gamma is None else gamma,
+                gamma: float | None = None, library: artifacts.Library = None, **kw) -> MoEAgent:
+        agent = MoEAgent(responses(layout, train_seed, library=library), gamma=(0.99 if bayes else 0.9) if gamma is None else gamma,
                          action_rule=action_rule or DEFAULT_ACTION_RULE, seed=seed,
-                         human_models=class_models(layout.name) if bayes else None,
+                         human_models=class_models(layout.name, library) if bayes else None,
                          belief="likelihood" if bayes else "mismatch")
         agent.name = "gt-mesh-bayes" if bayes else "gt-mesh"
         return agent

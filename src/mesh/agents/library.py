@@ -24,33 +24,34 @@ from mesh.policies.bc import BCPolicy
 from mesh.policies.population import load_population
 
 
-def load_bc_policy(name: str, layout: str, protocol: str = "train"):
-    """The BC policy ``name`` (``bc_all``, ``h_proxy``, ``bc_<k>``) of a layout from the library."""
-    path = artifacts.require(artifacts.artifact_path(protocol, layout, name), name, layout, protocol)
+def load_bc_policy(name: str, layout: str, protocol: str = "train", library: artifacts.Library = None):
+    """The BC policy ``name`` (``bc_all``, ``h_proxy``, ``bc_<k>``) of a layout from the library (the
+    output library ``library`` first)."""
+    path = artifacts.require(artifacts.artifact_path(protocol, layout, name, library=library), name, layout, protocol)
     return BCPolicy.load(path)
 
 
 def _bc_factory(model: str, fixed_protocol: str | None = None):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-                unstick: bool = True, **kw) -> Agent:
+                unstick: bool = True, library: artifacts.Library = None, **kw) -> Agent:
         proto = fixed_protocol or protocol
-        return BCAgent(load_bc_policy(model, layout.name, proto), seed=seed, greedy=greedy, unstick=unstick,
+        return BCAgent(load_bc_policy(model, layout.name, proto, library), seed=seed, greedy=greedy, unstick=unstick,
                        name=model if fixed_protocol is None else "h_all")
     return factory
 
 
 def _bc_k_factory(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-                  unstick: bool = True, **kw) -> Agent:
+                  unstick: bool = True, library: artifacts.Library = None, **kw) -> Agent:
     if arg is None or not str(arg).isdigit():
         raise MeshError(f"agent 'bc' needs a strategy index, e.g. bc:0 (got {arg!r}).")
     name = f"bc_{int(arg)}"
-    return BCAgent(load_bc_policy(name, layout.name, protocol), seed=seed, greedy=greedy, unstick=unstick,
+    return BCAgent(load_bc_policy(name, layout.name, protocol, library), seed=seed, greedy=greedy, unstick=unstick,
                    name=f"bc:{int(arg)}")
 
 
 def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
-                    **kw) -> Agent:
-    pop = load_population(layout.name)
+                    library: artifacts.Library = None, **kw) -> Agent:
+    pop = load_population(layout.name, library)
     if not arg:
         raise MeshError("agent 'h_chef' needs a member, e.g. "
                         f"h_chef:{pop.names[0] if len(pop) else '<trial_id>:<player>'}.")
@@ -59,8 +60,8 @@ def _h_chef_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, u
 
 
 def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = False, unstick: bool = True,
-                          games_per_member: int | None = None, **kw) -> Agent:
-    return PopulationAgent(load_population(layout.name), seed=seed, games_per_member=games_per_member,
+                          games_per_member: int | None = None, library: artifacts.Library = None, **kw) -> Agent:
+    return PopulationAgent(load_population(layout.name, library), seed=seed, games_per_member=games_per_member,
                            greedy=greedy, unstick=unstick)
 
 
@@ -72,12 +73,14 @@ register("h_chef", _h_chef_factory)
 register("h_population", _h_population_factory)
 
 
-def load(name: str, layout: Layout | str, protocol: str = "train", seed: int | None = None, **kwargs) -> Agent:
+def load(name: str, layout: Layout | str, protocol: str = "train", seed: int | None = None,
+         library: artifacts.Library = None, **kwargs) -> Agent:
     """Any library agent by name (``bc_all``, ``h_proxy``, ``h_all``, ``bc:<k>``, ``h_chef:<trial>:<p>``,
-    ``h_population``, ``baseline``, ...)."""
+    ``h_population``, ``baseline``, ...); its files are read from the output library ``library`` first
+    (e.g. a ``mesh train --out DIR`` library; None: the default one), then from the shipped one."""
     artifacts.check_protocol(protocol)
     lay = load_layout(layout) if isinstance(layout, str) else layout
-    return make_agent(name, lay, seed=seed, protocol=protocol, **kwargs)
+    return make_agent(name, lay, seed=seed, protocol=protocol, library=library, **kwargs)
 
 
 __all__ = ["load", "load_bc_policy", "BCAgent"]

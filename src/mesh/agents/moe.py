@@ -196,19 +196,19 @@ def weights_from_mismatch(d: np.ndarray) -> np.ndarray:
     return np.where(total > 0, w, 1.0 / k)
 
 
-def strategy_count(layout: str, protocol: str = "train") -> int:
-    """How many strategy policies (``strategy_<k>.pt``) the library holds for a layout."""
+def strategy_count(layout: str, protocol: str = "train", library: artifacts.Library = None) -> int:
+    """How many strategy policies (``strategy_<k>.pt``) the library (``library`` first) holds for a layout."""
     k = 0
-    while artifacts.artifact_path(protocol, layout, f"strategy_{k}").exists():
+    while artifacts.artifact_path(protocol, layout, f"strategy_{k}", library=library).exists():
         k += 1
     if k == 0:
         raise artifacts.missing_error("strategy_0", layout, protocol)
     return k
 
 
-def complement_response(layout: str, protocol: str = "train") -> list[int] | None:
+def complement_response(layout: str, protocol: str = "train", library: artifacts.Library = None) -> list[int] | None:
     """MESH-complement's mapping strategy k -> best policy, from the committed cross-play matrix."""
-    path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json")
+    path = artifacts.artifact_path(protocol, layout, "crossplay", suffix=".json", library=library)
     if not path.exists():
         raise artifacts.missing_error("crossplay", layout, protocol,
                                       command=f"mesh reproduce --layout {layout} --protocol {protocol}")
@@ -222,19 +222,19 @@ def _mesh_factory(name: str, complement: bool = False, default_human_model: str 
                   default_belief: str = "mismatch", default_gamma: float = 0.9):
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", gamma: float | None = None,
                 action_rule: str | None = None, train_seed: int = 0, human_model: str | None = None,
-                belief: str | None = None, **kw) -> MoEAgent:
+                belief: str | None = None, library: artifacts.Library = None, **kw) -> MoEAgent:
         action_rule = action_rule or DEFAULT_ACTION_RULE
         gamma = default_gamma if gamma is None else gamma
         human = human_model or default_human_model
         if human not in HUMAN_MODELS:
             raise ValueError(f"human_model must be one of {', '.join(HUMAN_MODELS)}, got {human!r}")
-        k = strategy_count(layout.name, protocol)
+        k = strategy_count(layout.name, protocol, library)
         experts = [make_agent(f"strategy:{j}", layout, seed=None if seed is None else seed + j, protocol=protocol,
-                              train_seed=train_seed) for j in range(k)]
+                              train_seed=train_seed, library=library) for j in range(k)]
         humans = None
         if human == "bc":
-            humans = [make_agent(f"bc:{j}", layout, protocol=protocol) for j in range(k)]
-        response = complement_response(layout.name, protocol) if complement else None
+            humans = [make_agent(f"bc:{j}", layout, protocol=protocol, library=library) for j in range(k)]
+        response = complement_response(layout.name, protocol, library) if complement else None
         agent = MoEAgent(experts, gamma=gamma, action_rule=action_rule, seed=seed, response=response,
                          human_models=humans, belief=belief or default_belief)
         agent.name = name

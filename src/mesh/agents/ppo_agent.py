@@ -38,13 +38,15 @@ class PPOAgent(Agent):
         return probs.argmax(axis=1).astype(np.int64) if self.greedy else sample_actions(probs, self.rng)
 
 
-def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0):
-    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``."""
+def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0,
+                    library: artifacts.Library = None):
+    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``
+    (read from the output library ``library`` first)."""
     file = artifacts.seeded_name(name, train_seed)
     command = None
     if int(train_seed) != 0:
         command = f"{artifacts.train_command(layout, protocol)} --stage ppo --ppo-seed {int(train_seed)}"
-    path = artifacts.require(artifacts.artifact_path(protocol, layout, file), file, layout, protocol, command)
+    path = artifacts.require(artifacts.artifact_path(protocol, layout, file, library=library), file, layout, protocol, command)
     try:
         return PPOPolicy.from_payload(artifacts.load_model(path))
     except MeshError as exc:
@@ -52,32 +54,32 @@ def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed:
 
 
 def _baseline(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-              train_seed: int = 0, **kw) -> Agent:
-    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
+              train_seed: int = 0, library: artifacts.Library = None, **kw) -> Agent:
+    return PPOAgent(load_ppo_policy("baseline", layout.name, protocol, train_seed, library), seed=seed, greedy=greedy,
                     name="baseline")
 
 
 def _strategy(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-              train_seed: int = 0, **kw) -> Agent:
+              train_seed: int = 0, library: artifacts.Library = None, **kw) -> Agent:
     if arg is None or not str(arg).isdigit():
         raise MeshError(f"agent 'strategy' needs a strategy index, e.g. strategy:0 (got {arg!r}).")
     k = int(arg)
-    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
+    return PPOAgent(load_ppo_policy(f"strategy_{k}", layout.name, protocol, train_seed, library), seed=seed, greedy=greedy,
                     name=f"strategy:{k}")
 
 
 def _popgen(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-            train_seed: int = 0, **kw) -> Agent:
+            train_seed: int = 0, library: artifacts.Library = None, **kw) -> Agent:
     """The baseline fine-tuned with a population of train-split chefs (:mod:`mesh.learn.population_ppo`)."""
-    return PPOAgent(load_ppo_policy("popgen", layout.name, protocol, train_seed), seed=seed, greedy=greedy,
+    return PPOAgent(load_ppo_policy("popgen", layout.name, protocol, train_seed, library), seed=seed, greedy=greedy,
                     name="popgen")
 
 
 def _control(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-             train_seed: int = 0, **kw) -> Agent:
+             train_seed: int = 0, library: artifacts.Library = None, **kw) -> Agent:
     """The equal-compute control: the baseline fine-tuned with popgen's recipe and its own partner
     ``bc_all`` (:mod:`mesh.learn.population_ppo`, ``--control``)."""
-    return PPOAgent(load_ppo_policy(CONTROL_FILE, layout.name, "train", train_seed), seed=seed, greedy=greedy,
+    return PPOAgent(load_ppo_policy(CONTROL_FILE, layout.name, "train", train_seed, library), seed=seed, greedy=greedy,
                     name=CONTROL)
 
 

@@ -1,8 +1,10 @@
-"""The ``mesh`` command line: one typer app with a sub-app per stage of the data flow.
+"""The ``mesh`` command line: one typer app with a command (or group) per stage of the data flow.
 
-Each sub-app lives in its own module (``mesh.cli.<name>``), imported only when one of its commands
-runs (:mod:`mesh.cli.lazy`), so ``mesh --help`` stays fast. Errors a user can cause (:class:`mesh.errors.MeshError`)
-are printed as one sentence and the process exits with status 1, without a traceback.
+Each command's options are its typer signature and its work is the same function's body, which
+imports the heavy floors (torch, numba, the server) only when it runs, so that ``mesh --help`` and
+every ``mesh <command> --help`` import none of them. Errors a user can cause
+(:class:`mesh.errors.MeshError`) are printed as one sentence and the process exits with status 1,
+usage errors in one line with status 2, without a traceback.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import sys
 import typer
 
 from mesh import __version__
-from mesh.cli.lazy import lazy_group
+from mesh.cli import bench, data, evaluate, ledger, reproduce, strategies, study, train
 from mesh.errors import MeshError
 
 # typer 0.29's rich help prints the Python type after every option, `<bool>` after flags too, as if they
@@ -27,27 +29,24 @@ def _no_type_for_flags(self: typer.core.TyperOption, ctx) -> str | None:
 
 typer.core.TyperOption.display_type_rich = _no_type_for_flags
 
-# Each command's module, imported only when that command runs or shows its own help (mesh.cli.lazy);
-# the help strings are what `mesh --help` lists. Commands come before groups, as typer orders them.
-COMMANDS = {
-    "train": ("mesh.cli.train:command", "Train the policy library (BC, IRL, PPO)."),
-    "evaluate": ("mesh.cli.evaluate:command", "Evaluate agents with partners in simulation."),
-    "reproduce": ("mesh.cli.reproduce:command", "Run the whole MESH pipeline and write the report."),
-    "ledger": ("mesh.cli.ledger:command", "List the evaluations that touched the test split."),
-    "data": ("mesh.cli.data:app", "Import, verify, annotate and render the 2019 human trials."),
-    "strategies": ("mesh.cli.strategies:app", "Recognise team strategies (HMM, Viterbi, K-means)."),
-    "study": ("mesh.cli.study:app", "Run and analyse the browser user study."),
-    "bench": ("mesh.cli.bench:app", "Benchmarks, printed as side-by-side ratios."),
-}
-
 app = typer.Typer(
     name="mesh",
     help="MESH: human-AI coordination by strategy matching.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
-    cls=lazy_group(COMMANDS),
 )
+
+# The commands, one line each: (the function or sub-app, its name, the line `mesh --help` lists, which is
+# also the command's own help). Commands come before groups, as typer lists them.
+app.command("train", help="Train the policy library (BC, IRL, PPO).")(train.command)
+app.command("evaluate", help="Evaluate agents with partners in simulation.")(evaluate.command)
+app.command("reproduce", help="Run the whole MESH pipeline and write the report.")(reproduce.command)
+app.command("ledger", help="List the evaluations that touched the test split.")(ledger.command)
+app.add_typer(data.app, name="data", help="Import, verify, annotate and render the 2019 human trials.")
+app.add_typer(strategies.app, name="strategies", help="Recognise team strategies (HMM, Viterbi, K-means).")
+app.add_typer(study.app, name="study", help="Run and analyse the browser user study.")
+app.add_typer(bench.app, name="bench", help="Benchmarks, printed as side-by-side ratios.")
 
 
 def _print_version(value: bool) -> None:

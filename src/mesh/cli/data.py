@@ -2,14 +2,44 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
+from rich.console import Console
+from rich.table import Table
 
-from mesh.cli.lazy import call
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import loading, progress, quiet_for
+from mesh.errors import DataError, MeshError
+from mesh.paths import atomic_write, portable_path
 
 app = typer.Typer(no_args_is_help=True)
+
+
+def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None, quiet: bool = False):
+    """The trials, read from the cache's store; fetched (with a note) and imported with a bar the first time."""
+    from mesh.data.source import source_dir  # noqa: PLC0415  heavy: numpy, the data floor
+    from mesh.data.trials import _store_path, load_trials  # noqa: PLC0415  heavy: as above
+
+    with progress("loading the trials", quiet=quiet):
+        if _store_path().exists() and not rebuild:
+            return load_trials(split=split, layouts=layouts)
+        try:
+            source_dir(download=False)
+            fetched = True
+        except DataError:
+            fetched = False
+    if not fetched:
+        with progress("fetching overcooked-ai==1.1.0 (the 2019 trials) with pip", quiet=quiet):
+            source_dir()
+    with progress("importing the 2019 trials", total=76, quiet=quiet) as step:
+        return load_trials(split=split, layouts=layouts, rebuild=rebuild, progress=step)
+
+
+def _stdout():
+    return Console()
 
 
 @app.command("import")
@@ -26,7 +56,24 @@ def import_(
     as_json: bool = typer.Option(False, "--json", help="With --study: print the summary as JSON."),
 ) -> None:
     """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
-    call("mesh.cli.actions.data:import_", **locals())
+    with loading("mesh data import", quiet=quiet_for(as_json)):
+        from mesh.data.trials import _store_path  # noqa: PLC0415  heavy: numpy, the data floor
+        from mesh.study.trials_import import import_study  # noqa: PLC0415  heavy: SQLAlchemy, the engine
+    if study is not None:
+        with progress(f"importing the games of {study}", quiet=quiet_for(as_json)):
+            res = import_study(study, name=name, rounds=rounds, force=force, test_share=test_share)
+        if as_json:
+            typer.echo(json.dumps(res))
+            return
+        typer.echo(f"dataset {res['dataset']}: {res['trials']} trials ({len(res['test_trials'])} test), "
+                   f"{res['transitions']} transitions in {portable_path(res['path'])}")
+        for lay, n in res["layouts"].items():
+            typer.echo(f"  layout {lay}: {n} trials")
+        return
+    if name is not None:
+        raise MeshError("--name goes with --study DB_URL.")
+    trials = _load(rebuild=force)
+    typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {portable_path(_store_path())}")
 
 
 @app.command("verify")
@@ -37,7 +84,23 @@ def verify(
                                             "imported one (`mesh data import --study`)."),
 ) -> None:
     """Replay every recorded transition with the engine and count the matches."""
-    call("mesh.cli.actions.data:verify", **locals())
+    with loading("mesh data verify", quiet=quiet_for(as_json)):
+        from mesh.data.replay import verify as run  # noqa: PLC0415  heavy: numba, the engine
+    quiet = quiet_for(as_json)
+    trials = _load(layouts=layout or None, quiet=quiet)
+    with progress(f"replaying {sum(t.n_steps for t in trials):,} transitions", total=len(trials), quiet=quiet) as step:
+        result = run(trials, chained=chained, progress=step)
+    if as_json:
+        typer.echo(json.dumps(result))
+        return
+
+    table = Table(title=f"replay of the {'trials of ' + ', '.join(layout) if layout else '2019 trials'} (2019 rules)")
+    for col in ("split", "trials", "transitions", "matched", "reward_matched"):
+        table.add_column(col, justify="right")
+    for split, row in result["per_split"].items():
+        table.add_row(split, *(str(row[k]) for k in ("trials", "transitions", "matched", "reward_matched")))
+    _stdout().print(table)
+    typer.echo(f"serve count matches score in {result['serve_count_matches_score']} of {result['trials']} trials")
 
 
 @app.command("subtasks")
@@ -49,7 +112,28 @@ def subtasks(
                                             "imported one (`mesh data import --study`)."),
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
-    call("mesh.cli.actions.data:subtasks", **locals())
+    check_output(out, "--out")
+    with loading("mesh data subtasks", quiet=quiet_for(as_json)):
+        from mesh.data.subtasks import subtask_counts, subtask_table  # noqa: PLC0415  heavy: pandas, the engine
+    trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None, quiet=quiet_for(as_json))
+    with progress("annotating the subtasks", quiet=quiet_for(as_json)):
+        table = subtask_table(trials)
+        if out is not None:
+            atomic_write(out, lambda p: table.to_csv(p, index=False))
+        by_team = dict(tuple(table.groupby("team", sort=False)))
+        rows = [{"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "score": tr.score,
+                 "counts": subtask_counts(by_team.get(tr.trial_id, table.iloc[:0]))} for tr in trials]
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+
+    t = Table(title="subtasks per trial (player 0 / player 1)")
+    for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve"):
+        t.add_column(col)
+    for r in rows:
+        c = r["counts"]
+        t.add_row(r["trial_id"], str(r["score"]), *(f"{a}/{b}" for a, b in c.values()))
+    _stdout().print(t)
 
 
 @app.command("list")
@@ -58,7 +142,13 @@ def list_(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
 ) -> None:
     """List the trials: id, split, steps, recorded score."""
-    call("mesh.cli.actions.data:list_", **locals())
+    trials = _load(layouts=[layout] if layout else None, quiet=quiet_for(as_json))
+    if as_json:
+        typer.echo(json.dumps([{"trial_id": tr.trial_id, "layout": tr.layout, "split": tr.split,
+                                "steps": tr.n_steps, "score": tr.score, "soups": tr.soups} for tr in trials]))
+        return
+    for tr in trials:
+        typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soups)")
 
 
 @app.command("show")
@@ -75,4 +165,35 @@ def show(
                                      help="Pixels per kitchen cell (default 60 for the PNG, 45 for the GIF; multiples of 15 enlarge the 15-pixel art exactly)."),
 ) -> None:
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
-    call("mesh.cli.actions.data:show", **locals())
+    check_output(png, "--png")
+    check_output(gif, "--gif")
+    with loading("mesh data show"):
+        import numpy as np  # noqa: PLC0415  heavy: numpy
+
+        from mesh.data.trials import find_trial  # noqa: PLC0415  heavy: the data floor
+        from mesh.env import render  # noqa: PLC0415  heavy: numba, Pillow
+    with progress(f"loading trial {trial_id}"):
+        tr = find_trial(trial_id)
+    lay = tr.layout_obj
+    if not 0 <= step <= tr.n_steps:
+        raise MeshError(f"step {step} is outside trial '{trial_id}' (0..{tr.n_steps}).")
+    # the recorded score (5 per soup), as `mesh data list` prints it
+    score = np.concatenate([[0], np.cumsum(tr.recorded_reward)])
+
+    def caption(i: int) -> str:
+        return f"{tr.trial_id}  step {i}  score {int(score[i])}"
+
+    typer.echo(render.render_ascii(lay, tr.states, game=step))
+    if png is not None:
+        with progress("drawing the PNG"):
+            render.render_png(lay, tr.states, game=step, path=png, scale=scale or 60, caption=caption(step))
+        typer.echo(f"wrote {png}")
+    if gif is not None:
+        stop_ = tr.n_steps + 1 if stop is None else min(stop, tr.n_steps + 1)
+        if not 0 <= start < stop_ or stride < 1:
+            raise MeshError(f"--start/--stop/--stride select no steps of trial '{trial_id}' (0..{tr.n_steps}).")
+        idx = np.arange(start, stop_, stride)
+        with progress(f"drawing {len(idx)} GIF frames"):
+            render.render_gif(lay, tr.states.select(idx), gif, fps=fps / 1.0, scale=scale or 45,
+                              captions=[caption(int(i)) for i in idx])
+        typer.echo(f"wrote {gif} ({len(idx)} frames)")

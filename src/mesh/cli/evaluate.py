@@ -2,12 +2,26 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
+from mesh.cli.progress import loading, progress, quiet_for
+from mesh.errors import MeshError
+from mesh.paths import portable_path
+
+
+def _gt_test_members(names: list[str], layouts: list[str]) -> list[str]:
+    """The ground-truth test partners among ``gt:<name>`` names (only those read the pool's manifest)."""
+    from mesh.agents.ground_truth import SPLITS, pool_records  # noqa: PLC0415  heavy: torch
+
+    named = [n.partition(":")[2] for n in names if n.startswith("gt:") and n.partition(":")[2] not in (*SPLITS, "irl")]
+    if not named:
+        return []
+    return [r["name"] for lay in layouts for r in pool_records(lay) if r["split"] == "test" and r["name"] in named]
 
 
 def command(
@@ -32,4 +46,46 @@ def command(
                                         "(e.g. a `mesh train --out DIR` library), then from the shipped library."),
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
-    call("mesh.cli.actions.evaluate:command", **locals())
+    if all_layouts == (layout is not None):
+        raise MeshError("give exactly one of --layout NAME or --all.")
+    indices = agent_index or [0, 1]
+    if any(i not in (0, 1) for i in indices):
+        raise MeshError("--agent-index must be 0 or 1.")
+    train_seeds = tuple(train_seed or [0])
+    if any(s < 0 for s in train_seeds):
+        raise MeshError("--train-seed must be at least 0.")
+    with loading("mesh evaluate", quiet=quiet_for(as_json)):
+        from mesh.agents.registry import check_action_rule  # noqa: PLC0415  heavy: torch, numba
+        from mesh.env.layout import STUDY_LAYOUTS  # noqa: PLC0415  heavy: numba
+        from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
+        from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba
+    read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
+    rows = []
+    with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
+        check_action_rule(action_rule)
+        layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+        cells = [(lay, i) for lay in layouts for i in indices]
+        step(0, total=len(cells))
+        for lay, i in cells:
+            step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")
+            rows.append(evaluate(agent, partner, lay, games=games, seed=seed, agent_index=i, horizon=horizon,
+                                 protocol=protocol, train_seeds=train_seeds, action_rule=action_rule,
+                                 library=read_first))
+            step()
+        members = _gt_test_members([agent, partner], layouts)
+        tested = test_ledger.test_split_names([agent, partner], protocol, members)
+    if tested:  # before the numbers are shown: they have reached the test split
+        test_ledger.record(invocation(ctx), [agent], [partner], layouts,
+                           {"seed": seed, "train_seeds": list(train_seeds)}, games=games, protocol=protocol,
+                           action_rule=action_rule, agent_index=indices,
+                           library=None if library is None else portable_path(library))
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    for r in rows:
+        typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
+                   f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
+                   f"over {r['games']} games")
+        if r.get("per_partner"):
+            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} games each; per member: "
+                       + ", ".join(f"{m['member']} {m['soups_mean']:.2f}" for m in r["per_partner"]))

@@ -1,12 +1,42 @@
-"""``mesh ledger``: list the evaluations that touched the test split (:mod:`mesh.evaluate.test_ledger`)."""
+"""``mesh ledger``: list the evaluations that touched the test split (:mod:`mesh.evaluate.test_ledger`),
+and :func:`invocation`, the command line such an evaluation records."""
 
 from __future__ import annotations
 
+import json
+import shlex
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
+from mesh.cli.progress import loading, quiet_for
+
+_click = typer.core._click
+
+
+def invocation(ctx: _click.Context) -> str:
+    """The running command as a command line: its path (``mesh evaluate``) and every option whose value
+    is not its default, long spelling first (the same line whether typed or called from Python)."""
+    words = ctx.command_path.split()
+    for param in ctx.command.params:
+        if not param.expose_value or param.name not in ctx.params:
+            continue
+        value, default = ctx.params[param.name], param.default
+        if value is None or value == default or (param.multiple and not value and not default):
+            continue
+        flag = max(param.opts, key=len)
+        if getattr(param, "is_flag", False):
+            off = max(param.secondary_opts, key=len) if param.secondary_opts else None
+            if value:
+                words.append(flag)
+            elif off is not None:
+                words.append(off)
+        elif param.multiple:
+            for item in value:
+                words += [flag, str(item)]
+        else:
+            words += [flag, str(value)]
+    return shlex.join(words)
 
 
 def command(
@@ -15,4 +45,19 @@ def command(
     as_json: bool = typer.Option(False, "--json", help="Print the lines as one JSON list."),
 ) -> None:
     """List every evaluation that touched the test split: date, commit, candidates, partners, command."""
-    call("mesh.cli.actions.ledger:command", **locals())
+    with loading("mesh ledger", quiet=quiet_for(as_json)):
+        from mesh.evaluate.test_ledger import ledger_path, read, summary_line  # noqa: PLC0415  heavy: the evaluate floor
+
+    path = file or ledger_path()
+    rows = read(path)
+    if as_json:
+        typer.echo(json.dumps(rows))
+        return
+    if not rows:
+        typer.echo(f"no evaluation has touched the test split yet ({path}).")
+        return
+    for row in rows:
+        typer.echo(summary_line(row))
+    candidates = sorted({a for row in rows for a in row.get("agents") or []})
+    typer.echo(f"{len(rows)} evaluations in {path}; {len(candidates)} candidates reached the test split: "
+               + ", ".join(candidates))

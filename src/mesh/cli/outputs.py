@@ -10,9 +10,6 @@ import os
 import tempfile
 from pathlib import Path
 
-from sqlalchemy.engine import make_url
-from sqlalchemy.exc import ArgumentError
-
 from mesh.errors import MeshError
 
 
@@ -55,6 +52,8 @@ def check_database(url: str, option: str = "--db") -> None:
     """For a SQLite database URL, :func:`check_output` on its file; other databases are checked on connecting."""
     if not url.startswith("sqlite"):
         return
+    from sqlalchemy.engine import make_url  # noqa: PLC0415  heavy: SQLAlchemy, only for a database URL
+    from sqlalchemy.exc import ArgumentError  # noqa: PLC0415  heavy: as above
 
     try:
         database = make_url(url).database

@@ -41,6 +41,12 @@ def quiet_for(as_json: bool) -> bool:
     return as_json and not sys.stdout.isatty()
 
 
+def loading(command: str, quiet: bool = False):
+    """The ``loading mesh <command>`` spinner shown while a command body imports its work (torch, the
+    engine, the server): the command never sits silent while its libraries load."""
+    return progress(f"loading {command}", quiet=quiet)
+
+
 @contextmanager
 def progress(description: str, total: int | None = None, quiet: bool = False) -> Iterator[Callable[..., None]]:
     """Show that ``description`` is under way; yields ``step(n=1, description=None, total=None)``."""

@@ -2,14 +2,28 @@
 
 from __future__ import annotations
 
+import json
+import sys
+import time
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
+from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import loading, progress, quiet_for
+from mesh.errors import MeshError
+from mesh.paths import cache_dir, portable_path
 
 app = typer.Typer(no_args_is_help=True)
+
+
+def _command_line(argv: list[str]) -> str:
+    """The ``mesh strategies fit ...`` line as typed (argv after the program), for the saved result."""
+    if "strategies" in argv:
+        return "mesh " + " ".join(argv[argv.index("strategies"):])
+    return "mesh strategies fit (called from Python)"
 
 
 @app.command("fit")
@@ -32,7 +46,47 @@ def fit(
     as_json: bool = typer.Option(False, "--json", help="Print only one JSON object (keyed by layout) on stdout."),
 ) -> None:
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
-    call("mesh.cli.actions.strategies:fit", **locals())
+    if bool(layout) == all_layouts:
+        raise MeshError("Give either --layout NAME or --all (not both, not neither).")
+    wanted = None if all_layouts else list(layout)
+    if out is None:
+        out = cache_dir() / "strategies"
+    check_output(out, "--out", kind="dir")
+    with loading("mesh strategies fit", quiet=quiet_for(as_json)):
+        from mesh.strategy.batch import file_sources, fit_sources, trial_sources, write_outputs  # noqa: PLC0415  heavy: sklearn, numba
+        from mesh.strategy.describe import format_descriptions  # noqa: PLC0415  heavy: the strategy floor
+        from mesh.strategy.heatmap import plot_silhouette_row  # noqa: PLC0415  heavy: matplotlib
+        from mesh.strategy.pipeline import Settings, summary  # noqa: PLC0415  heavy: sklearn
+    started = time.perf_counter()
+    quiet = quiet_for(as_json)
+    with progress(f"fitting strategies (protocol {protocol})", quiet=quiet) as step:
+        if input_file is not None:
+            names = [s.strip() for s in subtasks.split(",")] if subtasks else None
+            sources = file_sources(input_file, protocol, wanted, subtasks=names)
+        else:
+            sources = trial_sources(protocol, wanted)
+        settings = Settings(
+            representation=representation, n_restarts=restarts, random_state=seed, screen_iter=screen_iter or None,
+            n_stability_seeds=stability_seeds, min_length=min_length,
+            on_bad_team="skip" if skip_bad_teams else "raise",
+            extra={"command": _command_line(sys.argv)},
+        )
+        step(0, description=f"fitting strategies: {len(sources)} layout(s), protocol {protocol}", total=len(sources))
+        results = fit_sources(sources, protocol, settings, jobs, done=lambda name: step(
+            description=f"fitting strategies: {name} done, protocol {protocol}"))
+        paths = {name: write_outputs(res, out) for name, res in results.items()}
+        if len(results) > 1:
+            plot_silhouette_row(list(results.values()), out / protocol / "silhouette_all.png")
+    elapsed = time.perf_counter() - started
+    if not quiet:
+        typer.echo(f"{len(results)} layout(s), protocol {protocol}, in {elapsed:.1f} s; results in "
+                   f"{portable_path(out / protocol)}", err=True)
+    if as_json:
+        typer.echo(json.dumps({name: summary(res) for name, res in results.items()}))
+        return
+    for name, res in results.items():
+        typer.echo(format_descriptions(res))
+        typer.echo(f"  saved: {portable_path(paths[name]['json'])}, {portable_path(paths[name]['heatmap'])}\n")
 
 
 @app.command("show")
@@ -46,7 +100,15 @@ def show(
     as_json: bool = typer.Option(False, "--json", help="Print the strategy descriptions as JSON."),
 ) -> None:
     """Print what each strategy of a fitted layout is: teams, roles, typical orders, soups."""
-    call("mesh.cli.actions.strategies:show", **locals())
+    with loading("mesh strategies show", quiet=quiet_for(as_json)):
+        from mesh.strategy.artefacts import committed_results_dir, load_result  # noqa: PLC0415  heavy: the strategy floor
+        from mesh.strategy.describe import format_descriptions  # noqa: PLC0415  heavy: as above
+    with progress(f"loading the strategies of {layout}", quiet=quiet_for(as_json)):
+        result = load_result(layout, protocol, results_dir or committed_results_dir())
+    if as_json:
+        typer.echo(json.dumps({"layout": layout, "protocol": protocol, "strategies": result["strategies"]}))
+        return
+    typer.echo(format_descriptions(result))
 
 
 @app.command("verify")
@@ -57,7 +119,20 @@ def verify_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Refit every committed (layout, protocol) result with its own settings and compare."""
-    call("mesh.cli.actions.strategies:verify_cmd", **locals())
+    with loading("mesh strategies verify", quiet=quiet_for(as_json)):
+        from mesh.strategy.verify import verify  # noqa: PLC0415  heavy: sklearn, numba
+    with progress("refitting the committed strategies", quiet=quiet_for(as_json)) as step:
+        res = verify(list(layout or []) or None, list(protocol or []) or None, stability=not no_stability,
+                     progress=lambda msg: step(0, description=f"refitting the committed strategies: {msg}"))
+    if as_json:
+        typer.echo(json.dumps({k: res[k] for k in ("pairs", "identical", "differences", "software",
+                                                    "committed_software")}))
+    else:
+        typer.echo(f"{res['identical']} of {res['pairs']} (layout, protocol) pairs identical to the committed results")
+        for d in res["differences"]:
+            typer.echo(f"  {d['protocol']}/{d['layout']}: {d['field']} committed {d['committed']} refit {d['refit']}")
+    if res["identical"] != res["pairs"]:
+        raise typer.Exit(1)
 
 
 @app.command("assign")
@@ -69,4 +144,20 @@ def assign_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Label each team of a split with the committed strategies (Viterbi, nearest centroid)."""
-    call("mesh.cli.actions.strategies:assign_cmd", **locals())
+    with loading("mesh strategies assign", quiet=quiet_for(as_json)):
+        from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
+        from mesh.strategy.verify import assign  # noqa: PLC0415  heavy: sklearn, numba
+    with progress(f"labelling the {split} teams of {layout}", quiet=quiet_for(as_json)):
+        res = assign(layout, protocol, split)
+    if split != "train":  # the test split's teams have been labelled
+        test_ledger.record(invocation(ctx), [f"strategies:{protocol}"], [f"{split}-split teams"], [layout], {},
+                           split=split)
+    if as_json:
+        typer.echo(json.dumps(res))
+        return
+    held = "in-sample" if res["in_sample"] else "held out"
+    typer.echo(f"{layout} ({protocol} strategies, K = {res['k']}), {split} split, {held}:")
+    for team, k in res["teams"].items():
+        typer.echo(f"  {team}: strategy {k}")
+    for team, why in res["skipped"].items():
+        typer.echo(f"  {team}: not placed ({why})")

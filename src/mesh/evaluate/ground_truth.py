@@ -58,10 +58,10 @@ CANDIDATES = {  # gt-adapt's rules tried on validation partners
 
 
 def games(agent: Agent, name: str, layout: str, split: str, n: int, seed: int, idx: int,
-          train_seed: int) -> tuple[pd.DataFrame, Agent, object]:
+          train_seed: int, library: Path | None = None) -> tuple[pd.DataFrame, Agent, object]:
     """``n`` games with every partner of ``split`` (agent at chef ``idx``): one row per game with its
     partner (``member``) and label; also the agent and the rollout."""
-    partner = pool_agent(layout, split, seed=seed + 1)
+    partner = pool_agent(layout, split, seed=seed + 1, library=library)
     partner.games_per_member = n
     total = n * len(partner.population)
     roll = play(agent, partner, layout, total, seed=seed + 7919 * idx, agent_index=idx)
@@ -72,15 +72,16 @@ def games(agent: Agent, name: str, layout: str, split: str, n: int, seed: int, i
 
 
 def play_named(names: list[str], layout: str, split: str, n: int, train_seeds: tuple[int, ...], seed: int = 0,
-               action_rule: str | None = None, **choice) -> pd.DataFrame:
-    """Every agent of ``names`` with every partner of ``split``, both chefs, every training seed."""
+               action_rule: str | None = None, library: Path | None = None, **choice) -> pd.DataFrame:
+    """Every agent of ``names`` with every partner of ``split``, both chefs, every training seed (the
+    output library ``library`` read first)."""
     frames = []
     for name in names:
         for ts in train_seeds:
             for idx in (0, 1):
                 kw = choice if name == "gt-adapt" else {}
-                agent = load(name, layout, seed=seed, train_seed=ts, action_rule=action_rule, **kw)
-                frames.append(games(agent, name, layout, split, n, seed, idx, ts)[0])
+                agent = load(name, layout, seed=seed, train_seed=ts, action_rule=action_rule, library=library, **kw)
+                frames.append(games(agent, name, layout, split, n, seed, idx, ts, library)[0])
     return pd.concat(frames, ignore_index=True)
 
 

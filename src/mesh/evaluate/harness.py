@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from mesh.agents.library import load
@@ -13,11 +15,12 @@ from mesh.rollouts.play import concat_rollouts, play, summarise
 
 def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, seed: int = 0,
              agent_index: int = 0, horizon: int = 400, protocol: str = "train", fluency: bool = True,
-             train_seeds: tuple[int, ...] = (0,), action_rule: str | None = None) -> dict:
+             train_seeds: tuple[int, ...] = (0,), action_rule: str | None = None, library: Path | None = None) -> dict:
     """Play library agents by name (:func:`mesh.agents.library.load`) and summarise the games.
 
     ``action_rule`` (``sample``/``argmax``; default: the library's, ``sample``) is the agent's; the
-    partner stands for a person and keeps its own (BC partners sample).
+    partner stands for a person and keeps its own (BC partners sample). Both are read from the output
+    library ``library`` first (e.g. ``mesh evaluate --library DIR``), then from the shipped one.
 
     With several ``train_seeds`` the PPO agents (and MESH's experts) of each training seed play
     ``games`` games and the summary pools them; ``seed_soups_means`` gives each seed's mean. With the
@@ -27,8 +30,9 @@ def evaluate(agent_name: str, partner_name: str, layout: str, games: int = 100, 
     """
     rolls, game_members, population = [], [], None
     for train_seed in train_seeds:
-        agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
-        partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed)
+        agent = load(agent_name, layout, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule,
+                     library=library)
+        partner = load(partner_name, layout, protocol=protocol, seed=seed + 1, train_seed=train_seed, library=library)
         n = games_for(partner, games)  # h_population: `games` games with every member
         population = partner.population if hasattr(partner, "games_per_member") else None
         rolls.append(play(agent, partner, layout, n, seed=seed + 7919 * agent_index, agent_index=agent_index,

@@ -61,7 +61,7 @@ def train_bc_models(layout: str, protocol: str = "train", config: BCConfig | Non
     train = [t for t in trials if t.split == "train"]
     test = [t for t in trials if t.split == "test"]
     pool = train if protocol == "train" else trials
-    folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
+    folder = artifacts.artifact_dir(protocol, layout, out_root)
     cmd = command or f"python -m mesh.learn.bc --layout {layout} --protocol {protocol}"
     results: dict[str, dict] = {}
 

@@ -186,8 +186,8 @@ def save_pool(layout: str, styles: list[dict], payloads: list[dict], metrics: li
 def train_responses(layout: str, seed: int | list[int], root: Path, command: str, steps: int = RESPONSE_STEPS,
                     log=print, together: int = TOGETHER, tag: str = "", overrides: dict | None = None) -> list[Path]:
     """``gt_br_<k>`` for every class and ``gt_generalist``, fine-tuned from the baseline of each
-    ``seed`` against the pool the library holds (``root``'s first, inside
-    :func:`artifacts.writing_to`); ``together`` of them per batch in one process (1: one at a time).
+    ``seed`` against the pool the library holds (``root``'s first: its pool and baselines are read
+    before the shipped ones); ``together`` of them per batch in one process (1: one at a time).
     ``tag`` keeps the work folders of different pools apart; ``overrides``: PPO fields of the
     recipe replaced (:func:`mesh.learn.population_ppo.finetune_config`)."""
     seeds = [seed] if isinstance(seed, int) else list(seed)
@@ -199,11 +199,11 @@ def train_responses(layout: str, seed: int | list[int], root: Path, command: str
             results = []
             for s, file, k in batch:
                 work = cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}{tag}"
-                results.append(train_popgen(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s, work,
-                                            log=log, name=file, overrides=overrides))
+                results.append(train_popgen(layout, pool_agent(layout, "train", label=k, seed=s + 1, library=root), steps,
+                                            s, work, log=log, name=file, overrides=overrides, library=root))
         else:
-            jobs = [popgen_job(layout, pool_agent(layout, "train", label=k, seed=s + 1), steps, s,
-                               cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}{tag}-multi", overrides)
+            jobs = [popgen_job(layout, pool_agent(layout, "train", label=k, seed=s + 1, library=root), steps, s,
+                               cache_dir() / "runs" / f"{file}-{layout}-s{s}-{steps}{tag}-multi", overrides, root)
                     for s, file, k in batch]
             t0 = time.perf_counter()
             trained = train_many(jobs)
@@ -252,18 +252,17 @@ def main(argv: list[str] | None = None) -> int:
     overrides = recipe_overrides(a.response_config, ap)
     executor = make_executor(a.executor, a.address, a.workers)
     try:
-        with artifacts.writing_to(a.out):  # the responses train against the pool just written, not a shipped one
-            for layout in a.layout:
-                avoid = tuple(a.avoid) if a.avoid else avoid_range(layout)
-                tag = f"-v{DESIGN}-avoid{avoid[0]:g}-{avoid[1]:g}" + recipe_tag(overrides)
-                if not a.responses_only:
-                    styles = pool_styles(a.per_class, avoid=avoid)
-                    payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor, tag=tag)
-                    print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps, avoid)}")
-                if not a.partners_only:
-                    for path in train_responses(layout, a.seed or [0], a.out, cmd, a.steps, together=a.together,
-                                                tag=tag, overrides=overrides):
-                        print(f"wrote {path}")
+        for layout in a.layout:  # the responses train against the pool just written (a.out), not a shipped one
+            avoid = tuple(a.avoid) if a.avoid else avoid_range(layout)
+            tag = f"-v{DESIGN}-avoid{avoid[0]:g}-{avoid[1]:g}" + recipe_tag(overrides)
+            if not a.responses_only:
+                styles = pool_styles(a.per_class, avoid=avoid)
+                payloads, metrics = train_pool(layout, styles, a.partner_steps, a.together, executor, tag=tag)
+                print(f"wrote {save_pool(layout, styles, payloads, metrics, a.out, cmd, a.partner_steps, avoid)}")
+            if not a.partners_only:
+                for path in train_responses(layout, a.seed or [0], a.out, cmd, a.steps, together=a.together,
+                                            tag=tag, overrides=overrides):
+                    print(f"wrote {path}")
     finally:
         executor.close()
     return 0

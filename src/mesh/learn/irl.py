@@ -93,12 +93,12 @@ def source_log_weights(sources: list[np.ndarray]) -> np.ndarray:
     return np.concatenate([np.full(len(s), -np.log(max(len(s), 1))) for s in sources])
 
 
-def bc_rollout_segments(layout: str, protocol: str, cfg: IRLConfig) -> np.ndarray:
-    """Segments of bc_all+bc_all games from the library (both player orders)."""
+def bc_rollout_segments(layout: str, protocol: str, cfg: IRLConfig, library: Path | None = None) -> np.ndarray:
+    """Segments of bc_all+bc_all games from the library (the output library ``library`` first; both player orders)."""
     segs = []
     for idx in (0, 1):
-        a = load("bc_all", layout, protocol=protocol, seed=cfg.seed)
-        b = load("bc_all", layout, protocol=protocol, seed=cfg.seed + 1)
+        a = load("bc_all", layout, protocol=protocol, seed=cfg.seed, library=library)
+        b = load("bc_all", layout, protocol=protocol, seed=cfg.seed + 1, library=library)
         roll = play(a, b, layout, cfg.rollout_games, seed=cfg.seed + 31 * idx, agent_index=idx,
                     horizon=cfg.rollout_horizon)
         for g in rollout_team_features(roll.codes, roll.flags):
@@ -129,7 +129,7 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
     trials = load_trials(split=None if protocol == "all" else "train", layouts=[layout])
     team_segs = {t.trial_id: segment_features(trial_team_features(t), cfg.segment_len) for t in trials}
     human = np.concatenate(list(team_segs.values()))
-    rollouts = bc_rollout_segments(layout, protocol, cfg) if cfg.rollout_games > 0 else np.zeros((0, 6))
+    rollouts = bc_rollout_segments(layout, protocol, cfg, out_root) if cfg.rollout_games > 0 else np.zeros((0, 6))
     sources = [human] + ([rollouts] if len(rollouts) else [])
     samples = np.concatenate(sources)
     log_w = source_log_weights(sources)
@@ -153,7 +153,7 @@ def fit_strategy_rewards(layout: str, protocol: str = "train", assignments: dict
     metrics = {"n_sample_segments": int(len(samples)), "n_human_segments": int(len(human)),
                "n_rollout_segments": int(len(rollouts)), "sample_mean_features": samples.mean(axis=0).tolist(),
                "per_strategy": infos, "assignment_source": source, "theta_cosine": cosine}
-    folder = Path(out_root) / protocol / layout if out_root else artifacts.artifact_dir(protocol, layout)
+    folder = artifacts.artifact_dir(protocol, layout, out_root)
     cmd = command or f"python -m mesh.learn.irl --layout {layout} --protocol {protocol}"
     doc = {"features": list(FEATURE_NAMES), "theta": thetas, "theta_unit": units}
     artifacts.write_manifest(folder / "irl_theta.json", cmd, cfg.seed, metrics, asdict(cfg), kind="irl",

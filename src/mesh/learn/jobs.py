@@ -124,7 +124,7 @@ def _expected_names(job: Job) -> list[str]:
 
 def _name_done(job: Job, name: str) -> bool:
     """Whether the library holds ``name`` made from ``job``'s config (e.g. committed files)."""
-    man = artifacts.artifact_path(job.protocol, job.layout, name, ".json")
+    man = artifacts.artifact_path(job.protocol, job.layout, name, ".json", job.out)
     if not man.is_file() or (job.kind != "irl" and not man.with_suffix(".pt").is_file()):
         return False
     try:

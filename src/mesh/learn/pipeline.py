@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,12 @@ DEFAULT_STEPS = {"cramped_room": 4_000_000, "asymmetric_advantages": 4_000_000, 
 # for the first 300k steps. From a random actor, counter circuit's learner hardly ever found cooking
 # (24.6 / 26.6 with h_proxy after 14M steps); from BC it beat Carroll et al.'s figure after 2M.
 DEFAULT_PPO = {"init_actor": "bc", "actor_warmup_steps": 300_000}
+
+
+def library_ppo(**settings: Any) -> PPOConfig:
+    """The PPO settings of every library policy: :class:`PPOConfig`'s defaults, :data:`DEFAULT_PPO`, then
+    ``settings``. Each job takes its steps, seed and reward from the plan (:func:`ppo_config`)."""
+    return PPOConfig(**{**DEFAULT_PPO, **settings})
 # The user-facing overrides a job takes to the process that runs it (a Ray worker may run elsewhere).
 _ENV_KEYS = ("MESH_CACHE", "MESH_PRETRAINED", "MESH_STRATEGY_RESULTS", "MESH_DATA")
 
@@ -62,7 +68,12 @@ class PipelineError(MeshError):
 
 @dataclass
 class PipelineConfig:
-    """What ``mesh train`` runs; PPO settings not given here are :class:`mesh.learn.ppo.PPOConfig`'s."""
+    """What ``mesh train`` runs, built from its options and handed as it is to every job's plan.
+
+    ``ppo`` holds the PPO settings of every policy (:func:`library_ppo`); each job's ``total_steps``
+    (``steps``, ``strategy_steps``, else :data:`DEFAULT_STEPS`), ``seed`` (``ppo_seeds``) and reward kind
+    come from the plan, its other reward settings from ``ppo.reward``. ``out`` is the output library.
+    """
 
     layouts: list[str]
     protocol: str = "train"
@@ -75,7 +86,7 @@ class PipelineConfig:
     ppo_seeds: list[int] | None = None  # PPO training seeds (default [seed]); seed s > 0 names "<name>-s<s>"
     eval_games: int = 100  # h_proxy games per position after training (0: none)
     eval_every: int = 500_000  # env steps between h_proxy checks during PPO (curve eval_p0/p1; 0: none)
-    ppo: dict[str, Any] = field(default_factory=dict)  # overrides of PPOConfig fields
+    ppo: PPOConfig = field(default_factory=library_ppo)  # the PPO settings of every policy
     bc: dict[str, Any] = field(default_factory=dict)  # overrides of BCConfig fields
     irl: dict[str, Any] = field(default_factory=dict)  # overrides of IRLConfig fields
     command: str = ""
@@ -104,17 +115,17 @@ def irl_config(cfg: PipelineConfig):
     return _build(IRLConfig, {"seed": cfg.seed, **cfg.irl}, "IRL")
 
 
-def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None, seed: int | None = None):
-    over = {**DEFAULT_PPO, **cfg.ppo}
-    rew = {**asdict(RewardConfig()), **over.pop("reward", {}), **(reward or {})}
+def ppo_config(cfg: PipelineConfig, layout: str, reward: dict[str, Any] | None = None,
+               seed: int | None = None) -> PPOConfig:
+    """One job's PPO settings: ``cfg.ppo`` with the layout's steps, the seed and the job's reward."""
+    rew = {**asdict(cfg.ppo.reward), **(reward or {})}
     strategy = rew.get("kind") == "strategy"
-    steps = ((cfg.strategy_steps if strategy else None) or cfg.steps or over.pop("total_steps", None)
-             or DEFAULT_STEPS.get(layout, 4_000_000))
-    over.pop("total_steps", None)
-    conf = {"total_steps": int(steps), "seed": cfg.seed, **over, "reward": RewardConfig(**rew)}
-    if seed is not None:
-        conf["seed"] = int(seed)
-    return _build(PPOConfig, conf, "PPO")
+    steps = (cfg.strategy_steps if strategy else None) or cfg.steps or DEFAULT_STEPS.get(layout, 4_000_000)
+    try:
+        return replace(cfg.ppo, total_steps=int(steps), seed=int(cfg.seed if seed is None else seed),
+                       reward=RewardConfig(**rew))
+    except (TypeError, ValueError) as exc:
+        raise PipelineError(f"bad PPO setting ({exc}).") from None
 
 
 def ppo_seeds(cfg: PipelineConfig) -> list[int]:
@@ -155,8 +166,9 @@ def validate(cfg: PipelineConfig) -> None:
         raise PipelineError(f"--together must be at least 1, got {cfg.together}.")
     if cfg.together > 1 and cfg.eval_every > 0:
         raise PipelineError("--together trains without h_proxy checks during training; add --eval-every 0.")
-    if cfg.together > 1 and cfg.ppo.get("loop", "multi") != "multi":
-        raise PipelineError(f"--together trains with the multi loop; drop --ppo loop={cfg.ppo['loop']}.")
+    loop = getattr(cfg.ppo, "loop", "multi")  # which PPO loop runs (a setting that may go)
+    if cfg.together > 1 and loop not in ("multi", getattr(library_ppo(), "loop", "multi")):
+        raise PipelineError(f"--together trains with the multi loop; drop --ppo loop={loop}.")
     if "bc" in cfg.stages:
         bc_config(cfg)
     if "irl" in cfg.stages and cfg.strategies:
@@ -202,7 +214,7 @@ def population_job(cfg: PipelineConfig, layout: str) -> Job | None:
     if cfg.protocol != "train":
         return None
 
-    conf = {"population": population_config(layout, bc_config(cfg))}
+    conf = {"population": population_config(layout, bc_config(cfg), library=cfg.out)}
     return Job("population", layout, cfg.protocol, "population", conf, cfg.command, _env(), _out(cfg))
 
 
@@ -211,7 +223,7 @@ def irl_job(cfg: PipelineConfig, layout: str) -> Job | None:
     if not assign:
         return None
     conf = {"irl": _normalise(asdict(irl_config(cfg))), "assignments": assign,
-            "partner": artifacts.fingerprint(layout, cfg.protocol, "bc_all")}
+            "partner": artifacts.fingerprint(layout, cfg.protocol, "bc_all", cfg.out)}
     return Job("irl", layout, cfg.protocol, "irl_theta", conf, cfg.command, _env(), _out(cfg))
 
 
@@ -221,7 +233,7 @@ def ppo_jobs(cfg: PipelineConfig, layout: str) -> list[Job]:
     thetas: dict[str, list[float]] = {}
     assign = assignments(layout, cfg.protocol) if cfg.strategies else None
     if assign:
-        path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json")
+        path = artifacts.artifact_path(cfg.protocol, layout, "irl_theta", ".json", cfg.out)
         if path.is_file():
             thetas = artifacts.read_manifest(path).get("theta", {})
     jobs = []
@@ -242,7 +254,7 @@ def _ppo_job(cfg: PipelineConfig, layout: str, name: str, partner: str, reward: 
     if cfg.together > 1:
         pc.loop = "multi"  # not part of the key; its own work folder (Job.workdir)
     conf = {"ppo": _normalise(pc.to_dict()), "partner": partner,
-            "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner), "eval_games": cfg.eval_games,
+            "partner_id": artifacts.fingerprint(layout, cfg.protocol, partner, cfg.out), "eval_games": cfg.eval_games,
             "eval_every": cfg.eval_every}
     if digest is not None:  # strategy policies: the teams their partner and reward come from
         conf["teams_digest"] = digest
@@ -309,12 +321,7 @@ class PipelineReport:
 
 def run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport:
     """Validate, then run the BC, IRL and PPO waves; ``progress`` is a :class:`Progress`-like sink.
-    New artefacts go to ``cfg.out`` (None: the default output library)."""
-    with artifacts.writing_to(cfg.out):
-        return _run_pipeline(cfg, executor, progress)
-
-
-def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineReport:
+    New artefacts go to ``cfg.out`` (None: the default output library; each job carries it as ``Job.out``)."""
     validate(cfg)
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
@@ -354,19 +361,19 @@ def _run_pipeline(cfg: PipelineConfig, executor, progress=None) -> PipelineRepor
     if "ppo" in cfg.stages:
         jobs = []
         for lay in cfg.layouts:
-            if not artifacts.artifact_path(cfg.protocol, lay, "bc_all").is_file():
+            if not artifacts.artifact_path(cfg.protocol, lay, "bc_all", library=cfg.out).is_file():
                 raise ArtifactError(f"no bc_all for {lay} (protocol {cfg.protocol}); run the bc stage first.")
             jobs.extend(ppo_jobs(cfg, lay))
         wave(jobs, cfg.together)
     return PipelineReport(results, time.perf_counter() - t0, notes)
 
 
-def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
+def learning_curve_figure(protocol: str, layouts: list[str], out: Path, library: artifacts.Library = None) -> Path:
     """Mean soups per episode against env steps, one panel per layout, one line per PPO policy
-    (the paper's Figure 5, bottom row), from the library's ``<name>.curve.csv`` files."""
+    (the paper's Figure 5, bottom row), from the ``<name>.curve.csv`` files of the output library ``library``."""
     fig, axes = layout_panels(len(layouts), 3.2)
     for ax, lay in zip(axes[0], layouts, strict=True):
-        folder = artifacts.artifact_dir(protocol, lay)
+        folder = artifacts.artifact_dir(protocol, lay, library)
         files = sorted(folder.glob("*.curve.csv"), key=lambda p: (p.name != "baseline.curve.csv", p.name))
         for f in files:
             rows = read_curve(f)
@@ -385,6 +392,6 @@ def learning_curve_figure(protocol: str, layouts: list[str], out: Path) -> Path:
     return save_figure(fig, out)
 
 
-__all__ = ["PipelineConfig", "PipelineError", "PipelineReport", "STAGES", "DEFAULT_STEPS", "DEFAULT_PPO",
+__all__ = ["PipelineConfig", "PipelineError", "PipelineReport", "STAGES", "DEFAULT_STEPS", "DEFAULT_PPO", "library_ppo",
            "STRATEGY_REWARD", "validate", "run_pipeline", "bc_job", "population_job", "irl_job", "ppo_jobs",
            "learning_curve_figure"]

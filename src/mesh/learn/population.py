@@ -38,28 +38,31 @@ def chef_dataset(trial, player: int, config: BCConfig) -> tuple[np.ndarray, np.n
     return f[keep, player].astype(np.float32), a[keep], vm[keep]
 
 
-def bc_all_fingerprint(layout: str) -> str | None:
-    """The id of the train library's current ``bc_all`` (the pipeline's artefact fingerprint)."""
-    return artifacts.fingerprint(layout, PROTOCOL, "bc_all")
+def bc_all_fingerprint(layout: str, library: artifacts.Library = None) -> str | None:
+    """The id of the train library's current ``bc_all`` (the pipeline's artefact fingerprint), read from
+    the output library ``library`` first."""
+    return artifacts.fingerprint(layout, PROTOCOL, "bc_all", library)
 
 
-def population_config(layout: str, config: BCConfig, trial_ids: list[str] | None = None) -> dict:
+def population_config(layout: str, config: BCConfig, trial_ids: list[str] | None = None,
+                      library: artifacts.Library = None) -> dict:
     """What a layout's population is made from (the manifest's ``config``; the pipeline keys on it):
     the BC config, ``bc_all``'s fingerprint and the test-split trial ids."""
     ids = trial_ids if trial_ids is not None else [t.trial_id for t in heldout_trials(layout)]
-    return json.loads(json.dumps({"bc": asdict(config), "bc_all": bc_all_fingerprint(layout), "trials": list(ids)}))
+    return json.loads(json.dumps({"bc": asdict(config), "bc_all": bc_all_fingerprint(layout, library), "trials": list(ids)}))
 
 
 def train_population(layout: str, config: BCConfig | None = None, base: BCPolicy | None = None,
-                     command: str | None = None, log=print) -> dict:
+                     command: str | None = None, log=print, library: artifacts.Library = None) -> dict:
     """Fine-tune, save and describe a layout's population; returns the manifest's metrics.
 
-    ``base`` defaults to the train library's ``bc_all`` of the layout. Every member is fitted with
+    ``base`` defaults to the train library's ``bc_all`` of the layout; the population goes to the output
+    library ``library`` (None: the default one), which is also read first. Every member is fitted with
     the same config (and seed); its validation steps are its own column of the per-trial
     validation mask, on which ``bc_all`` is scored too.
     """
     cfg = config or BCConfig()
-    base = base if base is not None else load_bc_policy("bc_all", layout, PROTOCOL)
+    base = base if base is not None else load_bc_policy("bc_all", layout, PROTOCOL, library)
     trials = heldout_trials(layout)
     if not trials:
         raise MeshError(f"layout {layout} has no test-split trials to make a population from.")
@@ -81,9 +84,9 @@ def train_population(layout: str, config: BCConfig | None = None, base: BCPolicy
                 f"best epoch {info.best_epoch}, val acc {mine['accuracy']:.3f} (bc_all {theirs['accuracy']:.3f})")
     pop = Population.stack(layout, members, policies)
     metrics = {"n_members": len(rows), "summary": summary(rows), "members": rows}
-    folder = artifacts.artifact_dir(PROTOCOL, layout)
+    folder = artifacts.artifact_dir(PROTOCOL, layout, library)
     pop.save(folder / f"{NAME}.pt")
-    conf = population_config(layout, cfg, [t.trial_id for t in trials])
+    conf = population_config(layout, cfg, [t.trial_id for t in trials], library)
     artifacts.write_manifest(folder / f"{NAME}.json", command or f"mesh train --layout {layout} --protocol train "
                              "--stage bc", cfg.seed, metrics, conf, kind="population", layout=layout,
                              protocol=PROTOCOL, name=NAME, members=pop.names, bc_all=conf["bc_all"])

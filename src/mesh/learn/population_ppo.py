@@ -68,10 +68,12 @@ def finetune_config(steps: int, seed: int, overrides: dict | None = None):
     return PPOConfig(total_steps=int(steps), seed=int(seed), reward=RewardConfig(**FINETUNE["reward"]), **conf)
 
 
-def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, overrides: dict | None = None) -> PolicyJob:
+def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, overrides: dict | None = None,
+               library: Path | None = None) -> PolicyJob:
     """The PPO job of :func:`train_popgen` (for training several together, :mod:`mesh.learn.multi_ppo`);
-    ``overrides``: see :func:`finetune_config`."""
-    start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed)))
+    ``overrides``: see :func:`finetune_config`; the baseline is read from the output library ``library`` first."""
+    start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed),
+                                                         library=library))
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
     return PolicyJob(layout, partner, finetune_config(steps, seed, overrides), Path(workdir), _ActorAsBC(start))
 
@@ -84,11 +86,11 @@ def popgen_metrics(res, partner) -> dict:
 
 
 def train_popgen(layout: str, partners, steps: int, seed: int, workdir: Path, log=print,
-                 name: str = NAME, overrides: dict | None = None) -> tuple[dict, dict]:
+                 name: str = NAME, overrides: dict | None = None, library: Path | None = None) -> tuple[dict, dict]:
     """Fine-tune the baseline of training seed ``seed`` with ``partners`` (a Population, or any
     partner agent with ``population.names``, e.g. a pool of ground-truth partners); returns
     (payload, metrics). The control calls it with the one-member population ``bc_all``."""
-    job = popgen_job(layout, partners, steps, seed, workdir, overrides)
+    job = popgen_job(layout, partners, steps, seed, workdir, overrides, library)
     t0 = time.perf_counter()
     res = train_ppo(layout, job.partner, job.config, job.workdir, tensorboard=False, init_policy=job.init_policy)
     metrics = popgen_metrics(res, job.partner)

@@ -39,8 +39,7 @@ CARROLL_PPO_BC = {"cramped_room": (156.4, 163.9), "asymmetric_advantages": (72.6
 
 def run_job(job: Job) -> dict[str, Any]:
     """Run one job (in any process); returns {"job", "skipped", "metrics", "seconds"}."""
-    with artifacts.writing_to(job.out):
-        return _run_job(job)
+    return _run_job(job)
 
 
 def _run_job(job: Job) -> dict[str, Any]:
@@ -60,8 +59,8 @@ def _run_bc(job: Job) -> tuple[list[Path], dict]:
     conf["hidden"] = tuple(conf["hidden"])
     missing = tuple(n for n in _expected_names(job) if not _name_done(job, n))
     res = train_bc_models(job.layout, job.protocol, BCConfig(**conf), assignments=job.config["assignments"] or {},
-                          command=job.command, names=missing, log=lambda *a: None)
-    outs = [artifacts.artifact_path(job.protocol, job.layout, n) for n in _expected_names(job)]
+                          command=job.command, names=missing, log=lambda *a: None, out_root=job.out)
+    outs = [artifacts.artifact_path(job.protocol, job.layout, n, library=job.out) for n in _expected_names(job)]
     return outs, {n: {"bc_bc_soups": m.get("bc_bc_soups", {}).get("soups_mean")} for n, m in res.items()}
 
 
@@ -69,17 +68,18 @@ def _run_population(job: Job) -> tuple[list[Path], dict]:
     conf = dict(job.config["population"]["bc"])
     conf["hidden"] = tuple(conf["hidden"])
     cfg = BCConfig(**conf)
-    if population_config(job.layout, cfg) != job.config["population"]:
+    if population_config(job.layout, cfg, library=job.out) != job.config["population"]:
         raise ArtifactError(f"{job.label}: bc_all or the test split changed after planning; rerun `mesh train`.")
-    metrics = train_population(job.layout, cfg, command=job.command, log=lambda *a: None)
-    return ([artifacts.artifact_path(job.protocol, job.layout, NAME, s) for s in (".pt", ".json")],
+    metrics = train_population(job.layout, cfg, command=job.command, log=lambda *a: None, library=job.out)
+    return ([artifacts.artifact_path(job.protocol, job.layout, NAME, s, job.out) for s in (".pt", ".json")],
             metrics["summary"])
 
 
 def _run_irl(job: Job) -> tuple[list[Path], dict]:
     res = fit_strategy_rewards(job.layout, job.protocol, assignments=job.config["assignments"],
-                               config=IRLConfig(**job.config["irl"]), command=job.command, log=lambda *a: None)
-    return ([artifacts.artifact_path(job.protocol, job.layout, "irl_theta", ".json")],
+                               config=IRLConfig(**job.config["irl"]), command=job.command, log=lambda *a: None,
+                               out_root=job.out)
+    return ([artifacts.artifact_path(job.protocol, job.layout, "irl_theta", ".json", job.out)],
             {"theta_unit": res["theta_unit"]})
 
 
@@ -94,7 +94,7 @@ def _progress_writer(job: Job, total: int):
 
 def _ppo_partner(job: Job, config: PPOConfig):
     return load(job.config["partner"].replace("bc_", "bc:") if job.config["partner"] != "bc_all" else "bc_all",
-                job.layout, protocol=job.protocol, seed=config.seed + 1)
+                job.layout, protocol=job.protocol, seed=config.seed + 1, library=job.out)
 
 
 def _run_ppo(job: Job) -> tuple[list[Path], dict]:
@@ -104,7 +104,7 @@ def _run_ppo(job: Job) -> tuple[list[Path], dict]:
     every = job.config.get("eval_every", 0)
 
     def check(payload: dict) -> tuple[float, float]:
-        ev = evaluate_policy(payload, job.layout, job.protocol, games, config.seed + 17)
+        ev = evaluate_policy(payload, job.layout, job.protocol, games, config.seed + 17, job.out)
         return ev["reward_mean_p0"], ev["reward_mean_p1"]
 
     res = train_ppo(job.layout, partner, config, job.workdir, progress=_progress_writer(job, config.total_steps),
@@ -116,21 +116,20 @@ def run_ppo_batch(jobs: list[Job]) -> list[dict[str, Any]]:
     """Train the PPO jobs of a batch together in this process (:func:`mesh.learn.multi_ppo.train_many`,
     no ``h_proxy`` checks during training), then save and stamp each as :func:`run_job` does; a job
     that is done is skipped. Each result's ``seconds`` is the batch's wall time."""
-    with artifacts.writing_to(jobs[0].out if jobs else None):
-        out = {i: _run_job(job) for i, job in enumerate(jobs) if is_done(job)}
-        todo = [(i, job) for i, job in enumerate(jobs) if i not in out]
-        if todo:
-            t0 = time.perf_counter()
-            configs = [PPOConfig.from_dict(job.config["ppo"]) for _, job in todo]
-            writers = [_progress_writer(job, cfg.total_steps) for (_, job), cfg in zip(todo, configs, strict=True)]
-            policies = [PolicyJob(job.layout, _ppo_partner(job, cfg), cfg, job.workdir)
-                        for (_, job), cfg in zip(todo, configs, strict=True)]
-            results = train_many(policies, progress=lambda j, row: writers[j](row))
-            for (i, job), cfg, res in zip(todo, configs, results, strict=True):
-                outputs, metrics = _save_ppo(job, replace(cfg, loop="multi"), res)
-                _mark_done(job, outputs, metrics)
-                out[i] = {"job": job.label, "skipped": False, "metrics": metrics,
-                          "seconds": round(time.perf_counter() - t0, 1)}
+    out = {i: _run_job(job) for i, job in enumerate(jobs) if is_done(job)}
+    todo = [(i, job) for i, job in enumerate(jobs) if i not in out]
+    if todo:
+        t0 = time.perf_counter()
+        configs = [PPOConfig.from_dict(job.config["ppo"]) for _, job in todo]
+        writers = [_progress_writer(job, cfg.total_steps) for (_, job), cfg in zip(todo, configs, strict=True)]
+        policies = [PolicyJob(job.layout, _ppo_partner(job, cfg), cfg, job.workdir)
+                    for (_, job), cfg in zip(todo, configs, strict=True)]
+        results = train_many(policies, progress=lambda j, row: writers[j](row))
+        for (i, job), cfg, res in zip(todo, configs, results, strict=True):
+            outputs, metrics = _save_ppo(job, replace(cfg, loop="multi"), res)
+            _mark_done(job, outputs, metrics)
+            out[i] = {"job": job.label, "skipped": False, "metrics": metrics,
+                      "seconds": round(time.perf_counter() - t0, 1)}
     return [out[i] for i in range(len(jobs))]
 
 
@@ -140,8 +139,8 @@ def _save_ppo(job: Job, config: PPOConfig, res) -> tuple[list[Path], dict]:
     metrics["time_to_carroll_s"] = time_to_target(res.curve, job.layout)
     if job.config["eval_games"] > 0:
         metrics["h_proxy"] = evaluate_policy(res.payload, job.layout, job.protocol, job.config["eval_games"],
-                                             config.seed)
-    folder = artifacts.artifact_dir(job.protocol, job.layout)
+                                             config.seed, job.out)
+    folder = artifacts.artifact_dir(job.protocol, job.layout, job.out)
     pt = artifacts.save_model(folder / f"{job.name}.pt", res.payload)
     curve = folder / f"{job.name}.curve.csv"
     shutil.copyfile(job.workdir / "curve.csv", curve)
@@ -162,13 +161,15 @@ def time_to_target(curve: list[dict], layout: str) -> float | None:
     return None
 
 
-def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int) -> dict[str, Any]:
-    """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` in both positions."""
+def evaluate_policy(payload: dict, layout: str, protocol: str, games: int, seed: int,
+                    library: str | None = None) -> dict[str, Any]:
+    """``reward_mean`` (20 per soup, 400 steps) of a PPO payload with ``h_proxy`` (of the output library
+    ``library`` first) in both positions."""
     pol = PPOPolicy.from_payload(payload)
     out: dict[str, Any] = {"games": games}
     target = CARROLL_PPO_BC.get(layout)
     for idx in (0, 1):
-        roll = play(PPOAgent(pol, seed=seed), load("h_proxy", layout, protocol=protocol, seed=seed + 1), layout,
+        roll = play(PPOAgent(pol, seed=seed), load("h_proxy", layout, protocol=protocol, seed=seed + 1, library=library), layout,
                     games, seed=seed + 7919 * idx, agent_index=idx)
         out[f"reward_mean_p{idx}"] = float(roll.total_reward.mean())
         if target:

@@ -7,10 +7,10 @@ command, seed, git commit, metrics, config, created time). Names: ``bc_all``, ``
 ``$MESH_PRETRAINED`` points the library at another folder (tests use a temporary one).
 
 Reading looks in two places, first the output library, then the shipped one; training writes only
-to the output library (:func:`output_root`): the folder given to :func:`writing_to` (``mesh train
---out DIR``, passed down as ``PipelineConfig.out``), else ``$MESH_PRETRAINED`` when set, else the
-cache (``$MESH_CACHE/library``). The installed package's files are written only when asked
-(``mesh train --into-package``).
+to the output library (:func:`output_root`): the folder passed as ``library`` (``mesh train --out
+DIR`` as ``PipelineConfig.out`` and ``Job.out``, ``mesh evaluate --library DIR``), else
+``$MESH_PRETRAINED`` when set, else the cache (``$MESH_CACHE/library``). The installed package's
+files are written only when asked (``mesh train --into-package``).
 """
 
 from __future__ import annotations
@@ -19,14 +19,13 @@ import io
 import json
 import os
 import time
-from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from mesh.errors import ArtifactError, MeshError
-from mesh.paths import FolderOverride, atomic_write_bytes, atomic_write_text, cache_dir
+from mesh.paths import atomic_write_bytes, atomic_write_text, cache_dir
 from mesh.provenance import git_commit, git_dirty
 
 PROTOCOLS = ("train", "all")
@@ -38,27 +37,21 @@ def pretrained_root() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[1] / "pretrained"
 
 
-_OUTPUT = FolderOverride()
+Library = Path | str | None  # an output library folder; None: the default one (output_root)
 
 
-def writing_to(root: Path | str | None) -> AbstractContextManager[None]:
-    """Inside the block, new artefacts go to ``root`` (None: the default output library), and
-    reading looks there first."""
-    return _OUTPUT.use(root)
-
-
-def output_root() -> Path:
-    """Where new artefacts go: the :func:`writing_to` folder, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
-    if (root := _OUTPUT.get()) is not None:
-        return root
+def output_root(library: Library = None) -> Path:
+    """Where new artefacts go: ``library`` when given, else ``$MESH_PRETRAINED``, else ``$MESH_CACHE/library``."""
+    if library is not None:
+        return Path(library)
     env = os.environ.get("MESH_PRETRAINED")
     return Path(env) if env else cache_dir() / "library"
 
 
-def library_roots() -> list[Path]:
+def library_roots(library: Library = None) -> list[Path]:
     """The folders an artefact is looked up in, in order: the output library, then the shipped one."""
     roots: list[Path] = []
-    for root in (output_root(), pretrained_root()):
+    for root in (output_root(library), pretrained_root()):
         if root.resolve() not in [r.resolve() for r in roots]:
             roots.append(root)
     return roots
@@ -70,15 +63,15 @@ def check_protocol(protocol: str) -> str:
     return protocol
 
 
-def artifact_dir(protocol: str, layout: str) -> Path:
+def artifact_dir(protocol: str, layout: str, library: Library = None) -> Path:
     """The folder new artefacts of a layout are written to: ``<output root>/<protocol>/<layout>`` (not created)."""
-    return output_root() / check_protocol(protocol) / layout
+    return output_root(library) / check_protocol(protocol) / layout
 
 
-def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt") -> Path:
-    """The artefact file to read: the output library's if it has one, else the shipped library's path."""
+def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt", library: Library = None) -> Path:
+    """The artefact file to read: the output library's (``library``) if it has one, else the shipped library's path."""
     check_protocol(protocol)
-    for root in library_roots():
+    for root in library_roots(library):
         path = root / protocol / layout / f"{name}{suffix}"
         if path.is_file():
             return path
@@ -141,9 +134,9 @@ def read_manifest(path: Path) -> dict:
         raise ArtifactError(f"the manifest '{path}' is missing or unreadable ({exc.__class__.__name__}).") from None
 
 
-def fingerprint(layout: str, protocol: str, name: str) -> str | None:
+def fingerprint(layout: str, protocol: str, name: str, library: Library = None) -> str | None:
     """An id of a library artefact's current version (its manifest's created time and seed)."""
-    path = artifact_path(protocol, layout, name, ".json")
+    path = artifact_path(protocol, layout, name, ".json", library)
     if not path.is_file():
         return None
     doc = read_manifest(path)

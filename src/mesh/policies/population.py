@@ -148,16 +148,17 @@ class Population:
                    dict(first.config))
 
 
-def population_path(layout: str) -> Path:
-    return artifacts.artifact_path(PROTOCOL, layout, NAME)
+def population_path(layout: str, library: artifacts.Library = None) -> Path:
+    return artifacts.artifact_path(PROTOCOL, layout, NAME, library=library)
 
 
 _LOADED: dict[tuple[str, float], Population] = {}
 
 
-def load_population(layout: str) -> Population:
-    """A layout's population from the train library (ArtifactError naming ``mesh train`` if absent)."""
-    path = artifacts.require(population_path(layout), "population", layout, PROTOCOL,
+def load_population(layout: str, library: artifacts.Library = None) -> Population:
+    """A layout's population from the train library, the output library ``library`` first (ArtifactError
+    naming ``mesh train`` if absent)."""
+    path = artifacts.require(population_path(layout, library), "population", layout, PROTOCOL,
                              f"mesh train --layout {layout} --protocol train --stage bc")
     key = (str(path), path.stat().st_mtime)
     if key not in _LOADED:

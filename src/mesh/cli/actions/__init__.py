@@ -1,2 +1,2 @@
-"""What each command does once it runs: one module per command module of :mod:`mesh.cli`, imported by
-:func:`mesh.cli.lazy.call` when the command runs, never for its ``--help``."""
+"""The work of the two commands still written in two halves, ``mesh bench`` and ``mesh reproduce``, imported
+by :func:`mesh.cli.lazy.call` when they run; every other command's work is in its own body."""

@@ -8,7 +8,7 @@ import typer
 
 from mesh.agents.library import load
 from mesh.agents.registry import check_action_rule
-from mesh.cli.actions.ledger import invocation
+from mesh.cli.ledger import invocation
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress
 from mesh.env.layout import STUDY_LAYOUTS

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import loading, progress, quiet_for
+from mesh.errors import MeshError
 
 
 def analyze(
@@ -29,4 +32,36 @@ def analyze(
                                                "who do not own a counterbalancing slot (listed either way)."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
-    call("mesh.cli.actions.study_analyze:analyze", **locals())
+    check_output(out, "--out", kind="dir")
+    with loading("mesh study analyze", quiet=quiet_for(as_json)):
+        from mesh.analysis.options import AnalysisOptions  # noqa: PLC0415  heavy: the analysis floor
+        from mesh.analysis.report import analyze_db  # noqa: PLC0415  heavy: statsmodels, SQLAlchemy
+        from mesh.provenance import file_digest  # noqa: PLC0415  beside the others
+        from mesh.study.locations import default_study_db  # noqa: PLC0415  heavy: the study floor
+    try:
+        options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
+                                  eta_squared=eta_squared, include_out_of_design=include_out_of_design)
+    except MeshError as exc:
+        typer.echo(f"error: {exc}", err=True)
+        raise typer.Exit(2) from None
+    digests = {}
+    if config is not None:
+        if not config.is_file():
+            typer.echo(f"error: the study config '{config}' does not exist.", err=True)
+            raise typer.Exit(2)
+        digests["study_config"] = file_digest(config)
+    db = db or default_study_db()
+    with progress(f"analysing {db}", quiet=quiet_for(as_json)):
+        result = analyze_db(db, out, options=options, digests=digests)
+    if as_json:
+        typer.echo(json.dumps(result, default=str))
+    else:
+        bal = result.get("balance")
+        if bal is not None:
+            off = [f for f, ok in bal["balanced"].items() if not ok]
+            typer.echo(f"{bal['participants']} participants analysed: "
+                       + ("balanced in every cell family" if not off else "unbalanced in " + ", ".join(off)))
+        if result.get("out_of_design"):
+            typer.echo(f"{len(result['out_of_design'])} finisher(s) without a slot of their own not analysed "
+                       f"(--include-out-of-design adds them): {', '.join(result['out_of_design'])}")
+        typer.echo(f"analysis written to {out}")

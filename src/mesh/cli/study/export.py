@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import typer
 
-from mesh.cli.lazy import call
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import loading, progress
 
 
 def export(
@@ -19,4 +21,14 @@ def export(
                                       "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
-    call("mesh.cli.actions.study_export:export", **locals())
+    check_output(out, "--out", kind="dir")
+    with loading("mesh study export"):
+        from mesh.study.export import export as run  # noqa: PLC0415  heavy: pandas, SQLAlchemy
+        from mesh.study.locations import default_study_db  # noqa: PLC0415  heavy: the study floor
+        from mesh.study.priority import background_priority  # noqa: PLC0415  heavy: as above
+    db = db or default_study_db()
+    with progress(f"exporting {db}"):
+        if priority == "background":
+            background_priority()
+        counts = run(db, out)
+    typer.echo(json.dumps(counts))

@@ -1,0 +1,54 @@
+"""`mesh --help` and every `mesh <command> --help` import none of the heavy floors (each command's body
+imports its work when it runs), and the commands are registered in one place, mesh.cli."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import typer
+
+from mesh.cli import app
+from tests.cli.test_cli_errors import COMMANDS
+
+HEAVY = ("torch", "numba", "sklearn", "numpy", "sqlalchemy", "pandas", "statsmodels", "starlette")
+
+
+def _loaded_after(*command_lines: list[str]) -> set[str]:
+    """The modules loaded after running each ``mesh ARGS`` (in one fresh interpreter, each must exit 0)."""
+    code = ("import sys\nfrom mesh.cli import main\n"
+            "for words in [a.split() for a in sys.argv[1:]]:\n"
+            "    try:\n        main(words)\n    except SystemExit as done:\n"
+            "        assert done.code in (0, None), (words, done.code)\n"
+            "print(' '.join(sys.modules), file=sys.stderr)")
+    done = subprocess.run([sys.executable, "-c", code, *(" ".join(c) for c in command_lines)],
+                          capture_output=True, text=True, check=True)
+    return set(done.stderr.split("\n")[-2].split())
+
+
+def test_the_help_imports_no_heavy_package():
+    loaded = _loaded_after(["--help"], ["train", "--help"])
+    assert not {m.split(".")[0] for m in loaded} & set(HEAVY)
+    assert "mesh.cli.train" in loaded and "mesh.learn.pipeline" not in loaded
+
+
+def test_the_help_of_every_command_imports_none_of_its_work():
+    loaded = _loaded_after(*([*path, "--help"] for path, _ in COMMANDS))
+    assert len(COMMANDS) >= 20
+    assert not {m.split(".")[0] for m in loaded} & set(HEAVY)
+    assert {m for m in loaded if m.startswith("mesh.")} <= {m for m in loaded if m.startswith("mesh.cli")} | {
+        "mesh.errors", "mesh.paths"}
+
+
+def test_a_command_that_runs_imports_its_work():
+    loaded = _loaded_after(["ledger", "--json", "--file", "/dev/null"])
+    assert "mesh.evaluate.test_ledger" in loaded and "torch" not in loaded
+
+
+def test_every_group_lists_its_commands_by_their_docstrings():
+    root = typer.main.get_command(app)
+    assert list(root.list_commands(typer.core._click.Context(root)))[:4] == ["train", "evaluate", "reproduce", "ledger"]
+    study = root.get_command(typer.core._click.Context(root), "study")
+    for name in ("serve", "plan", "export", "analyze", "simulate"):
+        command = study.get_command(typer.core._click.Context(study), name)
+        assert command.help.split("\n\n")[0] == command.callback.__doc__.split("\n\n")[0], name
