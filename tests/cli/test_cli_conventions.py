@@ -52,3 +52,13 @@ def test_strategies_show_defaults_to_the_library_protocol(capsys):
     _, default, _ = _run(["strategies", "show", "cramped_room", "--json"], capsys)
     _, train, _ = _run(["strategies", "show", "cramped_room", "--json", "--protocol", "train"], capsys)
     assert json.loads(default)["protocol"] == "train" and default == train
+
+
+def test_evaluate_prints_the_fluency_of_the_games(capsys):
+    code, out, _ = _run(["evaluate", "--agent", "random", "--partner", "stay", "--layout", "cramped_room", "--games", "2",
+                         "--agent-index", "0", "--horizon", "40"], capsys)
+    first, fluency = out.splitlines()
+    assert code == 0 and first.startswith("cramped_room") and "agent=random (chef 0) partner=stay" in first
+    # the stay partner never acts: idle the whole game (40 steps of 0.15 s), never active with the agent
+    assert fluency == fluency.rstrip() and fluency.startswith("  fluency per game: the partner idle 6.0 s, ")
+    assert ", both active 0.0 s, " in fluency

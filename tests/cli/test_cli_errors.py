@@ -88,6 +88,8 @@ def test_unknown_option_and_bad_value_are_one_line_usage_errors(path, capsys):
     (["evaluate", "--partner", "h_proxy", "--all"], "error: Missing option '--agent'. Try 'mesh evaluate --help'"),
     (["data", "show"], "error: Missing argument 'trial_id'. Try 'mesh data show --help' for help."),
     (["train", "--workers"], "error: Option '--workers' requires an argument. Try 'mesh train --help' for help."),
+    (["evaluate", "--agent", "bc_all", "--partner", "h_proxy", "--all", "--action-rule", "greedy"],
+     "error: Invalid value for '--action-rule': 'greedy' is not one of sample, argmax. Try 'mesh evaluate --help'"),
 ])
 def test_named_usage_errors(args, message, capsys):
     code, out, err = _run(args, capsys)

@@ -37,7 +37,7 @@ def test_the_help_of_every_command_imports_none_of_its_work():
     assert len(COMMANDS) >= 20
     assert not {m.split(".")[0] for m in loaded} & set(HEAVY)
     assert {m for m in loaded if m.startswith("mesh.")} <= {m for m in loaded if m.startswith("mesh.cli")} | {
-        "mesh.errors", "mesh.paths"}
+        "mesh.errors", "mesh.paths", "mesh.layout_names"}
 
 
 def test_a_command_that_runs_imports_its_work():
@@ -52,3 +52,38 @@ def test_every_group_lists_its_commands_by_their_docstrings():
     for name in ("serve", "plan", "export", "analyze", "simulate"):
         command = study.get_command(typer.core._click.Context(study), name)
         assert command.help.split("\n\n")[0] == command.callback.__doc__.split("\n\n")[0], name
+
+
+def test_a_bad_action_rule_is_refused_before_anything_heavy_loads():
+    code = ("import sys\nfrom mesh.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit as done:\n"
+            "    print(done.code, 'torch' in sys.modules, 'numba' in sys.modules, file=sys.stderr)")
+    args = ["evaluate", "--agent", "bc_all", "--partner", "h_proxy", "--all", "--action-rule", "greedy"]
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True)
+    *message, last = done.stderr.splitlines()
+    assert last == "2 False False" and len(message) == 1 and "'greedy' is not one of sample, argmax" in message[0]
+
+
+def test_an_unknown_layout_is_refused_before_anything_heavy_loads():
+    code = ("import sys\nfrom mesh.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit as done:\n"
+            "    print(done.code, 'torch' in sys.modules, 'numba' in sys.modules, file=sys.stderr)")
+    for args in (["evaluate", "--agent", "bc_all", "--partner", "h_proxy", "--layout", "nowhere"],
+                 ["train", "--layout", "cramped_room", "--layout", "nowhere"],
+                 ["train", "--layout", "simple"]):  # mesh train plans shipped and imported layouts only
+        done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True, check=True)
+        *message, last = done.stderr.splitlines()
+        assert last == "2 False False" and len(message) == 1, done.stderr
+        assert message[0].startswith("error: Invalid value for '--layout': unknown layout '")
+
+
+def test_the_layout_check_says_what_the_engine_says():
+    import pytest
+
+    from mesh.env.layout import load_layout
+    from mesh.errors import LayoutError
+    from mesh.layout_names import unknown_layout_message
+
+    for name in ("cramped_room", "random0", "simple"):  # shipped and the 2019 aliases
+        assert unknown_layout_message(name) is None and load_layout(name)
+    with pytest.raises(LayoutError) as info:
+        load_layout("nowhere")
+    assert unknown_layout_message("nowhere") == str(info.value)

@@ -68,7 +68,7 @@ def test_configuration_errors_before_training(lib):
     with pytest.raises(ExecutorError):
         make_executor("local", address="10.0.0.1:6379")
     res = CliRunner().invoke(app, ["train", "--layout", "no_such_kitchen", "--steps", "100"])
-    assert isinstance(res.exception, PipelineError) and "no_such_kitchen" in str(res.exception)
+    assert res.exit_code == 2 and "unknown layout 'no_such_kitchen'" in res.output  # a usage error, at once
     res = CliRunner().invoke(app, ["train", "--layout", "cramped_room", "--executor", "slurm"])
     assert isinstance(res.exception, ExecutorError)
     assert not (lib / "cache" / "train").exists()  # nothing started

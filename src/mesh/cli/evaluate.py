@@ -9,6 +9,7 @@ import typer
 
 from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
+from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.errors import MeshError
 from mesh.paths import portable_path
@@ -29,7 +30,7 @@ def command(
     agent: str = typer.Option(..., "--agent", help="Agent name (bc_all, h_proxy, h_all, bc:<k>, baseline, ...)."),
     partner: str = typer.Option(..., "--partner", help="Partner name (treated as the human for fluency): "
                                  "h_proxy, h_population, h_chef:<trial_id>:<player>, ..."),
-    layout: str | None = typer.Option(None, "--layout", help="One layout."),
+    layout: str | None = typer.Option(None, "--layout", callback=layout_option(), help="One layout."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
     games: int = typer.Option(100, "--games", min=1, help="Games per layout and player order (with "
                               "--partner h_population: per population member)."),
@@ -39,7 +40,7 @@ def command(
     horizon: int = typer.Option(400, "--horizon", min=1),
     train_seed: list[int] | None = typer.Option(None, "--train-seed", help="PPO training seed of the library "
                                                 "(repeatable: games of every seed pooled; default 0)."),
-    action_rule: str = typer.Option("sample", "--action-rule", help="How the agent acts on its policy: sample "
+    action_rule: str = typer.Option("sample", "--action-rule", callback=choice("sample", "argmax"), help="How the agent acts on its policy: sample "
                                     "(default, every learned agent) or argmax; partners always sample."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per (layout, agent_index)."),
     library: Path | None = typer.Option(None, "--library", exists=True, file_okay=False, help="Read agents from DIR/<protocol>/<layout>/ first "
@@ -55,14 +56,12 @@ def command(
     if any(s < 0 for s in train_seeds):
         raise MeshError("--train-seed must be at least 0.")
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
-        from mesh.agents.registry import check_action_rule  # noqa: PLC0415  heavy: torch, numba
         from mesh.env.layout import STUDY_LAYOUTS  # noqa: PLC0415  heavy: numba
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
         from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba
     read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        check_action_rule(action_rule)
         layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
         cells = [(lay, i) for lay in layouts for i in indices]
         step(0, total=len(cells))
@@ -86,6 +85,10 @@ def command(
         typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
                    f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
                    f"over {r['games']} games")
+        if "human_idle_s" in r:  # the partner stands for the human (docs/fluency.md)
+            typer.echo(f"  fluency per game: the partner idle {r['human_idle_s']:.1f} s, the agent idle "
+                       f"{r['robot_idle_s']:.1f} s, both active {r['concurrent_s']:.1f} s, functional delay "
+                       f"{r['functional_delay_s']:.2f} s")
         if r.get("per_partner"):
             typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} games each; per member: "
                        + ", ".join(f"{m['member']} {m['soups_mean']:.2f}" for m in r["per_partner"]))

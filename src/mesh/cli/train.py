@@ -20,6 +20,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from mesh.cli.ledger import invocation
 from mesh.cli.options import choice
+from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, quiet_for
 from mesh.errors import MeshError
@@ -181,7 +182,8 @@ def ppo_settings(base, items: list[str], n_envs: int | None = None, shaping_hori
 
 def command(
     ctx: typer.Context,
-    layout: list[str] | None = typer.Option(None, "--layout", help="Layout to train (repeatable)."),
+    layout: list[str] | None = typer.Option(None, "--layout", callback=layout_option(trainable=True),
+                                            help="Layout to train (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
     protocol: str = typer.Option("train", callback=choice("train", "all"), help="Data protocol: train (train split) or all."),
     executor: str = typer.Option("local", help="Where jobs run: local (process pool) or ray."),

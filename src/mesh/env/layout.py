@@ -12,7 +12,6 @@ Cells are numbered row-major: ``cell = y * width + x``. Directions follow overco
 from __future__ import annotations
 
 import ast
-import re
 from collections import deque
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -22,7 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from mesh.errors import LayoutError
-from mesh.paths import datasets_dir
+from mesh.layout_names import LAYOUT_ALIASES as LAYOUT_ALIASES
+from mesh.layout_names import STUDY_LAYOUTS as STUDY_LAYOUTS
+from mesh.layout_names import imported_layout_names as imported_layout_names
+from mesh.layout_names import imported_layout_path as _imported_layout_path
+from mesh.layout_names import imported_note, layout_names
 
 # Terrain codes.
 FLOOR, COUNTER, ONION_DISP, TOMATO_DISP, DISH_DISP, POT, SERVE = range(7)
@@ -33,18 +36,6 @@ TERRAIN_TO_CHAR = {FLOOR: " ", COUNTER: "X", ONION_DISP: "O", TOMATO_DISP: "T", 
 
 DIRECTIONS = ((0, -1), (0, 1), (1, 0), (-1, 0))  # north, south, east, west
 
-STUDY_LAYOUTS = ("cramped_room", "asymmetric_advantages", "coordination_ring",
-                 "forced_coordination", "counter_circuit")
-
-# Names used in the 2019 data and in older overcooked-ai code.
-LAYOUT_ALIASES = {
-    "simple": "cramped_room",
-    "unident_s": "asymmetric_advantages",
-    "random1": "coordination_ring",
-    "random0": "forced_coordination",
-    "random3": "counter_circuit",
-    "counter_circuit_o_1order": "counter_circuit",
-}
 
 MAX_INGREDIENTS = 3
 DEFAULT_COOK_TIME = 20
@@ -294,33 +285,7 @@ def parse_layout(text: str, name: str = "custom", where: str | None = None) -> L
                   order_bonus=order_bonus)
 
 
-def layout_names() -> list[str]:
-    """Names of the layouts that ship with the package."""
-    folder = resources.files("mesh.env") / "layouts"
-    return sorted(p.name[: -len(".layout")] for p in folder.iterdir() if p.name.endswith(".layout"))
-
-
 _CACHE: dict[str, Layout] = {}
-_SAFE_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,80}$")
-
-
-def _imported_layout_path(name: str) -> Path | None:
-    """A layout imported with a study's trials by ``mesh data import --study``
-    (``$MESH_CACHE/datasets/<dataset>/layouts/<name>.layout``), or None."""
-    if not _SAFE_NAME.match(name) or name.startswith("."):
-        return None
-    hits = sorted(datasets_dir().glob(f"*/layouts/{name}.layout"))
-    return hits[0] if hits else None
-
-
-def imported_layout_names() -> list[str]:
-    """Names of the layouts imported with study trials (``mesh data import --study``)."""
-    return sorted({p.stem for p in datasets_dir().glob("*/layouts/*.layout")})
-
-
-def imported_note() -> str:
-    names = imported_layout_names()
-    return f"; imported with study data: {', '.join(names)}" if names else ""
 
 
 def load_layout(name_or_path: str | Path) -> Layout:
