@@ -36,7 +36,7 @@ def fake_library(monkeypatch):
     saved = dict(registry._FACTORIES)
     registry.register("strategy", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
     registry.register("bc", lambda layout, arg=None, seed=None, **kw: Biased(int(arg), seed))
-    monkeypatch.setattr("mesh.agents.moe.strategy_count", lambda layout, protocol="train": 3)
+    monkeypatch.setattr("mesh.agents.moe.strategy_count", lambda layout, protocol="train", library=None: 3)
     monkeypatch.setattr("mesh.evaluate.experiments.strategy_count", lambda layout, protocol="train": 3)
     yield
     registry._FACTORIES.clear()

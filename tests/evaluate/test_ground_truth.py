@@ -40,10 +40,10 @@ def synthetic_pool(rng):
 @pytest.fixture
 def pool(monkeypatch):
     records, policies = synthetic_pool(np.random.default_rng(3))
-    monkeypatch.setattr(gt_agents, "load_pool", lambda layout: (records, policies))
-    monkeypatch.setattr(gt_agents, "class_count", lambda layout: 2)
-    monkeypatch.setattr(gt_eval, "class_count", lambda layout: 2)
-    monkeypatch.setattr(gt_agents, "responses", lambda layout, train_seed=0, greedy=False:
+    monkeypatch.setattr(gt_agents, "load_pool", lambda layout, library=None: (records, policies))
+    monkeypatch.setattr(gt_agents, "class_count", lambda layout, library=None: 2)
+    monkeypatch.setattr(gt_eval, "class_count", lambda layout, library=None: 2)
+    monkeypatch.setattr(gt_agents, "responses", lambda layout, train_seed=0, greedy=False, library=None:
                         [PPOAgent(Fixed(np.ones(6))), PPOAgent(Fixed(np.ones(6)))])
     return records
 
