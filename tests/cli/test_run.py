@@ -28,13 +28,14 @@ def _run(argv: list[str], capsys) -> tuple[int, str, str]:
 def test_the_help_lists_every_experiment_and_imports_none():
     code = ("import sys\nfrom mesh.cli import main\ntry:\n    main(['run', '--help'])\nexcept SystemExit:\n    pass\n"
             "print('LOADED', sorted(m for m in sys.modules if m.startswith('mesh.experiments.') or m == 'torch'))\n")
+    # mesh.experiments.reproduce: the light Config module of `mesh reproduce`, which every `mesh` loads
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]),
            "COLUMNS": "200"}
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert res.returncode == 0, res.stderr
     for name, (_, line) in EXPERIMENTS.items():
         assert f"{name} " in res.stdout and line in " ".join(res.stdout.split())
-    assert "LOADED []" in res.stdout
+    assert "LOADED ['mesh.experiments.reproduce']" in res.stdout
 
 
 def test_an_experiments_help_lists_its_config_fields(capsys):

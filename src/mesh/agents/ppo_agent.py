@@ -43,13 +43,15 @@ class PPOAgent(Agent):
         return probs.argmax(axis=1).astype(np.int64) if self.greedy else sample_actions(probs, self.rng)
 
 
-def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0):
-    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``."""
+def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed: int = 0,
+                    library: artifacts.Library = None):
+    """The PPO policy ``name`` (``baseline``, ``strategy_<k>``) of a layout, trained with ``train_seed``
+    (read from the output library ``library`` first)."""
     file = artifacts.seeded_name(name, train_seed)
     command = None
     if int(train_seed) != 0:
         command = f"{artifacts.train_command(layout, protocol)} --stage ppo --ppo-seed {int(train_seed)}"
-    path = artifacts.require(artifacts.artifact_path(protocol, layout, file), file, layout, protocol, command)
+    path = artifacts.require(artifacts.artifact_path(protocol, layout, file, library=library), file, layout, protocol, command)
     try:
         return PPOPolicy.from_payload(artifacts.load_model(path))
     except MeshError as exc:
@@ -58,20 +60,20 @@ def load_ppo_policy(name: str, layout: str, protocol: str = "train", train_seed:
 
 def ppo_factory(pattern: str, name: str, index: str = "an index", fixed_protocol: str | None = None):
     """A registry factory for the library's PPO policy file ``pattern``, played as agent ``name``
-    (``train_seed=s`` > 0 loads its ``-s<s>`` file).
+    (``train_seed=s`` > 0 loads its ``-s<s>`` file; ``library=DIR`` is read before the shipped one).
 
     With ``{k}`` in ``pattern`` the agent takes an index: ``name:<k>`` loads ``pattern.format(k=k)``
     (``index`` says what it counts, for the error without one). ``fixed_protocol`` fixes the library
     (else the caller's ``protocol``).
     """
     def factory(layout: Layout, arg=None, seed=None, protocol: str = "train", greedy: bool = False,
-                train_seed: int = 0, **kw) -> Agent:
+                train_seed: int = 0, library: artifacts.Library = None, **kw) -> Agent:
         file, agent = pattern, name
         if "{k}" in pattern:
             if arg is None or not str(arg).isdigit():
                 raise MeshError(f"agent '{name}' needs {index}, e.g. {name}:0 (got {arg!r}).")
             file, agent = pattern.format(k=int(arg)), f"{name}:{int(arg)}"
-        policy = load_ppo_policy(file, layout.name, fixed_protocol or protocol, train_seed)
+        policy = load_ppo_policy(file, layout.name, fixed_protocol or protocol, train_seed, library)
         return PPOAgent(policy, seed=seed, greedy=greedy, name=agent)
     return factory
 

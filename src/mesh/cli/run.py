@@ -18,6 +18,8 @@ from typing import Any
 import typer
 
 from mesh.cli.options import choice
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import progress
 from mesh.experiments import EXPERIMENTS, ConfigError, experiment
 
 _click = typer.core._click  # the click that typer >= 0.29 ships and builds its commands with
@@ -69,7 +71,12 @@ def _command(name: str, module: ModuleType) -> Any:
             config = config_class(**given)
         except ConfigError as exc:
             raise _click.exceptions.UsageError(str(exc)) from None
-        code = module.main(config)
+        for f in config_fields:  # paths the run writes: refused now, not after minutes of work
+            if f.metadata.get("output"):
+                check_output(getattr(config, f.name), "--" + f.name.replace("_", "-"), kind=f.metadata["output"])
+        # an experiment whose main takes `progress` shows its waits with the command line's bars
+        takes_progress = "progress" in inspect.signature(module.main).parameters
+        code = module.main(config, progress=progress) if takes_progress else module.main(config)
         if code:
             raise typer.Exit(code)
 
@@ -77,6 +84,12 @@ def _command(name: str, module: ModuleType) -> Any:
     run.__doc__ = "\n\n".join(" ".join(p.split()) for p in (module.__doc__ or "").strip().split("\n\n"))
     run.__name__ = name.replace("-", "_")
     return run
+
+
+def experiment_command(name: str) -> Any:
+    """The command of experiment ``name`` (its module imported now), for a command of its own name
+    beside ``mesh run`` (``mesh reproduce``)."""
+    return _command(name, experiment(name))
 
 
 def _has_default(name: str, config_fields: tuple[dataclasses.Field, ...]) -> bool:
@@ -125,4 +138,4 @@ app = typer.Typer(
     cls=ExperimentGroup,
 )
 
-__all__ = ["ExperimentGroup", "app"]
+__all__ = ["ExperimentGroup", "app", "experiment_command"]

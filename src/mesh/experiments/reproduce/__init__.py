@@ -17,15 +17,17 @@ from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal, get_args
 
-from mesh.agents.library import load
-from mesh.agents.registry import ACTION_RULES
-from mesh.env.layout import STUDY_LAYOUTS
-from mesh.evaluate import test_ledger
 from mesh.experiments import ConfigError, command_line
-from mesh.experiments.reproduce.plan import Plan
-from mesh.experiments.reproduce.report import held_out_use, run
+from mesh.layout_names import STUDY_LAYOUTS
+
+if TYPE_CHECKING:
+    from mesh.experiments.reproduce.plan import Plan
+
+# This module holds only the options and the entry point: it imports the library inside main(), so
+# that `mesh reproduce --help` and `mesh run reproduce --help` load neither the engine nor torch.
+ActionRule = Literal["sample", "argmax"]
 
 
 @dataclass
@@ -45,20 +47,20 @@ class Config:
     seeds: int = field(default=1, metadata={"help": "Evaluation seeds per condition."})
     train_seeds: int = field(
         default=3, metadata={"help": "PPO training seeds 0..N-1 of the baseline and of MESH's experts."})
-    action_rule: Literal["sample", "argmax"] = field(default="sample", metadata={
+    action_rule: ActionRule = field(default="sample", metadata={
         "help": "The report's main action rule for every learned agent (sample or argmax); the other is "
                 "summarised beside it."})
     skip_train: bool = field(default=False,
                              metadata={"help": "Use the library as it is (it must match the strategies)."})
-    out: Path | None = field(default=None, metadata={
+    out: Path | None = field(default=None, metadata={"output": "file",
         "help": "The Markdown report (default docs/results.md for train, docs/results-paper.md for all)."})
     figures: Path = field(default=Path("docs/figures/results"),
-                          metadata={"help": "Folder for the report's figures and JSON."})
+                          metadata={"output": "dir", "help": "Folder for the report's figures and JSON."})
 
     def __post_init__(self) -> None:
         if self.protocol not in ("train", "all"):
             raise ConfigError(f"unknown protocol '{self.protocol}'; choose train or all.")
-        if self.action_rule not in ACTION_RULES:
+        if self.action_rule not in get_args(ActionRule):
             raise ConfigError(f"unknown action rule '{self.action_rule}'; use sample or argmax.")
         for name in ("games", "population_games", "truth_games", "seeds", "train_seeds"):
             value = getattr(self, name)
@@ -82,6 +84,8 @@ class Config:
 
     def plan(self) -> Plan:
         """What the run does, step by step."""
+        from mesh.experiments.reproduce.plan import Plan  # noqa: PLC0415  heavy: the report's tables (pandas)
+
         return Plan(layouts=self.layouts, protocol=self.protocol, games=self.games,
                     population_games=self.population_games, truth_games=self.truth_games,
                     seeds=list(range(self.seeds)), train_seeds=tuple(range(self.train_seeds)),
@@ -97,6 +101,10 @@ def main(config: Config,
          progress: Callable[..., AbstractContextManager[Callable[..., None]]] = _silent) -> int:
     """Run every step and write the report; ``progress(description)`` shows the waits (the command
     line passes its progress bars)."""
+    from mesh.agents.library import load  # noqa: PLC0415  heavy: the engine and torch, only for a run
+    from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: as above
+    from mesh.experiments.reproduce.report import held_out_use, run  # noqa: PLC0415  heavy: as above
+
     plan = config.plan()
     if config.skip_train:  # every policy the evaluation needs, before minutes of data checks and fits
         with progress("checking the library"):
