@@ -11,6 +11,9 @@ to the output library (:func:`output_root`): the folder given to :func:`writing_
 --out DIR``, passed down as ``PipelineConfig.out``), else ``$MESH_PRETRAINED`` when set, else the
 cache (``$MESH_CACHE/library``). The installed package's files are written only when asked
 (``mesh train --into-package``).
+
+:func:`recording_reads` lists the library files resolved inside a block (a study server hashes the
+artefacts each agent was really built from).
 """
 
 from __future__ import annotations
@@ -19,7 +22,9 @@ import io
 import json
 import os
 import time
-from contextlib import AbstractContextManager
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +69,20 @@ def library_roots() -> list[Path]:
     return roots
 
 
+_READS: ContextVar[list[Path] | None] = ContextVar("mesh_artifact_reads", default=None)
+
+
+@contextmanager
+def recording_reads() -> Iterator[list[Path]]:
+    """Inside the block, every existing library file :func:`artifact_path` resolves is appended to the
+    list it yields (in the order resolved, repeats included)."""
+    token = _READS.set([])
+    try:
+        yield _READS.get()
+    finally:
+        _READS.reset(token)
+
+
 def check_protocol(protocol: str) -> str:
     if protocol not in PROTOCOLS:
         raise MeshError(f"unknown protocol '{protocol}'; use train or all.")
@@ -81,6 +100,8 @@ def artifact_path(protocol: str, layout: str, name: str, suffix: str = ".pt") ->
     for root in library_roots():
         path = root / protocol / layout / f"{name}{suffix}"
         if path.is_file():
+            if (reads := _READS.get()) is not None:
+                reads.append(path)
             return path
     return pretrained_root() / protocol / layout / f"{name}{suffix}"
 

@@ -15,7 +15,7 @@ from urllib.parse import quote
 from starlette.requests import Request
 from starlette.responses import HTMLResponse, Response
 
-from mesh.study.admin import admin_html, login_html
+from mesh.study.admin import admin_html, balance_mark, login_html
 from mesh.study.admin_auth import COOKIE, cookie_header
 from mesh.study.design import balance_counts, block_size
 from mesh.study.game_socket import GameSocket
@@ -89,6 +89,10 @@ class AdminRoutes:
         completed = [plans[p["id"]] for p in prog["participants"] if p["completed"] and not p["withdrawn"]]
         held = [plans[p["id"]] for p in prog["participants"] if not p["slot_released"]]
         prog["balance"] = {"completed": balance_counts(cfg, completed), "held": balance_counts(cfg, held)}
+        prog["balance_n"] = {"completed": len(completed), "held": len(held)}
+        for name, cells in prog["balance"].items():
+            n = prog["balance_n"][name]
+            prog.setdefault("balance_marks", {})[name] = {fam: balance_mark(c, n) for fam, c in cells.items()}
         prog["block_size"] = block_size(cfg)
         return prog
 

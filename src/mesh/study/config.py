@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -20,6 +21,7 @@ ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
 # human-agent: every round with an agent; human-human: every round with another participant (paired
 # in a lobby); mixed: a block of rounds with another participant and the rounds with agents.
 MODES = ("human-agent", "human-human", "mixed")
+TEST_PID_RE = re.compile(r"[A-Za-z0-9_.\-]{1,64}")  # the form of any participant id (mesh.study.web.PID_RE)
 
 
 @dataclass(frozen=True)
@@ -51,6 +53,7 @@ class StudyConfig:
     new_sessions_per_minute: int = 120
     new_sessions_per_client_per_minute: int = 10
     pid_format: str = "prolific"
+    test_pids: tuple[str, ...] = ()
     consent_hold_min: float = 5.0
     slot_timeout_min: float = 30.0
     admin_token: str = ""
@@ -185,6 +188,8 @@ class StudyConfig:
         if self.max_participants < 0 or self.new_sessions_per_minute < 1 or not 1 <= self.slot_timeout_min <= 10_000:
             raise StudyConfigError("max_participants must be >= 0 (0: no cap), new_sessions_per_minute >= 1 and "
                                    "slot_timeout_min between 1 and 10000 minutes.")
+        if any(not TEST_PID_RE.fullmatch(p) for p in self.test_pids):
+            raise StudyConfigError("test_pids must be participant ids of 1 to 64 letters, digits, '.', '_' or '-'.")
         if self.pid_format not in ("prolific", "any"):
             raise StudyConfigError("pid_format must be 'prolific' (24 hexadecimal characters) or 'any'.")
         if self.new_sessions_per_client_per_minute < 1 or not 0.5 <= self.consent_hold_min <= self.slot_timeout_min:

@@ -3,6 +3,13 @@
 ``load_tidy(db_url)`` is the contract with the analysis (``mesh.analysis``): three DataFrames,
 ``participants`` (with ``simulated``: a bot of ``mesh study simulate``), ``rounds`` (one row per
 played main round) and ``preferences``.
+
+Every table is typed as what it holds, the same in CSV and Parquet: counts, indices, ages and
+Likert answers are integers (pandas' nullable ``Int64`` where a value may be missing, so a CSV
+says ``34``, never ``34.0``), flags are booleans, and moments (``*_at``, ``last_seen``) are
+ISO-8601 UTC strings to the microsecond (``2026-12-25T00:00:26.123456Z``). The step-level clocks
+(``steps.server_ts``, the key log's ``client_ts`` and ``server_ts``) stay seconds or milliseconds
+since 1970, for arithmetic on latencies.
 """
 
 from __future__ import annotations
@@ -41,6 +48,39 @@ PAIR_ROUND_COLUMNS = ["participant", "partner", "layout", "pair_index", "chef", 
                       "soups", "key_presses", "excluded", "human_idle_s", "robot_idle_s", "concurrent_s",
                       "functional_delay_s", "focus_losses", "started_at", "finished_at", "trial_id", "study_id",
                       "session_id"]
+
+
+ISO_FORMAT = "%Y-%m-%dT%H:%M:%S.%fZ"
+MOMENT_COLUMNS = frozenset({"created_at", "updated_at", "last_seen", "completed_at", "started_at", "finished_at"})
+
+
+def iso_utc(col: pd.Series) -> pd.Series:
+    """Seconds since 1970 as ISO-8601 UTC strings to the microsecond; a missing value stays None."""
+    num = pd.to_numeric(col, errors="coerce").astype("float64")
+    micros = (num * 1e6).round().astype("Int64")
+    text = pd.to_datetime(micros, unit="us", utc=True).dt.strftime(ISO_FORMAT).astype(object)
+    return pd.Series(text.where(num.notna(), None).tolist(), index=col.index, name=col.name, dtype=object)
+
+
+def whole(col: pd.Series) -> pd.Series:
+    """``col`` as integers (nullable ``Int64``: missing values stay missing)."""
+    return pd.to_numeric(col, errors="coerce").astype("Int64")
+
+
+def typed_raw(df: pd.DataFrame, table: sa.Table) -> pd.DataFrame:
+    """A table read as it is stored, typed by its schema for the export: integers, booleans, moments
+    as ISO-8601 UTC strings (:data:`MOMENT_COLUMNS`)."""
+    out = df.copy()
+    for col in table.columns:
+        if col.name not in out:
+            continue
+        if col.name in MOMENT_COLUMNS:
+            out[col.name] = iso_utc(out[col.name])
+        elif isinstance(col.type, sa.Integer):
+            out[col.name] = whole(out[col.name])
+        elif isinstance(col.type, sa.Boolean):
+            out[col.name] = out[col.name].astype("boolean")
+    return out
 
 
 def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
@@ -102,15 +142,19 @@ def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
     parts = (parts.merge(demo, how="left", left_on="id", right_on="participant_id")
              .merge(check.rename(columns={"width": "screen_width", "height": "screen_height"}), how="left",
                     left_on="id", right_on="participant_id"))
-    for col in ("completed_at", "gender", "screen_width", "screen_height", "touch"):
+    for col in ("gender", "touch"):
         parts[col] = _as_python(parts[col])
+    for col in ("age", "screen_width", "screen_height", "block", "latin_row", "agent_rotation", "label_rotation",
+                "agent_index"):
+        parts[col] = whole(parts[col])
+    parts["created_at"], parts["completed_at"] = iso_utc(parts["created_at"]), iso_utc(parts["completed_at"])
     info = parts.set_index("id")[["participant", "excluded", "latin_row", "study_id", "session_id"]]
-    parts = parts.reindex(columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
+    parts = parts.reindex(columns=PARTICIPANT_COLUMNS)
 
     all_rounds = _read(eng, rounds, rounds.c.kind == "round")
     rs = all_rounds[all_rounds["status"] == "done"]
     likert = _payloads(ans, "likert", ["round_index", "q"])
-    q = pd.DataFrame(likert["q"].tolist(), index=likert.index, columns=["q1", "q2", "q3", "q4"], dtype="float64")
+    q = pd.DataFrame(likert["q"].tolist(), index=likert.index, columns=["q1", "q2", "q3", "q4"], dtype="Int64")
     likert = pd.concat([likert[["participant_id"]], likert["round_index"].astype("int64"), q], axis=1)
     version = runs.set_index("id")["mesh_version"]
     r = (rs.astype({"round_index": "int64"})
@@ -119,10 +163,11 @@ def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
          .merge(info, how="left", left_on="participant_id", right_index=True))
     rounds_df = r.assign(
         aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
-        mesh_version=r["run_id"].map(version).fillna(""), config_id=r["run_id"],
+        mesh_version=r["run_id"].map(version).fillna(""), config_id=whole(r["run_id"]),
+        latin_row=whole(r["latin_row"]), started_at=iso_utc(r["started_at"]), finished_at=iso_utc(r["finished_at"]),
         **{c: r[c].astype(int) for c in ("layout_position", "agent_index", "attempt")},
-        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
-                                                "started_at", "finished_at")})
+        **{c: whole(r[c]) for c in ("q1", "q2", "q3", "q4")},
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")})
     rounds_df = rounds_df.reindex(columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
@@ -154,8 +199,8 @@ def _pair_rounds(eng: sa.Engine, info: pd.DataFrame) -> pd.DataFrame:
         soups=r["soups"].astype("int64"), key_presses=r["key_presses"].astype("int64"),
         aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
         trial_id=r["layout"] + "-pair-" + r["pair_round_id"].astype("int64").astype(str),
-        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
-                                                "started_at", "finished_at")})
+        started_at=iso_utc(r["started_at"]), finished_at=iso_utc(r["finished_at"]),
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")})
     return out.reindex(columns=PAIR_ROUND_COLUMNS).reset_index(drop=True)
 
 
@@ -254,7 +299,8 @@ def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
     if 4 not in entries:
         entries[4] = None  # no human-human round
     out = pd.concat([logs[["round_id", "t"]], entries.set_axis(KEYPRESS_COLUMNS[2:], axis=1)], axis=1)
-    return out.reset_index(drop=True).reindex(columns=KEYPRESS_COLUMNS)
+    out = out.reset_index(drop=True).reindex(columns=KEYPRESS_COLUMNS)
+    return out.assign(**{c: whole(out[c]) for c in ("round_id", "t", "action", "chef")})
 
 
 def _write_table(out: Path, name: str, df: pd.DataFrame) -> None:
@@ -273,14 +319,14 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
     eng = open_engine(db_url)
     try:
         tables = {
-            "participants_raw": _read(eng, participants).drop(columns=["token_hash"]),
-            "rounds_raw": _read(eng, rounds).drop(columns=["final_state"]),
-            "answers": _read(eng, answers),
-            "configs": _read(eng, server_runs),
+            "participants_raw": typed_raw(_read(eng, participants), participants).drop(columns=["token_hash"]),
+            "rounds_raw": typed_raw(_read(eng, rounds), rounds).drop(columns=["final_state"]),
+            "answers": typed_raw(_read(eng, answers), answers),
+            "configs": typed_raw(_read(eng, server_runs), server_runs),
         }
         st = _read(eng, steps)
         tables["keypresses"] = _keypresses(st)
-        tables["steps"] = st
+        tables["steps"] = typed_raw(st, steps)
         tables.update(_tidy(eng, pairs=True))
         counts = {}
         for name, df in tables.items():

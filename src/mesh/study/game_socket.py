@@ -20,7 +20,15 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from mesh.study.connection import Connection
 from mesh.study.db import Conflict
 from mesh.study.game import Game
-from mesh.study.lobby import SAVE_FAILED, START_DELAY_S, Lobby, current_stage
+from mesh.study.lobby import (
+    ALREADY_PLAYED,
+    NO_ROUND,
+    SAVE_FAILED,
+    SERVER_FULL,
+    START_DELAY_S,
+    Lobby,
+    current_stage,
+)
 from mesh.study.pairs import PairGame, PairSide
 from mesh.study.protocol import layout_message
 from mesh.study.record import RoundRecord
@@ -185,10 +193,10 @@ class GameSocket:
         p = await st.call(st.participant, None, None, conn.pk)
         i, stage = current_stage(p)
         if stage["kind"] not in ("round", "tutorial"):
-            conn.push('{"type":"error","message":"there is no round to play now"}')
+            conn.push(NO_ROUND)
             return
         if len(study.scheduler.games) >= cfg.max_games:
-            conn.push('{"type":"error","message":"the server is full; please try again in a minute"}')
+            conn.push(SERVER_FULL)
             return
         ai = int(stage.get("agent_index", cfg.agent_index))
         n_steps = cfg.round_steps if stage["kind"] == "round" else cfg.tutorial_steps
@@ -202,7 +210,7 @@ class GameSocket:
             round_id = await st.call(st.start_round, conn.pk, i, values)
             self._open(conn, round_id, i, stage, ai, n_steps, agent_hash)
         except Conflict:
-            conn.push('{"type":"error","message":"this round was already played"}')
+            conn.push(ALREADY_PLAYED)
         except Exception as exc:  # noqa: BLE001 - the round ends with a sentence, the connection stays
             print(f"mesh study: round {round_id} could not start ({type(exc).__name__}: {exc})", file=sys.stderr)
             if round_id is not None:

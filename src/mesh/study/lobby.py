@@ -26,8 +26,14 @@ PARTNER_LEFT = {
                "will be played again from the beginning.",
     "finish": "Your partner left, so this round has ended, and the study ends here for you.",
 }
-SERVER_FULL = '{"type":"error","message":"the server is full; please try again in a minute"}'
-ALREADY_PLAYED = '{"type":"error","message":"this round was already played"}'
+# the round errors a participant reads; "retry": false where pressing Start again cannot help (the
+# page then moves on to the participant's current stage)
+SERVER_FULL = json.dumps({"type": "error", "retry": True, "message": (
+    "The study server is running many games right now; please press Start again in a minute.")})
+ALREADY_PLAYED = json.dumps({"type": "error", "retry": False, "message": (
+    "This round has already been played; the page moves on to what comes next.")})
+NO_ROUND = json.dumps({"type": "error", "retry": False, "message": (
+    "There is no round to play at this point of the study; the page moves on to what comes next.")})
 SAVE_FAILED = json.dumps({"type": "error", "message": (
     "The round could not be saved because of a problem on the study server; it is kept, and you can "
     "play it again from the beginning.")})
@@ -80,7 +86,7 @@ class Lobby:
         st = self.study.store
         p = await st.call(st.participant, None, None, conn.pk)
         if current_stage(p)[1]["kind"] != "pair":
-            conn.push('{"type":"error","message":"there is no round with a partner to play now"}')
+            conn.push(NO_ROUND)
             return
         if not self.study.is_live(conn):
             return

@@ -26,6 +26,13 @@ ARROWS = ("ArrowUp", "ArrowDown", "ArrowRight", "ArrowLeft")
 PROLIFIC_PID_RE = re.compile(r"[0-9a-fA-F]{24}")  # Prolific's participant ids
 NOT_PROLIFIC = ("This link's participant id is not a Prolific id. Please open the study from the link on "
                 "Prolific.")
+BAD_PID = ("This link's participant id cannot be used: it may hold only letters, digits, dots, dashes and "
+           "underscores, at most 64 of them. Please open the study from the link you were given.")
+BAD_LINK = "This link is damaged ({what} is not valid). Please open the study from the link you were given."
+BAD_TOKEN = "This browser's saved session cannot be read. Please open the study link in a new private window."
+NO_PID = ("Please open this study from the link on the recruiting platform (the link carries your "
+          "participant id).")
+NOT_INVITED = "This participant id is not on the list of invited participants."
 BUSY = "Many people are starting right now; please try again in a minute."
 IN_USE = ("This participant id is already in use in another browser or on another device. Please continue "
           "there, or ask the researcher to unlock it.")
@@ -104,16 +111,17 @@ class ParticipantRoutes:
         cfg = self.study.cfg
         pid, token = data.get("pid"), data.get("token")
         if pid is not None and (not isinstance(pid, str) or not PID_RE.match(pid)):
-            raise BadRequest(400, "a participant id has 1 to 64 letters, digits, '.', '_' or '-'")
-        if pid and cfg.require_pid and cfg.pid_format == "prolific" and not PROLIFIC_PID_RE.fullmatch(pid):
-            raise BadRequest(400, NOT_PROLIFIC)
+            raise BadRequest(400, BAD_PID, retry=False)
+        if (pid and cfg.require_pid and cfg.pid_format == "prolific" and not PROLIFIC_PID_RE.fullmatch(pid)
+                and pid not in cfg.test_pids):
+            raise BadRequest(400, NOT_PROLIFIC, retry=False)
         if token is not None and (not isinstance(token, str) or len(token) > 100):
-            raise BadRequest(400, "invalid session token")
+            raise BadRequest(400, BAD_TOKEN, retry=False)
         ids = {}
         for key in ("study_id", "session_id"):
             v = data.get(key) or ""
             if not isinstance(v, str) or (v and not PID_RE.match(v)):
-                raise BadRequest(400, f"{key} has 1 to 64 letters, digits, '.', '_' or '-'")
+                raise BadRequest(400, BAD_LINK.format(what=key.upper()), retry=False)
             ids[key] = v
         st = self.study.store
         p = None
@@ -150,10 +158,9 @@ class ParticipantRoutes:
     async def _new_participant(self, pid: str | None, ids: dict) -> dict:
         study, cfg = self.study, self.study.cfg
         if cfg.require_pid and not pid:
-            raise BadRequest(400, "Please open this study from the link on the recruiting platform "
-                                  "(the link carries your participant id).")
-        if study.allowed is not None and pid not in study.allowed:
-            raise BadRequest(403, "This participant id is not on the list of invited participants.")
+            raise BadRequest(400, NO_PID, retry=False)
+        if study.allowed is not None and pid not in study.allowed and pid not in cfg.test_pids:
+            raise BadRequest(403, NOT_INVITED, retry=False)
         if not study.new_sessions.take():
             raise BadRequest(429, BUSY)
         token = new_token()
@@ -165,7 +172,7 @@ class ParticipantRoutes:
                 lambda n: condition_for(cfg, n), timeout_s=cfg.slot_timeout_min * 60.0, cap=cfg.max_participants,
                 study_id=ids["study_id"], session_id=ids["session_id"], hold_s=cfg.consent_hold_min * 60.0))
         except Refused as exc:
-            raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:]) from None
+            raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:], retry=False) from None
         except Exception:  # noqa: BLE001 - a racing duplicate pid
             raise BadRequest(403, IN_USE) from None
         p["_token"] = token
@@ -193,7 +200,7 @@ class ParticipantRoutes:
                 await st.call(lambda: st.confirm_slot(p["id"], lambda n: plan_for(cfg, n), condition_order,
                                                       lambda n: condition_for(cfg, n), cap=cfg.max_participants))
             except Refused as exc:
-                raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:]) from None
+                raise BadRequest(503, str(exc)[0].upper() + str(exc)[1:], retry=False) from None
         try:
             _, dup = await st.call(st.submit_answer, p["id"], idx, kind, payload)
         except Conflict as exc:

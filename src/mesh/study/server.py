@@ -44,7 +44,7 @@ def _refusing(handler: Callable[[Request], Awaitable[Response]]) -> Callable[[Re
         try:
             return await handler(request)
         except BadRequest as exc:
-            return error_response(exc.status, exc.message)
+            return error_response(exc.status, exc.message, exc.retry)
     return endpoint
 
 

@@ -30,12 +30,14 @@ SECURITY_HEADERS = {
 
 
 class BadRequest(Exception):
-    """A request the server refuses: ``status`` and a one-sentence ``message`` for the client."""
+    """A request the server refuses: ``status``, a one-sentence ``message`` for the client and whether
+    trying again can help (``retry``: the participant's page offers "Try again" only then)."""
 
-    def __init__(self, status: int, message: str):
+    def __init__(self, status: int, message: str, retry: bool = True):
         super().__init__(message)
         self.status = status
         self.message = message
+        self.retry = retry
 
 
 def static_files() -> dict[str, tuple[bytes, str]]:
@@ -55,8 +57,9 @@ def json_response(data: Any, status: int = 200) -> JSONResponse:
     return JSONResponse(data, status_code=status, headers=SECURITY_HEADERS)
 
 
-def error_response(status: int, message: str) -> JSONResponse:
-    return json_response({"error": message}, status)
+def error_response(status: int, message: str, retry: bool = True) -> JSONResponse:
+    """``{"error": message, "retry": retry}`` with ``status``."""
+    return json_response({"error": message, "retry": retry}, status)
 
 
 def bearer_token(request: Request) -> str:

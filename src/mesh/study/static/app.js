@@ -10,7 +10,8 @@
   let token = null, current = null, game = null, renderer = null, frames = 0, stopped = false;
 
   function show(name) { for (const v of VIEWS) $("view-" + v).hidden = v !== name; }
-  function fail(msg) { $("error-text").textContent = msg; show("error"); }
+  // An error page; "Try again" only where trying again can help (the server says so with retry: false)
+  function fail(msg, retry = true) { $("error-text").textContent = msg; $("retry").hidden = !retry; show("error"); }
   function paragraphs(el, text) {
     el.textContent = "";
     for (const para of String(text || "").split(/\n\s*\n/)) {
@@ -36,7 +37,10 @@
           const e = new Error("This session is no longer valid here: it was taken over by another browser or reset by the researcher. Please open the study link again.");
           e.status = 401; throw e;
         }
-        if (!r.ok) { const e = new Error(data.error || ("The server answered " + r.status + ".")); e.status = r.status; throw e; }
+        if (!r.ok) {
+          const e = new Error(data.error || ("The study server could not answer (error " + r.status + "). Please try again in a minute."));
+          e.status = r.status; e.retry = data.retry !== false; throw e;
+        }
         return data;
       }
       if (stopped) throw new Error("stopped");
@@ -61,8 +65,8 @@
       const cfg = await api("/api/config");
       if (cfg.device_check !== false && coarseOnly()) {
         // a phone or tablet: stopped before any session (and so any counterbalancing slot) exists
-        fail("This study needs a desktop or laptop computer with a keyboard; it cannot be done on a phone or tablet. Please open the link on a computer.");
-        $("retry").hidden = true; return;
+        fail("This study needs a desktop or laptop computer with a keyboard; it cannot be done on a phone or tablet. Please open the link on a computer.", false);
+        return;
       }
       const params = new URLSearchParams(location.search);
       let pid = null;
@@ -77,7 +81,7 @@
       token = st.token;
       localStorage.setItem("meshSession", JSON.stringify({ token: st.token, pid: st.pid }));
       render(st);
-    } catch (e) { if (!stopped) fail(e.message); }
+    } catch (e) { if (!stopped) fail(e.message, e.retry !== false); }
   }
 
   async function submit(kind, answer) {
@@ -85,7 +89,7 @@
       render(await api("/api/submit", { stage_index: current.stage_index, kind, answer }));
     } catch (e) {
       if (stopped) return;
-      if (e.status === 409) render(await api("/api/state")); else fail(e.message);
+      if (e.status === 409) render(await api("/api/state")); else fail(e.message, e.retry !== false);
     }
   }
 
@@ -285,8 +289,12 @@
       $("game-hint").textContent = m.kind === "tutorial" ? "Well done: that is how a soup is served." : text;
       $("round-done").hidden = false;  // not focused: a last Space press must not skip this screen
     },
-    onError(msg) {
+    async onError(msg, retry) {
       lobby(null); restoreTitle();
+      if (!retry) {  // Start cannot help (the round is over or not due): on to the participant's stage
+        try { render(await api("/api/state")); } catch (e) { if (!stopped) fail(e.message, e.retry !== false); }
+        return;
+      }
       $("game-hint").textContent = msg; $("start-round").hidden = false; $("start-round").disabled = false;
       if (current && current.stage.state && renderer) {  // the round starts again from the beginning
         renderer.until = null; hud(0, Math.round(current.stage.seconds)); renderer.show({ state: current.stage.state });

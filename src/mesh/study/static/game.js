@@ -234,7 +234,7 @@
       } else if (m.type === "error") {
         // the round (if any) has ended for everyone in it: the server keeps the attempt
         this.stopListening(); this.waiting = false;
-        if (this.h.onError) this.h.onError(m.message);
+        if (this.h.onError) this.h.onError(m.message, m.retry !== false);
       }
     }
     onKey(e, isDown) {
