@@ -1,5 +1,5 @@
-"""``mesh study serve``: the address is checked before anything slow, and the URL it prints (with the
-port ``--port 0`` chose) answers at once."""
+"""``mesh study serve``: the address is checked before anything slow, the start-up is told on stderr
+without a terminal too, and the URL it prints (with the port ``--port 0`` chose) answers at once."""
 
 from __future__ import annotations
 
@@ -68,3 +68,28 @@ def test_port_0_prints_the_chosen_port_once_it_answers(tmp_path):
     finally:
         proc.send_signal(signal.SIGINT)
         proc.wait(30)
+
+
+def test_without_a_terminal_the_start_up_is_told_on_stderr(tmp_path):
+    """stderr piped (a log file, a service manager): one line per stage and per agent built."""
+    config = tmp_path / "study.toml"
+    config.write_text(dump_toml({**FAST, "layouts": ["cramped_room"], "agents": ["greedy", "baseline"]}),
+                      encoding="utf-8")
+    proc = subprocess.Popen([sys.executable, "-m", "mesh", "study", "serve", "--port", "0", "--config", str(config),
+                             "--db", f"sqlite:///{tmp_path}/study.db"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()  # once it listens
+        assert "serving on http://127.0.0.1:" in line, line
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    lines = [ln for ln in err.splitlines() if ln.startswith("mesh study: ")]
+    assert lines[0] == "mesh study: building the agents (greedy, baseline) and compiling the engine (3 builds)", err
+    built = [ln for ln in lines if ln.startswith("mesh study: built ")]
+    assert len(built) == 3 and built[-1].endswith("[3/3]"), err
+    baseline = next(ln for ln in built if "built baseline for cramped_room" in ln)
+    assert re.search(r"\(artefacts [0-9a-f]{16} from .+\) \[\d/3\]$", baseline), baseline
+    assert any("built greedy for cramped_room (artefacts builtin)" in ln for ln in built), err
+    assert any(ln.startswith("mesh study: agents built in ") for ln in lines), err
+    assert "Traceback" not in err

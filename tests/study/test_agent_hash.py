@@ -1,0 +1,82 @@
+"""Every round records the hash of the library files its agent was really built from: never
+``unknown`` for a learned agent, ``builtin`` for a scripted one, the output library's copy (the
+cache, ``mesh train --out``) where it has one, and the same hash in the server's start record and in
+the exported rounds."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+
+import pytest
+import sqlalchemy as sa
+from study_helpers import run_bot
+
+from mesh.agents.registry import agent_names
+from mesh.env.layout import load_layout
+from mesh.policies import artifacts
+from mesh.policies.population import load_population
+from mesh.study.export import load_tidy
+from mesh.study.warmup import BUILTIN, UNKNOWN, agent_hash, build_agent, files_hash
+
+SCRIPTED = {"random", "stay", "greedy"}
+HEX16 = re.compile(r"[0-9a-f]{16}")
+
+
+def _instance(name: str, layout: str) -> str:
+    """A buildable agent name for a registered name (prefixed names get their first member)."""
+    if name == "h_chef":
+        return "h_chef:" + load_population(layout).names[0]
+    return {"bc": "bc:0", "strategy": "strategy:0", "gt_br": "gt_br:0", "gt": "gt:test"}.get(name, name)
+
+
+@pytest.mark.parametrize("name", agent_names())
+def test_no_agent_says_unknown(name):
+    layout = load_layout("cramped_room")
+    agent, files = build_agent(_instance(name, "cramped_room"), layout)
+    h = agent_hash(agent, files)
+    assert h != UNKNOWN, name
+    if name in SCRIPTED:
+        assert h == BUILTIN and files == []
+    else:
+        assert HEX16.fullmatch(h), (name, h)
+        assert files and all(f.is_file() for f in files)
+        assert h == files_hash(files)
+
+
+def test_the_hash_is_of_the_copy_the_agent_was_loaded_from(tmp_path):
+    """A `mesh train --out DIR` library (read before the shipped one) holding another baseline: the
+    baseline is built from that file, and its hash says so; the MoE agent beside it still reads the
+    shipped strategies."""
+    layout = load_layout("cramped_room")
+    shipped_agent, shipped_files = build_agent("baseline", layout)
+    shipped = agent_hash(shipped_agent, shipped_files)
+    src = artifacts.pretrained_root() / "train" / "cramped_room"
+    dst = tmp_path / "train" / "cramped_room"
+    dst.mkdir(parents=True)
+    shutil.copy(src / "baseline-s1.pt", dst / "baseline.pt")  # another training seed's weights
+    shutil.copy(src / "baseline-s1.json", dst / "baseline.json")
+    with artifacts.writing_to(tmp_path):
+        agent, files = build_agent("baseline", layout)
+        moe, moe_files = build_agent("mesh", layout)
+    assert files == [dst / "baseline.pt", dst / "baseline.json"]
+    assert agent_hash(agent, files) not in (shipped, UNKNOWN)
+    assert all(f.parent == src for f in moe_files) and agent_hash(moe, moe_files) == agent_hash(*build_agent("mesh", layout))
+
+
+def test_a_server_records_the_hash_of_the_agents_it_plays(make_server):
+    srv = make_server(agents=["mesh", "baseline"], layouts=["cramped_room"], tutorial=False)
+    res = run_bot(srv.base, "hash-1", label_agents={})
+    assert res.completed, res.error
+    layout = load_layout("cramped_room")
+    expected = {name: agent_hash(*build_agent(name, layout)) for name in ("mesh", "baseline")}
+    assert all(HEX16.fullmatch(h) for h in expected.values()) and expected["mesh"] != expected["baseline"]
+    rounds = load_tidy(srv.db_url)["rounds"]
+    assert len(rounds) == 2
+    assert dict(zip(rounds["agent"], rounds["agent_hash"], strict=True)) == expected
+    eng = sa.create_engine(srv.db_url)
+    with eng.connect() as c:
+        recorded = json.loads(c.execute(sa.text("select agent_hashes from server_runs")).scalar_one())
+    eng.dispose()
+    assert recorded == {f"{name}@cramped_room": h for name, h in expected.items()} | {"stay@cramped_room": BUILTIN}
