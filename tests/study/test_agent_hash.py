@@ -17,8 +17,9 @@ from mesh.agents.registry import agent_names
 from mesh.env.layout import load_layout
 from mesh.policies import artifacts
 from mesh.policies.population import load_population
+from mesh.study.agent_files import BUILTIN, UNKNOWN, agent_hash, build_agent, files_hash
 from mesh.study.export import load_tidy
-from mesh.study.warmup import BUILTIN, UNKNOWN, agent_hash, build_agent, files_hash
+from mesh.study.game import Game
 
 SCRIPTED = {"random", "stay", "greedy"}
 HEX16 = re.compile(r"[0-9a-f]{16}")
@@ -60,8 +61,13 @@ def test_the_hash_is_of_the_copy_the_agent_was_loaded_from(tmp_path):
     with artifacts.writing_to(tmp_path):
         agent, files = build_agent("baseline", layout)
         moe, moe_files = build_agent("mesh", layout)
+        # a round's game hashes the files its own agent was built from, and stores that hash
+        game = Game(round_id=1, participant_id=1, stage_index=0, stage={"kind": "round"}, layout="cramped_room",
+                    agent="baseline", agent_index=1, n_steps=3, step_s=0.15, rules="2019", seed=0,
+                    send=lambda _m: None)
     assert files == [dst / "baseline.pt", dst / "baseline.json"]
     assert agent_hash(agent, files) not in (shipped, UNKNOWN)
+    assert game.agent_hash == agent_hash(agent, files) == game.summaries()[0][1]["agent_hash"]
     assert all(f.parent == src for f in moe_files) and agent_hash(moe, moe_files) == agent_hash(*build_agent("mesh", layout))
 
 

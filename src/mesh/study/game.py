@@ -21,10 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mesh.agents import make_agent
 from mesh.env.engine import Engine
 from mesh.env.features import featurize
 from mesh.env.layout import load_layout
+from mesh.study.agent_files import agent_hash as files_agent_hash
+from mesh.study.agent_files import build_agent
 from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.controls import Controls
 from mesh.study.record import RoundRecord
@@ -80,7 +81,7 @@ class Game(RoundRecord):
 
     def __init__(self, *, round_id: int, participant_id: int, stage_index: int, stage: dict, layout: str,
                  agent: str, agent_index: int, n_steps: int, step_s: float, rules: str, seed: int,
-                 send: Callable[[str], None], agent_hash: str = "", clock: Clock = WALL_CLOCK,
+                 send: Callable[[str], None], clock: Clock = WALL_CLOCK,
                  lockstep: bool = False):
         super().__init__(round_id=round_id, participant_ids=[participant_id], engine=engine_for(layout, rules),
                          n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep)
@@ -89,8 +90,10 @@ class Game(RoundRecord):
         self.stage = stage
         self.kind = stage["kind"]
         self.agent_name = agent
-        self.agent_hash = agent_hash
-        self.agent = make_agent(agent, self.layout, seed=seed)
+        # the hash of the files this round's agent was really built from (stored with the round; the
+        # server's start record has the warm-up's, which differs only if a library file was replaced)
+        self.agent, files = build_agent(agent, self.layout, seed=seed)
+        self.agent_hash = files_agent_hash(self.agent, files)
         self.agent_index = agent_index
         self.human_index = 1 - agent_index
         self.agent.reset(self.layout, agent_index)
@@ -136,6 +139,10 @@ class Game(RoundRecord):
 
     def focus_record(self) -> dict:
         return self.controls.focus_record()
+
+    def played(self, controls) -> dict:  # noqa: ANN001 - a mesh.study.controls.Controls
+        """:meth:`RoundRecord.played` and the agent's artefact hash (every stored round gets it)."""
+        return {**super().played(controls), "agent_hash": self.agent_hash}
 
     def summaries(self) -> list[tuple[int, dict]]:
         return [(self.round_id, self.played(self.controls))]

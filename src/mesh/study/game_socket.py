@@ -200,6 +200,7 @@ class GameSocket:
             return
         ai = int(stage.get("agent_index", cfg.agent_index))
         n_steps = cfg.round_steps if stage["kind"] == "round" else cfg.tutorial_steps
+        # the warm-up's hash until the game stores the one of the files its agent was built from
         agent_hash = study.agent_hashes.get(f"{stage['agent']}@{stage['layout']}", "")
         values = {"kind": stage["kind"], "layout": stage["layout"], "agent": stage["agent"],
                   "label": stage.get("label", ""), "agent_index": ai, "round_index": stage.get("round_index"),
@@ -208,7 +209,7 @@ class GameSocket:
         round_id = None
         try:
             round_id = await st.call(st.start_round, conn.pk, i, values)
-            self._open(conn, round_id, i, stage, ai, n_steps, agent_hash)
+            self._open(conn, round_id, i, stage, ai, n_steps)
         except Conflict:
             conn.push(ALREADY_PLAYED)
         except Exception as exc:  # noqa: BLE001 - the round ends with a sentence, the connection stays
@@ -218,8 +219,7 @@ class GameSocket:
             conn.game = None
             conn.push(ROUND_FAILED)
 
-    def _open(self, conn: Connection, round_id: int, i: int, stage: dict, ai: int, n_steps: int,
-              agent_hash: str) -> None:
+    def _open(self, conn: Connection, round_id: int, i: int, stage: dict, ai: int, n_steps: int) -> None:
         """Start the game of the stored attempt ``round_id`` (:meth:`_start` handles a failure)."""
         study, cfg = self.study, self.study.cfg
         st = study.store
@@ -229,7 +229,7 @@ class GameSocket:
         game = Game(round_id=round_id, participant_id=conn.pk, stage_index=i, stage=stage,
                     layout=stage["layout"], agent=stage["agent"], agent_index=ai, n_steps=n_steps,
                     step_s=cfg.step_s, rules=cfg.rules, seed=cfg.agent_seed * 1_000_003 + round_id,
-                    send=conn.push, agent_hash=agent_hash, clock=study.clock, lockstep=cfg.lockstep)
+                    send=conn.push, clock=study.clock, lockstep=cfg.lockstep)
         conn.game = game
         hello = {"type": "round", "kind": stage["kind"], "stage_index": i, "label": stage.get("label", ""),
                  "layout": layout_message(game.layout), "agent_index": ai,
