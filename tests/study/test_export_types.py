@@ -1,6 +1,7 @@
 """The export is typed, the same in CSV and Parquet: ages, Likert answers, counts and indices are
 integers (``34``, never ``34.0``, missing values empty), and moments are ISO-8601 UTC strings, on a
-real small database filled by the simulator (`mesh study simulate`)."""
+real small database filled by the simulator (`mesh study simulate`); ``load_tidy`` gives the
+analysis the same values."""
 
 from __future__ import annotations
 
@@ -63,11 +64,14 @@ def test_the_export_writes_integers_and_iso_times(tmp_path):
     raw = _csv(out / "rounds_raw.csv")
     assert {r["round_index"] for r in raw if r["kind"] == "tutorial"} == {""}
 
-    # the tidy tables the analysis loads are the ones written: Int64 answers, ISO strings
+    # the files hold the very values the analysis loads (load_tidy keeps plain numpy types for it)
     tidy = load_tidy(db)
     parts, rounds = tidy["participants"], tidy["rounds"]
-    assert str(parts["age"].dtype) == "Int64" and str(rounds["q1"].dtype) == "Int64"
-    assert (parts["completed_at"] > parts["created_at"]).all()  # ISO strings of one width sort as times
-    assert (rounds["finished_at"] > rounds["started_at"]).all()
     written = pd.read_csv(out / "participants.csv")
     assert written["age"].tolist() == parts["age"].astype(int).tolist()
+    assert written["created_at"].tolist() == [
+        pd.Timestamp(t, unit="s", tz="UTC").strftime("%Y-%m-%dT%H:%M:%S.%fZ") for t in parts["created_at"]]
+    assert (written["completed_at"] > written["created_at"]).all()  # ISO strings of one width sort as times
+    written_rounds = pd.read_csv(out / "rounds.csv")
+    assert (written_rounds[["q1", "q2", "q3", "q4"]].to_numpy() == rounds[["q1", "q2", "q3", "q4"]].to_numpy()).all()
+    assert rounds["q1"].dtype == "float64" and (written_rounds["finished_at"] > written_rounds["started_at"]).all()

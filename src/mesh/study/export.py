@@ -4,12 +4,13 @@
 ``participants`` (with ``simulated``: a bot of ``mesh study simulate``), ``rounds`` (one row per
 played main round) and ``preferences``.
 
-Every table is typed as what it holds, the same in CSV and Parquet: counts, indices, ages and
+Every exported table is typed as what it holds, the same in CSV and Parquet: counts, indices, ages and
 Likert answers are integers (pandas' nullable ``Int64`` where a value may be missing, so a CSV
 says ``34``, never ``34.0``), flags are booleans, and moments (``*_at``, ``last_seen``) are
 ISO-8601 UTC strings to the microsecond (``2026-12-25T00:00:26.123456Z``). The step-level clocks
 (``steps.server_ts``, the key log's ``client_ts`` and ``server_ts``) stay seconds or milliseconds
-since 1970, for arithmetic on latencies.
+since 1970, for arithmetic on latencies. :func:`load_tidy` gives the analysis the tidy tables with
+plain numpy types (seconds since 1970, floats where a value may be missing), as it always has.
 """
 
 from __future__ import annotations
@@ -83,6 +84,25 @@ def typed_raw(df: pd.DataFrame, table: sa.Table) -> pd.DataFrame:
     return out
 
 
+# the integer columns of the tidy tables (``load_tidy`` gives the analysis floats where a value may be missing)
+TIDY_INTEGERS = frozenset({"age", "slot", "block", "latin_row", "agent_rotation", "label_rotation", "agent_index",
+                           "screen_width", "screen_height", "round_index", "layout_position", "attempt",
+                           "aborted_attempts", "soups", "key_presses", "focus_losses", "q1", "q2", "q3", "q4",
+                           "config_id", "pair_index", "chef"})
+
+
+def typed_tidy(df: pd.DataFrame) -> pd.DataFrame:
+    """A tidy table (:func:`load_tidy`) as the export writes it: :data:`TIDY_INTEGERS` as integers,
+    moments as ISO-8601 UTC strings."""
+    out = df.copy()
+    for col in out.columns:
+        if col in MOMENT_COLUMNS:
+            out[col] = iso_utc(out[col])
+        elif col in TIDY_INTEGERS:
+            out[col] = whole(out[col])
+    return out
+
+
 def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
     q = sa.select(table)
     if where is not None:
@@ -142,19 +162,15 @@ def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
     parts = (parts.merge(demo, how="left", left_on="id", right_on="participant_id")
              .merge(check.rename(columns={"width": "screen_width", "height": "screen_height"}), how="left",
                     left_on="id", right_on="participant_id"))
-    for col in ("gender", "touch"):
+    for col in ("completed_at", "gender", "screen_width", "screen_height", "touch"):
         parts[col] = _as_python(parts[col])
-    for col in ("age", "screen_width", "screen_height", "block", "latin_row", "agent_rotation", "label_rotation",
-                "agent_index"):
-        parts[col] = whole(parts[col])
-    parts["created_at"], parts["completed_at"] = iso_utc(parts["created_at"]), iso_utc(parts["completed_at"])
     info = parts.set_index("id")[["participant", "excluded", "latin_row", "study_id", "session_id"]]
-    parts = parts.reindex(columns=PARTICIPANT_COLUMNS)
+    parts = parts.reindex(columns=PARTICIPANT_COLUMNS).astype({"age": "Float64"})
 
     all_rounds = _read(eng, rounds, rounds.c.kind == "round")
     rs = all_rounds[all_rounds["status"] == "done"]
     likert = _payloads(ans, "likert", ["round_index", "q"])
-    q = pd.DataFrame(likert["q"].tolist(), index=likert.index, columns=["q1", "q2", "q3", "q4"], dtype="Int64")
+    q = pd.DataFrame(likert["q"].tolist(), index=likert.index, columns=["q1", "q2", "q3", "q4"], dtype="float64")
     likert = pd.concat([likert[["participant_id"]], likert["round_index"].astype("int64"), q], axis=1)
     version = runs.set_index("id")["mesh_version"]
     r = (rs.astype({"round_index": "int64"})
@@ -163,11 +179,10 @@ def _tidy(eng: sa.Engine, pairs: bool = False) -> dict[str, pd.DataFrame]:
          .merge(info, how="left", left_on="participant_id", right_index=True))
     rounds_df = r.assign(
         aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
-        mesh_version=r["run_id"].map(version).fillna(""), config_id=whole(r["run_id"]),
-        latin_row=whole(r["latin_row"]), started_at=iso_utc(r["started_at"]), finished_at=iso_utc(r["finished_at"]),
+        mesh_version=r["run_id"].map(version).fillna(""), config_id=r["run_id"],
         **{c: r[c].astype(int) for c in ("layout_position", "agent_index", "attempt")},
-        **{c: whole(r[c]) for c in ("q1", "q2", "q3", "q4")},
-        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")})
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
+                                                "started_at", "finished_at")})
     rounds_df = rounds_df.reindex(columns=ROUND_COLUMNS).sort_values(["participant", "round_index"])
     rounds_df = rounds_df.reset_index(drop=True).astype({"round_index": "int64", "soups": "int64",
                                                          "key_presses": "int64"})
@@ -199,8 +214,8 @@ def _pair_rounds(eng: sa.Engine, info: pd.DataFrame) -> pd.DataFrame:
         soups=r["soups"].astype("int64"), key_presses=r["key_presses"].astype("int64"),
         aborted_attempts=r["aborted_attempts"].fillna(0).astype(int), focus_losses=r["focus_losses"].fillna(0).astype(int),
         trial_id=r["layout"] + "-pair-" + r["pair_round_id"].astype("int64").astype(str),
-        started_at=iso_utc(r["started_at"]), finished_at=iso_utc(r["finished_at"]),
-        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s")})
+        **{c: r[c].astype("float64") for c in ("human_idle_s", "robot_idle_s", "concurrent_s", "functional_delay_s",
+                                                "started_at", "finished_at")})
     return out.reindex(columns=PAIR_ROUND_COLUMNS).reset_index(drop=True)
 
 
@@ -327,7 +342,7 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
         st = _read(eng, steps)
         tables["keypresses"] = _keypresses(st)
         tables["steps"] = typed_raw(st, steps)
-        tables.update(_tidy(eng, pairs=True))
+        tables.update({name: typed_tidy(df) for name, df in _tidy(eng, pairs=True).items()})
         counts = {}
         for name, df in tables.items():
             _write_table(out, name, df)
