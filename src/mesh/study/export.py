@@ -3,6 +3,14 @@
 ``load_tidy(db_url)`` is the contract with the analysis (``mesh.analysis``): three DataFrames,
 ``participants`` (with ``simulated``: a bot of ``mesh study simulate``), ``rounds`` (one row per
 played main round) and ``preferences``.
+
+Every exported table is typed as what it holds, the same in CSV and Parquet: counts, indices, ages and
+Likert answers are integers (pandas' nullable ``Int64`` where a value may be missing, so a CSV
+says ``34``, never ``34.0``), flags are booleans, and moments (``*_at``, ``last_seen``) are
+ISO-8601 UTC strings to the microsecond (``2026-12-25T00:00:26.123456Z``). The step-level clocks
+(``steps.server_ts``, the key log's ``client_ts`` and ``server_ts``) stay seconds or milliseconds
+since 1970, for arithmetic on latencies. :func:`load_tidy` gives the analysis the tidy tables with
+plain numpy types (seconds since 1970, floats where a value may be missing), as it always has.
 """
 
 from __future__ import annotations
@@ -41,6 +49,58 @@ PAIR_ROUND_COLUMNS = ["participant", "partner", "layout", "pair_index", "chef", 
                       "soups", "key_presses", "excluded", "human_idle_s", "robot_idle_s", "concurrent_s",
                       "functional_delay_s", "focus_losses", "started_at", "finished_at", "trial_id", "study_id",
                       "session_id"]
+
+
+ISO_FORMAT = "%Y-%m-%dT%H:%M:%S.%fZ"
+MOMENT_COLUMNS = frozenset({"created_at", "updated_at", "last_seen", "completed_at", "started_at", "finished_at"})
+
+
+def iso_utc(col: pd.Series) -> pd.Series:
+    """Seconds since 1970 as ISO-8601 UTC strings to the microsecond; a missing value stays None."""
+    num = pd.to_numeric(col, errors="coerce").astype("float64")
+    micros = (num * 1e6).round().astype("Int64")
+    text = pd.to_datetime(micros, unit="us", utc=True).dt.strftime(ISO_FORMAT).astype(object)
+    return pd.Series(text.where(num.notna(), None).tolist(), index=col.index, name=col.name, dtype=object)
+
+
+def whole(col: pd.Series) -> pd.Series:
+    """``col`` as integers (nullable ``Int64``: missing values stay missing)."""
+    return pd.to_numeric(col, errors="coerce").astype("Int64")
+
+
+def typed_raw(df: pd.DataFrame, table: sa.Table) -> pd.DataFrame:
+    """A table read as it is stored, typed by its schema for the export: integers, booleans, moments
+    as ISO-8601 UTC strings (:data:`MOMENT_COLUMNS`)."""
+    out = df.copy()
+    for col in table.columns:
+        if col.name not in out:
+            continue
+        if col.name in MOMENT_COLUMNS:
+            out[col.name] = iso_utc(out[col.name])
+        elif isinstance(col.type, sa.Integer):
+            out[col.name] = whole(out[col.name])
+        elif isinstance(col.type, sa.Boolean):
+            out[col.name] = out[col.name].astype("boolean")
+    return out
+
+
+# the integer columns of the tidy tables (``load_tidy`` gives the analysis floats where a value may be missing)
+TIDY_INTEGERS = frozenset({"age", "slot", "block", "latin_row", "agent_rotation", "label_rotation", "agent_index",
+                           "screen_width", "screen_height", "round_index", "layout_position", "attempt",
+                           "aborted_attempts", "soups", "key_presses", "focus_losses", "q1", "q2", "q3", "q4",
+                           "config_id", "pair_index", "chef"})
+
+
+def typed_tidy(df: pd.DataFrame) -> pd.DataFrame:
+    """A tidy table (:func:`load_tidy`) as the export writes it: :data:`TIDY_INTEGERS` as integers,
+    moments as ISO-8601 UTC strings."""
+    out = df.copy()
+    for col in out.columns:
+        if col in MOMENT_COLUMNS:
+            out[col] = iso_utc(out[col])
+        elif col in TIDY_INTEGERS:
+            out[col] = whole(out[col])
+    return out
 
 
 def _read(eng: sa.Engine, table: sa.Table, where=None) -> pd.DataFrame:
@@ -254,7 +314,8 @@ def _keypresses(st: pd.DataFrame) -> pd.DataFrame:
     if 4 not in entries:
         entries[4] = None  # no human-human round
     out = pd.concat([logs[["round_id", "t"]], entries.set_axis(KEYPRESS_COLUMNS[2:], axis=1)], axis=1)
-    return out.reset_index(drop=True).reindex(columns=KEYPRESS_COLUMNS)
+    out = out.reset_index(drop=True).reindex(columns=KEYPRESS_COLUMNS)
+    return out.assign(**{c: whole(out[c]) for c in ("round_id", "t", "action", "chef")})
 
 
 def _write_table(out: Path, name: str, df: pd.DataFrame) -> None:
@@ -273,15 +334,15 @@ def export(db_url: str, out_dir: str | Path) -> dict[str, int]:
     eng = open_engine(db_url)
     try:
         tables = {
-            "participants_raw": _read(eng, participants).drop(columns=["token_hash"]),
-            "rounds_raw": _read(eng, rounds).drop(columns=["final_state"]),
-            "answers": _read(eng, answers),
-            "configs": _read(eng, server_runs),
+            "participants_raw": typed_raw(_read(eng, participants), participants).drop(columns=["token_hash"]),
+            "rounds_raw": typed_raw(_read(eng, rounds), rounds).drop(columns=["final_state"]),
+            "answers": typed_raw(_read(eng, answers), answers),
+            "configs": typed_raw(_read(eng, server_runs), server_runs),
         }
         st = _read(eng, steps)
         tables["keypresses"] = _keypresses(st)
-        tables["steps"] = st
-        tables.update(_tidy(eng, pairs=True))
+        tables["steps"] = typed_raw(st, steps)
+        tables.update({name: typed_tidy(df) for name, df in _tidy(eng, pairs=True).items()})
         counts = {}
         for name, df in tables.items():
             _write_table(out, name, df)

@@ -20,7 +20,15 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 from mesh.study.connection import Connection
 from mesh.study.db import Conflict
 from mesh.study.game import Game
-from mesh.study.lobby import SAVE_FAILED, START_DELAY_S, Lobby, current_stage
+from mesh.study.lobby import (
+    ALREADY_PLAYED,
+    NO_ROUND,
+    SAVE_FAILED,
+    SERVER_FULL,
+    START_DELAY_S,
+    Lobby,
+    current_stage,
+)
 from mesh.study.pairs import PairGame, PairSide
 from mesh.study.protocol import layout_message
 from mesh.study.record import RoundRecord
@@ -185,13 +193,14 @@ class GameSocket:
         p = await st.call(st.participant, None, None, conn.pk)
         i, stage = current_stage(p)
         if stage["kind"] not in ("round", "tutorial"):
-            conn.push('{"type":"error","message":"there is no round to play now"}')
+            conn.push(NO_ROUND)
             return
         if len(study.scheduler.games) >= cfg.max_games:
-            conn.push('{"type":"error","message":"the server is full; please try again in a minute"}')
+            conn.push(SERVER_FULL)
             return
         ai = int(stage.get("agent_index", cfg.agent_index))
         n_steps = cfg.round_steps if stage["kind"] == "round" else cfg.tutorial_steps
+        # the warm-up's hash until the game stores the one of the files its agent was built from
         agent_hash = study.agent_hashes.get(f"{stage['agent']}@{stage['layout']}", "")
         values = {"kind": stage["kind"], "layout": stage["layout"], "agent": stage["agent"],
                   "label": stage.get("label", ""), "agent_index": ai, "round_index": stage.get("round_index"),
@@ -200,9 +209,9 @@ class GameSocket:
         round_id = None
         try:
             round_id = await st.call(st.start_round, conn.pk, i, values)
-            self._open(conn, round_id, i, stage, ai, n_steps, agent_hash)
+            self._open(conn, round_id, i, stage, ai, n_steps)
         except Conflict:
-            conn.push('{"type":"error","message":"this round was already played"}')
+            conn.push(ALREADY_PLAYED)
         except Exception as exc:  # noqa: BLE001 - the round ends with a sentence, the connection stays
             print(f"mesh study: round {round_id} could not start ({type(exc).__name__}: {exc})", file=sys.stderr)
             if round_id is not None:
@@ -210,8 +219,7 @@ class GameSocket:
             conn.game = None
             conn.push(ROUND_FAILED)
 
-    def _open(self, conn: Connection, round_id: int, i: int, stage: dict, ai: int, n_steps: int,
-              agent_hash: str) -> None:
+    def _open(self, conn: Connection, round_id: int, i: int, stage: dict, ai: int, n_steps: int) -> None:
         """Start the game of the stored attempt ``round_id`` (:meth:`_start` handles a failure)."""
         study, cfg = self.study, self.study.cfg
         st = study.store
@@ -221,7 +229,7 @@ class GameSocket:
         game = Game(round_id=round_id, participant_id=conn.pk, stage_index=i, stage=stage,
                     layout=stage["layout"], agent=stage["agent"], agent_index=ai, n_steps=n_steps,
                     step_s=cfg.step_s, rules=cfg.rules, seed=cfg.agent_seed * 1_000_003 + round_id,
-                    send=conn.push, agent_hash=agent_hash, clock=study.clock, lockstep=cfg.lockstep)
+                    send=conn.push, clock=study.clock, lockstep=cfg.lockstep)
         conn.game = game
         hello = {"type": "round", "kind": stage["kind"], "stage_index": i, "label": stage.get("label", ""),
                  "layout": layout_message(game.layout), "agent_index": ai,
