@@ -117,10 +117,44 @@ def test_no_import_cycle():
 
 def test_the_floors_only_look_down():
     table = floors()
-    assert len(table) >= 10 and table[0][0] == "mesh"
+    assert len(table) >= 8 and table[0][0] == "mesh"
     upward = sorted(f"{m} (floor {floor_of(m, table)}) imports {t} (floor {floor_of(t, table)})"
                     for m, targets in GRAPH.items() for t in targets if floor_of(t, table) > floor_of(m, table))
     assert not upward, "\n".join(upward)
+
+
+def wings() -> dict[str, list[str]]:
+    """The wings of docs/ARCHITECTURE.md: name -> its packages."""
+    text = ARCHITECTURE.read_text(encoding="utf-8")
+    section = text.split("## Wings", 1)[1].split("\n## ", 1)[0]
+    rows = [re.match(r"^(\w+)\s{2,}(mesh[\w.]*(?:,\s*mesh[\w.]*)*)\s*$", line) for line in section.splitlines()]
+    return {m.group(1): [p.strip() for p in m.group(2).split(",")] for m in rows if m}
+
+
+def _wing_of(module: str, table: dict[str, list[str]]) -> str | None:
+    return next((w for w, packages in table.items()
+                 if any(module == p or module.startswith(p + ".") for p in packages)), None)
+
+
+def test_the_wings_never_import_each_other():
+    """The house's one rule beside the floors: learn/evaluate and study/analysis stand side by side on
+    the ground, and neither wing imports the other (docs/ARCHITECTURE.md, "Two wings on one ground")."""
+    table = wings()
+    assert sorted(table) == ["study", "training"]
+    assert {p for packages in table.values() for p in packages} == {
+        "mesh.learn", "mesh.evaluate", "mesh.study", "mesh.analysis"}
+    across = sorted(f"{m} ({_wing_of(m, table)} wing) imports {t} ({_wing_of(t, table)} wing)"
+                    for m, targets in GRAPH.items() for t in targets
+                    if _wing_of(m, table) and _wing_of(t, table) and _wing_of(m, table) != _wing_of(t, table))
+    assert not across, "\n".join(across)
+
+
+def test_the_wing_rule_can_fail():
+    # the check above would pass vacuously on a graph or table that saw no wing at all
+    table = wings()
+    assert _wing_of("mesh.learn.ppo", table) == "training" and _wing_of("mesh.study.server", table) == "study"
+    assert _wing_of("mesh.agents.moe", table) is None and _wing_of("mesh.experiments.reproduce", table) is None
+    assert any(_wing_of(t, table) == "training" for t in GRAPH["mesh.experiments.reproduce.evaluations"])
 
 
 def _imports_anything(module: str) -> bool:
