@@ -224,3 +224,21 @@ def test_an_interrupted_batch_resumes_from_its_checkpoints(tmp_path, monkeypatch
     res = train_many(jobs("killed"))
     assert [r.metrics["resumed_from"] for r in res] == [800, 800]
     assert [[row["env_steps"] for row in r.curve] for r in res] == [[800, 1600, 2400]] * 2
+
+
+def test_the_critic_thread_changes_where_the_update_runs_not_its_numbers(tmp_path):
+    """The update's critic half in a helper thread (the default) gives the same weights, to the bit, as
+    the whole update in this thread, for one policy and for a batch; and the setting is not keyed."""
+    from mesh.learn.jobs import Job
+
+    for k in (1, 2):
+        threaded = train_many([_bc_job(j, tmp_path, f"t{k}-", actor_warmup_steps=0) for j in range(k)])
+        alone = train_many([_bc_job(j, tmp_path, f"s{k}-", actor_warmup_steps=0, critic_thread=False)
+                            for j in range(k)])
+        for a, b in zip(threaded, alone, strict=True):
+            assert all(np.array_equal(x, y) for x, y in zip(_weights(a), _weights(b), strict=True))
+            assert [r["return_mean"] for r in a.curve] == [r["return_mean"] for r in b.curve]
+    assert _max_diff(threaded[0], threaded[1]) > 1e-3  # the comparison sees different policies apart
+    keys = [Job("ppo", LAYOUT, "train", "baseline", {"ppo": PPOConfig(critic_thread=flag).to_dict()}, "").key
+            for flag in (True, False)]
+    assert keys[0] == keys[1]

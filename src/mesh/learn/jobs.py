@@ -25,8 +25,9 @@ REPORTING_KEYS = ("eval_games", "eval_every")
 
 
 # PPO settings left out of keys: ``loop``, which of four implementations of the one algorithm trained a
-# policy before there was one loop (mesh.learn.ppo); a config that still carries it keys as one without.
-UNKEYED_PPO = ("loop",)
+# policy before there was one loop (mesh.learn.ppo), so that a config that still carries it keys as one
+# without; ``critic_thread``, which changes where the update's critic half is computed, not its numbers.
+UNKEYED_PPO = ("loop", "critic_thread")
 
 
 @dataclass

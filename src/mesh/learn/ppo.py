@@ -29,6 +29,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -76,6 +77,9 @@ class PPOConfig:
     activation: str = "relu"
     horizon: int = 400
     threads: int = 1  # torch threads (1 is fastest for these small nets on few cores)
+    # the update computes the critic's half in a second thread beside the actor's: the same numbers, bit
+    # for bit (disjoint networks, each single-threaded), faster where a second core is free; not keyed
+    critic_thread: bool = True
     checkpoint_every: int = 1_000_000  # env steps between checkpoints
     seed: int = 0
     init_actor: str = ""  # "" random actor; "bc": start from the training partner's BC network
@@ -172,7 +176,15 @@ class ActorCritic(nn.Module):
                     m.bias.data.fill_(0.0)
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.action_head(self.pi(obs)), self.value_head(self.vf(obs)).squeeze(-1)
+        return self.logits(obs), self.value(obs)
+
+    def logits(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's action logits (B, A)."""
+        return self.action_head(self.pi(obs))
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """The critic's values (B,)."""
+        return self.value_head(self.vf(obs)).squeeze(-1)
 
     def actor_linears(self) -> list[nn.Linear]:
         return [m for m in self.pi if isinstance(m, nn.Linear)] + [self.action_head]
@@ -315,31 +327,55 @@ class PPOBatch:
         ent_coef = torch.tensor([ln.ent_coef for ln in learners], dtype=torch.float32)
         params = [[p for p in ln.model.parameters() if p.requires_grad] for ln in learners]
         offsets = (torch.arange(k) * size)[:, None]
-        for _ in range(cfg0.n_epochs):
-            perms = torch.stack([torch.randperm(size, generator=ln.gen) for ln in learners]) + offsets
-            for start in range(0, size, cfg0.batch_size):
-                idx = perms[:, start:start + cfg0.batch_size].reshape(-1)  # index_select: faster than obs[idx]
-                b = idx.shape[0] // k
-                x = obs.index_select(0, idx).view(k, b, -1)
-                outs = [ln.model(x[j]) for j, ln in enumerate(learners)]
-                logp_all = torch.log_softmax(torch.stack([o[0] for o in outs]), dim=2)
-                values = torch.stack([o[1] for o in outs])
-                logp = logp_all.gather(2, acts.index_select(0, idx).view(k, b, 1)).squeeze(2)
-                entropy = -(logp_all.exp() * logp_all).sum(dim=2)
-                a = adv_t.index_select(0, idx).view(k, b)
-                if b > 1:
-                    a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
-                ratio = torch.exp(logp - old_logp.index_select(0, idx).view(k, b))
-                pg_loss = -torch.min(a * ratio, a * torch.clamp(ratio, 1 - clip, 1 + clip)).mean(dim=1)
-                v_loss = (ret_t.index_select(0, idx).view(k, b) - values).pow(2).mean(dim=1)
-                # the sum's gradient in policy j's parameters is the gradient of j's own loss
-                loss = (pg_loss - ent_coef * entropy.mean(dim=1) + vf_coef * v_loss).sum()
-                for ln in learners:
-                    ln.opt.zero_grad(set_to_none=True)
+
+        def actor_half(x: torch.Tensor, idx: torch.Tensor, b: int) -> None:
+            """The clipped surrogate and entropy terms of every policy, and their gradients."""
+            logp_all = torch.log_softmax(torch.stack([ln.model.logits(x[j]) for j, ln in enumerate(learners)]), dim=2)
+            logp = logp_all.gather(2, acts.index_select(0, idx).view(k, b, 1)).squeeze(2)
+            entropy = -(logp_all.exp() * logp_all).sum(dim=2)
+            a = adv_t.index_select(0, idx).view(k, b)
+            if b > 1:
+                a = (a - a.mean(dim=1, keepdim=True)) / (a.std(dim=1, keepdim=True) + 1e-8)
+            ratio = torch.exp(logp - old_logp.index_select(0, idx).view(k, b))
+            pg_loss = -torch.min(a * ratio, a * torch.clamp(ratio, 1 - clip, 1 + clip)).mean(dim=1)
+            # the sum's gradient in policy j's parameters is the gradient of j's own loss
+            loss = (pg_loss - ent_coef * entropy.mean(dim=1)).sum()
+            if loss.requires_grad:  # not while every actor of the batch is in its warm-up
                 loss.backward()
-                for ln, ps in zip(learners, params, strict=True):
-                    torch.nn.utils.clip_grad_norm_(ps, ln.config.max_grad_norm)
-                    ln.opt.step()
+
+        def critic_half(x: torch.Tensor, idx: torch.Tensor, b: int) -> None:
+            """The value loss of every policy, and its gradients (the critic's parameters only)."""
+            values = torch.stack([ln.model.value(x[j]) for j, ln in enumerate(learners)])
+            v_loss = (ret_t.index_select(0, idx).view(k, b) - values).pow(2).mean(dim=1)
+            (vf_coef * v_loss).sum().backward()
+
+        # The actor's and the critic's networks share no parameter, so their halves of the loss (whose sum
+        # is PPO's loss) can be differentiated apart: in this thread and, with critic_thread, in a helper
+        # thread at the same time (torch releases the GIL in its kernels); each half runs the same
+        # single-threaded operations either way, so the gradients are the same to the bit.
+        helper = ThreadPoolExecutor(max_workers=1) if cfg0.critic_thread else None
+        try:
+            for _ in range(cfg0.n_epochs):
+                perms = torch.stack([torch.randperm(size, generator=ln.gen) for ln in learners]) + offsets
+                for start in range(0, size, cfg0.batch_size):
+                    idx = perms[:, start:start + cfg0.batch_size].reshape(-1)  # index_select: faster than obs[idx]
+                    b = idx.shape[0] // k
+                    x = obs.index_select(0, idx).view(k, b, -1)
+                    for ln in learners:
+                        ln.opt.zero_grad(set_to_none=True)
+                    if helper is None:
+                        actor_half(x, idx, b)
+                        critic_half(x, idx, b)
+                    else:
+                        critic = helper.submit(critic_half, x, idx, b)
+                        actor_half(x, idx, b)
+                        critic.result()
+                    for ln, ps in zip(learners, params, strict=True):
+                        torch.nn.utils.clip_grad_norm_(ps, ln.config.max_grad_norm)
+                        ln.opt.step()
+        finally:
+            if helper is not None:
+                helper.shutdown()
 
 
 # ---- training ---------------------------------------------------------------------------------------
