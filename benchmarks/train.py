@@ -77,10 +77,11 @@ def _timed(src: Path, k: int, steps: int) -> float:
     return rep["env_steps"] / rep["wall_s"]
 
 
-def main(rounds: int = typer.Option(3, help="rounds; each runs every arm once, old and new alternating"),
-         steps: int = typer.Option(153_600, help="env steps of the single-policy arm (51,200 per rollout)"),
+def main(rounds: int = typer.Option(2, help="rounds; each runs every arm once, old and new alternating"),
+         steps: int = typer.Option(1_024_000, help="env steps of the single-policy arm (51,200 per rollout; "
+                                   "long enough that the start-up both arms pay does not set the ratio)"),
          together: int = typer.Option(9, help="K of the together arm (0: leave that arm out)"),
-         together_steps: int = typer.Option(102_400, help="env steps per policy of the together arm"),
+         together_steps: int = typer.Option(204_800, help="env steps per policy of the together arm"),
          old_commit: str = typer.Option("3415be1", help="the commit whose default loops are the old arm"),
          as_json: bool = typer.Option(False, "--json", help="print the JSON report")) -> None:
     """Env steps per second of the one PPO loop and the old default, side by side, and their ratio."""
