@@ -18,6 +18,7 @@ from types import ModuleType
 
 import typer
 
+from mesh.cli.groups import TableGroup
 from mesh.errors import MeshError
 from mesh.paths import repo_root
 
@@ -96,38 +97,27 @@ def _command(name: str) -> _click.Command:
     return command
 
 
-class BenchGroup(typer.core.TyperGroup):
+class BenchGroup(TableGroup):
     """The benchmarks of ``benchmarks/`` as commands: listed from their docstrings, loaded when run."""
 
-    _listing = False
+    kind = "benchmark"
 
-    def list_commands(self, ctx: _click.Context) -> list[str]:
+    def table(self) -> dict[str, str]:
         try:
-            return list(available())
-        except MeshError:
-            return []
+            return available()
+        except MeshError:  # no checkout: nothing to list (running one says why, in one sentence)
+            return {}
 
-    def get_command(self, ctx: _click.Context, cmd_name: str) -> _click.Command | None:
-        if self._listing:  # the group's own help: the docstring's line, nothing imported
-            return typer.core.TyperCommand(name=cmd_name, help=available().get(cmd_name, ""))
-        if cmd_name not in available():
-            return None
-        return _command(cmd_name)
+    def build(self, name: str) -> _click.Command:
+        return _command(name)
 
     def resolve_command(self, ctx: _click.Context, args: list[str]) -> tuple[str | None, _click.Command | None,
                                                                             list[str]]:
-        names = available()  # a MeshError (exit 1) without a checkout
-        if args and args[0] not in names and not args[0].startswith("-"):
-            raise _click.exceptions.UsageError(
-                f"No benchmark {args[0]!r}; the benchmarks are {', '.join(names) or 'none'}.", ctx)
+        available()  # a MeshError (exit 1) without a checkout, before the usage error
         return super().resolve_command(ctx, args)
 
     def format_help(self, ctx: _click.Context, formatter: _click.HelpFormatter) -> None:
-        self._listing = True
-        try:
-            super().format_help(ctx, formatter)
-        finally:
-            self._listing = False
+        super().format_help(ctx, formatter)
         if repo_root() is None:
             formatter.write_paragraph()
             formatter.write_text("No benchmarks here: benchmarks run from a checkout of the repository.")

@@ -17,6 +17,7 @@ from typing import Any
 
 import typer
 
+from mesh.cli.groups import TableGroup
 from mesh.cli.options import choice
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import progress
@@ -97,37 +98,24 @@ def _has_default(name: str, config_fields: tuple[dataclasses.Field, ...]) -> boo
     return f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
 
 
-class ExperimentGroup(typer.core.TyperGroup):
+class ExperimentGroup(TableGroup):
     """``mesh run``'s commands: the experiments of :data:`EXPERIMENTS`, each imported when it runs or
     shows its own help (the group's help lists the table's lines)."""
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._listing = False
+    kind = "experiment"
 
-    def list_commands(self, ctx: _click.Context) -> list[str]:
-        return list(EXPERIMENTS)
+    def table(self) -> dict[str, str]:
+        return {name: line for name, (_, line) in EXPERIMENTS.items()}
 
-    def get_command(self, ctx: _click.Context, cmd_name: str) -> _click.Command | None:
-        if cmd_name not in EXPERIMENTS:
-            return None
-        if self._listing:
-            return typer.core.TyperCommand(name=cmd_name, help=EXPERIMENTS[cmd_name][1])
+    def build(self, name: str) -> _click.Command:
         outer = typer.Typer(add_completion=False)
-        outer.command(name=cmd_name)(_command(cmd_name, experiment(cmd_name)))
+        outer.command(name=name)(_command(name, experiment(name)))
 
         @outer.callback()
         def _group() -> None:  # a callback makes `outer` a group even with one command
             """Holds the one command."""
 
-        return typer.main.get_command(outer).commands[cmd_name]
-
-    def format_help(self, ctx: _click.Context, formatter: _click.HelpFormatter) -> None:
-        self._listing = True
-        try:
-            super().format_help(ctx, formatter)
-        finally:
-            self._listing = False
+        return typer.main.get_command(outer).commands[name]
 
 
 app = typer.Typer(
