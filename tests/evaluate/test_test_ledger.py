@@ -125,7 +125,29 @@ def test_without_the_variable_the_checkout_keeps_the_ledger(monkeypatch):
     monkeypatch.delenv(test_ledger.ENV, raising=False)
     if repo_root() is None:
         pytest.skip("not running from a checkout")
-    assert test_ledger.ledger_path() == repo_root() / "benchmarks" / "test_ledger.jsonl"
+    assert test_ledger.ledger_path(project=True) == repo_root() / "benchmarks" / "test_ledger.jsonl"
+
+
+def test_a_users_own_evaluation_never_writes_the_committed_ledger(tmp_path, monkeypatch, capsys):
+    """`mesh evaluate` with a test-split partner records in the user's cache, says so, and leaves the
+    checkout's committed ledger as it was; `mesh ledger` lists both ledgers."""
+    monkeypatch.delenv(test_ledger.ENV, raising=False)
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
+    committed = test_ledger.ledger_path(project=True)
+    before = committed.read_bytes() if committed.is_file() else b""
+    try:
+        main(["evaluate", "--agent", "stay", "--partner", "h_proxy", "--layout", "cramped_room", "--games", "1",
+              "--horizon", "5"])
+    except SystemExit as done:
+        assert done.code in (0, None)
+    err = capsys.readouterr().err
+    user = tmp_path / "cache" / "test_ledger.jsonl"
+    assert "touched the test split" in err and "$MESH_CACHE/test_ledger.jsonl" in err
+    assert [row["partners"] for row in test_ledger.read(user)] == [["h_proxy"]]
+    assert (committed.read_bytes() if committed.is_file() else b"") == before
+    assert test_ledger.ledgers()[-1] == user
+    out = _mesh(["ledger"], capsys)
+    assert "stay with h_proxy" in out and "$MESH_CACHE/test_ledger.jsonl" in out
 
 
 def test_the_ground_truth_evaluation_is_recorded(ledger, tmp_path, monkeypatch, capsys):

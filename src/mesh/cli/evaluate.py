@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from mesh.cli.ledger import invocation
+from mesh.cli.ledger import invocation, say_recorded
 from mesh.cli.options import choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
@@ -74,10 +74,10 @@ def command(
         members = _gt_test_members([agent, partner], layouts)
         tested = test_ledger.test_split_names([agent, partner], protocol, members)
     if tested:  # before the numbers are shown: they have reached the test split
-        test_ledger.record(invocation(ctx), [agent], [partner], layouts,
-                           {"seed": seed, "train_seeds": list(train_seeds)}, games=games, protocol=protocol,
-                           action_rule=action_rule, agent_index=indices,
-                           library=None if library is None else portable_path(library))
+        say_recorded(test_ledger.record(invocation(ctx), [agent], [partner], layouts,
+                                        {"seed": seed, "train_seeds": list(train_seeds)}, games=games,
+                                        protocol=protocol, action_rule=action_rule, agent_index=indices,
+                                        library=None if library is None else portable_path(library)))
     if as_json:
         typer.echo(json.dumps(rows))
         return

@@ -10,6 +10,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.progress import loading, quiet_for
+from mesh.paths import portable_path
 
 _click = typer.core._click
 
@@ -39,25 +40,32 @@ def invocation(ctx: _click.Context) -> str:
     return shlex.join(words)
 
 
+def say_recorded(path: Path) -> None:
+    """Tell the user (stderr) that the run reached the test split and which ledger holds its line."""
+    typer.echo(f"note: this run touched the test split; its line is in {portable_path(path)} (mesh ledger "
+               "lists it).", err=True)
+
+
 def command(
     file: Path | None = typer.Option(None, "--file", help="Read this ledger (default $MESH_TEST_LEDGER, else the "
-                                     "checkout's benchmarks/test_ledger.jsonl)."),
+                                     "checkout's benchmarks/test_ledger.jsonl and your $MESH_CACHE/test_ledger.jsonl)."),
     as_json: bool = typer.Option(False, "--json", help="Print the lines as one JSON list."),
 ) -> None:
     """List every evaluation that touched the test split: date, commit, candidates, partners, command."""
     with loading("mesh ledger", quiet=quiet_for(as_json)):
-        from mesh.evaluate.test_ledger import ledger_path, read, summary_line  # noqa: PLC0415  heavy: the evaluate floor
+        from mesh.evaluate.test_ledger import ledgers, read, summary_line  # noqa: PLC0415  heavy: the evaluate floor
 
-    path = file or ledger_path()
-    rows = read(path)
+    paths = [file] if file is not None else ledgers()
+    rows = [row for path in paths for row in read(path)]
+    where = " and ".join(portable_path(p) for p in paths)
     if as_json:
         typer.echo(json.dumps(rows))
         return
     if not rows:
-        typer.echo(f"no evaluation has touched the test split yet ({path}).")
+        typer.echo(f"no evaluation has touched the test split yet ({where}).")
         return
     for row in rows:
         typer.echo(summary_line(row))
     candidates = sorted({a for row in rows for a in row.get("agents") or []})
-    typer.echo(f"{len(rows)} evaluations in {path}; {len(candidates)} candidates reached the test split: "
+    typer.echo(f"{len(rows)} evaluations in {where}; {len(candidates)} candidates reached the test split: "
                + ", ".join(candidates))

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import typer
 
-from mesh.cli.ledger import invocation
+from mesh.cli.ledger import invocation, say_recorded
 from mesh.cli.options import choice
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, progress, quiet_for
@@ -150,8 +150,8 @@ def assign_cmd(
     with progress(f"labelling the {split} teams of {layout}", quiet=quiet_for(as_json)):
         res = assign(layout, protocol, split)
     if split != "train":  # the test split's teams have been labelled
-        test_ledger.record(invocation(ctx), [f"strategies:{protocol}"], [f"{split}-split teams"], [layout], {},
-                           split=split)
+        say_recorded(test_ledger.record(invocation(ctx), [f"strategies:{protocol}"], [f"{split}-split teams"],
+                                        [layout], {}, split=split))
     if as_json:
         typer.echo(json.dumps(res))
         return

@@ -18,7 +18,7 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from mesh.cli.ledger import invocation
+from mesh.cli.ledger import invocation, say_recorded
 from mesh.cli.options import choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
@@ -253,9 +253,9 @@ def command(
     checked = [r["job"] for r in report.results if not r["skipped"] and isinstance(r["metrics"], dict)
                and "time_to_carroll_s" in r["metrics"]]  # PPO jobs that ran: their checks played h_proxy
     if checked and (eval_games > 0 or eval_every > 0):
-        test_ledger.record(invocation(ctx), checked, ["h_proxy"], cfg.layouts,
-                           {"seed": seed, "ppo_seeds": list(ppo_seed or [seed])}, protocol=protocol,
-                           eval_games=eval_games, eval_every=eval_every)
+        say_recorded(test_ledger.record(invocation(ctx), checked, ["h_proxy"], cfg.layouts,
+                                        {"seed": seed, "ppo_seeds": list(ppo_seed or [seed])}, protocol=protocol,
+                                        eval_games=eval_games, eval_every=eval_every))
     doc = report.to_dict()
     if figure is not None:
         doc["figure"] = str(learning_curve_figure(protocol, cfg.layouts, figure, library))

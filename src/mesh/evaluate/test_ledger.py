@@ -9,8 +9,11 @@ uncommitted changes), the candidate agents, the partners and split, the layouts,
 result file, if any. Reports built from saved numbers (``mesh run paired``,
 ``mesh run matching-report``) evaluate nothing and append nothing.
 
-The ledger is ``benchmarks/test_ledger.jsonl`` of the checkout (``$MESH_CACHE/test_ledger.jsonl``
-outside one); ``MESH_TEST_LEDGER`` names another file. Lines are only ever appended, never rewritten.
+Two ledgers: the project's own experiments (``mesh reproduce``, ``mesh run ground-truth-eval``, ...,
+``project=True``) append to the committed ``benchmarks/test_ledger.jsonl`` of the checkout; a user's
+own commands (``mesh evaluate``, ``mesh train``, ``mesh strategies assign``) append to
+``$MESH_CACHE/test_ledger.jsonl``, so that they never write a tracked file (and say so on screen).
+``MESH_TEST_LEDGER`` names one file for both. Lines are only ever appended, never rewritten.
 """
 
 from __future__ import annotations
@@ -36,12 +39,13 @@ TEST_MODELS = ("h_proxy", "h_population", "h_chef", "h_all")
 ALL_PROTOCOL_MODELS = ("bc_all", "bc")
 
 
-def ledger_path() -> Path:
-    """Where lines go: ``$MESH_TEST_LEDGER``, else the checkout's ``benchmarks/test_ledger.jsonl``,
-    else ``$MESH_CACHE/test_ledger.jsonl``."""
+def ledger_path(project: bool = False) -> Path:
+    """Where lines go: ``$MESH_TEST_LEDGER``; else, for the project's own experiments (``project``) run
+    from a checkout, its committed ``benchmarks/test_ledger.jsonl``; else the user's
+    ``$MESH_CACHE/test_ledger.jsonl``."""
     if os.environ.get(ENV):
         return Path(os.environ[ENV]).expanduser()
-    root = repo_root()
+    root = repo_root() if project else None
     return root / LEDGER if root is not None else cache_dir() / LEDGER.name
 
 
@@ -76,13 +80,13 @@ def entry(command: str, agents: Iterable[str], partners: Iterable[str], layouts:
             "split": split, "layouts": list(layouts), "seeds": seeds, "result": results, **extra}
 
 
-def append(line: dict[str, Any], path: Path | None = None) -> Path:
+def append(line: dict[str, Any], path: Path | None = None, project: bool = False) -> Path:
     """Append ``line`` to the ledger as one JSON line; the file is never rewritten.
 
     The whole line goes out in one ``write`` on a descriptor opened for appending, under an exclusive
     ``flock``, so lines of concurrent evaluations never interleave and a crash leaves whole lines.
     """
-    path = ledger_path() if path is None else Path(path)
+    path = ledger_path(project) if path is None else Path(path)
     data = (json.dumps(line, sort_keys=False, default=str) + "\n").encode()
     path.parent.mkdir(parents=True, exist_ok=True)
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
@@ -98,9 +102,15 @@ def append(line: dict[str, Any], path: Path | None = None) -> Path:
 
 def record(command: str, agents: Iterable[str], partners: Iterable[str], layouts: Iterable[str],
            seeds: dict[str, Any], result: str | Path | Iterable[str | Path] | None = None, split: str = "test",
-           **extra: Any) -> Path:
-    """Append the line of an evaluation that touched ``split`` (see :func:`entry`); the ledger's path."""
-    return append(entry(command, agents, partners, layouts, seeds, result, split, **extra))
+           project: bool = False, **extra: Any) -> Path:
+    """Append the line of an evaluation that touched ``split`` (see :func:`entry`) to the project's ledger
+    (``project``) or the user's (:func:`ledger_path`); the ledger's path."""
+    return append(entry(command, agents, partners, layouts, seeds, result, split, **extra), project=project)
+
+
+def ledgers() -> list[Path]:
+    """The ledgers ``mesh ledger`` lists: the project's (in a checkout) and the user's, each once."""
+    return list(dict.fromkeys([ledger_path(project=True), ledger_path()]))
 
 
 def read(path: Path | None = None) -> list[dict[str, Any]]:

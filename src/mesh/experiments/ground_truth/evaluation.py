@@ -516,7 +516,7 @@ def main(config: Config) -> int:
     holm_across_layouts(out["results"])
     test_ledger.record(command_line("ground-truth-eval", config),
                        evaluated_agents(out["results"]), ["gt:test"], a.layout, {"seed": 0, "train_seeds": list(seeds)},
-                       [r for r in (a.json, a.md) if r is not None], games=a.games)
+                       [r for r in (a.json, a.md) if r is not None], games=a.games, project=True)
     if a.json:
         atomic_write_text(a.json, json.dumps(out, indent=1, default=float) + "\n")
     text = "\n".join(report_lines(out["results"])) + "\n"

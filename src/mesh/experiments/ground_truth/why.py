@@ -247,5 +247,5 @@ def main(config: Config) -> int:
                   *([*[f"gt_br:{j}" for j in range(k)], "gt_generalist", "baseline"] if "test" in crossplay_splits else [])]
         test_ledger.record(command_line("ground-truth-why", config),
                            list(dict.fromkeys(agents)), ["gt:test"], [a.layout], {"seed": 0, "train_seed": a.train_seed},
-                           a.json, games=a.games)
+                           a.json, games=a.games, project=True)
     return 0

@@ -118,7 +118,7 @@ def main(config: Config,
     test_ledger.record(command_line("reproduce", config), agents, partners, plan.layouts,
                        {"seeds": plan.seeds, "train_seeds": list(plan.train_seeds)},
                        [plan.out, plan.figures / f"summary_{plan.protocol}.json"], protocol=plan.protocol,
-                       action_rule=plan.action_rule)
+                       action_rule=plan.action_rule, project=True)
     print(f"wrote {plan.out}")
     return 0
 
