@@ -14,26 +14,22 @@ one :class:`mesh.study.state.StudyState`.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Awaitable, Callable
 
-import uvicorn
 from starlette.applications import Starlette
 from starlette.middleware import Middleware
 from starlette.requests import Request
 from starlette.responses import Response
 from starlette.routing import Route, WebSocketRoute
 
-from mesh.study.admin_auth import check_admin_token
 from mesh.study.admin_routes import AdminRoutes
 from mesh.study.config import StudyConfig
-from mesh.study.game_socket import MAX_WS_TEXT, GameSocket
+from mesh.study.game_socket import GameSocket
 from mesh.study.lobby import Lobby
 from mesh.study.participant_routes import ParticipantRoutes
 from mesh.study.state import StudyState
-from mesh.study.warmup import warm_up
+from mesh.study.warmup import warm_up  # noqa: F401  the server's warm-up, mesh.study.serving calls it here
 from mesh.study.web import BadRequest, SecurityHeaders, error_response
-from mesh.threads import single_blas_thread
 
 
 def _refusing(handler: Callable[[Request], Awaitable[Response]]) -> Callable[[Request], Awaitable[Response]]:
@@ -71,17 +67,3 @@ def create_app(cfg: StudyConfig, db_url: str, quiet: bool = False) -> Starlette:
                     middleware=[Middleware(SecurityHeaders)])
     app.state.study = study
     return app
-
-
-def serve(cfg: StudyConfig, db_url: str, host: str = "127.0.0.1", port: int = 8000, quiet: bool = False) -> None:
-    """Run the server until interrupted."""
-    check_admin_token(cfg.resolved_admin_token())  # before the slow warm-up
-    sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
-    # Agents run tiny matrix products each step: one BLAS thread for the whole server process
-    # (a multi-threaded BLAS is 10-100x slower for them on a busy machine; see mesh.threads).
-    single_blas_thread().__enter__()
-    warm_up(cfg)
-    app = create_app(cfg, db_url, quiet=quiet)
-    uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=MAX_WS_TEXT * 2,
-                ws_ping_interval=20.0, ws_ping_timeout=20.0, limit_concurrency=2000, timeout_keep_alive=10,
-                access_log=False, server_header=False)

@@ -12,6 +12,7 @@ from contextlib import AbstractContextManager, ExitStack, contextmanager
 import uvicorn
 
 from mesh.study import server
+from mesh.study.game_socket import MAX_WS_TEXT
 from mesh.study.warmup import warm_up_jobs
 from mesh.threads import single_blas_thread
 
@@ -36,7 +37,7 @@ def serve_on(sock: socket.socket, cfg, db_url: str, on_listening: Callable[[], N
 
     Builds the agents first (:func:`mesh.study.server.warm_up`, inside ``status("building ...",
     total=n)``, a progress display that yields ``step(n, description=...)``, as ``mesh.cli.progress``
-    does), as ``mesh.study.server.serve`` does. When stderr is not a terminal (a log file, a pipe, a
+    does). When stderr is not a terminal (a log file, a pipe, a
     service manager) every stage and every agent built is also one line on stderr (unless ``quiet``).
     """
     sys.setswitchinterval(0.0005)  # hand the GIL back to the game loop quickly after DB work
@@ -71,7 +72,7 @@ def serve_on(sock: socket.socket, cfg, db_url: str, on_listening: Callable[[], N
     try:
         starting.enter_context(status("opening the database and starting to listen"))
         config = uvicorn.Config(server.create_app(cfg, db_url, quiet=quiet), log_level="warning",
-                                ws_max_size=server.MAX_WS_TEXT * 2, ws_ping_interval=20.0, ws_ping_timeout=20.0,
+                                ws_max_size=MAX_WS_TEXT * 2, ws_ping_interval=20.0, ws_ping_timeout=20.0,
                                 limit_concurrency=2000, timeout_keep_alive=10, access_log=False, server_header=False)
         Server(config).run(sockets=[sock])
     finally:
