@@ -119,7 +119,7 @@ def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
 def pair_stages(cfg: StudyConfig, slot: int) -> list[dict]:
     """The human-human rounds of slot ``slot``: one ``pair`` stage per pair layout, in the order of a
     Williams-square row. The layout a pair actually plays is chosen at pairing, in the order of the
-    partner who waited first (:func:`mesh.study.server.pair_layout`)."""
+    partner who waited first (:func:`mesh.study.lobby.pair_layout`)."""
     rows = balanced_latin_square(len(cfg.pair_layout_list))
     row = rows[slot % len(rows)]
     return [{"kind": "pair", "layout": cfg.pair_layout_list[i], "pair_index": k, "layout_position": k}
