@@ -31,10 +31,12 @@ from PIL import Image, ImageDraw, ImageFont
 from mesh.env import sprites
 from mesh.env.engine import Engine
 from mesh.env.layout import COUNTER, POT, TERRAIN_TO_CHAR, Layout
+from mesh.env.orders import ORDER_SOUPS
 from mesh.env.state import DISH, NOTHING, ONION, SOUP, TOMATO, GameState
 from mesh.paths import atomic_write
 
-__all__ = ["render_ascii", "render_png", "render_gif", "rollout", "default_caption", "caption_layout", "soup_status"]
+__all__ = ["render_ascii", "render_png", "render_gif", "rollout", "default_caption", "caption_layout", "soup_status",
+           "order_text"]
 
 # --------------------------------------------------------------------------------------------------
 # Shared helpers
@@ -108,12 +110,15 @@ def _ascii_legend(arrows: Sequence[str]) -> str:
             f"o onion, t tomato, d dish, s soup")
 
 
-def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool = True) -> str:
+def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool = True,
+                 order: str | None = None) -> str:
     """The kitchen of one game as text: 3 characters per cell, then pot/soup/chef details and a legend.
 
     Cells: ``XXX`` counter (``XoX`` with an onion on it), ``[O]``/``[T]``/``[D]`` dispensers, ``[S]``
     serving window, ``P3~`` a pot with 3 items cooking (``' '`` idle, ``!`` ready), ``1↑d`` chef 1
-    facing north holding a dish. ``unicode=False`` draws the facing as ``^ v > <``.
+    facing north holding a dish. ``unicode=False`` draws the facing as ``^ v > <``. ``order`` (an
+    order kind of :mod:`mesh.env.orders`, for a viewer who may see it) adds the order card's line
+    (:func:`order_text`) under the header.
     """
     _check_game(state, game)
     arrows = ARROWS_UNICODE if unicode else ARROWS_ASCII
@@ -143,7 +148,7 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
                 tok = _TERRAIN_TOKENS[kind]
             row.append(tok)
         rows.append("".join(row))
-    lines = [f"{layout.name}  t={int(state.t[game])}", *rows]
+    lines = [f"{layout.name}  t={int(state.t[game])}", *([order_text(order)] if order else []), *rows]
     for c in layout.pot_cells:
         if obj[c] == SOUP:
             x, y = layout.xy(int(c))
@@ -170,6 +175,7 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
 PALETTE = {
     "timer": (255, 0, 0), "timer_edge": (255, 255, 255),  # the cooking tick, red as in Overcooked-AI
     "caption_bg": (255, 255, 255), "caption_text": (40, 40, 40), "caption_line": (210, 205, 196),
+    "card_band": (59, 42, 26), "card_bg": (255, 248, 225), "card_text": (59, 42, 26),  # the order card
 }
 
 
@@ -221,7 +227,7 @@ def default_caption(state: GameState, game: int = 0, score: float | None = None)
 
 
 def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path | None = None, scale: int = 60,
-               caption: str | None = None) -> Image.Image:
+               caption: str | None = None, order: str | None = None) -> Image.Image:
     """Draw one game as an RGB image of ``scale`` pixels per cell, with an optional caption band below.
 
     The kitchen is Overcooked-AI's pixel art (:mod:`mesh.env.sprites`), enlarged without smoothing
@@ -236,6 +242,8 @@ def render_png(layout: Layout, state: GameState, game: int = 0, path: str | Path
     small = sprites.compose(layout, state, game)
     img = small.convert("RGB").resize((layout.width * scale, layout.height * scale), Image.Resampling.NEAREST)
     _draw_timers(img, layout, state, game, scale)
+    if order is not None:
+        img = _add_order_card(img, order, scale)
     if caption is not None:
         layout_ = caption_layout([caption], img.width, scale)
         img = _add_caption(img, layout_.lines[0], layout_)
@@ -357,7 +365,7 @@ def _frame_list(states: Sequence[GameState] | GameState, game: int) -> list[tupl
 def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: str | Path, fps: float = 8.0,
                scale: int = 45, stride: int = 1, captions: Sequence[str] | bool | None = True,
                scores: Sequence[float] | None = None, game: int = 0, hold_last: float = 1.0,
-               colours: int = 128) -> Path:
+               colours: int = 128, orders: Sequence[str | None] | None = None) -> Path:
     """Write an animated GIF of a sequence of states, atomically; returns the path.
 
     ``states`` is a list of GameState (game ``game`` of each is drawn) or one batch whose games are the
@@ -365,6 +373,8 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
     :func:`default_caption` (with ``scores`` if given), a list of strings (one per input frame), one
     string for all, or None/False for none. The frames share one palette of ``colours`` colours; the last is shown
     ``hold_last`` extra seconds. Identical consecutive frames are merged by the GIF writer.
+    ``orders`` (one order kind or None per input frame, for a viewer who may see them) adds the
+    order card's band to every frame (empty where None), as :func:`render_png` draws it.
     """
     frames = _frame_list(states, game)
     if not frames:
@@ -378,6 +388,8 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
         raise ValueError(f"got {len(scores)} scores for {n} frames.")
     if isinstance(captions, Sequence) and not isinstance(captions, str) and len(captions) != n:
         raise ValueError(f"got {len(captions)} captions for {n} frames.")
+    if orders is not None and len(orders) != n:
+        raise ValueError(f"got {len(orders)} orders for {n} frames.")
     keep = list(range(0, n, stride))
     if keep[-1] != n - 1:
         keep.append(n - 1)
@@ -390,7 +402,8 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
             caps.append(captions)
         elif captions:
             caps.append(str(captions[k]))
-        images.append(render_png(layout, st, g, scale=scale))
+        image = render_png(layout, st, g, scale=scale)
+        images.append(image if orders is None else _add_order_card(image, orders[k], scale))
     if caps:  # one caption layout for every frame: the frames keep one size
         fit = caption_layout(caps, images[0].width, scale)
         images = [_add_caption(im, lines, fit) for im, lines in zip(images, fit.lines, strict=True)]
@@ -439,3 +452,38 @@ def sprite_atlas_png() -> bytes:
     buf = io.BytesIO()
     sprites.atlas()[0].save(buf, format="PNG", optimize=True)
     return buf.getvalue()
+
+
+# --------------------------------------------------------------------------------------------------
+# The order card (mesh.env.orders): the current order, drawn only for a viewer who may see it
+# --------------------------------------------------------------------------------------------------
+
+
+def order_text(order: str) -> str:
+    """The order card as text (the ASCII frame's line): ``'order: tomato soup (3 tomatoes)'``."""
+    if order not in ORDER_SOUPS:
+        raise ValueError(f"unknown order {order!r}; orders are {', '.join(ORDER_SOUPS)}.")
+    return f"order: {order} soup (3 {'tomatoes' if order == 'tomato' else 'onions'})"
+
+
+def _add_order_card(img: Image.Image, order: str | None, scale: int) -> Image.Image:
+    """``img`` with a band above it holding the order card: the word ORDER, the ordered soup's sprite
+    and its name (an empty band where ``order`` is None, so that a GIF's frames keep one size)."""
+    band = max(14, round(scale * 0.9))
+    out = Image.new("RGB", (img.width, img.height + band), PALETTE["card_band"])
+    out.paste(img, (0, band))
+    if order is None:
+        return out
+    order_text(order)  # refuses an unknown order
+    d = ImageDraw.Draw(out)
+    pad = max(2, band // 8)
+    font = _font(max(7, round(band * 0.34)))
+    label = f"ORDER  {order} soup"
+    icon = band - 2 * pad
+    width = min(img.width - 2 * pad, 3 * pad + icon + round(font.getlength(label)) + 2 * pad)
+    d.rounded_rectangle((pad, pad, pad + width, band - pad), radius=pad, fill=PALETTE["card_bg"])
+    soup = sprites.frames()[sprites.soup_frame("done", *ORDER_SOUPS[order])].resize((icon, icon),
+                                                                                 Image.Resampling.NEAREST)
+    out.paste(soup, (2 * pad, pad), soup)
+    d.text((3 * pad + icon + pad, band / 2), label, fill=PALETTE["card_text"], font=font, anchor="lm")
+    return out
