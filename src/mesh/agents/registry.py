@@ -35,9 +35,21 @@ class UnknownAgentError(MeshError):
     """An agent name is not known."""
 
 
-def register(name: str, factory: Factory) -> None:
-    """Make ``make_agent(name or name:arg, layout, ...)`` call ``factory(layout, arg, seed=..., **kw)``."""
+_LAYOUTS: dict[str, tuple[str, ...]] = {}  # names that play only on some layouts (``--all`` means those)
+
+
+def register(name: str, factory: Factory, layouts: tuple[str, ...] | None = None) -> None:
+    """Make ``make_agent(name or name:arg, layout, ...)`` call ``factory(layout, arg, seed=..., **kw)``;
+    ``layouts``: the only layouts the agent plays on (``mesh evaluate --all`` then plays those)."""
     _FACTORIES[name] = factory
+    if layouts is not None:
+        _LAYOUTS[name] = tuple(layouts)
+
+
+def agent_layouts(name: str) -> tuple[str, ...] | None:
+    """The layouts an agent name was registered for, or None (it plays on any layout)."""
+    _load_plugins()
+    return _LAYOUTS.get(name.partition(":")[0])
 
 
 @functools.cache

@@ -62,8 +62,13 @@ def command(
     read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
-        cells = [(lay, i) for lay in layouts for i in indices]
+        from mesh.agents.registry import agent_layouts  # noqa: PLC0415  heavy: loads the agent plugins
+        from mesh.env.layout import load_layout  # noqa: PLC0415  heavy: numba
+
+        own = agent_layouts(partner) or agent_layouts(agent)  # e.g. the hidden-order kitchens' partners
+        layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
+        # On a kitchen with hidden orders the seats are fixed: the agent plays the chef who does not see them.
+        cells = [(lay, i) for lay in layouts for i in indices if load_layout(lay).order_seer != i]
         step(0, total=len(cells))
         for lay, i in cells:
             step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")

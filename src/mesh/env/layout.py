@@ -58,6 +58,11 @@ class Layout:
     # for the whole game, as in overcooked-ai, and already applied in ``soup_value``.
     bonus_orders: tuple[tuple[int, int], ...] = ()
     order_bonus: float = 2.0
+    # Hidden orders (``"hidden_orders": {"seer": 1, "kinds": ["onion", "tomato"]}``): each game's current
+    # order is drawn per soup and shown to chef ``order_seer`` only; games on such a layout are played
+    # through :class:`mesh.env.orders.OrderedEngine` (reward by order). -1: the layout's fixed orders.
+    order_seer: int = -1
+    order_kinds: tuple[str, ...] = ()
 
     @property
     def height(self) -> int:
@@ -280,9 +285,24 @@ def parse_layout(text: str, name: str = "custom", where: str | None = None) -> L
     value, time, orders, bonus, order_bonus = _recipe_tables(spec, where)
     if time.min() < 0 or time.max() > 1000:
         raise LayoutError(f"{where}: cook times must lie between 0 and 1000 ticks.")
+    seer, kinds = _hidden_orders(spec.get("hidden_orders"), where)
     return Layout(name=name, grid=tuple(rows), start_cells=(starts["1"], starts["2"]),
                   soup_value=value, cook_time=time, orders=orders, bonus_orders=bonus,
-                  order_bonus=order_bonus)
+                  order_bonus=order_bonus, order_seer=seer, order_kinds=kinds)
+
+
+def _hidden_orders(spec, where: str) -> tuple[int, tuple[str, ...]]:
+    """The seer and the kinds of a layout's ``hidden_orders`` setting ((-1, ()) without one)."""
+    if spec is None:
+        return -1, ()
+    kinds = spec.get("kinds", ["onion", "tomato"]) if isinstance(spec, dict) else None
+    seer = spec.get("seer") if isinstance(spec, dict) else None
+    known = ("onion", "tomato")
+    if (seer not in (0, 1) or not isinstance(kinds, list | tuple) or len(kinds) < 2
+            or len(set(kinds)) != len(kinds) or any(k not in known for k in kinds)):
+        raise LayoutError(f"{where}: hidden_orders must be {{'seer': 0 or 1, 'kinds': [two or more of "
+                          f"'onion', 'tomato']}}.")
+    return int(seer), tuple(str(k) for k in kinds)
 
 
 _CACHE: dict[str, Layout] = {}

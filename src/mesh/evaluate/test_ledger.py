@@ -60,7 +60,8 @@ def test_split_names(names: Iterable[str], protocol: str = "train",
     for name in names:
         base, _, arg = name.partition(":")
         if (base in TEST_MODELS or (protocol == "all" and base in ALL_PROTOCOL_MODELS)
-                or (base == "gt" and (arg == "test" or arg in members))):
+                or (base == "gt" and (arg == "test" or arg in members))
+                or (base in ("signal", "signal-switch") and (arg == "test" or arg.rpartition("-")[2].startswith("test")))):
             out.append(name)
     return out
 

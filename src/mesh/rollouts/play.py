@@ -3,6 +3,11 @@
 Every time step is one :meth:`mesh.env.engine.Engine.step` for all games; both agents see the
 engine's (G, 2, 96) features. :func:`play` returns the whole rollout (:class:`Rollout`);
 :func:`summarise` gives its JSON summary (soups per game, reward, fluency means).
+
+On a layout with hidden orders (``Layout.order_seer``) the games go through
+:class:`mesh.env.orders.OrderedEngine`: the reward is by order, the seer's agent sees the order
+appended to its features ((G, 2, 96 + kinds)), the other agent the 96 features alone, and a
+game's orders are drawn from ``seed`` (the same for every agent: paired).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ from mesh.env.engine import Engine
 from mesh.env.events import EV_SERVE_SOUP, F_SERVE_REWARDED
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.layout import Layout, load_layout
+from mesh.env.orders import OrderedEngine, with_order_features
 from mesh.rollouts.fluency import fluency_metrics
 from mesh.threads import single_blas_thread
 
@@ -33,10 +39,15 @@ class Rollout:
     flags: np.ndarray  # uint8 event flags
     moved: np.ndarray  # bool: the step changed the chef's cell or facing
     rewards: np.ndarray  # float32 sparse reward per game per step
+    # Hidden orders: (H, G) soups delivered that were the ordered soup / were not; None without orders.
+    right: np.ndarray | None = None
+    wrong: np.ndarray | None = None
 
     @property
     def soups(self) -> np.ndarray:
-        """(G,) soups served (and rewarded) per game."""
+        """(G,) soups served (and rewarded) per game; with hidden orders, the ordered soups served."""
+        if self.right is not None:
+            return self.right.sum(axis=0).astype(np.int64)
         served = (self.codes == EV_SERVE_SOUP) & ((self.flags & F_SERVE_REWARDED) != 0)
         return served.sum(axis=(0, 2))
 
@@ -55,7 +66,12 @@ def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: i
         raise ValueError("agent_index must be 0 or 1.")
     eng = Engine(load_layout(layout) if isinstance(layout, str) else layout, rules=rules)
     lay = eng.layout
-    state = eng.reset(games)
+    ordered = lay.order_seer >= 0
+    if ordered:
+        eng = OrderedEngine(eng, seer=lay.order_seer, kinds=lay.order_kinds)
+        state = eng.reset(games, seed=0 if seed is None else int(seed))
+    else:
+        state = eng.reset(games)
     if seed is not None:
         agent.rng = np.random.default_rng(seed)
         partner.rng = np.random.default_rng(seed + 1)
@@ -67,23 +83,31 @@ def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: i
     actions, codes = np.zeros(shape, np.int8), np.zeros(shape, np.int8)
     flags, moved = np.zeros(shape, np.uint8), np.zeros(shape, bool)
     rewards = np.zeros((horizon, games), np.float32)
+    right = np.zeros((horizon, games), np.int8) if ordered else None
+    wrong = np.zeros((horizon, games), np.int8) if ordered else None
     with single_blas_thread():
         _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
-              moved, rewards)
-    return Rollout(lay.name, agent_index, actions, codes, flags, moved, rewards)
+              moved, rewards, right, wrong)
+    return Rollout(lay.name, agent_index, actions, codes, flags, moved, rewards, right, wrong)
 
 
 def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
-          moved, rewards) -> None:
+          moved, rewards, right, wrong) -> None:
+    seer = lay.order_seer
+    views = [obs, obs]
     for t in range(horizon):
         featurize(lay, state, out=obs, rules=rules)
-        joint[:, agent_index] = agent.act(state, obs)
-        joint[:, 1 - agent_index] = partner.act(state, obs)
+        if seer >= 0:  # the seer's agent also sees the order; the other the plain features
+            views[seer] = with_order_features(obs, eng.orders, seer, eng.n_kinds)
+        joint[:, agent_index] = agent.act(state, views[agent_index])
+        joint[:, 1 - agent_index] = partner.act(state, views[1 - agent_index])
         pos, ori = state.pos.copy(), state.ori.copy()
         res = eng.step(state, joint, check=False)
         actions[t], codes[t], flags[t] = joint, res.events.code, res.events.flags
         moved[t] = (state.pos != pos) | (state.ori != ori)
         rewards[t] = res.reward
+        if right is not None:
+            right[t], wrong[t] = res.right, res.wrong
         agent.observe(joint, res)
         partner.observe(joint, res)
 
@@ -96,6 +120,8 @@ def summarise(roll: Rollout, agent_name: str, partner_name: str, fluency: bool =
            "games": g, "horizon": int(roll.actions.shape[0]), "soups_mean": float(soups.mean()),
            "soups_sd": float(soups.std(ddof=1)) if g > 1 else 0.0,
            "reward_mean": float(roll.total_reward.mean())}
+    if roll.wrong is not None:  # hidden orders: soups served that were not the ordered soup
+        out["wrong_soups_mean"] = float(roll.wrong.sum(axis=0).mean())
     if fluency:
         human = 1 - roll.agent_index
         per = [fluency_metrics(roll.actions[:, i], roll.codes[:, i], human, moved=roll.moved[:, i]) for i in range(g)]
@@ -109,4 +135,6 @@ def concat_rollouts(rolls: list[Rollout]) -> Rollout:
     first = rolls[0]
     cat = [np.concatenate([getattr(r, f) for r in rolls], axis=1)
            for f in ("actions", "codes", "flags", "moved", "rewards")]
-    return Rollout(first.layout, first.agent_index, *cat)
+    orders = [None, None] if first.right is None else [np.concatenate([getattr(r, f) for r in rolls], axis=1)
+                                                        for f in ("right", "wrong")]
+    return Rollout(first.layout, first.agent_index, *cat, *orders)
