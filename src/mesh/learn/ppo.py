@@ -148,6 +148,7 @@ class PolicyJob:
     config: PPOConfig
     workdir: Path
     init_policy: Any = None  # the BC network an ``init_actor="bc"`` actor starts from (default: the partner's)
+    memory: Any = None  # an EventWindow (mesh.learn.history): the policy also sees a window of past events
 
 
 # ---- the network ------------------------------------------------------------------------------------
@@ -383,16 +384,17 @@ class PPOBatch:
 def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
               progress: Callable[[dict], None] | None = None,
               evaluate: Callable[[dict], tuple[float, float]] | None = None, eval_every: int = 500_000,
-              init_policy=None) -> PPOResult:
+              init_policy=None, memory=None) -> PPOResult:
     """Train one policy on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any.
 
     With ``config.init_actor == "bc"`` the actor starts as ``init_policy`` (a
     :class:`mesh.policies.bc.BCPolicy`, by default the partner's own network) and, for the first
     ``config.actor_warmup_steps`` steps, only the critic learns. ``evaluate(payload) -> (reward
     position 0, reward position 1)``, when given, runs every ``eval_every`` env steps into the curve
-    (``eval_p0``, ``eval_p1``); its time counts in ``wall_s``.
+    (``eval_p0``, ``eval_p1``); its time counts in ``wall_s``. ``memory``: an
+    :class:`mesh.learn.history.EventWindow` the policy also sees.
     """
-    job = PolicyJob(layout, partner, config, Path(workdir), init_policy)
+    job = PolicyJob(layout, partner, config, Path(workdir), init_policy, memory)
     report = None if progress is None else (lambda _j, row: progress(row))
     return _train([job], report, evaluate, eval_every)[0]
 
@@ -429,7 +431,8 @@ def _train(jobs: list[PolicyJob], progress, evaluate, eval_every: int) -> list[P
     check_batch(configs)
     torch.set_num_threads(configs[0].threads)
     learners = [Learner(TrainingGames(job.layout, job.partner, TrainingReward(job.config.reward),
-                                      n_envs=job.config.n_envs, horizon=job.config.horizon, seed=job.config.seed),
+                                      n_envs=job.config.n_envs, horizon=job.config.horizon, seed=job.config.seed,
+                                      memory=job.memory),
                         job.config) for job in jobs]
     start_steps, walls0 = _resume(jobs, learners)
     for job, ln in zip(jobs, learners, strict=True):
@@ -464,7 +467,7 @@ def _train(jobs: list[PolicyJob], progress, evaluate, eval_every: int) -> list[P
                    "resumed_from": start_steps, "together": len(jobs),
                    **{f"final_{k}": _mean([r.get(k, math.nan) for r in tail])
                       for k in ("soups_mean", "soups_p0", "soups_p1")}}
-        out.append(PPOResult(export_policy(ln.model, job.config, job.layout), rows, metrics))
+        out.append(PPOResult(export_policy(ln.model, job.config, job.layout, ln.games.obs_scale), rows, metrics))
     return out
 
 
@@ -583,10 +586,12 @@ def init_actor_from_bc(model: ActorCritic, bc, obs_scale: np.ndarray) -> None:
             lin.bias.copy_(torch.as_tensor(np.asarray(b), dtype=lin.bias.dtype))
 
 
-def export_policy(model: ActorCritic, config: PPOConfig, layout: str) -> dict[str, Any]:
-    """The actor of a trained network as plain tensors: hidden Linear layers then the action head."""
+def export_policy(model: ActorCritic, config: PPOConfig, layout: str, obs_scale: np.ndarray | None = None) -> dict[str, Any]:
+    """The actor of a trained network as plain tensors: hidden Linear layers then the action head
+    (``obs_scale``: the games' feature scale, by default the layout's 96)."""
     lins = model.actor_linears()
-    scale = torch.from_numpy(np.ascontiguousarray(observation_scale(load_layout(layout))))
+    scale = observation_scale(load_layout(layout)) if obs_scale is None else obs_scale
+    scale = torch.from_numpy(np.ascontiguousarray(scale))
     return {"format": "mesh-ppo-1", "layout": layout, "activation": config.activation, "obs_scale": scale,
             "weights": [lin.weight.detach().cpu().clone() for lin in lins],
             "biases": [lin.bias.detach().cpu().clone() for lin in lins],

@@ -5,7 +5,12 @@
   ``signal:<style>`` (e.g. ``signal:left-onion-5``): one partner;
   ``signal-switch:<split>``: the same partners, each swapping its convention half-way (step 200);
 * ``signal-cook:<mode>``: the scripted cook of :mod:`mesh.experiments.hidden.cooks`
-  (``matched:0``, ``matched:1``, ``onion``, ``tomato``, ``coin``, ``adaptive``, ``permuted``).
+  (``matched:0``, ``matched:1``, ``onion``, ``tomato``, ``coin``, ``adaptive``, ``permuted``);
+* the trained cooks of :mod:`mesh.experiments.hidden.train` (``train_seed=S`` as for every library
+  policy): ``hidden_br:<c>``, ``hidden_generalist``, ``hidden_history``; and over the responses,
+  ``hidden-adapt`` (the label-given adaptive cook: :class:`BeliefCook` playing the response of the
+  more likely class of :class:`mesh.experiments.hidden.belief.ConventionBelief`) and
+  ``hidden-permuted`` (the same with the classes swapped: the belief must point the right way).
 
 They play only on the hidden-order kitchens (``signal_*``); elsewhere the name is refused in one
 sentence.
@@ -13,11 +18,23 @@ sentence.
 
 from __future__ import annotations
 
+import numpy as np
+
+from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import register
+from mesh.env.agent import Agent, sample_actions
 from mesh.env.layout import Layout
+from mesh.env.state import GameState
+from mesh.errors import MeshError
+from mesh.experiments.hidden.belief import ConventionBelief
 from mesh.experiments.hidden.cooks import SignalCook
+from mesh.experiments.hidden.history import window
 from mesh.experiments.hidden.kitchens import LAYOUTS, kitchen
-from mesh.experiments.hidden.partners import SignalPartner, draw_styles
+from mesh.experiments.hidden.partners import CLASSES, SignalPartner, draw_styles
+from mesh.experiments.hidden.train import BR, GENERALIST, HISTORY
+from mesh.learn.history import HistoryAgent
+from mesh.policies import artifacts
+from mesh.policies.ppo import PPOPolicy
 
 SPLITS = ("train", "validation", "test")
 SWITCH_AT = 200
@@ -29,8 +46,6 @@ class UnknownPartnerError(ValueError):
 
 def partner(arg: str | None, layout: Layout, seed: int | None = None, switch_at: int | None = None) -> SignalPartner:
     """The partners named ``arg`` (a split or one style's name) on ``layout``."""
-    from mesh.errors import MeshError  # noqa: PLC0415  the registry's error type for a bad name
-
     kitchen(layout.name)  # refuses a layout that is not a hidden-order kitchen
     styles = draw_styles()
     if arg in SPLITS:
@@ -56,6 +71,104 @@ def _cook(layout: Layout, arg: str | None = None, seed: int | None = None, **kw)
     kitchen(layout.name)
     return SignalCook(arg or "", seed=seed)
 
+
+def load_cook_policy(name: str, layout: str, train_seed: int = 0, library: artifacts.Library = None) -> PPOPolicy:
+    """A trained testbed cook's actor (``hidden_br_0``, ``hidden_generalist``, ...) from the library."""
+    file = artifacts.seeded_name(name, train_seed)
+    cmd = f"mesh run hidden-train --out DIR --layout {layout} --seed {int(train_seed)}"
+    path = artifacts.require(artifacts.artifact_path("train", layout, file, library=library), file, layout, "train", cmd)
+    return PPOPolicy.from_payload(artifacts.load_model(path))
+
+
+class BeliefCook(Agent):
+    """Plays, in every game, the response (``experts[c]``) of the class its belief names.
+
+    ``mode``: ``adaptive`` (the more likely class; while the belief is even, a class drawn per game),
+    ``permuted`` (the less likely one), ``oracle`` (a class drawn per game until step ``reveal_at``,
+    then the partner's true class, read from ``partner.game_labels``: the caller sets ``partner``).
+    """
+
+    name = "hidden-adapt"
+
+    def __init__(self, experts: list, mode: str = "adaptive", seed: int | None = None, greedy: bool = False,
+                 reveal_at: int = 0, name: str | None = None):
+        super().__init__(seed)
+        self.experts, self.mode, self.greedy, self.reveal_at = experts, mode, greedy, int(reveal_at)
+        self.partner: Agent | None = None
+        self._state: GameState | None = None
+        if name:
+            self.name = name
+
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
+        self.belief = ConventionBelief(kitchen(layout.name))
+        self.belief.reset(self.n)
+        self._coin = self.rng.integers(0, len(CLASSES), self.n)
+        self._t = 0
+
+    def beliefs(self) -> np.ndarray:
+        return self.belief.probs()
+
+    def choice(self) -> np.ndarray:
+        """(N,) the class whose response plays in each game now."""
+        lb = self.belief.log_belief
+        even = np.abs(lb[:, 0] - lb[:, 1]) < 1e-9
+        best = np.argmax(lb, axis=1)
+        if self.mode == "oracle":
+            if self.partner is None or self._t < self.reveal_at:
+                return self._coin
+            return np.asarray(self.partner.game_labels, np.int64)
+        chosen = 1 - best if self.mode == "permuted" else best
+        return np.where(even, self._coin, chosen)
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        own = self.own_obs(obs)
+        pick = self.choice()
+        out = np.empty((state.n, 6))
+        for c, expert in enumerate(self.experts):
+            rows = np.flatnonzero(pick == c)
+            if rows.size:
+                out[rows] = expert.probs(own[rows])
+        return out
+
+    def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        self._state = state
+        self._t += 1
+        probs = self.action_probs(state, obs)
+        return probs.argmax(axis=1).astype(np.int64) if self.greedy else sample_actions(probs, self.rng)
+
+    def observe(self, joint_actions: np.ndarray, result) -> None:
+        if self._state is not None:
+            self.belief.update(self._state, result)
+
+
+def experts(layout: Layout, train_seed: int = 0, library: artifacts.Library = None) -> list[PPOPolicy]:
+    """The responses ``hidden_br_<c>`` of every class, in class order."""
+    return [load_cook_policy(BR.format(c=c), layout.name, train_seed, library) for c in range(len(CLASSES))]
+
+
+def _trained(name: str):
+    def factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0,
+                library: artifacts.Library = None, **kw) -> Agent:
+        kitchen(layout.name)
+        if name == "hidden_br":
+            if arg is None or not str(arg).isdigit() or int(arg) >= len(CLASSES):
+                raise MeshError(f"agent 'hidden_br' needs a class index 0..{len(CLASSES) - 1}, e.g. hidden_br:0.")
+            policy = load_cook_policy(BR.format(c=int(arg)), layout.name, train_seed, library)
+            return PPOAgent(policy, seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
+        if name == HISTORY:
+            policy = load_cook_policy(HISTORY, layout.name, train_seed, library)
+            return HistoryAgent(policy, window(layout.name), seed=seed, greedy=greedy, name=HISTORY)
+        if name == GENERALIST:
+            policy = load_cook_policy(GENERALIST, layout.name, train_seed, library)
+            return PPOAgent(policy, seed=seed, greedy=greedy, name=GENERALIST)
+        mode = "permuted" if name == "hidden-permuted" else "adaptive"
+        return BeliefCook(experts(layout, train_seed, library), mode, seed=seed, greedy=greedy, name=name)
+    return factory
+
+
+for _name in ("hidden_br", GENERALIST, HISTORY, "hidden-adapt", "hidden-permuted"):
+    register(_name, _trained(_name), layouts=LAYOUTS)
 
 register("signal", _signal, layouts=LAYOUTS)
 register("signal-switch", _switch, layouts=LAYOUTS)

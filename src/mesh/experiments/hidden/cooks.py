@@ -23,24 +23,19 @@ from __future__ import annotations
 import numpy as np
 
 from mesh.env.agent import Agent
-from mesh.env.events import EV_SERVE_SOUP
+from mesh.env.events import EV_PICKUP_SOUP_POT
 from mesh.env.layout import Layout
 from mesh.env.state import NOTHING, ONION, STAY, TOMATO, GameState
 from mesh.errors import MeshError
+from mesh.experiments.hidden.belief import ConventionBelief, decode
 from mesh.experiments.hidden.kitchens import Kitchen, kitchen, pot_contents, step_towards
-from mesh.experiments.hidden.partners import CLASSES, CONVENTION
+from mesh.experiments.hidden.partners import CLASSES
 
-NOISE = 0.05  # the chance the belief gives an outcome its class's convention forbids (partner noise)
 MODES = ("matched:<c>", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
 
 
 class UnknownCookError(MeshError):
     """A cook mode that is not one of :data:`MODES`."""
-
-
-def decode(label: int, cell: int) -> int:
-    """The order class ``label`` shows on signal cell ``cell`` (0 left, 1 right)."""
-    return CONVENTION[label].index(cell)
 
 
 class SignalCook(Agent):
@@ -66,17 +61,14 @@ class SignalCook(Agent):
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
         self.k: Kitchen = kitchen(layout.name)
-        self._signal = np.full(self.n, -1, np.int64)  # signal cell seen since the last serve
+        self.belief = ConventionBelief(self.k)
+        self.belief.reset(self.n)
         self._kind = np.full(self.n, -1, np.int64)  # the ingredient of the current soup
-        self._soup_signal = np.full(self.n, -1, np.int64)  # the signal the current soup was cooked on
-        self._filled = np.zeros(self.n, bool)  # the current soup has had its three ingredients
-        self._pending = np.full((self.n, 2), -1, np.int64)  # (signal, kind) of the soup being served
-        self._log_belief = np.zeros((self.n, len(CLASSES)))
+        self._state: GameState | None = None
         self._t = 0
 
     def beliefs(self) -> np.ndarray:
-        b = np.exp(self._log_belief - self._log_belief.max(axis=1, keepdims=True))
-        return b / b.sum(axis=1, keepdims=True)
+        return self.belief.probs()
 
     def _label(self, g: int) -> int | None:
         """The class the cook reads the signal with in game g (None: it guesses)."""
@@ -87,7 +79,7 @@ class SignalCook(Agent):
                 return None
             return int(self.partner.game_labels[g])
         if self.mode in ("adaptive", "permuted"):
-            lb = self._log_belief[g]
+            lb = self.belief.log_belief[g]
             if abs(lb[0] - lb[1]) < 1e-9:
                 return None
             best = int(np.argmax(lb))
@@ -100,17 +92,19 @@ class SignalCook(Agent):
         if self.mode in ("onion", "tomato"):
             return 0 if self.mode == "onion" else 1
         label = self._label(g)
-        if self.mode in ("adaptive", "permuted") and self._signal[g] < 0:
+        signal = int(self.belief.signal[g])
+        if self.mode in ("adaptive", "permuted") and signal < 0:
             return None  # wait for the signal even to guess: (signal, soup, paid) is the evidence
         if label is None:
             if held in (ONION, TOMATO):
                 return 0 if held == ONION else 1
             return int(self.rng.integers(0, 2))
-        if self._signal[g] < 0:
+        if signal < 0:
             return None
-        return decode(label, int(self._signal[g]))
+        return decode(label, signal)
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        self._state = state  # stepped in place: the state after the step when observe() runs
         out = np.empty(state.n, np.int64)
         for g in range(state.n):
             out[g] = self._act_one(state, g)
@@ -120,23 +114,15 @@ class SignalCook(Agent):
     def _act_one(self, state: GameState, g: int) -> int:
         k, i = self.k, int(self.index[g])
         pos, ori, other = int(state.pos[g, i]), int(state.ori[g, i]), int(state.pos[g, 1 - i])
-        if other in k.signal_cells:
-            self._signal[g] = k.signal_cells.index(other)
         a, b, tick = pot_contents(k, state, g)
         held = int(state.held[g, i])
         if a + b:
             self._kind[g] = 0 if a else 1
-        elif self._kind[g] >= 0 and self._filled[g]:  # the last soup was scooped: a new one starts
-            self._pending[g] = (self._soup_signal[g], self._kind[g])
-            self._kind[g], self._filled[g] = -1, False
-            self._signal[g] = -1  # what the partner showed was for the soup just scooped
-        self._filled[g] |= a + b >= 3
         if self._kind[g] < 0 and a + b == 0:
             choice = self._choose(g, held)
             if choice is None:
                 return self._wait_or_drop(state, g, pos, ori, other, held)
             self._kind[g] = choice
-            self._soup_signal[g] = self._signal[g]
         want = (ONION, TOMATO)[self._kind[g]]
         if tick >= 0 or a + b >= 3:  # cooking or cooked: wait out of the partner's way
             return self._wait_or_drop(state, g, pos, ori, other, held if held != want else NOTHING)
@@ -158,17 +144,9 @@ class SignalCook(Agent):
         return step_towards(k, pos, ori, other, int(free[int(np.argmin(costs))]), interact=True)
 
     def observe(self, joint_actions: np.ndarray, result) -> None:
-        served = np.flatnonzero((result.events.code == EV_SERVE_SOUP).any(axis=1))
-        right = getattr(result, "right", None)
-        for g in served:
-            s, kind = (int(v) for v in self._pending[g])
-            if s >= 0 and kind >= 0 and right is not None:
-                order = kind if right[g] > 0 else 1 - kind
-                for c in range(len(CLASSES)):
-                    ok = decode(c, s) == order
-                    self._log_belief[g, c] += np.log(1 - NOISE if ok else NOISE)
-            self._signal[g] = -1
-            self._pending[g] = (-1, -1)
+        if self._state is not None:
+            self.belief.update(self._state, result)
+        self._kind[(result.events.code == EV_PICKUP_SOUP_POT).any(axis=1)] = -1  # the next soup is new
 
 
 __all__ = ["SignalCook", "MODES", "decode", "UnknownCookError"]

@@ -14,7 +14,7 @@ from functools import cache
 
 import numpy as np
 
-from mesh.env.layout import Layout, load_layout
+from mesh.env.layout import DISH_DISP, ONION_DISP, SERVE, TOMATO_DISP, Layout, load_layout
 from mesh.env.state import N_ACTIONS, STAY
 from mesh.errors import MeshError
 
@@ -81,7 +81,6 @@ def kitchen(name: str) -> Kitchen:
     cook_start = lay.start_cells[COOK]
     pot = int(lay.pot_cells[0])
     cost = lay.interact_cost
-    from mesh.env.layout import DISH_DISP, ONION_DISP, SERVE, TOMATO_DISP  # noqa: PLC0415  terrain codes
 
     def nearest(code: int) -> int:
         cells = lay.cells_of(code)

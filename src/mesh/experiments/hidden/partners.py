@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from mesh.agents.members import assign_games
 from mesh.env.agent import Agent
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout
@@ -126,8 +127,6 @@ class SignalPartner(Agent):
     # -- playing --------------------------------------------------------------------------------
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
-        from mesh.agents.members import assign_games  # noqa: PLC0415  the agents' floor shares games out alike
-
         self.k: Kitchen = kitchen(layout.name)
         self.game_members = assign_games(self.n, len(self.population), self.games_per_member)
         st = [self.population.styles[j] for j in self.game_members]

@@ -1,0 +1,120 @@
+"""Train the hidden-order testbed's cooks: a response per convention and the two generalists.
+
+Per kitchen and PPO training seed S (``mesh run hidden-train --out src/mesh/pretrained``), all from
+a random start against the scripted signalling partners of the *training* split
+(:mod:`mesh.experiments.hidden.partners`), the reward by order with the 2019 shaping paid only for
+the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
+
+* ``hidden_br_<c>`` (``--steps`` steps each): the best response to class c's training partners;
+* ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as both
+  responses together, which is all an adaptive cook over the responses holds (equal total compute);
+* ``hidden_history`` (2 × ``--steps``): the same, seeing also a window of the last 8 history tokens
+  (:mod:`mesh.experiments.hidden.history`): the strongest single policy, one that can read the
+  convention off past soups.
+
+Trainings are resumable (a rerun continues from the work folder's checkpoint in the cache) and
+deterministic by their seeds. Files: ``<out>/train/<layout>/<name>[-sS].pt`` with a manifest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from mesh.experiments import ConfigError, command_line
+from mesh.experiments.hidden.history import TOKENS, WINDOW, window
+from mesh.experiments.hidden.kitchens import LAYOUTS
+from mesh.experiments.hidden.partners import CLASSES, SignalPartner, styles_of
+from mesh.learn.ppo import PolicyJob, PPOConfig, train_many
+from mesh.learn.shaping import RewardConfig
+from mesh.paths import cache_dir
+from mesh.policies import artifacts
+
+STEPS = 1_000_000
+BR = "hidden_br_{c}"
+GENERALIST = "hidden_generalist"
+HISTORY = "hidden_history"
+NAMES = (*(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
+
+
+def ppo_config(steps: int, seed: int) -> PPOConfig:
+    """The recipe of every testbed cook: PPO's defaults, shaping annealed to 0 over the training."""
+    return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000,
+                     reward=RewardConfig(kind="baseline", shaping_horizon=float(steps)))
+
+
+def _job(layout: str, name: str, steps: int, seed: int) -> PolicyJob:
+    label = int(name.rsplit("_", 1)[1]) if name.startswith("hidden_br_") else None
+    partners = [s for s in styles_of("train") if label is None or s.label == label]
+    total = steps if label is not None else 2 * steps
+    cfg = ppo_config(total, seed)
+    memory = window(layout) if name == HISTORY else None
+    key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), [s.to_dict() for s in partners],
+                                     memory and [TOKENS, WINDOW]], sort_keys=True).encode()).hexdigest()[:12]
+    work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-{key}"
+    partner = SignalPartner(partners, seed=10_000 + seed, name=f"signal:train{'' if label is None else f'-{label}'}")
+    return PolicyJob(layout, partner, cfg, work, memory=memory)
+
+
+def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, command: str) -> Path:
+    """The trained actor and its manifest in the library ``root``."""
+    file = artifacts.seeded_name(name, seed)
+    payload = dict(result.payload)
+    extra = {}
+    if job.memory is not None:
+        payload["memory"] = {"tokens": list(TOKENS), "window": WINDOW}
+        extra["memory"] = payload["memory"]
+    folder = Path(root) / "train" / layout
+    pt = artifacts.save_model(folder / f"{file}.pt", payload)
+    artifacts.write_manifest(folder / f"{file}.json", command, seed, dict(result.metrics), job.config.to_dict(),
+                             kind="hidden-order cook", layout=layout, protocol="train", name=file,
+                             partners=job.partner.members, **extra)
+    return pt
+
+
+@dataclass
+class Config:
+    """``mesh run hidden-train``'s options."""
+
+    out: Path = field(metadata={"help": "library root (e.g. src/mesh/pretrained)", "output": "dir"})
+    layout: list[str] = field(default_factory=list, metadata={"help": f"kitchens (default all: {', '.join(LAYOUTS)})"})
+    seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
+    steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
+    name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
+
+    def __post_init__(self) -> None:
+        bad = [x for x in self.layout if x not in LAYOUTS]
+        if bad:
+            raise ConfigError(f"unknown hidden-order kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
+        bad = [x for x in self.name if x not in NAMES]
+        if bad:
+            raise ConfigError(f"unknown testbed cook '{bad[0]}'; known: {', '.join(NAMES)}.")
+        if self.steps < 1 or any(s < 0 for s in self.seed):
+            raise ConfigError("--steps must be at least 1 and --seed at least 0.")
+
+
+def main(config: Config) -> int:
+    """Every requested cook of every kitchen and seed, into ``out``: the responses of a seed train
+    together in one batch, each generalist in its own."""
+    cmd = command_line("hidden-train", config)
+    layouts, seeds = config.layout or list(LAYOUTS), config.seed or [0, 1, 2]
+    names = config.name or list(NAMES)
+    for seed in seeds:  # every kitchen's seed 0 first
+        for layout in layouts:
+            groups = [[n for n in names if n.startswith("hidden_br_")], [n for n in names if n == GENERALIST],
+                      [n for n in names if n == HISTORY]]
+            for group in (g for g in groups if g):
+                jobs = [_job(layout, n, config.steps, seed) for n in group]
+                t0 = time.perf_counter()
+                results = train_many(jobs)
+                for n, job, res in zip(group, jobs, results, strict=True):
+                    path = save(layout, n, seed, res, job, config.out, cmd)
+                    print(f"wrote {path} ({job.config.total_steps} steps, final soups "
+                          f"{res.metrics.get('final_soups_mean')}, {time.perf_counter() - t0:.0f}s)", flush=True)
+    return 0
+
+
+__all__ = ["Config", "main", "NAMES", "BR", "GENERALIST", "HISTORY", "ppo_config", "STEPS"]
