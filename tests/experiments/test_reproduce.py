@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -38,7 +39,9 @@ def test_mesh_reproduce_takes_exactly_the_config_fields_with_their_defaults():
 def test_the_config_resolves_layouts_and_the_report_and_refuses_bad_values():
     c = Config(all=True, protocol="all", train_seeds=2, seeds=2)
     plan = c.plan()
-    assert len(plan.layouts) == 5 and plan.out.as_posix() == "docs/results-paper.md"
+    assert len(plan.layouts) == 5 and plan.out.as_posix() == "docs/results.md"  # its section of the one report
+    assert plan.merge and plan.readme is not None and plan.readme.as_posix() == "README.md"
+    assert not Config(layout=["cramped_room"], out=Path("r.md")).plan().merge  # --out: the whole report there
     assert plan.train_seeds == (0, 1) and plan.seeds == [0, 1] and plan.partner == "h_all"
     assert Config(layout=["cramped_room"]).plan().out.as_posix() == "docs/results.md"
     for bad, match in (({}, "at least one --layout"), ({"layout": ["nowhere"]}, "unknown layout"),

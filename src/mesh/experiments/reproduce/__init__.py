@@ -1,10 +1,11 @@
 """Reproduce the results end to end: data → strategies → library → evaluation, and the results report.
 
 ``mesh reproduce`` and ``mesh run reproduce`` run this experiment with the same options. It writes
-``docs/results.md`` (``--protocol train``) or ``docs/results-paper.md`` (``--protocol all``), the
-report's figures and its summary JSON, and records the run in the test ledger (it plays the
-held-out population). The steps live in :mod:`mesh.experiments.reproduce.report` and the modules it
-chains.
+its protocol's section of the one report ``docs/results.md`` (``--protocol train`` the held-out
+protocol, ``--protocol all`` the paper's; :mod:`mesh.experiments.reproduce.document`) and the README's
+headline table, or with ``--out FILE`` the protocol's whole report there, the report's figures and its
+summary JSON, and records the run in the test ledger (it plays the held-out population). The steps
+live in :mod:`mesh.experiments.reproduce.report` and the modules it chains.
 
 Fair comparison rules (docs/results.md): every learned agent of a table acts under the same action
 rule; the held-out population table pairs agents by person (each member plays every agent with the
@@ -53,7 +54,8 @@ class Config:
     skip_train: bool = field(default=False,
                              metadata={"help": "Use the library as it is (it must match the strategies)."})
     out: Path | None = field(default=None, metadata={"output": "file",
-        "help": "The Markdown report (default docs/results.md for train, docs/results-paper.md for all)."})
+        "help": "Write the protocol's whole report to this file (default: its section of docs/results.md, "
+                "and the README's headline table)."})
     figures: Path = field(default=Path("docs/figures/results"),
                           metadata={"output": "dir", "help": "Folder for the report's figures and JSON."})
 
@@ -80,7 +82,7 @@ class Config:
     @property
     def report(self) -> Path:
         """The Markdown report this run writes."""
-        return self.out or Path("docs/results.md" if self.protocol == "train" else "docs/results-paper.md")
+        return self.out or Path("docs/results.md")
 
     def plan(self) -> Plan:
         """What the run does, step by step."""
@@ -89,7 +91,8 @@ class Config:
         return Plan(layouts=self.layouts, protocol=self.protocol, games=self.games,
                     population_games=self.population_games, truth_games=self.truth_games,
                     seeds=list(range(self.seeds)), train_seeds=tuple(range(self.train_seeds)),
-                    action_rule=self.action_rule, skip_train=self.skip_train, out=self.report, figures=self.figures)
+                    action_rule=self.action_rule, skip_train=self.skip_train, out=self.report, figures=self.figures,
+                    merge=self.out is None, readme=Path("README.md") if self.out is None else None)
 
 
 @contextmanager

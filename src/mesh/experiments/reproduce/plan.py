@@ -51,6 +51,8 @@ class Plan:
     skip_train: bool = False
     out: Path = Path("docs/results.md")
     figures: Path = Path("docs/figures/results")
+    merge: bool = False  # write the protocol's section of the one report ``out`` (mesh.experiments.reproduce.document)
+    readme: Path | None = None  # a README whose headline block is rewritten from the summaries
 
     @property
     def partner(self) -> str:
