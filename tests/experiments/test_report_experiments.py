@@ -80,3 +80,18 @@ def test_bc_models_and_irl_rewards_check_their_options_and_record_their_command(
     assert manifest["command"] == command_line("bc-models", config)
     assert manifest["command"] == f"mesh run bc-models --layout cramped_room --games 0 --name h_proxy --out {tmp_path}"
     assert sorted(p.name for p in (tmp_path / "train" / "cramped_room").iterdir()) == ["h_proxy.json", "h_proxy.pt"]
+
+
+def test_the_committed_strategy_descriptions_are_what_the_committed_results_give(tmp_path):
+    from mesh.experiments.strategy_report import Config, description_files, main
+    from mesh.paths import repo_root
+    from mesh.strategy.artefacts import committed_results_dir
+
+    files = description_files(committed_results_dir())
+    assert len(files) == 10 and files["all/cramped_room.txt"].startswith("cramped_room (all teams, state_index)")
+    assert main(Config(describe_out=tmp_path)) == 0
+    assert (tmp_path / "train" / "counter_circuit.txt").read_text() == files["train/counter_circuit.txt"]
+    root = repo_root()
+    if root is not None:  # docs/figures/strategies, written by `mesh run strategy-report --describe-out`
+        for path, text in files.items():
+            assert (root / "docs" / "figures" / "strategies" / path).read_text(encoding="utf-8") == text, path

@@ -1,6 +1,7 @@
 """Print Markdown summaries of saved strategy results and of the synthetic recovery check (docs/strategies.md).
 
-``mesh run strategy-report [--results DIR] [--synthetic] [--describe]`` prints them.
+``mesh run strategy-report [--results DIR] [--synthetic] [--describe]`` prints them;
+``--describe-out docs/figures/strategies`` writes the committed results' descriptions there, one file each.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from pathlib import Path
 
 from sklearn.metrics import adjusted_rand_score
 
+from mesh.paths import atomic_write_text
 from mesh.strategy.alphabet import Alphabet
 from mesh.strategy.artefacts import PROTOCOLS, committed_results_dir, load_result
 from mesh.strategy.batch import STUDY_LAYOUTS
@@ -60,6 +62,12 @@ def synthetic_table(seeds: Sequence[int] = (0, 1, 2), families: Sequence[str] = 
     return "\n".join(lines)
 
 
+def description_files(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS) -> dict[str, str]:
+    """``<protocol>/<layout>.txt`` -> the descriptions `mesh strategies show` prints for that result."""
+    return {f"{protocol}/{layout}.txt": format_descriptions(load_result(layout, protocol, root)) + "\n"
+            for protocol in PROTOCOLS for layout in layouts}
+
+
 @dataclass
 class Config:
     """Which results to summarise."""
@@ -69,11 +77,20 @@ class Config:
     synthetic: bool = field(default=False, metadata={
         "help": "Print the synthetic recovery table instead (fits HMMs on sequences from known models)."})
     describe: bool = field(default=False, metadata={"help": "Also print what sets each strategy apart."})
+    describe_out: Path | None = field(default=None, metadata={"output": "dir", "help": (
+        "Write each result's descriptions (what `mesh strategies show` prints) to DIR/<protocol>/<layout>.txt "
+        "instead of printing anything (docs/figures/strategies holds the committed ones).")})
 
 
 def main(config: Config) -> int:
     """Print the tables (and descriptions) of the results folder."""
     root = config.results or committed_results_dir()
+    if config.describe_out is not None:
+        for path, text in description_files(root).items():
+            out = config.describe_out / path
+            out.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out, text)
+        return 0
     if config.synthetic:
         print(synthetic_table())
         return 0
