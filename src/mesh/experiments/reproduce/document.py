@@ -165,7 +165,7 @@ def headline_lines(train: dict, paper: dict | None = None) -> list[str]:
                       f"{_num(gains['gt-adapt'])} soups per game over the generalist trained with the same partners "
                       f"(the matched response itself {_num(oracle)}): "
                       + ("recognition works, but adapting gains little, because the generalist already reads its "
-                         "partner's role off the state (docs/ground-truth.md, \"Why\")." if little else
+                         "partner's role off the state (docs/ground-truth.md, \"Why the oracle gain stays below +1\")." if little else
                          "recognition works and adapting pays."))
     return [*lines, HEADLINE[1]]
 
