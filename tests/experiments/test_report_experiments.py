@@ -45,6 +45,19 @@ def test_library_report_prints_the_four_tables_of_the_shipped_library(capsys):
     assert "| cramped_room |" in out
 
 
+def test_the_committed_library_report_is_what_the_shipped_manifests_give(tmp_path):
+    from mesh.experiments.library_report import Config, main, report
+    from mesh.paths import repo_root
+    from mesh.policies import artifacts
+
+    assert main(Config(md=tmp_path / "lib.md")) == 0
+    text = (tmp_path / "lib.md").read_text(encoding="utf-8")
+    assert text == report(artifacts.pretrained_root()) and "### PPO policies" in text
+    root = repo_root()
+    if root is not None:  # benchmarks/results/library_report.md, written by `mesh run library-report --md`
+        assert (root / "benchmarks" / "results" / "library_report.md").read_text(encoding="utf-8") == text
+
+
 def test_strategy_report_prints_each_protocols_table(capsys):
     from mesh.experiments.strategy_report import Config, main, results_table
     from mesh.strategy.artefacts import committed_results_dir

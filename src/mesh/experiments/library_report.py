@@ -14,6 +14,7 @@ from pathlib import Path
 from mesh.env.layout import STUDY_LAYOUTS
 from mesh.learn.irl_features import FEATURE_NAMES
 from mesh.learn.runners import CARROLL_PPO_BC
+from mesh.paths import write_or_print
 from mesh.policies import artifacts
 
 
@@ -102,14 +103,25 @@ class Config:
     """Which library to read."""
 
     root: Path | None = field(default=None, metadata={"help": "Library root (default: the shipped one)."})
+    md: Path | None = field(default=None, metadata={"output": "file", "help": (
+        "Write the tables here instead of printing them (benchmarks/results/library_report.md holds the "
+        "shipped library's).")})
 
 
-def main(config: Config) -> int:
-    """Print the four tables."""
-    root = config.root or artifacts.pretrained_root()
+def report(root: Path) -> str:
+    """The four tables of the library at ``root``, as Markdown."""
+    parts = ["# The shipped policy library, from its manifests", "",
+             "_Written by `mesh run library-report --md benchmarks/results/library_report.md`; do not edit._", ""]
     for title, fn in (("Held-out action prediction", heldout_table), ("BC+BC soups per 400 steps", soups_table),
                       ("IRL θ_k (unit norm)", theta_table),
                       ("PPO policies", ppo_table)):
-        print(f"### {title}\n\n{fn(root)}\n")
+        parts += [f"### {title}", "", fn(root), ""]
+    return "\n".join(parts)
+
+
+def main(config: Config) -> int:
+    """Print (or write) the four tables."""
+    text = report(config.root or artifacts.pretrained_root())
+    write_or_print(text if config.md else text.split("\n", 4)[4], config.md)
     return 0
 
