@@ -468,7 +468,7 @@ def order_text(order: str) -> str:
 
 def _add_order_card(img: Image.Image, order: str | None, scale: int) -> Image.Image:
     """``img`` with a band above it holding the order card: the word ORDER, the ordered soup's sprite
-    and its name (an empty band where ``order`` is None, so that a GIF's frames keep one size)."""
+    and the soup's name (an empty band where ``order`` is None, so that a GIF's frames keep one size)."""
     band = max(14, round(scale * 0.9))
     out = Image.new("RGB", (img.width, img.height + band), PALETTE["card_band"])
     out.paste(img, (0, band))
@@ -478,12 +478,13 @@ def _add_order_card(img: Image.Image, order: str | None, scale: int) -> Image.Im
     d = ImageDraw.Draw(out)
     pad = max(2, band // 8)
     font = _font(max(7, round(band * 0.34)))
-    label = f"ORDER  {order} soup"
-    icon = band - 2 * pad
-    width = min(img.width - 2 * pad, 3 * pad + icon + round(font.getlength(label)) + 2 * pad)
+    head, name, icon = "ORDER", f"{order} soup", band - 2 * pad
+    w_head, w_name = round(font.getlength(head)), round(font.getlength(name))
+    width = min(img.width - 2 * pad, w_head + icon + w_name + 4 * pad)
     d.rounded_rectangle((pad, pad, pad + width, band - pad), radius=pad, fill=PALETTE["card_bg"])
+    d.text((2 * pad, band / 2), head, fill=PALETTE["card_text"], font=font, anchor="lm")
     soup = sprites.frames()[sprites.soup_frame("done", *ORDER_SOUPS[order])].resize((icon, icon),
                                                                                  Image.Resampling.NEAREST)
-    out.paste(soup, (2 * pad, pad), soup)
-    d.text((3 * pad + icon + pad, band / 2), label, fill=PALETTE["card_text"], font=font, anchor="lm")
+    out.paste(soup, (2 * pad + w_head + pad // 2, pad), soup)
+    d.text((3 * pad + w_head + icon, band / 2), name, fill=PALETTE["card_text"], font=font, anchor="lm")
     return out

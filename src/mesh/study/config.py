@@ -12,7 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from mesh.agents.registry import agent_names
-from mesh.env.layout import load_layout
+from mesh.env.layout import ONION_DISP, TOMATO_DISP, load_layout
+from mesh.env.orders import DEFAULT_KINDS, check_kinds
 from mesh.errors import LayoutError
 from mesh.study.errors import StudyConfigError
 from mesh.study.texts import mode_texts
@@ -22,6 +23,31 @@ ADMIN_ENV = "MESH_STUDY_ADMIN_TOKEN"
 # in a lobby); mixed: a block of rounds with another participant and the rounds with agents.
 MODES = ("human-agent", "human-human", "mixed")
 TEST_PID_RE = re.compile(r"[A-Za-z0-9_.\-]{1,64}")  # the form of any participant id (mesh.study.web.PID_RE)
+SEERS = (0, 1, "human", "agent")
+KIND_DISPENSERS = {"onion": ONION_DISP, "tomato": TOMATO_DISP}
+
+
+@dataclass(frozen=True)
+class LayoutOrders:
+    """Orders on one layout (``[orders.<layout>]`` in study.toml; :mod:`mesh.env.orders`): an order per
+    soup, one of ``kinds``, shown to the ``seer`` only (chef 0 or 1, or in human-agent rounds the
+    ``"human"`` or the ``"agent"``); the ordered soup pays ``value``, any other soup 0."""
+
+    layout: str
+    seer: int | str = "human"
+    kinds: tuple[str, ...] = DEFAULT_KINDS
+    value: float = 20.0
+
+    def seer_chef(self, agent_index: int | None) -> int:
+        """The chef who sees the orders in a round whose agent plays ``agent_index`` (None: a pair round)."""
+        if isinstance(self.seer, int):
+            return self.seer
+        if agent_index is None:
+            raise StudyConfigError(f"orders on '{self.layout}': a human-human round needs seer = 0 or 1.")
+        return 1 - agent_index if self.seer == "human" else agent_index
+
+    def settings(self) -> dict[str, Any]:
+        return {"layout": self.layout, "seer": self.seer, "kinds": list(self.kinds), "value": self.value}
 
 
 @dataclass(frozen=True)
@@ -80,6 +106,8 @@ class StudyConfig:
     lobby_timeout_s: float = 120.0
     pair_countdown_s: float = 3.0
     partner_left: str = "requeue"
+    # orders one chef sees, per layout ([orders.<layout>] tables; docs/engine.md, "Orders")
+    orders: tuple[LayoutOrders, ...] = ()
     # simulated participants only (``mesh study simulate``): games step when the bots have sent their
     # step, never on a timer, and stored times are simulated time (mesh.study.clock); a browser never
     # sends steps, so a real study must leave it off
@@ -115,6 +143,10 @@ class StudyConfig:
     def resolved_admin_token(self) -> str:
         return self.admin_token or os.environ.get(ADMIN_ENV, "")
 
+    def orders_for(self, layout: str) -> LayoutOrders | None:
+        """The orders configured for ``layout`` (as the config names it), or None."""
+        return next((o for o in self.orders if o.layout == layout), None)
+
     def label_of(self, agent: str) -> str:
         return self.labels[self.agents.index(agent)]
 
@@ -131,6 +163,7 @@ class StudyConfig:
     def public_settings(self) -> dict[str, Any]:
         """Every setting except secrets (what the export and the database record of a server run keep)."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "admin_token"}
+        out["orders"] = [o.settings() for o in self.orders]
         return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
 
     def with_overrides(self, **kw: Any) -> StudyConfig:
@@ -201,6 +234,53 @@ class StudyConfig:
             raise StudyConfigError(f"the allow-list file '{self.allow_list_file}' does not exist.")
         if self.min_key_presses < 0 or self.max_games < 1 or not 0.05 <= self.flush_s <= 60:
             raise StudyConfigError("min_key_presses, max_games and flush_s must be sensible positive numbers.")
+        self._validate_orders()
+
+    def _validate_orders(self) -> None:
+        played = {*self.layouts, *self.pair_layouts, self.tutorial_layout}
+        paired = set(self.pair_layout_list) if self.has_pair_rounds else set()
+        if len({o.layout for o in self.orders}) != len(self.orders):
+            raise StudyConfigError("orders must not name a layout twice.")
+        for o in self.orders:
+            where = f"orders on '{o.layout}'"
+            if o.layout not in played:
+                raise StudyConfigError(f"{where}: the study plays no such layout (layouts, pair_layouts or "
+                                       f"tutorial_layout).")
+            if o.seer not in SEERS or isinstance(o.seer, bool):
+                raise StudyConfigError(f"{where}: seer must be 0, 1, \"human\" or \"agent\", got {o.seer!r}.")
+            if isinstance(o.seer, str) and o.layout in paired:
+                raise StudyConfigError(f"{where}: pairs play this layout, so seer must be chef 0 or 1.")
+            try:
+                check_kinds(o.kinds)
+            except ValueError as exc:
+                raise StudyConfigError(f"{where}: {exc}") from None
+            terrain = set(load_layout(o.layout).terrain.tolist())
+            missing = [k for k in o.kinds if KIND_DISPENSERS[k] not in terrain]
+            if missing:
+                raise StudyConfigError(f"{where}: the kitchen has no {' or '.join(missing)} dispenser for "
+                                       f"those orders.")
+            if not 0 < o.value <= 1000:
+                raise StudyConfigError(f"{where}: value must be a positive number of points (at most 1000).")
+
+
+def _orders(value: Any, where: str) -> tuple[LayoutOrders, ...]:
+    """``[orders.<layout>]`` tables (seer, kinds, value) as :class:`LayoutOrders` (checked in validate)."""
+    if isinstance(value, tuple | list) and all(isinstance(v, LayoutOrders) for v in value):
+        return tuple(value)  # already parsed (with_overrides, load_config's overrides)
+    if not isinstance(value, dict) or not all(isinstance(v, dict) for v in value.values()):
+        raise StudyConfigError(f"{where}: orders must be tables [orders.<layout>] with seer, kinds and value.")
+    out = []
+    for layout, spec in value.items():
+        unknown = sorted(set(spec) - {"seer", "kinds", "value"})
+        if unknown:
+            raise StudyConfigError(f"{where}: orders on '{layout}' has unknown setting '{unknown[0]}'.")
+        kinds, val = spec.get("kinds", list(DEFAULT_KINDS)), spec.get("value", 20.0)
+        if not isinstance(kinds, list) or isinstance(val, bool) or not isinstance(val, int | float):
+            raise StudyConfigError(f"{where}: orders on '{layout}' needs kinds as a list of names and value as "
+                                   f"a number.")
+        out.append(LayoutOrders(layout=str(layout), seer=spec.get("seer", "human"),
+                                kinds=tuple(str(k) for k in kinds), value=float(val)))
+    return tuple(out)
 
 
 def _coerce(raw: dict, where: str) -> dict:
@@ -209,6 +289,9 @@ def _coerce(raw: dict, where: str) -> dict:
     for key, value in raw.items():
         if key not in names:
             raise StudyConfigError(f"{where}: unknown setting '{key}'.")
+        if key == "orders":
+            out[key] = _orders(value, where)
+            continue
         default = getattr(StudyConfig(), key)
         try:
             if isinstance(default, tuple):

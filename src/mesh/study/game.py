@@ -24,6 +24,7 @@ import numpy as np
 from mesh.env.engine import Engine
 from mesh.env.features import featurize
 from mesh.env.layout import load_layout
+from mesh.env.orders import OrderedEngine
 from mesh.study.agent_files import agent_hash as files_agent_hash
 from mesh.study.agent_files import build_agent
 from mesh.study.clock import WALL_CLOCK, Clock
@@ -38,6 +39,16 @@ def engine_for(layout: str, rules: str) -> Engine:
     if key not in _ENGINES:
         _ENGINES[key] = Engine(load_layout(layout), rules=rules)
     return _ENGINES[key]
+
+
+def orders_for(cfg, layout: str, agent_index: int | None) -> OrderedEngine | None:  # noqa: ANN001 - a StudyConfig
+    """The order layer of a round on ``layout`` when the study config gives it orders, else None
+    (``agent_index``: the agent's chef; None in a human-human round)."""
+    spec = cfg.orders_for(layout)
+    if spec is None:
+        return None
+    return OrderedEngine(engine_for(layout, cfg.rules), seer=spec.seer_chef(agent_index), kinds=spec.kinds,
+                         value=spec.value)
 
 
 @dataclass
@@ -82,9 +93,10 @@ class Game(RoundRecord):
     def __init__(self, *, round_id: int, participant_id: int, stage_index: int, stage: dict, layout: str,
                  agent: str, agent_index: int, n_steps: int, step_s: float, rules: str, seed: int,
                  send: Callable[[str], None], clock: Clock = WALL_CLOCK,
-                 lockstep: bool = False):
+                 lockstep: bool = False, orders: OrderedEngine | None = None):
         super().__init__(round_id=round_id, participant_ids=[participant_id], engine=engine_for(layout, rules),
-                         n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep)
+                         n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep, orders=orders,
+                         order_seed=seed)
         self.participant_id = participant_id
         self.stage_index = stage_index
         self.stage = stage
@@ -119,10 +131,17 @@ class Game(RoundRecord):
     def send(self, msg: str) -> None:
         self._send(msg)
 
+    def send_frame(self) -> None:
+        """To the participant's browser (with the order only if the participant is the seer)."""
+        self._send(self.message(chef=self.human_index))
+
     def joint_action(self) -> tuple[np.ndarray, list]:
         joint = np.zeros((1, 2), np.int64)
         joint[0, self.human_index] = self.controls.next_action()
-        joint[0, self.agent_index] = int(self.agent.act(self.state, featurize(self.layout, self.state))[0])
+        # with orders the agent sees what it would in training: the 96 features and the order, which
+        # only the seer's row shows (OrderedEngine.featurize)
+        obs = featurize(self.layout, self.state) if self.orders is None else self.orders.featurize(self.state)
+        joint[0, self.agent_index] = int(self.agent.act(self.state, obs)[0])
         return joint, self.controls.take_keys()
 
     def observe(self, joint: np.ndarray, res) -> list | None:  # noqa: ANN001

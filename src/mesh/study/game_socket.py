@@ -19,7 +19,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from mesh.study.connection import Connection
 from mesh.study.db import Conflict
-from mesh.study.game import Game
+from mesh.study.game import Game, orders_for
 from mesh.study.lobby import (
     ALREADY_PLAYED,
     NO_ROUND,
@@ -229,14 +229,17 @@ class GameSocket:
         game = Game(round_id=round_id, participant_id=conn.pk, stage_index=i, stage=stage,
                     layout=stage["layout"], agent=stage["agent"], agent_index=ai, n_steps=n_steps,
                     step_s=cfg.step_s, rules=cfg.rules, seed=cfg.agent_seed * 1_000_003 + round_id,
-                    send=conn.push, clock=study.clock, lockstep=cfg.lockstep)
+                    send=conn.push, clock=study.clock, lockstep=cfg.lockstep,
+                    orders=orders_for(cfg, stage["layout"], ai))
         conn.game = game
         hello = {"type": "round", "kind": stage["kind"], "stage_index": i, "label": stage.get("label", ""),
                  "layout": layout_message(game.layout), "agent_index": ai,
                  "human_index": game.human_index, "n_steps": n_steps, "step_ms": cfg.step_ms,
                  "starts_in_ms": START_DELAY_S * 1000, "lockstep": cfg.lockstep}
+        if game.seen_order(game.human_index):
+            hello["sees_order"] = True  # the frames will carry the order: the page draws its card
         conn.push(json.dumps(hello))
-        conn.push(game.message())
+        conn.push(game.message(chef=game.human_index))
         study.scheduler.add(game, START_DELAY_S)
 
     def on_finish(self, game: RoundRecord) -> None:

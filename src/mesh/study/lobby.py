@@ -10,6 +10,7 @@ import time
 
 from mesh.study.connection import Connection
 from mesh.study.db import Conflict
+from mesh.study.game import orders_for
 from mesh.study.pairs import HUMAN, PairGame, PairSide
 from mesh.study.protocol import layout_message
 from mesh.study.state import StudyState
@@ -187,7 +188,8 @@ class Lobby:
             game = PairGame(round_ids=ids, participant_ids=[p["id"] for p in ps],
                             stage_indexes=[i for i, _ in stages], layout=layout, n_steps=cfg.round_steps,
                             step_s=cfg.step_s, rules=cfg.rules, sends=[c.push for c in conns], clock=study.clock,
-                            lockstep=cfg.lockstep)
+                            lockstep=cfg.lockstep, orders=orders_for(cfg, layout, None),
+                            order_seed=cfg.agent_seed * 1_000_003 + ids[0])
         except Exception:
             st.submit(st.abort_pair, ids)  # both attempts kept
             raise
@@ -199,8 +201,8 @@ class Lobby:
                                "layout": layout_message(game.layout), "agent_index": 1 - chef,
                                "human_index": chef, "n_steps": cfg.round_steps, "step_ms": cfg.step_ms,
                                "starts_in_ms": cfg.pair_countdown_s * 1000, "partner": True,
-                               "lockstep": cfg.lockstep}))
-            c.push(game.message())
+                               "lockstep": cfg.lockstep, **({"sees_order": True} if game.seen_order(chef) else {})}))
+            c.push(game.message(chef=chef))
         # a countdown (with chimes and the tab's title, in the page) before the first step: the
         # partner found may be waiting in another tab
         scheduler.add(game, cfg.pair_countdown_s)

@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from mesh.env.orders import OrderedEngine
 from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.controls import Controls
 from mesh.study.game import engine_for
@@ -29,9 +30,11 @@ class PairGame(RoundRecord):
 
     def __init__(self, *, round_ids: list[int], participant_ids: list[int], stage_indexes: list[int],
                  layout: str, n_steps: int, step_s: float, rules: str, sends: list[Callable[[str], None]],
-                 clock: Clock = WALL_CLOCK, lockstep: bool = False):
+                 clock: Clock = WALL_CLOCK, lockstep: bool = False, orders: OrderedEngine | None = None,
+                 order_seed: int = 0):
         super().__init__(round_id=round_ids[0], participant_ids=participant_ids, engine=engine_for(layout, rules),
-                         n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep)
+                         n_steps=n_steps, step_s=step_s, clock=clock, lockstep=lockstep, orders=orders,
+                         order_seed=order_seed)
         self.round_ids = list(round_ids)  # the scheduler's key is chef 0's, whose round records the steps
         self.stage_indexes = list(stage_indexes)
         self.sends = list(sends)
@@ -42,6 +45,11 @@ class PairGame(RoundRecord):
         """To both browsers."""
         for s in self.sends:
             s(msg)
+
+    def send_frame(self) -> None:
+        """Each browser its own frame: the order only in the seer's."""
+        for chef, s in enumerate(self.sends):
+            s(self.message(chef=chef))
 
     def joint_action(self) -> tuple[np.ndarray, list]:
         joint = np.array([[self.controls[0].next_action(), self.controls[1].next_action()]], np.int64)

@@ -22,6 +22,7 @@ import numpy as np
 from mesh.env.engine import Engine
 from mesh.env.events import EV_SERVE_SOUP
 from mesh.env.layout import Layout
+from mesh.env.orders import OrderedEngine
 from mesh.rollouts.fluency import fluency_metrics, pose_changed
 from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.protocol import encode_state_json
@@ -38,12 +39,15 @@ class RoundRecord:
     kind = "round"
 
     def __init__(self, *, round_id: int, participant_ids: list[int], engine: Engine, n_steps: int,
-                 step_s: float, clock: Clock = WALL_CLOCK, lockstep: bool = False):
+                 step_s: float, clock: Clock = WALL_CLOCK, lockstep: bool = False,
+                 orders: OrderedEngine | None = None, order_seed: int = 0):
         self.round_id = round_id
         self.participant_ids = list(participant_ids)
         self.engine = engine
         self.layout: Layout = engine.layout
-        self.state = engine.reset(1)
+        self.orders = orders  # None: a round without orders (the engine alone)
+        self.order_seed = order_seed
+        self.state = engine.reset(1) if orders is None else orders.reset(1, seed=order_seed)
         self.n_steps = n_steps
         self.step_s = step_s
         self.clock = clock
@@ -79,6 +83,10 @@ class RoundRecord:
     def send(self, msg: str) -> None:
         raise NotImplementedError
 
+    def send_frame(self) -> None:
+        """The new frame to every browser, each as :meth:`message` writes it for its chef."""
+        raise NotImplementedError
+
     # -- shared --------------------------------------------------------------------------------
     @property
     def humans(self) -> int:
@@ -89,16 +97,31 @@ class RoundRecord:
         """The time of chef 0's participant (the one whose round records the steps)."""
         return self.clock.now(self.participant_ids[0])
 
-    def message(self, kind: str = "s") -> str:
+    def seen_order(self, chef: int | None) -> str | None:
+        """The current order if ``chef`` may see it (the seer), else None (also in rounds without orders)."""
+        return None if self.orders is None or chef is None else self.orders.seen_order(0, chef)
+
+    def message(self, kind: str = "s", chef: int | None = None) -> str:
+        """The frame for the browser of ``chef``: the current order is in it only if that chef is the seer."""
         left = max(0.0, (self.n_steps - self.t) * self.step_s)
+        order = self.seen_order(chef)
+        extra = f',"order":"{order}"' if order else ""
         return (f'{{"type":"{kind}","t":{self.t},"left":{left:.2f},'
-                f'"soups":{self.soups},"state":{self.state_json}}}')
+                f'"soups":{self.soups}{extra},"state":{self.state_json}}}')
+
+    def order_settings(self) -> dict | None:
+        """What the round's orders were (stored with the round): seer chef, kinds, value and seed."""
+        o = self.orders
+        if o is None:
+            return None
+        return {"seer": int(o.seer[0]), "kinds": list(o.kinds), "value": o.value, "seed": self.order_seed}
 
     def tick(self, lateness_ms: float) -> None:
         """Advance one step: the actions, the engine, the record; the new frame to the browser(s)."""
         joint, keys = self.joint_action()
         before = self.state_json
-        res = self.engine.step(self.state, joint, check=False)
+        order = None if self.orders is None else self.orders.order_kind(0)
+        res = (self.orders or self.engine).step(self.state, joint, check=False)
         beliefs = self.observe(joint, res)
         for pk in self.participant_ids:
             self.clock.advance(pk, self.step_s)
@@ -109,7 +132,7 @@ class RoundRecord:
             "round_id": self.round_id, "t": self.t, "state": before, "a0": a0, "a1": a1, "e0": e0, "e1": e1,
             "reward": reward, "keys": json.dumps(keys) if keys else "[]",
             "beliefs": None if beliefs is None else json.dumps(np.round(np.asarray(beliefs)[0], 5).tolist()),
-            "server_ts": self.now(), "lateness_ms": round(lateness_ms, 3)})
+            "server_ts": self.now(), "lateness_ms": round(lateness_ms, 3), "order_kind": order})
         self.actions.append((a0, a1))
         self.events.append((e0, e1))
         self.pos.append((int(self.state.pos[0, 0]), int(self.state.pos[0, 1])))
@@ -121,7 +144,7 @@ class RoundRecord:
         self.state_json = encode_state_json(self.state)
         if self.done():
             self.finished = True
-        self.send(self.message())
+        self.send_frame()
 
     def take_rows(self) -> list[dict]:
         rows, self.rows = self.rows, []
@@ -141,8 +164,11 @@ class RoundRecord:
 
     def played(self, controls) -> dict:  # noqa: ANN001 - a mesh.study.controls.Controls
         """The columns every stored round gets, finished or aborted, for one participant's keyboard."""
-        return {"n_steps": self.t, "soups": int(self.soups), "key_presses": controls.key_presses,
-                "final_state": self.state_json, **controls.focus_record()}
+        out = {"n_steps": self.t, "soups": int(self.soups), "key_presses": controls.key_presses,
+               "final_state": self.state_json, **controls.focus_record()}
+        if self.orders is not None:
+            out["orders"] = json.dumps(self.order_settings())
+        return out
 
 
 SendFn = Callable[[str], None]

@@ -21,21 +21,23 @@ from mesh.errors import MeshError
 from mesh.study.config import load_config
 
 
+def _toml_value(k: str, v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list | tuple):
+        return f"[{', '.join(json.dumps(str(x)) for x in v)}]"
+    if isinstance(v, dict):  # an inline table (e.g. orders = {layout = {seer = 0, ...}})
+        return "{" + ", ".join(f"{json.dumps(str(key))} = {_toml_value(k, x)}" for key, x in v.items()) + "}"
+    raise TypeError(f"cannot write setting {k}={v!r} as TOML")
+
+
 def dump_toml(values: dict[str, Any]) -> str:
-    """TOML for flat settings of str, bool, int, float and lists of str."""
-    lines = []
-    for k, v in values.items():
-        if isinstance(v, bool):
-            lines.append(f"{k} = {'true' if v else 'false'}")
-        elif isinstance(v, int | float):
-            lines.append(f"{k} = {v!r}")
-        elif isinstance(v, str):
-            lines.append(f"{k} = {json.dumps(v)}")
-        elif isinstance(v, list | tuple):
-            lines.append(f"{k} = [{', '.join(json.dumps(str(x)) for x in v)}]")
-        else:
-            raise TypeError(f"cannot write setting {k}={v!r} as TOML")
-    return "\n".join(lines) + "\n"
+    """TOML for settings of str, bool, int, float, lists of str and tables of those."""
+    return "\n".join(f"{k} = {_toml_value(k, v)}" for k, v in values.items()) + "\n"
 
 
 def bind_socket(host: str, port: int) -> socket.socket:

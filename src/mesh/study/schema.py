@@ -101,6 +101,8 @@ rounds = sa.Table(
     # round of the participant playing chef 0; its own id there)
     sa.Column("partner_id", sa.Integer),
     sa.Column("pair_round_id", sa.Integer),
+    # rounds on a layout with orders (mesh.env.orders): {"seer", "kinds", "value", "seed"} as JSON
+    sa.Column("orders", sa.Text),
     sa.UniqueConstraint("participant_id", "stage_index", "attempt"),
 )
 
@@ -119,16 +121,18 @@ steps = sa.Table(
     sa.Column("beliefs", sa.Text),
     sa.Column("server_ts", sa.Float, nullable=False),
     sa.Column("lateness_ms", sa.Float, nullable=False),
+    # the order in force when the step began (rounds with orders; NULL otherwise)
+    sa.Column("order_kind", sa.String(16)),
 )
 
 STEP_COLUMNS = tuple(c.name for c in steps.columns if c.name != "id")
 
 # Columns added to the schema after its tables were first written (``simulated``; those of
-# human-human studies), each nullable or with a server default: a database of this schema version
+# human-human studies; the orders), each nullable or with a server default: a database of this schema version
 # without one gets it when opened (ALTER TABLE ... ADD COLUMN), so older study databases stay readable.
 ADDED_COLUMNS: dict[str, tuple[str, ...]] = {"participants": ("simulated", "ended"),
-                                             "rounds": ("partner_id", "pair_round_id"),
-                                             "server_runs": ("layouts",)}
+                                             "rounds": ("partner_id", "pair_round_id", "orders"),
+                                             "server_runs": ("layouts",), "steps": ("order_kind",)}
 
 # Columns that once had a length limit (String(n)) and now hold text of any length: an existing
 # database whose column still has the limit gets ALTER COLUMN ... TYPE TEXT when opened.

@@ -176,6 +176,25 @@
         ctx.fillText(name, x, h * 0.72);
         x += ctx.measureText(name).width + 2 * pad;
       }
+      this.drawOrder(h, w, pad, x);
+    }
+    drawOrder(h, w, pad, left) {
+      // The order card, right of the second HUD line, only when the frame carries an order: the
+      // server sends it to the chef who may see it alone. A cream card: "Order:", the ordered soup
+      // (as render_png's card draws it) and its name where the line has room.
+      const order = this.frame && this.frame.order, ctx = this.ctx, t = this.atlas.meta.tile;
+      this.canvas.dataset.order = order || "";
+      if (!order) return;
+      const icon = Math.round(h * 0.46), y = Math.round(h * 0.72 - icon / 2), head = "Order:", name = order + " soup";
+      const wHead = ctx.measureText(head).width, wName = ctx.measureText(name).width;
+      const full = left + wHead + icon + wName + 6 * pad <= w;
+      const cw = Math.round(wHead + icon + (full ? wName + pad / 2 : 0) + 2.5 * pad), x = Math.round(w - pad - cw);
+      ctx.fillStyle = "#fff8e1"; ctx.fillRect(x, y - 2, cw, icon + 4);
+      ctx.fillStyle = "#3b2a1a"; ctx.textAlign = "left"; ctx.fillText(head, x + pad, h * 0.72);
+      const pos = this.atlas.meta.frames[soupFrame("done", order === "tomato" ? 0 : 3, order === "tomato" ? 3 : 0)];
+      if (pos) ctx.drawImage(this.atlas.img, pos[0], pos[1], t, t, x + pad * 1.5 + wHead, y, icon, icon);
+      if (full) ctx.fillText(name, x + pad * 2 + wHead + icon, h * 0.72);
+      ctx.fillStyle = "#ffffff";
     }
   }
 
