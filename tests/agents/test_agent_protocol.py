@@ -10,7 +10,9 @@ import pytest
 
 from mesh.agents import Agent, agent_names, make_agent
 from mesh.agents.library import load
+from mesh.agents.registry import agent_layouts
 from mesh.env import Engine, featurize, load_layout
+from mesh.env.orders import OrderedEngine
 from mesh.env.state import N_ACTIONS, STAY
 
 LAYOUT = "cramped_room"
@@ -30,7 +32,11 @@ def layout():
     return load_layout(LAYOUT)
 
 
-@pytest.mark.parametrize("base", agent_names())
+def _seated(base: str) -> bool:
+    return agent_layouts(base) is not None
+
+
+@pytest.mark.parametrize("base", [b for b in agent_names() if not _seated(b)])
 def test_every_registered_agent_honours_the_agent_interface(base: str):
     layout = load_layout(GT_LAYOUT if base.startswith("gt") else LAYOUT)
     agent = make_agent(_name(base), layout, seed=3)
@@ -81,3 +87,30 @@ def test_the_scripted_cook_acts_only_where_its_action_probs_allow(layout):
         joint[:, 1] = other.act(state, obs)
         assert (probs[np.arange(8), joint[:, 0]] > 0).all()
         eng.step(state, joint)
+
+
+@pytest.mark.parametrize("base", [b for b in agent_names() if _seated(b)])
+def test_every_agent_of_a_hidden_order_kitchen_honours_the_agent_interface_in_its_seat(base: str):
+    # agents registered for kitchens with hidden orders: the seer (a partner) sees the order features
+    layout = load_layout(agent_layouts(base)[0])
+    seat = layout.order_seer if base.startswith("signal") and not base.startswith("signal-cook") else 1 - layout.order_seer
+    name = {"signal": "signal:train", "signal-switch": "signal-switch:train", "signal-cook": "signal-cook:matched:0"}.get(base, base)
+    agent = make_agent(name, layout, seed=3)
+    assert isinstance(agent, Agent)
+    n = 4
+    agent.reset(layout, seat, n=n)
+    eng = OrderedEngine(layout, seer=layout.order_seer, kinds=layout.order_kinds)
+    state = eng.reset(n, seed=5)
+    joint = np.full((n, 2), STAY, np.int64)
+    for _ in range(12):
+        obs = eng.featurize(state) if seat == layout.order_seer else featurize(layout, state)
+        probs = agent.action_probs(state, obs)
+        assert probs.shape == (n, N_ACTIONS) and (probs >= 0).all()
+        np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-6)
+        actions = np.asarray(agent.act(state, obs))
+        assert actions.shape == (n,) and ((actions >= 0) & (actions < N_ACTIONS)).all()
+        joint[:, seat] = actions
+        res = eng.step(state, joint)
+        agent.observe(joint.copy(), res)
+        beliefs = agent.beliefs()
+        assert beliefs is None or (beliefs.shape[0] == n and np.allclose(beliefs.sum(axis=1), 1.0))

@@ -25,7 +25,7 @@ import numpy as np
 from mesh.env.agent import Agent
 from mesh.env.events import EV_PICKUP_SOUP_POT
 from mesh.env.layout import Layout
-from mesh.env.state import NOTHING, ONION, STAY, TOMATO, GameState
+from mesh.env.state import N_ACTIONS, NOTHING, ONION, STAY, TOMATO, GameState
 from mesh.errors import MeshError
 from mesh.experiments.hidden.belief import ConventionBelief, decode
 from mesh.experiments.hidden.kitchens import Kitchen, kitchen, pot_contents, step_towards
@@ -102,6 +102,18 @@ class SignalCook(Agent):
         if signal < 0:
             return None
         return decode(label, signal)
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        """The action :meth:`act` would take now, as a one-hot row per game (the cook is deterministic
+        given its random stream, which this leaves where it was)."""
+        kind, rng = self._kind.copy(), self.rng.bit_generator.state
+        try:
+            picks = [self._act_one(state, g) for g in range(state.n)]
+        finally:
+            self._kind, self.rng.bit_generator.state = kind, rng
+        out = np.zeros((state.n, N_ACTIONS))
+        out[np.arange(state.n), picks] = 1.0
+        return out
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         self._state = state  # stepped in place: the state after the step when observe() runs

@@ -145,6 +145,23 @@ class SignalPartner(Agent):
         label = int(self._label[g]) ^ int(self._switched)
         return self.k.signal_cells[CONVENTION[label][order]]
 
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        """The distribution :meth:`act` draws from: ``epsilon`` spread over the 6 actions, then
+        ``idle`` on STAY, the rest on the scripted choice (computed without advancing the script)."""
+        if self.layout is None or self.n != state.n:
+            raise RuntimeError("call reset(layout, index) for the right number of games before action_probs().")
+        orders = np.argmax(obs[np.arange(state.n), self.index, -2:], axis=1)
+        signalled, stood = self._signalled.copy(), self._stood.copy()
+        try:
+            picks = [self._act_one(state, g, int(orders[g])) for g in range(state.n)]
+        finally:
+            self._signalled, self._stood = signalled, stood
+        eps, idle = self._eps, self._idle
+        out = np.repeat((eps / N_ACTIONS)[:, None], N_ACTIONS, axis=1)
+        out[:, STAY] += (1 - eps) * idle
+        out[np.arange(state.n), picks] += (1 - eps) * (1 - idle)
+        return out
+
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         if self.layout is None or self.n != state.n:
             raise RuntimeError("call reset(layout, index) for the right number of games before act().")
