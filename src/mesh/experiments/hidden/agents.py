@@ -10,7 +10,10 @@
   policy): ``hidden_br:<c>``, ``hidden_generalist``, ``hidden_history``; and over the responses,
   ``hidden-adapt`` (the label-given adaptive cook: :class:`BeliefCook` playing the response of the
   more likely class of :class:`mesh.experiments.hidden.belief.ConventionBelief`) and
-  ``hidden-permuted`` (the same with the classes swapped: the belief must point the right way).
+  ``hidden-permuted`` (the same with the classes swapped: the belief must point the right way);
+  ``hidden-mesh`` (MESH from data, :class:`MeshCook`: strategies found by HMM + K-means in team
+  games, a BC human model each, the belief over them and each strategy's response;
+  :mod:`mesh.experiments.hidden.models`) and ``hidden-mesh-permuted``.
 
 They play only on the hidden-order kitchens (``signal_*``); elsewhere the name is refused in one
 sentence.
@@ -28,8 +31,10 @@ from mesh.env.state import GameState
 from mesh.errors import MeshError
 from mesh.experiments.hidden.belief import ConventionBelief
 from mesh.experiments.hidden.cooks import SignalCook
+from mesh.experiments.hidden.data_belief import DataBelief
 from mesh.experiments.hidden.history import window
 from mesh.experiments.hidden.kitchens import LAYOUTS, kitchen
+from mesh.experiments.hidden.models import load_models
 from mesh.experiments.hidden.partners import CLASSES, SignalPartner, draw_styles
 from mesh.experiments.hidden.train import BR, GENERALIST, HISTORY
 from mesh.learn.history import HistoryAgent
@@ -142,6 +147,38 @@ class BeliefCook(Agent):
             self.belief.update(self._state, result)
 
 
+class MeshCook(BeliefCook):
+    """MESH from data: :class:`BeliefCook` over the found strategies' responses, its belief
+    :class:`mesh.experiments.hidden.data_belief.DataBelief` over their BC human models."""
+
+    name = "hidden-mesh"
+
+    def __init__(self, experts: list, models: list, mode: str = "adaptive", **kw):
+        super().__init__(experts, mode, **kw)
+        self.models = models
+
+    def reset(self, layout: Layout, index, n: int | None = None) -> None:
+        super().reset(layout, index, n)
+        self.belief = DataBelief(kitchen(layout.name), self.models, len(layout.order_kinds))
+        self.belief.reset(self.n)
+
+    def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        self.belief.see(obs)
+        return super().act(state, obs)
+
+    def observe(self, joint_actions: np.ndarray, result) -> None:
+        if self._state is not None:
+            self.belief.update(self._state, result, joint_actions)
+
+
+def mesh_cook(layout: Layout, mode: str = "adaptive", train_seed: int = 0, library: artifacts.Library = None,
+              **kw) -> MeshCook:
+    """MESH from data on ``layout``: the found strategies' BC models and each one's response."""
+    record, models = load_models(layout.name, library)
+    responses = [load_cook_policy(r, layout.name, train_seed, library) for r in record["responses"]]
+    return MeshCook(responses, models, mode, **kw)
+
+
 def experts(layout: Layout, train_seed: int = 0, library: artifacts.Library = None) -> list[PPOPolicy]:
     """The responses ``hidden_br_<c>`` of every class, in class order."""
     return [load_cook_policy(BR.format(c=c), layout.name, train_seed, library) for c in range(len(CLASSES))]
@@ -162,12 +199,15 @@ def _trained(name: str):
         if name == GENERALIST:
             policy = load_cook_policy(GENERALIST, layout.name, train_seed, library)
             return PPOAgent(policy, seed=seed, greedy=greedy, name=GENERALIST)
-        mode = "permuted" if name == "hidden-permuted" else "adaptive"
+        mode = "permuted" if name.endswith("-permuted") else "adaptive"
+        if name.startswith("hidden-mesh"):
+            return mesh_cook(layout, mode, train_seed, library, seed=seed, greedy=greedy, name=name)
         return BeliefCook(experts(layout, train_seed, library), mode, seed=seed, greedy=greedy, name=name)
     return factory
 
 
-for _name in ("hidden_br", GENERALIST, HISTORY, "hidden-adapt", "hidden-permuted"):
+for _name in ("hidden_br", GENERALIST, HISTORY, "hidden-adapt", "hidden-permuted", "hidden-mesh",
+              "hidden-mesh-permuted"):
     register(_name, _trained(_name), layouts=LAYOUTS)
 
 register("signal", _signal, layouts=LAYOUTS)

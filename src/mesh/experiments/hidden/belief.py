@@ -26,11 +26,12 @@ def decode(label: int, cell: int) -> int:
     return CONVENTION[label].index(cell)
 
 
-class ConventionBelief:
-    """The belief over the partner's class in N games, from what the cook sees."""
+class SoupTracker:
+    """Every served soup of N games as the cook sees it: the signal cell the partner last stood on
+    before the soup was started (-1: none), its ingredient and whether it paid."""
 
-    def __init__(self, kitchen: Kitchen, noise: float = NOISE):
-        self.kitchen, self.noise = kitchen, float(noise)
+    def __init__(self, kitchen: Kitchen):
+        self.kitchen = kitchen
         self.cells = np.asarray(kitchen.signal_cells, np.int64)
         self.reset(0)
 
@@ -38,11 +39,10 @@ class ConventionBelief:
         self.signal = np.full(n, -1, np.int64)  # signal cell shown since the last soup left the pot
         self.soup_signal = np.full(n, -1, np.int64)  # the signal the current soup was started on
         self.soup_kind = np.full(n, -1, np.int64)  # its ingredient (0 onion, 1 tomato)
-        self.log_belief = np.zeros((n, len(CLASSES)))
-        self.evidence = np.zeros(n, np.int64)  # served soups that were evidence
 
-    def update(self, state: GameState, result) -> None:
-        """One step: ``state`` after it, ``result`` its step result (with ``right`` under orders)."""
+    def update(self, state: GameState, result) -> list[tuple[int, int, int, bool]]:
+        """One step (``state`` after it, ``result`` with ``right`` under orders): the soups served in
+        it as ``(game, signal, kind, paid)``."""
         pos = state.pos[:, SEER].astype(np.int64)
         on = np.isin(pos, self.cells)
         self.signal[on] = (pos[on] == self.cells[1]).astype(np.int64)
@@ -53,15 +53,39 @@ class ConventionBelief:
             self.soup_kind[g] = 0 if code[g, p] == EV_POT_ONION else 1
         self.signal[(code == EV_PICKUP_SOUP_POT).any(axis=1)] = -1
         right = getattr(result, "right", None)
+        served = []
         for g in np.flatnonzero((code == EV_SERVE_SOUP).any(axis=1)):
-            s, kind = int(self.soup_signal[g]), int(self.soup_kind[g])
-            if s >= 0 and kind >= 0 and right is not None:
-                order = kind if right[g] > 0 else 1 - kind
+            paid = bool(right is not None and right[g] > 0)
+            served.append((int(g), int(self.soup_signal[g]), int(self.soup_kind[g]), paid))
+            self.soup_signal[g] = self.soup_kind[g] = -1
+            self.signal[g] = -1
+        return served
+
+
+class ConventionBelief(SoupTracker):
+    """The belief over the partner's class in N games, from what the cook sees."""
+
+    def __init__(self, kitchen: Kitchen, noise: float = NOISE):
+        self.noise = float(noise)
+        super().__init__(kitchen)
+
+    def reset(self, n: int) -> None:
+        super().reset(n)
+        self.log_belief = np.zeros((n, len(CLASSES)))
+        self.evidence = np.zeros(n, np.int64)  # served soups that were evidence
+
+    def update(self, state: GameState, result) -> list[tuple[int, int, int, bool]]:
+        """One step: ``state`` after it, ``result`` its step result (with ``right`` under orders)."""
+        served = super().update(state, result)
+        if getattr(result, "right", None) is None:
+            return served
+        for g, s, kind, paid in served:
+            if s >= 0 and kind >= 0:
+                order = kind if paid else 1 - kind
                 for c in range(len(CLASSES)):
                     self.log_belief[g, c] += np.log(1 - self.noise if decode(c, s) == order else self.noise)
                 self.evidence[g] += 1
-            self.soup_signal[g] = self.soup_kind[g] = -1
-            self.signal[g] = -1
+        return served
 
     def probs(self) -> np.ndarray:
         """(N, classes) posterior from an even prior."""
@@ -69,4 +93,4 @@ class ConventionBelief:
         return b / b.sum(axis=1, keepdims=True)
 
 
-__all__ = ["ConventionBelief", "decode", "NOISE"]
+__all__ = ["ConventionBelief", "SoupTracker", "decode", "NOISE"]

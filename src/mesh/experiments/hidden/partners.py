@@ -29,8 +29,8 @@ from mesh.experiments.hidden.kitchens import Kitchen, kitchen, pot_contents, pot
 
 CLASSES = ("left-onion", "left-tomato")  # class c shows order o on signal cell CONVENTION[c][o]
 CONVENTION = ((0, 1), (1, 0))
-PER_CLASS = 10
-SPLIT_SIZES = {"train": 4, "validation": 1, "test": 5}
+PER_CLASS = 30
+SPLIT_SIZES = {"train": 20, "validation": 5, "test": 5}  # styles per class
 STYLE_SEED = 31
 
 

@@ -5,6 +5,10 @@ a random start against the scripted signalling partners of the *training* split
 (:mod:`mesh.experiments.hidden.partners`), the reward by order with the 2019 shaping paid only for
 the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
 
+* ``hidden_models`` (first, per kitchen): MESH from data — strategies found by HMM + K-means in
+  team games of the training partners and a BC human model per strategy
+  (:mod:`mesh.experiments.hidden.models`); a strategy whose partners are not one class's gets its own
+  response ``hidden_cluster_<j>`` (``--steps``), trained with the responses;
 * ``hidden_br_<c>`` (``--steps`` steps each): the best response to class c's training partners;
 * ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as both
   responses together, which is all an adaptive cook over the responses holds (equal total compute);
@@ -25,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mesh.experiments import ConfigError, command_line
+from mesh.experiments.hidden import models
 from mesh.experiments.hidden.history import TOKENS, WINDOW, window
 from mesh.experiments.hidden.kitchens import LAYOUTS
 from mesh.experiments.hidden.partners import CLASSES, SignalPartner, styles_of
@@ -37,7 +42,8 @@ STEPS = 1_000_000
 BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
-NAMES = (*(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
+MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
+NAMES = (MODELS, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
 
 
 def ppo_config(steps: int, seed: int) -> PPOConfig:
@@ -46,16 +52,20 @@ def ppo_config(steps: int, seed: int) -> PPOConfig:
                      reward=RewardConfig(kind="baseline", shaping_horizon=float(steps)))
 
 
-def _job(layout: str, name: str, steps: int, seed: int) -> PolicyJob:
+def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None) -> PolicyJob:
+    """``members``: the partners of a found strategy (a ``hidden_cluster_<j>`` response)."""
     label = int(name.rsplit("_", 1)[1]) if name.startswith("hidden_br_") else None
-    partners = [s for s in styles_of("train") if label is None or s.label == label]
-    total = steps if label is not None else 2 * steps
+    partners = [s for s in styles_of("train") if (label is None or s.label == label)
+                and (members is None or s.name in members)]
+    response = label is not None or members is not None
+    total = steps if response else 2 * steps
     cfg = ppo_config(total, seed)
     memory = window(layout) if name == HISTORY else None
     key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), [s.to_dict() for s in partners],
                                      memory and [TOKENS, WINDOW]], sort_keys=True).encode()).hexdigest()[:12]
     work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-{key}"
-    partner = SignalPartner(partners, seed=10_000 + seed, name=f"signal:train{'' if label is None else f'-{label}'}")
+    tag = f"-{label}" if label is not None else (f"-{name}" if members is not None else "")
+    partner = SignalPartner(partners, seed=10_000 + seed, name=f"signal:train{tag}")
     return PolicyJob(layout, partner, cfg, work, memory=memory)
 
 
@@ -97,17 +107,29 @@ class Config:
 
 
 def main(config: Config) -> int:
-    """Every requested cook of every kitchen and seed, into ``out``: the responses of a seed train
-    together in one batch, each generalist in its own."""
+    """Every requested cook of every kitchen and seed, into ``out``: first each kitchen's found
+    strategies and BC models (``hidden_models``), then per seed the responses together in one batch
+    (with any found strategy's own response), each generalist in its own."""
     cmd = command_line("hidden-train", config)
     layouts, seeds = config.layout or list(LAYOUTS), config.seed or [0, 1, 2]
     names = config.name or list(NAMES)
+    clusters: dict[str, dict[str, list[str]]] = {lay: {} for lay in layouts}
+    for layout in layouts:
+        if MODELS in names:
+            t0 = time.perf_counter()
+            record = models.build(layout, config.out, cmd)
+            print(f"wrote {Path(config.out) / 'train' / layout / models.RECOGNITION}.json (ARI {record['ari']:.3f}, "
+                  f"N={record['n_hidden']}, K={record['k']}, responses {', '.join(record['responses'])}; "
+                  f"{time.perf_counter() - t0:.0f}s)", flush=True)
+            for j, r in enumerate(record["responses"]):
+                if r.startswith("hidden_cluster_"):
+                    clusters[layout][r] = sorted(p for p, c in record["partner_cluster"].items() if c == j)
     for seed in seeds:  # every kitchen's seed 0 first
         for layout in layouts:
-            groups = [[n for n in names if n.startswith("hidden_br_")], [n for n in names if n == GENERALIST],
-                      [n for n in names if n == HISTORY]]
+            groups = [[n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]),
+                      [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
             for group in (g for g in groups if g):
-                jobs = [_job(layout, n, config.steps, seed) for n in group]
+                jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n)) for n in group]
                 t0 = time.perf_counter()
                 results = train_many(jobs)
                 for n, job, res in zip(group, jobs, results, strict=True):
@@ -117,4 +139,4 @@ def main(config: Config) -> int:
     return 0
 
 
-__all__ = ["Config", "main", "NAMES", "BR", "GENERALIST", "HISTORY", "ppo_config", "STEPS"]
+__all__ = ["Config", "main", "NAMES", "BR", "GENERALIST", "HISTORY", "MODELS", "ppo_config", "STEPS"]
