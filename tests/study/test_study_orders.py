@@ -35,7 +35,7 @@ def _serve_soup(game, chef: int, soup) -> None:
 def test_the_config_reads_orders_per_layout_and_refuses_bad_ones(tmp_path):
     cfg = _config(orders={"orders_room": {"seer": "agent", "kinds": ["tomato", "onion"], "value": 30}})
     (spec,) = cfg.orders
-    assert cfg.orders_for("orders_room") is spec and cfg.orders_for("cramped_room") is None
+    assert cfg.orders_for("orders_room") == spec and cfg.orders_for("cramped_room") is None
     assert spec.seer_chef(agent_index=1) == 1 and spec.seer_chef(agent_index=0) == 0
     assert cfg.public_settings()["orders"] == [{"layout": "orders_room", "seer": "agent",
                                                 "kinds": ["tomato", "onion"], "value": 30.0}]

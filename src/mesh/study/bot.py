@@ -2,7 +2,10 @@
 
 A bot plays the human's chef with an agent (a noisy "greedy" cook by default; ``"keys"`` presses
 random keys without reading the state), pressing a key only when its action is not "stay", and
-answers the questionnaires from :class:`AnswerModel`.
+answers the questionnaires from :class:`AnswerModel`. On a hidden-order kitchen (the testbed's
+``signal_*`` layouts) it plays, by default, a signalling partner (:data:`TESTBED_AGENTS`) in the
+seer's seat and the adaptive scripted cook in the cook's; there its agent is given the order the
+frames carry (to the seer only) and each step's events (:mod:`mesh.study.frame_events`).
 
 Against a lockstep server (``lockstep = true``; the ``round`` message says so) the bot sends
 ``{"type": "step", "t": t}`` after its key for each frame, and its key times are the frame's
@@ -27,11 +30,17 @@ import numpy as np
 import websockets
 
 from mesh.agents import make_agent
+from mesh.agents.registry import agent_layouts
 from mesh.env.layout import load_layout, parse_layout
 from mesh.env.state import STAY
+from mesh.study.frame_events import FrameStepper, order_obs
 from mesh.study.protocol import decode_state
 
 KEYS_ONLY = "keys"  # a human_agent that presses random keys without reading the state (cheap, for load)
+DEFAULT_HUMAN_AGENT = "greedy:0.15"
+# The simulated participant's agent on a hidden-order kitchen of the testbed, by its seat (the
+# agents the ``hidden`` plugin registers; human_agent, when given, is played everywhere instead).
+TESTBED_AGENTS = {"seer": "signal:train", "cook": "signal-cook:adaptive"}
 KEY_OF = {0: "ArrowUp", 1: "ArrowDown", 2: "ArrowRight", 3: "ArrowLeft", 5: " "}
 
 
@@ -118,7 +127,7 @@ class BotResult:
 class Bot:
     """One simulated participant."""
 
-    def __init__(self, base: str, pid: str | None = None, *, human_agent: str = "greedy:0.15", seed: int = 0,
+    def __init__(self, base: str, pid: str | None = None, *, human_agent: str | None = None, seed: int = 0,
                  answers: AnswerModel | None = None, label_agents: dict[str, str] | None = None,
                  max_stages: int | None = None, press_stay: bool = False,
                  client: httpx.AsyncClient | None = None, label_resolver=None,
@@ -228,6 +237,15 @@ class Bot:
             raise RuntimeError(f"unknown stage {kind}")
         return await self._post(client, "/api/submit", {"stage_index": idx, "kind": kind, "answer": answer})
 
+    def agent_name(self, layout, human: int) -> str:  # noqa: ANN001 - a Layout
+        """The agent this bot plays in chef ``human``'s seat on ``layout``: ``human_agent`` if given,
+        else on a testbed kitchen the seat's :data:`TESTBED_AGENTS`, else :data:`DEFAULT_HUMAN_AGENT`."""
+        if self.human_agent is not None:
+            return self.human_agent
+        if layout.order_seer >= 0 and layout.name in (agent_layouts(TESTBED_AGENTS["seer"]) or ()):
+            return TESTBED_AGENTS["seer" if human == layout.order_seer else "cook"]
+        return DEFAULT_HUMAN_AGENT
+
     async def play(self, ws, pair: bool = False) -> dict:
         """Play the current round over ``ws`` until the server reports it done.
 
@@ -244,6 +262,9 @@ class Bot:
         lockstep = False
         step_ms = 0.0
         info: dict = {}
+        stepper: FrameStepper | None = None  # a hidden-order kitchen: the agent observes each step
+        kinds: tuple[str, ...] = ()
+        before = None  # the previous frame's state, order and own action
         while True:
             msg = json.loads(await asyncio.wait_for(ws.recv(), timeout=600 if pair else 60))
             kind = msg.get("type")
@@ -266,12 +287,23 @@ class Bot:
                 info = {"layout": lm["name"], "label": msg.get("label", ""), "kind": msg["kind"]}
                 if self.human_agent == KEYS_ONLY:
                     continue
-                agent = make_agent(self.human_agent, layout, seed=int(self.rng.integers(1 << 30)))
+                agent = make_agent(self.agent_name(layout, human), layout, seed=int(self.rng.integers(1 << 30)))
                 agent.reset(layout, human)
+                if layout.order_seer >= 0:
+                    stepper = FrameStepper(layout)
+                    kinds = tuple(msg.get("order_kinds") or layout.order_kinds)
             elif kind == "s" and (agent is not None or self.human_agent == KEYS_ONLY):
                 self.result.frames += 1
                 if self.human_agent == KEYS_ONLY:
                     a = int(self.rng.integers(0, 6))
+                elif stepper is not None:
+                    state, order = decode_state(msg["state"], layout), msg.get("order")
+                    if before is not None:
+                        res = stepper.between(before[0], state, human, before[2], before[1])
+                        if res is not None:
+                            agent.observe(None, res)
+                    a = int(agent.act(state, order_obs(layout, state, human, order, kinds))[0])
+                    before = (state, order, a)
                 else:
                     a = int(agent.act(decode_state(msg["state"], layout), None)[0])
                 # the key's time: the frame's simulated time in lockstep, else this machine's clock

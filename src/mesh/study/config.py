@@ -7,12 +7,13 @@ import re
 import secrets
 import tomllib
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 from mesh.agents.registry import agent_names
-from mesh.env.layout import ONION_DISP, TOMATO_DISP, load_layout
+from mesh.env.layout import ONION_DISP, TOMATO_DISP, Layout, load_layout
 from mesh.env.orders import DEFAULT_KINDS, check_kinds
 from mesh.errors import LayoutError
 from mesh.study.errors import StudyConfigError
@@ -31,23 +32,46 @@ KIND_DISPENSERS = {"onion": ONION_DISP, "tomato": TOMATO_DISP}
 class LayoutOrders:
     """Orders on one layout (``[orders.<layout>]`` in study.toml; :mod:`mesh.env.orders`): an order per
     soup, one of ``kinds``, shown to the ``seer`` only (chef 0 or 1, or in human-agent rounds the
-    ``"human"`` or the ``"agent"``); the ordered soup pays ``value``, any other soup 0."""
+    ``"human"`` or the ``"agent"``); the ordered soup pays ``value``, any other soup 0.
+
+    ``chef``: on a layout with hidden orders (``hidden_orders`` in its .layout file) the chef who sees
+    them there (``Layout.order_seer``), else -1. There the seats follow from it: with seer ``"human"``
+    (the default) the participant plays that chef and the agent the other one, with ``"agent"`` the
+    agent plays it, and pairs see the orders in that chef's seat (:meth:`StudyConfig.agent_seat`).
+    ``kinds`` empty: the layout's kinds (or onion and tomato)."""
 
     layout: str
     seer: int | str = "human"
-    kinds: tuple[str, ...] = DEFAULT_KINDS
+    kinds: tuple[str, ...] = ()
     value: float = 20.0
+    chef: int = -1
 
     def seer_chef(self, agent_index: int | None) -> int:
         """The chef who sees the orders in a round whose agent plays ``agent_index`` (None: a pair round)."""
         if isinstance(self.seer, int):
             return self.seer
+        if self.chef >= 0:
+            return self.chef  # the seats are arranged around the layout's seer (StudyConfig.agent_seat)
         if agent_index is None:
             raise StudyConfigError(f"orders on '{self.layout}': a human-human round needs seer = 0 or 1.")
         return 1 - agent_index if self.seer == "human" else agent_index
 
+    def agent_seat(self, position: int) -> int:
+        """The chef the agent plays on this layout when the study puts agents at ``position``."""
+        if self.chef < 0 or isinstance(self.seer, int):
+            return position
+        return self.chef if self.seer == "agent" else 1 - self.chef
+
     def settings(self) -> dict[str, Any]:
-        return {"layout": self.layout, "seer": self.seer, "kinds": list(self.kinds), "value": self.value}
+        out = {"layout": self.layout, "seer": self.seer, "kinds": list(self.kinds), "value": self.value}
+        return out if self.chef < 0 else {**out, "chef": self.chef}
+
+
+def _layout_or_none(name: str) -> Layout | None:
+    try:
+        return load_layout(name)
+    except LayoutError:
+        return None
 
 
 @dataclass(frozen=True)
@@ -143,9 +167,33 @@ class StudyConfig:
     def resolved_admin_token(self) -> str:
         return self.admin_token or os.environ.get(ADMIN_ENV, "")
 
+    @cached_property
+    def layout_orders(self) -> tuple[LayoutOrders, ...]:
+        """The orders of every played layout that has them: the ``[orders.<layout>]`` tables, and a
+        layout with ``hidden_orders`` gets its own (its seer chef, its kinds, seer ``"human"``) without
+        one; a table on such a layout overrides what it sets (docs/study.md, "Hidden-order kitchens")."""
+        given = {o.layout: o for o in self.orders}
+        played = [*self.layouts, *self.pair_layouts, self.tutorial_layout, *given]
+        out = []
+        for name in dict.fromkeys(played):
+            lay = _layout_or_none(name)
+            hidden = lay is not None and lay.order_seer >= 0
+            if name not in given and not hidden:
+                continue
+            o = given.get(name) or LayoutOrders(layout=name)
+            kinds = o.kinds or (lay.order_kinds if hidden else DEFAULT_KINDS)
+            out.append(replace(o, kinds=tuple(kinds), chef=lay.order_seer if hidden else -1))
+        return tuple(out)
+
     def orders_for(self, layout: str) -> LayoutOrders | None:
-        """The orders configured for ``layout`` (as the config names it), or None."""
-        return next((o for o in self.orders if o.layout == layout), None)
+        """The orders of ``layout`` (as the config names it): :attr:`layout_orders`, or None."""
+        return next((o for o in self.layout_orders if o.layout == layout), None)
+
+    def agent_seat(self, layout: str, position: int) -> int:
+        """The chef the agent plays on ``layout`` when the condition puts agents at ``position``: on a
+        hidden-order kitchen the seat its orders fix (:meth:`LayoutOrders.agent_seat`), else ``position``."""
+        o = self.orders_for(layout)
+        return position if o is None else o.agent_seat(position)
 
     def label_of(self, agent: str) -> str:
         return self.labels[self.agents.index(agent)]
@@ -163,7 +211,7 @@ class StudyConfig:
     def public_settings(self) -> dict[str, Any]:
         """Every setting except secrets (what the export and the database record of a server run keep)."""
         out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "admin_token"}
-        out["orders"] = [o.settings() for o in self.orders]
+        out["orders"] = [o.settings() for o in self.layout_orders]
         return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
 
     def with_overrides(self, **kw: Any) -> StudyConfig:
@@ -242,13 +290,14 @@ class StudyConfig:
         if len({o.layout for o in self.orders}) != len(self.orders):
             raise StudyConfigError("orders must not name a layout twice.")
         for o in self.orders:
-            where = f"orders on '{o.layout}'"
             if o.layout not in played:
-                raise StudyConfigError(f"{where}: the study plays no such layout (layouts, pair_layouts or "
-                                       f"tutorial_layout).")
+                raise StudyConfigError(f"orders on '{o.layout}': the study plays no such layout (layouts, "
+                                       f"pair_layouts or tutorial_layout).")
+        for o in self.layout_orders:
+            where = f"orders on '{o.layout}'"
             if o.seer not in SEERS or isinstance(o.seer, bool):
                 raise StudyConfigError(f"{where}: seer must be 0, 1, \"human\" or \"agent\", got {o.seer!r}.")
-            if isinstance(o.seer, str) and o.layout in paired:
+            if isinstance(o.seer, str) and o.layout in paired and o.chef < 0:
                 raise StudyConfigError(f"{where}: pairs play this layout, so seer must be chef 0 or 1.")
             try:
                 check_kinds(o.kinds)
@@ -261,6 +310,10 @@ class StudyConfig:
                                        f"those orders.")
             if not 0 < o.value <= 1000:
                 raise StudyConfigError(f"{where}: value must be a positive number of points (at most 1000).")
+        fixed = [lay for lay in self.layouts if self.agent_seat(lay, 0) == self.agent_seat(lay, 1)]
+        if self.counterbalance_agent_index and self.has_agent_rounds and len(fixed) == len(self.layouts):
+            raise StudyConfigError("counterbalance_agent_index cannot cross the chef positions: on hidden-order "
+                                   "kitchens the orders fix the seats (seer = 0 or 1 in [orders.<layout>] frees them).")
 
 
 def _orders(value: Any, where: str) -> tuple[LayoutOrders, ...]:
@@ -274,7 +327,7 @@ def _orders(value: Any, where: str) -> tuple[LayoutOrders, ...]:
         unknown = sorted(set(spec) - {"seer", "kinds", "value"})
         if unknown:
             raise StudyConfigError(f"{where}: orders on '{layout}' has unknown setting '{unknown[0]}'.")
-        kinds, val = spec.get("kinds", list(DEFAULT_KINDS)), spec.get("value", 20.0)
+        kinds, val = spec.get("kinds", []), spec.get("value", 20.0)
         if not isinstance(kinds, list) or isinstance(val, bool) or not isinstance(val, int | float):
             raise StudyConfigError(f"{where}: orders on '{layout}' needs kinds as a list of names and value as "
                                    f"a number.")

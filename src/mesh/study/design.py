@@ -10,7 +10,9 @@ A participant's *slot* (0, 1, ...) fixes their condition. Slots come in blocks; 
   equally often first in every layout and equally often at every round index, and one participant's
   orders alternate between layouts;
 * the labels: a cyclic rotation ``w``; agent ``j`` is shown as ``labels[(j + w) % K]``;
-* optionally the AI chef's position (``counterbalance_agent_index``): chef 0 or chef 1.
+* optionally the AI chef's position (``counterbalance_agent_index``): chef 0 or chef 1. On a
+  hidden-order kitchen the orders fix the seats instead (:meth:`StudyConfig.agent_seat`: the
+  participant sees the orders, the agent cooks), whatever the position.
 
 Over every complete block each cell of each of those factors is equally frequent
 (:func:`balance_counts`, :func:`is_balanced`). The server hands out the lowest free slot and takes
@@ -45,6 +47,11 @@ def balanced_latin_square(n: int) -> list[list[int]]:
 def agent_positions(cfg: StudyConfig) -> list[int]:
     """The AI chef positions crossed in a block: both when counterbalanced, else the configured one."""
     return [0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]
+
+
+def seat_positions(cfg: StudyConfig) -> list[int]:
+    """The chefs agents play over the study's layouts and positions (the cells of ``agent_index``)."""
+    return sorted({cfg.agent_seat(lay, p) for lay in cfg.layouts for p in agent_positions(cfg)})
 
 
 def block_size(cfg: StudyConfig) -> int:
@@ -94,7 +101,7 @@ def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
         stages.append({"kind": "check"})
     if cfg.tutorial:
         stages.append({"kind": "tutorial", "layout": cfg.tutorial_layout, "agent": cfg.tutorial_agent,
-                       "agent_index": ai})
+                       "agent_index": cfg.agent_seat(cfg.tutorial_layout, ai)})
     pairs = pair_stages(cfg, slot) if cfg.has_pair_rounds else []
     if cfg.pair_block == "first":
         stages += pairs
@@ -104,7 +111,7 @@ def plan_for(cfg: StudyConfig, slot: int) -> list[dict]:
         for agent in agents:
             common = {"layout": layout, "agent": agent, "label": label[agent], "round_index": round_index,
                       "layout_position": pos}
-            stages.append({"kind": "round", **common, "agent_index": ai})
+            stages.append({"kind": "round", **common, "agent_index": cfg.agent_seat(layout, ai)})
             stages.append({"kind": "likert", **common})
             round_index += 1
         if len(agents) > 1:
@@ -157,7 +164,7 @@ def balance_counts(cfg: StudyConfig, plans: list[list[dict]]) -> dict[str, dict[
     ``layout_position`` (layout, serial position), ``label_agent`` (label, agent), ``agent_index``
     (AI chef position, agent); keys are ``"a|b"``.
     """
-    return cell_counts(cfg.layouts, cfg.agents, cfg.labels, agent_positions(cfg),
+    return cell_counts(cfg.layouts, cfg.agents, cfg.labels, seat_positions(cfg),
                        [rounds_of(plan) for plan in plans])
 
 
@@ -196,7 +203,7 @@ def balanced_sizes(cfg: StudyConfig) -> list[int]:
 
     Adding a complete block keeps every family balanced, so N is balanced exactly when N modulo the
     block size is 0 or in this list."""
-    crossing = (cfg.layouts, cfg.agents, cfg.labels, agent_positions(cfg))
+    crossing = (cfg.layouts, cfg.agents, cfg.labels, seat_positions(cfg))
     total = cell_counts(*crossing, [])
     out = []
     for n in range(block_size(cfg)):

@@ -236,8 +236,8 @@ class GameSocket:
                  "layout": layout_message(game.layout), "agent_index": ai,
                  "human_index": game.human_index, "n_steps": n_steps, "step_ms": cfg.step_ms,
                  "starts_in_ms": START_DELAY_S * 1000, "lockstep": cfg.lockstep}
-        if game.seen_order(game.human_index):
-            hello["sees_order"] = True  # the frames will carry the order: the page draws its card
+        if game.seen_order(game.human_index):  # the frames will carry the order: the page draws its card
+            hello.update(sees_order=True, order_kinds=list(game.orders.kinds))
         conn.push(json.dumps(hello))
         conn.push(game.message(chef=game.human_index))
         study.scheduler.add(game, START_DELAY_S)

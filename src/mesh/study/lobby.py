@@ -197,11 +197,12 @@ class Lobby:
             self.deadlines.pop(c.pk, None)
         for chef, c in enumerate(conns):
             c.game = game.sides[chef]
+            seer = {"sees_order": True, "order_kinds": list(game.orders.kinds)} if game.seen_order(chef) else {}
             c.push(json.dumps({"type": "round", "kind": "pair", "stage_index": stages[chef][0], "label": "Partner",
                                "layout": layout_message(game.layout), "agent_index": 1 - chef,
                                "human_index": chef, "n_steps": cfg.round_steps, "step_ms": cfg.step_ms,
                                "starts_in_ms": cfg.pair_countdown_s * 1000, "partner": True,
-                               "lockstep": cfg.lockstep, **({"sees_order": True} if game.seen_order(chef) else {})}))
+                               "lockstep": cfg.lockstep, **seer}))
             c.push(game.message(chef=chef))
         # a countdown (with chimes and the tab's title, in the page) before the first step: the
         # partner found may be waiting in another tab

@@ -56,7 +56,7 @@ def _label_resolver(srv: ServerProcess, cfg):  # noqa: ANN001
 
 def simulate(participants: int, db_url: str, *, config: str | None = None, effect: float = 0.5,
              favoured: str | None = None, seed: int = 0, step_ms: float | None = None, round_s: float | None = None,
-             concurrency: int = 8, human_agent: str = "greedy:0.15", mode: str | None = None,
+             concurrency: int = 8, human_agent: str | None = None, mode: str | None = None,
              layouts: list[str] | None = None, jitter_s: float = 0.0) -> dict[str, Any]:
     """Run ``participants`` bots through a lockstep server on 127.0.0.1 storing into ``db_url``.
 
@@ -72,7 +72,8 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     are paired in the lobby and play together); ``layouts`` (names or .layout paths) replace the
     layouts of that mode's rounds. The result counts the rounds in which no soup was served
     (``zero_soup_rounds``). ``jitter_s`` pauses every bot message at random up to that long (the
-    test that the data do not depend on speed).
+    test that the data do not depend on speed). ``human_agent``: what every bot plays (default: a noisy
+    greedy cook, and on the testbed's hidden-order kitchens :data:`mesh.study.bot.TESTBED_AGENTS`).
     """
     extra: dict[str, Any] = {}
     if mode is not None:

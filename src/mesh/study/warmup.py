@@ -11,7 +11,7 @@ from mesh.env.features import featurize
 from mesh.env.layout import layout_source
 from mesh.study.agent_files import agent_hash, build_agent
 from mesh.study.config import StudyConfig
-from mesh.study.game import engine_for
+from mesh.study.game import engine_for, orders_for
 
 # "agent@layout" -> artefact hash, filled by warm_up (once per process: the server and its tests)
 WARM: dict[str, str] = {}
@@ -50,16 +50,19 @@ def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None
                 step(f"compiled the engine for {layout}")
             continue
         hashes = set()
-        for ai in ([0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]):
+        positions = [0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]
+        for ai in sorted({cfg.agent_seat(layout, p) for p in positions}):  # hidden-order kitchens fix the seat
             agent, files = build_agent(name, eng.layout, seed=0)
             hashes.add(agent_hash(agent, files))
             agent.reset(eng.layout, ai)
-            state = eng.reset(1)
+            orders = orders_for(cfg, layout, ai)  # as in a round: the order layer and its features
+            state = eng.reset(1) if orders is None else orders.reset(1)
             for _ in range(3):
-                a = int(agent.act(state, featurize(eng.layout, state))[0])
+                obs = featurize(eng.layout, state) if orders is None else orders.featurize(state)
+                a = int(agent.act(state, obs)[0])
                 joint = np.full((1, 2), 4, np.int64)
                 joint[0, ai] = a
-                res = eng.step(state, joint)
+                res = (orders or eng).step(state, joint)
                 agent.observe(joint, res)
                 agent.beliefs()
         (h,) = hashes  # both positions load the same files

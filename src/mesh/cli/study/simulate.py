@@ -30,6 +30,9 @@ def simulate(
                                     "(bots paired in the lobby play together) or mixed."),
     layout: list[str] | None = typer.Option(None, "--layout", help="Layout (name or .layout file) of the mode's "
                                             "rounds (repeatable; default: the config's)."),
+    human_agent: str | None = typer.Option(None, "--human-agent", help="The agent every simulated participant "
+                                           "plays (default: greedy:0.15; on the hidden-order kitchens signal:train "
+                                           "as the seer, signal-cook:adaptive as the cook)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
@@ -43,7 +46,7 @@ def simulate(
     check_database(db)
     with progress(f"simulating {participants} participants", quiet=quiet_for(as_json)):
         res = run(participants, db, config=str(config) if config else None, effect=effect, favoured=favoured,
-                  seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode,
+                  seed=seed, step_ms=step_ms, concurrency=concurrency, mode=mode, human_agent=human_agent,
                   layouts=[str(Path(x).resolve()) if x.endswith(".layout") else x for x in layout or []])
     zero = res["zero_soup_rounds"]
     typer.echo(json.dumps(res) if as_json else
