@@ -101,6 +101,9 @@ def verify(
         table.add_row(split, *(str(row[k]) for k in ("trials", "transitions", "matched", "reward_matched")))
     _stdout().print(table)
     typer.echo(f"serve count matches score in {result['serve_count_matches_score']} of {result['trials']} trials")
+    if "order_steps" in result:  # games with hidden orders (imported from a study)
+        typer.echo(f"hidden orders: the order replayed from each game's seed is the recorded one at "
+                   f"{result['order_matched']} of {result['order_steps']} steps (rewards by order)")
 
 
 @app.command("subtasks")
@@ -114,21 +117,30 @@ def subtasks(
     """Annotate every trial with the paper's 7 subtasks per player."""
     check_output(out, "--out")
     with loading("mesh data subtasks", quiet=quiet_for(as_json)):
-        from mesh.data.subtasks import subtask_counts, subtask_table  # noqa: PLC0415  heavy: pandas, the engine
+        from mesh.data.subtasks import (  # noqa: PLC0415  heavy: pandas, the engine
+            SUBTASKS,
+            TOMATO_SUBTASKS,
+            subtask_counts,
+            subtask_table,
+        )
     trials = _load(split=None if protocol == "all" else protocol, layouts=layout or None, quiet=quiet_for(as_json))
     with progress("annotating the subtasks", quiet=quiet_for(as_json)):
         table = subtask_table(trials)
         if out is not None:
             atomic_write(out, lambda p: table.to_csv(p, index=False))
         by_team = dict(tuple(table.groupby("team", sort=False)))
+        # kitchens with tomatoes add the ingredient kind (the 2019 trials keep the 7 columns)
+        tomatoes = any("T" in "".join(tr.grid) for tr in trials)
+        names = SUBTASKS + TOMATO_SUBTASKS if tomatoes else SUBTASKS
         rows = [{"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "score": tr.score,
-                 "counts": subtask_counts(by_team.get(tr.trial_id, table.iloc[:0]))} for tr in trials]
+                 "counts": subtask_counts(by_team.get(tr.trial_id, table.iloc[:0]), names)} for tr in trials]
     if as_json:
         typer.echo(json.dumps(rows))
         return
 
     t = Table(title="subtasks per trial (player 0 / player 1)")
-    for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve"):
+    more = ("tomato↑", "tomato↓", "t-soup↑", "t-soup↓", "t-serve") if tomatoes else ()
+    for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve", *more):
         t.add_column(col)
     for r in rows:
         c = r["counts"]

@@ -50,8 +50,16 @@ class Trial:
     time_elapsed: np.ndarray  # (T,) float32 seconds since the round started
     timestamps: np.ndarray  # (T,) float64 wall-clock milliseconds
     recorded_reward: np.ndarray  # (T,) float32, 5 per delivered soup
-    score: int  # recorded final score, 5 per soup
+    score: int  # recorded final score, 5 per soup (with hidden orders: per soup that was the ordered one)
     states: GameState = field(repr=False)  # T + 1 recorded states
+    # Hidden orders (mesh.env.orders; games imported from a study that had them), else orders None:
+    # the order in force at each step (index into order_kinds), the chef who saw it, what the ordered
+    # soup paid and the seed the game's orders were drawn from (None: not recorded).
+    orders: np.ndarray | None = field(default=None, repr=False)  # (T,) int8
+    order_seer: int = -1
+    order_kinds: tuple[str, ...] = ()
+    order_value: float = 20.0
+    order_seed: int | None = None
 
     @property
     def n_steps(self) -> int:
@@ -60,6 +68,18 @@ class Trial:
     @property
     def soups(self) -> int:
         return self.score // 5
+
+    @property
+    def has_orders(self) -> bool:
+        """Whether the game had hidden orders (recorded per step)."""
+        return self.orders is not None
+
+    def order_settings(self) -> dict | None:
+        """``{"seer", "kinds", "value", "seed"}`` of a game with hidden orders, else None."""
+        if self.orders is None:
+            return None
+        return {"seer": self.order_seer, "kinds": list(self.order_kinds), "value": self.order_value,
+                "seed": self.order_seed}
 
     @cached_property
     def layout_obj(self) -> Layout:
@@ -151,6 +171,9 @@ def save_store(trials: list[Trial], path: Path | None = None) -> Path:
     for i, tr in enumerate(trials):
         meta.append({"layout": tr.layout, "trial_id": tr.trial_id, "split": tr.split, "worker": tr.worker,
                      "grid": list(tr.grid), "score": tr.score})
+        if tr.orders is not None:  # only games with hidden orders (the 2019 store is as before)
+            meta[-1]["orders"] = tr.order_settings()
+            arrays[f"{i}/orders"] = np.asarray(tr.orders, np.int8)
         arrays[f"{i}/actions"] = tr.actions
         arrays[f"{i}/time_elapsed"] = tr.time_elapsed
         arrays[f"{i}/timestamps"] = tr.timestamps
@@ -176,11 +199,15 @@ def read_store(path: Path) -> list[Trial]:
             trials = []
             for i, m in enumerate(meta["trials"]):
                 states = GameState(**{f: z[f"{i}/s_{f}"] for f in _STATE_FIELDS})
+                o = m.get("orders")
+                extra = {} if o is None else {
+                    "orders": z[f"{i}/orders"], "order_seer": int(o["seer"]), "order_kinds": tuple(o["kinds"]),
+                    "order_value": float(o["value"]), "order_seed": None if o["seed"] is None else int(o["seed"])}
                 trials.append(Trial(
                     layout=m["layout"], trial_id=m["trial_id"], split=m["split"], worker=m["worker"],
                     grid=tuple(m["grid"]), actions=z[f"{i}/actions"], time_elapsed=z[f"{i}/time_elapsed"],
                     timestamps=z[f"{i}/timestamps"], recorded_reward=z[f"{i}/recorded_reward"],
-                    score=int(m["score"]), states=states,
+                    score=int(m["score"]), states=states, **extra,
                 ))
             return trials
     except DataError:

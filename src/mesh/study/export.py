@@ -290,6 +290,9 @@ def round_trials(eng: sa.Engine, kinds: tuple[str, ...] = ("round", "pair")) -> 
         batch = GameState.concat(states)
         batch.t[:] = np.arange(len(states), dtype=np.int32)
         serves = ((st["e0"] == EV_SERVE_SOUP).astype(int) + (st["e1"] == EV_SERVE_SOUP).astype(int)).to_numpy()
+        orders = _round_orders(r, st)
+        if orders:  # hidden orders: 5 per soup that paid, as the 2019 data count every soup
+            serves = np.rint(st["reward"].to_numpy(np.float64) / orders["order_value"]).astype(int)
         pid, number = info[r.participant_id]
         if r.kind == "pair":
             trial_id, worker = pair_trial_id(layout.name, int(r.id)), int(r.id)
@@ -300,8 +303,23 @@ def round_trials(eng: sa.Engine, kinds: tuple[str, ...] = ("round", "pair")) -> 
             worker=worker, grid=layout.grid, actions=st[["a0", "a1"]].to_numpy(np.int8),
             time_elapsed=(st["t"].to_numpy(np.float32) * float(r.step_ms) / 1000.0).astype(np.float32),
             timestamps=st["server_ts"].to_numpy(np.float64) * 1000.0,
-            recorded_reward=(5.0 * serves).astype(np.float32), score=5 * int(r.soups), states=batch))
+            recorded_reward=(5.0 * serves).astype(np.float32),
+            score=5 * int(serves.sum()) if orders else 5 * int(r.soups), states=batch, **orders))
     return trials
+
+
+def _round_orders(r, st: pd.DataFrame) -> dict:  # noqa: ANN001 - a row of the rounds table
+    """A round's hidden orders as :class:`mesh.data.trials.Trial` fields (rounds.orders, steps.order_kind);
+    {} for a round without orders."""
+    blob = getattr(r, "orders", None)
+    if not isinstance(blob, str) or not blob:
+        return {}
+    o = json.loads(blob)
+    kinds = tuple(o["kinds"])
+    index = {k: i for i, k in enumerate(kinds)}
+    return {"orders": np.array([index.get(k, -1) for k in st["order_kind"]], np.int8),
+            "order_seer": int(o["seer"]), "order_kinds": kinds, "order_value": float(o["value"]),
+            "order_seed": None if o.get("seed") is None else int(o["seed"])}
 
 
 KEYPRESS_COLUMNS = ["round_id", "t", "key", "action", "client_ts", "server_ts", "chef"]
