@@ -25,11 +25,13 @@ def layout_texts(cfg: StudyConfig) -> dict[str, str]:
 def warm_up_jobs(cfg: StudyConfig) -> list[tuple[str, str]]:
     """The (agent, layout) pairs a server builds before it serves (pair layouts as ``("", layout)``)."""
     jobs = [("", layout) for layout in (cfg.pair_layout_list if cfg.has_pair_rounds else ())]
-    agents = cfg.agents if cfg.has_agent_rounds else ()
-    names = sorted({*agents, cfg.tutorial_agent}) if cfg.tutorial or agents else []
-    for layout in sorted({*(cfg.layouts if cfg.has_agent_rounds else ()), cfg.tutorial_layout}):
-        jobs += [(name, layout) for name in names]
-    return jobs
+    # each agent where it plays: the rounds' agents on the rounds' kitchens, the tutorial's on its own
+    # (an agent registered for some kitchens only, as the hidden-order testbed's, is built nowhere else)
+    played = {(name, layout) for layout in (cfg.layouts if cfg.has_agent_rounds else ())
+              for name in (cfg.agents if cfg.has_agent_rounds else ())}
+    if cfg.tutorial:
+        played.add((cfg.tutorial_agent, cfg.tutorial_layout))
+    return jobs + sorted(played, key=lambda j: (j[1], j[0]))
 
 
 def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None:
