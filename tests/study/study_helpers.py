@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 
 import sqlalchemy as sa
 
@@ -85,3 +86,40 @@ def browser_marks() -> list:
     return [pytest.mark.browser,
             pytest.mark.skipif(not Path(CHROMIUM).exists(),
                                reason="Debian's chromium is not installed at /usr/bin/chromium")]
+
+
+# ---- the order card in a real browser (tests/study/test_browser_orders.py, test_browser_hidden.py) ----
+
+ORDER_CARD = [255, 248, 225]  # the order card's cream (game.js drawOrder)
+
+
+def ws_messages(page) -> list[str]:
+    """The text of every WebSocket message the page receives."""
+    got: list[str] = []
+    page.on("websocket", lambda ws: ws.on("framereceived", got.append))
+    return got
+
+
+def card_pixels(page) -> int:
+    """How many pixels of the canvas's HUD band have the card's colour."""
+    return page.evaluate("""(card) => {
+        const c = document.querySelector('canvas'), ctx = c.getContext('2d');
+        const h = Math.round(c.height * 0.2), d = ctx.getImageData(0, 0, c.width, h).data;
+        let n = 0;
+        for (let i = 0; i < d.length; i += 4) if (d[i] === card[0] && d[i + 1] === card[1] && d[i + 2] === card[2]) n++;
+        return n;
+    }""", ORDER_CARD)
+
+
+def play_round(pages, seconds: float = 30.0) -> list[int]:
+    """Press keys until the round is over on every page; the card pixels seen on each page (max)."""
+    deadline, presses, card = time.monotonic() + seconds, 0, [0] * len(pages)
+    while not all(p.locator("#round-done").is_visible() for p in pages):
+        assert time.monotonic() < deadline, "the round did not end"
+        for k, p in enumerate(pages):
+            if not p.locator("#round-done").is_visible():
+                card[k] = max(card[k], card_pixels(p))
+                p.keyboard.press(["ArrowLeft", "ArrowUp", " ", "ArrowRight"][(presses + k) % 4])
+        presses += 1
+        pages[0].wait_for_timeout(60)
+    return card

@@ -11,8 +11,15 @@ import zipfile
 
 import httpx
 import pandas as pd
-from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, EXPORT_HANG_GUARD_S, browser_marks
-from test_browser_orders import _card_pixels, _messages, _play
+from study_helpers import (
+    ADMIN,
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    EXPORT_HANG_GUARD_S,
+    browser_marks,
+    play_round,
+    ws_messages,
+)
 
 from mesh.env.layout import load_layout
 from mesh.study.browser_flow import consent_to_game
@@ -51,13 +58,13 @@ def test_the_participant_is_the_seer_of_signal_split_beside_the_adaptive_cook(ma
         page = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-        got = _messages(page)
+        got = ws_messages(page)
         consent_to_game(page, srv.base + "/?pid=hidden-seer")
         page.click("#start-round")
         page.wait_for_selector("#start-round", state="hidden", timeout=15000)
         sprites = {ch: page.evaluate(SPRITE_MATCH, [*xy, lay.width, ch]) for ch, xy in (("T", tomato), ("O", onion))}
         swapped = page.evaluate(SPRITE_MATCH, [*tomato, lay.width, "O"])  # the onion sprite is not what is there
-        (card,) = _play([page])
+        (card,) = play_round([page])
         browser.close()
     assert not errors, errors
     (hello,) = [json.loads(m) for m in got if json.loads(m)["type"] == "round"]

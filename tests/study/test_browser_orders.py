@@ -6,12 +6,19 @@ from __future__ import annotations
 
 import io
 import json
-import time
 import zipfile
 
 import httpx
 import pandas as pd
-from study_helpers import ADMIN, CHROMIUM, CHROMIUM_ARGS, EXPORT_HANG_GUARD_S, browser_marks
+from study_helpers import (
+    ADMIN,
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    EXPORT_HANG_GUARD_S,
+    browser_marks,
+    play_round,
+    ws_messages,
+)
 
 from mesh.study.browser_flow import consent_to_game
 
@@ -20,41 +27,6 @@ BASE = {"step_ms": 100.0, "round_s": 3.0, "tutorial": False, "demographics": Fal
         "layouts": ["orders_room"], "flush_s": 0.2}
 PAIRS = {**BASE, "mode": "human-human", "pair_layouts": ["orders_room"], "pair_countdown_s": 1.0,
          "orders": {"orders_room": {"seer": 0, "kinds": ["onion", "tomato"]}}}
-CARD = [255, 248, 225]  # the card's cream (game.js drawOrder)
-
-
-def _messages(page) -> list[str]:
-    """The text of every WebSocket message the page receives."""
-    got: list[str] = []
-    page.on("websocket", lambda ws: ws.on("framereceived", got.append))
-    return got
-
-
-def _card_pixels(page) -> int:
-    """How many pixels of the canvas's HUD band have the card's colour."""
-    return page.evaluate("""(card) => {
-        const c = document.querySelector('canvas'), ctx = c.getContext('2d');
-        const h = Math.round(c.height * 0.2), d = ctx.getImageData(0, 0, c.width, h).data;
-        let n = 0;
-        for (let i = 0; i < d.length; i += 4) if (d[i] === card[0] && d[i + 1] === card[1] && d[i + 2] === card[2]) n++;
-        return n;
-    }""", CARD)
-
-
-def _play(pages, seconds: float = 30.0) -> list[int]:
-    """Press keys until the round is over on every page; the card pixels seen on each page (max)."""
-    deadline, presses, card = time.monotonic() + seconds, 0, [0] * len(pages)
-    while not all(p.locator("#round-done").is_visible() for p in pages):
-        assert time.monotonic() < deadline, "the round did not end"
-        for k, p in enumerate(pages):
-            if not p.locator("#round-done").is_visible():
-                card[k] = max(card[k], _card_pixels(p))
-                p.keyboard.press(["ArrowLeft", "ArrowUp", " ", "ArrowRight"][(presses + k) % 4])
-        presses += 1
-        pages[0].wait_for_timeout(60)
-    return card
-
-
 def test_only_the_seer_sees_the_order_in_a_pair_round(make_server):
     from playwright.sync_api import sync_playwright
 
@@ -65,7 +37,7 @@ def test_only_the_seer_sees_the_order_in_a_pair_round(make_server):
         for name in ("oa", "ob"):
             page = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
             page.on("pageerror", lambda e: errors.append(str(e)))
-            seen.append(_messages(page))
+            seen.append(ws_messages(page))
             consent_to_game(page, srv.base + f"/?pid=orders-{name}")
             page.click("#start-round")
             pages.append(page)
@@ -73,7 +45,7 @@ def test_only_the_seer_sees_the_order_in_a_pair_round(make_server):
             p.wait_for_selector("#lobby", state="hidden", timeout=15000)
             p.wait_for_selector("#start-round", state="hidden", timeout=15000)
         orders_drawn = [p.evaluate("() => document.querySelector('canvas').dataset.order") for p in pages]
-        card = _play(pages)
+        card = play_round(pages)
         browser.close()
     assert not errors, errors
     rounds = [json.loads(m) for s in seen for m in s if json.loads(m)["type"] == "round"]
@@ -108,11 +80,11 @@ def test_the_human_seer_sees_the_card_in_a_round_with_an_agent(make_server):
         page = browser.new_context(viewport={"width": 1100, "height": 900}).new_page()
         errors: list[str] = []
         page.on("pageerror", lambda e: errors.append(str(e)))
-        got = _messages(page)
+        got = ws_messages(page)
         consent_to_game(page, srv.base + "/?pid=orders-solo")
         page.click("#start-round")
         page.wait_for_selector("#start-round", state="hidden", timeout=15000)
-        (card,) = _play([page])
+        (card,) = play_round([page])
         browser.close()
     assert not errors, errors
     frames = [json.loads(m) for m in got if json.loads(m)["type"] == "s"]
