@@ -11,7 +11,7 @@ from mesh.env.features import featurize
 from mesh.env.layout import layout_source
 from mesh.study.agent_files import agent_hash, build_agent
 from mesh.study.config import StudyConfig
-from mesh.study.game import engine_for
+from mesh.study.game import engine_for, orders_for
 
 # "agent@layout" -> artefact hash, filled by warm_up (once per process: the server and its tests)
 WARM: dict[str, str] = {}
@@ -25,11 +25,13 @@ def layout_texts(cfg: StudyConfig) -> dict[str, str]:
 def warm_up_jobs(cfg: StudyConfig) -> list[tuple[str, str]]:
     """The (agent, layout) pairs a server builds before it serves (pair layouts as ``("", layout)``)."""
     jobs = [("", layout) for layout in (cfg.pair_layout_list if cfg.has_pair_rounds else ())]
-    agents = cfg.agents if cfg.has_agent_rounds else ()
-    names = sorted({*agents, cfg.tutorial_agent}) if cfg.tutorial or agents else []
-    for layout in sorted({*(cfg.layouts if cfg.has_agent_rounds else ()), cfg.tutorial_layout}):
-        jobs += [(name, layout) for name in names]
-    return jobs
+    # each agent where it plays: the rounds' agents on the rounds' kitchens, the tutorial's on its own
+    # (an agent registered for some kitchens only, as the hidden-order testbed's, is built nowhere else)
+    played = {(name, layout) for layout in (cfg.layouts if cfg.has_agent_rounds else ())
+              for name in (cfg.agents if cfg.has_agent_rounds else ())}
+    if cfg.tutorial:
+        played.add((cfg.tutorial_agent, cfg.tutorial_layout))
+    return jobs + sorted(played, key=lambda j: (j[1], j[0]))
 
 
 def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None:
@@ -50,16 +52,19 @@ def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None
                 step(f"compiled the engine for {layout}")
             continue
         hashes = set()
-        for ai in ([0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]):
+        positions = [0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]
+        for ai in sorted({cfg.agent_seat(layout, p) for p in positions}):  # hidden-order kitchens fix the seat
             agent, files = build_agent(name, eng.layout, seed=0)
             hashes.add(agent_hash(agent, files))
             agent.reset(eng.layout, ai)
-            state = eng.reset(1)
+            orders = orders_for(cfg, layout, ai)  # as in a round: the order layer and its features
+            state = eng.reset(1) if orders is None else orders.reset(1)
             for _ in range(3):
-                a = int(agent.act(state, featurize(eng.layout, state))[0])
+                obs = featurize(eng.layout, state) if orders is None else orders.featurize(state)
+                a = int(agent.act(state, obs)[0])
                 joint = np.full((1, 2), 4, np.int64)
                 joint[0, ai] = a
-                res = eng.step(state, joint)
+                res = (orders or eng).step(state, joint)
                 agent.observe(joint, res)
                 agent.beliefs()
         (h,) = hashes  # both positions load the same files
