@@ -68,8 +68,8 @@ def _h_population_factory(layout: Layout, arg=None, seed=None, greedy: bool = Fa
 register("bc_all", _bc_factory("bc_all"))
 register("h_proxy", _bc_factory("h_proxy"))
 register("h_all", _bc_factory("bc_all", fixed_protocol="all"))
-register("bc", _bc_k_factory)
-register("h_chef", _h_chef_factory)
+register("bc", _bc_k_factory, form="<k>")
+register("h_chef", _h_chef_factory, form="<trial_id>:<player>")
 register("h_population", _h_population_factory)
 
 

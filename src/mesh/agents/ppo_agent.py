@@ -84,6 +84,6 @@ CONTROL_FILE = "baseline_plus_1m"
 register("baseline", ppo_factory("baseline", "baseline"))
 register(CONTROL, ppo_factory(CONTROL_FILE, CONTROL, fixed_protocol="train"))
 register("popgen", ppo_factory("popgen", "popgen"))
-register("strategy", ppo_factory("strategy_{k}", "strategy", index="a strategy index"))
+register("strategy", ppo_factory("strategy_{k}", "strategy", index="a strategy index"), form="<k>")
 
 __all__ = ["PPOAgent", "load_ppo_policy", "ppo_factory"]

@@ -21,6 +21,7 @@ from mesh.env.layout import Layout
 from mesh.errors import ArtifactError, MeshError
 
 Factory = Callable[..., Agent]
+_FORMS: dict[str, str] = {}  # name -> what follows its colon, for the names that take an argument
 _FACTORIES: dict[str, Factory] = {
     "random": lambda layout, arg=None, seed=None, **kw: RandomAgent(seed=seed),
     "stay": lambda layout, arg=None, seed=None, **kw: StayAgent(seed=seed),
@@ -35,9 +36,14 @@ class UnknownAgentError(MeshError):
     """An agent name is not known."""
 
 
-def register(name: str, factory: Factory) -> None:
-    """Make ``make_agent(name or name:arg, layout, ...)`` call ``factory(layout, arg, seed=..., **kw)``."""
+def register(name: str, factory: Factory, form: str | None = None) -> None:
+    """Make ``make_agent(name or name:arg, layout, ...)`` call ``factory(layout, arg, seed=..., **kw)``;
+    ``form`` says what follows the colon (``<k>``; ``[<epsilon>]`` where it may be left out)."""
     _FACTORIES[name] = factory
+    if form is not None:
+        _FORMS[name] = form
+    else:
+        _FORMS.pop(name, None)
 
 
 @functools.cache
@@ -59,6 +65,18 @@ def _load_plugins() -> None:
 def agent_names() -> list[str]:
     _load_plugins()
     return sorted(_FACTORIES)
+
+
+def agent_forms() -> dict[str, str | None]:
+    """Every registered name with what follows its colon (None: nothing)."""
+    _load_plugins()
+    return {name: _FORMS.get(name) for name in sorted(_FACTORIES)}
+
+
+def spelled_names() -> str:
+    """The names as a user types them: ``baseline, bc:<k>, ..., greedy[:<epsilon>], ..., strategy:<k>``."""
+    return ", ".join(name if form is None else f"{name}[:{form[1:-1]}]" if form.startswith("[") else f"{name}:{form}"
+                     for name, form in agent_forms().items())
 
 
 ACTION_RULES = ("sample", "argmax")
@@ -90,7 +108,7 @@ def make_agent(name: str, layout: Layout, seed: int | None = None, action_rule: 
     base, _, arg = name.partition(":")
     factory = _FACTORIES.get(base)
     if factory is None:
-        raise UnknownAgentError(f"unknown agent '{name}'; known agents: {', '.join(sorted(_FACTORIES))}.")
+        raise UnknownAgentError(f"unknown agent '{name}'; the agents are {spelled_names()}.")
     try:
         return factory(layout, arg or None, seed=seed, **kwargs)
     except FileNotFoundError as exc:

@@ -213,4 +213,4 @@ def _factory(layout: Layout, arg: str | None = None, seed: int | None = None, **
     return GreedyAgent(seed=seed, epsilon=eps)
 
 
-register("greedy", _factory)
+register("greedy", _factory, form="[<epsilon>]")

@@ -9,13 +9,36 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from mesh.cli.options import choice
+from mesh.cli.options import choice, trial_layout
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.errors import DataError, MeshError
-from mesh.paths import atomic_write, portable_path
+from mesh.paths import atomic_write, cache_dir, datasets_dir, portable_path
 
 app = typer.Typer(no_args_is_help=True)
+_click = typer.core._click  # the click that typer >= 0.29 ships
+
+
+def _check_trial_id(trial_id: str) -> None:
+    """A usage error for a trial id that no trial store in the cache holds, read from the stores' index
+    alone (numpy, no engine); nothing is checked before the first import (the command imports first)."""
+    import numpy as np  # noqa: PLC0415  heavy: numpy, only for the stores' index
+
+    stores = [*sorted(cache_dir().glob("trials-v*.npz")), *sorted(datasets_dir().glob("*/trials.npz"))]
+    ids: list[str] = []
+    for path in stores:
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                ids += [t["trial_id"] for t in json.loads(str(z["meta"]))["trials"]]
+        except Exception:  # noqa: BLE001 - a damaged store: the loader says so, in one sentence
+            return
+    if not stores or trial_id in ids:
+        return
+    import difflib  # noqa: PLC0415  only for a wrong id
+
+    near = difflib.get_close_matches(trial_id, ids, n=3, cutoff=0.6)
+    hint = f"did you mean {' or '.join(near)}?" if near else f"ids look like {', '.join(ids[:3])};"
+    raise typer.BadParameter(f"no trial '{trial_id}'; {hint} `mesh data list` lists them all.", param_hint="'TRIAL_ID'")
 
 
 def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None, quiet: bool = False):
@@ -49,13 +72,15 @@ def import_(
                                      "its games as a dataset instead of the 2019 trials."),
     name: str | None = typer.Option(None, "--name", help="With --study: the dataset's name, the prefix of its "
                                     "layout names (default: the database file's name)."),
-    rounds: str = typer.Option("pair", "--rounds", help="With --study: pair (human-human games), agent "
+    rounds: str = typer.Option("pair", "--rounds", callback=choice("pair", "agent", "all"), help="With --study: pair (human-human games), agent "
                                "(human-agent rounds) or all."),
-    test_share: float = typer.Option(0.25, "--test-share", help="With --study: the share of teams in the test "
+    test_share: float = typer.Option(0.25, "--test-share", min=0.0, max=1.0, help="With --study: the share of teams in the test "
                                      "split (the held-out human proxy), spread over the games in played order."),
     as_json: bool = typer.Option(False, "--json", help="With --study: print the summary as JSON."),
 ) -> None:
     """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
+    if name is not None and study is None:
+        raise _click.exceptions.UsageError("--name goes with --study DB_URL.")
     with loading("mesh data import", quiet=quiet_for(as_json)):
         from mesh.data.trials import _store_path  # noqa: PLC0415  heavy: numpy, the data floor
         from mesh.study.trials_import import import_study  # noqa: PLC0415  heavy: SQLAlchemy, the engine
@@ -70,8 +95,6 @@ def import_(
         for lay, n in res["layouts"].items():
             typer.echo(f"  layout {lay}: {n} trials")
         return
-    if name is not None:
-        raise MeshError("--name goes with --study DB_URL.")
     trials = _load(rebuild=force)
     typer.echo(f"{len(trials)} trials, {sum(t.n_steps for t in trials)} transitions in {portable_path(_store_path())}")
 
@@ -80,8 +103,8 @@ def import_(
 def verify(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
     chained: bool = typer.Option(False, "--chained", help="Also replay each trial from its start state alone."),
-    layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
-                                            "imported one (`mesh data import --study`)."),
+    layout: list[str] | None = typer.Option(None, "--layout", callback=trial_layout(), help="Only this layout "
+                                            "(repeatable), e.g. an imported one (`mesh data import --study`)."),
 ) -> None:
     """Replay every recorded transition with the engine and count the matches."""
     with loading("mesh data verify", quiet=quiet_for(as_json)):
@@ -108,8 +131,8 @@ def subtasks(
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
     protocol: str = typer.Option("all", callback=choice("all", "train", "test"), help="all (both splits) or train."),
     out: Path | None = typer.Option(None, help="Also write the team sequences (one row per subtask) as CSV."),
-    layout: list[str] | None = typer.Option(None, "--layout", help="Only this layout (repeatable), e.g. an "
-                                            "imported one (`mesh data import --study`)."),
+    layout: list[str] | None = typer.Option(None, "--layout", callback=trial_layout(), help="Only this layout "
+                                            "(repeatable), e.g. an imported one (`mesh data import --study`)."),
 ) -> None:
     """Annotate every trial with the paper's 7 subtasks per player."""
     check_output(out, "--out")
@@ -138,7 +161,7 @@ def subtasks(
 
 @app.command("list")
 def list_(
-    layout: str | None = typer.Option(None, help="Only this layout."),
+    layout: str | None = typer.Option(None, callback=trial_layout(), help="Only this layout."),
     as_json: bool = typer.Option(False, "--json", help="Print a JSON list, one object per trial."),
 ) -> None:
     """List the trials: id, split, steps, recorded score."""
@@ -159,7 +182,7 @@ def show(
     gif: Path | None = typer.Option(None, help="Write the whole trial (or --start..--stop) as an animated GIF."),
     start: int = typer.Option(0, help="First step of the GIF."),
     stop: int | None = typer.Option(None, help="Last step of the GIF (exclusive)."),
-    stride: int = typer.Option(1, help="Keep every n-th step in the GIF."),
+    stride: int = typer.Option(1, min=1, help="Keep every n-th step in the GIF."),
     fps: float = typer.Option(6.67, help="GIF frames per second (6.67 = the recorded 150 ms steps)."),
     scale: int | None = typer.Option(None, min=8, max=512,
                                      help="Pixels per kitchen cell (default 60 for the PNG, 45 for the GIF; multiples of 15 enlarge the 15-pixel art exactly)."),
@@ -167,6 +190,7 @@ def show(
     """Render a trial: ASCII to the terminal, a PNG of one step, an animated GIF."""
     check_output(png, "--png")
     check_output(gif, "--gif")
+    _check_trial_id(trial_id)
     with loading("mesh data show"):
         import numpy as np  # noqa: PLC0415  heavy: numpy
 

@@ -8,11 +8,13 @@ from pathlib import Path
 import typer
 
 from mesh.cli.ledger import invocation, say_recorded
-from mesh.cli.options import choice
+from mesh.cli.options import check_agent, choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
-from mesh.errors import MeshError
+from mesh.layout_names import STUDY_LAYOUTS
 from mesh.paths import portable_path
+
+_click = typer.core._click  # the click that typer >= 0.29 ships
 
 
 def _gt_test_members(names: list[str], layouts: list[str]) -> list[str]:
@@ -48,21 +50,22 @@ def command(
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
     if all_layouts == (layout is not None):
-        raise MeshError("give exactly one of --layout NAME or --all.")
+        raise _click.exceptions.UsageError("give exactly one of --layout NAME or --all.", ctx)
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
-        raise MeshError("--agent-index must be 0 or 1.")
+        raise typer.BadParameter("a chef is 0 or 1 (the engine's player index).", ctx, param_hint="'--agent-index'")
     train_seeds = tuple(train_seed or [0])
     if any(s < 0 for s in train_seeds):
-        raise MeshError("--train-seed must be at least 0.")
+        raise typer.BadParameter("a training seed is at least 0.", ctx, param_hint="'--train-seed'")
+    layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+    for name, option in ((agent, "--agent"), (partner, "--partner")):  # before anything heavy loads
+        check_agent(name, option, layouts, protocol, library)
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
-        from mesh.env.layout import STUDY_LAYOUTS  # noqa: PLC0415  heavy: numba
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
         from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba
     read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
         cells = [(lay, i) for lay in layouts for i in indices]
         step(0, total=len(cells))
         for lay, i in cells:

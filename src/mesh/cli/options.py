@@ -1,13 +1,25 @@
-"""Option checks shared by the commands: a value outside its choices, or a layout that does not exist, is a
-usage error (exit 2), found before the command loads anything heavy."""
+"""Option checks shared by the commands: a value outside its choices, a layout or an agent that does not
+exist, is a usage error (exit 2), found before the command loads anything heavy (from names and the
+library's small JSON manifests alone)."""
 
 from __future__ import annotations
 
+import json
+import os
 from collections.abc import Callable
+from pathlib import Path
 
 import typer
 
-from mesh.layout_names import imported_layout_names, layout_names, unknown_layout_message
+import mesh
+from mesh.layout_names import (
+    LAYOUT_ALIASES,
+    STUDY_LAYOUTS,
+    imported_layout_names,
+    layout_names,
+    unknown_layout_message,
+)
+from mesh.paths import cache_dir
 
 
 def choice(*allowed: str) -> Callable:
@@ -45,3 +57,173 @@ def layout(trainable: bool = False) -> Callable:
         return value
 
     return check
+
+
+def study_layout(note: str = "") -> Callable:
+    """A typer option callback that accepts only the five layouts of the 2019 trials (each value of a
+    repeatable option), as the strategy commands fit them; ``note`` follows the list in the message."""
+
+    def check(value):
+        values = value if isinstance(value, list | tuple) else [value]
+        bad = [v for v in values if v is not None and v not in STUDY_LAYOUTS]
+        if bad:
+            raise typer.BadParameter(f"unknown layout '{bad[0]}'; the layouts of the 2019 trials are "
+                                     f"{', '.join(STUDY_LAYOUTS)}{note}.", param_hint="'--layout'")
+        return value
+
+    return check
+
+
+def trial_layout() -> Callable:
+    """A typer option callback that accepts only layouts with trials (each value of a repeatable option):
+    the five of the 2019 trials (or their 2019 aliases) and those imported with study data."""
+
+    def check(value):
+        values = value if isinstance(value, list | tuple) else [value]
+        imported = imported_layout_names()
+        for name in (v for v in values if v is not None):
+            if name not in STUDY_LAYOUTS and name not in LAYOUT_ALIASES and name not in imported:
+                more = f" and the imported layouts {', '.join(imported)}" if imported else ""
+                raise typer.BadParameter(f"unknown layout '{name}'; the trials cover {', '.join(STUDY_LAYOUTS)}"
+                                         f"{more} (see `mesh data list`).", param_hint="'--layout'")
+        return value
+
+    return check
+
+
+def committed_strategies_dir() -> Path:
+    """The committed strategy results (``$MESH_STRATEGY_RESULTS`` when set), as
+    :func:`mesh.strategy.artefacts.committed_results_dir` finds them."""
+    env = os.environ.get("MESH_STRATEGY_RESULTS")
+    return Path(env) if env else Path(mesh.__file__).resolve().parent / "pretrained" / "strategies"
+
+
+# ---- agent names, checked from the library's manifests alone (no torch, no engine) ----
+
+# Every agent name the library and the ground-truth experiment (its `mesh.agents` entry point) register,
+# with what follows the colon of those that take one (None: nothing may follow; [...]: something may). The
+# registry says the
+# same (`mesh.agents.registry.agent_forms`; tests/cli/test_bad_inputs.py compares the two).
+AGENT_FORMS: dict[str, str | None] = {
+    "baseline": None, "baseline+1M": None, "bc": "<k>", "bc_all": None, "greedy": "[<epsilon>]", "gt": "<name>",
+    "gt-adapt": None, "gt-mesh": None, "gt-mesh-bayes": None, "gt_br": "<k>", "gt_generalist": None,
+    "h_all": None, "h_chef": "<trial_id>:<player>", "h_population": None, "h_proxy": None, "mesh": None,
+    "mesh-adapt": None, "mesh-bayes": None, "mesh-bc": None, "mesh-complement": None, "popgen": None,
+    "random": None, "stay": None, "strategy": "<k>",
+}
+# the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
+KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents",)
+GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
+
+
+def agent_list() -> str:
+    """The agent names as a user types them: ``baseline, bc:<k>, ..., strategy:<k>``."""
+    return ", ".join(_spelled(name, form) for name, form in AGENT_FORMS.items())
+
+
+def _spelled(name: str, form: str | None) -> str:
+    """``strategy:<k>``, ``greedy[:<epsilon>]`` or the plain name."""
+    if form is None:
+        return name
+    return f"{name}[:{form[1:-1]}]" if form.startswith("[") else f"{name}:{form}"
+
+
+def _other_plugins() -> bool:
+    """Whether an installed ``mesh.agents`` entry point beyond :data:`KNOWN_PLUGINS` may add names."""
+    from importlib.metadata import entry_points  # noqa: PLC0415  read only when an unknown name is met
+
+    return any(ep.module not in KNOWN_PLUGINS for ep in entry_points(group="mesh.agents"))
+
+
+def _library_roots(library: Path | None) -> list[Path]:
+    """The folders a library file is read from, in :func:`mesh.policies.artifacts.library_roots`' order."""
+    env = os.environ.get("MESH_PRETRAINED")
+    first = Path(library) if library is not None else Path(env) if env else cache_dir() / "library"
+    shipped = Path(env) if env else Path(mesh.__file__).resolve().parent / "pretrained"
+    return [first] if first.resolve() == shipped.resolve() else [first, shipped]
+
+
+def _manifest(protocol: str, layout: str, name: str, library: Path | None) -> dict | None:
+    """The JSON manifest of library file ``name`` (first found, as the loaders read it), or None."""
+    for root in _library_roots(library):
+        path = root / protocol / layout / f"{name}.json"
+        if path.is_file():
+            try:
+                return json.loads(path.read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                return None
+    return None
+
+
+def _strategy_count(layout: str, protocol: str) -> int | None:
+    """K of a study layout's committed strategies (the ``k`` that ``mesh train`` trains), else None."""
+    path = committed_strategies_dir() / protocol / f"{layout}.json"
+    if layout not in STUDY_LAYOUTS or not path.is_file():
+        return None
+    try:
+        return int(json.loads(path.read_text(encoding="utf-8"))["k"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _indices(base: str, n: int) -> str:
+    """``strategy:0 alone``, ``strategy:0 and strategy:1``, ``strategy:0 to strategy:3``."""
+    return f"{base}:0 alone" if n == 1 else f"{base}:0 and {base}:1" if n == 2 else f"{base}:0 to {base}:{n - 1}"
+
+
+def agent_problem(name: str, layouts: list[str], protocol: str = "train", library: Path | None = None) -> str | None:
+    """Why ``name`` cannot be an agent on ``layouts`` (one sentence), or None, from the names and the
+    library's small JSON files alone: an unknown name, a missing or surplus ``:<arg>``, an index past
+    the layout's strategies (``strategy:<k>``, ``bc:<k>``) or classes (``gt_br:<k>``), a ``gt:<name>``
+    or ``h_chef:<trial_id>:<player>`` that the layout's manifest does not list. What only loading
+    can tell (a missing file that ``mesh train`` makes) is left to the loaders."""
+    base, colon, arg = name.partition(":")
+    if base not in AGENT_FORMS:
+        if _other_plugins():
+            return None  # a plugin's name: the registry knows
+        return f"unknown agent '{name}'; the agents are {agent_list()}."
+    form = AGENT_FORMS[base]
+    if form is None:
+        return f"agent '{base}' takes nothing after a colon (got '{name}'); the agents are {agent_list()}." if colon else None
+    if form.startswith("["):  # greedy[:<epsilon>]: a share of random moves
+        try:
+            ok = not arg or 0.0 <= float(arg) <= 1.0
+        except ValueError:
+            ok = False
+        return None if ok else f"agent '{name}': the part after the colon is a share of random moves from 0 to 1."
+    if not arg:
+        return f"agent '{base}' needs {base}:{form}, e.g. {base}:0." if form == "<k>" else f"agent '{base}' needs {base}:{form}."
+    for lay in layouts:
+        if form == "<k>":
+            if not arg.isdigit():
+                return f"agent '{name}': the part after the colon is an index ({base}:0, {base}:1, ...)."
+            if base == "gt_br":
+                manifest = _manifest("train", lay, "ground_truth", library)
+                count = len(manifest.get("classes", [])) if manifest else None
+                what = "style classes of the ground-truth pool"
+            else:
+                count, what = _strategy_count(lay, protocol), f"{protocol} strategies"
+            if count is not None and int(arg) >= count:
+                return f"agent '{name}' does not exist on {lay}: it has {count} {what}, so {_indices(base, count)}."
+        elif base == "h_chef":
+            manifest = _manifest("train", lay, "population", library)
+            members = manifest.get("members") if manifest else None
+            if isinstance(members, list) and arg not in members:
+                trials = ", ".join(dict.fromkeys(m.rpartition(":")[0] for m in members))
+                return (f"no held-out chef '{arg}' on {lay}: members are h_chef:<trial_id>:<player> with player 0 "
+                        f"or 1 and trial_id one of {trials}.")
+        elif base == "gt" and arg not in GT_SPLITS:
+            manifest = _manifest("train", lay, "ground_truth", library)
+            partners = [p.get("name") for p in manifest.get("partners", [])] if manifest else None
+            if partners is not None and arg not in partners:
+                return (f"no ground-truth partner '{arg}' on {lay}; use gt:<split> ({', '.join(GT_SPLITS)}) "
+                        f"or gt:<partner> ({', '.join(map(str, partners))}).")
+    return None
+
+
+def check_agent(name: str, option: str, layouts: list[str], protocol: str = "train",
+                library: Path | None = None) -> None:
+    """A usage error (one line, status 2) for an agent name that :func:`agent_problem` refuses."""
+    problem = agent_problem(name, layouts, protocol, library)
+    if problem:
+        raise typer.BadParameter(problem, param_hint=f"'{option}'")

@@ -10,7 +10,11 @@ import os
 import tempfile
 from pathlib import Path
 
+import typer
+
 from mesh.errors import MeshError
+
+_click = typer.core._click  # the click that typer >= 0.29 ships
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -46,6 +50,17 @@ def check_output(path: Path | str | None, option: str, kind: str = "file") -> Pa
         reason = (exc.strerror or str(exc)).lower()
         raise MeshError(f"{option} {path} cannot be written: {folder} does not accept new files ({reason}).") from None
     return path
+
+
+def check_existing_database(url: str | None, option: str = "--db") -> None:
+    """A usage error now when the SQLite database ``url`` names a file that is not there (the commands
+    that read a study's data); other databases, and no URL, are checked on connecting."""
+    if not url or not url.startswith("sqlite:///"):
+        return
+    database = url.removeprefix("sqlite:///").partition("?")[0]
+    if database and database != ":memory:" and not database.startswith("file:") and not Path(database).is_file():
+        raise _click.exceptions.BadParameter(f"the study database '{database}' does not exist.",
+                                             param_hint=f"'{option}'")
 
 
 def check_database(url: str, option: str = "--db") -> None:

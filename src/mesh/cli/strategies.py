@@ -10,13 +10,37 @@ from pathlib import Path
 import typer
 
 from mesh.cli.ledger import invocation, say_recorded
-from mesh.cli.options import choice
+from mesh.cli.options import choice, committed_strategies_dir, study_layout
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, progress, quiet_for
-from mesh.errors import MeshError
+from mesh.errors import ArtifactError
+from mesh.layout_names import STUDY_LAYOUTS, unknown_layout_message
 from mesh.paths import cache_dir, portable_path
 
 app = typer.Typer(no_args_is_help=True)
+_click = typer.core._click  # the click that typer >= 0.29 ships
+
+
+def _result_file(layout: str, protocol: str, results_dir: Path | None) -> Path:
+    """The strategy result ``mesh strategies show`` reads, found from the file names alone: a layout with
+    none is a usage error naming the fitted layouts, a known layout not yet fitted an error naming the
+    fit that makes it (in the cache, where ``show`` looks)."""
+    if results_dir is not None:
+        roots = [Path(results_dir)]
+    else:
+        roots = [committed_strategies_dir()] if layout in STUDY_LAYOUTS else [committed_strategies_dir(),
+                                                                               cache_dir() / "strategies"]
+    for root in roots:
+        if (root / protocol / f"{layout}.json").is_file():
+            return root / protocol / f"{layout}.json"
+    fitted = sorted({p.stem for root in roots for p in (root / protocol).glob("*.json")})
+    where = f" in {portable_path(roots[0] / protocol)}" if results_dir is not None else ""
+    if results_dir is not None or unknown_layout_message(layout):
+        known = f"the fitted layouts are {', '.join(fitted)}" if fitted else "no layout is fitted there"
+        raise typer.BadParameter(f"no {protocol} strategies of '{layout}'{where}; {known}.", param_hint="'LAYOUT'")
+    raise ArtifactError(f"the layout {layout} has no {protocol} strategies yet; fit them with `mesh data subtasks "
+                        f"--layout {layout} --out events.csv` and `mesh strategies fit --input events.csv --layout "
+                        f"{layout} --protocol {protocol}` (docs/study.md).")
 
 
 def _command_line(argv: list[str]) -> str:
@@ -31,10 +55,12 @@ def fit(
     layout: list[str] = typer.Option(None, "--layout", help="Layout to fit (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="Fit every layout (the 5 study layouts, or every layout in --input)."),
     protocol: str = typer.Option("all", "--protocol", callback=choice("all", "train"), help="all: every team (as in the paper); train: train split only."),
-    input_file: Path = typer.Option(None, "--input", help="Your own CSV/JSONL of (team, time, player, subtask) rows."),
+    input_file: Path = typer.Option(None, "--input", exists=True, dir_okay=False,
+                                    help="Your own CSV/JSONL of (team, time, player, subtask) rows."),
     out: Path = typer.Option(None, "--out", help="Writes <out>/<protocol>/<layout>.json and _silhouette.png "
                              "(default: the cache, $MESH_CACHE/strategies)."),
-    representation: str = typer.Option("state_index", "--representation", help="state_index (paper), onehot or occupancy."),
+    representation: str = typer.Option("state_index", "--representation",
+                                       callback=choice("state_index", "onehot", "occupancy"), help="state_index (paper), onehot or occupancy."),
     restarts: int = typer.Option(5, "--restarts", help="Baum–Welch random restarts per N."),
     screen_iter: int = typer.Option(0, "--screen-iter", help="If > 0: EM iterations each restart gets before only the best goes on (default 0: every restart to convergence)."),
     seed: int = typer.Option(0, "--seed", help="The seed every other seed derives from."),
@@ -47,7 +73,9 @@ def fit(
 ) -> None:
     """Fit the recogniser over the (N, K) grid for one or all layouts and save the results."""
     if bool(layout) == all_layouts:
-        raise MeshError("Give either --layout NAME or --all (not both, not neither).")
+        raise _click.exceptions.UsageError("give either --layout NAME or --all (not both, not neither).")
+    if input_file is None:  # the 2019 trials: their five layouts (with --input, the file's)
+        study_layout(" (with --input, the layouts of your file)")(layout)
     wanted = None if all_layouts else list(layout)
     if out is None:
         out = cache_dir() / "strategies"
@@ -91,15 +119,17 @@ def fit(
 
 @app.command("show")
 def show(
-    layout: str = typer.Argument(..., help="Layout whose strategies to describe."),
+    layout: str = typer.Argument(..., help="Layout whose strategies to describe (a study layout, or one that "
+                                 "`mesh strategies fit` fitted)."),
     protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"),
                                   help="train (the strategies the shipped library is trained on) or all."),
     results_dir: Path = typer.Option(
-        None, "--dir", help="Folder that `fit --out` wrote (default: the committed results)."
+        None, "--dir", exists=True, file_okay=False, help="Folder that `fit --out` wrote (default: the committed results)."
     ),
     as_json: bool = typer.Option(False, "--json", help="Print the strategy descriptions as JSON."),
 ) -> None:
     """Print what each strategy of a fitted layout is: teams, roles, typical orders, soups."""
+    _result_file(layout, protocol, results_dir)  # before anything heavy loads
     with loading("mesh strategies show", quiet=quiet_for(as_json)):
         from mesh.strategy.artefacts import committed_results_dir, load_result  # noqa: PLC0415  heavy: the strategy floor
         from mesh.strategy.describe import format_descriptions  # noqa: PLC0415  heavy: as above
@@ -113,7 +143,8 @@ def show(
 
 @app.command("verify")
 def verify_cmd(
-    layout: list[str] = typer.Option(None, "--layout", help="Only this layout (repeatable; default all five)."),
+    layout: list[str] = typer.Option(None, "--layout", callback=study_layout(),
+                                     help="Only this layout (repeatable; default all five)."),
     protocol: list[str] = typer.Option(None, "--protocol", callback=choice("all", "train"), help="Only this protocol (repeatable; default all, train)."),
     no_stability: bool = typer.Option(False, "--no-stability", help="Skip the stability refits (faster)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
@@ -138,7 +169,7 @@ def verify_cmd(
 @app.command("assign")
 def assign_cmd(
     ctx: typer.Context,
-    layout: str = typer.Option(..., "--layout", help="A study layout."),
+    layout: str = typer.Option(..., "--layout", callback=study_layout(), help="A study layout."),
     protocol: str = typer.Option("train", "--protocol", callback=choice("train", "all"), help="Whose strategies: train (fitted on the train split) or all."),
     split: str = typer.Option("test", "--split", callback=choice("test", "train", "all"), help="Teams to label: test, train or all."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),

@@ -23,8 +23,9 @@ from mesh.cli.options import choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, quiet_for
-from mesh.errors import MeshError
 from mesh.paths import portable_path
+
+_click = typer.core._click  # the click that typer >= 0.29 ships
 
 
 class RichProgress:
@@ -186,24 +187,24 @@ def command(
                                             help="Layout to train (repeatable)."),
     all_layouts: bool = typer.Option(False, "--all", help="All five study layouts."),
     protocol: str = typer.Option("train", callback=choice("train", "all"), help="Data protocol: train (train split) or all."),
-    executor: str = typer.Option("local", help="Where jobs run: local (process pool) or ray."),
+    executor: str = typer.Option("local", callback=choice("local", "ray"), help="Where jobs run: local (process pool) or ray."),
     address: str | None = typer.Option(None, help="Ray cluster address (default: start a local one)."),
-    workers: int = typer.Option(1, help="Local parallel jobs (1 runs them in this process)."),
+    workers: int = typer.Option(1, min=1, help="Local parallel jobs (1 runs them in this process)."),
     together: int = typer.Option(1, min=1, help="PPO policies trained together in one job (the multi loop; "
                                  "1: one per job, with the default loop). Needs --eval-every 0."),
-    stage: list[str] | None = typer.Option(None, "--stage", help="Only these stages: bc, irl, ppo (repeatable)."),
+    stage: list[str] | None = typer.Option(None, "--stage", callback=choice("bc", "irl", "ppo"), help="Only these stages: bc, irl, ppo (repeatable)."),
     strategies: bool = typer.Option(True, help="Also train the strategy policies (needs strategy assignments)."),
     baseline: bool = typer.Option(True, help="Train the PPO_BC baseline."),
-    steps: int | None = typer.Option(None, help="PPO environment steps (default: per layout)."),
-    strategy_steps: int | None = typer.Option(None, help="PPO steps of the strategy policies (default: --steps)."),
-    n_envs: int | None = typer.Option(None, help="PPO parallel games."),
+    steps: int | None = typer.Option(None, min=1, help="PPO environment steps (default: per layout)."),
+    strategy_steps: int | None = typer.Option(None, min=1, help="PPO steps of the strategy policies (default: --steps)."),
+    n_envs: int | None = typer.Option(None, min=1, help="PPO parallel games."),
     shaping_horizon: float | None = typer.Option(None, help="Env steps over which the shaping anneals to 0."),
     ppo_set: list[str] | None = typer.Option(None, "--ppo", help="A PPOConfig field, KEY=VALUE (repeatable)."),
     seed: int = typer.Option(0, help="Random seed of every stage."),
     ppo_seed: list[int] | None = typer.Option(None, "--ppo-seed", help="PPO training seed (repeatable; default "
                                               "--seed). Seed s > 0 saves baseline-s<s>, strategy_<k>-s<s>."),
-    eval_games: int = typer.Option(100, help="h_proxy games per position after PPO (0: none)."),
-    eval_every: int = typer.Option(500_000, help="Env steps between h_proxy checks during PPO (0: none)."),
+    eval_games: int = typer.Option(100, min=0, help="h_proxy games per position after PPO (0: none)."),
+    eval_every: int = typer.Option(500_000, min=0, help="Env steps between h_proxy checks during PPO (0: none)."),
     as_json: bool = typer.Option(False, "--json", help="Print the report as JSON."),
     progress: bool = typer.Option(True, help="Show progress bars (stderr)."),
     figure: Path | None = typer.Option(None, help="Also draw the learning curves (soups vs env steps) here."),
@@ -214,11 +215,16 @@ def command(
                                       "package's library (src/mesh/pretrained), replacing shipped files."),
 ) -> None:
     """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
-    """Train BC, IRL and PPO (baseline and strategies) for the layouts; finished steps are skipped."""
-    if all_layouts and layout:
-        raise MeshError("give either --layout or --all, not both.")
+    if all_layouts == bool(layout):
+        raise _click.exceptions.UsageError("give either --layout NAME or --all (not both, not neither).")
     if out is not None and into_package:
-        raise MeshError("give either --out DIR or --into-package, not both.")
+        raise _click.exceptions.UsageError("give either --out DIR or --into-package, not both.")
+    seeds = list(ppo_seed or [])
+    if any(s < 0 for s in seeds) or len(set(seeds)) != len(seeds):
+        raise typer.BadParameter(f"PPO seeds are distinct and at least 0, got {seeds}.", param_hint="'--ppo-seed'")
+    if together > 1 and eval_every > 0:
+        raise _click.exceptions.UsageError("--together trains without h_proxy checks during training; add "
+                                           "--eval-every 0.")
     with loading("mesh train", quiet=quiet_for(as_json) or not progress):
         from mesh.env.layout import STUDY_LAYOUTS  # noqa: PLC0415  heavy: numba
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor

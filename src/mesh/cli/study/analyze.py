@@ -7,9 +7,9 @@ from pathlib import Path
 
 import typer
 
-from mesh.cli.outputs import check_output
+from mesh.cli.options import choice
+from mesh.cli.outputs import check_existing_database, check_output
 from mesh.cli.progress import loading, progress, quiet_for
-from mesh.errors import MeshError
 
 
 def analyze(
@@ -18,37 +18,34 @@ def analyze(
     out: Path = typer.Option(Path("study-analysis"), "--out", help="Folder for the report."),
     as_json: bool = typer.Option(False, "--json", help="Print the result as JSON."),
     alpha: float = typer.Option(0.05, "--alpha", help="Significance level."),
-    gg: str = typer.Option("mauchly", "--gg", help="Greenhouse-Geisser correction: mauchly (where Mauchly's "
+    gg: str = typer.Option("mauchly", "--gg", callback=choice("mauchly", "always", "never"), help="Greenhouse-Geisser correction: mauchly (where Mauchly's "
                            "test rejects sphericity, the paper's), always or never."),
-    mauchly: str = typer.Option("second-order", "--mauchly", help="Mauchly's chi-square approximation: "
+    mauchly: str = typer.Option("second-order", "--mauchly", callback=choice("second-order", "first-order"), help="Mauchly's chi-square approximation: "
                                 "second-order (R's mauchly.test) or first-order (SPSS)."),
-    key_press_stat: str = typer.Option("mean", "--key-press-stat", help="The 3-SD key-press outlier rule on each "
+    key_press_stat: str = typer.Option("mean", "--key-press-stat", callback=choice("mean", "total"), help="The 3-SD key-press outlier rule on each "
                                        "participant's mean key presses per round, or their total."),
-    eta_squared: str = typer.Option("partial", "--eta-squared", help="The eta squared report.md prints: partial "
+    eta_squared: str = typer.Option("partial", "--eta-squared", callback=choice("partial", "generalized", "classical"),
+                                    help="The eta squared report.md prints: partial "
                                     "(the paper's), generalized or classical (all three are in the JSON/CSV)."),
-    config: Path | None = typer.Option(None, "--config", help="The study.toml the data were collected with: "
+    config: Path | None = typer.Option(None, "--config", exists=True, dir_okay=False, help="The study.toml the data were collected with: "
                                        "its digest goes into the report's provenance."),
     include_out_of_design: bool = typer.Option(False, "--include-out-of-design", help="Also analyse finishers "
                                                "who do not own a counterbalancing slot (listed either way)."),
 ) -> None:
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
+    if not 0 < alpha < 1:
+        raise typer.BadParameter("a significance level lies strictly between 0 and 1.", param_hint="'--alpha'")
+    check_existing_database(db)
     check_output(out, "--out", kind="dir")
     with loading("mesh study analyze", quiet=quiet_for(as_json)):
         from mesh.analysis.options import AnalysisOptions  # noqa: PLC0415  heavy: the analysis floor
         from mesh.analysis.report import analyze_db  # noqa: PLC0415  heavy: statsmodels, SQLAlchemy
         from mesh.provenance import file_digest  # noqa: PLC0415  beside the others
         from mesh.study.locations import default_study_db  # noqa: PLC0415  heavy: the study floor
-    try:
-        options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
-                                  eta_squared=eta_squared, include_out_of_design=include_out_of_design)
-    except MeshError as exc:
-        typer.echo(f"error: {exc}", err=True)
-        raise typer.Exit(2) from None
+    options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
+                              eta_squared=eta_squared, include_out_of_design=include_out_of_design)
     digests = {}
     if config is not None:
-        if not config.is_file():
-            typer.echo(f"error: the study config '{config}' does not exist.", err=True)
-            raise typer.Exit(2)
         digests["study_config"] = file_digest(config)
     db = db or default_study_db()
     with progress(f"analysing {db}", quiet=quiet_for(as_json)):

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.options import choice
-from mesh.cli.outputs import check_output
+from mesh.cli.outputs import check_existing_database, check_output
 from mesh.cli.progress import loading, progress
 
 
@@ -21,6 +21,7 @@ def export(
                                       "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
+    check_existing_database(db)
     check_output(out, "--out", kind="dir")
     with loading("mesh study export"):
         from mesh.study.export import export as run  # noqa: PLC0415  heavy: pandas, SQLAlchemy

@@ -12,7 +12,7 @@ from mesh.cli.progress import loading, progress, quiet_for
 
 def plan(
     participants: int = typer.Option(..., "--participants", min=1, max=100_000, help="Participants (slots 0..N-1)."),
-    config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
+    config: Path | None = typer.Option(None, "--config", exists=True, dir_okay=False, help="study.toml (default: the shipped one)."),
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""

@@ -14,7 +14,7 @@ DB_HELP = "Database URL (default: the config's, else $MESH_CACHE/study/study.db)
 
 
 def serve(
-    config: Path | None = typer.Option(None, "--config", help="study.toml (default: the shipped one)."),
+    config: Path | None = typer.Option(None, "--config", exists=True, dir_okay=False, help="study.toml (default: the shipped one)."),
     db: str | None = typer.Option(None, "--db", help=DB_HELP),
     host: str = typer.Option("127.0.0.1", help="Interface to bind (127.0.0.1 unless told otherwise)."),
     port: int = typer.Option(8000, min=0, max=65535, help="TCP port (0: any free port)."),

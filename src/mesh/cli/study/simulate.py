@@ -3,13 +3,32 @@
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import typer
 
+import mesh
+from mesh.cli.options import choice
+from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_database
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.paths import portable_path
+
+SHIPPED_CONFIG = Path(mesh.__file__).resolve().parent / "study" / "static" / "study.toml"
+
+
+def _study_agents(config: Path | None) -> list[str] | None:
+    """The agents of the study config (the shipped one, then ``config`` over it), read as TOML alone; None
+    when the file cannot be read (loading the config says why)."""
+    try:
+        raw = tomllib.loads(SHIPPED_CONFIG.read_text(encoding="utf-8"))
+        if config is not None:
+            raw.update(tomllib.loads(Path(config).read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+    agents = raw.get("agents")
+    return [str(a) for a in agents] if isinstance(agents, list) else None
 
 
 def simulate(
@@ -20,19 +39,23 @@ def simulate(
     effect: float = typer.Option(0.5, "--effect", help="Likert points (and preference bias) for the favoured agent."),
     favoured: str | None = typer.Option(None, help="The favoured agent (default: the config's first)."),
     seed: int = typer.Option(0, "--seed"),
-    config: Path | None = typer.Option(None, "--config", help="study.toml (layouts, agents)."),
+    config: Path | None = typer.Option(None, "--config", exists=True, dir_okay=False, help="study.toml (layouts, agents)."),
     step_ms: float | None = typer.Option(None, "--step-ms", min=5.0, max=5000.0,
                                          help="Step length stored for the simulated rounds (default: the "
                                               "config's; rounds keep their step count). The simulation runs in "
                                               "lockstep, so it never changes what the bots play."),
     concurrency: int = typer.Option(10, min=1, max=100, help="Participants playing at once."),
-    mode: str | None = typer.Option(None, "--mode", help="Override the config's mode: human-agent, human-human "
+    mode: str | None = typer.Option(None, "--mode", callback=choice("human-agent", "human-human", "mixed"), help="Override the config's mode: human-agent, human-human "
                                     "(bots paired in the lobby play together) or mixed."),
-    layout: list[str] | None = typer.Option(None, "--layout", help="Layout (name or .layout file) of the mode's "
+    layout: list[str] | None = typer.Option(None, "--layout", callback=layout_option(), help="Layout (name or .layout file) of the mode's "
                                             "rounds (repeatable; default: the config's)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
+    agents = _study_agents(config) if favoured is not None else None
+    if agents is not None and favoured not in agents:
+        raise typer.BadParameter(f"'{favoured}' is not one of the study's agents ({', '.join(agents)}).",
+                                 param_hint="'--favoured'")
     with loading("mesh study simulate", quiet=quiet_for(as_json)):
         from mesh.study.locations import new_simulation_db  # noqa: PLC0415  heavy: the study floor
         from mesh.study.simulate import simulate as run  # noqa: PLC0415  heavy: the server, torch

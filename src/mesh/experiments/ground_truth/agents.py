@@ -169,8 +169,8 @@ def _mesh_factory(bayes: bool):
     return factory
 
 
-register("gt", _partner_factory)
-register("gt_br", _br)
+register("gt", _partner_factory, form="<name>")
+register("gt_br", _br, form="<k>")
 register(GENERALIST, _generalist)
 register("gt-adapt", _adapt_factory)
 register("gt-mesh", _mesh_factory(False))
