@@ -105,7 +105,8 @@ def test_study_analyze_rejects_a_bad_option_value_and_an_unknown_flag_with_exit_
     base = [sys.executable, "-m", "mesh", "study", "analyze", "--db", f"sqlite:///{tmp_path}/none.db"]
     bad = subprocess.run([*base, "--gg", "sometimes"], capture_output=True, text=True)
     lines = bad.stderr.strip().splitlines()
-    assert bad.returncode == 2 and lines[-1] == "error: The option gg='sometimes' is not one of mauchly, always, never."
+    assert bad.returncode == 2 and lines[-1] == ("error: Invalid value for '--gg': 'sometimes' is not one of mauchly, "
+                                                 "always, never. Try 'mesh study analyze --help' for help.")
     # On a slow machine the command's loading may report progress first (a line every 10 s), nothing else.
     assert all(re.fullmatch(r".+:( \d+/\d+)? after \d+ s", line) for line in lines[:-1]), lines
     unknown = subprocess.run([*base, "--no-such-flag"], capture_output=True, text=True)

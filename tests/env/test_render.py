@@ -29,7 +29,7 @@ def layout():
 
 @pytest.fixture()
 def hand_state(layout):
-    """Chef 1 holds cooked soup facing east, chef 2 holds a dish facing west; the pot cooks 3 onions."""
+    """Chef 0 holds cooked soup facing east, chef 1 holds a dish facing west; the pot cooks 3 onions."""
     d = {"players": [
         {"position": [1, 2], "orientation": [1, 0],
          "held_object": {"name": "soup", "position": [1, 2], "_ingredients": ["onion"] * 3, "cooking_tick": 20}},
@@ -52,8 +52,8 @@ def test_ascii_places_chefs_objects_and_pots(layout, hand_state):
     lines = text.splitlines()
     assert lines[0] == "cramped_room  t=12"
     assert all(len(r) == 3 * layout.width for r in lines[1:1 + layout.height])
-    assert _cell_token(text, 1, 2) == "1→s"
-    assert _cell_token(text, 3, 1) == "2←d"
+    assert _cell_token(text, 1, 2) == "0→s"
+    assert _cell_token(text, 3, 1) == "1←d"
     assert _cell_token(text, 2, 0) == "P3~"
     assert _cell_token(text, 0, 2) == "XoX"
     assert _cell_token(text, 4, 0) == "XdX"
@@ -63,8 +63,8 @@ def test_ascii_places_chefs_objects_and_pots(layout, hand_state):
     assert _cell_token(text, 2, 3) == "XXX"
     assert _cell_token(text, 2, 1) == "   "
     assert "pot (2,0): 3 onions, cooking 7/20" in lines
-    assert "chef 1 (1,2) facing east, holding soup (3 onions, ready)" in lines
-    assert "chef 2 (3,1) facing west, holding a dish" in lines
+    assert "chef 0 (1,2) facing east, holding soup (3 onions, ready)" in lines
+    assert "chef 1 (3,1) facing west, holding a dish" in lines
     assert lines[-1].startswith("legend:")
 
 
@@ -74,8 +74,8 @@ def test_ascii_plain_arrows_ready_and_empty_pots(layout, hand_state):
     s.ori[0] = [0, 1]
     text = render_ascii(layout, s, unicode=False)
     assert _cell_token(text, 2, 0) == "P3!"
-    assert _cell_token(text, 1, 2) == "1^s"
-    assert _cell_token(text, 3, 1) == "2vd"
+    assert _cell_token(text, 1, 2) == "0^s"
+    assert _cell_token(text, 3, 1) == "1vd"
     assert text.isascii()
     s.obj[0, layout.cell(2, 0)] = 0
     assert _cell_token(render_ascii(layout, s), 2, 0) == "P0 "
@@ -86,11 +86,11 @@ def test_ascii_is_deterministic_and_tracks_engine(layout):
     s = eng.reset()
     a = render_ascii(layout, s)
     assert a == render_ascii(layout, s.copy())
-    assert _cell_token(a, 1, 2) == "1↑ " and _cell_token(a, 3, 1) == "2↑ "
-    eng.step(s, np.array([[3, 2]]))  # chef 1 turns west (counter), chef 2 turns east (dispenser)
-    eng.step(s, np.array([[4, 5]]))  # chef 2 takes an onion
+    assert _cell_token(a, 1, 2) == "0↑ " and _cell_token(a, 3, 1) == "1↑ "
+    eng.step(s, np.array([[3, 2]]))  # chef 0 turns west (counter), chef 1 turns east (dispenser)
+    eng.step(s, np.array([[4, 5]]))  # chef 1 takes an onion
     b = render_ascii(layout, s)
-    assert _cell_token(b, 1, 2) == "1← " and _cell_token(b, 3, 1) == "2→o"
+    assert _cell_token(b, 1, 2) == "0← " and _cell_token(b, 3, 1) == "1→o"
     with pytest.raises(IndexError):
         render_ascii(layout, s, game=1)
 
@@ -112,10 +112,10 @@ def test_png_size_and_pixels(layout, hand_state, tmp_path):
     assert img.mode == "RGB" and img.size == (layout.width * scale, layout.height * scale)
     floor = _centre(img, 2, 2, scale)
     assert floor == sprites.frames()["floor"].getpixel((7, 7))[:3]  # Overcooked-AI's floor tile
-    assert _centre(img, 1, 2, scale) != floor  # chef 1
-    assert _centre(img, 3, 1, scale) != floor  # chef 2
+    assert _centre(img, 1, 2, scale) != floor  # chef 0
+    assert _centre(img, 3, 1, scale) != floor  # chef 1
     assert _centre(img, 2, 0, scale) != floor  # pot
-    # each chef wears its own hat: blue on chef 1's cell, green on chef 2's, never the other way
+    # each chef wears its own hat: blue on chef 0's cell, green on chef 1's, never the other way
     px = np.asarray(img)
     for p, (x, y) in enumerate([(1, 2), (3, 1)]):
         cell = px[y * scale:(y + 1) * scale, x * scale:(x + 1) * scale].reshape(-1, 3)

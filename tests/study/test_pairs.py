@@ -239,21 +239,21 @@ def test_study_import_errors_are_one_sentence(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
     (tmp_path / "cache" / "datasets" / "lab").mkdir(parents=True)
-    cases = [
-        (["--study", f"sqlite:///{tmp_path}/none.db", "--name", "other"], "does not exist"),
-        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "9lab"], "must start with a letter"),
-        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "lab"], "exists already"),
-        (["--study", f"sqlite:///{tmp_path}/x.db", "--test-share", "1.5"], "--test-share"),
-        (["--name", "lab"], "--name goes with --study"),
+    cases = [  # (arguments, status: 2 for a usage error, 1 for another, what the line says)
+        (["--study", f"sqlite:///{tmp_path}/none.db", "--name", "other"], 1, "does not exist"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "9lab"], 1, "must start with a letter"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "lab"], 1, "exists already"),
+        (["--study", f"sqlite:///{tmp_path}/x.db", "--test-share", "1.5"], 2, "--test-share"),
+        (["--name", "lab"], 2, "--name goes with --study"),
     ]
-    for args, text in cases:
+    for args, status, text in cases:
         with pytest.raises(SystemExit) as exc:
             main(["data", "import", *args])
         err = capsys.readouterr().err.strip()
-        assert exc.value.code == 1 and text in err and "Traceback" not in err and len(err.splitlines()) == 1, err
+        assert exc.value.code == status and text in err and "Traceback" not in err and len(err.splitlines()) == 1, err
     with pytest.raises(SystemExit) as exc:
         main(["data", "verify", "--layout", "nowhere_kitchen"])
-    assert exc.value.code == 1 and "unknown layout(s) ['nowhere_kitchen']" in capsys.readouterr().err
+    assert exc.value.code == 2 and "unknown layout 'nowhere_kitchen'" in capsys.readouterr().err
 
 
 def test_pair_games_stored_and_replayed_on_sqlite_and_postgresql(make_server, db_url):

@@ -150,7 +150,7 @@ def subtasks(
         typer.echo(json.dumps(rows))
         return
 
-    t = Table(title="subtasks per trial (player 0 / player 1)")
+    t = Table(title="subtasks per trial (chef 0 / chef 1)")
     for col in ("trial", "score", "onion↑", "onion↓", "dish↑", "dish↓", "soup↑", "soup↓", "serve"):
         t.add_column(col)
     for r in rows:
@@ -171,7 +171,7 @@ def list_(
                                 "steps": tr.n_steps, "score": tr.score, "soups": tr.soups} for tr in trials]))
         return
     for tr in trials:
-        typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soups)")
+        typer.echo(f"{tr.trial_id}\t{tr.split}\t{tr.n_steps} steps\tscore {tr.score} ({tr.soups} soup{'' if tr.soups == 1 else 's'})")
 
 
 @app.command("show")

@@ -87,11 +87,11 @@ def command(
     for r in rows:
         typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
                    f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
-                   f"over {r['games']} games")
+                   f"over {r['games']} game{'' if r['games'] == 1 else 's'}")
         if "human_idle_s" in r:  # the partner stands for the human (docs/fluency.md)
             typer.echo(f"  fluency per game: the partner idle {r['human_idle_s']:.1f} s, the agent idle "
                        f"{r['robot_idle_s']:.1f} s, both active {r['concurrent_s']:.1f} s, functional delay "
                        f"{r['functional_delay_s']:.2f} s")
         if r.get("per_partner"):
-            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} games each; per member: "
+            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} game{'' if r['games_per_partner'] == 1 else 's'} each; per member: "
                        + ", ".join(f"{m['member']} {m['soups_mean']:.2f}" for m in r["per_partner"]))

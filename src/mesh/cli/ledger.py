@@ -47,7 +47,7 @@ def say_recorded(path: Path) -> None:
 
 
 def command(
-    file: Path | None = typer.Option(None, "--file", help="Read this ledger (default $MESH_TEST_LEDGER, else the "
+    file: Path | None = typer.Option(None, "--file", exists=True, dir_okay=False, help="Read this ledger (default $MESH_TEST_LEDGER, else the "
                                      "checkout's benchmarks/test_ledger.jsonl and your $MESH_CACHE/test_ledger.jsonl)."),
     as_json: bool = typer.Option(False, "--json", help="Print the lines as one JSON list."),
 ) -> None:

@@ -104,7 +104,7 @@ _TERRAIN_TOKENS = {kind: {" ": "   ", "X": "XXX"}.get(ch, f"[{ch}]") for kind, c
 def _ascii_legend(arrows: Sequence[str]) -> str:
     return (f"legend: XXX counter, XoX counter holding an object, [O] [T] [D] onion/tomato/dish dispenser, "
             f"[S] serving window, Pn~ pot with n items (' ' idle, ~ cooking, ! ready), "
-            f"1{arrows[0]}o chef 1 facing {DIRECTION_NAMES[0]} holding o; "
+            f"0{arrows[0]}o chef 0 facing {DIRECTION_NAMES[0]} holding o; "
             f"o onion, t tomato, d dish, s soup")
 
 
@@ -113,7 +113,7 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
 
     Cells: ``XXX`` counter (``XoX`` with an onion on it), ``[O]``/``[T]``/``[D]`` dispensers, ``[S]``
     serving window, ``P3~`` a pot with 3 items cooking (``' '`` idle, ``!`` ready), ``1↑d`` chef 1
-    facing north holding a dish. ``unicode=False`` draws the facing as ``^ v > <``.
+    facing north holding a dish; chefs are numbered 0 and 1, the engine's player index. ``unicode=False`` draws the facing as ``^ v > <``.
     """
     _check_game(state, game)
     arrows = ARROWS_UNICODE if unicode else ARROWS_ASCII
@@ -129,7 +129,7 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
             kind = int(terrain[c])
             if c in chefs:
                 p = chefs[c]
-                tok = f"{p + 1}{arrows[int(state.ori[game, p])]}{OBJECT_CHARS[int(state.held[game, p])]}"
+                tok = f"{p}{arrows[int(state.ori[game, p])]}{OBJECT_CHARS[int(state.held[game, p])]}"
             elif kind == POT:
                 if obj[c] == SOUP:
                     n = int(soup[c, 0] + soup[c, 1])
@@ -158,7 +158,7 @@ def render_ascii(layout: Layout, state: GameState, game: int = 0, unicode: bool 
         what = {NOTHING: "nothing", ONION: "an onion", TOMATO: "a tomato", DISH: "a dish"}.get(h, "")
         if h == SOUP:
             what = f"soup ({_describe_soup(layout, state.held_soup[game, p])})"
-        lines.append(f"chef {p + 1} ({x},{y}) facing {DIRECTION_NAMES[int(state.ori[game, p])]}, holding {what}")
+        lines.append(f"chef {p} ({x},{y}) facing {DIRECTION_NAMES[int(state.ori[game, p])]}, holding {what}")
     lines.append(_ascii_legend(arrows))
     return "\n".join(lines)
 

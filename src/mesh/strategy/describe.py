@@ -130,13 +130,13 @@ def format_descriptions(result: Mapping) -> str:
         soups = d["soups"]
         soup_txt = f"soups mean {soups['mean']} (min {soups['min']:g}, max {soups['max']:g})" if soups else "soups n/a"
         lines.append(
-            f"Strategy {d['strategy']}: {d['n_teams']} teams, {soup_txt}, "
+            f"Strategy {d['strategy']}: {d['n_teams']} team{'' if d['n_teams'] == 1 else 's'}, {soup_txt}, "
             f"{d['events_per_team']} events/team, specialisation {d['specialisation']:.2f} ({d['style']})"
         )
         lines.append("  teams: " + ", ".join(d["teams"]))
         for player, subs in d["mostly_by"].items():
-            lines.append(f"  player {player} does ≥{int(OWNER_SHARE * 100)}% of: " + (", ".join(subs) or "nothing"))
-        lines.append("  share by player: " + "; ".join(
+            lines.append(f"  chef {player} does ≥{int(OWNER_SHARE * 100)}% of: " + (", ".join(subs) or "nothing"))
+        lines.append("  share by chef (chef 0/chef 1): " + "; ".join(
             f"{sub} " + "/".join(f"{v:.2f}" for v in shares.values()) for sub, shares in d["player_share"].items()
         ))
         lines.append("  typical orders: " + "; ".join(f"{o['order']} ({o['per_100']}/100)" for o in d["typical_orders"]))

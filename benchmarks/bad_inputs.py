@@ -1,0 +1,109 @@
+"""Bad inputs: how long ten wrong names and values take to be refused, an old commit and this checkout side by side.
+
+Each case is one ``mesh`` command line with a bad name or value (an unknown agent, a strategy index
+past the layout's strategies, a layout or trial that does not exist, a choice outside its values, an
+agent that the study does not have); ``mesh --help`` is timed too, as the floor every command pays.
+Each run is its own process (``python -m mesh ...``, ``PYTHONPATH`` at its arm's ``src``), the old
+commit's source extracted with ``git archive`` into the cache (``$MESH_CACHE/bench/src-<commit>/``,
+never tracked); old and new alternate within every round. Prints, per case, the median wall seconds
+of each arm, its exit status and how many lines it wrote on stderr, and the new arm's line.
+
+Run: ``mesh bench bad_inputs [--rounds 3] [--out FILE]``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import typer
+
+from benchmarks.train import old_source
+
+# (what is wrong, the words after `mesh`); {tmp} is a fresh folder of the run
+CASES = [
+    ("the CLI's own start (no error)", ["--help"]),
+    ("unknown agent", ["evaluate", "--agent", "nosuch", "--partner", "h_proxy", "--layout", "cramped_room"]),
+    ("strategy index past K", ["evaluate", "--agent", "strategy:5", "--partner", "h_proxy", "--layout", "cramped_room"]),
+    ("unknown held-out chef", ["evaluate", "--agent", "baseline", "--partner", "h_chef:nosuch:0", "--layout",
+                               "cramped_room"]),
+    ("unknown ground-truth partner", ["evaluate", "--agent", "baseline", "--partner", "gt:nosuch", "--layout",
+                                      "cramped_room"]),
+    ("unknown layout (show)", ["strategies", "show", "kitchen"]),
+    ("unknown layout (assign)", ["strategies", "assign", "--layout", "kitchen"]),
+    ("unknown trial id", ["data", "show", "kitchen-train-1"]),
+    ("unknown training stage", ["train", "--layout", "cramped_room", "--stage", "foo"]),
+    ("unknown --gg choice", ["study", "analyze", "--gg", "foo", "--out", "{tmp}/analysis"]),
+    ("favoured agent not in the study", ["study", "simulate", "--participants", "1", "--favoured", "nosuch",
+                                         "--db", "sqlite:///{tmp}/sim.db"]),
+]
+
+
+def _once(src: Path, words: list[str], timeout_s: float) -> dict:
+    """One run of ``mesh WORDS`` with the source at ``src``: wall seconds, status, stderr lines."""
+    with tempfile.TemporaryDirectory() as tmp:
+        args = [w.replace("{tmp}", tmp) for w in words]
+        env = {**os.environ, "PYTHONPATH": str(src)}
+        t0 = time.perf_counter()
+        try:
+            done = subprocess.run([sys.executable, "-m", "mesh", *args], env=env, cwd=tmp, capture_output=True,
+                                  text=True, timeout=timeout_s)
+            code, err = done.returncode, done.stderr
+        except subprocess.TimeoutExpired as exc:
+            code, err = "timeout", (exc.stderr or b"").decode() if isinstance(exc.stderr, bytes) else (exc.stderr or "")
+        wall = time.perf_counter() - t0
+    lines = [line for line in err.splitlines() if line.strip()]
+    return {"wall_s": round(wall, 2), "status": code, "stderr_lines": len(lines),
+            "line": lines[-1][:200] if lines else ""}
+
+
+def main(rounds: int = typer.Option(3, min=1, help="rounds; each runs every case once per arm, old and new alternating"),
+         old_commit: str = typer.Option("6e3295f", help="the commit whose code is the old arm"),
+         timeout_s: float = typer.Option(180.0, help="a run taking longer is stopped (its status: timeout)"),
+         out: Path | None = typer.Option(None, help="also write the table to this file"),
+         as_json: bool = typer.Option(False, "--json", help="print the JSON report")) -> None:
+    """Seconds to refuse ten bad inputs (and `mesh --help`): the old commit and this checkout side by side."""
+    sources = {"old": old_source(old_commit), "new": Path(__file__).resolve().parents[1] / "src"}
+    load_before = list(os.getloadavg())
+    runs: dict[str, dict[str, list[dict]]] = {label: {"old": [], "new": []} for label, _ in CASES}
+    for r in range(rounds):
+        for label, words in CASES:
+            for side in (("old", "new") if r % 2 == 0 else ("new", "old")):
+                runs[label][side].append(_once(sources[side], words, timeout_s))
+    report = {"old_commit": old_commit, "rounds": rounds, "python": sys.version.split()[0],
+              "loadavg_before": load_before, "loadavg_after": list(os.getloadavg()), "cases": []}
+    for label, words in CASES:
+        row = {"case": label, "command": "mesh " + " ".join(words)}
+        for side in ("old", "new"):
+            got = runs[label][side]
+            row[side] = {"median_s": statistics.median(g["wall_s"] for g in got), "runs_s": [g["wall_s"] for g in got],
+                         "status": got[-1]["status"], "stderr_lines": got[-1]["stderr_lines"], "line": got[-1]["line"]}
+        report["cases"].append(row)
+    if as_json:
+        print(json.dumps(report, indent=2))
+    text = _table(report)
+    if not as_json:
+        print(text)
+    if out is not None:
+        out.write_text(text + "\n", encoding="utf-8")
+
+
+def _table(report: dict) -> str:
+    lines = [f"mesh bench bad_inputs --rounds {report['rounds']}: wall seconds (median of {report['rounds']}), exit "
+             f"status, stderr lines; old = {report['old_commit']}, new = this checkout (Python {report['python']})",
+             f"{'case':<34} {'old s':>7} {'st':>7} {'ln':>3}   {'new s':>6} {'st':>3} {'ln':>3}   command"]
+    for row in report["cases"]:
+        old, new = row["old"], row["new"]
+        lines.append(f"{row['case']:<34} {old['median_s']:>7.2f} {old['status']!s:>7} {old['stderr_lines']:>3}   "
+                     f"{new['median_s']:>6.2f} {new['status']!s:>3} {new['stderr_lines']:>3}   {row['command']}")
+    lines.append("")
+    lines.append("the new arm's lines:")
+    lines += [f"  {row['case']}: {row['new']['line']}" for row in report["cases"] if row["new"]["line"]]
+    lines.append(f"load average before {report['loadavg_before']}, after {report['loadavg_after']}")
+    return "\n".join(lines)
