@@ -63,6 +63,8 @@ REFUSALS = [  # (arguments, status, what the one line says)
     (["data", "verify", "--layout", "kitchen"], 2, "(see `mesh data list`)."),
     (["data", "subtasks", "--layout", "kitchen"], 2, "unknown layout 'kitchen'"),
     (["data", "import", "--name", "lab"], 2, "--name goes with --study DB_URL."),
+    (["data", "import", "--study", "sqlite:///no-such-study.db"], 2, "Invalid value for '--study': the study "
+                                                                     "database 'no-such-study.db' does not exist."),
     (["train", "--layout", "cramped_room", "--stage", "rl"], 2, "'rl' is not one of bc, irl, ppo."),
     (["train", "--layout", "cramped_room", "--executor", "slurm"], 2, "'slurm' is not one of local, ray."),
     (["train", "--layout", "cramped_room", "--ppo-seed", "1", "--ppo-seed", "1"], 2, "PPO seeds are distinct"),
@@ -102,6 +104,13 @@ def test_the_refusals_load_nothing_heavy(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     loaded = {m.split(".")[0] for m in done.stderr.split("\n")[-2].split()}
     assert not loaded & set(HEAVY), loaded & set(HEAVY)
+
+
+def test_no_study_database_where_serve_stores_names_the_option(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path))
+    code, out, err = _run(["study", "analyze", "--out", str(tmp_path / "analysis")], capsys)
+    assert code == 1 and out == "" and err == (f"error: no study database at {tmp_path}/study/study.db (where "
+                                               "`mesh study serve` stores); give --db URL.\n")
 
 
 @pytest.mark.parametrize("trial, message", [

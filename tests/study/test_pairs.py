@@ -239,8 +239,9 @@ def test_study_import_errors_are_one_sentence(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
     (tmp_path / "cache" / "datasets" / "lab").mkdir(parents=True)
+    (tmp_path / "x.db").touch()  # a database file that is there (none.db is not)
     cases = [  # (arguments, status: 2 for a usage error, 1 for another, what the line says)
-        (["--study", f"sqlite:///{tmp_path}/none.db", "--name", "other"], 1, "does not exist"),
+        (["--study", f"sqlite:///{tmp_path}/none.db", "--name", "other"], 2, "does not exist"),
         (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "9lab"], 1, "must start with a letter"),
         (["--study", f"sqlite:///{tmp_path}/x.db", "--name", "lab"], 1, "exists already"),
         (["--study", f"sqlite:///{tmp_path}/x.db", "--test-share", "1.5"], 2, "--test-share"),

@@ -36,14 +36,26 @@ class UnknownAgentError(MeshError):
     """An agent name is not known."""
 
 
-def register(name: str, factory: Factory, form: str | None = None) -> None:
+_LAYOUTS: dict[str, tuple[str, ...]] = {}  # names that play only on some layouts (``--all`` means those)
+
+
+def register(name: str, factory: Factory, form: str | None = None, layouts: tuple[str, ...] | None = None) -> None:
     """Make ``make_agent(name or name:arg, layout, ...)`` call ``factory(layout, arg, seed=..., **kw)``;
-    ``form`` says what follows the colon (``<k>``; ``[<epsilon>]`` where it may be left out)."""
+    ``form`` says what follows the colon (``<k>``; ``[<epsilon>]`` where it may be left out);
+    ``layouts``: the only layouts the agent plays on (``mesh evaluate --all`` then plays those)."""
     _FACTORIES[name] = factory
     if form is not None:
         _FORMS[name] = form
     else:
         _FORMS.pop(name, None)
+    if layouts is not None:
+        _LAYOUTS[name] = tuple(layouts)
+
+
+def agent_layouts(name: str) -> tuple[str, ...] | None:
+    """The layouts an agent name was registered for, or None (it plays on any layout)."""
+    _load_plugins()
+    return _LAYOUTS.get(name.partition(":")[0])
 
 
 @functools.cache

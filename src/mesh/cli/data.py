@@ -10,7 +10,7 @@ from rich.console import Console
 from rich.table import Table
 
 from mesh.cli.options import choice, trial_layout
-from mesh.cli.outputs import check_output
+from mesh.cli.outputs import check_existing_database, check_output
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.errors import DataError, MeshError
 from mesh.paths import atomic_write, cache_dir, datasets_dir, portable_path
@@ -81,6 +81,8 @@ def import_(
     """Fetch (if needed) and import the 76 trials into the cache, or a study database's games (--study)."""
     if name is not None and study is None:
         raise _click.exceptions.UsageError("--name goes with --study DB_URL.")
+    if study is not None:
+        check_existing_database(study, True, "--study")
     with loading("mesh data import", quiet=quiet_for(as_json)):
         from mesh.data.trials import _store_path  # noqa: PLC0415  heavy: numpy, the data floor
         from mesh.study.trials_import import import_study  # noqa: PLC0415  heavy: SQLAlchemy, the engine

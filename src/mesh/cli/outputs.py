@@ -52,15 +52,19 @@ def check_output(path: Path | str | None, option: str, kind: str = "file") -> Pa
     return path
 
 
-def check_existing_database(url: str | None, option: str = "--db") -> None:
-    """A usage error now when the SQLite database ``url`` names a file that is not there (the commands
-    that read a study's data); other databases, and no URL, are checked on connecting."""
-    if not url or not url.startswith("sqlite:///"):
+def check_existing_database(url: str, given: bool, option: str = "--db") -> None:
+    """For the commands that read a study's data: when the SQLite database ``url`` names a file that is not
+    there, a usage error if the user ``given`` it, else an error naming the default; other databases are
+    checked on connecting."""
+    if not url.startswith("sqlite:///"):
         return
     database = url.removeprefix("sqlite:///").partition("?")[0]
-    if database and database != ":memory:" and not database.startswith("file:") and not Path(database).is_file():
+    if not database or database == ":memory:" or database.startswith("file:") or Path(database).is_file():
+        return
+    if given:
         raise _click.exceptions.BadParameter(f"the study database '{database}' does not exist.",
                                              param_hint=f"'{option}'")
+    raise MeshError(f"no study database at {database} (where `mesh study serve` stores); give {option} URL.")
 
 
 def check_database(url: str, option: str = "--db") -> None:

@@ -35,19 +35,20 @@ def analyze(
     """The paper's analysis of the study data (exclusions, ANOVAs, preferences, fluency)."""
     if not 0 < alpha < 1:
         raise typer.BadParameter("a significance level lies strictly between 0 and 1.", param_hint="'--alpha'")
-    check_existing_database(db)
+    from mesh.study.locations import default_study_db  # noqa: PLC0415  the study floor's paths (light)
+
+    given, db = db is not None, db or default_study_db()
+    check_existing_database(db, given)
     check_output(out, "--out", kind="dir")
     with loading("mesh study analyze", quiet=quiet_for(as_json)):
         from mesh.analysis.options import AnalysisOptions  # noqa: PLC0415  heavy: the analysis floor
         from mesh.analysis.report import analyze_db  # noqa: PLC0415  heavy: statsmodels, SQLAlchemy
         from mesh.provenance import file_digest  # noqa: PLC0415  beside the others
-        from mesh.study.locations import default_study_db  # noqa: PLC0415  heavy: the study floor
     options = AnalysisOptions(alpha=alpha, gg=gg, mauchly=mauchly, key_press_stat=key_press_stat,
                               eta_squared=eta_squared, include_out_of_design=include_out_of_design)
     digests = {}
     if config is not None:
         digests["study_config"] = file_digest(config)
-    db = db or default_study_db()
     with progress(f"analysing {db}", quiet=quiet_for(as_json)):
         result = analyze_db(db, out, options=options, digests=digests)
     if as_json:

@@ -21,13 +21,14 @@ def export(
                                       "or normal."),
 ) -> None:
     """Write every table as CSV and Parquet, and the played rounds as a trial store (trials.npz)."""
-    check_existing_database(db)
+    from mesh.study.locations import default_study_db  # noqa: PLC0415  the study floor's paths (light)
+
+    given, db = db is not None, db or default_study_db()
+    check_existing_database(db, given)
     check_output(out, "--out", kind="dir")
     with loading("mesh study export"):
         from mesh.study.export import export as run  # noqa: PLC0415  heavy: pandas, SQLAlchemy
-        from mesh.study.locations import default_study_db  # noqa: PLC0415  heavy: the study floor
         from mesh.study.priority import background_priority  # noqa: PLC0415  heavy: as above
-    db = db or default_study_db()
     with progress(f"exporting {db}"):
         if priority == "background":
             background_priority()
