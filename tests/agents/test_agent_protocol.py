@@ -14,6 +14,7 @@ from mesh.agents.registry import agent_layouts
 from mesh.env import Engine, featurize, load_layout
 from mesh.env.orders import OrderedEngine
 from mesh.env.state import N_ACTIONS, STAY
+from mesh.errors import ArtifactError
 
 LAYOUT = "cramped_room"
 GT_LAYOUT = "forced_coordination"  # the layout whose ground-truth pool and responses are shipped
@@ -94,8 +95,12 @@ def test_every_agent_of_a_hidden_order_kitchen_honours_the_agent_interface_in_it
     # agents registered for kitchens with hidden orders: the seer (a partner) sees the order features
     layout = load_layout(agent_layouts(base)[0])
     seat = layout.order_seer if base.startswith("signal") and not base.startswith("signal-cook") else 1 - layout.order_seer
-    name = {"signal": "signal:train", "signal-switch": "signal-switch:train", "signal-cook": "signal-cook:matched:0"}.get(base, base)
-    agent = make_agent(name, layout, seed=3)
+    name = {"signal": "signal:train", "signal-switch": "signal-switch:train", "signal-cook": "signal-cook:matched:0",
+            "hidden_br": "hidden_br:0"}.get(base, base)
+    try:
+        agent = make_agent(name, layout, seed=3)
+    except ArtifactError as exc:  # the trained cooks are not shipped: `mesh run hidden-train` makes them
+        pytest.skip(f"not trained here: {exc}")
     assert isinstance(agent, Agent)
     n = 4
     agent.reset(layout, seat, n=n)

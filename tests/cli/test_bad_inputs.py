@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mesh.cli import main
-from mesh.cli.options import AGENT_FORMS, _library_roots, agent_problem
+from mesh.cli.options import AGENT_FORMS, AGENT_LAYOUTS, HIDDEN_KITCHENS, _library_roots, agent_problem
 
 HEAVY = ("torch", "numba", "sklearn", "sqlalchemy", "pandas", "statsmodels", "starlette")
 
@@ -46,6 +46,12 @@ REFUSALS = [  # (arguments, status, what the one line says)
     ([*EVALUATE, "strategy:one"], 2, "the part after the colon is an index"),
     ([*EVALUATE, "baseline:3"], 2, "agent 'baseline' takes nothing after a colon"),
     ([*EVALUATE, "greedy:2"], 2, "a share of random moves from 0 to 1"),
+    ([*EVALUATE, "signal-cook:adaptive"], 2, "agent 'signal-cook' plays only on signal_split, signal_corridor, "
+                                             "signal_ring, signal_room (not cramped_room)"),
+    (["evaluate", "--agent", "signal-cook", "--partner", "signal:test", "--all"], 2,
+     "agent 'signal-cook' needs signal-cook:<mode>, e.g. signal-cook:adaptive."),
+    (["evaluate", "--agent", "hidden_br:2", "--partner", "signal:test", "--layout", "signal_room"], 2,
+     "hidden_br:0 or hidden_br:1."),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "h_chef:nosuch:0"], 2,
      "Invalid value for '--partner': no held-out chef 'nosuch:0' on cramped_room"),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "gt:nosuch"], 2,
@@ -130,9 +136,30 @@ def test_agents_that_exist_pass(name):
 
 
 def test_the_table_says_what_the_registry_says():
-    from mesh.agents.registry import agent_forms
+    from mesh.agents.registry import agent_forms, agent_layouts
+    from mesh.experiments.hidden.kitchens import LAYOUTS
 
-    assert agent_forms() == AGENT_FORMS
+    registered = agent_forms()
+    assert set(registered) == set(AGENT_FORMS)
+    # where the registry holds a form the table says the same (the hidden testbed registers none)
+    assert {n: f for n, f in registered.items() if f is not None} == {
+        n: AGENT_FORMS[n] for n, f in registered.items() if f is not None}
+    assert {n: agent_layouts(n) for n in registered if agent_layouts(n)} == AGENT_LAYOUTS
+    assert HIDDEN_KITCHENS == LAYOUTS
+
+
+@pytest.mark.parametrize("name", ["signal:test", "signal-cook:adaptive", "signal-cook:matched:0", "hidden-adapt",
+                                  "hidden_br:1", "signal-switch:train"])
+def test_the_hidden_order_agents_pass_on_their_kitchens(name):
+    assert agent_problem(name, list(HIDDEN_KITCHENS)) is None
+    assert "plays only on signal_split" in agent_problem(name, ["cramped_room"])
+
+
+def test_evaluate_all_plays_the_kitchens_of_a_name_that_has_its_own(capsys):
+    # --all with the hidden testbed's agents passes the early check (the study layouts would refuse them)
+    code, out, err = _run(["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal:nosuch", "--all",
+                           "--games", "1", "--json"], capsys)
+    assert code == 1 and "unknown signalling partner 'nosuch'" in err and err.count("\n") == 1
 
 
 def test_the_registry_names_the_forms_of_an_unknown_agent():

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.ledger import invocation, say_recorded
-from mesh.cli.options import check_agent, choice
+from mesh.cli.options import agent_layouts, check_agent, choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.layout_names import STUDY_LAYOUTS
@@ -57,7 +57,9 @@ def command(
     train_seeds = tuple(train_seed or [0])
     if any(s < 0 for s in train_seeds):
         raise typer.BadParameter("a training seed is at least 0.", ctx, param_hint="'--train-seed'")
-    layouts = list(STUDY_LAYOUTS) if all_layouts else [layout]
+    # --all: the five study layouts, or the only layouts a name plays on (the hidden-order kitchens' agents)
+    own = agent_layouts([partner, agent])
+    layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
     for name, option in ((agent, "--agent"), (partner, "--partner")):  # before anything heavy loads
         check_agent(name, option, layouts, protocol, library)
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
@@ -66,11 +68,11 @@ def command(
     read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        from mesh.agents.registry import agent_layouts  # noqa: PLC0415  heavy: loads the agent plugins
+        from mesh.agents import registry  # noqa: PLC0415  heavy: loads the agent plugins
         from mesh.env.layout import load_layout  # noqa: PLC0415  heavy: numba
 
-        own = agent_layouts(partner) or agent_layouts(agent)  # e.g. the hidden-order kitchens' partners
-        layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
+        if all_layouts and own is None:  # a plugin beyond the known ones may name its own layouts
+            layouts = list(registry.agent_layouts(partner) or registry.agent_layouts(agent) or STUDY_LAYOUTS)
         # On a kitchen with hidden orders the seats are fixed: the agent plays the chef who does not see them.
         cells = [(lay, i) for lay in layouts for i in indices if load_layout(lay).order_seer != i]
         step(0, total=len(cells))

@@ -110,9 +110,19 @@ AGENT_FORMS: dict[str, str | None] = {
     "h_all": None, "h_chef": "<trial_id>:<player>", "h_population": None, "h_proxy": None, "mesh": None,
     "mesh-adapt": None, "mesh-bayes": None, "mesh-bc": None, "mesh-complement": None, "popgen": None,
     "random": None, "stay": None, "strategy": "<k>",
+    # the hidden-order testbed (mesh.experiments.hidden.agents); the registry holds no form for these
+    "hidden-adapt": None, "hidden-permuted": None, "hidden_br": "<c>", "hidden_generalist": None,
+    "hidden_history": None, "signal": "<split|style>", "signal-cook": "<mode>", "signal-switch": "<split>",
 }
+AGENT_FORMS = dict(sorted(AGENT_FORMS.items()))
+# the kitchens with hidden orders (mesh.experiments.hidden.kitchens.LAYOUTS): the only layouts of their agents
+HIDDEN_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
+# the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those)
+AGENT_LAYOUTS: dict[str, tuple[str, ...]] = {
+    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-permuted", "hidden_br", "hidden_generalist",
+                                       "hidden_history", "signal", "signal-cook", "signal-switch")}
 # the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
-KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents",)
+KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents", "mesh.experiments.hidden.agents")
 GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
 
 
@@ -182,6 +192,11 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
         if _other_plugins():
             return None  # a plugin's name: the registry knows
         return f"unknown agent '{name}'; the agents are {agent_list()}."
+    own = AGENT_LAYOUTS.get(base)
+    elsewhere = [lay for lay in layouts if own is not None and lay not in own]
+    if elsewhere:
+        return (f"agent '{base}' plays only on {', '.join(own)} (not {elsewhere[0]}); give one of them with "
+                f"--layout, or --all for all of them.")
     form = AGENT_FORMS[base]
     if form is None:
         return f"agent '{base}' takes nothing after a colon (got '{name}'); the agents are {agent_list()}." if colon else None
@@ -192,7 +207,10 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
             ok = False
         return None if ok else f"agent '{name}': the part after the colon is a share of random moves from 0 to 1."
     if not arg:
-        return f"agent '{base}' needs {base}:{form}, e.g. {base}:0." if form == "<k>" else f"agent '{base}' needs {base}:{form}."
+        example = {"<k>": "0", "<c>": "0", "<split|style>": "test", "<split>": "test", "<mode>": "adaptive"}.get(form)
+        return f"agent '{base}' needs {base}:{form}" + (f", e.g. {base}:{example}." if example else ".")
+    if form == "<c>" and not (arg.isdigit() and int(arg) < 2):
+        return f"agent '{name}': the part after the colon is a convention class, {base}:0 or {base}:1."
     for lay in layouts:
         if form == "<k>":
             if not arg.isdigit():
@@ -218,6 +236,16 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
             if partners is not None and arg not in partners:
                 return (f"no ground-truth partner '{arg}' on {lay}; use gt:<split> ({', '.join(GT_SPLITS)}) "
                         f"or gt:<partner> ({', '.join(map(str, partners))}).")
+    return None
+
+
+def agent_layouts(names: list[str]) -> tuple[str, ...] | None:
+    """The layouts that ``mesh evaluate --all`` plays for these names (the first that plays only on some
+    layouts decides, as the registry's :func:`mesh.agents.registry.agent_layouts`), or None: any layout."""
+    for name in names:
+        own = AGENT_LAYOUTS.get(name.partition(":")[0])
+        if own is not None:
+            return own
     return None
 
 
