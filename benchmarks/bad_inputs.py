@@ -3,7 +3,8 @@
 Each case is one ``mesh`` command line with a bad name or value (an unknown agent, a strategy index
 past the layout's strategies, a layout or trial that does not exist, a choice outside its values, an
 agent that the study does not have); ``mesh --help`` is timed too, as the floor every command pays.
-Each run is its own process (``python -m mesh ...``, ``PYTHONPATH`` at its arm's ``src``), the old
+Each run is its own process (``python -m mesh ...``, ``PYTHONPATH`` at its arm's ``src`` and a metadata folder with
+that arm's own ``pyproject.toml`` entry points, so the old arm does not meet the installed plugins), the old
 commit's source extracted with ``git archive`` into the cache (``$MESH_CACHE/bench/src-<commit>/``,
 never tracked); old and new alternate within every round. Prints, per case, the median wall seconds
 of each arm, its exit status and how many lines it wrote on stderr, and the new arm's line.
@@ -26,6 +27,7 @@ import typer
 
 from benchmarks.train import old_source
 
+_META: dict[Path, Path] = {}  # an arm's source -> its metadata folder (arm_metadata)
 # (what is wrong, the words after `mesh`); {tmp} is a fresh folder of the run
 CASES = [
     ("the CLI's own start (no error)", ["--help"]),
@@ -45,11 +47,39 @@ CASES = [
 ]
 
 
+def _pyproject(commit: str | None) -> str:
+    """The text of ``pyproject.toml`` at ``commit`` (None: this checkout's)."""
+    repo = Path(__file__).resolve().parents[1]
+    if commit is None:
+        return (repo / "pyproject.toml").read_text(encoding="utf-8")
+    return subprocess.run(["git", "-C", str(repo), "show", f"{commit}:pyproject.toml"], capture_output=True,
+                          text=True, check=True).stdout
+
+
+def arm_metadata(label: str, pyproject: str) -> Path:
+    """A folder holding a ``mesh`` distribution's metadata with the entry points of ``pyproject`` alone
+    (``$MESH_CACHE/bench/meta-<label>/``), put first on the arm's path: each arm's agent plugins are its
+    own, not those of the installed checkout (an entry point to a module the old commit lacks would
+    fail every agent lookup there)."""
+    import tomllib  # noqa: PLC0415  only the bench reads TOML here
+
+    groups = tomllib.loads(pyproject).get("project", {}).get("entry-points", {})
+    base = Path(os.environ.get("MESH_CACHE", Path.home() / ".cache" / "mesh")) / "bench" / f"meta-{label}"
+    info = base / "mesh-0.1.0.dist-info"
+    info.mkdir(parents=True, exist_ok=True)
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: mesh\nVersion: 0.1.0\n", encoding="utf-8")
+    (info / "entry_points.txt").write_text(
+        "".join(f"[{group}]\n" + "".join(f"{k} = {v}\n" for k, v in eps.items()) + "\n" for group, eps in groups.items()),
+        encoding="utf-8")
+    return base
+
+
 def _once(src: Path, words: list[str], timeout_s: float) -> dict:
-    """One run of ``mesh WORDS`` with the source at ``src``: wall seconds, status, stderr lines."""
+    """One run of ``mesh WORDS`` with the source at ``src`` (and the metadata folder beside it in
+    ``_META``): wall seconds, status, stderr lines."""
     with tempfile.TemporaryDirectory() as tmp:
         args = [w.replace("{tmp}", tmp) for w in words]
-        env = {**os.environ, "PYTHONPATH": str(src)}
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(map(str, (_META.get(src, src), src)))}
         t0 = time.perf_counter()
         try:
             done = subprocess.run([sys.executable, "-m", "mesh", *args], env=env, cwd=tmp, capture_output=True,
@@ -70,6 +100,8 @@ def main(rounds: int = typer.Option(3, min=1, help="rounds; each runs every case
          as_json: bool = typer.Option(False, "--json", help="print the JSON report")) -> None:
     """Seconds to refuse ten bad inputs (and `mesh --help`): the old commit and this checkout side by side."""
     sources = {"old": old_source(old_commit), "new": Path(__file__).resolve().parents[1] / "src"}
+    _META[sources["old"]] = arm_metadata("old", _pyproject(old_commit))
+    _META[sources["new"]] = arm_metadata("new", _pyproject(None))
     load_before = list(os.getloadavg())
     runs: dict[str, dict[str, list[dict]]] = {label: {"old": [], "new": []} for label, _ in CASES}
     for r in range(rounds):

@@ -69,8 +69,8 @@ def _load_plugins() -> None:
     for mod in plugin_modules():
         try:
             importlib.import_module(mod)
-        except ModuleNotFoundError as exc:
-            if exc.name != mod:
+        except ModuleNotFoundError as exc:  # the plugin (or its package) is not installed here: skipped
+            if exc.name != mod and not mod.startswith(f"{exc.name}."):
                 raise
 
 

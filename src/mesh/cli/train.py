@@ -274,7 +274,7 @@ def command(
         line = f"{res['job']}: {took}"
         hp = m.get("h_proxy") if isinstance(m, dict) else None
         if hp and "reward_mean_p0" in hp:  # a PPO job's h_proxy games (a BC job's "h_proxy" is its model's fit)
-            line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f}"
+            line += f"; h_proxy reward_mean {hp['reward_mean_p0']:.1f} / {hp['reward_mean_p1']:.1f} (chef 0 / chef 1)"
             if "carroll_p0" in hp:
                 line += f" (Carroll PPO_BC {hp['carroll_p0']} / {hp['carroll_p1']})"
         if isinstance(m, dict) and m.get("time_to_carroll_s") is not None:

@@ -12,7 +12,7 @@ and the study look alike (and like Overcooked-AI's own visualiser and the 2019 s
   (the cooking tick is written over the pot, as Overcooked-AI does); a soup elsewhere:
   ``soup_done_...``; other objects by name (``onion``, ``tomato``, ``dish``);
 * a chef: the body facing its way (``NORTH``, ``NORTH-onion``, ``NORTH-soup-onion``, ...) and then
-  its hat (``NORTH-bluehat``); chef 1 wears blue, chef 2 green (Overcooked-AI's defaults).
+  its hat (``NORTH-bluehat``); chef 0 wears blue, chef 1 green (Overcooked-AI's defaults).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ __all__ = ["FRAME", "HATS", "frames", "terrain_frame", "soup_frame", "object_fra
 
 FRAME = 15  # pixels per cell in the atlases
 ATLASES = ("terrain", "objects", "soups", "chefs")
-HATS = ("blue", "green")  # chef 1, chef 2
+HATS = ("blue", "green")  # chef 0, chef 1
 DIRECTION_FRAMES = ("NORTH", "SOUTH", "EAST", "WEST")  # in mesh's orientation order (layout.DIRECTIONS)
 TERRAIN_FRAMES = {FLOOR: "floor", COUNTER: "counter", ONION_DISP: "onions", TOMATO_DISP: "tomatoes",
                   DISH_DISP: "dishes", SERVE: "serve", POT: "pot"}

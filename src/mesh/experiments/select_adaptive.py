@@ -295,7 +295,7 @@ def _ci(d: dict) -> str:
 
 def report(results: list[dict]) -> str:
     """Markdown: every candidate's validation soups and paired difference from the baseline."""
-    lines = ["| layout | generalist | candidate | chef 1: soups, vs baseline [95% CI] | chef 2: soups, vs baseline "
+    lines = ["| layout | generalist | candidate | chef 0: soups, vs baseline [95% CI] | chef 1: soups, vs baseline "
              "[95% CI] | score |", "|---|---|---|---|---|---|"]
     for r in results:
         for g in r["by_generalist"]:
@@ -312,7 +312,7 @@ def report(results: list[dict]) -> str:
                              f"{_ci(c['vs_baseline'][0])} | {c['soups'][1]:.2f}, {_ci(c['vs_baseline'][1])} | {sc} |")
             lines.append(f"| {r['layout']} | {g['generalist']} | per-chef oracle (not an agent) | "
                          f"{_ci(g['oracle_vs_baseline'][0])} | {_ci(g['oracle_vs_baseline'][1])} | |")
-    lines += ["", "| layout | chosen generalist | chosen candidate | response (chef 1; chef 2) | identification "
+    lines += ["", "| layout | chosen generalist | chosen candidate | response (chef 0; chef 1) | identification "
               "at 30 s (validation) |", "|---|---|---|---|---|"]
     for r in results:
         c = r["choice"]

@@ -59,7 +59,7 @@ def main(config: Config) -> int:
     a = config
     seeds = SEEDS
     out: dict = {"games_per_partner": a.games, "train_seeds": list(seeds), "split": "validation", "layouts": {}}
-    print("| layout | responses | generalist: cooks, servers | matched: cooks, servers | oracle gain chef 1, chef 2 |")
+    print("| layout | responses | generalist: cooks, servers | matched: cooks, servers | oracle gain chef 0, chef 1 |")
     print("|---|---|---|---|---|")
     for layout in LAYOUTS:
         shipped = measure(layout, a.games, seeds)
