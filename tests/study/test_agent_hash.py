@@ -13,15 +13,16 @@ import pytest
 import sqlalchemy as sa
 from study_helpers import run_bot
 
-from mesh.agents.registry import agent_names
+from mesh.agents.registry import agent_layouts, agent_names
 from mesh.env.layout import load_layout
+from mesh.errors import ArtifactError
 from mesh.policies import artifacts
 from mesh.policies.population import load_population
 from mesh.study.agent_files import BUILTIN, UNKNOWN, agent_hash, build_agent, files_hash
 from mesh.study.export import load_tidy
 from mesh.study.game import Game
 
-SCRIPTED = {"random", "stay", "greedy"}
+SCRIPTED = {"random", "stay", "greedy", "signal", "signal-switch", "signal-cook"}
 HEX16 = re.compile(r"[0-9a-f]{16}")
 
 
@@ -29,13 +30,32 @@ def _instance(name: str, layout: str) -> str:
     """A buildable agent name for a registered name (prefixed names get their first member)."""
     if name == "h_chef":
         return "h_chef:" + load_population(layout).names[0]
-    return {"bc": "bc:0", "strategy": "strategy:0", "gt_br": "gt_br:0", "gt": "gt:test"}.get(name, name)
+    return {"bc": "bc:0", "strategy": "strategy:0", "gt_br": "gt_br:0", "gt": "gt:test", "hidden_br": "hidden_br:0",
+            "signal": "signal:test", "signal-switch": "signal-switch:test",
+            "signal-cook": "signal-cook:adaptive"}.get(name, name)
+
+
+@pytest.fixture(scope="module")
+def stand_in_library(tmp_path_factory):
+    """A library holding the hidden-order testbed's trained cooks on signal_split, each a copy of the
+    shipped cramped_room baseline's weights (built and hashed, never played): the testbed ships none."""
+    root = tmp_path_factory.mktemp("library")
+    dst = root / "train" / "signal_split"
+    dst.mkdir(parents=True)
+    for name in ("hidden_br_0", "hidden_br_1", "hidden_generalist", "hidden_history"):
+        shutil.copy(artifacts.pretrained_root() / "train" / "cramped_room" / "baseline.pt", dst / f"{name}.pt")
+    return root
 
 
 @pytest.mark.parametrize("name", agent_names())
-def test_no_agent_says_unknown(name):
-    layout = load_layout("cramped_room")
-    agent, files = build_agent(_instance(name, "cramped_room"), layout)
+def test_no_agent_says_unknown(name, stand_in_library):
+    layout = load_layout((agent_layouts(name) or ("cramped_room",))[0])  # the testbed's agents: their kitchens
+    try:
+        agent, files = build_agent(_instance(name, layout.name), layout)
+    except ArtifactError:  # the testbed's trained cooks where `mesh run hidden-train` has not run
+        assert name.startswith("hidden")
+        agent, files = build_agent(_instance(name, layout.name), layout, library=stand_in_library)
+        assert all(f.parent == stand_in_library / "train" / "signal_split" for f in files)
     h = agent_hash(agent, files)
     assert h != UNKNOWN, name
     if name in SCRIPTED:
