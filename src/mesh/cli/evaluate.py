@@ -8,11 +8,13 @@ from pathlib import Path
 import typer
 
 from mesh.cli.ledger import invocation, say_recorded
-from mesh.cli.options import choice
+from mesh.cli.options import agent_layouts, check_agent, choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
-from mesh.errors import MeshError
+from mesh.layout_names import STUDY_LAYOUTS
 from mesh.paths import portable_path
+
+_click = typer.core._click  # the click that typer >= 0.29 ships
 
 
 def _gt_test_members(names: list[str], layouts: list[str]) -> list[str]:
@@ -48,25 +50,29 @@ def command(
 ) -> None:
     """Soups, reward and fluency means of AGENT with PARTNER, both player orders, G games each."""
     if all_layouts == (layout is not None):
-        raise MeshError("give exactly one of --layout NAME or --all.")
+        raise _click.exceptions.UsageError("give exactly one of --layout NAME or --all.", ctx)
     indices = agent_index or [0, 1]
     if any(i not in (0, 1) for i in indices):
-        raise MeshError("--agent-index must be 0 or 1.")
+        raise typer.BadParameter("a chef is 0 or 1 (the engine's player index).", ctx, param_hint="'--agent-index'")
     train_seeds = tuple(train_seed or [0])
     if any(s < 0 for s in train_seeds):
-        raise MeshError("--train-seed must be at least 0.")
+        raise typer.BadParameter("a training seed is at least 0.", ctx, param_hint="'--train-seed'")
+    # --all: the five study layouts, or the only layouts a name plays on (the hidden-order kitchens' agents)
+    own = agent_layouts([partner, agent])
+    layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
+    for name, option in ((agent, "--agent"), (partner, "--partner")):  # before anything heavy loads
+        check_agent(name, option, layouts, protocol, library)
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
-        from mesh.env.layout import STUDY_LAYOUTS  # noqa: PLC0415  heavy: numba
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
         from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba
     read_first = None if library is None else Path(library).resolve()  # DIR first, then the shipped library
     rows = []
     with progress(f"evaluating {agent} with {partner}", quiet=quiet_for(as_json)) as step:
-        from mesh.agents.registry import agent_layouts  # noqa: PLC0415  heavy: loads the agent plugins
+        from mesh.agents import registry  # noqa: PLC0415  heavy: loads the agent plugins
         from mesh.env.layout import load_layout  # noqa: PLC0415  heavy: numba
 
-        own = agent_layouts(partner) or agent_layouts(agent)  # e.g. the hidden-order kitchens' partners
-        layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
+        if all_layouts and own is None:  # a plugin beyond the known ones may name its own layouts
+            layouts = list(registry.agent_layouts(partner) or registry.agent_layouts(agent) or STUDY_LAYOUTS)
         # On a kitchen with hidden orders the seats are fixed: the agent plays the chef who does not see them.
         cells = [(lay, i) for lay in layouts for i in indices if load_layout(lay).order_seer != i]
         step(0, total=len(cells))
@@ -89,11 +95,11 @@ def command(
     for r in rows:
         typer.echo(f"{r['layout']:<22} agent={r['agent']} (chef {r['agent_index']}) partner={r['partner']}: "
                    f"soups {r['soups_mean']:.2f} ± {r['soups_sd']:.2f}, reward {r['reward_mean']:.1f} "
-                   f"over {r['games']} games")
+                   f"over {r['games']} game{'' if r['games'] == 1 else 's'}")
         if "human_idle_s" in r:  # the partner stands for the human (docs/fluency.md)
             typer.echo(f"  fluency per game: the partner idle {r['human_idle_s']:.1f} s, the agent idle "
                        f"{r['robot_idle_s']:.1f} s, both active {r['concurrent_s']:.1f} s, functional delay "
                        f"{r['functional_delay_s']:.2f} s")
         if r.get("per_partner"):
-            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} games each; per member: "
+            typer.echo(f"  {len(r['per_partner'])} population members, {r['games_per_partner']} game{'' if r['games_per_partner'] == 1 else 's'} each; per member: "
                        + ", ".join(f"{m['member']} {m['soups_mean']:.2f}" for m in r["per_partner"]))

@@ -10,7 +10,11 @@ import os
 import tempfile
 from pathlib import Path
 
+import typer
+
 from mesh.errors import MeshError
+
+_click = typer.core._click  # the click that typer >= 0.29 ships
 
 
 def _nearest_existing(path: Path) -> Path:
@@ -46,6 +50,21 @@ def check_output(path: Path | str | None, option: str, kind: str = "file") -> Pa
         reason = (exc.strerror or str(exc)).lower()
         raise MeshError(f"{option} {path} cannot be written: {folder} does not accept new files ({reason}).") from None
     return path
+
+
+def check_existing_database(url: str, given: bool, option: str = "--db") -> None:
+    """For the commands that read a study's data: when the SQLite database ``url`` names a file that is not
+    there, a usage error if the user ``given`` it, else an error naming the default; other databases are
+    checked on connecting."""
+    if not url.startswith("sqlite:///"):
+        return
+    database = url.removeprefix("sqlite:///").partition("?")[0]
+    if not database or database == ":memory:" or database.startswith("file:") or Path(database).is_file():
+        return
+    if given:
+        raise _click.exceptions.BadParameter(f"the study database '{database}' does not exist.",
+                                             param_hint=f"'{option}'")
+    raise MeshError(f"no study database at {database} (where `mesh study serve` stores); give {option} URL.")
 
 
 def check_database(url: str, option: str = "--db") -> None:
