@@ -15,7 +15,20 @@ import sys
 import typer
 
 from mesh import __version__
-from mesh.cli import bench, data, evaluate, ledger, reproduce, run, strategies, study, train
+from mesh.cli import (
+    bench,
+    data,
+    demo,
+    evaluate,
+    ledger,
+    play,
+    reproduce,
+    run,
+    strategies,
+    study,
+    train,
+    watch,
+)
 from mesh.errors import MeshError
 
 # typer 0.29's rich help prints the Python type after every option, `<bool>` after flags too, as if they
@@ -43,6 +56,9 @@ app.command("train", help="Train the policy library (BC, IRL, PPO).")(train.comm
 app.command("evaluate", help="Evaluate agents with partners in simulation.")(evaluate.command)
 app.command("reproduce", help="Run the whole MESH pipeline and write the report.")(reproduce.command)
 app.command("ledger", help="List the evaluations that touched the test split.")(ledger.command)
+app.command("demo", help="See MESH adapt: MESH and the baseline with partners of known strategy.")(demo.command)
+app.command("watch", help="Watch an agent play with a partner: its belief live, a table, a GIF.")(watch.command)
+app.command("play", help="Play with an agent (or watch two) in the browser, on this machine.")(play.command)
 app.add_typer(data.app, name="data", help="Import, verify, annotate and render the 2019 human trials.")
 app.add_typer(strategies.app, name="strategies", help="Recognise team strategies (HMM, Viterbi, K-means).")
 app.add_typer(study.app, name="study", help="Run and analyse the browser user study.")

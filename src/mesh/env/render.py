@@ -20,7 +20,7 @@ import importlib.util
 import io
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -365,7 +365,8 @@ def _frame_list(states: Sequence[GameState] | GameState, game: int) -> list[tupl
 def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: str | Path, fps: float = 8.0,
                scale: int = 45, stride: int = 1, captions: Sequence[str] | bool | None = True,
                scores: Sequence[float] | None = None, game: int = 0, hold_last: float = 1.0,
-               colours: int = 128, orders: Sequence[str | None] | None = None) -> Path:
+               colours: int = 128, orders: Sequence[str | None] | None = None,
+               decorate: Callable[[Image.Image, int], Image.Image] | None = None) -> Path:
     """Write an animated GIF of a sequence of states, atomically; returns the path.
 
     ``states`` is a list of GameState (game ``game`` of each is drawn) or one batch whose games are the
@@ -375,6 +376,8 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
     ``hold_last`` extra seconds. Identical consecutive frames are merged by the GIF writer.
     ``orders`` (one order kind or None per input frame, for a viewer who may see them) adds the
     order card's band to every frame (empty where None), as :func:`render_png` draws it.
+    ``decorate(image, k)``, if given, redraws the kitchen of input frame ``k`` before the order card and
+    the caption are added (e.g. a marker on a chef and a panel beside the kitchen; every frame the same size).
     """
     frames = _frame_list(states, game)
     if not frames:
@@ -403,6 +406,7 @@ def render_gif(layout: Layout, states: Sequence[GameState] | GameState, path: st
         elif captions:
             caps.append(str(captions[k]))
         image = render_png(layout, st, g, scale=scale)
+        image = image if decorate is None else decorate(image, k)
         images.append(image if orders is None else _add_order_card(image, orders[k], scale))
     if caps:  # one caption layout for every frame: the frames keep one size
         fit = caption_layout(caps, images[0].width, scale)

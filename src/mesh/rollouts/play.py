@@ -12,16 +12,18 @@ game's orders are drawn from ``seed`` (the same for every agent: paired).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from mesh.env.agent import Agent
-from mesh.env.engine import Engine
+from mesh.env.engine import Engine, StepResult
 from mesh.env.events import EV_SERVE_SOUP, F_SERVE_REWARDED
 from mesh.env.features import N_FEATURES, featurize
 from mesh.env.layout import Layout, load_layout
 from mesh.env.orders import OrderedEngine, with_order_features
+from mesh.env.state import GameState
 from mesh.rollouts.fluency import fluency_metrics
 from mesh.threads import single_blas_thread
 
@@ -57,10 +59,14 @@ class Rollout:
 
 
 def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: int | None = None,
-         agent_index: int = 0, horizon: int = 400, rules: str = "2019") -> Rollout:
+         agent_index: int = 0, horizon: int = 400, rules: str = "2019",
+         on_step: Callable[[int, GameState, StepResult], None] | None = None) -> Rollout:
     """``agent`` plays chef ``agent_index`` and ``partner`` the other, in ``games`` games of ``horizon`` steps.
 
     ``seed`` reseeds both agents' generators (agent: seed, partner: seed + 1) when given.
+    ``on_step(t, state, result)``, if given, is called after every step (both agents have observed it)
+    with the states after step ``t`` and the engine's result of it (:mod:`mesh.rollouts.watch` records
+    frames with it); it must not change them.
     """
     if agent_index not in (0, 1):
         raise ValueError("agent_index must be 0 or 1.")
@@ -87,12 +93,12 @@ def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: i
     wrong = np.zeros((horizon, games), np.int8) if ordered else None
     with single_blas_thread():
         _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
-              moved, rewards, right, wrong)
+              moved, rewards, right, wrong, on_step)
     return Rollout(lay.name, agent_index, actions, codes, flags, moved, rewards, right, wrong)
 
 
 def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joint, actions, codes, flags,
-          moved, rewards, right, wrong) -> None:
+          moved, rewards, right, wrong, on_step) -> None:
     seer = lay.order_seer
     views = [obs, obs]
     for t in range(horizon):
@@ -110,6 +116,8 @@ def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joi
             right[t], wrong[t] = res.right, res.wrong
         agent.observe(joint, res)
         partner.observe(joint, res)
+        if on_step is not None:
+            on_step(t, state, res)
 
 
 def summarise(roll: Rollout, agent_name: str, partner_name: str, fluency: bool = True) -> dict:

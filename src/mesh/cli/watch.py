@@ -1,0 +1,222 @@
+"""``mesh watch``: an agent with a partner, game by game, with its belief live, a summary table, a GIF
+and the belief over time; what ``mesh demo`` shows for MESH and the baseline (docs/cli.md)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import typer
+
+import mesh
+from mesh.cli.ledger import invocation, say_recorded
+from mesh.cli.options import choice
+from mesh.cli.options import layout as layout_option
+from mesh.cli.outputs import check_output
+from mesh.cli.progress import loading, stderr_console
+from mesh.errors import MeshError
+from mesh.paths import atomic_write_text
+
+LIVE_EVERY = 10  # steps between redraws of the live lines
+FRAME_STEP = 60  # frame.png: the game after 60 steps (9 s), when the belief has settled
+STEP_S = 0.15  # seconds per step, as the study plays (mesh.rollouts.watch.STEP_S)
+
+
+def output_folder(out: Path | None, default: str, force: bool) -> Path:
+    """The folder the outputs go to (``out``, else ``./<default>``), checked before any work: never inside
+    the installed package, and an existing non-empty one only with ``--force``."""
+    path = (Path(out) if out is not None else Path.cwd() / default).expanduser()
+    check_output(path, "--out", kind="dir")
+    package = Path(mesh.__file__).resolve().parent
+    if path.resolve().is_relative_to(package):
+        raise MeshError(f"--out {path} lies inside the mesh package ({package}); give a folder outside it.")
+    if path.is_dir() and any(path.iterdir()) and not force:
+        raise MeshError(f"{path} already exists and is not empty; give another --out, or --force to write over it.")
+    return path
+
+
+def pool_names(layout: str) -> tuple[list[str], list[str]]:
+    """(the class names of ``layout``'s ground-truth pool by label, its test partners as ``gt:<name>``)."""
+    from mesh.experiments.ground_truth.agents import pool_records  # noqa: PLC0415  heavy: the pool's manifest
+
+    records = pool_records(layout)
+    classes = {int(r["label"]): str(r["class"]) for r in records}
+    return [classes[k] for k in sorted(classes)], [f"gt:{r['name']}" for r in records if r["split"] == "test"]
+
+
+def game_line(w, game: int, t: int, title: str | None = None) -> str:  # noqa: ANN001 - a mesh.rollouts.watch.Watched
+    """One game's line: who plays, the partner, the belief over strategies and the soups after step ``t``."""
+    beliefs = w.beliefs
+    if beliefs is None:
+        belief = "no belief"
+    else:
+        row = beliefs[t + 1, game]
+        belief = "belief " + " ".join(f"{n} {p:.2f}" for n, p in zip(w.strategy_names(), row, strict=True))
+    return (f"{title or w.agent_name:<18} with {w.partner_title(game):<22} {belief:<28} "
+            f"soups {int(w.soups[t + 1][game]):>2}  ({(t + 1) * STEP_S:4.1f} s)")
+
+
+@contextmanager
+def live_lines(quiet: bool, title: str | None = None):
+    """``(on_step, finish)`` for :func:`mesh.rollouts.watch.watch`: on a terminal the games' lines redrawn
+    on stderr as they play; ``finish(w)`` prints every game's final line on stdout."""
+    console = stderr_console()
+    live = None
+    if not quiet and console.is_terminal:
+        from rich.live import Live  # noqa: PLC0415  heavy: rich's live display, only on a terminal
+
+        live = Live(console=console, transient=True, refresh_per_second=12, redirect_stdout=False)
+        live.start()
+
+    def on_step(t: int, w) -> None:  # noqa: ANN001
+        if live is not None and t >= 0 and (t % LIVE_EVERY == LIVE_EVERY - 1 or t == w.horizon - 1):
+            live.update("\n".join(game_line(w, g, t, title) for g in range(w.games)))
+
+    def finish(w) -> None:  # noqa: ANN001
+        if live is not None:
+            live.update("")
+        if not quiet:
+            for g in range(w.games):
+                typer.echo(game_line(w, g, w.steps - 1, title))
+            sys.stdout.flush()
+
+    try:
+        yield on_step, finish
+    finally:
+        if live is not None:
+            live.stop()
+
+
+def summary_table(rows: list[dict], names: list[str]) -> list[str]:
+    """The per-partner table: each agent's soups and fluency (both chefs active, the partner idle; docs/fluency.md)."""
+    measures = (("soups_mean", "soups per game"), ("concurrent_s", "both active (s)"), ("human_idle_s", "partner idle (s)"))
+    col = max(10, *(len(n) + 2 for n in names))
+    block = max(col * len(names), *(len(m) + 2 for _, m in measures))
+    first = 26
+    head1 = " " * first + "".join(f"{m:>{block}}" for _, m in measures)
+    head2 = f"{'partner':<{first}}" + "".join(f"{''.join(f'{n:>{col}}' for n in names):>{block}}" for _ in measures)
+    lines = [head1, head2, "-" * len(head2)]
+    by_partner: dict[str, dict[str, list[dict]]] = {}
+    for r in rows:
+        by_partner.setdefault(r["title"], {}).setdefault(r["who"], []).append(r)
+
+    def cells(groups: dict[str, list[dict]]) -> str:
+        out = ""
+        for key, _ in measures:
+            vals = "".join(f"{sum(r[key] for r in groups[n]) / len(groups[n]):>{col}.2f}" if groups.get(n) else " " * col
+                           for n in names)
+            out += f"{vals:>{block}}"
+        return out
+
+    for partner, groups in by_partner.items():
+        lines.append(f"{partner:<{first}}" + cells(groups))
+    everyone = {n: [r for r in rows if r["who"] == n] for n in names}
+    return [*lines, "-" * len(head2), f"{'mean':<{first}}" + cells(everyone)]
+
+
+def play_and_show(agents: list[tuple[str, str]], partners: list[str], layout: str, games: int, seed: int,
+                  agent_index: int, horizon: int, train_seed: int, strategies: list[str] | None,
+                  classes: list[str] | None, quiet: bool) -> list[tuple[str, object]]:
+    """Every (title, agent name) of ``agents`` with every partner, each game's line live; the
+    (title, :class:`mesh.rollouts.watch.Watched`) runs."""
+    from mesh.rollouts.watch import watch  # noqa: PLC0415  heavy: torch, numba
+
+    runs = []
+    for title, name in agents:
+        for partner in partners:
+            with live_lines(quiet, title) as (on_step, finish):
+                w = watch(name, partner, layout, games=games, seed=seed, agent_index=agent_index, horizon=horizon,
+                          train_seed=train_seed, strategies=strategies, classes=classes, on_step=on_step)
+                finish(w)
+            runs.append((title, w))
+    return runs
+
+
+def _rows(runs: list) -> list[dict]:
+    return [{**w.game_summary(g), "title": w.partner_title(g), "who": title} for title, w in runs for g in range(w.games)]
+
+
+def write_outputs(runs: list, folder: Path, gif_games: list[tuple[int, int]], frame: tuple[int, int, int] | None,
+                  stride: int) -> list[Path]:
+    """summary.json, a GIF per (run, game) of ``gif_games``, ``frame`` (run, game, step) as frame.png, and
+    belief.png (every game of the runs that keep a belief); the paths written."""
+    from mesh.rollouts.belief_figure import write_belief_png  # noqa: PLC0415  heavy: matplotlib
+    from mesh.rollouts.watch_render import write_frame, write_gif  # noqa: PLC0415  heavy: Pillow, the engine
+
+    folder.mkdir(parents=True, exist_ok=True)
+    written = [atomic_write_text(folder / "summary.json", json.dumps(_rows(runs), indent=1) + "\n")]
+    for r, g in gif_games:
+        title, w = runs[r]
+        name = f"{title}-with-{w.members[g]}".replace(":", "-").replace(" ", "-").lower()
+        written.append(write_gif(w, g, folder / f"{name}.gif", stride=stride))
+    if frame is not None:
+        r, g, t = frame
+        written.append(write_frame(runs[r][1], g, min(t, runs[r][1].steps), folder / "frame.png"))
+    if any(w.beliefs is not None for _, w in runs):
+        written.append(write_belief_png([w for _, w in runs], folder / "belief.png"))
+    return written
+
+
+def record_if_tested(ctx: typer.Context, agents: list[str], partners: list[str], layout: str, test_members: list[str],
+                     seed: int, games: int, folder: Path) -> None:
+    """A line in the user's test ledger (and a note on stderr) when the games reached the test split."""
+    from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
+
+    members = [m.removeprefix("gt:") for m in test_members]
+    if test_ledger.test_split_names([*agents, *partners], "train", members):
+        say_recorded(test_ledger.record(invocation(ctx), agents, partners, [layout], {"seed": seed}, games=games,
+                                        result=str(folder / "summary.json")))
+
+
+def report(runs: list, written: list[Path], quiet: bool) -> None:
+    """The summary table and the files written, on stdout."""
+    if quiet:
+        return
+    names = list(dict.fromkeys(title for title, _ in runs))
+    first = runs[0][1]
+    typer.echo("")
+    typer.echo(f"per partner ({first.layout}, the agent as chef {first.agent_index}, {first.horizon} steps = "
+               f"{first.horizon * STEP_S:.0f} s per game; fluency in seconds per game, docs/fluency.md):")
+    for line in summary_table(_rows(runs), names):
+        typer.echo(line)
+    typer.echo("")
+    for path in written:
+        typer.echo(f"wrote {path}")
+
+
+def command(
+    ctx: typer.Context,
+    agent: str = typer.Option(..., "--agent", help="Agent name (gt-adapt, mesh, mesh-adapt, baseline, ...)."),
+    partner: str = typer.Option(..., "--partner", help="Partner name (gt:test, gt:server4, h_proxy, h_population, ...)."),
+    layout: str = typer.Option(..., "--layout", callback=layout_option(), help="The kitchen."),
+    beside: str | None = typer.Option(None, "--beside", help="A second agent played with the same partners, "
+                                      "for the table (e.g. baseline)."),
+    games: int = typer.Option(1, "--games", min=1, help="Games (with a population partner: per member)."),
+    seed: int = typer.Option(0, "--seed"),
+    agent_index: int = typer.Option(0, "--agent-index", min=0, max=1, help="The agent's chef: 0 or 1."),
+    horizon: int = typer.Option(400, "--horizon", min=1, help="Steps per game (400 = 60 s)."),
+    train_seed: int = typer.Option(0, "--train-seed", min=0, help="PPO training seed of the library's agents."),
+    out: Path | None = typer.Option(None, "--out", help="Folder for the GIF, belief.png, frame.png and "
+                                    "summary.json (default ./mesh-watch)."),
+    force: bool = typer.Option(False, "--force", help="Write into --out even if it already holds files."),
+    gif: str = typer.Option("first", "--gif", callback=choice("first", "all", "none"),
+                            help="GIFs of the agent's games: first, all or none."),
+) -> None:
+    """Watch AGENT play with PARTNER: a live line per game (partner, belief, soups), a table, a GIF with the
+    robot marked and its belief beside the kitchen, and belief.png (the belief over time per game)."""
+    folder = output_folder(out, "mesh-watch", force)
+    with loading("mesh watch"):
+        import mesh.rollouts.watch  # noqa: PLC0415, F401  heavy: torch, numba (loaded behind the spinner)
+    gt = agent.startswith("gt") or partner.startswith("gt:") or (beside or "").startswith("gt")
+    classes, test_members = pool_names(layout) if gt else (None, [])
+    strategies = classes if agent.startswith("gt") else None
+    agents = [(agent, agent)] + ([(beside, beside)] if beside else [])
+    runs = play_and_show(agents, [partner], layout, games, seed, agent_index, horizon, train_seed, strategies,
+                         classes, quiet=False)
+    picks = {"first": [(0, 0)], "all": [(0, g) for g in range(runs[0][1].games)], "none": []}[gif]
+    with loading("drawing the pictures"):
+        written = write_outputs(runs, folder, picks, frame=(0, 0, FRAME_STEP), stride=2)
+    record_if_tested(ctx, [a for _, a in agents], [partner], layout, test_members, seed, games, folder)
+    report(runs, written, quiet=False)
