@@ -44,7 +44,7 @@ def command(
     kitchen) and belief.png (MESH's belief over time per partner)."""
     folder = output_folder(out, "mesh-demo", force)
     with loading("mesh demo"):
-        import mesh.rollouts.watch  # noqa: PLC0415, F401  heavy: torch, numba (loaded behind the spinner)
+        import mesh.rollouts.watch  # noqa: F401, PLC0415  heavy: torch, numba (loaded behind the spinner)
     classes, test = pool_names(layout)
     horizon = 100 if short else 400
     if short:  # the first test partner of each class

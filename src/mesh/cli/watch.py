@@ -208,7 +208,7 @@ def command(
     robot marked and its belief beside the kitchen, and belief.png (the belief over time per game)."""
     folder = output_folder(out, "mesh-watch", force)
     with loading("mesh watch"):
-        import mesh.rollouts.watch  # noqa: PLC0415, F401  heavy: torch, numba (loaded behind the spinner)
+        import mesh.rollouts.watch  # noqa: F401, PLC0415  heavy: torch, numba (loaded behind the spinner)
     gt = agent.startswith("gt") or partner.startswith("gt:") or (beside or "").startswith("gt")
     classes, test_members = pool_names(layout) if gt else (None, [])
     strategies = classes if agent.startswith("gt") else None
