@@ -6,18 +6,20 @@ from __future__ import annotations
 import json
 import sys
 from contextlib import contextmanager
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import typer
 
 import mesh
+from mesh.cli.agent_names import HIDDEN_LAYOUTS, check, keeps_belief
 from mesh.cli.ledger import invocation, say_recorded
 from mesh.cli.options import choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, stderr_console
 from mesh.errors import MeshError
-from mesh.paths import atomic_write_text
+from mesh.paths import atomic_write_text, cache_dir
 
 LIVE_EVERY = 10  # steps between redraws of the live lines
 FRAME_STEP = 60  # frame.png: the game after 60 steps (9 s), when the belief has settled
@@ -25,9 +27,16 @@ STEP_S = 0.15  # seconds per step, as the study plays (mesh.rollouts.watch.STEP_
 
 
 def output_folder(out: Path | None, default: str, force: bool) -> Path:
-    """The folder the outputs go to (``out``, else ``./<default>``), checked before any work: never inside
-    the installed package, and an existing non-empty one only with ``--force``."""
-    path = (Path(out) if out is not None else Path.cwd() / default).expanduser()
+    """The folder the outputs go to, checked before any work: ``out`` (never inside the installed package;
+    an existing non-empty one only with ``--force``), else ``$MESH_CACHE/<default>`` (the last run's
+    pictures there are replaced). Never a tracked file of the checkout unless the user names one."""
+    if out is None:
+        path = cache_dir() / default
+        check_output(path, "--out", kind="dir")
+        for old in (*path.glob("*.gif"), *path.glob("*.png"), *path.glob("summary.json")) if path.is_dir() else ():
+            old.unlink()
+        return path
+    path = Path(out).expanduser()
     check_output(path, "--out", kind="dir")
     package = Path(mesh.__file__).resolve().parent
     if path.resolve().is_relative_to(package):
@@ -54,7 +63,7 @@ def game_line(w, game: int, t: int, title: str | None = None) -> str:  # noqa: A
     else:
         row = beliefs[t + 1, game]
         belief = "belief " + " ".join(f"{n} {p:.2f}" for n, p in zip(w.strategy_names(), row, strict=True))
-    return (f"{title or w.agent_name:<18} with {w.partner_title(game):<22} {belief:<28} "
+    return (f"{title or w.agent_name:<18} with {w.partner_title(game):<30} {belief:<28} "
             f"soups {int(w.soups[t + 1][game]):>2}  ({(t + 1) * STEP_S:4.1f} s)")
 
 
@@ -94,7 +103,7 @@ def summary_table(rows: list[dict], names: list[str]) -> list[str]:
     measures = (("soups_mean", "soups per game"), ("concurrent_s", "both active (s)"), ("human_idle_s", "partner idle (s)"))
     col = max(10, *(len(n) + 2 for n in names))
     block = max(col * len(names), *(len(m) + 2 for _, m in measures))
-    first = 26
+    first = max(26, *(len(r["title"]) + 2 for r in rows))
     head1 = " " * first + "".join(f"{m:>{block}}" for _, m in measures)
     head2 = f"{'partner':<{first}}" + "".join(f"{''.join(f'{n:>{col}}' for n in names):>{block}}" for _ in measures)
     lines = [head1, head2, "-" * len(head2)]
@@ -116,46 +125,87 @@ def summary_table(rows: list[dict], names: list[str]) -> list[str]:
     return [*lines, "-" * len(head2), f"{'mean':<{first}}" + cells(everyone)]
 
 
-def play_and_show(agents: list[tuple[str, str]], partners: list[str], layout: str, games: int, seed: int,
-                  agent_index: int, horizon: int, train_seed: int, strategies: list[str] | None,
-                  classes: list[str] | None, quiet: bool) -> list[tuple[str, object]]:
-    """Every (title, agent name) of ``agents`` with every partner, each game's line live; the
-    (title, :class:`mesh.rollouts.watch.Watched`) runs."""
+@dataclass
+class Scene:
+    """What one table shows: ``agents`` ((title, name) pairs) each with every partner on ``layout``;
+    ``classes`` name the partners' labels (a ground-truth pool's or the testbed's classes)."""
+
+    layout: str
+    agents: list[tuple[str, str]]
+    partners: list[str]
+    classes: list[str] | None = None
+    test_members: list[str] = field(default_factory=list)  # the ground-truth pool's test partners
+
+
+def scene_for(agents: list[tuple[str, str]], partners: list[str], layout: str) -> Scene:
+    """A :class:`Scene` with its class names: the hidden-order testbed's conventions on its kitchens, a
+    ground-truth pool's classes where a ``gt`` name plays."""
+    if layout in HIDDEN_LAYOUTS:
+        from mesh.experiments.hidden.partners import CLASSES  # noqa: PLC0415  heavy: the testbed (numba)
+
+        return Scene(layout, agents, partners, list(CLASSES))
+    if any(n.startswith("gt") for n in [*partners, *(a for _, a in agents)]):
+        classes, test = pool_names(layout)
+        return Scene(layout, agents, partners, classes, test)
+    return Scene(layout, agents, partners)
+
+
+def play_and_show(scene: Scene, games: int, seed: int, agent_index: int, horizon: int, train_seed: int,
+                  quiet: bool) -> list[tuple[str, object]]:
+    """Every agent of ``scene`` with every partner, each game's line live; the (title,
+    :class:`mesh.rollouts.watch.Watched`) runs. An agent's belief is named by the scene's classes where
+    it is over them (the ground-truth agents', the testbed's cooks'), else ``strategy k``."""
     from mesh.rollouts.watch import watch  # noqa: PLC0415  heavy: torch, numba
 
     runs = []
-    for title, name in agents:
-        for partner in partners:
+    for title, name in scene.agents:
+        over_classes = scene.layout in HIDDEN_LAYOUTS or name.startswith("gt")
+        for partner in scene.partners:
             with live_lines(quiet, title) as (on_step, finish):
-                w = watch(name, partner, layout, games=games, seed=seed, agent_index=agent_index, horizon=horizon,
-                          train_seed=train_seed, strategies=strategies, classes=classes, on_step=on_step)
+                w = watch(name, partner, scene.layout, games=games, seed=seed, agent_index=agent_index,
+                          horizon=horizon, train_seed=train_seed, strategies=scene.classes if over_classes else None,
+                          classes=scene.classes, belief=keeps_belief(name), on_step=on_step)
                 finish(w)
             runs.append((title, w))
     return runs
 
 
+def seat(agent_index: int | None, layout: str) -> int:
+    """The agent's chef: as given (0 or 1; on a hidden-order kitchen only chef 0, who does not see the
+    orders), else chef 0."""
+    if layout in HIDDEN_LAYOUTS and agent_index == 1:
+        raise typer.BadParameter(f"on the hidden-order kitchen {layout} the agent is chef 0; chef 1, the partner, "
+                                 "sees the orders.", param_hint="'--agent-index'")
+    return agent_index or 0
+
+
 def _rows(runs: list) -> list[dict]:
-    return [{**w.game_summary(g), "title": w.partner_title(g), "who": title} for title, w in runs for g in range(w.games)]
+    return [{**w.game_summary(g), "layout": w.layout, "title": w.partner_title(g), "who": title}
+            for title, w in runs for g in range(w.games)]
+
+
+def gif_name(title: str, w, game: int, tag: str = "") -> str:  # noqa: ANN001 - a mesh.rollouts.watch.Watched
+    """``mesh-with-gt-cook4<tag>.gif``: who played whom, as a file name."""
+    return f"{title}-with-{w.members[game]}".replace(":", "-").replace(" ", "-").lower() + f"{tag}.gif"
 
 
 def write_outputs(runs: list, folder: Path, gif_games: list[tuple[int, int]], frame: tuple[int, int, int] | None,
-                  stride: int) -> list[Path]:
-    """summary.json, a GIF per (run, game) of ``gif_games``, ``frame`` (run, game, step) as frame.png, and
-    belief.png (every game of the runs that keep a belief); the paths written."""
+                  stride: int, tag: str = "") -> list[Path]:
+    """summary<tag>.json, a GIF per (run, game) of ``gif_games``, ``frame`` (run, game, step) as frame.png,
+    and belief<tag>.png (every game of the runs that keep a belief); the paths written."""
     from mesh.rollouts.belief_figure import write_belief_png  # noqa: PLC0415  heavy: matplotlib
     from mesh.rollouts.watch_render import write_frame, write_gif  # noqa: PLC0415  heavy: Pillow, the engine
 
     folder.mkdir(parents=True, exist_ok=True)
-    written = [atomic_write_text(folder / "summary.json", json.dumps(_rows(runs), indent=1) + "\n")]
+    written = [atomic_write_text(folder / f"summary{tag}.json", json.dumps(_rows(runs), indent=1) + "\n")]
     for r, g in gif_games:
         title, w = runs[r]
-        name = f"{title}-with-{w.members[g]}".replace(":", "-").replace(" ", "-").lower()
-        written.append(write_gif(w, g, folder / f"{name}.gif", stride=stride))
+        written.append(write_gif(w, g, folder / gif_name(title, w, g, tag), stride=stride))
     if frame is not None:
         r, g, t = frame
         written.append(write_frame(runs[r][1], g, min(t, runs[r][1].steps), folder / "frame.png"))
     if any(w.beliefs is not None for _, w in runs):
-        written.append(write_belief_png([w for _, w in runs], folder / "belief.png"))
+        written.append(write_belief_png([w for _, w in runs], folder / f"belief{tag}.png"))
     return written
 
 
@@ -167,13 +217,11 @@ def record_if_tested(ctx: typer.Context, agents: list[str], partners: list[str],
     members = [m.removeprefix("gt:") for m in test_members]
     if test_ledger.test_split_names([*agents, *partners], "train", members):
         say_recorded(test_ledger.record(invocation(ctx), agents, partners, [layout], {"seed": seed}, games=games,
-                                        result=str(folder / "summary.json")))
+                                        result=str(folder)))
 
 
-def report(runs: list, written: list[Path], quiet: bool) -> None:
-    """The summary table and the files written, on stdout."""
-    if quiet:
-        return
+def print_table(runs: list) -> None:
+    """The per-partner table of ``runs`` (one layout), on stdout."""
     names = list(dict.fromkeys(title for title, _ in runs))
     first = runs[0][1]
     typer.echo("")
@@ -182,41 +230,84 @@ def report(runs: list, written: list[Path], quiet: bool) -> None:
     for line in summary_table(_rows(runs), names):
         typer.echo(line)
     typer.echo("")
+
+
+def named_share(runs: list, at_s: float = 10.0) -> tuple[int, int] | None:
+    """(games whose partner's class the first agent's belief names after ``at_s`` seconds, games with a
+    known class), or None where that agent keeps no belief over the classes."""
+    import numpy as np  # noqa: PLC0415  heavy: numpy (not for --help)
+
+    title = runs[0][0]
+    hits = total = 0
+    for who, w in runs:
+        if who != title or w.beliefs is None or w.classes is None or w.strategies != w.classes:
+            continue
+        t = min(round(at_s / STEP_S), w.steps)
+        for g, label in enumerate(w.labels):
+            if label is not None:
+                total += 1
+                hits += int(np.argmax(w.beliefs[t, g]) == label)
+    return (hits, total) if total else None
+
+
+def in_short(runs: list) -> str:
+    """One line: how often the belief named the class, and the mean soups of each agent."""
+    first = runs[0][1]
+    rows = _rows(runs)
+    names = list(dict.fromkeys(title for title, _ in runs))
+    mean = lambda xs: sum(xs) / len(xs)  # noqa: E731
+    soups = ", ".join(f"{n} {mean([r['soups_mean'] for r in rows if r['who'] == n]):.2f}" for n in names)
+    share = named_share(runs)
+    named = "" if share is None else f"{names[0]}'s belief named the partner's class after 10 s in {share[0]} of {share[1]} games; "
+    return f"{first.layout}: {named}soups per game {soups}"
+
+
+def print_written(written: list[Path]) -> None:
     for path in written:
         typer.echo(f"wrote {path}")
 
 
+def report(runs: list, written: list[Path], quiet: bool) -> None:
+    """The summary table and the files written, on stdout."""
+    if not quiet:
+        print_table(runs)
+        print_written(written)
+
+
 def command(
     ctx: typer.Context,
-    agent: str = typer.Option(..., "--agent", help="Agent name (gt-adapt, mesh, mesh-adapt, baseline, ...)."),
-    partner: str = typer.Option(..., "--partner", help="Partner name (gt:test, gt:server4, h_proxy, h_population, ...)."),
-    layout: str = typer.Option(..., "--layout", callback=layout_option(), help="The kitchen."),
+    agent: str = typer.Option(..., "--agent", help="Agent name (gt-adapt, mesh, mesh-adapt, baseline, "
+                              "signal-cook:adaptive, ...)."),
+    partner: str = typer.Option(..., "--partner", help="Partner name (gt:test, gt:server4, h_proxy, h_population, "
+                                "signal:test, ...)."),
+    layout: str = typer.Option(..., "--layout", callback=layout_option(), help="The kitchen (also the "
+                               "hidden-order kitchens signal_split, signal_corridor, signal_ring, signal_room)."),
     beside: str | None = typer.Option(None, "--beside", help="A second agent played with the same partners, "
                                       "for the table (e.g. baseline)."),
     games: int = typer.Option(1, "--games", min=1, help="Games (with a population partner: per member)."),
     seed: int = typer.Option(0, "--seed"),
-    agent_index: int = typer.Option(0, "--agent-index", min=0, max=1, help="The agent's chef: 0 or 1."),
+    agent_index: int | None = typer.Option(None, "--agent-index", min=0, max=1, help="The agent's chef: 0 "
+                                           "(default) or 1."),
     horizon: int = typer.Option(400, "--horizon", min=1, help="Steps per game (400 = 60 s)."),
     train_seed: int = typer.Option(0, "--train-seed", min=0, help="PPO training seed of the library's agents."),
     out: Path | None = typer.Option(None, "--out", help="Folder for the GIF, belief.png, frame.png and "
-                                    "summary.json (default ./mesh-watch)."),
+                                    "summary.json (default $MESH_CACHE/watch, replaced each run)."),
     force: bool = typer.Option(False, "--force", help="Write into --out even if it already holds files."),
     gif: str = typer.Option("first", "--gif", callback=choice("first", "all", "none"),
                             help="GIFs of the agent's games: first, all or none."),
 ) -> None:
     """Watch AGENT play with PARTNER: a live line per game (partner, belief, soups), a table, a GIF with the
     robot marked and its belief beside the kitchen, and belief.png (the belief over time per game)."""
-    folder = output_folder(out, "mesh-watch", force)
+    for name, option in ((agent, "--agent"), (partner, "--partner"), (beside, "--beside")):
+        check(name, option, layout)
+    index = seat(agent_index, layout)
+    folder = output_folder(out, "watch", force)
     with loading("mesh watch"):
         import mesh.rollouts.watch  # noqa: F401, PLC0415  heavy: torch, numba (loaded behind the spinner)
-    gt = agent.startswith("gt") or partner.startswith("gt:") or (beside or "").startswith("gt")
-    classes, test_members = pool_names(layout) if gt else (None, [])
-    strategies = classes if agent.startswith("gt") else None
-    agents = [(agent, agent)] + ([(beside, beside)] if beside else [])
-    runs = play_and_show(agents, [partner], layout, games, seed, agent_index, horizon, train_seed, strategies,
-                         classes, quiet=False)
+    scene = scene_for([(agent, agent)] + ([(beside, beside)] if beside else []), [partner], layout)
+    runs = play_and_show(scene, games, seed, index, horizon, train_seed, quiet=False)
     picks = {"first": [(0, 0)], "all": [(0, g) for g in range(runs[0][1].games)], "none": []}[gif]
     with loading("drawing the pictures"):
         written = write_outputs(runs, folder, picks, frame=(0, 0, FRAME_STEP), stride=2)
-    record_if_tested(ctx, [a for _, a in agents], [partner], layout, test_members, seed, games, folder)
+    record_if_tested(ctx, [a for _, a in scene.agents], [partner], layout, scene.test_members, seed, games, folder)
     report(runs, written, quiet=False)

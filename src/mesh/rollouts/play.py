@@ -60,13 +60,15 @@ class Rollout:
 
 def play(agent: Agent, partner: Agent, layout: Layout | str, games: int, seed: int | None = None,
          agent_index: int = 0, horizon: int = 400, rules: str = "2019",
-         on_step: Callable[[int, GameState, StepResult], None] | None = None) -> Rollout:
+         on_step: Callable[[int, GameState, StepResult | None, np.ndarray | None], None] | None = None) -> Rollout:
     """``agent`` plays chef ``agent_index`` and ``partner`` the other, in ``games`` games of ``horizon`` steps.
 
     ``seed`` reseeds both agents' generators (agent: seed, partner: seed + 1) when given.
-    ``on_step(t, state, result)``, if given, is called after every step (both agents have observed it)
-    with the states after step ``t`` and the engine's result of it (:mod:`mesh.rollouts.watch` records
-    frames with it); it must not change them.
+    ``on_step(t, state, result, orders)``, if given, is called once before the first step (``t = -1``,
+    ``result`` None) and after every step (both agents have observed it) with the states after step
+    ``t``, the engine's result of it and, on a kitchen with hidden orders, every game's current order
+    (indices into the layout's order kinds; else None); :mod:`mesh.rollouts.watch` records frames with
+    it. It must not change them.
     """
     if agent_index not in (0, 1):
         raise ValueError("agent_index must be 0 or 1.")
@@ -101,6 +103,8 @@ def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joi
           moved, rewards, right, wrong, on_step) -> None:
     seer = lay.order_seer
     views = [obs, obs]
+    if on_step is not None:
+        on_step(-1, state, None, eng.orders if seer >= 0 else None)
     for t in range(horizon):
         featurize(lay, state, out=obs, rules=rules)
         if seer >= 0:  # the seer's agent also sees the order; the other the plain features
@@ -117,7 +121,7 @@ def _loop(eng, lay, state, agent, partner, agent_index, horizon, rules, obs, joi
         agent.observe(joint, res)
         partner.observe(joint, res)
         if on_step is not None:
-            on_step(t, state, res)
+            on_step(t, state, res, eng.orders if seer >= 0 else None)
 
 
 def summarise(roll: Rollout, agent_name: str, partner_name: str, fluency: bool = True) -> dict:

@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mesh.agents.library import load
+from mesh.agents.members import assign_games
 from mesh.env.agent import Agent
-from mesh.env.engine import Engine, StepResult
+from mesh.env.engine import StepResult
 from mesh.env.events import EV_SERVE_SOUP, F_SERVE_REWARDED
 from mesh.env.layout import load_layout
 from mesh.env.state import GameState
@@ -45,6 +46,14 @@ class Watched:
     rollout: Rollout | None = None
     strategies: list[str] | None = None  # names of the belief's strategies (default ``strategy k``)
     classes: list[str] | None = None  # names of the partners' labels (a ground-truth pool's classes)
+    order_kinds: list[str] | None = None  # a kitchen with hidden orders: its order kinds (onion, tomato)
+    order_rows: list[np.ndarray] = field(default_factory=list)  # (G,) current order after every step
+
+    def order(self, game: int, t: int) -> str | None:
+        """The order of game ``game`` after ``t`` steps (hidden from the agent), or None without orders."""
+        if self.order_kinds is None or not self.order_rows:
+            return None
+        return self.order_kinds[int(self.order_rows[min(t, len(self.order_rows) - 1)][game])]
 
     @property
     def games(self) -> int:
@@ -91,30 +100,35 @@ class Watched:
 
 
 def _members(partner: Agent, games: int) -> tuple[int, list[str], list[int | None]]:
-    """(games to play, each game's partner name, each game's partner label): a population partner plays
-    ``games`` games with every member (as ``mesh evaluate`` does), any other ``games`` games."""
+    """(games to play, each game's partner name, each game's partner label): a population partner (a
+    ground-truth pool, ``h_population``, the hidden-order testbed's ``signal:<split>``) plays ``games``
+    games with every member (as ``mesh evaluate`` does), any other ``games`` games."""
     if not hasattr(partner, "games_per_member"):
         return games, [partner.name] * games, [None] * games
     partner.games_per_member = games
     pop = partner.population
     n = games * len(pop)
-    index = partner.assign(n)
-    names = [pop.names[j] for j in index]
+    assign = getattr(partner, "assign", None)
+    index = assign(n) if callable(assign) else assign_games(n, len(pop), games)
+    names = list(pop.names)
     labels = getattr(pop, "labels", None)
-    return n, names, [None if labels is None else int(labels[j]) for j in index]
+    return n, [names[j] for j in index], [None if labels is None else int(labels[j]) for j in index]
 
 
 def watch(agent_name: str, partner_name: str, layout: str, games: int = 1, seed: int = 0, agent_index: int = 0,
           horizon: int = 400, protocol: str = "train", train_seed: int = 0, action_rule: str | None = None,
-          strategies: list[str] | None = None, classes: list[str] | None = None,
+          strategies: list[str] | None = None, classes: list[str] | None = None, belief: bool = True,
           on_step: Callable[[int, Watched], None] | None = None) -> Watched:
     """Play ``agent_name`` (chef ``agent_index``) with ``partner_name`` and record every step.
 
     The agents are built and seeded as :func:`mesh.evaluate.harness.evaluate` builds them for one
     training seed, so the games are those ``mesh evaluate --games G --seed S`` plays; a population
-    partner (``gt:test``, ``h_population``) plays ``games`` games with each member. ``strategies`` and
-    ``classes`` name the belief's strategies and the partners' labels (:attr:`Watched.strategies`,
-    :attr:`Watched.classes`). ``on_step(t, watched)`` is called after every step ``t`` (``t = -1``: the start).
+    partner (``gt:test``, ``h_population``, ``signal:test``) plays ``games`` games with each member.
+    The belief is whatever the agent's ``beliefs()`` returns after each step (MESH and its variants,
+    the testbed's adaptive cooks; None: it keeps none), unless ``belief`` is False (an agent that keeps
+    one it does not act on, such as the testbed's coin-tossing cook). ``strategies`` and ``classes`` name the
+    belief's strategies and the partners' labels (:attr:`Watched.strategies`, :attr:`Watched.classes`).
+    ``on_step(t, watched)`` is called after every step ``t`` (``t = -1``: the start).
     """
     lay = load_layout(layout)
     agent = load(agent_name, lay, protocol=protocol, seed=seed, train_seed=train_seed, action_rule=action_rule)
@@ -123,27 +137,30 @@ def watch(agent_name: str, partner_name: str, layout: str, games: int = 1, seed:
     committing = getattr(agent, "rule", None) == "commit" and hasattr(agent, "chosen")  # MESH-adapt's rule
     w = Watched(lay.name, agent_name, partner_name, agent_index, members=members, labels=labels,
                 policy_names=[p.name for p in agent.policies] if committing else None,
-                horizon=horizon, strategies=strategies, classes=classes)
-    w.states.append(Engine(lay).reset(n))
-    w.soups.append(np.zeros(n, np.int64))
-    has_belief = callable(getattr(agent, "belief_trace", None))
-    if has_belief:
-        k = int(agent.k)
-        w.belief_rows.append(np.full((n, k), 1.0 / k))
-    if on_step is not None:
-        on_step(-1, w)
+                horizon=horizon, strategies=strategies, classes=classes,
+                order_kinds=list(lay.order_kinds) if lay.order_seer >= 0 else None)
 
-    def record(t: int, state: GameState, res: StepResult) -> None:
-        if getattr(res, "right", None) is not None:  # hidden orders: the ordered soups count (as Rollout.soups)
-            served = np.asarray(res.right, np.int64)
+    def record(t: int, state: GameState, res: StepResult | None, orders: np.ndarray | None) -> None:
+        if orders is not None:
+            w.order_rows.append(np.asarray(orders, np.int64).copy())
+        if res is None:  # the start
+            w.states.append(state.copy())
+            w.soups.append(np.zeros(n, np.int64))
         else:
-            served = ((res.events.code == EV_SERVE_SOUP) & ((res.events.flags & F_SERVE_REWARDED) != 0)).sum(axis=1)
-        w.states.append(state.copy())
-        w.soups.append(w.soups[-1] + served)
-        if has_belief:
-            w.belief_rows.append(np.asarray(agent.beliefs(), np.float64).copy())
-        if w.policy_names is not None:
-            w.chosen_rows.append(np.asarray(agent.chosen, np.int64).copy())
+            if getattr(res, "right", None) is not None:  # hidden orders: the ordered soups count (as Rollout.soups)
+                served = np.asarray(res.right, np.int64)
+            else:
+                served = ((res.events.code == EV_SERVE_SOUP) & ((res.events.flags & F_SERVE_REWARDED) != 0)).sum(axis=1)
+            w.states.append(state.copy())
+            w.soups.append(w.soups[-1] + served)
+            now = agent.beliefs() if belief else None
+            if now is not None:
+                now = np.asarray(now, np.float64).reshape(n, -1).copy()
+                if not w.belief_rows:  # before the first step: the prior, even over the strategies
+                    w.belief_rows.append(np.full_like(now, 1.0 / now.shape[1]))
+                w.belief_rows.append(now)
+            if w.policy_names is not None:
+                w.chosen_rows.append(np.asarray(agent.chosen, np.int64).copy())
         if on_step is not None:
             on_step(t, w)
 

@@ -46,15 +46,38 @@ def mark_robot(img: Image.Image, cell_xy: tuple[int, int], scale: int) -> Image.
     return img
 
 
+def _panel_lines(labels: Sequence[str], agent: str, partner: str, policies: Sequence[str] | None,
+                 order: bool) -> list[str]:
+    """The widest texts the panel may hold for one game (its width is set by them, so a GIF keeps one size)."""
+    lines = [f"{agent}'s belief", "(keeps none)", "soups 99", f"partner {partner}"]
+    lines += [f"{name}  100 %" for name in labels]
+    lines += [f"plays {p}" for p in policies or []]
+    return lines + (["order tomato (seen by partner)"] if order else [])
+
+
+def panel_width(scale: int, font_size: int, lines: Sequence[str]) -> int:
+    """The panel's width: four kitchen cells, or wider where its texts need it."""
+    pad = max(4, scale // 8)
+    widest = max(_font(font_size + 1).getlength(line) for line in lines)
+    return max(4 * scale, int(widest) + 2 * pad + 2)
+
+
+def _font_size(height: int) -> int:
+    return max(9, min(15, height // 13))
+
+
 def belief_panel(height: int, scale: int, belief: np.ndarray | None, labels: Sequence[str], agent: str,
-                 partner: str, soups: int, policy: str | None = None) -> Image.Image:
+                 partner: str, soups: int, policy: str | None = None, order: str | None = None,
+                 width: int | None = None) -> Image.Image:
     """The panel beside the kitchen: ``agent``'s belief over its partner's strategies as bars (or a note
-    that the agent keeps none), the policy it acts with, the soups so far and the partner."""
-    width = 4 * scale
+    that the agent keeps none), the policy it acts with, the soups so far, the hidden order (a kitchen
+    with hidden orders: what the partner sees and the agent does not) and the partner."""
+    size = _font_size(height)
+    width = width or panel_width(scale, size, _panel_lines(labels, agent, partner, [policy] if policy else None,
+                                                            order is not None))
     img = Image.new("RGB", (width, height), PANEL_BG)
     d = ImageDraw.Draw(img)
     pad = max(4, scale // 8)
-    size = max(9, min(15, height // 13))
     font, bold = _font(size), _font(size + 1)
     line = size + max(3, size // 3)
     y = pad
@@ -78,6 +101,9 @@ def belief_panel(height: int, scale: int, belief: np.ndarray | None, labels: Seq
         y += line
     d.text((pad, y), f"soups {soups}", fill=INK, font=bold)
     y += line
+    if order is not None:
+        d.text((pad, y), f"order {order} (seen by partner)", fill=INK, font=font)
+        y += line
     d.text((pad, y), f"partner {partner}", fill=INK, font=font)
     return img
 
@@ -92,8 +118,11 @@ def frame(w: Watched, game: int, t: int, scale: int = 45, kitchen: Image.Image |
     belief = None if beliefs is None else beliefs[t, game]
     chosen = w.chosen
     policy = None if chosen is None or w.policy_names is None else w.policy_names[int(chosen[max(0, t - 1), game])]
-    panel = belief_panel(img.height, scale, belief, w.strategy_names(), w.agent_name, w.partner_title(game),
-                         int(w.soups[t][game]), policy)
+    names, partner = w.strategy_names(), w.partner_title(game)
+    width = panel_width(scale, _font_size(img.height), _panel_lines(names, w.agent_name, partner, w.policy_names,
+                                                                    w.order_kinds is not None))
+    panel = belief_panel(img.height, scale, belief, names, w.agent_name, partner, int(w.soups[t][game]), policy,
+                         order=w.order(game, t), width=width)
     out = Image.new("RGB", (img.width + panel.width, img.height), PANEL_BG)
     out.paste(img, (0, 0))
     out.paste(panel, (img.width, 0))
@@ -129,4 +158,4 @@ def write_gif(w: Watched, game: int, path: str | Path, scale: int = 30, stride: 
                       decorate=lambda img, t: frame(w, game, t, scale, kitchen=img))
 
 
-__all__ = ["frame", "belief_panel", "mark_robot", "caption", "write_frame", "write_gif"]
+__all__ = ["frame", "belief_panel", "panel_width", "mark_robot", "caption", "write_frame", "write_gif"]
