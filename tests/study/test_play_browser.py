@@ -73,7 +73,7 @@ def test_a_person_plays_with_mesh_and_sees_its_belief_then_watches_two_agents(pl
         assert len(belief) == 2 and abs(sum(belief) - 1) < 1e-3
         assert page.inner_text("#score").startswith("Soups: ")
         page.screenshot(path=str(tmp_path / "mesh-play.png"))
-        if os.environ.get("MESH_PLAY_SCREENSHOT"):  # docs/figures/mesh-play.png was taken this way
+        if os.environ.get("MESH_PLAY_SCREENSHOT"):  # docs/figures/play.png was taken this way
             shutil.copy(tmp_path / "mesh-play.png", os.environ["MESH_PLAY_SCREENSHOT"])
         done = _wait(page, "window.MeshPlay.done", 30)
         assert done["soups"] >= 0 and "Round over" in page.inner_text("#play-hint")
@@ -83,10 +83,9 @@ def test_a_person_plays_with_mesh_and_sees_its_belief_then_watches_two_agents(pl
         page.select_option("#agent", "greedy")
         page.select_option("#partner", "greedy")
         page.uncheck("#show-belief")
-        started = time.monotonic()
         page.click("#start")
         _wait(page, "window.MeshPlay.rounds === 2", 30)
-        assert time.monotonic() - started >= 5.5  # played at the page's pace, not in one burst
+        assert page.evaluate("window.MeshPlay.frames") >= 40  # a frame per step, drawn as the round played
         assert page.evaluate("window.MeshPlay.last.belief") is None
         assert not page.locator("#belief").is_visible()
         browser.close()

@@ -7,6 +7,7 @@ import webbrowser
 
 import typer
 
+from mesh.cli.agent_names import HIDDEN_LAYOUTS, check
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading
 from mesh.layout_names import STUDY_LAYOUTS
@@ -38,15 +39,25 @@ def command(
 ) -> None:
     """Play Overcooked with an agent in the browser (arrow keys and Space), or watch two agents, and see the
     score and the agent's belief live. Serves on 127.0.0.1 only; the URL is printed once the page answers."""
+    layouts = tuple(dict.fromkeys(layout or STUDY_LAYOUTS))
+    hidden = [lay for lay in layouts if lay in HIDDEN_LAYOUTS]
+    if hidden:
+        raise typer.BadParameter(f"mesh play does not offer the hidden-order kitchens ({hidden[0]}); watch them with "
+                                 "`mesh watch --layout signal_split ...`.", param_hint="'--layout'")
+    agents = tuple(dict.fromkeys(agent or AGENTS))
+    partners = tuple(dict.fromkeys(partner or PARTNERS))
+    for lay in layouts:
+        for name in agents:
+            check(name, "--agent", lay)
+        for name in partners:
+            check(name, "--partner", lay)
     with loading("mesh play"):
         import uvicorn  # noqa: PLC0415  heavy: the web server
 
         from mesh.study.play_server import PlayChoices, create_play_app  # noqa: PLC0415  heavy: Starlette, the engine
         from mesh.study.runner import bind_socket, socket_url  # noqa: PLC0415  heavy: the study floor
     sock = bind_socket("127.0.0.1", port)  # a busy port: one sentence, before anything slow
-    layouts = tuple(layout or STUDY_LAYOUTS)
-    agents = tuple(dict.fromkeys(agent or AGENTS))
-    choices = PlayChoices(layouts, agents, tuple(dict.fromkeys(partner or PARTNERS)), seconds=seconds, step_ms=step_ms,
+    choices = PlayChoices(layouts, agents, partners, seconds=seconds, step_ms=step_ms,
                           belief_names=_belief_names)
     n_steps = max(1, round(seconds * 1000.0 / step_ms))
 

@@ -56,9 +56,9 @@ class PlayGame(Game):
             self.belief = beliefs
         return beliefs
 
-    def message(self, kind: str = "s") -> str:
+    def message(self, kind: str = "s", chef: int | None = None) -> str:
         """The study's frame, with ``belief`` (the agent's belief over its partner's strategies) when shown."""
-        base = super().message(kind)
+        base = super().message(kind, chef)
         if self.belief is None:
             return base
         values = json.dumps([round(float(v), 4) for v in np.asarray(self.belief)[0]])

@@ -4,7 +4,7 @@
 (function () {
   const $ = (id) => document.getElementById(id);
   let renderer = null, client = null, choices = null, seconds = 60;
-  const state = { last: null, rounds: 0, done: null };  // for a look from the browser's console (and the tests)
+  const state = { last: null, rounds: 0, done: null, frames: 0 };  // for a look from the browser's console (and the tests)
   window.MeshPlay = state;
 
   function fill(select, values, preferred) {
@@ -44,13 +44,13 @@
   let names = null;
   const handlers = {
     onRound(m) {
-      names = m.belief_names; beliefPanel(names, m.agent); score(0, Math.round(seconds));
+      state.frames = 0; names = m.belief_names; beliefPanel(names, m.agent); score(0, Math.round(seconds));
       hint(m.human_index < 0 ? "Watching " + m.agent + " (chef " + m.agent_index + ") with " + m.partner + "."
         : "You are chef " + m.human_index + ", in the coloured frame (YOU); " + m.agent + " is chef " + m.agent_index +
           ". Arrow keys move, Space picks up and puts down.");
       $("game-canvas").focus();
     },
-    onFrame(m) { state.last = m; score(m.soups, Math.ceil(m.left)); showBelief(m.belief, names); },
+    onFrame(m) { state.last = m; state.frames++; score(m.soups, Math.ceil(m.left)); showBelief(m.belief, names); },
     onDone(m) { state.rounds++; state.done = m; hint("Round over: " + m.soups + " soups served. Start plays again."); $("start").disabled = false; },
     onError(message) { hint(message); $("start").disabled = false; },
     onClose() { $("start").disabled = false; },
