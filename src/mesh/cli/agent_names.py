@@ -38,12 +38,12 @@ GT_SPLITS = ("train", "validation", "test", "irl")
 ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen
 
 
-def spelled() -> str:
-    """Every name as a user types it: ``baseline, bc:<k>, greedy[:<epsilon>], ..., signal-cook:<mode>``."""
+def spelled(forms: dict[str, str | None] | None = None) -> str:
+    """Every name (of ``forms``, default all) as a user types it: ``baseline, bc:<k>, greedy[:<epsilon>], ...``."""
     def one(name: str, form: str | None) -> str:
         return name if form is None else f"{name}[:{form[1:-1]}]" if form.startswith("[") else f"{name}:{form}"
 
-    return ", ".join(one(n, f) for n, f in {**LIBRARY_FORMS, **HIDDEN_FORMS}.items())
+    return ", ".join(one(n, f) for n, f in (forms or {**LIBRARY_FORMS, **HIDDEN_FORMS}).items())
 
 
 def _ground_truth_partners(layout: str) -> list[str] | None:
@@ -68,7 +68,7 @@ def problem(name: str, layout: str) -> str | None:
         return f"'{name}' plays only on the hidden-order kitchens ({', '.join(HIDDEN_LAYOUTS)}), not on {layout}."
     if hidden and base not in HIDDEN_FORMS and base not in ANY_LAYOUT:
         return (f"'{name}' does not play on the hidden-order kitchen {layout}; there the agents are "
-                f"{', '.join(n for n in HIDDEN_FORMS)} (and greedy, random, stay).")
+                f"{spelled(HIDDEN_FORMS)} (and greedy, random, stay).")
     form = forms[base]
     if form is None:
         return f"'{base}' takes nothing after a colon (got '{name}')." if colon else None

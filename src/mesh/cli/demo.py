@@ -47,16 +47,16 @@ def _ground_truth_scene(layout: str, short: bool) -> Scene:
     scene = scene_for([MESH, BASELINE], partners, layout)
     counts = [sum(p.removeprefix("gt:").startswith(c) for p in partners) for c in classes]
     who = ", ".join(f"{n} {c}{'s' if n != 1 else ''}" for n, c in zip(counts, classes, strict=True))
-    typer.echo(f"== {layout}: MESH ({MESH[1]}) and the {BASELINE[1]} with ground-truth partners whose strategy is "
-               f"known ({who}; styles no policy trained with)")
+    typer.echo(f"== {layout}: MESH ({MESH[1]}) and the {BASELINE[1]} with ground-truth partners whose strategy is known")
+    typer.echo(f"   ({who}; styles no policy trained with)")
     return scene
 
 
 def _hidden_scene(short: bool) -> Scene:
     partners = SHORT_SIGNALLERS if short else ["signal:test"]
-    typer.echo(f"== {HIDDEN_LAYOUT} (hidden orders): only the partner sees each order (onion or tomato soup) and "
-               "shows it by where it stands, in its class's convention (left-onion or left-tomato); the adaptive "
-               "cook learns the convention from the soups it serves, the coin cook guesses")
+    typer.echo(f"== {HIDDEN_LAYOUT} (hidden orders): only the partner sees each order (onion or tomato soup) and shows it")
+    typer.echo("   by where it stands, in its class's convention (left-onion or left-tomato); the adaptive cook learns")
+    typer.echo("   the convention from the soups it serves, the coin cook guesses")
     return scene_for([ADAPTIVE_COOK, COIN_COOK], partners, HIDDEN_LAYOUT)
 
 
