@@ -33,6 +33,7 @@ from mesh.cli.watch import (
     scene_for,
     write_outputs,
 )
+from mesh.paths import portable_path
 
 MESH, BASELINE = ("MESH", "gt-adapt"), ("baseline", "baseline")
 LAYOUTS = ("asymmetric_advantages", "forced_coordination")
@@ -43,9 +44,10 @@ SHORT_SIGNALLERS = ["signal:left-onion-test0", "signal:left-tomato-test0"]  # on
 
 def _ground_truth_scene(layout: str, short: bool) -> Scene:
     classes, test = pool_names(layout)
-    partners = [next(p for p in test if p.removeprefix("gt:").startswith(c)) for c in classes] if short else test
-    scene = scene_for([MESH, BASELINE], partners, layout)
-    counts = [sum(p.removeprefix("gt:").startswith(c) for p in partners) for c in classes]
+    members = [next(p for p in test if p.removeprefix("gt:").startswith(c)) for c in classes] if short else test
+    # the whole test split as one population partner: the games `mesh evaluate --partner gt:test` plays
+    scene = scene_for([MESH, BASELINE], members if short else ["gt:test"], layout)
+    counts = [sum(p.removeprefix("gt:").startswith(c) for p in members) for c in classes]
     who = ", ".join(f"{n} {c}{'s' if n != 1 else ''}" for n, c in zip(counts, classes, strict=True))
     typer.echo(f"== {layout}: MESH ({MESH[1]}) and the {BASELINE[1]} with ground-truth partners whose strategy is known")
     typer.echo(f"   ({who}; styles no policy trained with)")
@@ -97,8 +99,8 @@ def command(
     with loading("mesh demo"):
         import mesh.rollouts.watch  # noqa: F401, PLC0415  heavy: torch, numba (loaded behind the spinner)
     horizon = 100 if short else 400
-    typer.echo(f"{games} game(s) per partner and agent, {horizon * STEP_S:.0f} s per game (the study's pace); "
-               f"pictures in {folder}")
+    typer.echo(f"{games} game(s) per partner and agent, {horizon} steps each ({horizon * STEP_S:.0f} s of play at the "
+               f"study's pace), simulated; pictures in {portable_path(folder)}")
     written, lines = [], []
     for i, lay in enumerate(layouts):
         scene = _ground_truth_scene(lay, short)
@@ -123,5 +125,8 @@ def command(
     typer.echo("In short:")
     for line in lines:
         typer.echo(f"  {line}")
+    if games < 10:
+        typer.echo(f"  ({games} game(s) per partner: a look, not a measurement; docs/ground-truth.md measures 20 games "
+                   "per partner, seat and training seed)")
     typer.echo("")
     print_written(written)

@@ -19,7 +19,7 @@ from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, stderr_console
 from mesh.errors import MeshError
-from mesh.paths import atomic_write_text, cache_dir
+from mesh.paths import atomic_write_text, cache_dir, portable_path
 
 LIVE_EVERY = 10  # steps between redraws of the live lines
 FRAME_STEP = 60  # frame.png: the game after 60 steps (9 s), when the belief has settled
@@ -264,7 +264,7 @@ def in_short(runs: list) -> str:
 
 def print_written(written: list[Path]) -> None:
     for path in written:
-        typer.echo(f"wrote {path}")
+        typer.echo(f"wrote {portable_path(path)}")
 
 
 def report(runs: list, written: list[Path], quiet: bool) -> None:
