@@ -81,7 +81,7 @@ def live_lines(quiet: bool, title: str | None = None):
 
     def on_step(t: int, w) -> None:  # noqa: ANN001
         if live is not None and t >= 0 and (t % LIVE_EVERY == LIVE_EVERY - 1 or t == w.horizon - 1):
-            live.update("\n".join(game_line(w, g, t, title) for g in range(w.games)))
+            live.update("\n".join(game_line(w, g, t, title) for g in range(w.games)), refresh=True)
 
     def finish(w) -> None:  # noqa: ANN001
         if live is not None:
