@@ -1,5 +1,6 @@
-"""The one results report (docs/results.md: each protocol's section between markers) and the README's
-headline table: both written from the committed numbers by the reproduce experiment's own functions."""
+"""The one results report (docs/results.md: each protocol's section between markers, condensed from its
+whole report docs/figures/results/report_<protocol>.md) and the README's headline table: both written
+from the committed numbers by the reproduce experiment's own functions."""
 
 from __future__ import annotations
 
@@ -47,6 +48,18 @@ def test_each_protocol_writes_only_its_own_section(tmp_path):
     assert report.read_text().count(document.markers("all")[0]) == 1
 
 
+def test_the_held_out_section_leaves_out_the_named_sub_sections_with_their_content(tmp_path):
+    lines = _report("held-out protocol: y", "Summary")
+    at = lines.index("## Summary") + 2
+    lines[at:at] = ["### MESH versus the baseline", "kept 1", "#### MESH-Bayes versus `baseline+1M`", "gone 1",
+                    "##### deeper", "gone 2", "#### MESH-adapt versus `baseline+1M`", "kept 2",
+                    "### gt-mesh versus baseline", "gone 3", "## Next", "kept 3"]
+    section = document.protocol_section("train", lines)
+    assert [x for x in section if x.startswith(("kept", "gone"))] == ["kept 1", "kept 2", "kept 3"]
+    assert "##### MESH-adapt versus `baseline+1M`" in section and "#### MESH versus the baseline" in section
+    assert "text of Summary" in section and "### Next" in section
+
+
 def test_the_headline_block_is_replaced_in_place(tmp_path):
     readme = tmp_path / "README.md"
     assert not document.write_headline(readme, ["x"])
@@ -59,12 +72,27 @@ def _summary(protocol: str) -> dict:
     return json.loads((ROOT / "docs" / "figures" / "results" / f"summary_{protocol}.json").read_text())
 
 
-@needs_checkout
-@pytest.mark.parametrize("protocol", document.ORDER)
-def test_the_committed_report_says_what_the_committed_numbers_give(protocol):
+def _section(protocol: str) -> str:
     text = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
     begin, end = document.markers(protocol)
-    section = text[text.index(begin):text.index(end)]
+    return text[text.index(begin):text.index(end) + len(end)]
+
+
+def _whole(protocol: str) -> str:
+    return document.whole_report(ROOT / "docs" / "figures" / "results", protocol).read_text(encoding="utf-8")
+
+
+@needs_checkout
+@pytest.mark.parametrize("protocol", document.ORDER)
+def test_each_committed_section_is_its_whole_report_condensed(protocol):
+    assert _section(protocol).split("\n") == document.protocol_section(protocol, _whole(protocol).split("\n"))
+
+
+@needs_checkout
+@pytest.mark.parametrize("protocol", document.ORDER)
+@pytest.mark.parametrize("where", ["section", "whole"])
+def test_the_committed_report_says_what_the_committed_numbers_give(protocol, where):
+    section = _section(protocol) if where == "section" else _whole(protocol)
     s = _summary(protocol)
     unseen = s["identification"]["unseen"]
     plan = Plan(layouts=list(unseen), protocol=protocol, action_rule=s["action_rule"])
