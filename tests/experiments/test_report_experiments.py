@@ -101,7 +101,8 @@ def test_the_committed_strategy_descriptions_are_what_the_committed_results_give
     from mesh.strategy.artefacts import committed_results_dir
 
     files = description_files(committed_results_dir())
-    assert len(files) == 10 and files["all/cramped_room.txt"].startswith("cramped_room (all teams, state_index)")
+    assert len(files) == 11 and files["all/cramped_room.txt"].startswith("cramped_room (all teams, state_index)")
+    assert "### protocol `train`" in files["results.md"] and "| cramped_room | 8 | 105 | 2 | 2 | 0.674 |" in files["results.md"]
     assert main(Config(describe_out=tmp_path)) == 0
     assert (tmp_path / "train" / "counter_circuit.txt").read_text() == files["train/counter_circuit.txt"]
     root = repo_root()

@@ -1,7 +1,8 @@
 """Print Markdown summaries of saved strategy results and of the synthetic recovery check (docs/strategies.md).
 
 ``mesh run strategy-report [--results DIR] [--synthetic] [--describe]`` prints them;
-``--describe-out docs/figures/strategies`` writes the committed results' descriptions there, one file each.
+``--describe-out docs/figures/strategies`` writes the committed results' descriptions there, one file each,
+and the results tables as ``results.md``.
 """
 
 from __future__ import annotations
@@ -62,10 +63,20 @@ def synthetic_table(seeds: Sequence[int] = (0, 1, 2), families: Sequence[str] = 
     return "\n".join(lines)
 
 
+def tables(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS) -> str:
+    """The results table of every protocol, as ``mesh run strategy-report`` prints them."""
+    return "".join(f"### protocol `{protocol}`\n\n{results_table(root, protocol, layouts)}\n\n" for protocol in PROTOCOLS)
+
+
 def description_files(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS) -> dict[str, str]:
-    """``<protocol>/<layout>.txt`` -> the descriptions `mesh strategies show` prints for that result."""
-    return {f"{protocol}/{layout}.txt": format_descriptions(load_result(layout, protocol, root)) + "\n"
-            for protocol in PROTOCOLS for layout in layouts}
+    """``<protocol>/<layout>.txt`` -> the descriptions `mesh strategies show` prints for that result, and
+    ``results.md`` -> the results tables (docs/strategies.md)."""
+    files = {f"{protocol}/{layout}.txt": format_descriptions(load_result(layout, protocol, root)) + "\n"
+             for protocol in PROTOCOLS for layout in layouts}
+    files["results.md"] = ("# Strategy recognition on the 2019 trials\n\n_Written by `mesh run strategy-report "
+                           "--describe-out docs/figures/strategies` from the committed results; "
+                           "docs/strategies.md says how to read it._\n\n" + tables(root, layouts).rstrip("\n") + "\n")
+    return files
 
 
 @dataclass
@@ -79,7 +90,8 @@ class Config:
     describe: bool = field(default=False, metadata={"help": "Also print what sets each strategy apart."})
     describe_out: Path | None = field(default=None, metadata={"output": "dir", "help": (
         "Write each result's descriptions (what `mesh strategies show` prints) to DIR/<protocol>/<layout>.txt "
-        "instead of printing anything (docs/figures/strategies holds the committed ones).")})
+        "and the results tables to DIR/results.md, instead of printing anything (docs/figures/strategies holds the "
+        "committed ones).")})
 
 
 def main(config: Config) -> int:
@@ -94,10 +106,7 @@ def main(config: Config) -> int:
     if config.synthetic:
         print(synthetic_table())
         return 0
-    for protocol in PROTOCOLS:
-        print(f"### protocol `{protocol}`\n")
-        print(results_table(root, protocol))
-        print()
+    print(tables(root), end="")
     if config.describe:
         for protocol in PROTOCOLS:
             for layout in STUDY_LAYOUTS:
