@@ -52,11 +52,13 @@ def test_the_held_out_section_leaves_out_the_named_sub_sections_with_their_conte
     lines = _report("held-out protocol: y", "Summary")
     at = lines.index("## Summary") + 2
     lines[at:at] = ["### MESH versus the baseline", "kept 1", "#### MESH-Bayes versus `baseline+1M`", "gone 1",
-                    "##### deeper", "gone 2", "#### MESH-adapt versus `baseline+1M`", "kept 2",
+                    "##### deeper", "gone 2", "#### MESH versus `baseline+1M`", "kept 2", "",
+                    "MESH-complement versus MESH:", "", "| gone | 4 |", "|---|---|", "| gone | 5 |", "", "kept 4",
                     "### gt-mesh versus baseline", "gone 3", "## Next", "kept 3"]
     section = document.protocol_section("train", lines)
-    assert [x for x in section if x.startswith(("kept", "gone"))] == ["kept 1", "kept 2", "kept 3"]
-    assert "##### MESH-adapt versus `baseline+1M`" in section and "#### MESH versus the baseline" in section
+    assert [x for x in section if x.startswith(("kept", "gone", "| gone"))] == ["kept 1", "kept 2", "kept 4", "kept 3"]
+    assert section[section.index("kept 2") + 1:section.index("kept 4")] == [""]  # the caption, its table and a blank
+    assert "##### MESH versus `baseline+1M`" in section and "#### MESH versus the baseline" in section
     assert "text of Summary" in section and "### Next" in section
 
 
