@@ -42,7 +42,7 @@ PAPER_CUTS = {"4. ": "MESH-Bayes versus the baseline"}  # a kept section ends be
 # starts with one of CAPTIONS; the held-out protocol's section 4 is cut as the paper's
 DROPS = ("MESH-Bayes versus", "MESH-adapt versus", "baseline versus", "gt-adapt versus", "gt-mesh versus",
          "gt-mesh-bayes versus", "In-sample: the agent's own human models")
-CAPTIONS = ("MESH-complement versus MESH:",)
+CAPTIONS = ("MESH-complement versus MESH:", "Share of steps on which each policy chose")
 HEADLINE = ("<!-- headline: written by mesh reproduce from docs/figures/results/summary_*.json; do not edit -->",
             "<!-- headline: end -->")
 
