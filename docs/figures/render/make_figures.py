@@ -17,7 +17,7 @@ from mesh.env import Engine, load_layout, state_from_dict
 from mesh.env.layout import DISH_DISP, ONION_DISP, SERVE
 from mesh.env.render import render_ascii, render_gif, render_png, rollout, soup_status
 from mesh.env.state import DISH, INTERACT, ONION, SOUP, STAY, GameState
-from mesh.paths import atomic_write
+from mesh.paths import atomic_write, atomic_write_text
 
 HERE = Path(__file__).parent
 
@@ -108,7 +108,7 @@ def scripted_actions(layout, start: GameState, steps: int) -> np.ndarray:
 def main() -> None:
     layout, state = hand_made()
     render_png(layout, state, path=HERE / "hand_made.png", scale=60, caption="t = 37   score = 40")
-    print(render_ascii(layout, state))
+    atomic_write_text(HERE / "hand_made.txt", render_ascii(layout, state) + "\n")  # the text frame of docs/rendering.md
 
     # one tile per study layout, each after 200 random joint actions
     rng = np.random.default_rng(0)
