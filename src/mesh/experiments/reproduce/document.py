@@ -38,10 +38,11 @@ INTRO = ["# MESH results", "",
 PAPER_SECTIONS = ("Provenance", "Summary", "Can an adaptive partner", "4. ", "5. ", "6. ")
 PAPER_CUTS = {"4. ": "MESH-Bayes versus the baseline"}  # a kept section ends before its line that starts so
 # both protocols leave out the sub-sections whose heading starts so (the per-pair tables beside MESH's: the
-# summary tables of every comparison stay; the in-sample identification) and the tables after a line that
+# summary tables of every comparison stay; both action rules' table, whose counts the summary gives; the
+# in-sample identification) and the tables after a line that
 # starts with one of CAPTIONS; the held-out protocol's section 4 is cut as the paper's
 DROPS = ("MESH-Bayes versus", "MESH-adapt versus", "baseline versus", "gt-adapt versus", "gt-mesh versus",
-         "gt-mesh-bayes versus", "In-sample: the agent's own human models")
+         "gt-mesh-bayes versus", "Both action rules", "In-sample: the agent's own human models")
 CAPTIONS = ("MESH-complement versus MESH:", "Share of steps on which each policy chose")
 HEADLINE = ("<!-- headline: written by mesh reproduce from docs/figures/results/summary_*.json; do not edit -->",
             "<!-- headline: end -->")
