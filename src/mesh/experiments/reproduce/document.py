@@ -1,10 +1,13 @@
 """The one results report and the README's headline: where each protocol's lines go.
 
-``mesh reproduce --protocol train`` and ``--protocol all`` each write their own section of
+``mesh reproduce --protocol train`` and ``--protocol all`` each write their whole report to
+``docs/figures/results/report_<protocol>.md`` (every table) and its condensed section of
 ``docs/results.md`` (between markers, the other protocol's section kept as it is): the held-out
-protocol in full, the paper's protocol condensed to the sections :data:`PAPER_SECTIONS` names (its
-full tables stay in ``docs/figures/results/summary_all.json``; ``--out FILE`` writes them all). The
-README's headline table is written from the two summaries' numbers, between its own markers.
+protocol without the per-pair tables :data:`DROPS` names and section 4 cut to its main table, the
+paper's protocol kept to the sections :data:`PAPER_SECTIONS` names (every number either computes is
+also in ``docs/figures/results/summary_<protocol>.json``; ``--out FILE`` writes the whole report
+there instead). The README's headline table is written from the two summaries' numbers, between its
+own markers.
 """
 
 from __future__ import annotations
@@ -25,12 +28,22 @@ INTRO = ["# MESH results", "",
          "first the held-out protocol (`--protocol train`: the library and its strategies come from the train "
          "split, the people it plays are unseen), then the paper's protocol (`--protocol all`: every team, the "
          "test-split people in-sample), condensed to its summary, MESH with the proxy partner (the paper's Figure 7), "
-         "its experts and identification; every number it computes is in `docs/figures/results/summary_all.json` "
-         "and the per-game CSVs beside it.", ""]
+         "its experts and identification. Each protocol's whole report, every table (the other agents' "
+         "pairings, fluency, per training seed, each ground-truth comparison), is "
+         "[figures/results/report_train.md](figures/results/report_train.md) and "
+         "[figures/results/report_all.md](figures/results/report_all.md); every number is in "
+         "`docs/figures/results/summary_<protocol>.json` and the per-game CSVs beside it.", ""]
 # the paper's protocol keeps the sections whose heading starts so (its summary, verdicts, Figure 7, experts,
 # identification); everything it computes stays in summary_all.json and the per-game CSVs
 PAPER_SECTIONS = ("Provenance", "Summary", "Can an adaptive partner", "4. ", "5. ", "6. ")
 PAPER_CUTS = {"4. ": "MESH-Bayes versus the baseline"}  # a kept section ends before its line that starts so
+# both protocols leave out the sub-sections whose heading starts so (the per-pair tables beside MESH's: the
+# summary tables of every comparison stay; both action rules' table, whose counts the summary gives; the
+# in-sample identification) and the tables after a line that
+# starts with one of CAPTIONS; the held-out protocol's section 4 is cut as the paper's
+DROPS = ("MESH-Bayes versus", "MESH-adapt versus", "baseline versus", "gt-adapt versus", "gt-mesh versus",
+         "gt-mesh-bayes versus", "Both action rules", "In-sample: the agent's own human models")
+CAPTIONS = ("MESH-complement versus MESH:", "Share of steps on which each policy chose")
 HEADLINE = ("<!-- headline: written by mesh reproduce from docs/figures/results/summary_*.json; do not edit -->",
             "<!-- headline: end -->")
 
@@ -55,21 +68,54 @@ def sections(lines: list[str]) -> list[list[str]]:
     return out
 
 
-def _cut(part: list[str]) -> list[str]:
+def _cut(part: list[str], protocol: str) -> list[str]:
     for head, stop in PAPER_CUTS.items():
         if part[0][3:].startswith(head):
             ends = [i for i, x in enumerate(part) if x.startswith(stop)]
-            return part[:ends[0]] + ["(The other tables of this section: `summary_all.json`.)", ""] if ends else part
+            note = f"(The other tables of this section: [report_{protocol}.md](figures/results/report_{protocol}.md).)"
+            return part[:ends[0]] + [note, ""] if ends else part
     return part
+
+
+def _level(line: str) -> int:
+    return len(line) - len(line.lstrip("#")) if line.startswith("#") and line.lstrip("#").startswith(" ") else 0
+
+
+def _drop(part: list[str]) -> list[str]:
+    """``part`` without its sub-sections (``### `` and deeper) whose heading starts with one of :data:`DROPS`,
+    and without each line that starts with one of :data:`CAPTIONS` and the table after it."""
+    out: list[str] = []
+    skip, table = 0, ""
+    for x in part:
+        lev = _level(x)
+        if skip and (not lev or lev > skip):
+            continue
+        skip = lev if lev >= 3 and x[lev + 1:].startswith(DROPS) else 0
+        if skip:
+            continue
+        if x.startswith(CAPTIONS):
+            table = "caption"
+            continue
+        if table and (x.startswith("|") or (x == "" and table == "caption")):
+            table = "rows" if x.startswith("|") else table
+            continue
+        if table == "rows" and x == "":
+            table = ""
+            continue
+        table = ""
+        out.append(x)
+    return out
 
 
 def protocol_section(protocol: str, lines: list[str]) -> list[str]:
     """A protocol's report (its ``# `` title, then ``## `` sections) as its section of the one report:
-    every heading one level down, the paper's protocol kept to :data:`PAPER_SECTIONS`."""
+    every heading one level down, the paper's protocol kept to :data:`PAPER_SECTIONS`, both without the
+    sub-sections :data:`DROPS` names and the tables :data:`CAPTIONS` name, cut as :data:`PAPER_CUTS` says."""
     parts = sections(lines)
     stamp = [x for x in parts[-1] if x.startswith("_Generated by")]
     if protocol == "all":
-        parts = parts[:1] + [_cut(p) for p in parts[1:] if p[0][3:].startswith(PAPER_SECTIONS)]
+        parts = parts[:1] + [p for p in parts[1:] if p[0][3:].startswith(PAPER_SECTIONS)]
+    parts = parts[:1] + [_cut(_drop(p), protocol) for p in parts[1:]]
     body = [x for p in parts for x in p]
     while body and body[-1] == "":
         body.pop()
@@ -96,6 +142,11 @@ def merge(text: str, protocol: str, section: list[str]) -> str:
         if p in kept:
             lines += [*kept[p], ""]
     return "\n".join(lines)
+
+
+def whole_report(figures: Path, protocol: str) -> Path:
+    """Where ``protocol``'s whole report (every table) is written beside its summary."""
+    return figures / f"report_{protocol}.md"
 
 
 def write_section(report: Path, protocol: str, lines: list[str]) -> None:
