@@ -58,6 +58,8 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
                             "Compare the responses of two fine-tuning recipes on the validation partners."),
     "ground-truth-why": ("mesh.experiments.ground_truth.why",
                          "Why matching gains little on a ground-truth pool: separability, recognisers, cross-play."),
+    "hidden-eval": ("mesh.experiments.hidden.evaluation",
+                    "Evaluate the hidden-order testbed: cross-play, MESH from data against every control, reveal times."),
     "hidden-train": ("mesh.experiments.hidden.train",
                      "Train the hidden-order testbed's cooks: a response per convention and the two generalists."),
     "irl-rewards": ("mesh.experiments.irl_rewards",

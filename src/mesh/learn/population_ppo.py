@@ -42,7 +42,7 @@ FINETUNE = {"learning_rate": 3e-4, "lr_final": 1e-4, "ent_coef": 0.005, "ent_coe
             "reward": {"kind": "baseline", "shaping_horizon": 0.0}}
 
 
-class _ActorAsBC:
+class ActorAsBC:
     """A PPO actor seen as a BC network (mean 0, std 1 / obs_scale), so that
     :func:`mesh.learn.ppo.init_actor_from_bc` copies it unchanged into a new PPO model."""
 
@@ -68,7 +68,7 @@ def popgen_job(layout: str, partners, steps: int, seed: int, workdir: Path, over
     start = artifacts.load_model(artifacts.artifact_path("train", layout, artifacts.seeded_name("baseline", seed),
                                                          library=library))
     partner = PopulationAgent(partners, seed=seed + 1) if isinstance(partners, Population) else partners
-    return PolicyJob(layout, partner, finetune_config(steps, seed, overrides), Path(workdir), _ActorAsBC(start))
+    return PolicyJob(layout, partner, finetune_config(steps, seed, overrides), Path(workdir), ActorAsBC(start))
 
 
 def popgen_metrics(res, partner) -> dict:

@@ -117,7 +117,8 @@ class BeliefCook(Agent):
     def choice(self) -> np.ndarray:
         """(N,) the class whose response plays in each game now."""
         lb = self.belief.log_belief
-        even = np.abs(lb[:, 0] - lb[:, 1]) < 1e-9
+        top = np.sort(lb, axis=1)
+        even = top[:, -1] - top[:, -2] < 1e-9  # no evidence yet between the two likeliest
         best = np.argmax(lb, axis=1)
         if self.mode == "oracle":
             if self.partner is None or self._t < self.reveal_at:

@@ -70,6 +70,10 @@ class SignalCook(Agent):
     def beliefs(self) -> np.ndarray:
         return self.belief.probs()
 
+    def choice(self) -> np.ndarray:
+        """(N,) the class the cook reads the signal with now (-1 where it guesses)."""
+        return np.array([-1 if (c := self._label(g)) is None else c for g in range(self.n)], np.int64)
+
     def _label(self, g: int) -> int | None:
         """The class the cook reads the signal with in game g (None: it guesses)."""
         if self.fixed_label is not None:

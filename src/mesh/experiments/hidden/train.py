@@ -9,9 +9,16 @@ the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
   team games of the training partners and a BC human model per strategy
   (:mod:`mesh.experiments.hidden.models`); a strategy whose partners are not one class's gets its own
   response ``hidden_cluster_<j>`` (``--steps``), trained with the responses;
-* ``hidden_br_<c>`` (``--steps`` steps each): the best response to class c's training partners;
-* ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as both
-  responses together, which is all an adaptive cook over the responses holds (equal total compute);
+* ``hidden_base`` (``--steps``): a cook trained with every training partner, the start of the
+  responses (recipe ``finetune``, the default);
+* ``hidden_br_<c>``: the best response to class c's training partners, ``hidden_base`` fine-tuned
+  against them for ``--steps`` / 2 steps (the project's fine-tuning recipe,
+  :func:`mesh.learn.population_ppo.finetune_config`); with ``--recipe scratch``, trained from a random
+  start for ``--steps`` steps (the candidate the validation partners turned down, kept to reproduce
+  that choice);
+* ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as the base and both
+  responses together (or both scratch responses), which is all an adaptive cook over the responses
+  holds (equal total compute);
 * ``hidden_history`` (2 × ``--steps``): the same, seeing also a window of the last 8 history tokens
   (:mod:`mesh.experiments.hidden.history`): the strongest single policy, one that can read the
   convention off past soups.
@@ -28,22 +35,26 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mesh.errors import MeshError
 from mesh.experiments import ConfigError, command_line
 from mesh.experiments.hidden import models
 from mesh.experiments.hidden.history import TOKENS, WINDOW, window
 from mesh.experiments.hidden.kitchens import LAYOUTS
 from mesh.experiments.hidden.partners import CLASSES, SignalPartner, styles_of
+from mesh.learn.population_ppo import ActorAsBC, finetune_config
 from mesh.learn.ppo import PolicyJob, PPOConfig, train_many
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
 from mesh.policies import artifacts
 
 STEPS = 1_000_000
+BASE = "hidden_base"
 BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
-NAMES = (MODELS, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
+RECIPES = ("finetune", "scratch")
+NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
 
 
 def ppo_config(steps: int, seed: int) -> PPOConfig:
@@ -52,21 +63,32 @@ def ppo_config(steps: int, seed: int) -> PPOConfig:
                      reward=RewardConfig(kind="baseline", shaping_horizon=float(steps)))
 
 
-def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None) -> PolicyJob:
-    """``members``: the partners of a found strategy (a ``hidden_cluster_<j>`` response)."""
+def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None,
+         recipe: str = "finetune", root: Path | None = None) -> PolicyJob:
+    """``members``: the partners of a found strategy (a ``hidden_cluster_<j>`` response); ``root``: the
+    library the base is read from (a ``finetune`` response starts from ``hidden_base`` of its seed)."""
     label = int(name.rsplit("_", 1)[1]) if name.startswith("hidden_br_") else None
     partners = [s for s in styles_of("train") if (label is None or s.label == label)
                 and (members is None or s.name in members)]
     response = label is not None or members is not None
-    total = steps if response else 2 * steps
-    cfg = ppo_config(total, seed)
+    start, base_hash = None, None
+    if response and recipe == "finetune":
+        cfg = finetune_config(steps // 2, seed)
+        base = Path(root) / "train" / layout / f"{artifacts.seeded_name(BASE, seed)}.pt"
+        if not base.is_file():
+            raise MeshError(f"{name} starts from {base.name}, which is not in {root}; train {BASE} first "
+                            f"(mesh run hidden-train --out {root} --layout {layout} --seed {seed} --name {BASE}).")
+        start, base_hash = ActorAsBC(artifacts.load_model(base)), hashlib.sha256(base.read_bytes()).hexdigest()
+    else:
+        cfg = ppo_config(steps if response or name == BASE else 2 * steps, seed)
     memory = window(layout) if name == HISTORY else None
     key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), [s.to_dict() for s in partners],
-                                     memory and [TOKENS, WINDOW]], sort_keys=True).encode()).hexdigest()[:12]
+                                     memory and [TOKENS, WINDOW]] + ([base_hash] if base_hash else []),
+                                    sort_keys=True).encode()).hexdigest()[:12]
     work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-{key}"
     tag = f"-{label}" if label is not None else (f"-{name}" if members is not None else "")
     partner = SignalPartner(partners, seed=10_000 + seed, name=f"signal:train{tag}")
-    return PolicyJob(layout, partner, cfg, work, memory=memory)
+    return PolicyJob(layout, partner, cfg, work, init_policy=start, memory=memory)
 
 
 def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, command: str) -> Path:
@@ -77,6 +99,8 @@ def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, 
     if job.memory is not None:
         payload["memory"] = {"tokens": list(TOKENS), "window": WINDOW}
         extra["memory"] = payload["memory"]
+    if job.init_policy is not None:  # a response fine-tuned from the base: what it started from
+        extra["start"] = artifacts.seeded_name(BASE, seed)
     folder = Path(root) / "train" / layout
     pt = artifacts.save_model(folder / f"{file}.pt", payload)
     artifacts.write_manifest(folder / f"{file}.json", command, seed, dict(result.metrics), job.config.to_dict(),
@@ -94,6 +118,7 @@ class Config:
     seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
+    recipe: str = field(default="finetune", metadata={"help": "responses: finetune (from hidden_base) or scratch"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
@@ -102,6 +127,8 @@ class Config:
         bad = [x for x in self.name if x not in NAMES]
         if bad:
             raise ConfigError(f"unknown testbed cook '{bad[0]}'; known: {', '.join(NAMES)}.")
+        if self.recipe not in RECIPES:
+            raise ConfigError(f"unknown recipe '{self.recipe}'; use {' or '.join(RECIPES)}.")
         if self.steps < 1 or any(s < 0 for s in self.seed):
             raise ConfigError("--steps must be at least 1 and --seed at least 0.")
 
@@ -126,10 +153,12 @@ def main(config: Config) -> int:
                     clusters[layout][r] = sorted(p for p, c in record["partner_cluster"].items() if c == j)
     for seed in seeds:  # every kitchen's seed 0 first
         for layout in layouts:
-            groups = [[n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]),
+            base = [n for n in names if n == BASE and config.recipe == "finetune"]
+            groups = [base, [n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]),
                       [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
             for group in (g for g in groups if g):
-                jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n)) for n in group]
+                jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n), config.recipe, config.out)
+                        for n in group]
                 t0 = time.perf_counter()
                 results = train_many(jobs)
                 for n, job, res in zip(group, jobs, results, strict=True):
@@ -139,4 +168,4 @@ def main(config: Config) -> int:
     return 0
 
 
-__all__ = ["Config", "main", "NAMES", "BR", "GENERALIST", "HISTORY", "MODELS", "ppo_config", "STEPS"]
+__all__ = ["Config", "main", "NAMES", "BASE", "RECIPES", "BR", "GENERALIST", "HISTORY", "MODELS", "ppo_config", "STEPS"]

@@ -1,0 +1,322 @@
+"""Evaluate the hidden-order testbed: cross-play, MESH from data against every control, reveal times.
+
+``mesh run hidden-eval`` plays, per kitchen, every cook below with the signalling partners of one
+split (``test`` by default: 10 held-out styles per kitchen, 5 of each class) for ``--games`` games
+per partner and PPO training seed 0, 1, 2 (:func:`mesh.experiments.hidden.play.play_cell`: the same
+games, orders and partner streams for every cook):
+
+* the responses ``hidden_br:0`` / ``hidden_br:1``, read per game as *matched* (the partner's class)
+  and *wrong* (the other);
+* the single policies: ``hidden_generalist`` and ``hidden_history`` (each with as many PPO steps as
+  both responses together);
+* over the responses: ``hidden-adapt`` (the label-given belief), ``hidden-permuted``, MESH from data
+  (``hidden-mesh``, its strategies and human models found in team data) and ``hidden-mesh-permuted``;
+* the oracle, told the partner's class at step 0, 50, 100, 200 or 400 (``oracle@t``);
+* the scripted cooks (what the mechanics allow: ``signal-cook:matched:c``, ``coin``, ``onion``,
+  ``adaptive``, ``permuted``);
+* and a partner that swaps its convention at step 200 (``switch:<cook>``) for the adaptive cooks,
+  the single policies and the oracle.
+
+Comparisons are paired by (training seed, partner): the mean soups of its games, a paired t-test over
+those units, Holm over every comparison of every kitchen (:func:`mesh.evaluate.significance.with_holm`).
+Identification is the share of games whose belief names the partner's class at each checkpoint, with
+Cohen's κ. The test split must be frozen in the project's test ledger first (``--freeze``), and
+every evaluation of it appends its line there. The report and the figure are written by
+:mod:`mesh.experiments.hidden.report` from the JSON, so ``--from-json`` rebuilds them without playing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from mesh.agents.registry import make_agent
+from mesh.errors import MeshError
+from mesh.evaluate import test_ledger
+from mesh.evaluate.significance import cohen_kappa, with_holm
+from mesh.experiments import ConfigError, command_line
+from mesh.experiments.hidden import report
+from mesh.experiments.hidden.agents import SPLITS, SWITCH_AT, BeliefCook, experts
+from mesh.experiments.hidden.kitchens import LAYOUTS
+from mesh.experiments.hidden.models import load_models
+from mesh.experiments.hidden.partners import CLASSES, styles_of
+from mesh.experiments.hidden.play import Cell, play_cell, step_cost
+from mesh.experiments.hidden.train import BR, GENERALIST, HISTORY
+from mesh.paths import atomic_write_text, portable_path
+from mesh.policies import artifacts
+
+RESPONSES = ("hidden_br:0", "hidden_br:1")
+SINGLES = (GENERALIST, HISTORY)
+ADAPTIVE = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted")
+REVEALS = (0, 50, 100, 200, 400)
+ORACLES = tuple(f"oracle@{t}" for t in REVEALS)
+SCRIPTED = ("signal-cook:matched:0", "signal-cook:matched:1", "signal-cook:coin", "signal-cook:onion",
+            "signal-cook:adaptive", "signal-cook:permuted")
+SWITCHED = ("hidden-adapt", "hidden-mesh", GENERALIST, HISTORY, "oracle@0")
+BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh", "signal-cook:adaptive")
+COST_AGENTS = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted", HISTORY)
+QUARTER = 100  # a quarter of the 400-step game: the identification goal's checkpoint
+
+
+def split_fingerprint(split: str = "test") -> dict:
+    """The styles of ``split`` and their SHA-256: what the freeze line records."""
+    styles = [s.to_dict() for s in styles_of(split)]
+    digest = hashlib.sha256(json.dumps(styles, sort_keys=True).encode()).hexdigest()
+    return {"split": split, "styles": [s["name"] for s in styles], "sha256": digest}
+
+
+def frozen(ledger: list[dict], split: str = "test") -> bool:
+    """Whether ``ledger`` holds a freeze line of ``split`` with today's styles."""
+    want = split_fingerprint(split)["sha256"]
+    return any(line.get("frozen", {}).get("sha256") == want for line in ledger)
+
+
+def freeze(command: str) -> Path:
+    """Record the test split (styles and hash) in the project's ledger before its first evaluation."""
+    line = test_ledger.entry(command, [], ["signal:test"], LAYOUTS, {}, None, "test",
+                             frozen=split_fingerprint("test"),
+                             note="the hidden-order testbed's test split, frozen before its first evaluation")
+    return test_ledger.append(line, project=True)
+
+
+def cluster_classes(layout: str, library: artifacts.Library = None) -> np.ndarray:
+    """For MESH from data: each found strategy's class, by the majority of its training partners."""
+    record, _ = load_models(layout, library)
+    labels = {s.name: s.label for s in styles_of("train")}
+    out = np.zeros(int(record["k"]), np.int64)
+    for j in range(out.size):
+        members = [labels[p] for p, c in record["partner_cluster"].items() if c == j]
+        out[j] = np.bincount(members, minlength=len(CLASSES)).argmax() if members else j % len(CLASSES)
+    return out
+
+
+def maker(name: str, library: artifacts.Library = None):
+    """``make(layout, seed)`` for a cook of the evaluation (``seed`` is also its PPO training seed)."""
+    if name.startswith("oracle@"):
+        t = int(name.split("@")[1])
+        return lambda lay, seed: BeliefCook(experts(lay, seed, library), "oracle", reveal_at=t, name=name)
+    if name.startswith("signal-cook"):
+        return lambda lay, seed: make_agent(name, lay, seed=seed)
+    return lambda lay, seed: make_agent(name, lay, seed=seed, train_seed=seed, library=library)
+
+
+def _cell_dict(cell: Cell) -> dict:
+    return {"labels": cell.labels.tolist(), "partners": cell.partners, "soups": cell.soups.astype(int).tolist(),
+            "wrong": cell.wrong.astype(int).tolist(),
+            "chosen": {str(t): c.tolist() for t, c in cell.chosen.items()}, "seconds": round(cell.seconds, 2)}
+
+
+def units(cell: dict, seeds: int) -> pd.Series:
+    """Mean soups per (training seed, partner): the paired comparisons' units."""
+    n = len(cell["soups"])
+    per_seed = n // seeds
+    seed = np.repeat(np.arange(seeds), per_seed)
+    frame = pd.DataFrame({"seed": seed, "partner": cell["partners"], "soups": cell["soups"]})
+    return frame.groupby(["seed", "partner"], sort=True)["soups"].mean()
+
+
+def matched_wrong(cells: dict) -> tuple[dict, dict]:
+    """Per game, the response of the partner's class (matched) and of the other class (wrong)."""
+    r0, r1 = cells["hidden_br:0"], cells["hidden_br:1"]
+    labels = np.asarray(r0["labels"])
+    s = np.stack([r0["soups"], r1["soups"]])
+    idx = np.arange(labels.size)
+    base = {"labels": r0["labels"], "partners": r0["partners"]}
+    return ({**base, "soups": s[labels, idx].tolist()}, {**base, "soups": s[1 - labels, idx].tolist()})
+
+
+def compare(a: dict, b: dict, seeds: int) -> dict:
+    """Paired mean difference a − b over (seed, partner) units and its two-sided paired t-test."""
+    ua, ub = units(a, seeds), units(b, seeds)
+    d = (ua - ub).to_numpy()
+    p = float(stats.ttest_rel(ua.to_numpy(), ub.to_numpy()).pvalue) if np.any(d != d[0]) else (1.0 if d[0] == 0 else 0.0)
+    return {"a_mean": float(ua.mean()), "b_mean": float(ub.mean()), "diff": float(d.mean()), "p": p, "units": int(d.size)}
+
+
+def identification(cell: dict, switch: bool = False) -> dict:
+    """Share of games whose belief names the partner's class (after a switch, the new one) and κ, per checkpoint."""
+    labels = np.asarray(cell["labels"])
+    out = {}
+    for t, chosen in cell["chosen"].items():
+        truth = labels ^ int(switch and int(t) > SWITCH_AT)
+        c = np.asarray(chosen)
+        guess = c < 0  # a cook still guessing: counted as a fair coin, half in each class
+        conf = np.zeros((len(CLASSES), len(CLASSES)))
+        np.add.at(conf, (truth[~guess], c[~guess]), 1.0)
+        for k in range(len(CLASSES)):
+            np.add.at(conf, (truth[guess], k), 1.0 / len(CLASSES))
+        out[t] = {"accuracy": float(np.trace(conf) / conf.sum()), "kappa": cohen_kappa(conf)}
+    return out
+
+
+def best_single(cells: dict) -> str:
+    """The single policy (either generalist) with more soups on average."""
+    return max(SINGLES, key=lambda n: float(np.mean(cells[n]["soups"])))
+
+
+COMPARISONS = (  # (a, b): b "best" is the better single policy of the kitchen
+    ("matched", "wrong"), ("oracle@0", "best"), ("hidden-mesh", HISTORY), ("hidden-mesh", GENERALIST),
+    ("hidden-adapt", HISTORY), ("hidden-adapt", GENERALIST), ("hidden-mesh", "hidden-mesh-permuted"),
+    ("hidden-adapt", "hidden-permuted"), ("hidden-mesh", "hidden-adapt"),
+    ("switch:hidden-mesh", f"switch:{HISTORY}"), ("switch:hidden-adapt", f"switch:{HISTORY}"),
+)
+
+
+def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...], library: artifacts.Library = None,
+                    progress=print) -> dict:
+    """Every cell of one kitchen, its comparisons (Holm comes later, over every kitchen), identification and goals."""
+    classes = cluster_classes(layout, library)
+    cells: dict[str, dict] = {}
+    plan = [(n, False) for n in (*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *SCRIPTED)] + [(n, True) for n in SWITCHED]
+    for name, switch in plan:
+        class_of = (lambda c: classes[c]) if name.startswith("hidden-mesh") else None
+        cell = play_cell(layout, maker(name, library), split, games, seeds, switch=switch, class_of=class_of)
+        key = f"switch:{name}" if switch else name
+        cells[key] = _cell_dict(cell)
+        progress(f"{layout}: {key:<26} soups {cell.soups.mean():5.2f}  unpaid {cell.wrong.mean():4.2f}  "
+                 f"({cell.seconds:.0f}s)")
+    cells["matched"], cells["wrong"] = matched_wrong(cells)
+    best = best_single(cells)
+    rows = []
+    for a, b in COMPARISONS:
+        bb = best if b == "best" else b
+        rows.append({"layout": layout, "a": a, "b": bb, **compare(cells[a], cells[bb], len(seeds))})
+    ident = {name: identification(cells[name]) for name in BELIEF_AGENTS}
+    ident.update({f"switch:{n}": identification(cells[f"switch:{n}"], switch=True) for n in ("hidden-adapt", "hidden-mesh")})
+    costs = {n: step_cost(layout, maker(n, library)) for n in COST_AGENTS}
+    steps = {n: _steps(layout, n, library) for n in (BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
+    record, _ = load_models(layout, library)
+    return {"layout": layout, "split": split, "games": games, "seeds": list(seeds), "best_single": best,
+            "cells": cells, "comparisons": rows, "identification": ident, "step_ms": costs, "ppo_steps": steps,
+            "recognition": {"ari": record["ari"], "n_hidden": record["n_hidden"], "k": record["k"],
+                            "responses": record["responses"], "cluster_classes": classes.tolist()}}
+
+
+def _steps(layout: str, name: str, library: artifacts.Library) -> int:
+    """PPO steps of a trained cook, from its seed-0 manifest."""
+    path = artifacts.artifact_path("train", layout, artifacts.seeded_name(name, 0), ".json", library=library)
+    return int(artifacts.read_manifest(path)["config"]["total_steps"])
+
+
+def holm_all(results: list[dict]) -> None:
+    """Holm over every comparison of every kitchen, in place."""
+    rows = [r for res in results for r in res["comparisons"]]
+    table = with_holm(pd.DataFrame(rows))
+    for row, (_, t) in zip(rows, table.iterrows(), strict=True):
+        row.update(p_holm=float(t["p_holm"]), verdict=t["verdict"], verdict_holm=t["verdict_holm"])
+    for res in results:
+        res["goals"] = goals(res)
+
+
+def _mean(res: dict, name: str) -> float:
+    return float(np.mean(res["cells"][name]["soups"]))
+
+
+def _row(res: dict, a: str, b: str) -> dict:
+    return next(r for r in res["comparisons"] if r["a"] == a and r["b"] == b)
+
+
+def goals(res: dict) -> dict:
+    """The issue's goals for one kitchen, each with its number and whether it holds."""
+    m, w, g = _mean(res, "matched"), _mean(res, "wrong"), _mean(res, GENERALIST)
+    best = _mean(res, res["best_single"])
+    o0 = _mean(res, "oracle@0")
+    oracle_gain = o0 - best
+    oracle_row = _row(res, "oracle@0", res["best_single"])
+    mesh_gain = _mean(res, "hidden-mesh") - best
+    gap = m - w
+    q = res["identification"]["hidden-mesh"].get(str(QUARTER), {"accuracy": float("nan"), "kappa": float("nan")})
+    curve = [_mean(res, f"oracle@{t}") for t in REVEALS]
+    perm_gain = _mean(res, "hidden-mesh-permuted") - best
+    out = {
+        "wrong_cost": {"value": gap, "holds": gap >= 3.0},
+        "generalist_recovers": {"value": (g - w) / gap if gap else float("nan"),
+                                "holds": bool(gap and (g - w) / gap <= 0.6)},
+        "oracle_over_best": {"value": oracle_gain, "need": max(1.5, 0.2 * best),
+                             "holds": oracle_gain >= max(1.5, 0.2 * best) and oracle_row["verdict_holm"] == "wins"},
+        "mesh_ari": {"value": res["recognition"]["ari"], "holds": res["recognition"]["ari"] >= 0.9},
+        "mesh_identified_quarter": {"value": q["accuracy"], "kappa": q["kappa"],
+                                    "holds": q["accuracy"] >= 0.9 and q["kappa"] >= 0.8},
+        "mesh_share_of_oracle": {"value": mesh_gain / oracle_gain if oracle_gain > 0 else float("nan"),
+                                 "holds": bool(oracle_gain > 0 and mesh_gain / oracle_gain >= 0.7)},
+        "mesh_over_history": {"value": _row(res, "hidden-mesh", HISTORY)["diff"],
+                              "holds": _row(res, "hidden-mesh", HISTORY)["verdict_holm"] == "wins"},
+        "permuted_loses_gain": {"value": perm_gain / mesh_gain if mesh_gain > 0 else float("nan"),
+                                "holds": bool(mesh_gain > 0 and perm_gain / mesh_gain <= 0.5)},
+        "reveal_curve_falls": {"value": curve, "holds": curve[0] > curve[-1]
+                               and float(stats.spearmanr(REVEALS, curve).statistic) < 0},
+        "step_ms": {"value": max(res["step_ms"].values()), "holds": max(res["step_ms"].values()) <= 2.0},
+    }
+    return {k: {kk: (bool(vv) if kk == "holds" else vv) for kk, vv in v.items()} for k, v in out.items()}
+
+
+@dataclass
+class Config:
+    """``mesh run hidden-eval``'s options."""
+
+    layout: list[str] = field(default_factory=list, metadata={"help": f"kitchens (default all: {', '.join(LAYOUTS)})"})
+    split: str = field(default="test", metadata={"help": "partners' split: validation for checks, test to report"})
+    games: int = field(default=10, metadata={"help": "games per partner and training seed"})
+    train_seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
+    library: Path | None = field(default=None, metadata={"help": "library root of the trained cooks (default: cache, then shipped)"})
+    freeze: bool = field(default=False, metadata={"help": "record the test split in the project's ledger and stop"})
+    json: Path | None = field(default=None, metadata={"help": "write the numbers as JSON here", "output": "file"})
+    md: Path | None = field(default=None, metadata={"help": "write the report here (default: print it)", "output": "file"})
+    figure: Path | None = field(default=None, metadata={"help": "write the reveal-time figure (PNG) here", "output": "file"})
+    from_json: Path | None = field(default=None, metadata={"help": "rebuild the report and figure from this JSON, playing nothing"})
+
+    def __post_init__(self) -> None:
+        bad = [x for x in self.layout if x not in LAYOUTS]
+        if bad:
+            raise ConfigError(f"unknown hidden-order kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
+        if self.split not in SPLITS or self.split == "train":
+            raise ConfigError(f"unknown evaluation split '{self.split}'; use validation or test.")
+        if self.games < 1 or any(s < 0 for s in self.train_seed):
+            raise ConfigError("--games must be at least 1 and --train-seed at least 0.")
+        if self.from_json is not None and not Path(self.from_json).is_file():
+            raise ConfigError(f"--from-json: no such file {self.from_json}.")
+
+
+def main(config: Config) -> int:
+    """Freeze (``--freeze``), or evaluate every kitchen, Holm over all, record the test split's use, write JSON, report, figure."""
+    cmd = command_line("hidden-eval", config)
+    if config.freeze:
+        path = freeze(cmd)
+        print(f"froze the test split ({split_fingerprint()['sha256'][:12]}) in {portable_path(path)}")
+        return 0
+    if config.from_json is not None:
+        out = json.loads(Path(config.from_json).read_text())
+    else:
+        if config.split == "test" and not frozen(test_ledger.read(test_ledger.ledger_path(project=True))):
+            raise MeshError("the test split is not frozen; run `mesh run hidden-eval --freeze` first.")
+        seeds = tuple(config.train_seed or [0, 1, 2])
+        results = [evaluate_layout(lay, config.split, config.games, seeds, config.library)
+                   for lay in (config.layout or LAYOUTS)]
+        holm_all(results)
+        out = {"command": cmd, "split": config.split, "fingerprint": split_fingerprint(config.split), "results": results}
+        if config.json:
+            atomic_write_text(config.json, json.dumps(out, indent=None, default=float) + "\n")
+        if config.split == "test":
+            agents = [*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *SCRIPTED]
+            test_ledger.record(cmd, agents, ["signal:test", "signal-switch:test"], [r["layout"] for r in results],
+                               {"seeds": list(seeds), "train_seeds": list(seeds)},
+                               [r for r in (config.json, config.md, config.figure) if r is not None],
+                               games=config.games, project=True)
+    if config.figure:
+        report.figure(out, config.figure)
+    text = "\n".join(report.lines(out)) + "\n"
+    if config.md:
+        atomic_write_text(config.md, text)
+    else:
+        print(text)
+    return 0
+
+
+__all__ = ["Config", "main", "evaluate_layout", "goals", "holm_all", "compare", "identification", "freeze",
+           "frozen", "split_fingerprint", "COMPARISONS"]
