@@ -1,6 +1,6 @@
 """The one results report (docs/results.md: each protocol's section between markers, condensed from its
-whole report docs/figures/results/report_<protocol>.md) and the README's headline table: both written
-from the committed numbers by the reproduce experiment's own functions."""
+whole report) and the README's headline table: both written from the committed numbers by the
+reproduce experiment's own functions."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from mesh.experiments.reproduce import document
 from mesh.experiments.reproduce.matching import people_verdicts
 from mesh.experiments.reproduce.plan import Plan, Section
-from mesh.experiments.reproduce.report import summary_lines
+from mesh.experiments.reproduce.report import refresh_findings, summary_lines
 from mesh.paths import repo_root
 
 ROOT = repo_root()
@@ -80,21 +80,16 @@ def _section(protocol: str) -> str:
     return text[text.index(begin):text.index(end) + len(end)]
 
 
-def _whole(protocol: str) -> str:
-    return document.whole_report(ROOT / "docs" / "figures" / "results", protocol).read_text(encoding="utf-8")
+@needs_checkout
+def test_the_report_is_the_only_results_report():
+    figures = ROOT / "docs" / "figures" / "results"
+    assert not list(figures.glob("*.md")) and "report_" not in (ROOT / "docs" / "results.md").read_text()
 
 
 @needs_checkout
 @pytest.mark.parametrize("protocol", document.ORDER)
-def test_each_committed_section_is_its_whole_report_condensed(protocol):
-    assert _section(protocol).split("\n") == document.protocol_section(protocol, _whole(protocol).split("\n"))
-
-
-@needs_checkout
-@pytest.mark.parametrize("protocol", document.ORDER)
-@pytest.mark.parametrize("where", ["section", "whole"])
-def test_the_committed_report_says_what_the_committed_numbers_give(protocol, where):
-    section = _section(protocol) if where == "section" else _whole(protocol)
+def test_the_committed_report_says_what_the_committed_numbers_give(protocol):
+    section = _section(protocol)
     s = _summary(protocol)
     unseen = s["identification"]["unseen"]
     plan = Plan(layouts=list(unseen), protocol=protocol, action_rule=s["action_rule"])
@@ -104,6 +99,28 @@ def test_the_committed_report_says_what_the_committed_numbers_give(protocol, whe
     assert len(findings) > 10
     for x in findings:
         assert x in section, x
+
+
+@needs_checkout
+def test_refreshing_the_findings_from_the_saved_numbers_leaves_the_committed_report_as_it_is(tmp_path):
+    report = tmp_path / "results.md"
+    committed = (ROOT / "docs" / "results.md").read_text(encoding="utf-8")
+    report.write_text(committed, encoding="utf-8")
+    for protocol in document.ORDER:
+        refresh_findings(report, ROOT / "docs" / "figures" / "results", protocol)
+    assert report.read_text(encoding="utf-8") == committed
+
+
+def test_refreshing_replaces_only_the_named_parts_of_its_protocol(tmp_path):
+    report = tmp_path / "results.md"
+    document.write_section(report, "train", _report("held-out protocol: y", "Summary", "2. Data"))
+    document.write_section(report, "all", _report("paper protocol: x", "Summary"))
+    document.replace_parts(report, "train", ["# title", "", "## Summary", "", "new text", ""])
+    text = report.read_text()
+    assert text.count("new text") == 1 and text.index("new text") < text.index("## Paper protocol")
+    assert "text of 2. Data" in text and text.count("text of Summary") == 1  # the paper's kept
+    with pytest.raises(ValueError):
+        document.replace_parts(tmp_path / "results.md", "nope", [])
 
 
 @needs_checkout

@@ -1,13 +1,12 @@
 """The one results report and the README's headline: where each protocol's lines go.
 
-``mesh reproduce --protocol train`` and ``--protocol all`` each write their whole report to
-``docs/figures/results/report_<protocol>.md`` (every table) and its condensed section of
+``mesh reproduce --protocol train`` and ``--protocol all`` each write their section of the one report
 ``docs/results.md`` (between markers, the other protocol's section kept as it is): the held-out
 protocol without the per-pair tables :data:`DROPS` names and section 4 cut to its main table, the
-paper's protocol kept to the sections :data:`PAPER_SECTIONS` names (every number either computes is
-also in ``docs/figures/results/summary_<protocol>.json``; ``--out FILE`` writes the whole report
-there instead). The README's headline table is written from the two summaries' numbers, between its
-own markers.
+paper's protocol kept to the sections :data:`PAPER_SECTIONS` names. Every number either computes is
+in ``docs/figures/results/summary_<protocol>.json`` and the per-game CSVs beside it; ``--out FILE``
+writes a protocol's whole report (every table) there instead. The README's headline table is
+written from the two summaries' numbers, between its own markers.
 """
 
 from __future__ import annotations
@@ -28,11 +27,10 @@ INTRO = ["# MESH results", "",
          "first the held-out protocol (`--protocol train`: the library and its strategies come from the train "
          "split, the people it plays are unseen), then the paper's protocol (`--protocol all`: every team, the "
          "test-split people in-sample), condensed to its summary, MESH with the proxy partner (the paper's Figure 7), "
-         "its experts and identification. Each protocol's whole report, every table (the other agents' "
-         "pairings, fluency, per training seed, each ground-truth comparison), is "
-         "[figures/results/report_train.md](figures/results/report_train.md) and "
-         "[figures/results/report_all.md](figures/results/report_all.md); every number is in "
-         "`docs/figures/results/summary_<protocol>.json` and the per-game CSVs beside it.", ""]
+         "its experts and identification. Every number either protocol computes, the tables left out here "
+         "included (the other agents' pairings, fluency, per training seed, each ground-truth comparison), is in "
+         "`docs/figures/results/summary_<protocol>.json` and the per-game CSVs beside it; `mesh reproduce --out "
+         "FILE` writes a protocol's whole report, every table, to FILE.", ""]
 # the paper's protocol keeps the sections whose heading starts so (its summary, verdicts, Figure 7, experts,
 # identification); everything it computes stays in summary_all.json and the per-game CSVs
 PAPER_SECTIONS = ("Provenance", "Summary", "Can an adaptive partner", "4. ", "5. ", "6. ")
@@ -58,11 +56,11 @@ def _demote(lines: list[str]) -> list[str]:
     return [f"#{x}" if x.startswith("#") else x for x in lines]
 
 
-def sections(lines: list[str]) -> list[list[str]]:
-    """``lines`` cut before every ``## `` heading (the first part: what comes before the first one)."""
+def sections(lines: list[str], head: str = "## ") -> list[list[str]]:
+    """``lines`` cut before every ``head`` heading (the first part: what comes before the first one)."""
     out: list[list[str]] = [[]]
     for x in lines:
-        if x.startswith("## "):
+        if x.startswith(head):
             out.append([])
         out[-1].append(x)
     return out
@@ -72,7 +70,8 @@ def _cut(part: list[str], protocol: str) -> list[str]:
     for head, stop in PAPER_CUTS.items():
         if part[0][3:].startswith(head):
             ends = [i for i, x in enumerate(part) if x.startswith(stop)]
-            note = f"(The other tables of this section: [report_{protocol}.md](figures/results/report_{protocol}.md).)"
+            note = (f"(The other tables of this section: `docs/figures/results/summary_{protocol}.json`, "
+                    "`mesh reproduce --out FILE`.)")
             return part[:ends[0]] + [note, ""] if ends else part
     return part
 
@@ -144,15 +143,24 @@ def merge(text: str, protocol: str, section: list[str]) -> str:
     return "\n".join(lines)
 
 
-def whole_report(figures: Path, protocol: str) -> Path:
-    """Where ``protocol``'s whole report (every table) is written beside its summary."""
-    return figures / f"report_{protocol}.md"
-
-
 def write_section(report: Path, protocol: str, lines: list[str]) -> None:
     """Write ``protocol``'s report ``lines`` into its section of ``report``."""
     old = report.read_text(encoding="utf-8") if report.exists() else ""
     atomic_write_text(report, merge(old, protocol, protocol_section(protocol, lines)))
+
+
+def replace_parts(report: Path, protocol: str, lines: list[str]) -> None:
+    """Replace, in ``protocol``'s section of ``report``, each part whose heading is one of the ``## ``
+    headings of ``lines`` (a protocol report's sections) by that section of ``lines``, one level down;
+    every other part is kept as it is."""
+    text = report.read_text(encoding="utf-8")
+    begin, end = markers(protocol)
+    if begin not in text or end not in text:
+        raise ValueError(f"{report} has no section for protocol {protocol}.")
+    block = text[text.index(begin):text.index(end)].split("\n")
+    new = {p[0]: p for p in sections(_demote(lines), "### ")[1:]}
+    body = [x for p in sections(block, "### ") for x in (new.get(p[0], p) if p else p)]
+    atomic_write_text(report, text[:text.index(begin)] + "\n".join(body) + text[text.index(end):])
 
 
 def _num(x: float, signed: bool = True) -> str:
