@@ -103,9 +103,11 @@ def test_the_committed_strategy_descriptions_are_what_the_committed_results_give
     files = description_files(committed_results_dir())
     assert len(files) == 11 and files["all/cramped_room.txt"].startswith("cramped_room (all teams, state_index)")
     assert "### protocol `train`" in files["results.md"] and "| cramped_room | 8 | 105 | 2 | 2 | 0.674 |" in files["results.md"]
-    assert main(Config(describe_out=tmp_path)) == 0
+    assert main(Config(describe_out=tmp_path / "tables")) == 0
+    assert [p.name for p in (tmp_path / "tables").iterdir()] == ["results.md"]  # the tables only
+    assert main(Config(describe_out=tmp_path, describe=True)) == 0
     assert (tmp_path / "train" / "counter_circuit.txt").read_text() == files["train/counter_circuit.txt"]
     root = repo_root()
-    if root is not None:  # docs/figures/strategies, written by `mesh run strategy-report --describe-out`
-        for path, text in files.items():
-            assert (root / "docs" / "figures" / "strategies" / path).read_text(encoding="utf-8") == text, path
+    if root is not None:  # docs/figures/strategies/results.md, written by `mesh run strategy-report --describe-out`
+        committed = root / "docs" / "figures" / "strategies" / "results.md"
+        assert committed.read_text(encoding="utf-8") == files["results.md"]

@@ -1,8 +1,8 @@
 """Print Markdown summaries of saved strategy results and of the synthetic recovery check (docs/strategies.md).
 
 ``mesh run strategy-report [--results DIR] [--synthetic] [--describe]`` prints them;
-``--describe-out docs/figures/strategies`` writes the committed results' descriptions there, one file each,
-and the results tables as ``results.md``.
+``--describe-out docs/figures/strategies`` writes the results tables there as ``results.md`` (and, with
+``--describe``, each result's descriptions, one file each: what ``mesh strategies show`` prints).
 """
 
 from __future__ import annotations
@@ -68,11 +68,11 @@ def tables(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS) -> str:
     return "".join(f"### protocol `{protocol}`\n\n{results_table(root, protocol, layouts)}\n\n" for protocol in PROTOCOLS)
 
 
-def description_files(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS) -> dict[str, str]:
-    """``<protocol>/<layout>.txt`` -> the descriptions `mesh strategies show` prints for that result, and
-    ``results.md`` -> the results tables (docs/strategies.md)."""
+def description_files(root: Path, layouts: Sequence[str] = STUDY_LAYOUTS, describe: bool = True) -> dict[str, str]:
+    """``results.md`` -> the results tables (docs/strategies.md), and with ``describe``
+    ``<protocol>/<layout>.txt`` -> the descriptions `mesh strategies show` prints for that result."""
     files = {f"{protocol}/{layout}.txt": format_descriptions(load_result(layout, protocol, root)) + "\n"
-             for protocol in PROTOCOLS for layout in layouts}
+             for protocol in PROTOCOLS for layout in layouts} if describe else {}
     files["results.md"] = ("# Strategy recognition on the 2019 trials\n\n_Written by `mesh run strategy-report "
                            "--describe-out docs/figures/strategies` from the committed results; "
                            "docs/strategies.md says how to read it._\n\n" + tables(root, layouts).rstrip("\n") + "\n")
@@ -87,18 +87,19 @@ class Config:
         "help": "A folder of strategy results (default: the committed ones)."})
     synthetic: bool = field(default=False, metadata={
         "help": "Print the synthetic recovery table instead (fits HMMs on sequences from known models)."})
-    describe: bool = field(default=False, metadata={"help": "Also print what sets each strategy apart."})
+    describe: bool = field(default=False, metadata={
+        "help": "Also print (or, with --describe-out, write) what sets each strategy apart."})
     describe_out: Path | None = field(default=None, metadata={"output": "dir", "help": (
-        "Write each result's descriptions (what `mesh strategies show` prints) to DIR/<protocol>/<layout>.txt "
-        "and the results tables to DIR/results.md, instead of printing anything (docs/figures/strategies holds the "
-        "committed ones).")})
+        "Write the results tables to DIR/results.md (with --describe also each result's descriptions, what "
+        "`mesh strategies show` prints, to DIR/<protocol>/<layout>.txt) instead of printing anything "
+        "(docs/figures/strategies holds the committed tables).")})
 
 
 def main(config: Config) -> int:
     """Print the tables (and descriptions) of the results folder."""
     root = config.results or committed_results_dir()
     if config.describe_out is not None:
-        for path, text in description_files(root).items():
+        for path, text in description_files(root, describe=config.describe).items():
             out = config.describe_out / path
             out.parent.mkdir(parents=True, exist_ok=True)
             atomic_write_text(out, text)
