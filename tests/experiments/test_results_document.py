@@ -128,3 +128,16 @@ def test_the_readme_headline_is_what_the_committed_numbers_give():
     text = (ROOT / "README.md").read_text(encoding="utf-8")
     block = text[text.index(document.HEADLINE[0]):text.index(document.HEADLINE[1]) + len(document.HEADLINE[1])]
     assert block.split("\n") == document.committed_headline(ROOT / "docs" / "figures" / "results")
+
+
+def test_the_paper_protocol_keeps_the_sentences_of_sections_4_to_6_not_their_tables():
+    lines = _report("paper protocol: x", "Summary", "4. With h_all", "7. Cross-play")
+    for head in ("## Summary", "## 4. With h_all", "## 7. Cross-play"):
+        at = lines.index(head) + 2
+        lines[at:at] = ["| a | b |", "|---|---|", "| 1 | 2 |", "", f"finding of {head}", ""]
+    section = document.protocol_section("all", lines)
+    assert sum(x.startswith("|") for x in section) == 3  # the summary's table only; 7. is not kept
+    assert "finding of ## 4. With h_all" in section and "finding of ## Summary" in section
+    assert "### 4. With h_all" in section and all(a or b for a, b in zip(section, section[1:]))  # one blank
+    held_out = document.protocol_section("train", [x.replace("paper", "held-out") for x in lines])
+    assert sum(x.startswith("|") for x in held_out) == 9  # every table of the held-out protocol stays
