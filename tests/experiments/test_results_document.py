@@ -138,6 +138,6 @@ def test_the_paper_protocol_keeps_the_sentences_of_sections_4_to_6_not_their_tab
     section = document.protocol_section("all", lines)
     assert sum(x.startswith("|") for x in section) == 3  # the summary's table only; 7. is not kept
     assert "finding of ## 4. With h_all" in section and "finding of ## Summary" in section
-    assert "### 4. With h_all" in section and all(a or b for a, b in zip(section, section[1:]))  # one blank
+    assert "### 4. With h_all" in section and all(a or b for a, b in zip(section, section[1:], strict=False))
     held_out = document.protocol_section("train", [x.replace("paper", "held-out") for x in lines])
     assert sum(x.startswith("|") for x in held_out) == 9  # every table of the held-out protocol stays
