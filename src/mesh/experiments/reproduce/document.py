@@ -3,7 +3,8 @@
 ``mesh reproduce --protocol train`` and ``--protocol all`` each write their section of the one report
 ``docs/results.md`` (between markers, the other protocol's section kept as it is): the held-out
 protocol without the per-pair tables :data:`DROPS` names and section 4 cut to its main table, the
-paper's protocol kept to the sections :data:`PAPER_SECTIONS` names. Every number either computes is
+paper's protocol kept to the sections :data:`PAPER_SECTIONS` names (those :data:`PAPER_TABLELESS` names
+without their tables). Every number either computes is
 in ``docs/figures/results/summary_<protocol>.json`` and the per-game CSVs beside it; ``--out FILE``
 writes a protocol's whole report (every table) there instead. The README's headline table is
 written from the two summaries' numbers, between its own markers.
