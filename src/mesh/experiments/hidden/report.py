@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib
+import matplotlib.pyplot as plt
 import numpy as np
 
 from mesh.experiments.hidden.partners import CLASSES, SPLIT_SIZES
@@ -220,11 +222,7 @@ def lines(out: dict) -> list[str]:
 
 def figure(out: dict, path: Path) -> Path:
     """Per kitchen: the oracle's soups over the best single policy against the reveal step, with MESH and the label-given cook."""
-    import matplotlib  # noqa: PLC0415  heavy, only for the figure
-
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-
     res_all = out["results"]
     fig, axes = plt.subplots(1, len(res_all), figsize=(3.2 * len(res_all), 3.0), sharey=True, squeeze=False)
     for ax, res in zip(axes[0], res_all, strict=True):

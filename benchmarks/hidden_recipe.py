@@ -1,0 +1,57 @@
+"""Choose the hidden-order testbed's response recipe on the validation partners (never the test split).
+
+Two candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
+``scratch`` (each response trained from a random start for S steps) and ``finetune`` (a base cook
+trained with every training partner for S steps, each response fine-tuned from it for S / 2).
+Per kitchen and training seed: the responses matched / wrong (per game, by the partner's class) and
+the label-given adaptive cook over them, with the validation partners.
+
+    python benchmarks/hidden_recipe.py --scratch LIB_A --finetune LIB_B --seed 0 \
+        --json benchmarks/results/hidden_recipe_validation.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from mesh.experiments.hidden import evaluation as ev
+from mesh.experiments.hidden.kitchens import LAYOUTS
+from mesh.experiments.hidden.play import play_cell
+from mesh.paths import atomic_write_text
+
+
+def measure(library: str, layout: str, seeds: tuple[int, ...], games: int) -> dict:
+    cells = {n: ev._cell_dict(play_cell(layout, ev.maker(n, library), "validation", games, seeds))
+             for n in ("hidden_br:0", "hidden_br:1", "hidden-adapt")}
+    cells["matched"], cells["wrong"] = ev.matched_wrong(cells)
+    return {n: float(np.mean(cells[n]["soups"])) for n in ("matched", "wrong", "hidden-adapt")}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scratch", required=True)
+    ap.add_argument("--finetune", required=True)
+    ap.add_argument("--seed", type=int, action="append")
+    ap.add_argument("--games", type=int, default=10)
+    ap.add_argument("--json")
+    a = ap.parse_args()
+    seeds = tuple(a.seed or [0])
+    out = {"split": "validation", "seeds": list(seeds), "games": a.games, "kitchens": {}}
+    for layout in LAYOUTS:
+        out["kitchens"][layout] = {r: measure(lib, layout, seeds, a.games)
+                                   for r, lib in (("scratch", a.scratch), ("finetune", a.finetune))}
+        print(layout, json.dumps(out["kitchens"][layout]), flush=True)
+    mean = {r: float(np.mean([k[r]["hidden-adapt"] for k in out["kitchens"].values()])) for r in ("scratch", "finetune")}
+    out["chosen"] = max(mean, key=mean.get)
+    out["adaptive_mean"] = mean
+    print(f"chosen: {out['chosen']} (label-given adaptive cook, mean soups over kitchens: "
+          + ", ".join(f"{r} {v:.2f}" for r, v in mean.items()) + ")")
+    if a.json:
+        atomic_write_text(a.json, json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
