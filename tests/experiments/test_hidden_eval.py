@@ -171,3 +171,50 @@ def test_the_figure_is_written(tmp_path):
     ev.holm_all([res])
     path = report.figure({"results": [res]}, tmp_path / "reveal.png")
     assert path.stat().st_size > 1000
+
+
+class _Twin(ev.BeliefCook.__mro__[1]):  # an Agent: plays `cook`, asks `ref` the same question every step
+    def __init__(self, cook, ref):
+        super().__init__(0)
+        self.cook, self.ref, self.gaps = cook, ref, []
+
+    def reset(self, layout, index, n=None):
+        super().reset(layout, index, n)
+        self.cook.reset(layout, index, n)
+        self.ref.reset(layout, index, n)
+
+    def act(self, state, obs):
+        self.gaps.append(float(np.abs(self.cook.action_probs(state, obs) - self.ref.action_probs(state, obs)).max()))
+        self.ref._state = state
+        return self.cook.act(state, obs)
+
+    def observe(self, joint, result):
+        self.cook.observe(joint, result)
+        self.ref.observe(joint, result)
+
+
+def test_an_adaptive_cook_told_the_class_acts_as_that_response_with_its_history_window():
+    from mesh.env.features import N_FEATURES
+    from mesh.env.layout import load_layout
+    from mesh.experiments.hidden.agents import partner
+    from mesh.experiments.hidden.history import window
+    from mesh.learn.history import HistoryAgent
+    from mesh.policies.ppo import PPOPolicy
+    from mesh.rollouts.play import play
+
+    lay = load_layout(LAYOUT)
+    rng = np.random.default_rng(0)
+    width = N_FEATURES + window(LAYOUT).n_features
+
+    def policy():
+        return PPOPolicy([rng.normal(0, 0.3, (16, width)), rng.normal(0, 0.3, (6, 16))],  # (out, in), as torch keeps them
+                         [np.zeros(16), np.zeros(6)], "relu", {}, None)
+
+    experts = [policy(), policy()]
+    mate = partner("left-tomato-test0", lay, seed=1)  # every game class 1: the oracle plays experts[1]
+    cook = ev.BeliefCook(experts, "oracle", reveal_at=0)
+    cook.partner = mate
+    twin = _Twin(cook, HistoryAgent(experts[1], window(LAYOUT)))
+    roll = play(twin, mate, lay, 4, seed=0, agent_index=1 - lay.order_seer, horizon=200)
+    assert roll.actions.shape[0] == 200 and max(twin.gaps) < 1e-6
+    assert cook.memory is not None and (cook.memory.tokens >= 0).any()  # the window was filled

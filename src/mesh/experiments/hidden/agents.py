@@ -26,6 +26,7 @@ import numpy as np
 from mesh.agents.ppo_agent import PPOAgent
 from mesh.agents.registry import register
 from mesh.env.agent import Agent, sample_actions
+from mesh.env.features import N_FEATURES
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 from mesh.errors import MeshError
@@ -110,6 +111,10 @@ class BeliefCook(Agent):
         self.belief.reset(self.n)
         self._coin = self.rng.integers(0, len(CLASSES), self.n)
         self._t = 0
+        # responses trained with the history window see it here too (filled whichever response plays)
+        self.memory = window(layout.name) if any(_remembers(e) for e in self.experts) else None
+        if self.memory is not None:
+            self.memory.reset(self.n)
 
     def beliefs(self) -> np.ndarray:
         return self.belief.probs()
@@ -128,13 +133,14 @@ class BeliefCook(Agent):
         return np.where(even, self._coin, chosen)
 
     def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
-        own = self.own_obs(obs)
+        own = self.own_obs(obs)[:, :N_FEATURES]
+        seen = own if self.memory is None else np.concatenate([own, self.memory.features()], axis=1)
         pick = self.choice()
         out = np.empty((state.n, 6))
         for c, expert in enumerate(self.experts):
             rows = np.flatnonzero(pick == c)
             if rows.size:
-                out[rows] = expert.probs(own[rows])
+                out[rows] = expert.probs((seen if _remembers(expert) else own)[rows])
         return out
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
@@ -146,6 +152,13 @@ class BeliefCook(Agent):
     def observe(self, joint_actions: np.ndarray, result) -> None:
         if self._state is not None:
             self.belief.update(self._state, result)
+            if self.memory is not None:
+                self.memory.update(self._state, joint_actions, result)
+
+
+def _remembers(policy) -> bool:
+    """Whether a trained cook sees the history window besides the 96 features."""
+    return int(np.asarray(policy.weights[0]).shape[0]) > N_FEATURES
 
 
 class MeshCook(BeliefCook):
@@ -170,6 +183,8 @@ class MeshCook(BeliefCook):
     def observe(self, joint_actions: np.ndarray, result) -> None:
         if self._state is not None:
             self.belief.update(self._state, result, joint_actions)
+            if self.memory is not None:
+                self.memory.update(self._state, joint_actions, result)
 
 
 def mesh_cook(layout: Layout, mode: str = "adaptive", train_seed: int = 0, library: artifacts.Library = None,
@@ -193,6 +208,8 @@ def _trained(name: str):
             if arg is None or not str(arg).isdigit() or int(arg) >= len(CLASSES):
                 raise MeshError(f"agent 'hidden_br' needs a class index 0..{len(CLASSES) - 1}, e.g. hidden_br:0.")
             policy = load_cook_policy(BR.format(c=int(arg)), layout.name, train_seed, library)
+            if _remembers(policy):
+                return HistoryAgent(policy, window(layout.name), seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
             return PPOAgent(policy, seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
         if name == HISTORY:
             policy = load_cook_policy(HISTORY, layout.name, train_seed, library)

@@ -269,7 +269,8 @@ class Config:
     json: Path | None = field(default=None, metadata={"help": "write the numbers as JSON here", "output": "file"})
     md: Path | None = field(default=None, metadata={"help": "write the report here (default: print it)", "output": "file"})
     figure: Path | None = field(default=None, metadata={"help": "write the reveal-time figure (PNG) here", "output": "file"})
-    from_json: Path | None = field(default=None, metadata={"help": "rebuild the report and figure from this JSON, playing nothing"})
+    from_json: list[Path] = field(default_factory=list, metadata={
+        "help": "rebuild the report and figure from saved JSON, playing nothing (repeat to join kitchens run apart; Holm is redone over all)"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
@@ -279,8 +280,9 @@ class Config:
             raise ConfigError(f"unknown evaluation split '{self.split}'; use validation or test.")
         if self.games < 1 or any(s < 0 for s in self.train_seed):
             raise ConfigError("--games must be at least 1 and --train-seed at least 0.")
-        if self.from_json is not None and not Path(self.from_json).is_file():
-            raise ConfigError(f"--from-json: no such file {self.from_json}.")
+        missing = [p for p in self.from_json if not Path(p).is_file()]
+        if missing:
+            raise ConfigError(f"--from-json: no such file {missing[0]}.")
 
 
 def main(config: Config) -> int:
@@ -290,8 +292,14 @@ def main(config: Config) -> int:
         path = freeze(cmd)
         print(f"froze the test split ({split_fingerprint()['sha256'][:12]}) in {portable_path(path)}")
         return 0
-    if config.from_json is not None:
-        out = json.loads(Path(config.from_json).read_text())
+    if config.from_json:
+        parts = [json.loads(Path(p).read_text()) for p in config.from_json]
+        out = {**parts[0], "results": [r for part in parts for r in part["results"]]}
+        if len(parts) > 1:
+            out["command"] = " + ".join(part["command"] for part in parts)
+        holm_all(out["results"])
+        if config.json:
+            atomic_write_text(config.json, json.dumps(out, indent=None, default=float) + "\n")
     else:
         if config.split == "test" and not frozen(test_ledger.read(test_ledger.ledger_path(project=True))):
             raise MeshError("the test split is not frozen; run `mesh run hidden-eval --freeze` first.")

@@ -10,12 +10,13 @@ the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
   (:mod:`mesh.experiments.hidden.models`); a strategy whose partners are not one class's gets its own
   response ``hidden_cluster_<j>`` (``--steps``), trained with the responses;
 * ``hidden_base`` (``--steps``): a cook trained with every training partner, the start of the
-  responses (recipe ``finetune``, the default);
+  responses, seeing the history window as ``hidden_history`` does;
 * ``hidden_br_<c>``: the best response to class c's training partners, ``hidden_base`` fine-tuned
   against them for ``--steps`` / 2 steps (the project's fine-tuning recipe,
-  :func:`mesh.learn.population_ppo.finetune_config`); with ``--recipe scratch``, trained from a random
-  start for ``--steps`` steps (the candidate the validation partners turned down, kept to reproduce
-  that choice);
+  :func:`mesh.learn.population_ppo.finetune_config`), with the window: a response must remember the
+  signal once the partner has left its cell. ``--recipe finetune`` (no window) and ``--recipe
+  scratch`` (no window, from a random start, ``--steps`` each) are the candidates the validation
+  partners turned down (``benchmarks/hidden_recipe.py``), kept to reproduce that choice;
 * ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as the base and both
   responses together (or both scratch responses), which is all an adaptive cook over the responses
   holds (equal total compute);
@@ -53,7 +54,7 @@ BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
-RECIPES = ("finetune", "scratch")
+RECIPES = ("memory", "finetune", "scratch")  # the first is the default (chosen on validation partners)
 NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
 
 
@@ -72,7 +73,7 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
                 and (members is None or s.name in members)]
     response = label is not None or members is not None
     start, base_hash = None, None
-    if response and recipe == "finetune":
+    if response and recipe in ("memory", "finetune"):
         cfg = finetune_config(steps // 2, seed)
         base = Path(root) / "train" / layout / f"{artifacts.seeded_name(BASE, seed)}.pt"
         if not base.is_file():
@@ -81,7 +82,7 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
         start, base_hash = ActorAsBC(artifacts.load_model(base)), hashlib.sha256(base.read_bytes()).hexdigest()
     else:
         cfg = ppo_config(steps if response or name == BASE else 2 * steps, seed)
-    memory = window(layout) if name == HISTORY else None
+    memory = window(layout) if name == HISTORY or (recipe == "memory" and (response or name == BASE)) else None
     key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), [s.to_dict() for s in partners],
                                      memory and [TOKENS, WINDOW]] + ([base_hash] if base_hash else []),
                                     sort_keys=True).encode()).hexdigest()[:12]
@@ -118,7 +119,9 @@ class Config:
     seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
-    recipe: str = field(default="finetune", metadata={"help": "responses: finetune (from hidden_base) or scratch"})
+    recipe: str = field(default="memory", metadata={
+        "help": "responses: memory (fine-tuned from hidden_base, both seeing the history window), finetune (the same "
+                "without the window) or scratch (from a random start)"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
@@ -153,7 +156,7 @@ def main(config: Config) -> int:
                     clusters[layout][r] = sorted(p for p, c in record["partner_cluster"].items() if c == j)
     for seed in seeds:  # every kitchen's seed 0 first
         for layout in layouts:
-            base = [n for n in names if n == BASE and config.recipe == "finetune"]
+            base = [n for n in names if n == BASE and config.recipe != "scratch"]
             groups = [base, [n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]),
                       [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
             for group in (g for g in groups if g):
