@@ -38,12 +38,17 @@ def _instance(name: str, layout: str) -> str:
 @pytest.fixture(scope="module")
 def stand_in_library(tmp_path_factory):
     """A library holding the hidden-order testbed's trained cooks on signal_split, each a copy of the
-    shipped cramped_room baseline's weights (built and hashed, never played): the testbed ships none."""
+    shipped cramped_room baseline's weights, and MESH-from-data's recognition record with a BC model per
+    found strategy, copies of the shipped BC models (built and hashed, never played): the testbed ships none."""
     root = tmp_path_factory.mktemp("library")
+    src = artifacts.pretrained_root() / "train" / "cramped_room"
     dst = root / "train" / "signal_split"
     dst.mkdir(parents=True)
     for name in ("hidden_br_0", "hidden_br_1", "hidden_generalist", "hidden_history"):
-        shutil.copy(artifacts.pretrained_root() / "train" / "cramped_room" / "baseline.pt", dst / f"{name}.pt")
+        shutil.copy(src / "baseline.pt", dst / f"{name}.pt")
+    for j in (0, 1):
+        shutil.copy(src / f"bc_{j}.pt", dst / f"hidden_bc_{j}.pt")
+    (dst / "hidden_recognition.json").write_text(json.dumps({"k": 2, "responses": ["hidden_br_0", "hidden_br_1"]}))
     return root
 
 
@@ -56,6 +61,8 @@ def test_no_agent_says_unknown(name, stand_in_library):
         assert name.startswith("hidden")
         agent, files = build_agent(_instance(name, layout.name), layout, library=stand_in_library)
         assert all(f.parent == stand_in_library / "train" / "signal_split" for f in files)
+        if name.startswith("hidden-mesh"):  # MESH from data: its recognition record is hashed with its models
+            assert {"hidden_recognition.json", "hidden_bc_0.pt", "hidden_bc_1.pt"} <= {f.name for f in files}
     h = agent_hash(agent, files)
     assert h != UNKNOWN, name
     if name in SCRIPTED:

@@ -28,7 +28,7 @@ LIBRARY_FORMS: dict[str, str | None] = {
 HIDDEN_FORMS: dict[str, str | None] = {
     "signal": "<split or style>", "signal-switch": "<split or style>", "signal-cook": "<mode>",
     "hidden_br": "<k>", "hidden_generalist": None, "hidden_history": None, "hidden-adapt": None,
-    "hidden-permuted": None,
+    "hidden-permuted": None, "hidden-mesh": None, "hidden-mesh-permuted": None,
 }
 HIDDEN_LAYOUTS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")  # .kitchens.LAYOUTS
 COOK_MODES = ("matched:0", "matched:1", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
