@@ -111,4 +111,17 @@ def test_a_server_records_the_hash_of_the_agents_it_plays(make_server):
     with eng.connect() as c:
         recorded = json.loads(c.execute(sa.text("select agent_hashes from server_runs")).scalar_one())
     eng.dispose()
-    assert recorded == {f"{name}@cramped_room": h for name, h in expected.items()} | {"stay@cramped_room": BUILTIN}
+    assert recorded == {f"{name}@cramped_room": h for name, h in expected.items()}  # no tutorial here: no stay
+
+
+def test_a_study_records_the_hashes_of_its_own_agents_only(monkeypatch):
+    """What another study warmed up in the same process neither stands in for this one's agents nor is
+    recorded beside them."""
+    from mesh.study import warmup
+    from mesh.study.config import load_config
+
+    cfg = load_config(agents=["mesh", "baseline"], layouts=["cramped_room"], tutorial=False)
+    monkeypatch.setattr(warmup, "WARM", {"greedy@cramped_room": BUILTIN, "mesh@cramped_room": "a" * 16})
+    assert warmup.hashes_for(cfg) is None  # baseline not built yet: the server warms up first
+    warmup.WARM["baseline@cramped_room"] = "b" * 16
+    assert warmup.hashes_for(cfg) == {"mesh@cramped_room": "a" * 16, "baseline@cramped_room": "b" * 16}

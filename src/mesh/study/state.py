@@ -19,7 +19,7 @@ from mesh.study.connection import Connection
 from mesh.study.db import Store
 from mesh.study.game import Scheduler
 from mesh.study.record import RoundRecord
-from mesh.study.warmup import WARM, layout_texts, warm_up
+from mesh.study.warmup import hashes_for, layout_texts, warm_up
 from mesh.study.web import ClientBuckets, TokenBucket, static_files
 
 
@@ -66,9 +66,9 @@ class StudyState:
     async def lifespan(self, on_finish: Callable[[RoundRecord], None]) -> Any:
         """Open the store, record the run, start the scheduler; on exit stop the games and the store."""
         self.store = Store(self.db_url, clock=self.clock)
-        if not WARM:
+        if hashes_for(self.cfg) is None:  # not built yet in this process (mesh study serve builds them first)
             await asyncio.get_running_loop().run_in_executor(None, warm_up, self.cfg)
-        self.agent_hashes = dict(WARM)
+        self.agent_hashes = hashes_for(self.cfg) or {}  # this study's agents only
         self.run_id = self.store.record_run(__version__, self.cfg.public_settings(), self.agent_hashes,
                                             layout_texts(self.cfg))
         gc.collect()

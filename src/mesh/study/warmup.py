@@ -34,6 +34,13 @@ def warm_up_jobs(cfg: StudyConfig) -> list[tuple[str, str]]:
     return jobs + sorted(played, key=lambda j: (j[1], j[0]))
 
 
+def hashes_for(cfg: StudyConfig) -> dict[str, str] | None:
+    """The artefact hash of every agent ``cfg`` plays, by ``agent@layout`` (from :data:`WARM`); None while
+    one of them has not been warmed up in this process (another study's warm-up does not count)."""
+    keys = [f"{name}@{layout}" for name, layout in warm_up_jobs(cfg) if name]
+    return {k: WARM[k] for k in keys} if all(k in WARM for k in keys) else None
+
+
 def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None:
     """Compile the engine and features and build every configured agent once, before serving.
 
