@@ -54,7 +54,9 @@ def unknown_layout_message(name: str) -> str | None:
     """The one-sentence error of :func:`mesh.env.layout.load_layout` for a name it cannot find (None: a
     shipped or imported layout, a 2019 alias, or a ``.layout`` file, whose reading it checks itself)."""
     path = Path(name)
-    if path.suffix == ".layout" or path.exists():
+    if path.suffix == ".layout":
+        return None if path.is_file() else f"layout file '{name}' does not exist."
+    if path.exists():
         return None
     canonical = LAYOUT_ALIASES.get(name, name)
     if (SHIPPED / f"{canonical}.layout").is_file() or imported_layout_path(canonical) is not None:

@@ -52,6 +52,13 @@ REFUSALS = [  # (arguments, status, what the one line says)
      "agent 'signal-cook' needs signal-cook:<mode>, e.g. signal-cook:adaptive."),
     (["evaluate", "--agent", "hidden_br:2", "--partner", "signal:test", "--layout", "signal_room"], 2,
      "hidden_br:0 or hidden_br:1."),
+    (["evaluate", "--agent", "baseline", "--partner", "signal:test", "--layout", "signal_split"], 2,
+     "agent 'baseline' does not play on the hidden-order kitchen signal_split; there the agents are"),
+    (["evaluate", "--agent", "signal-cook:dice", "--partner", "signal:test", "--layout", "signal_split"], 2,
+     "unknown cook mode 'dice'; the modes are matched:0, matched:1,"),
+    (["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal-switch:left-onion-test9x", "--layout",
+      "signal_split"], 2, "unknown signalling partner 'left-onion-test9x'"),
+    (["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout", "no-such-kitchen.layout"], 2, "layout file 'no-such-kitchen.layout' does not exist."),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "h_chef:nosuch:0"], 2,
      "Invalid value for '--partner': no held-out chef 'nosuch:0' on cramped_room"),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "gt:nosuch"], 2,
@@ -156,10 +163,12 @@ def test_the_hidden_order_agents_pass_on_their_kitchens(name):
 
 
 def test_evaluate_all_plays_the_kitchens_of_a_name_that_has_its_own(capsys):
-    # --all with the hidden testbed's agents passes the early check (the study layouts would refuse them)
+    # --all with the hidden testbed's agents checks them on their own kitchens (on the study layouts the
+    # early check would say they play only on signal_split, ...): the bad partner is what it refuses
     code, out, err = _run(["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal:nosuch", "--all",
                            "--games", "1", "--json"], capsys)
-    assert code == 1 and "unknown signalling partner 'nosuch'" in err and err.count("\n") == 1
+    assert code == 2 and "unknown signalling partner 'nosuch'" in err and err.count("\n") == 1
+    assert "plays only on" not in err
 
 
 def test_the_registry_names_the_forms_of_an_unknown_agent():

@@ -155,16 +155,18 @@ def _forbid(monkeypatch, target: str) -> None:
     (["train", "--layout", "cramped_room", "--figure", "{bad}/curves.png"], "mesh.learn.executors.make_executor"),
     (["reproduce", "--layout", "cramped_room", "--out", "{bad}/r.md"], "mesh.experiments.reproduce.report.run"),
     (["reproduce", "--layout", "cramped_room", "--figures", "{bad}/figs"], "mesh.experiments.reproduce.report.run"),
-    (["study", "export", "--out", "{bad}/export"], "mesh.study.export.export"),
-    (["study", "analyze", "--out", "{bad}/analysis"], "mesh.analysis.report.analyze_db"),
+    (["study", "export", "--db", "sqlite:///{db}", "--out", "{bad}/export"], "mesh.study.export.export"),
+    (["study", "analyze", "--db", "sqlite:///{db}", "--out", "{bad}/analysis"], "mesh.analysis.report.analyze_db"),
     (["study", "simulate", "--participants", "1", "--db", "sqlite:///{bad}/s.db"], "mesh.study.simulate.simulate"),
     (["study", "serve", "--port", "0", "--db", "sqlite:///{bad}/s.db"], "mesh.study.server.warm_up"),
 ])
-def test_unwritable_outputs_fail_before_any_work(args, forbidden, tmp_path, monkeypatch, capsys):
+def test_unwritable_outputs_fail_before_any_work(args, forbidden, tmp_path, tmp_path_factory, monkeypatch, capsys):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
+    db = tmp_path_factory.mktemp("db") / "study.db"  # a database that exists, whatever the user's cache holds
+    db.touch()
     _forbid(monkeypatch, forbidden)
-    code, out, err = _run([a.replace("{bad}", str(blocker)) for a in args], capsys)
+    code, out, err = _run([a.replace("{bad}", str(blocker)).replace("{db}", str(db)) for a in args], capsys)
     assert code == 1 and "Traceback" not in err and err.count("\n") == 1, err
     assert err.startswith("error: ") and f"{blocker} is a file, not a folder." in err
     assert blocker.read_text() == "not a folder" and sorted(tmp_path.iterdir()) == [blocker]

@@ -101,7 +101,7 @@ def test_the_light_name_list_is_the_registrys():
     assert set(agent_names.LIBRARY_FORMS) | set(agent_names.HIDDEN_FORMS) == set(registered())
     assert agent_names.HIDDEN_LAYOUTS == LAYOUTS
     assert {m.replace("<c>", "0") for m in MODES} | {"matched:1"} == set(agent_names.COOK_MODES)
-    for name in ("gt-adapt", "gt:cook4", "gt:test", "baseline", "greedy:0.1", "bc:0", "h_chef:3-1:0"):
+    for name in ("gt-adapt", "gt:cook4", "gt:test", "baseline", "greedy:0.1", "bc:0", "h_chef:asymmetric_advantages-test-17:0"):
         assert agent_names.problem(name, "asymmetric_advantages") is None, name
     for name in ("signal:test", "signal:left-tomato-test4", "signal-cook:oracle:50", "hidden-adapt", "greedy"):
         assert agent_names.problem(name, "signal_split") is None, name

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 
@@ -111,16 +112,23 @@ AGENT_FORMS: dict[str, str | None] = {
     "mesh-adapt": None, "mesh-bayes": None, "mesh-bc": None, "mesh-complement": None, "popgen": None,
     "random": None, "stay": None, "strategy": "<k>",
     # the hidden-order testbed (mesh.experiments.hidden.agents); the registry holds no form for these
-    "hidden-adapt": None, "hidden-permuted": None, "hidden_br": "<c>", "hidden_generalist": None,
-    "hidden_history": None, "signal": "<split|style>", "signal-cook": "<mode>", "signal-switch": "<split>",
+    "hidden-adapt": None, "hidden-mesh": None, "hidden-mesh-permuted": None, "hidden-permuted": None,
+    "hidden_br": "<c>", "hidden_generalist": None, "hidden_history": None, "signal": "<split|style>",
+    "signal-cook": "<mode>", "signal-switch": "<split|style>",
 }
 AGENT_FORMS = dict(sorted(AGENT_FORMS.items()))
 # the kitchens with hidden orders (mesh.experiments.hidden.kitchens.LAYOUTS): the only layouts of their agents
 HIDDEN_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
 # the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those)
 AGENT_LAYOUTS: dict[str, tuple[str, ...]] = {
-    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-permuted", "hidden_br", "hidden_generalist",
-                                       "hidden_history", "signal", "signal-cook", "signal-switch")}
+    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
+                                       "hidden_br", "hidden_generalist", "hidden_history", "signal", "signal-cook",
+                                       "signal-switch")}
+ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen, the hidden-order ones too
+# signal-cook:<mode> (mesh.experiments.hidden.cooks.MODES, <c> spelled out) and signal:<split|style>
+COOK_MODES = ("matched:0", "matched:1", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
+SIGNAL_SPLITS = ("train", "validation", "test")
+SIGNAL_STYLE = re.compile(r"^left-(onion|tomato)-(train|validation|test)\d+$")  # .partners.draw_styles' names
 # the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
 KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents", "mesh.experiments.hidden.agents")
 GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
@@ -197,6 +205,11 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
     if elsewhere:
         return (f"agent '{base}' plays only on {', '.join(own)} (not {elsewhere[0]}); give one of them with "
                 f"--layout, or --all for all of them.")
+    on_hidden = [lay for lay in layouts if lay in HIDDEN_KITCHENS]
+    if on_hidden and own is None and base not in ANY_LAYOUT:
+        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n in AGENT_LAYOUTS)
+        return (f"agent '{name}' does not play on the hidden-order kitchen {on_hidden[0]}; there the agents are "
+                f"{hidden} (and {', '.join(ANY_LAYOUT)}).")
     form = AGENT_FORMS[base]
     if form is None:
         return f"agent '{base}' takes nothing after a colon (got '{name}'); the agents are {agent_list()}." if colon else None
@@ -211,6 +224,13 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
         return f"agent '{base}' needs {base}:{form}" + (f", e.g. {base}:{example}." if example else ".")
     if form == "<c>" and not (arg.isdigit() and int(arg) < 2):
         return f"agent '{name}': the part after the colon is a convention class, {base}:0 or {base}:1."
+    if base == "signal-cook":
+        kind, _, t = arg.partition(":")
+        ok = arg in COOK_MODES or (kind == "oracle" and t.isdigit())
+        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(COOK_MODES)}."
+    if form == "<split|style>" and arg not in SIGNAL_SPLITS and not SIGNAL_STYLE.match(arg):
+        return (f"unknown signalling partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
+                f"(left-onion-test0, left-tomato-train2, ...).")
     for lay in layouts:
         if form == "<k>":
             if not arg.isdigit():
