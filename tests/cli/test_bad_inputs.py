@@ -42,6 +42,8 @@ REFUSALS = [  # (arguments, status, what the one line says)
                                    "so strategy:0 and strategy:1."),
     ([*EVALUATE, "bc:9"], 2, "so bc:0 and bc:1."),
     ([*EVALUATE, "gt_br:7"], 2, "style classes of the ground-truth pool, so gt_br:0 and gt_br:1."),
+    ([*EVALUATE, "baseline", "--train-seed", "9"], 2, "no policy on cramped_room was trained with seed 9 (protocol "
+     "train; the library has seeds 0, 1, 2); `mesh train --layout cramped_room --protocol train --stage ppo --ppo-seed 9`"),
     ([*EVALUATE, "strategy"], 2, "agent 'strategy' needs strategy:<k>, e.g. strategy:0."),
     ([*EVALUATE, "strategy:one"], 2, "the part after the colon is an index"),
     ([*EVALUATE, "baseline:3"], 2, "agent 'baseline' takes nothing after a colon"),
@@ -199,3 +201,14 @@ def test_seats_and_counts_read_as_the_engine_numbers_them(capsys):
     assert code == 0
     assert "  chef 0 does ≥" in out and "  chef 1 does ≥" in out and "player 0" not in out
     assert "Strategy 1: 1 team, " in out and " 1 teams" not in out
+
+
+def test_a_training_seed_is_checked_only_where_it_chooses_a_policy(tmp_path, monkeypatch):
+    from mesh.cli.options import train_seed_problem
+
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path))  # the shipped library alone
+
+    assert train_seed_problem(["baseline", "h_proxy"], ["cramped_room"], (1, 2)) is None  # shipped seeds
+    assert train_seed_problem(["greedy", "h_proxy"], ["cramped_room"], (9,)) is None  # no PPO policy played
+    assert train_seed_problem(["hidden_generalist"], ["signal_split"], (3,)) is None  # nothing seeded: the loaders say
+    assert "trained with seed 7" in train_seed_problem(["mesh", "h_proxy"], ["cramped_room"], (0, 7))

@@ -8,7 +8,7 @@ from pathlib import Path
 import typer
 
 from mesh.cli.ledger import invocation, say_recorded
-from mesh.cli.options import agent_layouts, check_agent, choice
+from mesh.cli.options import agent_layouts, check_agent, choice, train_seed_problem
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.layout_names import STUDY_LAYOUTS
@@ -62,6 +62,8 @@ def command(
     layouts = list(own or STUDY_LAYOUTS) if all_layouts else [layout]
     for name, option in ((agent, "--agent"), (partner, "--partner")):  # before anything heavy loads
         check_agent(name, option, layouts, protocol, library)
+    if (why := train_seed_problem([agent, partner], layouts, train_seeds, protocol, library)) is not None:
+        raise typer.BadParameter(why, ctx, param_hint="'--train-seed'")
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
         from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba

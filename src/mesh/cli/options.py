@@ -259,6 +259,32 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
     return None
 
 
+# the names whose agents are no PPO policy of the library: a training seed does not choose them
+SEEDLESS = ("bc", "bc_all", "greedy", "gt", "h_all", "h_chef", "h_population", "h_proxy", "random", "signal",
+            "signal-cook", "signal-switch", "stay")
+
+
+def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, ...], protocol: str = "train",
+                       library: Path | None = None) -> str | None:
+    """Why ``--train-seed`` cannot be played (one sentence), or None, from the library's file names alone:
+    a seed above 0 that no PPO policy of a layout was trained with, where the layout has seeded policies
+    at all (a layout without any is left to the loaders, which name the command that trains them)."""
+    if all(s == 0 for s in seeds) or all(n.partition(":")[0] in SEEDLESS for n in names):
+        return None
+    for lay in layouts:
+        found = {0}
+        for root in _library_roots(library):
+            for f in (root / protocol / lay).glob("*-s*.pt"):
+                tail = f.stem.rpartition("-s")[2]
+                found |= {int(tail)} if tail.isdigit() else set()
+        missing = [s for s in seeds if s not in found]
+        if missing and len(found) > 1:
+            return (f"no policy on {lay} was trained with seed {missing[0]} (protocol {protocol}; the library has seeds "
+                    f"{', '.join(map(str, sorted(found)))}); `mesh train --layout {lay} --protocol {protocol} "
+                    f"--stage ppo --ppo-seed {missing[0]}` trains them.")
+    return None
+
+
 def agent_layouts(names: list[str]) -> tuple[str, ...] | None:
     """The layouts that ``mesh evaluate --all`` plays for these names (the first that plays only on some
     layouts decides, as the registry's :func:`mesh.agents.registry.agent_layouts`), or None: any layout."""
