@@ -61,6 +61,8 @@ def test_portable_path(tmp_path, monkeypatch):
     assert portable_path(tmp_path / "cache" / "trials-v1.npz") == "$MESH_CACHE/trials-v1.npz"
     assert portable_path(tmp_path / "cache") == "$MESH_CACHE"
     assert portable_path(tmp_path / "elsewhere" / "x.json") == str(tmp_path / "elsewhere" / "x.json")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert portable_path(tmp_path / "home" / "mesh-watch" / "belief.png") == "~/mesh-watch/belief.png"
     root = repo_root()
     if root is not None:
         assert portable_path(root / "src" / "mesh" / "pretrained") == "src/mesh/pretrained"

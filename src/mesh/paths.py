@@ -29,7 +29,7 @@ def repo_root() -> Path | None:
 
 def portable_path(path: str | Path) -> str:
     """``path`` as a report or JSON file written for others should show it: ``$MESH_CACHE/...`` inside
-    the cache, relative to the checkout inside it, else as given (a path the user named).
+    the cache, relative to the checkout inside it, ``~/...`` inside the home folder, else as given.
 
     Committed reports must not carry one machine's folders (a home, a worktree), so every generator
     that records where its inputs came from passes them through here.
@@ -42,6 +42,9 @@ def portable_path(path: str | Path) -> str:
     root = repo_root()
     if root is not None and (resolved == root or root in resolved.parents):
         return resolved.relative_to(root).as_posix()
+    home = Path.home().resolve()
+    if home != Path("/") and home in resolved.parents:
+        return f"~/{resolved.relative_to(home).as_posix()}"
     return str(path)
 
 

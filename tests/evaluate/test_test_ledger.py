@@ -133,17 +133,21 @@ def test_a_users_own_evaluation_never_writes_the_committed_ledger(tmp_path, monk
     checkout's committed ledger as it was; `mesh ledger` lists both ledgers."""
     monkeypatch.delenv(test_ledger.ENV, raising=False)
     monkeypatch.setenv("MESH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    (tmp_path / "home" / "my-library").mkdir(parents=True)  # a `mesh train --out ~/my-library` library
     committed = test_ledger.ledger_path(project=True)
     before = committed.read_bytes() if committed.is_file() else b""
     try:
         main(["evaluate", "--agent", "stay", "--partner", "h_proxy", "--layout", "cramped_room", "--games", "1",
-              "--horizon", "5"])
+              "--horizon", "5", "--library", str(tmp_path / "home" / "my-library")])
     except SystemExit as done:
         assert done.code in (0, None)
     err = capsys.readouterr().err
     user = tmp_path / "cache" / "test_ledger.jsonl"
     assert "touched the test split" in err and "$MESH_CACHE/test_ledger.jsonl" in err
     assert [row["partners"] for row in test_ledger.read(user)] == [["h_proxy"]]
+    (row,) = test_ledger.read(user)  # the user's folders named by symbol, never one machine's absolute path
+    assert row["library"] == "~/my-library" and row["command"].endswith("--library ~/my-library")
     assert (committed.read_bytes() if committed.is_file() else b"") == before
     assert test_ledger.ledgers()[-1] == user
     out = _mesh(["ledger"], capsys)

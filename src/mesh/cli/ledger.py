@@ -15,10 +15,24 @@ from mesh.paths import portable_path
 _click = typer.core._click
 
 
+def _word(value: object) -> str:
+    """An option's value as the recorded command line writes it, quoted for a shell: a path as
+    :func:`portable_path` names it, its ``~`` or ``$MESH_CACHE`` left for the shell to expand."""
+    if not isinstance(value, Path):
+        return shlex.quote(str(value))
+    text = portable_path(value)
+    for symbol in ("~", "$MESH_CACHE"):
+        if text == symbol or text.startswith(symbol + "/"):
+            rest = text[len(symbol):]
+            return symbol + (shlex.quote(rest) if rest else "")
+    return shlex.quote(text)
+
+
 def invocation(ctx: _click.Context) -> str:
     """The running command as a command line: its path (``mesh evaluate``) and every option whose value
-    is not its default, long spelling first (the same line whether typed or called from Python)."""
-    words = ctx.command_path.split()
+    is not its default, long spelling first (the same line whether typed or called from Python), paths
+    named by :func:`portable_path` (``$MESH_CACHE/...``, ``~/...``)."""
+    words = [shlex.quote(w) for w in ctx.command_path.split()]
     for param in ctx.command.params:
         if not param.expose_value or param.name not in ctx.params:
             continue
@@ -34,10 +48,10 @@ def invocation(ctx: _click.Context) -> str:
                 words.append(off)
         elif param.multiple:
             for item in value:
-                words += [flag, str(item)]
+                words += [flag, _word(item)]
         else:
-            words += [flag, str(value)]
-    return shlex.join(words)
+            words += [flag, _word(value)]
+    return " ".join(words)
 
 
 def say_recorded(path: Path) -> None:
