@@ -106,3 +106,12 @@ def test_the_light_name_list_is_the_registrys():
     for name in ("signal:test", "signal:left-tomato-test4", "signal-cook:oracle:50", "hidden-adapt", "greedy"):
         assert agent_names.problem(name, "signal_split") is None, name
     assert not agent_names.keeps_belief("signal-cook:coin") and agent_names.keeps_belief("signal-cook:adaptive")
+
+
+def test_mesh_play_serves_its_page_before_torch_loads():
+    """What ``mesh play`` imports before it prints its URL (the web server, the page's app, the socket)
+    loads no torch (seconds of import): the agents load behind the page, which answers at once."""
+    code = ("import sys, uvicorn\nfrom mesh.study.play_server import PlayChoices, create_play_app\n"
+            "from mesh.study.sockets import bind_socket, socket_url\nprint(' '.join(sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert not {m.split(".")[0] for m in done.stdout.split()} & {"torch", "sklearn", "matplotlib"}

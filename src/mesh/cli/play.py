@@ -55,7 +55,8 @@ def command(
         import uvicorn  # noqa: PLC0415  heavy: the web server
 
         from mesh.study.play_server import PlayChoices, create_play_app  # noqa: PLC0415  heavy: Starlette, the engine
-        from mesh.study.runner import bind_socket, socket_url  # noqa: PLC0415  heavy: the study floor
+        from mesh.study.sockets import bind_socket, socket_url  # noqa: PLC0415  the study's socket (no torch: the
+        # agents load behind the printed URL)
     sock = bind_socket("127.0.0.1", port)  # a busy port: one sentence, before anything slow
     choices = PlayChoices(layouts, agents, partners, seconds=seconds, step_ms=step_ms,
                           belief_names=_belief_names)
