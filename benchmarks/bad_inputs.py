@@ -1,7 +1,7 @@
-"""Bad inputs: how long ten wrong names and values take to be refused, an old commit and this checkout side by side.
+"""Bad inputs: how long twelve wrong names and values take to be refused, an old commit and this checkout side by side.
 
 Each case is one ``mesh`` command line with a bad name or value (an unknown agent, a strategy index
-past the layout's strategies, a layout or trial that does not exist, a choice outside its values, an
+past the layout's strategies, a layout, layout file or trial that does not exist, a training seed never trained, a choice outside its values, an
 agent that the study does not have); ``mesh --help`` is timed too, as the floor every command pays.
 Each run is its own process (``python -m mesh ...``, ``PYTHONPATH`` at its arm's ``src`` and a metadata folder with
 that arm's own ``pyproject.toml`` entry points, so the old arm does not meet the installed plugins), the old
@@ -44,6 +44,10 @@ CASES = [
     ("unknown --gg choice", ["study", "analyze", "--gg", "foo", "--out", "{tmp}/analysis"]),
     ("favoured agent not in the study", ["study", "simulate", "--participants", "1", "--favoured", "nosuch",
                                          "--db", "sqlite:///{tmp}/sim.db"]),
+    ("training seed never trained", ["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout",
+                                     "cramped_room", "--train-seed", "9"]),
+    ("layout file that is not there", ["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout",
+                                       "{tmp}/nowhere.layout"]),
 ]
 
 
@@ -98,7 +102,7 @@ def main(rounds: int = typer.Option(3, min=1, help="rounds; each runs every case
          timeout_s: float = typer.Option(180.0, help="a run taking longer is stopped (its status: timeout)"),
          out: Path | None = typer.Option(None, help="also write the table to this file"),
          as_json: bool = typer.Option(False, "--json", help="print the JSON report")) -> None:
-    """Seconds to refuse ten bad inputs (and `mesh --help`): the old commit and this checkout side by side."""
+    """Seconds to refuse twelve bad inputs (and `mesh --help`): the old commit and this checkout side by side."""
     sources = {"old": old_source(old_commit), "new": Path(__file__).resolve().parents[1] / "src"}
     _META[sources["old"]] = arm_metadata("old", _pyproject(old_commit))
     _META[sources["new"]] = arm_metadata("new", _pyproject(None))
