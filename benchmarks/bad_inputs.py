@@ -92,7 +92,7 @@ def _once(src: Path, words: list[str], timeout_s: float) -> dict:
         except subprocess.TimeoutExpired as exc:
             code, err = "timeout", (exc.stderr or b"").decode() if isinstance(exc.stderr, bytes) else (exc.stderr or "")
         wall = time.perf_counter() - t0
-    lines = [line for line in err.splitlines() if line.strip()]
+    lines = [line.replace(tmp, "{tmp}") for line in err.splitlines() if line.strip()]  # no one run's folder
     return {"wall_s": round(wall, 2), "status": code, "stderr_lines": len(lines),
             "line": lines[-1][:200] if lines else ""}
 
