@@ -75,6 +75,8 @@ def test_the_main_job_runs_as_written_and_leaves_the_checkout_clean(tmp_path):
     assert any(demo.glob("mesh-with-*.gif")) and (demo / "belief-asymmetric_advantages.png").is_file()
     assert _git_status() == before
     assert not any((tmp_path / "home").iterdir())  # nothing but the cache
+    committed = (ROOT / "docs" / "figures" / "demo_output.txt").read_text(encoding="utf-8")
+    assert done.stdout == committed.split("\n", 1)[1], "rerun `mesh demo` and commit docs/figures/demo_output.txt"
 
 
 @needs_checkout
