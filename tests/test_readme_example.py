@@ -58,5 +58,7 @@ def test_the_readme_example_runs_as_written_and_leaves_the_checkout_clean(tmp_pa
     assert (library / "baseline.pt").exists() and (library / "baseline.json").exists()
     assert proc.stdout.count("agent=baseline (chef") == 4 and proc.stdout.count("agent=mesh (chef") == 2
     assert (home / "mesh-watch" / "frame.png").exists() and (home / "mesh-watch" / "summary.json").exists()
+    ledger = (cache / "test_ledger.jsonl").read_text(encoding="utf-8")  # the user's, not the checkout's
+    assert "~/mesh-library" in ledger and "~/mesh-watch" in ledger and str(home) not in ledger  # named by symbol
     if before is not None:
         assert _git_status() == before

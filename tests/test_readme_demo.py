@@ -1,7 +1,7 @@
-"""The README's commands run as written and leave the checkout as it was: its main job (the one-line
-demo between the ``main job`` markers) and every other ``bash`` block but the install, in order, with
-``mesh`` this checkout's command, a temporary home folder (``~/mesh-library``, ``~/mesh-watch``) and a
-temporary cache."""
+"""The README's main job (the one-line demo between its ``main job`` markers) runs as written, with
+``mesh`` this checkout's command and a temporary home and cache, prints what the README promises and
+what docs/figures/demo_output.txt shows, and leaves the checkout as it was (the train/evaluate/watch
+example: tests/test_readme_example.py)."""
 
 from __future__ import annotations
 
@@ -27,13 +27,6 @@ def main_job(text: str) -> str:
     return lines[0]
 
 
-def other_blocks(text: str) -> list[str]:
-    """The README's other ``bash`` blocks, in order: not the install (``pip install``), not the main job."""
-    job = main_job(text)
-    blocks = re.findall(r"^```bash\n(.*?)^```", text, re.S | re.M)
-    return [b for b in blocks if "pip install" not in b and b.strip() != job]
-
-
 def _git_status() -> str:
     return subprocess.run(["git", "status", "--porcelain", "--untracked-files=all"], cwd=ROOT, capture_output=True,
                           text=True, check=True).stdout
@@ -55,11 +48,9 @@ def _run(script: str, tmp_path: Path) -> subprocess.CompletedProcess:
                           timeout=1800)
 
 
-def test_the_parts_are_found():
-    text = "a\n<!-- main job: x -->\n```bash\nmesh demo\n```\n<!-- main job: end -->\n```bash\npip install -e .\n```\n" \
-           "```bash\nmesh train\nmesh watch\n```\n"
+def test_the_main_job_is_found():
+    text = "a\n<!-- main job: x -->\n```bash\nmesh demo\n```\n<!-- main job: end -->\n```bash\npip install -e .\n```\n"
     assert main_job(text) == "mesh demo"
-    assert other_blocks(text) == ["mesh train\nmesh watch\n"]
     assert main_job(README.read_text(encoding="utf-8")).startswith("mesh demo")
 
 
@@ -77,19 +68,3 @@ def test_the_main_job_runs_as_written_and_leaves_the_checkout_clean(tmp_path):
     assert not any((tmp_path / "home").iterdir())  # nothing but the cache
     committed = (ROOT / "docs" / "figures" / "demo_output.txt").read_text(encoding="utf-8")
     assert done.stdout == committed.split("\n", 1)[1], "rerun `mesh demo` and commit docs/figures/demo_output.txt"
-
-
-@needs_checkout
-def test_the_other_readme_commands_run_as_written_and_leave_the_checkout_clean(tmp_path):
-    before = _git_status()
-    blocks = other_blocks(README.read_text(encoding="utf-8"))
-    assert blocks and "mesh train" in blocks[0] and "mesh watch" in blocks[0]
-    done = _run("\n".join(blocks), tmp_path)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    home, cache = tmp_path / "home", tmp_path / "cache"
-    assert any((home / "mesh-library" / "train" / "cramped_room").glob("baseline*.pt"))
-    assert (home / "mesh-watch" / "belief.png").is_file() and any((home / "mesh-watch").glob("*.gif"))
-    assert done.stdout.count("fluency per game") == 6  # three evaluations, both chefs each
-    assert _git_status() == before
-    ledger = (cache / "test_ledger.jsonl").read_text(encoding="utf-8")
-    assert "~/mesh-library" in ledger and str(home) not in ledger  # the user's folders named by symbol
