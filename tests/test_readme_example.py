@@ -51,6 +51,7 @@ def test_the_readme_example_runs_as_written_and_leaves_the_checkout_clean(tmp_pa
            "PYTHONPATH": os.pathsep.join(p for p in (src, os.environ.get("PYTHONPATH")) if p)}
     env.pop("MESH_STRATEGY_RESULTS", None)
     env.pop("MESH_PRETRAINED", None)
+    env.pop("MESH_TEST_LEDGER", None)  # the user's own ledger, in the cache, as a user's run writes it
     script = "set -eu\n" + example_script(README.read_text(encoding="utf-8"))
     proc = subprocess.run(["bash", "-c", script], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
