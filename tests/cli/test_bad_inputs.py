@@ -212,3 +212,20 @@ def test_a_training_seed_is_checked_only_where_it_chooses_a_policy(tmp_path, mon
     assert train_seed_problem(["greedy", "h_proxy"], ["cramped_room"], (9,)) is None  # no PPO policy played
     assert train_seed_problem(["hidden_generalist"], ["signal_split"], (3,)) is None  # nothing seeded: the loaders say
     assert "trained with seed 7" in train_seed_problem(["mesh", "h_proxy"], ["cramped_room"], (0, 7))
+
+
+@pytest.mark.parametrize("command", [["study", "serve", "--port", "0"], ["study", "plan", "--participants", "4"],
+                                     ["study", "simulate", "--participants", "1"]])
+@pytest.mark.parametrize("toml, message", [
+    ('agents = ["nosuch", "baseline"]\n', "study config, agents: unknown agent 'nosuch'; the agents are baseline,"),
+    ('tutorial_agent = "stey"\n', "study config, tutorial_agent: unknown agent 'stey'"),
+    ('layouts = ["cramped_room", "nowhere"]\n', "study config, layouts: unknown layout 'nowhere'; known layouts:"),
+    ('layouts = ["lab.layout"]\n', "study config, layouts: layout file 'lab.layout' does not exist."),
+])
+def test_a_study_configs_bad_names_are_refused_from_its_toml(command, toml, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "study.toml").write_text(toml)
+    db = [] if command[1] == "plan" else ["--db", f"sqlite:///{tmp_path}/s.db"]
+    code, out, err = _run([*command, "--config", "study.toml", *db], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1 and message in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.toml"]  # no database made

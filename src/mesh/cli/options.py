@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -301,3 +302,41 @@ def check_agent(name: str, option: str, layouts: list[str], protocol: str = "tra
     problem = agent_problem(name, layouts, protocol, library)
     if problem:
         raise typer.BadParameter(problem, param_hint=f"'{option}'")
+
+
+# ---- a study config's names, from its TOML alone (the config itself loads the engine and the registry) ----
+
+STUDY_TOML = Path(mesh.__file__).resolve().parent / "study" / "static" / "study.toml"
+
+
+def study_config_problem(config: Path | None) -> str | None:
+    """Why the agents or layouts of a study config (the shipped ``study.toml``, ``config`` over it) cannot
+    be (one sentence), or None, read as TOML alone: an agent name the table does not have, a layout that
+    does not exist. A file that does not parse, and every other setting, are left to the config's loader."""
+    try:
+        raw = tomllib.loads(STUDY_TOML.read_text(encoding="utf-8"))
+        if config is not None:
+            raw.update(tomllib.loads(Path(config).read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+    def names(key: str) -> list[str]:
+        value = raw.get(key)
+        items = value if isinstance(value, list) else [value] if isinstance(value, str) else []
+        return [v for v in items if isinstance(v, str)]
+
+    for key in ("layouts", "pair_layouts", "tutorial_layout"):
+        for name in names(key):
+            if (message := unknown_layout_message(name)) is not None:
+                return f"study config, {key}: {message}"
+    for key in ("agents", "tutorial_agent"):
+        for name in names(key):
+            if name.partition(":")[0] not in AGENT_FORMS and not _other_plugins():
+                return f"study config, {key}: unknown agent '{name}'; the agents are {agent_list()}."
+    return None
+
+
+def check_study_config(config: Path | None) -> None:
+    """A usage error (one line, status 2) for a study config that :func:`study_config_problem` refuses."""
+    if (why := study_config_problem(config)) is not None:
+        raise typer.BadParameter(why, param_hint="'--config'")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import check_study_config
 from mesh.cli.progress import loading, progress, quiet_for
 
 
@@ -16,6 +17,7 @@ def plan(
     as_json: bool = typer.Option(False, "--json", help="Print every participant's rounds and the cell counts as JSON."),
 ) -> None:
     """The counterbalancing plan: every participant's rounds and how balanced each cell is."""
+    check_study_config(config)
     with loading("mesh study plan", quiet=quiet_for(as_json)):
         from mesh.study.config import load_config  # noqa: PLC0415  heavy: the study floor
         from mesh.study.design import plan_report  # noqa: PLC0415  heavy: numpy, the study floor

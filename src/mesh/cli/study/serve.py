@@ -7,6 +7,7 @@ from pathlib import Path
 
 import typer
 
+from mesh.cli.options import check_study_config
 from mesh.cli.outputs import check_database
 from mesh.cli.progress import loading, progress
 
@@ -24,6 +25,7 @@ def serve(
     The address is bound first, so a wrong --host or a busy --port fails at once; the URL (with the
     port that --port 0 chose) is printed on stdout once the server answers, after its agents are built.
     """
+    check_study_config(config)  # its agents and layouts, before anything slow
     with loading("mesh study serve"):
         from mesh.study.runner import bind_socket, socket_url  # noqa: PLC0415  heavy: the study floor
     sock = bind_socket(host, port)  # a wrong host or a busy port: one sentence, before anything slow

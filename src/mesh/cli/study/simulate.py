@@ -9,7 +9,7 @@ from pathlib import Path
 import typer
 
 import mesh
-from mesh.cli.options import choice
+from mesh.cli.options import check_study_config, choice
 from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_database
 from mesh.cli.progress import loading, progress, quiet_for
@@ -55,6 +55,7 @@ def simulate(
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
+    check_study_config(config)
     agents = _study_agents(config) if favoured is not None else None
     if agents is not None and favoured not in agents:
         raise typer.BadParameter(f"'{favoured}' is not one of the study's agents ({', '.join(agents)}).",
