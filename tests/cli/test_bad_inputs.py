@@ -42,6 +42,8 @@ REFUSALS = [  # (arguments, status, what the one line says)
                                    "so strategy:0 and strategy:1."),
     ([*EVALUATE, "bc:9"], 2, "so bc:0 and bc:1."),
     ([*EVALUATE, "gt_br:7"], 2, "style classes of the ground-truth pool, so gt_br:0 and gt_br:1."),
+    ([*EVALUATE, "baseline", "--train-seed", "9"], 2, "no policy on cramped_room was trained with seed 9 (protocol "
+     "train; the library has seeds 0, 1, 2); `mesh train --layout cramped_room --protocol train --stage ppo --ppo-seed 9`"),
     ([*EVALUATE, "strategy"], 2, "agent 'strategy' needs strategy:<k>, e.g. strategy:0."),
     ([*EVALUATE, "strategy:one"], 2, "the part after the colon is an index"),
     ([*EVALUATE, "baseline:3"], 2, "agent 'baseline' takes nothing after a colon"),
@@ -52,6 +54,13 @@ REFUSALS = [  # (arguments, status, what the one line says)
      "agent 'signal-cook' needs signal-cook:<mode>, e.g. signal-cook:adaptive."),
     (["evaluate", "--agent", "hidden_br:2", "--partner", "signal:test", "--layout", "signal_room"], 2,
      "hidden_br:0 or hidden_br:1."),
+    (["evaluate", "--agent", "baseline", "--partner", "signal:test", "--layout", "signal_split"], 2,
+     "agent 'baseline' does not play on the hidden-order kitchen signal_split; there the agents are"),
+    (["evaluate", "--agent", "signal-cook:dice", "--partner", "signal:test", "--layout", "signal_split"], 2,
+     "unknown cook mode 'dice'; the modes are matched:0, matched:1,"),
+    (["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal-switch:left-onion-test9x", "--layout",
+      "signal_split"], 2, "unknown signalling partner 'left-onion-test9x'"),
+    (["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout", "no-such-kitchen.layout"], 2, "layout file 'no-such-kitchen.layout' does not exist."),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "h_chef:nosuch:0"], 2,
      "Invalid value for '--partner': no held-out chef 'nosuch:0' on cramped_room"),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "gt:nosuch"], 2,
@@ -156,10 +165,12 @@ def test_the_hidden_order_agents_pass_on_their_kitchens(name):
 
 
 def test_evaluate_all_plays_the_kitchens_of_a_name_that_has_its_own(capsys):
-    # --all with the hidden testbed's agents passes the early check (the study layouts would refuse them)
+    # --all with the hidden testbed's agents checks them on their own kitchens (on the study layouts the
+    # early check would say they play only on signal_split, ...): the bad partner is what it refuses
     code, out, err = _run(["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal:nosuch", "--all",
                            "--games", "1", "--json"], capsys)
-    assert code == 1 and "unknown signalling partner 'nosuch'" in err and err.count("\n") == 1
+    assert code == 2 and "unknown signalling partner 'nosuch'" in err and err.count("\n") == 1
+    assert "plays only on" not in err
 
 
 def test_the_registry_names_the_forms_of_an_unknown_agent():
@@ -190,3 +201,31 @@ def test_seats_and_counts_read_as_the_engine_numbers_them(capsys):
     assert code == 0
     assert "  chef 0 does ≥" in out and "  chef 1 does ≥" in out and "player 0" not in out
     assert "Strategy 1: 1 team, " in out and " 1 teams" not in out
+
+
+def test_a_training_seed_is_checked_only_where_it_chooses_a_policy(tmp_path, monkeypatch):
+    from mesh.cli.options import train_seed_problem
+
+    monkeypatch.setenv("MESH_CACHE", str(tmp_path))  # the shipped library alone
+
+    assert train_seed_problem(["baseline", "h_proxy"], ["cramped_room"], (1, 2)) is None  # shipped seeds
+    assert train_seed_problem(["greedy", "h_proxy"], ["cramped_room"], (9,)) is None  # no PPO policy played
+    assert train_seed_problem(["hidden_generalist"], ["signal_split"], (3,)) is None  # nothing seeded: the loaders say
+    assert "trained with seed 7" in train_seed_problem(["mesh", "h_proxy"], ["cramped_room"], (0, 7))
+
+
+@pytest.mark.parametrize("command", [["study", "serve", "--port", "0"], ["study", "plan", "--participants", "4"],
+                                     ["study", "simulate", "--participants", "1"]])
+@pytest.mark.parametrize("toml, message", [
+    ('agents = ["nosuch", "baseline"]\n', "study config, agents: unknown agent 'nosuch'; the agents are baseline,"),
+    ('tutorial_agent = "stey"\n', "study config, tutorial_agent: unknown agent 'stey'"),
+    ('layouts = ["cramped_room", "nowhere"]\n', "study config, layouts: unknown layout 'nowhere'; known layouts:"),
+    ('layouts = ["lab.layout"]\n', "study config, layouts: layout file 'lab.layout' does not exist."),
+])
+def test_a_study_configs_bad_names_are_refused_from_its_toml(command, toml, message, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "study.toml").write_text(toml)
+    db = [] if command[1] == "plan" else ["--db", f"sqlite:///{tmp_path}/s.db"]
+    code, out, err = _run([*command, "--config", "study.toml", *db], capsys)
+    assert code == 2 and out == "" and err.count("\n") == 1 and message in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["study.toml"]  # no database made

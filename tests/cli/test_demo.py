@@ -101,8 +101,17 @@ def test_the_light_name_list_is_the_registrys():
     assert set(agent_names.LIBRARY_FORMS) | set(agent_names.HIDDEN_FORMS) == set(registered())
     assert agent_names.HIDDEN_LAYOUTS == LAYOUTS
     assert {m.replace("<c>", "0") for m in MODES} | {"matched:1"} == set(agent_names.COOK_MODES)
-    for name in ("gt-adapt", "gt:cook4", "gt:test", "baseline", "greedy:0.1", "bc:0", "h_chef:3-1:0"):
+    for name in ("gt-adapt", "gt:cook4", "gt:test", "baseline", "greedy:0.1", "bc:0", "h_chef:asymmetric_advantages-test-17:0"):
         assert agent_names.problem(name, "asymmetric_advantages") is None, name
     for name in ("signal:test", "signal:left-tomato-test4", "signal-cook:oracle:50", "hidden-adapt", "greedy"):
         assert agent_names.problem(name, "signal_split") is None, name
     assert not agent_names.keeps_belief("signal-cook:coin") and agent_names.keeps_belief("signal-cook:adaptive")
+
+
+def test_mesh_play_serves_its_page_before_torch_loads():
+    """What ``mesh play`` imports before it prints its URL (the web server, the page's app, the socket)
+    loads no torch (seconds of import): the agents load behind the page, which answers at once."""
+    code = ("import sys, uvicorn\nfrom mesh.study.play_server import PlayChoices, create_play_app\n"
+            "from mesh.study.sockets import bind_socket, socket_url\nprint(' '.join(sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert not {m.split(".")[0] for m in done.stdout.split()} & {"torch", "sklearn", "matplotlib"}

@@ -38,12 +38,17 @@ def _instance(name: str, layout: str) -> str:
 @pytest.fixture(scope="module")
 def stand_in_library(tmp_path_factory):
     """A library holding the hidden-order testbed's trained cooks on signal_split, each a copy of the
-    shipped cramped_room baseline's weights (built and hashed, never played): the testbed ships none."""
+    shipped cramped_room baseline's weights, and MESH-from-data's recognition record with a BC model per
+    found strategy, copies of the shipped BC models (built and hashed, never played): the testbed ships none."""
     root = tmp_path_factory.mktemp("library")
+    src = artifacts.pretrained_root() / "train" / "cramped_room"
     dst = root / "train" / "signal_split"
     dst.mkdir(parents=True)
     for name in ("hidden_br_0", "hidden_br_1", "hidden_generalist", "hidden_history"):
-        shutil.copy(artifacts.pretrained_root() / "train" / "cramped_room" / "baseline.pt", dst / f"{name}.pt")
+        shutil.copy(src / "baseline.pt", dst / f"{name}.pt")
+    for j in (0, 1):
+        shutil.copy(src / f"bc_{j}.pt", dst / f"hidden_bc_{j}.pt")
+    (dst / "hidden_recognition.json").write_text(json.dumps({"k": 2, "responses": ["hidden_br_0", "hidden_br_1"]}))
     return root
 
 
@@ -56,6 +61,8 @@ def test_no_agent_says_unknown(name, stand_in_library):
         assert name.startswith("hidden")
         agent, files = build_agent(_instance(name, layout.name), layout, library=stand_in_library)
         assert all(f.parent == stand_in_library / "train" / "signal_split" for f in files)
+        if name.startswith("hidden-mesh"):  # MESH from data: its recognition record is hashed with its models
+            assert {"hidden_recognition.json", "hidden_bc_0.pt", "hidden_bc_1.pt"} <= {f.name for f in files}
     h = agent_hash(agent, files)
     assert h != UNKNOWN, name
     if name in SCRIPTED:
@@ -104,4 +111,17 @@ def test_a_server_records_the_hash_of_the_agents_it_plays(make_server):
     with eng.connect() as c:
         recorded = json.loads(c.execute(sa.text("select agent_hashes from server_runs")).scalar_one())
     eng.dispose()
-    assert recorded == {f"{name}@cramped_room": h for name, h in expected.items()} | {"stay@cramped_room": BUILTIN}
+    assert recorded == {f"{name}@cramped_room": h for name, h in expected.items()}  # no tutorial here: no stay
+
+
+def test_a_study_records_the_hashes_of_its_own_agents_only(monkeypatch):
+    """What another study warmed up in the same process neither stands in for this one's agents nor is
+    recorded beside them."""
+    from mesh.study import warmup
+    from mesh.study.config import load_config
+
+    cfg = load_config(agents=["mesh", "baseline"], layouts=["cramped_room"], tutorial=False)
+    monkeypatch.setattr(warmup, "WARM", {"greedy@cramped_room": BUILTIN, "mesh@cramped_room": "a" * 16})
+    assert warmup.hashes_for(cfg) is None  # baseline not built yet: the server warms up first
+    warmup.WARM["baseline@cramped_room"] = "b" * 16
+    assert warmup.hashes_for(cfg) == {"mesh@cramped_room": "a" * 16, "baseline@cramped_room": "b" * 16}

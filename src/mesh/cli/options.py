@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import os
+import re
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
@@ -111,16 +113,23 @@ AGENT_FORMS: dict[str, str | None] = {
     "mesh-adapt": None, "mesh-bayes": None, "mesh-bc": None, "mesh-complement": None, "popgen": None,
     "random": None, "stay": None, "strategy": "<k>",
     # the hidden-order testbed (mesh.experiments.hidden.agents); the registry holds no form for these
-    "hidden-adapt": None, "hidden-permuted": None, "hidden_br": "<c>", "hidden_generalist": None,
-    "hidden_history": None, "signal": "<split|style>", "signal-cook": "<mode>", "signal-switch": "<split>",
+    "hidden-adapt": None, "hidden-mesh": None, "hidden-mesh-permuted": None, "hidden-permuted": None,
+    "hidden_br": "<c>", "hidden_generalist": None, "hidden_history": None, "signal": "<split|style>",
+    "signal-cook": "<mode>", "signal-switch": "<split|style>",
 }
 AGENT_FORMS = dict(sorted(AGENT_FORMS.items()))
 # the kitchens with hidden orders (mesh.experiments.hidden.kitchens.LAYOUTS): the only layouts of their agents
 HIDDEN_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
 # the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those)
 AGENT_LAYOUTS: dict[str, tuple[str, ...]] = {
-    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-permuted", "hidden_br", "hidden_generalist",
-                                       "hidden_history", "signal", "signal-cook", "signal-switch")}
+    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
+                                       "hidden_br", "hidden_generalist", "hidden_history", "signal", "signal-cook",
+                                       "signal-switch")}
+ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen, the hidden-order ones too
+# signal-cook:<mode> (mesh.experiments.hidden.cooks.MODES, <c> spelled out) and signal:<split|style>
+COOK_MODES = ("matched:0", "matched:1", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
+SIGNAL_SPLITS = ("train", "validation", "test")
+SIGNAL_STYLE = re.compile(r"^left-(onion|tomato)-(train|validation|test)\d+$")  # .partners.draw_styles' names
 # the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
 KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents", "mesh.experiments.hidden.agents")
 GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
@@ -197,6 +206,11 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
     if elsewhere:
         return (f"agent '{base}' plays only on {', '.join(own)} (not {elsewhere[0]}); give one of them with "
                 f"--layout, or --all for all of them.")
+    on_hidden = [lay for lay in layouts if lay in HIDDEN_KITCHENS]
+    if on_hidden and own is None and base not in ANY_LAYOUT:
+        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n in AGENT_LAYOUTS)
+        return (f"agent '{name}' does not play on the hidden-order kitchen {on_hidden[0]}; there the agents are "
+                f"{hidden} (and {', '.join(ANY_LAYOUT)}).")
     form = AGENT_FORMS[base]
     if form is None:
         return f"agent '{base}' takes nothing after a colon (got '{name}'); the agents are {agent_list()}." if colon else None
@@ -211,6 +225,13 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
         return f"agent '{base}' needs {base}:{form}" + (f", e.g. {base}:{example}." if example else ".")
     if form == "<c>" and not (arg.isdigit() and int(arg) < 2):
         return f"agent '{name}': the part after the colon is a convention class, {base}:0 or {base}:1."
+    if base == "signal-cook":
+        kind, _, t = arg.partition(":")
+        ok = arg in COOK_MODES or (kind == "oracle" and t.isdigit())
+        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(COOK_MODES)}."
+    if form == "<split|style>" and arg not in SIGNAL_SPLITS and not SIGNAL_STYLE.match(arg):
+        return (f"unknown signalling partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
+                f"(left-onion-test0, left-tomato-train2, ...).")
     for lay in layouts:
         if form == "<k>":
             if not arg.isdigit():
@@ -239,6 +260,32 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
     return None
 
 
+# the names whose agents are no PPO policy of the library: a training seed does not choose them
+SEEDLESS = ("bc", "bc_all", "greedy", "gt", "h_all", "h_chef", "h_population", "h_proxy", "random", "signal",
+            "signal-cook", "signal-switch", "stay")
+
+
+def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, ...], protocol: str = "train",
+                       library: Path | None = None) -> str | None:
+    """Why ``--train-seed`` cannot be played (one sentence), or None, from the library's file names alone:
+    a seed above 0 that no PPO policy of a layout was trained with, where the layout has seeded policies
+    at all (a layout without any is left to the loaders, which name the command that trains them)."""
+    if all(s == 0 for s in seeds) or all(n.partition(":")[0] in SEEDLESS for n in names):
+        return None
+    for lay in layouts:
+        found = {0}
+        for root in _library_roots(library):
+            for f in (root / protocol / lay).glob("*-s*.pt"):
+                tail = f.stem.rpartition("-s")[2]
+                found |= {int(tail)} if tail.isdigit() else set()
+        missing = [s for s in seeds if s not in found]
+        if missing and len(found) > 1:
+            return (f"no policy on {lay} was trained with seed {missing[0]} (protocol {protocol}; the library has seeds "
+                    f"{', '.join(map(str, sorted(found)))}); `mesh train --layout {lay} --protocol {protocol} "
+                    f"--stage ppo --ppo-seed {missing[0]}` trains them.")
+    return None
+
+
 def agent_layouts(names: list[str]) -> tuple[str, ...] | None:
     """The layouts that ``mesh evaluate --all`` plays for these names (the first that plays only on some
     layouts decides, as the registry's :func:`mesh.agents.registry.agent_layouts`), or None: any layout."""
@@ -255,3 +302,41 @@ def check_agent(name: str, option: str, layouts: list[str], protocol: str = "tra
     problem = agent_problem(name, layouts, protocol, library)
     if problem:
         raise typer.BadParameter(problem, param_hint=f"'{option}'")
+
+
+# ---- a study config's names, from its TOML alone (the config itself loads the engine and the registry) ----
+
+STUDY_TOML = Path(mesh.__file__).resolve().parent / "study" / "static" / "study.toml"
+
+
+def study_config_problem(config: Path | None) -> str | None:
+    """Why the agents or layouts of a study config (the shipped ``study.toml``, ``config`` over it) cannot
+    be (one sentence), or None, read as TOML alone: an agent name the table does not have, a layout that
+    does not exist. A file that does not parse, and every other setting, are left to the config's loader."""
+    try:
+        raw = tomllib.loads(STUDY_TOML.read_text(encoding="utf-8"))
+        if config is not None:
+            raw.update(tomllib.loads(Path(config).read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return None
+
+    def names(key: str) -> list[str]:
+        value = raw.get(key)
+        items = value if isinstance(value, list) else [value] if isinstance(value, str) else []
+        return [v for v in items if isinstance(v, str)]
+
+    for key in ("layouts", "pair_layouts", "tutorial_layout"):
+        for name in names(key):
+            if (message := unknown_layout_message(name)) is not None:
+                return f"study config, {key}: {message}"
+    for key in ("agents", "tutorial_agent"):
+        for name in names(key):
+            if name.partition(":")[0] not in AGENT_FORMS and not _other_plugins():
+                return f"study config, {key}: unknown agent '{name}'; the agents are {agent_list()}."
+    return None
+
+
+def check_study_config(config: Path | None) -> None:
+    """A usage error (one line, status 2) for a study config that :func:`study_config_problem` refuses."""
+    if (why := study_config_problem(config)) is not None:
+        raise typer.BadParameter(why, param_hint="'--config'")
