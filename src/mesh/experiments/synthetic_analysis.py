@@ -1,7 +1,7 @@
 """Analyse a paper-like synthetic study (no database needed): the report, its tables and figures.
 
 Runs the whole analysis of :mod:`mesh.analysis.report` on :func:`mesh.analysis.synthetic.demo_study`,
-before a study server exists (``docs/figures/analysis`` was made this way); with a database use
+before a study server exists (``benchmarks/results/analysis_example`` was made this way); with a database use
 ``mesh study analyze --db URL --out DIR`` instead. The analysis options are the same as
 ``mesh study analyze``'s.
 """
