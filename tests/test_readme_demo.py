@@ -1,6 +1,6 @@
 """The README's main job (the one-line demo between its ``main job`` markers) runs as written, with
 ``mesh`` this checkout's command and a temporary home and cache, prints what the README promises and
-what docs/figures/demo_output.txt shows, and leaves the checkout as it was (the train/evaluate/watch
+what benchmarks/results/demo_output.txt shows, and leaves the checkout as it was (the train/evaluate/watch
 example: tests/test_readme_example.py)."""
 
 from __future__ import annotations
@@ -67,5 +67,5 @@ def test_the_main_job_runs_as_written_and_leaves_the_checkout_clean(tmp_path):
     assert _git_status() == before
     # nothing in the home folder but other programs' own caches (matplotlib's font list)
     assert not [p.name for p in (tmp_path / "home").iterdir() if not p.name.startswith(".")]
-    committed = (ROOT / "docs" / "figures" / "demo_output.txt").read_text(encoding="utf-8")
-    assert done.stdout == committed.split("\n", 1)[1], "rerun `mesh demo` and commit docs/figures/demo_output.txt"
+    committed = (ROOT / "benchmarks" / "results" / "demo_output.txt").read_text(encoding="utf-8")
+    assert done.stdout == committed.split("\n", 1)[1], "rerun `mesh demo` and commit benchmarks/results/demo_output.txt"
