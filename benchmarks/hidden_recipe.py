@@ -1,13 +1,18 @@
 """Choose the hidden-order testbed's response recipe on the validation partners (never the test split).
 
-Two candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
-``scratch`` (each response trained from a random start for S steps) and ``finetune`` (a base cook
-trained with every training partner for S steps, each response fine-tuned from it for S / 2).
+Three candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
+``scratch`` (each response trained from a random start for S steps), ``finetune`` (a base cook
+trained with every training partner for S steps, each response fine-tuned from it for S / 2) and
+``memory`` (the same, base and responses seeing the history window as ``hidden_history`` does).
+The rule, fixed before the numbers: the candidate whose label-given adaptive cook serves most
+soups on average over the kitchens.
 Per kitchen and training seed: the responses matched / wrong (per game, by the partner's class) and
 the label-given adaptive cook over them, with the validation partners.
 
-    python benchmarks/hidden_recipe.py --scratch LIB_A --finetune LIB_B --seed 0 \
-        --json benchmarks/results/hidden_recipe_validation.json
+    python benchmarks/hidden_recipe.py --candidate scratch=LIB_A --candidate finetune=LIB_B \
+        --candidate memory=LIB_C --seed 0 --json benchmarks/results/hidden_recipe_validation.json
+
+(each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``).
 """
 
 from __future__ import annotations
@@ -32,19 +37,19 @@ def measure(library: str, layout: str, seeds: tuple[int, ...], games: int) -> di
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scratch", required=True)
-    ap.add_argument("--finetune", required=True)
+    ap.add_argument("--candidate", action="append", required=True, help="NAME=LIBRARY")
     ap.add_argument("--seed", type=int, action="append")
     ap.add_argument("--games", type=int, default=10)
     ap.add_argument("--json")
     a = ap.parse_args()
     seeds = tuple(a.seed or [0])
+    candidates = dict(c.split("=", 1) for c in a.candidate)
     out = {"split": "validation", "seeds": list(seeds), "games": a.games, "kitchens": {}}
     for layout in LAYOUTS:
         out["kitchens"][layout] = {r: measure(lib, layout, seeds, a.games)
-                                   for r, lib in (("scratch", a.scratch), ("finetune", a.finetune))}
+                                   for r, lib in candidates.items()}
         print(layout, json.dumps(out["kitchens"][layout]), flush=True)
-    mean = {r: float(np.mean([k[r]["hidden-adapt"] for k in out["kitchens"].values()])) for r in ("scratch", "finetune")}
+    mean = {r: float(np.mean([k[r]["hidden-adapt"] for k in out["kitchens"].values()])) for r in candidates}
     out["chosen"] = max(mean, key=mean.get)
     out["adaptive_mean"] = mean
     print(f"chosen: {out['chosen']} (label-given adaptive cook, mean soups over kitchens: "
