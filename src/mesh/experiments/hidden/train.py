@@ -10,13 +10,14 @@ the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
   (:mod:`mesh.experiments.hidden.models`); a strategy whose partners are not one class's gets its own
   response ``hidden_cluster_<j>`` (``--steps``), trained with the responses;
 * ``hidden_base`` (``--steps``): a cook trained with every training partner, the start of the
-  responses, seeing the history window as ``hidden_history`` does;
+  responses;
 * ``hidden_br_<c>``: the best response to class c's training partners, ``hidden_base`` fine-tuned
   against them for ``--steps`` / 2 steps (the project's fine-tuning recipe,
-  :func:`mesh.learn.population_ppo.finetune_config`), with the window: a response must remember the
-  signal once the partner has left its cell. ``--recipe finetune`` (no window) and ``--recipe
-  scratch`` (no window, from a random start, ``--steps`` each) are the candidates the validation
-  partners turned down (``benchmarks/hidden_recipe.py``), kept to reproduce that choice;
+  :func:`mesh.learn.population_ppo.finetune_config`). The recipe was chosen on the validation
+  partners (``benchmarks/hidden_recipe.py``) over ``--recipe memory`` (base and responses also see
+  the history window, so that a response could remember a signal once the partner has left its cell)
+  and ``--recipe scratch`` (each response from a random start, ``--steps`` steps), both kept to
+  reproduce that choice;
 * ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as the base and both
   responses together (or both scratch responses), which is all an adaptive cook over the responses
   holds (equal total compute);
@@ -54,7 +55,7 @@ BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
-RECIPES = ("memory", "finetune", "scratch")  # the first is the default (chosen on validation partners)
+RECIPES = ("finetune", "memory", "scratch")  # the first is the default, chosen on validation partners
 NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
 
 
@@ -119,9 +120,9 @@ class Config:
     seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
-    recipe: str = field(default="memory", metadata={
-        "help": "responses: memory (fine-tuned from hidden_base, both seeing the history window), finetune (the same "
-                "without the window) or scratch (from a random start)"})
+    recipe: str = field(default="finetune", metadata={
+        "help": "responses: finetune (from hidden_base; chosen on validation partners), memory (the same, base and "
+                "responses seeing the history window) or scratch (from a random start)"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
