@@ -16,8 +16,9 @@ the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
   :func:`mesh.learn.population_ppo.finetune_config`). The recipe was chosen on the validation
   partners (``benchmarks/hidden_recipe.py``) over ``--recipe memory`` (base and responses also see
   the history window, so that a response could remember a signal once the partner has left its cell)
-  and ``--recipe scratch`` (each response from a random start, ``--steps`` steps), both kept to
-  reproduce that choice;
+  ``--recipe shaped`` (the fine-tune paid the 2019 shaping for the ordered ingredient again, annealed
+  to 0 over it) and ``--recipe scratch`` (each response from a random start, ``--steps`` steps), all
+  kept to reproduce that choice;
 * ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as the base and both
   responses together (or both scratch responses), which is all an adaptive cook over the responses
   holds (equal total compute);
@@ -34,7 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from mesh.errors import MeshError
@@ -55,7 +56,7 @@ BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
-RECIPES = ("finetune", "memory", "scratch")  # the first is the default, chosen on validation partners
+RECIPES = ("finetune", "shaped", "memory", "scratch")  # the first is the default, chosen on validation partners
 NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
 
 
@@ -74,8 +75,10 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
                 and (members is None or s.name in members)]
     response = label is not None or members is not None
     start, base_hash = None, None
-    if response and recipe in ("memory", "finetune"):
+    if response and recipe in ("finetune", "shaped", "memory"):
         cfg = finetune_config(steps // 2, seed)
+        if recipe == "shaped":  # the 2019 shaping (ordered ingredient only) again, annealed over the fine-tune
+            cfg = replace(cfg, reward=RewardConfig(kind="baseline", shaping_horizon=float(steps // 2)))
         base = Path(root) / "train" / layout / f"{artifacts.seeded_name(BASE, seed)}.pt"
         if not base.is_file():
             raise MeshError(f"{name} starts from {base.name}, which is not in {root}; train {BASE} first "
@@ -121,8 +124,8 @@ class Config:
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
     recipe: str = field(default="finetune", metadata={
-        "help": "responses: finetune (from hidden_base; chosen on validation partners), memory (the same, base and "
-                "responses seeing the history window) or scratch (from a random start)"})
+        "help": "responses: finetune (from hidden_base; chosen on validation partners), shaped (the same with the "
+                "order's shaping), memory (base and responses seeing the history window) or scratch (from a random start)"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
