@@ -138,7 +138,7 @@ def _synthetic_results(gain: float) -> dict:
     res = {"layout": LAYOUT, "split": "test", "games": 4, "seeds": [0], "best_single": ev.best_single(cells), "cells": cells,
            "identification": {n: ev.identification(cells[n]) for n in ev.BELIEF_AGENTS},
            "step_ms": dict.fromkeys(ev.COST_AGENTS, 0.5),
-           "ppo_steps": {BASE: 2, "hidden_br_0": 1, "hidden_br_1": 1, GENERALIST: 4, HISTORY: 4},
+           "recipe": "finetune", "ppo_steps": {BASE: 2, "hidden_br_0": 1, "hidden_br_1": 1, GENERALIST: 4, HISTORY: 4},
            "recognition": {"ari": 1.0, "n_hidden": 2, "k": 2, "responses": ["hidden_br_0", "hidden_br_1"],
                            "cluster_classes": [0, 1]}}
     res["identification"].update({f"switch:{n}": ev.identification(cells[f"switch:{n}"], True) for n in ("hidden-adapt", "hidden-mesh")})

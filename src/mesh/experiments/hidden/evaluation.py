@@ -47,7 +47,7 @@ from mesh.experiments.hidden.kitchens import LAYOUTS
 from mesh.experiments.hidden.models import load_models
 from mesh.experiments.hidden.partners import CLASSES, styles_of
 from mesh.experiments.hidden.play import Cell, play_cell, step_cost
-from mesh.experiments.hidden.train import BR, GENERALIST, HISTORY
+from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY
 from mesh.paths import atomic_write_text, portable_path
 from mesh.policies import artifacts
 
@@ -190,12 +190,33 @@ def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...],
     ident = {name: identification(cells[name]) for name in BELIEF_AGENTS}
     ident.update({f"switch:{n}": identification(cells[f"switch:{n}"], switch=True) for n in ("hidden-adapt", "hidden-mesh")})
     costs = {n: step_cost(layout, maker(n, library)) for n in COST_AGENTS}
-    steps = {n: _steps(layout, n, library) for n in (BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
+    recipe = recipe_of(layout, library)
+    held = (BASE,) if recipe != "scratch" else ()
+    steps = {n: _steps(layout, n, library) for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
     record, _ = load_models(layout, library)
-    return {"layout": layout, "split": split, "games": games, "seeds": list(seeds), "best_single": best,
+    return {"layout": layout, "split": split, "games": games, "seeds": list(seeds), "best_single": best, "recipe": recipe,
             "cells": cells, "comparisons": rows, "identification": ident, "step_ms": costs, "ppo_steps": steps,
             "recognition": {"ari": record["ari"], "n_hidden": record["n_hidden"], "k": record["k"],
                             "responses": record["responses"], "cluster_classes": classes.tolist()}}
+
+
+def recipe_of(layout: str, library: artifacts.Library = None) -> str:
+    """The responses' recipe (``mesh run hidden-train --recipe``), read from ``hidden_br_0``'s seed-0 manifest."""
+    path = artifacts.artifact_path("train", layout, artifacts.seeded_name(BR.format(c=0), 0), ".json", library=library)
+    m = artifacts.read_manifest(path)
+    if "start" not in m:
+        return "scratch"
+    if "memory" in m:
+        return "memory"
+    return "shaped" if float(m["config"]["reward"].get("shaping_horizon", 0.0)) > 0 else "finetune"
+
+
+def candidates(ledger: list[dict]) -> list[dict]:
+    """Every evaluation of the test split by ``mesh run hidden-eval`` in ``ledger``: date, commit, kitchens, recipe."""
+    return [{"date": line["date"], "commit": line["commit"][:7], "layouts": line["layouts"],
+             "recipe": line.get("recipe", "?")} for line in ledger
+            if line.get("command", "").startswith("mesh run hidden-eval") and "frozen" not in line
+            and line.get("split") == "test"]
 
 
 def _steps(layout: str, name: str, library: artifacts.Library) -> int:
@@ -236,8 +257,9 @@ def goals(res: dict) -> dict:
     perm_gain = _mean(res, "hidden-mesh-permuted") - best
     out = {
         "wrong_cost": {"value": gap, "holds": gap >= 3.0},
-        "generalist_recovers": {"value": (g - w) / gap if gap else float("nan"),
-                                "holds": bool(gap and (g - w) / gap <= 0.6)},
+        # a share of the matched − wrong gap means something only where matching pays at all
+        "generalist_recovers": {"value": (g - w) / gap if gap > 0.5 else float("nan"),
+                                "holds": bool(gap > 0.5 and (g - w) / gap <= 0.6)},
         "oracle_over_best": {"value": oracle_gain, "need": max(1.5, 0.2 * best),
                              "holds": oracle_gain >= max(1.5, 0.2 * best) and oracle_row["verdict_holm"] == "wins"},
         "mesh_ari": {"value": res["recognition"]["ari"], "holds": res["recognition"]["ari"] >= 0.9},
@@ -315,7 +337,8 @@ def main(config: Config) -> int:
             test_ledger.record(cmd, agents, ["signal:test", "signal-switch:test"], [r["layout"] for r in results],
                                {"seeds": list(seeds), "train_seeds": list(seeds)},
                                [r for r in (config.json, config.md, config.figure) if r is not None],
-                               games=config.games, project=True)
+                               games=config.games, recipe=results[0]["recipe"], project=True)
+    out["candidates"] = candidates(test_ledger.read(test_ledger.ledger_path(project=True)))
     if config.figure:
         report.figure(out, config.figure)
     text = "\n".join(report.lines(out)) + "\n"

@@ -22,7 +22,7 @@ SCRIPTED = ("signal-cook:matched:0", "signal-cook:matched:1", "signal-cook:coin"
 SWITCHED = ("hidden-adapt", "hidden-mesh", "hidden_generalist", "hidden_history", "oracle@0")
 GOALS = {  # key -> (what the issue asks, how the value reads)
     "wrong_cost": ("matched − wrong ≥ 3 soups", "{:+.2f}"),
-    "generalist_recovers": ("equal-compute generalist recovers ≤ 60 % of matched − wrong", "{:.0%}"),
+    "generalist_recovers": ("equal-compute generalist recovers ≤ 60 % of matched − wrong (n/a: gap ≤ 0.5)", "{:.0%}"),
     "oracle_over_best": ("oracle@0 − best single ≥ max(1.5, 20 %), Holm-significant", "{:+.2f}"),
     "mesh_ari": ("MESH's clusters: ARI ≥ 0.9", "{:.3f}"),
     "mesh_identified_quarter": ("MESH names the class in ≥ 90 % of games by step 100, κ ≥ 0.8", "{:.0%}"),
@@ -185,9 +185,10 @@ def reveal_lines(out: dict) -> list[str]:
     for res in out["results"]:
         lines.append(f"| {res['layout']} | " + " | ".join(f"{v:.2f}" for v in res["step_ms"].values()) + " |")
     steps = out["results"][0]["ppo_steps"]
+    held = sum(v for k, v in steps.items() if k not in ("hidden_generalist", "hidden_history"))
     lines += ["", "PPO steps per cook: " + ", ".join(f"`{k}` {v:,}" for k, v in steps.items())
-              + f"; the adaptive cooks hold both responses ({steps['hidden_br_0'] + steps['hidden_br_1']:,} in all), "
-              f"as many as each generalist.", ""]
+              + f"; an adaptive cook holds {held:,} in all (responses' recipe "
+              f"`{out['results'][0].get('recipe', 'scratch')}`), as many as each generalist.", ""]
     return lines
 
 
@@ -203,6 +204,11 @@ def goal_lines(out: dict) -> list[str]:
         missed = [r["layout"] for r in res_all if not r["goals"][key]["holds"]]
         lines.append(f"- {what}: holds in {len(held)} of {len(res_all)} kitchens"
                      + (f"; not in {_names(missed)}." if missed else "."))
+    seen = out.get("candidates", [])
+    lines += ["", "## Candidates that reached the test split", "",
+              f"The test ledger holds {len(seen)} evaluation(s) of the frozen test split by `mesh run hidden-eval`:", ""]
+    lines += [f"- {c['date']} at {c['commit']}: responses' recipe `{c['recipe']}`, kitchens {', '.join(c['layouts'])}."
+              for c in seen]
     lines += ["", "## What is not here", "",
               "- The responses are PPO fine-tunes against each strategy's partners; the paper's IRL + PPO-with-BC",
               "  response per strategy is not built for this testbed.",
