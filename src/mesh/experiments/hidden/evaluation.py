@@ -317,6 +317,12 @@ def main(config: Config) -> int:
     if config.from_json:
         parts = [json.loads(Path(p).read_text()) for p in config.from_json]
         out = {**parts[0], "results": [r for part in parts for r in part["results"]]}
+        for res in out["results"]:  # JSON written before results named their recipe: read it from the library
+            if "recipe" not in res:
+                res["recipe"] = recipe_of(res["layout"], config.library)
+                held = (BASE,) if res["recipe"] != "scratch" else ()
+                res["ppo_steps"] = {n: _steps(res["layout"], n, config.library)
+                                    for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
         if len(parts) > 1:
             out["command"] = " + ".join(part["command"] for part in parts)
         holm_all(out["results"])
