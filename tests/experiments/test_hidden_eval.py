@@ -86,7 +86,8 @@ def test_bad_options_are_one_sentence_with_status_2(args, capsys):
 
 
 def _cell(soups, labels, partners, chosen=None):
-    return {"soups": list(soups), "labels": list(labels), "partners": list(partners), "chosen": chosen or {}}
+    return {"soups": list(soups), "wrong": [1] * len(soups), "labels": list(labels), "partners": list(partners),
+            "chosen": chosen or {}}
 
 
 def test_compare_pairs_games_by_seed_and_partner():
@@ -162,8 +163,10 @@ def test_goals_read_the_numbers_and_the_report_states_them():
     assert g["generalist_recovers"]["value"] == pytest.approx(0.4, abs=0.05)
     out = {"command": "mesh run hidden-eval", "split": "test", "results": [good, flat]}
     text = "\n".join(report.lines(json.loads(json.dumps(out, default=float))))
-    assert "oracle@0 − best single ≥ max(1.5, 20 %), Holm-significant: holds in 1 of 2 kitchens; not in signal_ring." in text
+    assert "| oracle@0 − best single ≥ max(1.5, 20 %), Holm-significant | ✓ +3.0" in text and "| ✗ +0.0" in text
     assert "`signal_split`: the wrong response costs 5.0" in text
+    assert "matched − wrong is +5.0" in text  # the findings read the smaller gap of the two kitchens first
+    assert "| oracle@0 | best | " in text and " 1 / 0 of 2 |" in text  # the oracle wins in one kitchen after Holm
 
 
 def test_the_figure_is_written(tmp_path):

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,7 +49,7 @@ from mesh.experiments.hidden.models import load_models
 from mesh.experiments.hidden.partners import CLASSES, styles_of
 from mesh.experiments.hidden.play import Cell, play_cell, step_cost
 from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY
-from mesh.paths import atomic_write_text, portable_path
+from mesh.paths import atomic_write_text, portable_path, repo_root
 from mesh.policies import artifacts
 
 RESPONSES = ("hidden_br:0", "hidden_br:1")
@@ -61,7 +62,17 @@ SCRIPTED = ("signal-cook:matched:0", "signal-cook:matched:1", "signal-cook:coin"
 SWITCHED = ("hidden-adapt", "hidden-mesh", GENERALIST, HISTORY, "oracle@0")
 BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh", "signal-cook:adaptive")
 COST_AGENTS = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted", HISTORY)
+RECIPE_CHECK = Path("benchmarks") / "results" / "hidden_recipe_validation.json"  # benchmarks/hidden_recipe.py
 QUARTER = 100  # a quarter of the 400-step game: the identification goal's checkpoint
+
+
+def portable_command(command: str) -> str:
+    """``command`` with every absolute path written as a report may show it (:func:`mesh.paths.portable_path`);
+    one outside the checkout, the cache and the home folder as ``SCRATCH/<name>``."""
+    def one(m: re.Match) -> str:
+        p = portable_path(m.group(0))
+        return f"SCRATCH/{Path(p).name}" if p.startswith("/") else p
+    return re.sub(r"(?<![^\s=])/[^\s]+", one, command)
 
 
 def split_fingerprint(split: str = "test") -> dict:
@@ -309,7 +320,7 @@ class Config:
 
 def main(config: Config) -> int:
     """Freeze (``--freeze``), or evaluate every kitchen, Holm over all, record the test split's use, write JSON, report, figure."""
-    cmd = command_line("hidden-eval", config)
+    cmd = portable_command(command_line("hidden-eval", config))
     if config.freeze:
         path = freeze(cmd)
         print(f"froze the test split ({split_fingerprint()['sha256'][:12]}) in {portable_path(path)}")
@@ -323,11 +334,14 @@ def main(config: Config) -> int:
                 held = (BASE,) if res["recipe"] != "scratch" else ()
                 res["ppo_steps"] = {n: _steps(res["layout"], n, config.library)
                                     for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
-        if len(parts) > 1:
-            out["command"] = " + ".join(part["command"] for part in parts)
+        out["command"] = cmd
+        out["sources"] = [portable_command(part["command"]) for part in parts]
         holm_all(out["results"])
-        if config.json:
-            atomic_write_text(config.json, json.dumps(out, indent=None, default=float) + "\n")
+        if config.json:  # the joined file without the per-game choices (identification is already computed)
+            for res in out["results"]:
+                for cell in res["cells"].values():
+                    cell.pop("chosen", None)
+            atomic_write_text(config.json, json.dumps(out, indent=None, separators=(",", ":"), default=float) + "\n")
     else:
         if config.split == "test" and not frozen(test_ledger.read(test_ledger.ledger_path(project=True))):
             raise MeshError("the test split is not frozen; run `mesh run hidden-eval --freeze` first.")
@@ -345,6 +359,9 @@ def main(config: Config) -> int:
                                [r for r in (config.json, config.md, config.figure) if r is not None],
                                games=config.games, recipe=results[0]["recipe"], project=True)
     out["candidates"] = candidates(test_ledger.read(test_ledger.ledger_path(project=True)))
+    check = RECIPE_CHECK if repo_root() is None else repo_root() / RECIPE_CHECK
+    if Path(check).is_file():
+        out["recipe_check"] = json.loads(Path(check).read_text())
     if config.figure:
         report.figure(out, config.figure)
     text = "\n".join(report.lines(out)) + "\n"

@@ -79,7 +79,8 @@ def intro(out: dict) -> list[str]:
         "",
         "Made by `mesh run hidden-train --out src/mesh/pretrained --steps 2000000` (responses, generalists,",
         "MESH's models) and, after `mesh run hidden-eval --freeze` recorded the test split in the test",
-        f"ledger, by `{out['command']}`.",
+        "ledger, by " + " and ".join(f"`{c}`" for c in out.get("sources", [])) + (" joined by " if out.get("sources") else "")
+        + f"`{out['command']}`.",
         "",
         "The cooks: `hidden_br:c` is the PPO response to class c's training partners (*matched* with a",
         "partner of class c, *wrong* with the other); `hidden_generalist` was trained with every training",
@@ -95,6 +96,29 @@ def intro(out: dict) -> list[str]:
     ]
 
 
+def finding_lines(out: dict) -> list[str]:
+    """The headline, from the numbers: does matching pay, do the learned cooks exploit it, does MESH identify."""
+    res_all = out["results"]
+    gap = [r["goals"]["wrong_cost"]["value"] for r in res_all]
+    scripted = [_mean(r, "signal-cook:adaptive") - _mean(r, "signal-cook:coin") for r in res_all]
+    mesh_gain = [_mean(r, "hidden-mesh") - _mean(r, r["best_single"]) for r in res_all]
+    q = [r["goals"]["mesh_identified_quarter"]["value"] for r in res_all]
+    served = [_mean(r, "hidden_generalist") + float(np.mean(r["cells"]["hidden_generalist"]["wrong"])) for r in res_all]
+    reader = [_mean(r, "signal-cook:adaptive") + float(np.mean(r["cells"]["signal-cook:adaptive"]["wrong"])) for r in res_all]
+    late = [r["identification"]["hidden-mesh"].get("400", {}).get("accuracy", float("nan")) for r in res_all]
+    return ["## Findings", "",
+            f"- The mechanics reward matching: the scripted cook that learns the class and reads the signal serves "
+            f"{min(scripted):+.2f} to {max(scripted):+.2f} paid soups a game more than one that guesses.",
+            f"- The trained responses do not read the signal: matched − wrong is {min(gap):+.2f} to {max(gap):+.2f} soups, "
+            "so choosing between them cannot pay; every trained cook serves about as many wrong soups as right ones "
+            f"(the generalist {min(served):.1f}–{max(served):.1f} soups a game in all, the scripted reader "
+            f"{min(reader):.1f}–{max(reader):.1f}: PPO settled on cooking fast and guessing, since waiting for a signal "
+            "costs time that guessing does not).",
+            f"- MESH from data names the partner's class in {min(q):.0%}–{max(q):.0%} of games by step 100 and "
+            f"{min(late):.0%}–{max(late):.0%} by step 400, but with responses that do not differ its soups stay "
+            f"{min(mesh_gain):+.2f} to {max(mesh_gain):+.2f} from the best single policy's.", ""]
+
+
 def cross_lines(out: dict) -> list[str]:
     lines = ["## Cross-play", "", "Mean soups that paid per game (SD); the best single policy in bold.", "",
              "| kitchen | " + " | ".join(CROSS) + " |", "|---|" + "---:|" * len(CROSS)]
@@ -106,7 +130,7 @@ def cross_lines(out: dict) -> list[str]:
     for res in out["results"]:
         g = res["goals"]
         lines.append(f"- `{res['layout']}`: the wrong response costs {g['wrong_cost']['value']:.2f} soups; the "
-                     f"equal-compute generalist recovers {g['generalist_recovers']['value']:.0%} of that gap; the "
+                     f"equal-compute generalist recovers {_fmt('generalist_recovers', g['generalist_recovers']['value'])} of that gap; the "
                      f"oracle beats the best single policy (`{res['best_single']}`) by "
                      f"{g['oracle_over_best']['value']:+.2f} soups; MESH from data by "
                      f"{_mean(res, 'hidden-mesh') - _mean(res, res['best_single']):+.2f} and the label-given "
@@ -130,7 +154,7 @@ def identification_lines(out: dict) -> list[str]:
     lines += ["", "Games whose belief names the partner's class at step t (κ):", "",
               "| kitchen | cook | " + " | ".join(f"t={t}" for t in checks) + " |", "|---|---|" + "---:|" * len(checks)]
     for res in out["results"]:
-        for name, ident in res["identification"].items():
+        for name, ident in ((n, i) for n, i in res["identification"].items() if not n.startswith("switch:")):
             cells = [f"{ident[str(t)]['accuracy']:.0%} ({ident[str(t)]['kappa']:+.2f})" if str(t) in ident else "–"
                      for t in checks]
             lines.append(f"| {res['layout']} | {name} | " + " | ".join(cells) + " |")
@@ -139,28 +163,30 @@ def identification_lines(out: dict) -> list[str]:
         g = res["goals"]["mesh_identified_quarter"]
         lines.append(f"- `{res['layout']}`: by step 100 MESH names the class in {g['value']:.0%} of games "
                      f"(κ {g['kappa']:+.2f}).")
-    lines += ["", "The switching partner swaps its convention at step 200: after it, the truth is the new class.", ""]
-    return lines
+    for res in out["results"]:
+        ident = res["identification"].get("switch:hidden-mesh", {})
+        if "400" in ident:
+            lines.append(f"- `{res['layout']}`, a partner that swaps its convention at step 200: at step 400 MESH names "
+                         f"the new class in {ident['400']['accuracy']:.0%} of games (κ {ident['400']['kappa']:+.2f}).")
+    return [*lines, ""]
 
 
 def comparison_lines(out: dict) -> list[str]:
     rows = [r for res in out["results"] for r in res["comparisons"]]
+    kitchens = [res["layout"] for res in out["results"]]
     lines = ["## Every comparison, Holm over all cells", "",
-             f"Paired by (training seed, partner): {rows[0]['units']} units per cell; two-sided paired t-test; "
-             f"Holm over all {len(rows)} cells.", "",
-             "| kitchen | a | b | a | b | a − b | p | p (Holm) | verdict (Holm) |",
-             "|---|---|---|---:|---:|---:|---:|---:|---|"]
-    for r in rows:
-        lines.append(f"| {r['layout']} | {r['a']} | {r['b']} | {r['a_mean']:.2f} | {r['b_mean']:.2f} | "
-                     f"{r['diff']:+.2f} | {r['p']:.2g} | {r['p_holm']:.2g} | {r['verdict_holm']} |")
-    lines.append("")
-    pairs = dict.fromkeys((r["a"], r["b"] if r["a"] != "oracle@0" else "best single") for r in rows)
+             f"a − b in soups per game, paired by (training seed, partner): {rows[0]['units']} units per cell, two-sided "
+             f"paired t-test, Holm over all {len(rows)} cells; the verdict after Holm in brackets "
+             "(`b` best: the better single policy of the kitchen).", "",
+             "| a | b | " + " | ".join(kitchens) + " | ahead / behind after Holm |", "|---|---|" + "---:|" * len(kitchens) + "---|"]
+    pairs = list(dict.fromkeys((r["a"], "best" if r["a"] == "oracle@0" else r["b"]) for r in rows))
     for a, b in pairs:
-        sel = [r for r in rows if r["a"] == a and (r["b"] == b or (b == "best single" and a == "oracle@0"))]
-        wins = [r["layout"] for r in sel if r["verdict_holm"] == "wins"]
-        loses = [r["layout"] for r in sel if r["verdict_holm"] == "loses"]
-        lines.append(f"- `{a}` against `{b}`: ahead after Holm in {len(wins)} of {len(sel)} kitchens ({_names(wins)}), "
-                     f"behind in {len(loses)} ({_names(loses)}).")
+        sel = {r["layout"]: r for r in rows if r["a"] == a and (b == "best" or r["b"] == b)}
+        cells = [f"{sel[k]['diff']:+.2f} (p {sel[k]['p_holm']:.2g}, {sel[k]['verdict_holm']})" if k in sel else "–"
+                 for k in kitchens]
+        wins = sum(r["verdict_holm"] == "wins" for r in sel.values())
+        loses = sum(r["verdict_holm"] == "loses" for r in sel.values())
+        lines.append(f"| {a} | {b} | " + " | ".join(cells) + f" | {wins} / {loses} of {len(sel)} |")
     return [*lines, ""]
 
 
@@ -198,12 +224,17 @@ def goal_lines(out: dict) -> list[str]:
     for key, (what, _) in GOALS.items():
         cells = [("✓ " if r["goals"][key]["holds"] else "✗ ") + _fmt(key, r["goals"][key]["value"]) for r in res_all]
         lines.append(f"| {what} | " + " | ".join(cells) + " |")
-    lines.append("")
-    for key, (what, _) in GOALS.items():
-        held = [r["layout"] for r in res_all if r["goals"][key]["holds"]]
-        missed = [r["layout"] for r in res_all if not r["goals"][key]["holds"]]
-        lines.append(f"- {what}: holds in {len(held)} of {len(res_all)} kitchens"
-                     + (f"; not in {_names(missed)}." if missed else "."))
+    every = [what for key, (what, _) in GOALS.items() if all(r["goals"][key]["holds"] for r in res_all)]
+    none = [what for key, (what, _) in GOALS.items() if not any(r["goals"][key]["holds"] for r in res_all)]
+    lines += ["", f"Of the {len(GOALS)} goals, {len(every)} hold in every kitchen ({'; '.join(every) or 'none'}) and "
+              f"{len(none)} in none.", ""]
+    recipe = out.get("recipe_check")
+    if recipe:
+        means = ", ".join(f"`{k}` {v:.2f}" for k, v in recipe["adaptive_mean"].items())
+        lines += ["", "## How the responses' recipe was chosen", "",
+                  f"On the validation partners (seed {', '.join(map(str, recipe['seeds']))}, "
+                  f"`benchmarks/hidden_recipe.py`), the label-given adaptive cook over each candidate's responses "
+                  f"served, over the kitchens, {means} soups a game; `{recipe['chosen']}` was taken."]
     seen = out.get("candidates", [])
     lines += ["", "## Candidates that reached the test split", "",
               f"The test ledger holds {len(seen)} evaluation(s) of the frozen test split by `mesh run hidden-eval`:", ""]
@@ -222,7 +253,7 @@ def goal_lines(out: dict) -> list[str]:
 
 def lines(out: dict) -> list[str]:
     """The whole report."""
-    return [*intro(out), *cross_lines(out), *identification_lines(out), *comparison_lines(out),
+    return [*intro(out), *finding_lines(out), *cross_lines(out), *identification_lines(out), *comparison_lines(out),
             *reveal_lines(out), *goal_lines(out)]
 
 
