@@ -1,16 +1,18 @@
 """Choose the hidden-order testbed's response recipe on the validation partners (never the test split).
 
-Three candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
+Five candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
 ``scratch`` (each response trained from a random start for S steps), ``finetune`` (a base cook
 trained with every training partner for S steps, each response fine-tuned from it for S / 2) and
-``memory`` (the same, base and responses seeing the history window as ``hidden_history`` does).
+``memory`` (the same, base and responses seeing the history window as ``hidden_history`` does),
+``shaped`` (``finetune`` with the order's shaping paid again in the fine-tune) and ``scratch-3M``
+(``scratch`` with S = 3M and its own 6M-step generalists; S = 2M for the others).
 The rule, fixed before the numbers: the candidate whose label-given adaptive cook serves most
 soups on average over the kitchens.
 Per kitchen and training seed: the responses matched / wrong (per game, by the partner's class) and
 the label-given adaptive cook over them, with the validation partners.
 
     python benchmarks/hidden_recipe.py --candidate scratch=LIB_A --candidate finetune=LIB_B \
-        --candidate memory=LIB_C --seed 0 --json benchmarks/results/hidden_recipe_validation.json
+        --candidate memory=LIB_C --candidate shaped=LIB_D --candidate scratch-3M=LIB_E --seed 0 --json benchmarks/results/hidden_recipe_validation.json
 
 (each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``).
 """
