@@ -210,7 +210,8 @@ def test_a_training_seed_is_checked_only_where_it_chooses_a_policy(tmp_path, mon
 
     assert train_seed_problem(["baseline", "h_proxy"], ["cramped_room"], (1, 2)) is None  # shipped seeds
     assert train_seed_problem(["greedy", "h_proxy"], ["cramped_room"], (9,)) is None  # no PPO policy played
-    assert train_seed_problem(["hidden_generalist"], ["signal_split"], (3,)) is None  # nothing seeded: the loaders say
+    hidden = train_seed_problem(["hidden_generalist"], ["signal_split"], (3,))  # the testbed's shipped cooks: 0, 1, 2
+    assert "trained with seed 3" in hidden and "`mesh run hidden-train --out DIR --layout signal_split --seed 3`" in hidden
     assert "trained with seed 7" in train_seed_problem(["mesh", "h_proxy"], ["cramped_room"], (0, 7))
 
 

@@ -126,9 +126,9 @@ def test_cli_verify_and_subtasks_json(trials):
 
 def test_cli_errors_are_one_sentence_without_traceback(tmp_path, trials):
     out = _mesh("data", "show", "no-such-trial")
-    assert out.returncode == 1 and "Traceback" not in out.stderr and "no trial 'no-such-trial'" in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr and "no trial 'no-such-trial'" in out.stderr  # usage
     out = _mesh("data", "list", "--layout", "nowhere")
-    assert out.returncode == 1 and "Traceback" not in out.stderr and "unknown layout" in out.stderr
+    assert out.returncode == 2 and "Traceback" not in out.stderr and "unknown layout" in out.stderr
     # a corrupted source pickle, with no cache to fall back on
     bad = tmp_path / "src"
     bad.mkdir()

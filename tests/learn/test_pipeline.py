@@ -70,7 +70,7 @@ def test_configuration_errors_before_training(lib):
     res = CliRunner().invoke(app, ["train", "--layout", "no_such_kitchen", "--steps", "100"])
     assert res.exit_code == 2 and "unknown layout 'no_such_kitchen'" in res.output  # a usage error, at once
     res = CliRunner().invoke(app, ["train", "--layout", "cramped_room", "--executor", "slurm"])
-    assert isinstance(res.exception, ExecutorError)
+    assert res.exit_code == 2 and "'slurm' is not one of local, ray" in res.output
     assert not (lib / "cache" / "train").exists()  # nothing started
 
 

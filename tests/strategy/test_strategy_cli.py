@@ -12,8 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from mesh.cli import app
-from mesh.errors import MeshError
-from mesh.strategy import StrategyError, load_assignments
+from mesh.strategy import load_assignments
 
 EXAMPLE = Path(str(resources.files("mesh") / "data" / "examples" / "strategy_events.csv"))
 FAST = ["--restarts", "2", "--stability-seeds", "2"]
@@ -68,7 +67,7 @@ def test_show_prints_descriptions(fitted):
     out, _ = fitted
     result = CliRunner().invoke(app, ["strategies", "show", "strategy_events", "--dir", str(out), "--protocol", "all"])  # fit defaults to all
     assert result.exit_code == 0
-    assert "Strategy 0:" in result.stdout and "player A does" in result.stdout
+    assert "Strategy 0:" in result.stdout and "chef A does" in result.stdout
 
 
 def test_train_protocol_uses_train_split(tmp_path):
@@ -85,9 +84,9 @@ def test_train_protocol_uses_train_split(tmp_path):
 
 def test_bad_layout_choice_is_a_strategy_error(tmp_path):
     result = CliRunner().invoke(app, ["strategies", "fit", "--input", str(EXAMPLE), "--out", str(tmp_path)])
-    assert isinstance(result.exception, MeshError) and "--layout NAME or --all" in str(result.exception)
+    assert result.exit_code == 2 and "--layout NAME or --all" in result.output  # usage errors, before loading
     unknown = CliRunner().invoke(app, ["strategies", "fit", "--layout", "moon_base", "--out", str(tmp_path)])
-    assert isinstance(unknown.exception, StrategyError) and "Unknown layout 'moon_base'" in str(unknown.exception)
+    assert unknown.exit_code == 2 and "unknown layout 'moon_base'" in unknown.output
 
 
 def test_error_is_one_sentence_without_traceback(tmp_path):

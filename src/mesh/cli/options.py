@@ -280,9 +280,10 @@ def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, .
                 found |= {int(tail)} if tail.isdigit() else set()
         missing = [s for s in seeds if s not in found]
         if missing and len(found) > 1:
+            how = (f"mesh run hidden-train --out DIR --layout {lay} --seed {missing[0]}" if lay in HIDDEN_KITCHENS
+                   else f"mesh train --layout {lay} --protocol {protocol} --stage ppo --ppo-seed {missing[0]}")
             return (f"no policy on {lay} was trained with seed {missing[0]} (protocol {protocol}; the library has seeds "
-                    f"{', '.join(map(str, sorted(found)))}); `mesh train --layout {lay} --protocol {protocol} "
-                    f"--stage ppo --ppo-seed {missing[0]}` trains them.")
+                    f"{', '.join(map(str, sorted(found)))}); `{how}` trains them.")
     return None
 
 

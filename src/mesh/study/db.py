@@ -16,6 +16,7 @@ import sqlalchemy as sa
 
 from mesh.study.clock import WALL_CLOCK, Clock
 from mesh.study.schema import (
+    ADDED_COLUMNS,
     STEP_COLUMNS,
     answers,
     hash_token,
@@ -268,7 +269,9 @@ class Store:
             c.execute(steps.insert(), rows)
             return
         sql = f"INSERT INTO steps ({', '.join(STEP_COLUMNS)}) VALUES ({', '.join([mark] * len(STEP_COLUMNS))})"
-        c.exec_driver_sql(sql, [tuple(r[k] for k in STEP_COLUMNS) for r in rows])
+        # an added column (ADDED_COLUMNS: nullable) may be absent from a row written without it
+        optional = set(ADDED_COLUMNS["steps"])
+        c.exec_driver_sql(sql, [tuple(r.get(k) if k in optional else r[k] for k in STEP_COLUMNS) for r in rows])
 
     def abort_round(self, round_id: int, rows: list[dict] | None = None, extra: dict | None = None) -> None:
         """An interrupted attempt: its last steps are written and it is kept, marked aborted."""
