@@ -221,3 +221,14 @@ def test_an_adaptive_cook_told_the_class_acts_as_that_response_with_its_history_
     roll = play(twin, mate, lay, 4, seed=0, agent_index=1 - lay.order_seer, horizon=200)
     assert roll.actions.shape[0] == 200 and max(twin.gaps) < 1e-6
     assert cook.memory is not None and (cook.memory.tokens >= 0).any()  # the window was filled
+
+
+def test_training_reports_its_progress_on_stderr_each_tenth(capsys):
+    from mesh.experiments.hidden.train import _progress
+
+    report = _progress("signal_split seed 0: hidden_br_0, hidden_br_1", 1000)
+    for steps in range(0, 1001, 50):
+        report(0, {"env_steps": steps, "soups_mean": steps / 500})
+        report(1, {"env_steps": steps})  # one line per batch: the first policy's curve
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 10 and lines[-1].endswith("100% of 1,000 steps, soups 2.00")

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -114,6 +115,19 @@ def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, 
     return pt
 
 
+def _progress(title: str, total: int, every: float = 0.1):
+    """``train_many``'s callback: a line on stderr each tenth of the steps (the first policy's curve)."""
+    shown = [0.0]
+
+    def report(j: int, row: dict) -> None:
+        done = float(row.get("env_steps", 0)) / total
+        if j == 0 and (done - shown[0] >= every or done >= 1.0):
+            shown[0] = done
+            print(f"  {title}: {min(done, 1.0):4.0%} of {total:,} steps, soups {row.get('soups_mean', 0.0):.2f}",
+                  file=sys.stderr, flush=True)
+    return report
+
+
 @dataclass
 class Config:
     """``mesh run hidden-train``'s options."""
@@ -167,7 +181,8 @@ def main(config: Config) -> int:
                 jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n), config.recipe, config.out)
                         for n in group]
                 t0 = time.perf_counter()
-                results = train_many(jobs)
+                results = train_many(jobs, progress=_progress(f"{layout} seed {seed}: {', '.join(group)}",
+                                                              jobs[0].config.total_steps))
                 for n, job, res in zip(group, jobs, results, strict=True):
                     path = save(layout, n, seed, res, job, config.out, cmd)
                     print(f"wrote {path} ({job.config.total_steps} steps, final soups "
