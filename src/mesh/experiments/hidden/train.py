@@ -121,7 +121,7 @@ def _progress(title: str, total: int, every: float = 0.1):
 
     def report(j: int, row: dict) -> None:
         done = float(row.get("env_steps", 0)) / total
-        if j == 0 and (done - shown[0] >= every or done >= 1.0):
+        if j == 0 and (done - shown[0] >= every - 1e-9 or done >= 1.0):
             shown[0] = done
             print(f"  {title}: {min(done, 1.0):4.0%} of {total:,} steps, soups {row.get('soups_mean', 0.0):.2f}",
                   file=sys.stderr, flush=True)
