@@ -14,7 +14,10 @@ the label-given adaptive cook over them, with the validation partners.
     python benchmarks/hidden_recipe.py --candidate scratch=LIB_A --candidate finetune=LIB_B \
         --candidate memory=LIB_C --candidate shaped=LIB_D --candidate scratch-3M=LIB_E --seed 0 --json benchmarks/results/hidden_recipe_validation.json
 
-(each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``).
+(each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``). A larger budget,
+``scratch-6M`` (S = 6M, generalists 12M) against ``finetune``, is in
+``benchmarks/results/hidden_recipe_validation_6M.json`` (``--candidate finetune=LIB_B
+--candidate scratch-6M=LIB_F --json ...``).
 """
 
 from __future__ import annotations
