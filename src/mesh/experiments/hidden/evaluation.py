@@ -225,7 +225,8 @@ def recipe_of(layout: str, library: artifacts.Library = None) -> str:
 def candidates(ledger: list[dict]) -> list[dict]:
     """Every evaluation of the test split by ``mesh run hidden-eval`` in ``ledger``: date, commit, kitchens, recipe."""
     return [{"date": line["date"], "commit": line["commit"][:7], "layouts": line["layouts"],
-             "recipe": line.get("recipe", "?")} for line in ledger
+             "recipe": line.get("recipe", "?"), "train_seeds": line.get("seeds", {}).get("train_seeds", [])}
+            for line in ledger
             if line.get("command", "").startswith("mesh run hidden-eval") and "frozen" not in line
             and line.get("split") == "test"]
 

@@ -106,17 +106,27 @@ def finding_lines(out: dict) -> list[str]:
     served = [_mean(r, "hidden_generalist") + float(np.mean(r["cells"]["hidden_generalist"]["wrong"])) for r in res_all]
     reader = [_mean(r, "signal-cook:adaptive") + float(np.mean(r["cells"]["signal-cook:adaptive"]["wrong"])) for r in res_all]
     late = [r["identification"]["hidden-mesh"].get("400", {}).get("accuracy", float("nan")) for r in res_all]
+    oracle = [_mean(r, "oracle@0") - _mean(r, r["best_single"]) for r in res_all]
+    history_best = sum(r["best_single"] == "hidden_history" for r in res_all)
+    big = sum(g >= 3.0 for g in gap)
+    if max(gap) < 1.0:
+        reads = (f"- The trained responses do not read the signal: matched − wrong is {min(gap):+.2f} to {max(gap):+.2f} "
+                 "soups, so choosing between them cannot pay; every trained cook serves about as many wrong soups as "
+                 f"right ones (the generalist {min(served):.1f}–{max(served):.1f} soups a game in all, the scripted "
+                 f"reader {min(reader):.1f}–{max(reader):.1f}: PPO settled on cooking fast and guessing, since waiting "
+                 "for a signal costs time that guessing does not).")
+    else:
+        reads = (f"- The trained responses read the signal: matched − wrong is {min(gap):+.2f} to {max(gap):+.2f} soups "
+                 f"(≥ 3 in {big} of {len(res_all)} kitchens).")
     return ["## Findings", "",
             f"- The mechanics reward matching: the scripted cook that learns the class and reads the signal serves "
             f"{min(scripted):+.2f} to {max(scripted):+.2f} paid soups a game more than one that guesses.",
-            f"- The trained responses do not read the signal: matched − wrong is {min(gap):+.2f} to {max(gap):+.2f} soups, "
-            "so choosing between them cannot pay; every trained cook serves about as many wrong soups as right ones "
-            f"(the generalist {min(served):.1f}–{max(served):.1f} soups a game in all, the scripted reader "
-            f"{min(reader):.1f}–{max(reader):.1f}: PPO settled on cooking fast and guessing, since waiting for a signal "
-            "costs time that guessing does not).",
+            reads,
+            f"- Told the class at step 0, the responses serve {min(oracle):+.2f} to {max(oracle):+.2f} soups a game "
+            f"against the best single policy (the history generalist in {history_best} of {len(res_all)} kitchens).",
             f"- MESH from data names the partner's class in {min(q):.0%}–{max(q):.0%} of games by step 100 and "
-            f"{min(late):.0%}–{max(late):.0%} by step 400, but with responses that do not differ its soups stay "
-            f"{min(mesh_gain):+.2f} to {max(mesh_gain):+.2f} from the best single policy's.", ""]
+            f"{min(late):.0%}–{max(late):.0%} by step 400; its soups are {min(mesh_gain):+.2f} to {max(mesh_gain):+.2f} "
+            "from the best single policy's.", ""]
 
 
 def cross_lines(out: dict) -> list[str]:
@@ -234,18 +244,20 @@ def goal_lines(out: dict) -> list[str]:
         lines += ["", "## How the responses' recipe was chosen", "",
                   f"On the validation partners (seed {', '.join(map(str, recipe['seeds']))}, "
                   f"`benchmarks/hidden_recipe.py`), the label-given adaptive cook over each candidate's responses "
-                  f"served, over the kitchens, {means} soups a game; `{recipe['chosen']}` was taken."]
+                  f"served, over the kitchens, {means} soups a game; `{recipe['chosen']}` was taken for the shipped library."]
     seen = out.get("candidates", [])
     lines += ["", "## Candidates that reached the test split", "",
               f"The test ledger holds {len(seen)} evaluation(s) of the frozen test split by `mesh run hidden-eval`:", ""]
-    lines += [f"- {c['date']} at {c['commit']}: responses' recipe `{c['recipe']}`, kitchens {', '.join(c['layouts'])}."
-              for c in seen]
+    lines += [f"- {c['date']} at {c['commit']}: responses' recipe `{c['recipe']}`, training seeds "
+              f"{', '.join(map(str, c.get('train_seeds', []))) or '?'}, kitchens {', '.join(c['layouts'])}." for c in seen]
     lines += ["", "## What is not here", "",
               "- The responses are PPO fine-tunes against each strategy's partners; the paper's IRL + PPO-with-BC",
               "  response per strategy is not built for this testbed.",
               "- Algorithm 2 *as written* takes the robot's own policies as human models; here the seats differ",
               "  (the seer signals, the cook cooks), so a cook policy is no model of the seer and that variant",
               "  is undefined; MESH uses the BC models of the found strategies instead.",
+              "- A larger budget (responses of 6M steps from scratch, generalists of 12M; training seed 0; not shipped):",
+              "  benchmarks/results/hidden_eval_6M.md, by the same command.",
               "- The second family the issue asks for (conventions the state erases, e.g. which counter a",
               "  partner takes handovers from) is not built yet.", ""]
     return lines
