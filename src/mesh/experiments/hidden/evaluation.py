@@ -48,6 +48,12 @@ from mesh.experiments.hidden.kitchens import LAYOUTS
 from mesh.experiments.hidden.models import load_models
 from mesh.experiments.hidden.partners import CLASSES, styles_of
 from mesh.experiments.hidden.play import Cell, play_cell, step_cost
+from mesh.experiments.hidden.report import (  # one list of cooks for playing and reporting
+    REVEALS,
+    SCRIPTED,
+    SWITCHED,
+    mean_soups,
+)
 from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY
 from mesh.paths import atomic_write_text, portable_path, repo_root
 from mesh.policies import artifacts
@@ -55,11 +61,7 @@ from mesh.policies import artifacts
 RESPONSES = ("hidden_br:0", "hidden_br:1")
 SINGLES = (GENERALIST, HISTORY)
 ADAPTIVE = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted")
-REVEALS = (0, 50, 100, 200, 400)
 ORACLES = tuple(f"oracle@{t}" for t in REVEALS)
-SCRIPTED = ("signal-cook:matched:0", "signal-cook:matched:1", "signal-cook:coin", "signal-cook:onion",
-            "signal-cook:adaptive", "signal-cook:permuted")
-SWITCHED = ("hidden-adapt", "hidden-mesh", GENERALIST, HISTORY, "oracle@0")
 BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh", "signal-cook:adaptive")
 COST_AGENTS = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted", HISTORY)
 RECIPE_CHECK = Path("benchmarks") / "results" / "hidden_recipe_validation.json"  # benchmarks/hidden_recipe.py
@@ -247,26 +249,22 @@ def holm_all(results: list[dict]) -> None:
         res["goals"] = goals(res)
 
 
-def _mean(res: dict, name: str) -> float:
-    return float(np.mean(res["cells"][name]["soups"]))
-
-
 def _row(res: dict, a: str, b: str) -> dict:
     return next(r for r in res["comparisons"] if r["a"] == a and r["b"] == b)
 
 
 def goals(res: dict) -> dict:
     """The issue's goals for one kitchen, each with its number and whether it holds."""
-    m, w, g = _mean(res, "matched"), _mean(res, "wrong"), _mean(res, GENERALIST)
-    best = _mean(res, res["best_single"])
-    o0 = _mean(res, "oracle@0")
+    m, w, g = mean_soups(res, "matched"), mean_soups(res, "wrong"), mean_soups(res, GENERALIST)
+    best = mean_soups(res, res["best_single"])
+    o0 = mean_soups(res, "oracle@0")
     oracle_gain = o0 - best
     oracle_row = _row(res, "oracle@0", res["best_single"])
-    mesh_gain = _mean(res, "hidden-mesh") - best
+    mesh_gain = mean_soups(res, "hidden-mesh") - best
     gap = m - w
     q = res["identification"]["hidden-mesh"].get(str(QUARTER), {"accuracy": float("nan"), "kappa": float("nan")})
-    curve = [_mean(res, f"oracle@{t}") for t in REVEALS]
-    perm_gain = _mean(res, "hidden-mesh-permuted") - best
+    curve = [mean_soups(res, f"oracle@{t}") for t in REVEALS]
+    perm_gain = mean_soups(res, "hidden-mesh-permuted") - best
     out = {
         "wrong_cost": {"value": gap, "holds": gap >= 3.0},
         # a share of the matched − wrong gap means something only where matching pays at all

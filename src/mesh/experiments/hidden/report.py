@@ -34,8 +34,10 @@ GOALS = {  # key -> (what the issue asks, how the value reads)
 }
 
 
-def _mean(res: dict, name: str) -> float:
+def mean_soups(res: dict, name: str) -> float:
+    """Mean paid soups per game of a cell of one kitchen's results."""
     return float(np.mean(res["cells"][name]["soups"]))
+
 
 
 def _sd(res: dict, name: str) -> float:
@@ -100,13 +102,13 @@ def finding_lines(out: dict) -> list[str]:
     """The headline, from the numbers: does matching pay, do the learned cooks exploit it, does MESH identify."""
     res_all = out["results"]
     gap = [r["goals"]["wrong_cost"]["value"] for r in res_all]
-    scripted = [_mean(r, "signal-cook:adaptive") - _mean(r, "signal-cook:coin") for r in res_all]
-    mesh_gain = [_mean(r, "hidden-mesh") - _mean(r, r["best_single"]) for r in res_all]
+    scripted = [mean_soups(r, "signal-cook:adaptive") - mean_soups(r, "signal-cook:coin") for r in res_all]
+    mesh_gain = [mean_soups(r, "hidden-mesh") - mean_soups(r, r["best_single"]) for r in res_all]
     q = [r["goals"]["mesh_identified_quarter"]["value"] for r in res_all]
-    served = [_mean(r, "hidden_generalist") + float(np.mean(r["cells"]["hidden_generalist"]["wrong"])) for r in res_all]
-    reader = [_mean(r, "signal-cook:adaptive") + float(np.mean(r["cells"]["signal-cook:adaptive"]["wrong"])) for r in res_all]
+    served = [mean_soups(r, "hidden_generalist") + float(np.mean(r["cells"]["hidden_generalist"]["wrong"])) for r in res_all]
+    reader = [mean_soups(r, "signal-cook:adaptive") + float(np.mean(r["cells"]["signal-cook:adaptive"]["wrong"])) for r in res_all]
     late = [r["identification"]["hidden-mesh"].get("400", {}).get("accuracy", float("nan")) for r in res_all]
-    oracle = [_mean(r, "oracle@0") - _mean(r, r["best_single"]) for r in res_all]
+    oracle = [mean_soups(r, "oracle@0") - mean_soups(r, r["best_single"]) for r in res_all]
     history_best = sum(r["best_single"] == "hidden_history" for r in res_all)
     big = sum(g >= 3.0 for g in gap)
     if max(gap) < 1.0:
@@ -133,7 +135,7 @@ def cross_lines(out: dict) -> list[str]:
     lines = ["## Cross-play", "", "Mean soups that paid per game (SD); the best single policy in bold.", "",
              "| kitchen | " + " | ".join(CROSS) + " |", "|---|" + "---:|" * len(CROSS)]
     for res in out["results"]:
-        cells = [(f"**{_mean(res, n):.2f}**" if n == res["best_single"] else f"{_mean(res, n):.2f}") + f" ({_sd(res, n):.2f})"
+        cells = [(f"**{mean_soups(res, n):.2f}**" if n == res["best_single"] else f"{mean_soups(res, n):.2f}") + f" ({_sd(res, n):.2f})"
                  for n in CROSS]
         lines.append(f"| {res['layout']} | " + " | ".join(cells) + " |")
     lines.append("")
@@ -143,14 +145,14 @@ def cross_lines(out: dict) -> list[str]:
                      f"equal-compute generalist recovers {_fmt('generalist_recovers', g['generalist_recovers']['value'])} of that gap; the "
                      f"oracle beats the best single policy (`{res['best_single']}`) by "
                      f"{g['oracle_over_best']['value']:+.2f} soups; MESH from data by "
-                     f"{_mean(res, 'hidden-mesh') - _mean(res, res['best_single']):+.2f} and the label-given "
-                     f"cook by {_mean(res, 'hidden-adapt') - _mean(res, res['best_single']):+.2f}.")
+                     f"{mean_soups(res, 'hidden-mesh') - mean_soups(res, res['best_single']):+.2f} and the label-given "
+                     f"cook by {mean_soups(res, 'hidden-adapt') - mean_soups(res, res['best_single']):+.2f}.")
     lines += ["", "Scripted cooks (what the mechanics allow; `matched:c` reads the signal with class c's convention,",
               "`coin` guesses, `onion` always cooks onion):", "",
               "| kitchen | " + " | ".join(s.replace("signal-cook:", "") for s in SCRIPTED) + " |",
               "|---|" + "---:|" * len(SCRIPTED)]
     for res in out["results"]:
-        lines.append(f"| {res['layout']} | " + " | ".join(f"{_mean(res, n):.2f}" for n in SCRIPTED) + " |")
+        lines.append(f"| {res['layout']} | " + " | ".join(f"{mean_soups(res, n):.2f}" for n in SCRIPTED) + " |")
     return [*lines, ""]
 
 
@@ -205,16 +207,16 @@ def reveal_lines(out: dict) -> list[str]:
              "Oracle told the class at step t: soups minus the best single policy's.", "",
              "| kitchen | " + " | ".join(f"t={t}" for t in REVEALS) + " | MESH | label-given |", "|---|" + "---:|" * (len(REVEALS) + 2)]
     for res in out["results"]:
-        best = _mean(res, res["best_single"])
-        cells = [f"{_mean(res, f'oracle@{t}') - best:+.2f}" for t in REVEALS]
+        best = mean_soups(res, res["best_single"])
+        cells = [f"{mean_soups(res, f'oracle@{t}') - best:+.2f}" for t in REVEALS]
         lines.append(f"| {res['layout']} | " + " | ".join(cells)
-                     + f" | {_mean(res, 'hidden-mesh') - best:+.2f} | {_mean(res, 'hidden-adapt') - best:+.2f} |")
+                     + f" | {mean_soups(res, 'hidden-mesh') - best:+.2f} | {mean_soups(res, 'hidden-adapt') - best:+.2f} |")
     falls = [r["layout"] for r in out["results"] if r["goals"]["reveal_curve_falls"]["holds"]]
     lines += ["", f"The oracle's gain falls as the reveal comes later in {len(falls)} of {len(out['results'])} kitchens "
               f"({_names(falls)}).", "", "## A partner that switches class at step 200", "",
               "| kitchen | " + " | ".join(SWITCHED) + " |", "|---|" + "---:|" * len(SWITCHED)]
     for res in out["results"]:
-        lines.append(f"| {res['layout']} | " + " | ".join(f"{_mean(res, 'switch:' + n):.2f}" for n in SWITCHED) + " |")
+        lines.append(f"| {res['layout']} | " + " | ".join(f"{mean_soups(res, 'switch:' + n):.2f}" for n in SWITCHED) + " |")
     lines += ["", "## Cost per step", "", "Milliseconds per step of one game (act and observe; this machine):", "",
               "| kitchen | " + " | ".join(out["results"][0]["step_ms"]) + " |",
               "|---|" + "---:|" * len(out["results"][0]["step_ms"])]
@@ -275,10 +277,10 @@ def figure(out: dict, path: Path) -> Path:
     res_all = out["results"]
     fig, axes = plt.subplots(1, len(res_all), figsize=(3.2 * len(res_all), 3.0), sharey=True, squeeze=False)
     for ax, res in zip(axes[0], res_all, strict=True):
-        best = _mean(res, res["best_single"])
-        ax.plot(REVEALS, [_mean(res, f"oracle@{t}") - best for t in REVEALS], "o-", color="black", label="oracle@t")
-        ax.axhline(_mean(res, "hidden-mesh") - best, color="tab:blue", label="MESH from data")
-        ax.axhline(_mean(res, "hidden-adapt") - best, color="tab:orange", ls="--", label="label-given")
+        best = mean_soups(res, res["best_single"])
+        ax.plot(REVEALS, [mean_soups(res, f"oracle@{t}") - best for t in REVEALS], "o-", color="black", label="oracle@t")
+        ax.axhline(mean_soups(res, "hidden-mesh") - best, color="tab:blue", label="MESH from data")
+        ax.axhline(mean_soups(res, "hidden-adapt") - best, color="tab:orange", ls="--", label="label-given")
         ax.axhline(0.0, color="grey", lw=0.8)
         ax.set_title(res["layout"], fontsize=9)
         ax.set_xlabel("reveal step")
