@@ -42,10 +42,13 @@ class TrainingGames:
 
     def __init__(self, layout: Layout | str, partner: Agent, reward: TrainingReward, n_envs: int = 128,
                  horizon: int = HORIZON, seed: int = 0, rules: str = "2019", env_steps: int = 0,
-                 memory: EventWindow | None = None):
+                 memory: EventWindow | None = None, seat: int | None = None):
         self.engine = Engine(layout, rules=rules)
         self.layout = self.engine.layout
         self.seer = self.layout.order_seer
+        if seat is not None and seat not in (0, 1):
+            raise ValueError("seat must be 0, 1 or None.")
+        self.seat = (1 - self.seer if self.seer >= 0 else None) if seat is None else int(seat)
         if self.seer >= 0:
             self.engine = OrderedEngine(self.engine, seer=self.seer, kinds=self.layout.order_kinds)
         self.memory = memory
@@ -70,8 +73,9 @@ class TrainingGames:
     def _start_episodes(self) -> None:
         n = self.num_envs
         self.learner = self.rng.integers(0, 2, n)
-        if self.seer >= 0:  # the seats are fixed; the orders come from the same generator
-            self.learner[:] = 1 - self.seer
+        if self.seat is not None:  # the seats are fixed (under hidden orders, the learner is blind to them)
+            self.learner[:] = self.seat
+        if self.seer >= 0:  # the orders come from the same generator
             self.state = self.engine.reset(n, seed=int(self.rng.integers(2**31)))
         else:
             self.state = self.engine.reset(n)

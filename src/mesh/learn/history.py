@@ -35,8 +35,10 @@ class EventWindow:
         return self.window * self.n_tokens
 
     def reset(self, n: int) -> None:
-        """N new games with empty histories."""
+        """N new games with empty histories (and the tokenizer's own state, where it keeps one: ``reset(n)``)."""
         self.tokens = np.full((n, self.window), -1, np.int64)
+        if hasattr(self.tokenize, "reset"):
+            self.tokenize.reset(n)
 
     def update(self, state: GameState, joint: np.ndarray, result) -> None:
         """Push the step's tokens (``state`` is the state after the step)."""

@@ -149,6 +149,7 @@ class PolicyJob:
     workdir: Path
     init_policy: Any = None  # the BC network an ``init_actor="bc"`` actor starts from (default: the partner's)
     memory: Any = None  # an EventWindow (mesh.learn.history): the policy also sees a window of past events
+    seat: int | None = None  # the chef the policy always plays (default: drawn per game, or the one blind to hidden orders)
 
 
 # ---- the network ------------------------------------------------------------------------------------
@@ -432,7 +433,7 @@ def _train(jobs: list[PolicyJob], progress, evaluate, eval_every: int) -> list[P
     torch.set_num_threads(configs[0].threads)
     learners = [Learner(TrainingGames(job.layout, job.partner, TrainingReward(job.config.reward),
                                       n_envs=job.config.n_envs, horizon=job.config.horizon, seed=job.config.seed,
-                                      memory=job.memory),
+                                      memory=job.memory, seat=job.seat),
                         job.config) for job in jobs]
     start_steps, walls0 = _resume(jobs, learners)
     for job, ln in zip(jobs, learners, strict=True):

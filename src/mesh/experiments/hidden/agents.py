@@ -30,13 +30,8 @@ from mesh.env.features import N_FEATURES
 from mesh.env.layout import Layout
 from mesh.env.state import GameState
 from mesh.errors import MeshError
-from mesh.experiments.hidden.belief import ConventionBelief
-from mesh.experiments.hidden.cooks import SignalCook
-from mesh.experiments.hidden.data_belief import DataBelief
-from mesh.experiments.hidden.history import window
-from mesh.experiments.hidden.kitchens import LAYOUTS, kitchen
+from mesh.experiments.hidden.family import HANDOVER, LAYOUTS, SIGNAL, family_of
 from mesh.experiments.hidden.models import load_models
-from mesh.experiments.hidden.partners import CLASSES, SignalPartner, draw_styles
 from mesh.experiments.hidden.train import BR, GENERALIST, HISTORY
 from mesh.learn.history import HistoryAgent
 from mesh.policies import artifacts
@@ -50,32 +45,31 @@ class UnknownPartnerError(ValueError):
     """Raised for a signalling partner name that names no split or style."""
 
 
-def partner(arg: str | None, layout: Layout, seed: int | None = None, switch_at: int | None = None) -> SignalPartner:
-    """The partners named ``arg`` (a split or one style's name) on ``layout``."""
-    kitchen(layout.name)  # refuses a layout that is not a hidden-order kitchen
-    styles = draw_styles()
+def partner(arg: str | None, layout: Layout, seed: int | None = None, switch_at: int | None = None) -> Agent:
+    """The partners named ``arg`` (a split or one style's name) on ``layout``, of its family."""
+    fam = family_of(layout.name)  # refuses a layout that is not a testbed kitchen
+    styles = fam.draw_styles()
     if arg in SPLITS:
         chosen = [s for s in styles if s.split == arg]
     else:
         chosen = [s for s in styles if s.name == arg]
     if not chosen:
-        raise MeshError(f"unknown signalling partner '{arg}'; name a split ({', '.join(SPLITS)}) or a style "
+        raise MeshError(f"unknown {fam.partner_tag} partner '{arg}'; name a split ({', '.join(SPLITS)}) or a style "
                         f"({styles[0].name} … {styles[-1].name}).")
-    tag = "signal-switch" if switch_at is not None else "signal"
-    return SignalPartner(chosen, seed=seed, switch_at=switch_at, name=f"{tag}:{arg}")
+    tag = f"{fam.partner_tag}-switch" if switch_at is not None else fam.partner_tag
+    return fam.partner(chosen, seed=seed, switch_at=switch_at, name=f"{tag}:{arg}")
 
 
-def _signal(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> SignalPartner:
+def _partners(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> Agent:
     return partner(arg, layout, seed)
 
 
-def _switch(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> SignalPartner:
+def _switch(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> Agent:
     return partner(arg, layout, seed, switch_at=SWITCH_AT)
 
 
-def _cook(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> SignalCook:
-    kitchen(layout.name)
-    return SignalCook(arg or "", seed=seed)
+def _cook(layout: Layout, arg: str | None = None, seed: int | None = None, **kw) -> Agent:
+    return family_of(layout.name).cook(arg or "", seed=seed)
 
 
 def load_cook_policy(name: str, layout: str, train_seed: int = 0, library: artifacts.Library = None) -> PPOPolicy:
@@ -107,12 +101,13 @@ class BeliefCook(Agent):
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
-        self.belief = ConventionBelief(kitchen(layout.name))
+        fam = family_of(layout.name)
+        self.belief = fam.belief(fam.kitchen(layout.name))
         self.belief.reset(self.n)
-        self._coin = self.rng.integers(0, len(CLASSES), self.n)
+        self._coin = self.rng.integers(0, len(fam.classes), self.n)
         self._t = 0
         # responses trained with the history window see it here too (filled whichever response plays)
-        self.memory = window(layout.name) if any(_remembers(e) for e in self.experts) else None
+        self.memory = fam.window(layout.name) if any(_remembers(e) for e in self.experts) else None
         if self.memory is not None:
             self.memory.reset(self.n)
 
@@ -173,7 +168,8 @@ class MeshCook(BeliefCook):
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
-        self.belief = DataBelief(kitchen(layout.name), self.models, len(layout.order_kinds))
+        fam = family_of(layout.name)
+        self.belief = fam.data_belief(fam.kitchen(layout.name), self.models, layout)
         self.belief.reset(self.n)
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
@@ -197,23 +193,24 @@ def mesh_cook(layout: Layout, mode: str = "adaptive", train_seed: int = 0, libra
 
 def experts(layout: Layout, train_seed: int = 0, library: artifacts.Library = None) -> list[PPOPolicy]:
     """The responses ``hidden_br_<c>`` of every class, in class order."""
-    return [load_cook_policy(BR.format(c=c), layout.name, train_seed, library) for c in range(len(CLASSES))]
+    classes = family_of(layout.name).classes
+    return [load_cook_policy(BR.format(c=c), layout.name, train_seed, library) for c in range(len(classes))]
 
 
 def _trained(name: str):
     def factory(layout: Layout, arg=None, seed=None, greedy: bool = False, train_seed: int = 0,
                 library: artifacts.Library = None, **kw) -> Agent:
-        kitchen(layout.name)
+        fam = family_of(layout.name)
         if name == "hidden_br":
-            if arg is None or not str(arg).isdigit() or int(arg) >= len(CLASSES):
-                raise MeshError(f"agent 'hidden_br' needs a class index 0..{len(CLASSES) - 1}, e.g. hidden_br:0.")
+            if arg is None or not str(arg).isdigit() or int(arg) >= len(fam.classes):
+                raise MeshError(f"agent 'hidden_br' needs a class index 0..{len(fam.classes) - 1}, e.g. hidden_br:0.")
             policy = load_cook_policy(BR.format(c=int(arg)), layout.name, train_seed, library)
             if _remembers(policy):
-                return HistoryAgent(policy, window(layout.name), seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
+                return HistoryAgent(policy, fam.window(layout.name), seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
             return PPOAgent(policy, seed=seed, greedy=greedy, name=f"hidden_br:{int(arg)}")
         if name == HISTORY:
             policy = load_cook_policy(HISTORY, layout.name, train_seed, library)
-            return HistoryAgent(policy, window(layout.name), seed=seed, greedy=greedy, name=HISTORY)
+            return HistoryAgent(policy, fam.window(layout.name), seed=seed, greedy=greedy, name=HISTORY)
         if name == GENERALIST:
             policy = load_cook_policy(GENERALIST, layout.name, train_seed, library)
             return PPOAgent(policy, seed=seed, greedy=greedy, name=GENERALIST)
@@ -228,6 +225,7 @@ for _name in ("hidden_br", GENERALIST, HISTORY, "hidden-adapt", "hidden-permuted
               "hidden-mesh-permuted"):
     register(_name, _trained(_name), layouts=LAYOUTS)
 
-register("signal", _signal, layouts=LAYOUTS)
-register("signal-switch", _switch, layouts=LAYOUTS)
-register("signal-cook", _cook, layouts=LAYOUTS)
+for _fam in (SIGNAL, HANDOVER):
+    register(_fam.partner_tag, _partners, layouts=_fam.layouts)
+    register(f"{_fam.partner_tag}-switch", _switch, layouts=_fam.layouts)
+    register(_fam.cook_tag, _cook, layouts=_fam.layouts)

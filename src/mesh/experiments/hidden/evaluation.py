@@ -44,9 +44,8 @@ from mesh.evaluate.significance import cohen_kappa, with_holm
 from mesh.experiments import ConfigError, command_line
 from mesh.experiments.hidden import report
 from mesh.experiments.hidden.agents import SPLITS, SWITCH_AT, BeliefCook, experts
-from mesh.experiments.hidden.kitchens import LAYOUTS
+from mesh.experiments.hidden.family import FAMILIES, LAYOUTS, Family, family, family_of
 from mesh.experiments.hidden.models import load_models
-from mesh.experiments.hidden.partners import CLASSES, styles_of
 from mesh.experiments.hidden.play import Cell, play_cell, step_cost
 from mesh.experiments.hidden.report import (  # one list of cooks for playing and reporting
     REVEALS,
@@ -62,9 +61,10 @@ RESPONSES = ("hidden_br:0", "hidden_br:1")
 SINGLES = (GENERALIST, HISTORY)
 ADAPTIVE = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted")
 ORACLES = tuple(f"oracle@{t}" for t in REVEALS)
-BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh", "signal-cook:adaptive")
+BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh")  # and the family's scripted adaptive cook
 COST_AGENTS = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted", HISTORY)
 RECIPE_CHECK = Path("benchmarks") / "results" / "hidden_recipe_validation.json"  # benchmarks/hidden_recipe.py
+N_CLASSES = 2  # every family has two mirror-image classes
 QUARTER = 100  # a quarter of the 400-step game: the identification goal's checkpoint
 
 
@@ -77,35 +77,38 @@ def portable_command(command: str) -> str:
     return re.sub(r"(?<![^\s=])/[^\s]+", one, command)
 
 
-def split_fingerprint(split: str = "test") -> dict:
-    """The styles of ``split`` and their SHA-256: what the freeze line records."""
-    styles = [s.to_dict() for s in styles_of(split)]
+def split_fingerprint(split: str = "test", fam: Family | None = None) -> dict:
+    """The styles of ``split`` of a family (default ``signal``) and their SHA-256: what the freeze line records."""
+    styles = [s.to_dict() for s in (fam or FAMILIES["signal"]).styles_of(split)]
     digest = hashlib.sha256(json.dumps(styles, sort_keys=True).encode()).hexdigest()
     return {"split": split, "styles": [s["name"] for s in styles], "sha256": digest}
 
 
-def frozen(ledger: list[dict], split: str = "test") -> bool:
-    """Whether ``ledger`` holds a freeze line of ``split`` with today's styles."""
-    want = split_fingerprint(split)["sha256"]
+def frozen(ledger: list[dict], split: str = "test", fam: Family | None = None) -> bool:
+    """Whether ``ledger`` holds a freeze line of ``split`` with today's styles (of a family, default ``signal``)."""
+    want = split_fingerprint(split, fam)["sha256"]
     return any(line.get("frozen", {}).get("sha256") == want for line in ledger)
 
 
-def freeze(command: str) -> Path:
-    """Record the test split (styles and hash) in the project's ledger before its first evaluation."""
-    line = test_ledger.entry(command, [], ["signal:test"], LAYOUTS, {}, None, "test",
-                             frozen=split_fingerprint("test"),
-                             note="the hidden-order testbed's test split, frozen before its first evaluation")
+def freeze(command: str, fam: Family | None = None) -> Path:
+    """Record a family's test split (styles and hash) in the project's ledger before its first evaluation."""
+    fam = fam or FAMILIES["signal"]
+    what = "the hidden-order testbed's" if fam.name == "signal" else f"the testbed's {fam.name} family's"
+    line = test_ledger.entry(command, [], [f"{fam.partner_tag}:test"], fam.layouts, {}, None, "test",
+                             frozen=split_fingerprint("test", fam),
+                             note=f"{what} test split, frozen before its first evaluation")
     return test_ledger.append(line, project=True)
 
 
 def cluster_classes(layout: str, library: artifacts.Library = None) -> np.ndarray:
     """For MESH from data: each found strategy's class, by the majority of its training partners."""
     record, _ = load_models(layout, library)
-    labels = {s.name: s.label for s in styles_of("train")}
+    fam = family_of(layout)
+    labels = {s.name: s.label for s in fam.styles_of("train")}
     out = np.zeros(int(record["k"]), np.int64)
     for j in range(out.size):
         members = [labels[p] for p, c in record["partner_cluster"].items() if c == j]
-        out[j] = np.bincount(members, minlength=len(CLASSES)).argmax() if members else j % len(CLASSES)
+        out[j] = np.bincount(members, minlength=len(fam.classes)).argmax() if members else j % len(fam.classes)
     return out
 
 
@@ -114,7 +117,7 @@ def maker(name: str, library: artifacts.Library = None):
     if name.startswith("oracle@"):
         t = int(name.split("@")[1])
         return lambda lay, seed: BeliefCook(experts(lay, seed, library), "oracle", reveal_at=t, name=name)
-    if name.startswith("signal-cook"):
+    if name.startswith(tuple(f"{f.cook_tag}:" for f in FAMILIES.values())):
         return lambda lay, seed: make_agent(name, lay, seed=seed)
     return lambda lay, seed: make_agent(name, lay, seed=seed, train_seed=seed, library=library)
 
@@ -160,10 +163,10 @@ def identification(cell: dict, switch: bool = False) -> dict:
         truth = labels ^ int(switch and int(t) > SWITCH_AT)
         c = np.asarray(chosen)
         guess = c < 0  # a cook still guessing: counted as a fair coin, half in each class
-        conf = np.zeros((len(CLASSES), len(CLASSES)))
+        conf = np.zeros((N_CLASSES, N_CLASSES))
         np.add.at(conf, (truth[~guess], c[~guess]), 1.0)
-        for k in range(len(CLASSES)):
-            np.add.at(conf, (truth[guess], k), 1.0 / len(CLASSES))
+        for k in range(N_CLASSES):
+            np.add.at(conf, (truth[guess], k), 1.0 / N_CLASSES)
         out[t] = {"accuracy": float(np.trace(conf) / conf.sum()), "kappa": cohen_kappa(conf)}
     return out
 
@@ -185,8 +188,9 @@ def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...],
                     progress=print) -> dict:
     """Every cell of one kitchen, its comparisons (Holm comes later, over every kitchen), identification and goals."""
     classes = cluster_classes(layout, library)
+    fam = family_of(layout)
     cells: dict[str, dict] = {}
-    plan = [(n, False) for n in (*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *SCRIPTED)] + [(n, True) for n in SWITCHED]
+    plan = [(n, False) for n in (*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *fam.scripted)] + [(n, True) for n in SWITCHED]
     for name, switch in plan:
         class_of = (lambda c: classes[c]) if name.startswith("hidden-mesh") else None
         cell = play_cell(layout, maker(name, library), split, games, seeds, switch=switch, class_of=class_of)
@@ -200,7 +204,7 @@ def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...],
     for a, b in COMPARISONS:
         bb = best if b == "best" else b
         rows.append({"layout": layout, "a": a, "b": bb, **compare(cells[a], cells[bb], len(seeds))})
-    ident = {name: identification(cells[name]) for name in BELIEF_AGENTS}
+    ident = {name: identification(cells[name]) for name in (*BELIEF_AGENTS, f"{fam.cook_tag}:adaptive")}
     ident.update({f"switch:{n}": identification(cells[f"switch:{n}"], switch=True) for n in ("hidden-adapt", "hidden-mesh")})
     costs = {n: step_cost(layout, maker(n, library)) for n in COST_AGENTS}
     recipe = recipe_of(layout, library)
@@ -224,13 +228,15 @@ def recipe_of(layout: str, library: artifacts.Library = None) -> str:
     return "shaped" if float(m["config"]["reward"].get("shaping_horizon", 0.0)) > 0 else "finetune"
 
 
-def candidates(ledger: list[dict]) -> list[dict]:
-    """Every evaluation of the test split by ``mesh run hidden-eval`` in ``ledger``: date, commit, kitchens, recipe."""
+def candidates(ledger: list[dict], fam: Family | None = None) -> list[dict]:
+    """Every evaluation of a family's test split (default ``signal``) by ``mesh run hidden-eval`` in ``ledger``:
+    date, commit, kitchens, recipe."""
+    fam = fam or FAMILIES["signal"]
     return [{"date": line["date"], "commit": line["commit"][:7], "layouts": line["layouts"],
              "recipe": line.get("recipe", "?"), "train_seeds": line.get("seeds", {}).get("train_seeds", [])}
             for line in ledger
             if line.get("command", "").startswith("mesh run hidden-eval") and "frozen" not in line
-            and line.get("split") == "test"]
+            and line.get("split") == "test" and set(line.get("layouts", [])) <= set(fam.layouts)]
 
 
 def _steps(layout: str, name: str, library: artifacts.Library) -> int:
@@ -292,12 +298,14 @@ def goals(res: dict) -> dict:
 class Config:
     """``mesh run hidden-eval``'s options."""
 
-    layout: list[str] = field(default_factory=list, metadata={"help": f"kitchens (default all: {', '.join(LAYOUTS)})"})
+    layout: list[str] = field(default_factory=list, metadata={"help": "kitchens (default: every kitchen of the family)"})
+    family: str = field(default="signal", metadata={
+        "help": f"the testbed family: {' or '.join(FAMILIES)} (hidden orders with a signal, or a handover counter the state forgets)"})
     split: str = field(default="test", metadata={"help": "partners' split: validation for checks, test to report"})
     games: int = field(default=10, metadata={"help": "games per partner and training seed"})
     train_seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     library: Path | None = field(default=None, metadata={"help": "library root of the trained cooks (default: cache, then shipped)"})
-    freeze: bool = field(default=False, metadata={"help": "record the test split in the project's ledger and stop"})
+    freeze: bool = field(default=False, metadata={"help": "record the family's test split in the project's ledger and stop"})
     json: Path | None = field(default=None, metadata={"help": "write the numbers as JSON here", "output": "file"})
     md: Path | None = field(default=None, metadata={"help": "write the report here (default: print it)", "output": "file"})
     figure: Path | None = field(default=None, metadata={"help": "write the reveal-time figure (PNG) here", "output": "file"})
@@ -305,9 +313,16 @@ class Config:
         "help": "rebuild the report and figure from saved JSON, playing nothing (repeat to join kitchens run apart; Holm is redone over all)"})
 
     def __post_init__(self) -> None:
+        if self.family not in FAMILIES:
+            raise ConfigError(f"unknown testbed family '{self.family}'; known: {', '.join(FAMILIES)}.")
+        fam = family(self.family)
         bad = [x for x in self.layout if x not in LAYOUTS]
         if bad:
-            raise ConfigError(f"unknown hidden-order kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
+            raise ConfigError(f"unknown testbed kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
+        other = [x for x in self.layout if x not in fam.layouts]
+        if other:
+            raise ConfigError(f"kitchen '{other[0]}' is of the {family_of(other[0]).name} family; "
+                              f"pass --family {family_of(other[0]).name}.")
         if self.split not in SPLITS or self.split == "train":
             raise ConfigError(f"unknown evaluation split '{self.split}'; use validation or test.")
         if self.games < 1 or any(s < 0 for s in self.train_seed):
@@ -320,12 +335,17 @@ class Config:
 def main(config: Config) -> int:
     """Freeze (``--freeze``), or evaluate every kitchen, Holm over all, record the test split's use, write JSON, report, figure."""
     cmd = portable_command(command_line("hidden-eval", config))
+    fam = family(config.family)
     if config.freeze:
-        path = freeze(cmd)
-        print(f"froze the test split ({split_fingerprint()['sha256'][:12]}) in {portable_path(path)}")
+        path = freeze(cmd, fam)
+        print(f"froze the {fam.name} family's test split ({split_fingerprint('test', fam)['sha256'][:12]}) in {portable_path(path)}")
         return 0
     if config.from_json:
         parts = [json.loads(Path(p).read_text()) for p in config.from_json]
+        names = {part.get("family", "signal") for part in parts}
+        if len(names) > 1:
+            raise MeshError(f"--from-json: the files hold different families ({', '.join(sorted(names))}); join one family at a time.")
+        fam = family(names.pop())
         out = {**parts[0], "results": [r for part in parts for r in part["results"]]}
         for res in out["results"]:  # JSON written before results named their recipe: read it from the library
             if "recipe" not in res:
@@ -342,24 +362,28 @@ def main(config: Config) -> int:
                     cell.pop("chosen", None)
             atomic_write_text(config.json, json.dumps(out, indent=None, separators=(",", ":"), default=float) + "\n")
     else:
-        if config.split == "test" and not frozen(test_ledger.read(test_ledger.ledger_path(project=True))):
-            raise MeshError("the test split is not frozen; run `mesh run hidden-eval --freeze` first.")
+        if config.split == "test" and not frozen(test_ledger.read(test_ledger.ledger_path(project=True)), "test", fam):
+            flag = "" if fam.name == "signal" else f" --family {fam.name}"
+            raise MeshError(f"the {fam.name} family's test split is not frozen; run `mesh run hidden-eval --freeze{flag}` first.")
         seeds = tuple(config.train_seed or [0, 1, 2])
         results = [evaluate_layout(lay, config.split, config.games, seeds, config.library)
-                   for lay in (config.layout or LAYOUTS)]
+                   for lay in (config.layout or fam.layouts)]
         holm_all(results)
-        out = {"command": cmd, "split": config.split, "fingerprint": split_fingerprint(config.split), "results": results}
+        out = {"command": cmd, "split": config.split, "fingerprint": split_fingerprint(config.split, fam), "results": results}
+        if fam.name != "signal":  # JSON of the signal family, written before families, has no key
+            out["family"] = fam.name
         if config.json:
             atomic_write_text(config.json, json.dumps(out, indent=None, default=float) + "\n")
         if config.split == "test":
-            agents = [*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *SCRIPTED]
-            test_ledger.record(cmd, agents, ["signal:test", "signal-switch:test"], [r["layout"] for r in results],
+            agents = [*RESPONSES, *SINGLES, *ADAPTIVE, *ORACLES, *fam.scripted]
+            test_ledger.record(cmd, agents, [f"{fam.partner_tag}:test", f"{fam.partner_tag}-switch:test"],
+                               [r["layout"] for r in results],
                                {"seeds": list(seeds), "train_seeds": list(seeds)},
                                [r for r in (config.json, config.md, config.figure) if r is not None],
                                games=config.games, recipe=results[0]["recipe"], project=True)
-    out["candidates"] = candidates(test_ledger.read(test_ledger.ledger_path(project=True)))
+    out["candidates"] = candidates(test_ledger.read(test_ledger.ledger_path(project=True)), fam)
     check = RECIPE_CHECK if repo_root() is None else repo_root() / RECIPE_CHECK
-    if Path(check).is_file():
+    if fam.name == "signal" and Path(check).is_file():  # the recipe was chosen on the signal family
         out["recipe_check"] = json.loads(Path(check).read_text())
     if config.figure:
         report.figure(out, config.figure)
@@ -371,5 +395,5 @@ def main(config: Config) -> int:
     return 0
 
 
-__all__ = ["Config", "main", "evaluate_layout", "goals", "holm_all", "compare", "identification", "freeze",
+__all__ = ["SCRIPTED", "Config", "main", "evaluate_layout", "goals", "holm_all", "compare", "identification", "freeze",
            "frozen", "split_fingerprint", "COMPARISONS"]

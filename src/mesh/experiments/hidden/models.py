@@ -19,8 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mesh.experiments.hidden.data import SOUP_SYMBOLS, team_games
-from mesh.experiments.hidden.partners import CLASSES, styles_of
+from mesh.experiments.hidden.family import family_of
 from mesh.experiments.hidden.recognise import Recognition, recognise
 from mesh.learn.bc import BCConfig, fit_bc
 from mesh.paths import atomic_write_text
@@ -36,7 +35,8 @@ DATA_SEED = 0
 
 def response_names(rec: Recognition) -> list[str]:
     """Per cluster, the response its cook plays (see the module docstring)."""
-    by_class = {c: sorted(s.name for s in styles_of("train") if s.label == c) for c in range(len(CLASSES))}
+    fam = family_of(rec.layout)
+    by_class = {c: sorted(s.name for s in fam.styles_of("train") if s.label == c) for c in range(len(fam.classes))}
     out = []
     for j in range(rec.k):
         same = [c for c, names in by_class.items() if names == rec.members(j)]
@@ -46,7 +46,8 @@ def response_names(rec: Recognition) -> list[str]:
 
 def build(layout: str, root: Path, command: str, bc_config: BCConfig | None = None) -> dict:
     """Recognition and BC models of ``layout`` into the library ``root``; returns the recognition record."""
-    games = team_games(layout, "train", DATA_GAMES, seed=DATA_SEED)
+    fam = family_of(layout)
+    games = fam.team_games(layout, "train", DATA_GAMES, seed=DATA_SEED)
     rec = recognise(games)
     cfg = bc_config or BCConfig(seed=0)
     folder = Path(root) / "train" / layout
@@ -64,8 +65,8 @@ def build(layout: str, root: Path, command: str, bc_config: BCConfig | None = No
                                  kind="hidden-order BC human model", layout=layout, protocol="train", name=name,
                                  cluster=j, partners=rec.members(j))
         fits.append(metrics)
-    record = {**rec.to_dict(), "symbols": list(SOUP_SYMBOLS), "data": {"split": "train", "games_per_partner": DATA_GAMES,
-              "seed": DATA_SEED, "teammate": "signal-cook:coin"}, "responses": response_names(rec), "bc": fits,
+    record = {**rec.to_dict(), "symbols": list(fam.symbols), "data": {"split": "train", "games_per_partner": DATA_GAMES,
+              "seed": DATA_SEED, "teammate": f"{fam.cook_tag}:coin"}, "responses": response_names(rec), "bc": fits,
               "command": command}
     atomic_write_text(folder / f"{RECOGNITION}.json", json.dumps(record, indent=1) + "\n")
     return record

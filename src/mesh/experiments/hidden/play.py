@@ -1,4 +1,4 @@
-"""One cell of the testbed's evaluation: a cook with the signalling partners, game by game.
+"""One cell of the testbed's evaluation: a cook with one family's partners, game by game.
 
 :func:`play_cell` plays ``games`` games per partner of a split (one seed per PPO training seed, the
 same games for every cook: the orders and the partners' random streams follow the seed) and keeps,
@@ -17,6 +17,7 @@ import numpy as np
 from mesh.env.agent import Agent
 from mesh.env.layout import Layout, load_layout
 from mesh.experiments.hidden.agents import SWITCH_AT, partner
+from mesh.experiments.hidden.family import family_of
 from mesh.rollouts.play import play
 
 CHECKPOINTS = (25, 50, 100, 200, 400)
@@ -87,11 +88,11 @@ def play_cell(layout: str, make: Callable[[Layout, int], Agent], split: str = "t
         cook = Watched(make(lay, seed))
         if hasattr(cook.inner, "partner"):
             cook.inner.partner = mate  # the oracle reads the partners' true classes
-        roll = play(cook, mate, lay, games * len(mate.population), seed=seed, agent_index=1 - lay.order_seer)
+        roll = play(cook, mate, lay, games * len(mate.population), seed=seed, agent_index=family_of(layout).cook_seat)
         labels.append(np.asarray(mate.population.labels, np.int64)[mate.game_members])  # before any switch
         names += [mate.population.styles[j].name for j in mate.game_members]
         soups.append(roll.soups)
-        wrong.append(roll.wrong.sum(axis=0))
+        wrong.append(roll.wrong.sum(axis=0) if roll.wrong is not None else np.zeros(roll.soups.shape, np.int64))
         for t, c in cook.chosen.items():
             chosen.setdefault(t, []).append(c if class_of is None else class_of(c))
     return Cell(np.concatenate(labels), names, np.concatenate(soups).astype(np.float64),
@@ -107,7 +108,7 @@ def step_cost(layout: str, make: Callable[[Layout, int], Agent], steps: int = 40
     if hasattr(cook, "partner"):
         cook.partner = mate
     timed = _Timed(cook)
-    play(timed, mate, lay, 1, seed=0, horizon=steps, agent_index=1 - lay.order_seer)
+    play(timed, mate, lay, 1, seed=0, horizon=steps, agent_index=family_of(layout).cook_seat)
     return 1000.0 * timed.seconds / steps
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.metrics import adjusted_rand_score
 
-from mesh.experiments.hidden.data import SOUP_SYMBOLS, TeamGames
+from mesh.experiments.hidden.data import TeamGames
+from mesh.experiments.hidden.family import family_of
 from mesh.strategy.recogniser import StrategyRecogniser
 
 MIN_SOUPS = 2  # the recogniser's shortest team sequence
@@ -51,7 +52,7 @@ def recognise(games: TeamGames, random_state: int = 0) -> Recognition:
     seqs = games.sequences()
     kept = [i for i, s in enumerate(seqs.values()) if len(s) >= MIN_SOUPS]
     names = list(seqs)
-    rec = StrategyRecogniser(n_features=len(SOUP_SYMBOLS), random_state=random_state).fit(
+    rec = StrategyRecogniser(n_features=len(family_of(games.layout).symbols), random_state=random_state).fit(
         {names[i]: seqs[names[i]] for i in kept})
     labels = np.full(len(names), -1, np.int64)
     labels[kept] = np.asarray(rec.labels_, np.int64)

@@ -12,13 +12,13 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mesh.experiments.hidden.family import HANDOVER, SIGNAL, family_of
 from mesh.experiments.hidden.partners import CLASSES, SPLIT_SIZES
 
 REVEALS = (0, 50, 100, 200, 400)
 CROSS = ("matched", "wrong", "hidden_generalist", "hidden_history", "hidden-adapt", "hidden-permuted",
          "hidden-mesh", "hidden-mesh-permuted", "oracle@0")
-SCRIPTED = ("signal-cook:matched:0", "signal-cook:matched:1", "signal-cook:coin", "signal-cook:onion",
-            "signal-cook:adaptive", "signal-cook:permuted")
+SCRIPTED = SIGNAL.scripted
 SWITCHED = ("hidden-adapt", "hidden-mesh", "hidden_generalist", "hidden_history", "oracle@0")
 GOALS = {  # key -> (what the issue asks, how the value reads)
     "wrong_cost": ("matched − wrong ≥ 3 soups", "{:+.2f}"),
@@ -56,7 +56,13 @@ def _names(items: list[str]) -> str:
     return ", ".join(items) if items else "none"
 
 
+def _family(out: dict):
+    return family_of(out["results"][0]["layout"])
+
+
 def intro(out: dict) -> list[str]:
+    if _family(out) is HANDOVER:
+        return handover_intro(out)
     r0 = out["results"][0]
     n_test = 2 * SPLIT_SIZES["test"]
     return [
@@ -100,6 +106,8 @@ def intro(out: dict) -> list[str]:
 
 def finding_lines(out: dict) -> list[str]:
     """The headline, from the numbers: does matching pay, do the learned cooks exploit it, does MESH identify."""
+    if _family(out) is HANDOVER:
+        return handover_finding_lines(out)
     res_all = out["results"]
     gap = [r["goals"]["wrong_cost"]["value"] for r in res_all]
     scripted = [mean_soups(r, "signal-cook:adaptive") - mean_soups(r, "signal-cook:coin") for r in res_all]
@@ -132,7 +140,10 @@ def finding_lines(out: dict) -> list[str]:
 
 
 def cross_lines(out: dict) -> list[str]:
-    lines = ["## Cross-play", "", "Mean soups that paid per game (SD); the best single policy in bold.", "",
+    fam = _family(out)
+    scripted = fam.scripted
+    what = "Mean soups per game" if fam is HANDOVER else "Mean soups that paid per game"
+    lines = ["## Cross-play", "", f"{what} (SD); the best single policy in bold.", "",
              "| kitchen | " + " | ".join(CROSS) + " |", "|---|" + "---:|" * len(CROSS)]
     for res in out["results"]:
         cells = [(f"**{mean_soups(res, n):.2f}**" if n == res["best_single"] else f"{mean_soups(res, n):.2f}") + f" ({_sd(res, n):.2f})"
@@ -147,12 +158,14 @@ def cross_lines(out: dict) -> list[str]:
                      f"{g['oracle_over_best']['value']:+.2f} soups; MESH from data by "
                      f"{mean_soups(res, 'hidden-mesh') - mean_soups(res, res['best_single']):+.2f} and the label-given "
                      f"cook by {mean_soups(res, 'hidden-adapt') - mean_soups(res, res['best_single']):+.2f}.")
-    lines += ["", "Scripted cooks (what the mechanics allow; `matched:c` reads the signal with class c's convention,",
-              "`coin` guesses, `onion` always cooks onion):", "",
-              "| kitchen | " + " | ".join(s.replace("signal-cook:", "") for s in SCRIPTED) + " |",
-              "|---|" + "---:|" * len(SCRIPTED)]
+    how = ("`matched:c` puts every onion on class c's counter, `coin` tosses a coin per onion, `adaptive` "
+           "follows the belief" if fam is HANDOVER else
+           "`matched:c` reads the signal with class c's convention,\n`coin` guesses, `onion` always cooks onion")
+    lines += ["", f"Scripted cooks (what the mechanics allow; {how}):", "",
+              "| kitchen | " + " | ".join(s.replace(f"{fam.cook_tag}:", "") for s in scripted) + " |",
+              "|---|" + "---:|" * len(scripted)]
     for res in out["results"]:
-        lines.append(f"| {res['layout']} | " + " | ".join(f"{mean_soups(res, n):.2f}" for n in SCRIPTED) + " |")
+        lines.append(f"| {res['layout']} | " + " | ".join(f"{mean_soups(res, n):.2f}" for n in scripted) + " |")
     return [*lines, ""]
 
 
@@ -203,7 +216,8 @@ def comparison_lines(out: dict) -> list[str]:
 
 
 def reveal_lines(out: dict) -> list[str]:
-    lines = ["## Gain against reveal time", "", "![gain of the oracle against reveal time](figures/hidden_reveal.png)", "",
+    link = out.get("figure_link", "figures/hidden_reveal.png")
+    lines = ["## Gain against reveal time", "", f"![gain of the oracle against reveal time]({link})", "",
              "Oracle told the class at step t: soups minus the best single policy's.", "",
              "| kitchen | " + " | ".join(f"t={t}" for t in REVEALS) + " | MESH | label-given |", "|---|" + "---:|" * (len(REVEALS) + 2)]
     for res in out["results"]:
@@ -252,6 +266,8 @@ def goal_lines(out: dict) -> list[str]:
               f"The test ledger holds {len(seen)} evaluation(s) of the frozen test split by `mesh run hidden-eval`:", ""]
     lines += [f"- {c['date']} at {c['commit']}: responses' recipe `{c['recipe']}`, training seeds "
               f"{', '.join(map(str, c.get('train_seeds', []))) or '?'}, kitchens {', '.join(c['layouts'])}." for c in seen]
+    if _family(out) is HANDOVER:
+        return [*lines, *handover_missing(out)]
     lines += ["", "## What is not here", "",
               "- The responses are PPO fine-tunes against each strategy's partners; the paper's IRL + PPO-with-BC",
               "  response per strategy is not built for this testbed.",
@@ -263,6 +279,89 @@ def goal_lines(out: dict) -> list[str]:
               "- The second family the issue asks for (conventions the state erases, e.g. which counter a",
               "  partner takes handovers from) is not built yet.", ""]
     return lines
+
+
+def handover_intro(out: dict) -> list[str]:
+    """What the handover family is and how its numbers were made."""
+    r0 = out["results"][0]
+    fam = HANDOVER
+    return [
+        "# The testbed's second family: a handover convention the state erases",
+        "",
+        "<!-- generated by `mesh run hidden-eval --family handover` (mesh.experiments.hidden.report); do not edit by hand -->",
+        "",
+        "A wall of counters divides each kitchen: the cook (chef 0, the agent) has the onions, the partner",
+        "(chef 1) the pots, dishes and serving windows. The partner takes onions only from one of the two",
+        f"*handover counters* at the ends of the wall, its class's convention: `{fam.classes[0]}` or "
+        f"`{fam.classes[1]}`, mirror images.",
+        "An onion on any other counter it leaves for a while, then clears away onto its own counters, where",
+        "it stays (once those are full it uses what it finds). Once an onion has been taken, nothing on the",
+        "board says from which counter: the cook must remember, or guess again for every onion. Partners are",
+        "scripted, with a style each (how soon they react, how patient they are with a misplaced onion, when",
+        f"they fetch a dish, how often they idle or act at random), split by style: {2 * SPLIT_SIZES['train']} training, "
+        f"{2 * SPLIT_SIZES['validation']} validation and {2 * SPLIT_SIZES['test']} test partners per kitchen, half of each class.",
+        "",
+        "Kitchens: " + ", ".join(f"`{r['layout']}`" for r in out["results"]) + " (`mesh.experiments.hidden.handover`).",
+        f"Split `{out['split']}`, {r0['games']} games per partner and PPO training seed "
+        f"({', '.join(map(str, r0['seeds']))}); the same games and partner streams for every cook.",
+        "",
+        "Made by `mesh run hidden-train` on these kitchens (responses, generalists, MESH's models) and, after",
+        "`mesh run hidden-eval --freeze --family handover` recorded the test split in the test ledger, by "
+        + " and ".join(f"`{c}`" for c in out.get("sources", [])) + (" joined by " if out.get("sources") else "")
+        + f"`{out['command']}`.",
+        "",
+        "The cooks are those of the signal family (docs/hidden.md): `hidden_br:c` the response to class c",
+        "(*matched* or *wrong*), `hidden_generalist` and `hidden_history` (the latter seeing a window of the last",
+        "8 placed/used/cleared events) with as many PPO steps as an adaptive cook holds in all, `hidden-adapt`",
+        "(the label-given belief over used and cleared onions), `hidden-mesh` (MESH from data: strategies found by",
+        "HMM + K-means over the onions' fates in team games, a BC model of the partner per strategy), the",
+        "`-permuted` controls and `oracle@t`.",
+        "",
+    ]
+
+
+def handover_finding_lines(out: dict) -> list[str]:
+    """The handover family's headline, from the numbers."""
+    res_all = out["results"]
+    fam = HANDOVER
+    n = len(res_all)
+    scripted = [mean_soups(r, f"{fam.cook_tag}:adaptive") - mean_soups(r, f"{fam.cook_tag}:coin") for r in res_all]
+    gap = [r["goals"]["wrong_cost"]["value"] for r in res_all]
+    rec = [r["goals"]["generalist_recovers"]["value"] for r in res_all]
+    oracle = [mean_soups(r, "oracle@0") - mean_soups(r, r["best_single"]) for r in res_all]
+    oracle_wins = sum(r["goals"]["oracle_over_best"]["holds"] for r in res_all)
+    mesh = [mean_soups(r, "hidden-mesh") - mean_soups(r, r["best_single"]) for r in res_all]
+    mesh_hist = [_row_of(r, "hidden-mesh", "hidden_history") for r in res_all]
+    ahead = sum(x["verdict_holm"] == "wins" for x in mesh_hist)
+    behind = sum(x["verdict_holm"] == "loses" for x in mesh_hist)
+    q = [r["goals"]["mesh_identified_quarter"]["value"] for r in res_all]
+    history_best = sum(r["best_single"] == "hidden_history" for r in res_all)
+    finite = [x for x in rec if np.isfinite(x)]
+    recovers = (f"the equal-compute generalist recovers {min(finite):.0%}–{max(finite):.0%} of that gap"
+                if finite else "the gap is too small for the generalist's share to mean anything")
+    return ["## Findings", "",
+            f"- The mechanics reward matching: the scripted cook that learns the partner's counter serves "
+            f"{min(scripted):+.2f} to {max(scripted):+.2f} soups a game more than one that tosses a coin per onion.",
+            f"- The trained responses: matched − wrong is {min(gap):+.2f} to {max(gap):+.2f} soups "
+            f"(≥ 3 in {sum(g >= 3 for g in gap)} of {n} kitchens); {recovers}.",
+            f"- Told the class at step 0, the responses serve {min(oracle):+.2f} to {max(oracle):+.2f} soups a game "
+            f"against the best single policy (the history generalist in {history_best} of {n} kitchens); the goal "
+            f"(≥ max(1.5, 20 %), Holm-significant) holds in {oracle_wins} of {n}.",
+            f"- MESH from data names the partner's class in {min(q):.0%}–{max(q):.0%} of games by step 100; its soups "
+            f"are {min(mesh):+.2f} to {max(mesh):+.2f} from the best single policy's, ahead of the history generalist "
+            f"after Holm in {ahead} of {n} kitchens and behind in {behind}.", ""]
+
+
+def _row_of(res: dict, a: str, b: str) -> dict:
+    return next(r for r in res["comparisons"] if r["a"] == a and r["b"] == b)
+
+
+def handover_missing(out: dict) -> list[str]:
+    return ["", "## What is not here", "",
+            "- The responses are PPO against each class's partners; the paper's IRL + PPO-with-BC response per",
+            "  strategy is not built for this testbed.",
+            "- Algorithm 2 *as written* (the robot's own policies as human models) is undefined with these",
+            "  asymmetric seats; MESH uses the BC models of the found strategies instead.", ""]
 
 
 def lines(out: dict) -> list[str]:

@@ -42,9 +42,7 @@ from pathlib import Path
 from mesh.errors import MeshError
 from mesh.experiments import ConfigError, command_line
 from mesh.experiments.hidden import models
-from mesh.experiments.hidden.history import TOKENS, WINDOW, window
-from mesh.experiments.hidden.kitchens import LAYOUTS
-from mesh.experiments.hidden.partners import CLASSES, SignalPartner, styles_of
+from mesh.experiments.hidden.family import LAYOUTS, family_of
 from mesh.learn.population_ppo import ActorAsBC, finetune_config
 from mesh.learn.ppo import PolicyJob, PPOConfig, train_many
 from mesh.learn.shaping import RewardConfig
@@ -58,21 +56,25 @@ GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
 RECIPES = ("finetune", "shaped", "memory", "scratch")  # the first is the default, chosen on validation partners
-NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(len(CLASSES))), GENERALIST, HISTORY)
+NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(2)), GENERALIST, HISTORY)  # two classes in every family
 
 
-def ppo_config(steps: int, seed: int) -> PPOConfig:
-    """The recipe of every testbed cook: PPO's defaults, shaping annealed to 0 over the training."""
-    return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000,
-                     reward=RewardConfig(kind="baseline", shaping_horizon=float(steps)))
+def ppo_config(steps: int, seed: int, layout: str | None = None) -> PPOConfig:
+    """The recipe of every testbed cook: PPO's defaults, shaping annealed to 0 over the training. On
+    the handover kitchens the cook never touches a pot, so it is paid the team's shaping (its
+    partner's onions into a pot, dishes and soups: ``shaping_mode="shared"``), else its own."""
+    shared = layout is not None and family_of(layout).name == "handover"
+    reward = RewardConfig(kind="baseline", shaping_horizon=float(steps), **({"shaping_mode": "shared"} if shared else {}))
+    return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000, reward=reward)
 
 
 def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None,
          recipe: str = "finetune", root: Path | None = None) -> PolicyJob:
     """``members``: the partners of a found strategy (a ``hidden_cluster_<j>`` response); ``root``: the
     library the base is read from (a ``finetune`` response starts from ``hidden_base`` of its seed)."""
+    fam = family_of(layout)
     label = int(name.rsplit("_", 1)[1]) if name.startswith("hidden_br_") else None
-    partners = [s for s in styles_of("train") if (label is None or s.label == label)
+    partners = [s for s in fam.styles_of("train") if (label is None or s.label == label)
                 and (members is None or s.name in members)]
     response = label is not None or members is not None
     start, base_hash = None, None
@@ -86,15 +88,16 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
                             f"(mesh run hidden-train --out {root} --layout {layout} --seed {seed} --name {BASE}).")
         start, base_hash = ActorAsBC(artifacts.load_model(base)), hashlib.sha256(base.read_bytes()).hexdigest()
     else:
-        cfg = ppo_config(steps if response or name == BASE else 2 * steps, seed)
-    memory = window(layout) if name == HISTORY or (recipe == "memory" and (response or name == BASE)) else None
+        cfg = ppo_config(steps if response or name == BASE else 2 * steps, seed, layout)
+    memory = fam.window(layout) if name == HISTORY or (recipe == "memory" and (response or name == BASE)) else None
     key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), [s.to_dict() for s in partners],
-                                     memory and [TOKENS, WINDOW]] + ([base_hash] if base_hash else []),
+                                     memory and [list(fam.tokens), fam.window_size]] + ([base_hash] if base_hash else []),
                                     sort_keys=True).encode()).hexdigest()[:12]
     work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-{key}"
     tag = f"-{label}" if label is not None else (f"-{name}" if members is not None else "")
-    partner = SignalPartner(partners, seed=10_000 + seed, name=f"signal:train{tag}")
-    return PolicyJob(layout, partner, cfg, work, init_policy=start, memory=memory)
+    partner = fam.partner(partners, seed=10_000 + seed, name=f"{fam.partner_tag}:train{tag}")
+    seat = None if fam.name == "signal" else fam.cook_seat  # the signal kitchens fix the seats by their orders
+    return PolicyJob(layout, partner, cfg, work, init_policy=start, memory=memory, seat=seat)
 
 
 def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, command: str) -> Path:
@@ -103,7 +106,8 @@ def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, 
     payload = dict(result.payload)
     extra = {}
     if job.memory is not None:
-        payload["memory"] = {"tokens": list(TOKENS), "window": WINDOW}
+        fam = family_of(layout)
+        payload["memory"] = {"tokens": list(fam.tokens), "window": fam.window_size}
         extra["memory"] = payload["memory"]
     if job.init_policy is not None:  # a response fine-tuned from the base: what it started from
         extra["start"] = artifacts.seeded_name(BASE, seed)
@@ -144,7 +148,7 @@ class Config:
     def __post_init__(self) -> None:
         bad = [x for x in self.layout if x not in LAYOUTS]
         if bad:
-            raise ConfigError(f"unknown hidden-order kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
+            raise ConfigError(f"unknown testbed kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
         bad = [x for x in self.name if x not in NAMES]
         if bad:
             raise ConfigError(f"unknown testbed cook '{bad[0]}'; known: {', '.join(NAMES)}.")
