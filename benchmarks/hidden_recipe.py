@@ -14,7 +14,9 @@ the label-given adaptive cook over them, with the validation partners.
     python benchmarks/hidden_recipe.py --candidate scratch=LIB_A --candidate finetune=LIB_B \
         --candidate memory=LIB_C --candidate shaped=LIB_D --candidate scratch-3M=LIB_E --seed 0 --json benchmarks/results/hidden_recipe_validation.json
 
-(each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``). A larger budget,
+(each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``). ``--family handover``
+chooses the handover family's recipe the same way, on its kitchens
+(``benchmarks/results/hidden_handover_recipe_validation.json``). A larger budget,
 ``scratch-6M`` (S = 6M, generalists 12M) against ``finetune``, is in
 ``benchmarks/results/hidden_recipe_validation_6M.json`` (``--candidate finetune=LIB_B
 --candidate scratch-6M=LIB_F --json ...``).
@@ -28,13 +30,13 @@ import json
 import numpy as np
 
 from mesh.experiments.hidden import evaluation as ev
-from mesh.experiments.hidden.kitchens import LAYOUTS
+from mesh.experiments.hidden.family import FAMILIES
 from mesh.experiments.hidden.play import play_cell
 from mesh.paths import atomic_write_text
 
 
 def measure(library: str, layout: str, seeds: tuple[int, ...], games: int) -> dict:
-    cells = {n: ev._cell_dict(play_cell(layout, ev.maker(n, library), "validation", games, seeds))
+    cells = {n: ev.cell_dict(play_cell(layout, ev.maker(n, library), "validation", games, seeds))
              for n in ("hidden_br:0", "hidden_br:1", "hidden-adapt")}
     cells["matched"], cells["wrong"] = ev.matched_wrong(cells)
     return {n: float(np.mean(cells[n]["soups"])) for n in ("matched", "wrong", "hidden-adapt")}
@@ -46,11 +48,14 @@ def main() -> None:
     ap.add_argument("--seed", type=int, action="append")
     ap.add_argument("--games", type=int, default=10)
     ap.add_argument("--json")
+    ap.add_argument("--family", default="signal", choices=list(FAMILIES), help="the testbed family's kitchens")
     a = ap.parse_args()
     seeds = tuple(a.seed or [0])
     candidates = dict(c.split("=", 1) for c in a.candidate)
     out = {"split": "validation", "seeds": list(seeds), "games": a.games, "kitchens": {}}
-    for layout in LAYOUTS:
+    if a.family != "signal":
+        out["family"] = a.family
+    for layout in FAMILIES[a.family].layouts:
         out["kitchens"][layout] = {r: measure(lib, layout, seeds, a.games)
                                    for r, lib in candidates.items()}
         print(layout, json.dumps(out["kitchens"][layout]), flush=True)

@@ -1,4 +1,4 @@
-"""The hidden-order testbed's partners and cooks by name (the ``mesh.agents`` entry point ``hidden``).
+"""The testbed's partners and cooks by name (the ``mesh.agents`` entry point ``hidden``).
 
 * ``signal:<split>`` (``signal:train``, ``signal:validation``, ``signal:test``): every signalling
   partner of that split, one per block of games (``mesh evaluate`` reports per partner);
@@ -15,7 +15,10 @@
   games, a BC human model each, the belief over them and each strategy's response;
   :mod:`mesh.experiments.hidden.models`) and ``hidden-mesh-permuted``.
 
-They play only on the hidden-order kitchens (``signal_*``); elsewhere the name is refused in one
+The second family (:mod:`mesh.experiments.hidden.handover`, kitchens ``handover_*``) has its own
+partners, ``handover:<split|style>`` and ``handover-switch:<split|style>``, and scripted cooks
+``handover-cook:<mode>``; the trained names above play on its kitchens too, each from the library
+of that kitchen. They play only on the testbed's kitchens; elsewhere the name is refused in one
 sentence.
 """
 

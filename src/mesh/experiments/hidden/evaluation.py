@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -122,7 +123,8 @@ def maker(name: str, library: artifacts.Library = None):
     return lambda lay, seed: make_agent(name, lay, seed=seed, train_seed=seed, library=library)
 
 
-def _cell_dict(cell: Cell) -> dict:
+def cell_dict(cell: Cell) -> dict:
+    """A played cell as the JSON keeps it: per game its class, partner, soups, unpaid soups and the classes chosen."""
     return {"labels": cell.labels.tolist(), "partners": cell.partners, "soups": cell.soups.astype(int).tolist(),
             "wrong": cell.wrong.astype(int).tolist(),
             "chosen": {str(t): c.tolist() for t, c in cell.chosen.items()}, "seconds": round(cell.seconds, 2)}
@@ -195,7 +197,7 @@ def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...],
         class_of = (lambda c: classes[c]) if name.startswith("hidden-mesh") else None
         cell = play_cell(layout, maker(name, library), split, games, seeds, switch=switch, class_of=class_of)
         key = f"switch:{name}" if switch else name
-        cells[key] = _cell_dict(cell)
+        cells[key] = cell_dict(cell)
         progress(f"{layout}: {key:<26} soups {cell.soups.mean():5.2f}  unpaid {cell.wrong.mean():4.2f}  "
                  f"({cell.seconds:.0f}s)")
     cells["matched"], cells["wrong"] = matched_wrong(cells)
@@ -387,6 +389,8 @@ def main(config: Config) -> int:
         out["recipe_check"] = json.loads(Path(check).read_text())
     if config.figure:
         report.figure(out, config.figure)
+        if config.md:  # the report links the figure where it lies beside it
+            out["figure_link"] = os.path.relpath(Path(config.figure).resolve(), Path(config.md).resolve().parent)
     text = "\n".join(report.lines(out)) + "\n"
     if config.md:
         atomic_write_text(config.md, text)
@@ -395,5 +399,5 @@ def main(config: Config) -> int:
     return 0
 
 
-__all__ = ["SCRIPTED", "Config", "main", "evaluate_layout", "goals", "holm_all", "compare", "identification", "freeze",
+__all__ = ["SCRIPTED", "cell_dict", "maker", "matched_wrong", "Config", "main", "evaluate_layout", "goals", "holm_all", "compare", "identification", "freeze",
            "frozen", "split_fingerprint", "COMPARISONS"]

@@ -1,9 +1,11 @@
-"""Train the hidden-order testbed's cooks: a response per convention and the two generalists.
+"""Train the testbed's cooks: a response per convention and the two generalists, for either family.
 
 Per kitchen and PPO training seed S (``mesh run hidden-train --out src/mesh/pretrained``), all from
-a random start against the scripted signalling partners of the *training* split
-(:mod:`mesh.experiments.hidden.partners`), the reward by order with the 2019 shaping paid only for
-the ordered ingredient (:class:`mesh.learn.games.TrainingGames`):
+a random start against the scripted partners of the *training* split of the kitchen's family
+(:mod:`mesh.experiments.hidden.family`). On the signal kitchens the reward is by order, with the 2019
+shaping paid only for the ordered ingredient (:class:`mesh.learn.games.TrainingGames`); on the
+handover kitchens the cook always plays chef 0 and is paid the team's shaping (it never touches a
+pot itself). The cooks:
 
 * ``hidden_models`` (first, per kitchen): MESH from data — strategies found by HMM + K-means in
   team games of the training partners and a BC human model per strategy
@@ -42,7 +44,7 @@ from pathlib import Path
 from mesh.errors import MeshError
 from mesh.experiments import ConfigError, command_line
 from mesh.experiments.hidden import models
-from mesh.experiments.hidden.family import LAYOUTS, family_of
+from mesh.experiments.hidden.family import FAMILIES, LAYOUTS, family_of
 from mesh.learn.population_ppo import ActorAsBC, finetune_config
 from mesh.learn.ppo import PolicyJob, PPOConfig, train_many
 from mesh.learn.shaping import RewardConfig
@@ -137,7 +139,8 @@ class Config:
     """``mesh run hidden-train``'s options."""
 
     out: Path = field(metadata={"help": "library root (e.g. src/mesh/pretrained)", "output": "dir"})
-    layout: list[str] = field(default_factory=list, metadata={"help": f"kitchens (default all: {', '.join(LAYOUTS)})"})
+    layout: list[str] = field(default_factory=list, metadata={"help": "kitchens (default: every kitchen of --family)"})
+    family: list[str] = field(default_factory=list, metadata={"help": f"testbed families (default all: {', '.join(FAMILIES)})"})
     seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
@@ -146,6 +149,9 @@ class Config:
                 "order's shaping), memory (base and responses seeing the history window) or scratch (from a random start)"})
 
     def __post_init__(self) -> None:
+        bad = [x for x in self.family if x not in FAMILIES]
+        if bad:
+            raise ConfigError(f"unknown testbed family '{bad[0]}'; known: {', '.join(FAMILIES)}.")
         bad = [x for x in self.layout if x not in LAYOUTS]
         if bad:
             raise ConfigError(f"unknown testbed kitchen '{bad[0]}'; known: {', '.join(LAYOUTS)}.")
@@ -163,7 +169,9 @@ def main(config: Config) -> int:
     strategies and BC models (``hidden_models``), then per seed the responses together in one batch
     (with any found strategy's own response), each generalist in its own."""
     cmd = command_line("hidden-train", config)
-    layouts, seeds = config.layout or list(LAYOUTS), config.seed or [0, 1, 2]
+    families = config.family or list(FAMILIES)
+    layouts = config.layout or [lay for f in families for lay in FAMILIES[f].layouts]
+    seeds = config.seed or [0, 1, 2]
     names = config.name or list(NAMES)
     clusters: dict[str, dict[str, list[str]]] = {lay: {} for lay in layouts}
     for layout in layouts:
