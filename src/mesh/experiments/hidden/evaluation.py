@@ -64,7 +64,10 @@ ADAPTIVE = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permu
 ORACLES = tuple(f"oracle@{t}" for t in REVEALS)
 BELIEF_AGENTS = ("hidden-adapt", "hidden-mesh")  # and the family's scripted adaptive cook
 COST_AGENTS = ("hidden-adapt", "hidden-permuted", "hidden-mesh", "hidden-mesh-permuted", HISTORY)
-RECIPE_CHECK = Path("benchmarks") / "results" / "hidden_recipe_validation.json"  # benchmarks/hidden_recipe.py
+RECIPE_CHECKS = {  # benchmarks/hidden_recipe.py --family F: each family's responses' recipe, chosen on validation
+    "signal": Path("benchmarks") / "results" / "hidden_recipe_validation.json",
+    "handover": Path("benchmarks") / "results" / "hidden_handover_recipe_validation.json",
+}
 N_CLASSES = 2  # every family has two mirror-image classes
 QUARTER = 100  # a quarter of the 400-step game: the identification goal's checkpoint
 
@@ -384,8 +387,8 @@ def main(config: Config) -> int:
                                [r for r in (config.json, config.md, config.figure) if r is not None],
                                games=config.games, recipe=results[0]["recipe"], project=True)
     out["candidates"] = candidates(test_ledger.read(test_ledger.ledger_path(project=True)), fam)
-    check = RECIPE_CHECK if repo_root() is None else repo_root() / RECIPE_CHECK
-    if fam.name == "signal" and Path(check).is_file():  # the recipe was chosen on the signal family
+    check = RECIPE_CHECKS[fam.name] if repo_root() is None else repo_root() / RECIPE_CHECKS[fam.name]
+    if Path(check).is_file():
         out["recipe_check"] = json.loads(Path(check).read_text())
     if config.figure:
         report.figure(out, config.figure)

@@ -276,8 +276,9 @@ def goal_lines(out: dict) -> list[str]:
               "  is undefined; MESH uses the BC models of the found strategies instead.",
               "- A larger budget (responses of 6M steps from scratch, generalists of 12M; training seed 0; not shipped):",
               "  benchmarks/results/hidden_eval_6M.md, by the same command.",
-              "- The second family the issue asks for (conventions the state erases, e.g. which counter a",
-              "  partner takes handovers from) is not built yet.", ""]
+              "- The second family (a handover convention the state erases: which counter the partner takes",
+              "  onions from) is reported apart, by `mesh run hidden-eval --family handover`:",
+              "  benchmarks/results/hidden_handover.md.", ""]
     return lines
 
 
