@@ -92,11 +92,15 @@ def test_the_scripted_cook_acts_only_where_its_action_probs_allow(layout):
 
 @pytest.mark.parametrize("base", [b for b in agent_names() if _seated(b)])
 def test_every_agent_of_a_hidden_order_kitchen_honours_the_agent_interface_in_its_seat(base: str):
-    # agents registered for kitchens with hidden orders: the seer (a partner) sees the order features
+    # agents registered for the testbed's kitchens: on those with hidden orders the seer (a partner) sees
+    # the order features; on the handover kitchens (no orders) the partner is chef 1, the cook chef 0
     layout = load_layout(agent_layouts(base)[0])
-    seat = layout.order_seer if base.startswith("signal") and not base.startswith("signal-cook") else 1 - layout.order_seer
+    partner = base in ("signal", "signal-switch", "handover", "handover-switch")
+    ordered = layout.order_seer >= 0
+    seat = (layout.order_seer if partner else 1 - layout.order_seer) if ordered else int(partner)
     name = {"signal": "signal:train", "signal-switch": "signal-switch:train", "signal-cook": "signal-cook:matched:0",
-            "hidden_br": "hidden_br:0"}.get(base, base)
+            "handover": "handover:train", "handover-switch": "handover-switch:train",
+            "handover-cook": "handover-cook:matched:0", "hidden_br": "hidden_br:0"}.get(base, base)
     try:
         agent = make_agent(name, layout, seed=3)
     except ArtifactError as exc:  # the trained cooks are not shipped: `mesh run hidden-train` makes them
@@ -104,8 +108,8 @@ def test_every_agent_of_a_hidden_order_kitchen_honours_the_agent_interface_in_it
     assert isinstance(agent, Agent)
     n = 4
     agent.reset(layout, seat, n=n)
-    eng = OrderedEngine(layout, seer=layout.order_seer, kinds=layout.order_kinds)
-    state = eng.reset(n, seed=5)
+    eng = OrderedEngine(layout, seer=layout.order_seer, kinds=layout.order_kinds) if ordered else Engine(layout)
+    state = eng.reset(n, seed=5) if ordered else eng.reset(n)
     joint = np.full((n, 2), STAY, np.int64)
     for _ in range(12):
         obs = eng.featurize(state) if seat == layout.order_seer else featurize(layout, state)

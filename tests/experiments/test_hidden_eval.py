@@ -14,6 +14,7 @@ from mesh.errors import MeshError
 from mesh.evaluate import test_ledger
 from mesh.experiments.hidden import evaluation as ev
 from mesh.experiments.hidden import report
+from mesh.experiments.hidden.family import SIGNAL
 from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY, _job
 from mesh.policies import artifacts
 
@@ -73,7 +74,7 @@ def test_the_test_split_must_be_frozen_before_it_is_evaluated(tmp_path, monkeypa
     assert code == 1 and err.count("\n") == 1 and "not frozen" in err
     assert _cli(["run", "hidden-eval", "--freeze"], capsys)[0] == 0
     lines = test_ledger.read(ledger)
-    assert ev.frozen(lines) and lines[-1]["frozen"]["styles"] == [s.name for s in ev.styles_of("test")]
+    assert ev.frozen(lines) and lines[-1]["frozen"]["styles"] == [s.name for s in SIGNAL.styles_of("test")]
     assert len(lines[-1]["frozen"]["styles"]) >= 10
     assert not ev.frozen([{**lines[-1], "frozen": {"sha256": "0" * 64}}])  # another draw is not this one
 

@@ -75,7 +75,7 @@ def test_unknown_partner_or_kitchen_is_one_sentence():
     lay = load_layout(LAYOUT)
     with pytest.raises(MeshError, match="unknown signalling partner 'nobody'"):
         partner("nobody", lay)
-    with pytest.raises(MeshError, match="hidden-order kitchen"):
+    with pytest.raises(MeshError, match="unknown testbed kitchen 'cramped_room'"):
         partner("test", load_layout("cramped_room"))
     with pytest.raises(MeshError, match="unknown cook 'sideways'"):
         SignalCook("sideways")

@@ -115,21 +115,29 @@ AGENT_FORMS: dict[str, str | None] = {
     # the hidden-order testbed (mesh.experiments.hidden.agents); the registry holds no form for these
     "hidden-adapt": None, "hidden-mesh": None, "hidden-mesh-permuted": None, "hidden-permuted": None,
     "hidden_br": "<c>", "hidden_generalist": None, "hidden_history": None, "signal": "<split|style>",
-    "signal-cook": "<mode>", "signal-switch": "<split|style>",
+    "signal-cook": "<mode>", "signal-switch": "<split|style>", "handover": "<split|style>", "handover-cook": "<mode>",
+    "handover-switch": "<split|style>",
 }
 AGENT_FORMS = dict(sorted(AGENT_FORMS.items()))
 # the kitchens with hidden orders (mesh.experiments.hidden.kitchens.LAYOUTS): the only layouts of their agents
 HIDDEN_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
+# the testbed's handover family (mesh.experiments.hidden.handover.kitchens.LAYOUTS), and both families' kitchens
+HANDOVER_KITCHENS = ("handover_wall", "handover_tall", "handover_wide", "handover_corners")
+TESTBED_KITCHENS = HIDDEN_KITCHENS + HANDOVER_KITCHENS
 # the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those)
 AGENT_LAYOUTS: dict[str, tuple[str, ...]] = {
-    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
-                                       "hidden_br", "hidden_generalist", "hidden_history", "signal", "signal-cook",
-                                       "signal-switch")}
+    **{name: TESTBED_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
+                                           "hidden_br", "hidden_generalist", "hidden_history")},
+    **{name: HIDDEN_KITCHENS for name in ("signal", "signal-cook", "signal-switch")},
+    **{name: HANDOVER_KITCHENS for name in ("handover", "handover-cook", "handover-switch")}}
 ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen, the hidden-order ones too
 # signal-cook:<mode> (mesh.experiments.hidden.cooks.MODES, <c> spelled out) and signal:<split|style>
 COOK_MODES = ("matched:0", "matched:1", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
 SIGNAL_SPLITS = ("train", "validation", "test")
 SIGNAL_STYLE = re.compile(r"^left-(onion|tomato)-(train|validation|test)\d+$")  # .partners.draw_styles' names
+# handover-cook:<mode> (mesh.experiments.hidden.handover.cooks.MODES) and handover:<split|style>
+HANDOVER_COOK_MODES = ("matched:0", "matched:1", "top", "bottom", "coin", "adaptive", "permuted", "oracle:<t>")
+HANDOVER_STYLE = re.compile(r"^(top|bottom)-taker-(train|validation|test)\d+$")  # .handover.partners.draw_styles
 # the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
 KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents", "mesh.experiments.hidden.agents")
 GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
@@ -206,10 +214,12 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
     if elsewhere:
         return (f"agent '{base}' plays only on {', '.join(own)} (not {elsewhere[0]}); give one of them with "
                 f"--layout, or --all for all of them.")
-    on_hidden = [lay for lay in layouts if lay in HIDDEN_KITCHENS]
+    on_hidden = [lay for lay in layouts if lay in TESTBED_KITCHENS]
     if on_hidden and own is None and base not in ANY_LAYOUT:
-        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n in AGENT_LAYOUTS)
-        return (f"agent '{name}' does not play on the hidden-order kitchen {on_hidden[0]}; there the agents are "
+        lay = on_hidden[0]
+        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n, where in AGENT_LAYOUTS.items() if lay in where)
+        kind = "hidden-order" if lay in HIDDEN_KITCHENS else "handover"
+        return (f"agent '{name}' does not play on the {kind} kitchen {lay}; there the agents are "
                 f"{hidden} (and {', '.join(ANY_LAYOUT)}).")
     form = AGENT_FORMS[base]
     if form is None:
@@ -225,13 +235,18 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
         return f"agent '{base}' needs {base}:{form}" + (f", e.g. {base}:{example}." if example else ".")
     if form == "<c>" and not (arg.isdigit() and int(arg) < 2):
         return f"agent '{name}': the part after the colon is a convention class, {base}:0 or {base}:1."
-    if base == "signal-cook":
+    if base in ("signal-cook", "handover-cook"):
         kind, _, t = arg.partition(":")
-        ok = arg in COOK_MODES or (kind == "oracle" and t.isdigit())
-        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(COOK_MODES)}."
-    if form == "<split|style>" and arg not in SIGNAL_SPLITS and not SIGNAL_STYLE.match(arg):
-        return (f"unknown signalling partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
-                f"(left-onion-test0, left-tomato-train2, ...).")
+        modes = COOK_MODES if base == "signal-cook" else HANDOVER_COOK_MODES
+        ok = arg in modes or (kind == "oracle" and t.isdigit())
+        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(modes)}."
+    if form == "<split|style>" and arg not in SIGNAL_SPLITS:
+        if base.startswith("handover") and not HANDOVER_STYLE.match(arg):
+            return (f"unknown handover partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
+                    f"(top-taker-test0, bottom-taker-train2, ...).")
+        if base.startswith("signal") and not SIGNAL_STYLE.match(arg):
+            return (f"unknown signalling partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
+                    f"(left-onion-test0, left-tomato-train2, ...).")
     for lay in layouts:
         if form == "<k>":
             if not arg.isdigit():
@@ -262,7 +277,7 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
 
 # the names whose agents are no PPO policy of the library: a training seed does not choose them
 SEEDLESS = ("bc", "bc_all", "greedy", "gt", "h_all", "h_chef", "h_population", "h_proxy", "random", "signal",
-            "signal-cook", "signal-switch", "stay")
+            "signal-cook", "signal-switch", "handover", "handover-cook", "handover-switch", "stay")
 
 
 def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, ...], protocol: str = "train",
@@ -280,7 +295,7 @@ def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, .
                 found |= {int(tail)} if tail.isdigit() else set()
         missing = [s for s in seeds if s not in found]
         if missing and len(found) > 1:
-            how = (f"mesh run hidden-train --out DIR --layout {lay} --seed {missing[0]}" if lay in HIDDEN_KITCHENS
+            how = (f"mesh run hidden-train --out DIR --layout {lay} --seed {missing[0]}" if lay in TESTBED_KITCHENS
                    else f"mesh train --layout {lay} --protocol {protocol} --stage ppo --ppo-seed {missing[0]}")
             return (f"no policy on {lay} was trained with seed {missing[0]} (protocol {protocol}; the library has seeds "
                     f"{', '.join(map(str, sorted(found)))}); `{how}` trains them.")

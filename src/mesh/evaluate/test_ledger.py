@@ -32,6 +32,7 @@ from mesh.provenance import git_commit, git_dirty
 
 ENV = "MESH_TEST_LEDGER"
 LEDGER = Path("benchmarks") / "test_ledger.jsonl"
+TESTBED_PARTNERS = ("signal", "signal-switch", "handover", "handover-switch")  # <tag>:test, <tag>:<class>-test<i>
 # Partners (or agents) that are models of test-split people whatever the protocol: the held-out
 # proxy, the held-out population and its members, and the paper's human-(ALL) proxy (fitted on every team).
 TEST_MODELS = ("h_proxy", "h_population", "h_chef", "h_all")
@@ -61,7 +62,7 @@ def test_split_names(names: Iterable[str], protocol: str = "train",
         base, _, arg = name.partition(":")
         if (base in TEST_MODELS or (protocol == "all" and base in ALL_PROTOCOL_MODELS)
                 or (base == "gt" and (arg == "test" or arg in members))
-                or (base in ("signal", "signal-switch") and (arg == "test" or arg.rpartition("-")[2].startswith("test")))):
+                or (base in TESTBED_PARTNERS and (arg == "test" or arg.rpartition("-")[2].startswith("test")))):
             out.append(name)
     return out
 

@@ -57,7 +57,8 @@ def partner(arg: str | None, layout: Layout, seed: int | None = None, switch_at:
     else:
         chosen = [s for s in styles if s.name == arg]
     if not chosen:
-        raise MeshError(f"unknown {fam.partner_tag} partner '{arg}'; name a split ({', '.join(SPLITS)}) or a style "
+        what = "signalling" if fam is SIGNAL else fam.partner_tag  # as mesh.cli.options says it
+        raise MeshError(f"unknown {what} partner '{arg}'; name a split ({', '.join(SPLITS)}) or a style "
                         f"({styles[0].name} … {styles[-1].name}).")
     tag = f"{fam.partner_tag}-switch" if switch_at is not None else fam.partner_tag
     return fam.partner(chosen, seed=seed, switch_at=switch_at, name=f"{tag}:{arg}")

@@ -65,9 +65,14 @@ def ppo_config(steps: int, seed: int, layout: str | None = None) -> PPOConfig:
     """The recipe of every testbed cook: PPO's defaults, shaping annealed to 0 over the training. On
     the handover kitchens the cook never touches a pot, so it is paid the team's shaping (its
     partner's onions into a pot, dishes and soups: ``shaping_mode="shared"``), else its own."""
+    return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000,
+                     reward=shaped_reward(steps, layout))
+
+
+def shaped_reward(horizon: int, layout: str | None = None) -> RewardConfig:
+    """The 2019 shaping annealed to 0 over ``horizon`` steps: the team's on a handover kitchen, else the cook's own."""
     shared = layout is not None and family_of(layout).name == "handover"
-    reward = RewardConfig(kind="baseline", shaping_horizon=float(steps), **({"shaping_mode": "shared"} if shared else {}))
-    return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000, reward=reward)
+    return RewardConfig(kind="baseline", shaping_horizon=float(horizon), **({"shaping_mode": "shared"} if shared else {}))
 
 
 def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None,
@@ -83,7 +88,7 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
     if response and recipe in ("finetune", "shaped", "memory"):
         cfg = finetune_config(steps // 2, seed)
         if recipe == "shaped":  # the 2019 shaping (ordered ingredient only) again, annealed over the fine-tune
-            cfg = replace(cfg, reward=RewardConfig(kind="baseline", shaping_horizon=float(steps // 2)))
+            cfg = replace(cfg, reward=shaped_reward(steps // 2, layout))
         base = Path(root) / "train" / layout / f"{artifacts.seeded_name(BASE, seed)}.pt"
         if not base.is_file():
             raise MeshError(f"{name} starts from {base.name}, which is not in {root}; train {BASE} first "
