@@ -5,7 +5,9 @@
 keeps, per game, what a study records: the partner's features (with the order it saw) and actions,
 and every served soup as a symbol of the extended subtask alphabet (:data:`SOUP_SYMBOLS`): the
 signal cell the partner stood on before the soup was started, the soup's ingredient and whether it
-paid. Nothing here reads a partner's label except to score recognition against it.
+paid, and the team's IRL event features per step (:data:`mesh.learn.irl_features.FEATURE_NAMES`,
+an ingredient counted only where it is the ordered one, as the training reward reads the events).
+Nothing here reads a partner's label except to score recognition against it.
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from mesh.experiments.hidden.belief import SoupTracker
 from mesh.experiments.hidden.cooks import SignalCook
 from mesh.experiments.hidden.kitchens import COOK, SEER, kitchen
 from mesh.experiments.hidden.partners import SignalPartner, styles_of
+from mesh.learn.games import ingredients_by_order
+from mesh.learn.irl_features import event_features
 
 SIGNALS = ("left", "right", "none")
 KINDS = ("onion", "tomato")
@@ -37,7 +41,7 @@ def soup_symbol(signal: int, kind: int, paid: bool) -> int:
 @dataclass
 class TeamGames:
     """Games of one split's partners with a teammate: per game its partner, label and soups; the
-    partner's steps (features, action, game) for behaviour cloning."""
+    partner's steps (features, action, game) for behaviour cloning; the team's IRL features for IRL."""
 
     layout: str
     partners: list[str]  # style name per game
@@ -46,6 +50,7 @@ class TeamGames:
     obs: np.ndarray = field(repr=False)  # (steps, 96 + kinds) the partner's features
     actions: np.ndarray = field(repr=False)  # (steps,) its actions
     game: np.ndarray = field(repr=False)  # (steps,) the game index of each step
+    features: np.ndarray | None = field(default=None, repr=False)  # (games, horizon, 6) both chefs' IRL features
 
     def sequences(self) -> dict[str, np.ndarray]:
         """Per game (``"<i>:<partner>"``), its soup symbols: the recogniser's team sequences."""
@@ -68,7 +73,7 @@ def team_games(layout: str, split: str = "train", games_per_partner: int = 10, s
     tracker = SoupTracker(k)
     tracker.reset(n)
     soups: list[list[int]] = [[] for _ in range(n)]
-    obs_log, act_log = [], []
+    obs_log, act_log, feat_log = [], [], []
     joint = np.zeros((n, 2), np.int64)
     for _ in range(horizon):
         plain = featurize(lay, state)
@@ -77,7 +82,10 @@ def team_games(layout: str, split: str = "train", games_per_partner: int = 10, s
         joint[:, SEER] = partner.act(state, seen)
         obs_log.append(seen[:, SEER].copy())
         act_log.append(joint[:, SEER].copy())
+        orders = eng.orders.copy()  # the order each step was played for (a serve draws the next)
         res = eng.step(state, joint, check=False)
+        by_order = ingredients_by_order(res.events, orders, eng.kinds)
+        feat_log.append(event_features(by_order.code, by_order.flags).sum(axis=1))
         for g, s, kind, paid in tracker.update(state, res):
             soups[g].append(soup_symbol(s, kind, paid))
         cook.observe(joint, res)
@@ -85,7 +93,7 @@ def team_games(layout: str, split: str = "train", games_per_partner: int = 10, s
     members = partner.game_members
     return TeamGames(layout, [styles[j].name for j in members], np.asarray([styles[j].label for j in members]),
                      soups, np.concatenate(obs_log), np.concatenate(act_log),
-                     np.tile(np.arange(n), horizon))
+                     np.tile(np.arange(n), horizon), np.stack(feat_log, axis=1))
 
 
 __all__ = ["TeamGames", "team_games", "SOUP_SYMBOLS", "soup_symbol", "SIGNALS", "KINDS"]

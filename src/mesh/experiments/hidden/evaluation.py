@@ -54,7 +54,7 @@ from mesh.experiments.hidden.report import (  # one list of cooks for playing an
     SWITCHED,
     mean_soups,
 )
-from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY
+from mesh.experiments.hidden.train import BASE, BR, FROM_SCRATCH, GENERALIST, HISTORY
 from mesh.paths import atomic_write_text, portable_path, repo_root
 from mesh.policies import artifacts
 
@@ -210,7 +210,7 @@ def evaluate_layout(layout: str, split: str, games: int, seeds: tuple[int, ...],
     ident.update({f"switch:{n}": identification(cells[f"switch:{n}"], switch=True) for n in ("hidden-adapt", "hidden-mesh")})
     costs = {n: step_cost(layout, maker(n, library)) for n in COST_AGENTS}
     recipe = recipe_of(layout, library)
-    held = (BASE,) if recipe != "scratch" else ()
+    held = (BASE,) if recipe not in FROM_SCRATCH else ()
     steps = {n: _steps(layout, n, library) for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
     record, _ = load_models(layout, library)
     return {"layout": layout, "split": split, "games": games, "seeds": list(seeds), "best_single": best, "recipe": recipe,
@@ -223,6 +223,8 @@ def recipe_of(layout: str, library: artifacts.Library = None) -> str:
     """The responses' recipe (``mesh run hidden-train --recipe``), read from ``hidden_br_0``'s seed-0 manifest."""
     path = artifacts.artifact_path("train", layout, artifacts.seeded_name(BR.format(c=0), 0), ".json", library=library)
     m = artifacts.read_manifest(path)
+    if m.get("recipe") == "bc":  # the paper's: against a found strategy's BC model, with its IRL reward
+        return "bc"
     if "start" not in m:
         return "scratch"
     if "memory" in m:
@@ -352,7 +354,7 @@ def main(config: Config) -> int:
         for res in out["results"]:  # JSON written before results named their recipe: read it from the library
             if "recipe" not in res:
                 res["recipe"] = recipe_of(res["layout"], config.library)
-                held = (BASE,) if res["recipe"] != "scratch" else ()
+                held = (BASE,) if res["recipe"] not in FROM_SCRATCH else ()
                 res["ppo_steps"] = {n: _steps(res["layout"], n, config.library)
                                     for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
         out["command"] = cmd

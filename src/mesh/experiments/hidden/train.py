@@ -2,7 +2,7 @@
 
 Per kitchen and PPO training seed S (``mesh run hidden-train --out src/mesh/pretrained``), all from
 a random start against the scripted partners of the *training* split of the kitchen's family
-(:mod:`mesh.experiments.hidden.family`). On the signal kitchens the reward is by order, with the 2019
+(:mod:`mesh.experiments.hidden.family`; the ``--recipe bc`` responses against BC models of them). On the signal kitchens the reward is by order, with the 2019
 shaping paid only for the ordered ingredient (:class:`mesh.learn.games.TrainingGames`); on the
 handover kitchens the cook always plays chef 0 and is paid the team's shaping (it never touches a
 pot itself). The cooks:
@@ -20,7 +20,14 @@ pot itself). The cooks:
   the history window, so that a response could remember a signal once the partner has left its cell)
   ``--recipe shaped`` (the fine-tune paid the 2019 shaping for the ordered ingredient again, annealed
   to 0 over it) and ``--recipe scratch`` (each response from a random start, ``--steps`` steps), all
-  kept to reproduce that choice;
+  kept to reproduce that choice; ``--recipe bc`` is the paper's (the 2019 pipeline's ``strategy_<k>``):
+  per found strategy j, MaxEnt IRL fits θ_j over the 6 event features on the team games recognised as
+  j (:mod:`mesh.experiments.hidden.irl`, ``hidden_irl_theta.json``), and the response is trained from a
+  random start for ``--steps`` steps with the BC model ``hidden_bc_<j>`` as its fixed partner, paid the
+  soups plus θ_j rescaled to largest weight 5 (:data:`mesh.learn.pipeline.STRATEGY_REWARD`) and the
+  family's annealed shaping. It is saved under the name the recognition record gives strategy j
+  (``hidden_br_<c>`` where its partners are class c's) and needs ``hidden_models`` in ``--out``
+  (trained first when named too);
 * ``hidden_generalist`` (2 × ``--steps``): every training partner; as many steps as the base and both
   responses together (or both scratch responses), which is all an adaptive cook over the responses
   holds (equal total compute);
@@ -29,7 +36,9 @@ pot itself). The cooks:
   convention off past soups.
 
 Trainings are resumable (a rerun continues from the work folder's checkpoint in the cache) and
-deterministic by their seeds. Files: ``<out>/train/<layout>/<name>[-sS].pt`` with a manifest.
+deterministic by their seeds. Files: ``<out>/train/<layout>/<name>[-sS].pt`` with a manifest (a
+``--recipe bc`` response's names its BC partner, θ and their hashes; θ of every strategy is in
+``hidden_irl_theta.json``).
 """
 
 from __future__ import annotations
@@ -41,15 +50,19 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from mesh.agents.bc_agent import BCAgent
 from mesh.errors import MeshError
 from mesh.experiments import ConfigError, command_line
-from mesh.experiments.hidden import models
+from mesh.experiments.hidden import irl, models
 from mesh.experiments.hidden.family import FAMILIES, LAYOUTS, family_of
+from mesh.learn.irl_features import FEATURE_NAMES
+from mesh.learn.pipeline import STRATEGY_REWARD
 from mesh.learn.population_ppo import ActorAsBC, finetune_config
 from mesh.learn.ppo import PolicyJob, PPOConfig, train_many
 from mesh.learn.shaping import RewardConfig
 from mesh.paths import cache_dir
 from mesh.policies import artifacts
+from mesh.policies.bc import BCPolicy
 
 STEPS = 1_000_000
 BASE = "hidden_base"
@@ -57,7 +70,8 @@ BR = "hidden_br_{c}"
 GENERALIST = "hidden_generalist"
 HISTORY = "hidden_history"
 MODELS = "hidden_models"  # MESH from data: recognition and a BC human model per found strategy
-RECIPES = ("finetune", "shaped", "memory", "scratch")  # the first is the default, chosen on validation partners
+RECIPES = ("finetune", "shaped", "memory", "scratch", "bc")  # the first is the default, chosen on validation partners
+FROM_SCRATCH = ("scratch", "bc")  # recipes whose responses start from a random actor (no hidden_base)
 NAMES = (MODELS, BASE, *(BR.format(c=c) for c in range(2)), GENERALIST, HISTORY)  # two classes in every family
 
 
@@ -70,15 +84,57 @@ def ppo_config(steps: int, seed: int, layout: str | None = None) -> PPOConfig:
     return PPOConfig(total_steps=steps, seed=seed, ent_coef=0.02, checkpoint_every=250_000, reward=reward)
 
 
+@dataclass(frozen=True)
+class BCSource:
+    """What a ``--recipe bc`` response trains against: found strategy j's BC model and IRL weights."""
+
+    strategy: int
+    partner: str  # hidden_bc_<j>
+    path: Path
+    sha256: str  # of the BC model file
+    theta: list[float]  # θ_j, raw (per event)
+    theta_sha256: str
+    cloned_from: list[str]  # the training partners whose games the BC model and θ_j were fitted on
+
+
+def bc_source(layout: str, name: str, root: Path) -> BCSource:
+    """The BC model and θ of the strategy whose response ``name`` is, in the library ``root`` (one
+    sentence naming the command to run when something is missing)."""
+    folder = Path(root) / "train" / layout
+    rec_path = folder / f"{models.RECOGNITION}.json"
+    if not rec_path.is_file():
+        raise MeshError(f"--recipe bc trains each response against a found strategy's BC model, and {root} holds "
+                        f"none of {layout}; fit them first (mesh run hidden-train --out {root} --layout {layout} "
+                        f"--name {MODELS}) or add --name {MODELS}.")
+    record = json.loads(rec_path.read_text())
+    if name not in record["responses"]:
+        raise MeshError(f"no strategy found in {layout}'s team games has {name} as its response (theirs: "
+                        f"{', '.join(record['responses'])}); --recipe bc trains one response per found strategy.")
+    j = record["responses"].index(name)
+    bc = folder / f"{models.BC.format(j=j)}.pt"
+    doc = irl.current(layout, root)
+    if not bc.is_file() or doc is None or str(j) not in doc["theta"]:
+        what = bc.name if not bc.is_file() else f"a current {irl.THETA}.json"
+        raise MeshError(f"{name} on {layout} needs {what} in {root}; run mesh run hidden-train --out {root} "
+                        f"--layout {layout} --recipe bc --name {MODELS} --name {name}.")
+    theta = [float(v) for v in doc["theta"][str(j)]]
+    return BCSource(j, models.BC.format(j=j), bc, hashlib.sha256(bc.read_bytes()).hexdigest(), theta,
+                    irl.theta_sha256(theta), sorted(p for p, c in record["partner_cluster"].items() if c == j))
+
+
 def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | None = None,
          recipe: str = "finetune", root: Path | None = None) -> PolicyJob:
     """``members``: the partners of a found strategy (a ``hidden_cluster_<j>`` response); ``root``: the
-    library the base is read from (a ``finetune`` response starts from ``hidden_base`` of its seed)."""
+    library the base is read from (a ``finetune`` response starts from ``hidden_base`` of its seed) and,
+    with ``recipe="bc"``, the BC models and θ (:func:`bc_source`)."""
     fam = family_of(layout)
     label = int(name.rsplit("_", 1)[1]) if name.startswith("hidden_br_") else None
+    response = label is not None or members is not None or name.startswith("hidden_cluster_")
+    seat = None if fam.name == "signal" else fam.cook_seat  # the signal kitchens fix the seats by their orders
+    if response and recipe == "bc":
+        return _bc_job(layout, name, steps, seed, root, seat)
     partners = [s for s in fam.styles_of("train") if (label is None or s.label == label)
                 and (members is None or s.name in members)]
-    response = label is not None or members is not None
     start, base_hash = None, None
     if response and recipe in ("finetune", "shaped", "memory"):
         cfg = finetune_config(steps // 2, seed)
@@ -98,15 +154,41 @@ def _job(layout: str, name: str, steps: int, seed: int, members: list[str] | Non
     work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-{key}"
     tag = f"-{label}" if label is not None else (f"-{name}" if members is not None else "")
     partner = fam.partner(partners, seed=10_000 + seed, name=f"{fam.partner_tag}:train{tag}")
-    seat = None if fam.name == "signal" else fam.cook_seat  # the signal kitchens fix the seats by their orders
     return PolicyJob(layout, partner, cfg, work, init_policy=start, memory=memory, seat=seat)
 
 
-def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, command: str) -> Path:
-    """The trained actor and its manifest in the library ``root``."""
+def _bc_job(layout: str, name: str, steps: int, seed: int, root: Path | None, seat: int | None) -> PolicyJob:
+    """The paper's response to a found strategy: from a random start, the strategy's BC model as the
+    fixed partner, the soups + θ_j (rescaled) + the family's annealed shaping (:func:`ppo_config`).
+
+    On the signal kitchens the BC models play the seer as the scripted partners do: they were fitted on
+    the seer's features with its order appended (:mod:`mesh.experiments.hidden.data`), which is the view
+    :class:`mesh.learn.games.TrainingGames` gives the partner there, so they show the order in their
+    strategy's convention (a BC model with the matched scripted cook serves nearly as many paid soups as
+    its partners do, and with the wrong cook almost none)."""
+    if root is None:
+        raise MeshError("--recipe bc needs the library holding the BC models (--out).")
+    src = bc_source(layout, name, root)
+    base = ppo_config(steps, seed, layout)
+    cfg = replace(base, reward=replace(base.reward, kind="strategy", theta=src.theta, **STRATEGY_REWARD))
+    key = hashlib.sha256(json.dumps([layout, name, cfg.to_dict(), "bc", src.partner, src.sha256, src.theta_sha256,
+                                     seat], sort_keys=True).encode()).hexdigest()[:12]
+    work = cache_dir() / "runs" / f"hidden-{name}-{layout}-s{seed}-bc-{key}"
+    partner = BCAgent(BCPolicy.load(src.path), seed=10_000 + seed, name=src.partner)
+    return PolicyJob(layout, partner, cfg, work, seat=seat)
+
+
+def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, command: str,
+         source: BCSource | None = None) -> Path:
+    """The trained actor and its manifest in the library ``root`` (``source``: a ``--recipe bc``
+    response's partner and θ)."""
     file = artifacts.seeded_name(name, seed)
     payload = dict(result.payload)
     extra = {}
+    if source is not None:
+        extra.update(recipe="bc", partner=source.partner, partner_sha256=source.sha256, strategy=source.strategy,
+                     theta=source.theta, theta_features=list(FEATURE_NAMES), theta_file=f"{irl.THETA}.json",
+                     theta_sha256=source.theta_sha256, cloned_from=source.cloned_from)
     if job.memory is not None:
         fam = family_of(layout)
         payload["memory"] = {"tokens": list(fam.tokens), "window": fam.window_size}
@@ -117,7 +199,7 @@ def save(layout: str, name: str, seed: int, result, job: PolicyJob, root: Path, 
     pt = artifacts.save_model(folder / f"{file}.pt", payload)
     artifacts.write_manifest(folder / f"{file}.json", command, seed, dict(result.metrics), job.config.to_dict(),
                              kind="hidden-order cook", layout=layout, protocol="train", name=file,
-                             partners=job.partner.members, **extra)
+                             partners=getattr(job.partner, "members", None) or [job.partner.name], **extra)
     return pt
 
 
@@ -134,6 +216,26 @@ def _progress(title: str, total: int, every: float = 0.1):
     return report
 
 
+def _bc_sources(layout: str, names: list[str], root: Path, command: str) -> dict[str, BCSource]:
+    """``--recipe bc`` on one kitchen: θ of its found strategies (fitted now when absent or made on other
+    strategies) and the partner and θ of each response to train: the requested ``hidden_br_<c>`` and
+    every found strategy's own ``hidden_cluster_<j>``."""
+    rec_path = Path(root) / "train" / layout / f"{models.RECOGNITION}.json"
+    if not rec_path.is_file():
+        bc_source(layout, BR.format(c=0), root)  # the one sentence naming the command
+    record = json.loads(rec_path.read_text())
+    t0 = time.perf_counter()
+    doc, fitted = irl.ensure(layout, root, command)
+    if fitted:
+        print(f"wrote {Path(root) / 'train' / layout / irl.THETA}.json ({time.perf_counter() - t0:.0f}s)", flush=True)
+    for j, unit in doc["theta_unit"].items():
+        print(f"  θ_{j} ({record['responses'][int(j)]}, unit): "
+              + ", ".join(f"{n}={v:+.2f}" for n, v in zip(FEATURE_NAMES, unit, strict=True)), flush=True)
+    wanted = [n for n in names if n.startswith("hidden_br_")]
+    wanted += [r for r in record["responses"] if r.startswith("hidden_cluster_")]
+    return {n: bc_source(layout, n, root) for n in wanted}
+
+
 @dataclass
 class Config:
     """``mesh run hidden-train``'s options."""
@@ -146,7 +248,9 @@ class Config:
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
     recipe: str = field(default="finetune", metadata={
         "help": "responses: finetune (from hidden_base; chosen on validation partners), shaped (the same with the "
-                "order's shaping), memory (base and responses seeing the history window) or scratch (from a random start)"})
+                "order's shaping), memory (base and responses seeing the history window), scratch (from a random "
+                "start) or bc (the paper's: from a random start against each found strategy's BC model, paid its "
+                "IRL reward; needs hidden_models)"})
 
     def __post_init__(self) -> None:
         bad = [x for x in self.family if x not in FAMILIES]
@@ -166,8 +270,9 @@ class Config:
 
 def main(config: Config) -> int:
     """Every requested cook of every kitchen and seed, into ``out``: first each kitchen's found
-    strategies and BC models (``hidden_models``), then per seed the responses together in one batch
-    (with any found strategy's own response), each generalist in its own."""
+    strategies and BC models (``hidden_models``), with ``--recipe bc`` then each kitchen's θ (fitted
+    when absent or made on other strategies) and every response's BC model checked, then per seed the
+    responses together in one batch (with any found strategy's own response), each generalist in its own."""
     cmd = command_line("hidden-train", config)
     families = config.family or list(FAMILIES)
     layouts = config.layout or [lay for f in families for lay in FAMILIES[f].layouts]
@@ -184,11 +289,16 @@ def main(config: Config) -> int:
             for j, r in enumerate(record["responses"]):
                 if r.startswith("hidden_cluster_"):
                     clusters[layout][r] = sorted(p for p, c in record["partner_cluster"].items() if c == j)
+    sources: dict[str, dict[str, BCSource]] = {lay: {} for lay in layouts}
+    if config.recipe == "bc" and (MODELS in names or any(n.startswith("hidden_br_") for n in names)):
+        for layout in layouts:  # every kitchen's models and θ checked before anything trains
+            sources[layout] = _bc_sources(layout, names, config.out, cmd)
     for seed in seeds:  # every kitchen's seed 0 first
         for layout in layouts:
-            base = [n for n in names if n == BASE and config.recipe != "scratch"]
-            groups = [base, [n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]),
-                      [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
+            base = [n for n in names if n == BASE and config.recipe not in FROM_SCRATCH]
+            responses = (list(sources[layout]) if config.recipe == "bc"
+                         else [n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]))
+            groups = [base, responses, [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
             for group in (g for g in groups if g):
                 jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n), config.recipe, config.out)
                         for n in group]
@@ -196,10 +306,11 @@ def main(config: Config) -> int:
                 results = train_many(jobs, progress=_progress(f"{layout} seed {seed}: {', '.join(group)}",
                                                               jobs[0].config.total_steps))
                 for n, job, res in zip(group, jobs, results, strict=True):
-                    path = save(layout, n, seed, res, job, config.out, cmd)
+                    path = save(layout, n, seed, res, job, config.out, cmd, sources[layout].get(n))
                     print(f"wrote {path} ({job.config.total_steps} steps, final soups "
                           f"{res.metrics.get('final_soups_mean')}, {time.perf_counter() - t0:.0f}s)", flush=True)
     return 0
 
 
-__all__ = ["Config", "main", "NAMES", "BASE", "RECIPES", "BR", "GENERALIST", "HISTORY", "MODELS", "ppo_config", "STEPS"]
+__all__ = ["Config", "main", "NAMES", "BASE", "RECIPES", "FROM_SCRATCH", "BR", "GENERALIST", "HISTORY", "MODELS",
+           "BCSource", "bc_source", "ppo_config", "STEPS"]

@@ -4,7 +4,7 @@
 ``coin`` cook, which knows no convention, so each partner both uses and clears onions) and keeps,
 per game, what a lab would log: the partner's features and actions, and every onion the partner took
 off the divider as a symbol of the extended subtask alphabet (:data:`SYMBOLS`: which counter, used
-or cleared away). :class:`HandoverDataBelief` is Algorithm 2's belief with a BC model of the partner
+or cleared away) and the team's IRL event features per step. :class:`HandoverDataBelief` is Algorithm 2's belief with a BC model of the partner
 per found strategy as its human models: the log-likelihood of the partner's moves under each.
 """
 
@@ -21,6 +21,7 @@ from mesh.experiments.hidden.handover.belief import HandoverTracker
 from mesh.experiments.hidden.handover.cooks import HandoverCook
 from mesh.experiments.hidden.handover.kitchens import COOK, PARTNER, HandoverKitchen, kitchen
 from mesh.experiments.hidden.handover.partners import HandoverPartner, styles_of
+from mesh.learn.irl_features import event_features
 from mesh.policies.bc import BCPolicy
 
 COUNTERS = ("top", "bottom", "other")
@@ -48,7 +49,7 @@ def team_games(layout: str, split: str = "train", games_per_partner: int = 10, s
     tracker = HandoverTracker(kitchen(layout))
     tracker.reset(n)
     seqs: list[list[int]] = [[] for _ in range(n)]
-    obs_log, act_log = [], []
+    obs_log, act_log, feat_log = [], [], []
     joint = np.zeros((n, 2), np.int64)
     for _ in range(horizon):
         obs = featurize(lay, state)
@@ -57,13 +58,15 @@ def team_games(layout: str, split: str = "train", games_per_partner: int = 10, s
         obs_log.append(obs[:, PARTNER].copy())
         act_log.append(joint[:, PARTNER].copy())
         res = eng.step(state, joint, check=False)
+        feat_log.append(event_features(res.events.code, res.events.flags).sum(axis=1))
         for g, counter, used in tracker.update(state, res):
             seqs[g].append(symbol(counter, used))
         cook.observe(joint, res)
         partner.observe(joint, res)
     members = partner.game_members
     return TeamGames(layout, [styles[j].name for j in members], np.asarray([styles[j].label for j in members]),
-                     seqs, np.concatenate(obs_log), np.concatenate(act_log), np.tile(np.arange(n), horizon))
+                     seqs, np.concatenate(obs_log), np.concatenate(act_log), np.tile(np.arange(n), horizon),
+                     np.stack(feat_log, axis=1))
 
 
 class HandoverDataBelief:
