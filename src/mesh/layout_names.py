@@ -22,6 +22,14 @@ LAYOUT_ALIASES = {
     "counter_circuit_o_1order": "counter_circuit",
 }
 
+# The testbed's kitchens (mesh.experiments.hidden.family; tests/cli/test_bad_inputs.py compares them): the
+# robot plays chef 0 on all of them. On the signal kitchens their hidden orders say so (chef 1 sees them);
+# on the handover kitchens nothing in the layout does, so the seat is fixed here, for the study and the CLI.
+SIGNAL_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
+HANDOVER_KITCHENS = ("handover_wall", "handover_tall", "handover_wide", "handover_corners")
+TESTBED_KITCHENS = SIGNAL_KITCHENS + HANDOVER_KITCHENS
+FIXED_AGENT_SEATS = {name: 0 for name in HANDOVER_KITCHENS}  # layout -> the agent's chef, whatever the study says
+
 SHIPPED = Path(__file__).resolve().parent / "env" / "layouts"  # the package's .layout files
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.\-]{1,80}$")
 

@@ -60,6 +60,19 @@ REFUSALS = [  # (arguments, status, what the one line says)
      "unknown cook mode 'dice'; the modes are matched:0, matched:1,"),
     (["evaluate", "--agent", "signal-cook:adaptive", "--partner", "signal-switch:left-onion-test9x", "--layout",
       "signal_split"], 2, "unknown signalling partner 'left-onion-test9x'"),
+    (["evaluate", "--agent", "handover-cook:dice", "--partner", "handover:test", "--layout", "handover_wall"], 2,
+     "unknown cook mode 'dice'; the modes are matched:0, matched:1, top, bottom, coin, adaptive, permuted, "
+     "oracle:<t>."),
+    (["evaluate", "--agent", "handover-cook:onion", "--partner", "handover:test", "--layout", "handover_tall"], 2,
+     "unknown cook mode 'onion'"),
+    (["evaluate", "--agent", "handover-cook:adaptive", "--partner", "handover-switch:left-onion-test0", "--layout",
+      "handover_wide"], 2, "unknown handover partner 'left-onion-test0'; name a split (train, validation, test) or "
+                           "a style (top-taker-test0, bottom-taker-train3, ...)."),
+    (["evaluate", "--agent", "handover-cook:adaptive", "--partner", "signal:test", "--layout", "handover_wall"], 2,
+     "agent 'signal' plays only on signal_split, signal_corridor, signal_ring, signal_room (not handover_wall)"),
+    (["evaluate", "--agent", "mesh", "--partner", "handover:test", "--layout", "handover_corners"], 2,
+     "agent 'mesh' does not play on the handover kitchen handover_corners; there the agents are handover:<split|style>, "
+     "handover-cook:<mode>, handover-switch:<split|style>, hidden-adapt,"),
     (["evaluate", "--agent", "baseline", "--partner", "h_proxy", "--layout", "no-such-kitchen.layout"], 2, "layout file 'no-such-kitchen.layout' does not exist."),
     (["evaluate", "--agent", "baseline", "--layout", "cramped_room", "--partner", "h_chef:nosuch:0"], 2,
      "Invalid value for '--partner': no held-out chef 'nosuch:0' on cramped_room"),
@@ -146,7 +159,8 @@ def test_agents_that_exist_pass(name):
 
 def test_the_table_says_what_the_registry_says():
     from mesh.agents.registry import agent_forms, agent_layouts
-    from mesh.experiments.hidden.kitchens import LAYOUTS
+    from mesh.experiments.hidden.family import HANDOVER, LAYOUTS, SIGNAL
+    from mesh.layout_names import FIXED_AGENT_SEATS, HANDOVER_KITCHENS, SIGNAL_KITCHENS
 
     registered = agent_forms()
     assert set(registered) == set(AGENT_FORMS)
@@ -155,11 +169,38 @@ def test_the_table_says_what_the_registry_says():
         n: AGENT_FORMS[n] for n, f in registered.items() if f is not None}
     assert {n: agent_layouts(n) for n in registered if agent_layouts(n)} == AGENT_LAYOUTS
     assert HIDDEN_KITCHENS == LAYOUTS
+    assert (SIGNAL_KITCHENS, HANDOVER_KITCHENS) == (SIGNAL.layouts, HANDOVER.layouts)
+    assert FIXED_AGENT_SEATS == {lay: HANDOVER.cook_seat for lay in HANDOVER.layouts}  # the study's fixed seat
 
 
-@pytest.mark.parametrize("name", ["signal:test", "signal-cook:adaptive", "signal-cook:matched:0", "hidden-adapt",
-                                  "hidden_br:1", "signal-switch:train"])
+def test_the_partner_styles_and_cook_modes_are_the_testbeds():
+    from mesh.experiments.hidden.family import FAMILIES
+
+    for fam in FAMILIES.values():
+        assert {agent_problem(f"{fam.partner_tag}:{s.name}", list(fam.layouts)) for s in fam.styles_of()} == {None}
+        assert {agent_problem(n, list(fam.layouts)) for n in fam.scripted} == {None}
+        assert agent_problem(f"{fam.cook_tag}:oracle:40", list(fam.layouts)) is None
+
+
+@pytest.mark.parametrize("name", ["signal:test", "signal-cook:adaptive", "signal-cook:matched:0", "signal-switch:train"])
 def test_the_hidden_order_agents_pass_on_their_kitchens(name):
+    signal = [lay for lay in HIDDEN_KITCHENS if lay.startswith("signal_")]
+    assert agent_problem(name, signal) is None
+    assert "plays only on signal_split" in agent_problem(name, ["cramped_room"])
+    assert "(not handover_wall)" in agent_problem(name, ["handover_wall"])
+
+
+@pytest.mark.parametrize("name", ["handover:test", "handover:top-taker-test0", "handover-cook:adaptive",
+                                  "handover-cook:top", "handover-switch:bottom-taker-train3"])
+def test_the_handover_agents_pass_on_their_kitchens(name):
+    handover = [lay for lay in HIDDEN_KITCHENS if lay.startswith("handover_")]
+    assert agent_problem(name, handover) is None
+    assert "plays only on handover_wall, handover_tall, handover_wide, handover_corners (not signal_split)" in \
+        agent_problem(name, ["signal_split"])
+
+
+@pytest.mark.parametrize("name", ["hidden-adapt", "hidden_br:1", "hidden_generalist", "hidden-mesh-permuted"])
+def test_the_trained_testbed_cooks_pass_on_both_families(name):
     assert agent_problem(name, list(HIDDEN_KITCHENS)) is None
     assert "plays only on signal_split" in agent_problem(name, ["cramped_room"])
 
@@ -210,6 +251,7 @@ def test_a_training_seed_is_checked_only_where_it_chooses_a_policy(tmp_path, mon
 
     assert train_seed_problem(["baseline", "h_proxy"], ["cramped_room"], (1, 2)) is None  # shipped seeds
     assert train_seed_problem(["greedy", "h_proxy"], ["cramped_room"], (9,)) is None  # no PPO policy played
+    assert train_seed_problem(["handover-cook:top", "handover:test"], ["handover_wall"], (9,)) is None  # scripted
     hidden = train_seed_problem(["hidden_generalist"], ["signal_split"], (3,))  # the testbed's shipped cooks: 0, 1, 2
     assert "trained with seed 3" in hidden and "`mesh run hidden-train --out DIR --layout signal_split --seed 3`" in hidden
     assert "trained with seed 7" in train_seed_problem(["mesh", "h_proxy"], ["cramped_room"], (0, 7))

@@ -81,6 +81,12 @@ def test_bad_names_are_refused_in_one_line_before_anything_heavy_loads(tmp_path)
         ["play", "--agent", "nope"],
         ["play", "--partner", "gt:server99", "--layout", "cramped_room"],
         ["play", "--layout", "signal_split"],
+        ["watch", "--agent", "handover-cook:dice", "--partner", "handover:test", "--layout", "handover_wall"],
+        ["watch", "--agent", "signal-cook:adaptive", "--partner", "handover:test", "--layout", "handover_wall"],
+        ["watch", "--agent", "handover-cook:top", "--partner", "handover:test", "--layout", "handover_tall",
+         "--agent-index", "1"],
+        ["demo", "--layout", "handover_wide"],
+        ["play", "--layout", "handover_corners"],
     ]
     results, loaded = _refused(*([*c, "--out", str(tmp_path / "o")] if c[0] != "play" else c for c in lines))
     for words, (status, err) in zip(lines, results, strict=True):
@@ -89,6 +95,10 @@ def test_bad_names_are_refused_in_one_line_before_anything_heavy_loads(tmp_path)
     assert "unknown agent 'nope'" in results[0][1] and "no ground-truth partner 'nobody'" in results[1][1]
     assert "plays only on the hidden-order kitchens" in results[3][1]
     assert "unknown cook mode 'dice'" in results[4][1] and "the agent is chef 0" in results[6][1]
+    assert "unknown cook mode 'dice'; the modes are matched:0, matched:1, top, bottom," in results[13][1]
+    assert "plays only on the hidden-order kitchens (signal_split" in results[14][1]
+    assert "handover kitchen handover_tall the agent is chef 0" in results[15][1]
+    assert "a testbed kitchen" in results[16][1] and "testbed's kitchens (handover_corners)" in results[17][1]
     assert not {m.split(".")[0] for m in loaded} & set(HEAVY)
     assert not (tmp_path / "o").exists()
 
@@ -96,16 +106,23 @@ def test_bad_names_are_refused_in_one_line_before_anything_heavy_loads(tmp_path)
 def test_the_light_name_list_is_the_registrys():
     from mesh.agents.registry import agent_names as registered
     from mesh.experiments.hidden.cooks import MODES
-    from mesh.experiments.hidden.kitchens import LAYOUTS
+    from mesh.experiments.hidden.family import LAYOUTS
+    from mesh.experiments.hidden.handover.cooks import MODES as HANDOVER_MODES
 
     assert set(agent_names.LIBRARY_FORMS) | set(agent_names.HIDDEN_FORMS) == set(registered())
     assert agent_names.HIDDEN_LAYOUTS == LAYOUTS
     assert {m.replace("<c>", "0") for m in MODES} | {"matched:1"} == set(agent_names.COOK_MODES)
+    assert {m.replace("<c>", "0") for m in HANDOVER_MODES} | {"matched:1"} == set(agent_names.HANDOVER_COOK_MODES)
     for name in ("gt-adapt", "gt:cook4", "gt:test", "baseline", "greedy:0.1", "bc:0", "h_chef:asymmetric_advantages-test-17:0"):
         assert agent_names.problem(name, "asymmetric_advantages") is None, name
     for name in ("signal:test", "signal:left-tomato-test4", "signal-cook:oracle:50", "hidden-adapt", "greedy"):
         assert agent_names.problem(name, "signal_split") is None, name
+    for name in ("handover:test", "handover:bottom-taker-train3", "handover-switch:validation",
+                 "handover-cook:oracle:50", "handover-cook:bottom", "hidden-adapt", "hidden_br:1", "greedy"):
+        assert agent_names.problem(name, "handover_wall") is None, name
+    assert "plays only on the handover kitchens" in agent_names.problem("handover-cook:top", "signal_split")
     assert not agent_names.keeps_belief("signal-cook:coin") and agent_names.keeps_belief("signal-cook:adaptive")
+    assert not agent_names.keeps_belief("handover-cook:top") and agent_names.keeps_belief("handover-cook:oracle:9")
 
 
 def test_mesh_play_serves_its_page_before_torch_loads():

@@ -92,8 +92,9 @@ def command(
     layouts = list(layout or (LAYOUTS[:1] if short else LAYOUTS))
     bad = [lay for lay in layouts if lay in HIDDEN_LAYOUTS]
     if bad:
-        raise typer.BadParameter(f"{bad[0]} is the hidden-order kitchen, which the demo plays with --hidden; "
-                                 f"--layout names a kitchen with a ground-truth pool ({', '.join(LAYOUTS)}, ...).",
+        which = ("the hidden-order kitchen, which the demo plays with --hidden" if bad[0] == HIDDEN_LAYOUT
+                 else "a testbed kitchen, which `mesh watch` shows")
+        raise typer.BadParameter(f"{bad[0]} is {which}; --layout names a kitchen with a ground-truth pool ({', '.join(LAYOUTS)}, ...).",
                                  param_hint="'--layout'")
     folder = output_folder(out, "demo", force)
     with loading("mesh demo"):

@@ -15,8 +15,11 @@ import typer
 
 import mesh
 from mesh.layout_names import (
+    HANDOVER_KITCHENS,
     LAYOUT_ALIASES,
+    SIGNAL_KITCHENS,
     STUDY_LAYOUTS,
+    TESTBED_KITCHENS,
     imported_layout_names,
     layout_names,
     unknown_layout_message,
@@ -112,24 +115,35 @@ AGENT_FORMS: dict[str, str | None] = {
     "h_all": None, "h_chef": "<trial_id>:<player>", "h_population": None, "h_proxy": None, "mesh": None,
     "mesh-adapt": None, "mesh-bayes": None, "mesh-bc": None, "mesh-complement": None, "popgen": None,
     "random": None, "stay": None, "strategy": "<k>",
-    # the hidden-order testbed (mesh.experiments.hidden.agents); the registry holds no form for these
+    # the testbed (mesh.experiments.hidden.agents), both families; the registry holds no form for these
+    "handover": "<split|style>", "handover-cook": "<mode>", "handover-switch": "<split|style>",
     "hidden-adapt": None, "hidden-mesh": None, "hidden-mesh-permuted": None, "hidden-permuted": None,
     "hidden_br": "<c>", "hidden_generalist": None, "hidden_history": None, "signal": "<split|style>",
     "signal-cook": "<mode>", "signal-switch": "<split|style>",
 }
 AGENT_FORMS = dict(sorted(AGENT_FORMS.items()))
-# the kitchens with hidden orders (mesh.experiments.hidden.kitchens.LAYOUTS): the only layouts of their agents
-HIDDEN_KITCHENS = ("signal_split", "signal_corridor", "signal_ring", "signal_room")
-# the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those)
+# the testbed's kitchens (mesh.experiments.hidden.family.LAYOUTS): the only layouts of its agents; the
+# signal family's have hidden orders, the handover family's a convention the state erases
+HIDDEN_KITCHENS = TESTBED_KITCHENS
+# the names that play only on some layouts (the registry's `layouts=`; `mesh evaluate --all` plays those):
+# the trained cooks on every testbed kitchen, each family's partners and scripted cooks on its own
 AGENT_LAYOUTS: dict[str, tuple[str, ...]] = {
-    name: HIDDEN_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
-                                       "hidden_br", "hidden_generalist", "hidden_history", "signal", "signal-cook",
-                                       "signal-switch")}
-ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen, the hidden-order ones too
-# signal-cook:<mode> (mesh.experiments.hidden.cooks.MODES, <c> spelled out) and signal:<split|style>
+    **{name: TESTBED_KITCHENS for name in ("hidden-adapt", "hidden-mesh", "hidden-mesh-permuted", "hidden-permuted",
+                                           "hidden_br", "hidden_generalist", "hidden_history")},
+    **{name: SIGNAL_KITCHENS for name in ("signal", "signal-cook", "signal-switch")},
+    **{name: HANDOVER_KITCHENS for name in ("handover", "handover-cook", "handover-switch")}}
+AGENT_LAYOUTS = dict(sorted(AGENT_LAYOUTS.items()))
+ANY_LAYOUT = ("greedy", "random", "stay")  # scripted: they play on every kitchen, the testbed's too
+# <family>-cook:<mode> (mesh.experiments.hidden.cooks.MODES and .handover.cooks.MODES, <c> spelled out)
 COOK_MODES = ("matched:0", "matched:1", "onion", "tomato", "coin", "adaptive", "permuted", "oracle:<t>")
+HANDOVER_COOK_MODES = ("matched:0", "matched:1", "top", "bottom", "coin", "adaptive", "permuted", "oracle:<t>")
+# <family>:<split|style>: a split, or one style of .partners.draw_styles (.handover.partners.draw_styles)
 SIGNAL_SPLITS = ("train", "validation", "test")
-SIGNAL_STYLE = re.compile(r"^left-(onion|tomato)-(train|validation|test)\d+$")  # .partners.draw_styles' names
+SIGNAL_STYLE = re.compile(r"^left-(onion|tomato)-(train|validation|test)\d+$")
+HANDOVER_STYLE = re.compile(r"^(top|bottom)-taker-(train|validation|test)\d+$")
+# each family's partner and cook names: (cook modes, partner style, the partners' word, two styles for example)
+FAMILY_NAMES = {"signal": (COOK_MODES, SIGNAL_STYLE, "signalling", "left-onion-test0, left-tomato-train2"),
+                "handover": (HANDOVER_COOK_MODES, HANDOVER_STYLE, "handover", "top-taker-test0, bottom-taker-train3")}
 # the entry points whose names AGENT_FORMS holds; a plugin beyond them may register any name
 KNOWN_PLUGINS = ("mesh.experiments.ground_truth.agents", "mesh.experiments.hidden.agents")
 GT_SPLITS = ("train", "validation", "test", "irl")  # gt:<split> (mesh.experiments.ground_truth.agents)
@@ -208,8 +222,10 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
                 f"--layout, or --all for all of them.")
     on_hidden = [lay for lay in layouts if lay in HIDDEN_KITCHENS]
     if on_hidden and own is None and base not in ANY_LAYOUT:
-        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n in AGENT_LAYOUTS)
-        return (f"agent '{name}' does not play on the hidden-order kitchen {on_hidden[0]}; there the agents are "
+        there = on_hidden[0]
+        hidden = ", ".join(_spelled(n, AGENT_FORMS[n]) for n, lays in AGENT_LAYOUTS.items() if there in lays)
+        what = "hidden-order kitchen" if there in SIGNAL_KITCHENS else "handover kitchen"
+        return (f"agent '{name}' does not play on the {what} {there}; there the agents are "
                 f"{hidden} (and {', '.join(ANY_LAYOUT)}).")
     form = AGENT_FORMS[base]
     if form is None:
@@ -225,13 +241,16 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
         return f"agent '{base}' needs {base}:{form}" + (f", e.g. {base}:{example}." if example else ".")
     if form == "<c>" and not (arg.isdigit() and int(arg) < 2):
         return f"agent '{name}': the part after the colon is a convention class, {base}:0 or {base}:1."
-    if base == "signal-cook":
+    family = base.partition("-")[0]
+    if base.endswith("-cook") and family in FAMILY_NAMES:
+        modes = FAMILY_NAMES[family][0]
         kind, _, t = arg.partition(":")
-        ok = arg in COOK_MODES or (kind == "oracle" and t.isdigit())
-        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(COOK_MODES)}."
-    if form == "<split|style>" and arg not in SIGNAL_SPLITS and not SIGNAL_STYLE.match(arg):
-        return (f"unknown signalling partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
-                f"(left-onion-test0, left-tomato-train2, ...).")
+        ok = arg in modes or (kind == "oracle" and t.isdigit())
+        return None if ok else f"unknown cook mode '{arg}'; the modes are {', '.join(modes)}."
+    if form == "<split|style>" and arg not in SIGNAL_SPLITS and not FAMILY_NAMES[family][1].match(arg):
+        _, _, word, examples = FAMILY_NAMES[family]
+        return (f"unknown {word} partner '{arg}'; name a split ({', '.join(SIGNAL_SPLITS)}) or a style "
+                f"({examples}, ...).")
     for lay in layouts:
         if form == "<k>":
             if not arg.isdigit():
@@ -261,8 +280,8 @@ def agent_problem(name: str, layouts: list[str], protocol: str = "train", librar
 
 
 # the names whose agents are no PPO policy of the library: a training seed does not choose them
-SEEDLESS = ("bc", "bc_all", "greedy", "gt", "h_all", "h_chef", "h_population", "h_proxy", "random", "signal",
-            "signal-cook", "signal-switch", "stay")
+SEEDLESS = ("bc", "bc_all", "greedy", "gt", "h_all", "h_chef", "h_population", "h_proxy", "handover", "handover-cook",
+            "handover-switch", "random", "signal", "signal-cook", "signal-switch", "stay")
 
 
 def train_seed_problem(names: list[str], layouts: list[str], seeds: tuple[int, ...], protocol: str = "train",

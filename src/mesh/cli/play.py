@@ -42,8 +42,9 @@ def command(
     layouts = tuple(dict.fromkeys(layout or STUDY_LAYOUTS))
     hidden = [lay for lay in layouts if lay in HIDDEN_LAYOUTS]
     if hidden:
-        raise typer.BadParameter(f"mesh play does not offer the hidden-order kitchens ({hidden[0]}); watch them with "
-                                 "`mesh watch --layout signal_split ...`.", param_hint="'--layout'")
+        raise typer.BadParameter(f"mesh play does not offer the testbed's kitchens ({hidden[0]}); watch them with "
+                                 f"`mesh watch --layout {hidden[0]} ...`, or play them in a study "
+                                 "(`mesh study serve`).", param_hint="'--layout'")
     agents = tuple(dict.fromkeys(agent or AGENTS))
     partners = tuple(dict.fromkeys(partner or PARTNERS))
     for lay in layouts:

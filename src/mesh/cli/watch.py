@@ -19,6 +19,7 @@ from mesh.cli.options import layout as layout_option
 from mesh.cli.outputs import check_output
 from mesh.cli.progress import loading, stderr_console
 from mesh.errors import MeshError
+from mesh.layout_names import HANDOVER_KITCHENS, SIGNAL_KITCHENS
 from mesh.paths import atomic_write_text, cache_dir, portable_path
 
 LIVE_EVERY = 10  # steps between redraws of the live lines
@@ -141,9 +142,9 @@ def scene_for(agents: list[tuple[str, str]], partners: list[str], layout: str) -
     """A :class:`Scene` with its class names: the hidden-order testbed's conventions on its kitchens, a
     ground-truth pool's classes where a ``gt`` name plays."""
     if layout in HIDDEN_LAYOUTS:
-        from mesh.experiments.hidden.partners import CLASSES  # noqa: PLC0415  heavy: the testbed (numba)
+        from mesh.experiments.hidden.family import family_of  # noqa: PLC0415  heavy: the testbed (numba)
 
-        return Scene(layout, agents, partners, list(CLASSES))
+        return Scene(layout, agents, partners, list(family_of(layout).classes))
     if any(n.startswith("gt") for n in [*partners, *(a for _, a in agents)]):
         classes, test = pool_names(layout)
         return Scene(layout, agents, partners, classes, test)
@@ -171,11 +172,13 @@ def play_and_show(scene: Scene, games: int, seed: int, agent_index: int, horizon
 
 
 def seat(agent_index: int | None, layout: str) -> int:
-    """The agent's chef: as given (0 or 1; on a hidden-order kitchen only chef 0, who does not see the
-    orders), else chef 0."""
+    """The agent's chef: as given (0 or 1; on a testbed kitchen only chef 0: on a hidden-order kitchen the
+    one who does not see the orders, on a handover kitchen the one who hands onions over), else chef 0."""
     if layout in HIDDEN_LAYOUTS and agent_index == 1:
-        raise typer.BadParameter(f"on the hidden-order kitchen {layout} the agent is chef 0; chef 1, the partner, "
-                                 "sees the orders.", param_hint="'--agent-index'")
+        why = "sees the orders" if layout in SIGNAL_KITCHENS else "takes the onions from a handover counter"
+        kind = "hidden-order" if layout in SIGNAL_KITCHENS else "handover"
+        raise typer.BadParameter(f"on the {kind} kitchen {layout} the agent is chef 0; chef 1, the partner, {why}.",
+                                 param_hint="'--agent-index'")
     return agent_index or 0
 
 
@@ -277,11 +280,12 @@ def report(runs: list, written: list[Path], quiet: bool) -> None:
 def command(
     ctx: typer.Context,
     agent: str = typer.Option(..., "--agent", help="Agent name (gt-adapt, mesh, mesh-adapt, baseline, "
-                              "signal-cook:adaptive, ...)."),
+                              "signal-cook:adaptive, handover-cook:adaptive, ...)."),
     partner: str = typer.Option(..., "--partner", help="Partner name (gt:test, gt:server4, h_proxy, h_population, "
-                                "signal:test, ...)."),
+                                "signal:test, handover:test, ...)."),
     layout: str = typer.Option(..., "--layout", callback=layout_option(), help="The kitchen (also the "
-                               "hidden-order kitchens signal_split, signal_corridor, signal_ring, signal_room)."),
+                               f"hidden-order kitchens {', '.join(SIGNAL_KITCHENS)} and the handover kitchens "
+                               f"{', '.join(HANDOVER_KITCHENS)})."),
     beside: str | None = typer.Option(None, "--beside", help="A second agent played with the same partners, "
                                       "for the table (e.g. baseline)."),
     games: int = typer.Option(1, "--games", min=1, help="Games (with a population partner: per member)."),

@@ -51,7 +51,8 @@ def simulate(
                                             "rounds (repeatable; default: the config's)."),
     human_agent: str | None = typer.Option(None, "--human-agent", help="The agent every simulated participant "
                                            "plays (default: greedy:0.15; on the hidden-order kitchens signal:train "
-                                           "as the seer, signal-cook:adaptive as the cook)."),
+                                           "as the seer, signal-cook:adaptive as the cook; on the handover kitchens "
+                                           "handover:train in chef 1's seat, handover-cook:adaptive in chef 0's)."),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Simulated participants through the real server protocol (bots over HTTP and WebSocket)."""
