@@ -13,6 +13,7 @@ from mesh.cli.options import choice, trial_layout
 from mesh.cli.outputs import check_existing_database, check_output
 from mesh.cli.progress import loading, progress, quiet_for
 from mesh.errors import DataError, MeshError
+from mesh.layout_names import LAYOUT_ALIASES, STUDY_LAYOUTS
 from mesh.paths import atomic_write, cache_dir, datasets_dir, portable_path
 
 app = typer.Typer(no_args_is_help=True)
@@ -42,12 +43,14 @@ def _check_trial_id(trial_id: str) -> None:
 
 
 def _load(rebuild: bool = False, split: str | None = None, layouts: list[str] | None = None, quiet: bool = False):
-    """The trials, read from the cache's store; fetched (with a note) and imported with a bar the first time."""
+    """The trials, read from the cache's store; fetched (with a note) and imported with a bar the first time.
+    Layouts imported from a study alone (``mesh data import --study``) need no 2019 trials: nothing is fetched."""
     from mesh.data.source import source_dir  # noqa: PLC0415  heavy: numpy, the data floor
     from mesh.data.trials import _store_path, load_trials  # noqa: PLC0415  heavy: as above
 
+    only_imported = bool(layouts) and not {LAYOUT_ALIASES.get(x, x) for x in layouts or ()} & set(STUDY_LAYOUTS)
     with progress("loading the trials", quiet=quiet):
-        if _store_path().exists() and not rebuild:
+        if (_store_path().exists() or only_imported) and not rebuild:
             return load_trials(split=split, layouts=layouts)
         try:
             source_dir(download=False)

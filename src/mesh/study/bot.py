@@ -5,7 +5,11 @@ random keys without reading the state), pressing a key only when its action is n
 answers the questionnaires from :class:`AnswerModel`. On a hidden-order kitchen (the testbed's
 ``signal_*`` layouts) it plays, by default, a signalling partner (:data:`TESTBED_AGENTS`) in the
 seer's seat and the adaptive scripted cook in the cook's; there its agent is given the order the
-frames carry (to the seer only) and each step's events (:mod:`mesh.study.frame_events`).
+frames carry (to the seer only) and each step's events (:mod:`mesh.study.frame_events`). On a
+handover kitchen (``handover_*``) it plays a handover partner in chef 1's seat and the adaptive
+handover cook in chef 0's (:data:`HANDOVER_AGENTS`), its agent given each step's events too; the
+partner is one style of the split, drawn once per bot (:meth:`Bot.played_name`), so that simulated
+participants differ in their convention and each keeps its own over the rounds.
 
 Against a lockstep server (``lockstep = true``; the ``round`` message says so) the bot sends
 ``{"type": "step", "t": t}`` after its key for each frame, and its key times are the frame's
@@ -31,8 +35,10 @@ import websockets
 
 from mesh.agents import make_agent
 from mesh.agents.registry import agent_layouts
+from mesh.env.features import featurize
 from mesh.env.layout import load_layout, parse_layout
 from mesh.env.state import STAY
+from mesh.layout_names import HANDOVER_KITCHENS
 from mesh.study.frame_events import FrameStepper, order_obs
 from mesh.study.protocol import decode_state
 
@@ -41,6 +47,8 @@ DEFAULT_HUMAN_AGENT = "greedy:0.15"
 # The simulated participant's agent on a hidden-order kitchen of the testbed, by its seat (the
 # agents the ``hidden`` plugin registers; human_agent, when given, is played everywhere instead).
 TESTBED_AGENTS = {"seer": "signal:train", "cook": "signal-cook:adaptive"}
+# ... and on a handover kitchen, by its chef (no orders there: the partner is chef 1, the cook chef 0)
+HANDOVER_AGENTS = {1: "handover:train", 0: "handover-cook:adaptive"}
 KEY_OF = {0: "ArrowUp", 1: "ArrowDown", 2: "ArrowRight", 3: "ArrowLeft", 5: " "}
 
 
@@ -137,6 +145,7 @@ class Bot:
         self.human_agent = human_agent
         self.seed = seed
         self.rng = np.random.default_rng(seed)
+        self._styles: dict[str, str] = {}  # a split's partner name -> the style this bot plays (played_name)
         self.answers = answers or AnswerModel(rng=np.random.default_rng(seed + 7))
         self.label_agents = label_agents or {}
         # ``await label_resolver(pid)`` -> {label: agent} for this participant (labels are counterbalanced;
@@ -239,12 +248,27 @@ class Bot:
 
     def agent_name(self, layout, human: int) -> str:  # noqa: ANN001 - a Layout
         """The agent this bot plays in chef ``human``'s seat on ``layout``: ``human_agent`` if given,
-        else on a testbed kitchen the seat's :data:`TESTBED_AGENTS`, else :data:`DEFAULT_HUMAN_AGENT`."""
+        else on a testbed kitchen the seat's :data:`TESTBED_AGENTS` (:data:`HANDOVER_AGENTS`), else
+        :data:`DEFAULT_HUMAN_AGENT`."""
         if self.human_agent is not None:
             return self.human_agent
         if layout.order_seer >= 0 and layout.name in (agent_layouts(TESTBED_AGENTS["seer"]) or ()):
             return TESTBED_AGENTS["seer" if human == layout.order_seer else "cook"]
+        if layout.name in HANDOVER_KITCHENS:
+            return HANDOVER_AGENTS[human]
         return DEFAULT_HUMAN_AGENT
+
+    def played_name(self, layout, human: int) -> str:  # noqa: ANN001 - a Layout
+        """:meth:`agent_name`, with the handover partner of a split (``handover:train``) made one of that
+        split's styles (``handover:<style>``): drawn once per bot from its seed, the same in every round."""
+        name = self.agent_name(layout, human)
+        if self.human_agent is not None or layout.name not in HANDOVER_KITCHENS or human != 1:
+            return name  # the partner's seat only (the cook's is a scripted cook)
+        if name not in self._styles:
+            styles = make_agent(name, layout).members  # the split's styles, by name
+            pick = np.random.default_rng([self.seed, 1]).integers(len(styles))  # self.rng's stream left as it is
+            self._styles[name] = f"{name.partition(':')[0]}:{styles[int(pick)]}"
+        return self._styles[name]
 
     async def play(self, ws, pair: bool = False) -> dict:
         """Play the current round over ``ws`` until the server reports it done.
@@ -262,7 +286,7 @@ class Bot:
         lockstep = False
         step_ms = 0.0
         info: dict = {}
-        stepper: FrameStepper | None = None  # a hidden-order kitchen: the agent observes each step
+        stepper: FrameStepper | None = None  # a testbed kitchen: the agent observes each step
         kinds: tuple[str, ...] = ()
         before = None  # the previous frame's state, order and own action
         while True:
@@ -287,9 +311,10 @@ class Bot:
                 info = {"layout": lm["name"], "label": msg.get("label", ""), "kind": msg["kind"]}
                 if self.human_agent == KEYS_ONLY:
                     continue
-                agent = make_agent(self.agent_name(layout, human), layout, seed=int(self.rng.integers(1 << 30)))
+                info["bot_agent"] = self.played_name(layout, human)  # what this bot plays
+                agent = make_agent(info["bot_agent"], layout, seed=int(self.rng.integers(1 << 30)))
                 agent.reset(layout, human)
-                if layout.order_seer >= 0:
+                if layout.order_seer >= 0 or layout.name in HANDOVER_KITCHENS:
                     stepper = FrameStepper(layout)
                     kinds = tuple(msg.get("order_kinds") or layout.order_kinds)
             elif kind == "s" and (agent is not None or self.human_agent == KEYS_ONLY):
@@ -302,7 +327,8 @@ class Bot:
                         res = stepper.between(before[0], state, human, before[2], before[1])
                         if res is not None:
                             agent.observe(None, res)
-                    a = int(agent.act(state, order_obs(layout, state, human, order, kinds))[0])
+                    obs = order_obs(layout, state, human, order, kinds) if kinds else featurize(layout, state)
+                    a = int(agent.act(state, obs)[0])
                     before = (state, order, a)
                 else:
                     a = int(agent.act(decode_state(msg["state"], layout), None)[0])

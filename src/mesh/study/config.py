@@ -16,6 +16,7 @@ from mesh.agents.registry import agent_names
 from mesh.env.layout import ONION_DISP, TOMATO_DISP, Layout, load_layout
 from mesh.env.orders import DEFAULT_KINDS, check_kinds
 from mesh.errors import LayoutError
+from mesh.layout_names import FIXED_AGENT_SEATS
 from mesh.study.errors import StudyConfigError
 from mesh.study.texts import mode_texts
 
@@ -26,6 +27,9 @@ MODES = ("human-agent", "human-human", "mixed")
 TEST_PID_RE = re.compile(r"[A-Za-z0-9_.\-]{1,64}")  # the form of any participant id (mesh.study.web.PID_RE)
 SEERS = (0, 1, "human", "agent")
 KIND_DISPENSERS = {"onion": ONION_DISP, "tomato": TOMATO_DISP}
+# The handover kitchens' partners (scripts of chef 1's seat): never the study's agent there, which sits
+# in chef 0's seat (FIXED_AGENT_SEATS); the participant plays the partner's side.
+SEAT_PARTNERS = ("handover", "handover-switch")
 
 
 @dataclass(frozen=True)
@@ -190,8 +194,11 @@ class StudyConfig:
         return next((o for o in self.layout_orders if o.layout == layout), None)
 
     def agent_seat(self, layout: str, position: int) -> int:
-        """The chef the agent plays on ``layout`` when the condition puts agents at ``position``: on a
+        """The chef the agent plays on ``layout`` when the condition puts agents at ``position``: on the
+        testbed's handover kitchens always its robot's (:data:`mesh.layout_names.FIXED_AGENT_SEATS`), on a
         hidden-order kitchen the seat its orders fix (:meth:`LayoutOrders.agent_seat`), else ``position``."""
+        if layout in FIXED_AGENT_SEATS:
+            return FIXED_AGENT_SEATS[layout]
         o = self.orders_for(layout)
         return position if o is None else o.agent_seat(position)
 
@@ -256,6 +263,7 @@ class StudyConfig:
                 raise StudyConfigError(f"unknown agent '{a}' in the study config; known agents: {', '.join(known)}.")
         if self.agent_index not in (0, 1):
             raise StudyConfigError("agent_index must be 0 or 1.")
+        self._validate_fixed_seats()
         if self.rules not in ("2019", "new"):
             raise StudyConfigError("rules must be '2019' or 'new'.")
         if len(self.likert) != 4:
@@ -283,6 +291,19 @@ class StudyConfig:
         if self.min_key_presses < 0 or self.max_games < 1 or not 0.05 <= self.flush_s <= 60:
             raise StudyConfigError("min_key_presses, max_games and flush_s must be sensible positive numbers.")
         self._validate_orders()
+
+    def _validate_fixed_seats(self) -> None:
+        """Refuse a handover partner (:data:`SEAT_PARTNERS`) as the agent of a handover kitchen's rounds
+        or tutorial: the agent plays chef 0 there, the cook's seat."""
+        plays = [(a, lay) for lay in self.layouts for a in self.agents] if self.has_agent_rounds else []
+        if self.tutorial:
+            plays.append((self.tutorial_agent, self.tutorial_layout))
+        for agent, layout in plays:
+            if layout in FIXED_AGENT_SEATS and agent.partition(":")[0] in SEAT_PARTNERS:
+                raise StudyConfigError(f"agent '{agent}' on {layout}: on the handover kitchens the agent plays "
+                                       f"chef {FIXED_AGENT_SEATS[layout]}, the cook, and '{agent}' is a partner "
+                                       f"(chef 1's script, the participant's side); name a cook, e.g. "
+                                       f"handover-cook:adaptive.")
 
     def _validate_orders(self) -> None:
         played = {*self.layouts, *self.pair_layouts, self.tutorial_layout}
@@ -312,8 +333,9 @@ class StudyConfig:
                 raise StudyConfigError(f"{where}: value must be a positive number of points (at most 1000).")
         fixed = [lay for lay in self.layouts if self.agent_seat(lay, 0) == self.agent_seat(lay, 1)]
         if self.counterbalance_agent_index and self.has_agent_rounds and len(fixed) == len(self.layouts):
-            raise StudyConfigError("counterbalance_agent_index cannot cross the chef positions: on hidden-order "
-                                   "kitchens the orders fix the seats (seer = 0 or 1 in [orders.<layout>] frees them).")
+            raise StudyConfigError("counterbalance_agent_index cannot cross the chef positions: every layout fixes "
+                                   "the seats (on hidden-order kitchens the orders fix the seats, seer = 0 or 1 in "
+                                   "[orders.<layout>] frees them; on handover kitchens the agent is always chef 0).")
 
 
 def _orders(value: Any, where: str) -> tuple[LayoutOrders, ...]:

@@ -12,7 +12,8 @@ A participant's *slot* (0, 1, ...) fixes their condition. Slots come in blocks; 
 * the labels: a cyclic rotation ``w``; agent ``j`` is shown as ``labels[(j + w) % K]``;
 * optionally the AI chef's position (``counterbalance_agent_index``): chef 0 or chef 1. On a
   hidden-order kitchen the orders fix the seats instead (:meth:`StudyConfig.agent_seat`: the
-  participant sees the orders, the agent cooks), whatever the position.
+  participant sees the orders, the agent cooks), and on a handover kitchen the agent is always chef 0
+  (:data:`mesh.layout_names.FIXED_AGENT_SEATS`), whatever the position.
 
 Over every complete block each cell of each of those factors is equally frequent
 (:func:`balance_counts`, :func:`is_balanced`). The server hands out the lowest free slot and takes

@@ -73,7 +73,8 @@ def simulate(participants: int, db_url: str, *, config: str | None = None, effec
     layouts of that mode's rounds. The result counts the rounds in which no soup was served
     (``zero_soup_rounds``). ``jitter_s`` pauses every bot message at random up to that long (the
     test that the data do not depend on speed). ``human_agent``: what every bot plays (default: a noisy
-    greedy cook, and on the testbed's hidden-order kitchens :data:`mesh.study.bot.TESTBED_AGENTS`).
+    greedy cook, on the testbed's hidden-order kitchens :data:`mesh.study.bot.TESTBED_AGENTS` and on its
+    handover kitchens :data:`mesh.study.bot.HANDOVER_AGENTS`).
     """
     extra: dict[str, Any] = {}
     if mode is not None:

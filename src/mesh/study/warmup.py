@@ -60,7 +60,7 @@ def warm_up(cfg: StudyConfig, step: Callable[[str], None] | None = None) -> None
             continue
         hashes = set()
         positions = [0, 1] if cfg.counterbalance_agent_index else [cfg.agent_index]
-        for ai in sorted({cfg.agent_seat(layout, p) for p in positions}):  # hidden-order kitchens fix the seat
+        for ai in sorted({cfg.agent_seat(layout, p) for p in positions}):  # the testbed's kitchens fix the seat
             agent, files = build_agent(name, eng.layout, seed=0)
             hashes.add(agent_hash(agent, files))
             agent.reset(eng.layout, ai)
