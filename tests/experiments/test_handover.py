@@ -386,7 +386,8 @@ REFUSALS = [  # (arguments, what the one line says); every one a usage error (st
     (["evaluate", "--agent", "signal-cook:coin", "--partner", "handover:test", "--layout", LAYOUT],
      f"agent 'signal-cook' plays only on signal_split, signal_corridor, signal_ring, signal_room (not {LAYOUT})"),
     (["evaluate", "--agent", "baseline", "--partner", "handover:test", "--layout", LAYOUT],
-     f"agent 'baseline' does not play on the handover kitchen {LAYOUT}; there the agents are hidden-adapt,"),
+     f"agent 'baseline' does not play on the handover kitchen {LAYOUT}; there the agents are "
+     "handover:<split|style>, handover-cook:<mode>, handover-switch:<split|style>, hidden-adapt,"),
 ]
 
 
