@@ -1,4 +1,4 @@
-"""Choose the hidden-order testbed's response recipe on the validation partners (never the test split).
+"""Choose the testbed's response recipe on the validation partners (never the test split).
 
 Five candidates, each with the same total compute per adaptive cook (2 × S PPO steps):
 ``scratch`` (each response trained from a random start for S steps), ``finetune`` (a base cook
@@ -16,7 +16,9 @@ the label-given adaptive cook over them, with the validation partners.
 
 (each LIB made by ``mesh run hidden-train --out LIB --seed 0 --recipe NAME``). ``--family handover``
 chooses the handover family's recipe the same way, on its kitchens
-(``benchmarks/results/hidden_handover_recipe_validation.json``). A larger budget,
+(``benchmarks/results/hidden_handover_recipe_validation.json``: ``scratch``, ``finetune`` and ``bc``,
+the paper's IRL + PPO with each found strategy's BC model as partner, whose θ cosine between the two
+strategies is kept per kitchen). A larger budget,
 ``scratch-6M`` (S = 6M, generalists 12M) against ``finetune``, is in
 ``benchmarks/results/hidden_recipe_validation_6M.json`` (``--candidate finetune=LIB_B
 --candidate scratch-6M=LIB_F --json ...``).
@@ -26,11 +28,13 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 import numpy as np
 
 from mesh.experiments.hidden import evaluation as ev
 from mesh.experiments.hidden.family import FAMILIES
+from mesh.experiments.hidden.irl import THETA
 from mesh.experiments.hidden.play import play_cell
 from mesh.paths import atomic_write_text
 
@@ -39,7 +43,11 @@ def measure(library: str, layout: str, seeds: tuple[int, ...], games: int) -> di
     cells = {n: ev.cell_dict(play_cell(layout, ev.maker(n, library), "validation", games, seeds))
              for n in ("hidden_br:0", "hidden_br:1", "hidden-adapt")}
     cells["matched"], cells["wrong"] = ev.matched_wrong(cells)
-    return {n: float(np.mean(cells[n]["soups"])) for n in ("matched", "wrong", "hidden-adapt")}
+    out = {n: float(np.mean(cells[n]["soups"])) for n in ("matched", "wrong", "hidden-adapt")}
+    theta = Path(library) / "train" / layout / f"{THETA}.json"
+    if theta.is_file():  # a `--recipe bc` library: how far apart its strategies' IRL rewards point
+        out["theta_cosine"] = float(json.loads(theta.read_text())["metrics"]["theta_cosine"][0][1])
+    return out
 
 
 def main() -> None:
