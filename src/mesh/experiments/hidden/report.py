@@ -261,6 +261,16 @@ def goal_lines(out: dict) -> list[str]:
                   f"On the validation partners (seed {', '.join(map(str, recipe['seeds']))}, "
                   f"`benchmarks/hidden_recipe.py`), the label-given adaptive cook over each candidate's responses "
                   f"served, over the kitchens, {means} soups a game; `{recipe['chosen']}` was taken for the shipped library."]
+        cos = [k[r]["theta_cosine"] for k in recipe["kitchens"].values() for r in k if "theta_cosine" in k[r]]
+        bc = [r for r in recipe["adaptive_mean"] if any("theta_cosine" in k[r] for k in recipe["kitchens"].values())]
+        if cos:
+            wrong = [k[bc[0]]["matched"] - k[bc[0]]["wrong"] for k in recipe["kitchens"].values()]
+            lines += ["", f"`{bc[0]}` is the paper's recipe: per found strategy, MaxEnt IRL weights θ over the 6 event "
+                      f"features from its team games, and PPO with that strategy's BC model as the partner. Its two "
+                      f"strategies' θ point {min(cos):+.2f} to {max(cos):+.2f} (cosine) apart, and its matched − wrong "
+                      f"is {min(wrong):+.2f} to {max(wrong):+.2f} soups. The features count events (onions into pots, "
+                      "dishes, soups), not the counter an onion came from, so θ cannot hold the convention; only the "
+                      "BC partner can."]
     seen = out.get("candidates", [])
     lines += ["", "## Candidates that reached the test split", "",
               f"The test ledger holds {len(seen)} evaluation(s) of the frozen test split by `mesh run hidden-eval`:", ""]
@@ -270,7 +280,8 @@ def goal_lines(out: dict) -> list[str]:
         return [*lines, *handover_missing(out)]
     lines += ["", "## What is not here", "",
               "- The responses are PPO fine-tunes against each strategy's partners; the paper's IRL + PPO-with-BC",
-              "  response per strategy is not built for this testbed.",
+              "  response per strategy (`mesh run hidden-train --recipe bc`) was a candidate on the handover",
+              "  family's validation partners only, not on these kitchens.",
               "- Algorithm 2 *as written* takes the robot's own policies as human models; here the seats differ",
               "  (the seer signals, the cook cooks), so a cook policy is no model of the seer and that variant",
               "  is undefined; MESH uses the BC models of the found strategies instead.",
@@ -359,10 +370,10 @@ def _row_of(res: dict, a: str, b: str) -> dict:
 
 def handover_missing(out: dict) -> list[str]:
     return ["", "## What is not here", "",
-            "- The responses are PPO against each class's partners; the paper's IRL + PPO-with-BC response per",
-            "  strategy is not built for this testbed.",
             "- Algorithm 2 *as written* (the robot's own policies as human models) is undefined with these",
-            "  asymmetric seats; MESH uses the BC models of the found strategies instead.", ""]
+            "  asymmetric seats (a cook's policy, on the onions' side of the wall, is no model of the partner",
+            "  on the pots' side); MESH uses the BC models of the found strategies instead.",
+            "- People: the study plays these kitchens (docs/study.md), but no human data of them exists yet.", ""]
 
 
 def lines(out: dict) -> list[str]:
