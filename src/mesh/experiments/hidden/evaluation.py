@@ -360,8 +360,11 @@ def main(config: Config) -> int:
                 held = (BASE,) if res["recipe"] not in FROM_SCRATCH else ()
                 res["ppo_steps"] = {n: _steps(res["layout"], n, config.library)
                                     for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
-        out["command"] = cmd
-        out["sources"] = [portable_command(part["command"]) for part in parts]
+        if len(parts) == 1 and "sources" in parts[0]:  # a joined file again: its report re-rendered, provenance kept
+            out["sources"] = parts[0]["sources"]
+        else:
+            out["command"] = cmd
+            out["sources"] = [portable_command(part["command"]) for part in parts]
         holm_all(out["results"])
         if config.json:  # the joined file without the per-game choices (identification is already computed)
             for res in out["results"]:
