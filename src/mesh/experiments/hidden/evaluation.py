@@ -360,8 +360,8 @@ def main(config: Config) -> int:
                 held = (BASE,) if res["recipe"] not in FROM_SCRATCH else ()
                 res["ppo_steps"] = {n: _steps(res["layout"], n, config.library)
                                     for n in (*held, BR.format(c=0), BR.format(c=1), GENERALIST, HISTORY)}
-        if len(parts) == 1 and "sources" in parts[0]:  # a joined file again: its report re-rendered, provenance kept
-            out["sources"] = parts[0]["sources"]
+        if len(parts) == 1:  # one file: its report re-rendered, its provenance kept
+            out["sources"] = parts[0].get("sources", [])
         else:
             out["command"] = cmd
             out["sources"] = [portable_command(part["command"]) for part in parts]

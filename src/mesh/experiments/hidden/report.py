@@ -15,6 +15,8 @@ import numpy as np
 from mesh.experiments.hidden.family import HANDOVER, SIGNAL, family_of
 from mesh.experiments.hidden.partners import CLASSES, SPLIT_SIZES
 
+QUARTER_STEP = 100  # a quarter of the 400-step game: where the identification goal is read
+
 REVEALS = (0, 50, 100, 200, 400)
 CROSS = ("matched", "wrong", "hidden_generalist", "hidden_history", "hidden-adapt", "hidden-permuted",
          "hidden-mesh", "hidden-mesh-permuted", "oracle@0")
@@ -361,7 +363,34 @@ def handover_finding_lines(out: dict) -> list[str]:
             f"(≥ max(1.5, 20 %), Holm-significant) holds in {oracle_wins} of {n}.",
             f"- MESH from data names the partner's class in {min(q):.0%}–{max(q):.0%} of games by step 100; its soups "
             f"are {min(mesh):+.2f} to {max(mesh):+.2f} from the best single policy's, ahead of the history generalist "
-            f"after Holm in {ahead} of {n} kitchens and behind in {behind}.", ""]
+            f"after Holm in {ahead} of {n} kitchens and behind in {behind}.", *_mesh_short(res_all),
+            *_switch_lines(res_all), ""]
+
+
+def _mesh_short(res_all: list[dict]) -> list[str]:
+    """Where MESH from data is not ahead of the history generalist after Holm: what its belief did there."""
+    out = []
+    for r in res_all:
+        if _row_of(r, "hidden-mesh", "hidden_history")["verdict_holm"] == "wins":
+            continue
+        mine, given = (r["identification"][n][str(QUARTER_STEP)]["accuracy"] for n in ("hidden-mesh", "hidden-adapt"))
+        gap = _row_of(r, "hidden-mesh", "hidden-adapt")
+        out.append(f"- Where MESH is not ahead (`{r['layout']}`): the history generalist serves "
+                   f"{mean_soups(r, 'hidden_history'):.2f} soups, MESH {mean_soups(r, 'hidden-mesh'):.2f} and the "
+                   f"label-given cook over the same responses {mean_soups(r, 'hidden-adapt'):.2f} ({gap['diff']:+.2f} "
+                   f"for MESH, {gap['verdict_holm']} after Holm): MESH's belief, from the BC models, names the class "
+                   f"in {mine:.0%} of games by step {QUARTER_STEP}, the label-given belief in {given:.0%}.")
+    return out
+
+
+def _switch_lines(res_all: list[dict]) -> list[str]:
+    """What a partner that swaps its convention half-way does to the adaptive cooks."""
+    drop = [mean_soups(r, "hidden-mesh") - mean_soups(r, "switch:hidden-mesh") for r in res_all]
+    new = [r["identification"]["switch:hidden-mesh"]["400"]["accuracy"] for r in res_all]
+    gen = sum(mean_soups(r, "switch:hidden-mesh") > mean_soups(r, "switch:hidden_generalist") for r in res_all)
+    return [f"- A partner that swaps its convention at step 200 costs MESH {min(drop):.2f} to {max(drop):.2f} soups; "
+            f"by step 400 its belief names the new class in {min(new):.0%}–{max(new):.0%} of games (the belief keeps "
+            f"the first half's evidence), yet it serves more than the plain generalist in {gen} of {len(res_all)} kitchens."]
 
 
 def _row_of(res: dict, a: str, b: str) -> dict:
