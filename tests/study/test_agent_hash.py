@@ -22,7 +22,8 @@ from mesh.study.agent_files import BUILTIN, UNKNOWN, agent_hash, build_agent, fi
 from mesh.study.export import load_tidy
 from mesh.study.game import Game
 
-SCRIPTED = {"random", "stay", "greedy", "signal", "signal-switch", "signal-cook"}
+SCRIPTED = {"random", "stay", "greedy", "signal", "signal-switch", "signal-cook", "handover", "handover-switch",
+            "handover-cook"}
 HEX16 = re.compile(r"[0-9a-f]{16}")
 
 
@@ -32,7 +33,8 @@ def _instance(name: str, layout: str) -> str:
         return "h_chef:" + load_population(layout).names[0]
     return {"bc": "bc:0", "strategy": "strategy:0", "gt_br": "gt_br:0", "gt": "gt:test", "hidden_br": "hidden_br:0",
             "signal": "signal:test", "signal-switch": "signal-switch:test",
-            "signal-cook": "signal-cook:adaptive"}.get(name, name)
+            "signal-cook": "signal-cook:adaptive", "handover": "handover:test", "handover-switch": "handover-switch:test",
+            "handover-cook": "handover-cook:adaptive"}.get(name, name)
 
 
 @pytest.fixture(scope="module")

@@ -22,9 +22,10 @@ from mesh.policies import artifacts
 BUILTIN = "builtin"  # the hash of a scripted agent: it reads no trained artefact
 UNKNOWN = "unknown"  # an agent that is not scripted yet read no library file (never a library agent)
 # the modules of scripted agents (their behaviour is code, no trained file): the library's and the
-# hidden-order testbed's signalling partners and cooks
+# testbed's partners and cooks of both families
 SCRIPTED_MODULES = ("mesh.env.agent", "mesh.agents.scripted", "mesh.experiments.hidden.partners",
-                    "mesh.experiments.hidden.cooks")
+                    "mesh.experiments.hidden.cooks", "mesh.experiments.hidden.handover.partners",
+                    "mesh.experiments.hidden.handover.cooks")
 
 
 def library_name(path: Path) -> str:
@@ -75,7 +76,7 @@ def agent_hash(agent: Agent, files: list[Path]) -> str:
     """A fingerprint of the artefacts an agent was built from (:func:`build_agent`'s files).
 
     :func:`files_hash` of those files; ``builtin`` for a scripted agent (``random``, ``stay``,
-    ``greedy``, the testbed's ``signal:<split>`` and ``signal-cook:<mode>``), which reads none; ``unknown`` for an agent that read no library file and is not scripted.
+    ``greedy``, the testbed's ``signal:<split>``, ``signal-cook:<mode>``, ``handover:<split>`` and ``handover-cook:<mode>``), which reads none; ``unknown`` for an agent that read no library file and is not scripted.
     """
     if files:
         return files_hash(files)
