@@ -385,6 +385,8 @@ REFUSALS = [  # (arguments, what the one line says); every one a usage error (st
      "(not cramped_room)"),
     (["evaluate", "--agent", "signal-cook:coin", "--partner", "handover:test", "--layout", LAYOUT],
      f"agent 'signal-cook' plays only on signal_split, signal_corridor, signal_ring, signal_room (not {LAYOUT})"),
+    (["evaluate", "--agent", "handover-cook:coin", "--partner", "handover:test", "--layout", LAYOUT, "--agent-index", "1"],
+     f"on {LAYOUT} the agent plays chef 0 only."),
     (["evaluate", "--agent", "baseline", "--partner", "handover:test", "--layout", LAYOUT],
      f"agent 'baseline' does not play on the handover kitchen {LAYOUT}; there the agents are "
      "handover:<split|style>, handover-cook:<mode>, handover-switch:<split|style>, hidden-adapt,"),
@@ -410,9 +412,9 @@ def test_the_command_lines_table_knows_the_handover_agents(capsys, tmp_path, mon
     ledger = tmp_path / "ledger.jsonl"
     monkeypatch.setenv(test_ledger.ENV, str(ledger))
     code, out, err = _cli(["evaluate", "--agent", "handover-cook:matched:0", "--partner", "handover:top-taker-test0",
-                           "--layout", LAYOUT, "--agent-index", "0", "--games", "1", "--horizon", "10", "--json"],
+                           "--layout", LAYOUT, "--games", "1", "--horizon", "10", "--json"],
                           capsys)
     assert code in (0, None), err
-    (row,) = json.loads(out)
+    (row,) = json.loads(out)  # both chefs asked for (the default), the cook's seat played: chef 0 only
     assert row["agent"] == "handover-cook:matched:0" and row["agent_index"] == 0 and row["games"] == 1
     assert [r["partners"] for r in test_ledger.read(ledger)] == [["handover:top-taker-test0"]]  # the test split's use

@@ -11,7 +11,7 @@ from mesh.cli.ledger import invocation, say_recorded
 from mesh.cli.options import agent_layouts, check_agent, choice, train_seed_problem
 from mesh.cli.options import layout as layout_option
 from mesh.cli.progress import loading, progress, quiet_for
-from mesh.layout_names import STUDY_LAYOUTS
+from mesh.layout_names import FIXED_AGENT_SEATS, STUDY_LAYOUTS
 from mesh.paths import portable_path
 
 _click = typer.core._click  # the click that typer >= 0.29 ships
@@ -64,6 +64,11 @@ def command(
         check_agent(name, option, layouts, protocol, library)
     if (why := train_seed_problem([agent, partner], layouts, train_seeds, protocol, library)) is not None:
         raise typer.BadParameter(why, ctx, param_hint="'--train-seed'")
+    # On a handover kitchen the agent is always the cook (chef 0); the partner's side has the pots.
+    fixed = [lay for lay in layouts if lay in FIXED_AGENT_SEATS and FIXED_AGENT_SEATS[lay] not in indices]
+    if fixed:
+        raise typer.BadParameter(f"on {fixed[0]} the agent plays chef {FIXED_AGENT_SEATS[fixed[0]]} only.", ctx,
+                                 param_hint="'--agent-index'")
     with loading("mesh evaluate", quiet=quiet_for(as_json)):
         from mesh.evaluate import test_ledger  # noqa: PLC0415  heavy: the evaluate floor
         from mesh.evaluate.harness import evaluate  # noqa: PLC0415  heavy: torch, numba
@@ -75,8 +80,10 @@ def command(
 
         if all_layouts and own is None:  # a plugin beyond the known ones may name its own layouts
             layouts = list(registry.agent_layouts(partner) or registry.agent_layouts(agent) or STUDY_LAYOUTS)
-        # On a kitchen with hidden orders the seats are fixed: the agent plays the chef who does not see them.
-        cells = [(lay, i) for lay in layouts for i in indices if load_layout(lay).order_seer != i]
+        # On a kitchen with hidden orders the seats are fixed: the agent plays the chef who does not see them;
+        # on a handover kitchen, the cook's.
+        cells = [(lay, i) for lay in layouts for i in indices
+                 if load_layout(lay).order_seer != i and FIXED_AGENT_SEATS.get(lay, i) == i]
         step(0, total=len(cells))
         for lay, i in cells:
             step(0, description=f"evaluating {agent} with {partner} on {lay} (chef {i})")
