@@ -22,6 +22,7 @@ from mesh.env.layout import load_layout
 from mesh.errors import MeshError
 from mesh.evaluate import test_ledger
 from mesh.experiments.hidden.agents import partner
+from mesh.experiments.hidden.evaluation import recipe_of
 from mesh.experiments.hidden.family import HANDOVER, family, family_of
 from mesh.experiments.hidden.handover.belief import OTHER, HandoverBelief, HandoverTracker
 from mesh.experiments.hidden.handover.cooks import HandoverCook
@@ -31,7 +32,7 @@ from mesh.experiments.hidden.handover.kitchens import COOK, LAYOUTS, PARTNER, ki
 from mesh.experiments.hidden.handover.partners import CLASSES, HandoverPartner, Style, draw_styles, styles_of
 from mesh.experiments.hidden.models import response_names
 from mesh.experiments.hidden.recognise import recognise
-from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY, _job
+from mesh.experiments.hidden.train import BASE, BR, GENERALIST, HISTORY, _job, recipe_for
 from mesh.learn.games import TrainingGames
 from mesh.learn.shaping import RewardConfig, TrainingReward
 from mesh.policies import artifacts
@@ -418,3 +419,10 @@ def test_the_command_lines_table_knows_the_handover_agents(capsys, tmp_path, mon
     (row,) = json.loads(out)  # both chefs asked for (the default), the cook's seat played: chef 0 only
     assert row["agent"] == "handover-cook:matched:0" and row["agent_index"] == 0 and row["games"] == 1
     assert [r["partners"] for r in test_ledger.read(ledger)] == [["handover:top-taker-test0"]]  # the test split's use
+
+
+def test_each_family_trains_and_ships_the_recipe_chosen_on_its_validation_partners():
+    assert recipe_for(LAYOUT) == "scratch" and recipe_for("signal_split") == "finetune"
+    assert recipe_for(LAYOUT, "bc") == "bc"  # --recipe given: that one
+    for lay in ("signal_split", *LAYOUTS):  # the shipped library was made by that default
+        assert recipe_of(lay) == recipe_for(lay), lay

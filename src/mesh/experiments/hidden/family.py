@@ -55,6 +55,7 @@ class Family:
     symbols: tuple[str, ...]
     data_belief: Callable  # (kitchen, models, layout) -> MESH's belief over BC models
     cook_seat: int = 0  # the robot's chef
+    recipe: str = "finetune"  # the responses' recipe, chosen on the family's validation partners (benchmarks/hidden_recipe.py)
 
     def styles_of(self, split: str | None = None) -> list:
         styles = self.draw_styles()
@@ -77,7 +78,7 @@ HANDOVER = Family(
     handover_kitchens.kitchen, handover_partners.draw_styles, handover_partners.HandoverPartner,
     handover_cooks.HandoverCook, handover_belief.HandoverBelief, handover_history.window, handover_history.TOKENS,
     handover_history.WINDOW, handover_data.team_games, handover_data.SYMBOLS,
-    lambda k, models, lay: handover_data.HandoverDataBelief(k, models), handover_kitchens.COOK)
+    lambda k, models, lay: handover_data.HandoverDataBelief(k, models), handover_kitchens.COOK, recipe="scratch")
 FAMILIES = {f.name: f for f in (SIGNAL, HANDOVER)}
 LAYOUTS = SIGNAL.layouts + HANDOVER.layouts  # every testbed kitchen
 

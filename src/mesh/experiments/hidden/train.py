@@ -15,8 +15,9 @@ pot itself). The cooks:
   responses;
 * ``hidden_br_<c>``: the best response to class c's training partners, ``hidden_base`` fine-tuned
   against them for ``--steps`` / 2 steps (the project's fine-tuning recipe,
-  :func:`mesh.learn.population_ppo.finetune_config`). The recipe was chosen on the validation
-  partners (``benchmarks/hidden_recipe.py``) over ``--recipe memory`` (base and responses also see
+  :func:`mesh.learn.population_ppo.finetune_config`), the signal family's recipe; the handover
+  family's is ``scratch`` (each family's default, :attr:`mesh.experiments.hidden.family.Family.recipe`). Each was chosen on the family's
+  validation partners (``benchmarks/hidden_recipe.py``) over ``--recipe memory`` (base and responses also see
   the history window, so that a response could remember a signal once the partner has left its cell)
   ``--recipe shaped`` (the fine-tune paid the 2019 shaping for the ordered ingredient again, annealed
   to 0 over it) and ``--recipe scratch`` (each response from a random start, ``--steps`` steps), all
@@ -251,8 +252,9 @@ class Config:
     seed: list[int] = field(default_factory=list, metadata={"help": "PPO training seeds (default 0 1 2)"})
     steps: int = field(default=STEPS, metadata={"help": "steps of each response (the generalists get twice)"})
     name: list[str] = field(default_factory=list, metadata={"help": f"cooks to train (default all: {', '.join(NAMES)})"})
-    recipe: str = field(default="finetune", metadata={
-        "help": "responses: finetune (from hidden_base; chosen on validation partners), shaped (the same with the "
+    recipe: str = field(default="", metadata={
+        "help": "responses (default: each family's, chosen on its validation partners: signal finetune, handover "
+                "scratch): finetune (from hidden_base), shaped (the same with the "
                 "order's shaping), memory (base and responses seeing the history window), scratch (from a random "
                 "start) or bc (the paper's: from a random start against each found strategy's BC model, paid its "
                 "IRL reward; needs hidden_models)"})
@@ -267,10 +269,15 @@ class Config:
         bad = [x for x in self.name if x not in NAMES]
         if bad:
             raise ConfigError(f"unknown testbed cook '{bad[0]}'; known: {', '.join(NAMES)}.")
-        if self.recipe not in RECIPES:
+        if self.recipe and self.recipe not in RECIPES:
             raise ConfigError(f"unknown recipe '{self.recipe}'; use {' or '.join(RECIPES)}.")
         if self.steps < 1 or any(s < 0 for s in self.seed):
             raise ConfigError("--steps must be at least 1 and --seed at least 0.")
+
+
+def recipe_for(layout: str, recipe: str = "") -> str:
+    """``recipe``, or by default the recipe chosen for the responses of ``layout``'s family."""
+    return recipe or family_of(layout).recipe
 
 
 def main(config: Config) -> int:
@@ -300,12 +307,13 @@ def main(config: Config) -> int:
             sources[layout] = _bc_sources(layout, names, config.out, cmd)
     for seed in seeds:  # every kitchen's seed 0 first
         for layout in layouts:
-            base = [n for n in names if n == BASE and config.recipe not in FROM_SCRATCH]
-            responses = (list(sources[layout]) if config.recipe == "bc"
+            recipe = recipe_for(layout, config.recipe)
+            base = [n for n in names if n == BASE and recipe not in FROM_SCRATCH]
+            responses = (list(sources[layout]) if recipe == "bc"
                          else [n for n in names if n.startswith("hidden_br_")] + list(clusters[layout]))
             groups = [base, responses, [n for n in names if n == GENERALIST], [n for n in names if n == HISTORY]]
             for group in (g for g in groups if g):
-                jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n), config.recipe, config.out)
+                jobs = [_job(layout, n, config.steps, seed, clusters[layout].get(n), recipe, config.out)
                         for n in group]
                 t0 = time.perf_counter()
                 results = train_many(jobs, progress=_progress(f"{layout} seed {seed}: {', '.join(group)}",
@@ -317,5 +325,5 @@ def main(config: Config) -> int:
     return 0
 
 
-__all__ = ["Config", "main", "NAMES", "BASE", "RECIPES", "FROM_SCRATCH", "BR", "GENERALIST", "HISTORY", "MODELS",
+__all__ = ["Config", "main", "recipe_for", "NAMES", "BASE", "RECIPES", "FROM_SCRATCH", "BR", "GENERALIST", "HISTORY", "MODELS",
            "BCSource", "bc_source", "ppo_config", "STEPS"]
