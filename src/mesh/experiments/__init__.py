@@ -61,7 +61,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
     "hidden-eval": ("mesh.experiments.hidden.evaluation",
                     "Evaluate the hidden-order testbed: cross-play, MESH from data against every control, reveal times."),
     "hidden-train": ("mesh.experiments.hidden.train",
-                     "Train the hidden-order testbed's cooks: a response per convention and the two generalists."),
+                     "Train the testbed's cooks: a response per convention and the two generalists, for either family."),
     "irl-rewards": ("mesh.experiments.irl_rewards",
                     "Fit the MaxEnt IRL rewards θ_k of every strategy of a layout (irl_theta.json), outside the pipeline."),
     "library-report": ("mesh.experiments.library_report",

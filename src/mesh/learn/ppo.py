@@ -385,7 +385,7 @@ class PPOBatch:
 def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
               progress: Callable[[dict], None] | None = None,
               evaluate: Callable[[dict], tuple[float, float]] | None = None, eval_every: int = 500_000,
-              init_policy=None, memory=None) -> PPOResult:
+              init_policy=None, memory=None, seat: int | None = None) -> PPOResult:
     """Train one policy on ``layout`` with the fixed ``partner``; resume from ``workdir``'s checkpoint if any.
 
     With ``config.init_actor == "bc"`` the actor starts as ``init_policy`` (a
@@ -393,9 +393,10 @@ def train_ppo(layout: str, partner: Agent, config: PPOConfig, workdir: Path,
     ``config.actor_warmup_steps`` steps, only the critic learns. ``evaluate(payload) -> (reward
     position 0, reward position 1)``, when given, runs every ``eval_every`` env steps into the curve
     (``eval_p0``, ``eval_p1``); its time counts in ``wall_s``. ``memory``: an
-    :class:`mesh.learn.history.EventWindow` the policy also sees.
+    :class:`mesh.learn.history.EventWindow` the policy also sees; ``seat``: the learner's chef in every
+    game (default: either, by the games' draw).
     """
-    job = PolicyJob(layout, partner, config, Path(workdir), init_policy, memory)
+    job = PolicyJob(layout, partner, config, Path(workdir), init_policy, memory, seat=seat)
     report = None if progress is None else (lambda _j, row: progress(row))
     return _train([job], report, evaluate, eval_every)[0]
 
