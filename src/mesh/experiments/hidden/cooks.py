@@ -38,10 +38,57 @@ class UnknownCookError(MeshError):
     """A cook mode that is not one of :data:`MODES`."""
 
 
-class SignalCook(Agent):
+class ReadingCook(Agent):
+    """What the scripted cooks of both families share: the class each game's cook plays (a fixed
+    one, the oracle's revealed one, or the belief's likelier one, permuted or not; None while it
+    guesses), the belief for the identification curves and a side-effect-free :meth:`action_probs`.
+    A subclass sets ``mode``, ``fixed_label``, ``reveal_at``, ``partner``, ``belief``, ``_t`` and
+    ``_act_one``, and names in ``_memory`` the per-game array its acting changes."""
+
+    _memory = ""
+
+    def beliefs(self) -> np.ndarray:
+        return self.belief.probs()
+
+    def choice(self) -> np.ndarray:
+        """(N,) the class the cook plays now (-1 where it guesses)."""
+        return np.array([-1 if (c := self._label(g)) is None else c for g in range(self.n)], np.int64)
+
+    def _label(self, g: int) -> int | None:
+        """The class the cook plays in game g (None: it guesses)."""
+        if self.fixed_label is not None:
+            return self.fixed_label
+        if self.mode == "oracle":
+            if self.partner is None or self._t < self.reveal_at:
+                return None
+            return int(self.partner.game_labels[g])
+        if self.mode in ("adaptive", "permuted"):
+            lb = self.belief.log_belief[g]
+            if abs(lb[0] - lb[1]) < 1e-9:
+                return None
+            best = int(np.argmax(lb))
+            return 1 - best if self.mode == "permuted" else best
+        return None
+
+    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
+        """The action :meth:`act` would take now, as a one-hot row per game (the cook is deterministic
+        given its random stream, which this leaves where it was)."""
+        memory, rng = getattr(self, self._memory).copy(), self.rng.bit_generator.state
+        try:
+            picks = [self._act_one(state, g) for g in range(state.n)]
+        finally:
+            setattr(self, self._memory, memory)
+            self.rng.bit_generator.state = rng
+        out = np.zeros((state.n, N_ACTIONS))
+        out[np.arange(state.n), picks] = 1.0
+        return out
+
+
+class SignalCook(ReadingCook):
     """The scripted cook; see the module docstring."""
 
     name = "signal-cook"
+    _memory = "_kind"
 
     def __init__(self, mode: str, seed: int | None = None):
         super().__init__(seed)
@@ -67,29 +114,6 @@ class SignalCook(Agent):
         self._state: GameState | None = None
         self._t = 0
 
-    def beliefs(self) -> np.ndarray:
-        return self.belief.probs()
-
-    def choice(self) -> np.ndarray:
-        """(N,) the class the cook reads the signal with now (-1 where it guesses)."""
-        return np.array([-1 if (c := self._label(g)) is None else c for g in range(self.n)], np.int64)
-
-    def _label(self, g: int) -> int | None:
-        """The class the cook reads the signal with in game g (None: it guesses)."""
-        if self.fixed_label is not None:
-            return self.fixed_label
-        if self.mode == "oracle":
-            if self.partner is None or self._t < self.reveal_at:
-                return None
-            return int(self.partner.game_labels[g])
-        if self.mode in ("adaptive", "permuted"):
-            lb = self.belief.log_belief[g]
-            if abs(lb[0] - lb[1]) < 1e-9:
-                return None
-            best = int(np.argmax(lb))
-            return 1 - best if self.mode == "permuted" else best
-        return None
-
     def _choose(self, g: int, held: int) -> int | None:
         """The ingredient (0 onion, 1 tomato) of a new soup in game g, or None to wait for a signal;
         a guess takes the ingredient the cook already holds."""
@@ -106,18 +130,6 @@ class SignalCook(Agent):
         if signal < 0:
             return None
         return decode(label, signal)
-
-    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
-        """The action :meth:`act` would take now, as a one-hot row per game (the cook is deterministic
-        given its random stream, which this leaves where it was)."""
-        kind, rng = self._kind.copy(), self.rng.bit_generator.state
-        try:
-            picks = [self._act_one(state, g) for g in range(state.n)]
-        finally:
-            self._kind, self.rng.bit_generator.state = kind, rng
-        out = np.zeros((state.n, N_ACTIONS))
-        out[np.arange(state.n), picks] = 1.0
-        return out
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         self._state = state  # stepped in place: the state after the step when observe() runs
@@ -165,4 +177,4 @@ class SignalCook(Agent):
         self._kind[(result.events.code == EV_PICKUP_SOUP_POT).any(axis=1)] = -1  # the next soup is new
 
 
-__all__ = ["SignalCook", "MODES", "decode", "UnknownCookError"]
+__all__ = ["ReadingCook", "SignalCook", "MODES", "decode", "UnknownCookError"]

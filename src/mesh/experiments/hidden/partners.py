@@ -93,19 +93,20 @@ class StylePool:
         return [s.name for s in self.styles]
 
 
-class SignalPartner(Agent):
-    """The signalling seer; game g is played by style ``pool.styles[game_members[g]]`` (blocks of
-    ``games_per_member`` games, as :class:`mesh.agents.members.PopulationAgent` shares them out)."""
+class StylePartner(Agent):
+    """A scripted partner pool of either family: game g is played by style ``pool.styles[game_members[g]]``
+    (blocks of ``games_per_member`` games, as :class:`mesh.agents.members.PopulationAgent` shares them
+    out); ``switch_at``: the step at which every partner swaps its convention (the class-switching
+    partner). Subclasses read their styles' own fields in :meth:`reset` after :meth:`_deal`."""
 
-    name = "signal"
-
-    def __init__(self, styles: list[Style], seed: int | None = None, games_per_member: int | None = None,
+    def __init__(self, styles: list, seed: int | None = None, games_per_member: int | None = None,
                  switch_at: int | None = None, name: str | None = None):
         super().__init__(seed)
         self.population = StylePool(styles)
         self.games_per_member = games_per_member
-        self.switch_at = switch_at  # swap the convention at this step (the class-switching partner)
+        self.switch_at = switch_at
         self.game_members = np.zeros(0, np.int64)
+        self._switched = False
         if name:
             self.name = name
 
@@ -124,22 +125,34 @@ class SignalPartner(Agent):
         labels = np.asarray(self.population.labels, np.int64)[self.game_members]
         return 1 - labels if self._switched else labels
 
+    def _deal(self) -> list:
+        """Share the styles out over this reset's games; each game's style, with its class, idle share
+        and random share set per game and the step count and switch cleared."""
+        self.game_members = assign_games(self.n, len(self.population), self.games_per_member)
+        st = [self.population.styles[j] for j in self.game_members]
+        self._label = np.array([s.label for s in st], np.int64)
+        self._idle = np.array([s.idle for s in st])
+        self._eps = np.array([s.epsilon for s in st])
+        self._t = 0
+        self._switched = False
+        return st
+
+
+class SignalPartner(StylePartner):
+    """The signalling seer (a :class:`StylePartner`)."""
+
+    name = "signal"
+
     # -- playing --------------------------------------------------------------------------------
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
         self.k: Kitchen = kitchen(layout.name)
-        self.game_members = assign_games(self.n, len(self.population), self.games_per_member)
-        st = [self.population.styles[j] for j in self.game_members]
-        self._label = np.array([s.label for s in st], np.int64)
+        st = self._deal()
         self._dwell = np.array([s.dwell for s in st], np.int64)
         self._wait_signal = np.array([s.wait_on_signal for s in st], bool)
         self._dish_at = np.array([s.dish_at for s in st], np.int64)
-        self._idle = np.array([s.idle for s in st])
-        self._eps = np.array([s.epsilon for s in st])
         self._signalled = np.zeros(self.n, bool)
         self._stood = np.zeros(self.n, np.int64)
-        self._t = 0
-        self._switched = False
 
     def _signal_cell(self, g: int, order: int) -> int:
         label = int(self._label[g]) ^ int(self._switched)
@@ -210,5 +223,5 @@ class SignalPartner(Agent):
         self._stood[served] = 0
 
 
-__all__ = ["CLASSES", "CONVENTION", "Style", "draw_styles", "styles_of", "StylePool", "SignalPartner",
+__all__ = ["CLASSES", "CONVENTION", "Style", "draw_styles", "styles_of", "StylePool", "StylePartner", "SignalPartner",
            "PER_CLASS", "SPLIT_SIZES"]

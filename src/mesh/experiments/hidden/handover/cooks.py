@@ -16,8 +16,8 @@ import numpy as np
 from mesh.env.agent import Agent
 from mesh.env.events import EV_PLACE_ONION_COUNTER
 from mesh.env.layout import Layout
-from mesh.env.state import N_ACTIONS, NOTHING, ONION, STAY, GameState
-from mesh.experiments.hidden.cooks import UnknownCookError
+from mesh.env.state import NOTHING, ONION, STAY, GameState
+from mesh.experiments.hidden.cooks import ReadingCook, UnknownCookError
 from mesh.experiments.hidden.handover.belief import HandoverBelief
 from mesh.experiments.hidden.handover.kitchens import HandoverKitchen, kitchen, nearest
 from mesh.experiments.hidden.handover.partners import CLASSES
@@ -26,10 +26,11 @@ from mesh.experiments.hidden.kitchens import step_towards
 MODES = ("matched:<c>", "top", "bottom", "coin", "adaptive", "permuted", "oracle:<t>")
 
 
-class HandoverCook(Agent):
+class HandoverCook(ReadingCook):
     """The scripted handover cook; see the module docstring."""
 
     name = "handover-cook"
+    _memory = "_target"
 
     def __init__(self, mode: str, seed: int | None = None):
         super().__init__(seed)
@@ -55,39 +56,6 @@ class HandoverCook(Agent):
         self._target = np.full(self.n, -1, np.int64)  # the handover counter of the onion in hand
         self._state: GameState | None = None
         self._t = 0
-
-    def beliefs(self) -> np.ndarray:
-        return self.belief.probs()
-
-    def choice(self) -> np.ndarray:
-        """(N,) the class the cook plays now (-1 where it guesses)."""
-        return np.array([-1 if (c := self._label(g)) is None else c for g in range(self.n)], np.int64)
-
-    def _label(self, g: int) -> int | None:
-        if self.fixed_label is not None:
-            return self.fixed_label
-        if self.mode == "oracle":
-            if self.partner is None or self._t < self.reveal_at:
-                return None
-            return int(self.partner.game_labels[g])
-        if self.mode in ("adaptive", "permuted"):
-            lb = self.belief.log_belief[g]
-            if abs(lb[0] - lb[1]) < 1e-9:
-                return None
-            best = int(np.argmax(lb))
-            return 1 - best if self.mode == "permuted" else best
-        return None
-
-    def action_probs(self, state: GameState, obs: np.ndarray) -> np.ndarray:
-        """The action :meth:`act` would take now, one-hot (its random stream left where it was)."""
-        target, rng = self._target.copy(), self.rng.bit_generator.state
-        try:
-            picks = [self._act_one(state, g) for g in range(state.n)]
-        finally:
-            self._target, self.rng.bit_generator.state = target, rng
-        out = np.zeros((state.n, N_ACTIONS))
-        out[np.arange(state.n), picks] = 1.0
-        return out
 
     def act(self, state: GameState, obs: np.ndarray) -> np.ndarray:
         self._state = state

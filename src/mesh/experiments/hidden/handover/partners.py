@@ -21,14 +21,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from mesh.agents.members import assign_games
-from mesh.env.agent import Agent
 from mesh.env.events import EV_PICKUP_ONION_COUNTER
 from mesh.env.layout import Layout
 from mesh.env.state import DISH, N_ACTIONS, NOTHING, ONION, SOUP, STAY, GameState
 from mesh.experiments.hidden.handover.kitchens import PARTNER, HandoverKitchen, kitchen, nearest
 from mesh.experiments.hidden.kitchens import step_towards
-from mesh.experiments.hidden.partners import SPLIT_SIZES, StylePool
+from mesh.experiments.hidden.partners import SPLIT_SIZES, StylePartner
 
 CLASSES = ("top-taker", "bottom-taker")  # class c takes onions from handover counter c only
 PER_CLASS = 30
@@ -84,52 +82,21 @@ def pot_state(state: GameState, g: int, pot: int) -> tuple[int, int]:
     return a + b, t
 
 
-class HandoverPartner(Agent):
-    """The handover partner; game g is played by style ``pool.styles[game_members[g]]`` (blocks of
-    ``games_per_member`` games); ``switch_at``: the step at which every partner swaps its counter."""
+class HandoverPartner(StylePartner):
+    """The handover partner (a :class:`mesh.experiments.hidden.partners.StylePartner`); ``switch_at``:
+    the step at which every partner swaps its counter."""
 
     name = "handover"
-
-    def __init__(self, styles: list[Style], seed: int | None = None, games_per_member: int | None = None,
-                 switch_at: int | None = None, name: str | None = None):
-        super().__init__(seed)
-        self.population = StylePool(styles)
-        self.games_per_member = games_per_member
-        self.switch_at = switch_at
-        self.game_members = np.zeros(0, np.int64)
-        self._switched = False
-        if name:
-            self.name = name
-
-    @property
-    def members(self) -> list[str]:
-        return self.population.names
-
-    @property
-    def game_member_names(self) -> list[str]:
-        return [self.population.names[j] for j in self.game_members]
-
-    @property
-    def game_labels(self) -> np.ndarray:
-        """Every game's class label now (after a switch, the new one)."""
-        labels = np.asarray(self.population.labels, np.int64)[self.game_members]
-        return 1 - labels if self._switched else labels
 
     def reset(self, layout: Layout, index, n: int | None = None) -> None:
         super().reset(layout, index, n)
         self.k: HandoverKitchen = kitchen(layout.name)
-        self.game_members = assign_games(self.n, len(self.population), self.games_per_member)
-        st = [self.population.styles[j] for j in self.game_members]
-        self._label = np.array([s.label for s in st], np.int64)
+        st = self._deal()
         self._react = np.array([s.react for s in st], np.int64)
         self._patience = np.array([s.patience for s in st], np.int64)
         self._dish_early = np.array([s.dish_early for s in st], bool)
-        self._idle = np.array([s.idle for s in st])
-        self._eps = np.array([s.epsilon for s in st])
         self._age = np.zeros((self.n, len(self.k.divider)), np.int64)  # steps an onion has lain on each
         self._discard = np.zeros(self.n, bool)  # the onion in hand is to be cleared away
-        self._t = 0
-        self._switched = False
 
     def own_counter(self, g: int) -> int:
         """The handover counter the partner of game g takes onions from now."""
